@@ -1,0 +1,182 @@
+"""Rig and controller parameters with their sourced defaults.
+
+Every number of the simulated rig and of the control system lives here, once, so that a
+rig file, a recipe or a test can override any of them. "paper" marks a value the paper
+states, "reference" a value chosen in `shared/reference-rig.md` to reproduce the paper's
+measurements, "chosen" a value this project picked where neither says (reason given).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class StrictModel(BaseModel):
+    """Refuses unknown fields, NaN and infinity: a typo must never silently fall back."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+
+
+class SamplingConfig(StrictModel):
+    period_s: float = Field(0.002, gt=0, le=0.1, description="controller sampling time T (paper)")
+    integration_substeps: int = Field(
+        4, ge=1, le=64, description="plant integration steps per sampling period (chosen: "
+        "4 keeps every test figure within 1 % of 8)"
+    )
+
+
+class VerticalConfig(StrictModel):
+    inertia_kgm2: float = Field(2e-4, gt=0, description="J_v at the motor shaft (reference)")
+    torque_lag_s: float = Field(0.002, gt=0, description="torque loop lag T_m (paper)")
+    rated_torque_nm: float = Field(0.5, gt=0, description="rated motor torque (paper)")
+    peak_torque_nm: float = Field(1.5, gt=0, description="torque limit (reference)")
+    rated_speed_rpm: float = Field(6000.0, gt=0, description="rated motor speed (paper)")
+    coulomb_torque_nm: float = Field(0.05, ge=0, description="Coulomb friction M_Cv (reference)")
+    viscous_nm_s_per_rad: float = Field(1e-5, ge=0, description="viscous friction (reference)")
+    spindle_ratio_rad_per_mm: float = Field(
+        2 * math.pi, gt=0, description="spindle ratio i_v, motor angle per carrier travel (paper)"
+    )
+    stiffness_n_per_m: float = Field(1e7, gt=0, description="spindle-drive stiffness c_sp (reference)")
+    contact_damping_ratio: float = Field(
+        0.02, ge=0, lt=1, description="damping ratio of the vertical mode (reference)"
+    )
+    encoder_counts_per_rev: float = Field(
+        2e6, gt=0, description="vertical motor encoder after interpolation (chosen: the paper's "
+        "disk motor encoder, the same servo family)"
+    )
+    initial_gap_mm: float = Field(
+        0.5, gt=0, le=50, description="specimen height above the disk at start (chosen: 0.1 s of "
+        "touchdown lowering)"
+    )
+    lift_height_mm: float = Field(
+        0.5, gt=0, le=50, description="height the specimen is lifted to by lift_off and in the "
+        "safe state (chosen: back to the start height)"
+    )
+
+
+class SuspensionConfig(StrictModel):
+    fitted: bool = Field(False, description="leaf-spring suspension mounted (paper, Fig. 3)")
+    stiffness_n_per_m: float = Field(1e5, gt=0, description="three leaf springs c_ls (reference)")
+    damping_ratio: float = Field(
+        0.02, ge=0, lt=1, description="damping of the rubbing leaves, as a ratio of the suspended "
+        "vertical mode (reference: light, about 0.02)"
+    )
+
+
+class ProfileHarmonic(StrictModel):
+    harmonic: int = Field(..., ge=1, le=360, description="order per disk revolution")
+    amplitude_um: float = Field(..., ge=0, le=1000, description="surface height amplitude")
+    phase_rad: float = Field(0.0, ge=-100, le=100, description="phase at disk angle 0")
+
+
+def _default_profile() -> list[ProfileHarmonic]:
+    # reference: harmonics 1, 2, 3 of 20, 4 and 2 um (about 40 um peak to peak);
+    # phases chosen so the shape is not symmetric.
+    return [
+        ProfileHarmonic(harmonic=1, amplitude_um=20.0, phase_rad=0.3),
+        ProfileHarmonic(harmonic=2, amplitude_um=4.0, phase_rad=1.1),
+        ProfileHarmonic(harmonic=3, amplitude_um=2.0, phase_rad=-0.7),
+    ]
+
+
+class DiskConfig(StrictModel):
+    inertia_kgm2: float = Field(8e-3, gt=0, description="J_r at the motor shaft (reference)")
+    torque_lag_s: float = Field(0.002, gt=0, description="torque loop lag T_m (paper)")
+    rated_torque_nm: float = Field(9.8, gt=0, description="rated motor torque (paper)")
+    peak_torque_nm: float = Field(30.0, gt=0, description="torque limit (reference)")
+    rated_speed_rpm: float = Field(6000.0, gt=0, description="rated motor speed (paper)")
+    belt_ratio: float = Field(3.0, gt=0, description="belt ratio i_bd, motor/disk (paper)")
+    coulomb_torque_nm: float = Field(0.1, ge=0, description="drive Coulomb friction (reference)")
+    viscous_nm_s_per_rad: float = Field(2e-4, ge=0, description="drive viscous friction (reference)")
+    track_radius_m: float = Field(0.1, gt=0, le=1, description="wear-track radius (reference)")
+    motor_encoder_counts_per_rev: float = Field(2e6, gt=0, description="motor encoder (paper)")
+    disk_encoder_counts_per_rev: float = Field(5e6, gt=0, description="disk-side encoder (paper)")
+    profile_um: list[ProfileHarmonic] = Field(
+        default_factory=_default_profile, max_length=64, description="disk surface height"
+    )
+
+
+class FrictionPairConfig(StrictModel):
+    """Stribeck curve mu(v) = mu_c + (mu_s - mu_c) exp(-(|v|/v_s)^delta) + mu_v |v|."""
+
+    mu_static: float = Field(0.45, ge=0, le=2, description="near zero sliding speed (reference)")
+    mu_coulomb: float = Field(0.35, ge=0, le=2, description="at speed (reference)")
+    stribeck_speed_m_s: float = Field(0.05, gt=0, le=10, description="v_s (chosen, issue 2 rig)")
+    exponent: float = Field(1.0, gt=0, le=10, description="delta (chosen, issue 2 rig)")
+    mu_viscous_s_per_m: float = Field(0.0, ge=0, le=10, description="mu_v (chosen: dry pair)")
+
+
+class LoadCellConfig(StrictModel):
+    normal_range_n: float = Field(2000.0, gt=0, description="normal force range (paper)")
+    tangential_range_n: float = Field(600.0, gt=0, description="tangential force range (paper)")
+    noise_n: float = Field(0.3, ge=0, le=100, description="RMS noise of each channel (reference)")
+
+
+class RigConfig(StrictModel):
+    """The simulated tribometer. Defaults are `shared/reference-rig.md`."""
+
+    sampling: SamplingConfig = Field(default_factory=SamplingConfig)
+    vertical: VerticalConfig = Field(default_factory=VerticalConfig)
+    suspension: SuspensionConfig = Field(default_factory=SuspensionConfig)
+    disk: DiskConfig = Field(default_factory=DiskConfig)
+    friction_pair: FrictionPairConfig = Field(default_factory=FrictionPairConfig)
+    load_cell: LoadCellConfig = Field(default_factory=LoadCellConfig)
+
+    @property
+    def spindle_ratio_rad_per_m(self) -> float:
+        return self.vertical.spindle_ratio_rad_per_mm * 1e3
+
+    @property
+    def effective_stiffness_n_per_m(self) -> float:
+        """Spindle in series with the leaf springs when they are fitted (paper, Sec. 2.3)."""
+        c_sp = self.vertical.stiffness_n_per_m
+        if not self.suspension.fitted:
+            return c_sp
+        c_ls = self.suspension.stiffness_n_per_m
+        return c_sp * c_ls / (c_sp + c_ls)
+
+    @property
+    def max_disk_speed_rpm(self) -> float:
+        return self.disk.rated_speed_rpm / self.disk.belt_ratio
+
+
+TuningMethod = Literal["damping_optimum", "symmetrical_optimum"]
+
+
+class ControllerConfig(StrictModel):
+    """The control system's settings; the recipe's `controller` section."""
+
+    tuning: TuningMethod = Field("damping_optimum", description="vertical speed PI tuning")
+    feedforward: bool = Field(False, description="disk-unevenness feedforward (needs a profile)")
+    friction_compensation: bool = Field(True, description="relay Coulomb-friction compensator")
+    d2_omega: float = Field(0.5, gt=0, lt=1, description="speed loop ratio D_2w (paper)")
+    d3_omega: float = Field(0.5, gt=0, lt=1, description="speed loop ratio D_3w (paper)")
+    d2_force: float = Field(0.25, gt=0, lt=1, description="force loop ratio D_2F (paper)")
+    friction_lag_s: float = Field(0.02, gt=0, le=1, description="compensator lag T_f (paper)")
+    coulomb_estimate_nm: float | None = Field(
+        None, ge=0, le=10, description="compensator magnitude; default: the rig's identified "
+        "Coulomb torque"
+    )
+    disk_prefilter: bool = Field(
+        True, description="first-order 4 T_sigma prefilter on the disk speed reference (chosen: "
+        "the standard way to tame the symmetrical optimum's step overshoot)"
+    )
+    contact_threshold_n: float = Field(
+        15.0, gt=0, le=500, description="touchdown detection threshold (chosen: 50 times the "
+        "load-cell noise)"
+    )
+    settle_band_n: float = Field(
+        5.0, gt=0, le=500, description="force is settled when within this band of the reference "
+        "(chosen)"
+    )
+    settle_time_s: float = Field(
+        0.1, ge=0, le=10, description="how long the force must stay in the band to count as "
+        "settled (chosen: the paper's short delay for robust detection)"
+    )
+    analysis_settle_s: float = Field(
+        1.0, ge=0, le=600, description="constant-speed figures skip this start-up part of a step "
+        "(chosen: the disk spin-up)"
+    )

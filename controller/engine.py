@@ -1,0 +1,246 @@
+"""The engine: one `step()` advances the rig and its control system by exactly one period.
+
+read sensors -> interlocks -> sequencer (current step) -> controllers -> write torques ->
+plant. It knows no clock but the sample counter, so the same engine runs paced in the
+control process and as fast as the CPU allows in tests and headless runs. Noise is seeded:
+the same rig, recipe and seed give the same samples, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from controller.config import ControllerConfig, RigConfig
+from controller.disk_control import DiskSpeedController
+from controller.feedforward import DiskProfile
+from controller.plant import SimulatedRig
+from controller.recipe import Recipe
+from controller.sensors import SensorSuite
+from controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
+from controller.tuning import Tuning, tune
+from controller.vertical_control import VerticalController
+
+RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+RAD_TO_DEG = 180.0 / math.pi
+
+TRACE_COLUMNS = (
+    "t_s", "step", "normal_force_n", "normal_force_ref_n", "tangential_force_n",
+    "friction_coefficient", "disk_speed_rpm", "disk_speed_ref_rpm", "disk_angle_deg",
+    "vertical_speed_rpm", "carrier_position_mm", "vertical_speed_ref_rpm",
+    "vertical_torque_ref_nm", "disk_torque_ref_nm",
+)
+"""One trace row per period; every value is measured or commanded, none is hidden truth.
+carrier_position_mm is the carrier's travel below its start position (vertical encoder)."""
+
+MIN_FORCE_FOR_MU_N = 5.0  # below it F_t/F_v is noise over noise: the trace says nan
+
+RUN_STATES = ("idle", "running", "stopping")
+
+
+@dataclass
+class Event:
+    t_s: float
+    kind: str
+    step: int
+    message: str
+    data: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"t_s": self.t_s, "kind": self.kind, "step": self.step, "message": self.message,
+                **({"data": self.data} if self.data else {})}
+
+
+@dataclass
+class StepRecord:
+    index: int
+    type: str
+    start_s: float
+    end_s: float | None = None
+    figures: dict = field(default_factory=dict)
+    error: str | None = None
+
+    def as_dict(self) -> dict:
+        d = {"index": self.index, "type": self.type, "start_s": self.start_s,
+             "end_s": self.end_s, "figures": self.figures}
+        if self.error:
+            d["error"] = self.error
+        return d
+
+
+class Engine:
+    """Hosts the simulated rig and runs one recipe at a time on it."""
+
+    def __init__(self, rig: RigConfig, seed: int = 0, profile: DiskProfile | None = None) -> None:
+        self.rig = rig
+        self.period_s = rig.sampling.period_s
+        self.plant = SimulatedRig(rig)
+        self.sensors = SensorSuite(rig, seed)
+        self.profile = profile
+        self.k = 0  # samples since the run started
+        self.state = "idle"
+        self.status: str | None = None  # of the last run: completed / aborted / failed
+        self.reason: str | None = None
+        self.events: list[Event] = []
+        self.records: list[StepRecord] = []
+        self._steps: list[Step] = []
+        self._index = -1
+        self._configure(ControllerConfig())
+        self.sensors.read(self.plant)
+
+    # --- set-up -------------------------------------------------------------------------
+    def _configure(self, ctrl: ControllerConfig) -> None:
+        self.tuning: Tuning = tune(self.rig, ctrl)
+        self.vertical = VerticalController(self.rig, ctrl, self.tuning)
+        self.disk = DiskSpeedController(self.rig, ctrl, self.tuning)
+        self.ctx = StepContext(self.rig, ctrl, self.tuning, self.vertical, self.disk,
+                               self.profile, self._emit)
+        self.ctx.meas = self.sensors.reading
+
+    def start(self, recipe: Recipe) -> None:
+        """Begin a run. The recipe was validated against this rig before it got here."""
+        if self.state != "idle":
+            raise RuntimeError(f"a run is {self.state}; the engine takes one at a time")
+        previous = self.ctx
+        self._configure(recipe.controller)
+        self.ctx.in_contact = previous.in_contact
+        self.ctx.contact_angle_rad = previous.contact_angle_rad
+        self.k = 0
+        self.events = []
+        self.records = []
+        self.status = None
+        self.reason = None
+        self._steps = [build_step(s) for s in recipe.steps] + [SafeStop()]
+        self.state = "running"
+        self._index = -1
+        self._emit("run_started", f"run '{recipe.name}' started")
+        self._advance()
+
+    def abort(self, reason: str = "aborted by the operator", status: str = "aborted") -> None:
+        """Jump to the safe stop; the data so far is kept. Idempotent while stopping."""
+        if self.state != "running":
+            return
+        self._end_step(error=reason if status == "failed" else None)
+        self.status = status
+        self.reason = reason
+        self._emit("run_aborted" if status == "aborted" else "run_failed", reason)
+        self._index = len(self._steps) - 2
+        self._advance()
+
+    # --- sequencing ---------------------------------------------------------------------
+    def _emit(self, kind: str, message: str, **data) -> None:
+        self.events.append(Event(self.k * self.period_s, kind, self._index, message, data))
+
+    @property
+    def step_index(self) -> int:
+        return self._index
+
+    @property
+    def current_step(self) -> Step | None:
+        if self.state == "idle" or not 0 <= self._index < len(self._steps):
+            return None
+        return self._steps[self._index]
+
+    def _end_step(self, error: str | None = None) -> None:
+        step = self._steps[self._index]
+        step.finish(self.ctx)
+        rec = self.records[-1]
+        rec.end_s = self.k * self.period_s
+        rec.figures = step.figures
+        rec.error = error
+        self._emit("step_ended", f"step {self._index} ({step.kind}) ended")
+
+    def _advance(self) -> None:
+        """Start the next step (or the safe stop after the last one)."""
+        self._index += 1
+        if self._index == len(self._steps) - 1 and self.state == "running":
+            self.state = "stopping"
+        step = self._steps[self._index]
+        self.records.append(StepRecord(self._index, step.kind, self.k * self.period_s))
+        self._emit("step_started", f"step {self._index} ({step.kind}) started")
+        try:
+            step.start(self.ctx)
+        except StepFailed as exc:
+            self._fail(str(exc))
+
+    def _fail(self, reason: str) -> None:
+        if self.state == "running":
+            self.abort(reason, status="failed")
+        else:  # the safe stop itself failed: hold everything still and give up
+            self.records[-1].error = reason
+            self.status = "failed"
+            self.reason = reason
+            self.vertical.set_speed_mode(0.0)
+            self.disk.speed_ref_rad_s = 0.0
+            self._finish_run()
+
+    def _finish_run(self) -> None:
+        if self.status is None:
+            self.status = "completed"
+        self.state = "idle"
+        self._emit("run_ended", f"run {self.status}", status=self.status)
+
+    def _interlocks(self) -> str | None:
+        m = self.sensors.reading
+        lc = self.rig.load_cell
+        if abs(m.normal_force_n) >= lc.normal_range_n:
+            return f"normal force reached the load-cell range {lc.normal_range_n:g} N"
+        if abs(m.tangential_force_n) >= lc.tangential_range_n:
+            return f"tangential force reached the load-cell range {lc.tangential_range_n:g} N"
+        return None
+
+    # --- the period ---------------------------------------------------------------------
+    def step(self) -> tuple:
+        """Advance one period; returns the trace row (TRACE_COLUMNS) of this period."""
+        m = self.sensors.read(self.plant)
+        ctx = self.ctx
+        t = self.k * self.period_s
+        ctx.t_s = t
+        index = self._index
+        if self.state != "idle":
+            trip = self._interlocks()
+            if trip is not None and self.state == "running":
+                self._emit("limit", trip)
+                self.abort(trip, status="failed")
+                index = self._index
+            step = self._steps[self._index]
+            try:
+                done = step.update(ctx)
+            except StepFailed as exc:
+                self._fail(str(exc))
+                done = False
+            step.elapsed_s += self.period_s
+            if done and self.state != "idle":
+                self._end_step()
+                if self._index == len(self._steps) - 1:
+                    self._finish_run()
+                else:
+                    self._advance()
+        torque_v = self.vertical.update(m)
+        torque_d = self.disk.update(m)
+        self.plant.advance(torque_v, torque_d)
+        self.k += 1
+        fn = m.normal_force_n
+        return (
+            t, index, fn, ctx.force_ref_n, m.tangential_force_n,
+            m.tangential_force_n / fn if fn > MIN_FORCE_FOR_MU_N else math.nan,
+            m.disk_speed_rad_s * RAD_S_TO_RPM, self.disk.speed_ref_rad_s * RAD_S_TO_RPM,
+            (m.disk_angle_rad * RAD_TO_DEG) % 360.0, m.vertical_speed_rad_s * RAD_S_TO_RPM,
+            m.vertical_angle_rad / self.rig.spindle_ratio_rad_per_m * 1e3,
+            self.vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
+        )
+
+    def summary(self) -> dict:
+        """The run's status, steps and figures, JSON-ready."""
+        out: dict = {
+            "status": self.status if self.state == "idle" else self.state,
+            "reason": self.reason,
+            "duration_s": self.k * self.period_s,
+            "samples": self.k,
+            "tuning": self.tuning.as_dict(),
+            "steps": [rec.as_dict() for rec in self.records],
+            "events": [e.as_dict() for e in self.events],
+        }
+        if self.ctx.stribeck:
+            out["stribeck_fit"] = self.ctx.stribeck[-1].fit.as_dict()
+        return out

@@ -1,0 +1,622 @@
+"""Test recipes: the public JSON format an operator submits, validated once, up front.
+
+A recipe is a name, the controller settings and a list of steps. Validation refuses, before
+the disk turns, anything the rig cannot do: every number is checked against its fixed range
+and against the rig's own limits (load-cell range, vertical motor speed, disk speed), and
+the sequence is checked as a whole (force control needs the specimen in contact, the
+disk-unevenness feedforward needs a recorded profile).
+
+Rig-dependent limits use the pydantic validation context ``{"rig": RigConfig,
+"profile_available": bool}``; without a context the default rig applies. Use
+`validate_recipe` and `load_rig`: they turn pydantic's errors into `RecipeError` /
+`RigConfigError` whose locations read ``steps.2.force_n``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import types
+import typing
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StringConstraints,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+from controller.config import ControllerConfig, RigConfig, StrictModel
+
+__all__ = [
+    "MAX_STEP_DURATION_S",
+    "LIFT_OFF_SPEED_RPM",
+    "STEP_TYPES",
+    "DiskSpeedStep",
+    "ForceStep",
+    "HarmonicSpeedStep",
+    "HoldStep",
+    "LiftOffStep",
+    "Recipe",
+    "RecipeError",
+    "RecordProfileStep",
+    "RigConfigError",
+    "Step",
+    "TouchdownStep",
+    "estimate_duration_s",
+    "load_rig",
+    "validate_recipe",
+]
+
+MAX_STEP_DURATION_S = 86400.0
+"""No step may last longer than one day (a typo such as 1e6 s must not start a long run)."""
+
+LIFT_OFF_SPEED_RPM = 330.0
+"""Vertical motor speed of lift_off (paper: the touchdown lowering speed, reversed)."""
+
+TOUCHDOWN_SETTLE_S = 0.5
+RECORD_PROFILE_EXTRA_S = 1.0
+LIFT_OFF_EXTRA_S = 0.2
+
+_DEFAULT_RIG: RigConfig | None = None
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def _context(info: ValidationInfo) -> dict[str, Any]:
+    ctx = info.context
+    return ctx if isinstance(ctx, dict) else {}
+
+
+def _rig(info: ValidationInfo) -> RigConfig:
+    """The rig of the validation context, or the default rig."""
+    global _DEFAULT_RIG
+    rig = _context(info).get("rig")
+    if rig is None:
+        if _DEFAULT_RIG is None:
+            _DEFAULT_RIG = RigConfig()
+        return _DEFAULT_RIG
+    if isinstance(rig, RigConfig):
+        return rig
+    if isinstance(rig, dict):
+        return RigConfig.model_validate(rig)
+    raise TypeError(f"validation context 'rig' must be a RigConfig, not {type(rig).__name__}")
+
+
+def _rig_limit(message: str, **ctx: Any) -> PydanticCustomError:
+    return PydanticCustomError("rig_limit", message, ctx or None)
+
+
+def _check_force(value: float, info: ValidationInfo) -> float:
+    limit = _rig(info).load_cell.normal_range_n
+    if value > limit:
+        raise _rig_limit(
+            f"{_fmt(value)} N exceeds the load-cell normal range {_fmt(limit)} N",
+            limit=limit,
+        )
+    return value
+
+
+def _check_disk_rpm(value: float, info: ValidationInfo, what: str = "") -> float:
+    limit = _rig(info).max_disk_speed_rpm
+    if value > limit:
+        raise _rig_limit(
+            f"{what}{_fmt(value)} rpm exceeds the maximum disk speed {_fmt(limit)} rpm "
+            "(disk motor rated speed / belt ratio)",
+            limit=limit,
+        )
+    return value
+
+
+def _check_ramp(value: float, info: ValidationInfo) -> float:
+    duration = info.data.get("duration_s")
+    if duration is not None and value > duration:
+        raise PydanticCustomError(
+            "ramp_too_long",
+            f"ramp {_fmt(value)} s is longer than the step's duration_s {_fmt(duration)} s",
+            {"limit": duration},
+        )
+    return value
+
+
+def _check_implied_duration(duration: float, what: str) -> None:
+    if duration > MAX_STEP_DURATION_S:
+        raise PydanticCustomError(
+            "duration_limit",
+            f"{what} last {_fmt(duration)} s, longer than the {_fmt(MAX_STEP_DURATION_S)} s "
+            "(one day) step limit",
+            {"limit": MAX_STEP_DURATION_S},
+        )
+
+
+# --------------------------------------------------------------------------- steps
+
+
+def _type_required(schema: dict[str, Any]) -> None:
+    # The tag has a default for Python callers, but a JSON step without it is refused:
+    # say so in the schema (OpenAPI discriminators need the property required).
+    required = schema.setdefault("required", [])
+    if "type" not in required:
+        required.insert(0, "type")
+
+
+class _StepModel(StrictModel):
+    model_config = ConfigDict(json_schema_extra=_type_required)
+
+
+class TouchdownStep(_StepModel):
+    """Lower the specimen onto the disk at constant speed, detect contact, then regulate
+    the normal force to `force_n`."""
+
+    type: Literal["touchdown"] = Field("touchdown", description="step type tag")
+    force_n: float = Field(
+        ..., gt=0, description="normal force to regulate after contact, N (at most the "
+        "load-cell normal range)"
+    )
+    lowering_speed_rpm: float = Field(
+        330.0, gt=0, description="vertical motor speed while lowering, rpm (paper: 330; at "
+        "most the vertical motor's rated speed)"
+    )
+    speed_reversal: bool = Field(
+        True, description="briefly reverse the vertical speed after contact (2 T_e_omega) to "
+        "cut the force overshoot (paper, Fig. 12)"
+    )
+    timeout_s: float = Field(
+        30.0, gt=0, le=MAX_STEP_DURATION_S, description="fail the run when no contact is "
+        "detected within this time, s"
+    )
+
+    @field_validator("force_n")
+    @classmethod
+    def _force_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_force(value, info)
+
+    @field_validator("lowering_speed_rpm")
+    @classmethod
+    def _speed_in_range(cls, value: float, info: ValidationInfo) -> float:
+        limit = _rig(info).vertical.rated_speed_rpm
+        if value > limit:
+            raise _rig_limit(
+                f"{_fmt(value)} rpm exceeds the vertical motor's rated speed {_fmt(limit)} rpm",
+                limit=limit,
+            )
+        return value
+
+
+class RecordProfileStep(_StepModel):
+    """Turn the disk slowly under force control and record its surface profile (used by
+    the disk-unevenness feedforward). Needs the specimen in contact."""
+
+    type: Literal["record_profile"] = Field("record_profile", description="step type tag")
+    rpm: float = Field(1.6, gt=0, description="disk speed while recording, rpm")
+    revolutions: float = Field(
+        1.0, gt=0, le=100, description="disk revolutions to record (the profile is their mean)"
+    )
+
+    @field_validator("rpm")
+    @classmethod
+    def _rpm_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_disk_rpm(value, info)
+
+    @field_validator("revolutions")
+    @classmethod
+    def _duration_in_range(cls, value: float, info: ValidationInfo) -> float:
+        rpm = info.data.get("rpm")
+        if rpm is not None:
+            _check_implied_duration(value * 60.0 / rpm, f"{_fmt(value)} revolutions at "
+                                    f"{_fmt(rpm)} rpm")
+        return value
+
+
+class ForceStep(_StepModel):
+    """Regulate the normal force to `force_n`, ramping linearly over `ramp_s` from the
+    previous reference. Needs the specimen in contact."""
+
+    type: Literal["force"] = Field("force", description="step type tag")
+    force_n: float = Field(
+        ..., gt=0, description="normal force reference, N (at most the load-cell normal range)"
+    )
+    duration_s: float = Field(
+        ..., gt=0, le=MAX_STEP_DURATION_S, description="step duration, s (at most one day)"
+    )
+    ramp_s: float = Field(
+        0.0, ge=0, description="linear ramp from the previous force reference, s (0: a step; "
+        "at most duration_s)"
+    )
+
+    @field_validator("force_n")
+    @classmethod
+    def _force_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_force(value, info)
+
+    @field_validator("ramp_s")
+    @classmethod
+    def _ramp_in_duration(cls, value: float, info: ValidationInfo) -> float:
+        return _check_ramp(value, info)
+
+
+class DiskSpeedStep(_StepModel):
+    """Run the disk at constant speed `rpm`, ramping linearly over `ramp_s`. Allowed with
+    the specimen lifted (a no-load test)."""
+
+    type: Literal["disk_speed"] = Field("disk_speed", description="step type tag")
+    rpm: float = Field(
+        ..., ge=0, description="disk speed reference, rpm (0 stops the disk; at most the "
+        "rig's maximum disk speed)"
+    )
+    duration_s: float = Field(
+        ..., gt=0, le=MAX_STEP_DURATION_S, description="step duration, s (at most one day)"
+    )
+    ramp_s: float = Field(
+        0.0, ge=0, description="linear ramp from the previous speed reference, s (0: a step; "
+        "at most duration_s)"
+    )
+
+    @field_validator("rpm")
+    @classmethod
+    def _rpm_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_disk_rpm(value, info)
+
+    @field_validator("ramp_s")
+    @classmethod
+    def _ramp_in_duration(cls, value: float, info: ValidationInfo) -> float:
+        return _check_ramp(value, info)
+
+
+class HarmonicSpeedStep(_StepModel):
+    """Disk speed mean_rpm + amplitude_rpm sin(2 pi f t) for a number of periods; with
+    `stribeck` the friction coefficient is recorded against sliding speed (needs the
+    specimen in contact)."""
+
+    type: Literal["harmonic_speed"] = Field("harmonic_speed", description="step type tag")
+    mean_rpm: float = Field(
+        ..., gt=0, description="mean disk speed, rpm (mean + amplitude at most the rig's "
+        "maximum disk speed)"
+    )
+    amplitude_rpm: float = Field(
+        ..., ge=0, description="speed amplitude, rpm (at most mean_rpm: the disk never turns "
+        "backwards)"
+    )
+    frequency_hz: float = Field(..., gt=0, le=50, description="speed oscillation frequency, Hz")
+    periods: float = Field(
+        ..., gt=0, le=10000, description="number of oscillation periods (the step lasts "
+        "periods / frequency_hz, at most one day)"
+    )
+    stribeck: bool = Field(
+        False, description="record a Stribeck curve (friction coefficient against sliding "
+        "speed); needs the specimen in contact"
+    )
+
+    @field_validator("mean_rpm")
+    @classmethod
+    def _mean_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_disk_rpm(value, info)
+
+    @field_validator("amplitude_rpm")
+    @classmethod
+    def _amplitude_in_range(cls, value: float, info: ValidationInfo) -> float:
+        mean = info.data.get("mean_rpm")
+        if mean is None:
+            return value
+        if mean - value < 0:
+            raise PydanticCustomError(
+                "negative_speed",
+                f"amplitude {_fmt(value)} rpm exceeds mean_rpm {_fmt(mean)} rpm: the disk "
+                "speed would go negative (mean_rpm - amplitude_rpm must be >= 0)",
+                {"limit": mean},
+            )
+        _check_disk_rpm(mean + value, info, what="mean_rpm + amplitude_rpm = ")
+        return value
+
+    @field_validator("periods")
+    @classmethod
+    def _duration_in_range(cls, value: float, info: ValidationInfo) -> float:
+        frequency = info.data.get("frequency_hz")
+        if frequency is not None:
+            _check_implied_duration(value / frequency, f"{_fmt(value)} periods at "
+                                    f"{_fmt(frequency)} Hz")
+        return value
+
+
+class HoldStep(_StepModel):
+    """Keep every reference as it is for `duration_s`."""
+
+    type: Literal["hold"] = Field("hold", description="step type tag")
+    duration_s: float = Field(
+        ..., gt=0, le=MAX_STEP_DURATION_S, description="step duration, s (at most one day)"
+    )
+
+
+class LiftOffStep(_StepModel):
+    """Lift the specimen off the disk to the rig's lift height."""
+
+    type: Literal["lift_off"] = Field("lift_off", description="step type tag")
+
+
+_STEP_MODELS: tuple[type[_StepModel], ...] = (
+    TouchdownStep,
+    RecordProfileStep,
+    ForceStep,
+    DiskSpeedStep,
+    HarmonicSpeedStep,
+    HoldStep,
+    LiftOffStep,
+)
+
+STEP_TYPES: tuple[str, ...] = tuple(
+    typing.get_args(m.model_fields["type"].annotation)[0] for m in _STEP_MODELS
+)
+
+Step = Annotated[
+    TouchdownStep
+    | RecordProfileStep
+    | ForceStep
+    | DiskSpeedStep
+    | HarmonicSpeedStep
+    | HoldStep
+    | LiftOffStep,
+    Field(discriminator="type"),
+]
+"""One recipe step, told apart by its `type` field."""
+
+_MODEL_BY_TAG: dict[str, type[_StepModel]] = dict(zip(STEP_TYPES, _STEP_MODELS, strict=True))
+
+_NEEDS_CONTACT = frozenset({"force", "record_profile"})
+
+
+# --------------------------------------------------------------------------- recipe
+
+
+class Recipe(StrictModel):
+    """A test recipe: controller settings and the steps run in order."""
+
+    name: Annotated[
+        str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100)
+    ] = Field(..., description="recipe name, 1 to 100 characters (surrounding spaces removed)")
+    controller: ControllerConfig = Field(
+        default_factory=ControllerConfig, description="control system settings for this run"
+    )
+    steps: list[Step] = Field(
+        ..., min_length=1, max_length=1000, description="steps, run in order (1 to 1000)"
+    )
+
+    @model_validator(mode="after")
+    def _check_sequence(self, info: ValidationInfo) -> Recipe:
+        errors: list[InitErrorDetails] = []
+
+        def refuse(loc: tuple[str | int, ...], kind: str, message: str) -> None:
+            errors.append(
+                InitErrorDetails(type=PydanticCustomError(kind, message), loc=loc, input=None)
+            )
+
+        in_contact = False
+        lifted_at: int | None = None  # index of the lift_off that broke contact
+        touchdown_at: int | None = None
+        profile = bool(_context(info).get("profile_available", False))
+        feedforward_checked = False
+
+        def lifted_note() -> str:
+            if lifted_at is None:
+                return "no touchdown step comes before it"
+            return f"the specimen was lifted off at steps.{lifted_at}"
+
+        for i, step in enumerate(self.steps):
+            kind = step.type
+            if kind == "touchdown":
+                if in_contact:
+                    refuse(("steps", i), "sequence",
+                           f"touchdown while the specimen is already in contact (touchdown at "
+                           f"steps.{touchdown_at}); add a lift_off step before it")
+                else:
+                    in_contact, touchdown_at = True, i
+            elif kind == "lift_off":
+                if in_contact:
+                    in_contact, lifted_at = False, i
+            elif kind in _NEEDS_CONTACT and not in_contact:
+                refuse(("steps", i), "sequence",
+                       f"a {kind} step needs the specimen in contact, but {lifted_note()}; "
+                       "add a touchdown step before it")
+            elif kind == "harmonic_speed" and step.stribeck and not in_contact:
+                refuse(("steps", i, "stribeck"), "sequence",
+                       f"a Stribeck measurement needs the specimen in contact, but "
+                       f"{lifted_note()}; add a touchdown step before it")
+
+            if kind == "record_profile":
+                profile = True
+            elif kind in ("disk_speed", "harmonic_speed") and not feedforward_checked:
+                feedforward_checked = True
+                if self.controller.feedforward and not profile:
+                    refuse(("controller", "feedforward"), "sequence",
+                           f"feedforward needs a disk profile: add a record_profile step "
+                           f"before steps.{i} (the first {kind} step), or run with a stored "
+                           "profile")
+
+        if errors:
+            raise ValidationError.from_exception_data(type(self).__name__, errors)
+        return self
+
+
+# --------------------------------------------------------------------------- errors
+
+
+class _FormatError(ValueError):
+    """Validation errors, each a dict with `loc` (list path), `msg` and `type`."""
+
+    def __init__(self, errors: list[dict[str, Any]]):
+        self.errors = errors
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        lines = []
+        for error in self.errors:
+            loc = ".".join(str(part) for part in error["loc"])
+            lines.append(f"{loc}: {error['msg']}" if loc else error["msg"])
+        return "\n".join(lines)
+
+
+class RecipeError(_FormatError):
+    """A recipe was refused; `errors` lists every problem found."""
+
+
+class RigConfigError(_FormatError):
+    """A rig file was refused; `errors` lists every problem found."""
+
+
+def _resolve(annotation: Any) -> Any:
+    """Drop Annotated and Optional wrappers."""
+    while typing.get_origin(annotation) is Annotated:
+        annotation = typing.get_args(annotation)[0]
+    if typing.get_origin(annotation) in (Union, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(args) == 1:
+            return _resolve(args[0])
+    return annotation
+
+
+def _model_at(root: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The model class found by following pydantic's raw `loc` from `root`."""
+    current: Any = root
+    for part in loc:
+        current = _resolve(current)
+        if isinstance(current, type) and issubclass(current, BaseModel):
+            field = current.model_fields.get(part) if isinstance(part, str) else None
+            if field is None:
+                return None
+            current = field.annotation
+        elif typing.get_origin(current) in (list, tuple) and isinstance(part, int):
+            current = typing.get_args(current)[0]
+        elif typing.get_origin(current) in (Union, types.UnionType) and isinstance(part, str):
+            current = _MODEL_BY_TAG.get(part)  # the only tagged union is Step
+            if current is None:
+                return None
+        else:
+            return None
+    current = _resolve(current)
+    return current if isinstance(current, type) and issubclass(current, BaseModel) else None
+
+
+def _convert_errors(exc: ValidationError, root: type[BaseModel]) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    expected = ", ".join(STEP_TYPES)
+    for error in exc.errors(include_url=False):
+        raw = tuple(error["loc"])
+        kind, msg = error["type"], error["msg"]
+        loc = list(raw)
+        # pydantic puts the union tag in the location: ('steps', 2, 'force', 'force_n').
+        if (root is Recipe and len(loc) >= 3 and loc[0] == "steps"
+                and isinstance(loc[1], int) and loc[2] in _MODEL_BY_TAG):
+            del loc[2]
+        if kind == "union_tag_invalid":
+            loc.append("type")
+            tag = (error.get("ctx") or {}).get("tag", "")
+            msg = f"unknown step type {tag!r}; expected one of: {expected}"
+        elif kind == "union_tag_not_found":
+            loc.append("type")
+            msg = f"missing step type; expected one of: {expected}"
+        elif kind == "model_attributes_type" and loc[:1] == ["steps"] and len(loc) == 2:
+            msg = f"a step must be an object with a 'type' field (one of: {expected})"
+        elif kind == "extra_forbidden":
+            model = _model_at(root, raw[:-1])
+            allowed = ", ".join(model.model_fields) if model is not None else ""
+            msg = f"unknown field {raw[-1]!r}" + (f"; allowed: {allowed}" if allowed else "")
+        out.append({"loc": loc, "msg": msg, "type": kind})
+    return out
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    result: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in result:
+            raise ValueError(f"duplicate key {key!r} in a JSON object")
+        result[key] = value
+    return result
+
+
+def _parse_json(text: str | bytes | bytearray, error: type[_FormatError], what: str) -> Any:
+    try:
+        return json.loads(text, object_pairs_hook=_no_duplicate_keys)
+    except json.JSONDecodeError as exc:
+        message = f"invalid JSON {what}: {exc.msg} at line {exc.lineno} column {exc.colno}"
+        raise error([{"loc": [], "msg": message, "type": "json_invalid"}]) from None
+    except (ValueError, UnicodeDecodeError) as exc:  # duplicate key, bad encoding
+        message = f"invalid JSON {what}: {exc}"
+        raise error([{"loc": [], "msg": message, "type": "json_invalid"}]) from None
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
+    """A rig from a rig file's dict or JSON text; None gives the default rig. Nested
+    sections are partial overrides: other values keep their defaults."""
+    if data is None:
+        return RigConfig()
+    if isinstance(data, (str, bytes, bytearray)):
+        data = _parse_json(data, RigConfigError, "rig file")
+    try:
+        return RigConfig.model_validate(data)
+    except ValidationError as exc:
+        raise RigConfigError(_convert_errors(exc, RigConfig)) from None
+
+
+def validate_recipe(
+    data: dict[str, Any] | str,
+    rig: RigConfig | None = None,
+    profile_available: bool = False,
+) -> Recipe:
+    """Validate a recipe (dict or JSON text) against `rig` (default rig when None).
+
+    `profile_available`: a disk profile stored by an earlier run exists, so the feedforward
+    may be used without a record_profile step. Raises `RecipeError`.
+    """
+    if rig is not None and not isinstance(rig, RigConfig):
+        raise TypeError(f"rig must be a RigConfig (see load_rig), not {type(rig).__name__}")
+    if isinstance(data, (str, bytes, bytearray)):
+        data = _parse_json(data, RecipeError, "recipe")
+    context = {"rig": rig if rig is not None else RigConfig(),
+               "profile_available": profile_available}
+    try:
+        return Recipe.model_validate(data, context=context)
+    except ValidationError as exc:
+        raise RecipeError(_convert_errors(exc, Recipe)) from None
+
+
+def _carrier_speed_mm_s(motor_rpm: float, rig: RigConfig) -> float:
+    return motor_rpm / 60.0 * 2.0 * math.pi / rig.vertical.spindle_ratio_rad_per_mm
+
+
+def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
+    """Nominal run time: the sum of the steps' planned durations, s.
+
+    touchdown: the gap (initial_gap_mm, or lift_height_mm after a lift_off) at the lowering
+    speed, plus 0.5 s to settle; record_profile: its revolutions plus 1 s; force,
+    disk_speed, hold: duration_s; harmonic_speed: periods / frequency_hz; lift_off:
+    lift_height_mm at 330 rpm (or the vertical motor's rated speed, if lower) plus 0.2 s.
+    """
+    vertical = rig.vertical
+    lift_rpm = min(LIFT_OFF_SPEED_RPM, vertical.rated_speed_rpm)
+    total = 0.0
+    lifted_before = False
+    for step in recipe.steps:
+        if isinstance(step, TouchdownStep):
+            gap = vertical.lift_height_mm if lifted_before else vertical.initial_gap_mm
+            total += gap / _carrier_speed_mm_s(step.lowering_speed_rpm, rig) + TOUCHDOWN_SETTLE_S
+        elif isinstance(step, RecordProfileStep):
+            total += step.revolutions * 60.0 / step.rpm + RECORD_PROFILE_EXTRA_S
+        elif isinstance(step, (ForceStep, DiskSpeedStep, HoldStep)):
+            total += step.duration_s
+        elif isinstance(step, HarmonicSpeedStep):
+            total += step.periods / step.frequency_hz
+        elif isinstance(step, LiftOffStep):
+            total += vertical.lift_height_mm / _carrier_speed_mm_s(lift_rpm, rig)
+            total += LIFT_OFF_EXTRA_S
+            lifted_before = True
+    return total

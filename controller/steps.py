@@ -1,0 +1,545 @@
+"""Recipe steps as small state machines, advanced once per period by the engine.
+
+Each step sets the references of the two loops through the `StepContext`, says when it is
+done, and keeps the figures of its own part of the run (design notes, lesson 2). Figures
+come from measured signals only, like the paper's plots.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+
+from controller import recipe as r
+from controller.config import ControllerConfig, RigConfig
+from controller.disk_control import DiskSpeedController
+from controller.feedforward import DiskFeedforward, DiskProfile
+from controller.sensors import Measurement
+from controller.stribeck import StribeckCurve, process_stribeck
+from controller.tuning import Tuning
+from controller.vertical_control import VerticalController
+
+RPM = 2.0 * math.pi / 60.0
+TWO_PI = 2.0 * math.pi
+
+
+class StepFailed(RuntimeError):
+    """A step could not do what it was asked (no contact within its timeout, ...)."""
+
+
+class StepContext:
+    """What a step may read and command: the measurements, the two loops, the run's state."""
+
+    def __init__(
+        self,
+        rig: RigConfig,
+        ctrl: ControllerConfig,
+        tuning: Tuning,
+        vertical: VerticalController,
+        disk: DiskSpeedController,
+        profile: DiskProfile | None,
+        emit,
+    ) -> None:
+        self.rig = rig
+        self.ctrl = ctrl
+        self.tuning = tuning
+        self.period_s = rig.sampling.period_s
+        self.vertical = vertical
+        self.disk = disk
+        self.profile = profile
+        self.emit = emit  # emit(kind, message, **data)
+        self.meas = Measurement()
+        self.t_s = 0.0
+        self.in_contact = False
+        self.force_ref_n = 0.0
+        self.contact_angle_rad: float | None = None
+        self.spindle_ratio_rad_per_m = rig.spindle_ratio_rad_per_m
+        self.stribeck: list[StribeckCurve] = []
+        if ctrl.feedforward and profile is not None:
+            self.attach_feedforward(profile)
+
+    def attach_feedforward(self, profile: DiskProfile) -> None:
+        self.vertical.feedforward = DiskFeedforward(profile, self.tuning.t_e_omega_s)
+
+    def set_disk_rpm(self, rpm: float) -> None:
+        self.disk.speed_ref_rad_s = rpm * RPM
+
+    @property
+    def disk_ref_rpm(self) -> float:
+        return self.disk.speed_ref_rad_s / RPM
+
+    @property
+    def carrier_travel_m(self) -> float:
+        return self.meas.vertical_angle_rad / self.spindle_ratio_rad_per_m
+
+
+class Step:
+    """Base: timing, and the interface the engine calls."""
+
+    kind = "step"
+
+    def __init__(self) -> None:
+        self.elapsed_s = 0.0
+        self.figures: dict[str, float | int | bool | None] = {}
+
+    def start(self, ctx: StepContext) -> None:
+        """Called once, in the period the step begins."""
+
+    def update(self, ctx: StepContext) -> bool:
+        """Called every period after the measurement; True when the step is done."""
+        raise NotImplementedError
+
+    def finish(self, ctx: StepContext) -> None:
+        """Called once when the step ends (done or aborted): complete the figures."""
+
+    def expected_duration_s(self) -> float | None:
+        return None
+
+
+class ForceStats:
+    """Running RMS / peak of the normal-force deviation from its reference."""
+
+    __slots__ = ("n", "sum_sq", "peak")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.sum_sq = 0.0
+        self.peak = 0.0
+
+    def add(self, deviation: float) -> None:
+        self.n += 1
+        self.sum_sq += deviation * deviation
+        a = abs(deviation)
+        if a > self.peak:
+            self.peak = a
+
+    def rms(self) -> float | None:
+        return math.sqrt(self.sum_sq / self.n) if self.n else None
+
+
+class RiseTimer:
+    """90 % rise time and overshoot of a response to a reference change start -> target."""
+
+    __slots__ = ("start", "target", "rise_time_s", "extreme")
+
+    def __init__(self, start: float, target: float) -> None:
+        self.start = start
+        self.target = target
+        self.rise_time_s: float | None = None
+        self.extreme = start
+
+    def add(self, t_s: float, value: float) -> None:
+        span = self.target - self.start
+        if span == 0.0:
+            return
+        progress = (value - self.start) / span
+        if self.rise_time_s is None and progress >= 0.9:
+            self.rise_time_s = t_s
+        if (value - self.extreme) * span > 0.0:
+            self.extreme = value
+
+    def overshoot_pct(self) -> float | None:
+        span = self.target - self.start
+        if span == 0.0:
+            return None
+        return max(0.0, (self.extreme - self.target) / span * 100.0)
+
+
+class Touchdown(Step):
+    """Fig. 8: lower fast in speed mode with the disk held, detect contact by a force
+    threshold, stop (or briefly reverse) for 2 T_ew, then hand over to force control; done
+    once the force has stayed within the settle band for the settle time."""
+
+    kind = "touchdown"
+
+    def __init__(self, spec: r.TouchdownStep) -> None:
+        super().__init__()
+        self.spec = spec
+        self.phase = "lowering"
+        self._phase_s = 0.0
+        self._in_band_since: float | None = None
+        self.contact_s: float | None = None
+        self.peak_n = 0.0
+
+    def start(self, ctx: StepContext) -> None:
+        if ctx.in_contact:
+            raise StepFailed("touchdown while the specimen is already in contact")
+        ctx.set_disk_rpm(0.0)
+        ctx.force_ref_n = self.spec.force_n
+        ctx.vertical.set_speed_mode(self.spec.lowering_speed_rpm * RPM)
+
+    def update(self, ctx: StepContext) -> bool:
+        m = ctx.meas
+        f = m.normal_force_n
+        if self.contact_s is not None and f > self.peak_n:
+            self.peak_n = f
+        self._phase_s += ctx.period_s
+        if self.phase == "lowering":
+            if f >= ctx.ctrl.contact_threshold_n:
+                self.contact_s = self.elapsed_s
+                self.peak_n = f
+                ctx.in_contact = True
+                ctx.contact_angle_rad = m.vertical_angle_rad
+                ctx.emit("touchdown", f"contact detected at {f:.1f} N", force_n=f)
+                w = self.spec.lowering_speed_rpm * RPM
+                ctx.vertical.set_speed_mode(-w if self.spec.speed_reversal else 0.0)
+                self.phase = "stopping"
+                self._phase_s = 0.0
+            elif self.elapsed_s >= self.spec.timeout_s:
+                raise StepFailed(f"no contact within timeout_s = {self.spec.timeout_s} s")
+            return False
+        if self.phase == "stopping":
+            if self._phase_s >= 2.0 * ctx.tuning.t_e_omega_s - 1e-12:
+                ctx.vertical.set_force_mode(self.spec.force_n)
+                self.phase = "force"
+                self._phase_s = 0.0
+            return False
+        if abs(f - self.spec.force_n) <= ctx.ctrl.settle_band_n:
+            if self._in_band_since is None:
+                self._in_band_since = self.elapsed_s
+            if self.elapsed_s - self._in_band_since >= ctx.ctrl.settle_time_s:
+                return True
+        else:
+            self._in_band_since = None
+        if self.elapsed_s >= self.spec.timeout_s:
+            raise StepFailed(f"force did not settle within timeout_s = {self.spec.timeout_s} s")
+        return False
+
+    def finish(self, ctx: StepContext) -> None:
+        settled = None
+        if self._in_band_since is not None and self.contact_s is not None:
+            settled = self._in_band_since - self.contact_s
+        self.figures = {
+            "force_ref_n": self.spec.force_n,
+            "contact_time_s": self.contact_s,
+            "peak_force_n": self.peak_n if self.contact_s is not None else None,
+            "overshoot_n": max(0.0, self.peak_n - self.spec.force_n)
+            if self.contact_s is not None else None,
+            "settling_time_s": settled,
+        }
+
+
+class TimedStep(Step):
+    """A step that lasts a fixed time."""
+
+    duration_s = 0.0
+
+    def expected_duration_s(self) -> float | None:
+        return self.duration_s
+
+    def done(self, ctx: StepContext) -> bool:
+        return self.elapsed_s >= self.duration_s - 0.5 * ctx.period_s
+
+
+class ForceChange(TimedStep):
+    """A force reference step (or ramp over ramp_s), figures of the response."""
+
+    kind = "force"
+
+    def __init__(self, spec: r.ForceStep) -> None:
+        super().__init__()
+        self.spec = spec
+        self.duration_s = spec.duration_s
+        self._from = 0.0
+        self._rise: RiseTimer | None = None
+        self._tail = ForceStats()
+
+    def start(self, ctx: StepContext) -> None:
+        if not ctx.in_contact:
+            raise StepFailed("force step with the specimen lifted")
+        self._from = ctx.force_ref_n
+        self._rise = RiseTimer(ctx.meas.normal_force_n, self.spec.force_n)
+        self._apply(ctx)
+
+    def _apply(self, ctx: StepContext) -> None:
+        ramp = self.spec.ramp_s
+        if ramp > 0.0 and self.elapsed_s < ramp:
+            ref = self._from + (self.spec.force_n - self._from) * self.elapsed_s / ramp
+        else:
+            ref = self.spec.force_n
+        ctx.force_ref_n = ref
+        ctx.vertical.set_force_mode(ref)
+
+    def update(self, ctx: StepContext) -> bool:
+        f = ctx.meas.normal_force_n
+        self._rise.add(self.elapsed_s, f)
+        if self.elapsed_s >= 0.5 * self.duration_s:
+            self._tail.add(f - self.spec.force_n)
+        self._apply(ctx)
+        return self.done(ctx)
+
+    def finish(self, ctx: StepContext) -> None:
+        rise = self._rise
+        self.figures = {
+            "force_from_n": self._from,
+            "force_ref_n": self.spec.force_n,
+            "rise_time_90_s": rise.rise_time_s if rise else None,
+            "overshoot_pct": rise.overshoot_pct() if rise else None,
+            "rms_deviation_n": self._tail.rms(),
+        }
+
+
+class SpeedFigures:
+    """Constant-speed figures after the start-up part: force deviation and disk speed."""
+
+    def __init__(self) -> None:
+        self.force = ForceStats()
+        self.min_rpm = math.inf
+        self.max_rpm = -math.inf
+        self.sum_rpm = 0.0
+        self.n = 0
+
+    def add(self, ctx: StepContext) -> None:
+        rpm = ctx.meas.disk_speed_rad_s / RPM
+        self.n += 1
+        self.sum_rpm += rpm
+        self.min_rpm = min(self.min_rpm, rpm)
+        self.max_rpm = max(self.max_rpm, rpm)
+        if ctx.in_contact:
+            self.force.add(ctx.meas.normal_force_n - ctx.force_ref_n)
+
+    def as_dict(self) -> dict[str, float | None]:
+        if not self.n:
+            return {"rms_force_deviation_n": None, "peak_force_deviation_n": None,
+                    "disk_speed_p2p_rpm": None, "mean_disk_speed_rpm": None}
+        return {
+            "rms_force_deviation_n": self.force.rms(),
+            "peak_force_deviation_n": self.force.peak if self.force.n else None,
+            "disk_speed_p2p_rpm": self.max_rpm - self.min_rpm,
+            "mean_disk_speed_rpm": self.sum_rpm / self.n,
+        }
+
+
+class DiskSpeed(TimedStep):
+    """Constant disk speed (after an optional ramp); the force loop keeps its reference."""
+
+    kind = "disk_speed"
+
+    def __init__(self, spec: r.DiskSpeedStep) -> None:
+        super().__init__()
+        self.spec = spec
+        self.duration_s = spec.duration_s
+        self._from = 0.0
+        self._rise: RiseTimer | None = None
+        self._steady = SpeedFigures()
+
+    def start(self, ctx: StepContext) -> None:
+        self._from = ctx.disk_ref_rpm
+        self._rise = RiseTimer(ctx.meas.disk_speed_rad_s / RPM, self.spec.rpm)
+        self._apply(ctx)
+
+    def _apply(self, ctx: StepContext) -> None:
+        ramp = self.spec.ramp_s
+        if ramp > 0.0 and self.elapsed_s < ramp:
+            ctx.set_disk_rpm(self._from + (self.spec.rpm - self._from) * self.elapsed_s / ramp)
+        else:
+            ctx.set_disk_rpm(self.spec.rpm)
+
+    def update(self, ctx: StepContext) -> bool:
+        self._rise.add(self.elapsed_s, ctx.meas.disk_speed_rad_s / RPM)
+        if self.elapsed_s >= ctx.ctrl.analysis_settle_s + self.spec.ramp_s:
+            self._steady.add(ctx)
+        self._apply(ctx)
+        return self.done(ctx)
+
+    def finish(self, ctx: StepContext) -> None:
+        rise = self._rise
+        self.figures = {
+            "disk_speed_ref_rpm": self.spec.rpm,
+            "rise_time_90_s": rise.rise_time_s if rise else None,
+            "overshoot_pct": rise.overshoot_pct() if rise else None,
+            **self._steady.as_dict(),
+        }
+
+
+class HarmonicSpeed(TimedStep):
+    """Disk speed mean + amplitude sin(2 pi f t); optionally records the Stribeck curve."""
+
+    kind = "harmonic_speed"
+
+    def __init__(self, spec: r.HarmonicSpeedStep) -> None:
+        super().__init__()
+        self.spec = spec
+        self.duration_s = spec.periods / spec.frequency_hz
+        self._speed = array("d")
+        self._fn = array("d")
+        self._ft = array("d")
+        self._force = ForceStats()
+        self.curve: StribeckCurve | None = None
+
+    def start(self, ctx: StepContext) -> None:
+        if self.spec.stribeck and not ctx.in_contact:
+            raise StepFailed("Stribeck recording with the specimen lifted")
+        self._apply(ctx)
+
+    def _apply(self, ctx: StepContext) -> None:
+        s = self.spec
+        ctx.set_disk_rpm(s.mean_rpm + s.amplitude_rpm * math.sin(TWO_PI * s.frequency_hz *
+                                                                 self.elapsed_s))
+
+    def update(self, ctx: StepContext) -> bool:
+        m = ctx.meas
+        if self.spec.stribeck:
+            self._speed.append(m.disk_speed_rad_s * ctx.rig.disk.track_radius_m)
+            self._fn.append(m.normal_force_n)
+            self._ft.append(m.tangential_force_n)
+        if ctx.in_contact:
+            self._force.add(m.normal_force_n - ctx.force_ref_n)
+        self._apply(ctx)
+        return self.done(ctx)
+
+    def finish(self, ctx: StepContext) -> None:
+        self.figures = {"rms_force_deviation_n": self._force.rms()}
+        if not self.spec.stribeck:
+            return
+        try:
+            self.curve = process_stribeck(
+                self._speed, self._fn, self._ft, ctx.period_s, self.spec.frequency_hz
+            )
+        except ValueError as exc:  # aborted before a whole period: no curve, say why
+            self.figures["stribeck_error"] = str(exc)
+            return
+        ctx.stribeck.append(self.curve)
+        self.figures.update({f"stribeck_{k}": v for k, v in self.curve.fit.as_dict().items()})
+
+
+class RecordProfile(Step):
+    """Record the disk profile (vertical motor angle against disk angle) at low disk speed
+    under force control, as the paper does at 1.6 rpm (Fig. 2)."""
+
+    kind = "record_profile"
+
+    def __init__(self, spec: r.RecordProfileStep) -> None:
+        super().__init__()
+        self.spec = spec
+        self._previous_rpm = 0.0
+        self._recording = False
+        self._start_angle = 0.0
+        self._disk = array("d")
+        self._vertical = array("d")
+        self.profile: DiskProfile | None = None
+
+    def expected_duration_s(self) -> float | None:
+        return self.spec.revolutions * 60.0 / self.spec.rpm + 0.5
+
+    def start(self, ctx: StepContext) -> None:
+        if not ctx.in_contact:
+            raise StepFailed("profile recording with the specimen lifted")
+        self._previous_rpm = ctx.disk_ref_rpm
+        ctx.vertical.feedforward = None  # record the raw surface, never the compensated one
+        ctx.set_disk_rpm(self.spec.rpm)
+
+    def update(self, ctx: StepContext) -> bool:
+        m = ctx.meas
+        if not self._recording:
+            if self.elapsed_s >= 0.5:  # spin-up of the disk and the force loop's transient
+                self._recording = True
+                self._start_angle = m.disk_angle_rad
+            return False
+        self._disk.append(m.disk_angle_rad)
+        self._vertical.append(m.vertical_angle_rad)
+        return m.disk_angle_rad - self._start_angle >= self.spec.revolutions * TWO_PI
+
+    def finish(self, ctx: StepContext) -> None:
+        ctx.set_disk_rpm(self._previous_rpm)
+        if len(self._disk) < 2:
+            return
+        try:
+            self.profile = DiskProfile.from_samples(
+                self._disk, self._vertical, ctx.spindle_ratio_rad_per_m
+            )
+        except ValueError as exc:
+            self.figures = {"profile_error": str(exc)}
+            return
+        ctx.profile = self.profile
+        if ctx.ctrl.feedforward:
+            ctx.attach_feedforward(self.profile)
+        heights = self.profile.surface_height_um
+        self.figures = {
+            "samples": len(self._disk),
+            "revolutions": (self._disk[-1] - self._disk[0]) / TWO_PI,
+            "profile_p2p_um": max(heights) - min(heights),
+        }
+        ctx.emit("profile_recorded", f"disk profile recorded, {max(heights) - min(heights):.1f} "
+                 "um peak to peak")
+
+
+class Hold(TimedStep):
+    kind = "hold"
+
+    def __init__(self, spec: r.HoldStep) -> None:
+        super().__init__()
+        self.spec = spec
+        self.duration_s = spec.duration_s
+        self._steady = SpeedFigures()
+
+    def update(self, ctx: StepContext) -> bool:
+        self._steady.add(ctx)
+        return self.done(ctx)
+
+    def finish(self, ctx: StepContext) -> None:
+        self.figures = self._steady.as_dict()
+
+
+class Lift(Step):
+    """Raise the specimen to lift_height_mm above where it touched (or back to the start)."""
+
+    kind = "lift_off"
+    lift_speed_rpm = 330.0  # the paper's touchdown speed, used in reverse
+    stop_disk = False
+
+    def __init__(self, spec: r.LiftOffStep | None = None) -> None:
+        super().__init__()
+        self._target_rad = 0.0
+        self._stopped_s: float | None = None
+
+    def start(self, ctx: StepContext) -> None:
+        lift = ctx.rig.vertical.lift_height_mm * 1e-3 * ctx.spindle_ratio_rad_per_m
+        contact = ctx.contact_angle_rad
+        self._target_rad = max(0.0, contact - lift) if contact is not None else 0.0
+        ctx.force_ref_n = 0.0
+        if self.stop_disk:
+            ctx.set_disk_rpm(0.0)
+        if ctx.meas.vertical_angle_rad > self._target_rad:
+            ctx.vertical.set_speed_mode(-self.lift_speed_rpm * RPM)
+        else:
+            ctx.vertical.set_speed_mode(0.0)
+            self._stopped_s = 0.0
+
+    def update(self, ctx: StepContext) -> bool:
+        m = ctx.meas
+        if self._stopped_s is None and m.vertical_angle_rad <= self._target_rad:
+            ctx.vertical.set_speed_mode(0.0)
+            self._stopped_s = self.elapsed_s
+        if ctx.in_contact and m.normal_force_n < ctx.ctrl.contact_threshold_n:
+            ctx.in_contact = False
+        lifted = self._stopped_s is not None and self.elapsed_s - self._stopped_s >= 0.05
+        disk_still = not self.stop_disk or abs(m.disk_speed_rad_s) < 0.05 * RPM
+        if self.elapsed_s > 60.0:
+            raise StepFailed("lift did not complete within 60 s")
+        return lifted and disk_still and not ctx.in_contact
+
+    def finish(self, ctx: StepContext) -> None:
+        ctx.in_contact = False
+        ctx.contact_angle_rad = None
+        self.figures = {"carrier_position_mm": ctx.carrier_travel_m * 1e3}
+
+
+class SafeStop(Lift):
+    """The end of every run, completed or aborted: specimen lifted, disk stopped."""
+
+    kind = "safe_stop"
+    stop_disk = True
+
+
+def build_step(spec: r.Step) -> Step:
+    table = {
+        "touchdown": Touchdown,
+        "record_profile": RecordProfile,
+        "force": ForceChange,
+        "disk_speed": DiskSpeed,
+        "harmonic_speed": HarmonicSpeed,
+        "hold": Hold,
+        "lift_off": Lift,
+    }
+    return table[spec.type](spec)

@@ -1,0 +1,323 @@
+"""Stribeck friction model and the paper's friction-coefficient recording (Sec. 4.3).
+
+The model mu(v) = mu_c + (mu_s - mu_c) exp(-(|v|/v_s)^delta) + mu_v |v| is what the
+simulated rig uses for the pin/disk contact (`FrictionPairConfig`), and what a recorded
+Stribeck curve is fitted with, so that a measurement can be compared with, or loaded
+back into, a rig file.
+
+Processing follows the paper: mu = F_t / F_v, a forward-backward (zero-phase) 4th-order
+Butterworth low-pass at 3 Hz, then an average over the periods of the harmonic speed
+profile, which removes the hysteresis between the accelerating and decelerating halves
+that a single sweep would show.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, overload
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+from scipy.signal import butter, sosfiltfilt
+
+from controller.config import FrictionPairConfig
+
+FloatArray = NDArray[np.float64]
+
+# Fit bounds: mu_s, mu_c >= 0; v_s > 1e-4 m/s; delta in [0.2, 5]; mu_v >= 0.
+_LOWER = np.array([0.0, 0.0, 1e-4, 0.2, 0.0])
+_UPPER = np.array([np.inf, np.inf, np.inf, 5.0, np.inf])
+_N_PARAMS = 5
+
+
+@overload
+def stribeck_mu(
+    speed_m_s: float,
+    mu_static: float,
+    mu_coulomb: float,
+    stribeck_speed_m_s: float,
+    exponent: float,
+    mu_viscous_s_per_m: float,
+) -> float: ...
+
+
+@overload
+def stribeck_mu(
+    speed_m_s: ArrayLike,
+    mu_static: float,
+    mu_coulomb: float,
+    stribeck_speed_m_s: float,
+    exponent: float,
+    mu_viscous_s_per_m: float,
+) -> float | FloatArray: ...
+
+
+def stribeck_mu(
+    speed_m_s: ArrayLike,
+    mu_static: float,
+    mu_coulomb: float,
+    stribeck_speed_m_s: float,
+    exponent: float,
+    mu_viscous_s_per_m: float,
+) -> float | FloatArray:
+    """Friction coefficient at sliding speed v; symmetric in v (the sign is the caller's).
+
+    A Python (or numpy) float takes a `math` path that returns a float: the rig model
+    calls this every 2 ms and numpy's per-call overhead would dominate. Anything else is
+    evaluated element-wise with numpy; a 0-d array also comes back as a float.
+    """
+    if isinstance(speed_m_s, float | int):
+        v = abs(speed_m_s)
+        return (
+            mu_coulomb
+            + (mu_static - mu_coulomb) * math.exp(-((v / stribeck_speed_m_s) ** exponent))
+            + mu_viscous_s_per_m * v
+        )
+    v_arr = np.abs(np.asarray(speed_m_s, dtype=float))
+    mu = (
+        mu_coulomb
+        + (mu_static - mu_coulomb) * np.exp(-((v_arr / stribeck_speed_m_s) ** exponent))
+        + mu_viscous_s_per_m * v_arr
+    )
+    if mu.ndim == 0:
+        return float(mu)
+    return mu
+
+
+def mu_for(pair: FrictionPairConfig, speed_m_s: ArrayLike) -> float | FloatArray:
+    """`stribeck_mu` with the parameters of a configured friction pair."""
+    return stribeck_mu(
+        speed_m_s,
+        pair.mu_static,
+        pair.mu_coulomb,
+        pair.stribeck_speed_m_s,
+        pair.exponent,
+        pair.mu_viscous_s_per_m,
+    )
+
+
+@dataclass(frozen=True)
+class StribeckFit:
+    """Fitted model parameters; rms_residual is against the averaged points, so it says
+    how well the model shape describes the measured curve."""
+
+    mu_static: float
+    mu_coulomb: float
+    stribeck_speed_m_s: float
+    exponent: float
+    mu_viscous_s_per_m: float
+    rms_residual: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "mu_static": self.mu_static,
+            "mu_coulomb": self.mu_coulomb,
+            "stribeck_speed_m_s": self.stribeck_speed_m_s,
+            "exponent": self.exponent,
+            "mu_viscous_s_per_m": self.mu_viscous_s_per_m,
+            "rms_residual": self.rms_residual,
+        }
+
+    def predict(self, speed_m_s: ArrayLike) -> float | FloatArray:
+        """The fitted mu(v), e.g. to compare with the points or with a rig's pair."""
+        return stribeck_mu(
+            speed_m_s,
+            self.mu_static,
+            self.mu_coulomb,
+            self.stribeck_speed_m_s,
+            self.exponent,
+            self.mu_viscous_s_per_m,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class StribeckCurve:
+    """Period-averaged points sorted by speed, with the model fitted to them.
+
+    eq=False: a field-wise == on arrays is ambiguous; the arrays are made read-only so
+    the instance is frozen in substance too.
+    """
+
+    sliding_speed_m_s: FloatArray
+    friction_coefficient: FloatArray
+    fit: StribeckFit
+
+    def __post_init__(self) -> None:
+        for name in ("sliding_speed_m_s", "friction_coefficient"):
+            arr = np.array(getattr(self, name), dtype=float)  # own copy
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "sliding_speed_m_s": self.sliding_speed_m_s.tolist(),
+            "friction_coefficient": self.friction_coefficient.tolist(),
+            "fit": self.fit.as_dict(),
+        }
+
+
+def _as_1d(name: str, values: ArrayLike) -> FloatArray:
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinity")
+    return arr
+
+
+def _fill_gaps(values: FloatArray, valid: NDArray[np.bool_]) -> FloatArray:
+    """Linear interpolation over excluded samples, so the filter sees no spikes there."""
+    if valid.all():
+        return values
+    idx = np.arange(values.size)
+    return np.interp(idx, idx[valid], values[valid])
+
+
+def _initial_guesses(speed: FloatArray, mu: FloatArray) -> list[FloatArray]:
+    """Starting points from the curve itself (speed sorted ascending).
+
+    mu_s from mu at the lowest speed, mu_v from the slope over the top third of the
+    speed range (clipped at 0), mu_c from mu at the highest speed minus the viscous
+    part, v_s where the excess over mu_c + mu_v v has fallen to 1/e of its value at the
+    lowest speed. A few (v_s, delta) variations guard against a poor local minimum.
+    """
+    v_lo, v_hi = float(speed[0]), float(speed[-1])
+    top = speed >= v_lo + 2.0 / 3.0 * (v_hi - v_lo)
+    mu_v0 = 0.0
+    if np.count_nonzero(top) >= 2 and np.ptp(speed[top]) > 0:
+        mu_v0 = max(float(np.polyfit(speed[top], mu[top], 1)[0]), 0.0)
+    mu_c0 = max(float(mu[-1]) - mu_v0 * v_hi, 0.0)
+    mu_s0 = max(float(mu[0]), 0.0)
+    excess = mu - mu_c0 - mu_v0 * speed
+    v_s0 = float(np.median(speed))
+    if excess[0] > 0:
+        below = np.nonzero(excess <= excess[0] / math.e)[0]
+        if below.size:
+            v_s0 = float(speed[below[0]])
+    v_s0 = max(v_s0, 1e-3, 2.0 * _LOWER[2])
+    guesses = []
+    for v_scale in (1.0, 0.5, 2.0):
+        for delta0 in (1.0, 2.0):
+            guesses.append(np.array([mu_s0, mu_c0, v_s0 * v_scale, delta0, mu_v0]))
+    return guesses
+
+
+def fit_stribeck(speed_m_s: ArrayLike, friction_coefficient: ArrayLike) -> StribeckFit:
+    """Least-squares fit of the Stribeck model to (|v|, mu) points, within the bounds
+    mu >= 0, v_s > 1e-4 m/s, delta in [0.2, 5], mu_v >= 0."""
+    v = np.abs(_as_1d("speed_m_s", speed_m_s))
+    mu = _as_1d("friction_coefficient", friction_coefficient)
+    if v.size != mu.size:
+        raise ValueError(f"speed has {v.size} points but friction_coefficient has {mu.size}")
+    if v.size < _N_PARAMS:
+        raise ValueError(f"need at least {_N_PARAMS} points to fit the model, got {v.size}")
+    order = np.argsort(v, kind="stable")
+    v, mu = v[order], mu[order]
+
+    def residual(p: FloatArray) -> FloatArray:
+        return np.asarray(stribeck_mu(v, p[0], p[1], p[2], p[3], p[4])) - mu
+
+    best = None
+    for x0 in _initial_guesses(v, mu):
+        x0 = np.clip(x0, _LOWER, np.minimum(_UPPER, 1e6))
+        res = least_squares(residual, x0, bounds=(_LOWER, _UPPER), x_scale="jac")
+        if best is None or res.cost < best.cost:
+            best = res
+    assert best is not None
+    p = best.x
+    rms = float(np.sqrt(np.mean(best.fun**2)))
+    return StribeckFit(
+        mu_static=float(p[0]),
+        mu_coulomb=float(p[1]),
+        stribeck_speed_m_s=float(p[2]),
+        exponent=float(p[3]),
+        mu_viscous_s_per_m=float(p[4]),
+        rms_residual=rms,
+    )
+
+
+def process_stribeck(
+    sliding_speed_m_s: ArrayLike,
+    normal_force_n: ArrayLike,
+    tangential_force_n: ArrayLike,
+    sample_period_s: float,
+    frequency_hz: float,
+    cutoff_hz: float = 3.0,
+    order: int = 4,
+    min_normal_force_n: float = 5.0,
+    phase_bins: int = 200,
+) -> StribeckCurve:
+    """The paper's Stribeck recording: mu = F_t/F_v, zero-phase low-pass, period average.
+
+    The recording must start at the start of the harmonic speed step, so that sample k
+    has phase (k T f) mod 1. Samples with F_v below `min_normal_force_n` (specimen not
+    loaded) are bridged by interpolation for the filter and left out of the average.
+    Only whole periods are averaged; a trailing partial period is dropped after
+    filtering (it still helps the filter's end transient). Phase bins that end up empty
+    are dropped. mu is used as measured (sign included); the speed as |v|.
+    """
+    speed = _as_1d("sliding_speed_m_s", sliding_speed_m_s)
+    f_v = _as_1d("normal_force_n", normal_force_n)
+    f_t = _as_1d("tangential_force_n", tangential_force_n)
+    if not (speed.size == f_v.size == f_t.size):
+        raise ValueError(
+            "inputs differ in length: sliding_speed_m_s "
+            f"{speed.size}, normal_force_n {f_v.size}, tangential_force_n {f_t.size}"
+        )
+    if not (math.isfinite(sample_period_s) and sample_period_s > 0):
+        raise ValueError(f"sample_period_s must be positive, got {sample_period_s}")
+    if not (math.isfinite(frequency_hz) and frequency_hz > 0):
+        raise ValueError(f"frequency_hz must be positive, got {frequency_hz}")
+    nyquist = 0.5 / sample_period_s
+    if not (0 < cutoff_hz < nyquist):
+        raise ValueError(f"cutoff_hz must lie in (0, {nyquist:g}) Hz, got {cutoff_hz}")
+    if order < 1:
+        raise ValueError(f"order must be at least 1, got {order}")
+    if phase_bins < 1:
+        raise ValueError(f"phase_bins must be at least 1, got {phase_bins}")
+
+    n = speed.size
+    cycles_per_sample = sample_period_s * frequency_hz
+    n_periods = math.floor(n * cycles_per_sample + 1e-9)
+    if n_periods < 1:
+        raise ValueError(
+            f"recording holds {n * cycles_per_sample:.3g} periods of the {frequency_hz:g} Hz "
+            "speed profile; at least one whole period is needed"
+        )
+
+    valid = f_v >= min_normal_force_n
+    if not valid.any():
+        raise ValueError(f"no sample has a normal force of at least {min_normal_force_n:g} N")
+
+    sos = butter(order, cutoff_hz, btype="low", output="sos", fs=1.0 / sample_period_s)
+    padlen = 3 * (2 * len(sos) + 1)
+    if n <= padlen:
+        raise ValueError(f"recording too short for the filter: {n} samples, need > {padlen}")
+    mu_raw = np.zeros(n)
+    mu_raw[valid] = f_t[valid] / f_v[valid]
+    mu_filt = sosfiltfilt(sos, _fill_gaps(mu_raw, valid))
+
+    cycles = np.arange(n) * cycles_per_sample
+    keep = valid & (cycles < n_periods - 1e-9)
+    phase = cycles[keep] - np.floor(cycles[keep])
+    bins = np.minimum((phase * phase_bins).astype(np.int64), phase_bins - 1)
+    counts = np.bincount(bins, minlength=phase_bins)
+    sum_mu = np.bincount(bins, weights=mu_filt[keep], minlength=phase_bins)
+    sum_v = np.bincount(bins, weights=np.abs(speed[keep]), minlength=phase_bins)
+    filled = counts > 0
+    if np.count_nonzero(filled) < _N_PARAMS:
+        raise ValueError(
+            f"only {np.count_nonzero(filled)} phase bins hold loaded samples (F_v >= "
+            f"{min_normal_force_n:g} N) within whole periods; at least {_N_PARAMS} are needed"
+        )
+    v_avg = sum_v[filled] / counts[filled]
+    mu_avg = sum_mu[filled] / counts[filled]
+    by_speed = np.argsort(v_avg, kind="stable")
+    v_avg, mu_avg = v_avg[by_speed], mu_avg[by_speed]
+    return StribeckCurve(
+        sliding_speed_m_s=v_avg,
+        friction_coefficient=mu_avg,
+        fit=fit_stribeck(v_avg, mu_avg),
+    )
