@@ -23,8 +23,8 @@ class StrictModel(BaseModel):
 class SamplingConfig(StrictModel):
     period_s: float = Field(0.002, gt=0, le=0.1, description="controller sampling time T (paper)")
     integration_substeps: int = Field(
-        4, ge=1, le=64, description="plant integration steps per sampling period (chosen: "
-        "4 keeps every test figure within 1 % of 8)"
+        8, ge=1, le=256, description="plant integration sub-steps per sampling period (chosen: "
+        "halving the sub-step from 8 moves no test figure by more than 2 %)"
     )
 
 

@@ -1,78 +1,64 @@
-"""One servo drive: torque loop lag, torque limit, inertia, friction with a stick region.
+"""One servo drive sub-step: torque loop lag, torque limit, inertia, friction that sticks.
 
-Both axes of the rig are this drive with different parameters and loads. Plain floats, no
-numpy: the plant is advanced several times per 2 ms period and numpy scalars cost ~8x.
+Both axes of the rig are this drive with different parameters and loads. It is compiled
+(numba) because the plant calls it several times per 2 ms period and a pure-Python call
+there alone would cost more than the whole period's budget at 100x real time.
 """
 
 from __future__ import annotations
 
 import math
 
+from numba import njit
 
-class ServoDrive:
-    """Rigid drive advanced by semi-implicit Euler with an exact torque-lag update.
 
-    The torque loop is a first-order lag; over a sub-step with a constant reference the lag
-    is integrated exactly, and its mean torque over the sub-step drives the inertia. Coulomb
-    friction is a true stick-slip model: at rest the drive stays stuck while the net torque
-    is within the friction limit, and a speed that would cross zero in a sub-step stops at
-    zero instead of chattering through it.
+def lag_coefficients(torque_lag_s: float, step_s: float) -> tuple[float, float]:
+    """Exact first-order-lag update over a step: decay, and the factor of the mean output."""
+    decay = math.exp(-step_s / torque_lag_s)
+    return decay, torque_lag_s / step_s * (1.0 - decay)
+
+
+@njit(cache=True)
+def drive_substep(
+    torque: float,
+    torque_ref: float,
+    speed: float,
+    angle: float,
+    load_torque: float,
+    coulomb: float,
+    inertia: float,
+    viscous: float,
+    decay: float,
+    mean_factor: float,
+    h: float,
+) -> tuple[float, float, float, float]:
+    """Advance one sub-step; returns (torque, speed, angle, stuck_torque).
+
+    The torque loop is a first-order lag integrated exactly for the held reference, and
+    its mean over the sub-step drives the inertia. The load is the caller's value at the
+    sub-step's midpoint, and the position update is trapezoidal: a position-Verlet step,
+    second order. Coulomb friction is a true stick-slip model: at rest the drive stays
+    stuck while the net torque is within the friction limit (stuck_torque is what the
+    friction holds), and a speed that would cross zero stops at zero instead of chattering.
     """
+    mean_torque = torque_ref + (torque - torque_ref) * mean_factor
+    new_torque = torque_ref + (torque - torque_ref) * decay
+    drive = mean_torque - load_torque - viscous * speed
+    if speed == 0.0:
+        if -coulomb <= drive <= coulomb:
+            return new_torque, 0.0, angle, drive
+        new_speed = h * (drive - math.copysign(coulomb, drive)) / inertia
+        return new_torque, new_speed, angle + 0.5 * new_speed * h, 0.0
+    new_speed = speed + h * (drive - math.copysign(coulomb, speed)) / inertia
+    if new_speed * speed < 0.0:
+        return new_torque, 0.0, angle + 0.5 * speed * h, drive
+    return new_torque, new_speed, angle + 0.5 * (speed + new_speed) * h, 0.0
 
-    __slots__ = (
-        "inertia", "peak_torque", "coulomb", "viscous", "torque", "torque_ref",
-        "speed", "angle", "_decay", "_mean_factor", "_h", "stuck_torque",
-    )
 
-    def __init__(
-        self,
-        inertia_kgm2: float,
-        torque_lag_s: float,
-        peak_torque_nm: float,
-        coulomb_torque_nm: float,
-        viscous_nm_s_per_rad: float,
-        substep_s: float,
-    ) -> None:
-        self.inertia = inertia_kgm2
-        self.peak_torque = peak_torque_nm
-        self.coulomb = coulomb_torque_nm
-        self.viscous = viscous_nm_s_per_rad
-        self._h = substep_s
-        self._decay = math.exp(-substep_s / torque_lag_s)
-        self._mean_factor = torque_lag_s / substep_s * (1.0 - self._decay)
-        self.torque = 0.0
-        self.torque_ref = 0.0
-        self.speed = 0.0
-        self.angle = 0.0
-        self.stuck_torque = 0.0  # net torque held by static friction while stuck
-
-    def command(self, torque_ref_nm: float) -> None:
-        """Torque reference; the drive's own limit clips it as a real amplifier does."""
-        p = self.peak_torque
-        self.torque_ref = p if torque_ref_nm > p else (-p if torque_ref_nm < -p else torque_ref_nm)
-
-    def advance(self, load_torque_nm: float, extra_coulomb_nm: float = 0.0) -> None:
-        """One sub-step. `extra_coulomb_nm` adds a friction that can also stick (the pad)."""
-        h = self._h
-        ref = self.torque_ref
-        m0 = self.torque
-        mean_torque = ref + (m0 - ref) * self._mean_factor
-        self.torque = ref + (m0 - ref) * self._decay
-        w = self.speed
-        drive = mean_torque - load_torque_nm - self.viscous * w
-        fc = self.coulomb + extra_coulomb_nm
-        if w == 0.0:
-            if -fc <= drive <= fc:
-                self.stuck_torque = drive
-                return
-            self.stuck_torque = 0.0
-            w_new = h * (drive - math.copysign(fc, drive)) / self.inertia
-        else:
-            w_new = w + h * (drive - math.copysign(fc, w)) / self.inertia
-            if w_new * w < 0.0:
-                w_new = 0.0
-                self.stuck_torque = drive
-            else:
-                self.stuck_torque = 0.0
-        self.speed = w_new
-        self.angle += w_new * h
+def clip_torque(torque_ref_nm: float, peak_torque_nm: float) -> float:
+    """The amplifier's own limit, as a real drive applies it to any reference."""
+    if torque_ref_nm > peak_torque_nm:
+        return peak_torque_nm
+    if torque_ref_nm < -peak_torque_nm:
+        return -peak_torque_nm
+    return torque_ref_nm

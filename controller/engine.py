@@ -85,6 +85,8 @@ class Engine:
         self.records: list[StepRecord] = []
         self._steps: list[Step] = []
         self._index = -1
+        self._normal_limit = rig.load_cell.normal_range_n
+        self._tangential_limit = rig.load_cell.tangential_range_n
         self._configure(ControllerConfig())
         self.sensors.read(self.plant)
 
@@ -198,7 +200,10 @@ class Engine:
         ctx.t_s = t
         index = self._index
         if self.state != "idle":
-            trip = self._interlocks()
+            trip = None
+            if (abs(m.normal_force_n) >= self._normal_limit
+                    or abs(m.tangential_force_n) >= self._tangential_limit):
+                trip = self._interlocks()
             if trip is not None and self.state == "running":
                 self._emit("limit", trip)
                 self.abort(trip, status="failed")

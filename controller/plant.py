@@ -10,7 +10,11 @@ mode. Contact is unilateral: no force is ever pulled, and the specimen can lift 
 
 Disk (paper Sec. 2.1): the motor turns the disk through a belt of ratio i_bd; the pad's
 friction F_t = mu(v) F_v at the wear-track radius loads it, and sticks like Coulomb
-friction when the disk is at rest.
+friction when the disk is at rest. The disk drive is rigid and slow next to the contact,
+so it takes one step per period, loaded by the period's mean normal force.
+
+The period is one compiled kernel over a state vector (numba): at 100x real time the whole
+control period has 20 us, and a pure-Python plant alone took more than that.
 """
 
 from __future__ import annotations
@@ -18,10 +22,89 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 from controller.config import RigConfig
-from controller.drive import ServoDrive
-from controller.stribeck import stribeck_mu
-from controller.surface import DiskSurface
+from controller.drive import clip_torque, drive_substep, lag_coefficients
+from controller.stribeck import mu_scalar
+from controller.surface import DiskSurface, surface_at
+
+# state vector
+V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL = (
+    range(10)
+)
+# parameter vector
+(VJ, VCOUL, VVISC, VDECAY, VMEAN, H, DJ, DCOUL, DVISC, DDECAY, DMEAN, PERIOD, IV, GAP, STIFF,
+ DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS) = range(24)
+
+
+@njit(cache=True)
+def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
+    """One controller period under held torque references (zero-order hold), in place."""
+    h = p[H]
+    i_v = p[IV]
+    belt = p[BELT]
+    period = p[PERIOD]
+    disk_speed = state[D_SPEED] / belt
+    z_mid, dz_mid, ddz_mid = surface_at(
+        z_tab, dz_tab, ddz_tab, scale, state[D_ANGLE] / belt + 0.5 * disk_speed * period
+    )
+    torque = state[V_TORQUE]
+    speed = state[V_SPEED]
+    angle = state[V_ANGLE]
+    stuck = state[V_STUCK]
+    offset = -0.5 * period + 0.5 * h  # the first sub-step's midpoint, from the period's
+    force = 0.0
+    force_sum = 0.0
+    n = int(p[SUBSTEPS])
+    for _ in range(n):
+        # the surface under the pad expanded about the period's midpoint, and the force at
+        # the sub-step's midpoint: second-order accurate through the impact
+        d = disk_speed * offset
+        z = z_mid + d * (dz_mid + 0.5 * d * ddz_mid)
+        dz = dz_mid + d * ddz_mid
+        offset += h
+        penetration = (angle + 0.5 * h * speed) / i_v - p[GAP] + z
+        force = 0.0
+        if penetration > 0.0:
+            force = p[STIFF] * penetration + p[DAMP] * (speed / i_v + dz * disk_speed)
+            if force < 0.0:
+                force = 0.0
+        force_sum += force
+        torque, speed, angle, stuck = drive_substep(
+            torque, v_ref, speed, angle, force / i_v, p[VCOUL], p[VJ], p[VVISC], p[VDECAY],
+            p[VMEAN], h,
+        )
+    state[V_TORQUE] = torque
+    state[V_SPEED] = speed
+    state[V_ANGLE] = angle
+    state[V_STUCK] = stuck
+    lever = p[RADIUS] / belt
+    if disk_speed == 0.0:
+        mu = p[MU_S]
+    else:
+        mu = mu_scalar(disk_speed * p[RADIUS], p[MU_S], p[MU_C], p[V_S], p[DELTA], p[MU_V])
+    mean_force = force_sum / n
+    pad_limit = mu * mean_force * lever
+    dt, ds, da, dstuck = drive_substep(
+        state[D_TORQUE], d_ref, state[D_SPEED], state[D_ANGLE], 0.0, p[DCOUL] + pad_limit,
+        p[DJ], p[DVISC], p[DDECAY], p[DMEAN], period,
+    )
+    state[D_TORQUE] = dt
+    state[D_SPEED] = ds
+    state[D_ANGLE] = da
+    state[D_STUCK] = dstuck
+    state[NORMAL] = force
+    if ds != 0.0:
+        # mu of the period's start speed: the speed changes little within 2 ms
+        state[TANGENTIAL] = math.copysign(mu * force, ds)
+    else:
+        # at rest the pad holds its share of the stuck torque, split with the drive's own
+        # friction in proportion to their limits
+        total = pad_limit + p[DCOUL]
+        share = dstuck * pad_limit / total if total > 0.0 else 0.0
+        state[TANGENTIAL] = share / lever
 
 
 @dataclass(frozen=True)
@@ -44,95 +127,59 @@ class SimulatedRig:
         self.config = rig
         period = rig.sampling.period_s
         n = rig.sampling.integration_substeps
-        self._substeps = n
         h = period / n
-        self._h = h
-        v, d = rig.vertical, rig.disk
-        self.vertical = ServoDrive(
-            v.inertia_kgm2, v.torque_lag_s, v.peak_torque_nm, v.coulomb_torque_nm,
-            v.viscous_nm_s_per_rad, h,
-        )
-        # The disk drive is rigid and slow next to the contact: one step per period, loaded
-        # by the pad friction from the period's mean normal force.
-        self.disk = ServoDrive(
-            d.inertia_kgm2, d.torque_lag_s, d.peak_torque_nm, d.coulomb_torque_nm,
-            d.viscous_nm_s_per_rad, period,
-        )
-        self.surface = DiskSurface(d.profile_um)
-        self._i_v = rig.spindle_ratio_rad_per_m
-        self._gap_m = v.initial_gap_mm * 1e-3
-        self._c = rig.effective_stiffness_n_per_m
+        v, d, fp = rig.vertical, rig.disk, rig.friction_pair
+        i_v = rig.spindle_ratio_rad_per_m
+        c = rig.effective_stiffness_n_per_m
         zeta = rig.suspension.damping_ratio if rig.suspension.fitted else v.contact_damping_ratio
-        reflected_mass = self._i_v**2 * v.inertia_kgm2
-        self._damping = 2.0 * zeta * math.sqrt(self._c * reflected_mass)
+        damping = 2.0 * zeta * math.sqrt(c * i_v**2 * v.inertia_kgm2)
+        p = np.zeros(24)
+        p[VJ], p[VCOUL], p[VVISC] = v.inertia_kgm2, v.coulomb_torque_nm, v.viscous_nm_s_per_rad
+        p[VDECAY], p[VMEAN] = lag_coefficients(v.torque_lag_s, h)
+        p[H] = h
+        p[DJ], p[DCOUL], p[DVISC] = d.inertia_kgm2, d.coulomb_torque_nm, d.viscous_nm_s_per_rad
+        p[DDECAY], p[DMEAN] = lag_coefficients(d.torque_lag_s, period)
+        p[PERIOD], p[IV], p[GAP], p[STIFF], p[DAMP] = period, i_v, v.initial_gap_mm * 1e-3, c, damping
+        p[BELT], p[RADIUS] = d.belt_ratio, d.track_radius_m
+        p[MU_S], p[MU_C], p[V_S] = fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s
+        p[DELTA], p[MU_V], p[SUBSTEPS] = fp.exponent, fp.mu_viscous_s_per_m, n
+        self._p = p
+        self._state = np.zeros(10)
+        self.surface = DiskSurface(d.profile_um)
+        self._tables = self.surface.tables
+        self._v_peak = v.peak_torque_nm
+        self._d_peak = d.peak_torque_nm
+        self._i_v = i_v
         self._belt = d.belt_ratio
-        self._radius = d.track_radius_m
-        fp = rig.friction_pair
-        self._mu_args = (
-            fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s, fp.exponent, fp.mu_viscous_s_per_m
-        )
-        self._mu_static_total = fp.mu_static  # mu at zero sliding speed (viscous term is zero)
-        self.normal_force_n = 0.0
-        self.tangential_force_n = 0.0
-        self.in_contact = False
+        self._publish()
+
+    def _publish(self) -> None:
+        s = self._state.tolist()  # plain floats for the Python side: numpy scalars are slow
+        self.normal_force_n = s[NORMAL]
+        self.tangential_force_n = s[TANGENTIAL]
+        self.vertical_angle_rad = s[V_ANGLE]
+        self.vertical_speed_rad_s = s[V_SPEED]
+        self.disk_motor_angle_rad = s[D_ANGLE]
+        self.disk_motor_speed_rad_s = s[D_SPEED]
+        self.in_contact = s[NORMAL] > 0.0
 
     def advance(self, vertical_torque_ref_nm: float, disk_torque_ref_nm: float) -> None:
         """One controller period T: the torque references are held (zero-order hold)."""
-        vd = self.vertical
-        dd = self.disk
-        vd.command(vertical_torque_ref_nm)
-        dd.command(disk_torque_ref_nm)
-        belt = self._belt
-        h = self._h
-        i_v = self._i_v
-        c = self._c
-        damping = self._damping
-        gap = self._gap_m
-        lookup = self.surface.lookup
-        disk_speed = dd.speed / belt
-        disk_angle = dd.angle / belt
-        force = 0.0
-        force_sum = 0.0
-        for _ in range(self._substeps):
-            disk_angle += disk_speed * h
-            z, dz = lookup(disk_angle)
-            penetration = vd.angle / i_v - gap + z
-            if penetration > 0.0:
-                force = c * penetration + damping * (vd.speed / i_v + dz * disk_speed)
-                if force < 0.0:
-                    force = 0.0
-            else:
-                force = 0.0
-            force_sum += force
-            vd.advance(force / i_v)
-        mean_force = force_sum / self._substeps
-        lever = self._radius / belt
-        if disk_speed == 0.0:
-            mu = self._mu_static_total
-        else:
-            mu = stribeck_mu(disk_speed * self._radius, *self._mu_args)
-        dd.advance(0.0, mu * mean_force * lever)
-        disk_speed = dd.speed / belt
-        self.in_contact = force > 0.0
-        self.normal_force_n = force
-        if disk_speed != 0.0:
-            mu = stribeck_mu(disk_speed * self._radius, *self._mu_args)
-            self.tangential_force_n = math.copysign(mu * force, disk_speed)
-        else:
-            # At rest the pad holds its share of the stuck torque (split with the drive's own
-            # friction in proportion to their limits).
-            pad = self._mu_static_total * mean_force * lever
-            total = pad + dd.coulomb
-            share = dd.stuck_torque * pad / total if total > 0.0 else 0.0
-            self.tangential_force_n = share / lever
+        z, dz, ddz, scale = self._tables
+        advance_period(
+            self._state, self._p, z, dz, ddz, scale,
+            clip_torque(vertical_torque_ref_nm, self._v_peak),
+            clip_torque(disk_torque_ref_nm, self._d_peak),
+        )
+        self._publish()
 
     def truth(self) -> PlantTruth:
         return PlantTruth(
             normal_force_n=self.normal_force_n,
             tangential_force_n=self.tangential_force_n,
-            carrier_travel_m=self.vertical.angle / self._i_v,
-            vertical_speed_rad_s=self.vertical.speed,
-            disk_angle_rad=self.disk.angle / self._belt,
-            disk_speed_rad_s=self.disk.speed / self._belt,
+            carrier_travel_m=self.vertical_angle_rad / self._i_v,
+            vertical_speed_rad_s=self.vertical_speed_rad_s,
+            disk_angle_rad=self.disk_motor_angle_rad / self._belt,
+            disk_speed_rad_s=self.disk_motor_speed_rad_s / self._belt,
             in_contact=self.in_contact,
         )

@@ -8,8 +8,9 @@ sensors give them").
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass
+
+import numpy as np
 
 from controller.config import RigConfig
 from controller.plant import SimulatedRig
@@ -61,30 +62,43 @@ class SensorSuite:
         self._disk_motor = Encoder(rig.disk.motor_encoder_counts_per_rev, period)
         self._disk = Encoder(rig.disk.disk_encoder_counts_per_rev, period)
         self._noise = rig.load_cell.noise_n
+        self._belt = rig.disk.belt_ratio
         self._normal_range = rig.load_cell.normal_range_n
         self._tangential_range = rig.load_cell.tangential_range_n
-        self._gauss = random.Random(seed).gauss
+        self._rng = np.random.default_rng(seed)
+        self._noise_block: list[float] = []
+        self._noise_at = 0
         self.reading = Measurement()
+
+    def _normal_pair(self) -> tuple[float, float]:
+        """Two standard normal draws; drawn 8192 at a time (numpy, seeded) for speed."""
+        i = self._noise_at
+        block = self._noise_block
+        if i + 2 > len(block):
+            block = self._noise_block = self._rng.standard_normal(8192).tolist()
+            i = 0
+        self._noise_at = i + 2
+        return block[i], block[i + 1]
 
     def read(self, plant: SimulatedRig) -> Measurement:
         m = self.reading
-        gauss = self._gauss
         noise = self._noise
-        fn = plant.normal_force_n + noise * gauss(0.0, 1.0)
-        ft = plant.tangential_force_n + noise * gauss(0.0, 1.0)
+        n1, n2 = self._normal_pair()
+        fn = plant.normal_force_n + noise * n1
+        ft = plant.tangential_force_n + noise * n2
         rn = self._normal_range
         rt = self._tangential_range
         m.normal_force_n = rn if fn > rn else (-rn if fn < -rn else fn)
         m.tangential_force_n = rt if ft > rt else (-rt if ft < -rt else ft)
         ve = self._vertical
-        ve.read(plant.vertical.angle)
+        ve.read(plant.vertical_angle_rad)
         m.vertical_angle_rad = ve.angle_rad
         m.vertical_speed_rad_s = ve.speed_rad_s
         dm = self._disk_motor
-        dm.read(plant.disk.angle)
+        dm.read(plant.disk_motor_angle_rad)
         m.disk_motor_speed_rad_s = dm.speed_rad_s
         de = self._disk
-        de.read(plant.disk.angle / plant.config.disk.belt_ratio)
+        de.read(plant.disk_motor_angle_rad / self._belt)
         m.disk_angle_rad = de.angle_rad
         m.disk_speed_rad_s = de.speed_rad_s
         return m

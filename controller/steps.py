@@ -293,8 +293,10 @@ class SpeedFigures:
         rpm = ctx.meas.disk_speed_rad_s / RPM
         self.n += 1
         self.sum_rpm += rpm
-        self.min_rpm = min(self.min_rpm, rpm)
-        self.max_rpm = max(self.max_rpm, rpm)
+        if rpm < self.min_rpm:
+            self.min_rpm = rpm
+        if rpm > self.max_rpm:
+            self.max_rpm = rpm
         if ctx.in_contact:
             self.force.add(ctx.meas.normal_force_n - ctx.force_ref_n)
 

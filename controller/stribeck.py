@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any, overload
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 from scipy.signal import butter, sosfiltfilt
@@ -30,6 +31,24 @@ FloatArray = NDArray[np.float64]
 _LOWER = np.array([0.0, 0.0, 1e-4, 0.2, 0.0])
 _UPPER = np.array([np.inf, np.inf, np.inf, 5.0, np.inf])
 _N_PARAMS = 5
+
+
+@njit(cache=True)
+def mu_scalar(
+    speed_m_s: float,
+    mu_static: float,
+    mu_coulomb: float,
+    stribeck_speed_m_s: float,
+    exponent: float,
+    mu_viscous_s_per_m: float,
+) -> float:
+    """mu(v) for one speed, compiled: the plant kernel calls it every period."""
+    v = abs(speed_m_s)
+    return (
+        mu_coulomb
+        + (mu_static - mu_coulomb) * math.exp(-((v / stribeck_speed_m_s) ** exponent))
+        + mu_viscous_s_per_m * v
+    )
 
 
 @overload
@@ -64,17 +83,13 @@ def stribeck_mu(
 ) -> float | FloatArray:
     """Friction coefficient at sliding speed v; symmetric in v (the sign is the caller's).
 
-    A Python (or numpy) float takes a `math` path that returns a float: the rig model
-    calls this every 2 ms and numpy's per-call overhead would dominate. Anything else is
+    A Python (or numpy) float takes the compiled scalar path (`mu_scalar`, which the plant
+    kernel calls every period) and returns a float. Anything else is
     evaluated element-wise with numpy; a 0-d array also comes back as a float.
     """
     if isinstance(speed_m_s, float | int):
-        v = abs(speed_m_s)
-        return (
-            mu_coulomb
-            + (mu_static - mu_coulomb) * math.exp(-((v / stribeck_speed_m_s) ** exponent))
-            + mu_viscous_s_per_m * v
-        )
+        return float(mu_scalar(float(speed_m_s), mu_static, mu_coulomb, stribeck_speed_m_s,
+                               exponent, mu_viscous_s_per_m))
     v_arr = np.abs(np.asarray(speed_m_s, dtype=float))
     mu = (
         mu_coulomb

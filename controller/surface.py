@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 from controller.config import ProfileHarmonic
 
 TABLE_POINTS = 8192
@@ -12,12 +15,11 @@ TABLE_POINTS = 8192
 class DiskSurface:
     """Sum of harmonics of the disk angle; height in metres, positive towards the specimen.
 
-    The plant reads it through a table with linear interpolation (8192 points: error below
-    1e-11 m for the reference profile), several times per period, at a fraction of the cost
-    of summing the harmonics each time.
+    The plant reads it through tables with linear interpolation (8192 points: error below
+    1e-11 m for the reference profile), at a fraction of the cost of the harmonic sum.
     """
 
-    __slots__ = ("_terms", "_z", "_dz", "_scale")
+    __slots__ = ("_terms", "_z", "_dz", "_ddz", "_scale")
 
     def __init__(self, harmonics: list[ProfileHarmonic]) -> None:
         self._terms = tuple(
@@ -25,31 +27,52 @@ class DiskSurface:
             for h in harmonics
             if h.amplitude_um > 0.0
         )
-        pts = [self.height_and_slope(2 * math.pi * i / TABLE_POINTS) for i in range(TABLE_POINTS)]
+        pts = [self.derivatives(2 * math.pi * i / TABLE_POINTS) for i in range(TABLE_POINTS)]
         pts += pts[:2]  # wrap, and a guard for a modulo that rounds up to TABLE_POINTS
-        self._z = [p[0] for p in pts]
-        self._dz = [p[1] for p in pts]
+        self._z, self._dz, self._ddz = (np.array(col) for col in zip(*pts, strict=True))
         self._scale = TABLE_POINTS / (2 * math.pi)
 
-    def lookup(self, disk_angle_rad: float) -> tuple[float, float]:
-        """Interpolated height (m) and slope (m/rad) at any angle, wrapped to one turn."""
-        x = (disk_angle_rad * self._scale) % TABLE_POINTS
-        i = int(x)
-        f = x - i
-        z = self._z
-        dz = self._dz
-        return z[i] + f * (z[i + 1] - z[i]), dz[i] + f * (dz[i + 1] - dz[i])
+    @property
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Height, slope and curvature tables and the angle scale, for `surface_at`."""
+        return self._z, self._dz, self._ddz, self._scale
 
-    def height_and_slope(self, disk_angle_rad: float) -> tuple[float, float]:
-        """Height (m) and its derivative with respect to the disk angle (m/rad)."""
-        z = 0.0
-        dz = 0.0
+    def lookup(self, disk_angle_rad: float) -> tuple[float, float, float]:
+        return surface_at(self._z, self._dz, self._ddz, self._scale, disk_angle_rad)
+
+    def derivatives(self, disk_angle_rad: float) -> tuple[float, float, float]:
+        """Exact height, slope and curvature from the harmonics."""
+        z = dz = ddz = 0.0
         for k, a, phi in self._terms:
             arg = k * disk_angle_rad + phi
-            z += a * math.sin(arg)
+            s = a * math.sin(arg)
+            z += s
             dz += a * k * math.cos(arg)
+            ddz -= s * k * k
+        return z, dz, ddz
+
+    def height_and_slope(self, disk_angle_rad: float) -> tuple[float, float]:
+        """Exact height (m) and its derivative with respect to the disk angle (m/rad)."""
+        z, dz, _ = self.derivatives(disk_angle_rad)
         return z, dz
 
     def peak_to_peak_m(self, points: int = 3600) -> float:
         heights = [self.height_and_slope(2 * math.pi * i / points)[0] for i in range(points)]
         return max(heights) - min(heights)
+
+
+@njit(cache=True)
+def surface_at(
+    z: np.ndarray, dz: np.ndarray, ddz: np.ndarray, scale: float, disk_angle_rad: float
+) -> tuple[float, float, float]:
+    """Interpolated height (m), slope (m/rad) and curvature (m/rad^2), wrapped to a turn.
+
+    The plant reads it once per period and expands it to second order over the period's
+    sub-steps (third-order error: ~1e-10 m at 330 rpm for the reference profile).
+    """
+    n = z.shape[0] - 2
+    x = (disk_angle_rad * scale) % n
+    i = int(x)
+    f = x - i
+    return (z[i] + f * (z[i + 1] - z[i]), dz[i] + f * (dz[i + 1] - dz[i]),
+            ddz[i] + f * (ddz[i + 1] - ddz[i]))
