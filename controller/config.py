@@ -39,7 +39,9 @@ class VerticalConfig(StrictModel):
     spindle_ratio_rad_per_mm: float = Field(
         2 * math.pi, gt=0, description="spindle ratio i_v, motor angle per carrier travel (paper)"
     )
-    stiffness_n_per_m: float = Field(1e7, gt=0, description="spindle-drive stiffness c_sp (reference)")
+    stiffness_n_per_m: float = Field(
+        1e7, gt=0, description="spindle-drive stiffness c_sp (reference)"
+    )
     contact_damping_ratio: float = Field(
         0.02, ge=0, lt=1, description="damping ratio of the vertical mode (reference)"
     )
@@ -90,7 +92,9 @@ class DiskConfig(StrictModel):
     rated_speed_rpm: float = Field(6000.0, gt=0, description="rated motor speed (paper)")
     belt_ratio: float = Field(3.0, gt=0, description="belt ratio i_bd, motor/disk (paper)")
     coulomb_torque_nm: float = Field(0.1, ge=0, description="drive Coulomb friction (reference)")
-    viscous_nm_s_per_rad: float = Field(2e-4, ge=0, description="drive viscous friction (reference)")
+    viscous_nm_s_per_rad: float = Field(
+        2e-4, ge=0, description="drive viscous friction (reference)"
+    )
     track_radius_m: float = Field(0.1, gt=0, le=1, description="wear-track radius (reference)")
     motor_encoder_counts_per_rev: float = Field(2e6, gt=0, description="motor encoder (paper)")
     disk_encoder_counts_per_rev: float = Field(5e6, gt=0, description="disk-side encoder (paper)")

@@ -53,12 +53,3 @@ def drive_substep(
     if new_speed * speed < 0.0:
         return new_torque, 0.0, angle + 0.5 * speed * h, drive
     return new_torque, new_speed, angle + 0.5 * (speed + new_speed) * h, 0.0
-
-
-def clip_torque(torque_ref_nm: float, peak_torque_nm: float) -> float:
-    """The amplifier's own limit, as a real drive applies it to any reference."""
-    if torque_ref_nm > peak_torque_nm:
-        return peak_torque_nm
-    if torque_ref_nm < -peak_torque_nm:
-        return -peak_torque_nm
-    return torque_ref_nm

@@ -89,9 +89,9 @@ class DiskFeedforward:
         y = np.asarray(profile.vertical_angle_rad)
         n = min(harmonics, (len(theta) - 1) // 2)
         ks = np.arange(1, n + 1)
-        basis = np.column_stack(
-            [np.ones_like(theta)] + [np.cos(k * theta) for k in ks] + [np.sin(k * theta) for k in ks]
-        )
+        cosines = [np.cos(k * theta) for k in ks]
+        sines = [np.sin(k * theta) for k in ks]
+        basis = np.column_stack([np.ones_like(theta), *cosines, *sines])
         coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
         a, b = coef[1 : n + 1], coef[n + 1 :]
         grid = np.arange(table_points) * TWO_PI / table_points

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from controller.config import RigConfig
-from controller.drive import clip_torque, drive_substep, lag_coefficients
+from controller.drive import drive_substep, lag_coefficients
 from controller.stribeck import mu_scalar
 from controller.surface import DiskSurface, surface_at
 
@@ -36,12 +36,17 @@ V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL
 )
 # parameter vector
 (VJ, VCOUL, VVISC, VDECAY, VMEAN, H, DJ, DCOUL, DVISC, DDECAY, DMEAN, PERIOD, IV, GAP, STIFF,
- DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS) = range(24)
+ DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK) = range(26)
 
 
 @njit(cache=True)
 def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
-    """One controller period under held torque references (zero-order hold), in place."""
+    """One controller period under held torque references (zero-order hold), in place.
+
+    Each drive's amplifier clips its reference to the peak torque, as a real drive does.
+    """
+    v_ref = min(max(v_ref, -p[V_PEAK]), p[V_PEAK])
+    d_ref = min(max(d_ref, -p[D_PEAK]), p[D_PEAK])
     h = p[H]
     i_v = p[IV]
     belt = p[BELT]
@@ -133,22 +138,22 @@ class SimulatedRig:
         c = rig.effective_stiffness_n_per_m
         zeta = rig.suspension.damping_ratio if rig.suspension.fitted else v.contact_damping_ratio
         damping = 2.0 * zeta * math.sqrt(c * i_v**2 * v.inertia_kgm2)
-        p = np.zeros(24)
+        p = np.zeros(26)
         p[VJ], p[VCOUL], p[VVISC] = v.inertia_kgm2, v.coulomb_torque_nm, v.viscous_nm_s_per_rad
         p[VDECAY], p[VMEAN] = lag_coefficients(v.torque_lag_s, h)
         p[H] = h
         p[DJ], p[DCOUL], p[DVISC] = d.inertia_kgm2, d.coulomb_torque_nm, d.viscous_nm_s_per_rad
         p[DDECAY], p[DMEAN] = lag_coefficients(d.torque_lag_s, period)
-        p[PERIOD], p[IV], p[GAP], p[STIFF], p[DAMP] = period, i_v, v.initial_gap_mm * 1e-3, c, damping
+        p[PERIOD], p[IV], p[GAP] = period, i_v, v.initial_gap_mm * 1e-3
+        p[STIFF], p[DAMP] = c, damping
         p[BELT], p[RADIUS] = d.belt_ratio, d.track_radius_m
         p[MU_S], p[MU_C], p[V_S] = fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s
         p[DELTA], p[MU_V], p[SUBSTEPS] = fp.exponent, fp.mu_viscous_s_per_m, n
+        p[V_PEAK], p[D_PEAK] = v.peak_torque_nm, d.peak_torque_nm
         self._p = p
         self._state = np.zeros(10)
         self.surface = DiskSurface(d.profile_um)
         self._tables = self.surface.tables
-        self._v_peak = v.peak_torque_nm
-        self._d_peak = d.peak_torque_nm
         self._i_v = i_v
         self._belt = d.belt_ratio
         self._publish()
@@ -166,11 +171,8 @@ class SimulatedRig:
     def advance(self, vertical_torque_ref_nm: float, disk_torque_ref_nm: float) -> None:
         """One controller period T: the torque references are held (zero-order hold)."""
         z, dz, ddz, scale = self._tables
-        advance_period(
-            self._state, self._p, z, dz, ddz, scale,
-            clip_torque(vertical_torque_ref_nm, self._v_peak),
-            clip_torque(disk_torque_ref_nm, self._d_peak),
-        )
+        advance_period(self._state, self._p, z, dz, ddz, scale, vertical_torque_ref_nm,
+                       disk_torque_ref_nm)
         self._publish()
 
     def truth(self) -> PlantTruth:

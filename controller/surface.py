@@ -27,9 +27,14 @@ class DiskSurface:
             for h in harmonics
             if h.amplitude_um > 0.0
         )
-        pts = [self.derivatives(2 * math.pi * i / TABLE_POINTS) for i in range(TABLE_POINTS)]
-        pts += pts[:2]  # wrap, and a guard for a modulo that rounds up to TABLE_POINTS
-        self._z, self._dz, self._ddz = (np.array(col) for col in zip(*pts, strict=True))
+        # two extra points: the wrap, and a guard for a modulo that rounds up to the end
+        theta = 2 * math.pi * np.arange(TABLE_POINTS + 2) / TABLE_POINTS
+        self._z, self._dz, self._ddz = (np.zeros_like(theta) for _ in range(3))
+        for k, a, phi in self._terms:
+            s = a * np.sin(k * theta + phi)
+            self._z += s
+            self._dz += a * k * np.cos(k * theta + phi)
+            self._ddz -= s * k * k
         self._scale = TABLE_POINTS / (2 * math.pi)
 
     @property

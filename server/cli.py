@@ -14,13 +14,19 @@ from controller.tuning import TuningInfeasibleError, tune
 EXIT_INVALID = 2
 
 
+class InputFileError(Exception):
+    """A recipe or rig file that cannot be read or parsed."""
+
+
 def _read_json(path: str, what: str):
     try:
         return json.loads(Path(path).read_text())
     except OSError as exc:
-        raise SystemExit(_fail(f"{what} {path}: {exc.strerror}"))
+        raise InputFileError(f"{what} {path}: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
-        raise SystemExit(_fail(f"{what} {path}: not valid JSON ({exc.msg} at line {exc.lineno})"))
+        raise InputFileError(
+            f"{what} {path}: not valid JSON ({exc.msg} at line {exc.lineno})"
+        ) from None
 
 
 def _fail(message: str) -> int:
@@ -91,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (RecipeError, RigConfigError) as exc:
+    except (RecipeError, RigConfigError, InputFileError) as exc:
         return _fail(str(exc).replace("\n", "; "))
 
 

@@ -1,0 +1,160 @@
+"""The engine as a whole: reproducibility, integration accuracy, safe ends of a run."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+
+from controller.engine import TRACE_COLUMNS, Engine
+from controller.recipe import load_rig, validate_recipe
+from server.headless import run_to_completion
+from tests.simrun import run_recipe
+
+EXAMPLE = {
+    "name": "short",
+    "controller": {"feedforward": True},
+    "steps": [
+        {"type": "touchdown", "force_n": 200},
+        {"type": "record_profile", "rpm": 6, "revolutions": 1},
+        {"type": "force", "force_n": 250, "duration_s": 0.5},
+        {"type": "disk_speed", "rpm": 33, "duration_s": 2.0},
+        {"type": "harmonic_speed", "mean_rpm": 50, "amplitude_rpm": 48, "frequency_hz": 1.0,
+         "periods": 2, "stribeck": True},
+        {"type": "lift_off"},
+    ],
+}
+
+
+def _bits(rows) -> bytes:
+    return b"".join(struct.pack(f"<{len(r)}d", *r) for r in rows)
+
+
+def test_same_seed_same_trace_bit_for_bit():
+    a = run_recipe(EXAMPLE, seed=7)
+    rig = load_rig({})
+    engine = Engine(rig, seed=7)
+    rows: list[tuple] = []
+    run_to_completion(engine, validate_recipe(EXAMPLE, rig), rows.append)
+    assert len(rows) == len(a.rows) > 1000
+    assert _bits(rows) == _bits(a.rows)  # NaN-safe: compares the IEEE bit patterns
+    other = run_recipe(EXAMPLE, seed=8)
+    assert _bits(other.rows) != _bits(a.rows)
+
+
+def test_trace_rows_are_every_period_with_all_columns():
+    out = run_recipe(EXAMPLE)
+    assert out.summary["status"] == "completed"
+    times = [r[0] for r in out.rows]
+    assert all(len(r) == len(TRACE_COLUMNS) for r in out.rows)
+    assert times[0] == 0.0
+    assert max(abs(b - a - 0.002) for a, b in zip(times, times[1:], strict=False)) < 1e-9
+    steps = [r[1] for r in out.rows]
+    assert steps == sorted(steps)  # steps run in order, never revisited
+    assert set(steps) == set(range(len(EXAMPLE["steps"]) + 1))  # + the implicit safe stop
+    assert out.summary["steps"][-1]["type"] == "safe_stop"
+
+
+def test_summary_has_every_step_with_times_and_figures():
+    out = run_recipe(EXAMPLE)
+    steps = out.summary["steps"]
+    assert [s["type"] for s in steps[:-1]] == [s["type"] for s in EXAMPLE["steps"]]
+    for a, b in zip(steps, steps[1:], strict=False):
+        assert a["end_s"] == pytest.approx(b["start_s"])
+    td = out.figures("touchdown")
+    assert 0.05 < td["contact_time_s"] < 0.2  # 0.5 mm gap at 5.5 mm/s is 0.09 s
+    assert td["peak_force_n"] > 200
+    assert td["settling_time_s"] > 0
+    prof = out.figures("record_profile")
+    assert 36 < prof["profile_p2p_um"] < 48  # true surface: about 40 um
+    assert "stribeck_fit" in out.summary
+
+
+@pytest.mark.parametrize("case", ["touchdown", "constant_33", "constant_330", "force_step"])
+def test_halving_the_integration_step_changes_figures_by_a_few_percent(case):
+    recipes = {
+        "touchdown": ({"type": "touchdown", "force_n": 200, "speed_reversal": False},),
+        "constant_33": ({"type": "touchdown", "force_n": 200},
+                        {"type": "disk_speed", "rpm": 33, "duration_s": 4.0}),
+        "constant_330": ({"type": "touchdown", "force_n": 200},
+                         {"type": "disk_speed", "rpm": 330, "duration_s": 4.0}),
+        "force_step": ({"type": "touchdown", "force_n": 100},
+                       {"type": "hold", "duration_s": 0.5},
+                       {"type": "force", "force_n": 200, "duration_s": 1.0}),
+    }
+    recipe = {"name": case, "steps": list(recipes[case])}
+    coarse = run_recipe(recipe, {"sampling": {"integration_substeps": 8}})
+    fine = run_recipe(recipe, {"sampling": {"integration_substeps": 16}})
+    last = recipe["steps"][-1]["type"]
+    keys = {"touchdown": ["peak_force_n"], "disk_speed": ["rms_force_deviation_n",
+            "peak_force_deviation_n", "disk_speed_p2p_rpm"], "force": ["rise_time_90_s"]}[last]
+    for key in keys:
+        a, b = coarse.figures(last)[key], fine.figures(last)[key]
+        print(f"{case} {key}: {a:.4f} (8 sub-steps) vs {b:.4f} (16)")
+        assert a == pytest.approx(b, rel=0.03), key
+
+
+def _run_engine(recipe: dict, rig: dict | None = None, abort_at_s: float | None = None):
+    rig_cfg = load_rig(rig or {})
+    engine = Engine(rig_cfg)
+    engine.start(validate_recipe(recipe, rig_cfg))
+    rows = []
+    while engine.state != "idle":
+        rows.append(engine.step())
+        if abort_at_s is not None and engine.k * engine.period_s >= abort_at_s:
+            engine.abort()
+            abort_at_s = None
+    return engine, rows
+
+
+def _safe(engine: Engine, rows) -> None:
+    truth = engine.plant.truth()
+    assert truth.normal_force_n == 0.0  # specimen lifted
+    assert abs(truth.disk_speed_rad_s) < 0.01  # disk stopped
+    assert rows[-1][1] == len(engine.records) - 1
+
+
+def test_abort_ends_in_the_safe_state_and_keeps_the_figures():
+    recipe = {"name": "long", "steps": [{"type": "touchdown", "force_n": 300},
+                                        {"type": "disk_speed", "rpm": 100, "duration_s": 60}]}
+    engine, rows = _run_engine(recipe, abort_at_s=2.0)
+    assert engine.status == "aborted"
+    assert 2.0 < engine.k * engine.period_s < 10.0  # did not run the 60 s
+    _safe(engine, rows)
+    kinds = [e.kind for e in engine.events]
+    assert "run_aborted" in kinds and kinds[-1] == "run_ended"
+    assert engine.records[1].figures["mean_disk_speed_rpm"] == pytest.approx(100, abs=1)
+    assert engine.records[-1].type == "safe_stop"
+
+
+def test_touchdown_without_contact_fails_and_stops_safely():
+    # a carrier 30 mm above the disk cannot touch down within a 1 s timeout
+    recipe = {"name": "far", "steps": [{"type": "touchdown", "force_n": 100, "timeout_s": 1.0}]}
+    engine, rows = _run_engine(recipe, {"vertical": {"initial_gap_mm": 30}})
+    assert engine.status == "failed"
+    assert "no contact" in engine.reason
+    _safe(engine, rows)
+
+
+def test_load_cell_range_interlock_trips_the_run():
+    # the load-cell range set just above the force reference: the touchdown impact hits it
+    recipe = {"name": "trip", "steps": [{"type": "touchdown", "force_n": 250,
+                                         "speed_reversal": False}]}
+    engine, rows = _run_engine(recipe, {"load_cell": {"normal_range_n": 300}})
+    assert engine.status == "failed"
+    assert "load-cell range 300 N" in engine.reason
+    assert any(e.kind == "limit" for e in engine.events)
+    _safe(engine, rows)
+
+
+def test_friction_coefficient_column_is_nan_without_load():
+    out = run_recipe({"name": "noload", "steps": [{"type": "disk_speed", "rpm": 30,
+                                                   "duration_s": 0.5}]})
+    mu = TRACE_COLUMNS.index("friction_coefficient")
+    assert all(math.isnan(r[mu]) for r in out.rows)
+    loaded = run_recipe(EXAMPLE)
+    fn = TRACE_COLUMNS.index("normal_force_n")
+    values = [r[mu] for r in loaded.rows if r[fn] > 100 and r[TRACE_COLUMNS.index(
+        "disk_speed_rpm")] > 20]
+    assert 0.33 < sum(values) / len(values) < 0.40  # mu_c = 0.35 at speed

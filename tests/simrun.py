@@ -1,0 +1,37 @@
+"""Test helper: run a recipe on the simulated rig headless and keep its rows."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+
+from controller.engine import Engine
+from controller.recipe import load_rig, validate_recipe
+from server.headless import run_to_completion
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    summary: dict
+    rows: tuple
+
+    def figures(self, step_type: str, nth: int = 0) -> dict:
+        matches = [s["figures"] for s in self.summary["steps"] if s["type"] == step_type]
+        return matches[nth]
+
+
+@lru_cache(maxsize=64)
+def _run_cached(recipe_json: str, rig_json: str, seed: int) -> RunOutcome:
+    rig = load_rig(json.loads(rig_json))
+    recipe = validate_recipe(json.loads(recipe_json), rig)
+    engine = Engine(rig, seed=seed)
+    rows: list[tuple] = []
+    run_to_completion(engine, recipe, rows.append)
+    return RunOutcome(engine.summary(), tuple(rows))
+
+
+def run_recipe(recipe: dict, rig: dict | None = None, seed: int = 0) -> RunOutcome:
+    """Run on the reference rig with `rig` overrides; identical runs are computed once."""
+    return _run_cached(json.dumps(recipe, sort_keys=True), json.dumps(rig or {}, sort_keys=True),
+                       seed)
