@@ -51,5 +51,13 @@ def drive_substep(
         return new_torque, new_speed, angle + 0.5 * new_speed * h, 0.0
     new_speed = speed + h * (drive - math.copysign(coulomb, speed)) / inertia
     if new_speed * speed < 0.0:
-        return new_torque, 0.0, angle + 0.5 * speed * h, drive
+        # the speed reaches zero within the sub-step, after t0
+        t0 = h * speed / (speed - new_speed)
+        travelled = 0.5 * speed * t0
+        if -coulomb <= drive <= coulomb:
+            return new_torque, 0.0, angle + travelled, drive
+        # a net torque beyond the friction reverses the drive for the rest of the sub-step
+        rest = h - t0
+        reversed_speed = rest * (drive - math.copysign(coulomb, drive)) / inertia
+        return new_torque, reversed_speed, angle + travelled + 0.5 * reversed_speed * rest, 0.0
     return new_torque, new_speed, angle + 0.5 * (speed + new_speed) * h, 0.0

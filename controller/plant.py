@@ -151,7 +151,7 @@ class SimulatedRig:
         p[DELTA], p[MU_V], p[SUBSTEPS] = fp.exponent, fp.mu_viscous_s_per_m, n
         p[V_PEAK], p[D_PEAK] = v.peak_torque_nm, d.peak_torque_nm
         self._p = p
-        self._state = np.zeros(10)
+        self.state = np.zeros(10)  # read by the sensors' kernel
         self.surface = DiskSurface(d.profile_um)
         self._tables = self.surface.tables
         self._i_v = i_v
@@ -159,7 +159,7 @@ class SimulatedRig:
         self._publish()
 
     def _publish(self) -> None:
-        s = self._state.tolist()  # plain floats for the Python side: numpy scalars are slow
+        s = self.state.tolist()  # plain floats for the Python side: numpy scalars are slow
         self.normal_force_n = s[NORMAL]
         self.tangential_force_n = s[TANGENTIAL]
         self.vertical_angle_rad = s[V_ANGLE]
@@ -171,7 +171,7 @@ class SimulatedRig:
     def advance(self, vertical_torque_ref_nm: float, disk_torque_ref_nm: float) -> None:
         """One controller period T: the torque references are held (zero-order hold)."""
         z, dz, ddz, scale = self._tables
-        advance_period(self._state, self._p, z, dz, ddz, scale, vertical_torque_ref_nm,
+        advance_period(self.state, self._p, z, dz, ddz, scale, vertical_torque_ref_nm,
                        disk_torque_ref_nm)
         self._publish()
 

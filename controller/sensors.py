@@ -2,7 +2,7 @@
 
 A real rig's controllers never know the true force or speed, only these readings, so the
 controllers are fed only from here (design notes, "controllers see only what a real rig's
-sensors give them").
+sensors give them"). The period's reading is one compiled call (numba), like the plant.
 """
 
 from __future__ import annotations
@@ -11,18 +11,45 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from controller.config import RigConfig
-from controller.plant import SimulatedRig
+from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
 
 TWO_PI = 2.0 * math.pi
+NOISE_BLOCK = 8192  # standard normal draws made at a time (numpy, seeded)
+
+
+@njit(cache=True)
+def read_encoder(
+    true_angle_rad: float, rad_per_count: float, previous_counts: float, period_s: float
+) -> tuple[float, float, float]:
+    """(counts, quantised angle, speed): the speed is the count difference over T, the
+    paper's speed measurement with its T/2 lag (Sec. 4.1)."""
+    counts = math.floor(true_angle_rad / rad_per_count)
+    return counts, counts * rad_per_count, (counts - previous_counts) * rad_per_count / period_s
+
+
+@njit(cache=True)
+def _clip(value: float, limit: float) -> float:
+    return min(max(value, -limit), limit)
+
+
+@njit(cache=True)
+def measure(state, cfg, counts, noise, at, out):
+    """Fill `out` with the readings of the plant `state`; `counts` keeps the encoders'."""
+    out[0] = _clip(state[NORMAL] + cfg[4] * noise[at], cfg[5])
+    out[1] = _clip(state[TANGENTIAL] + cfg[4] * noise[at + 1], cfg[6])
+    angles = (state[V_ANGLE], state[D_ANGLE], state[D_ANGLE] / cfg[7])
+    for i in range(3):
+        c, angle, speed = read_encoder(angles[i], cfg[i], counts[i], cfg[3])
+        counts[i] = c
+        out[2 + 2 * i] = angle
+        out[3 + 2 * i] = speed
 
 
 class Encoder:
-    """Incremental encoder: angle quantised to counts, speed as a position difference / T.
-
-    The difference quotient is the paper's speed measurement, with its T/2 lag (Sec. 4.1).
-    """
+    """Incremental encoder: angle quantised to counts, speed as a position difference / T."""
 
     __slots__ = ("_rad_per_count", "_period", "counts", "angle_rad", "speed_rad_s")
 
@@ -34,10 +61,10 @@ class Encoder:
         self.speed_rad_s = 0.0
 
     def read(self, true_angle_rad: float) -> None:
-        counts = math.floor(true_angle_rad / self._rad_per_count)
-        self.speed_rad_s = (counts - self.counts) * self._rad_per_count / self._period
-        self.counts = counts
-        self.angle_rad = counts * self._rad_per_count
+        counts, self.angle_rad, self.speed_rad_s = read_encoder(
+            true_angle_rad, self._rad_per_count, float(self.counts), self._period
+        )
+        self.counts = int(counts)
 
 
 @dataclass(slots=True)
@@ -48,6 +75,7 @@ class Measurement:
     tangential_force_n: float = 0.0
     vertical_angle_rad: float = 0.0
     vertical_speed_rad_s: float = 0.0
+    disk_motor_angle_rad: float = 0.0
     disk_motor_speed_rad_s: float = 0.0
     disk_angle_rad: float = 0.0
     disk_speed_rad_s: float = 0.0
@@ -57,48 +85,29 @@ class SensorSuite:
     """Reads the plant like the rig's encoders and tri-axial load cell would."""
 
     def __init__(self, rig: RigConfig, seed: int) -> None:
-        period = rig.sampling.period_s
-        self._vertical = Encoder(rig.vertical.encoder_counts_per_rev, period)
-        self._disk_motor = Encoder(rig.disk.motor_encoder_counts_per_rev, period)
-        self._disk = Encoder(rig.disk.disk_encoder_counts_per_rev, period)
-        self._noise = rig.load_cell.noise_n
-        self._belt = rig.disk.belt_ratio
-        self._normal_range = rig.load_cell.normal_range_n
-        self._tangential_range = rig.load_cell.tangential_range_n
+        lc = rig.load_cell
+        self._cfg = np.array([
+            TWO_PI / rig.vertical.encoder_counts_per_rev,
+            TWO_PI / rig.disk.motor_encoder_counts_per_rev,
+            TWO_PI / rig.disk.disk_encoder_counts_per_rev,
+            rig.sampling.period_s, lc.noise_n, lc.normal_range_n, lc.tangential_range_n,
+            rig.disk.belt_ratio,
+        ])
+        self._counts = np.zeros(3)
+        self._out = np.zeros(8)
         self._rng = np.random.default_rng(seed)
-        self._noise_block: list[float] = []
-        self._noise_at = 0
+        self._noise = self._rng.standard_normal(NOISE_BLOCK)
+        self._at = 0
         self.reading = Measurement()
 
-    def _normal_pair(self) -> tuple[float, float]:
-        """Two standard normal draws; drawn 8192 at a time (numpy, seeded) for speed."""
-        i = self._noise_at
-        block = self._noise_block
-        if i + 2 > len(block):
-            block = self._noise_block = self._rng.standard_normal(8192).tolist()
-            i = 0
-        self._noise_at = i + 2
-        return block[i], block[i + 1]
-
     def read(self, plant: SimulatedRig) -> Measurement:
+        if self._at + 2 > NOISE_BLOCK:
+            self._noise = self._rng.standard_normal(NOISE_BLOCK)
+            self._at = 0
+        measure(plant.state, self._cfg, self._counts, self._noise, self._at, self._out)
+        self._at += 2
         m = self.reading
-        noise = self._noise
-        n1, n2 = self._normal_pair()
-        fn = plant.normal_force_n + noise * n1
-        ft = plant.tangential_force_n + noise * n2
-        rn = self._normal_range
-        rt = self._tangential_range
-        m.normal_force_n = rn if fn > rn else (-rn if fn < -rn else fn)
-        m.tangential_force_n = rt if ft > rt else (-rt if ft < -rt else ft)
-        ve = self._vertical
-        ve.read(plant.vertical_angle_rad)
-        m.vertical_angle_rad = ve.angle_rad
-        m.vertical_speed_rad_s = ve.speed_rad_s
-        dm = self._disk_motor
-        dm.read(plant.disk_motor_angle_rad)
-        m.disk_motor_speed_rad_s = dm.speed_rad_s
-        de = self._disk
-        de.read(plant.disk_motor_angle_rad / self._belt)
-        m.disk_angle_rad = de.angle_rad
-        m.disk_speed_rad_s = de.speed_rad_s
+        (m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad, m.vertical_speed_rad_s,
+         m.disk_motor_angle_rad, m.disk_motor_speed_rad_s, m.disk_angle_rad,
+         m.disk_speed_rad_s) = self._out.tolist()
         return m

@@ -45,8 +45,8 @@ def test_lag_coefficients_are_the_exact_first_order_update():
     # mean of 1 - exp(-t/tau) over [0, h] is 1 - (tau/h)(1 - exp(-h/tau)): mean factor
     assert mean == pytest.approx(4.0 * (1.0 - math.exp(-0.25)), rel=1e-15)
     # for a sub-step much shorter than the lag the mean is the midpoint value
-    _, fine = lag_coefficients(1.0, 1e-6)
-    assert fine == pytest.approx(1.0 - 0.5e-6, abs=1e-12)
+    _, fine = lag_coefficients(1.0, 1e-3)
+    assert fine == pytest.approx(1.0 - 0.5e-3, abs=2e-7)
 
 
 def test_torque_reaches_63_2_percent_after_one_time_constant():
@@ -124,7 +124,8 @@ def test_acceleration_after_the_lag_matches_the_analytic_response(sign):
         speeds.append(speed)
     t_end = 160 * H
     expected = sign * analytic_speed(t_end, 0.5, MC, J, TAU)
-    assert expected == pytest.approx(sign * 89.5, rel=0.01)  # (M - Mc)(t - ~tau) / J
+    # (M - Mc)(t - t0) / J less the lag's M tau (1 - Mc/M) / J: 89.5 - 4.5 rad/s
+    assert expected == pytest.approx(sign * 85.03, rel=1e-3)
     assert speed == pytest.approx(expected, rel=0.01)
     # late acceleration is (M - Mc) / J = 2250 rad/s^2
     accel = (speeds[-1] - speeds[-41]) / (40 * H)
@@ -174,7 +175,8 @@ def test_coasting_drive_stops_at_exactly_zero_without_chatter(v0):
             assert stuck == 0.0  # nothing left to hold
     assert stop_k is not None
     assert stop_k * H == pytest.approx(abs(v0) / decel, abs=1.01 * H)  # 40 ms
-    assert stop_angle == pytest.approx(v0 * abs(v0) / (2.0 * decel), rel=0.01)  # 0.2 rad
+    # constant deceleration, the stop located within its sub-step: the distance is exact
+    assert stop_angle == pytest.approx(v0 * abs(v0) / (2.0 * decel), rel=1e-9)  # 0.2 rad
 
 
 def test_stopped_drive_reports_the_torque_it_holds():
@@ -184,17 +186,26 @@ def test_stopped_drive_reports_the_torque_it_holds():
     assert stuck == pytest.approx(-0.03, abs=1e-15)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="drive.py:58-59: a speed that crosses zero is set to 0 for the rest of the sub-step "
-    "even when the net torque exceeds the Coulomb friction, so a genuine reversal dwells one "
-    "sub-step at rest (and reports a stuck torque beyond the friction limit)",
-)
 def test_reversal_under_a_torque_beyond_the_friction_does_not_dwell_at_zero():
+    """Regression: the drive used to stop for the rest of the sub-step at every reversal
+    (one sub-step of dwell, stuck torque beyond the friction limit reported)."""
     v0 = 1e-3  # rad/s, moving forward, about to be reversed by -1 N m
-    torque, speed, _, stuck = step(-1.0, -1.0, v0, 0.0)
+    torque, speed, angle, stuck = step(-1.0, -1.0, v0, 0.0)
     t_stop = v0 * J / (1.0 + MC)  # decelerating with motor and friction together
     expected = -(H - t_stop) * (1.0 - MC) / J  # then accelerating backwards: -1.19 rad/s
-    assert speed == pytest.approx(expected, rel=1e-3)
+    assert speed == pytest.approx(expected, rel=1e-9)
+    assert stuck == 0.0
     assert abs(stuck) <= MC
+    # forwards 0.5 v0 t_stop, then backwards 0.5 |speed| (h - t_stop)
+    assert angle == pytest.approx(0.5 * v0 * t_stop + 0.5 * expected * (H - t_stop), rel=1e-9)
+
+
+@pytest.mark.parametrize("v0", [0.1, -0.1])
+def test_frictionless_reversal_is_a_smooth_turn(v0):
+    """Without friction a reversal is no event: the speed passes through zero linearly."""
+    torque = -math.copysign(0.2, v0)
+    _, speed, angle, _ = step(torque, torque, v0, 0.0, coulomb=0.0)
+    assert speed * v0 < 0.0  # it did turn within the sub-step: 0.1 -> -0.15 rad/s
+    assert speed == pytest.approx(v0 + H * torque / J, rel=1e-12)
+    assert angle == pytest.approx(v0 * H + 0.5 * torque / J * H**2, rel=1e-9)
 

@@ -1,0 +1,213 @@
+"""Encoders and load cell (controller.sensors): what the controllers are allowed to see."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.config import RigConfig
+from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
+from controller.recipe import load_rig
+from controller.sensors import Encoder, SensorSuite
+
+T = 0.002
+
+
+def state_of(plant: SimulatedRig) -> np.ndarray:
+    """The plant's state vector (public `state`; `_state` in earlier versions)."""
+    return plant.state if hasattr(plant, "state") else plant._state
+
+
+def fake_plant(normal=0.0, tangential=0.0, vertical_angle=0.0, disk_motor_angle=0.0):
+    """A plant showing the given true forces and angles (set, not simulated)."""
+    plant = SimulatedRig(RigConfig())
+    s = state_of(plant)
+    s[NORMAL], s[TANGENTIAL], s[V_ANGLE], s[D_ANGLE] = (
+        normal, tangential, vertical_angle, disk_motor_angle)
+    plant._publish()
+    return plant
+
+
+# ------------------------------------------------------------------ encoder
+
+
+@pytest.mark.parametrize("counts_per_rev", [2e6, 5e6, 1000.0])
+def test_encoder_angle_is_a_whole_count_at_or_below_the_truth(counts_per_rev):
+    step = 2 * math.pi / counts_per_rev
+    enc = Encoder(counts_per_rev, T)
+    rng = np.random.default_rng(3)
+    for truth in rng.uniform(-200.0, 200.0, 2000):
+        enc.read(float(truth))
+        assert enc.angle_rad == enc.counts * step
+        assert isinstance(enc.counts, int)
+        below = truth - enc.angle_rad
+        assert -1e-12 * abs(truth) <= below < step * (1 + 1e-9)
+
+
+def test_encoder_quantisation_is_visible():
+    enc = Encoder(1000.0, T)  # 6.28 mrad a count
+    step = 2 * math.pi / 1000
+    enc.read(2.5 * step)
+    assert enc.counts == 2 and enc.angle_rad == pytest.approx(2 * step, rel=1e-15)
+    enc.read(-0.5 * step)
+    assert enc.counts == -1  # floor, not truncation towards zero
+    enc.read(0.999 * step)
+    assert enc.counts == 0
+
+
+def test_encoder_speed_is_the_count_difference_over_the_period():
+    counts = 2e6
+    step = 2 * math.pi / counts
+    enc = Encoder(counts, T)
+    enc.read(1.0)
+    c0 = enc.counts
+    enc.read(1.0 + 50.0 * T)  # 50 rad/s for one period
+    assert enc.speed_rad_s == (enc.counts - c0) * step / T
+    assert enc.speed_rad_s == pytest.approx(50.0, abs=step / T)  # one count: 1.6 mrad/s
+    # a constant speed well below one count per period reads 0 or one count per period
+    enc2 = Encoder(1000.0, T)
+    seen = set()
+    for k in range(1000):
+        enc2.read(k * 0.1 * T)  # 0.1 rad/s = 0.032 counts per period
+        seen.add(round(enc2.speed_rad_s * T / (2 * math.pi / 1000)))
+    assert seen == {0, 1}
+    # a standing encoder reads exactly zero speed
+    enc.read(1.0 + 50.0 * T)
+    assert enc.speed_rad_s == 0.0
+
+
+def test_suite_encoders_follow_the_plant():
+    rig = RigConfig()
+    plant = SimulatedRig(rig)
+    sensors = SensorSuite(rig, seed=1)
+    sensors.read(plant)
+    state_of(plant)[V_ANGLE] = 0.3
+    state_of(plant)[D_ANGLE] = 3.0 * 2.0  # disk at 2 rad (belt 3)
+    plant.advance(0.0, 0.0)  # both at rest: the state stays put
+    m = sensors.read(plant)
+    v_step = 2 * math.pi / 2e6
+    d_step = 2 * math.pi / 5e6
+    m_step = 2 * math.pi / 2e6
+    assert 0.0 <= 0.3 - m.vertical_angle_rad < v_step
+    assert m.vertical_speed_rad_s == pytest.approx(0.3 / T, abs=v_step / T)
+    assert 0.0 <= 2.0 - m.disk_angle_rad < d_step * (1 + 1e-9)
+    assert m.disk_speed_rad_s == pytest.approx(2.0 / T, abs=d_step / T)
+    assert m.disk_motor_speed_rad_s == pytest.approx(6.0 / T, abs=m_step / T)
+    m = sensors.read(plant)
+    assert (m.vertical_speed_rad_s, m.disk_speed_rad_s, m.disk_motor_speed_rad_s) == (0, 0, 0)
+
+
+def test_disk_encoders_read_a_turning_disk():
+    rig = RigConfig()
+    plant = SimulatedRig(rig)
+    sensors = SensorSuite(rig, seed=1)
+    for _ in range(200):
+        plant.advance(0.0, 3.0)
+        m = sensors.read(plant)
+    w_motor = plant.disk_motor_speed_rad_s
+    # the difference quotient is the mean speed over the last period (T/2 lag)
+    assert m.disk_motor_speed_rad_s == pytest.approx(w_motor, rel=0.01)
+    assert m.disk_speed_rad_s == pytest.approx(w_motor / 3.0, rel=0.01)
+    assert m.disk_angle_rad == pytest.approx(plant.disk_motor_angle_rad / 3.0, abs=2e-6)
+
+
+# ------------------------------------------------------------------ load cell
+
+
+def test_load_cell_noise_statistics():
+    rig = RigConfig()  # 0.3 N RMS on each channel
+    sensors = SensorSuite(rig, seed=12345)
+    plant = fake_plant(normal=150.0, tangential=-40.0)
+    n = 20_000  # crosses several of the suite's 8192-draw blocks
+    fn = np.empty(n)
+    ft = np.empty(n)
+    for k in range(n):
+        m = sensors.read(plant)
+        fn[k] = m.normal_force_n - 150.0
+        ft[k] = m.tangential_force_n + 40.0
+    for e in (fn, ft):
+        assert abs(e.mean()) < 0.02
+        assert math.sqrt(np.mean(e**2)) == pytest.approx(0.3, rel=0.10)
+        assert np.abs(e).max() < 0.3 * 6  # Gaussian, not a few wild values
+    # the channels are independent, and the noise is white
+    assert abs(np.corrcoef(fn, ft)[0, 1]) < 0.05
+    assert abs(np.corrcoef(fn[:-1], fn[1:])[0, 1]) < 0.05
+
+
+def test_zero_noise_reads_the_true_forces():
+    rig = load_rig({"load_cell": {"noise_n": 0}})
+    sensors = SensorSuite(rig, seed=0)
+    m = sensors.read(fake_plant(normal=123.456, tangential=-7.5))
+    assert (m.normal_force_n, m.tangential_force_n) == (123.456, -7.5)
+
+
+@pytest.mark.parametrize(
+    ("normal", "tangential", "expected"),
+    [
+        (5000.0, 1000.0, (2000.0, 600.0)),
+        (-5000.0, -1000.0, (-2000.0, -600.0)),
+        (1999.0, 599.0, (1999.0, 599.0)),
+    ],
+)
+def test_readings_clip_at_the_ranges(normal, tangential, expected):
+    rig = load_rig({"load_cell": {"noise_n": 0}})
+    m = SensorSuite(rig, seed=0).read(fake_plant(normal, tangential))
+    assert (m.normal_force_n, m.tangential_force_n) == expected
+
+
+def test_noisy_readings_never_leave_the_range():
+    rig = load_rig({"load_cell": {"noise_n": 50.0, "normal_range_n": 1000.0,
+                                  "tangential_range_n": 300.0}})
+    sensors = SensorSuite(rig, seed=4)
+    plant = fake_plant(normal=990.0, tangential=-295.0)
+    fn, ft = [], []
+    for _ in range(2000):
+        m = sensors.read(plant)
+        fn.append(m.normal_force_n)
+        ft.append(m.tangential_force_n)
+    assert max(fn) == 1000.0 and min(ft) == -300.0  # clipped, and often
+    assert min(fn) < 990.0 and max(ft) > -295.0  # but the noise is there below the range
+    assert max(ft) <= 300.0
+
+
+def _readings(seed: int, n: int = 500) -> list[tuple[float, float]]:
+    sensors = SensorSuite(RigConfig(), seed=seed)
+    plant = fake_plant(normal=100.0, tangential=10.0)
+    out = []
+    for _ in range(n):
+        m = sensors.read(plant)
+        out.append((m.normal_force_n, m.tangential_force_n))
+    return out
+
+
+def test_same_seed_same_readings_different_seed_different():
+    a = _readings(42)
+    assert a == _readings(42)
+    b = _readings(43)
+    assert sum(x != y for x, y in zip(a, b, strict=True)) == len(a)
+
+
+def test_compiled_sensor_kernel_matches_its_source():
+    """The compiled reading (numba, cache=True) must agree with its Python source; the cache
+    does not see edits elsewhere (e.g. the plant's state indices it reads)."""
+    from controller import sensors as sensors_module
+
+    measure = getattr(sensors_module, "measure", None)
+    rig = RigConfig()
+    if measure is None or not hasattr(SensorSuite(rig, seed=0), "_cfg"):
+        pytest.skip("this sensors module has no compiled kernel")
+    plant = fake_plant(normal=321.0, tangential=-12.0, vertical_angle=2.7, disk_motor_angle=9.1)
+    a, b = SensorSuite(rig, seed=9), SensorSuite(rig, seed=9)
+    out = np.zeros(8)
+    counts = np.zeros(3)
+    state = state_of(plant)
+    measure.py_func(state, a._cfg, counts, a._noise, 0, out)
+    m = b.read(plant)
+    expected = [m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad,
+                m.vertical_speed_rad_s, m.disk_motor_angle_rad, m.disk_motor_speed_rad_s,
+                m.disk_angle_rad, m.disk_speed_rad_s]
+    assert out.tolist() == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert m.disk_motor_angle_rad == pytest.approx(9.1, abs=2 * math.pi / 2e6)
+    assert m.normal_force_n == pytest.approx(321.0, abs=2.0)
