@@ -17,7 +17,7 @@ from controller.config import RigConfig
 from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
 
 TWO_PI = 2.0 * math.pi
-NOISE_BLOCK = 8192  # standard normal draws made at a time (numpy, seeded)
+NOISE_BLOCK = 2048  # standard normal draws made at a time (numpy, seeded)
 
 
 @njit(cache=True)

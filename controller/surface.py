@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -10,6 +11,23 @@ from numba import njit
 from controller.config import ProfileHarmonic
 
 TABLE_POINTS = 8192
+
+
+@lru_cache(maxsize=16)
+def _tables(terms: tuple[tuple[float, float, float], ...]) -> tuple[np.ndarray, ...]:
+    """Height, slope and curvature tables, built once per profile: a new run on the same
+    rig must not spend a control period building them (read-only, shared by all plants)."""
+    # two extra points: the wrap, and a guard for a modulo that rounds up to the end
+    theta = 2 * math.pi * np.arange(TABLE_POINTS + 2) / TABLE_POINTS
+    z, dz, ddz = (np.zeros_like(theta) for _ in range(3))
+    for k, a, phi in terms:
+        s = a * np.sin(k * theta + phi)
+        z += s
+        dz += a * k * np.cos(k * theta + phi)
+        ddz -= s * k * k
+    for table in (z, dz, ddz):
+        table.flags.writeable = False
+    return z, dz, ddz
 
 
 class DiskSurface:
@@ -27,14 +45,7 @@ class DiskSurface:
             for h in harmonics
             if h.amplitude_um > 0.0
         )
-        # two extra points: the wrap, and a guard for a modulo that rounds up to the end
-        theta = 2 * math.pi * np.arange(TABLE_POINTS + 2) / TABLE_POINTS
-        self._z, self._dz, self._ddz = (np.zeros_like(theta) for _ in range(3))
-        for k, a, phi in self._terms:
-            s = a * np.sin(k * theta + phi)
-            self._z += s
-            self._dz += a * k * np.cos(k * theta + phi)
-            self._ddz -= s * k * k
+        self._z, self._dz, self._ddz = _tables(self._terms)
         self._scale = TABLE_POINTS / (2 * math.pi)
 
     @property

@@ -63,6 +63,37 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if status == "completed" else 1
 
 
+def _pace(text: str) -> str | float:
+    if text in ("realtime", "fast"):
+        return text
+    try:
+        factor = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"pace must be realtime, fast or a positive number, got {text!r}") from None
+    if not factor > 0 or factor == float("inf"):
+        raise argparse.ArgumentTypeError(f"pace factor must be positive and finite, got {text}")
+    return factor
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+    from server.storage import Store
+
+    rig = _rig(args.rig)
+    url = args.db
+    if url is None:
+        data = Path(args.data_dir)
+        data.mkdir(parents=True, exist_ok=True)
+        url = f"sqlite:///{(data / 'tribo.db').resolve()}"
+    app = create_app(Store(url), rig, args.pace)
+    print(f"tribo console on http://{args.host}:{args.port}/ (API docs at /docs), database {url}")
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="tribo",
@@ -90,6 +121,20 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     r.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     r.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("serve", help="start the console server on the simulated rig",
+                       description="Start the console: the control loop in its own process, "
+                       "the REST API under /api (docs at /docs) and the live stream. The "
+                       "database is upgraded to the newest migration on start.")
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback)")
+    s.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    s.add_argument("--db", metavar="URL", help="SQLAlchemy URL (default: SQLite in --data-dir)")
+    s.add_argument("--data-dir", default="data", help="folder of the default SQLite database "
+                   "(created if missing; default ./data)")
+    s.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
+    s.add_argument("--pace", type=_pace, default="realtime", metavar="realtime|fast|FACTOR",
+                   help="loop pace: real time, as fast as the CPU allows, or N times real time")
+    s.set_defaults(func=cmd_serve)
     return p
 
 

@@ -1,0 +1,283 @@
+"""The console's supervisor in the server process: run queue, recorder, live state.
+
+One thread ties the control process, the sample ring and the store together: it drains
+the ring into 1 s trace blocks (no sample dropped at 500 Hz: the ring holds two minutes),
+turns the control process's messages into run status changes, events and results, and
+starts the next queued run whenever the rig is idle. Runs execute one at a time, in order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import threading
+import time
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+
+from controller.config import RigConfig
+from controller.engine import TRACE_COLUMNS
+from controller.recipe import Recipe, load_rig
+from server.control_process import Abort, ControlProcess, EmergencyStop, SetRig, StartRun
+from server.ring import SampleRing
+from server.storage import Store
+
+log = logging.getLogger("tribo.console")
+
+BLOCK_ROWS = 500  # one trace block: 1 s at 2 ms
+TICK_S = 0.02
+
+
+class ConflictError(RuntimeError):
+    """The request conflicts with the console's state (HTTP 409)."""
+
+
+def rig_key(rig: RigConfig) -> str:
+    """Which rig a disk profile belongs to: a hash of its full configuration."""
+    text = json.dumps(rig.model_dump(mode="json"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
+
+
+class _Recording:
+    """The active run's trace rows on their way into 1 s blocks."""
+
+    def __init__(self, run_id: int) -> None:
+        self.run_id = run_id
+        self.pending: list[np.ndarray] = []
+        self.pending_rows = 0
+        self.block_index = 0
+        self.rows_written = 0
+
+    def add(self, rows: np.ndarray, store: Store, flush: bool = False) -> None:
+        if len(rows):
+            self.pending.append(rows)
+            self.pending_rows += len(rows)
+        while self.pending_rows >= BLOCK_ROWS or (flush and self.pending_rows):
+            data = np.concatenate(self.pending)
+            block, rest = data[:BLOCK_ROWS], data[BLOCK_ROWS:]
+            store.append_trace_block(self.run_id, self.block_index, float(block[0, 0]), block)
+            self.block_index += 1
+            self.rows_written += len(block)
+            self.pending = [rest] if len(rest) else []
+            self.pending_rows = len(rest)
+
+
+class Console:
+    """Owns the control process and the ring; the web layer calls these methods."""
+
+    def __init__(self, store: Store, rig: RigConfig, pace: str | float = "realtime") -> None:
+        self.store = store
+        self.rig = rig
+        self.pace = pace
+        self.ring: SampleRing | None = None
+        self.control: ControlProcess | None = None
+        self.active_run_id: int | None = None
+        self.current_step: int | None = None
+        self.timing: dict[str, Any] = {}
+        self.control_state = "idle"
+        self.interlock: str | None = None
+        self.version = 0  # bumps on every run or step status change (for live clients)
+        self._recording: _Recording | None = None
+        self._seq = 0
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._starting = False
+
+    # --- life cycle ---------------------------------------------------------------------
+    def start(self) -> None:
+        interrupted = self.store.mark_unfinished_interrupted()
+        if interrupted:
+            log.warning("runs %s were unfinished at start-up: marked interrupted", interrupted)
+        self.ring = SampleRing()
+        self.control = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"),
+                                      self.pace)
+        self.control.start()
+        if not self.control.wait_ready(timeout=60.0):
+            raise RuntimeError("the control process did not come up within 60 s")
+        self._thread = threading.Thread(target=self._loop, name="tribo-supervisor", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10)
+        if self.control is not None:
+            self.control.stop()
+        if self.ring is not None:
+            self.ring.close()
+            self.ring.unlink()
+
+    # --- commands -----------------------------------------------------------------------
+    def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None) -> dict[str, Any]:
+        return self.store.create_run(recipe.model_dump(mode="json"),
+                                     self.rig.model_dump(mode="json"), seed, recipe_id)
+
+    def profile_available(self) -> bool:
+        return self.store.latest_profile(rig_key(self.rig)) is not None
+
+    def cancel(self, run_id: int) -> dict[str, Any]:
+        with self._lock:
+            run = self.store.get_run(run_id)
+            if run is None:
+                raise KeyError(run_id)
+            if run["status"] != "queued":
+                raise ConflictError(f"run {run_id} is {run['status']}, only a queued run can "
+                                    "be cancelled")
+            self.version += 1
+            return self.store.set_status(run_id, "aborted", reason="cancelled before it "
+                                         "started", ended_at=_now(), queue_position=None)
+
+    def abort(self, run_id: int) -> dict[str, Any]:
+        with self._lock:
+            run = self.store.get_run(run_id)
+            if run is None:
+                raise KeyError(run_id)
+            if run_id != self.active_run_id:
+                raise ConflictError(f"run {run_id} is {run['status']}, not the active run")
+            self.control.send(Abort(run_id, "aborted by the operator"))
+            return run
+
+    def emergency_stop(self) -> list[int]:
+        """Always accepted: clear the queue, abort the active run into the safe state."""
+        with self._lock:
+            self.control.send(EmergencyStop())
+            cleared = []
+            for run in self.store.list_runs(status="queued"):
+                self.store.set_status(run["id"], "aborted", reason="queue cleared by the "
+                                      "emergency stop", ended_at=_now(), queue_position=None)
+                cleared.append(run["id"])
+            self.version += 1
+            return cleared
+
+    def set_rig(self, overrides: dict[str, Any]) -> RigConfig:
+        rig = load_rig(overrides)
+        with self._lock:
+            if self.active_run_id is not None or self._starting:
+                raise ConflictError(f"run {self.active_run_id} is active: the rig can only be "
+                                    "changed while idle")
+            if self.store.list_runs(status="queued"):
+                raise ConflictError("runs are queued for the current rig: cancel them first")
+            self.control.send(SetRig(rig.model_dump(mode="json")))
+            self.rig = rig
+            return rig
+
+    # --- the supervisor thread ----------------------------------------------------------
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.tick()
+            except Exception:  # keep supervising: a failed tick must not stop recording
+                log.exception("supervisor tick failed")
+            time.sleep(TICK_S)
+
+    def tick(self) -> None:
+        with self._lock:
+            messages = self.control.poll_messages()
+            self._drain_ring()  # rows are in the ring before the messages that follow them
+            for msg in messages:
+                self._handle(msg)
+            if self.active_run_id is None and not self._starting:
+                self._start_next()
+
+    def _drain_ring(self) -> None:
+        rows, self._seq, dropped = self.ring.read_since(self._seq)
+        if dropped:
+            log.error("recorder fell behind: %d samples lost", dropped)
+        rec = self._recording
+        if rec is None or not len(rows):
+            return
+        mine = rows[rows[:, 1] == rec.run_id][:, 2:]
+        rec.add(mine, self.store)
+
+    def _start_next(self) -> None:
+        run = self.store.next_queued_run()
+        if run is None:
+            return
+        recipe = run["recipe_snapshot"]
+        profile = None
+        if recipe.get("controller", {}).get("feedforward"):
+            stored = self.store.latest_profile(rig_key(self.rig))
+            profile = stored["body"] if stored else None
+        self._starting = True
+        self._recording = _Recording(run["id"])
+        self.control.send(StartRun(run["id"], recipe, run["rig_snapshot"], run["seed"], profile))
+
+    def _handle(self, msg: dict[str, Any]) -> None:
+        kind = msg.get("type")
+        if kind == "timing":
+            self.timing = {k: v for k, v in msg.items() if k != "type"}
+        elif kind == "state":
+            self.control_state = msg.get("state", self.control_state)
+        elif kind == "run_started":
+            self._starting = False
+            self.active_run_id = msg["run_id"]
+            self.current_step = 0
+            self.store.set_status(msg["run_id"], "running", started_at=_now(),
+                                  tuning_snapshot=msg.get("tuning"), queue_position=None)
+            self.version += 1
+        elif kind == "event":
+            self._event(msg)
+        elif kind == "run_ended":
+            self._run_ended(msg)
+        elif kind == "error":
+            log.warning("control process: %s", msg.get("message"))
+            if self._starting and "run" in str(msg.get("message", "")).lower():
+                self._starting = False
+
+    def _event(self, msg: dict[str, Any]) -> None:
+        run_id = msg.get("run_id")
+        event = {k: msg[k] for k in ("t_s", "kind", "step", "message") if k in msg}
+        event["data"] = msg.get("data")
+        if msg.get("kind") == "step_started":
+            self.current_step = msg.get("step")
+            self.version += 1
+            if run_id is not None:
+                self.store.update_run(run_id, current_step=self.current_step)
+        if msg.get("kind") == "limit":
+            self.interlock = msg.get("message")
+        if run_id is not None and run_id >= 0:
+            self.store.add_events(run_id, [event])
+
+    def _run_ended(self, msg: dict[str, Any]) -> None:
+        run_id = msg["run_id"]
+        rec = self._recording
+        if rec is not None and rec.run_id == run_id:
+            rec.add(np.empty((0, len(TRACE_COLUMNS))), self.store, flush=True)
+        summary = msg.get("summary") or {}
+        figures = [{"index": s["index"], "type": s["type"], "start_s": s["start_s"],
+                    "end_s": s["end_s"], "figures": s["figures"], "error": s.get("error")}
+                   for s in summary.get("steps", [])]
+        stribeck = msg.get("stribeck")
+        points = None
+        fit = None
+        if stribeck:
+            points = {k: stribeck[k] for k in ("sliding_speed_m_s", "friction_coefficient")}
+            fit = stribeck.get("fit")
+        profile = msg.get("profile")
+        self.store.set_results(run_id, figures, points, fit, profile)
+        if profile:
+            self.store.save_profile(rig_key(load_rig(self.store.get_run(run_id)["rig_snapshot"])),
+                                    run_id, profile)
+        status = msg.get("status") or "failed"
+        self.store.set_status(run_id, status, ended_at=_now(), reason=msg.get("reason"),
+                              summary=summary, current_step=None)
+        self.active_run_id = None
+        self.current_step = None
+        self._recording = None
+        self._starting = False
+        self.version += 1
+
+    # --- live state ---------------------------------------------------------------------
+    def latest_sample(self) -> dict[str, float] | None:
+        row = self.ring.latest() if self.ring is not None else None
+        if row is None:
+            return None
+        return dict(zip(("seq", "run_id", *TRACE_COLUMNS), row.tolist(), strict=True))

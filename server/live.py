@@ -1,0 +1,68 @@
+"""`WS /ws/live`: every sample of the ring, in batches at 25 frames/s, plus status changes.
+
+Each client reads the ring with its own cursor, so a slow client never slows the control
+loop or the recorder: it gets larger batches, and one that falls more than `MAX_BATCH_ROWS`
+behind is skipped ahead to the newest samples (the frame says how many it skipped).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+
+from controller.engine import TRACE_COLUMNS
+
+FRAME_S = 0.04  # 25 frames/s
+MAX_BATCH_ROWS = 1000  # 2 s of samples: more than that and the client is skipped ahead
+
+router = APIRouter()
+
+
+def _clean(rows: list[list[float]]) -> list[list[float | None]]:
+    """JSON has no NaN (friction_coefficient without load): send null."""
+    return [[v if math.isfinite(v) else None for v in row] for row in rows]
+
+
+def status_frame(console) -> dict:
+    run = console.store.get_run(console.active_run_id) if console.active_run_id else None
+    step_type = None
+    if run is not None and console.current_step is not None:
+        steps = run["recipe_snapshot"]["steps"]
+        step_type = steps[console.current_step]["type"] if console.current_step < len(
+            steps) else "safe_stop"
+    return {"type": "status", "active_run_id": console.active_run_id,
+            "current_step": console.current_step, "step_type": step_type,
+            "interlock": console.interlock, "queued": [
+                r["id"] for r in console.store.list_runs(status="queued")]}
+
+
+@router.websocket("/ws/live")
+async def live(ws: WebSocket) -> None:
+    console = ws.app.state.console
+    await ws.accept()
+    ring = console.ring
+    cursor = ring.count
+    version = None
+    await ws.send_text(json.dumps({"type": "hello", "columns": ["run_id", *TRACE_COLUMNS],
+                                   "period_s": console.rig.sampling.period_s}))
+    try:
+        while True:
+            # the version is read before the ring: the rows of a run are in the ring before
+            # the supervisor ends the run, so every row precedes the status that ends it
+            seen = console.version
+            rows, cursor, dropped = ring.read_since(cursor)
+            if len(rows) > MAX_BATCH_ROWS:
+                dropped += len(rows) - MAX_BATCH_ROWS
+                rows = rows[-MAX_BATCH_ROWS:]
+            if len(rows):
+                await ws.send_text(json.dumps({"type": "samples", "skipped": dropped,
+                                               "rows": _clean(rows[:, 1:].tolist())}))
+            if seen != version:
+                version = seen
+                await ws.send_text(json.dumps(status_frame(console)))
+            await asyncio.sleep(FRAME_S)
+    except (WebSocketDisconnect, RuntimeError):
+        return

@@ -1,0 +1,55 @@
+"""Engine creation and the locations of the Alembic files, independent of the CWD."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import sqlalchemy as sa
+from sqlalchemy.engine import URL, Engine, make_url
+from sqlalchemy.pool import StaticPool
+
+DEFAULT_URL = "sqlite:///data/tribo.db"
+"""The console's database when none is named; the path is relative to the CWD."""
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+ALEMBIC_INI = PROJECT_ROOT / "alembic.ini"
+MIGRATIONS_DIR = PROJECT_ROOT / "migrations"
+
+
+def _is_sqlite_memory(url: URL) -> bool:
+    db = url.database
+    return db in (None, "", ":memory:") or url.query.get("mode") == "memory"
+
+
+def _on_sqlite_connect(dbapi_connection, connection_record) -> None:
+    """Per connection: WAL (readers never block the run writing its trace), foreign keys
+    enforced (SQLite leaves them off by default, so ON DELETE would silently not happen),
+    and synchronous=NORMAL, which WAL makes safe against corruption and which keeps one
+    commit per trace block cheap."""
+    cursor = dbapi_connection.cursor()
+    try:
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute("PRAGMA synchronous=NORMAL")
+    finally:
+        cursor.close()
+
+
+def make_engine(url: str | URL = DEFAULT_URL, **kwargs) -> Engine:
+    """An engine for any SQLAlchemy URL; SQLite gets WAL and foreign keys on every connection.
+
+    A file database's folder is created if missing. An in-memory SQLite database is one
+    shared connection (StaticPool), so the migrations and the store see the same database.
+    """
+    u = make_url(url)
+    is_sqlite = u.get_backend_name() == "sqlite"
+    if is_sqlite:
+        if _is_sqlite_memory(u):
+            kwargs.setdefault("poolclass", StaticPool)
+            kwargs.setdefault("connect_args", {"check_same_thread": False})
+        elif u.database and not u.database.startswith("file:"):
+            Path(u.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
+    engine = sa.create_engine(u, **kwargs)
+    if is_sqlite:
+        sa.event.listen(engine, "connect", _on_sqlite_connect)
+    return engine

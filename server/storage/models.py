@@ -1,0 +1,133 @@
+"""The console's tables, as SQLAlchemy 2 typed ORM models (the schema Alembic migrates to)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+from server.storage.transitions import RUN_STATUSES
+from server.storage.types import JSONDoc, UTCDateTime, utcnow
+
+# Every constraint and index gets a deterministic name: SQLite's batch migrations
+# (copy-and-move tables) can only drop or alter a constraint that has one.
+NAMING_CONVENTION = {
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+STATUS_CHECK = "status IN ({})".format(", ".join(f"'{s}'" for s in RUN_STATUSES))
+
+
+class Base(DeclarativeBase):
+    metadata = sa.MetaData(naming_convention=NAMING_CONVENTION)
+    type_annotation_map = {
+        datetime: UTCDateTime(),
+        dict[str, Any]: JSONDoc(),
+    }
+
+
+class Recipe(Base):
+    """A named recipe the operator can queue; its body is the recipe JSON itself."""
+
+    __tablename__ = "recipes"
+    __table_args__ = (sa.UniqueConstraint("name"), {"sqlite_autoincrement": True})
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(sa.String(200))
+    body: Mapped[dict[str, Any]]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Run(Base):
+    """One execution of a recipe; it keeps its own snapshots, so editing or deleting the
+    recipe later changes nothing about what was run."""
+
+    __tablename__ = "runs"
+    __table_args__ = (
+        sa.CheckConstraint(STATUS_CHECK, name="status"),
+        {"sqlite_autoincrement": True},
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    status: Mapped[str] = mapped_column(sa.String(16), index=True)
+    recipe_id: Mapped[int | None] = mapped_column(
+        sa.ForeignKey("recipes.id", ondelete="SET NULL"), index=True)
+    recipe_snapshot: Mapped[dict[str, Any]]
+    rig_snapshot: Mapped[dict[str, Any]]
+    tuning_snapshot: Mapped[dict[str, Any] | None]
+    seed: Mapped[int] = mapped_column(sa.BigInteger)
+    queue_position: Mapped[int | None]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    started_at: Mapped[datetime | None]
+    ended_at: Mapped[datetime | None]
+    reason: Mapped[str | None] = mapped_column(sa.Text)
+    current_step: Mapped[int | None]
+    summary: Mapped[dict[str, Any] | None]
+
+
+class TraceBlock(Base):
+    """A block of consecutive trace rows (normally 500 = 1 s at 2 ms), packed as bytes.
+
+    `data` holds column 0 (t_s) as little-endian float64, then columns 1..n_cols-1 as
+    little-endian float32, column-major (see server.storage.trace). t0_s/t1_s are the times
+    of the first and last rows, so a time window is found without unpacking anything.
+    """
+
+    __tablename__ = "trace_blocks"
+
+    run_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
+    block_index: Mapped[int] = mapped_column(primary_key=True, autoincrement=False)
+    t0_s: Mapped[float] = mapped_column(sa.Double)
+    t1_s: Mapped[float] = mapped_column(sa.Double)
+    n_rows: Mapped[int]
+    n_cols: Mapped[int]
+    data: Mapped[bytes] = mapped_column(sa.LargeBinary)
+
+
+class Event(Base):
+    """Something the engine reported during a run (step changes, limits, aborts...)."""
+
+    __tablename__ = "events"
+    __table_args__ = (sa.Index(None, "run_id", "t_s"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(sa.ForeignKey("runs.id", ondelete="CASCADE"))
+    t_s: Mapped[float] = mapped_column(sa.Double)
+    kind: Mapped[str] = mapped_column(sa.String(64))
+    step: Mapped[int | None]
+    message: Mapped[str] = mapped_column(sa.Text)
+    data: Mapped[dict[str, Any] | None]
+
+
+class Result(Base):
+    """A finished run's analysis: per-step figures, the Stribeck points and fit, the profile."""
+
+    __tablename__ = "results"
+
+    run_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True, autoincrement=False)
+    figures: Mapped[Any] = mapped_column(JSONDoc())
+    stribeck_points: Mapped[dict[str, Any] | None]
+    stribeck_fit: Mapped[dict[str, Any] | None]
+    profile: Mapped[dict[str, Any] | None]
+
+
+class Profile(Base):
+    """A disk surface profile recorded on one rig; the newest per rig_key feeds feedforward."""
+
+    __tablename__ = "profiles"
+    __table_args__ = (sa.Index(None, "rig_key", "created_at"), {"sqlite_autoincrement": True})
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rig_key: Mapped[str] = mapped_column(sa.String(200))
+    run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    body: Mapped[dict[str, Any]]

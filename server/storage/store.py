@@ -1,0 +1,468 @@
+"""The console's store: recipes, the run queue, traces, events, results and profiles.
+
+Every method opens its own short transaction and returns plain JSON-ready dicts
+(datetimes as ISO 8601 strings in UTC), so callers never hold ORM objects or sessions.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Iterator
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+import sqlalchemy as sa
+from sqlalchemy.engine import URL
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from server.storage import trace
+from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
+from server.storage.errors import Conflict, InvalidTransition, NotFound
+from server.storage.models import Event, Profile, Recipe, Result, Run, TraceBlock
+from server.storage.transitions import RUN_STATUSES, TERMINAL_STATUSES, transition_allowed
+from server.storage.types import as_utc, utcnow
+
+log = logging.getLogger(__name__)
+
+INTERRUPTED_REASON = "server stopped during the run"
+QUEUE_CLEARED_REASON = "queue cleared at restart"
+TRACE_PAGE_BLOCKS = 16
+"""Blocks fetched per query while iterating a trace: ~0.5 MB at 16 columns, so memory is
+flat however long the run, and no connection is held between two yields."""
+
+RUN_FIELDS = frozenset(c.key for c in Run.__table__.columns) - {"id", "status", "created_at"}
+"""The columns `update_run` and `set_status` may set (status only through set_status)."""
+EVENT_KEYS = frozenset({"t_s", "kind", "step", "message", "data"})
+
+
+def _iso(value: datetime | None) -> str | None:
+    return None if value is None else as_utc(value).isoformat()
+
+
+def _recipe_dict(r: Recipe) -> dict[str, Any]:
+    return {"id": r.id, "name": r.name, "body": r.body,
+            "created_at": _iso(r.created_at), "updated_at": _iso(r.updated_at)}
+
+
+def _run_dict(r: Run) -> dict[str, Any]:
+    return {
+        "id": r.id, "status": r.status, "recipe_id": r.recipe_id,
+        "recipe_snapshot": r.recipe_snapshot, "rig_snapshot": r.rig_snapshot,
+        "tuning_snapshot": r.tuning_snapshot, "seed": r.seed,
+        "queue_position": r.queue_position, "created_at": _iso(r.created_at),
+        "started_at": _iso(r.started_at), "ended_at": _iso(r.ended_at), "reason": r.reason,
+        "current_step": r.current_step, "summary": r.summary,
+    }
+
+
+def _event_dict(e: Event) -> dict[str, Any]:
+    return {"id": e.id, "run_id": e.run_id, "t_s": e.t_s, "kind": e.kind, "step": e.step,
+            "message": e.message, "data": e.data if e.data is not None else {}}
+
+
+def _result_dict(r: Result) -> dict[str, Any]:
+    return {"run_id": r.run_id, "figures": r.figures, "stribeck_points": r.stribeck_points,
+            "stribeck_fit": r.stribeck_fit, "profile": r.profile}
+
+
+def _profile_dict(p: Profile) -> dict[str, Any]:
+    return {"id": p.id, "rig_key": p.rig_key, "run_id": p.run_id,
+            "created_at": _iso(p.created_at), "body": p.body}
+
+
+def _check_name(name: str) -> str:
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError("a recipe name is a non-empty string")
+    return name
+
+
+def _check_fields(fields: dict[str, Any]) -> None:
+    unknown = sorted(set(fields) - RUN_FIELDS)
+    if "status" in unknown:
+        raise ValueError("a run's status changes only through set_status")
+    if unknown:
+        raise ValueError(f"unknown run field(s): {', '.join(unknown)}")
+
+
+class Store:
+    """The console's database. `Store(url)` connects lazily; call `upgrade()` once at
+    start-up so the schema is the one these methods expect."""
+
+    def __init__(self, url: str | URL = DEFAULT_URL) -> None:
+        self.url = url
+        self.engine = make_engine(url)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+        # Queue positions are read-then-written: one writer at a time in this process.
+        self._queue_lock = threading.Lock()
+
+    def close(self) -> None:
+        """Release the pooled connections (tests and shutdown)."""
+        self.engine.dispose()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _session(self) -> Session:
+        return self._sessions()
+
+    # --- schema -------------------------------------------------------------------------
+    def upgrade(self, revision: str = "head") -> None:
+        """Run `alembic upgrade <revision>` on this store's database, from any CWD.
+
+        alembic.ini and migrations/ are found from this package's location; the store's own
+        connection is handed to env.py, so even an in-memory database is migrated in place,
+        and the application's logging configuration is left alone.
+        """
+        from alembic import command
+        from alembic.config import Config
+
+        if not MIGRATIONS_DIR.is_dir():
+            raise FileNotFoundError(f"no Alembic migrations at {MIGRATIONS_DIR}")
+        cfg = Config(str(ALEMBIC_INI)) if ALEMBIC_INI.is_file() else Config()
+        cfg.set_main_option("script_location", str(MIGRATIONS_DIR).replace("%", "%%"))
+        cfg.attributes["configure_logger"] = False
+        with self.engine.begin() as connection:
+            cfg.attributes["connection"] = connection
+            command.upgrade(cfg, revision)
+
+    # --- recipes ------------------------------------------------------------------------
+    def create_recipe(self, name: str, body: dict[str, Any]) -> dict[str, Any]:
+        """Save a new recipe; a name already taken raises Conflict and changes nothing."""
+        _check_name(name)
+        with self._session() as s:
+            recipe = Recipe(name=name, body=body)
+            s.add(recipe)
+            try:
+                s.commit()
+            except IntegrityError:
+                s.rollback()
+                raise Conflict(f"a recipe named {name!r} already exists") from None
+            s.refresh(recipe)  # what was stored, not the caller's objects
+            return _recipe_dict(recipe)
+
+    def get_recipe(self, recipe_id: int) -> dict[str, Any] | None:
+        """One recipe, or None when there is no such id."""
+        with self._session() as s:
+            recipe = s.get(Recipe, recipe_id)
+            return None if recipe is None else _recipe_dict(recipe)
+
+    def list_recipes(self) -> list[dict[str, Any]]:
+        """Every recipe, by name (what the recipe picker shows)."""
+        with self._session() as s:
+            return [_recipe_dict(r) for r in s.scalars(sa.select(Recipe).order_by(Recipe.name))]
+
+    def update_recipe(self, recipe_id: int, name: str | None = None,
+                      body: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Rename and/or replace a recipe's body. Runs already made keep their snapshots."""
+        if name is not None:
+            _check_name(name)
+        with self._session() as s:
+            recipe = s.get(Recipe, recipe_id)
+            if recipe is None:
+                raise NotFound(f"no recipe {recipe_id}")
+            if name is not None:
+                recipe.name = name
+            if body is not None:
+                recipe.body = body
+            recipe.updated_at = utcnow()
+            try:
+                s.commit()
+            except IntegrityError:
+                s.rollback()
+                raise Conflict(f"a recipe named {name!r} already exists") from None
+            s.refresh(recipe)  # what was stored, not the caller's objects
+            return _recipe_dict(recipe)
+
+    def delete_recipe(self, recipe_id: int) -> None:
+        """Delete a recipe; its runs stay, with recipe_id set to NULL (they own snapshots)."""
+        with self._session() as s, s.begin():
+            # Explicit as well as ON DELETE SET NULL: correct even where FKs are not enforced.
+            s.execute(sa.update(Run).where(Run.recipe_id == recipe_id).values(recipe_id=None))
+            deleted = s.execute(sa.delete(Recipe).where(Recipe.id == recipe_id)).rowcount
+            if not deleted:
+                raise NotFound(f"no recipe {recipe_id}")
+
+    # --- runs ---------------------------------------------------------------------------
+    def create_run(self, recipe_snapshot: dict[str, Any], rig_snapshot: dict[str, Any],
+                   seed: int, recipe_id: int | None = None) -> dict[str, Any]:
+        """Queue a run at the back of the queue; it carries its own recipe and rig copies."""
+        with self._queue_lock, self._session() as s, s.begin():
+            if recipe_id is not None and s.get(Recipe, recipe_id) is None:
+                raise NotFound(f"no recipe {recipe_id}")
+            last = s.scalar(sa.select(sa.func.max(Run.queue_position)))
+            run = Run(status="queued", recipe_id=recipe_id, recipe_snapshot=recipe_snapshot,
+                      rig_snapshot=rig_snapshot, seed=int(seed),
+                      queue_position=(last or 0) + 1)
+            s.add(run)
+            s.flush()
+            s.refresh(run)
+            return _run_dict(run)
+
+    def get_run(self, run_id: int) -> dict[str, Any] | None:
+        """One run, or None when there is no such id."""
+        with self._session() as s:
+            run = s.get(Run, run_id)
+            return None if run is None else _run_dict(run)
+
+    def list_runs(self, status: str | None = None) -> list[dict[str, Any]]:
+        """Runs, oldest first; `status` keeps only those in that state."""
+        stmt = sa.select(Run).order_by(Run.id)
+        if status is not None:
+            if status not in RUN_STATUSES:
+                raise ValueError(f"unknown run status {status!r}")
+            stmt = stmt.where(Run.status == status)
+        with self._session() as s:
+            return [_run_dict(r) for r in s.scalars(stmt)]
+
+    def next_queued_run(self) -> dict[str, Any] | None:
+        """The queued run at the front of the queue (what the sequencer starts next)."""
+        stmt = (sa.select(Run).where(Run.status == "queued")
+                .order_by(Run.queue_position, Run.id).limit(1))
+        with self._session() as s:
+            run = s.scalars(stmt).first()
+            return None if run is None else _run_dict(run)
+
+    def set_status(self, run_id: int, new: str, **fields: Any) -> dict[str, Any]:
+        """Move a run to `new` if RUN_TRANSITIONS allows it, else raise InvalidTransition.
+
+        Going to running stamps started_at, to a terminal state ended_at (unless given in
+        `fields`); leaving the queue clears queue_position. The update is a compare-and-set
+        on the old status, so two writers cannot both move the same run.
+        """
+        if new not in RUN_STATUSES:
+            raise ValueError(f"unknown run status {new!r}")
+        _check_fields(fields)
+        with self._session() as s, s.begin():
+            current = s.scalar(sa.select(Run.status).where(Run.id == run_id))
+            if current is None:
+                raise NotFound(f"no run {run_id}")
+            if not transition_allowed(current, new):
+                raise InvalidTransition(run_id, current, new)
+            values: dict[str, Any] = {"status": new}
+            if current == "queued":
+                values["queue_position"] = None
+            if new == "running":
+                values["started_at"] = utcnow()
+            if new in TERMINAL_STATUSES:
+                values["ended_at"] = utcnow()
+            values.update(fields)
+            changed = s.execute(
+                sa.update(Run).where(Run.id == run_id, Run.status == current).values(values)
+            ).rowcount
+            if not changed:  # someone else moved it between the read and the write
+                now = s.scalar(sa.select(Run.status).where(Run.id == run_id))
+                raise InvalidTransition(run_id, now or current, new)
+            return _run_dict(s.get(Run, run_id, populate_existing=True))
+
+    def update_run(self, run_id: int, **fields: Any) -> dict[str, Any]:
+        """Set other run columns (current_step, tuning_snapshot, summary, reason, ...)."""
+        _check_fields(fields)
+        with self._session() as s, s.begin():
+            if fields:
+                changed = s.execute(
+                    sa.update(Run).where(Run.id == run_id).values(fields)).rowcount
+            else:
+                changed = s.scalar(sa.select(sa.func.count()).where(Run.id == run_id))
+            if not changed:
+                raise NotFound(f"no run {run_id}")
+            return _run_dict(s.get(Run, run_id, populate_existing=True))
+
+    def mark_unfinished_interrupted(self) -> list[int]:
+        """At start-up: runs left `running` become `interrupted` (ended_at now, reason
+        "server stopped during the run"), and the queue is cleared: queued runs become
+        `aborted` with reason "queue cleared at restart", so nothing starts by surprise on a
+        rig nobody is watching. Returns the ids of the interrupted runs."""
+        interrupted: list[int] = []
+        for run in self.list_runs("running"):
+            try:
+                self.set_status(run["id"], "interrupted", reason=INTERRUPTED_REASON)
+            except InvalidTransition:  # it ended meanwhile: nothing to mark
+                continue
+            interrupted.append(run["id"])
+            log.warning("run %d: %s", run["id"], INTERRUPTED_REASON)
+        for run in self.list_runs("queued"):
+            try:
+                self.set_status(run["id"], "aborted", reason=QUEUE_CLEARED_REASON)
+                log.info("run %d: %s", run["id"], QUEUE_CLEARED_REASON)
+            except InvalidTransition:
+                pass
+        return interrupted
+
+    # --- trace --------------------------------------------------------------------------
+    def append_trace_block(self, run_id: int, block_index: int, t0_s: float,
+                           columns: np.ndarray) -> None:
+        """Store rows (n_rows, n_cols) of a run's trace; column 0 must be t_s.
+
+        t_s is kept exactly (float64), the other columns as float32. t0_s must be the first
+        row's t_s. Every block of a run has the same number of columns; a block index
+        already stored raises Conflict.
+        """
+        arr = trace.as_block(columns)
+        n_rows, n_cols = arr.shape
+        first = float(arr[0, 0])
+        if not math.isclose(float(t0_s), first, rel_tol=0.0, abs_tol=1e-6):
+            raise ValueError(f"t0_s {t0_s} is not the block's first t_s {first}")
+        row = {"run_id": run_id, "block_index": int(block_index), "t0_s": first,
+               "t1_s": float(arr[-1, 0]), "n_rows": n_rows, "n_cols": n_cols,
+               "data": trace.pack(arr)}
+        blocks = TraceBlock.__table__
+        try:
+            with self.engine.begin() as conn:
+                width = conn.scalar(
+                    sa.select(blocks.c.n_cols).where(blocks.c.run_id == run_id).limit(1))
+                if width is not None and width != n_cols:
+                    raise ValueError(
+                        f"run {run_id}: trace blocks have {width} columns, this one {n_cols}")
+                conn.execute(blocks.insert(), row)
+        except IntegrityError:
+            if self.get_run(run_id) is None:
+                raise NotFound(f"no run {run_id}") from None
+            raise Conflict(f"run {run_id} already has trace block {block_index}") from None
+
+    def trace_row_count(self, run_id: int) -> int:
+        """How many trace rows a run has stored."""
+        blocks = TraceBlock.__table__
+        with self.engine.connect() as conn:
+            return int(conn.scalar(
+                sa.select(sa.func.coalesce(sa.func.sum(blocks.c.n_rows), 0))
+                .where(blocks.c.run_id == run_id)))
+
+    def iter_trace_rows(self, run_id: int, start_s: float | None = None,
+                        end_s: float | None = None, every: int = 1) -> Iterator[np.ndarray]:
+        """Yield a run's trace rows as float64 arrays (n, n_cols), one per stored block.
+
+        Rows with start_s <= t_s < end_s (either bound optional; half-open so adjacent
+        windows never share a row); `every` keeps every n-th of those rows, counting from
+        the first one kept, across block boundaries. Blocks are read a page at a time, so
+        memory stays flat for a run of any length. Raises NotFound (at the call) for an
+        unknown run.
+        """
+        if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+            raise ValueError(f"every must be a positive integer, got {every!r}")
+        if self.get_run(run_id) is None:
+            raise NotFound(f"no run {run_id}")
+        return self._trace_rows(run_id, start_s, end_s, int(every))
+
+    def _trace_rows(self, run_id: int, start_s: float | None, end_s: float | None,
+                    every: int) -> Iterator[np.ndarray]:
+        b = TraceBlock.__table__.c
+        base = sa.select(b.block_index, b.n_rows, b.n_cols, b.data).where(b.run_id == run_id)
+        if start_s is not None:
+            base = base.where(b.t1_s >= start_s)
+        if end_s is not None:
+            base = base.where(b.t0_s < end_s)
+        base = base.order_by(b.block_index).limit(TRACE_PAGE_BLOCKS)
+        last_index: int | None = None
+        kept = 0  # rows in the window so far, for `every` across blocks
+        while True:
+            stmt = base if last_index is None else base.where(b.block_index > last_index)
+            with self.engine.connect() as conn:
+                page = conn.execute(stmt).all()
+            if not page:
+                return
+            for block_index, n_rows, n_cols, data in page:
+                last_index = block_index
+                if start_s is None and end_s is None:
+                    rows = np.arange(n_rows)
+                else:
+                    t = trace.unpack_times(data, n_rows, n_cols)
+                    mask = np.ones(n_rows, dtype=bool)
+                    if start_s is not None:
+                        mask &= t >= start_s
+                    if end_s is not None:
+                        mask &= t < end_s
+                    rows = np.flatnonzero(mask)
+                n_in = rows.shape[0]
+                if every > 1:
+                    rows = rows[(-kept) % every::every]
+                kept += n_in
+                if rows.shape[0]:
+                    yield trace.unpack_rows(data, n_rows, n_cols, rows)
+            del page
+
+    # --- events -------------------------------------------------------------------------
+    def add_events(self, run_id: int, events: list[dict[str, Any]]) -> int:
+        """Store engine events ({t_s, kind, step, message, data}); returns how many."""
+        rows = []
+        for i, ev in enumerate(events):
+            unknown = set(ev) - EVENT_KEYS
+            if unknown:
+                raise ValueError(f"event {i}: unknown key(s) {', '.join(sorted(unknown))}")
+            if "t_s" not in ev or "kind" not in ev:
+                raise ValueError(f"event {i}: t_s and kind are required")
+            rows.append(Event(run_id=run_id, t_s=float(ev["t_s"]), kind=str(ev["kind"]),
+                              step=None if ev.get("step") is None else int(ev["step"]),
+                              message=str(ev.get("message", "")),
+                              data=ev.get("data") or None))
+        if not rows:
+            return 0
+        with self._session() as s, s.begin():
+            if s.get(Run, run_id) is None:
+                raise NotFound(f"no run {run_id}")
+            s.add_all(rows)
+        return len(rows)
+
+    def list_events(self, run_id: int) -> list[dict[str, Any]]:
+        """A run's events in time order."""
+        stmt = sa.select(Event).where(Event.run_id == run_id).order_by(Event.t_s, Event.id)
+        with self._session() as s:
+            return [_event_dict(e) for e in s.scalars(stmt)]
+
+    # --- results ------------------------------------------------------------------------
+    def set_results(self, run_id: int, figures: Any, stribeck_points: dict[str, Any] | None,
+                    stribeck_fit: dict[str, Any] | None,
+                    profile: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Store (or replace) a run's analysis. stribeck_points is
+        {"sliding_speed_m_s": [...], "friction_coefficient": [...]}."""
+        if stribeck_points is not None:
+            missing = {"sliding_speed_m_s", "friction_coefficient"} - set(stribeck_points)
+            if missing:
+                raise ValueError(f"stribeck_points lacks {', '.join(sorted(missing))}")
+        with self._session() as s, s.begin():
+            if s.get(Run, run_id) is None:
+                raise NotFound(f"no run {run_id}")
+            result = s.get(Result, run_id)
+            if result is None:
+                result = Result(run_id=run_id)
+                s.add(result)
+            result.figures = figures
+            result.stribeck_points = stribeck_points
+            result.stribeck_fit = stribeck_fit
+            result.profile = profile
+            s.flush()
+            s.refresh(result)  # what was stored (NaN -> null), not what was passed
+            return _result_dict(result)
+
+    def get_results(self, run_id: int) -> dict[str, Any] | None:
+        """A run's analysis, or None before set_results."""
+        with self._session() as s:
+            result = s.get(Result, run_id)
+            return None if result is None else _result_dict(result)
+
+    # --- profiles -----------------------------------------------------------------------
+    def save_profile(self, rig_key: str, run_id: int | None,
+                     body: dict[str, Any]) -> dict[str, Any]:
+        """Keep a disk profile recorded on rig `rig_key` (by run `run_id`)."""
+        with self._session() as s, s.begin():
+            if run_id is not None and s.get(Run, run_id) is None:
+                raise NotFound(f"no run {run_id}")
+            profile = Profile(rig_key=rig_key, run_id=run_id, body=body)
+            s.add(profile)
+            s.flush()
+            s.refresh(profile)
+            return _profile_dict(profile)
+
+    def latest_profile(self, rig_key: str) -> dict[str, Any] | None:
+        """The newest profile of a rig: the one a run with feedforward uses."""
+        stmt = (sa.select(Profile).where(Profile.rig_key == rig_key)
+                .order_by(Profile.created_at.desc(), Profile.id.desc()).limit(1))
+        with self._session() as s:
+            profile = s.scalars(stmt).first()
+            return None if profile is None else _profile_dict(profile)

@@ -1,0 +1,234 @@
+"""The console's REST API end to end: the app in `fast` pace on the simulated rig."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from controller.recipe import load_rig, validate_recipe
+from server.app import create_app
+from server.headless import ROW_FORMAT, write_run
+from server.storage import Store
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
+SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
+                                    {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
+                                    {"type": "lift_off"}]}
+LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
+                                  {"type": "disk_speed", "rpm": 100, "duration_s": 600}]}
+
+
+@pytest.fixture
+def client(tmp_path):
+    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "fast")
+    with TestClient(app) as c:
+        yield c
+
+
+def wait_status(client, run_id, statuses, timeout_s=120.0):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        run = client.get(f"/api/runs/{run_id}").json()
+        if run["status"] in statuses:
+            return run
+        time.sleep(0.05)
+    raise AssertionError(f"run {run_id} still {run['status']} after {timeout_s} s")
+
+
+def read_csv(text: str):
+    rows = list(csv.reader(io.StringIO(text)))
+    return rows[0], rows[1:]
+
+
+def test_example_recipe_runs_and_matches_the_headless_cli(client, tmp_path):
+    r = client.post("/api/runs", json={"recipe": EXAMPLE, "seed": 5})
+    assert r.status_code == 201, r.text
+    run = r.json()
+    assert run["status"] == "queued"
+    done = wait_status(client, run["id"], {"completed", "failed", "aborted"})
+    assert done["status"] == "completed", done["reason"]
+    header, rows = read_csv(client.get(f"/api/runs/{run['id']}/trace.csv").text)
+    t = [float(row[0]) for row in rows]
+    assert all(abs(b - a - 0.002) < 1e-9 for a, b in zip(t, t[1:], strict=False))  # no gap
+    rig = load_rig(None)
+    summary = write_run(validate_recipe(EXAMPLE, rig), rig, 5, tmp_path / "cli")
+    assert len(rows) == summary["samples"]
+    with open(tmp_path / "cli" / "trace.csv") as f:
+        cli_header, cli_rows = read_csv(f.read())
+    assert header == cli_header
+    # the same samples: stored as float32, so equal within float32 precision (7 digits)
+    # and printed to a column's decimals, where a float32 rounding can flip the last digit
+    api, cli = np.array(rows, dtype=float), np.array(cli_rows, dtype=float)
+    decimals = [int(f[2:-1]) if f.endswith("f") else 0 for f in ROW_FORMAT.strip().split(",")]
+    last_digit = np.array([10.0**-d for d in decimals])
+    both_nan = np.isnan(api) & np.isnan(cli)
+    err = np.where(both_nan, 0.0, np.abs(api - cli))
+    bad = err > 1.01 * last_digit + 1e-6 * np.abs(cli)
+    assert not bad.any(), (np.argwhere(bad)[:5], api[bad][:5], cli[bad][:5])
+    res = client.get(f"/api/runs/{run['id']}/results").json()
+    cli_steps = [s["figures"] for s in summary["steps"]]
+    assert [s["figures"] for s in res["figures"]] == json.loads(json.dumps(cli_steps))
+    stribeck = client.get(f"/api/runs/{run['id']}/stribeck.csv")
+    assert stribeck.status_code == 200
+    assert stribeck.text.splitlines()[0] == "sliding_speed_m_s,friction_coefficient"
+    assert len(stribeck.text.splitlines()) > 100
+    events = client.get(f"/api/runs/{run['id']}/events").json()
+    assert any(e["kind"] == "touchdown" for e in events)
+    part = client.get(f"/api/runs/{run['id']}/trace.csv",
+                      params={"start_s": 1.0, "end_s": 2.0, "every": 10})
+    assert len(read_csv(part.text)[1]) == 50
+
+
+def test_two_queued_runs_execute_in_order(client):
+    a = client.post("/api/runs", json={"recipe": SHORT, "seed": 1}).json()
+    b = client.post("/api/runs", json={"recipe": SHORT, "seed": 2}).json()
+    ra = wait_status(client, a["id"], {"completed"})
+    rb = wait_status(client, b["id"], {"completed"})
+    assert ra["ended_at"] <= rb["started_at"]
+
+
+def _lifted_and_stopped(client):
+    end = time.monotonic() + 30
+    while time.monotonic() < end:
+        rig = client.get("/api/rig").json()
+        s = rig["sample"]
+        if rig["active_run_id"] is None and s and abs(s["normal_force_n"]) < 2 and abs(
+                s["disk_speed_rpm"]) < 0.1:
+            return s
+        time.sleep(0.05)
+    raise AssertionError(f"rig not in the safe state: {rig}")
+
+
+def test_cancel_abort_and_emergency_stop(client):
+    long = client.post("/api/runs", json={"recipe": LONG}).json()
+    queued = client.post("/api/runs", json={"recipe": SHORT}).json()
+    wait_status(client, long["id"], {"running"})
+    cancelled = client.delete(f"/api/runs/{queued['id']}")
+    assert cancelled.status_code == 200 and cancelled.json()["status"] == "aborted"
+    assert client.delete(f"/api/runs/{long['id']}").status_code == 409  # running
+    time.sleep(0.5)
+    assert client.post(f"/api/runs/{long['id']}/abort").status_code == 200
+    ended = wait_status(client, long["id"], {"aborted"})
+    assert ended["status"] == "aborted"
+    _lifted_and_stopped(client)
+    trace = client.get(f"/api/runs/{long['id']}/trace.csv").text
+    assert len(trace.splitlines()) > 100  # the data so far is kept
+    # emergency stop: the active run aborts, the queue is cleared
+    first = client.post("/api/runs", json={"recipe": LONG}).json()
+    second = client.post("/api/runs", json={"recipe": SHORT}).json()
+    wait_status(client, first["id"], {"running"})
+    r = client.post("/api/estop")
+    assert r.status_code == 200 and second["id"] in r.json()["cleared_runs"]
+    assert wait_status(client, first["id"], {"aborted"})["status"] == "aborted"
+    assert client.get(f"/api/runs/{second['id']}").json()["status"] == "aborted"
+    _lifted_and_stopped(client)
+
+
+@pytest.mark.parametrize("recipe,field", [
+    ({"name": "n", "steps": [{"type": "touchdown", "force_n": -5}]}, "force_n"),
+    ({"name": "n", "steps": [{"type": "touchdown", "force_n": 5000}]}, "force_n"),
+    ({"name": "n", "steps": [{"type": "touchdown", "force_n": 100, "bogus": 1}]}, "steps"),
+    ({"name": "n", "steps": [{"type": "touchdown", "force_n": 100},
+                             {"type": "disk_speed", "rpm": 99999, "duration_s": 1}]}, "rpm"),
+])
+def test_bad_recipes_get_422_naming_the_field_and_store_nothing(client, recipe, field):
+    before = (client.get("/api/runs").json(), client.get("/api/recipes").json())
+    for url, body in (("/api/runs", {"recipe": recipe}), ("/api/recipes", recipe),
+                      ("/api/recipes/validate", recipe)):
+        r = client.post(url, json=body)
+        assert r.status_code == 422, (url, r.text)
+        assert any(field in ".".join(map(str, e["loc"])) for e in r.json()["detail"]), r.text
+    assert (client.get("/api/runs").json(), client.get("/api/recipes").json()) == before
+
+
+def test_nan_in_a_recipe_is_422(client):
+    body = '{"recipe": {"name": "n", "steps": [{"type": "touchdown", "force_n": NaN}]}}'
+    r = client.post("/api/runs", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422
+
+
+def test_recipes_crud_and_validate(client):
+    r = client.post("/api/recipes", json=SHORT)
+    assert r.status_code == 201
+    rid = r.json()["id"]
+    assert client.post("/api/recipes", json=SHORT).status_code == 409  # duplicate name
+    v = client.post("/api/recipes/validate", json=EXAMPLE).json()
+    assert 60 < v["estimated_duration_s"] < 80
+    renamed = dict(SHORT, name="short-2")
+    assert client.put(f"/api/recipes/{rid}", json=renamed).json()["name"] == "short-2"
+    run = client.post("/api/runs", json={"recipe_id": rid}).json()
+    assert run["recipe_name"] == "short-2"
+    assert client.delete(f"/api/recipes/{rid}").status_code == 204
+    assert client.get(f"/api/recipes/{rid}").status_code == 404
+    assert client.get(f"/api/runs/{run['id']}").json()["recipe_snapshot"]["name"] == "short-2"
+    assert client.get("/api/runs/99999").status_code == 404
+
+
+def test_rig_config_422_and_409_while_running(client):
+    r = client.put("/api/rig/config", json={"vertical": {"inertia_kgm2": -1}})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["vertical", "inertia_kgm2"]
+    assert "greater than 0" in r.json()["detail"][0]["msg"]
+    ok = client.put("/api/rig/config", json={"suspension": {"fitted": True}})
+    assert ok.status_code == 200
+    assert client.get("/api/tuning").json()["omega0_rad_s"] == pytest.approx(3.541, abs=1e-3)
+    run = client.post("/api/runs", json={"recipe": LONG}).json()
+    wait_status(client, run["id"], {"running"})
+    r = client.put("/api/rig/config", json={})
+    assert r.status_code == 409
+    client.post("/api/estop")
+    wait_status(client, run["id"], {"aborted"})
+
+
+def test_openapi_lists_the_endpoints(client):
+    paths = client.get("/openapi.json").json()["paths"]
+    for p in ("/api/health", "/api/rig", "/api/tuning", "/api/rig/config", "/api/recipes",
+              "/api/recipes/validate", "/api/runs", "/api/runs/{run_id}/abort", "/api/estop",
+              "/api/runs/{run_id}/trace.csv", "/api/runs/{run_id}/results",
+              "/api/runs/{run_id}/stribeck.csv", "/api/runs/{run_id}/events"):
+        assert p in paths
+
+
+@pytest.fixture
+def paced_client(tmp_path):
+    """5x real time: 2500 samples/s, which a live client must receive without a gap."""
+    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), 5.0)
+    with TestClient(app) as c:
+        yield c
+
+
+def test_live_stream_sends_every_sample_and_status(paced_client):
+    client = paced_client
+    with client.websocket_connect("/ws/live") as ws:
+        hello = ws.receive_json()
+        assert hello["columns"][:3] == ["run_id", "t_s", "step"]
+        run = client.post("/api/runs", json={"recipe": SHORT}).json()
+        mine: list[list] = []
+        statuses = []
+        frames = 0
+        seen_active = False
+        while not (seen_active and statuses[-1]["active_run_id"] is None):
+            msg = ws.receive_json()
+            if msg["type"] == "status":
+                statuses.append(msg)
+                seen_active = seen_active or msg["active_run_id"] == run["id"]
+            elif msg["type"] == "samples":
+                frames += 1
+                assert msg["skipped"] == 0
+                mine += [r for r in msg["rows"] if r[0] == run["id"]]
+    done = wait_status(client, run["id"], {"completed"})
+    assert any(s["active_run_id"] == run["id"] for s in statuses), statuses
+    assert {s["step_type"] for s in statuses} >= {"touchdown", "disk_speed"}
+    t = [r[1] for r in mine]
+    assert all(abs(b - a - 0.002) < 1e-9 for a, b in zip(t, t[1:], strict=False))
+    stored = client.get(f"/api/runs/{done['id']}/trace.csv").text.splitlines()
+    assert len(mine) == len(stored) - 1  # every sample of the run reached the client
+    assert frames >= 2

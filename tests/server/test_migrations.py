@@ -1,0 +1,171 @@
+"""Alembic: `upgrade head` on an empty database gives exactly the models' schema, from any CWD,
+through Store.upgrade() and through the alembic command line."""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import sqlalchemy as sa
+from alembic.autogenerate import compare_metadata
+from alembic.config import Config
+from alembic.runtime.migration import MigrationContext
+from alembic.script import ScriptDirectory
+
+from server.storage import Store
+from server.storage.db import ALEMBIC_INI, MIGRATIONS_DIR
+from server.storage.models import Base
+
+ROOT = Path(__file__).resolve().parents[2]
+TABLES = {"recipes", "runs", "trace_blocks", "events", "results", "profiles"}
+
+
+def _head() -> str:
+    cfg = Config(str(ROOT / "alembic.ini"))
+    return ScriptDirectory.from_config(cfg).get_current_head()
+
+
+def _diff(url: str, metadata: sa.MetaData = Base.metadata) -> list:
+    engine = sa.create_engine(url)
+    try:
+        with engine.connect() as conn:
+            mc = MigrationContext.configure(conn, opts={"compare_type": True})
+            return compare_metadata(mc, metadata)
+    finally:
+        engine.dispose()
+
+
+def _tables_and_version(url: str) -> tuple[set[str], list[str]]:
+    engine = sa.create_engine(url)
+    try:
+        with engine.connect() as conn:
+            tables = set(sa.inspect(conn).get_table_names())
+            versions = []
+            if "alembic_version" in tables:
+                versions = list(conn.exec_driver_sql("SELECT version_num FROM alembic_version")
+                                .scalars())
+        return tables, versions
+    finally:
+        engine.dispose()
+
+
+def _alembic(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "alembic", "-c", str(ROOT / "alembic.ini"), *args],
+        cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture
+def elsewhere(tmp_path: Path) -> Path:
+    """A working directory with no alembic.ini and no migrations/ in it."""
+    d = tmp_path / "elsewhere"
+    d.mkdir()
+    return d
+
+
+def test_the_store_finds_its_migrations_from_the_package_not_the_cwd():
+    assert ALEMBIC_INI == ROOT / "alembic.ini" and ALEMBIC_INI.is_file()
+    assert MIGRATIONS_DIR == ROOT / "migrations" and (MIGRATIONS_DIR / "env.py").is_file()
+
+
+def test_one_linear_history_with_a_single_head():
+    script = ScriptDirectory.from_config(Config(str(ROOT / "alembic.ini")))
+    assert len(script.get_heads()) == 1
+    revisions = list(script.walk_revisions())
+    assert revisions[-1].down_revision is None  # the initial revision
+
+
+def test_store_upgrade_on_an_empty_database_matches_the_models(tmp_path, elsewhere,
+                                                                monkeypatch):
+    monkeypatch.chdir(elsewhere)
+    url = f"sqlite:///{tmp_path / 'fresh.db'}"
+    store = Store(url)
+    store.upgrade()
+    store.upgrade()  # a second upgrade is a no-op, not an error
+    store.close()
+    tables, versions = _tables_and_version(url)
+    assert tables == TABLES | {"alembic_version"}
+    assert versions == [_head()]
+    assert _diff(url) == []
+    assert not (elsewhere / "data").exists()  # the Store's URL was used, not the default
+
+
+def test_the_comparison_is_not_vacuous(tmp_path):
+    """compare_metadata does see a difference when there is one (so [] above means equal)."""
+    url = f"sqlite:///{tmp_path / 'fresh.db'}"
+    with Store(url) as store:
+        store.upgrade()
+    extra = sa.MetaData()
+    for table in Base.metadata.tables.values():
+        table.to_metadata(extra)
+    sa.Table("not_migrated", extra, sa.Column("id", sa.Integer, primary_key=True))
+    extra.tables["runs"].append_column(sa.Column("operator", sa.String(40)))
+    diff = _diff(url, extra)
+    kinds = sorted(d[0] for d in diff if isinstance(d, tuple))
+    assert kinds == ["add_column", "add_table"]
+
+
+def test_alembic_cli_from_another_cwd_upgrades_checks_and_downgrades(tmp_path, elsewhere):
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    up = _alembic("-x", f"url={url}", "upgrade", "head", cwd=elsewhere)
+    assert up.returncode == 0, up.stderr
+    tables, versions = _tables_and_version(url)
+    assert tables == TABLES | {"alembic_version"}
+    assert versions == [_head()]
+    assert _diff(url) == []
+    check = _alembic("-x", f"url={url}", "check", cwd=elsewhere)
+    assert check.returncode == 0, check.stderr
+    assert "No new upgrade operations detected" in check.stdout + check.stderr
+
+    down = _alembic("-x", f"url={url}", "downgrade", "base", cwd=elsewhere)
+    assert down.returncode == 0, down.stderr
+    tables, versions = _tables_and_version(url)
+    assert tables == {"alembic_version"} and versions == []
+    again = _alembic("-x", f"url={url}", "upgrade", "head", cwd=elsewhere)
+    assert again.returncode == 0, again.stderr
+    assert _diff(url) == []
+
+
+def test_alembic_cli_default_url_is_data_tribo_db_under_the_cwd(elsewhere):
+    up = _alembic("upgrade", "head", cwd=elsewhere)
+    assert up.returncode == 0, up.stderr
+    db = elsewhere / "data" / "tribo.db"
+    assert db.is_file()
+    assert _diff(f"sqlite:///{db}") == []
+
+
+def test_the_cli_leaves_a_wal_database(tmp_path, elsewhere):
+    db = tmp_path / "wal.db"
+    assert _alembic("-x", f"url=sqlite:///{db}", "upgrade", "head", cwd=elsewhere).returncode == 0
+    engine = sa.create_engine(f"sqlite:///{db}")  # plain engine: no connect event of ours
+    with engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+    engine.dispose()
+
+
+def test_offline_sql_names_every_table(elsewhere):
+    sql = _alembic("-x", "url=sqlite:///unused.db", "upgrade", "head", "--sql", cwd=elsewhere)
+    assert sql.returncode == 0, sql.stderr
+    for table in TABLES:
+        assert f"CREATE TABLE {table} " in sql.stdout
+    assert not (elsewhere / "unused.db").exists()
+
+
+def test_in_memory_store_is_migrated_in_place():
+    """Store.upgrade() hands its own connection to env.py: the same in-memory database."""
+    with Store("sqlite://") as store:
+        store.upgrade()
+        recipe = store.create_recipe("in-memory", {"steps": []})
+        assert store.get_recipe(recipe["id"])["name"] == "in-memory"
+
+
+def test_store_upgrade_leaves_the_applications_logging_alone(tmp_path):
+    app_log = logging.getLogger("tribo.test.app")
+    root_level = logging.getLogger().level
+    with Store(f"sqlite:///{tmp_path / 'log.db'}") as store:
+        store.upgrade()
+    assert app_log.disabled is False
+    assert logging.getLogger().level == root_level
