@@ -232,3 +232,18 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
     stored = client.get(f"/api/runs/{done['id']}/trace.csv").text.splitlines()
     assert len(mine) == len(stored) - 1  # every sample of the run reached the client
     assert frames >= 2
+
+
+@pytest.mark.parametrize("body,loc", [
+    ('{"vertical": {"inertia_kgm2": NaN}}', ["vertical", "inertia_kgm2"]),
+    ('{"vertical": {"inertia_kgm2": -2e-4}}', ["vertical", "inertia_kgm2"]),
+    ('{"suspension": {"damping_ratio": 1.5}}', ["suspension", "damping_ratio"]),
+    ('{"disk": {"track_radius_m": 0.1, "radius": 3}}', ["disk", "radius"]),
+    ('{"load_cell": {"noise_n": 1e9}}', ["load_cell", "noise_n"]),
+])
+def test_bad_rig_configs_get_422_naming_the_field_and_change_nothing(client, body, loc):
+    before = client.get("/api/rig").json()["rig"]
+    r = client.put("/api/rig/config", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == loc
+    assert client.get("/api/rig").json()["rig"] == before
