@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from controller.recipe import load_rig
+from server.json_ready import json_ready
 
 __all__ = [
     "Abort",
@@ -166,17 +167,6 @@ def parse_pace(pace: str | float) -> float | None:
     if not (math.isfinite(factor) and factor > 0):
         raise ValueError(f"a pace factor must be a positive number, got {pace!r}")
     return factor
-
-
-def _finite(obj: Any) -> Any:
-    """NaN and infinities become None (messages are JSON-ready), tuples become lists."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 # --------------------------------------------------------------------------- framing
@@ -367,7 +357,7 @@ class _ControlLoop:
         if len(events) > self._events_sent:
             for event in events[self._events_sent:]:
                 self.out.put({"type": "event", "run_id": self.run_id,
-                              **_finite(event.as_dict())})
+                              **json_ready(event.as_dict())})
             self._events_sent = len(events)
 
     def _publish_state(self, force: bool = False) -> None:
@@ -381,7 +371,7 @@ class _ControlLoop:
     def _send_timing(self) -> None:
         p50, p99, mx = self.stats.figures()
         _, work_p99, work_max = self.work.figures()
-        self.out.put(_finite({
+        self.out.put(json_ready({
             "type": "timing", "p50_ms": p50, "p99_ms": p99, "max_ms": mx,
             "missed": self.missed, "periods": self.periods, "fifo": self.fifo,
             "pace": self.pace, "window": min(self.stats.n, self.stats.window),
@@ -405,7 +395,7 @@ class _ControlLoop:
         engine = self.engine
         ctx = engine.ctx
         truth = engine.plant.truth()
-        self.out.put(_finite({
+        self.out.put(json_ready({
             "type": "run_ended", "run_id": self.run_id, "status": engine.status,
             "reason": engine.reason, "summary": engine.summary(),
             "profile": ctx.profile.as_dict() if ctx.profile is not None else None,
@@ -497,7 +487,7 @@ class _ControlLoop:
         self._row_run_id = float(cmd.run_id)
         self._events_sent = 0
         self.out.put({"type": "run_started", "run_id": cmd.run_id,
-                      "tuning": _finite(engine.tuning.as_dict())})
+                      "tuning": json_ready(engine.tuning.as_dict())})
         self._forward_events()
 
     # --- watchdog ----------------------------------------------------------------------

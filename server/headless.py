@@ -8,12 +8,12 @@ memory stays flat however long the recipe runs.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 from controller.config import RigConfig
 from controller.engine import TRACE_COLUMNS, Engine
 from controller.recipe import Recipe
+from server.json_ready import json_ready
 
 # Fixed decimals per column: 2 ms time steps exactly, forces to 1 mN, position to 1 nm.
 ROW_FORMAT = ",".join(
@@ -71,16 +71,5 @@ def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path) -> dict:
             f.write("sliding_speed_m_s,friction_coefficient\n")
             for v, mu in zip(curve.sliding_speed_m_s, curve.friction_coefficient, strict=True):
                 f.write(f"{v:.6f},{mu:.6f}\n")
-    (out_dir / "summary.json").write_text(json.dumps(_finite(summary), indent=2) + "\n")
+    (out_dir / "summary.json").write_text(json.dumps(json_ready(summary), indent=2) + "\n")
     return summary
-
-
-def _finite(obj):
-    """JSON has no NaN: a figure that could not be computed is null."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
