@@ -14,6 +14,7 @@ import math
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from controller.engine import TRACE_COLUMNS
+from server.control_process import parse_pace
 
 FRAME_S = 0.04  # 25 frames/s
 MAX_BATCH_ROWS = 1000  # 2 s of samples: more than that and the client is skipped ahead
@@ -46,8 +47,11 @@ async def live(ws: WebSocket) -> None:
     ring = console.ring
     cursor = ring.count
     version = None
-    await ws.send_text(json.dumps({"type": "hello", "columns": ["run_id", *TRACE_COLUMNS],
-                                   "period_s": console.rig.sampling.period_s}))
+    period_s = console.rig.sampling.period_s
+    factor = parse_pace(console.pace)
+    await ws.send_text(json.dumps({
+        "type": "hello", "columns": ["run_id", *TRACE_COLUMNS], "period_s": period_s,
+        "wall_period_s": period_s / factor if factor else None}))
     try:
         while True:
             # the version is read before the ring: the rows of a run are in the ring before
@@ -58,8 +62,12 @@ async def live(ws: WebSocket) -> None:
                 dropped += len(rows) - MAX_BATCH_ROWS
                 rows = rows[-MAX_BATCH_ROWS:]
             if len(rows):
-                await ws.send_text(json.dumps({"type": "samples", "skipped": dropped,
-                                               "rows": _clean(rows[:, 1:].tolist())}))
+                # dating: the newest row was written at newest_wall_s, and row i is
+                # (newest_seq - seq_i) periods of wall time older (in paced modes)
+                await ws.send_text(json.dumps({
+                    "type": "samples", "skipped": dropped, "newest_seq": int(rows[-1, 0]),
+                    "first_seq": int(rows[0, 0]), "newest_wall_s": ring.newest_wall_time_s(),
+                    "rows": _clean(rows[:, 1:].tolist())}))
             if seen != version:
                 version = seen
                 await ws.send_text(json.dumps(status_frame(console)))

@@ -13,7 +13,8 @@ re-checks the count after copying (rows overwritten meanwhile are dropped and co
 Stores are ordered on x86-64 (the row is written before the count), which is what the
 re-check relies on.
 
-Layout: a 64-byte header of uint64 ``[magic, version, capacity, width, count, 0, 0, 0]``,
+Layout: a 64-byte header of uint64 ``[magic, version, capacity, width, count, wall, 0, 0]``
+(wall: the float64 bits of the Unix time of the newest write, to date live samples),
 then ``capacity`` rows of ``width`` float64. Attaching reads the layout from the header, so
 a reader needs only numpy (the controller, with its numba and scipy imports, is loaded
 only to create a ring or to name its columns: `RING_COLUMNS`).
@@ -22,6 +23,7 @@ only to create a ring or to name its columns: `RING_COLUMNS`).
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Sequence
 from multiprocessing import resource_tracker
 from multiprocessing.shared_memory import SharedMemory
@@ -39,7 +41,7 @@ DEFAULT_CAPACITY = 65536
 HEADER_BYTES = 64
 _MAGIC = 0x474E_4952_4F42_4952  # b"RIBORING" read as a little-endian uint64
 _VERSION = 1
-_H_MAGIC, _H_VERSION, _H_CAPACITY, _H_WIDTH, _H_COUNT = range(5)
+_H_MAGIC, _H_VERSION, _H_CAPACITY, _H_WIDTH, _H_COUNT, _H_WALL = range(6)
 
 
 def _ring_columns() -> tuple[str, ...]:
@@ -122,6 +124,7 @@ class SampleRing:
         self.width = width
         self._header = header
         self._count_view = header[_H_COUNT:_H_COUNT + 1]
+        self._wall_view = header[_H_WALL:_H_WALL + 1].view(np.float64)
         self._data = np.ndarray((capacity, width), np.float64, self._shm.buf, HEADER_BYTES)
         self._next = int(header[_H_COUNT])  # the writer's own count (one writer only)
 
@@ -156,6 +159,7 @@ class SampleRing:
         dest[0] = seq
         self._next = seq + 1
         self._count_view[0] = seq + 1  # publish after the row is complete
+        self._wall_view[0] = time.time()
         return seq
 
     # --- readers ---------------------------------------------------------------------
@@ -188,6 +192,10 @@ class SampleRing:
                 rows = rows[lost:].copy()
                 dropped += lost
         return rows, count, dropped
+
+    def newest_wall_time_s(self) -> float:
+        """Unix time at which the newest row was written (0 before the first)."""
+        return float(self._wall_view[0])
 
     def latest(self) -> np.ndarray | None:
         """A copy of the newest row, or None before the first write."""
