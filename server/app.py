@@ -23,8 +23,11 @@ from controller.tuning import TuningInfeasibleError, tune
 from server.console import ConflictError, Console
 from server.headless import ROW_FORMAT
 from server.live import router as live_router
+from server.rig_view import RigView
 from server.storage import Store
 from server.storage.errors import Conflict, InvalidTransition, NotFound
+from server.viser_relay import viser_router
+from server.web import mount_web
 
 RunStatus = Literal["queued", "running", "completed", "aborted", "failed", "interrupted"]
 
@@ -104,7 +107,10 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
     async def lifespan(app: FastAPI):
         store.upgrade()
         console.start()
+        app.state.rig_view = RigView(console.latest_sample, lambda: console.rig)
+        app.state.rig_view.start()
         yield
+        app.state.rig_view.stop()  # before the console: its thread reads the ring
         console.stop()
 
     app = FastAPI(title="tribo console", version="0.1.0", lifespan=lifespan,
@@ -113,6 +119,8 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
                   "at a time in queue order; every sample is stored and downloadable.")
     app.state.console = console
     app.include_router(live_router)
+    app.include_router(viser_router(lambda: app.state.rig_view.port,
+                                    info=lambda: app.state.rig_view.info()))
 
     @app.exception_handler(NotFound)
     async def not_found(request: Request, exc: NotFound):
@@ -320,4 +328,5 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
         get_run_or_404(run_id)
         return store.list_events(run_id)
 
+    mount_web(app)  # last: the dashboard at / must not shadow /api, /ws or /viser
     return app

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import threading
 import time
 from datetime import UTC, datetime
@@ -21,7 +22,14 @@ import numpy as np
 from controller.config import RigConfig
 from controller.engine import TRACE_COLUMNS
 from controller.recipe import Recipe, load_rig
-from server.control_process import Abort, ControlProcess, EmergencyStop, SetRig, StartRun
+from server.control_process import (
+    CONTROL_CPU,
+    Abort,
+    ControlProcess,
+    EmergencyStop,
+    SetRig,
+    StartRun,
+)
 from server.ring import SampleRing
 from server.storage import Store
 
@@ -39,6 +47,17 @@ def rig_key(rig: RigConfig) -> str:
     """Which rig a disk profile belongs to: a hash of its full configuration."""
     text = json.dumps(rig.model_dump(mode="json"), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _leave_control_cpu() -> None:
+    """Keep the server's threads (recorder, streaming, 3D view) off the control loop's CPU
+    where the OS allows: they must never delay a period. Children inherit it."""
+    try:
+        cpus = os.sched_getaffinity(0) - {CONTROL_CPU}
+        if cpus:
+            os.sched_setaffinity(0, cpus)
+    except (AttributeError, OSError):
+        pass
 
 
 def _now() -> str:
@@ -102,6 +121,7 @@ class Console:
         self.control.start()
         if not self.control.wait_ready(timeout=60.0):
             raise RuntimeError("the control process did not come up within 60 s")
+        _leave_control_cpu()
         self._thread = threading.Thread(target=self._loop, name="tribo-supervisor", daemon=True)
         self._thread.start()
 

@@ -1,0 +1,515 @@
+"""3D view of the rig with viser, fed from the sample ring at 30 Hz (server process only).
+
+`RigView` owns a `viser.ViserServer` bound to 127.0.0.1 (on a free port by default; its
+HTTP and WebSocket are relayed under the console's own port by `server.viser_relay`) and
+a scene of the pin-on-disk rig in metres, z up, the disk's top face at z = 0 and its axis
+on the z axis:
+
+- the disk (a cylinder with a radial index stripe, so its turning shows) rotated to the
+  measured `disk_angle_deg` about +z, and its wear track (a ring at
+  `rig.disk.track_radius_m`) on its top face;
+- the specimen carrier (a box) above the track, moved by the measured
+  `carrier_position_mm` with the vertical motion scaled up (`vertical_scale`: ×200 by
+  default, 50 µm of travel = 1 cm in the scene; the scale is printed in the scene and the
+  GUI);
+- under the carrier, the specimen holder and pin, hanging from three leaf springs (thin
+  boxes, shown only when `rig.suspension.fitted`) or from a rigid adapter; the link
+  shortens by the compliance estimated from the measured force (F / effective stiffness,
+  to the same vertical scale) and the pin never goes below the disk surface;
+- the normal force arrow (a cylinder and a cone pointing down at the contact, beside the
+  specimen): 1 cm per 20 N, green while |normal_force_n - normal_force_ref_n| <= 5 N,
+  through yellow to red at 50 N.
+
+Horizontal sizes are to scale (track radius); only vertical motion is magnified. Every
+value shown is measured or commanded, as in the trace. `update(sample, rig)` is the pure
+scene update (tests call it directly); `start()` runs it at 30 Hz from `get_sample()` in
+a daemon thread, and it is never called from the control process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import viser
+
+from controller.config import RigConfig
+
+log = logging.getLogger("tribo.rig_view")
+
+__all__ = ["FORCE_SCALE_M_PER_N", "RigView", "auto_vertical_scale", "force_error_color"]
+
+UPDATE_HZ = 30.0
+READOUT_EVERY = 6
+"""The GUI's text readout is refreshed every 6th update (5 Hz at 30 Hz)."""
+
+FORCE_SCALE_M_PER_N = 0.01 / 20.0
+"""Length of the normal force arrow: 1 cm per 20 N."""
+FORCE_ERROR_OK_N = 5.0
+"""Force error (|measured - reference|) up to which the arrow is green."""
+FORCE_ERROR_BAD_N = 50.0
+"""Force error from which the arrow is red (yellow half way)."""
+MIN_ARROW_FORCE_N = 0.5
+"""Below this the arrow is hidden (no load)."""
+
+VERTICAL_SCALES = (500.0, 200.0, 100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0)
+"""Scene metres per metre of vertical travel the view chooses from."""
+DEFAULT_VERTICAL_SCALE = 200.0
+"""50 µm of travel = 1 cm in the scene."""
+DESIGN_FORCE_N = 500.0
+"""Force whose compliance the automatic vertical scale fits into the link."""
+MAX_GAP_DISPLAY_M = 0.15
+"""The automatic scale keeps the scaled start gap below this."""
+
+GREEN = (40, 180, 70)
+YELLOW = (240, 200, 30)
+RED = (220, 40, 40)
+
+# geometry (m)
+DISK_THICKNESS = 0.015
+TRACK_WIDTH = 0.008
+PIN_RADIUS = 0.004
+PIN_LENGTH = 0.025
+HOLDER = (0.036, 0.036, 0.012)
+LINK_LENGTH = 0.04
+CARRIER = (0.07, 0.06, 0.04)
+SPRING_RADIUS = 0.022
+SPRING = (0.014, 0.0015)  # width (tangential), thickness (radial); height = link length
+ARROW_OFFSET_Y = -0.055
+ARROW_SHAFT_RADIUS = 0.003
+ARROW_HEAD_RADIUS = 0.008
+ARROW_HEAD_LENGTH = 0.015
+_STACK = PIN_LENGTH + HOLDER[2] + LINK_LENGTH + CARRIER[2] / 2
+"""Pin tip to carrier centre, unloaded."""
+
+
+def _q(x: float) -> float:
+    """Scene lengths are sent to 0.01 mm: finer changes are invisible and cost messages."""
+    return round(x, 5)
+
+
+def _finite(value: Any, default: float = 0.0) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return v if math.isfinite(v) else default
+
+
+def _lerp(a: tuple[int, int, int], b: tuple[int, int, int], t: float) -> tuple[int, int, int]:
+    return tuple(int(round(x + (y - x) * t)) for x, y in zip(a, b, strict=True))  # type: ignore
+
+
+def force_error_color(error_n: float) -> tuple[int, int, int]:
+    """Green up to 5 N of force error, yellow at 27.5 N, red from 50 N."""
+    e = abs(_finite(error_n))
+    if e <= FORCE_ERROR_OK_N:
+        return GREEN
+    t = min(1.0, (e - FORCE_ERROR_OK_N) / (FORCE_ERROR_BAD_N - FORCE_ERROR_OK_N))
+    return _lerp(GREEN, YELLOW, 2 * t) if t < 0.5 else _lerp(YELLOW, RED, 2 * t - 1)
+
+
+def auto_vertical_scale(rig: RigConfig) -> float:
+    """The largest scale (≤ ×200) that keeps the start gap within 15 cm and the compliance
+    at 500 N within 80 % of the link: ×200 on the reference rig, ×5 with the leaf springs
+    (whose 5 mm at 500 N would otherwise not fit)."""
+    gap_m = max(rig.vertical.initial_gap_mm, rig.vertical.lift_height_mm) * 1e-3
+    compliance_m = DESIGN_FORCE_N / rig.effective_stiffness_n_per_m
+    for s in VERTICAL_SCALES:
+        if s > DEFAULT_VERTICAL_SCALE:
+            continue
+        if gap_m * s <= MAX_GAP_DISPLAY_M and compliance_m * s <= 0.8 * LINK_LENGTH:
+            return s
+    return VERTICAL_SCALES[-1]
+
+
+def _scale_text(scale: float) -> str:
+    real_um = 0.01 / scale * 1e6
+    real = f"{real_um:g} µm" if real_um < 1000 else f"{real_um / 1000:g} mm"
+    return f"vertical ×{scale:g}: {real} = 1 cm"
+
+
+def _z_quaternion(angle_deg: float) -> tuple[float, float, float, float]:
+    half = math.radians(angle_deg) / 2
+    return (math.cos(half), 0.0, 0.0, math.sin(half))
+
+
+def _annulus(r_in: float, r_out: float, n: int = 128) -> tuple[np.ndarray, np.ndarray]:
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    c, s = np.cos(a), np.sin(a)
+    verts = np.concatenate([np.stack([r_in * c, r_in * s, np.zeros(n)], 1),
+                            np.stack([r_out * c, r_out * s, np.zeros(n)], 1)]).astype(np.float32)
+    i = np.arange(n)
+    j = (i + 1) % n
+    faces = np.concatenate([np.stack([i, n + i, n + j], 1), np.stack([i, n + j, j], 1)])
+    return verts, faces.astype(np.uint32)
+
+
+def _unit_cone(n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """Apex at the origin, base of radius 1 at z = 1 (scale it to (r, r, length))."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a), np.ones(n)], 1)
+    verts = np.concatenate([[[0.0, 0.0, 0.0]], ring, [[0.0, 0.0, 1.0]]]).astype(np.float32)
+    i = np.arange(n) + 1
+    j = (np.arange(n) + 1) % n + 1
+    side = np.stack([np.zeros(n, int), j, i], 1)
+    base = np.stack([np.full(n, n + 1), i, j], 1)
+    return verts, np.concatenate([side, base]).astype(np.uint32)
+
+
+@dataclass(frozen=True)
+class ForceArrow:
+    """The normal force arrow: `frame` sits at the arrow's tip (on the disk surface),
+    `head` is the cone (apex at the frame, scale (r, r, length)), `shaft` the cylinder
+    above it (height = shaft length). Total length = head.scale[2] + shaft.height."""
+
+    frame: viser.FrameHandle
+    shaft: viser.CylinderHandle
+    head: viser.MeshHandle
+
+    @property
+    def length_m(self) -> float:
+        if not self.frame.visible:
+            return 0.0
+        return float(self.head.scale[2]) + float(self.shaft.height)  # type: ignore[index]
+
+    @property
+    def color(self) -> tuple[int, int, int]:
+        return tuple(self.shaft.color)  # type: ignore[return-value]
+
+
+class RigView:
+    """The rig's 3D scene on its own viser server, updated from the newest sample.
+
+    The viser server starts when the view is built (so the scene exists and `update` can be
+    called right away); `start()` adds the 30 Hz update thread, `stop()` ends both.
+    """
+
+    def __init__(self, get_sample: Callable[[], Mapping[str, float] | None],
+                 get_rig: Callable[[], RigConfig], *, host: str = "127.0.0.1",
+                 port: int = 0, vertical_scale: float | None = None,
+                 update_hz: float = UPDATE_HZ) -> None:
+        self._get_sample = get_sample
+        self._get_rig = get_rig
+        self._fixed_scale = vertical_scale
+        self.update_hz = update_hz
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_sample: dict[str, float] = {}
+        self._layout_key: tuple | None = None
+        self._scale = vertical_scale or DEFAULT_VERTICAL_SCALE
+        self._track_key: float | None = None
+        self.updates = 0
+        self.update_errors = 0
+        self._rate_window: list[float] = []
+        self._busy_s = 0.0
+        self._sent: dict[tuple[int, str], Any] = {}
+        self._stopped = False
+
+        # viser prints a banner with its own address even when not verbose; the operator's
+        # address is the console's /viser/, so the banner is swallowed
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server = viser.ViserServer(host=host, port=port, label="tribo rig",
+                                            verbose=False)
+        log.info("3D rig view: viser on %s:%d", host, self.server.get_port())
+        self._build_scene()
+        self.update({}, get_rig())
+
+    # --- life cycle ---------------------------------------------------------------------
+    @property
+    def port(self) -> int:
+        """The port viser actually bound (it silently moves on when the one asked is busy)."""
+        return self.server.get_port()
+
+    @property
+    def client_count(self) -> int:
+        return len(self.server.get_clients())
+
+    def start(self) -> None:
+        """Start the 30 Hz update thread (once; after `stop` the view cannot restart)."""
+        if self._stopped:
+            raise RuntimeError("the rig view was stopped")
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="tribo-rig-view", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """End the update thread and the viser server (idempotent; the view is done)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+            self._thread = None
+        with self._lock:
+            if self._stopped:
+                return
+            self._stopped = True
+        self.server.stop()
+
+    def _loop(self) -> None:
+        period = 1.0 / self.update_hz
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            try:
+                sample = self._get_sample()
+                if sample is not None:
+                    self.update(sample, self._get_rig())
+            except Exception:  # the view must never take the server down
+                self.update_errors += 1
+                if self.update_errors <= 3:
+                    log.exception("rig view update failed")
+            t1 = time.monotonic()
+            self._busy_s += t1 - t0
+            self._rate_window.append(t1)
+            if len(self._rate_window) > 64:
+                del self._rate_window[:-64]
+            next_t += period
+            if next_t < t1:  # fell behind (e.g. the machine was suspended): skip ahead
+                next_t = t1 + period
+            self._stop.wait(next_t - t1)
+
+    def info(self) -> dict[str, Any]:
+        """Port, connected viser clients and the update loop's figures (for the API)."""
+        w = self._rate_window
+        rate = (len(w) - 1) / (w[-1] - w[0]) if len(w) > 1 and w[-1] > w[0] else 0.0
+        return {"port": self.port, "clients": self.client_count,
+                "running": self._thread is not None and self._thread.is_alive(),
+                "updates": self.updates, "update_rate_hz": round(rate, 2),
+                "update_busy_s": round(self._busy_s, 3),
+                "vertical_scale": self._scale, "vertical_scale_text": _scale_text(self._scale),
+                "force_scale_m_per_n": FORCE_SCALE_M_PER_N}
+
+    # --- read-only views of the scene (tests) -------------------------------------------
+    @property
+    def disk_handle(self) -> viser.CylinderHandle:
+        return self._disk
+
+    @property
+    def track_handle(self) -> viser.MeshHandle:
+        return self._track
+
+    @property
+    def carrier_handle(self) -> viser.BoxHandle:
+        return self._carrier
+
+    @property
+    def specimen_handle(self) -> viser.BoxHandle:
+        """The specimen holder (the pin is its child)."""
+        return self._holder
+
+    @property
+    def arrow_handle(self) -> ForceArrow:
+        return self._arrow
+
+    @property
+    def springs_handles(self) -> tuple[viser.BoxHandle, ...]:
+        return self._springs
+
+    @property
+    def scale_label_handle(self) -> viser.LabelHandle:
+        return self._scale_label
+
+    @property
+    def vertical_scale(self) -> float:
+        """Scene metres per metre of vertical travel."""
+        return self._scale
+
+    def set_vertical_scale(self, scale: float | None) -> None:
+        """Fix the vertical scale (scene m per m of travel), or None for the automatic one.
+        The GUI's "Vertical scale" dropdown calls this; it applies to every viewer."""
+        if scale is not None and not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"vertical scale must be positive, got {scale}")
+        with self._lock:
+            self._fixed_scale = scale
+            self.update(self._last_sample, self._get_rig())
+
+    # --- scene --------------------------------------------------------------------------
+    def _build_scene(self) -> None:
+        s = self.server
+        s.scene.set_up_direction("+z")
+        s.scene.add_grid("/grid", width=0.6, height=0.6, cell_size=0.05,
+                         position=(0.0, 0.0, -DISK_THICKNESS - 0.06))
+        s.scene.add_cylinder("/rig/spindle", radius=0.02, height=0.06, color=(120, 120, 130),
+                             position=(0.0, 0.0, -DISK_THICKNESS - 0.03))
+        self._disk = s.scene.add_cylinder("/rig/disk", radius=0.14, height=DISK_THICKNESS,
+                                          color=(170, 175, 185), radial_segments=96,
+                                          position=(0.0, 0.0, -DISK_THICKNESS / 2))
+        self._mark = s.scene.add_box("/rig/disk/index_mark", color=(40, 60, 140),
+                                     dimensions=(0.1, 0.006, 0.001))
+        verts, faces = _annulus(0.096, 0.104)
+        self._track = s.scene.add_mesh_simple("/rig/disk/wear_track", verts, faces,
+                                              color=(90, 70, 55), side="double",
+                                              position=(0.0, 0.0, DISK_THICKNESS / 2 + 3e-4))
+        self._carrier = s.scene.add_box("/rig/carrier", color=(70, 110, 170),
+                                        dimensions=CARRIER)
+        self._holder = s.scene.add_box("/rig/carrier/holder", color=(150, 150, 160),
+                                       dimensions=HOLDER)
+        s.scene.add_cylinder("/rig/carrier/holder/pin", radius=PIN_RADIUS, height=PIN_LENGTH,
+                             color=(200, 150, 60),
+                             position=(0.0, 0.0, -HOLDER[2] / 2 - PIN_LENGTH / 2))
+        self._adapter = s.scene.add_cylinder("/rig/carrier/adapter", radius=0.006,
+                                             height=LINK_LENGTH, color=(110, 110, 120))
+        springs = []
+        for k in range(3):
+            a = 2 * math.pi * k / 3 + math.pi / 2
+            springs.append(s.scene.add_box(
+                f"/rig/carrier/leaf_spring_{k}", color=(210, 210, 220),
+                dimensions=(SPRING[0], SPRING[1], LINK_LENGTH),
+                wxyz=_z_quaternion(math.degrees(a) + 90.0),
+                position=(SPRING_RADIUS * math.cos(a), SPRING_RADIUS * math.sin(a), 0.0)))
+        self._springs = tuple(springs)
+        self._spring_xy = tuple((float(h.position[0]), float(h.position[1])) for h in springs)
+        frame = s.scene.add_frame("/rig/normal_force", show_axes=False)
+        shaft = s.scene.add_cylinder("/rig/normal_force/shaft", radius=ARROW_SHAFT_RADIUS,
+                                     height=0.05, color=GREEN)
+        cone_v, cone_f = _unit_cone()
+        head = s.scene.add_mesh_simple("/rig/normal_force/head", cone_v, cone_f, color=GREEN,
+                                       scale=(ARROW_HEAD_RADIUS, ARROW_HEAD_RADIUS,
+                                              ARROW_HEAD_LENGTH))
+        self._arrow = ForceArrow(frame, shaft, head)
+        self._scale_label = s.scene.add_label("/rig/scale_label", "", anchor="bottom-left")
+        s.scene.add_label("/rig/normal_force/label", "normal force (1 cm = 20 N)",
+                          anchor="center-left", position=(0.012, 0.0, 0.02))
+
+        with s.gui.add_folder("Rig view"):
+            self._gui_readout = s.gui.add_markdown("")
+            self._gui_scale = s.gui.add_markdown("")
+            options = ["auto", *[f"×{v:g}" for v in VERTICAL_SCALES]]
+            initial = "auto" if self._fixed_scale is None else f"×{self._fixed_scale:g}"
+            if initial not in options:
+                options.append(initial)
+            self._gui_scale_choice = s.gui.add_dropdown(
+                "Vertical scale", options, initial_value=initial,
+                hint="Vertical motion is magnified; horizontal sizes are to scale.")
+
+        @self._gui_scale_choice.on_update
+        def _(_event) -> None:
+            value = self._gui_scale_choice.value
+            self.set_vertical_scale(None if value == "auto" else float(value.lstrip("×")))
+
+        s.initial_camera.position = (0.32, -0.34, 0.22)
+        s.initial_camera.look_at = (0.07, 0.0, 0.05)
+        s.initial_camera.up = (0.0, 0.0, 1.0)
+
+    def _layout(self, rig: RigConfig) -> None:
+        """Static geometry that depends on the rig (and the vertical scale)."""
+        r_t = rig.disk.track_radius_m
+        fitted = rig.suspension.fitted
+        self._scale = self._fixed_scale or auto_vertical_scale(rig)
+        r_disk = max(r_t + 0.04, r_t * 1.3)
+        self._disk.radius = r_disk
+        self._mark.dimensions = (r_disk * 0.9, 0.006, 0.001)
+        self._mark.position = (r_disk * 0.45, 0.0, DISK_THICKNESS / 2 + 5e-4)
+        if self._track_key != r_t:
+            verts, faces = _annulus(max(1e-4, r_t - TRACK_WIDTH / 2), r_t + TRACK_WIDTH / 2)
+            self._track.vertices = verts
+            self._track.faces = faces
+            self._track_key = r_t
+        for spring in self._springs:
+            spring.visible = fitted
+        self._adapter.visible = not fitted
+        self._arrow.frame.position = (r_t, ARROW_OFFSET_Y, 0.0)
+        text = _scale_text(self._scale)
+        self._scale_label.text = f"{text} · force 1 cm = 20 N"
+        home_z = rig.vertical.initial_gap_mm * 1e-3 * self._scale + _STACK  # carrier at rest
+        self._scale_label.position = (r_t + CARRIER[0] / 2 + 0.01, 0.0,
+                                      home_z + CARRIER[2] / 2)
+        self._gui_scale.content = (
+            f"**Scales**: {text} (horizontal to scale); normal force arrow 1 cm = 20 N, "
+            f"green within {FORCE_ERROR_OK_N:g} N of the reference, red beyond "
+            f"{FORCE_ERROR_BAD_N:g} N. Leaf springs: "
+            f"{'fitted' if fitted else 'not fitted'}.")
+
+    def update(self, sample: Mapping[str, float], rig: RigConfig) -> None:
+        """Set the scene from one sample (TRACE_COLUMNS keys; missing or NaN values count
+        as 0) and the rig's configuration. Pure scene update: no thread, no clock."""
+        with self._lock:
+            if self._stopped:
+                return
+            self._last_sample = dict(sample)
+            key = (rig.disk.track_radius_m, rig.suspension.fitted,
+                   rig.vertical.initial_gap_mm, rig.vertical.lift_height_mm,
+                   rig.effective_stiffness_n_per_m, self._fixed_scale)
+            with self.server.atomic():
+                if key != self._layout_key:
+                    self._layout(rig)
+                    self._layout_key = key
+                self._apply(sample, rig)
+            self.updates += 1
+
+    def _put(self, handle: Any, name: str, value: Any) -> None:
+        """Assign a handle attribute only when it changed (viser's own check is costly)."""
+        key = (id(handle), name)
+        if self._sent.get(key) != value:
+            setattr(handle, name, value)
+            self._sent[key] = value
+
+    def _apply(self, sample: Mapping[str, float], rig: RigConfig) -> None:
+        put = self._put
+        angle = _finite(sample.get("disk_angle_deg")) % 360.0
+        travel_m = _finite(sample.get("carrier_position_mm")) * 1e-3
+        force = _finite(sample.get("normal_force_n"))
+        ref = _finite(sample.get("normal_force_ref_n"))
+        scale = self._scale
+        r_t = rig.disk.track_radius_m
+        gap_m = rig.vertical.initial_gap_mm * 1e-3
+
+        put(self._disk, "wxyz", _z_quaternion(round(angle, 2)))
+
+        # carrier: its home puts the unloaded pin tip at the scaled start gap
+        carrier_z = gap_m * scale + _STACK - travel_m * scale
+        put(self._carrier, "position", (r_t, 0.0, _q(carrier_z)))
+
+        # specimen: hangs a link below the carrier; the link gives by F / stiffness
+        # (shown down to 15 % of its length), and the pin never enters the disk: travel
+        # the force does not explain (wear, a lower surface) closes the link further, and
+        # past that the carrier overlaps the holder
+        give = max(force, 0.0) / rig.effective_stiffness_n_per_m * scale
+        link = max(0.15 * LINK_LENGTH, LINK_LENGTH - give)
+        tip_z = carrier_z - CARRIER[2] / 2 - link - HOLDER[2] - PIN_LENGTH
+        if tip_z < 0.0:
+            link += tip_z
+        holder_rel = _q(-CARRIER[2] / 2 - link - HOLDER[2] / 2)
+        put(self._holder, "position", (0.0, 0.0, holder_rel))
+        link = max(_q(link), 1e-4)
+        link_mid = _q(-CARRIER[2] / 2 - link / 2)
+        if rig.suspension.fitted:
+            for spring, (x, y) in zip(self._springs, self._spring_xy, strict=True):
+                put(spring, "dimensions", (SPRING[0], SPRING[1], link))
+                put(spring, "position", (x, y, link_mid))
+        else:
+            put(self._adapter, "height", link)
+            put(self._adapter, "position", (0.0, 0.0, link_mid))
+
+        # normal force arrow, tip on the disk beside the specimen
+        arrow = self._arrow
+        shown = force >= MIN_ARROW_FORCE_N
+        put(arrow.frame, "visible", shown)
+        if shown:
+            length = min(force, rig.load_cell.normal_range_n) * FORCE_SCALE_M_PER_N
+            head = _q(min(ARROW_HEAD_LENGTH, 0.5 * length))
+            shaft = _q(length - head)
+            put(arrow.head, "scale", (ARROW_HEAD_RADIUS, ARROW_HEAD_RADIUS, head))
+            put(arrow.shaft, "height", shaft)
+            put(arrow.shaft, "position", (0.0, 0.0, _q(head + shaft / 2)))
+            color = force_error_color(force - ref)
+            put(arrow.shaft, "color", color)
+            put(arrow.head, "color", color)
+
+        if self.updates % READOUT_EVERY == 0:
+            speed = _finite(sample.get("disk_speed_rpm"))
+            put(self._gui_readout, "content", (
+                f"normal force **{force:.1f} N** (ref {ref:.1f} N)  \n"
+                f"disk **{speed:.1f} rpm**, angle {angle:.1f}°  \n"
+                f"carrier travel **{travel_m * 1e3:.4f} mm**"))

@@ -1,0 +1,197 @@
+"""Relay of the viser 3D view under the console's own port (`/viser/`).
+
+viser runs its own HTTP + WebSocket server on a loopback port (`server.rig_view`). The
+operator needs one address, so this router relays both:
+
+- HTTP: ``GET /viser/`` and ``GET /viser/{path}`` are proxied to
+  ``http://127.0.0.1:{port}/{path}`` (httpx, streamed, bytes passed through untouched with
+  their Content-Type and Content-Encoding: viser gzips its single-file client when asked).
+  ``GET /viser`` redirects to ``/viser/``.
+- WebSocket: viser's client connects back to its page's own URL with the trailing slash
+  stripped (the page ``/viser/`` connects to ``ws://host/viser``) and offers the
+  subprotocol ``viser-v<version>``. The relay accepts ``/viser``, ``/viser/`` and
+  ``/viser/{path}``, opens the upstream connection with the browser's ``viser-v…``
+  subprotocol(s), echoes the one viser selected to the browser, then pumps frames both
+  ways concurrently; when either side closes, the other is closed with the same code and
+  reason (so a version mismatch, close code 1002, reaches the browser as such).
+- ``GET /api/rig-view``: the viser port, the relayed connections and, when given, the
+  view's own figures (connected viser clients, update rate).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable
+from typing import Any
+
+import httpx
+import websockets
+import websockets.asyncio.client
+from fastapi import APIRouter, Request, WebSocket
+from fastapi.responses import PlainTextResponse, RedirectResponse, Response, StreamingResponse
+from starlette.background import BackgroundTask
+from starlette.websockets import WebSocketState
+
+log = logging.getLogger("tribo.viser_relay")
+
+__all__ = ["viser_router"]
+
+UPSTREAM_HOST = "127.0.0.1"
+PASSED_HEADERS = ("content-type", "content-encoding", "content-length", "cache-control",
+                  "last-modified", "etag")
+MAX_MESSAGE_BYTES = 64 * 1024 * 1024  # viser itself allows 50 MB messages
+_UNSENDABLE_CLOSE_CODES = {1005, 1006, 1015}
+
+
+class _Counters:
+    def __init__(self) -> None:
+        self.active = 0
+        self.total = 0
+
+
+def _close_code(code: int | None, fallback: int = 1000) -> int:
+    if code is None or code in _UNSENDABLE_CLOSE_CODES:
+        return fallback
+    return code
+
+
+def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
+                 info: Callable[[], dict[str, Any]] | None = None,
+                 info_path: str | None = "/api/rig-view") -> APIRouter:
+    """A router relaying the viser server on ``127.0.0.1:get_port()`` under `prefix`.
+
+    `get_port` is called per request (the view may be started after the router is made).
+    `info`, when given, adds its dict to ``GET {info_path}`` (None leaves that route out).
+    """
+    prefix = "/" + prefix.strip("/")
+    router = APIRouter()
+    counters = _Counters()
+
+    # --- HTTP ---------------------------------------------------------------------------
+    @router.get(prefix, include_in_schema=False)
+    async def to_slash(request: Request) -> RedirectResponse:
+        query = request.url.query
+        return RedirectResponse(prefix + "/" + (f"?{query}" if query else ""), status_code=307)
+
+    @router.get(prefix + "/{path:path}", include_in_schema=False)
+    async def relay_http(request: Request, path: str = "") -> Response:
+        url = f"http://{UPSTREAM_HOST}:{get_port()}/{path}"
+        client = httpx.AsyncClient(timeout=httpx.Timeout(30.0, connect=5.0))
+        headers = {"accept-encoding": request.headers.get("accept-encoding", "identity")}
+        try:
+            upstream = await client.send(
+                client.build_request("GET", url, params=request.query_params, headers=headers),
+                stream=True)
+        except httpx.HTTPError as exc:
+            await client.aclose()
+            log.warning("3D view relay: %s unreachable: %s", url, exc)
+            return PlainTextResponse("the 3D view is not available", status_code=502)
+
+        closed = False
+
+        async def close() -> None:
+            nonlocal closed
+            if not closed:
+                closed = True
+                await upstream.aclose()
+                await client.aclose()
+
+        async def body():
+            try:
+                async for chunk in upstream.aiter_raw():  # as received: still gzipped
+                    yield chunk
+            finally:  # also when the browser goes away mid-transfer
+                await close()
+
+        return StreamingResponse(
+            body(), status_code=upstream.status_code,
+            headers={k: upstream.headers[k] for k in PASSED_HEADERS if k in upstream.headers},
+            background=BackgroundTask(close))
+
+    # --- WebSocket ----------------------------------------------------------------------
+    async def relay_ws(ws: WebSocket, path: str = "") -> None:
+        offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")]
+        url = f"ws://{UPSTREAM_HOST}:{get_port()}/{path}"
+        try:
+            upstream = await websockets.asyncio.client.connect(
+                url, subprotocols=offered or None, max_size=MAX_MESSAGE_BYTES,
+                compression=None, open_timeout=10, user_agent_header=None)
+        except (OSError, TimeoutError, websockets.exceptions.WebSocketException) as exc:
+            log.warning("3D view relay: %s unreachable: %s", url, exc)
+            await ws.close(code=1011)  # before accept: the handshake is refused
+            return
+        await ws.accept(subprotocol=upstream.subprotocol)
+        counters.active += 1
+        counters.total += 1
+
+        async def browser_to_viser() -> tuple[int, str]:
+            while True:
+                message = await ws.receive()
+                if message["type"] == "websocket.disconnect":
+                    return message.get("code", 1000), message.get("reason") or ""
+                if message.get("bytes") is not None:
+                    await upstream.send(message["bytes"])
+                elif message.get("text") is not None:
+                    await upstream.send(message["text"])
+
+        async def viser_to_browser() -> tuple[int, str]:
+            try:
+                async for data in upstream:
+                    if isinstance(data, bytes):
+                        await ws.send_bytes(data)
+                    else:
+                        await ws.send_text(data)
+            except websockets.exceptions.ConnectionClosed:
+                pass
+            return upstream.close_code or 1000, upstream.close_reason or ""
+
+        tasks = {asyncio.create_task(browser_to_viser(), name="viser-relay-up"):
+                 "browser", asyncio.create_task(viser_to_browser(),
+                                                name="viser-relay-down"): "viser"}
+        code, reason, closed_by = 1000, "", "relay"
+        try:
+            done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            for task in pending:
+                task.cancel()
+            await asyncio.gather(*pending, return_exceptions=True)
+            for task in done:
+                closed_by = tasks[task]
+                try:
+                    code, reason = task.result()
+                except Exception as exc:
+                    # a send to the side that just went away
+                    closed_by = "viser" if closed_by == "browser" else "browser"
+                    code = getattr(exc, "code", 1000) or 1000
+        finally:
+            for task in tasks:
+                task.cancel()
+            counters.active -= 1
+            if closed_by != "viser":
+                await upstream.close(code=_close_code(code), reason=reason)
+            else:
+                await upstream.close()
+            if (ws.application_state != WebSocketState.DISCONNECTED
+                    and ws.client_state != WebSocketState.DISCONNECTED):
+                try:
+                    await ws.close(code=_close_code(code, 1011 if closed_by == "viser"
+                                                    else 1000), reason=reason)
+                except RuntimeError:
+                    pass
+
+    router.add_api_websocket_route(prefix, relay_ws)
+    router.add_api_websocket_route(prefix + "/{path:path}", relay_ws)
+
+    # --- status -------------------------------------------------------------------------
+    if info_path is not None:
+        @router.get(info_path, tags=["state"], summary="The 3D rig view: viser port, clients, "
+                    "update rate")
+        def rig_view_info() -> dict[str, Any]:
+            out: dict[str, Any] = {"path": prefix + "/", "port": get_port()}
+            if info is not None:
+                out.update(info())
+            out["relay_connections"] = counters.active
+            out["relay_connections_total"] = counters.total
+            return out
+
+    return router

@@ -1,0 +1,155 @@
+"""The viser relay: an app with just the router and a RigView. viser's client page comes
+through `/viser/` byte for byte, and its WebSocket through `/viser` (the URL the client
+derives from the page `/viser/`) with the `viser-v…` subprotocol echoed."""
+
+from __future__ import annotations
+
+import gzip
+import socket
+import time
+from pathlib import Path
+
+import msgspec
+import pytest
+import viser
+import zstandard
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+from viser import _messages
+
+from controller.config import RigConfig
+from server.rig_view import RigView
+from server.viser_relay import viser_router
+
+PROTOCOL = f"viser-v{viser.__version__}"
+INDEX = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def view():
+    v = RigView(lambda: None, RigConfig)
+    yield v
+    v.stop()
+
+
+@pytest.fixture(scope="module")
+def client(view):
+    app = FastAPI()
+    app.include_router(viser_router(lambda: view.port, info=view.info))
+    with TestClient(app) as c:
+        yield c
+
+
+def decode(frame: bytes) -> list[dict]:
+    """viser's wire frame: [u64 raw length][u64 zstd length][zstd msgpack][binary buffers]."""
+    raw_len = int.from_bytes(frame[:8], "little")
+    zlen = int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + zlen], max_output_size=raw_len)
+    return msgspec.msgpack.decode(inner)["messages"]
+
+
+def receive_until(ws, predicate, max_frames: int = 50) -> list[dict]:
+    seen: list[dict] = []
+    for _ in range(max_frames):
+        seen.extend(decode(ws.receive_bytes()))
+        if predicate(seen):
+            return seen
+    raise AssertionError(f"not received in {max_frames} frames: {[m['type'] for m in seen]}")
+
+
+def camera_message() -> bytes:
+    """What the browser sends once its canvas is up: viser counts a client from then on."""
+    msg = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.4, -0.4, 0.3), fov=1.0, near=0.01, far=100.0,
+        image_height=600, image_width=800, look_at=(0.0, 0.0, 0.0), up_direction=(0, 0, 1.0))
+    return msgspec.msgpack.encode(msg.as_serializable_dict())
+
+
+def wait_for(predicate, timeout_s: float = 5.0) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise AssertionError("condition not met in time")
+
+
+def test_index_html_comes_through_the_relay(client):
+    r = client.get("/viser/")  # TestClient asks for gzip: viser's gzip is passed through
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("text/html")
+    assert r.headers["content-encoding"] == "gzip"
+    assert r.content == INDEX
+    r = client.get("/viser/", headers={"accept-encoding": "identity"})
+    assert r.headers.get("content-encoding", "identity") == "identity"
+    assert int(r.headers["content-length"]) == len(INDEX)
+    assert r.content == INDEX
+    assert client.get("/viser/index.html").content == INDEX
+    with client.stream("GET", "/viser/", headers={"accept-encoding": "gzip"}) as r:
+        raw = b"".join(r.iter_raw())  # the bytes on the wire: viser's gzip, untouched
+    assert len(raw) == int(r.headers["content-length"]) < len(INDEX)
+    assert gzip.decompress(raw) == INDEX
+
+
+def test_relay_redirects_the_bare_prefix_and_passes_404(client):
+    r = client.get("/viser?darkMode", follow_redirects=False)
+    assert r.status_code == 307
+    assert r.headers["location"] == "/viser/?darkMode"
+    assert client.get("/viser/no-such-file.js").status_code == 404
+    assert client.get("/viser/%2e%2e/%2e%2e/pyproject.toml").status_code == 404
+
+
+def test_websocket_through_the_relay_gets_the_scene_and_counts_the_client(client, view):
+    with client.websocket_connect("/viser", subprotocols=[PROTOCOL]) as ws:
+        assert ws.accepted_subprotocol == PROTOCOL
+        seen = receive_until(ws, lambda ms: any(m["type"] == "ReplayDoneMessage" for m in ms))
+        created = {(m["type"], m.get("name")) for m in seen}
+        assert ("CylinderMessage", "/rig/disk") in created
+        assert ("BoxMessage", "/rig/carrier") in created
+        assert ("FrameMessage", "/rig/normal_force") in created
+        assert client.get("/api/rig-view").json()["relay_connections"] == 1
+
+        ws.send_bytes(camera_message())  # browser -> viser
+        wait_for(lambda: view.client_count == 1)
+        info = client.get("/api/rig-view").json()
+        assert info["clients"] == 1 and info["port"] == view.port
+
+        view.update({"disk_angle_deg": 90.0, "normal_force_n": 100.0}, RigConfig())
+        moved = receive_until(ws, lambda ms: any(
+            m["type"] == "SetOrientationMessage" and m["name"] == "/rig/disk" for m in ms))
+        wxyz = next(m["wxyz"] for m in reversed(moved) if m["type"] == "SetOrientationMessage"
+                    and m["name"] == "/rig/disk")
+        assert wxyz == pytest.approx(list(view.disk_handle.wxyz))  # live updates reach it
+    wait_for(lambda: view.client_count == 0)
+    wait_for(lambda: client.get("/api/rig-view").json()["relay_connections"] == 0)
+
+
+def test_trailing_slash_path_works_too(client):
+    with client.websocket_connect("/viser/", subprotocols=[PROTOCOL]) as ws:
+        assert ws.accepted_subprotocol == PROTOCOL
+        assert decode(ws.receive_bytes())
+
+
+def test_version_mismatch_close_reaches_the_browser(client):
+    with client.websocket_connect("/viser", subprotocols=["viser-v0.0.1"]) as ws:
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_bytes()
+    assert closed.value.code == 1002  # the client shows viser's version-mismatch notice
+    assert "Version mismatch" in closed.value.reason
+
+
+def test_relay_without_viser_answers_502_and_refuses_the_websocket():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        dead = s.getsockname()[1]  # closed again: nothing listens there
+    app = FastAPI()
+    app.include_router(viser_router(lambda: dead))
+    with TestClient(app) as c:
+        assert c.get("/viser/").status_code == 502
+        with pytest.raises(WebSocketDisconnect):
+            with c.websocket_connect("/viser", subprotocols=[PROTOCOL]):
+                pass
+        assert c.get("/api/rig-view").json() == {"path": "/viser/", "port": dead,
+                                                 "relay_connections": 0,
+                                                 "relay_connections_total": 0}

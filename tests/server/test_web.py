@@ -1,0 +1,106 @@
+"""`mount_web`: the dashboard at `/`, uPlot at `/vendor/uplot/`, the API still first, and a
+clear error when `npm ci` has not been run in web/."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+
+from controller.recipe import load_rig
+from server.app import create_app
+from server.storage import Store
+from server.web import WEB_DIR, WebAssetsMissing, mount_web
+
+UPLOT = WEB_DIR / "node_modules" / "uplot"
+needs_npm = pytest.mark.skipif(not (UPLOT / "dist" / "uPlot.esm.js").is_file(),
+                               reason="run `npm ci` in web/ first")
+
+
+@pytest.fixture
+def client(tmp_path):
+    # the app as `tribo serve` builds it; not started (no control process): the API's
+    # routes answer from the app object alone, which is all the routing tests need
+    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "fast")
+    mount_web(app)
+    return TestClient(app)
+
+
+def test_package_pins_uplot_and_the_lock_matches():
+    package = json.loads((WEB_DIR / "package.json").read_text())
+    lock = json.loads((WEB_DIR / "package-lock.json").read_text())
+    assert package["dependencies"] == {"uplot": "1.6.32"}
+    assert lock["packages"][""]["dependencies"] == {"uplot": "1.6.32"}
+    assert lock["packages"]["node_modules/uplot"]["version"] == "1.6.32"
+    assert lock["packages"]["node_modules/uplot"]["integrity"].startswith("sha512-")
+
+
+@needs_npm
+def test_serves_the_dashboard_and_its_modules(client):
+    r = client.get("/")
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("text/html")
+    assert '<script type="module" src="/app/main.js">' in r.text
+    assert 'id="estop"' in r.text and 'id="rig-view" src="/viser/"' in r.text
+    assert r.headers["cache-control"] == "no-cache"
+    js = client.get("/app/main.js")
+    assert js.status_code == 200
+    assert "javascript" in js.headers["content-type"]  # module scripts need a JS type
+    assert client.get("/style.css").headers["content-type"].startswith("text/css")
+    for path in sorted((WEB_DIR / "app").glob("*.js")):
+        assert client.get(f"/app/{path.name}").status_code == 200, path.name
+
+
+@needs_npm
+def test_serves_uplot_from_node_modules(client):
+    r = client.get("/vendor/uplot/uPlot.esm.js")
+    assert r.status_code == 200
+    assert "javascript" in r.headers["content-type"]
+    assert r.content == (UPLOT / "dist" / "uPlot.esm.js").read_bytes()
+    assert "export" in r.text
+    css = client.get("/vendor/uplot/uPlot.min.css")
+    assert css.status_code == 200 and ".uplot" in css.text
+    version = json.loads((UPLOT / "package.json").read_text())["version"]
+    assert version == "1.6.32"
+
+
+@needs_npm
+def test_api_routes_win_and_npm_files_stay_private(client):
+    assert client.get("/api/health").json()["status"] == "ok"
+    assert client.get("/openapi.json").json()["info"]["title"] == "tribo console"
+    assert client.get("/api/recipes/x").status_code == 422  # the API's route, not a file
+    for path in ("/node_modules/uplot/package.json", "/package.json", "/package-lock.json",
+                 "/no-such-file.js"):
+        assert client.get(path).status_code == 404, path
+
+
+def test_missing_node_modules_fails_with_the_fix(tmp_path):
+    web = tmp_path / "web"
+    web.mkdir()
+    shutil.copy(WEB_DIR / "index.html", web / "index.html")
+    app = FastAPI()
+    with pytest.raises(WebAssetsMissing, match=r"run `npm ci` in web/"):
+        mount_web(app, web)
+    assert not app.routes[len(FastAPI().routes):]  # nothing mounted half-way
+
+
+def test_missing_dashboard_fails_clearly(tmp_path):
+    with pytest.raises(WebAssetsMissing, match="index.html"):
+        mount_web(FastAPI(), tmp_path)
+
+
+@needs_npm
+def test_a_web_dir_of_its_own(tmp_path):
+    web = tmp_path / "web"
+    (web / "node_modules" / "uplot").mkdir(parents=True)
+    shutil.copytree(UPLOT / "dist", web / "node_modules" / "uplot" / "dist")
+    (web / "index.html").write_text("<!doctype html><title>t</title>")
+    app = FastAPI()
+    mount_web(app, Path(web))
+    c = TestClient(app)
+    assert c.get("/").text == "<!doctype html><title>t</title>"
+    assert c.get("/vendor/uplot/uPlot.min.css").status_code == 200

@@ -1,0 +1,62 @@
+"""The 3D rig view in headless Chromium: viser's client, served and connected through the
+console's own port (`/viser/`), both opened directly and embedded the way the dashboard
+embeds it (`<iframe id="rig-view" src="/viser/">`). The connection is checked on the
+server side: `GET /api/rig-view` counts the relayed WebSockets and the viser clients (a
+viser client counts once its canvas is up and has sent its camera)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+TIMEOUT_S = 60.0
+
+
+def rig_view(live_server) -> dict:
+    r = live_server.api("GET", "/api/rig-view")
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def wait_for(live_server, predicate, what: str) -> dict:
+    end = time.monotonic() + TIMEOUT_S
+    info = rig_view(live_server)
+    while time.monotonic() < end:
+        info = rig_view(live_server)
+        if predicate(info):
+            return info
+        time.sleep(0.2)
+    pytest.fail(f"{what}: not within {TIMEOUT_S:.0f} s, /api/rig-view says {info}")
+
+
+def test_viser_page_connects_through_the_relay(live_server, page):
+    before = rig_view(live_server)
+    assert before["port"] != live_server.port  # viser's own port stays internal
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+
+    response = page.goto(f"{live_server.url}/viser/")
+    assert response is not None and response.ok
+    assert page.url == f"{live_server.url}/viser/"
+    page.wait_for_selector("canvas", state="attached", timeout=TIMEOUT_S * 1000)
+    info = wait_for(live_server, lambda i: i["clients"] >= 1 and i["relay_connections"] >= 1
+                    and i["relay_connections_total"] > before["relay_connections_total"],
+                    "the viser client connected through the relay")
+    assert info["running"] and info["update_rate_hz"] > 20  # fed from the ring at 30 Hz
+    assert not errors, errors
+
+    page.goto("about:blank")  # leaving the page closes both sides of the relay
+    wait_for(live_server, lambda i: i["relay_connections"] == 0 and i["clients"] == 0,
+             "the relayed connection closed with the page")
+
+
+def test_embedded_view_connects_through_the_relay(live_server, page):
+    before = rig_view(live_server)["relay_connections_total"]
+    page.goto(f"{live_server.url}/api/health")  # a page on the console's origin
+    page.set_content('<iframe id="rig-view" src="/viser/" width="800" height="500"></iframe>')
+    frame = page.frame_locator("#rig-view")
+    frame.locator("canvas").first.wait_for(state="attached", timeout=TIMEOUT_S * 1000)
+    wait_for(live_server, lambda i: i["clients"] >= 1 and i["relay_connections"] >= 1
+             and i["relay_connections_total"] > before,
+             "the embedded viser client connected through the relay")

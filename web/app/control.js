@@ -1,0 +1,320 @@
+// Run control: the header's run/step/progress indicator, queueing, the queue, abort and the
+// emergency stop (button and Escape).
+
+import { del, get, post } from "./api.js";
+import { $, clock, duration, el, emit, message, on } from "./util.js";
+import { stats } from "./live.js";
+
+const POLL_MS = 1000;
+
+export const state = {
+  activeRunId: null,   // from the live status frames, confirmed by the API
+  run: null,           // GET /api/runs/{active}
+  currentStep: null,
+  stepType: null,
+  queued: [],
+  interlock: null,
+  stepLog: [],         // every step change seen: {run_id, step, step_type, at_ms}
+  pace: 1,
+};
+
+export class RunControl {
+  constructor() {
+    window.tribo.state = state;
+    window.tribo.estop = {count: 0, last: null};
+    on("status", (s) => this.onStatus(s));
+    on("recipes-changed", () => this.loadRecipes());
+    $("#rc-queue-saved").addEventListener("click", () => this.queueSaved());
+    $("#rc-queue-paste").addEventListener("click", () => this.queuePasted());
+    $("#rc-abort").addEventListener("click", () => this.abort());
+    $("#estop").addEventListener("click", () => this.estop("button"));
+    document.addEventListener("keydown", (e) => {
+      if (e.key === "Escape" && !e.repeat) {
+        e.preventDefault();
+        this.estop("Esc key");
+      }
+    }, true);
+    this.loadRecipes();
+    this.poll();
+    setInterval(() => this.poll(), POLL_MS);
+    setInterval(() => this.renderProgress(), 250);
+  }
+
+  // --- live status -------------------------------------------------------------------------
+  onStatus(s) {
+    const changed = s.active_run_id !== state.activeRunId || s.current_step !== state.currentStep;
+    state.activeRunId = s.active_run_id;
+    state.currentStep = s.current_step;
+    state.stepType = s.step_type;
+    state.queued = s.queued || [];
+    state.interlock = s.interlock;
+    if (changed && s.active_run_id !== null) {
+      state.stepLog.push({run_id: s.active_run_id, step: s.current_step, step_type: s.step_type,
+        at_ms: performance.now()});
+    }
+    if (s.active_run_id === null) state.run = null;
+    this.renderHeader();
+    this.renderActive();
+    if (changed) this.poll();
+  }
+
+  async poll() {
+    try {
+      const [queued, rig] = await Promise.all([get("/api/runs?status=queued"),
+        this._rigDue() ? get("/api/rig") : Promise.resolve(null)]);
+      this.renderQueue(queued);
+      if (rig) {
+        state.interlock = rig.interlock;
+        state.pace = typeof rig.loop_timing?.pace === "number" ? rig.loop_timing.pace : 1;
+        window.tribo.pace = state.pace;
+        emit("rig", rig);
+      }
+      const id = state.activeRunId;
+      state.run = id !== null ? await get(`/api/runs/${id}`) : null;
+      if (state.run && state.run.status !== "running") state.run = null;
+    } catch (err) {
+      message(`API: ${err.message}`, "error");
+    }
+    this.renderHeader();
+    this.renderActive();
+  }
+
+  _rigDue() {
+    const now = performance.now();
+    const every = document.getElementById("view-rig").hidden ? 3000 : 900;
+    if (this._rigAt && now - this._rigAt < every) return false;
+    this._rigAt = now;
+    return true;
+  }
+
+  // --- header ------------------------------------------------------------------------------
+  renderHeader() {
+    const run = state.run;
+    const active = state.activeRunId;
+    const ind = $("#run-indicator");
+    ind.dataset.state = active !== null ? "running" : "idle";
+    $("#hdr-run").textContent = active !== null ? `run ${active}${run ? ` · ${run.recipe_name}` : ""}` : "idle";
+    const step = $("#hdr-step");
+    if (active !== null && state.currentStep !== null) {
+      const total = run ? run.recipe_snapshot.steps.length : null;
+      step.textContent = `step ${state.currentStep + 1}${total ? `/${total}` : ""} · ${state.stepType || "…"}`;
+      step.dataset.stepType = state.stepType || "";
+      step.dataset.stepIndex = String(state.currentStep);
+    } else {
+      step.textContent = "no run active";
+      step.dataset.stepType = "";
+      step.dataset.stepIndex = "";
+    }
+    const il = $("#hdr-interlock");
+    il.dataset.state = state.interlock ? "tripped" : "clear";
+    il.textContent = state.interlock ? `interlock: ${state.interlock}` : "interlock: clear";
+    il.title = il.textContent;
+    $("#hdr-queue").textContent = `queue: ${state.queued.length}`;
+    this.renderProgress();
+  }
+
+  /** Progress and time left: from the live sample time when it is the active run's. */
+  renderProgress() {
+    const run = state.run;
+    let progress = null;
+    let left = null;
+    if (run && state.activeRunId === run.id) {
+      const est = run.estimated_duration_s;
+      const t = stats.lastRunId === run.id ? stats.lastT : null;
+      progress = t !== null && est > 0 ? Math.min(1, t / est) : run.progress;
+      if (progress !== null) left = Math.max(0, est * (1 - progress));
+    }
+    $("#hdr-progress-bar").style.width = `${((progress || 0) * 100).toFixed(1)}%`;
+    const p = $("#hdr-progress");
+    p.textContent = progress === null ? "–" : `${(progress * 100).toFixed(0)} %`;
+    p.dataset.progress = progress === null ? "" : progress.toFixed(4);
+    const eta = $("#hdr-eta");
+    if (left === null) {
+      eta.textContent = "–";
+    } else {
+      const wall = state.pace && state.pace !== 1 ? ` · ${duration(left / state.pace)} wall` : "";
+      eta.textContent = `${duration(left)} left${wall}`;
+      eta.title = `estimated time left: ${left.toFixed(1)} s of rig time${wall ? `, ${(left / state.pace).toFixed(1)} s of wall time at pace ×${state.pace}` : ""}`;
+    }
+    eta.dataset.leftS = left === null ? "" : left.toFixed(2);
+  }
+
+  // --- active run and queue ---------------------------------------------------------------
+  renderActive() {
+    const run = state.run;
+    const info = $("#active-info");
+    const list = $("#active-steps");
+    $("#rc-abort").disabled = !run;
+    if (!run) {
+      info.textContent = state.activeRunId !== null ? `run ${state.activeRunId} starting…` : "no run active";
+      info.className = "muted";
+      list.replaceChildren();
+      return;
+    }
+    info.className = "";
+    info.replaceChildren(el("b", {}, `#${run.id} ${run.recipe_name}`),
+      ` · seed ${run.seed} · started ${clock(run.started_at)} · est. ${duration(run.estimated_duration_s)}`);
+    const steps = run.recipe_snapshot.steps;
+    const current = state.currentStep;
+    list.replaceChildren(...steps.map((s, i) => el("li", {
+      class: i < current ? "done" : i === current ? "current" : "",
+      dataset: {index: i, type: s.type}}, el("span", {class: "idx"}, i < current ? "✓" : i + 1), s.type, " ",
+      el("span", {class: "muted"}, stepSummary(s)))));
+  }
+
+  renderQueue(runs) {
+    state.queued = runs.map((r) => r.id);
+    $("#hdr-queue").textContent = `queue: ${runs.length}`;
+    const table = $("#queue");
+    if (!runs.length) {
+      table.replaceChildren(el("tr", {}, el("td", {class: "muted"}, "queue empty")));
+      return;
+    }
+    table.replaceChildren(el("tr", {}, el("th", {}, "#"), el("th", {}, "recipe"), el("th", {}, "est."), el("th")),
+      ...runs.map((r) => el("tr", {dataset: {runId: r.id}},
+        el("td", {}, r.id), el("td", {}, r.recipe_name), el("td", {class: "num"}, duration(r.estimated_duration_s)),
+        el("td", {}, el("button", {type: "button", class: "small", dataset: {cancel: r.id},
+          onclick: () => this.cancel(r.id)}, "Cancel")))));
+  }
+
+  async loadRecipes() {
+    try {
+      const recipes = await get("/api/recipes");
+      const select = $("#rc-recipe");
+      const keep = select.value;
+      select.replaceChildren(...(recipes.length ? recipes.map((r) => el("option", {value: r.id},
+        `${r.name} (${duration(r.estimated_duration_s)})`)) : [el("option", {value: ""}, "no saved recipes")]));
+      if (keep && recipes.some((r) => String(r.id) === keep)) select.value = keep;
+    } catch (err) {
+      message(`recipes: ${err.message}`, "error");
+    }
+  }
+
+  // --- commands -----------------------------------------------------------------------------
+  _seed() {
+    const seed = Number($("#rc-seed").value || 0);
+    return Number.isInteger(seed) && seed >= 0 ? seed : 0;
+  }
+
+  async queue(body, what) {
+    const result = $("#rc-result");
+    try {
+      const run = await post("/api/runs", {...body, seed: this._seed()});
+      result.textContent = `queued run ${run.id}`;
+      result.dataset.kind = "ok";
+      result.dataset.runId = run.id;
+      message(`queued run ${run.id} (${run.recipe_name}${what})`);
+      this.poll();
+      return run;
+    } catch (err) {
+      result.textContent = err.message;
+      result.dataset.kind = "error";
+      return null;
+    }
+  }
+
+  queueSaved() {
+    const id = Number($("#rc-recipe").value);
+    if (!id) {
+      $("#rc-result").textContent = "no saved recipe selected";
+      return null;
+    }
+    return this.queue({recipe_id: id}, ", saved");
+  }
+
+  queuePasted() {
+    let recipe;
+    try {
+      recipe = JSON.parse($("#rc-paste").value);
+    } catch (err) {
+      $("#rc-result").textContent = `not valid JSON: ${err.message}`;
+      $("#rc-result").dataset.kind = "error";
+      return null;
+    }
+    return this.queue({recipe}, ", pasted");
+  }
+
+  async cancel(id) {
+    try {
+      await del(`/api/runs/${id}`);
+      message(`run ${id} cancelled`);
+    } catch (err) {
+      message(`cancel run ${id}: ${err.message}`, "error");
+    }
+    this.poll();
+  }
+
+  async abort() {
+    const id = state.run?.id;
+    if (id === undefined) return;
+    try {
+      await post(`/api/runs/${id}/abort`);
+      message(`abort sent to run ${id}`);
+      this._watchEnd(id, (r) => message(`run ${id} ${r.status}${r.reason ? `: ${r.reason}` : ""}`));
+    } catch (err) {
+      message(`abort run ${id}: ${err.message}`, "error");
+    }
+  }
+
+  async estop(source) {
+    const box = $("#estop-result");
+    const active = state.activeRunId;
+    const at = new Date().toLocaleTimeString([], {hour12: false});
+    window.tribo.estop.count += 1;
+    document.body.classList.add("estopped");
+    setTimeout(() => document.body.classList.remove("estopped"), 1500);
+    box.dataset.state = "sent";
+    box.textContent = `E-STOP (${source}) ${at}: sent…`;
+    try {
+      const res = await post("/api/estop");
+      const cleared = res.cleared_runs.length ? `; queue cleared (runs ${res.cleared_runs.join(", ")})` : "";
+      const last = {source, at, active_run_id: active, cleared_runs: res.cleared_runs, run_status: null};
+      window.tribo.estop.last = last;
+      box.dataset.state = "accepted";
+      if (active === null) {
+        box.textContent = `E-STOP (${source}) ${at}: accepted, no run was active${cleared}`;
+      } else {
+        box.textContent = `E-STOP (${source}) ${at}: accepted, stopping run ${active}${cleared}`;
+        this._watchEnd(active, (run) => {
+          last.run_status = run.status;
+          box.dataset.state = run.status;
+          box.dataset.runId = run.id;
+          box.textContent = `E-STOP (${source}) ${at}: run ${run.id} ${run.status}${cleared}`;
+        });
+      }
+      this.poll();
+    } catch (err) {
+      box.dataset.state = "error";
+      box.textContent = `E-STOP (${source}) ${at}: FAILED: ${err.message}`;
+    }
+  }
+
+  /** Poll a run until it has ended, then call done(run). */
+  _watchEnd(id, done) {
+    const started = performance.now();
+    const check = async () => {
+      try {
+        const run = await get(`/api/runs/${id}`);
+        if (!["running", "queued"].includes(run.status)) {
+          done(run);
+          emit("runs-changed");
+          return;
+        }
+      } catch { /* retry */ }
+      if (performance.now() - started < 60000) setTimeout(check, 250);
+    };
+    check();
+  }
+}
+
+export function stepSummary(s) {
+  const parts = [];
+  const unit = {force_n: "N", duration_s: "s", rpm: "rpm", ramp_s: "s ramp", mean_rpm: "rpm mean",
+    amplitude_rpm: "rpm amp.", frequency_hz: "Hz", periods: "periods", revolutions: "rev",
+    lowering_speed_rpm: "rpm lowering"};
+  for (const [k, u] of Object.entries(unit)) {
+    if (s[k] !== undefined && s[k] !== null && !(k === "ramp_s" && !s[k])) parts.push(`${s[k]} ${u}`);
+  }
+  if (s.stribeck) parts.push("Stribeck");
+  return parts.join(", ");
+}

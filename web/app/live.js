@@ -1,0 +1,314 @@
+// Live traces from WS /ws/live: every 2 ms sample into typed-array ring buffers, the charts
+// redrawn at most once per animation frame (never per message).
+//
+// window.tribo.stats, for tests and the latency benchmark:
+//   samples      rows received            frames      sample frames received
+//   statusFrames status frames received   skipped     rows the server skipped for us
+//   redraws      chart redraws            lastT       t_s of the newest row
+//   lastRunId    run_id of the newest row (-1: idle)   segments  x restarts (run changes)
+//   arrivals     the last ARRIVALS_KEPT frames: {perf_ms, epoch_ms, run_id, t_first_s,
+//                t_last_s, rows, newest_ms, oldest_ms}: perf_ms = performance.now() at
+//                arrival, epoch_ms the wall clock (ms since 1970) of the same instant;
+//                newest_ms / oldest_ms the latency of the frame's newest / oldest sample:
+//                arrival - the wall time the control loop wrote it (the frame's
+//                newest_wall_s, the oldest (rows - 1) wall periods earlier)
+//   latency      {frames, newest: {p50_ms, p95_ms, max_ms}, oldest: {...}} over `arrivals`,
+//                refreshed each second (null until the server dates its frames)
+
+import { PanelGroup, TRACE_COLUMNS_USED } from "./plots.js";
+import { $, el, emit, fixed } from "./util.js";
+
+const MAX_WINDOW_S = 60;
+const ARRIVALS_KEPT = 2000;
+const NUMBERS_EVERY_MS = 200;
+const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
+  "vertical_speed_rpm", "tangential_force_n"].filter((c, i, a) => a.indexOf(c) === i);
+
+export const stats = {
+  connected: false, connects: 0, period_s: null, columns: null,
+  samples: 0, frames: 0, statusFrames: 0, skipped: 0, redraws: 0, segments: 0,
+  lastT: null, lastRunId: null, lastStep: null, lastArrival: null,
+  arrivals: [], latency: null, drawMsLast: 0, drawMsMax: 0,
+};
+
+/** Latency quantiles of the kept frames (sample written -> frame arrived in the page). */
+export function latency() {
+  const a = stats.arrivals.filter((f) => f.newest_ms !== null);
+  if (!a.length) return null;
+  const summary = (key) => {
+    const d = a.map((f) => f[key]).sort((x, y) => x - y);
+    const q = (p) => d[Math.min(d.length - 1, Math.floor(p * d.length))];
+    return {p50_ms: q(0.5), p95_ms: q(0.95), max_ms: d[d.length - 1]};
+  };
+  return {frames: a.length, newest: summary("newest_ms"), oldest: summary("oldest_ms")};
+}
+
+class Ring {
+  // Each column is stored twice (at i and i + cap), so the newest n samples are always
+  // one contiguous subarray: no copy to hand them to uPlot.
+  constructor(cap, names) {
+    this.cap = cap;
+    this.w = 0;
+    this.n = 0;
+    this.cols = Object.fromEntries(names.map((k) => [k, new Float64Array(2 * cap)]));
+  }
+
+  clear() { this.w = 0; this.n = 0; }
+
+  view(name, from = 0) {
+    const end = this.w + this.cap;
+    return this.cols[name].subarray(end - this.n + from, end);
+  }
+
+  last(name) {
+    return this.n ? this.cols[name][this.w + this.cap - 1] : NaN;
+  }
+
+  /** Index (in the current view) of the first t >= t0. */
+  firstAtOrAfter(t0) {
+    const t = this.view("t_s");
+    let lo = 0;
+    let hi = t.length;
+    while (lo < hi) {
+      const mid = (lo + hi) >> 1;
+      if (t[mid] < t0) lo = mid + 1; else hi = mid;
+    }
+    return lo;
+  }
+}
+
+export class LiveView {
+  constructor() {
+    this.windowS = 10;
+    this.paused = false;
+    this.pausedByZoom = false;
+    this.dirty = false;
+    this.ring = null;
+    this.index = null;
+    this.latest = {};
+    this.lastNumbers = 0;
+    this.rate = {at: performance.now(), samples: 0, frames: 0, redraws: 0, t: null};
+    this.group = new PanelGroup($("#live-panels"), {
+      syncKey: "live",
+      onZoom: () => this.setPaused(true, true),
+      onReset: () => { if (this.pausedByZoom) this.setPaused(false); },
+    });
+    this._latestTable();
+    this.tCell = $("#live-t");
+    $("#live-window").addEventListener("change", (e) => {
+      this.windowS = Number(e.target.value);
+      this.dirty = true;
+      if (this.paused) this._freeze();
+    });
+    $("#live-pause").addEventListener("click", () => this.setPaused(!this.paused));
+    window.tribo.stats = stats;
+    window.tribo.latency = latency;
+    window.tribo.live = this;
+    this.connect();
+    const tick = () => {
+      requestAnimationFrame(tick);
+      this.frame();
+    };
+    requestAnimationFrame(tick);
+    setInterval(() => this._rates(), 1000);
+  }
+
+  // --- stream ----------------------------------------------------------------------------
+  connect() {
+    const proto = location.protocol === "https:" ? "wss:" : "ws:";
+    const ws = new WebSocket(`${proto}//${location.host}/ws/live`);
+    this.ws = ws;
+    this._conn("connecting");
+    ws.onopen = () => { stats.connected = true; stats.connects += 1; this._conn("open"); };
+    ws.onmessage = (ev) => this.onMessage(JSON.parse(ev.data));
+    ws.onclose = () => {
+      stats.connected = false;
+      this._conn("closed");
+      setTimeout(() => this.connect(), 1000);
+    };
+  }
+
+  _conn(state) {
+    const node = $("#conn");
+    node.dataset.state = state;
+    node.textContent = {connecting: "live: connecting", open: "live: connected",
+      closed: "live: disconnected (retrying)"}[state];
+  }
+
+  onMessage(msg) {
+    if (msg.type === "samples") this.onSamples(msg);
+    else if (msg.type === "status") { stats.statusFrames += 1; emit("status", msg); }
+    else if (msg.type === "hello") this.onHello(msg);
+  }
+
+  onHello(msg) {
+    stats.columns = msg.columns;
+    stats.period_s = msg.period_s;
+    stats.wall_period_s = msg.wall_period_s ?? null;
+    this.index = Object.fromEntries(msg.columns.map((c, i) => [c, i]));
+    const cap = Math.ceil(MAX_WINDOW_S / msg.period_s) + 16;
+    this.ring = new Ring(cap, RING_COLUMNS.filter((c) => c in this.index));
+    this.ringCols = Object.keys(this.ring.cols).map((c) => [c, this.index[c]]);
+  }
+
+  onSamples(msg) {
+    const rows = msg.rows;
+    if (!this.ring || !rows.length) return;
+    const now = performance.now();
+    const ring = this.ring;
+    const {cap} = ring;
+    const iT = this.index.t_s;
+    const iRun = this.index.run_id;
+    const pairs = this.ringCols;
+    for (const row of rows) {
+      const t = row[iT];
+      const run = row[iRun];
+      if (run !== stats.lastRunId || (stats.lastT !== null && t < stats.lastT)) {
+        ring.clear();  // t_s restarts at 0 with each run: a new x segment
+        stats.segments += 1;
+      }
+      const w = ring.w;
+      for (let k = 0; k < pairs.length; k++) {
+        const v = row[pairs[k][1]];
+        const a = ring.cols[pairs[k][0]];
+        a[w] = a[w + cap] = v === null ? NaN : v;
+      }
+      ring.w = w + 1 === cap ? 0 : w + 1;
+      if (ring.n < cap) ring.n += 1;
+      stats.lastT = t;
+      stats.lastRunId = run;
+    }
+    const last = rows[rows.length - 1];
+    stats.lastStep = last[this.index.step];
+    stats.samples += rows.length;
+    stats.frames += 1;
+    stats.skipped += msg.skipped || 0;
+    stats.lastArrival = now;
+    const epoch = performance.timeOrigin + now;
+    let newest = null;
+    let oldest = null;
+    if (typeof msg.newest_wall_s === "number") {
+      newest = epoch - msg.newest_wall_s * 1000;
+      oldest = newest + (rows.length - 1) * (stats.wall_period_s ?? stats.period_s) * 1000;
+    }
+    stats.arrivals.push({perf_ms: now, epoch_ms: epoch, run_id: stats.lastRunId,
+      t_first_s: rows[0][iT], t_last_s: stats.lastT, rows: rows.length, newest_ms: newest,
+      oldest_ms: oldest});
+    if (stats.arrivals.length > ARRIVALS_KEPT) stats.arrivals.splice(0, stats.arrivals.length - ARRIVALS_KEPT);
+    this.lastRow = last;
+    this.dirty = true;
+  }
+
+  // --- drawing ---------------------------------------------------------------------------
+  frame() {
+    const now = performance.now();
+    if (this.lastRow && now - this.lastNumbers >= NUMBERS_EVERY_MS) {
+      this.lastNumbers = now;
+      this._numbers();
+    }
+    if (!this.dirty || this.paused || !this.ring || !this.visible()) return;
+    this.dirty = false;
+    const t0 = performance.now();
+    const {x, cols, range} = this._window(false);
+    this.group.setData(x, cols, range);
+    stats.redraws += 1;
+    stats.drawMsLast = performance.now() - t0;
+    stats.drawMsMax = Math.max(stats.drawMsMax, stats.drawMsLast);
+  }
+
+  visible() {
+    return !document.getElementById("view-live").hidden;
+  }
+
+  /** The rolling window's data (views into the ring, or copies when frozen). */
+  _window(copy) {
+    const ring = this.ring;
+    const tLast = ring.last("t_s");
+    const from = ring.n ? ring.firstAtOrAfter(tLast - this.windowS) : 0;
+    const take = (name) => (copy ? ring.view(name, from).slice() : ring.view(name, from));
+    const x = take("t_s");
+    const cols = {};
+    for (const c of TRACE_COLUMNS_USED) {
+      if (!(c in ring.cols)) continue;
+      const v = take(c);
+      // uPlot draws gaps for null, not NaN (friction_coefficient without load)
+      cols[c] = c === "friction_coefficient" ? Array.from(v, (y) => (Number.isNaN(y) ? null : y)) : v;
+    }
+    const tFirst = x.length ? x[0] : 0;
+    const start = x.length ? Math.max(tFirst, tLast - this.windowS) : 0;
+    return {x, cols, range: [start, start + this.windowS]};
+  }
+
+  _freeze() {
+    if (!this.ring) return;
+    const {x, cols, range} = this._window(true);
+    this.group.setData(x, cols, range);
+  }
+
+  setPaused(paused, byZoom = false) {
+    if (paused && !this.paused) this._freeze();
+    this.paused = paused;
+    this.pausedByZoom = paused && byZoom;
+    if (!paused) {
+      this.group.zoomed = null;
+      this.dirty = true;
+    }
+    const button = $("#live-pause");
+    button.textContent = paused ? "Resume" : "Pause";
+    button.setAttribute("aria-pressed", String(paused));
+    button.classList.toggle("active", paused);
+    $("#view-live").dataset.paused = String(paused);
+  }
+
+  // --- numbers ---------------------------------------------------------------------------
+  _latestTable() {
+    const rows = [
+      ["normal_force_n", "normal force", "N", 1], ["normal_force_ref_n", "  reference", "N", 1],
+      ["tangential_force_n", "tangential force", "N", 2], ["friction_coefficient", "friction coeff. μ", "–", 4],
+      ["disk_speed_rpm", "disk speed", "rpm", 2], ["disk_speed_ref_rpm", "  reference", "rpm", 2],
+      ["carrier_position_mm", "carrier position", "mm", 4], ["vertical_speed_rpm", "vertical motor", "rpm", 1],
+      ["t_s", "sample time t", "s", 3],
+    ];
+    this.latestCells = {};
+    const table = $("#latest");
+    for (const [col, label, unit, decimals] of rows) {
+      const cell = el("td", {class: "v", dataset: {latest: col}}, "–");
+      this.latestCells[col] = [cell, decimals];
+      table.append(el("tr", {}, el("th", {}, label), cell, el("td", {class: "u"}, unit === "–" ? "" : unit)));
+    }
+  }
+
+  _numbers() {
+    const row = this.lastRow;
+    for (const [col, i] of Object.entries(this.index)) this.latest[col] = row[i] === null ? NaN : row[i];
+    window.tribo.latest = this.latest;
+    for (const [col, [cell, decimals]] of Object.entries(this.latestCells)) {
+      const text = fixed(this.latest[col], decimals);
+      if (cell.textContent !== text) cell.textContent = text;
+    }
+    this.group.showLatest(this.latest);
+    const t = fixed(this.latest.t_s, 3);
+    if (this.tCell.textContent !== t) this.tCell.textContent = t;
+  }
+
+  _rates() {
+    const now = performance.now();
+    const dt = (now - this.rate.at) / 1000;
+    const samples = (stats.samples - this.rate.samples) / dt;
+    const frames = (stats.frames - this.rate.frames) / dt;
+    const redraws = (stats.redraws - this.rate.redraws) / dt;
+    this.rate = {at: now, samples: stats.samples, frames: stats.frames, redraws: stats.redraws};
+    stats.rates = {samples_per_s: samples, frames_per_s: frames, redraws_per_s: redraws};
+    stats.latency = latency();
+    const run = stats.lastRunId;
+    $("#live-segment").textContent = stats.lastT === null ? "no samples yet"
+      : run >= 0 ? `run ${run}` : "idle rig";
+    const rate = $("#live-rate");
+    rate.textContent = `${samples.toFixed(0)} samples/s · ${frames.toFixed(0)} frames/s · `
+      + `${redraws.toFixed(0)} redraws/s${stats.skipped ? ` · skipped ${stats.skipped}` : ""}`;
+    const lat = stats.latency;
+    rate.title = lat ? `latency sample -> page over ${lat.frames} frames: newest sample p50 `
+      + `${lat.newest.p50_ms.toFixed(0)} ms, p95 ${lat.newest.p95_ms.toFixed(0)} ms; oldest sample p95 `
+      + `${lat.oldest.p95_ms.toFixed(0)} ms` : "";
+  }
+}

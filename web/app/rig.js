@@ -1,0 +1,151 @@
+// Rig and tuning panel: rig parameters in use, the computed tuning with units, the control
+// loop's timing and the interlock state.
+
+import { get } from "./api.js";
+import { $, el, fmt, on, short, splitUnit } from "./util.js";
+
+const TUNING = [
+  ["omega0_rad_s", "ω₀", "axis natural freq.", "rad/s", "natural frequency of the vertical axis"],
+  ["t_sigma_s", "T_Σ", "small time consts.", "s", "sum of the small time constants"],
+  ["t_e_omega_s", "T_eω", "speed loop equiv.", "s", "equivalent time constant of the vertical speed loop"],
+  ["k_rv", "K_Rv", "speed PI gain", "N·m·s/rad", "vertical speed PI controller gain"],
+  ["t_rv_s", "T_Rv", "speed PI int. time", "s", "vertical speed PI integral time"],
+  ["k_e_omega", "K_eω", "speed loop gain", "–", "equivalent gain of the vertical speed loop"],
+  ["k_rf", "K_RF", "force P gain", "rad/(s·N)", "normal force P controller gain"],
+  ["t_ef_s", "T_eF", "force loop equiv.", "s", "equivalent time constant of the force loop"],
+  ["k_rd", "K_Rd", "disk PI gain", "N·m·s/rad", "disk speed PI controller gain"],
+  ["t_rd_s", "T_Rd", "disk PI int. time", "s", "disk speed PI integral time"],
+];
+
+const TIMING = [
+  ["p50_ms", "period p50", "ms"], ["p99_ms", "period p99", "ms"], ["max_ms", "period max", "ms"],
+  ["work_p99_ms", "work p99", "ms"], ["work_max_ms", "work max", "ms"],
+  ["missed", "missed deadlines", ""], ["skipped", "skipped periods", ""],
+  ["periods", "periods measured", ""], ["window", "stats window (periods)", ""],
+  ["fifo", "SCHED_FIFO", ""], ["cpu", "cpu", ""], ["pace", "pace (× real time)", ""],
+  ["dropped_messages", "dropped messages", ""],
+];
+
+export class RigView {
+  constructor() {
+    on("rig", (rig) => this.render(rig));
+    $("#tuning-method").addEventListener("change", () => this.loadTuning());
+    this.loadTuning();
+    this.paramsKey = null;
+    this.initViewer();
+  }
+
+  /**
+   * The 3D view in the live view's side column: shown by default; hidden, it is unloaded
+   * (about:blank), so its WebGL rendering costs nothing. The choice is remembered; the URL
+   * parameter view3d=0/1 overrides it for the page's life.
+   */
+  initViewer() {
+    const param = new URLSearchParams(location.search).get("view3d");
+    let shown = localStorage.getItem("tribo.view3d") !== "off";
+    if (param === "0" || param === "1") shown = param === "1";
+    this.setViewer(shown, false);
+    $("#rig-view-toggle").addEventListener("click", () => this.setViewer(!this.viewerShown, true));
+  }
+
+  setViewer(shown, remember) {
+    this.viewerShown = shown;
+    const frame = $("#rig-view");
+    const card = frame.closest(".rig-3d");
+    card.dataset.shown = String(shown);
+    $(".rig-view-host", card).hidden = !shown;
+    const button = $("#rig-view-toggle");
+    button.textContent = shown ? "Hide" : "Show";
+    button.setAttribute("aria-pressed", String(shown));
+    if (shown && frame.getAttribute("src") !== "/viser/") frame.setAttribute("src", "/viser/");
+    if (!shown && frame.getAttribute("src") !== "about:blank") frame.setAttribute("src", "about:blank");
+    if (remember) localStorage.setItem("tribo.view3d", shown ? "on" : "off");
+    if (shown) this.checkViewer();
+  }
+
+  /** The iframe stays; a note covers it while /viser/ does not answer. */
+  async checkViewer() {
+    if (!this.viewerShown) return;
+    let status = 0;
+    // the status only: the body (viser's whole client) is not read
+    const ctl = new AbortController();
+    try {
+      status = (await fetch("/viser/", {signal: ctl.signal, cache: "no-store"})).status;
+      ctl.abort();
+    } catch { status = 0; }
+    const note = $("#rig-view-note");
+    note.hidden = status >= 200 && status < 400;
+    note.textContent = `3D view not available yet: /viser/ answered ${status || "nothing"}`;
+    if (!note.hidden) {
+      clearTimeout(this._viewerTimer);
+      this._viewerTimer = setTimeout(() => this.checkViewer(), 10000);
+    } else if (this._viewerDown) {
+      $("#rig-view").src = "/viser/";
+    }
+    this._viewerDown = !note.hidden;
+  }
+
+  enter() { this.loadTuning(); }
+
+  async loadTuning() {
+    const table = $("#tuning");
+    try {
+      const t = await get(`/api/tuning?method=${$("#tuning-method").value}`);
+      table.replaceChildren(...TUNING.map(([k, sym, what, unit, long]) => el("tr", {title: long},
+        el("th", {}, el("b", {}, sym), " ", el("span", {class: "muted"}, what)),
+        el("td", {class: "v", dataset: {tuning: k}}, fmt(t[k], 5)), el("td", {class: "u"}, unit))));
+    } catch (err) {
+      table.replaceChildren(el("tr", {}, el("td", {class: "error"}, `no tuning: ${err.message}`)));
+    }
+  }
+
+  render(rig) {
+    const s = rig.sample || {};
+    $("#rig-state").replaceChildren(
+      row("control state", rig.control_state, "", "control_state"),
+      row("active run", rig.active_run_id ?? "none", "", "active_run_id"),
+      row("current step", rig.current_step ?? "–", "", "current_step"),
+      el("tr", {class: rig.interlock ? "tripped" : ""}, el("th", {}, "interlock"),
+        el("td", {class: "v", dataset: {rig: "interlock"}, colspan: 2}, rig.interlock || "clear")),
+      row("normal force", fmt(s.normal_force_n, 4), "N"),
+      row("disk speed", fmt(s.disk_speed_rpm, 4), "rpm"),
+      row("carrier position", fmt(s.carrier_position_mm, 4), "mm"));
+    const t = rig.loop_timing || {};
+    $("#loop-timing").replaceChildren(...TIMING.filter(([k]) => k in t).map(([k, label, unit]) =>
+      row(label, typeof t[k] === "boolean" ? (t[k] ? "yes" : "no") : fmt(t[k], 4), unit, k, "timing")));
+    const key = JSON.stringify(rig.rig);
+    if (key !== this.paramsKey) {
+      this.paramsKey = key;
+      this.renderParams(rig.rig);
+    }
+  }
+
+  renderParams(params) {
+    const host = $("#rig-params");
+    const groups = [];
+    for (const [group, values] of Object.entries(params || {})) {
+      const rows = [];
+      for (const [k, v] of Object.entries(values)) {
+        if (Array.isArray(v)) {  // the disk profile's harmonics
+          const [name] = splitUnit(k);
+          v.forEach((h, i) => rows.push(el("tr", {}, el("th", {}, `${name} h${h.harmonic ?? i + 1}`),
+            el("td", {class: "v", dataset: {param: `${group}.${k}.${i}`}},
+              Object.entries(h).filter(([a]) => a !== "harmonic").map(([, b]) => short(b)).join(" / ")),
+            el("td", {class: "u"}, Object.keys(h).filter((a) => a !== "harmonic").map((a) => splitUnit(a)[1]).join(" / ")))));
+          continue;
+        }
+        const [name, unit] = splitUnit(k);
+        rows.push(el("tr", {}, el("th", {}, name),
+          el("td", {class: "v", dataset: {param: `${group}.${k}`}}, short(v)), el("td", {class: "u"}, unit)));
+      }
+      groups.push(el("table", {class: "kv num params"}, el("caption", {}, group.replaceAll("_", " ")), ...rows));
+    }
+    host.replaceChildren(...groups);
+  }
+}
+
+function row(label, value, unit, key, kind = "rig") {
+  return el("tr", {}, el("th", {}, label),
+    el("td", {class: "v", dataset: key ? {[kind]: key} : {}}, String(value)), el("td", {class: "u"}, unit));
+}
+

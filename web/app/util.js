@@ -1,0 +1,108 @@
+// Small DOM and formatting helpers shared by the views.
+
+export const $ = (sel, root = document) => root.querySelector(sel);
+export const $$ = (sel, root = document) => [...root.querySelectorAll(sel)];
+
+/** el("td", {class: "num", dataset: {x: 1}}, "text", child) */
+export function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k === "class") node.className = v;
+    else if (k === "dataset") Object.assign(node.dataset, v);
+    else if (k.startsWith("on") && typeof v === "function") node.addEventListener(k.slice(2), v);
+    else if (k in node && typeof v !== "string") node[k] = v;
+    else node.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children.flat()) {
+    if (c === undefined || c === null || c === false) continue;
+    node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return node;
+}
+
+/** A number with about `digits` significant digits, no exponent for lab-sized values. */
+export function fmt(v, digits = 4) {
+  if (v === null || v === undefined || Number.isNaN(v)) return "–";
+  if (typeof v === "boolean") return v ? "yes" : "no";
+  if (typeof v !== "number") return String(v);
+  if (Number.isInteger(v) && Math.abs(v) < 1e7) return String(v);
+  const a = Math.abs(v);
+  if (a >= 1e6 || a < 1e-4) return v.toExponential(digits - 1);
+  const decimals = Math.max(0, digits - 1 - Math.floor(Math.log10(a)));
+  return v.toFixed(Math.min(decimals, 6));
+}
+
+/** Shortest faithful form (5 significant digits, no trailing zeros): parameters. */
+export function short(v) {
+  if (typeof v !== "number") return fmt(v);
+  if (Number.isInteger(v) && Math.abs(v) < 1e7) return String(v);
+  const r = Number(v.toPrecision(5));
+  const a = Math.abs(r);
+  return a !== 0 && (a < 1e-3 || a >= 1e7) ? r.toExponential() : String(r);
+}
+
+/** Fixed decimals (for live numbers that must not jump in width). */
+export function fixed(v, decimals) {
+  if (v === null || v === undefined || Number.isNaN(v)) return "–";
+  return v.toFixed(decimals);
+}
+
+export function duration(s) {
+  if (s === null || s === undefined || Number.isNaN(s)) return "–";
+  if (s < 60) return `${s.toFixed(s < 10 ? 1 : 0)} s`;
+  const m = Math.floor(s / 60);
+  const r = Math.round(s - 60 * m);
+  if (m < 60) return `${m} min ${String(r).padStart(2, "0")} s`;
+  return `${Math.floor(m / 60)} h ${String(m % 60).padStart(2, "0")} min`;
+}
+
+export function clock(iso) {
+  if (!iso) return "–";
+  const d = new Date(iso);
+  const today = new Date();
+  const time = d.toLocaleTimeString([], {hour12: false});
+  if (d.toDateString() === today.toDateString()) return time;
+  return `${d.toISOString().slice(0, 10)} ${time}`;
+}
+
+// Units from the API's SI-suffixed names (longest suffix first).
+const SUFFIXES = [
+  ["_nm_s_per_rad", "N·m·s/rad"], ["_counts_per_rev", "counts/rev"], ["_n_per_m", "N/m"],
+  ["_rad_per_mm", "rad/mm"], ["_s_per_m", "s/m"], ["_kgm2", "kg·m²"], ["_rad_s", "rad/s"],
+  ["_m_s", "m/s"], ["_nm", "N·m"], ["_rpm", "rpm"], ["_mm", "mm"], ["_um", "µm"],
+  ["_ms", "ms"], ["_pct", "%"], ["_hz", "Hz"], ["_deg", "°"], ["_rad", "rad"], ["_n", "N"],
+  ["_s", "s"], ["_m", "m"],
+];
+
+/** "normal_range_n" -> ["normal range", "N"] */
+export function splitUnit(key) {
+  for (const [suffix, unit] of SUFFIXES) {
+    if (key.endsWith(suffix) && key.length > suffix.length) {
+      return [key.slice(0, -suffix.length).replaceAll("_", " "), unit];
+    }
+  }
+  return [key.replaceAll("_", " "), ""];
+}
+
+/** A tiny event bus between the views. */
+const listeners = new Map();
+export function on(name, fn) {
+  if (!listeners.has(name)) listeners.set(name, new Set());
+  listeners.get(name).add(fn);
+}
+export function emit(name, detail) {
+  for (const fn of listeners.get(name) || []) fn(detail);
+}
+
+/** The header's message line. */
+let messageTimer = null;
+export function message(text, kind = "info") {
+  const node = document.getElementById("message");
+  if (!node) return;
+  node.textContent = text;
+  node.dataset.kind = kind;
+  node.title = text;
+  clearTimeout(messageTimer);
+  messageTimer = setTimeout(() => { node.textContent = ""; }, 15000);
+}
