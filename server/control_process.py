@@ -17,8 +17,10 @@ non-blocking `os.write`: the child never blocks on a parent that does not read. 
 pipe does not take waits in the child's outbox; `timing` messages are dropped while
 anything is waiting, every other message (events, run_ended) is kept until sent.
 
-Watchdog: when no command (heartbeats included) arrived for 1.0 s, the command pipe hit
-end-of-file, or the parent pid changed, the child aborts the active run
+Watchdog: when no command (heartbeats included) arrived for HEARTBEAT_TIMEOUT_S (3 s: a
+server that is alive but starved, e.g. by a browser on a 2-core machine, must not stop a
+run), the command pipe hit end-of-file or the parent pid changed (a dead server: noticed
+within ~0.1 s), the child aborts the active run
 (status "failed", reason "server heartbeat lost"), steps unpaced until the engine is idle
 (specimen lifted, disk stopped), sends what it can and exits. `Shutdown` and SIGTERM do the
 same with status "aborted". SIGINT is ignored in the child: the parent decides.
@@ -84,7 +86,7 @@ __all__ = [
 ]
 
 HEARTBEAT_INTERVAL_S = 0.2
-HEARTBEAT_TIMEOUT_S = 1.0
+HEARTBEAT_TIMEOUT_S = 3.0  # a hung (alive) server; a dead one is seen at once (pipe EOF)
 HEARTBEAT_LOST = "server heartbeat lost"
 SPIN_NS = 300_000  # sleep until this long before the deadline, then spin
 STATS_WINDOW = 5000  # periods in the rolling statistics (10 s at 500 Hz)

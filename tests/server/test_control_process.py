@@ -21,6 +21,7 @@ import pytest
 
 from server.control_process import (
     HEARTBEAT_LOST,
+    HEARTBEAT_TIMEOUT_S,
     Abort,
     ControlProcess,
     EmergencyStop,
@@ -321,7 +322,7 @@ def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
             s.wait(lambda m: m["type"] == "state" and m["run_id"] == 7 and m["step"] == 1)
             handle.pause_heartbeat()
             t0 = time.monotonic()
-            while handle.is_alive() and time.monotonic() - t0 < 5.0:
+            while handle.is_alive() and time.monotonic() - t0 < 5.0 + HEARTBEAT_TIMEOUT_S:
                 s.pump()
                 time.sleep(0.002)
             gone_after = time.monotonic() - t0
@@ -330,7 +331,8 @@ def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
             code = handle.stop()
     print(f"child gone {gone_after:.3f} s after the last heartbeat")
     assert not handle.is_alive() and code == 0
-    assert 0.7 < gone_after < 2.0  # 1 s after the last heartbeat
+    # HEARTBEAT_TIMEOUT_S after the last heartbeat (a late heartbeat is not a dead server)
+    assert HEARTBEAT_TIMEOUT_S - 0.3 < gone_after < HEARTBEAT_TIMEOUT_S + 1.0
     (ended,) = s.of("run_ended", 7)
     assert (ended["status"], ended["reason"]) == ("failed", HEARTBEAT_LOST)
     _assert_safe(ended["truth"])

@@ -236,26 +236,33 @@ def test_fixed_vertical_scale_and_busy_port():
             v.stop()
 
 
-def test_thread_updates_the_scene_at_30_hz_from_the_newest_sample():
-    t0 = time.monotonic()
+def test_thread_updates_the_scene_from_the_newest_sample():
+    """The thread follows whatever the ring's newest sample is (its 30 Hz rate is a
+    benchmark figure, bench_dashboard, not a timed assertion here)."""
+    box = {"sample": sample(disk_angle_deg=30.0, normal_force_n=150.0, normal_force_ref_n=150.0)}
+    v = RigView(lambda: box["sample"], lambda: REFERENCE)
 
-    def newest() -> dict[str, float]:
-        return sample(disk_angle_deg=(time.monotonic() - t0) * 360.0, normal_force_n=150.0,
-                      normal_force_ref_n=150.0)
+    def shown_angle() -> float:
+        return 2 * math.degrees(math.atan2(v.disk_handle.wxyz[3], v.disk_handle.wxyz[0]))
 
-    v = RigView(newest, lambda: REFERENCE)
+    def wait_updates(n: int) -> None:
+        target = v.updates + n
+        end = time.monotonic() + 10.0
+        while v.updates < target and time.monotonic() < end:
+            time.sleep(0.01)
+        assert v.updates >= target, "the view thread stopped updating"
+
     try:
         v.start()
-        time.sleep(0.6)
-        info = v.info()
-        assert info["running"]
-        assert 20.0 <= info["update_rate_hz"] <= 33.0
-        assert v.updates >= 15
+        wait_updates(2)
+        assert v.info()["running"]
+        assert shown_angle() == pytest.approx(30.0, abs=1e-6)
         assert v.arrow_handle.length_m == pytest.approx(150 * FORCE_SCALE_M_PER_N, abs=2e-5)
-        angle_now = (time.monotonic() - t0) * 360.0
-        shown = 2 * math.degrees(math.atan2(v.disk_handle.wxyz[3], v.disk_handle.wxyz[0]))
-        lag = (angle_now - shown) % 360.0
-        assert lag < 0.2 * 360  # within 0.2 s of the newest sample
+        box["sample"] = sample(disk_angle_deg=100.0, normal_force_n=300.0,
+                               normal_force_ref_n=300.0)
+        wait_updates(2)
+        assert shown_angle() == pytest.approx(100.0, abs=1e-6)
+        assert v.arrow_handle.length_m == pytest.approx(300 * FORCE_SCALE_M_PER_N, abs=2e-5)
     finally:
         v.stop()
     assert not v.info()["running"]

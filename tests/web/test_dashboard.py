@@ -30,7 +30,17 @@ SLOW_MS = 90_000
 LIVE_PANELS = ("normal", "tangential", "mu", "speed", "position")
 
 
+def require_control(server) -> None:
+    """A clear failure instead of timeouts when the simulated rig has stopped."""
+    health = server.api("GET", "/api/health").json()
+    assert health["control_process_alive"], (
+        "the console's control process has exited (its watchdog stops it when the server's "
+        "heartbeat is late by 1 s, e.g. under CPU starvation): no samples will come; see the "
+        f"server log: {health}")
+
+
 def open_dashboard(page, server, route: str = "#/live", view3d: bool = False) -> None:
+    require_control(server)
     # not waiting for `load`: that would wait for the 3D view's whole client too
     page.goto(f"{server.url}/{'' if view3d else '?view3d=0'}{route}", wait_until="commit")
     page.wait_for_function("() => window.tribo && window.tribo.ready === true",
@@ -258,6 +268,11 @@ def test_live_run_steps_and_results(page, live_server):
     arrival = page.evaluate("() => window.tribo.stats.arrivals.at(-1)")
     assert arrival["run_id"] == run_id and arrival["rows"] > 0
     assert arrival["epoch_ms"] == pytest.approx(time.time() * 1000, abs=5000)
+    # latency sample -> page, dated by the server's wall time of each frame's newest row
+    assert arrival["newest_ms"] is not None and arrival["oldest_ms"] >= arrival["newest_ms"]
+    lat = page.evaluate("() => window.tribo.latency()")
+    assert lat["frames"] > 40 and 0 <= lat["newest"]["p50_ms"] < 1000, lat
+    assert lat["oldest"]["p50_ms"] >= lat["newest"]["p50_ms"]
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SCREENSHOTS / "live_during_run.png"))
 
@@ -385,7 +400,7 @@ def test_queue_cancel_abort_and_emergency_stop(page, live_server):
 
     # the emergency stop button: the active run aborted, the queue cleared
     active, queued = _start_long_run(page, live_server)
-    assert page.locator(f'#queue tr[data-run-id="{queued}"]').count() == 1
+    page.locator(f'#queue tr[data-run-id="{queued}"]').wait_for()  # the queue, polled
     page.click("#estop")
     result = page.locator(f'#estop-result[data-state="aborted"][data-run-id="{active}"]')
     result.wait_for(timeout=15000)
@@ -409,6 +424,11 @@ def test_queue_cancel_abort_and_emergency_stop(page, live_server):
     page.click('#tabs a[data-tab="runs"]')
     page.select_option("#runs-filter", "aborted")
     page.locator(f'#runs-table tr[data-run-id="{active}"][data-status="aborted"]').wait_for()
+    time.sleep(2.5)  # a periodic refresh too: the filter holds
+    statuses = page.eval_on_selector_all("#runs-table tr[data-run-id]",
+                                         "rows => rows.map(r => r.dataset.status)")
+    aborted = [r for r in live_server.api("GET", "/api/runs").json() if r["status"] == "aborted"]
+    assert statuses == ["aborted"] * len(aborted) and len(aborted) >= 6
     assert page.locator(f'#runs-table tr[data-run-id="{queued}"]').count() == 1
 
 
@@ -437,6 +457,12 @@ def test_layout_at_1920_and_1280(page, browser, live_server):
     finally:
         context.close()
 
+    # 1280x800: the same page with the 3D panel in place, viser's client stubbed (it was
+    # just shown above; a second load would only cost another WebGL start in software)
+    page.route("**/viser/", lambda route: route.fulfill(
+        status=200, content_type="text/html",
+        body="<body style='background:#0b0e11;color:#8595a4;font:12px sans-serif'>"
+             "3D view: viser's client stubbed by this test</body>"))
     open_dashboard(page, live_server, view3d=True)
     page.wait_for_function("() => window.tribo.stats.redraws > 0", timeout=SLOW_MS)
     box = check_live_layout(page)["#rig-view"]

@@ -165,6 +165,10 @@ export class RunControl {
   renderQueue(runs) {
     state.queued = runs.map((r) => r.id);
     $("#hdr-queue").textContent = `queue: ${runs.length}`;
+    // rebuild only when the queue changed: a rebuild under the pointer loses the click
+    const key = JSON.stringify(runs.map((r) => [r.id, r.recipe_name, r.estimated_duration_s]));
+    if (key === this._queueKey) return;
+    this._queueKey = key;
     const table = $("#queue");
     if (!runs.length) {
       table.replaceChildren(el("tr", {}, el("td", {class: "muted"}, "queue empty")));

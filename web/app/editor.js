@@ -103,7 +103,8 @@ export class RecipeEditor {
     if (!this.recipes.length) $("#ed-list").append(el("li", {class: "muted"}, "none saved yet"));
   }
 
-  load(id, recipe) {
+  /** Edit `recipe` (saved as `id`, or null); validate unless the server just did. */
+  load(id, recipe, validate = true) {
     this.recipeId = id;
     this.model = structuredClone(recipe);
     this.deleteArmed = false;
@@ -116,7 +117,7 @@ export class RecipeEditor {
     this.renderForm();
     this.syncJson();
     this.status("", "");
-    this.scheduleValidate();
+    if (validate) this.scheduleValidate();
   }
 
   // --- tabs --------------------------------------------------------------------------------
@@ -272,6 +273,9 @@ export class RecipeEditor {
   }
 
   failed(err, prefix = "") {
+    // a save's error stays until the next edit: no pending validation may clear it
+    clearTimeout(this.validateTimer);
+    this.validateSeq += 1;
     if (err instanceof ApiError && err.errors.length) {
       this.errors = err.errors.map((e) => ({...e, loc: prefix && e.loc[0] === prefix ? e.loc.slice(1) : e.loc}));
       this.status(`${this.errors.length} error${this.errors.length > 1 ? "s" : ""}: see the marked fields`, "error");
@@ -326,7 +330,7 @@ export class RecipeEditor {
       const r = await post("/api/recipes", this.model);
       message(`recipe '${r.name}' saved as #${r.id}`);
       await this.refreshList();
-      this.load(r.id, r.recipe);
+      this.load(r.id, r.recipe, false);
       this.status(`saved as #${r.id} · estimated duration ${duration(r.estimated_duration_s)}`, "ok");
       emit("recipes-changed");
     } catch (err) {
@@ -341,7 +345,7 @@ export class RecipeEditor {
       const r = await put(`/api/recipes/${this.recipeId}`, this.model);
       message(`recipe #${r.id} updated ('${r.name}')`);
       await this.refreshList();
-      this.load(r.id, r.recipe);
+      this.load(r.id, r.recipe, false);
       this.status(`#${r.id} updated · estimated duration ${duration(r.estimated_duration_s)}`, "ok");
       emit("recipes-changed");
     } catch (err) {

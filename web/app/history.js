@@ -41,6 +41,7 @@ export class RunsView {
 
   async refresh() {
     const status = $("#runs-filter").value;
+    const seq = (this.seq = (this.seq || 0) + 1);
     let runs;
     try {
       runs = await get(`/api/runs${status ? `?status=${status}` : ""}`);
@@ -48,6 +49,8 @@ export class RunsView {
       message(`runs: ${err.message}`, "error");
       return;
     }
+    if (seq !== this.seq) return;  // a newer refresh (another filter) is on its way
+    $("#runs-table").dataset.filter = status;
     runs.sort((a, b) => b.id - a.id);
     $("#runs-count").textContent = `${runs.length} run${runs.length === 1 ? "" : "s"}`;
     const head = el("tr", {}, ...["#", "status", "recipe", "seed", "queued", "started", "duration",

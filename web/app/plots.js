@@ -222,7 +222,8 @@ export class PanelGroup {
   _write(values) {
     for (const p of this.panels) {
       p.spec.series.forEach((s, i) => {
-        const text = fixed(values ? values[s.col] : null, p.spec.decimals);
+        const v = values ? values[s.col] : undefined;  // undefined: nothing to show
+        const text = v === undefined ? "" : fixed(v, p.spec.decimals);
         if (p.values[i].textContent !== text) p.values[i].textContent = text;
       });
     }
