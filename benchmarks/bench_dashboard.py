@@ -26,8 +26,6 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from server.control_process import CONTROL_CPU
-
 ROOT = Path(__file__).resolve().parents[1]
 TRIBO = Path(sys.executable).with_name("tribo")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -93,6 +91,8 @@ def run_once(base: str, pid: int, seconds: float) -> tuple[float, dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--no-3d", action="store_true", help="open the page with the 3D view "
+                        "hidden (?view3d=0), to tell its cost from the charts'")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -109,14 +109,13 @@ def main() -> None:
                 except httpx.HTTPError:
                     time.sleep(0.1)
             cpu_without, timing_without = run_once(base, server.pid, args.seconds)
-            # the browser (inheriting this process's affinity) stays off the control CPU,
-            # as the server's own threads do
-            os.sched_setaffinity(0, os.sched_getaffinity(0) - {CONTROL_CPU} or {0})
+            # the browser may use both cores: SCHED_FIFO keeps the loop ahead of it, and
+            # confining it to the server's core doubled its latency (measured)
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=FLAGS)
                 page = browser.new_page(viewport={"width": 1920, "height": 1080})
                 page.add_init_script(LATENCY_PROBE)
-                page.goto(base + "/")
+                page.goto(base + ("/?view3d=0" if args.no_3d else "/"))
                 time.sleep(3.0)  # page, charts and the 3D view up
                 page.evaluate("window.__latency.length = 0")
                 cpu_with, timing_with = run_once(base, server.pid, args.seconds)
