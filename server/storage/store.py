@@ -88,6 +88,17 @@ def _check_fields(fields: dict[str, Any]) -> None:
         raise ValueError(f"unknown run field(s): {', '.join(unknown)}")
 
 
+def _commit_recipe(s: Session, recipe: Recipe, name: str | None) -> dict[str, Any]:
+    """Commit a new or changed recipe; a name already taken raises Conflict, nothing kept."""
+    try:
+        s.commit()
+    except IntegrityError:
+        s.rollback()
+        raise Conflict(f"a recipe named {name!r} already exists") from None
+    s.refresh(recipe)  # what was stored, not the caller's objects
+    return _recipe_dict(recipe)
+
+
 class Store:
     """The console's database. `Store(url)` connects lazily; call `upgrade()` once at
     start-up so the schema is the one these methods expect."""
@@ -139,13 +150,7 @@ class Store:
         with self._session() as s:
             recipe = Recipe(name=name, body=body)
             s.add(recipe)
-            try:
-                s.commit()
-            except IntegrityError:
-                s.rollback()
-                raise Conflict(f"a recipe named {name!r} already exists") from None
-            s.refresh(recipe)  # what was stored, not the caller's objects
-            return _recipe_dict(recipe)
+            return _commit_recipe(s, recipe, name)
 
     def get_recipe(self, recipe_id: int) -> dict[str, Any] | None:
         """One recipe, or None when there is no such id."""
@@ -172,13 +177,7 @@ class Store:
             if body is not None:
                 recipe.body = body
             recipe.updated_at = utcnow()
-            try:
-                s.commit()
-            except IntegrityError:
-                s.rollback()
-                raise Conflict(f"a recipe named {name!r} already exists") from None
-            s.refresh(recipe)  # what was stored, not the caller's objects
-            return _recipe_dict(recipe)
+            return _commit_recipe(s, recipe, name)
 
     def delete_recipe(self, recipe_id: int) -> None:
         """Delete a recipe; its runs stay, with recipe_id set to NULL (they own snapshots)."""
