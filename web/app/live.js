@@ -1,5 +1,7 @@
 // Live traces from WS /ws/live: every 2 ms sample into typed-array ring buffers, the charts
-// redrawn at most once per animation frame (never per message).
+// redrawn at most once per animation frame and at most MAX_REDRAWS_PER_S times a second
+// (never per message). The stream is received in a worker (live_worker.js), so frames are
+// taken and dated on arrival even while the main thread is drawing.
 //
 // window.tribo.stats, for tests and the latency benchmark:
 //   samples      rows received            frames      sample frames received
@@ -7,19 +9,25 @@
 //   redraws      chart redraws            lastT       t_s of the newest row
 //   lastRunId    run_id of the newest row (-1: idle)   segments  x restarts (run changes)
 //   arrivals     the last ARRIVALS_KEPT frames: {perf_ms, epoch_ms, run_id, t_first_s,
-//                t_last_s, rows, newest_ms, oldest_ms}: perf_ms = performance.now() at
-//                arrival, epoch_ms the wall clock (ms since 1970) of the same instant;
-//                newest_ms / oldest_ms the latency of the frame's newest / oldest sample:
-//                arrival - the wall time the control loop wrote it (the frame's
-//                newest_wall_s, the oldest (rows - 1) wall periods earlier)
-//   latency      {frames, newest: {p50_ms, p95_ms, max_ms}, oldest: {...}} over `arrivals`,
-//                refreshed each second (null until the server dates its frames)
+//                t_last_s, rows, newest_ms, oldest_ms, handed_ms}: epoch_ms = the wall clock
+//                (ms since 1970) at which the frame arrived in the page (its worker), perf_ms
+//                the same instant on this page's performance.now() clock; newest_ms /
+//                oldest_ms the latency of the frame's newest / oldest sample: arrival - the
+//                wall time the control loop wrote it (the frame's newest_wall_s, the oldest
+//                (rows - 1) wall periods earlier); handed_ms the newest sample's age when
+//                the main thread took the frame into the charts' buffers
+//   drawn        the last ARRIVALS_KEPT redraws: {perf_ms, age_ms}: when the redraw was
+//                done, and the age then of the newest sample it drew
+//   latency      {frames, newest, oldest, handed, drawn: {p50_ms, p95_ms, max_ms}} over
+//                `arrivals` / `drawn`, refreshed each second (null until the server dates
+//                its frames)
 
 import { PanelGroup, TRACE_COLUMNS_USED } from "./plots.js";
 import { $, el, emit, fixed } from "./util.js";
 
 const MAX_WINDOW_S = 60;
 const ARRIVALS_KEPT = 2000;
+const MAX_REDRAWS_PER_S = 30;  // smooth to the eye; the rest of the frame budget stays free
 const NUMBERS_EVERY_MS = 200;
 const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
   "vertical_speed_rpm", "tangential_force_n"].filter((c, i, a) => a.indexOf(c) === i);
@@ -28,19 +36,27 @@ export const stats = {
   connected: false, connects: 0, period_s: null, columns: null,
   samples: 0, frames: 0, statusFrames: 0, skipped: 0, redraws: 0, segments: 0,
   lastT: null, lastRunId: null, lastStep: null, lastArrival: null,
-  arrivals: [], latency: null, drawMsLast: 0, drawMsMax: 0,
+  arrivals: [], drawn: [], latency: null, drawMsLast: 0, drawMsMax: 0,
 };
+
+function keepLast(list, item) {
+  list.push(item);
+  if (list.length > ARRIVALS_KEPT) list.splice(0, list.length - ARRIVALS_KEPT);
+}
+
+function quantiles(values) {
+  const d = values.slice().sort((x, y) => x - y);
+  const q = (p) => d[Math.min(d.length - 1, Math.floor(p * d.length))];
+  return {p50_ms: q(0.5), p95_ms: q(0.95), max_ms: d[d.length - 1]};
+}
 
 /** Latency quantiles of the kept frames (sample written -> frame arrived in the page). */
 export function latency() {
   const a = stats.arrivals.filter((f) => f.newest_ms !== null);
   if (!a.length) return null;
-  const summary = (key) => {
-    const d = a.map((f) => f[key]).sort((x, y) => x - y);
-    const q = (p) => d[Math.min(d.length - 1, Math.floor(p * d.length))];
-    return {p50_ms: q(0.5), p95_ms: q(0.95), max_ms: d[d.length - 1]};
-  };
-  return {frames: a.length, newest: summary("newest_ms"), oldest: summary("oldest_ms")};
+  const summary = (key) => quantiles(a.map((f) => f[key]));
+  return {frames: a.length, newest: summary("newest_ms"), oldest: summary("oldest_ms"),
+    handed: summary("handed_ms"), drawn: stats.drawn.length ? quantiles(stats.drawn.map((d) => d.age_ms)) : null};
 }
 
 class Ring {
@@ -87,6 +103,8 @@ export class LiveView {
     this.index = null;
     this.latest = {};
     this.lastNumbers = 0;
+    this.lastDraw = -Infinity;
+    this.newestWallMs = null;
     this.rate = {at: performance.now(), samples: 0, frames: 0, redraws: 0, t: null};
     this.group = new PanelGroup($("#live-panels"), {
       syncKey: "live",
@@ -116,16 +134,16 @@ export class LiveView {
   // --- stream ----------------------------------------------------------------------------
   connect() {
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
-    const ws = new WebSocket(`${proto}//${location.host}/ws/live`);
-    this.ws = ws;
+    this.worker = new Worker(new URL("./live_worker.js", import.meta.url), {type: "module"});
+    this.worker.onmessage = (e) => this.onMessage(e.data);
     this._conn("connecting");
-    ws.onopen = () => { stats.connected = true; stats.connects += 1; this._conn("open"); };
-    ws.onmessage = (ev) => this.onMessage(JSON.parse(ev.data));
-    ws.onclose = () => {
-      stats.connected = false;
-      this._conn("closed");
-      setTimeout(() => this.connect(), 1000);
-    };
+    this.worker.postMessage({type: "connect", url: `${proto}//${location.host}/ws/live`});
+  }
+
+  onConn(state) {
+    if (state === "open") { stats.connected = true; stats.connects += 1; }
+    if (state === "closed") stats.connected = false;
+    this._conn(state);
   }
 
   _conn(state) {
@@ -137,6 +155,7 @@ export class LiveView {
 
   onMessage(msg) {
     if (msg.type === "samples") this.onSamples(msg);
+    else if (msg.type === "conn") this.onConn(msg.state);
     else if (msg.type === "status") { stats.statusFrames += 1; emit("status", msg); }
     else if (msg.type === "hello") this.onHello(msg);
   }
@@ -151,50 +170,55 @@ export class LiveView {
     this.ringCols = Object.keys(this.ring.cols).map((c) => [c, this.index[c]]);
   }
 
+  /** msg.data: msg.rows x msg.width values, row-major, in the hello's column order. */
   onSamples(msg) {
-    const rows = msg.rows;
-    if (!this.ring || !rows.length) return;
+    const n = msg.rows;
+    if (!this.ring || !n) return;
     const now = performance.now();
+    const epochNow = performance.timeOrigin + now;
+    const {data, width} = msg;
     const ring = this.ring;
     const {cap} = ring;
     const iT = this.index.t_s;
     const iRun = this.index.run_id;
-    const pairs = this.ringCols;
-    for (const row of rows) {
-      const t = row[iT];
-      const run = row[iRun];
+    const pairs = this.ringCols.map(([name, i]) => [ring.cols[name], i]);
+    for (let r = 0; r < n; r++) {
+      const base = r * width;
+      const t = data[base + iT];
+      const run = data[base + iRun];
       if (run !== stats.lastRunId || (stats.lastT !== null && t < stats.lastT)) {
         ring.clear();  // t_s restarts at 0 with each run: a new x segment
         stats.segments += 1;
       }
       const w = ring.w;
       for (let k = 0; k < pairs.length; k++) {
-        const v = row[pairs[k][1]];
-        const a = ring.cols[pairs[k][0]];
-        a[w] = a[w + cap] = v === null ? NaN : v;
+        const a = pairs[k][0];
+        a[w] = a[w + cap] = data[base + pairs[k][1]];
       }
       ring.w = w + 1 === cap ? 0 : w + 1;
       if (ring.n < cap) ring.n += 1;
       stats.lastT = t;
       stats.lastRunId = run;
     }
-    const last = rows[rows.length - 1];
+    const last = Array.from(data.subarray((n - 1) * width, n * width), (v) => (Number.isNaN(v) ? null : v));
     stats.lastStep = last[this.index.step];
-    stats.samples += rows.length;
+    stats.samples += n;
     stats.frames += 1;
-    stats.skipped += msg.skipped || 0;
+    stats.skipped += msg.skipped;
     stats.lastArrival = now;
-    const epoch = performance.timeOrigin + now;
+    const arrival = msg.arrival_epoch_ms;
     let newest = null;
     let oldest = null;
-    if (typeof msg.newest_wall_s === "number") {
-      newest = epoch - msg.newest_wall_s * 1000;
-      oldest = newest + (rows.length - 1) * (stats.wall_period_s ?? stats.period_s) * 1000;
+    let handed = null;
+    if (msg.newest_wall_s !== null) {
+      this.newestWallMs = msg.newest_wall_s * 1000;
+      newest = arrival - this.newestWallMs;
+      oldest = newest + (n - 1) * (stats.wall_period_s ?? stats.period_s) * 1000;
+      handed = epochNow - this.newestWallMs;
     }
-    stats.arrivals.push({perf_ms: now, epoch_ms: epoch, run_id: stats.lastRunId,
-      t_first_s: rows[0][iT], t_last_s: stats.lastT, rows: rows.length, newest_ms: newest,
-      oldest_ms: oldest});
-    if (stats.arrivals.length > ARRIVALS_KEPT) stats.arrivals.splice(0, stats.arrivals.length - ARRIVALS_KEPT);
+    keepLast(stats.arrivals, {perf_ms: arrival - performance.timeOrigin, epoch_ms: arrival,
+      run_id: stats.lastRunId, t_first_s: data[iT], t_last_s: stats.lastT, rows: n,
+      newest_ms: newest, oldest_ms: oldest, handed_ms: handed});
     this.lastRow = last;
     this.dirty = true;
   }
@@ -207,12 +231,18 @@ export class LiveView {
       this._numbers();
     }
     if (!this.dirty || this.paused || !this.ring || !this.visible()) return;
+    if (now - this.lastDraw < 1000 / MAX_REDRAWS_PER_S - 4) return;  // 4 ms: frame jitter
+    this.lastDraw = now;
     this.dirty = false;
     const t0 = performance.now();
     const {x, cols, range} = this._window(false);
     this.group.setData(x, cols, range);
     stats.redraws += 1;
-    stats.drawMsLast = performance.now() - t0;
+    const t1 = performance.now();
+    if (this.newestWallMs !== null) {
+      keepLast(stats.drawn, {perf_ms: t1, age_ms: performance.timeOrigin + t1 - this.newestWallMs});
+    }
+    stats.drawMsLast = t1 - t0;
     stats.drawMsMax = Math.max(stats.drawMsMax, stats.drawMsLast);
   }
 
@@ -309,6 +339,7 @@ export class LiveView {
     const lat = stats.latency;
     rate.title = lat ? `latency sample -> page over ${lat.frames} frames: newest sample p50 `
       + `${lat.newest.p50_ms.toFixed(0)} ms, p95 ${lat.newest.p95_ms.toFixed(0)} ms; oldest sample p95 `
-      + `${lat.oldest.p95_ms.toFixed(0)} ms` : "";
+      + `${lat.oldest.p95_ms.toFixed(0)} ms; newest sample when drawn p95 `
+      + `${lat.drawn ? lat.drawn.p95_ms.toFixed(0) : "–"} ms` : "";
   }
 }

@@ -149,7 +149,9 @@ export class PanelGroup {
       series: [
         {label: "t (s)"},
         ...spec.series.map((s) => ({
-          label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false,
+          // 1 px: a hairline, which a software-rastered canvas strokes over ten times
+          // faster than a 1.25 px line (5000 noisy points a series, bench_dashboard)
+          label: s.label, stroke: s.color, width: 1, dash: s.dash, spanGaps: false,
           points: {show: false},
         })),
       ],
