@@ -338,6 +338,13 @@ class RigView:
     def _build_scene(self) -> None:
         s = self.server
         s.scene.set_up_direction("+z")
+        # lit without shadow maps or an image-based environment: on a machine without a
+        # GPU the browser renders WebGL in software, and these two were most of its cost
+        # per frame (bench_dashboard); a sky/ground light keeps the sides readable
+        s.scene.configure_default_lights(cast_shadow=False)
+        s.scene.configure_environment_map(hdri=None)
+        s.scene.add_light_hemisphere("/light/sky", sky_color=(235, 240, 255),
+                                     ground_color=(90, 85, 80), intensity=2.0)
         s.scene.add_grid("/grid", width=0.6, height=0.6, cell_size=0.05,
                          position=(0.0, 0.0, -DISK_THICKNESS - 0.06))
         s.scene.add_cylinder("/rig/spindle", radius=0.02, height=0.06, color=(120, 120, 130),
