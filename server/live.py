@@ -57,6 +57,9 @@ async def live(ws: WebSocket) -> None:
             # the version is read before the ring: the rows of a run are in the ring before
             # the supervisor ends the run, so every row precedes the status that ends it
             seen = console.version
+            # read before the rows: the newest row is at least this recent, so dating the
+            # rows from it can only overstate their age
+            wall_s = ring.newest_wall_time_s()
             rows, cursor, dropped = ring.read_since(cursor)
             if len(rows) > MAX_BATCH_ROWS:
                 dropped += len(rows) - MAX_BATCH_ROWS
@@ -66,7 +69,7 @@ async def live(ws: WebSocket) -> None:
                 # (newest_seq - seq_i) periods of wall time older (in paced modes)
                 await ws.send_text(json.dumps({
                     "type": "samples", "skipped": dropped, "newest_seq": int(rows[-1, 0]),
-                    "first_seq": int(rows[0, 0]), "newest_wall_s": ring.newest_wall_time_s(),
+                    "first_seq": int(rows[0, 0]), "newest_wall_s": wall_s,
                     "rows": _clean(rows[:, 1:].tolist())}))
             if seen != version:
                 version = seen

@@ -223,6 +223,8 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
             elif msg["type"] == "samples":
                 frames += 1
                 assert msg["skipped"] == 0
+                # dated by the ring's wall time of its newest write: in the past, and recent
+                assert 0 <= time.time() - msg["newest_wall_s"] < 5.0
                 mine += [r for r in msg["rows"] if r[0] == run["id"]]
     done = wait_status(client, run["id"], {"completed"})
     assert any(s["active_run_id"] == run["id"] for s in statuses), statuses
