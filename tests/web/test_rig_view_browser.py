@@ -61,3 +61,23 @@ def test_embedded_view_connects_through_the_relay(live_server, page):
     wait_for(live_server, lambda i: i["clients"] >= 1 and i["relay_connections"] >= 1
              and i["relay_connections_total"] > before,
              "the embedded viser client connected through the relay")
+
+
+def test_escape_inside_the_embedded_view_triggers_the_emergency_stop(live_server, page):
+    """After a click in the 3D view the keyboard focus is in its iframe: Escape must still
+    stop the rig."""
+    page.goto(f"{live_server.url}/?view3d=1", wait_until="commit")
+    page.wait_for_function("() => window.tribo && window.tribo.ready === true")
+    page.frame_locator("#rig-view").locator("canvas").first.wait_for(
+        state="attached", timeout=TIMEOUT_S * 1000)
+    page.wait_for_function("() => document.querySelector('#rig-view').contentDocument"
+                           "?.readyState === 'complete'", timeout=TIMEOUT_S * 1000)
+    box = page.locator("#rig-view").bounding_box()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] - 20)
+    assert page.evaluate("() => document.activeElement.id") == "rig-view"
+    assert page.evaluate("() => window.tribo.estop.count") == 0
+    page.keyboard.press("Escape")
+    page.wait_for_function("() => window.tribo.estop.last !== null", timeout=30_000)
+    last = page.evaluate("() => window.tribo.estop")
+    assert last["count"] == 1 and last["last"]["source"] == "Esc key", last
+    assert page.get_attribute("#estop-result", "data-state") == "accepted"

@@ -44,8 +44,30 @@ export class RigView {
     const param = new URLSearchParams(location.search).get("view3d");
     let shown = localStorage.getItem("tribo.view3d") !== "off";
     if (param === "0" || param === "1") shown = param === "1";
+    this.forwardEscape($("#rig-view"));
     this.setViewer(shown, false);
     $("#rig-view-toggle").addEventListener("click", () => this.setViewer(!this.viewerShown, true));
+  }
+
+  /**
+   * After a click or drag in the 3D view the keyboard focus is in its iframe, whose keys
+   * the dashboard does not see: Escape there is passed on, so it still stops the rig.
+   * (The view is same-origin, so its document can be watched.)
+   */
+  forwardEscape(frame) {
+    const watch = () => {
+      let doc = null;
+      try { doc = frame.contentDocument; } catch { return; }
+      if (!doc || doc.triboEscape) return;
+      doc.triboEscape = true;
+      doc.addEventListener("keydown", (e) => {
+        if (e.key !== "Escape" || e.repeat) return;
+        e.preventDefault();
+        document.dispatchEvent(new KeyboardEvent("keydown", {key: "Escape", bubbles: true}));
+      }, true);
+    };
+    frame.addEventListener("load", watch);
+    watch();  // in case it has loaded already
   }
 
   setViewer(shown, remember) {
