@@ -2,14 +2,19 @@
 
 Two runs of the same recipe on one server in real-time pace, first with no page open,
 then with the dashboard (live charts and the embedded 3D view) open in Debian's Chromium:
-- latency from a sample's time to its arrival in the page (p50/p95/max), measured by a
-  WebSocket wrapper injected into the page: every row is dated from the frame's
-  `newest_wall_s` (the ring's wall time of its newest row) and its seq;
+- latency from a sample's time to its arrival in the page (p50/p95/max over every sample),
+  from the page's own record (`tribo.stats.arrivals`): each frame is dated by its
+  `newest_wall_s` (the ring's wall time of its newest row, read before the rows) and
+  taken on arrival by the page's stream worker; its row i is (rows - 1 - i) wall periods
+  older. Also: the same when the main thread took the rows into the charts' buffers
+  ("handed"), and the age of the newest sample at each redraw ("drawn"), with the
+  redraw rate;
 - the server process's CPU (streaming, 3D view, recorder; the control loop is its own
   process), in % of one core, from /proc;
-- the control loop's timing figures in both runs.
+- the control loop's timing figures in both runs (over the run only: the page is opened
+  between the two, and its loading is not part of the comparison).
 
-    .venv/bin/python benchmarks/bench_dashboard.py [--seconds 30]
+    .venv/bin/python benchmarks/bench_dashboard.py [--seconds 30] [--no-3d]
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -30,32 +36,11 @@ ROOT = Path(__file__).resolve().parents[1]
 TRIBO = Path(sys.executable).with_name("tribo")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]
-LATENCY_PROBE = """
-(() => {
-  const Native = window.WebSocket;
-  window.__latency = [];
-  window.WebSocket = function (url, protocols) {
-    const ws = protocols === undefined ? new Native(url) : new Native(url, protocols);
-    if (String(url).includes('/ws/live')) {
-      let wallPeriod = null;
-      ws.addEventListener('message', (ev) => {
-        const now = Date.now() / 1000;
-        const msg = JSON.parse(ev.data);
-        if (msg.type === 'hello') wallPeriod = msg.wall_period_s;
-        if (msg.type !== 'samples' || !wallPeriod) return;
-        const n = msg.rows.length;
-        for (let i = 0; i < n; i++) {
-          const age = (n - 1 - i) * wallPeriod;  // rows of a frame are consecutive
-          window.__latency.push(now - (msg.newest_wall_s - age));
-        }
-      });
-    }
-    return ws;
-  };
-  window.WebSocket.prototype = Native.prototype;
-  Object.assign(window.WebSocket, Native);
-})();
-"""
+# the page's record since `since` (perf_ms of its clock): frames and redraws
+NEW_RECORDS = """(since) => ({
+  arrivals: window.tribo.stats.arrivals.filter((a) => a.perf_ms > since),
+  drawn: window.tribo.stats.drawn.filter((d) => d.perf_ms > since),
+})"""
 
 
 def free_port() -> int:
@@ -76,16 +61,68 @@ def recipe(seconds: float) -> dict:
         {"type": "lift_off"}]}
 
 
-def run_once(base: str, pid: int, seconds: float) -> tuple[float, dict]:
-    """Queue a run, wait for it; the server's CPU % of one core over the run, loop timing."""
+def loop_timing(base: str) -> dict:
+    return httpx.get(f"{base}/api/rig", timeout=10).json()["loop_timing"]
+
+
+def run_once(base: str, pid: int, seconds: float,
+             during: Callable[[], None] = lambda: None) -> tuple[float, dict]:
+    """Queue a run, wait for it (calling `during` every 0.5 s). Returns the server's CPU %
+    of one core over the run and the loop's timing over the run: deadlines missed and
+    periods run from the start to the end of the run (to a second: the loop reports once a
+    second), the worst p99 and max of the loop's rolling 10 s window, read every 5 s."""
+    while "missed" not in (first := loop_timing(base)):  # the loop's first report
+        time.sleep(0.2)
     run = httpx.post(f"{base}/api/runs", json={"recipe": recipe(seconds)}, timeout=10).json()
     while httpx.get(f"{base}/api/runs/{run['id']}", timeout=10).json()["status"] == "queued":
         time.sleep(0.05)
     c0, t0 = cpu_seconds(pid), time.monotonic()
+    snapshots = []
     while httpx.get(f"{base}/api/runs/{run['id']}", timeout=10).json()["status"] == "running":
+        during()
+        if time.monotonic() - t0 >= 5.0 * len(snapshots) + 5.0:
+            snapshots.append(loop_timing(base))
         time.sleep(0.5)
     cpu = (cpu_seconds(pid) - c0) / (time.monotonic() - t0) * 100
-    return cpu, httpx.get(f"{base}/api/rig", timeout=10).json()["loop_timing"]
+    during()
+    last = loop_timing(base)
+    snapshots.append(last)
+    timing = {"p50_ms": max(t["p50_ms"] for t in snapshots),
+              "p99_ms": max(t["p99_ms"] for t in snapshots),
+              "max_ms": max(t["max_ms"] for t in snapshots),
+              "missed": last["missed"] - first["missed"],
+              "periods": last["periods"] - first["periods"], "fifo": last["fifo"]}
+    return cpu, timing
+
+
+class PageRecord:
+    """The page's frames and redraws, fetched in pieces (the page keeps only the last 2000)."""
+
+    def __init__(self, page) -> None:
+        self.page = page
+        self.arrivals: list[dict] = []
+        self.drawn: list[dict] = []
+        self.since = page.evaluate("performance.now()")
+
+    def fetch(self) -> None:
+        new = self.page.evaluate(NEW_RECORDS, self.since)
+        self.arrivals += new["arrivals"]
+        self.drawn += new["drawn"]
+        stamps = [a["perf_ms"] for a in new["arrivals"]] + [d["perf_ms"] for d in new["drawn"]]
+        self.since = max([self.since, *stamps])
+
+    def per_sample(self, key: str, wall_period_s: float) -> np.ndarray:
+        """Latency (ms) of every sample: a frame's row i is (rows - 1 - i) periods older."""
+        out = [a[key] + k * wall_period_s * 1e3 for a in self.arrivals
+               if a[key] is not None for k in range(a["rows"])]
+        return np.array(out)
+
+
+def quantiles(ms: np.ndarray) -> str:
+    if not len(ms):
+        return "no samples"
+    return (f"p50 {np.percentile(ms, 50):.1f} ms, p95 {np.percentile(ms, 95):.1f} ms, "
+            f"max {ms.max():.1f} ms")
 
 
 def main() -> None:
@@ -109,29 +146,39 @@ def main() -> None:
                 except httpx.HTTPError:
                     time.sleep(0.1)
             cpu_without, timing_without = run_once(base, server.pid, args.seconds)
+            missed_idle = loop_timing(base)["missed"]
             # the browser may use both cores: SCHED_FIFO keeps the loop ahead of it, and
             # confining it to the server's core doubled its latency (measured)
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=FLAGS)
                 page = browser.new_page(viewport={"width": 1920, "height": 1080})
-                page.add_init_script(LATENCY_PROBE)
                 page.goto(base + ("/?view3d=0" if args.no_3d else "/"))
+                page.wait_for_function("() => window.tribo && window.tribo.stats.wall_period_s")
                 time.sleep(3.0)  # page, charts and the 3D view up
-                page.evaluate("window.__latency.length = 0")
-                cpu_with, timing_with = run_once(base, server.pid, args.seconds)
-                latency = np.array(page.evaluate("window.__latency"))
+                missed_loading = loop_timing(base)["missed"] - missed_idle
+                record = PageRecord(page)
+                cpu_with, timing_with = run_once(base, server.pid, args.seconds, record.fetch)
+                wall_period_s = page.evaluate("window.tribo.stats.wall_period_s")
                 clients = httpx.get(f"{base}/api/rig-view", timeout=10).json().get("clients")
                 browser.close()
         finally:
             server.terminate()
             server.wait(timeout=30)
-    ms = latency * 1e3
+    arrival = record.per_sample("newest_ms", wall_period_s)
+    handed = record.per_sample("handed_ms", wall_period_s)
+    drawn = np.array([d["age_ms"] for d in record.drawn])
+    span_s = (record.drawn[-1]["perf_ms"] - record.drawn[0]["perf_ms"]) / 1e3 if len(
+        record.drawn) > 1 else float("nan")
     print(f"dashboard open (1920x1080, 3D view clients: {clients}), {args.seconds:g} s "
           "real-time run:")
-    print(f"  latency sample -> page: {len(ms)} samples, p50 {np.percentile(ms, 50):.1f} ms, "
-          f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms (target p95 < 150 ms)")
+    print(f"  latency sample -> page: {len(arrival)} samples in {len(record.arrivals)} frames, "
+          f"{quantiles(arrival)} (target p95 < 150 ms)")
+    print(f"  latency sample -> charts' buffers (main thread): {quantiles(handed)}")
+    print(f"  newest sample's age at each redraw: {len(drawn)} redraws "
+          f"({len(drawn) / span_s:.1f}/s), {quantiles(drawn)}")
     print(f"  server process CPU: {cpu_without:.1f} % of a core without the page, "
           f"{cpu_with:.1f} % with it (target < 25 %)")
+    print(f"  deadlines missed while the page loaded (between the runs): {missed_loading}")
     for name, t in (("without page", timing_without), ("with page", timing_with)):
         print(f"  loop timing {name:12s}: p50 {t.get('p50_ms', float('nan')):.3f} ms, p99 "
               f"{t.get('p99_ms', float('nan')):.3f} ms, max {t.get('max_ms', float('nan')):.3f}"
