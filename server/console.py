@@ -249,8 +249,21 @@ class Console:
             self._run_ended(msg)
         elif kind == "error":
             log.warning("control process: %s", msg.get("message"))
-            if self._starting and "run" in str(msg.get("message", "")).lower():
-                self._starting = False
+            if self._starting and msg.get("command") == "StartRun":
+                self._start_refused(msg)
+
+    def _start_refused(self, msg: dict[str, Any]) -> None:
+        """The control process would not start the run: it fails with the reason given,
+        and the queue goes on; one refused only while another run was active stays queued
+        (it is sent again at the next tick)."""
+        self._starting = False
+        self._recording = None
+        run_id = msg.get("run_id")
+        if msg.get("busy") or run_id is None:
+            return
+        self.store.set_status(run_id, "failed", ended_at=_now(), reason=msg.get("message"),
+                              queue_position=None)
+        self.version += 1
 
     def _event(self, msg: dict[str, Any]) -> None:
         run_id = msg.get("run_id")

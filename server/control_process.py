@@ -41,7 +41,9 @@ Messages (dicts; floats that are NaN come as None):
   {"type": "timing", "p50_ms", "p99_ms", "max_ms", "missed", "periods", "fifo", "pace",
    "window", "work_p99_ms", "work_max_ms", "skipped", "cpu", "dropped_messages"}
                                               about once a second (may be dropped)
-  {"type": "error", "message"[, "command", "run_id", "errors"]}   a refused command
+  {"type": "error", "message"[, "command", "run_id", "errors", "busy"]}   a refused command
+                                              (busy: a StartRun refused only because a run
+                                              is still active; it may be sent again)
   {"type": "rig_set"}                         SetRig took effect
   {"type": "exiting", "reason"}               the child's last message
 """
@@ -464,7 +466,7 @@ class _ControlLoop:
 
         if self.run_id is not None or self.engine.state != "idle":
             self._error(f"run {self.run_id} is {self.engine.state}; one run at a time",
-                        command="StartRun", run_id=cmd.run_id)
+                        command="StartRun", run_id=cmd.run_id, busy=True)
             return
         if not isinstance(cmd.run_id, int) or cmd.run_id < 0:
             self._error(f"run_id must be an integer >= 0, got {cmd.run_id!r}",

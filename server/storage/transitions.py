@@ -7,8 +7,9 @@ RUN_STATUSES: tuple[str, ...] = (
 )
 
 RUN_TRANSITIONS: dict[str, set[str]] = {
-    # A queued run starts, or is cancelled (a cancelled run is recorded as aborted).
-    "queued": {"running", "aborted"},
+    # A queued run starts, or is cancelled (a cancelled run is recorded as aborted), or
+    # fails to start (the control process refused it).
+    "queued": {"running", "aborted", "failed"},
     # A running run ends one way or another; "interrupted" is set at start-up for a run
     # the server was executing when it stopped.
     "running": {"completed", "aborted", "failed", "interrupted"},

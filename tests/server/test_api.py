@@ -197,6 +197,26 @@ def test_openapi_lists_the_endpoints(client):
         assert p in paths
 
 
+def test_a_run_the_control_process_refuses_fails_and_the_queue_goes_on(client):
+    """The control process validates again: a run it refuses fails with its reason (it is
+    not sent again and again), and the next queued run starts."""
+    console = client.app.state.console
+    # valid on its own, but its feedforward needs a stored disk profile, which this new
+    # database has none of: queued behind the API's back (as if the profile went away)
+    needs_profile = {"name": "ff", "controller": {"feedforward": True},
+                     "steps": [{"type": "touchdown", "force_n": 100},
+                               {"type": "disk_speed", "rpm": 33, "duration_s": 1.0}]}
+    refused = console.store.create_run(needs_profile, console.rig.model_dump(mode="json"),
+                                       seed=0)
+    nxt = client.post("/api/runs", json={"recipe": SHORT}).json()
+    failed = wait_status(client, refused["id"], {"failed", "running", "completed"})
+    assert failed["status"] == "failed" and failed["started_at"] is None
+    assert f"run {refused['id']} refused" in failed["reason"]
+    assert "feedforward needs a disk profile" in failed["reason"]
+    assert failed["queue_position"] is None and failed["ended_at"] is not None
+    assert wait_status(client, nxt["id"], {"completed"})["status"] == "completed"
+
+
 @pytest.fixture
 def paced_client(tmp_path):
     """5x real time: 2500 samples/s, which a live client must receive without a gap."""
