@@ -36,11 +36,12 @@ ROOT = Path(__file__).resolve().parents[1]
 TRIBO = Path(sys.executable).with_name("tribo")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]
-# the page's record since `since` (perf_ms of its clock): frames and redraws
-NEW_RECORDS = """(since) => ({
-  arrivals: window.tribo.stats.arrivals.filter((a) => a.perf_ms > since),
-  drawn: window.tribo.stats.drawn.filter((d) => d.perf_ms > since),
+# the page's records after the given seqs (frames and redraws are numbered 1, 2, ...)
+NEW_RECORDS = """([frame, redraw]) => ({
+  arrivals: window.tribo.stats.arrivals.filter((a) => a.seq > frame),
+  drawn: window.tribo.stats.drawn.filter((d) => d.seq > redraw),
 })"""
+WINDOW_S = 10.0  # the loop's rolling statistics window (STATS_WINDOW periods)
 
 
 def free_port() -> int:
@@ -70,7 +71,9 @@ def run_once(base: str, pid: int, seconds: float,
     """Queue a run, wait for it (calling `during` every 0.5 s). Returns the server's CPU %
     of one core over the run and the loop's timing over the run: deadlines missed and
     periods run from the start to the end of the run (to a second: the loop reports once a
-    second), the worst p99 and max of the loop's rolling 10 s window, read every 5 s."""
+    second), the worst p99 and max of the loop's rolling 10 s window, read every 5 s from
+    10 s into the run (so that the window holds nothing from before the run; a run shorter
+    than that gets the end's figures only)."""
     while "missed" not in (first := loop_timing(base)):  # the loop's first report
         time.sleep(0.2)
     run = httpx.post(f"{base}/api/runs", json={"recipe": recipe(seconds)}, timeout=10).json()
@@ -80,36 +83,41 @@ def run_once(base: str, pid: int, seconds: float,
     snapshots = []
     while httpx.get(f"{base}/api/runs/{run['id']}", timeout=10).json()["status"] == "running":
         during()
-        if time.monotonic() - t0 >= 5.0 * len(snapshots) + 5.0:
+        if time.monotonic() - t0 >= WINDOW_S + 5.0 * len(snapshots):
             snapshots.append(loop_timing(base))
         time.sleep(0.5)
     cpu = (cpu_seconds(pid) - c0) / (time.monotonic() - t0) * 100
     during()
     last = loop_timing(base)
     snapshots.append(last)
-    timing = {"p50_ms": max(t["p50_ms"] for t in snapshots),
-              "p99_ms": max(t["p99_ms"] for t in snapshots),
-              "max_ms": max(t["max_ms"] for t in snapshots),
-              "missed": last["missed"] - first["missed"],
-              "periods": last["periods"] - first["periods"], "fifo": last["fifo"]}
+    timing = {key: max(t[key] for t in snapshots)
+              for key in ("p50_ms", "p99_ms", "max_ms", "work_p99_ms", "work_max_ms")}
+    timing |= {"missed": last["missed"] - first["missed"],
+               "periods": last["periods"] - first["periods"], "fifo": last["fifo"]}
     return cpu, timing
 
 
 class PageRecord:
-    """The page's frames and redraws, fetched in pieces (the page keeps only the last 2000)."""
+    """The page's frames and redraws, fetched in pieces (the page keeps only the last 2000):
+    by their seq numbers, so none is missed or counted twice; `lost` counts those the page
+    had dropped before they were fetched."""
 
     def __init__(self, page) -> None:
         self.page = page
         self.arrivals: list[dict] = []
         self.drawn: list[dict] = []
-        self.since = page.evaluate("performance.now()")
+        self.lost = 0
+        self.seqs = page.evaluate("[window.tribo.stats.frames, window.tribo.stats.redraws]")
 
     def fetch(self) -> None:
-        new = self.page.evaluate(NEW_RECORDS, self.since)
-        self.arrivals += new["arrivals"]
-        self.drawn += new["drawn"]
-        stamps = [a["perf_ms"] for a in new["arrivals"]] + [d["perf_ms"] for d in new["drawn"]]
-        self.since = max([self.since, *stamps])
+        new = self.page.evaluate(NEW_RECORDS, self.seqs)
+        for i, (key, records) in enumerate((("arrivals", self.arrivals),
+                                            ("drawn", self.drawn))):
+            got = new[key]
+            if got:
+                self.lost += got[0]["seq"] - self.seqs[i] - 1
+                self.seqs[i] = got[-1]["seq"]
+                records += got
 
     def per_sample(self, key: str, wall_period_s: float) -> np.ndarray:
         """Latency (ms) of every sample: a frame's row i is (rows - 1 - i) periods older."""
@@ -123,6 +131,10 @@ def quantiles(ms: np.ndarray) -> str:
         return "no samples"
     return (f"p50 {np.percentile(ms, 50):.1f} ms, p95 {np.percentile(ms, 95):.1f} ms, "
             f"max {ms.max():.1f} ms")
+
+
+def verdict(ms: np.ndarray, target_ms: float = 150.0) -> str:
+    return "met" if len(ms) and np.percentile(ms, 95) < target_ms else "NOT met"
 
 
 def main() -> None:
@@ -171,9 +183,11 @@ def main() -> None:
         record.drawn) > 1 else float("nan")
     print(f"dashboard open (1920x1080, 3D view clients: {clients}), {args.seconds:g} s "
           "real-time run:")
-    print(f"  latency sample -> page: {len(arrival)} samples in {len(record.arrivals)} frames, "
-          f"{quantiles(arrival)} (target p95 < 150 ms)")
-    print(f"  latency sample -> charts' buffers (main thread): {quantiles(handed)}")
+    print(f"  latency sample -> page (its stream worker): {len(arrival)} samples in "
+          f"{len(record.arrivals)} frames ({record.lost} records lost), {quantiles(arrival)}"
+          f" (target p95 < 150 ms: {verdict(arrival)})")
+    print(f"  latency sample -> charts' buffers (main thread): {quantiles(handed)} "
+          f"(against the same target: {verdict(handed)})")
     print(f"  newest sample's age at each redraw: {len(drawn)} redraws "
           f"({len(drawn) / span_s:.1f}/s), {quantiles(drawn)}")
     print(f"  server process CPU: {cpu_without:.1f} % of a core without the page, "
@@ -182,7 +196,8 @@ def main() -> None:
     for name, t in (("without page", timing_without), ("with page", timing_with)):
         print(f"  loop timing {name:12s}: p50 {t.get('p50_ms', float('nan')):.3f} ms, p99 "
               f"{t.get('p99_ms', float('nan')):.3f} ms, max {t.get('max_ms', float('nan')):.3f}"
-              f" ms, missed {t.get('missed')} of {t.get('periods')}, fifo {t.get('fifo')}")
+              f" ms, missed {t.get('missed')} of {t.get('periods')}, fifo {t.get('fifo')}; "
+              f"work per period p99 {t['work_p99_ms']:.3f} ms, max {t['work_max_ms']:.3f} ms")
 
 
 if __name__ == "__main__":

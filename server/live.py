@@ -59,7 +59,7 @@ async def live(ws: WebSocket) -> None:
             seen = console.version
             # read before the rows: the newest row is at least this recent, so dating the
             # rows from it can only overstate their age
-            wall_s = ring.newest_wall_time_s()
+            wall_s = ring.newest_wall_time_s() or None  # 0: nothing written yet
             rows, cursor, dropped = ring.read_since(cursor)
             if len(rows) > MAX_BATCH_ROWS:
                 dropped += len(rows) - MAX_BATCH_ROWS

@@ -234,6 +234,7 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
         mine: list[list] = []
         statuses = []
         frames = 0
+        dated = 0
         seen_active = False
         while not (seen_active and statuses[-1]["active_run_id"] is None):
             msg = ws.receive_json()
@@ -244,7 +245,10 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
                 frames += 1
                 assert msg["skipped"] == 0
                 # dated by the ring's wall time of its newest write: in the past, and recent
-                assert 0 <= time.time() - msg["newest_wall_s"] < 5.0
+                # (null only before the ring's first write)
+                if msg["newest_wall_s"] is not None:
+                    dated += 1
+                    assert 0 <= time.time() - msg["newest_wall_s"] < 5.0
                 mine += [r for r in msg["rows"] if r[0] == run["id"]]
     done = wait_status(client, run["id"], {"completed"})
     assert any(s["active_run_id"] == run["id"] for s in statuses), statuses
@@ -253,7 +257,7 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
     assert all(abs(b - a - 0.002) < 1e-9 for a, b in zip(t, t[1:], strict=False))
     stored = client.get(f"/api/runs/{done['id']}/trace.csv").text.splitlines()
     assert len(mine) == len(stored) - 1  # every sample of the run reached the client
-    assert frames >= 2
+    assert frames >= 2 and dated >= frames - 1
 
 
 @pytest.mark.parametrize("body,loc", [

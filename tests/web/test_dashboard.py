@@ -242,23 +242,32 @@ def test_live_run_steps_and_results(page, live_server):
     # the live data advance: every 2 ms sample arrives, the charts and numbers move on
     page.wait_for_function(f"() => window.tribo.stats.lastRunId === {run_id}")
     a = stats(page)
-    at_a = time.monotonic()
     t_a = float(page.inner_text("#live-t"))
     force_a = page.inner_text('#live-panels .val[data-col="normal_force_n"]')
     progress_a = float(page.get_attribute("#hdr-progress", "data-progress"))
     left_a = float(page.get_attribute("#hdr-eta", "data-left-s"))
     time.sleep(2.0)
     b = stats(page)
-    elapsed_s = time.monotonic() - at_a
     assert b["lastRunId"] == run_id and b["segments"] == a["segments"]
     assert b["samples"] - a["samples"] > 2000  # 2 s at pace 5: about 5000
     expected = round((b["lastT"] - a["lastT"]) / PERIOD_S)
     assert b["samples"] - a["samples"] + b["skipped"] - a["skipped"] == pytest.approx(
         expected, abs=1)
     assert b["frames"] - a["frames"] >= 20 and b["redraws"] - a["redraws"] >= 5
-    # the charts are redrawn at most 30 times a second, however fast frames come
-    assert b["redraws"] - a["redraws"] <= 30 * elapsed_s + 1
-    assert b["arrivals"] > a["arrivals"] - 1
+    # new data at every animation frame of a 60 Hz display, for one second (the page's
+    # clock stepped by hand): the charts are redrawn every other frame, 30 times
+    capped = page.evaluate("""() => {
+      const live = window.tribo.live;
+      const real = performance.now;
+      let t = real.call(performance) + 1000;
+      const r0 = window.tribo.stats.redraws;
+      performance.now = () => t;
+      try {
+        for (let i = 0; i < 60; i++) { live.dirty = true; live.frame(); t += 1000 / 60; }
+      } finally { performance.now = real; }
+      return window.tribo.stats.redraws - r0;
+    }""")
+    assert capped == 30
     t_b = float(page.inner_text("#live-t"))
     assert t_b > t_a + 2.0  # sim seconds: about 10 at pace 5
     force = page.inner_text('#live-panels .val[data-col="normal_force_n"]')
@@ -275,7 +284,7 @@ def test_live_run_steps_and_results(page, live_server):
     # latency sample -> page, dated by the server's wall time of each frame's newest row
     assert arrival["newest_ms"] is not None and arrival["oldest_ms"] >= arrival["newest_ms"]
     # the stream worker takes a frame first, the main thread hands it to the charts after
-    assert arrival["handed_ms"] >= arrival["newest_ms"]
+    assert arrival["handed_ms"] >= arrival["newest_ms"] - 1  # Date.now(): whole ms
     lat = page.evaluate("() => window.tribo.latency()")
     assert lat["frames"] > 40 and 0 <= lat["newest"]["p50_ms"] < 1000, lat
     assert lat["oldest"]["p50_ms"] >= lat["newest"]["p50_ms"]

@@ -67,7 +67,8 @@ def test_escape_inside_the_embedded_view_triggers_the_emergency_stop(live_server
     """After a click in the 3D view the keyboard focus is in its iframe: Escape must still
     stop the rig."""
     page.goto(f"{live_server.url}/?view3d=1", wait_until="commit")
-    page.wait_for_function("() => window.tribo && window.tribo.ready === true")
+    page.wait_for_function("() => window.tribo && window.tribo.ready === true",
+                           timeout=TIMEOUT_S * 1000)
     page.frame_locator("#rig-view").locator("canvas").first.wait_for(
         state="attached", timeout=TIMEOUT_S * 1000)
     page.wait_for_function("() => document.querySelector('#rig-view').contentDocument"

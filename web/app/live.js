@@ -1,6 +1,6 @@
 // Live traces from WS /ws/live: every 2 ms sample into typed-array ring buffers, the charts
-// redrawn at most once per animation frame and at most MAX_REDRAWS_PER_S times a second
-// (never per message). The stream is received in a worker (live_worker.js), so frames are
+// redrawn at most once per animation frame and about MAX_REDRAWS_PER_S times a second at
+// most (never per message). The stream is received in a worker (live_worker.js), so frames are
 // taken and dated on arrival even while the main thread is drawing.
 //
 // window.tribo.stats, for tests and the latency benchmark:
@@ -8,16 +8,19 @@
 //   statusFrames status frames received   skipped     rows the server skipped for us
 //   redraws      chart redraws            lastT       t_s of the newest row
 //   lastRunId    run_id of the newest row (-1: idle)   segments  x restarts (run changes)
-//   arrivals     the last ARRIVALS_KEPT frames: {perf_ms, epoch_ms, run_id, t_first_s,
-//                t_last_s, rows, newest_ms, oldest_ms, handed_ms}: epoch_ms = the wall clock
-//                (ms since 1970) at which the frame arrived in the page (its worker), perf_ms
-//                the same instant on this page's performance.now() clock; newest_ms /
+//   lastArrival  performance.now() when the main thread took the newest frame
+//   arrivals     the last ARRIVALS_KEPT frames: {seq, perf_ms, epoch_ms, run_id, t_first_s,
+//                t_last_s, rows, newest_ms, oldest_ms, handed_ms}: seq = 1, 2, ... (frames
+//                counted); epoch_ms = the wall clock (Date.now(), ms since 1970) at which the
+//                frame arrived in the page (its worker), perf_ms = performance.now() when
+//                the main thread took it; newest_ms /
 //                oldest_ms the latency of the frame's newest / oldest sample: arrival - the
 //                wall time the control loop wrote it (the frame's newest_wall_s, the oldest
 //                (rows - 1) wall periods earlier); handed_ms the newest sample's age when
 //                the main thread took the frame into the charts' buffers
-//   drawn        the last ARRIVALS_KEPT redraws: {perf_ms, age_ms}: when the redraw was
-//                done, and the age then of the newest sample it drew
+//   drawn        the last ARRIVALS_KEPT redraws: {seq, perf_ms, age_ms}: seq = 1, 2, ...
+//                (redraws counted), performance.now() when the redraw was done, and the age
+//                then (wall clock) of the newest sample it drew
 //   latency      {frames, newest, oldest, handed, drawn: {p50_ms, p95_ms, max_ms}} over
 //                `arrivals` / `drawn`, refreshed each second (null until the server dates
 //                its frames)
@@ -28,6 +31,8 @@ import { $, el, emit, fixed } from "./util.js";
 const MAX_WINDOW_S = 60;
 const ARRIVALS_KEPT = 2000;
 const MAX_REDRAWS_PER_S = 30;  // smooth to the eye; the rest of the frame budget stays free
+const REDRAW_JITTER_MS = 4;
+const WORKER_RESTART_MS = 1000;  // a frame that comes this much early still draws
 const NUMBERS_EVERY_MS = 200;
 const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
   "vertical_speed_rpm", "tangential_force_n"].filter((c, i, a) => a.indexOf(c) === i);
@@ -132,12 +137,21 @@ export class LiveView {
   }
 
   // --- stream ----------------------------------------------------------------------------
+  /** The stream worker reconnects by itself; one that fails is replaced. */
   connect() {
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
-    this.worker = new Worker(new URL("./live_worker.js", import.meta.url), {type: "module"});
-    this.worker.onmessage = (e) => this.onMessage(e.data);
+    const worker = new Worker(new URL("./live_worker.js", import.meta.url), {type: "module"});
+    this.worker = worker;
+    worker.onmessage = (e) => this.onMessage(e.data);
+    worker.onerror = worker.onmessageerror = (e) => {
+      e.preventDefault?.();
+      console.error("live stream worker failed:", e.message || e);
+      worker.terminate();
+      this.onConn("closed");
+      setTimeout(() => this.connect(), WORKER_RESTART_MS);
+    };
     this._conn("connecting");
-    this.worker.postMessage({type: "connect", url: `${proto}//${location.host}/ws/live`});
+    worker.postMessage({type: "connect", url: `${proto}//${location.host}/ws/live`});
   }
 
   onConn(state) {
@@ -167,7 +181,8 @@ export class LiveView {
     this.index = Object.fromEntries(msg.columns.map((c, i) => [c, i]));
     const cap = Math.ceil(MAX_WINDOW_S / msg.period_s) + 16;
     this.ring = new Ring(cap, RING_COLUMNS.filter((c) => c in this.index));
-    this.ringCols = Object.keys(this.ring.cols).map((c) => [c, this.index[c]]);
+    // [buffer, column index in a row] for each column kept
+    this.ringCols = Object.entries(this.ring.cols).map(([c, buffer]) => [buffer, this.index[c]]);
   }
 
   /** msg.data: msg.rows x msg.width values, row-major, in the hello's column order. */
@@ -175,18 +190,18 @@ export class LiveView {
     const n = msg.rows;
     if (!this.ring || !n) return;
     const now = performance.now();
-    const epochNow = performance.timeOrigin + now;
+    const epochNow = Date.now();
     const {data, width} = msg;
     const ring = this.ring;
     const {cap} = ring;
     const iT = this.index.t_s;
     const iRun = this.index.run_id;
-    const pairs = this.ringCols.map(([name, i]) => [ring.cols[name], i]);
+    const pairs = this.ringCols;
     for (let r = 0; r < n; r++) {
       const base = r * width;
       const t = data[base + iT];
       const run = data[base + iRun];
-      if (run !== stats.lastRunId || (stats.lastT !== null && t < stats.lastT)) {
+      if (!Object.is(run, stats.lastRunId) || (stats.lastT !== null && t < stats.lastT)) {
         ring.clear();  // t_s restarts at 0 with each run: a new x segment
         stats.segments += 1;
       }
@@ -200,8 +215,9 @@ export class LiveView {
       stats.lastT = t;
       stats.lastRunId = run;
     }
-    const last = Array.from(data.subarray((n - 1) * width, n * width), (v) => (Number.isNaN(v) ? null : v));
-    stats.lastStep = last[this.index.step];
+    const last = data.slice((n - 1) * width, n * width);  // NaN where the server sent null
+    const step = last[this.index.step];
+    stats.lastStep = Number.isNaN(step) ? null : step;
     stats.samples += n;
     stats.frames += 1;
     stats.skipped += msg.skipped;
@@ -216,7 +232,7 @@ export class LiveView {
       oldest = newest + (n - 1) * (stats.wall_period_s ?? stats.period_s) * 1000;
       handed = epochNow - this.newestWallMs;
     }
-    keepLast(stats.arrivals, {perf_ms: arrival - performance.timeOrigin, epoch_ms: arrival,
+    keepLast(stats.arrivals, {seq: stats.frames, perf_ms: now, epoch_ms: arrival,
       run_id: stats.lastRunId, t_first_s: data[iT], t_last_s: stats.lastT, rows: n,
       newest_ms: newest, oldest_ms: oldest, handed_ms: handed});
     this.lastRow = last;
@@ -231,7 +247,7 @@ export class LiveView {
       this._numbers();
     }
     if (!this.dirty || this.paused || !this.ring || !this.visible()) return;
-    if (now - this.lastDraw < 1000 / MAX_REDRAWS_PER_S - 4) return;  // 4 ms: frame jitter
+    if (now - this.lastDraw < 1000 / MAX_REDRAWS_PER_S - REDRAW_JITTER_MS) return;
     this.lastDraw = now;
     this.dirty = false;
     const t0 = performance.now();
@@ -240,7 +256,7 @@ export class LiveView {
     stats.redraws += 1;
     const t1 = performance.now();
     if (this.newestWallMs !== null) {
-      keepLast(stats.drawn, {perf_ms: t1, age_ms: performance.timeOrigin + t1 - this.newestWallMs});
+      keepLast(stats.drawn, {seq: stats.redraws, perf_ms: t1, age_ms: Date.now() - this.newestWallMs});
     }
     stats.drawMsLast = t1 - t0;
     stats.drawMsMax = Math.max(stats.drawMsMax, stats.drawMsLast);
@@ -310,7 +326,7 @@ export class LiveView {
 
   _numbers() {
     const row = this.lastRow;
-    for (const [col, i] of Object.entries(this.index)) this.latest[col] = row[i] === null ? NaN : row[i];
+    for (const [col, i] of Object.entries(this.index)) this.latest[col] = row[i];
     window.tribo.latest = this.latest;
     for (const [col, [cell, decimals]] of Object.entries(this.latestCells)) {
       const text = fixed(this.latest[col], decimals);

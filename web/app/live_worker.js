@@ -33,7 +33,7 @@ function connect(url) {
   const ws = new WebSocket(url);
   ws.onopen = () => self.postMessage({type: "conn", state: "open"});
   ws.onmessage = (ev) => {
-    const arrival = performance.timeOrigin + performance.now();
+    const arrival = Date.now();  // the wall clock, as the server dates its samples
     const msg = JSON.parse(ev.data);
     if (msg.type === "samples") {
       const out = samples(msg, arrival);
