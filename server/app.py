@@ -36,6 +36,10 @@ class Health(BaseModel):
     status: Literal["ok"] = "ok"
     control_process_alive: bool
     control_process_pid: int | None = Field(None, description="pid of the control loop")
+    control_process_restarts: int = Field(0, description="times the control process was "
+                                          "restarted after exiting unasked")
+    control_process_last_exit: dict[str, Any] | None = Field(
+        None, description="the last unasked exit: reason, exitcode, at (ISO time)")
 
 
 class RecipeOut(BaseModel):
@@ -87,6 +91,10 @@ class RigState(BaseModel):
     interlock: str | None = Field(None, description="the last limit that tripped, if any")
     sample: dict[str, float | None] | None = Field(None, description="newest sample")
     loop_timing: dict[str, Any]
+    control_process_restarts: int = Field(0, description="times the control process was "
+                                          "restarted after exiting unasked")
+    control_process_last_exit: dict[str, Any] | None = Field(
+        None, description="the last unasked exit: reason, exitcode, at (ISO time)")
     rig: dict[str, Any]
 
 
@@ -180,7 +188,9 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
     def health() -> Health:
         control = console.control
         return Health(control_process_alive=bool(control and control.is_alive()),
-                      control_process_pid=control.pid if control else None)
+                      control_process_pid=control.pid if control else None,
+                      control_process_restarts=console.control_restarts,
+                      control_process_last_exit=console.last_control_exit)
 
     @app.get("/api/rig", response_model=RigState, tags=["state"],
              summary="Live rig state: forces, speeds, positions, run, step, interlock, timing")
@@ -191,7 +201,10 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
         return RigState(control_state=console.control_state,
                         active_run_id=console.active_run_id, current_step=console.current_step,
                         interlock=console.interlock, sample=sample,
-                        loop_timing=console.timing, rig=console.rig.model_dump(mode="json"))
+                        loop_timing=console.timing,
+                        control_process_restarts=console.control_restarts,
+                        control_process_last_exit=console.last_control_exit,
+                        rig=console.rig.model_dump(mode="json"))
 
     @app.get("/api/tuning", tags=["state"], summary="Tuning of the current rig (as tribo tune)")
     def tuning(method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum"

@@ -4,6 +4,11 @@ One thread ties the control process, the sample ring and the store together: it 
 the ring into 1 s trace blocks (no sample dropped at 500 Hz: the ring holds two minutes),
 turns the control process's messages into run status changes, events and results, and
 starts the next queued run whenever the rig is idle. Runs execute one at a time, in order.
+
+A control process that exits unasked (its heartbeat was lost, it crashed or was killed) has
+left the rig in its safe state or died with it: the run it had is ended (failed if it sent
+no end), the queue is cleared as by the emergency stop, and a new control process is
+started on the same ring (at most once per RESTART_BACKOFF_S).
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import os
 import threading
 import time
@@ -37,6 +43,7 @@ log = logging.getLogger("tribo.console")
 
 BLOCK_ROWS = 500  # one trace block: 1 s at 2 ms
 TICK_S = 0.02
+RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
 
 
 class ConflictError(RuntimeError):
@@ -109,6 +116,10 @@ class Console:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._starting = False
+        self.control_restarts = 0
+        self.last_control_exit: dict[str, Any] | None = None  # reason, exitcode, at
+        self._exit_reason: str | None = None  # the control process's last word
+        self._last_restart = -math.inf
 
     # --- life cycle ---------------------------------------------------------------------
     def start(self) -> None:
@@ -168,7 +179,10 @@ class Console:
     def emergency_stop(self) -> list[int]:
         """Always accepted: clear the queue, abort the active run into the safe state."""
         with self._lock:
-            self.control.send(EmergencyStop())
+            try:
+                self.control.send(EmergencyStop())
+            except RuntimeError:  # exited: the rig is stopped, a new process starts idle
+                log.warning("emergency stop: the control process is not running")
             cleared = []
             for run in self.store.list_runs(status="queued"):
                 self.store.set_status(run["id"], "aborted", reason="queue cleared by the "
@@ -185,6 +199,9 @@ class Console:
                                     "changed while idle")
             if self.store.list_runs(status="queued"):
                 raise ConflictError("runs are queued for the current rig: cancel them first")
+            if not self.control.is_alive():
+                raise ConflictError("the control process is not running (it is being "
+                                    "restarted): try again in a few seconds")
             self.control.send(SetRig(rig.model_dump(mode="json")))
             self.rig = rig
             return rig
@@ -194,6 +211,8 @@ class Console:
         while not self._stop.is_set():
             try:
                 self.tick()
+                if not self.control.is_alive() and not self._stop.is_set():
+                    self.restart_control()
             except Exception:  # keep supervising: a failed tick must not stop recording
                 log.exception("supervisor tick failed")
             time.sleep(TICK_S)
@@ -204,8 +223,56 @@ class Console:
             self._drain_ring()  # rows are in the ring before the messages that follow them
             for msg in messages:
                 self._handle(msg)
-            if self.active_run_id is None and not self._starting:
+            if self.active_run_id is None and not self._starting and self.control.is_alive():
                 self._start_next()
+
+    def restart_control(self) -> bool:
+        """Replace a control process that has exited (see the module docstring). Returns
+        whether a new one runs; False too while the back-off holds."""
+        now = time.monotonic()
+        if now - self._last_restart < RESTART_BACKOFF_S:
+            return False
+        self._last_restart = now
+        with self._lock:
+            old = self.control
+            for msg in old.poll_messages():  # its last words: run_ended, exiting
+                self._handle(msg)
+            self._drain_ring()
+            code = old.exitcode
+            reason = self._exit_reason or (f"killed by signal {-code}" if code is not None
+                                           and code < 0 else f"exit code {code}")
+            self.last_control_exit = {"reason": reason, "exitcode": code, "at": _now()}
+            self._exit_reason = None
+            log.error("the control process exited (%s): restarting it", reason)
+            if self.active_run_id is not None:  # it died without ending the run
+                rec = self._recording
+                if rec is not None and rec.run_id == self.active_run_id:
+                    rec.add(np.empty((0, len(TRACE_COLUMNS))), self.store, flush=True)
+                self.store.set_status(self.active_run_id, "failed", ended_at=_now(),
+                                      current_step=None, reason="the control process "
+                                      f"exited during the run ({reason})")
+                self.active_run_id = None
+                self.current_step = None
+            self._recording = None
+            self._starting = False
+            for run in self.store.list_runs(status="queued"):
+                self.store.set_status(run["id"], "aborted", ended_at=_now(),
+                                      queue_position=None, reason="queue cleared: the "
+                                      f"control process exited ({reason})")
+            self.control_state = "idle"
+            self.version += 1
+        old.stop(timeout=1.0)  # reaped, pipes closed
+        new = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace)
+        new.start()
+        ready = new.wait_ready(timeout=60.0)
+        with self._lock:
+            self.control = new
+            if ready:
+                self.control_restarts += 1
+            self.version += 1
+        if not ready:
+            log.error("the new control process did not come up: trying again")
+        return ready
 
     def _drain_ring(self) -> None:
         rows, self._seq, dropped = self.ring.read_since(self._seq)
@@ -226,9 +293,13 @@ class Console:
         if recipe.get("controller", {}).get("feedforward"):
             stored = self.store.latest_profile(rig_key(self.rig))
             profile = stored["body"] if stored else None
+        try:
+            self.control.send(StartRun(run["id"], recipe, run["rig_snapshot"], run["seed"],
+                                       profile))
+        except RuntimeError:  # it has just exited: the run stays queued for the next one
+            return
         self._starting = True
         self._recording = _Recording(run["id"])
-        self.control.send(StartRun(run["id"], recipe, run["rig_snapshot"], run["seed"], profile))
 
     def _handle(self, msg: dict[str, Any]) -> None:
         kind = msg.get("type")
@@ -247,6 +318,8 @@ class Console:
             self._event(msg)
         elif kind == "run_ended":
             self._run_ended(msg)
+        elif kind == "exiting":
+            self._exit_reason = msg.get("reason")
         elif kind == "error":
             log.warning("control process: %s", msg.get("message"))
             if self._starting and msg.get("command") == "StartRun":

@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
+import signal
 import time
 from pathlib import Path
 
@@ -130,6 +132,57 @@ def test_cancel_abort_and_emergency_stop(client):
     assert wait_status(client, first["id"], {"aborted"})["status"] == "aborted"
     assert client.get(f"/api/runs/{second['id']}").json()["status"] == "aborted"
     _lifted_and_stopped(client)
+
+
+def wait_restarted(client, old_pid: int, timeout_s: float = 60.0) -> dict:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        health = client.get("/api/health").json()
+        if (health["control_process_alive"] and health["control_process_pid"] != old_pid
+                and health["control_process_restarts"] >= 1):
+            return health
+        time.sleep(0.05)
+    raise AssertionError(f"the control process was not restarted: {health}")
+
+
+def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_cleared(client):
+    health = client.get("/api/health").json()
+    assert health["control_process_restarts"] == 0 and health["control_process_last_exit"] is None
+    long = client.post("/api/runs", json={"recipe": LONG}).json()
+    queued = client.post("/api/runs", json={"recipe": SHORT}).json()
+    wait_status(client, long["id"], {"running"})
+    time.sleep(0.5)
+    os.kill(health["control_process_pid"], signal.SIGKILL)
+    after = wait_restarted(client, health["control_process_pid"])
+    assert after["control_process_restarts"] == 1
+    assert after["control_process_last_exit"]["reason"] == "killed by signal 9"
+    failed = client.get(f"/api/runs/{long['id']}").json()
+    assert failed["status"] == "failed" and failed["ended_at"] is not None
+    assert failed["reason"] == "the control process exited during the run (killed by signal 9)"
+    trace = client.get(f"/api/runs/{long['id']}/trace.csv").text.splitlines()
+    assert len(trace) > 100  # the data up to the kill is kept
+    cleared = client.get(f"/api/runs/{queued['id']}").json()
+    assert cleared["status"] == "aborted" and "control process exited" in cleared["reason"]
+    # the new control process runs the next recipe from the idle, safe rig
+    nxt = client.post("/api/runs", json={"recipe": SHORT}).json()
+    assert wait_status(client, nxt["id"], {"completed"})["status"] == "completed"
+    assert client.get("/api/health").json()["control_process_restarts"] == 1
+
+
+def test_a_control_process_that_lost_the_heartbeat_is_replaced(client):
+    console = client.app.state.console
+    old_pid = console.control.pid
+    long = client.post("/api/runs", json={"recipe": LONG}).json()
+    wait_status(client, long["id"], {"running"})
+    console.control.pause_heartbeat()  # as if the server had stalled: the child stops safe
+    after = wait_restarted(client, old_pid)
+    assert "heartbeat" in after["control_process_last_exit"]["reason"]
+    ended = client.get(f"/api/runs/{long['id']}").json()
+    # ended by the child itself, before it exited (not the console's "exited during")
+    assert (ended["status"], ended["reason"]) == ("failed", "server heartbeat lost")
+    _lifted_and_stopped(client)
+    nxt = client.post("/api/runs", json={"recipe": SHORT}).json()
+    assert wait_status(client, nxt["id"], {"completed"})["status"] == "completed"
 
 
 @pytest.mark.parametrize("recipe,field", [

@@ -34,9 +34,9 @@ def require_control(server) -> None:
     """A clear failure instead of timeouts when the simulated rig has stopped."""
     health = server.api("GET", "/api/health").json()
     assert health["control_process_alive"], (
-        "the console's control process has exited (its watchdog stops it when the server's "
-        "heartbeat is late by 1 s, e.g. under CPU starvation): no samples will come; see the "
-        f"server log: {health}")
+        "the console's control process is not running (its watchdog stops it when the "
+        "server's heartbeat is 3 s late, e.g. under CPU starvation; the console starts a new "
+        f"one within seconds, clearing the queue): see the server log: {health}")
 
 
 def open_dashboard(page, server, route: str = "#/live", view3d: bool = False) -> None:
@@ -144,6 +144,8 @@ def test_rig_and_tuning_panel(page, live_server):
     assert float(page.inner_text('[data-timing="p99_ms"]')) > 0
     assert page.inner_text('[data-timing="fifo"]') in ("yes", "no")
     assert page.inner_text('[data-rig="interlock"]') == (rig["interlock"] or "clear")
+    assert page.inner_text('[data-rig="control_process_restarts"]') == str(
+        rig["control_process_restarts"])
     assert page.inner_text("#hdr-interlock") == "interlock: clear"
     normal_range = page.inner_text('[data-param="load_cell.normal_range_n"]')
     assert float(normal_range) == rig["rig"]["load_cell"]["normal_range_n"]

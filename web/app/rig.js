@@ -129,6 +129,10 @@ export class RigView {
       row("current step", rig.current_step ?? "–", "", "current_step"),
       el("tr", {class: rig.interlock ? "tripped" : ""}, el("th", {}, "interlock"),
         el("td", {class: "v", dataset: {rig: "interlock"}, colspan: 2}, rig.interlock || "clear")),
+      el("tr", {class: rig.control_process_last_exit ? "tripped" : ""},
+        el("th", {}, "control process restarts"),
+        el("td", {class: "v", dataset: {rig: "control_process_restarts"}, colspan: 2},
+          restarts(rig.control_process_restarts, rig.control_process_last_exit))),
       row("normal force", fmt(s.normal_force_n, 4), "N"),
       row("disk speed", fmt(s.disk_speed_rpm, 4), "rpm"),
       row("carrier position", fmt(s.carrier_position_mm, 4), "mm"));
@@ -164,6 +168,13 @@ export class RigView {
     }
     host.replaceChildren(...groups);
   }
+}
+
+/** "0", or the count with the last unasked exit's reason and local time. */
+function restarts(count, last) {
+  if (!last) return String(count ?? 0);
+  const at = new Date(last.at).toLocaleTimeString([], {hour12: false});
+  return `${count} (last: ${last.reason}, ${at})`;
 }
 
 function row(label, value, unit, key, kind = "rig") {
