@@ -5,7 +5,8 @@ operator needs one address, so this router relays both:
 
 - HTTP: ``GET /viser/`` and ``GET /viser/{path}`` are proxied to
   ``http://127.0.0.1:{port}/{path}`` (httpx, streamed, bytes passed through untouched with
-  their Content-Type and Content-Encoding: viser gzips its single-file client when asked).
+  their Content-Type and Content-Encoding: viser gzips its single-file client when asked);
+  HEAD gets the same status and headers without the body.
   ``GET /viser`` redirects to ``/viser/``.
 - WebSocket: viser's client connects back to its page's own URL with the trailing slash
   stripped (the page ``/viser/`` connects to ``ws://host/viser``) and offers the
@@ -69,12 +70,12 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
     counters = _Counters()
 
     # --- HTTP ---------------------------------------------------------------------------
-    @router.get(prefix, include_in_schema=False)
+    @router.api_route(prefix, methods=["GET", "HEAD"], include_in_schema=False)
     async def to_slash(request: Request) -> RedirectResponse:
         query = request.url.query
         return RedirectResponse(prefix + "/" + (f"?{query}" if query else ""), status_code=307)
 
-    @router.get(prefix + "/{path:path}", include_in_schema=False)
+    @router.api_route(prefix + "/{path:path}", methods=["GET", "HEAD"], include_in_schema=False)
     async def relay_http(request: Request, path: str = "") -> Response:
         url = f"http://{UPSTREAM_HOST}:{get_port()}/{path}"
         client = httpx.AsyncClient(timeout=httpx.Timeout(30.0, connect=5.0))
@@ -87,6 +88,12 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
             await client.aclose()
             log.warning("3D view relay: %s unreachable: %s", url, exc)
             return PlainTextResponse("the 3D view is not available", status_code=502)
+
+        headers = {k: upstream.headers[k] for k in PASSED_HEADERS if k in upstream.headers}
+        if request.method == "HEAD":  # viser answers GET only: its headers, no body
+            await upstream.aclose()
+            await client.aclose()
+            return Response(status_code=upstream.status_code, headers=headers)
 
         closed = False
 
@@ -104,10 +111,8 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
             finally:  # also when the browser goes away mid-transfer
                 await close()
 
-        return StreamingResponse(
-            body(), status_code=upstream.status_code,
-            headers={k: upstream.headers[k] for k in PASSED_HEADERS if k in upstream.headers},
-            background=BackgroundTask(close))
+        return StreamingResponse(body(), status_code=upstream.status_code, headers=headers,
+                                 background=BackgroundTask(close))
 
     # --- WebSocket ----------------------------------------------------------------------
     async def relay_ws(ws: WebSocket, path: str = "") -> None:

@@ -90,6 +90,10 @@ def test_index_html_comes_through_the_relay(client):
         raw = b"".join(r.iter_raw())  # the bytes on the wire: viser's gzip, untouched
     assert len(raw) == int(r.headers["content-length"]) < len(INDEX)
     assert gzip.decompress(raw) == INDEX
+    head = client.head("/viser/", headers={"accept-encoding": "identity"})
+    assert head.status_code == 200 and head.content == b""
+    assert head.headers["content-type"].startswith("text/html")
+    assert int(head.headers["content-length"]) == len(INDEX)
 
 
 def test_relay_redirects_the_bare_prefix_and_passes_404(client):
