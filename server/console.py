@@ -235,9 +235,10 @@ class Console:
         self._last_restart = now
         with self._lock:
             old = self.control
-            for msg in old.poll_messages():  # its last words: run_ended, exiting
+            last_words = old.poll_messages()  # run_ended, exiting
+            self._drain_ring()  # as in tick: the rows first, then what follows them
+            for msg in last_words:
                 self._handle(msg)
-            self._drain_ring()
             code = old.exitcode
             reason = self._exit_reason or (f"killed by signal {-code}" if code is not None
                                            and code < 0 else f"exit code {code}")
@@ -265,6 +266,8 @@ class Console:
         new = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace)
         new.start()
         ready = new.wait_ready(timeout=60.0)
+        if not ready:
+            new.stop(timeout=1.0)  # dead, so that the loop tries again after the back-off
         with self._lock:
             self.control = new
             if ready:
