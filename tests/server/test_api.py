@@ -313,6 +313,39 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
     assert frames >= 2 and dated >= frames - 1
 
 
+def test_a_new_live_client_gets_the_last_10_s_first_then_the_live_frames(paced_client):
+    client = paced_client
+    console = client.app.state.console
+    end = time.monotonic() + 30
+    while console.ring.count < 6000 and time.monotonic() < end:  # 12 s at 2 ms (pace 5)
+        time.sleep(0.05)
+    with client.websocket_connect("/ws/live") as ws:
+        hello = ws.receive_json()
+        assert hello["backlog_s"] == 10.0 and hello["wall_period_s"] == pytest.approx(0.0004)
+        backlog: list[dict] = []
+        while True:
+            msg = ws.receive_json()
+            if msg["type"] != "samples":
+                continue
+            if not msg["backlog"]:
+                live = msg
+                break
+            backlog.append(msg)
+    rows = [r for f in backlog for r in f["rows"]]
+    assert 5000 <= len(rows) < 5000 + 1000  # 10 s at 2 ms, plus what came while reading
+    assert all(len(f["rows"]) <= 1000 and f["skipped"] == 0 for f in backlog)
+    seqs = [(f["first_seq"], f["newest_seq"]) for f in backlog]
+    assert all(b[0] == a[1] + 1 for a, b in zip(seqs, seqs[1:], strict=False))  # no gap
+    assert live["first_seq"] == seqs[-1][1] + 1 and live["skipped"] == 0
+    t = [r[1] for r in rows]  # idle rig: t_s runs on
+    assert all(abs(b - a - 0.002) < 1e-9 for a, b in zip(t, t[1:], strict=False))
+    # each frame dated by its own newest row: 0.4 ms of wall time per row at pace 5
+    walls = [f["newest_wall_s"] for f in backlog]
+    for (a, b), f in zip(zip(walls, walls[1:], strict=False), backlog[1:], strict=False):
+        assert b - a == pytest.approx(len(f["rows"]) * 0.0004, abs=1e-6)  # 1.7e9 s: 2e-7
+    assert 0 <= time.time() - walls[-1] < 5.0
+
+
 @pytest.mark.parametrize("body,loc", [
     ('{"vertical": {"inertia_kgm2": NaN}}', ["vertical", "inertia_kgm2"]),
     ('{"vertical": {"inertia_kgm2": -2e-4}}', ["vertical", "inertia_kgm2"]),

@@ -224,6 +224,10 @@ def test_live_run_steps_and_results(page, live_server):
     page.wait_for_function("() => window.tribo.stats.samples > 0")
     idle = stats(page)
     assert idle["lastRunId"] == -1  # the idle rig streams too
+    # the server sends the last 10 s first (the console, at pace 5, has been up for longer):
+    # the charts are full at once, 5000 points of the window
+    page.wait_for_function("() => window.tribo.stats.backlogRows >= 5000", timeout=10_000)
+    assert page.evaluate("() => window.tribo.stats.backlogRows") < 6000
     page.fill("#rc-paste", json.dumps(EXAMPLE))
     page.click("#rc-queue-paste")
     page.wait_for_function("() => document.querySelector('#rc-result').dataset.runId")

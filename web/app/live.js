@@ -5,6 +5,7 @@
 //
 // window.tribo.stats, for tests and the latency benchmark:
 //   samples      rows received            frames      sample frames received
+//   backlogRows  of those, rows of the recent past the server sent first on connecting
 //   statusFrames status frames received   skipped     rows the server skipped for us
 //   redraws      chart redraws            lastT       t_s of the newest row
 //   lastRunId    run_id of the newest row (-1: idle)   segments  x restarts (run changes)
@@ -17,7 +18,8 @@
 //                oldest_ms the latency of the frame's newest / oldest sample: arrival - the
 //                wall time the control loop wrote it (the frame's newest_wall_s, the oldest
 //                (rows - 1) wall periods earlier); handed_ms the newest sample's age when
-//                the main thread took the frame into the charts' buffers
+//                the main thread took the frame into the charts' buffers (all three null
+//                for backlog frames: old on purpose)
 //   drawn        the last ARRIVALS_KEPT redraws: {seq, perf_ms, age_ms}: seq = 1, 2, ...
 //                (redraws counted), performance.now() when the redraw was done, and the age
 //                then (wall clock) of the newest sample it drew
@@ -39,7 +41,7 @@ const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
 
 export const stats = {
   connected: false, connects: 0, period_s: null, columns: null,
-  samples: 0, frames: 0, statusFrames: 0, skipped: 0, redraws: 0, segments: 0,
+  samples: 0, backlogRows: 0, frames: 0, statusFrames: 0, skipped: 0, redraws: 0, segments: 0,
   lastT: null, lastRunId: null, lastStep: null, lastArrival: null,
   arrivals: [], drawn: [], latency: null, drawMsLast: 0, drawMsMax: 0,
 };
@@ -226,8 +228,9 @@ export class LiveView {
     let newest = null;
     let oldest = null;
     let handed = null;
-    if (msg.newest_wall_s !== null) {
-      this.newestWallMs = msg.newest_wall_s * 1000;
+    if (msg.backlog) stats.backlogRows += n;
+    if (msg.newest_wall_s !== null) this.newestWallMs = msg.newest_wall_s * 1000;
+    if (msg.newest_wall_s !== null && !msg.backlog) {
       newest = arrival - this.newestWallMs;
       oldest = newest + (n - 1) * (stats.wall_period_s ?? stats.period_s) * 1000;
       handed = epochNow - this.newestWallMs;

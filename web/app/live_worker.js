@@ -5,7 +5,8 @@
 //
 // main -> worker: {type: "connect", url}
 // worker -> main: {type: "conn", state: "connecting" | "open" | "closed"}
-//                 {type: "samples", rows, width, data, skipped, newest_wall_s, arrival_epoch_ms}
+//                 {type: "samples", rows, width, data, skipped, newest_wall_s, backlog,
+//                  arrival_epoch_ms}
 //                 hello and status frames as the server sent them
 
 const RECONNECT_MS = 1000;
@@ -25,7 +26,7 @@ function samples(msg, arrivalEpochMs) {
   }
   return {type: "samples", rows: n, width, data, skipped: msg.skipped || 0,
     newest_wall_s: typeof msg.newest_wall_s === "number" ? msg.newest_wall_s : null,
-    arrival_epoch_ms: arrivalEpochMs};
+    backlog: msg.backlog === true, arrival_epoch_ms: arrivalEpochMs};
 }
 
 function connect(url) {
