@@ -32,14 +32,21 @@ from server.web import mount_web
 RunStatus = Literal["queued", "running", "completed", "aborted", "failed", "interrupted"]
 
 
+class ControlExit(BaseModel):
+    reason: str = Field(description="its own last word (e.g. server heartbeat lost), or "
+                        "how it ended (killed by signal 9, exit code 1)")
+    exitcode: int | None = Field(None, description="negative: the signal that killed it")
+    at: str = Field(description="when the server noticed (ISO time, within 20 ms of it)")
+
+
 class Health(BaseModel):
     status: Literal["ok"] = "ok"
     control_process_alive: bool
     control_process_pid: int | None = Field(None, description="pid of the control loop")
     control_process_restarts: int = Field(0, description="times the control process was "
                                           "restarted after exiting unasked")
-    control_process_last_exit: dict[str, Any] | None = Field(
-        None, description="the last unasked exit: reason, exitcode, at (ISO time)")
+    control_process_last_exit: ControlExit | None = Field(
+        None, description="the control process's last unasked exit")
 
 
 class RecipeOut(BaseModel):
@@ -93,8 +100,8 @@ class RigState(BaseModel):
     loop_timing: dict[str, Any]
     control_process_restarts: int = Field(0, description="times the control process was "
                                           "restarted after exiting unasked")
-    control_process_last_exit: dict[str, Any] | None = Field(
-        None, description="the last unasked exit: reason, exitcode, at (ISO time)")
+    control_process_last_exit: ControlExit | None = Field(
+        None, description="the control process's last unasked exit")
     rig: dict[str, Any]
 
 
@@ -216,7 +223,7 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
 
     @app.put("/api/rig/config", tags=["state"], summary="Replace the simulated rig's overrides",
              description="Same format as a rig file. 422 names the field; 409 while a run is "
-             "active or queued.")
+             "active or queued, or while the control process is being restarted.")
     def put_rig(overrides: Annotated[dict[str, Any], Body()]) -> dict[str, Any]:
         try:
             return console.set_rig(overrides).model_dump(mode="json")

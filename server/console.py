@@ -6,13 +6,14 @@ turns the control process's messages into run status changes, events and results
 starts the next queued run whenever the rig is idle. Runs execute one at a time, in order.
 
 A control process that exits unasked (its heartbeat was lost, it crashed or was killed) has
-left the rig in its safe state or died with it: the run it had is ended (failed if it sent
-no end), the queue is cleared as by the emergency stop, and a new control process is
-started on the same ring (at most once per RESTART_BACKOFF_S).
+left the rig in its safe state or died with it: at once, the run it had is ended (failed
+if it sent no end) and the runs queued then are aborted as by the emergency stop; a new
+control process is started on the same ring (at most once per RESTART_BACKOFF_S).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -65,6 +66,25 @@ def _leave_control_cpu() -> None:
             os.sched_setaffinity(0, cpus)
     except (AttributeError, OSError):
         pass
+
+
+@contextlib.contextmanager
+def _thread_cpus(cpus: set[int] | None):
+    """Run the block on `cpus` (this thread only, as Linux applies it): a process spawned
+    inside inherits them, so a restarted control process may still claim CONTROL_CPU."""
+    if not cpus:
+        yield
+        return
+    try:
+        before = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, cpus)
+    except (AttributeError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
 
 
 def _now() -> str:
@@ -120,6 +140,8 @@ class Console:
         self.last_control_exit: dict[str, Any] | None = None  # reason, exitcode, at
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
+        self._exit_handled: ControlProcess | None = None  # whose exit was booked
+        self._cpus: set[int] | None = None  # the process's CPUs before leaving CONTROL_CPU
 
     # --- life cycle ---------------------------------------------------------------------
     def start(self) -> None:
@@ -132,14 +154,18 @@ class Console:
         self.control.start()
         if not self.control.wait_ready(timeout=60.0):
             raise RuntimeError("the control process did not come up within 60 s")
+        try:
+            self._cpus = os.sched_getaffinity(0)
+        except (AttributeError, OSError):
+            self._cpus = None
         _leave_control_cpu()
         self._thread = threading.Thread(target=self._loop, name="tribo-supervisor", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+        if self._thread is not None:  # a restart in progress gives up within 0.5 s
+            self._thread.join(timeout=15)
         if self.control is not None:
             self.control.stop()
         if self.ring is not None:
@@ -162,6 +188,9 @@ class Console:
             if run["status"] != "queued":
                 raise ConflictError(f"run {run_id} is {run['status']}, only a queued run can "
                                     "be cancelled")
+            if self._starting and self._recording is not None and (
+                    self._recording.run_id == run_id):
+                raise ConflictError(f"run {run_id} is starting: abort it once it runs")
             self.version += 1
             return self.store.set_status(run_id, "aborted", reason="cancelled before it "
                                          "started", ended_at=_now(), queue_position=None)
@@ -173,7 +202,11 @@ class Console:
                 raise KeyError(run_id)
             if run_id != self.active_run_id:
                 raise ConflictError(f"run {run_id} is {run['status']}, not the active run")
-            self.control.send(Abort(run_id, "aborted by the operator"))
+            try:
+                self.control.send(Abort(run_id, "aborted by the operator"))
+            except RuntimeError:
+                raise ConflictError("the control process has exited: the run is being "
+                                    "ended") from None
             return run
 
     def emergency_stop(self) -> list[int]:
@@ -199,10 +232,13 @@ class Console:
                                     "changed while idle")
             if self.store.list_runs(status="queued"):
                 raise ConflictError("runs are queued for the current rig: cancel them first")
-            if not self.control.is_alive():
+            try:
+                if not self.control.is_alive():
+                    raise RuntimeError("not running")
+                self.control.send(SetRig(rig.model_dump(mode="json")))
+            except RuntimeError:
                 raise ConflictError("the control process is not running (it is being "
-                                    "restarted): try again in a few seconds")
-            self.control.send(SetRig(rig.model_dump(mode="json")))
+                                    "restarted): try again in a few seconds") from None
             self.rig = rig
             return rig
 
@@ -227,18 +263,48 @@ class Console:
                 self._start_next()
 
     def restart_control(self) -> bool:
-        """Replace a control process that has exited (see the module docstring). Returns
-        whether a new one runs; False too while the back-off holds."""
+        """Replace a control process that has exited (see the module docstring): its exit
+        is booked at once, a new one is spawned at most once per RESTART_BACKOFF_S. Returns
+        whether a new one runs."""
+        old = self.control
+        if self._exit_handled is not old:
+            self._exit_handled = old
+            self._book_exit(old)
         now = time.monotonic()
         if now - self._last_restart < RESTART_BACKOFF_S:
             return False
         self._last_restart = now
+        old.stop(timeout=1.0)  # reaped, pipes closed
+        new = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace)
+        with _thread_cpus(self._cpus):
+            new.start()
+        ready = False
+        deadline = time.monotonic() + 60.0
+        while not ready and new.is_alive() and not self._stop.is_set() and (
+                time.monotonic() < deadline):
+            ready = new.wait_ready(timeout=0.5)
         with self._lock:
-            old = self.control
+            if not ready or self._stop.is_set():
+                new.stop(timeout=1.0)  # dead: the loop tries again after the back-off
+                if not self._stop.is_set():
+                    log.error("the new control process did not come up: trying again")
+                return False
+            self.control = new
+            self.control_restarts += 1
+            self.version += 1
+        return True
+
+    def _book_exit(self, old: ControlProcess) -> None:
+        """End what the exited process left: its run (failed, unless it ended it itself),
+        the queue (cleared as by the emergency stop), the live state."""
+        with self._lock:
             last_words = old.poll_messages()  # run_ended, exiting
             self._drain_ring()  # as in tick: the rows first, then what follows them
             for msg in last_words:
-                self._handle(msg)
+                try:
+                    self._handle(msg)
+                except Exception:
+                    log.exception("control process message %r", msg.get("type"))
             code = old.exitcode
             reason = self._exit_reason or (f"killed by signal {-code}" if code is not None
                                            and code < 0 else f"exit code {code}")
@@ -261,21 +327,9 @@ class Console:
                                       queue_position=None, reason="queue cleared: the "
                                       f"control process exited ({reason})")
             self.control_state = "idle"
+            self.timing = {}
+            self.interlock = None
             self.version += 1
-        old.stop(timeout=1.0)  # reaped, pipes closed
-        new = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace)
-        new.start()
-        ready = new.wait_ready(timeout=60.0)
-        if not ready:
-            new.stop(timeout=1.0)  # dead, so that the loop tries again after the back-off
-        with self._lock:
-            self.control = new
-            if ready:
-                self.control_restarts += 1
-            self.version += 1
-        if not ready:
-            log.error("the new control process did not come up: trying again")
-        return ready
 
     def _drain_ring(self) -> None:
         rows, self._seq, dropped = self.ring.read_since(self._seq)
@@ -332,9 +386,11 @@ class Console:
         """The control process would not start the run: it fails with the reason given,
         and the queue goes on; one refused only while another run was active stays queued
         (it is sent again at the next tick)."""
+        run_id = msg.get("run_id")
+        if run_id is None and self._recording is not None:
+            run_id = self._recording.run_id  # the one being started
         self._starting = False
         self._recording = None
-        run_id = msg.get("run_id")
         if msg.get("busy") or run_id is None:
             return
         self.store.set_status(run_id, "failed", ended_at=_now(), reason=msg.get("message"),

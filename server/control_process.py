@@ -425,7 +425,7 @@ class _ControlLoop:
                 self._handle(cmd)
             except Exception as exc:  # a bad command must not stop the loop
                 self._error(f"{type(cmd).__name__} failed: {exc}",
-                            command=type(cmd).__name__)
+                            command=type(cmd).__name__, run_id=getattr(cmd, "run_id", None))
 
     def _handle(self, cmd: object) -> None:
         if isinstance(cmd, Heartbeat):

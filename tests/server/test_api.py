@@ -16,6 +16,7 @@ from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig, validate_recipe
 from server.app import create_app
+from server.control_process import CONTROL_CPU
 from server.headless import ROW_FORMAT, write_run
 from server.storage import Store
 
@@ -160,13 +161,40 @@ def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_clear
     assert failed["status"] == "failed" and failed["ended_at"] is not None
     assert failed["reason"] == "the control process exited during the run (killed by signal 9)"
     trace = client.get(f"/api/runs/{long['id']}/trace.csv").text.splitlines()
-    assert len(trace) > 100  # the data up to the kill is kept
+    rows, _, _ = client.app.state.console.ring.read_since(0)  # all the ring still holds
+    in_ring = int((rows[:, 1] == long["id"]).sum())
+    assert in_ring > 100 and len(trace) - 1 == in_ring  # every row up to the kill is kept
     cleared = client.get(f"/api/runs/{queued['id']}").json()
     assert cleared["status"] == "aborted" and "control process exited" in cleared["reason"]
     # the new control process runs the next recipe from the idle, safe rig
     nxt = client.post("/api/runs", json={"recipe": SHORT}).json()
     assert wait_status(client, nxt["id"], {"completed"})["status"] == "completed"
     assert client.get("/api/health").json()["control_process_restarts"] == 1
+
+
+def loop_cpu(client, pid: int, timeout_s: float = 30.0):
+    """The CPU the control process `pid` pinned itself to, from its timing report."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        health = client.get("/api/health").json()
+        timing = client.get("/api/rig").json()["loop_timing"]
+        if "cpu" in timing and health["control_process_pid"] == pid:
+            return timing["cpu"]
+        time.sleep(0.1)
+    raise AssertionError("no timing report from the control process")
+
+
+def test_a_restarted_control_process_keeps_its_cpu(paced_client):
+    """Paced, the loop pins itself to CONTROL_CPU; the server's threads have left that
+    CPU, and a child spawned from one of them must still be able to claim it."""
+    client = paced_client
+    pid = client.get("/api/health").json()["control_process_pid"]
+    before = loop_cpu(client, pid)
+    os.kill(pid, signal.SIGKILL)
+    after = wait_restarted(client, pid)
+    assert loop_cpu(client, after["control_process_pid"]) == before
+    if (os.cpu_count() or 1) > 1 and CONTROL_CPU in os.sched_getaffinity(0):
+        assert before == CONTROL_CPU
 
 
 def test_a_control_process_that_lost_the_heartbeat_is_replaced(client):

@@ -89,11 +89,8 @@ export class RigView {
   async checkViewer() {
     if (!this.viewerShown) return;
     let status = 0;
-    // the status only: the body (viser's whole client) is not read
-    const ctl = new AbortController();
-    try {
-      status = (await fetch("/viser/", {signal: ctl.signal, cache: "no-store"})).status;
-      ctl.abort();
+    try {  // the status only, not viser's whole client
+      status = (await fetch("/viser/", {method: "HEAD", cache: "no-store"})).status;
     } catch { status = 0; }
     const note = $("#rig-view-note");
     note.hidden = status >= 200 && status < 400;
