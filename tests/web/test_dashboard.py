@@ -270,7 +270,7 @@ def test_live_run_steps_and_results(page, live_server):
       performance.now = () => t;
       try {
         for (let i = 0; i < 60; i++) { live.dirty = true; live.frame(); t += 1000 / 60; }
-      } finally { performance.now = real; }
+      } finally { performance.now = real; live.lastDraw = -Infinity; }
       return window.tribo.stats.redraws - r0;
     }""")
     assert capped == 30
