@@ -114,6 +114,10 @@ class _Recording:
             self.pending = [rest] if len(rest) else []
             self.pending_rows = len(rest)
 
+    def flush(self, store: Store) -> None:
+        """The rows still pending, as a last (shorter) block: the run has ended."""
+        self.add(np.empty((0, len(TRACE_COLUMNS))), store, flush=True)
+
 
 class Console:
     """Owns the control process and the ring; the web layer calls these methods."""
@@ -149,10 +153,8 @@ class Console:
         if interrupted:
             log.warning("runs %s were unfinished at start-up: marked interrupted", interrupted)
         self.ring = SampleRing()
-        self.control = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"),
-                                      self.pace)
-        self.control.start()
-        if not self.control.wait_ready(timeout=60.0):
+        self.control = self._spawn_control()
+        if not self._wait_ready(self.control):
             raise RuntimeError("the control process did not come up within 60 s")
         try:
             self._cpus = os.sched_getaffinity(0)
@@ -216,11 +218,7 @@ class Console:
                 self.control.send(EmergencyStop())
             except RuntimeError:  # exited: the rig is stopped, a new process starts idle
                 log.warning("emergency stop: the control process is not running")
-            cleared = []
-            for run in self.store.list_runs(status="queued"):
-                self.store.set_status(run["id"], "aborted", reason="queue cleared by the "
-                                      "emergency stop", ended_at=_now(), queue_position=None)
-                cleared.append(run["id"])
+            cleared = self._clear_queue("queue cleared by the emergency stop")
             self.version += 1
             return cleared
 
@@ -232,9 +230,7 @@ class Console:
                                     "changed while idle")
             if self.store.list_runs(status="queued"):
                 raise ConflictError("runs are queued for the current rig: cancel them first")
-            try:
-                if not self.control.is_alive():
-                    raise RuntimeError("not running")
+            try:  # an exited process's pipe refuses it
                 self.control.send(SetRig(rig.model_dump(mode="json")))
             except RuntimeError:
                 raise ConflictError("the control process is not running (it is being "
@@ -255,10 +251,7 @@ class Console:
 
     def tick(self) -> None:
         with self._lock:
-            messages = self.control.poll_messages()
-            self._drain_ring()  # rows are in the ring before the messages that follow them
-            for msg in messages:
-                self._handle(msg)
+            self._take_messages(self.control)
             if self.active_run_id is None and not self._starting and self.control.is_alive():
                 self._start_next()
 
@@ -275,14 +268,8 @@ class Console:
             return False
         self._last_restart = now
         old.stop(timeout=1.0)  # reaped, pipes closed
-        new = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace)
-        with _thread_cpus(self._cpus):
-            new.start()
-        ready = False
-        deadline = time.monotonic() + 60.0
-        while not ready and new.is_alive() and not self._stop.is_set() and (
-                time.monotonic() < deadline):
-            ready = new.wait_ready(timeout=0.5)
+        new = self._spawn_control()
+        ready = self._wait_ready(new)
         with self._lock:
             if not ready or self._stop.is_set():
                 new.stop(timeout=1.0)  # dead: the loop tries again after the back-off
@@ -298,13 +285,7 @@ class Console:
         """End what the exited process left: its run (failed, unless it ended it itself),
         the queue (cleared as by the emergency stop), the live state."""
         with self._lock:
-            last_words = old.poll_messages()  # run_ended, exiting
-            self._drain_ring()  # as in tick: the rows first, then what follows them
-            for msg in last_words:
-                try:
-                    self._handle(msg)
-                except Exception:
-                    log.exception("control process message %r", msg.get("type"))
+            self._take_messages(old)  # its last words: run_ended, exiting
             code = old.exitcode
             reason = self._exit_reason or (f"killed by signal {-code}" if code is not None
                                            and code < 0 else f"exit code {code}")
@@ -312,24 +293,65 @@ class Console:
             self._exit_reason = None
             log.error("the control process exited (%s): restarting it", reason)
             if self.active_run_id is not None:  # it died without ending the run
-                rec = self._recording
-                if rec is not None and rec.run_id == self.active_run_id:
-                    rec.add(np.empty((0, len(TRACE_COLUMNS))), self.store, flush=True)
+                self._flush_recording(self.active_run_id)
                 self.store.set_status(self.active_run_id, "failed", ended_at=_now(),
                                       current_step=None, reason="the control process "
                                       f"exited during the run ({reason})")
-                self.active_run_id = None
-                self.current_step = None
-            self._recording = None
-            self._starting = False
-            for run in self.store.list_runs(status="queued"):
-                self.store.set_status(run["id"], "aborted", ended_at=_now(),
-                                      queue_position=None, reason="queue cleared: the "
-                                      f"control process exited ({reason})")
+            self._clear_queue(f"queue cleared: the control process exited ({reason})")
             self.control_state = "idle"
             self.timing = {}
             self.interlock = None
-            self.version += 1
+            self._idle()
+
+    def _spawn_control(self) -> ControlProcess:
+        """A control process on the ring, spawned on the CPUs the server had before it left
+        CONTROL_CPU (a child inherits the spawning thread's), so it can claim that CPU."""
+        control = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace)
+        with _thread_cpus(self._cpus):
+            control.start()
+        return control
+
+    def _wait_ready(self, control: ControlProcess, timeout_s: float = 60.0) -> bool:
+        """Whether `control` runs its loop within `timeout_s`; gives up at a stop."""
+        deadline = time.monotonic() + timeout_s
+        while control.is_alive() and not self._stop.is_set() and time.monotonic() < deadline:
+            if control.wait_ready(timeout=0.5):
+                return True
+        return False
+
+    def _take_messages(self, control: ControlProcess) -> None:
+        """Record the ring, then act on `control`'s messages: a run's rows are in the ring
+        before the messages that follow them. One message that fails is logged, the rest
+        are still taken."""
+        messages = control.poll_messages()
+        self._drain_ring()
+        for msg in messages:
+            try:
+                self._handle(msg)
+            except Exception:
+                log.exception("control process message %r", msg.get("type"))
+
+    def _clear_queue(self, reason: str) -> list[int]:
+        """Abort every queued run with `reason`; their ids."""
+        cleared = []
+        for run in self.store.list_runs(status="queued"):
+            self.store.set_status(run["id"], "aborted", reason=reason, ended_at=_now(),
+                                  queue_position=None)
+            cleared.append(run["id"])
+        return cleared
+
+    def _flush_recording(self, run_id: int) -> None:
+        rec = self._recording
+        if rec is not None and rec.run_id == run_id:
+            rec.flush(self.store)
+
+    def _idle(self) -> None:
+        """No run active or starting any more."""
+        self.active_run_id = None
+        self.current_step = None
+        self._recording = None
+        self._starting = False
+        self.version += 1
 
     def _drain_ring(self) -> None:
         rows, self._seq, dropped = self.ring.read_since(self._seq)
@@ -413,9 +435,7 @@ class Console:
 
     def _run_ended(self, msg: dict[str, Any]) -> None:
         run_id = msg["run_id"]
-        rec = self._recording
-        if rec is not None and rec.run_id == run_id:
-            rec.add(np.empty((0, len(TRACE_COLUMNS))), self.store, flush=True)
+        self._flush_recording(run_id)
         summary = msg.get("summary") or {}
         figures = [{"index": s["index"], "type": s["type"], "start_s": s["start_s"],
                     "end_s": s["end_s"], "figures": s["figures"], "error": s.get("error")}
@@ -434,11 +454,7 @@ class Console:
         status = msg.get("status") or "failed"
         self.store.set_status(run_id, status, ended_at=_now(), reason=msg.get("reason"),
                               summary=summary, current_step=None)
-        self.active_run_id = None
-        self.current_step = None
-        self._recording = None
-        self._starting = False
-        self.version += 1
+        self._idle()
 
     # --- live state ---------------------------------------------------------------------
     def latest_sample(self) -> dict[str, float] | None:
