@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
@@ -22,6 +21,7 @@ from controller.recipe import (
 from controller.tuning import TuningInfeasibleError, tune
 from server.console import ConflictError, Console
 from server.headless import ROW_FORMAT
+from server.json_ready import json_ready
 from server.live import router as live_router
 from server.rig_view import RigView
 from server.storage import Store
@@ -39,14 +39,17 @@ class ControlExit(BaseModel):
     at: str = Field(description="when the server noticed (ISO time, within 20 ms of it)")
 
 
-class Health(BaseModel):
-    status: Literal["ok"] = "ok"
-    control_process_alive: bool
-    control_process_pid: int | None = Field(None, description="pid of the control loop")
+class ControlRestarts(BaseModel):
     control_process_restarts: int = Field(0, description="times the control process was "
                                           "restarted after exiting unasked")
     control_process_last_exit: ControlExit | None = Field(
         None, description="the control process's last unasked exit")
+
+
+class Health(ControlRestarts):
+    status: Literal["ok"] = "ok"
+    control_process_alive: bool
+    control_process_pid: int | None = Field(None, description="pid of the control loop")
 
 
 class RecipeOut(BaseModel):
@@ -91,17 +94,13 @@ class RunOut(BaseModel):
                                            "duration, samples, steps and figures, events")
 
 
-class RigState(BaseModel):
+class RigState(ControlRestarts):
     control_state: str
     active_run_id: int | None
     current_step: int | None
     interlock: str | None = Field(None, description="the last limit that tripped, if any")
     sample: dict[str, float | None] | None = Field(None, description="newest sample")
     loop_timing: dict[str, Any]
-    control_process_restarts: int = Field(0, description="times the control process was "
-                                          "restarted after exiting unasked")
-    control_process_last_exit: ControlExit | None = Field(
-        None, description="the control process's last unasked exit")
     rig: dict[str, Any]
 
 
@@ -191,27 +190,24 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
         return run
 
     # --- state --------------------------------------------------------------------------
+    def restarts() -> dict[str, Any]:
+        return {"control_process_restarts": console.control_restarts,
+                "control_process_last_exit": console.last_control_exit}
+
     @app.get("/api/health", response_model=Health, tags=["state"])
     def health() -> Health:
         control = console.control
         return Health(control_process_alive=bool(control and control.is_alive()),
-                      control_process_pid=control.pid if control else None,
-                      control_process_restarts=console.control_restarts,
-                      control_process_last_exit=console.last_control_exit)
+                      control_process_pid=control.pid if control else None, **restarts())
 
     @app.get("/api/rig", response_model=RigState, tags=["state"],
              summary="Live rig state: forces, speeds, positions, run, step, interlock, timing")
     def rig_state() -> RigState:
-        sample = console.latest_sample()
-        if sample is not None:
-            sample = {k: (v if math.isfinite(v) else None) for k, v in sample.items()}
         return RigState(control_state=console.control_state,
                         active_run_id=console.active_run_id, current_step=console.current_step,
-                        interlock=console.interlock, sample=sample,
-                        loop_timing=console.timing,
-                        control_process_restarts=console.control_restarts,
-                        control_process_last_exit=console.last_control_exit,
-                        rig=console.rig.model_dump(mode="json"))
+                        interlock=console.interlock, sample=json_ready(console.latest_sample()),
+                        loop_timing=console.timing, rig=console.rig.model_dump(mode="json"),
+                        **restarts())
 
     @app.get("/api/tuning", tags=["state"], summary="Tuning of the current rig (as tribo tune)")
     def tuning(method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum"
