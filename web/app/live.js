@@ -33,8 +33,8 @@ import { $, el, emit, fixed } from "./util.js";
 const MAX_WINDOW_S = 60;
 const ARRIVALS_KEPT = 2000;
 const MAX_REDRAWS_PER_S = 30;  // smooth to the eye; the rest of the frame budget stays free
-const REDRAW_JITTER_MS = 4;
-const WORKER_RESTART_MS = 1000;  // a frame that comes this much early still draws
+const REDRAW_JITTER_MS = 4;  // a frame that comes this much early still draws
+const WORKER_RESTART_MS = 1000;
 const NUMBERS_EVERY_MS = 200;
 const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
   "vertical_speed_rpm", "tangential_force_n"].filter((c, i, a) => a.indexOf(c) === i);
@@ -62,8 +62,9 @@ export function latency() {
   const a = stats.arrivals.filter((f) => f.newest_ms !== null);
   if (!a.length) return null;
   const summary = (key) => quantiles(a.map((f) => f[key]));
+  const drawn = stats.drawn.map((d) => d.age_ms);
   return {frames: a.length, newest: summary("newest_ms"), oldest: summary("oldest_ms"),
-    handed: summary("handed_ms"), drawn: stats.drawn.length ? quantiles(stats.drawn.map((d) => d.age_ms)) : null};
+    handed: summary("handed_ms"), drawn: drawn.length ? quantiles(drawn) : null};
 }
 
 class Ring {
@@ -112,7 +113,7 @@ export class LiveView {
     this.lastNumbers = 0;
     this.lastDraw = -Infinity;
     this.newestWallMs = null;
-    this.rate = {at: performance.now(), samples: 0, frames: 0, redraws: 0, t: null};
+    this.rate = {at: performance.now(), samples: 0, frames: 0, redraws: 0};
     this.group = new PanelGroup($("#live-panels"), {
       syncKey: "live",
       onZoom: () => this.setPaused(true, true),

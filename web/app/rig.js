@@ -2,7 +2,7 @@
 // loop's timing and the interlock state.
 
 import { get } from "./api.js";
-import { $, el, fmt, on, short, splitUnit } from "./util.js";
+import { $, clock, el, fmt, on, short, splitUnit } from "./util.js";
 
 const TUNING = [
   ["omega0_rad_s", "ω₀", "axis natural freq.", "rad/s", "natural frequency of the vertical axis"],
@@ -167,11 +167,10 @@ export class RigView {
   }
 }
 
-/** "0", or the count with the last unasked exit's reason and local time. */
+/** "0", or the count with the last unasked exit's reason and time. */
 function restarts(count, last) {
   if (!last) return String(count ?? 0);
-  const at = new Date(last.at).toLocaleTimeString([], {hour12: false});
-  return `${count} (last: ${last.reason}, ${at})`;
+  return `${count} (last: ${last.reason}, ${clock(last.at)})`;
 }
 
 function row(label, value, unit, key, kind = "rig") {
