@@ -21,19 +21,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-import httpx
 import numpy as np
+from bench_server import Server, recipe  # a sibling script: the same server and recipe
 
-ROOT = Path(__file__).resolve().parents[1]
-TRIBO = Path(sys.executable).with_name("tribo")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]
 # the page's records after the given seqs (frames and redraws are numbered 1, 2, ...)
@@ -44,29 +39,16 @@ NEW_RECORDS = """([frame, redraw]) => ({
 WINDOW_S = 10.0  # the loop's rolling statistics window (STATS_WINDOW periods)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def recipe(seconds: float) -> dict:
-    return {"name": f"dash-{seconds:g}s", "steps": [
-        {"type": "touchdown", "force_n": 200},
-        {"type": "disk_speed", "rpm": 100, "duration_s": seconds - 1.5},
-        {"type": "lift_off"}]}
+def loop_timing(server: Server) -> dict:
+    return server.get("/api/rig").json()["loop_timing"]
 
 
-def loop_timing(base: str) -> dict:
-    return httpx.get(f"{base}/api/rig", timeout=10).json()["loop_timing"]
-
-
-def run_once(base: str, pid: int, seconds: float,
+def run_once(server: Server, seconds: float,
              during: Callable[[], None] = lambda: None) -> tuple[float, dict]:
     """Queue a run, wait for it (calling `during` every 0.5 s). Returns the server's CPU %
     of one core over the run and the loop's timing over the run: deadlines missed and
@@ -74,21 +56,22 @@ def run_once(base: str, pid: int, seconds: float,
     second), the worst p99 and max of the loop's rolling 10 s window, read every 5 s from
     10 s into the run (so that the window holds nothing from before the run; a run shorter
     than that gets the end's figures only)."""
-    while "missed" not in (first := loop_timing(base)):  # the loop's first report
+    while "missed" not in (first := loop_timing(server)):  # the loop's first report
         time.sleep(0.2)
-    run = httpx.post(f"{base}/api/runs", json={"recipe": recipe(seconds)}, timeout=10).json()
-    while httpx.get(f"{base}/api/runs/{run['id']}", timeout=10).json()["status"] == "queued":
+    run = server.post("/api/runs", {"recipe": recipe(seconds)}).json()
+    while server.get(f"/api/runs/{run['id']}").json()["status"] == "queued":
         time.sleep(0.05)
+    pid = server.proc.pid
     c0, t0 = cpu_seconds(pid), time.monotonic()
     snapshots = []
-    while httpx.get(f"{base}/api/runs/{run['id']}", timeout=10).json()["status"] == "running":
+    while server.get(f"/api/runs/{run['id']}").json()["status"] == "running":
         during()
         if time.monotonic() - t0 >= WINDOW_S + 5.0 * len(snapshots):
-            snapshots.append(loop_timing(base))
+            snapshots.append(loop_timing(server))
         time.sleep(0.5)
     cpu = (cpu_seconds(pid) - c0) / (time.monotonic() - t0) * 100
     during()
-    last = loop_timing(base)
+    last = loop_timing(server)
     snapshots.append(last)
     timing = {key: max(t[key] for t in snapshots)
               for key in ("p50_ms", "p99_ms", "max_ms", "work_p99_ms", "work_max_ms")}
@@ -146,36 +129,26 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     with tempfile.TemporaryDirectory() as tmp:
-        port = free_port()
-        base = f"http://127.0.0.1:{port}"
-        server = subprocess.Popen([str(TRIBO), "serve", "--db", f"sqlite:///{tmp}/b.db",
-                                   "--port", str(port)], stdout=subprocess.DEVNULL)
+        server = Server(f"sqlite:///{tmp}/b.db", "realtime")
         try:
-            for _ in range(600):
-                try:
-                    httpx.get(f"{base}/api/health", timeout=1)
-                    break
-                except httpx.HTTPError:
-                    time.sleep(0.1)
-            cpu_without, timing_without = run_once(base, server.pid, args.seconds)
-            missed_idle = loop_timing(base)["missed"]
+            cpu_without, timing_without = run_once(server, args.seconds)
+            missed_idle = loop_timing(server)["missed"]
             # the browser may use both cores: SCHED_FIFO keeps the loop ahead of it, and
             # confining it to the server's core doubled its latency (measured)
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=FLAGS)
                 page = browser.new_page(viewport={"width": 1920, "height": 1080})
-                page.goto(base + ("/?view3d=0" if args.no_3d else "/"))
+                page.goto(server.base + ("/?view3d=0" if args.no_3d else "/"))
                 page.wait_for_function("() => window.tribo && window.tribo.stats.wall_period_s")
                 time.sleep(3.0)  # page, charts and the 3D view up
-                missed_loading = loop_timing(base)["missed"] - missed_idle
+                missed_loading = loop_timing(server)["missed"] - missed_idle
                 record = PageRecord(page)
-                cpu_with, timing_with = run_once(base, server.pid, args.seconds, record.fetch)
+                cpu_with, timing_with = run_once(server, args.seconds, record.fetch)
                 wall_period_s = page.evaluate("window.tribo.stats.wall_period_s")
-                clients = httpx.get(f"{base}/api/rig-view", timeout=10).json().get("clients")
+                clients = server.get("/api/rig-view").json().get("clients")
                 browser.close()
         finally:
-            server.terminate()
-            server.wait(timeout=30)
+            server.close()
     arrival = record.per_sample("newest_ms", wall_period_s)
     handed = record.per_sample("handed_ms", wall_period_s)
     drawn = np.array([d["age_ms"] for d in record.drawn])
