@@ -4,6 +4,7 @@ real time; a lost heartbeat or a killed parent leaves no orphan and no rig in mo
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -58,6 +59,7 @@ class Session:
         self.cursor = 0
         self.rows: dict[int, list[np.ndarray]] = {}
         self.dropped = 0
+        self.exit_code: int | None = None  # set by control_session once stopped
 
     def pump(self) -> None:
         rows, self.seq, lost = self.ring.read_since(self.seq)
@@ -107,16 +109,27 @@ def _assert_contiguous(rows: np.ndarray, samples: int) -> None:
     np.testing.assert_array_equal(seqs, np.arange(seqs[0], seqs[0] + samples))
 
 
+@contextlib.contextmanager
+def control_session(pace: str):
+    """A ready control process of its own on a fresh ring; at the end it is stopped (its
+    exit code then in `exit_code`) and what it sent meanwhile is read."""
+    with SampleRing() as ring:
+        handle = ControlProcess(ring.name, {}, pace)
+        handle.start()
+        s = Session(handle, ring)
+        try:
+            assert handle.wait_ready(60)
+            yield s
+        finally:
+            s.exit_code = handle.stop()
+            s.pump()
+
+
 @pytest.fixture(scope="module")
 def fast():
-    ring = SampleRing()
-    handle = ControlProcess(ring.name, {}, "fast")
-    handle.start()
-    assert handle.wait_ready(60)
-    yield Session(handle, ring)
-    assert handle.stop() == 0
-    ring.close()
-    ring.unlink()
+    with control_session("fast") as s:
+        yield s
+    assert s.exit_code == 0
 
 
 def test_pace_parsing():
@@ -255,21 +268,13 @@ def test_refusals_while_idle(fast):
 
 
 def test_realtime_pace_holds_the_period_and_stop_ends_the_run_safely():
-    with SampleRing() as ring:
-        handle = ControlProcess(ring.name, {}, "realtime")
-        handle.start()
-        s = Session(handle, ring)
-        try:
-            assert handle.wait_ready(60)
-            handle.send(StartRun(1, LONG, {}, 0))
-            s.wait_type("run_started")
-            count0, t0 = ring.count, time.monotonic()
-            timing = s.wait_type("timing", timeout=5.0)
-            rate = (ring.count - count0) / (time.monotonic() - t0)
-        finally:
-            code = handle.stop()
-        s.pump()
-    assert code == 0
+    with control_session("realtime") as s:
+        s.handle.send(StartRun(1, LONG, {}, 0))
+        s.wait_type("run_started")
+        count0, t0 = s.ring.count, time.monotonic()
+        timing = s.wait_type("timing", timeout=5.0)
+        rate = (s.ring.count - count0) / (time.monotonic() - t0)
+    assert s.exit_code == 0
     assert set(timing) >= {"p50_ms", "p99_ms", "max_ms", "missed", "periods", "fifo"}
     assert isinstance(timing["fifo"], bool)
     assert 400 <= timing["periods"] <= 600  # about one second of 2 ms periods
@@ -312,25 +317,19 @@ def test_the_message_outbox_never_blocks_and_loses_only_timing():
 
 
 def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
-    with SampleRing() as ring:
-        handle = ControlProcess(ring.name, {}, "fast")
-        handle.start()
-        s = Session(handle, ring)
-        try:
-            assert handle.wait_ready(60)
-            handle.send(StartRun(7, LONG, {}, 0, None))
-            s.wait(lambda m: m["type"] == "state" and m["run_id"] == 7 and m["step"] == 1)
-            handle.pause_heartbeat()
-            t0 = time.monotonic()
-            while handle.is_alive() and time.monotonic() - t0 < 5.0 + HEARTBEAT_TIMEOUT_S:
-                s.pump()
-                time.sleep(0.002)
-            gone_after = time.monotonic() - t0
+    with control_session("fast") as s:
+        handle = s.handle
+        handle.send(StartRun(7, LONG, {}, 0, None))
+        s.wait(lambda m: m["type"] == "state" and m["run_id"] == 7 and m["step"] == 1)
+        handle.pause_heartbeat()
+        t0 = time.monotonic()
+        while handle.is_alive() and time.monotonic() - t0 < 5.0 + HEARTBEAT_TIMEOUT_S:
             s.pump()
-        finally:
-            code = handle.stop()
+            time.sleep(0.002)
+        gone_after = time.monotonic() - t0
+        s.pump()
     print(f"child gone {gone_after:.3f} s after the last heartbeat")
-    assert not handle.is_alive() and code == 0
+    assert not handle.is_alive() and s.exit_code == 0
     # HEARTBEAT_TIMEOUT_S after the last heartbeat (a late heartbeat is not a dead server)
     assert HEARTBEAT_TIMEOUT_S - 0.3 < gone_after < HEARTBEAT_TIMEOUT_S + 1.0
     (ended,) = s.of("run_ended", 7)
