@@ -16,9 +16,9 @@ import statistics
 import time
 
 import numpy as np
-
 from server.control_process import Abort, ControlProcess, StartRun, parse_pace
-from server.ring import SampleRing
+
+from server.control.ring import SampleRing
 
 READER_HZ = 20.0
 

@@ -1,9 +1,17 @@
-"""Rig and controller parameters with their sourced defaults.
+"""Rig and controller parameters with their sourced defaults and their ranges.
 
 Every number of the simulated rig and of the control system lives here, once, so that a
 rig file, a recipe or a test can override any of them. "paper" marks a value the paper
-states, "reference" a value chosen in `shared/reference-rig.md` to reproduce the paper's
-measurements, "chosen" a value this project picked where neither says (reason given).
+states, "reference" a value of the reference rig (`docs/reference-rig.md`) chosen to
+reproduce the paper's measurements, "chosen" a value this project picked where neither
+says (reason given).
+
+Every field has a range a real rig of this kind can have (far wider than the reference
+rig, narrow enough that the loop, the tuning and the run-time estimates stay finite), and
+the types are strict: no booleans or strings for numbers, no floats for integers. A rig is
+accepted only if the controllers can be tuned on it (`RigConfig` runs the tuning as part
+of its validation), so an untunable rig is refused with the field and the reason instead
+of failing later in the control process.
 """
 
 from __future__ import annotations
@@ -11,43 +19,59 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+from controller.units import MM_PER_M
 
 
 class StrictModel(BaseModel):
-    """Refuses unknown fields, NaN and infinity: a typo must never silently fall back."""
+    """Refuses unknown fields, NaN and infinity, and values of the wrong type (a boolean or
+    a string for a number): a typo must never silently fall back or be coerced."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True,
+                              strict=True)
 
 
 class SamplingConfig(StrictModel):
-    period_s: float = Field(0.002, gt=0, le=0.1, description="controller sampling time T (paper)")
+    period_s: float = Field(
+        0.002, ge=1e-4, le=0.02, description="controller sampling time T, s (paper: 2 ms; "
+        "0.1 to 20 ms: the loop's work must fit a period, and a slower loop cannot hold the "
+        "vertical mode)")
     integration_substeps: int = Field(
-        8, ge=1, le=256, description="plant integration sub-steps per sampling period (chosen: "
+        8, ge=1, le=64, description="plant integration sub-steps per sampling period (chosen: "
         "halving the sub-step from 8 moves no test figure by more than 2 %)"
     )
 
 
 class VerticalConfig(StrictModel):
-    inertia_kgm2: float = Field(2e-4, gt=0, description="J_v at the motor shaft (reference)")
-    torque_lag_s: float = Field(0.002, gt=0, description="torque loop lag T_m (paper)")
-    rated_torque_nm: float = Field(0.5, gt=0, description="rated motor torque (paper)")
-    peak_torque_nm: float = Field(1.5, gt=0, description="torque limit (reference)")
-    rated_speed_rpm: float = Field(6000.0, gt=0, description="rated motor speed (paper)")
-    coulomb_torque_nm: float = Field(0.05, ge=0, description="Coulomb friction M_Cv (reference)")
-    viscous_nm_s_per_rad: float = Field(1e-5, ge=0, description="viscous friction (reference)")
+    inertia_kgm2: float = Field(
+        2e-4, ge=1e-7, le=1.0, description="J_v at the motor shaft, kg m^2 (reference)")
+    torque_lag_s: float = Field(
+        0.002, ge=1e-5, le=0.05, description="torque loop lag T_m, s (paper)")
+    rated_torque_nm: float = Field(
+        0.5, ge=1e-3, le=1000, description="rated motor torque, N m (paper)")
+    peak_torque_nm: float = Field(
+        1.5, ge=1e-3, le=1000, description="torque limit, N m (reference)")
+    rated_speed_rpm: float = Field(
+        6000.0, ge=1, le=100000, description="rated motor speed, rpm (paper)")
+    coulomb_torque_nm: float = Field(
+        0.05, ge=0, le=100, description="Coulomb friction M_Cv, N m (reference)")
+    viscous_nm_s_per_rad: float = Field(
+        1e-5, ge=0, le=10, description="viscous friction, N m s/rad (reference)")
     spindle_ratio_rad_per_mm: float = Field(
-        2 * math.pi, gt=0, description="spindle ratio i_v, motor angle per carrier travel (paper)"
+        2 * math.pi, ge=0.01, le=1000, description="spindle ratio i_v, motor angle per carrier "
+        "travel, rad/mm (paper: 2 pi, 1 mm per motor revolution)"
     )
     stiffness_n_per_m: float = Field(
-        1e7, gt=0, description="spindle-drive stiffness c_sp (reference)"
+        1e7, ge=1e3, le=1e10, description="spindle-drive stiffness c_sp, N/m (reference)"
     )
     contact_damping_ratio: float = Field(
         0.02, ge=0, lt=1, description="damping ratio of the vertical mode (reference)"
     )
     encoder_counts_per_rev: float = Field(
-        2e6, gt=0, description="vertical motor encoder after interpolation (chosen: the paper's "
-        "disk motor encoder, the same servo family)"
+        2e6, ge=4, le=1e9, description="vertical motor encoder counts per revolution after "
+        "interpolation (chosen: the paper's disk motor encoder, the same servo family)"
     )
     initial_gap_mm: float = Field(
         0.5, gt=0, le=50, description="specimen height above the disk at start (chosen: 0.1 s of "
@@ -61,7 +85,8 @@ class VerticalConfig(StrictModel):
 
 class SuspensionConfig(StrictModel):
     fitted: bool = Field(False, description="leaf-spring suspension mounted (paper, Fig. 3)")
-    stiffness_n_per_m: float = Field(1e5, gt=0, description="three leaf springs c_ls (reference)")
+    stiffness_n_per_m: float = Field(
+        1e5, ge=1e2, le=1e10, description="three leaf springs c_ls, N/m (reference)")
     damping_ratio: float = Field(
         0.02, ge=0, lt=1, description="damping of the rubbing leaves, as a ratio of the suspended "
         "vertical mode (reference: light, about 0.02)"
@@ -70,8 +95,8 @@ class SuspensionConfig(StrictModel):
 
 class ProfileHarmonic(StrictModel):
     harmonic: int = Field(..., ge=1, le=360, description="order per disk revolution")
-    amplitude_um: float = Field(..., ge=0, le=1000, description="surface height amplitude")
-    phase_rad: float = Field(0.0, ge=-100, le=100, description="phase at disk angle 0")
+    amplitude_um: float = Field(..., ge=0, le=1000, description="surface height amplitude, um")
+    phase_rad: float = Field(0.0, ge=-100, le=100, description="phase at disk angle 0, rad")
 
 
 def _default_profile() -> list[ProfileHarmonic]:
@@ -85,19 +110,29 @@ def _default_profile() -> list[ProfileHarmonic]:
 
 
 class DiskConfig(StrictModel):
-    inertia_kgm2: float = Field(8e-3, gt=0, description="J_r at the motor shaft (reference)")
-    torque_lag_s: float = Field(0.002, gt=0, description="torque loop lag T_m (paper)")
-    rated_torque_nm: float = Field(9.8, gt=0, description="rated motor torque (paper)")
-    peak_torque_nm: float = Field(30.0, gt=0, description="torque limit (reference)")
-    rated_speed_rpm: float = Field(6000.0, gt=0, description="rated motor speed (paper)")
-    belt_ratio: float = Field(3.0, gt=0, description="belt ratio i_bd, motor/disk (paper)")
-    coulomb_torque_nm: float = Field(0.1, ge=0, description="drive Coulomb friction (reference)")
+    inertia_kgm2: float = Field(
+        8e-3, ge=1e-6, le=10, description="J_r at the motor shaft, kg m^2 (reference)")
+    torque_lag_s: float = Field(
+        0.002, ge=1e-5, le=0.05, description="torque loop lag T_m, s (paper)")
+    rated_torque_nm: float = Field(
+        9.8, ge=1e-3, le=10000, description="rated motor torque, N m (paper)")
+    peak_torque_nm: float = Field(
+        30.0, ge=1e-3, le=10000, description="torque limit, N m (reference)")
+    rated_speed_rpm: float = Field(
+        6000.0, ge=1, le=100000, description="rated motor speed, rpm (paper)")
+    belt_ratio: float = Field(
+        3.0, ge=0.1, le=100, description="belt ratio i_bd, motor/disk (paper)")
+    coulomb_torque_nm: float = Field(
+        0.1, ge=0, le=1000, description="drive Coulomb friction, N m (reference)")
     viscous_nm_s_per_rad: float = Field(
-        2e-4, ge=0, description="drive viscous friction (reference)"
+        2e-4, ge=0, le=100, description="drive viscous friction, N m s/rad (reference)"
     )
-    track_radius_m: float = Field(0.1, gt=0, le=1, description="wear-track radius (reference)")
-    motor_encoder_counts_per_rev: float = Field(2e6, gt=0, description="motor encoder (paper)")
-    disk_encoder_counts_per_rev: float = Field(5e6, gt=0, description="disk-side encoder (paper)")
+    track_radius_m: float = Field(
+        0.1, ge=1e-3, le=1, description="wear-track radius, m (reference)")
+    motor_encoder_counts_per_rev: float = Field(
+        2e6, ge=4, le=1e9, description="motor encoder counts per revolution (paper)")
+    disk_encoder_counts_per_rev: float = Field(
+        5e6, ge=4, le=1e9, description="disk-side encoder counts per revolution (paper)")
     profile_um: list[ProfileHarmonic] = Field(
         default_factory=_default_profile, max_length=64, description="disk surface height"
     )
@@ -108,19 +143,23 @@ class FrictionPairConfig(StrictModel):
 
     mu_static: float = Field(0.45, ge=0, le=2, description="near zero sliding speed (reference)")
     mu_coulomb: float = Field(0.35, ge=0, le=2, description="at speed (reference)")
-    stribeck_speed_m_s: float = Field(0.05, gt=0, le=10, description="v_s (chosen, issue 2 rig)")
-    exponent: float = Field(1.0, gt=0, le=10, description="delta (chosen, issue 2 rig)")
+    stribeck_speed_m_s: float = Field(
+        0.05, ge=1e-4, le=10, description="v_s, m/s (reference)")
+    exponent: float = Field(1.0, ge=0.1, le=10, description="delta (reference)")
     mu_viscous_s_per_m: float = Field(0.0, ge=0, le=10, description="mu_v (chosen: dry pair)")
 
 
 class LoadCellConfig(StrictModel):
-    normal_range_n: float = Field(2000.0, gt=0, description="normal force range (paper)")
-    tangential_range_n: float = Field(600.0, gt=0, description="tangential force range (paper)")
-    noise_n: float = Field(0.3, ge=0, le=100, description="RMS noise of each channel (reference)")
+    normal_range_n: float = Field(
+        2000.0, ge=1, le=1e5, description="normal force range, N (paper)")
+    tangential_range_n: float = Field(
+        600.0, ge=1, le=1e5, description="tangential force range, N (paper)")
+    noise_n: float = Field(
+        0.3, ge=0, le=100, description="RMS noise of each channel, N (reference)")
 
 
 class RigConfig(StrictModel):
-    """The simulated tribometer. Defaults are `shared/reference-rig.md`."""
+    """The simulated tribometer. Defaults are the reference rig (`docs/reference-rig.md`)."""
 
     sampling: SamplingConfig = Field(default_factory=SamplingConfig)
     vertical: VerticalConfig = Field(default_factory=VerticalConfig)
@@ -131,7 +170,7 @@ class RigConfig(StrictModel):
 
     @property
     def spindle_ratio_rad_per_m(self) -> float:
-        return self.vertical.spindle_ratio_rad_per_mm * 1e3
+        return self.vertical.spindle_ratio_rad_per_mm * MM_PER_M
 
     @property
     def effective_stiffness_n_per_m(self) -> float:
@@ -146,6 +185,20 @@ class RigConfig(StrictModel):
     def max_disk_speed_rpm(self) -> float:
         return self.disk.rated_speed_rpm / self.disk.belt_ratio
 
+    @model_validator(mode="after")
+    def _tunable(self) -> RigConfig:
+        """A rig is accepted only if the controllers can be tuned on it (default settings),
+        so a rig the loop cannot run is refused here, naming the field and its limit."""
+        from controller.tunability import untunable
+
+        refusal = untunable(self)
+        if refusal is not None:
+            loc, message = refusal
+            raise ValidationError.from_exception_data(type(self).__name__, [InitErrorDetails(
+                type=PydanticCustomError("untunable", message), loc=loc,
+                input=getattr(getattr(self, loc[0]), loc[1]))])
+        return self
+
 
 TuningMethod = Literal["damping_optimum", "symmetrical_optimum"]
 
@@ -156,10 +209,11 @@ class ControllerConfig(StrictModel):
     tuning: TuningMethod = Field("damping_optimum", description="vertical speed PI tuning")
     feedforward: bool = Field(False, description="disk-unevenness feedforward (needs a profile)")
     friction_compensation: bool = Field(True, description="relay Coulomb-friction compensator")
-    d2_omega: float = Field(0.5, gt=0, lt=1, description="speed loop ratio D_2w (paper)")
-    d3_omega: float = Field(0.5, gt=0, lt=1, description="speed loop ratio D_3w (paper)")
-    d2_force: float = Field(0.25, gt=0, lt=1, description="force loop ratio D_2F (paper)")
-    friction_lag_s: float = Field(0.02, gt=0, le=1, description="compensator lag T_f (paper)")
+    d2_omega: float = Field(0.5, ge=0.05, le=0.95, description="speed loop ratio D_2w (paper)")
+    d3_omega: float = Field(0.5, ge=0.05, le=0.95, description="speed loop ratio D_3w (paper)")
+    d2_force: float = Field(0.25, ge=0.05, le=0.95, description="force loop ratio D_2F (paper)")
+    friction_lag_s: float = Field(
+        0.02, ge=1e-3, le=1, description="compensator lag T_f, s (paper)")
     coulomb_estimate_nm: float | None = Field(
         None, ge=0, le=10, description="compensator magnitude; default: the rig's identified "
         "Coulomb torque"
@@ -169,11 +223,11 @@ class ControllerConfig(StrictModel):
         "the standard way to tame the symmetrical optimum's step overshoot)"
     )
     contact_threshold_n: float = Field(
-        15.0, gt=0, le=500, description="touchdown detection threshold (chosen: 50 times the "
+        15.0, ge=0.1, le=500, description="touchdown detection threshold (chosen: 50 times the "
         "load-cell noise)"
     )
     settle_band_n: float = Field(
-        5.0, gt=0, le=500, description="force is settled when within this band of the reference "
+        5.0, ge=0.1, le=500, description="force is settled when within this band of the reference "
         "(chosen)"
     )
     settle_time_s: float = Field(

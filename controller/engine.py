@@ -14,28 +14,23 @@ from dataclasses import dataclass, field
 from controller.config import ControllerConfig, RigConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskProfile
+from controller.lifecycle import EngineState, RunStatus
 from controller.plant import SimulatedRig
 from controller.recipe import Recipe
 from controller.sensors import SensorSuite
 from controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
+from controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS
 from controller.tuning import Tuning, tune
+from controller.units import MM_PER_M, RAD_S_TO_RPM, RAD_TO_DEG
 from controller.vertical_control import VerticalController
 
-RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
-RAD_TO_DEG = 180.0 / math.pi
+__all__ = ["Engine", "Event", "StepRecord", "TRACE_COLUMNS"]
 
-TRACE_COLUMNS = (
-    "t_s", "step", "normal_force_n", "normal_force_ref_n", "tangential_force_n",
-    "friction_coefficient", "disk_speed_rpm", "disk_speed_ref_rpm", "disk_angle_deg",
-    "vertical_speed_rpm", "carrier_position_mm", "vertical_speed_ref_rpm",
-    "vertical_torque_ref_nm", "disk_torque_ref_nm",
-)
-"""One trace row per period; every value is measured or commanded, none is hidden truth.
-carrier_position_mm is the carrier's travel below its start position (vertical encoder)."""
+IDLE_STEP = -1
+"""The step column of rows written while no run is active."""
 
-MIN_FORCE_FOR_MU_N = 5.0  # below it F_t/F_v is noise over noise: the trace says nan
-
-RUN_STATES = ("idle", "running", "stopping")
+SAFE_DISK_SPEED_RPM = 0.1
+"""Below this measured disk speed the disk counts as stopped (the safe state)."""
 
 
 @dataclass
@@ -78,8 +73,8 @@ class Engine:
         self.sensors = SensorSuite(rig, seed)
         self.profile = profile
         self.k = 0  # samples since the run started
-        self.state = "idle"
-        self.status: str | None = None  # of the last run: completed / aborted / failed
+        self.state = EngineState.IDLE
+        self.status: RunStatus | None = None  # how the last run ended (END_STATUSES)
         self.reason: str | None = None
         self.events: list[Event] = []
         self.records: list[StepRecord] = []
@@ -101,7 +96,7 @@ class Engine:
 
     def start(self, recipe: Recipe) -> None:
         """Begin a run. The recipe was validated against this rig before it got here."""
-        if self.state != "idle":
+        if self.state is not EngineState.IDLE:
             raise RuntimeError(f"a run is {self.state}; the engine takes one at a time")
         previous = self.ctx
         self._configure(recipe.controller)
@@ -113,19 +108,21 @@ class Engine:
         self.status = None
         self.reason = None
         self._steps = [build_step(s) for s in recipe.steps] + [SafeStop()]
-        self.state = "running"
+        self.state = EngineState.RUNNING
         self._index = -1
         self._emit("run_started", f"run '{recipe.name}' started")
         self._advance()
 
-    def abort(self, reason: str = "aborted by the operator", status: str = "aborted") -> None:
+    def abort(self, reason: str = "aborted by the operator",
+              status: RunStatus = RunStatus.ABORTED) -> None:
         """Jump to the safe stop; the data so far is kept. Idempotent while stopping."""
-        if self.state != "running":
+        if self.state is not EngineState.RUNNING:
             return
-        self._end_step(error=reason if status == "failed" else None)
+        failed = status is RunStatus.FAILED
+        self._end_step(error=reason if failed else None)
         self.status = status
         self.reason = reason
-        self._emit("run_aborted" if status == "aborted" else "run_failed", reason)
+        self._emit("run_failed" if failed else "run_aborted", reason)
         self._index = len(self._steps) - 2
         self._advance()
 
@@ -139,9 +136,25 @@ class Engine:
 
     @property
     def current_step(self) -> Step | None:
-        if self.state == "idle" or not 0 <= self._index < len(self._steps):
+        if self.state is EngineState.IDLE or not 0 <= self._index < len(self._steps):
             return None
         return self._steps[self._index]
+
+    def unsafe_reason(self) -> str | None:
+        """Why the rig is not in its safe state, from what was measured (None: it is safe:
+        no run executing, the specimen lifted off the disk, the disk stopped)."""
+        if self.state is EngineState.RUNNING:
+            return "the run is still executing its steps"
+        if self.state is EngineState.STOPPING:
+            return "the run's safe stop is still lifting the specimen and stopping the disk"
+        m = self.sensors.reading
+        rpm = abs(m.disk_speed_rad_s) * RAD_S_TO_RPM
+        if rpm >= SAFE_DISK_SPEED_RPM:
+            return f"the disk still turns at {rpm:.2f} rpm"
+        if m.normal_force_n >= self.ctx.ctrl.contact_threshold_n:
+            return (f"the specimen is not lifted: the load cell reads {m.normal_force_n:.1f} N "
+                    f"(at least the contact threshold {self.ctx.ctrl.contact_threshold_n:g} N)")
+        return None
 
     def _end_step(self, error: str | None = None) -> None:
         step = self._steps[self._index]
@@ -155,8 +168,8 @@ class Engine:
     def _advance(self) -> None:
         """Start the next step (or the safe stop after the last one)."""
         self._index += 1
-        if self._index == len(self._steps) - 1 and self.state == "running":
-            self.state = "stopping"
+        if self._index == len(self._steps) - 1 and self.state is EngineState.RUNNING:
+            self.state = EngineState.STOPPING
         step = self._steps[self._index]
         self.records.append(StepRecord(self._index, step.kind, self.k * self.period_s))
         self._emit("step_started", f"step {self._index} ({step.kind}) started")
@@ -166,11 +179,11 @@ class Engine:
             self._fail(str(exc))
 
     def _fail(self, reason: str) -> None:
-        if self.state == "running":
-            self.abort(reason, status="failed")
+        if self.state is EngineState.RUNNING:
+            self.abort(reason, status=RunStatus.FAILED)
         else:  # the safe stop itself failed: hold everything still and give up
             self.records[-1].error = reason
-            self.status = "failed"
+            self.status = RunStatus.FAILED
             self.reason = reason
             self.vertical.set_speed_mode(0.0)
             self.disk.speed_ref_rad_s = 0.0
@@ -178,8 +191,8 @@ class Engine:
 
     def _finish_run(self) -> None:
         if self.status is None:
-            self.status = "completed"
-        self.state = "idle"
+            self.status = RunStatus.COMPLETED
+        self.state = EngineState.IDLE
         self._emit("run_ended", f"run {self.status}", status=self.status)
 
     def _interlocks(self) -> str | None:
@@ -193,21 +206,24 @@ class Engine:
 
     # --- the period ---------------------------------------------------------------------
     def step(self) -> tuple:
-        """Advance one period; returns the trace row (TRACE_COLUMNS) of this period."""
+        """Advance one period; returns the trace row (TRACE_COLUMNS) of this period.
+
+        The row's step is the step whose references the controllers used this period: a
+        step that ends hands over to the next one within the period, before the
+        controllers run, so its last row already belongs to the next step.
+        """
         m = self.sensors.read(self.plant)
         ctx = self.ctx
         t = self.k * self.period_s
         ctx.t_s = t
-        index = self._index
-        if self.state != "idle":
-            trip = None
+        index = IDLE_STEP
+        if self.state is not EngineState.IDLE:
             if (abs(m.normal_force_n) >= self._normal_limit
                     or abs(m.tangential_force_n) >= self._tangential_limit):
                 trip = self._interlocks()
-            if trip is not None and self.state == "running":
-                self._emit("limit", trip)
-                self.abort(trip, status="failed")
-                index = self._index
+                if trip is not None and self.state is EngineState.RUNNING:
+                    self._emit("limit", trip)
+                    self.abort(trip, status=RunStatus.FAILED)
             step = self._steps[self._index]
             try:
                 done = step.update(ctx)
@@ -215,12 +231,13 @@ class Engine:
                 self._fail(str(exc))
                 done = False
             step.elapsed_s += self.period_s
-            if done and self.state != "idle":
+            if done and self.state is not EngineState.IDLE:
                 self._end_step()
                 if self._index == len(self._steps) - 1:
                     self._finish_run()
                 else:
                     self._advance()
+            index = self._index
         torque_v = self.vertical.update(m)
         torque_d = self.disk.update(m)
         self.plant.advance(torque_v, torque_d)
@@ -231,14 +248,14 @@ class Engine:
             m.tangential_force_n / fn if fn > MIN_FORCE_FOR_MU_N else math.nan,
             m.disk_speed_rad_s * RAD_S_TO_RPM, self.disk.speed_ref_rad_s * RAD_S_TO_RPM,
             (m.disk_angle_rad * RAD_TO_DEG) % 360.0, m.vertical_speed_rad_s * RAD_S_TO_RPM,
-            m.vertical_angle_rad / self.rig.spindle_ratio_rad_per_m * 1e3,
+            m.vertical_angle_rad / self.rig.spindle_ratio_rad_per_m * MM_PER_M,
             self.vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
         )
 
     def summary(self) -> dict:
         """The run's status, steps and figures, JSON-ready."""
         out: dict = {
-            "status": self.status if self.state == "idle" else self.state,
+            "status": self.status if self.state is EngineState.IDLE else self.state,
             "reason": self.reason,
             "duration_s": self.k * self.period_s,
             "samples": self.k,

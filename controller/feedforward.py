@@ -6,12 +6,11 @@ force control at low disk speed), never from the simulation's true surface.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
+from controller.units import TWO_PI, UM_PER_M
 
 
 @dataclass(frozen=True)
@@ -26,7 +25,7 @@ class DiskProfile:
     def surface_height_um(self) -> tuple[float, ...]:
         """Height estimate: the carrier stands higher (less travel) where the surface is."""
         mean = sum(self.vertical_angle_rad) / len(self.vertical_angle_rad)
-        k = 1e6 / self.spindle_ratio_rad_per_m
+        k = UM_PER_M / self.spindle_ratio_rad_per_m
         return tuple(-(a - mean) * k for a in self.vertical_angle_rad)
 
     def as_dict(self) -> dict:

@@ -29,6 +29,7 @@ from controller.config import RigConfig
 from controller.drive import drive_substep, lag_coefficients
 from controller.stribeck import mu_scalar
 from controller.surface import DiskSurface, surface_at
+from controller.units import M_PER_MM
 
 # state vector
 V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL = (
@@ -144,7 +145,7 @@ class SimulatedRig:
         p[H] = h
         p[DJ], p[DCOUL], p[DVISC] = d.inertia_kgm2, d.coulomb_torque_nm, d.viscous_nm_s_per_rad
         p[DDECAY], p[DMEAN] = lag_coefficients(d.torque_lag_s, period)
-        p[PERIOD], p[IV], p[GAP] = period, i_v, v.initial_gap_mm * 1e-3
+        p[PERIOD], p[IV], p[GAP] = period, i_v, v.initial_gap_mm * M_PER_MM
         p[STIFF], p[DAMP] = c, damping
         p[BELT], p[RADIUS] = d.belt_ratio, d.track_radius_m
         p[MU_S], p[MU_C], p[V_S] = fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s

@@ -15,12 +15,13 @@ Rig-dependent limits use the pydantic validation context ``{"rig": RigConfig,
 from __future__ import annotations
 
 import json
-import math
 import types
 import typing
+import unicodedata
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -33,6 +34,7 @@ from pydantic import (
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from controller.config import ControllerConfig, RigConfig, StrictModel
+from controller.units import RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
     "MAX_STEP_DURATION_S",
@@ -51,6 +53,8 @@ __all__ = [
     "TouchdownStep",
     "estimate_duration_s",
     "load_rig",
+    "readable_errors",
+    "recipe_context",
     "validate_recipe",
 ]
 
@@ -60,11 +64,15 @@ MAX_STEP_DURATION_S = 86400.0
 LIFT_OFF_SPEED_RPM = 330.0
 """Vertical motor speed of lift_off (paper: the touchdown lowering speed, reversed)."""
 
+MIN_FORCE_N = 1.0
+"""The smallest normal force a step may ask for (chosen: three times the load cell's noise)."""
+
 TOUCHDOWN_SETTLE_S = 0.5
 RECORD_PROFILE_EXTRA_S = 1.0
 LIFT_OFF_EXTRA_S = 0.2
 
 _DEFAULT_RIG: RigConfig | None = None
+_DEFAULT_CONTROLLER = ControllerConfig()
 
 
 def _fmt(value: float) -> str:
@@ -158,12 +166,12 @@ class TouchdownStep(_StepModel):
 
     type: Literal["touchdown"] = Field("touchdown", description="step type tag")
     force_n: float = Field(
-        ..., gt=0, description="normal force to regulate after contact, N (at most the "
-        "load-cell normal range)"
+        ..., ge=MIN_FORCE_N, description="normal force to regulate after contact, N (at "
+        "least 1 N, at most the load-cell normal range)"
     )
     lowering_speed_rpm: float = Field(
-        330.0, gt=0, description="vertical motor speed while lowering, rpm (paper: 330; at "
-        "most the vertical motor's rated speed)"
+        330.0, ge=1, description="vertical motor speed while lowering, rpm (paper: 330; at "
+        "least 1, at most the vertical motor's rated speed)"
     )
     speed_reversal: bool = Field(
         True, description="briefly reverse the vertical speed after contact (2 T_e_omega) to "
@@ -196,9 +204,11 @@ class RecordProfileStep(_StepModel):
     the disk-unevenness feedforward). Needs the specimen in contact."""
 
     type: Literal["record_profile"] = Field("record_profile", description="step type tag")
-    rpm: float = Field(1.6, gt=0, description="disk speed while recording, rpm")
+    rpm: float = Field(1.6, ge=0.01, description="disk speed while recording, rpm (paper: "
+                       "1.6; at least 0.01)")
     revolutions: float = Field(
-        1.0, gt=0, le=100, description="disk revolutions to record (the profile is their mean)"
+        1.0, ge=1, le=100, description="disk revolutions to record, 1 to 100 (the profile is "
+        "their mean over one turn)"
     )
 
     @field_validator("rpm")
@@ -211,7 +221,7 @@ class RecordProfileStep(_StepModel):
     def _duration_in_range(cls, value: float, info: ValidationInfo) -> float:
         rpm = info.data.get("rpm")
         if rpm is not None:
-            _check_implied_duration(value * 60.0 / rpm, f"{_fmt(value)} revolutions at "
+            _check_implied_duration(value * S_PER_MIN / rpm, f"{_fmt(value)} revolutions at "
                                     f"{_fmt(rpm)} rpm")
         return value
 
@@ -222,7 +232,8 @@ class ForceStep(_StepModel):
 
     type: Literal["force"] = Field("force", description="step type tag")
     force_n: float = Field(
-        ..., gt=0, description="normal force reference, N (at most the load-cell normal range)"
+        ..., ge=MIN_FORCE_N, description="normal force reference, N (at least 1 N, at most the "
+        "load-cell normal range)"
     )
     duration_s: float = Field(
         ..., gt=0, le=MAX_STEP_DURATION_S, description="step duration, s (at most one day)"
@@ -285,7 +296,8 @@ class HarmonicSpeedStep(_StepModel):
         ..., ge=0, description="speed amplitude, rpm (at most mean_rpm: the disk never turns "
         "backwards)"
     )
-    frequency_hz: float = Field(..., gt=0, le=50, description="speed oscillation frequency, Hz")
+    frequency_hz: float = Field(
+        ..., ge=0.001, le=50, description="speed oscillation frequency, Hz (0.001 to 50)")
     periods: float = Field(
         ..., gt=0, le=10000, description="number of oscillation periods (the step lasts "
         "periods / frequency_hz, at most one day)"
@@ -375,12 +387,31 @@ _NEEDS_CONTACT = frozenset({"force", "record_profile"})
 # --------------------------------------------------------------------------- recipe
 
 
+def _printable(value: str) -> str:
+    """Refuse control and format characters (NUL, line breaks, bidirectional overrides
+    such as U+202E): a name is shown in lists, logs and file names as it is."""
+    for ch in value:
+        if unicodedata.category(ch) in _UNPRINTABLE:
+            raise PydanticCustomError(
+                "unprintable", f"must not contain the control or format character "
+                f"U+{ord(ch):04X} ({unicodedata.name(ch, 'unnamed')})")
+    return value
+
+
+_UNPRINTABLE = frozenset({"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"})
+
+Name = Annotated[
+    str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100),
+    AfterValidator(_printable),
+]
+"""A name shown to people: 1 to 100 printable characters, surrounding spaces removed."""
+
+
 class Recipe(StrictModel):
     """A test recipe: controller settings and the steps run in order."""
 
-    name: Annotated[
-        str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100)
-    ] = Field(..., description="recipe name, 1 to 100 characters (surrounding spaces removed)")
+    name: Name = Field(..., description="recipe name, 1 to 100 printable characters "
+                       "(surrounding spaces removed)")
     controller: ControllerConfig = Field(
         default_factory=ControllerConfig, description="control system settings for this run"
     )
@@ -438,6 +469,13 @@ class Recipe(StrictModel):
                            f"feedforward needs a disk profile: add a record_profile step "
                            f"before steps.{i} (the first {kind} step), or run with a stored "
                            "profile")
+
+        if self.controller != _DEFAULT_CONTROLLER:  # the rig's own validation tuned the default
+            from controller.tunability import controller_refusal
+
+            refusal = controller_refusal(_rig(info), self.controller)
+            if refusal is not None:
+                refuse(("controller", "tuning"), "untunable", refusal)
 
         if errors:
             raise ValidationError.from_exception_data(type(self).__name__, errors)
@@ -503,17 +541,43 @@ def _model_at(root: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | 
     return current if isinstance(current, type) and issubclass(current, BaseModel) else None
 
 
-def _convert_errors(exc: ValidationError, root: type[BaseModel]) -> list[dict[str, Any]]:
+_RANGE_WORDS = {"greater_than": ("more than", "gt"), "greater_than_equal": ("at least", "ge"),
+                "less_than": ("less than", "lt"), "less_than_equal": ("at most", "le")}
+
+
+def _range_message(kind: str, ctx: dict[str, Any], value: Any, loc: tuple[Any, ...]) -> str:
+    """'must be at least 1e-07 kg m^2, got -1': the limit with the field's unit."""
+    words, key = _RANGE_WORDS[kind]
+    name = next((part for part in reversed(loc) if isinstance(part, str)), "")
+    unit = unit_of(name)
+    limit = ctx.get(key)
+    def text(v: Any) -> str:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return repr(v)
+        return str(v) if isinstance(v, int) else _fmt(v)
+
+    shown, limit_text = text(value), text(limit)
+    return f"must be {words} {limit_text}{' ' + unit if unit else ''}, got {shown}"
+
+
+def readable_errors(errors: list[dict[str, Any]],
+                    root: type[BaseModel] | None = None) -> list[dict[str, Any]]:
+    """pydantic's errors as ``{loc, msg, type}`` an operator can act on: step union tags
+    dropped from the locations (``steps.2.force_n``), ranges stated with the field's unit
+    ("must be at least 1 N, got -5"), unknown fields with the allowed ones (when `root`, the
+    model validated, is known). Nothing else of the input is echoed (it may hold NaN)."""
     out: list[dict[str, Any]] = []
     expected = ", ".join(STEP_TYPES)
-    for error in exc.errors(include_url=False):
+    for error in errors:
         raw = tuple(error["loc"])
         kind, msg = error["type"], error["msg"]
         loc = list(raw)
-        # pydantic puts the union tag in the location: ('steps', 2, 'force', 'force_n').
-        if (root is Recipe and len(loc) >= 3 and loc[0] == "steps"
-                and isinstance(loc[1], int) and loc[2] in _MODEL_BY_TAG):
-            del loc[2]
+        # pydantic puts the union tag in the location: (..., 'steps', 2, 'force', 'force_n').
+        for i in range(len(loc) - 2, 0, -1):
+            if (loc[i - 1] == "steps" and isinstance(loc[i], int) and i + 1 < len(loc)
+                    and loc[i + 1] in _MODEL_BY_TAG):
+                del loc[i + 1]
+        in_steps = len(loc) >= 2 and loc[-2] == "steps" and isinstance(loc[-1], int)
         if kind == "union_tag_invalid":
             loc.append("type")
             tag = (error.get("ctx") or {}).get("tag", "")
@@ -521,14 +585,20 @@ def _convert_errors(exc: ValidationError, root: type[BaseModel]) -> list[dict[st
         elif kind == "union_tag_not_found":
             loc.append("type")
             msg = f"missing step type; expected one of: {expected}"
-        elif kind == "model_attributes_type" and loc[:1] == ["steps"] and len(loc) == 2:
+        elif kind == "model_attributes_type" and in_steps:
             msg = f"a step must be an object with a 'type' field (one of: {expected})"
+        elif kind in _RANGE_WORDS and isinstance(error.get("ctx"), dict):
+            msg = _range_message(kind, error["ctx"], error.get("input"), raw)
         elif kind == "extra_forbidden":
-            model = _model_at(root, raw[:-1])
+            model = _model_at(root, raw[:-1]) if root is not None else None
             allowed = ", ".join(model.model_fields) if model is not None else ""
             msg = f"unknown field {raw[-1]!r}" + (f"; allowed: {allowed}" if allowed else "")
         out.append({"loc": loc, "msg": msg, "type": kind})
     return out
+
+
+def _convert_errors(exc: ValidationError, root: type[BaseModel]) -> list[dict[str, Any]]:
+    return readable_errors(exc.errors(include_url=False), root)
 
 
 def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -567,6 +637,12 @@ def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
         raise RigConfigError(_convert_errors(exc, RigConfig)) from None
 
 
+def recipe_context(rig: RigConfig | None, profile_available: bool) -> dict[str, Any]:
+    """The validation context of a recipe (or of a model holding one) run on `rig`."""
+    return {"rig": rig if rig is not None else RigConfig(),
+            "profile_available": profile_available}
+
+
 def validate_recipe(
     data: dict[str, Any] | str,
     rig: RigConfig | None = None,
@@ -581,16 +657,14 @@ def validate_recipe(
         raise TypeError(f"rig must be a RigConfig (see load_rig), not {type(rig).__name__}")
     if isinstance(data, (str, bytes, bytearray)):
         data = _parse_json(data, RecipeError, "recipe")
-    context = {"rig": rig if rig is not None else RigConfig(),
-               "profile_available": profile_available}
     try:
-        return Recipe.model_validate(data, context=context)
+        return Recipe.model_validate(data, context=recipe_context(rig, profile_available))
     except ValidationError as exc:
         raise RecipeError(_convert_errors(exc, Recipe)) from None
 
 
 def _carrier_speed_mm_s(motor_rpm: float, rig: RigConfig) -> float:
-    return motor_rpm / 60.0 * 2.0 * math.pi / rig.vertical.spindle_ratio_rad_per_mm
+    return motor_rpm * RPM_TO_RAD_S / rig.vertical.spindle_ratio_rad_per_mm
 
 
 def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
@@ -610,7 +684,7 @@ def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
             gap = vertical.lift_height_mm if lifted_before else vertical.initial_gap_mm
             total += gap / _carrier_speed_mm_s(step.lowering_speed_rpm, rig) + TOUCHDOWN_SETTLE_S
         elif isinstance(step, RecordProfileStep):
-            total += step.revolutions * 60.0 / step.rpm + RECORD_PROFILE_EXTRA_S
+            total += step.revolutions * S_PER_MIN / step.rpm + RECORD_PROFILE_EXTRA_S
         elif isinstance(step, (ForceStep, DiskSpeedStep, HoldStep)):
             total += step.duration_s
         elif isinstance(step, HarmonicSpeedStep):

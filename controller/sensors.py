@@ -15,8 +15,8 @@ from numba import njit
 
 from controller.config import RigConfig
 from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
+from controller.units import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 NOISE_BLOCK = 2048  # standard normal draws made at a time (numpy, seeded)
 
 

@@ -17,10 +17,9 @@ from controller.feedforward import DiskFeedforward, DiskProfile
 from controller.sensors import Measurement
 from controller.stribeck import StribeckCurve, process_stribeck
 from controller.tuning import Tuning
+from controller.units import M_PER_MM, MM_PER_M, TWO_PI
+from controller.units import RPM_TO_RAD_S as RPM
 from controller.vertical_control import VerticalController
-
-RPM = 2.0 * math.pi / 60.0
-TWO_PI = 2.0 * math.pi
 
 
 class StepFailed(RuntimeError):
@@ -487,7 +486,7 @@ class Lift(Step):
     """Raise the specimen to lift_height_mm above where it touched (or back to the start)."""
 
     kind = "lift_off"
-    lift_speed_rpm = 330.0  # the paper's touchdown speed, used in reverse
+    lift_speed_rpm = r.LIFT_OFF_SPEED_RPM
     stop_disk = False
 
     def __init__(self, spec: r.LiftOffStep | None = None) -> None:
@@ -496,7 +495,7 @@ class Lift(Step):
         self._stopped_s: float | None = None
 
     def start(self, ctx: StepContext) -> None:
-        lift = ctx.rig.vertical.lift_height_mm * 1e-3 * ctx.spindle_ratio_rad_per_m
+        lift = ctx.rig.vertical.lift_height_mm * M_PER_MM * ctx.spindle_ratio_rad_per_m
         contact = ctx.contact_angle_rad
         self._target_rad = max(0.0, contact - lift) if contact is not None else 0.0
         ctx.force_ref_n = 0.0
@@ -524,7 +523,7 @@ class Lift(Step):
     def finish(self, ctx: StepContext) -> None:
         ctx.in_contact = False
         ctx.contact_angle_rad = None
-        self.figures = {"carrier_position_mm": ctx.carrier_travel_m * 1e3}
+        self.figures = {"carrier_position_mm": ctx.carrier_travel_m * MM_PER_M}
 
 
 class SafeStop(Lift):

@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from controller.config import ProfileHarmonic
+from controller.units import M_PER_UM, TWO_PI
 
 TABLE_POINTS = 8192
 
@@ -18,7 +19,7 @@ def _tables(terms: tuple[tuple[float, float, float], ...]) -> tuple[np.ndarray, 
     """Height, slope and curvature tables, built once per profile: a new run on the same
     rig must not spend a control period building them (read-only, shared by all plants)."""
     # two extra points: the wrap, and a guard for a modulo that rounds up to the end
-    theta = 2 * math.pi * np.arange(TABLE_POINTS + 2) / TABLE_POINTS
+    theta = TWO_PI * np.arange(TABLE_POINTS + 2) / TABLE_POINTS
     z, dz, ddz = (np.zeros_like(theta) for _ in range(3))
     for k, a, phi in terms:
         s = a * np.sin(k * theta + phi)
@@ -41,12 +42,12 @@ class DiskSurface:
 
     def __init__(self, harmonics: list[ProfileHarmonic]) -> None:
         self._terms = tuple(
-            (float(h.harmonic), h.amplitude_um * 1e-6, h.phase_rad)
+            (float(h.harmonic), h.amplitude_um * M_PER_UM, h.phase_rad)
             for h in harmonics
             if h.amplitude_um > 0.0
         )
         self._z, self._dz, self._ddz = _tables(self._terms)
-        self._scale = TABLE_POINTS / (2 * math.pi)
+        self._scale = TABLE_POINTS / TWO_PI
 
     @property
     def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -73,7 +74,7 @@ class DiskSurface:
         return z, dz
 
     def peak_to_peak_m(self, points: int = 3600) -> float:
-        heights = [self.height_and_slope(2 * math.pi * i / points)[0] for i in range(points)]
+        heights = [self.height_and_slope(TWO_PI * i / points)[0] for i in range(points)]
         return max(heights) - min(heights)
 
 

@@ -1,4 +1,4 @@
-"""Controller tuning of the paper (eqs. 4-12, 14-16 of `shared/paper/equations.md`).
+"""Controller tuning of the paper (eqs. 4-12, 14-16, restated in `docs/equations.md`).
 
 Pure functions of the rig and controller parameters, SI units throughout: the spindle ratio
 i_v is in rad/m, inertias at the motor shaft in kg m^2, stiffness in N/m. The vertical PI
@@ -26,6 +26,7 @@ __all__ = [
     "natural_frequency_rad_s",
     "speed_loop_gain",
     "speed_loop_polynomials",
+    "stable_tuning",
     "symmetrical_optimum_pi",
     "tune",
 ]
@@ -295,3 +296,26 @@ def force_loop_poles(
     k_force = _require_positive("k_rf", tuning.k_rf) * i_v * j * w0 * w0
     char = np.polyadd(np.polymul([1.0, 0.0], den), k_force * num)
     return np.roots(char).astype(complex)
+
+
+def stable_tuning(rig: RigConfig, controller: ControllerConfig) -> Tuning:
+    """`tune`, refusing a tuning under which the full-order force loop (16) on the rig's own
+    axis is not stable.
+
+    The damping optimum's brackets stay positive a little beyond the stiffness at which the
+    loop with all its lags loses stability (Omega0 about 85 rad/s against the brackets' 88
+    at T_sigma = 4 ms), and the symmetrical optimum has no bracket at all: this is what
+    tells a tunable rig from one the controllers would shake apart. Raises
+    TuningInfeasibleError.
+    """
+    tuning = tune(rig, controller)
+    poles = force_loop_poles(tuning, rig.vertical.inertia_kgm2, rig.spindle_ratio_rad_per_m,
+                             tuning.omega0_rad_s)
+    worst = float(max(poles.real))
+    if not worst < 0.0:
+        raise TuningInfeasibleError(
+            f"the force loop would be unstable under the {controller.tuning} tuning: a pole "
+            f"at Re(s) = {worst:.4g} rad/s (Omega0 = {tuning.omega0_rad_s:.4g} rad/s, "
+            f"T_sigma = {tuning.t_sigma_s * 1e3:.4g} ms)",
+            omega0_rad_s=tuning.omega0_rad_s)
+    return tuning

@@ -14,8 +14,7 @@ from controller.feedforward import DiskFeedforward
 from controller.pi import DiscretePI
 from controller.sensors import Measurement
 from controller.tuning import Tuning
-
-RPM = 2.0 * math.pi / 60.0
+from controller.units import RPM_TO_RAD_S
 
 
 class VerticalController:
@@ -23,7 +22,7 @@ class VerticalController:
         period = rig.sampling.period_s
         self.pi = DiscretePI(tuning.k_rv, tuning.t_rv_s, period, rig.vertical.peak_torque_nm)
         self.k_rf = tuning.k_rf
-        self.max_speed_rad_s = rig.vertical.rated_speed_rpm * RPM
+        self.max_speed_rad_s = rig.vertical.rated_speed_rpm * RPM_TO_RAD_S
         self.compensate = ctrl.friction_compensation
         self._a_f = math.exp(-period / ctrl.friction_lag_s)
         self._b_f = 1.0 - self._a_f

@@ -3,16 +3,16 @@
     store = Store("sqlite:///data/tribo.db")
     store.upgrade()                       # alembic upgrade head, from any CWD
     run = store.create_run(recipe, rig, seed=1)
+
+Run statuses and their transitions are `controller.lifecycle`'s.
 """
 
 from server.storage.db import DEFAULT_URL, make_engine
 from server.storage.errors import Conflict, InvalidTransition, NotFound, StoreError
 from server.storage.models import Base
 from server.storage.store import INTERRUPTED_REASON, QUEUE_CLEARED_REASON, Store
-from server.storage.transitions import RUN_STATUSES, RUN_TRANSITIONS, TERMINAL_STATUSES
 
 __all__ = [
-    "DEFAULT_URL", "INTERRUPTED_REASON", "QUEUE_CLEARED_REASON", "RUN_STATUSES",
-    "RUN_TRANSITIONS", "TERMINAL_STATUSES", "Base", "Conflict", "InvalidTransition",
-    "NotFound", "Store", "StoreError", "make_engine",
+    "DEFAULT_URL", "INTERRUPTED_REASON", "QUEUE_CLEARED_REASON", "Base", "Conflict",
+    "InvalidTransition", "NotFound", "Store", "StoreError", "make_engine",
 ]

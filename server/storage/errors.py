@@ -16,7 +16,7 @@ class Conflict(StoreError, ValueError):
 
 
 class InvalidTransition(StoreError, ValueError):
-    """A run status change that RUN_TRANSITIONS does not allow (-> 409).
+    """A run status change that controller.lifecycle.RUN_TRANSITIONS does not allow (-> 409).
 
     The message names both states, so an operator sees what was asked and from where.
     """
@@ -25,4 +25,4 @@ class InvalidTransition(StoreError, ValueError):
         self.run_id = run_id
         self.current = current
         self.new = new
-        super().__init__(f"run {run_id}: cannot change status from {current!r} to {new!r}")
+        super().__init__(f"run {run_id}: cannot change status from '{current}' to '{new}'")

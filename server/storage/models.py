@@ -8,7 +8,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-from server.storage.transitions import RUN_STATUSES
+from controller.lifecycle import RunStatus
 from server.storage.types import JSONDoc, UTCDateTime, utcnow
 
 # Every constraint and index gets a deterministic name: SQLite's batch migrations
@@ -21,7 +21,7 @@ NAMING_CONVENTION = {
     "pk": "pk_%(table_name)s",
 }
 
-STATUS_CHECK = "status IN ({})".format(", ".join(f"'{s}'" for s in RUN_STATUSES))
+STATUS_CHECK = "status IN ({})".format(", ".join(f"'{s.value}'" for s in RunStatus))
 
 
 class Base(DeclarativeBase):
@@ -70,6 +70,25 @@ class Run(Base):
     reason: Mapped[str | None] = mapped_column(sa.Text)
     current_step: Mapped[int | None]
     summary: Mapped[dict[str, Any] | None]
+    estimated_duration_s: Mapped[float | None] = mapped_column(sa.Double)
+    samples_lost: Mapped[int | None] = mapped_column(sa.BigInteger)
+    """Rows the run wrote that the store does not hold (None until the run ended; 0: every
+    sample stored)."""
+
+
+class ConsoleEvent(Base):
+    """Something that happened to the console rather than to one run: an emergency stop,
+    its reset, a control process that exited and was replaced."""
+
+    __tablename__ = "console_events"
+    __table_args__ = ({"sqlite_autoincrement": True},)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    at: Mapped[datetime] = mapped_column(default=utcnow)
+    kind: Mapped[str] = mapped_column(sa.String(64))
+    message: Mapped[str] = mapped_column(sa.Text)
+    run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
+    data: Mapped[dict[str, Any] | None]
 
 
 class TraceBlock(Base):

@@ -19,11 +19,11 @@ from sqlalchemy.engine import URL
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from controller.lifecycle import TERMINAL_STATUSES, RunStatus, transition_allowed
 from server.storage import trace
 from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
 from server.storage.errors import Conflict, InvalidTransition, NotFound
-from server.storage.models import Event, Profile, Recipe, Result, Run, TraceBlock
-from server.storage.transitions import RUN_STATUSES, TERMINAL_STATUSES, transition_allowed
+from server.storage.models import ConsoleEvent, Event, Profile, Recipe, Result, Run, TraceBlock
 from server.storage.types import as_utc, utcnow
 
 log = logging.getLogger(__name__)
@@ -56,6 +56,7 @@ def _run_dict(r: Run) -> dict[str, Any]:
         "queue_position": r.queue_position, "created_at": _iso(r.created_at),
         "started_at": _iso(r.started_at), "ended_at": _iso(r.ended_at), "reason": r.reason,
         "current_step": r.current_step, "summary": r.summary,
+        "estimated_duration_s": r.estimated_duration_s, "samples_lost": r.samples_lost,
     }
 
 
@@ -67,6 +68,18 @@ def _event_dict(e: Event) -> dict[str, Any]:
 def _result_dict(r: Result) -> dict[str, Any]:
     return {"run_id": r.run_id, "figures": r.figures, "stribeck_points": r.stribeck_points,
             "stribeck_fit": r.stribeck_fit, "profile": r.profile}
+
+
+def _console_event_dict(e: ConsoleEvent) -> dict[str, Any]:
+    return {"id": e.id, "at": _iso(e.at), "kind": e.kind, "message": e.message,
+            "run_id": e.run_id, "data": e.data if e.data is not None else {}}
+
+
+def _status(value: RunStatus | str) -> RunStatus:
+    try:
+        return RunStatus(value)
+    except ValueError:
+        raise ValueError(f"unknown run status {value!r}") from None
 
 
 def _profile_dict(p: Profile) -> dict[str, Any]:
@@ -190,15 +203,18 @@ class Store:
 
     # --- runs ---------------------------------------------------------------------------
     def create_run(self, recipe_snapshot: dict[str, Any], rig_snapshot: dict[str, Any],
-                   seed: int, recipe_id: int | None = None) -> dict[str, Any]:
-        """Queue a run at the back of the queue; it carries its own recipe and rig copies."""
+                   seed: int, recipe_id: int | None = None,
+                   estimated_duration_s: float | None = None) -> dict[str, Any]:
+        """Queue a run at the back of the queue; it carries its own recipe and rig copies
+        and its estimated duration (computed once, when it was validated)."""
         with self._queue_lock, self._session() as s, s.begin():
             if recipe_id is not None and s.get(Recipe, recipe_id) is None:
                 raise NotFound(f"no recipe {recipe_id}")
             last = s.scalar(sa.select(sa.func.max(Run.queue_position)))
-            run = Run(status="queued", recipe_id=recipe_id, recipe_snapshot=recipe_snapshot,
-                      rig_snapshot=rig_snapshot, seed=int(seed),
-                      queue_position=(last or 0) + 1)
+            run = Run(status=RunStatus.QUEUED, recipe_id=recipe_id,
+                      recipe_snapshot=recipe_snapshot, rig_snapshot=rig_snapshot,
+                      seed=int(seed), queue_position=(last or 0) + 1,
+                      estimated_duration_s=estimated_duration_s)
             s.add(run)
             s.flush()
             s.refresh(run)
@@ -210,33 +226,62 @@ class Store:
             run = s.get(Run, run_id)
             return None if run is None else _run_dict(run)
 
-    def list_runs(self, status: str | None = None) -> list[dict[str, Any]]:
-        """Runs, oldest first; `status` keeps only those in that state."""
-        stmt = sa.select(Run).order_by(Run.id)
+    def list_runs(self, status: RunStatus | str | None = None, *, limit: int | None = None,
+                  offset: int = 0, newest_first: bool = False) -> list[dict[str, Any]]:
+        """Runs by id (oldest first, or newest first); `status` keeps only those in that
+        state; `limit` and `offset` page through them."""
+        order = Run.id.desc() if newest_first else Run.id
+        stmt = sa.select(Run).order_by(order).offset(offset).limit(limit)
         if status is not None:
-            if status not in RUN_STATUSES:
-                raise ValueError(f"unknown run status {status!r}")
-            stmt = stmt.where(Run.status == status)
+            stmt = stmt.where(Run.status == _status(status))
         with self._session() as s:
             return [_run_dict(r) for r in s.scalars(stmt)]
 
+    def count_runs(self, status: RunStatus | str | None = None) -> int:
+        """How many runs there are (in `status`)."""
+        stmt = sa.select(sa.func.count()).select_from(Run)
+        if status is not None:
+            stmt = stmt.where(Run.status == _status(status))
+        with self._session() as s:
+            return int(s.scalar(stmt))
+
+    def run_ids(self, status: RunStatus | str) -> list[int]:
+        """The ids of the runs in `status`, oldest first."""
+        stmt = sa.select(Run.id).where(Run.status == _status(status)).order_by(Run.id)
+        with self._session() as s:
+            return list(s.scalars(stmt))
+
+    def clear_queue(self, reason: str, keep: int | None = None) -> list[int]:
+        """Every queued run but `keep` becomes aborted with `reason`, in one statement (an
+        emergency stop with thousands queued must answer at once). Their ids."""
+        now = utcnow()
+        with self._queue_lock, self._session() as s, s.begin():
+            where = [Run.status == RunStatus.QUEUED]
+            if keep is not None:
+                where.append(Run.id != keep)
+            ids = list(s.scalars(sa.select(Run.id).where(*where).order_by(Run.id)))
+            if ids:
+                s.execute(sa.update(Run).where(*where).values(
+                    status=RunStatus.ABORTED, reason=reason, ended_at=now,
+                    queue_position=None))
+            return ids
+
     def next_queued_run(self) -> dict[str, Any] | None:
         """The queued run at the front of the queue (what the sequencer starts next)."""
-        stmt = (sa.select(Run).where(Run.status == "queued")
+        stmt = (sa.select(Run).where(Run.status == RunStatus.QUEUED)
                 .order_by(Run.queue_position, Run.id).limit(1))
         with self._session() as s:
             run = s.scalars(stmt).first()
             return None if run is None else _run_dict(run)
 
-    def set_status(self, run_id: int, new: str, **fields: Any) -> dict[str, Any]:
+    def set_status(self, run_id: int, new: RunStatus | str, **fields: Any) -> dict[str, Any]:
         """Move a run to `new` if RUN_TRANSITIONS allows it, else raise InvalidTransition.
 
         Going to running stamps started_at, to a terminal state ended_at (unless given in
         `fields`); leaving the queue clears queue_position. The update is a compare-and-set
         on the old status, so two writers cannot both move the same run.
         """
-        if new not in RUN_STATUSES:
-            raise ValueError(f"unknown run status {new!r}")
+        new = _status(new)
         _check_fields(fields)
         with self._session() as s, s.begin():
             current = s.scalar(sa.select(Run.status).where(Run.id == run_id))
@@ -245,9 +290,9 @@ class Store:
             if not transition_allowed(current, new):
                 raise InvalidTransition(run_id, current, new)
             values: dict[str, Any] = {"status": new}
-            if current == "queued":
+            if current == RunStatus.QUEUED:
                 values["queue_position"] = None
-            if new == "running":
+            if new is RunStatus.RUNNING:
                 values["started_at"] = utcnow()
             if new in TERMINAL_STATUSES:
                 values["ended_at"] = utcnow()
@@ -279,19 +324,17 @@ class Store:
         `aborted` with reason "queue cleared at restart", so nothing starts by surprise on a
         rig nobody is watching. Returns the ids of the interrupted runs."""
         interrupted: list[int] = []
-        for run in self.list_runs("running"):
+        for run_id in self.run_ids(RunStatus.RUNNING):
             try:
-                self.set_status(run["id"], "interrupted", reason=INTERRUPTED_REASON)
+                self.set_status(run_id, RunStatus.INTERRUPTED, reason=INTERRUPTED_REASON,
+                                current_step=None)
             except InvalidTransition:  # it ended meanwhile: nothing to mark
                 continue
-            interrupted.append(run["id"])
-            log.warning("run %d: %s", run["id"], INTERRUPTED_REASON)
-        for run in self.list_runs("queued"):
-            try:
-                self.set_status(run["id"], "aborted", reason=QUEUE_CLEARED_REASON)
-                log.info("run %d: %s", run["id"], QUEUE_CLEARED_REASON)
-            except InvalidTransition:
-                pass
+            interrupted.append(run_id)
+            log.warning("run %d: %s", run_id, INTERRUPTED_REASON)
+        cleared = self.clear_queue(QUEUE_CLEARED_REASON)
+        if cleared:
+            log.info("runs %s: %s", cleared, QUEUE_CLEARED_REASON)
         return interrupted
 
     # --- trace --------------------------------------------------------------------------
@@ -304,26 +347,40 @@ class Store:
         already stored raises Conflict.
         """
         arr = trace.as_block(columns)
-        n_rows, n_cols = arr.shape
         first = float(arr[0, 0])
         if not math.isclose(float(t0_s), first, rel_tol=0.0, abs_tol=1e-6):
             raise ValueError(f"t0_s {t0_s} is not the block's first t_s {first}")
-        row = {"run_id": run_id, "block_index": int(block_index), "t0_s": first,
-               "t1_s": float(arr[-1, 0]), "n_rows": n_rows, "n_cols": n_cols,
-               "data": trace.pack(arr)}
-        blocks = TraceBlock.__table__
+        self.append_trace_blocks(run_id, [(block_index, arr)])
+
+    def append_trace_blocks(self, run_id: int, blocks: list[tuple[int, np.ndarray]]) -> None:
+        """Store several blocks `(block_index, rows)` of a run in one transaction (the
+        recorder's batch: one commit however many blocks a fast run produced meanwhile).
+        The same rules as `append_trace_block`; nothing is stored if one is refused."""
+        rows = []
+        for block_index, columns in blocks:
+            arr = trace.as_block(columns)
+            n_rows, n_cols = arr.shape
+            rows.append({"run_id": run_id, "block_index": int(block_index),
+                         "t0_s": float(arr[0, 0]), "t1_s": float(arr[-1, 0]),
+                         "n_rows": n_rows, "n_cols": n_cols, "data": trace.pack(arr)})
+        if not rows:
+            return
+        widths = {r["n_cols"] for r in rows}
+        tb = TraceBlock.__table__
         try:
             with self.engine.begin() as conn:
-                width = conn.scalar(
-                    sa.select(blocks.c.n_cols).where(blocks.c.run_id == run_id).limit(1))
-                if width is not None and width != n_cols:
-                    raise ValueError(
-                        f"run {run_id}: trace blocks have {width} columns, this one {n_cols}")
-                conn.execute(blocks.insert(), row)
+                stored = conn.scalar(
+                    sa.select(tb.c.n_cols).where(tb.c.run_id == run_id).limit(1))
+                if stored is not None:
+                    widths.add(stored)
+                if len(widths) > 1:
+                    raise ValueError(f"run {run_id}: trace blocks of {sorted(widths)} columns")
+                conn.execute(tb.insert(), rows)
         except IntegrityError:
             if self.get_run(run_id) is None:
                 raise NotFound(f"no run {run_id}") from None
-            raise Conflict(f"run {run_id} already has trace block {block_index}") from None
+            indexes = ", ".join(str(r["block_index"]) for r in rows)
+            raise Conflict(f"run {run_id} already has one of trace blocks {indexes}") from None
 
     def trace_row_count(self, run_id: int) -> int:
         """How many trace rows a run has stored."""
@@ -444,6 +501,36 @@ class Store:
         with self._session() as s:
             result = s.get(Result, run_id)
             return None if result is None else _result_dict(result)
+
+    # --- console events -----------------------------------------------------------------
+    def add_console_event(self, kind: str, message: str, run_id: int | None = None,
+                          data: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Record something that happened to the console (emergency stop, reset, a
+        replaced control process)."""
+        with self._session() as s, s.begin():
+            if run_id is not None and s.get(Run, run_id) is None:
+                run_id = None  # the run went away: the event stays
+            event = ConsoleEvent(kind=kind, message=message, run_id=run_id, data=data or None)
+            s.add(event)
+            s.flush()
+            s.refresh(event)
+            return _console_event_dict(event)
+
+    def list_console_events(self, *, limit: int | None = None, offset: int = 0,
+                            kind: str | None = None) -> list[dict[str, Any]]:
+        """Console events, newest first."""
+        stmt = sa.select(ConsoleEvent).order_by(ConsoleEvent.id.desc())
+        if kind is not None:
+            stmt = stmt.where(ConsoleEvent.kind == kind)
+        with self._session() as s:
+            return [_console_event_dict(e) for e in s.scalars(stmt.offset(offset).limit(limit))]
+
+    def count_console_events(self, kind: str | None = None) -> int:
+        stmt = sa.select(sa.func.count()).select_from(ConsoleEvent)
+        if kind is not None:
+            stmt = stmt.where(ConsoleEvent.kind == kind)
+        with self._session() as s:
+            return int(s.scalar(stmt))
 
     # --- profiles -----------------------------------------------------------------------
     def save_profile(self, rig_key: str, run_id: int | None,

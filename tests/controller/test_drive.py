@@ -8,7 +8,7 @@ import pytest
 
 from controller.drive import drive_substep, lag_coefficients
 
-# reference rig vertical drive (shared/reference-rig.md), restated so the tests stand alone
+# reference rig vertical drive (docs/reference-rig.md), restated so the tests stand alone
 J = 2e-4  # kg m^2
 TAU = 0.002  # torque lag T_m, s
 MC = 0.05  # Coulomb torque, N m

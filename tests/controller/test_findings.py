@@ -1,4 +1,4 @@
-"""The paper's measurements (shared/reference-rig.md, end), reproduced on the simulated rig
+"""The paper's measurements (docs/reference-rig.md, "What the simulation must show"),
 by the project's own controllers. Each test prints the figures it judges."""
 
 from __future__ import annotations

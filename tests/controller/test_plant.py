@@ -25,7 +25,7 @@ from controller.recipe import load_rig
 from controller.stribeck import stribeck_mu
 from controller.surface import TABLE_POINTS, DiskSurface, surface_at
 
-# reference rig (shared/reference-rig.md), restated so the tests do not trust config.py
+# reference rig (docs/reference-rig.md), restated so the tests do not trust config.py
 T = 0.002
 I_V = 2 * math.pi * 1e3  # rad/m
 J_V = 2e-4

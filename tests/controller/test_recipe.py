@@ -126,14 +126,24 @@ def test_json_schema_requires_the_type_tag():
     [
         (2, "force_n", float("nan"), ["steps", 2, "force_n"], "finite"),
         (3, "rpm", float("inf"), ["steps", 3, "rpm"], "finite"),
-        (2, "force_n", -5, ["steps", 2, "force_n"], "greater than 0"),
-        (3, "rpm", -1, ["steps", 3, "rpm"], "greater than or equal to 0"),
-        (5, "duration_s", 0, ["steps", 5, "duration_s"], "greater than 0"),
-        (5, "duration_s", 86401, ["steps", 5, "duration_s"], "less than or equal to 86400"),
-        (1, "revolutions", 101, ["steps", 1, "revolutions"], "less than or equal to 100"),
-        (4, "frequency_hz", 51, ["steps", 4, "frequency_hz"], "less than or equal to 50"),
-        (4, "periods", 10001, ["steps", 4, "periods"], "less than or equal to 10000"),
-        (0, "timeout_s", 0, ["steps", 0, "timeout_s"], "greater than 0"),
+        (2, "force_n", -5, ["steps", 2, "force_n"], "must be at least 1 N, got -5"),
+        (2, "force_n", 0.5, ["steps", 2, "force_n"], "must be at least 1 N, got 0.5"),
+        (3, "rpm", -1, ["steps", 3, "rpm"], "must be at least 0 rpm, got -1"),
+        (5, "duration_s", 0, ["steps", 5, "duration_s"], "must be more than 0 s, got 0"),
+        (5, "duration_s", 86401, ["steps", 5, "duration_s"], "must be at most 86400 s, got 86401"),
+        (1, "revolutions", 101, ["steps", 1, "revolutions"], "must be at most 100, got 101"),
+        (1, "revolutions", 0.5, ["steps", 1, "revolutions"], "must be at least 1, got 0.5"),
+        (1, "rpm", 5e-324, ["steps", 1, "rpm"], "must be at least 0.01 rpm"),
+        (0, "lowering_speed_rpm", 5e-324, ["steps", 0, "lowering_speed_rpm"],
+         "must be at least 1 rpm"),
+        (4, "frequency_hz", 51, ["steps", 4, "frequency_hz"], "must be at most 50 Hz, got 51"),
+        (4, "frequency_hz", 1e-9, ["steps", 4, "frequency_hz"], "must be at least 0.001 Hz"),
+        (4, "periods", 10001, ["steps", 4, "periods"], "must be at most 10000, got 10001"),
+        (0, "timeout_s", 0, ["steps", 0, "timeout_s"], "must be more than 0 s, got 0"),
+        (2, "force_n", True, ["steps", 2, "force_n"], "valid number"),
+        (2, "force_n", "250", ["steps", 2, "force_n"], "valid number"),
+        (5, "duration_s", True, ["steps", 5, "duration_s"], "valid number"),
+        (0, "speed_reversal", 1, ["steps", 0, "speed_reversal"], "valid boolean"),
         (2, "force_n", 2500, ["steps", 2, "force_n"],
          "2500 N exceeds the load-cell normal range 2000 N"),
         (0, "force_n", 2000.5, ["steps", 0, "force_n"],
@@ -167,8 +177,8 @@ def test_union_tag_is_stripped_from_every_location(example):
     assert [e["loc"] for e in exc.errors] == [["steps", 2, "force_n"], ["steps", 4, "periods"]]
     assert all(not set(STEP_TYPES) & set(e["loc"]) for e in exc.errors)
     assert str(exc).splitlines() == [
-        "steps.2.force_n: Input should be greater than 0",
-        "steps.4.periods: Input should be greater than 0",
+        "steps.2.force_n: must be at least 1 N, got -1",
+        "steps.4.periods: must be more than 0, got 0",
     ]
 
 
@@ -382,7 +392,7 @@ def test_smaller_load_cell_refuses_200_n(example):
 
 
 def test_rig_context_on_model_validate(example):
-    rig = load_rig({"disk": {"belt_ratio": 200}})  # 6000 / 200 = 30 rpm maximum
+    rig = load_rig({"disk": {"rated_speed_rpm": 90}})  # 90 / 3 = 30 rpm maximum
     with pytest.raises(ValueError, match="33 rpm exceeds the maximum disk speed 30 rpm"):
         Recipe.model_validate(example, context={"rig": rig})
 
@@ -431,8 +441,7 @@ def test_rig_file_error_names_field():
         load_rig({"vertical": {"inertia_kgm2": -1}})
     error = only_error(info.value)
     assert error["loc"] == ["vertical", "inertia_kgm2"]
-    assert "greater than 0" in error["msg"]
-    assert str(info.value) == "vertical.inertia_kgm2: Input should be greater than 0"
+    assert str(info.value) == "vertical.inertia_kgm2: must be at least 1e-07 kg m^2, got -1"
 
 
 def test_rig_file_unknown_field_and_nested_list():

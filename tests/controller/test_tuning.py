@@ -21,7 +21,7 @@ from controller.tuning import (
     tune,
 )
 
-# Reference rig (shared/reference-rig.md), restated here so the tests do not trust config.py.
+# Reference rig (docs/reference-rig.md), restated here so the tests do not trust config.py.
 J_V = 2e-4
 I_V = 2 * math.pi * 1e3
 C_SP = 1e7
@@ -36,7 +36,10 @@ SO = ControllerConfig(tuning="symmetrical_optimum")
 
 
 def stiff_rig(stiffness_n_per_m: float = C_SP) -> RigConfig:
-    return RigConfig(vertical=VerticalConfig(stiffness_n_per_m=stiffness_n_per_m))
+    """The reference rig with another stiffness, not validated: tune() itself must refuse
+    an axis too stiff for it (RigConfig's own validation would refuse it first)."""
+    return RigConfig().model_copy(
+        update={"vertical": VerticalConfig(stiffness_n_per_m=stiffness_n_per_m)})
 
 
 def suspended_rig() -> RigConfig:

@@ -36,12 +36,15 @@ def test_tune_uses_the_series_stiffness_of_the_suspension(tmp_path, capsys):
     assert out["t_rv_s"] == pytest.approx(4 * 0.004)
 
 
-def test_tune_without_solution_exits_nonzero_with_one_line(tmp_path, capsys):
+def test_an_untunable_rig_is_invalid_input_named_by_its_file_and_field(tmp_path, capsys):
     rig = tmp_path / "rig.json"
     rig.write_text(json.dumps({"vertical": {"stiffness_n_per_m": 1e9}}))
-    assert main(["tune", "--rig", str(rig)]) == 1
+    assert main(["tune", "--rig", str(rig)]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "stiffness" in err
+    assert "\n" not in err
+    assert err.startswith(f"tribo: {rig}: vertical.stiffness_n_per_m: 1e+09 N/m leaves no "
+                          "stable damping_optimum tuning")
+    assert err.endswith("it must stay below 5.757e+07 N/m")
 
 
 def test_run_writes_trace_summary_profile_and_stribeck(tmp_path):
@@ -106,3 +109,50 @@ def test_nan_in_recipe_text_is_refused(tmp_path, capsys):
 def test_missing_file_is_a_clear_error(tmp_path, capsys):
     assert main(["run", str(tmp_path / "none.json"), "--out", str(tmp_path)]) == 2
     assert "none.json" in capsys.readouterr().err
+
+
+def _tribo(*args: str) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("tribo")
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=300)
+
+
+def test_run_on_an_untunable_rig_prints_one_line_and_writes_nothing(tmp_path):
+    """Issue 8, item 3: the CLI printed a traceback and left an empty --out folder."""
+    rig = tmp_path / "rig.json"
+    rig.write_text(json.dumps({"vertical": {"torque_lag_s": 0.03}}))
+    out = tmp_path / "out"
+    proc = _tribo("run", str(EXAMPLE), "--rig", str(rig), "--out", str(out))
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.splitlines() == [
+        f"tribo: {rig}: vertical.torque_lag_s: 0.03 s leaves no stable damping_optimum tuning "
+        "of the vertical loop (Omega0 = 35.59 rad/s, T_sigma = 32 ms: the damping optimum has "
+        "no positive gains); with the rest of this rig it must stay below 0.007597 s"]
+    assert not out.exists()
+
+
+def test_every_error_is_a_line_of_its_own_prefixed_with_its_file(tmp_path):
+    recipe = tmp_path / "r.json"
+    recipe.write_text('{"name": "bad", "steps": [{"type": "touchdown", "force_n": true}, '
+                      '{"type": "hold", "duration_s": "5"}]}')
+    proc = _tribo("run", str(recipe), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.splitlines() == [
+        f"tribo: {recipe}: steps.0.force_n: Input should be a valid number",
+        f"tribo: {recipe}: steps.1.duration_s: Input should be a valid number"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_duplicate_keys_in_a_rig_file_are_refused(tmp_path, capsys):
+    rig = tmp_path / "rig.json"
+    rig.write_text('{"vertical": {"stiffness_n_per_m": 1e7, "stiffness_n_per_m": 2e7}}')
+    assert main(["tune", "--rig", str(rig)]) == 2
+    assert "duplicate key 'stiffness_n_per_m'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed", ["-1", "2147483648", "1.5", "x"])
+def test_a_seed_outside_its_range_is_refused(tmp_path, seed, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(EXAMPLE), "--seed", seed, "--out", str(tmp_path / "o")])
+    assert info.value.code == 2 and "--seed" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controller.config import RigConfig
-from server.rig_view import (
+from server.view.rig_view import (
     CARRIER,
     FORCE_SCALE_M_PER_N,
     GREEN,

@@ -19,8 +19,8 @@ from server.storage import Store
 from server.storage.db import ALEMBIC_INI, MIGRATIONS_DIR
 from server.storage.models import Base
 
-ROOT = Path(__file__).resolve().parents[2]
-TABLES = {"recipes", "runs", "trace_blocks", "events", "results", "profiles"}
+ROOT = Path(__file__).resolve().parents[3]
+TABLES = {"recipes", "runs", "trace_blocks", "events", "results", "profiles", "console_events"}
 
 
 def _head() -> str:

@@ -15,18 +15,20 @@ import pytest
 from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig, validate_recipe
-from server.app import create_app
-from server.control_process import CONTROL_CPU
-from server.headless import ROW_FORMAT, write_run
+from server.api.app import create_app
+from server.api.csv_writer import ROW_FORMAT
+from server.control.loop import CONTROL_CPU
+from server.headless import write_run
 from server.storage import Store
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
 SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
                                     {"type": "lift_off"}]}
 LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
-                                  {"type": "disk_speed", "rpm": 100, "duration_s": 600}]}
+                                  {"type": "disk_speed", "rpm": 100, "duration_s": 86400}]}
+"""A day of recipe: even at fast pace it outlasts any test (ended by abort or stop)."""
 
 
 @pytest.fixture
@@ -124,15 +126,35 @@ def test_cancel_abort_and_emergency_stop(client):
     _lifted_and_stopped(client)
     trace = client.get(f"/api/runs/{long['id']}/trace.csv").text
     assert len(trace.splitlines()) > 100  # the data so far is kept
-    # emergency stop: the active run aborts, the queue is cleared
+    # emergency stop: the active run aborts, the queue is cleared, the latch holds
     first = client.post("/api/runs", json={"recipe": LONG}).json()
     second = client.post("/api/runs", json={"recipe": SHORT}).json()
     wait_status(client, first["id"], {"running"})
     r = client.post("/api/estop")
-    assert r.status_code == 200 and second["id"] in r.json()["cleared_runs"]
-    assert wait_status(client, first["id"], {"aborted"})["status"] == "aborted"
-    assert client.get(f"/api/runs/{second['id']}").json()["status"] == "aborted"
+    assert r.status_code == 200 and r.json()["cleared_runs"] == [second["id"]]
+    assert r.json()["stopping_run_id"] == first["id"] and r.json()["latched"] is True
+    assert wait_status(client, first["id"], {"aborted"})["reason"] == "emergency stop"
+    cleared = client.get(f"/api/runs/{second['id']}").json()
+    assert (cleared["status"], cleared["started_at"]) == ("aborted", None)
+    assert cleared["reason"] == "queue cleared by the emergency stop"
     _lifted_and_stopped(client)
+    refused = client.post("/api/runs", json={"recipe": SHORT})
+    assert refused.status_code == 409 and "latched" in refused.json()["detail"]
+    assert reset_when_safe(client)["latched"] is False
+    nxt = client.post("/api/runs", json={"recipe": SHORT}).json()
+    assert wait_status(client, nxt["id"], {"completed"})["status"] == "completed"
+
+
+def reset_when_safe(client, timeout_s: float = 30.0) -> dict:
+    """POST /api/estop/reset once the control process reports the rig safe."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if client.get("/api/estop").json()["resettable"]:
+            r = client.post("/api/estop/reset")
+            assert r.status_code == 200, r.text
+            return r.json()
+        time.sleep(0.02)
+    raise AssertionError(f"never resettable: {client.get('/api/estop').json()}")
 
 
 def wait_restarted(client, old_pid: int, timeout_s: float = 60.0) -> dict:
@@ -162,8 +184,10 @@ def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_clear
     assert failed["reason"] == "the control process exited during the run (killed by signal 9)"
     trace = client.get(f"/api/runs/{long['id']}/trace.csv").text.splitlines()
     rows, _, _ = client.app.state.console.ring.read_since(0)  # all the ring still holds
-    in_ring = int((rows[:, 1] == long["id"]).sum())
-    assert in_ring > 100 and len(trace) - 1 == in_ring  # every row up to the kill is kept
+    mine = rows[rows[:, 1] == long["id"]]
+    written = round(mine[-1, 2] / 0.002) + 1  # the run's last row in the ring: its t_s
+    assert written > 100 and len(trace) - 1 == written  # every row up to the kill is kept
+    assert failed["samples_lost"] == 0
     cleared = client.get(f"/api/runs/{queued['id']}").json()
     assert cleared["status"] == "aborted" and "control process exited" in cleared["reason"]
     # the new control process runs the next recipe from the idle, safe rig
@@ -221,6 +245,8 @@ def test_a_control_process_that_lost_the_heartbeat_is_replaced(client):
                              {"type": "disk_speed", "rpm": 99999, "duration_s": 1}]}, "rpm"),
 ])
 def test_bad_recipes_get_422_naming_the_field_and_store_nothing(client, recipe, field):
+    """Items 3-5 of issue 8 have their own tests (test_validation.py); these are the first
+    wave's."""
     before = (client.get("/api/runs").json(), client.get("/api/recipes").json())
     for url, body in (("/api/runs", {"recipe": recipe}), ("/api/recipes", recipe),
                       ("/api/recipes/validate", recipe)):
@@ -257,7 +283,7 @@ def test_rig_config_422_and_409_while_running(client):
     r = client.put("/api/rig/config", json={"vertical": {"inertia_kgm2": -1}})
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"] == ["vertical", "inertia_kgm2"]
-    assert "greater than 0" in r.json()["detail"][0]["msg"]
+    assert r.json()["detail"][0]["msg"] == "must be at least 1e-07 kg m^2, got -1"
     ok = client.put("/api/rig/config", json={"suspension": {"fitted": True}})
     assert ok.status_code == 200
     assert client.get("/api/tuning").json()["omega0_rad_s"] == pytest.approx(3.541, abs=1e-3)
@@ -274,8 +300,13 @@ def test_openapi_lists_the_endpoints(client):
     for p in ("/api/health", "/api/rig", "/api/tuning", "/api/rig/config", "/api/recipes",
               "/api/recipes/validate", "/api/runs", "/api/runs/{run_id}/abort", "/api/estop",
               "/api/runs/{run_id}/trace.csv", "/api/runs/{run_id}/results",
-              "/api/runs/{run_id}/stribeck.csv", "/api/runs/{run_id}/events"):
+              "/api/runs/{run_id}/stribeck.csv", "/api/runs/{run_id}/events",
+              "/api/estop/reset", "/api/trace/columns", "/api/schema/recipe", "/api/events"):
         assert p in paths
+    for p in ("/api/runs/{run_id}/trace.csv", "/api/runs/{run_id}/stribeck.csv"):
+        assert list(paths[p]["get"]["responses"]["200"]["content"]) == ["text/csv"]
+    body = paths["/api/runs"]["post"]["requestBody"]["content"]["application/json"]
+    assert body["schema"] == {"$ref": "#/components/schemas/RunCreate"}
 
 
 def test_a_run_the_control_process_refuses_fails_and_the_queue_goes_on(client):

@@ -19,8 +19,8 @@ from starlette.websockets import WebSocketDisconnect
 from viser import _messages
 
 from controller.config import RigConfig
-from server.rig_view import RigView
-from server.viser_relay import viser_router
+from server.view.rig_view import RigView
+from server.view.viser_relay import viser_router
 
 PROTOCOL = f"viser-v{viser.__version__}"
 INDEX = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()

@@ -6,18 +6,20 @@ server process and attached by name in the control process. Each row is float64
 write count (uint64): row ``seq`` lives in slot ``seq % capacity`` and is published when the
 count passes it.
 
-The writer never blocks and never waits for a reader: a reader that falls behind is
-skipped ahead and told how many rows it missed. The writer's next row may be half written
+`write` never blocks and never waits for a reader: a reader that falls behind is skipped
+ahead and told how many rows it missed. One reader, the recorder, may publish how far it
+has read (`hold`): a writer that may wait (the `fast` pace, where nothing real moves) asks
+`room()` before writing and waits while the recorder is a ring behind; a real-time writer
+never asks. The writer's next row may be half written
 at any moment, so a reader trusts only the newest ``capacity - 1`` published rows and
 re-checks the count after copying (rows overwritten meanwhile are dropped and counted).
 Stores are ordered on x86-64 (the row is written before the count), which is what the
 re-check relies on.
 
-Layout: a 64-byte header of uint64 ``[magic, version, capacity, width, count, wall, 0, 0]``
-(wall: the float64 bits of the Unix time of the newest write, to date live samples),
-then ``capacity`` rows of ``width`` float64. Attaching reads the layout from the header, so
-a reader needs only numpy (the controller, with its numba and scipy imports, is loaded
-only to create a ring or to name its columns: `RING_COLUMNS`).
+Layout: a 64-byte header of uint64 ``[magic, version, capacity, width, count, wall, hold,
+0]`` (wall: the float64 bits of the Unix time of the newest write, to date live samples;
+hold: the recorder's read position), then ``capacity`` rows of ``width`` float64. Attaching
+reads the layout from the header.
 """
 
 from __future__ import annotations
@@ -30,30 +32,23 @@ from multiprocessing.shared_memory import SharedMemory
 
 import numpy as np
 
-__all__ = ["DEFAULT_CAPACITY", "IDLE_RUN_ID", "RingError", "SampleRing"]  # + RING_COLUMNS
+from controller.trace import TRACE_COLUMNS
+
+__all__ = ["DEFAULT_CAPACITY", "IDLE_RUN_ID", "RING_COLUMNS", "RingError", "SampleRing"]
 
 IDLE_RUN_ID = -1
 """run_id of the rows written while no run is active."""
+
+RING_COLUMNS: tuple[str, ...] = ("seq", "run_id", *TRACE_COLUMNS)
+"""A ring row: its sequence number, the run it belongs to, the trace row."""
 
 DEFAULT_CAPACITY = 65536
 """Rows kept: 131 s at 500 Hz (8 MiB)."""
 
 HEADER_BYTES = 64
 _MAGIC = 0x474E_4952_4F42_4952  # b"RIBORING" read as a little-endian uint64
-_VERSION = 1
-_H_MAGIC, _H_VERSION, _H_CAPACITY, _H_WIDTH, _H_COUNT, _H_WALL = range(6)
-
-
-def _ring_columns() -> tuple[str, ...]:
-    from controller.engine import TRACE_COLUMNS
-
-    return ("seq", "run_id", *TRACE_COLUMNS)
-
-
-def __getattr__(name: str):
-    if name == "RING_COLUMNS":  # ("seq", "run_id", *TRACE_COLUMNS), loaded when asked
-        return _ring_columns()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+_VERSION = 2
+_H_MAGIC, _H_VERSION, _H_CAPACITY, _H_WIDTH, _H_COUNT, _H_WALL, _H_HOLD = range(7)
 
 
 class RingError(RuntimeError):
@@ -90,7 +85,7 @@ class SampleRing:
     def __init__(self, name: str | None = None, *, capacity: int = DEFAULT_CAPACITY,
                  create: bool = True) -> None:
         if create:
-            width = len(_ring_columns())
+            width = len(RING_COLUMNS)
             if capacity < 2:
                 raise ValueError(f"capacity must be at least 2 rows, got {capacity}")
             size = HEADER_BYTES + capacity * width * 8
@@ -125,6 +120,7 @@ class SampleRing:
         self._header = header
         self._count_view = header[_H_COUNT:_H_COUNT + 1]
         self._wall_view = header[_H_WALL:_H_WALL + 1].view(np.float64)
+        self._hold_view = header[_H_HOLD:_H_HOLD + 1]
         self._data = np.ndarray((capacity, width), np.float64, self._shm.buf, HEADER_BYTES)
         self._next = int(header[_H_COUNT])  # the writer's own count (one writer only)
 
@@ -136,7 +132,7 @@ class SampleRing:
     @property
     def columns(self) -> tuple[str, ...]:
         """``("seq", "run_id", *TRACE_COLUMNS)``."""
-        return _ring_columns()
+        return RING_COLUMNS
 
     @property
     def name(self) -> str:
@@ -162,7 +158,19 @@ class SampleRing:
         self._wall_view[0] = time.time()
         return seq
 
+    def room(self) -> int:
+        """Rows the writer may write before it overwrites one the recorder has not read
+        (capacity - 1 while no reader holds the ring)."""
+        held = int(self._hold_view[0])  # seq + 1 of the holder's position; 0: no holder
+        if held == 0:
+            return self.capacity - 1
+        return self.capacity - 1 - (self._next - (held - 1))
+
     # --- readers ---------------------------------------------------------------------
+    def hold(self, seq: int) -> None:
+        """The recorder has read every row before `seq` (see `room`). One reader only."""
+        self._hold_view[0] = seq + 1
+
     def read_since(self, seq: int) -> tuple[np.ndarray, int, int]:
         """Rows with seq >= `seq` written so far: ``(rows, next_seq, dropped)``.
 
@@ -216,6 +224,8 @@ class SampleRing:
         self._data = None  # the views must go before the buffer can be released
         self._header = None
         self._count_view = None
+        self._wall_view = None
+        self._hold_view = None
         self._shm.close()
 
     def unlink(self) -> None:

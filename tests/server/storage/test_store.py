@@ -13,16 +13,17 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
+from controller.lifecycle import RUN_TRANSITIONS, RunStatus
 from server.storage import (
     INTERRUPTED_REASON,
     QUEUE_CLEARED_REASON,
-    RUN_STATUSES,
-    RUN_TRANSITIONS,
     Conflict,
     InvalidTransition,
     NotFound,
     Store,
 )
+
+RUN_STATUSES = tuple(s.value for s in RunStatus)
 
 PERIOD_S = 0.002
 BLOCK_ROWS = 500

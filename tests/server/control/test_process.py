@@ -1,6 +1,8 @@
 """The control process: runs, aborts and emergency stops end in the safe state with every
-row of the run in the ring; the rig cannot change under a run; the loop paces itself in
-real time; a lost heartbeat or a killed parent leaves no orphan and no rig in motion."""
+row of the run in the ring; the emergency stop latches until a reset the loop accepts; the
+rig cannot change under a run; the loop paces itself in real time, and in fast pace waits
+for a recorder a ring behind; a lost heartbeat or a killed parent leaves no orphan and no
+rig in motion."""
 
 from __future__ import annotations
 
@@ -20,24 +22,35 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.control_process import (
-    HEARTBEAT_LOST,
-    HEARTBEAT_TIMEOUT_S,
+from controller.lifecycle import EngineState, RunStatus
+from server.control.commands import (
     Abort,
-    ControlProcess,
     EmergencyStop,
     Heartbeat,
+    ResetLatch,
     SetRig,
     Shutdown,
     StartRun,
-    _Inbox,
-    _Outbox,
-    parse_pace,
 )
-from server.ring import RING_COLUMNS, SampleRing
+from server.control.framing import Inbox, Outbox
+from server.control.loop import HEARTBEAT_LOST, HEARTBEAT_TIMEOUT_S
+from server.control.messages import (
+    Exiting,
+    RefusalCause,
+    Refused,
+    Reply,
+    RunEnded,
+    RunEvent,
+    RunStarted,
+    StateChanged,
+    Timing,
+)
+from server.control.pace import parse_pace
+from server.control.process import ControlProcess
+from server.control.ring import RING_COLUMNS, SampleRing
 from tests.simrun import run_recipe
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 COL = {name: i for i, name in enumerate(RING_COLUMNS)}
 PERIOD_S = 0.002
 RPM = 2.0 * math.pi / 60.0
@@ -55,7 +68,7 @@ class Session:
     def __init__(self, handle: ControlProcess, ring: SampleRing) -> None:
         self.handle, self.ring = handle, ring
         self.seq = ring.count
-        self.messages: list[dict] = []
+        self.messages: list = []
         self.cursor = 0
         self.rows: dict[int, list[np.ndarray]] = {}
         self.dropped = 0
@@ -70,7 +83,7 @@ class Session:
                     rows[rows[:, COL["run_id"]] == run_id])
         self.messages.extend(self.handle.poll_messages())
 
-    def wait(self, predicate, timeout: float = 20.0) -> dict:
+    def wait(self, predicate, timeout: float = 20.0):
         """The first message after the last one waited for that satisfies `predicate`."""
         end = time.monotonic() + timeout
         while True:
@@ -82,16 +95,20 @@ class Session:
             assert time.monotonic() < end, f"timed out; messages: {self.messages[-5:]}"
             time.sleep(0.002)
 
-    def wait_type(self, kind: str, timeout: float = 20.0, **match) -> dict:
-        return self.wait(lambda m: m["type"] == kind
-                         and all(m.get(k) == v for k, v in match.items()), timeout)
+    def wait_type(self, kind: type, timeout: float = 20.0, **match):
+        return self.wait(lambda m: isinstance(m, kind)
+                         and all(getattr(m, k, None) == v for k, v in match.items()), timeout)
 
     def run_rows(self, run_id: int) -> np.ndarray:
         return np.concatenate(self.rows.get(run_id, [np.empty((0, len(COL)))]))
 
-    def of(self, kind: str, run_id: int | None = None) -> list[dict]:
-        return [m for m in self.messages if m["type"] == kind
-                and (run_id is None or m.get("run_id") == run_id)]
+    def of(self, kind: type, run_id: int | None = None) -> list:
+        return [m for m in self.messages if isinstance(m, kind)
+                and (run_id is None or getattr(m, "run_id", None) == run_id)]
+
+    def wait_step(self, run_id: int, step: int):
+        return self.wait(lambda m: isinstance(m, StateChanged) and m.run_id == run_id
+                         and m.step == step)
 
 
 def _assert_safe(truth: dict) -> None:
@@ -110,10 +127,10 @@ def _assert_contiguous(rows: np.ndarray, samples: int) -> None:
 
 
 @contextlib.contextmanager
-def control_session(pace: str):
+def control_session(pace: str, capacity: int | None = None):
     """A ready control process of its own on a fresh ring; at the end it is stopped (its
     exit code then in `exit_code`) and what it sent meanwhile is read."""
-    with SampleRing() as ring:
+    with SampleRing(**({"capacity": capacity} if capacity else {})) as ring:
         handle = ControlProcess(ring.name, {}, pace)
         handle.start()
         s = Session(handle, ring)
@@ -135,7 +152,8 @@ def fast():
 def test_pace_parsing():
     assert parse_pace("realtime") == 1.0 and parse_pace("fast") is None
     assert parse_pace(2) == 2.0 and parse_pace("0.5") == 0.5
-    for bad in ("slow", 0, -1.0, math.inf, True):
+    assert parse_pace(1000) == 1000.0
+    for bad in ("slow", 0, -1.0, math.inf, True, 1001, "nan"):
         with pytest.raises(ValueError):
             parse_pace(bad)
 
@@ -143,80 +161,119 @@ def test_pace_parsing():
 def test_a_short_run_streams_every_row_and_reports_its_end(fast):
     s = fast
     s.handle.send(StartRun(1, SHORT, {}, 3, None))
-    started = s.wait_type("run_started", run_id=1)
-    assert started["tuning"]["t_ef_s"] == pytest.approx(0.064)
-    ended = s.wait_type("run_ended", run_id=1)
+    started = s.wait_type(RunStarted, run_id=1)
+    assert started.tuning["t_ef_s"] == pytest.approx(0.064)
+    ended = s.wait_type(RunEnded, run_id=1)
     s.pump()
-    assert ended["status"] == "completed" and ended["reason"] is None
-    summary = ended["summary"]
-    json.dumps(ended, allow_nan=False)  # NaN figures came back as None
+    assert ended.status is RunStatus.COMPLETED and ended.reason is None
+    summary = ended.summary
+    json.dumps(dataclasses.asdict(ended), allow_nan=False)  # NaN figures came back as None
     assert summary["samples"] == 887  # touchdown 1.130 s + disk_speed 0.502 s + safe stop
     assert [st["type"] for st in summary["steps"]] == ["touchdown", "disk_speed", "safe_stop"]
-    assert ended["profile"] is None and ended["stribeck"] is None
-    _assert_safe(ended["truth"])
+    assert ended.profile is None and ended.stribeck is None
+    _assert_safe(ended.truth)
 
     rows = s.run_rows(1)
     assert s.dropped == 0
     _assert_contiguous(rows, summary["samples"])
-    assert rows[:, COL["step"]].tolist() == sorted(rows[:, COL["step"]].tolist())
-    assert set(rows[:, COL["step"]].tolist()) == {0.0, 1.0, 2.0}
-    in_disk_step = rows[rows[:, COL["step"]] == 1]
-    assert in_disk_step[:, COL["disk_speed_ref_rpm"]].max() == pytest.approx(33.0)
+    steps = rows[:, COL["step"]]
+    assert steps.tolist() == sorted(steps.tolist())
+    assert set(steps.tolist()) == {0.0, 1.0, 2.0}
+    # each row is labelled with the step whose references it carries: the disk_speed
+    # step's reference is 33 rpm on every one of its rows and on no other
+    disk_ref = rows[:, COL["disk_speed_ref_rpm"]]
+    assert np.all(disk_ref[steps == 1] == pytest.approx(33.0))
+    assert np.all(disk_ref[steps != 1] == 0.0)
+    assert np.all(rows[steps == 2, COL["normal_force_ref_n"]] == 0.0)
+    assert np.all(rows[steps != 2, COL["normal_force_ref_n"]] == 100.0)
     # the same rig, recipe and seed run headless give the same trace, bit for bit
     headless = run_recipe(SHORT, seed=3)
     np.testing.assert_array_equal(rows[:, 2:], np.array(headless.rows, dtype=float))
     assert headless.summary["samples"] == summary["samples"]
 
-    kinds = [m["kind"] for m in s.of("event", 1)]
+    kinds = [m.kind for m in s.of(RunEvent, 1)]
     assert kinds[:2] == ["run_started", "step_started"]
     assert kinds[-1] == "run_ended" and "touchdown" in kinds
     assert kinds.count("step_started") == 3 and kinds.count("step_ended") == 3
     assert [e["kind"] for e in summary["events"]] == kinds  # none lost, none duplicated
-    states = [(m["state"], m["run_id"], m["step"]) for m in s.of("state")]
-    assert states[-4:] == [("running", 1, 0), ("running", 1, 1), ("stopping", 1, 2),
-                           ("idle", None, None)]
-    # between runs the idle rig keeps streaming, run_id -1
-    time.sleep(0.05)
+    states = [(m.state, m.run_id, m.step) for m in s.of(StateChanged)]
+    assert states[-4:] == [(EngineState.RUNNING, 1, 0), (EngineState.RUNNING, 1, 1),
+                           (EngineState.STOPPING, 1, 2), (EngineState.IDLE, None, None)]
+    # between runs the idle rig keeps streaming, run_id -1, step -1
+    end = time.monotonic() + 5
+    while s.ring.latest()[COL["seq"]] <= rows[-1, COL["seq"]] and time.monotonic() < end:
+        time.sleep(0.002)
     latest = s.ring.latest()
-    assert latest[COL["run_id"]] == -1 and latest[COL["seq"]] > rows[-1, COL["seq"]]
+    assert latest[COL["run_id"]] == -1 and latest[COL["step"]] == -1
+    assert latest[COL["seq"]] > rows[-1, COL["seq"]]
 
 
 def test_abort_mid_run_ends_aborted_in_the_safe_state(fast):
     s = fast
     s.handle.send(StartRun(2, LONG, {}, 0, None))
-    s.wait(lambda m: m["type"] == "state" and m["run_id"] == 2 and m["step"] == 1)
+    s.wait_step(2, 1)
     s.handle.send(Abort(2, "operator pressed abort"))
-    ended = s.wait_type("run_ended", run_id=2)
+    ended = s.wait_type(RunEnded, run_id=2)
     s.pump()
-    assert (ended["status"], ended["reason"]) == ("aborted", "operator pressed abort")
-    assert ended["summary"]["steps"][-1]["type"] == "safe_stop"
-    _assert_safe(ended["truth"])
-    assert "run_aborted" in [m["kind"] for m in s.of("event", 2)]
+    assert (ended.status, ended.reason) == (RunStatus.ABORTED, "operator pressed abort")
+    assert ended.summary["steps"][-1]["type"] == "safe_stop"
+    _assert_safe(ended.truth)
+    assert "run_aborted" in [m.kind for m in s.of(RunEvent, 2)]
     assert s.dropped == 0
-    _assert_contiguous(s.run_rows(2), ended["summary"]["samples"])
+    _assert_contiguous(s.run_rows(2), ended.summary["samples"])
 
 
-def test_an_abort_of_another_run_is_refused_and_an_emergency_stop_is_not(fast):
+def test_refusals_during_a_run_and_the_emergency_stop_latch(fast):
     s = fast
     s.handle.send(StartRun(3, LONG, {}, 0, None))
-    s.wait(lambda m: m["type"] == "state" and m["run_id"] == 3 and m["step"] == 1)
+    s.wait_step(3, 1)
     s.handle.send(Abort(99, "wrong run"))
-    error = s.wait_type("error", run_id=99)
-    assert "not the active run" in error["message"]
+    refused = s.wait_type(Refused, run_id=99)
+    assert refused.cause is RefusalCause.INVALID and "not the active run" in refused.message
     s.handle.send(StartRun(4, SHORT, {}, 0, None))  # one run at a time
-    error = s.wait_type("error", run_id=4)
-    assert "one run at a time" in error["message"]
-    s.handle.send(SetRig({"vertical": {"lift_height_mm": 3.0}}))
-    error = s.wait_type("error", command="SetRig")
-    assert "cannot change" in error["message"]
-    assert not s.of("run_ended", 3)  # the run went on
+    refused = s.wait_type(Refused, run_id=4)
+    assert refused.cause is RefusalCause.BUSY and "one run at a time" in refused.message
+    s.handle.send(SetRig({"vertical": {"lift_height_mm": 3.0}}, 41))
+    refused = s.wait_type(Refused, request_id=41)
+    assert refused.cause is RefusalCause.BUSY and "cannot change" in refused.message
+    assert not s.of(RunEnded, 3)  # the run went on
     s.handle.send(EmergencyStop())
-    ended = s.wait_type("run_ended", run_id=3)
+    s.handle.send(ResetLatch(42))  # at once: the safe stop has only just begun
+    assert s.wait(lambda m: isinstance(m, StateChanged) and m.latch is not None).latch == (
+        "emergency stop")
+    refused = s.wait_type(Refused, request_id=42)
+    assert refused.cause is RefusalCause.UNSAFE and "safe stop" in refused.message
+    ended = s.wait_type(RunEnded, run_id=3)
     s.pump()
-    assert (ended["status"], ended["reason"]) == ("aborted", "emergency stop")
-    _assert_safe(ended["truth"])
-    _assert_contiguous(s.run_rows(3), ended["summary"]["samples"])
-    assert not s.of("run_started", 4)
+    assert (ended.status, ended.reason) == (RunStatus.ABORTED, "emergency stop")
+    _assert_safe(ended.truth)
+    _assert_contiguous(s.run_rows(3), ended.summary["samples"])
+    assert not s.of(RunStarted, 4)
+    # latched: nothing starts until a reset the loop accepts, once the rig is safe
+    s.handle.send(StartRun(5, SHORT, {}, 0, None))
+    refused = s.wait_type(Refused, run_id=5)
+    assert refused.cause is RefusalCause.LATCHED and "latched" in refused.message
+    state = s.of(StateChanged)[-1]  # the latest: after the run's end, idle and safe
+    assert (state.state, state.safe, state.latch) == (EngineState.IDLE, True, "emergency stop")
+    s.handle.send(ResetLatch(43))
+    assert s.wait_type(Reply, request_id=43).command == "ResetLatch"
+    s.wait(lambda m: isinstance(m, StateChanged) and m.latch is None)
+    s.handle.send(ResetLatch(44))  # nothing latched any more
+    assert s.wait_type(Refused, request_id=44).cause is RefusalCause.INVALID
+    s.handle.send(StartRun(6, SHORT, {}, 0, None))
+    assert s.wait_type(RunEnded, run_id=6).status is RunStatus.COMPLETED
+    assert not s.of(RunStarted, 5)
+
+
+def test_an_emergency_stop_while_idle_latches_too(fast):
+    s = fast
+    s.handle.send(EmergencyStop())
+    s.wait(lambda m: isinstance(m, StateChanged) and m.latch == "emergency stop")
+    s.handle.send(StartRun(20, SHORT, {}, 0, None))
+    assert s.wait_type(Refused, run_id=20).cause is RefusalCause.LATCHED
+    s.handle.send(ResetLatch(45))
+    s.wait_type(Reply, request_id=45)
+    s.wait(lambda m: isinstance(m, StateChanged) and m.latch is None)
 
 
 def test_a_recorded_profile_and_stribeck_curve_come_back_and_the_profile_can_be_reused(fast):
@@ -228,41 +285,44 @@ def test_a_recorded_profile_and_stribeck_curve_come_back_and_the_profile_can_be_
          "periods": 3, "stribeck": True},
         {"type": "lift_off"}]}
     s.handle.send(StartRun(10, recipe, {}, 1, None))
-    ended = s.wait_type("run_ended", run_id=10)
-    assert ended["status"] == "completed", ended["reason"]
-    profile = ended["profile"]
+    ended = s.wait_type(RunEnded, run_id=10)
+    assert ended.status is RunStatus.COMPLETED, ended.reason
+    profile = ended.profile
     assert len(profile["disk_angle_deg"]) == len(profile["vertical_angle_rad"]) == 360
-    curve = ended["stribeck"]
+    curve = ended.stribeck
     assert len(curve["sliding_speed_m_s"]) == len(curve["friction_coefficient"]) > 10
-    assert ended["summary"]["stribeck_fit"] == curve["fit"]
-    assert "profile_recorded" in [m["kind"] for m in s.of("event", 10)]
+    assert ended.summary["stribeck_fit"] == curve["fit"]
+    assert "profile_recorded" in [m.kind for m in s.of(RunEvent, 10)]
 
     # the stored profile lets the feedforward run without a record_profile step
     reuse = {"name": "reuse", "controller": {"feedforward": True}, "steps": [
         {"type": "touchdown", "force_n": 100}, {"type": "disk_speed", "rpm": 33,
                                                 "duration_s": 0.2}]}
     s.handle.send(StartRun(11, reuse, {}, 1, None))
-    assert "feedforward" in s.wait_type("error", run_id=11)["message"]
+    assert "feedforward" in s.wait_type(Refused, run_id=11).message
     s.handle.send(StartRun(12, reuse, {}, 1, profile))
-    ended = s.wait_type("run_ended", run_id=12)
-    assert ended["status"] == "completed", ended["reason"]
-    assert ended["profile"]["vertical_angle_rad"] == profile["vertical_angle_rad"]
+    ended = s.wait_type(RunEnded, run_id=12)
+    assert ended.status is RunStatus.COMPLETED, ended.reason
+    assert ended.profile["vertical_angle_rad"] == profile["vertical_angle_rad"]
 
 
 def test_refusals_while_idle(fast):
     s = fast
     s.handle.send(Abort(None, "nothing runs"))
-    assert "no active run" in s.wait_type("error", command="Abort")["message"]
+    assert "no active run" in s.wait_type(Refused, command="Abort").message
     s.handle.send(StartRun(5, {"name": "bad", "steps": [{"type": "force", "force_n": 50,
                                                            "duration_s": 1}]}, {}, 0, None))
-    error = s.wait_type("error", run_id=5)
-    assert error["errors"][0]["loc"] == ["steps", 0]
-    s.handle.send(SetRig({"vertical": {"lift_height_mm": 3.0}}))
-    s.wait_type("rig_set")
-    s.handle.send(SetRig({"no_such_section": 1}))
-    assert "failed" in s.wait_type("error", command="SetRig")["message"]
+    refused = s.wait_type(Refused, run_id=5)
+    assert refused.cause is RefusalCause.INVALID
+    assert refused.errors[0]["loc"] == ["steps", 0]
+    s.handle.send(SetRig({"vertical": {"lift_height_mm": 3.0}}, 51))
+    assert s.wait_type(Reply, request_id=51).command == "SetRig"
+    s.handle.send(SetRig({"no_such_section": 1}, 52))
+    refused = s.wait_type(Refused, request_id=52)
+    assert refused.cause is RefusalCause.INVALID and "no_such_section" in refused.message
     s.handle.send(Heartbeat())
-    assert not s.of("run_started", 5)
+    s.handle.send(SetRig({}, 53))
+    s.wait_type(Reply, request_id=53)
     with pytest.raises(TypeError):
         s.handle.send("StartRun")
 
@@ -270,37 +330,72 @@ def test_refusals_while_idle(fast):
 def test_realtime_pace_holds_the_period_and_stop_ends_the_run_safely():
     with control_session("realtime") as s:
         s.handle.send(StartRun(1, LONG, {}, 0))
-        s.wait_type("run_started")
+        s.wait_type(RunStarted)
         count0, t0 = s.ring.count, time.monotonic()
-        timing = s.wait_type("timing", timeout=5.0)
+        timing = s.wait_type(Timing, timeout=5.0)
         rate = (s.ring.count - count0) / (time.monotonic() - t0)
     assert s.exit_code == 0
-    assert set(timing) >= {"p50_ms", "p99_ms", "max_ms", "missed", "periods", "fifo"}
-    assert isinstance(timing["fifo"], bool)
-    assert 400 <= timing["periods"] <= 600  # about one second of 2 ms periods
-    assert timing["p50_ms"] == pytest.approx(2.0, abs=0.05)
-    assert timing["p99_ms"] < 5.0  # sane, not a timing target (see the benchmark)
-    assert timing["missed"] < 10
+    assert isinstance(timing.fifo, bool)
+    assert 400 <= timing.periods <= 600  # about one second of 2 ms periods
+    assert timing.p50_ms == pytest.approx(2.0, abs=0.05)
+    assert timing.p99_ms < 5.0  # sane, not a timing target (see the benchmark)
+    assert timing.missed < 10 and timing.waited == 0  # real time never waits
     assert 400 < rate < 600
-    (ended,) = s.of("run_ended", 1)
-    assert (ended["status"], ended["reason"]) == ("aborted", "control process shut down")
-    _assert_safe(ended["truth"])
-    _assert_contiguous(s.run_rows(1), ended["summary"]["samples"])
+    (ended,) = s.of(RunEnded, 1)
+    assert (ended.status, ended.reason) == (RunStatus.ABORTED, "control process shut down")
+    _assert_safe(ended.truth)
+    _assert_contiguous(s.run_rows(1), ended.summary["samples"])
+
+
+def test_fast_pace_waits_for_a_recorder_a_ring_behind():
+    """The recorder holds the ring: a fast loop stops writing a ring ahead of it and goes
+    on when it reads, so no row of the run is overwritten unread."""
+    capacity = 4096
+    with control_session("fast", capacity=capacity) as s:
+        ring = s.ring
+        held = ring.count
+        ring.hold(held)  # a recorder that reads nothing yet
+        s.handle.send(StartRun(30, LONG, {}, 0))
+        s.wait_type(RunStarted, run_id=30)
+        end = time.monotonic() + 20
+        while ring.count - held < capacity - 1 and time.monotonic() < end:
+            s.messages.extend(s.handle.poll_messages())
+            time.sleep(0.01)
+        stalled = ring.count
+        time.sleep(0.3)  # a fast loop writes ~30000 rows in that time: it must not
+        assert ring.count == stalled == held + capacity - 1
+        rows, seq, dropped = ring.read_since(held)
+        assert dropped == 0 and len(rows) == capacity - 1
+        ring.hold(seq)  # read: the loop goes on
+        end = time.monotonic() + 20
+        while ring.count < stalled + capacity // 2 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert ring.count >= stalled + capacity // 2
+        s.seq = seq
+        ring.hold(10**15)  # stop holding it back
+        s.wait(lambda m: isinstance(m, Timing) and m.waited > 0, timeout=10)
+        s.handle.send(Abort(30))
+        ended = s.wait_type(RunEnded, run_id=30)
+    assert ended.status is RunStatus.ABORTED
 
 
 def test_the_message_outbox_never_blocks_and_loses_only_timing():
     """A parent that does not read: the child's writes never block, events wait in the
     outbox, timing messages are dropped meanwhile, and all the rest arrives in order."""
     read_fd, write_fd = os.pipe()
-    out = _Outbox(write_fd)
-    inbox = _Inbox(Connection(read_fd))
+    out = Outbox(write_fd)
+    inbox = Inbox(Connection(read_fd))
+    big = list(range(20_000))  # ~60 kB pickled
+
+    def timing(i: int) -> Timing:
+        return Timing(None, None, None, None, None, 0, i, 0, 0, 0, False, None, "fast", 0)
+
     try:
         t0 = time.perf_counter()
-        big = {"type": "event", "data": list(range(20_000))}  # ~60 kB pickled
         for i in range(40):  # well beyond any pipe buffer
-            out.put({**big, "i": i})
+            out.put(RunEvent(1, float(i), "big", 0, "", {"data": big}))
             out.flush()
-            out.put({"type": "timing", "i": i}, droppable=True)
+            out.put(timing(i), droppable=True)
         assert time.perf_counter() - t0 < 1.0  # nothing blocked
         assert out.pending and out.dropped > 0
         got = []
@@ -311,16 +406,16 @@ def test_the_message_outbox_never_blocks_and_loses_only_timing():
     finally:
         os.close(write_fd)
         inbox.conn.close()
-    events = [m["i"] for m in got if m["type"] == "event"]
+    events = [m.t_s for m in got if isinstance(m, RunEvent)]
     assert events == list(range(40))
-    assert len([m for m in got if m["type"] == "timing"]) == 40 - out.dropped
+    assert len([m for m in got if isinstance(m, Timing)]) == 40 - out.dropped
 
 
 def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
     with control_session("fast") as s:
         handle = s.handle
         handle.send(StartRun(7, LONG, {}, 0, None))
-        s.wait(lambda m: m["type"] == "state" and m["run_id"] == 7 and m["step"] == 1)
+        s.wait_step(7, 1)
         handle.pause_heartbeat()
         t0 = time.monotonic()
         while handle.is_alive() and time.monotonic() - t0 < 5.0 + HEARTBEAT_TIMEOUT_S:
@@ -332,18 +427,19 @@ def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
     assert not handle.is_alive() and s.exit_code == 0
     # HEARTBEAT_TIMEOUT_S after the last heartbeat (a late heartbeat is not a dead server)
     assert HEARTBEAT_TIMEOUT_S - 0.3 < gone_after < HEARTBEAT_TIMEOUT_S + 1.0
-    (ended,) = s.of("run_ended", 7)
-    assert (ended["status"], ended["reason"]) == ("failed", HEARTBEAT_LOST)
-    _assert_safe(ended["truth"])
-    assert s.messages[-1] == {"type": "exiting", "reason": HEARTBEAT_LOST}
+    (ended,) = s.of(RunEnded, 7)
+    assert (ended.status, ended.reason) == (RunStatus.FAILED, HEARTBEAT_LOST)
+    _assert_safe(ended.truth)
+    assert s.messages[-1] == Exiting(HEARTBEAT_LOST)
     assert s.dropped == 0
-    _assert_contiguous(s.run_rows(7), ended["summary"]["samples"])
+    _assert_contiguous(s.run_rows(7), ended.summary["samples"])
 
 
 PARENT = textwrap.dedent("""
     import sys, time
-    from server.control_process import ControlProcess, StartRun
-    from server.ring import SampleRing
+    from server.control.commands import StartRun
+    from server.control.process import ControlProcess
+    from server.control.ring import SampleRing
     ring = SampleRing()
     handle = ControlProcess(ring.name, {}, "fast")
     handle.start()
@@ -351,7 +447,7 @@ PARENT = textwrap.dedent("""
     handle.send(StartRun(1, {"name": "long", "steps": [
         {"type": "touchdown", "force_n": 100},
         {"type": "disk_speed", "rpm": 33, "duration_s": 3600}]}, {}, 0))
-    handle.wait_for(lambda m: m["type"] == "state" and m["step"] == 1, 30)
+    handle.wait_for(lambda m: getattr(m, "step", None) == 1, 30)
     with open(sys.argv[1], "w") as f:
         f.write(f"{handle.pid} {ring.name}")
     time.sleep(120)

@@ -12,9 +12,9 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
-from server.app import create_app
+from server.api.app import create_app
+from server.api.dashboard import WEB_DIR, WebAssetsMissing, mount_web
 from server.storage import Store
-from server.web import WEB_DIR, WebAssetsMissing, mount_web
 
 UPLOT = WEB_DIR / "node_modules" / "uplot"
 needs_npm = pytest.mark.skipif(not (UPLOT / "dist" / "uPlot.esm.js").is_file(),

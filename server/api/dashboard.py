@@ -14,7 +14,7 @@ from starlette.responses import Response
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
-WEB_DIR = Path(__file__).resolve().parents[1] / "web"
+WEB_DIR = Path(__file__).resolve().parents[2] / "web"
 UPLOT_DIST = Path("node_modules") / "uplot" / "dist"
 _HIDDEN = ("node_modules", "package.json", "package-lock.json")
 

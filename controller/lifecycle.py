@@ -1,0 +1,88 @@
+"""The states of the engine and of a run, and the one table of a run's status changes.
+
+The engine, the control process, the console, the store and the API all use these enums,
+so a state has one spelling and one meaning everywhere. Each member carries its own
+docstring (`RunStatus.QUEUED.__doc__`), which the API documentation shows.
+
+Who decides what: the control process decides a run's life once it has it (started,
+ended and how); the console decides only what happens before that (queued, cancelled,
+cleared) and records what the control process reports. `RUN_TRANSITIONS` is the table
+every recorded status change is checked against.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class _DocumentedEnum(StrEnum):
+    """A string enum whose members are written ``NAME = "value", "docstring"``."""
+
+    def __new__(cls, value: str, doc: str = ""):
+        member = str.__new__(cls, value)
+        member._value_ = value
+        member.__doc__ = doc
+        return member
+
+    @classmethod
+    def described(cls) -> str:
+        """'value: docstring' for every member, one per line (for API descriptions)."""
+        return "\n".join(f"- `{m.value}`: {m.__doc__}" for m in cls)
+
+
+class EngineState(_DocumentedEnum):
+    """What the engine (and so the control loop) is doing right now."""
+
+    IDLE = "idle", "no run: the rig holds its safe state (specimen lifted, disk stopped)"
+    RUNNING = "running", "a run's recipe steps are executing"
+    STOPPING = "stopping", ("the run's steps are over (done, aborted or failed) and the safe "
+                            "stop lifts the specimen and stops the disk")
+
+
+class RunStatus(_DocumentedEnum):
+    """A run's status as recorded in the store."""
+
+    QUEUED = "queued", "waiting in the queue; nothing of it has run"
+    RUNNING = "running", ("the control process has started it (its steps or its safe stop "
+                          "are executing)")
+    COMPLETED = "completed", ("every step ran to its end and the safe stop finished; "
+                              "samples_lost says whether every sample was stored")
+    ABORTED = "aborted", ("stopped by an operator (abort, emergency stop) or cancelled or "
+                          "cleared before it started (then it has no started_at and no data)")
+    FAILED = "failed", ("ended by a fault: a step could not do its task, a limit tripped, "
+                        "the control process refused or lost it; the data so far is kept")
+    INTERRUPTED = "interrupted", ("the server stopped while it ran; the data up to then is "
+                                  "kept (marked at the next start)")
+
+
+RUN_TRANSITIONS: dict[RunStatus, frozenset[RunStatus]] = {
+    # A queued run starts, is cancelled or cleared (recorded as aborted), or is refused by
+    # the control process (failed).
+    RunStatus.QUEUED: frozenset({RunStatus.RUNNING, RunStatus.ABORTED, RunStatus.FAILED}),
+    # A running run ends one way or another; interrupted is set at start-up for a run the
+    # server was executing when it stopped.
+    RunStatus.RUNNING: frozenset({RunStatus.COMPLETED, RunStatus.ABORTED, RunStatus.FAILED,
+                                  RunStatus.INTERRUPTED}),
+    # Terminal states go nowhere.
+    RunStatus.COMPLETED: frozenset(),
+    RunStatus.ABORTED: frozenset(),
+    RunStatus.FAILED: frozenset(),
+    RunStatus.INTERRUPTED: frozenset(),
+}
+
+TERMINAL_STATUSES: frozenset[RunStatus] = frozenset(
+    s for s, after in RUN_TRANSITIONS.items() if not after)
+
+END_STATUSES: frozenset[RunStatus] = frozenset(
+    {RunStatus.COMPLETED, RunStatus.ABORTED, RunStatus.FAILED})
+"""How the engine can end a run (interrupted is only ever set by the console)."""
+
+assert set(RUN_TRANSITIONS) == set(RunStatus)
+
+
+def transition_allowed(current: RunStatus | str, new: RunStatus | str) -> bool:
+    """True when RUN_TRANSITIONS lets a run go from `current` to `new`."""
+    try:
+        return RunStatus(new) in RUN_TRANSITIONS[RunStatus(current)]
+    except ValueError:
+        return False

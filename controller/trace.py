@@ -1,0 +1,56 @@
+"""The trace: one row per sampling period, its columns defined once.
+
+Every consumer takes the columns from here: the engine builds its rows in this order, the
+sample ring and the store keep them, the CSV writers print them with these decimals, the
+live stream names them, and the dashboard gets names, units and decimals from the API.
+Every value is measured or commanded, none is the simulation's hidden truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class TraceColumn:
+    """One column: its name (unit as suffix), unit, printed decimals and meaning."""
+
+    name: str
+    unit: str
+    decimals: int
+    description: str
+
+    def as_dict(self) -> dict[str, str | int]:
+        return asdict(self)
+
+
+COLUMNS: tuple[TraceColumn, ...] = (
+    TraceColumn("t_s", "s", 4, "time since the run started (the sample counter times T; 4 "
+                "decimals: the shortest sampling period is 0.1 ms)"),
+    TraceColumn("step", "", 0, "index of the recipe step whose references are in force on "
+                "this row (the safe stop is the index after the last step; -1 while idle)"),
+    TraceColumn("normal_force_n", "N", 3, "normal force measured by the load cell"),
+    TraceColumn("normal_force_ref_n", "N", 3, "normal force reference"),
+    TraceColumn("tangential_force_n", "N", 3, "tangential (friction) force measured by the "
+                "load cell"),
+    TraceColumn("friction_coefficient", "", 5, "tangential over normal force; empty (nan) "
+                "below 5 N of normal force"),
+    TraceColumn("disk_speed_rpm", "rpm", 4, "disk speed from the disk-side encoder"),
+    TraceColumn("disk_speed_ref_rpm", "rpm", 4, "disk speed reference (before the prefilter)"),
+    TraceColumn("disk_angle_deg", "deg", 4, "disk angle from the disk-side encoder, 0-360"),
+    TraceColumn("vertical_speed_rpm", "rpm", 3, "vertical motor speed from its encoder"),
+    TraceColumn("carrier_position_mm", "mm", 6, "carrier travel below its start position "
+                "(vertical motor encoder through the spindle ratio)"),
+    TraceColumn("vertical_speed_ref_rpm", "rpm", 3, "vertical motor speed reference applied "
+                "(force controller output, or the speed-mode reference)"),
+    TraceColumn("vertical_torque_ref_nm", "N m", 5, "vertical motor torque command"),
+    TraceColumn("disk_torque_ref_nm", "N m", 5, "disk motor torque command"),
+)
+
+TRACE_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS)
+"""The column names, in row order."""
+
+COLUMN_INDEX: dict[str, int] = {name: i for i, name in enumerate(TRACE_COLUMNS)}
+
+MIN_FORCE_FOR_MU_N = 5.0
+"""Below this normal force F_t/F_v is noise over noise: friction_coefficient is nan."""

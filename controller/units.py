@@ -1,0 +1,45 @@
+"""Unit conversions, defined once for the whole project.
+
+Everything inside the controller runs in SI units (rad, rad/s, m, N, N m, s); names at the
+edges (recipes, trace columns, the API) carry their unit as a suffix (`_rpm`, `_mm`,
+`_deg`). These factors are the only place where one becomes the other.
+"""
+
+from __future__ import annotations
+
+import math
+
+TWO_PI = 2.0 * math.pi
+
+RPM_TO_RAD_S = TWO_PI / 60.0
+"""rad/s per rpm (one revolution per minute)."""
+RAD_S_TO_RPM = 60.0 / TWO_PI
+"""rpm per rad/s."""
+
+RAD_TO_DEG = 180.0 / math.pi
+DEG_TO_RAD = math.pi / 180.0
+
+MM_PER_M = 1e3
+M_PER_MM = 1e-3
+UM_PER_M = 1e6
+M_PER_UM = 1e-6
+
+S_PER_MIN = 60.0
+
+_SUFFIX_UNITS: tuple[tuple[str, str], ...] = (
+    ("_nm_s_per_rad", "N m s/rad"), ("_n_per_m", "N/m"), ("_rad_per_mm", "rad/mm"),
+    ("_rad_per_m", "rad/m"), ("_s_per_m", "s/m"), ("_kgm2", "kg m^2"), ("_m_s", "m/s"),
+    ("_rad_s", "rad/s"), ("_rpm", "rpm"), ("_hz", "Hz"), ("_nm", "N m"), ("_mm", "mm"),
+    ("_um", "um"), ("_deg", "deg"), ("_rad", "rad"), ("_pct", "%"), ("_n", "N"), ("_s", "s"),
+    ("_m", "m"),
+)
+
+
+def unit_of(name: str) -> str:
+    """The unit a public name carries as its suffix ('' when it has none): force_n -> N."""
+    if name == "rpm":
+        return "rpm"
+    for suffix, unit in _SUFFIX_UNITS:
+        if name.endswith(suffix):
+            return unit
+    return ""

@@ -1,0 +1,57 @@
+"""The console's HTTP application: the REST API, the live stream, the 3D view's relay and
+the dashboard, around one `Console`."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from controller.config import RigConfig
+from controller.recipe import Recipe
+from server.api.dashboard import mount_web
+from server.api.errors import install_handlers
+from server.api.models import RunCreate
+from server.api.openapi import install
+from server.api.routes import estop, recipes, results, runs, state
+from server.console.supervisor import Console
+from server.live.stream import LiveStream
+from server.live.stream import router as live_router
+from server.storage import Store
+from server.view.rig_view import RigView
+from server.view.viser_relay import viser_router
+
+DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (simulated rig). "
+               "Recipes are validated before they run; runs execute one at a time in queue "
+               "order; every sample is stored and downloadable. Refusals: 422 names each "
+               "field and its limit, 404 an unknown id, 409 a conflicting state.")
+
+
+def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> FastAPI:
+    console = Console(store, rig, pace)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        store.upgrade()
+        console.start()
+        app.state.live = LiveStream(console)
+        app.state.live.start()
+        app.state.rig_view = RigView(console.latest_sample, lambda: console.rig)
+        app.state.rig_view.start()
+        yield
+        app.state.rig_view.stop()  # before the console: its thread reads the ring
+        await app.state.live.stop()
+        console.stop()
+
+    app = FastAPI(title="tribo console", version="0.2.0", lifespan=lifespan,
+                  description=DESCRIPTION)
+    app.state.console = console
+    install_handlers(app)
+    for module in (state, estop, recipes, runs, results):
+        app.include_router(module.router)
+    app.include_router(live_router)
+    app.include_router(viser_router(lambda: app.state.rig_view.port,
+                                    info=lambda: app.state.rig_view.info()))
+    install(app, [Recipe, RigConfig, RunCreate])
+    mount_web(app)  # last: the dashboard at / must not shadow /api, /ws or /viser
+    return app

@@ -1,0 +1,154 @@
+"""Every refusal as one HTTP status with a body the OpenAPI document declares.
+
+- 422 `ValidationErrors`: ``{"detail": [{"loc", "msg", "type"}, ...]}``, every problem,
+  each naming its field (its path in the body, or ``query``/``path`` and the parameter)
+  and the limit; the input is never echoed (it may hold NaN, which JSON cannot carry);
+- 404, 409, 413, 415 `ErrorMessage`: ``{"detail": "..."}``.
+
+Request bodies are read by `json_body`: duplicate keys refused, at most MAX_BODY_BYTES,
+nested at most MAX_DEPTH deep. NaN and infinities (NaN, Infinity, 1e400) are read as
+numbers so that the model refuses them naming the field ("must be a finite number"): every
+body model refuses them.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ValidationError
+
+from controller.recipe import RecipeError, RigConfigError, readable_errors
+from server.api.models import ErrorMessage, ValidationErrors
+from server.console.supervisor import ConflictError
+from server.storage.errors import Conflict, InvalidTransition, NotFound
+
+MAX_BODY_BYTES = 2 * 1024 * 1024
+"""The largest request body taken (a 1000-step recipe is about 100 kB)."""
+MAX_DEPTH = 32
+"""JSON nested deeper than this is refused (a recipe is 5 levels deep)."""
+
+
+def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """The `responses=` of a route that can answer with these refusals."""
+    out: dict[int | str, dict[str, Any]] = {}
+    for code in codes:
+        model = ValidationErrors if code == 422 else ErrorMessage
+        out[code] = {"model": model}
+    return out
+
+
+def unprocessable(errors: list[dict[str, Any]], prefix: tuple[str | int, ...] = ()
+                  ) -> HTTPException:
+    """A 422 from `{loc, msg, type}` errors, their locations under `prefix`."""
+    return HTTPException(status_code=422, detail=[
+        {"loc": [*prefix, *e["loc"]], "msg": e["msg"], "type": e["type"]} for e in errors])
+
+
+def invalid(loc: list[str | int], msg: str, kind: str = "value_error") -> HTTPException:
+    return HTTPException(status_code=422, detail=[{"loc": loc, "msg": msg, "type": kind}])
+
+
+def validated(model: type[BaseModel], body: Any, context: dict[str, Any] | None = None):
+    """`model` validated from a parsed JSON body, or a 422 naming every field."""
+    try:
+        return model.model_validate(body, context=context)
+    except ValidationError as exc:
+        raise unprocessable(readable_errors(exc.errors(include_url=False), model)) from None
+
+
+def _depth(value: Any) -> int:
+    depth, level = 0, [value]
+    while level:
+        depth += 1
+        if depth > MAX_DEPTH:
+            return depth
+        nxt: list[Any] = []
+        for v in level:
+            if isinstance(v, dict):
+                nxt.extend(v.values())
+            elif isinstance(v, list):
+                nxt.extend(v)
+        level = nxt
+    return depth
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+
+
+def parse_body(raw: bytes) -> Any:
+    """The body as JSON, strictly (see the module docstring); a 422 otherwise."""
+    if not raw.strip():
+        raise invalid(["body"], "a JSON body is required", "missing")
+    try:
+        text = raw.decode("utf-8")
+        value = json.loads(text, object_pairs_hook=_no_duplicates)
+    except UnicodeDecodeError:
+        raise invalid(["body"], "the body is not UTF-8 text", "json_invalid") from None
+    except json.JSONDecodeError as exc:
+        raise invalid(["body"], f"invalid JSON: {exc.msg} at line {exc.lineno} column "
+                      f"{exc.colno}", "json_invalid") from None
+    except ValueError as exc:  # a duplicate key
+        raise invalid(["body"], f"invalid JSON: {exc}", "json_invalid") from None
+    except RecursionError:
+        raise invalid(["body"], f"JSON nested deeper than {MAX_DEPTH} levels",
+                      "json_invalid") from None
+    if _depth(value) > MAX_DEPTH:
+        raise invalid(["body"], f"JSON nested deeper than {MAX_DEPTH} levels", "json_invalid")
+    return value
+
+
+async def json_body(request: Request) -> Any:
+    """A dependency: the request's JSON body, parsed strictly (415 for another type)."""
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind != "application/json":
+        raise HTTPException(415, f"the body must be JSON (content-type application/json), "
+                            f"not {kind or 'none given'!r}")
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > MAX_BODY_BYTES:
+        raise HTTPException(413, f"the body is larger than {MAX_BODY_BYTES} bytes")
+    raw = bytearray()
+    async for chunk in request.stream():
+        raw += chunk
+        if len(raw) > MAX_BODY_BYTES:
+            raise HTTPException(413, f"the body is larger than {MAX_BODY_BYTES} bytes")
+    return parse_body(bytes(raw))
+
+
+def install_handlers(app: FastAPI) -> None:
+    """Map every refusal to its status (see the module docstring)."""
+
+    @app.exception_handler(RequestValidationError)
+    async def request_invalid(request: Request, exc: RequestValidationError):
+        errors = []
+        for e in readable_errors(list(exc.errors())):
+            loc = e["loc"][1:] if e["loc"][:1] == ["body"] and len(e["loc"]) > 1 else e["loc"]
+            errors.append({"loc": loc, "msg": e["msg"], "type": e["type"]})
+        return JSONResponse(status_code=422, content={"detail": errors})
+
+    @app.exception_handler(RecipeError)
+    @app.exception_handler(RigConfigError)
+    async def refused(request: Request, exc: RecipeError | RigConfigError):
+        return JSONResponse(status_code=422, content={"detail": [
+            {"loc": e["loc"], "msg": e["msg"], "type": e["type"]} for e in exc.errors]})
+
+    @app.exception_handler(NotFound)
+    async def not_found(request: Request, exc: NotFound):
+        return JSONResponse(status_code=404, content={"detail": str(exc)})
+
+    @app.exception_handler(ConflictError)
+    @app.exception_handler(Conflict)
+    @app.exception_handler(InvalidTransition)
+    async def conflict(request: Request, exc: Exception):
+        return JSONResponse(status_code=409, content={"detail": str(exc)})

@@ -1,0 +1,185 @@
+"""The API's request and response models (the OpenAPI document is built from them)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from controller.lifecycle import EngineState, RunStatus
+from controller.recipe import Recipe
+
+MAX_ID = 2**63 - 1
+"""The largest id a run or recipe can have (a 64-bit signed integer)."""
+MAX_SEED = 2**31 - 1
+
+
+class ErrorMessage(BaseModel):
+    """A refusal: 404 (no such record), 409 (conflicts with the console's state), 413, 415."""
+
+    detail: str
+
+
+class ErrorDetail(BaseModel):
+    loc: list[str | int] = Field(description="where: the field's path in the body (e.g. "
+                                 "recipe.steps.0.force_n), or query/path and the parameter")
+    msg: str = Field(description="what is wrong, with the limit")
+    type: str = Field(description="the kind of error (e.g. greater_than_equal, rig_limit)")
+
+
+class ValidationErrors(BaseModel):
+    """422: every problem found, each naming its field and the limit."""
+
+    detail: list[ErrorDetail]
+
+
+class ControlExit(BaseModel):
+    reason: str = Field(description="its own last word (e.g. server heartbeat lost), or "
+                        "how it ended (killed by signal 9, exit code 1)")
+    exitcode: int | None = Field(None, description="negative: the signal that killed it")
+    at: str = Field(description="when the server noticed (ISO time, within 20 ms of it)")
+
+
+class ControlRestarts(BaseModel):
+    control_process_restarts: int = Field(0, description="times the control process was "
+                                          "restarted after exiting unasked")
+    control_process_last_exit: ControlExit | None = Field(
+        None, description="the control process's last unasked exit")
+
+
+class Health(ControlRestarts):
+    status: Literal["ok"] = "ok"
+    control_process_alive: bool
+    control_process_pid: int | None = Field(None, description="pid of the control loop")
+
+
+class EstopState(BaseModel):
+    """The emergency-stop latch: while it holds no run starts and none can be queued."""
+
+    latched: bool
+    reason: str | None = Field(None, description="why it latched (emergency stop)")
+    since: str | None = Field(None, description="when it latched (ISO time)")
+    run_id: int | None = Field(None, description="the run it stopped, if one was active")
+    resettable: bool = Field(description="the control process reports the rig in its safe "
+                             "state: a reset would be accepted now")
+
+
+class EstopResult(BaseModel):
+    accepted: Literal[True] = True
+    latched: bool
+    stopping_run_id: int | None = Field(None, description="the run being stopped")
+    cleared_runs: list[int] = Field(description="queued runs cleared (aborted, never started)")
+
+
+class RigState(ControlRestarts):
+    control_state: EngineState = Field(description=EngineState.described())
+    active_run_id: int | None
+    starting_run_id: int | None = Field(None, description="offered to the control process, "
+                                        "not yet started")
+    current_step: int | None
+    estop: EstopState
+    interlock: str | None = Field(None, description="the last limit that tripped, if any")
+    sample: dict[str, float | int | None] | None = Field(
+        None, description="newest sample: seq, run_id (null while idle) and the trace columns")
+    loop_timing: dict[str, Any]
+    rig: dict[str, Any]
+
+
+class TraceColumnOut(BaseModel):
+    name: str
+    unit: str
+    decimals: int
+    description: str
+
+
+class RecipeOut(BaseModel):
+    id: int
+    name: str
+    recipe: dict[str, Any]
+    valid: bool = Field(description="whether the recipe is valid on the current rig")
+    errors: list[ErrorDetail] = Field(description="why not (empty when valid)")
+    estimated_duration_s: float | None = Field(description="null when not valid")
+    created_at: str
+    updated_at: str
+
+
+class Validation(BaseModel):
+    valid: Literal[True] = True
+    estimated_duration_s: float = Field(description="duration of the run, without the queue")
+
+
+class RunCreate(BaseModel):
+    """Queue a saved recipe (`recipe_id`) or one given inline (`recipe`): exactly one."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+    recipe_id: int | None = Field(None, ge=1, le=MAX_ID, description="a saved recipe (its "
+                                  "body is copied)")
+    recipe: Recipe | None = Field(None, description="or a recipe given inline")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="noise seed of the simulated rig")
+
+
+class RunOut(BaseModel):
+    id: int
+    status: RunStatus = Field(description=RunStatus.described())
+    recipe_id: int | None
+    recipe_name: str
+    queue_position: int | None
+    current_step: int | None
+    step_type: str | None
+    progress: float | None = Field(None, description="fraction of the estimated duration")
+    estimated_duration_s: float | None
+    seed: int
+    created_at: str
+    started_at: str | None
+    ended_at: str | None
+    reason: str | None
+    samples_lost: int | None = Field(None, description="samples the run wrote that the store "
+                                     "does not hold (null until it ended; 0: all stored)")
+    recipe_snapshot: dict[str, Any]
+    rig_snapshot: dict[str, Any]
+    tuning_snapshot: dict[str, Any] | None
+    summary: dict[str, Any] | None = Field(None, description="the run's end summary: status, "
+                                           "duration, samples, steps and figures, events")
+
+
+class RunPage(BaseModel):
+    """One page of runs, newest first."""
+
+    total: int = Field(description="runs matching the filter, on all pages")
+    limit: int
+    offset: int
+    items: list[RunOut]
+
+
+class ConsoleEventOut(BaseModel):
+    id: int
+    at: str
+    kind: str = Field(description="estop, estop_reset, control_exit, control_restart")
+    message: str
+    run_id: int | None
+    data: dict[str, Any]
+
+
+class ConsoleEventPage(BaseModel):
+    total: int
+    limit: int
+    offset: int
+    items: list[ConsoleEventOut]
+
+
+class RunEventOut(BaseModel):
+    id: int
+    run_id: int
+    t_s: float
+    kind: str
+    step: int | None
+    message: str
+    data: dict[str, Any]
+
+
+class Results(BaseModel):
+    run_id: int
+    figures: list[dict[str, Any]] | None
+    stribeck_points: dict[str, Any] | None
+    stribeck_fit: dict[str, Any] | None
+    profile: dict[str, Any] | None

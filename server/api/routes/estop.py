@@ -1,0 +1,35 @@
+"""The emergency stop: always accepted, latched until an operator resets it."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api.errors import responses
+from server.api.models import EstopResult, EstopState
+from server.api.routes import ConsoleDep
+
+router = APIRouter(tags=["emergency stop"])
+
+
+@router.post("/api/estop", response_model=EstopResult, summary="Emergency stop: always accepted",
+             description="The control process aborts the active run into the safe stop (the "
+             "specimen lifted, the disk stopped) and latches; the queue is cleared (every run "
+             "not yet offered to the control process is aborted); no run can be queued or "
+             "starts until POST /api/estop/reset. A software stop is not a safety-rated stop: "
+             "the rig needs its own hardware emergency-stop chain.")
+def estop(console: ConsoleDep) -> dict:
+    return console.emergency_stop()
+
+
+@router.get("/api/estop", response_model=EstopState, summary="The emergency-stop latch")
+def estop_state(console: ConsoleDep) -> dict:
+    return console.latch_state()
+
+
+@router.post("/api/estop/reset", response_model=EstopState, responses=responses(409),
+             summary="Release the emergency-stop latch (starts nothing)",
+             description="Accepted only when the control process reports the rig in its safe "
+             "state: the stopped run's safe stop is over, the specimen lifted, the disk "
+             "stopped. 409 with the reason otherwise, or when nothing is latched.")
+def estop_reset(console: ConsoleDep) -> dict:
+    return console.reset_latch()

@@ -1,0 +1,93 @@
+"""Saved recipes: create, list (each with whether it is valid on the current rig), edit,
+delete, and validate without saving."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException
+
+from controller.recipe import Recipe, RecipeError, estimate_duration_s, validate_recipe
+from server.api.errors import json_body, responses
+from server.api.models import RecipeOut, Validation
+from server.api.openapi import request_body
+from server.api.routes import ConsoleDep, RecipeId, checked_recipe
+from server.console.supervisor import Console
+
+log = logging.getLogger("tribo.api")
+
+router = APIRouter(tags=["recipes"])
+
+BODY = request_body(Recipe, "a recipe")
+
+
+def recipe_out(r: dict[str, Any], console: Console, profile_available: bool) -> RecipeOut:
+    """A stored recipe as listed: never raises, however old or odd the stored body; one
+    the current rig refuses is `valid: false` with the reasons."""
+    errors: list[dict[str, Any]] = []
+    estimate = None
+    try:
+        recipe = validate_recipe(r["body"], console.rig, profile_available=profile_available)
+        estimate = estimate_duration_s(recipe, console.rig)
+    except RecipeError as exc:
+        errors = exc.errors
+    except Exception as exc:  # a stored record must never break the list
+        log.exception("recipe %s could not be checked", r.get("id"))
+        errors = [{"loc": [], "msg": f"could not be checked: {exc}", "type": "internal"}]
+    body = r["body"] if isinstance(r["body"], dict) else {"value": r["body"]}
+    return RecipeOut(id=r["id"], name=r["name"], recipe=body, valid=not errors,
+                     errors=errors, estimated_duration_s=estimate,
+                     created_at=r["created_at"], updated_at=r["updated_at"])
+
+
+def _get(console: Console, recipe_id: int) -> dict[str, Any]:
+    r = console.store.get_recipe(recipe_id)
+    if r is None:
+        raise HTTPException(404, f"no recipe {recipe_id}")
+    return r
+
+
+@router.get("/api/recipes", response_model=list[RecipeOut],
+            summary="Saved recipes, by name; each says whether it is valid on the current rig")
+def list_recipes(console: ConsoleDep) -> list[RecipeOut]:
+    available = console.profile_available()
+    return [recipe_out(r, console, available) for r in console.store.list_recipes()]
+
+
+@router.post("/api/recipes", response_model=RecipeOut, status_code=201,
+             openapi_extra=BODY, responses=responses(409, 413, 415, 422))
+def create_recipe(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
+    recipe = checked_recipe(console, body)
+    saved = console.store.create_recipe(recipe.name, recipe.model_dump(mode="json"))
+    return recipe_out(saved, console, console.profile_available())
+
+
+@router.post("/api/recipes/validate", response_model=Validation, openapi_extra=BODY,
+             responses=responses(413, 415, 422),
+             summary="Validate a recipe against the current rig; 422 lists every error")
+def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> Validation:
+    recipe = checked_recipe(console, body)
+    return Validation(estimated_duration_s=estimate_duration_s(recipe, console.rig))
+
+
+@router.get("/api/recipes/{recipe_id}", response_model=RecipeOut, responses=responses(404))
+def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
+    return recipe_out(_get(console, recipe_id), console, console.profile_available())
+
+
+@router.put("/api/recipes/{recipe_id}", response_model=RecipeOut, openapi_extra=BODY,
+            responses=responses(404, 409, 413, 415, 422))
+def put_recipe(console: ConsoleDep, recipe_id: RecipeId,
+               body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
+    _get(console, recipe_id)
+    recipe = checked_recipe(console, body)
+    saved = console.store.update_recipe(recipe_id, name=recipe.name,
+                                        body=recipe.model_dump(mode="json"))
+    return recipe_out(saved, console, console.profile_available())
+
+
+@router.delete("/api/recipes/{recipe_id}", status_code=204, responses=responses(404))
+def delete_recipe(console: ConsoleDep, recipe_id: RecipeId) -> None:
+    _get(console, recipe_id)
+    console.store.delete_recipe(recipe_id)

@@ -1,0 +1,106 @@
+"""Runs: queue, page through, watch, cancel, abort."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Query
+
+from controller.lifecycle import RunStatus
+from controller.recipe import Recipe
+from server.api.errors import invalid, json_body, responses
+from server.api.models import RunCreate, RunOut, RunPage
+from server.api.openapi import request_body
+from server.api.routes import ConsoleDep, RunId, checked, checked_recipe
+from server.console.supervisor import Console
+
+router = APIRouter(tags=["runs"])
+
+
+def run_out(r: dict[str, Any], console: Console) -> RunOut:
+    """A stored run as the API shows it (never raises on an odd stored snapshot)."""
+    snap = r["recipe_snapshot"] if isinstance(r["recipe_snapshot"], dict) else {}
+    steps = snap.get("steps") if isinstance(snap.get("steps"), list) else []
+    step = r.get("current_step")
+    step_type = None
+    if step is not None:
+        entry = steps[step] if 0 <= step < len(steps) else None
+        step_type = entry.get("type") if isinstance(entry, dict) else "safe_stop"
+    estimate = r.get("estimated_duration_s")
+    progress = None
+    if r["status"] == RunStatus.RUNNING:
+        sample = console.latest_sample()
+        if sample and sample["run_id"] == r["id"] and estimate:
+            progress = min(1.0, max(0.0, sample["t_s"] / estimate))
+    elif r["status"] == RunStatus.COMPLETED:
+        progress = 1.0
+    return RunOut(id=r["id"], status=r["status"], recipe_id=r["recipe_id"],
+                  recipe_name=str(snap.get("name", "")), queue_position=r["queue_position"],
+                  current_step=step, step_type=step_type, progress=progress,
+                  estimated_duration_s=estimate, seed=r["seed"], created_at=r["created_at"],
+                  started_at=r["started_at"], ended_at=r["ended_at"], reason=r["reason"],
+                  samples_lost=r.get("samples_lost"), recipe_snapshot=snap,
+                  rig_snapshot=r["rig_snapshot"], tuning_snapshot=r["tuning_snapshot"],
+                  summary=r.get("summary"))
+
+
+def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
+    run = console.store.get_run(run_id)
+    if run is None:
+        raise HTTPException(404, f"no run {run_id}")
+    return run
+
+
+@router.post("/api/runs", response_model=RunOut, status_code=201,
+             summary="Queue a run of a saved or an inline recipe",
+             description="Exactly one of recipe_id and recipe. The recipe is validated "
+             "against the current rig and copied into the run with the rig. 409 while the "
+             "emergency stop is latched.",
+             openapi_extra=request_body(RunCreate, "the run to queue"),
+             responses=responses(404, 409, 413, 415, 422))
+def create_run(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> RunOut:
+    run: RunCreate = checked(console, RunCreate, body)
+    if (run.recipe_id is None) == (run.recipe is None):
+        raise invalid([], "give exactly one of recipe_id or recipe")
+    recipe: Recipe | None = run.recipe
+    if run.recipe_id is not None:
+        saved = console.store.get_recipe(run.recipe_id)
+        if saved is None:
+            raise HTTPException(404, f"no recipe {run.recipe_id}")
+        try:
+            recipe = checked_recipe(console, saved["body"])
+        except HTTPException as exc:  # the saved recipe, refused by the current rig
+            raise HTTPException(422, [{**e, "loc": ["recipe", *e["loc"]]}
+                                      for e in exc.detail]) from None
+    return run_out(console.queue_run(recipe, run.seed, run.recipe_id), console)
+
+
+@router.get("/api/runs", response_model=RunPage, responses=responses(422),
+            summary="Runs, newest first, a page at a time")
+def list_runs(console: ConsoleDep, status: RunStatus | None = None,
+              limit: Annotated[int, Query(ge=1, le=500)] = 50,
+              offset: Annotated[int, Query(ge=0, le=2**62)] = 0) -> RunPage:
+    store = console.store
+    items = store.list_runs(status, limit=limit, offset=offset, newest_first=True)
+    return RunPage(total=store.count_runs(status), limit=limit, offset=offset,
+                   items=[run_out(r, console) for r in items])
+
+
+@router.get("/api/runs/{run_id}", response_model=RunOut, responses=responses(404, 422))
+def get_run(console: ConsoleDep, run_id: RunId) -> RunOut:
+    return run_out(get_run_or_404(console, run_id), console)
+
+
+@router.delete("/api/runs/{run_id}", response_model=RunOut, responses=responses(404, 409, 422),
+               summary="Cancel a queued run (409 once it has been offered to the loop)")
+def cancel_run(console: ConsoleDep, run_id: RunId) -> RunOut:
+    get_run_or_404(console, run_id)
+    return run_out(console.cancel(run_id), console)
+
+
+@router.post("/api/runs/{run_id}/abort", response_model=RunOut,
+             responses=responses(404, 409, 422),
+             summary="Abort the active run: safe stop, data kept (409 if not active)")
+def abort_run(console: ConsoleDep, run_id: RunId) -> RunOut:
+    get_run_or_404(console, run_id)
+    return run_out(console.abort(run_id), console)

@@ -1,0 +1,98 @@
+"""The console's state: liveness, the live rig, the tuning, the rig's configuration, the
+trace's columns, the recipe schema, the console's own events."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Depends, HTTPException, Query
+
+from controller.config import ControllerConfig, RigConfig
+from controller.recipe import Recipe
+from controller.trace import COLUMNS
+from controller.tuning import TuningInfeasibleError, stable_tuning
+from server.api.errors import json_body, responses, validated
+from server.api.models import (
+    ConsoleEventPage,
+    EstopState,
+    Health,
+    RigState,
+    TraceColumnOut,
+)
+from server.api.openapi import request_body
+from server.api.routes import ConsoleDep
+from server.console.supervisor import Console
+from server.json_ready import json_ready
+
+router = APIRouter(tags=["state"])
+
+
+def restarts(console: Console) -> dict[str, Any]:
+    return {"control_process_restarts": console.control_restarts,
+            "control_process_last_exit": console.last_control_exit}
+
+
+@router.get("/api/health", response_model=Health)
+def health(console: ConsoleDep) -> Health:
+    control = console.control
+    return Health(control_process_alive=bool(control and control.is_alive()),
+                  control_process_pid=control.pid if control else None, **restarts(console))
+
+
+@router.get("/api/rig", response_model=RigState,
+            summary="Live rig state: forces, speeds, positions, run, step, latch, timing")
+def rig_state(console: ConsoleDep) -> RigState:
+    return RigState(control_state=console.control_state,
+                    active_run_id=console.active_run_id,
+                    starting_run_id=console.starting_run_id,
+                    current_step=console.current_step,
+                    estop=EstopState(**console.latch_state()),
+                    interlock=console.interlock, sample=json_ready(console.latest_sample()),
+                    loop_timing=console.timing, rig=console.rig.model_dump(mode="json"),
+                    **restarts(console))
+
+
+@router.get("/api/tuning", summary="Tuning of the current rig (as tribo tune)",
+            responses=responses(409, 422))
+def tuning(console: ConsoleDep,
+           method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum",
+           ) -> dict[str, float]:
+    try:
+        return stable_tuning(console.rig, ControllerConfig(tuning=method)).as_dict()
+    except TuningInfeasibleError as exc:
+        raise HTTPException(409, str(exc)) from None
+
+
+@router.put("/api/rig/config", summary="Replace the simulated rig's overrides",
+            description="Same format as a rig file: each section a partial override of the "
+            "reference rig. Refused with 422 naming the field and its limit, also when the "
+            "controllers cannot be tuned on the rig; 409 while a run is active or queued, or "
+            "while the control process is being restarted. Answered once the control "
+            "process runs the new rig.",
+            openapi_extra=request_body(RigConfig, "rig overrides"),
+            responses=responses(409, 413, 415, 422))
+def put_rig(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
+    return console.set_rig(validated(RigConfig, body)).model_dump(mode="json")
+
+
+@router.get("/api/trace/columns", response_model=list[TraceColumnOut],
+            summary="The trace's columns: name, unit, printed decimals, meaning")
+def trace_columns() -> list[dict[str, Any]]:
+    return [c.as_dict() for c in COLUMNS]
+
+
+@router.get("/api/schema/recipe", summary="The recipe's JSON schema (what the editor builds "
+            "its form from)")
+def recipe_schema() -> dict[str, Any]:
+    return Recipe.model_json_schema()
+
+
+@router.get("/api/events", response_model=ConsoleEventPage,
+            summary="The console's own events, newest first: emergency stops and their "
+            "resets, control processes that exited and were replaced",
+            responses=responses(422))
+def console_events(console: ConsoleDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+                   offset: Annotated[int, Query(ge=0, le=2**62)] = 0) -> dict[str, Any]:
+    store = console.store
+    return {"total": store.count_console_events(), "limit": limit, "offset": offset,
+            "items": store.list_console_events(limit=limit, offset=offset)}

@@ -1,0 +1,584 @@
+"""The console's supervisor: one owner for the queue, a faithful record of what ran.
+
+Who decides what (controller.lifecycle): the console decides what happens before a run
+reaches the control process (queued, cancelled, cleared) and which queued run is offered
+next; the control process decides whether it starts it, how it ends, and whether the
+emergency-stop latch holds. The console records what the control process reports, in the
+order it reports it, and never marks a run that the control process may already be
+running: a run it has offered (`starting_run_id`) is left to the control process's answer.
+
+One thread (`_loop`) takes the control process's messages as they come (a reply is acted
+on within milliseconds), records the ring through the `Recorder`, and offers the next
+queued run whenever the rig is idle and the latch released. The API's threads call the
+command methods; a lock guards the in-memory state they share with it.
+
+Emergency stop: the command goes to the control process first, whatever else is going on;
+then the console latches (no run is offered, none can be queued), and clears every queued
+run it has not offered, in one statement. The latch is released only by a reset that the
+control process accepts (rig in its safe state); the reset starts nothing.
+
+A control process that exits unasked (its heartbeat was lost, it crashed or was killed) has
+left the rig in its safe state or died with it: at once, the run it had is ended (failed
+if it sent no end) and the runs queued then are cleared; a new control process is started
+on the same ring (at most once per RESTART_BACKOFF_S), latched if the console was.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any
+
+from controller.config import RigConfig
+from controller.lifecycle import EngineState, RunStatus
+from controller.recipe import Recipe, estimate_duration_s, load_rig
+from controller.trace import TRACE_COLUMNS
+from server.console.cpus import leave_control_cpu, thread_cpus
+from server.console.recorder import Recorder
+from server.control.commands import Abort, EmergencyStop, ResetLatch, SetRig, StartRun
+from server.control.loop import EMERGENCY_STOP
+from server.control.messages import (
+    Exiting,
+    Message,
+    RefusalCause,
+    Refused,
+    Reply,
+    RunEnded,
+    RunEvent,
+    RunStarted,
+    StateChanged,
+    Timing,
+)
+from server.control.process import ControlProcess
+from server.control.ring import IDLE_RUN_ID, SampleRing
+from server.storage import InvalidTransition, Store
+
+log = logging.getLogger("tribo.console")
+
+TICK_S = 0.02  # the supervisor looks at least this often
+MIN_TICK_S = 0.002  # and at most this often (a busy fast run sends many messages)
+RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
+REPLY_TIMEOUT_S = 5.0  # how long a caller waits for the control process's answer
+QUEUE_CLEARED = "queue cleared by the emergency stop"
+
+
+class ConflictError(RuntimeError):
+    """The request conflicts with the console's state (HTTP 409)."""
+
+
+def rig_key(rig: RigConfig) -> str:
+    """Which rig a disk profile belongs to: a hash of its full configuration."""
+    text = json.dumps(rig.model_dump(mode="json"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
+
+
+@dataclass(frozen=True)
+class Latch:
+    """The emergency-stop latch as the console knows it."""
+
+    reason: str
+    since: str
+    run_id: int | None  # the run that was active or being started when it latched
+
+
+class _Request:
+    """A command waiting for the control process's `Reply` or `Refused`."""
+
+    def __init__(self, request_id: int, payload: Any = None) -> None:
+        self.id = request_id
+        self.payload = payload
+        self.answer: Reply | Refused | None = None
+        self._done = threading.Event()
+
+    def resolve(self, answer: Reply | Refused | None) -> None:
+        self.answer = answer
+        self._done.set()
+
+    def wait(self, timeout_s: float) -> Reply | Refused | None:
+        self._done.wait(timeout_s)
+        return self.answer
+
+
+class Console:
+    """Owns the control process and the ring; the web layer calls these methods."""
+
+    def __init__(self, store: Store, rig: RigConfig, pace: str | float = "realtime") -> None:
+        self.store = store
+        self.rig = rig
+        self.pace = pace
+        self.ring: SampleRing | None = None
+        self.control: ControlProcess | None = None
+        self.recorder: Recorder | None = None
+        self.active_run_id: int | None = None
+        self.starting_run_id: int | None = None  # offered to the control process, no answer yet
+        self.current_step: int | None = None
+        self.control_state = EngineState.IDLE
+        self.safe = False  # the control process says the rig is in its safe state
+        self.latch: Latch | None = None
+        self.interlock: str | None = None
+        self.timing: dict[str, Any] = {}
+        self.version = 0  # bumps on every change a live client shows
+        self.control_restarts = 0
+        self.last_control_exit: dict[str, Any] | None = None  # reason, exitcode, at
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._requests: dict[int, _Request] = {}
+        self._rig_request: _Request | None = None
+        self._exit_reason: str | None = None  # the control process's last word
+        self._last_restart = -math.inf
+        self._exit_handled: ControlProcess | None = None  # whose exit was booked
+        self._cpus: set[int] | None = None  # the process's CPUs before leaving CONTROL_CPU
+
+    # --- life cycle ---------------------------------------------------------------------
+    def start(self) -> None:
+        interrupted = self.store.mark_unfinished_interrupted()
+        if interrupted:
+            log.warning("runs %s were unfinished at start-up: marked interrupted", interrupted)
+        self.ring = SampleRing()
+        self.recorder = Recorder(self.ring, self.store)
+        self.control = self._spawn_control()
+        if not self._wait_ready(self.control):
+            raise RuntimeError("the control process did not come up within 60 s")
+        self._cpus = leave_control_cpu()
+        self._thread = threading.Thread(target=self._loop, name="tribo-supervisor", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:  # a restart in progress gives up within 0.5 s
+            self._thread.join(timeout=15)
+        if self.control is not None:
+            self.control.stop()
+        if self.ring is not None:
+            self.ring.close()
+            self.ring.unlink()
+
+    # --- what the API reads --------------------------------------------------------------
+    @property
+    def latched(self) -> bool:
+        return self.latch is not None
+
+    def latch_state(self) -> dict[str, Any]:
+        """The emergency-stop latch: whether it holds, why, since when, whether a reset
+        would be accepted now (the rig in its safe state)."""
+        with self._lock:
+            latch = self.latch
+            return {"latched": latch is not None,
+                    "reason": latch.reason if latch else None,
+                    "since": latch.since if latch else None,
+                    "run_id": latch.run_id if latch else None,
+                    "resettable": latch is not None and self.safe}
+
+    def latest_sample(self) -> dict[str, Any] | None:
+        """The newest ring row: seq and run_id as integers (run_id None while idle)."""
+        row = self.ring.latest() if self.ring is not None else None
+        if row is None:
+            return None
+        values = row.tolist()
+        run_id = int(values[1])
+        sample: dict[str, Any] = {"seq": int(values[0]),
+                                  "run_id": None if run_id == IDLE_RUN_ID else run_id}
+        sample.update(zip(TRACE_COLUMNS, values[2:], strict=True))
+        sample["step"] = int(sample["step"])
+        return sample
+
+    def profile_available(self) -> bool:
+        return self.store.latest_profile(rig_key(self.rig)) is not None
+
+    # --- commands -----------------------------------------------------------------------
+    def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None) -> dict[str, Any]:
+        """Put a validated recipe at the back of the queue (409 while latched)."""
+        with self._lock:
+            if self.latch is not None:
+                raise ConflictError(f"the {self.latch.reason} is latched: reset it "
+                                    "(POST /api/estop/reset) before queueing runs")
+            if self._rig_request is not None:
+                raise ConflictError("the rig is being changed: queue the run once it is done")
+            rig = self.rig
+            run = self.store.create_run(recipe.model_dump(mode="json"),
+                                        rig.model_dump(mode="json"), seed, recipe_id,
+                                        estimated_duration_s=estimate_duration_s(recipe, rig))
+            self.version += 1
+            return run
+
+    def cancel(self, run_id: int) -> dict[str, Any]:
+        with self._lock:
+            run = self.store.get_run(run_id)
+            if run is None:
+                raise KeyError(run_id)
+            if run["status"] != RunStatus.QUEUED:
+                raise ConflictError(f"run {run_id} is {run['status']}, only a queued run can "
+                                    "be cancelled")
+            if run_id == self.starting_run_id:
+                raise ConflictError(f"run {run_id} is being started: abort it instead")
+            self.version += 1
+            return self.store.set_status(run_id, RunStatus.ABORTED,
+                                         reason="cancelled before it started")
+
+    def abort(self, run_id: int) -> dict[str, Any]:
+        """Ask the control process to abort `run_id` (active, or being started)."""
+        with self._lock:
+            run = self.store.get_run(run_id)
+            if run is None:
+                raise KeyError(run_id)
+            if run_id not in (self.active_run_id, self.starting_run_id):
+                raise ConflictError(f"run {run_id} is {run['status']}, not the active run")
+            try:
+                self.control.send(Abort(run_id, "aborted by the operator"))
+            except RuntimeError:
+                raise ConflictError("the control process has exited: the run is being "
+                                    "ended") from None
+            return run
+
+    def emergency_stop(self) -> dict[str, Any]:
+        """Always accepted: the control process stops first; then the console latches and
+        clears the runs it has not offered. Returns what was stopped and cleared."""
+        try:
+            self.control.send(EmergencyStop())
+        except RuntimeError:  # exited: the new process starts latched
+            log.warning("emergency stop: the control process is not running")
+        with self._lock:
+            stopping = self.active_run_id if self.active_run_id is not None else (
+                self.starting_run_id)
+            if self.latch is None:
+                self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
+            keep = self.starting_run_id
+            self.version += 1
+        cleared = self.store.clear_queue(QUEUE_CLEARED, keep=keep)
+        self.store.add_console_event(
+            "estop", "emergency stop: " + (f"run {stopping} stopped" if stopping is not None
+                                           else "no run was active")
+            + (f", {len(cleared)} queued runs cleared" if cleared else ""),
+            run_id=stopping, data={"cleared_runs": len(cleared)})
+        return {"accepted": True, "latched": True, "stopping_run_id": stopping,
+                "cleared_runs": cleared}
+
+    def reset_latch(self) -> dict[str, Any]:
+        """Release the latch if the control process agrees (the rig in its safe state);
+        409 with its reason otherwise. Starts nothing."""
+        with self._lock:
+            if self.latch is None:
+                raise ConflictError("the emergency stop is not latched")
+            request = self._send_request(lambda rid: ResetLatch(rid))
+        answer = request.wait(REPLY_TIMEOUT_S)
+        self._check_answer(request, answer)
+        self.store.add_console_event("estop_reset", "emergency stop reset by the operator")
+        return self.latch_state()
+
+    def set_rig(self, rig: RigConfig) -> RigConfig:
+        """Replace the rig (validated, tuning included) once the control process took it."""
+        with self._lock:
+            if self.active_run_id is not None or self.starting_run_id is not None:
+                run = self.active_run_id or self.starting_run_id
+                raise ConflictError(f"run {run} is active: the rig can only be changed while "
+                                    "idle")
+            if self._rig_request is not None:
+                raise ConflictError("another rig change is in progress")
+            if self.store.count_runs(RunStatus.QUEUED):
+                raise ConflictError("runs are queued for the current rig: cancel them first")
+            request = self._send_request(lambda rid: SetRig(rig.model_dump(mode="json"), rid),
+                                         payload=rig)
+            self._rig_request = request
+        try:
+            answer = request.wait(REPLY_TIMEOUT_S)
+        finally:
+            with self._lock:
+                self._rig_request = None
+        self._check_answer(request, answer)
+        return rig
+
+    def _send_request(self, make, payload: Any = None) -> _Request:
+        """Send a command that is answered; with the lock held."""
+        control = self.control
+        request = _Request(control.next_request_id(), payload)
+        self._requests[request.id] = request
+        try:
+            control.send(make(request.id))
+        except RuntimeError:
+            del self._requests[request.id]
+            raise ConflictError("the control process is not running (it is being "
+                                "restarted): try again in a few seconds") from None
+        return request
+
+    def _check_answer(self, request: _Request, answer: Reply | Refused | None) -> None:
+        with self._lock:
+            self._requests.pop(request.id, None)
+        if answer is None:
+            raise ConflictError("the control process did not answer (it may be restarting): "
+                                "try again in a few seconds")
+        if isinstance(answer, Refused):
+            raise ConflictError(answer.message)
+
+    # --- the supervisor thread ----------------------------------------------------------
+    def _loop(self) -> None:
+        last = 0.0
+        while not self._stop.is_set():
+            try:
+                self.control.wait_readable(TICK_S)
+                wait = MIN_TICK_S - (time.monotonic() - last)
+                if wait > 0:
+                    time.sleep(wait)
+                last = time.monotonic()
+                self.tick()
+                if not self.control.is_alive() and not self._stop.is_set():
+                    self.restart_control()
+            except Exception:  # keep supervising: a failed tick must not stop recording
+                log.exception("supervisor tick failed")
+                time.sleep(TICK_S)
+
+    def tick(self) -> None:
+        """Take the control process's messages, record the ring, offer the next run."""
+        self._take_messages(self.control)
+        with self._lock:
+            self._start_next()
+
+    def _take_messages(self, control: ControlProcess) -> None:
+        """Record the ring, then act on `control`'s messages: a run's rows are in the ring
+        before the messages that follow them. One message that fails is logged, the rest
+        are still taken."""
+        messages = control.poll_messages()
+        self.recorder.drain()
+        for msg in messages:
+            with self._lock:
+                try:
+                    self._handle(msg)
+                except Exception:
+                    log.exception("control process message %s", type(msg).__name__)
+
+    def _start_next(self) -> None:
+        if (self.latch is not None or self.active_run_id is not None
+                or self.starting_run_id is not None or self._rig_request is not None
+                or not self.control.is_alive()):
+            return
+        run = self.store.next_queued_run()
+        if run is None:
+            return
+        recipe = run["recipe_snapshot"]
+        profile = None
+        if recipe.get("controller", {}).get("feedforward"):
+            stored = self.store.latest_profile(rig_key(load_rig(run["rig_snapshot"])))
+            profile = stored["body"] if stored else None
+        try:
+            self.control.send(StartRun(run["id"], recipe, run["rig_snapshot"], run["seed"],
+                                       profile))
+        except RuntimeError:  # it has just exited: the run stays queued for the next one
+            return
+        self.starting_run_id = run["id"]
+        self.recorder.begin(run["id"])
+
+    # --- messages -----------------------------------------------------------------------
+    def _handle(self, msg: Message) -> None:
+        match msg:
+            case Timing():
+                self.timing = dataclasses.asdict(msg)
+            case StateChanged():
+                self._state_changed(msg)
+            case RunStarted():
+                self._run_started(msg)
+            case RunEvent():
+                self._run_event(msg)
+            case RunEnded():
+                self._run_ended(msg)
+            case Refused():
+                self._refused(msg)
+            case Reply():
+                self._replied(msg)
+            case Exiting():
+                self._exit_reason = msg.reason
+            case _:
+                log.warning("unknown control process message %r", msg)
+
+    def _state_changed(self, msg: StateChanged) -> None:
+        self.control_state = msg.state
+        self.safe = msg.safe
+        if msg.latch is not None and self.latch is None:  # latched by the loop itself
+            self.latch = Latch(msg.latch, _now(), msg.run_id)
+        self.version += 1
+
+    def _run_started(self, msg: RunStarted) -> None:
+        if msg.run_id != self.starting_run_id:
+            log.error("the control process started run %s, offered was %s", msg.run_id,
+                      self.starting_run_id)
+        self.starting_run_id = None
+        self.active_run_id = msg.run_id
+        self.current_step = 0
+        self.recorder.begin(msg.run_id)
+        self.version += 1
+        self.store.set_status(msg.run_id, RunStatus.RUNNING, tuning_snapshot=msg.tuning)
+
+    def _run_event(self, msg: RunEvent) -> None:
+        if msg.kind == "step_started":
+            self.current_step = msg.step
+            self.version += 1
+            self.store.update_run(msg.run_id, current_step=msg.step)
+        elif msg.kind == "limit":
+            self.interlock = msg.message
+            self.version += 1
+        self.store.add_events(msg.run_id, [msg.as_dict()])
+
+    def _run_ended(self, msg: RunEnded) -> None:
+        run_id = msg.run_id
+        summary = msg.summary
+        samples = summary.get("samples")
+        lost = self.recorder.end(run_id, samples)
+        figures = [{"index": s["index"], "type": s["type"], "start_s": s["start_s"],
+                    "end_s": s["end_s"], "figures": s["figures"], "error": s.get("error")}
+                   for s in summary.get("steps", [])]
+        points = fit = None
+        if msg.stribeck:
+            points = {k: msg.stribeck[k] for k in ("sliding_speed_m_s", "friction_coefficient")}
+            fit = msg.stribeck.get("fit")
+        self.store.set_results(run_id, figures, points, fit, msg.profile)
+        if msg.profile:
+            rig = load_rig(self.store.get_run(run_id)["rig_snapshot"])
+            self.store.save_profile(rig_key(rig), run_id, msg.profile)
+        if lost:
+            text = f"{lost} of {samples} samples were not stored (the recorder fell behind)"
+            log.error("run %d: %s", run_id, text)
+            self.store.add_events(run_id, [{"t_s": summary.get("duration_s") or 0.0,
+                                            "kind": "samples_lost", "step": None,
+                                            "message": text, "data": {"samples_lost": lost}}])
+        self.store.set_status(run_id, msg.status, reason=msg.reason, summary=summary,
+                              current_step=None, samples_lost=lost)
+        self._idle()
+
+    def _refused(self, msg: Refused) -> None:
+        log.warning("control process refused %s: %s", msg.command, msg.message)
+        if msg.request_id is not None:
+            request = self._requests.pop(msg.request_id, None)
+            if request is not None:
+                request.resolve(msg)
+            return
+        if msg.command != "StartRun":
+            return
+        run_id = msg.run_id if msg.run_id is not None else self.starting_run_id
+        if run_id == self.starting_run_id:
+            self.starting_run_id = None
+        self.version += 1
+        if run_id is None or msg.cause is RefusalCause.BUSY:
+            return  # still queued: offered again at the next tick
+        if msg.cause is RefusalCause.LATCHED:
+            self.store.set_status(run_id, RunStatus.ABORTED, reason=msg.message)
+        else:
+            self.store.set_status(run_id, RunStatus.FAILED, reason=msg.message)
+
+    def _replied(self, msg: Reply) -> None:
+        request = self._requests.pop(msg.request_id, None)
+        if msg.command == "ResetLatch":
+            self.latch = None
+            self.version += 1
+        elif msg.command == "SetRig" and request is not None:
+            self.rig = request.payload
+            self.version += 1
+        if request is not None:
+            request.resolve(msg)
+
+    def _idle(self) -> None:
+        """No run active or starting any more."""
+        self.active_run_id = None
+        self.starting_run_id = None
+        self.current_step = None
+        self.version += 1
+
+    # --- a control process that exited -----------------------------------------------
+    def restart_control(self) -> bool:
+        """Replace a control process that has exited (see the module docstring): its exit
+        is booked at once, a new one is spawned at most once per RESTART_BACKOFF_S. Returns
+        whether a new one runs."""
+        old = self.control
+        if self._exit_handled is not old:
+            self._exit_handled = old
+            self._book_exit(old)
+        now = time.monotonic()
+        if now - self._last_restart < RESTART_BACKOFF_S:
+            return False
+        self._last_restart = now
+        old.stop(timeout=1.0)  # reaped, pipes closed
+        new = self._spawn_control()
+        ready = self._wait_ready(new)
+        with self._lock:
+            if not ready or self._stop.is_set():
+                new.stop(timeout=1.0)  # dead: the loop tries again after the back-off
+                if not self._stop.is_set():
+                    log.error("the new control process did not come up: trying again")
+                return False
+            self.control = new
+            self.control_restarts += 1
+            self.version += 1
+            if self.latch is not None and new.latch is None:  # latched while it started
+                new.send(EmergencyStop())
+        self.store.add_console_event("control_restart", f"control process restarted (pid "
+                                     f"{new.pid})", data={"restarts": self.control_restarts})
+        return True
+
+    def _book_exit(self, old: ControlProcess) -> None:
+        """End what the exited process left: its run (failed, unless it ended it itself),
+        the run it was offered (failed if it has rows, else cleared), the queue (cleared),
+        the requests waiting for an answer, the live state."""
+        self._take_messages(old)  # its last words: run_ended, exiting
+        with self._lock:
+            code = old.exitcode
+            reason = self._exit_reason or (f"killed by signal {-code}" if code is not None
+                                           and code < 0 else f"exit code {code}")
+            self.last_control_exit = {"reason": reason, "exitcode": code, "at": _now()}
+            self._exit_reason = None
+            log.error("the control process exited (%s): restarting it", reason)
+            ended = f"the control process exited during the run ({reason})"
+            if self.active_run_id is not None:  # it died without ending the run
+                self._end_lost_run(self.active_run_id, ended)
+            elif self.starting_run_id is not None:
+                run_id = self.starting_run_id
+                if self.recorder.rows_seen:  # it ran: its rows are in the ring
+                    self.store.set_status(run_id, RunStatus.RUNNING)
+                    self._end_lost_run(run_id, ended)
+                else:
+                    self.store.set_status(run_id, RunStatus.ABORTED, reason="not started: "
+                                          f"the control process exited ({reason})")
+            for request in self._requests.values():
+                request.resolve(None)
+            self._requests.clear()
+            self.control_state = EngineState.IDLE
+            self.safe = False
+            self.timing = {}
+            self.interlock = None
+            self._idle()
+        cleared = self.store.clear_queue(f"queue cleared: the control process exited ({reason})")
+        self.store.add_console_event("control_exit", f"the control process exited ({reason})",
+                                     data={"exitcode": code, "cleared_runs": len(cleared)})
+
+    def _end_lost_run(self, run_id: int, reason: str) -> None:
+        lost = self.recorder.end(run_id, None)
+        try:
+            self.store.set_status(run_id, RunStatus.FAILED, current_step=None, reason=reason,
+                                  samples_lost=lost)
+        except InvalidTransition:
+            log.exception("run %d could not be ended", run_id)
+
+    def _spawn_control(self) -> ControlProcess:
+        """A control process on the ring, spawned on the CPUs the server had before it left
+        CONTROL_CPU (a child inherits the spawning thread's), so it can claim that CPU."""
+        control = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace,
+                                 latch=self.latch.reason if self.latch else None)
+        with thread_cpus(self._cpus):
+            control.start()
+        return control
+
+    def _wait_ready(self, control: ControlProcess, timeout_s: float = 60.0) -> bool:
+        """Whether `control` runs its loop within `timeout_s`; gives up at a stop."""
+        deadline = time.monotonic() + timeout_s
+        while control.is_alive() and not self._stop.is_set() and time.monotonic() < deadline:
+            if control.wait_ready(timeout=0.5):
+                return True
+        return False

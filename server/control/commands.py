@@ -1,0 +1,69 @@
+"""What the server asks of the control process: small frozen dataclasses, pickled over a
+`multiprocessing.Pipe`, handled in the order sent, between two periods.
+
+A command with a `request_id` is answered by exactly one `Reply` or `Refused` carrying the
+same id, so a caller can wait for the control process's own verdict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class StartRun:
+    """Run `recipe` (a recipe dict) on `rig` (a rig dict) with noise `seed`; `profile` is a
+    stored disk profile (`DiskProfile.as_dict()`) or None. Answered by `RunStarted` or by
+    `Refused` (busy: another run is active; latched: the emergency stop is latched;
+    invalid: the recipe, rig or profile was refused)."""
+
+    run_id: int
+    recipe: dict
+    rig: dict
+    seed: int
+    profile: dict | None = None
+
+
+@dataclass(frozen=True)
+class Abort:
+    """Abort the active run (run_id None: whichever is active) into the safe stop."""
+
+    run_id: int | None
+    reason: str = "aborted by the operator"
+
+
+@dataclass(frozen=True)
+class EmergencyStop:
+    """Abort the active run at once (status aborted, reason "emergency stop") and latch:
+    no run starts until `ResetLatch` succeeds."""
+
+
+@dataclass(frozen=True)
+class ResetLatch:
+    """Release the emergency-stop latch; refused until the run's safe stop is over, the
+    specimen is lifted and the disk stopped. Answered by `Reply` or `Refused`."""
+
+    request_id: int
+
+
+@dataclass(frozen=True)
+class SetRig:
+    """Replace the idle rig (refused while a run is active). Answered by `Reply` or
+    `Refused`."""
+
+    rig: dict
+    request_id: int
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """The server is alive (any command counts as one)."""
+
+
+@dataclass(frozen=True)
+class Shutdown:
+    """Bring the rig to its safe state and exit."""
+
+
+Command = StartRun | Abort | EmergencyStop | ResetLatch | SetRig | Heartbeat | Shutdown
+COMMANDS = (StartRun, Abort, EmergencyStop, ResetLatch, SetRig, Heartbeat, Shutdown)

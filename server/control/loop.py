@@ -1,0 +1,465 @@
+"""The control process's side: `Engine.step()` every period, paced against absolute
+deadlines, rows into the shared-memory ring, messages back to the server.
+
+Each period: wait for the deadline, `engine.step()`, write the row to the ring, forward new
+engine events, notice a run's end, then take the commands that came (so a command's work,
+e.g. building the engine of a new run, uses the slack of the period it arrived in rather
+than delaying a step), flush the outgoing messages and keep the period statistics.
+
+The loop owns the emergency-stop latch: `EmergencyStop` aborts the active run and latches;
+while latched no run starts; `ResetLatch` releases it only once the rig is in its safe
+state (the run's safe stop over, the specimen lifted, the disk stopped).
+
+Watchdog: when no command (heartbeats included) arrived for HEARTBEAT_TIMEOUT_S (3 s: a
+server that is alive but starved, e.g. by a browser on a 2-core machine, must not stop a
+run), the command pipe hit end-of-file or the parent pid changed (a dead server: noticed
+within ~0.1 s), the loop aborts the active run (failed, "server heartbeat lost"), steps
+unpaced until the engine is idle (specimen lifted, disk stopped), sends what it can and
+exits. `Shutdown` and SIGTERM do the same with status aborted. SIGINT is ignored: the
+parent decides.
+
+Pace: real time (period T, the rig's sampling period) or a factor f (period T / f), both
+with SCHED_FIFO and CPU 1 where allowed, never waiting for anything but the deadline;
+"fast" steps unpaced while a run is active (and waits only for the recorder, when the
+ring is full: nothing real moves) and idles at real time between runs (an idle rig has
+nothing to hurry, and a flat-out idle loop would burn a core and flood the ring).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import math
+import os
+import select
+import signal
+import sys
+import time
+import traceback
+from multiprocessing.connection import Connection
+
+import numpy as np
+
+from controller.engine import Engine
+from controller.feedforward import DiskProfile
+from controller.lifecycle import EngineState, RunStatus
+from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from server.control.commands import (
+    Abort,
+    EmergencyStop,
+    Heartbeat,
+    ResetLatch,
+    SetRig,
+    Shutdown,
+    StartRun,
+)
+from server.control.framing import Outbox
+from server.control.messages import (
+    Exiting,
+    Message,
+    RefusalCause,
+    Refused,
+    Reply,
+    RunEnded,
+    RunEvent,
+    RunStarted,
+    StateChanged,
+    Timing,
+)
+from server.control.pace import parse_pace
+from server.control.ring import IDLE_RUN_ID, RING_COLUMNS, SampleRing
+from server.json_ready import json_ready
+
+HEARTBEAT_TIMEOUT_S = 3.0  # a hung (alive) server; a dead one is seen at once (pipe EOF)
+HEARTBEAT_LOST = "server heartbeat lost"
+EMERGENCY_STOP = "emergency stop"
+SPIN_NS = 300_000  # sleep until this long before the deadline, then spin
+STATS_WINDOW = 5000  # periods in the rolling statistics (10 s at 500 Hz)
+TIMING_INTERVAL_NS = 1_000_000_000
+CATCH_UP_PERIODS = 50  # further behind than this: re-anchor the deadlines (counted)
+MAX_COMMANDS_PER_PERIOD = 32
+RECORDER_WAIT_S = 0.0005  # fast pace, ring full: how long to wait before looking again
+SAFE_STOP_GUARD_S = 300.0  # simulated seconds the final safe stop may take at most
+EXIT_FLUSH_S = 0.5  # how long an exiting child tries to hand over its last messages
+FIFO_PRIORITY = 10
+CONTROL_CPU = 1
+
+
+class PeriodStats:
+    """Rolling window of period lengths (ms)."""
+
+    def __init__(self, window: int = STATS_WINDOW) -> None:
+        self.values = np.zeros(window)
+        self.window = window
+        self.n = 0
+
+    def add(self, ms: float) -> None:
+        self.values[self.n % self.window] = ms
+        self.n += 1
+
+    def figures(self) -> tuple[float, float, float]:
+        v = self.values[:min(self.n, self.window)]
+        if v.size == 0:
+            return (math.nan, math.nan, math.nan)
+        p50, p99 = np.percentile(v, (50.0, 99.0))
+        return float(p50), float(p99), float(v.max())
+
+
+def realtime_setup(paced: bool) -> tuple[bool, int | None]:
+    """SCHED_FIFO and a CPU of its own where allowed (paced loops only): (fifo, cpu)."""
+    if not paced:
+        return False, None
+    cpu = None
+    try:
+        if CONTROL_CPU in os.sched_getaffinity(0) and (os.cpu_count() or 1) > 1:
+            os.sched_setaffinity(0, {CONTROL_CPU})
+            cpu = CONTROL_CPU
+    except (AttributeError, OSError):
+        pass
+    fifo = False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+        fifo = os.sched_getscheduler(0) == os.SCHED_FIFO
+    except (AttributeError, OSError):
+        pass
+    return fifo, cpu
+
+
+def _ms(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+class ControlLoop:
+    """The child's state: the engine, the run it executes, the latch, the statistics."""
+
+    def __init__(self, ring_name: str, rig: dict | None, pace: str | float, seed_base: int,
+                 cmd_conn: Connection, msg_conn: Connection, parent_pid: int,
+                 latch: str | None = None) -> None:
+        self.factor = parse_pace(pace)
+        self.pace = str(pace)
+        self.seed_base = seed_base
+        self.cmd = cmd_conn
+        self._cmd_poller = select.poll()
+        self._cmd_poller.register(cmd_conn.fileno(), select.POLLIN | select.POLLHUP)
+        self.out = Outbox(msg_conn.fileno())
+        self._msg_conn = msg_conn  # keeps the fd open
+        self.parent_pid = parent_pid
+        self.ring = SampleRing.attach(ring_name)
+        if self.ring.width != len(RING_COLUMNS):
+            raise ValueError(f"ring {ring_name!r} has {self.ring.width} columns, the trace "
+                             f"needs {len(RING_COLUMNS)}")
+        self.engine = Engine(load_rig(rig), seed=seed_base)
+        self.run_id: int | None = None
+        self.latch = latch
+        self._row_run_id = float(IDLE_RUN_ID)
+        self._events_sent = 0
+        self._state_key: tuple | None = None
+        self.exit_request: tuple[str, RunStatus] | None = None
+        self.last_command_ns = time.perf_counter_ns()
+        self.periods = 0
+        self.missed = 0
+        self.skipped = 0
+        self.waited = 0
+        self.stats = PeriodStats()
+        self.work = PeriodStats()
+        self.fifo = False
+        self.cpu: int | None = None
+        self._last_timing_ns = 0
+
+    # --- messages ----------------------------------------------------------------------
+    def _send(self, msg: Message) -> None:
+        self.out.put(msg)
+
+    def _refuse(self, cmd: object, cause: RefusalCause, message: str, **extra) -> None:
+        self._send(Refused(command=type(cmd).__name__, cause=cause, message=message,
+                           request_id=getattr(cmd, "request_id", None), **extra))
+
+    def _forward_events(self) -> None:
+        events = self.engine.events
+        if len(events) > self._events_sent and self.run_id is not None:
+            for e in events[self._events_sent:]:
+                self._send(RunEvent(self.run_id, e.t_s, e.kind, e.step, e.message,
+                                    json_ready(e.data)))
+        self._events_sent = len(events)
+
+    def _publish_state(self) -> None:
+        engine = self.engine
+        state = engine.state
+        idle = state is EngineState.IDLE
+        key = (state, self.run_id, None if idle else engine.step_index, self.latch,
+               idle and engine.unsafe_reason() is None)
+        if key != self._state_key:
+            self._state_key = key
+            self._send(StateChanged(*key))
+
+    def _send_timing(self) -> None:
+        p50, p99, mx = self.stats.figures()
+        _, work_p99, work_max = self.work.figures()
+        self.out.put(Timing(
+            p50_ms=_ms(p50), p99_ms=_ms(p99), max_ms=_ms(mx), work_p99_ms=_ms(work_p99),
+            work_max_ms=_ms(work_max), window=min(self.stats.n, self.stats.window),
+            periods=self.periods, missed=self.missed, skipped=self.skipped,
+            waited=self.waited, fifo=self.fifo, cpu=self.cpu, pace=self.pace,
+            dropped_messages=self.out.dropped), droppable=True)
+
+    # --- the period --------------------------------------------------------------------
+    def _period(self) -> None:
+        engine = self.engine
+        row = engine.step()
+        self.ring.write((self._row_run_id, *row))
+        self.periods += 1
+        if self.run_id is not None:
+            self._forward_events()
+            if engine.state is EngineState.IDLE:
+                self._end_run()
+        self._publish_state()
+
+    def _end_run(self) -> None:
+        engine = self.engine
+        ctx = engine.ctx
+        self._send(RunEnded(
+            run_id=self.run_id, status=engine.status, reason=engine.reason,
+            summary=json_ready(engine.summary()),
+            profile=json_ready(ctx.profile.as_dict()) if ctx.profile is not None else None,
+            stribeck=json_ready(ctx.stribeck[-1].as_dict()) if ctx.stribeck else None,
+            truth=json_ready(dataclasses.asdict(engine.plant.truth())),
+        ))
+        self.run_id = None
+        self._row_run_id = float(IDLE_RUN_ID)
+
+    # --- commands ----------------------------------------------------------------------
+    def _poll_commands(self) -> None:
+        cmd_conn = self.cmd
+        for _ in range(MAX_COMMANDS_PER_PERIOD):
+            if not self._cmd_poller.poll(0):  # 1 us; Connection.poll builds a selector
+                return
+            try:
+                cmd = cmd_conn.recv()
+            except (EOFError, OSError):
+                self._lost()
+                return
+            self.last_command_ns = time.perf_counter_ns()
+            try:
+                self._handle(cmd)
+            except Exception as exc:  # a bad command must not stop the loop
+                self._refuse(cmd, RefusalCause.FAILED, f"{type(cmd).__name__} failed: {exc}",
+                             run_id=getattr(cmd, "run_id", None))
+            self._publish_state()
+
+    def _handle(self, cmd: object) -> None:
+        if isinstance(cmd, Heartbeat):
+            return
+        if isinstance(cmd, StartRun):
+            self._start_run(cmd)
+        elif isinstance(cmd, Abort):
+            if self.run_id is None:
+                self._refuse(cmd, RefusalCause.INVALID, "no active run to abort",
+                             run_id=cmd.run_id)
+            elif cmd.run_id is not None and cmd.run_id != self.run_id:
+                self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} is not the "
+                             f"active run ({self.run_id})", run_id=cmd.run_id)
+            else:
+                self.engine.abort(cmd.reason or "aborted by the operator")
+                self._forward_events()
+        elif isinstance(cmd, EmergencyStop):
+            self.latch = EMERGENCY_STOP
+            if self.run_id is not None:
+                self.engine.abort(EMERGENCY_STOP)
+                self._forward_events()
+        elif isinstance(cmd, ResetLatch):
+            self._reset_latch(cmd)
+        elif isinstance(cmd, SetRig):
+            self._set_rig(cmd)
+        elif isinstance(cmd, Shutdown):
+            self.exit_request = ("control process shut down", RunStatus.ABORTED)
+        else:
+            self._refuse(cmd, RefusalCause.INVALID, f"unknown command {type(cmd).__name__}")
+
+    def _reset_latch(self, cmd: ResetLatch) -> None:
+        if self.latch is None:
+            self._refuse(cmd, RefusalCause.INVALID, "the emergency stop is not latched")
+            return
+        unsafe = self.engine.unsafe_reason()
+        if unsafe is not None:
+            self._refuse(cmd, RefusalCause.UNSAFE, f"not reset: {unsafe}")
+            return
+        self.latch = None
+        self._send(Reply("ResetLatch", cmd.request_id))
+
+    def _set_rig(self, cmd: SetRig) -> None:
+        if self.run_id is not None or self.engine.state is not EngineState.IDLE:
+            self._refuse(cmd, RefusalCause.BUSY, f"the rig cannot change while run "
+                         f"{self.run_id} is {self.engine.state}")
+            return
+        try:
+            rig = load_rig(cmd.rig)
+        except RigConfigError as exc:
+            self._refuse(cmd, RefusalCause.INVALID, f"rig refused: {exc}", errors=exc.errors)
+            return
+        self.engine = Engine(rig, seed=self.seed_base)
+        self._events_sent = len(self.engine.events)
+        self._send(Reply("SetRig", cmd.request_id))
+
+    def _start_run(self, cmd: StartRun) -> None:
+        if self.latch is not None:
+            self._refuse(cmd, RefusalCause.LATCHED, f"run {cmd.run_id} not started: the "
+                         f"{self.latch} is latched", run_id=cmd.run_id)
+            return
+        if self.run_id is not None or self.engine.state is not EngineState.IDLE:
+            self._refuse(cmd, RefusalCause.BUSY, f"run {self.run_id} is {self.engine.state}; "
+                         "one run at a time", run_id=cmd.run_id)
+            return
+        if isinstance(cmd.run_id, bool) or not isinstance(cmd.run_id, int) or cmd.run_id < 0:
+            self._refuse(cmd, RefusalCause.INVALID, f"run_id must be an integer >= 0, got "
+                         f"{cmd.run_id!r}", run_id=None)
+            return
+        try:
+            rig = load_rig(cmd.rig)
+            profile = DiskProfile.from_dict(cmd.profile) if cmd.profile else None
+            recipe = validate_recipe(cmd.recipe, rig, profile_available=profile is not None)
+        except (RecipeError, RigConfigError) as exc:
+            self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: {exc}",
+                         run_id=cmd.run_id, errors=exc.errors)
+            return
+        except (KeyError, TypeError, ValueError) as exc:
+            self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: bad profile: "
+                         f"{exc}", run_id=cmd.run_id)
+            return
+        engine = Engine(rig, seed=cmd.seed, profile=profile)
+        engine.start(recipe)
+        self.engine = engine
+        self.run_id = cmd.run_id
+        self._row_run_id = float(cmd.run_id)
+        self._events_sent = 0
+        self._send(RunStarted(cmd.run_id, json_ready(engine.tuning.as_dict())))
+        self._forward_events()
+
+    # --- watchdog ----------------------------------------------------------------------
+    def _lost(self) -> None:
+        if self.exit_request is None or self.exit_request[0] != HEARTBEAT_LOST:
+            self.exit_request = (HEARTBEAT_LOST, RunStatus.FAILED)
+
+    def _watchdog(self, now_ns: int) -> None:
+        if (now_ns - self.last_command_ns > HEARTBEAT_TIMEOUT_S * 1e9
+                or os.getppid() != self.parent_pid):
+            self._lost()
+
+    # --- main loop ---------------------------------------------------------------------
+    def run(self) -> int:
+        realtime = self.factor is not None
+        speedup = self.factor if realtime else 1.0
+        self.fifo, self.cpu = realtime_setup(realtime)
+        self.engine.step()  # warm-up: the numba kernels are loaded before the first deadline
+        gc.collect()
+        gc.freeze()  # modules and set-up objects out of the collector's scans
+        self._publish_state()
+        self.out.flush()
+        perf = time.perf_counter_ns
+        sleep = time.sleep
+        ring = self.ring
+        t0 = perf()
+        self.last_command_ns = t0
+        self._last_timing_ns = t0
+        k = 0
+        grid_ns = 0  # the period of the deadline grid t0 + k * grid_ns; 0: unpaced
+        prev_start = 0
+        while self.exit_request is None:
+            # "fast" runs unpaced while a run is active and idles at real time
+            paced = realtime or self.run_id is None
+            period_ns = round(self.engine.period_s * 1e9 / speedup) if paced else 0
+            if period_ns != grid_ns:  # pacing (re)starts, or the rig's period changed
+                grid_ns, t0, k = period_ns, perf(), 0
+            if paced:
+                deadline = t0 + k * period_ns
+                remaining = deadline - perf()
+                if remaining > SPIN_NS:
+                    sleep((remaining - SPIN_NS) * 1e-9)
+                while perf() < deadline:
+                    pass
+            elif ring.room() <= 0:  # fast pace: the recorder is a ring behind; wait for it
+                self.waited += 1
+                sleep(RECORDER_WAIT_S)
+                self._poll_commands()
+                self._watchdog(perf())
+                self.out.flush()
+                continue
+            start = perf()
+            if prev_start:
+                self.stats.add((start - prev_start) * 1e-6)
+            prev_start = start
+            self._period()
+            self._poll_commands()
+            self._watchdog(start)
+            self.out.flush()
+            if start - self._last_timing_ns >= TIMING_INTERVAL_NS:
+                self._last_timing_ns = start
+                self._send_timing()
+            end = perf()
+            self.work.add((end - start) * 1e-6)
+            k += 1
+            if paced:
+                late = end - (t0 + k * period_ns)
+                if late > 0:  # this period's work ended after the next deadline
+                    self.missed += 1
+                    behind = late // period_ns
+                    if behind >= CATCH_UP_PERIODS:  # give up catching up, count the lost
+                        self.skipped += behind
+                        t0 = end - k * period_ns
+        reason, status = self.exit_request
+        self.safe_exit(reason, status)
+        return 0
+
+    def safe_exit(self, reason: str, status: RunStatus) -> None:
+        """Abort the active run, step unpaced to the safe state, hand over, exit."""
+        engine = self.engine
+        if self.run_id is not None and engine.state is EngineState.RUNNING:
+            engine.abort(reason, status=status)
+            self._forward_events()
+        guard = int(SAFE_STOP_GUARD_S / engine.period_s)
+        while self.run_id is not None and guard > 0:
+            self._period()
+            self.out.flush()
+            guard -= 1
+        self._publish_state()
+        if self.run_id is not None:
+            reason = (f"{reason}; the safe stop of run {self.run_id} did not finish within "
+                      f"{SAFE_STOP_GUARD_S:g} s")
+        self._send(Exiting(reason))
+        self.out.drain(EXIT_FLUSH_S)
+
+
+def control_main(ring_name: str, rig: dict | None, pace: str | float, seed_base: int,
+                 cmd_conn: Connection, msg_conn: Connection, parent_pid: int,
+                 latch: str | None = None) -> None:
+    """The control process's entry point (run by `ControlProcess.start`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    loop: ControlLoop | None = None
+
+    def on_sigterm(signum, frame) -> None:
+        if loop is not None and loop.exit_request is None:
+            loop.exit_request = ("control process terminated", RunStatus.ABORTED)
+        elif loop is None:
+            sys.exit(0)
+
+    signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        loop = ControlLoop(ring_name, rig, pace, seed_base, cmd_conn, msg_conn, parent_pid,
+                           latch)
+        code = loop.run()
+    except Exception as exc:
+        message = traceback.format_exc()
+        print(message, file=sys.stderr)
+        try:
+            if loop is not None:  # still try to leave the rig safe
+                loop.safe_exit(f"control process failed: {exc}", RunStatus.FAILED)
+            else:
+                out = Outbox(msg_conn.fileno())
+                out.put(Exiting(f"control process failed: {exc}"))
+                out.drain(EXIT_FLUSH_S)
+        except Exception:
+            pass
+        code = 1
+    finally:
+        if loop is not None:
+            loop.ring.close()
+    sys.exit(code)
