@@ -1,5 +1,6 @@
 """The paper's measurements (docs/reference-rig.md, "What the simulation must show"),
-by the project's own controllers. Each test prints the figures it judges."""
+reproduced on the simulated rig by the project's own controllers. Each test prints the
+figures it judges."""
 
 from __future__ import annotations
 
