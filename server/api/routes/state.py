@@ -11,6 +11,7 @@ from controller.config import ControllerConfig, RigConfig
 from controller.recipe import Recipe
 from controller.trace import COLUMNS
 from controller.tuning import TuningInfeasibleError, stable_tuning
+from controller.units import unit_of
 from server.api.errors import json_body, responses, validated
 from server.api.models import (
     ConsoleEventPage,
@@ -82,9 +83,25 @@ def trace_columns() -> list[dict[str, Any]]:
 
 
 @router.get("/api/schema/recipe", summary="The recipe's JSON schema (what the editor builds "
-            "its form from)")
+            "its form from)", description="Recipe.model_json_schema(); every property whose "
+            "name carries a unit (force_n, duration_s, rpm...) has it as `unit`.")
 def recipe_schema() -> dict[str, Any]:
-    return Recipe.model_json_schema()
+    return with_units(Recipe.model_json_schema())
+
+
+def with_units(schema: Any) -> Any:
+    """The schema with `unit` on every property whose name carries one (in place)."""
+    if isinstance(schema, dict):
+        for name, prop in (schema.get("properties") or {}).items():
+            unit = unit_of(name)
+            if unit and isinstance(prop, dict):
+                prop["unit"] = unit
+        for value in schema.values():
+            with_units(value)
+    elif isinstance(schema, list):
+        for value in schema:
+            with_units(value)
+    return schema
 
 
 @router.get("/api/events", response_model=ConsoleEventPage,
