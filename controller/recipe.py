@@ -7,9 +7,9 @@ the sequence is checked as a whole (force control needs the specimen in contact,
 disk-unevenness feedforward needs a recorded profile).
 
 Rig-dependent limits use the pydantic validation context ``{"rig": RigConfig,
-"profile_available": bool}``; without a context the default rig applies. Use
-`validate_recipe` and `load_rig`: they turn pydantic's errors into `RecipeError` /
-`RigConfigError` whose locations read ``steps.2.force_n``.
+"profile_available": bool or a callable giving it}``; without a context the default rig
+applies. Use `validate_recipe` and `load_rig`: they turn pydantic's errors into
+`RecipeError` / `RigConfigError` whose locations read ``steps.2.force_n``.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import json
 import types
 import typing
 import unicodedata
+from collections.abc import Callable
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
@@ -431,7 +432,8 @@ class Recipe(StrictModel):
         in_contact = False
         lifted_at: int | None = None  # index of the lift_off that broke contact
         touchdown_at: int | None = None
-        profile = bool(_context(info).get("profile_available", False))
+        profile = False  # asked only when the feedforward needs it (it may query a store)
+        available = _context(info).get("profile_available", False)
         feedforward_checked = False
 
         def lifted_note() -> str:
@@ -464,7 +466,8 @@ class Recipe(StrictModel):
                 profile = True
             elif kind in ("disk_speed", "harmonic_speed") and not feedforward_checked:
                 feedforward_checked = True
-                if self.controller.feedforward and not profile:
+                if self.controller.feedforward and not profile and not (
+                        available() if callable(available) else available):
                     refuse(("controller", "feedforward"), "sequence",
                            f"feedforward needs a disk profile: add a record_profile step "
                            f"before steps.{i} (the first {kind} step), or run with a stored "
@@ -637,8 +640,10 @@ def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
         raise RigConfigError(_convert_errors(exc, RigConfig)) from None
 
 
-def recipe_context(rig: RigConfig | None, profile_available: bool) -> dict[str, Any]:
-    """The validation context of a recipe (or of a model holding one) run on `rig`."""
+def recipe_context(rig: RigConfig | None,
+                   profile_available: bool | Callable[[], bool]) -> dict[str, Any]:
+    """The validation context of a recipe (or of a model holding one) run on `rig`;
+    `profile_available` may be a callable, asked only if a recipe's feedforward needs it."""
     return {"rig": rig if rig is not None else RigConfig(),
             "profile_available": profile_available}
 

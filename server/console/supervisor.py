@@ -172,14 +172,17 @@ class Console:
 
     def latch_state(self) -> dict[str, Any]:
         """The emergency-stop latch: whether it holds, why, since when, whether a reset
-        would be accepted now (the rig in its safe state)."""
+        would be accepted now (the control process reports the rig in its safe state, and
+        no run is active or being started)."""
         with self._lock:
             latch = self.latch
             return {"latched": latch is not None,
                     "reason": latch.reason if latch else None,
                     "since": latch.since if latch else None,
                     "run_id": latch.run_id if latch else None,
-                    "resettable": latch is not None and self.safe}
+                    "resettable": (latch is not None and self.safe
+                                   and self.active_run_id is None
+                                   and self.starting_run_id is None)}
 
     def latest_sample(self) -> dict[str, Any] | None:
         """The newest ring row: seq and run_id as integers (run_id None while idle)."""
@@ -195,6 +198,8 @@ class Console:
         return sample
 
     def profile_available(self) -> bool:
+        """Whether a disk profile recorded on the current rig is stored (for the
+        feedforward)."""
         return self.store.latest_profile(rig_key(self.rig)) is not None
 
     # --- commands -----------------------------------------------------------------------
@@ -350,12 +355,22 @@ class Console:
         are still taken."""
         messages = control.poll_messages()
         self.recorder.drain()
-        for msg in messages:
+        events: list[RunEvent] = []  # consecutive events of a run: stored in one go
+        for i, msg in enumerate(messages):
+            if isinstance(msg, RunEvent):
+                events.append(msg)
+                following = messages[i + 1] if i + 1 < len(messages) else None
+                if isinstance(following, RunEvent) and following.run_id == msg.run_id:
+                    continue
             with self._lock:
                 try:
-                    self._handle(msg)
+                    if events:
+                        self._run_events(events)
+                    else:
+                        self._handle(msg)
                 except Exception:
                     log.exception("control process message %s", type(msg).__name__)
+            events = []
 
     def _start_next(self) -> None:
         if (self.latch is not None or self.active_run_id is not None
@@ -388,7 +403,7 @@ class Console:
             case RunStarted():
                 self._run_started(msg)
             case RunEvent():
-                self._run_event(msg)
+                self._run_events([msg])
             case RunEnded():
                 self._run_ended(msg)
             case Refused():
@@ -418,15 +433,20 @@ class Console:
         self.version += 1
         self.store.set_status(msg.run_id, RunStatus.RUNNING, tuning_snapshot=msg.tuning)
 
-    def _run_event(self, msg: RunEvent) -> None:
-        if msg.kind == "step_started":
-            self.current_step = msg.step
+    def _run_events(self, events: list[RunEvent]) -> None:
+        """Events of one run, in order: stored together, the step and interlock noted."""
+        step = None
+        for msg in events:
+            if msg.kind == "step_started":
+                step = msg.step
+            elif msg.kind == "limit":
+                self.interlock = msg.message
             self.version += 1
-            self.store.update_run(msg.run_id, current_step=msg.step)
-        elif msg.kind == "limit":
-            self.interlock = msg.message
-            self.version += 1
-        self.store.add_events(msg.run_id, [msg.as_dict()])
+        run_id = events[0].run_id
+        if step is not None:
+            self.current_step = step
+            self.store.update_run(run_id, current_step=step)
+        self.store.add_events(run_id, [msg.as_dict() for msg in events])
 
     def _run_ended(self, msg: RunEnded) -> None:
         run_id = msg.run_id
@@ -469,8 +489,10 @@ class Console:
         self.version += 1
         if run_id is None or msg.cause is RefusalCause.BUSY:
             return  # still queued: offered again at the next tick
-        if msg.cause is RefusalCause.LATCHED:
-            self.store.set_status(run_id, RunStatus.ABORTED, reason=msg.message)
+        if msg.cause is RefusalCause.LATCHED:  # the stop reached the loop before the run
+            latch = self.latch.reason if self.latch is not None else EMERGENCY_STOP
+            self.store.set_status(run_id, RunStatus.ABORTED,
+                                  reason=f"not started: the {latch} is latched")
         else:
             self.store.set_status(run_id, RunStatus.FAILED, reason=msg.message)
 

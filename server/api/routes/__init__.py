@@ -25,7 +25,7 @@ RecipeId = Annotated[int, Path(ge=1, le=MAX_ID, description="a recipe's id")]
 def checked(console: Console, model: type[BaseModel], body: Any) -> Any:
     """`body` validated as `model` against the console's rig (its limits, its stored disk
     profile for the feedforward), or a 422 naming every field."""
-    return validated(model, body, recipe_context(console.rig, console.profile_available()))
+    return validated(model, body, recipe_context(console.rig, console.profile_available))
 
 
 def checked_recipe(console: Console, body: Any) -> Recipe:

@@ -3,7 +3,9 @@ delete, and validate without saving."""
 
 from __future__ import annotations
 
+import functools
 import logging
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException
@@ -22,7 +24,8 @@ router = APIRouter(tags=["recipes"])
 BODY = request_body(Recipe, "a recipe")
 
 
-def recipe_out(r: dict[str, Any], console: Console, profile_available: bool) -> RecipeOut:
+def recipe_out(r: dict[str, Any], console: Console,
+               profile_available: bool | Callable[[], bool]) -> RecipeOut:
     """A stored recipe as listed: never raises, however old or odd the stored body; one
     the current rig refuses is `valid: false` with the reasons."""
     errors: list[dict[str, Any]] = []
@@ -51,7 +54,7 @@ def _get(console: Console, recipe_id: int) -> dict[str, Any]:
 @router.get("/api/recipes", response_model=list[RecipeOut],
             summary="Saved recipes, by name; each says whether it is valid on the current rig")
 def list_recipes(console: ConsoleDep) -> list[RecipeOut]:
-    available = console.profile_available()
+    available = functools.cache(console.profile_available)  # asked once, if at all
     return [recipe_out(r, console, available) for r in console.store.list_recipes()]
 
 
@@ -60,7 +63,7 @@ def list_recipes(console: ConsoleDep) -> list[RecipeOut]:
 def create_recipe(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
     recipe = checked_recipe(console, body)
     saved = console.store.create_recipe(recipe.name, recipe.model_dump(mode="json"))
-    return recipe_out(saved, console, console.profile_available())
+    return recipe_out(saved, console, console.profile_available)
 
 
 @router.post("/api/recipes/validate", response_model=Validation, openapi_extra=BODY,
@@ -73,7 +76,7 @@ def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> V
 
 @router.get("/api/recipes/{recipe_id}", response_model=RecipeOut, responses=responses(404))
 def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
-    return recipe_out(_get(console, recipe_id), console, console.profile_available())
+    return recipe_out(_get(console, recipe_id), console, console.profile_available)
 
 
 @router.put("/api/recipes/{recipe_id}", response_model=RecipeOut, openapi_extra=BODY,
@@ -84,7 +87,7 @@ def put_recipe(console: ConsoleDep, recipe_id: RecipeId,
     recipe = checked_recipe(console, body)
     saved = console.store.update_recipe(recipe_id, name=recipe.name,
                                         body=recipe.model_dump(mode="json"))
-    return recipe_out(saved, console, console.profile_available())
+    return recipe_out(saved, console, console.profile_available)
 
 
 @router.delete("/api/recipes/{recipe_id}", status_code=204, responses=responses(404))

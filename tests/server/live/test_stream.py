@@ -1,0 +1,131 @@
+"""The live stream: one reader and one encoding for every client, slow clients skipped
+ahead without holding anyone up, a decimated stream in fast pace (issue 8, item 6)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from controller.recipe import load_rig
+from controller.trace import TRACE_COLUMNS
+from server.api.app import create_app
+from server.control.ring import SampleRing
+from server.live.stream import QUEUE_FRAMES, Client, Frame, LiveStream, samples_frame
+from server.storage import Store
+
+WIDTH = len(TRACE_COLUMNS)
+RUN = {"name": "run", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 30.0}]}
+
+
+class FakeConsole:
+    """What the stream reads of the console: its ring, pace, rig, version and state."""
+
+    def __init__(self, ring: SampleRing, pace) -> None:
+        self.ring = ring
+        self.pace = pace
+        self.rig = load_rig(None)
+        self.version = 0
+
+    def latch_state(self) -> dict:
+        return {"latched": False}
+
+
+def write(ring: SampleRing, n: int) -> None:
+    for _ in range(n):
+        ring.write((-1.0, 0.0, *([0.0] * (WIDTH - 1))))
+
+
+@pytest.fixture
+def ring():
+    with SampleRing(capacity=8192) as r:
+        yield r
+
+
+def test_a_frame_is_encoded_once_and_shared_by_every_client(ring, monkeypatch):
+    stream = LiveStream(FakeConsole(ring, "realtime"))
+    monkeypatch.setattr("server.live.stream.status_frame", lambda console: '{"type":"status"}')
+    clients = [stream.subscribe()[0] for _ in range(30)]
+    write(ring, 20)
+    stream._tick(0.04)
+    frames = [c.queue.get_nowait() for c in clients]
+    statuses = [c.queue.get_nowait() for c in clients]
+    assert all(f is frames[0] for f in frames)  # one object: encoded once
+    assert isinstance(frames[0], Frame) and frames[0].rows == 20
+    assert all(s is statuses[0] for s in statuses)
+    message = json.loads(frames[0].text(0))
+    assert message["type"] == "samples" and message["every"] == 1
+    assert (message["first_seq"], message["newest_seq"], len(message["rows"])) == (0, 19, 20)
+
+
+def test_a_client_that_does_not_keep_up_loses_its_oldest_frames_counted():
+    client = Client()
+    frame = samples_frame(np.zeros((10, WIDTH + 2)), None, False)
+    for _ in range(QUEUE_FRAMES + 7):  # never blocks
+        client.offer(frame)
+    assert client.queue.qsize() == QUEUE_FRAMES
+    assert client.skipped == 7 * 10
+
+
+def test_in_fast_pace_the_stream_is_decimated(ring, monkeypatch):
+    stream = LiveStream(FakeConsole(ring, "fast"))
+    monkeypatch.setattr("server.live.stream.status_frame", lambda console: '{"type":"status"}')
+    client, _ = stream.subscribe()
+    write(ring, 4000)  # 40 ms of a fast loop: 100 000 rows/s
+    stream._tick(0.04)
+    message = json.loads(client.queue.get_nowait().text(0))
+    assert message["every"] == 200  # about 500 rows/s: 20 rows of 4000
+    assert len(message["rows"]) == 20
+    assert (message["newest_seq"] - message["first_seq"]) == 19 * 200
+    paced = LiveStream(FakeConsole(ring, 5.0))
+    assert paced.every(4000, 0.04) == 1  # paced: every sample
+
+
+@pytest.mark.parametrize("pace,decimated", [("fast", True), (5.0, False)])
+def test_many_clients_on_a_real_server_all_get_frames(tmp_path, pace, decimated):
+    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), pace)
+    with TestClient(app) as client:
+        sockets = [client.websocket_connect("/ws/live") for _ in range(8)]
+        try:
+            hellos = [ws.__enter__().receive_json() for ws in sockets]
+            assert all(h["decimated"] is decimated for h in hellos)
+            assert hellos[0]["column_info"][0]["name"] == "t_s"
+            run = client.post("/api/runs", json={"recipe": RUN}).json()
+            everies = {i: set() for i in range(len(sockets))}
+            seen_run = [False] * len(sockets)
+            end = time.monotonic() + 60
+            while not all(seen_run):
+                assert time.monotonic() < end, "a client got no frame of the run"
+                for i, ws in enumerate(sockets):
+                    if seen_run[i]:
+                        continue
+                    msg = ws.receive_json()
+                    if msg["type"] == "samples" and not msg["backlog"]:
+                        everies[i].add(msg["every"])
+                        seen_run[i] = any(r[0] == run["id"] for r in msg["rows"])
+            assert client.get("/api/health").json()["control_process_alive"]
+        finally:
+            for ws in sockets:
+                ws.__exit__(None, None, None)
+        client.post("/api/estop")
+    for values in everies.values():
+        assert (max(values) > 1) is decimated
+
+
+def test_the_stream_task_outlives_a_bad_frame(ring):
+    stream = LiveStream(FakeConsole(ring, "realtime"))
+    stream.console.store = None  # status_frame will fail on it
+
+    async def run() -> int:
+        stream.start()
+        write(ring, 5)
+        await asyncio.sleep(0.2)
+        alive = not stream._task.done()
+        await stream.stop()
+        return alive
+
+    assert asyncio.run(run())

@@ -1,0 +1,61 @@
+"""Headless runs: the trace.csv a tribologist analyses per step.
+
+Issue 8, item 7: the last row labelled with a step already carried the next step's
+references (a 200 N spike in per-step analysis). Each row's step must be the step whose
+references are on that row.
+"""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from controller.recipe import load_rig, validate_recipe
+from server.api.csv_writer import ROW_FORMAT, format_rows
+from server.headless import write_run
+
+RECIPE = {"name": "steps", "steps": [
+    {"type": "touchdown", "force_n": 200},
+    {"type": "force", "force_n": 250, "duration_s": 0.5},
+    {"type": "disk_speed", "rpm": 40, "duration_s": 0.5},
+    {"type": "hold", "duration_s": 0.3},
+    {"type": "force", "force_n": 120, "duration_s": 0.4},
+    {"type": "lift_off"},
+]}
+# the references each step holds: (normal force N, disk speed rpm); index 6 is the safe stop
+REFERENCES = {0: (200, 0), 1: (250, 0), 2: (250, 40), 3: (250, 40), 4: (120, 40),
+              5: (0, 40), 6: (0, 0)}
+
+
+def test_every_row_is_labelled_with_the_step_whose_references_it_carries(tmp_path):
+    rig = load_rig(None)
+    summary = write_run(validate_recipe(RECIPE, rig), rig, 2, tmp_path)
+    with open(tmp_path / "trace.csv") as f:
+        reader = csv.DictReader(f)
+        rows = [(int(r["step"]), float(r["normal_force_ref_n"]), float(r["disk_speed_ref_rpm"]))
+                for r in reader]
+    assert len(rows) == summary["samples"]
+    steps = [s for s, _, _ in rows]
+    assert steps == sorted(steps) and set(steps) == set(REFERENCES)
+    wrong = [(i, row) for i, row in enumerate(rows) if row[1:] != REFERENCES[row[0]]]
+    assert not wrong, wrong[:5]
+    # and the step records agree with the rows: a step starts on its first row
+    for record in summary["steps"]:
+        first = steps.index(record["index"])
+        assert record["start_s"] == pytest.approx(first * 0.002, abs=1e-9)
+
+
+def test_the_csv_kernel_prints_what_python_prints():
+    rng = np.random.default_rng(3)
+    rows = rng.normal(0, 1, (2000, 14)) * 10.0 ** rng.integers(-7, 8, (2000, 14))
+    rows[::5, 3] = np.nan
+    rows[::7, 4] = -0.0
+    rows[::11, 5] = np.inf
+    rows[::13, 2] = 0.00005  # a decimal tie at 3 decimals: Python's rounding decides
+    rows[::17, 9] = 1e300  # beyond the kernel's exact range: Python prints it
+    rows[:, 1] = rng.integers(-1, 50, 2000)
+    for block in np.array_split(rows, 7):
+        assert format_rows(block) == "".join(ROW_FORMAT % tuple(r)
+                                             for r in block.tolist()).encode()
