@@ -73,10 +73,6 @@ RUN_TRANSITIONS: dict[RunStatus, frozenset[RunStatus]] = {
 TERMINAL_STATUSES: frozenset[RunStatus] = frozenset(
     s for s, after in RUN_TRANSITIONS.items() if not after)
 
-END_STATUSES: frozenset[RunStatus] = frozenset(
-    {RunStatus.COMPLETED, RunStatus.ABORTED, RunStatus.FAILED})
-"""How the engine can end a run (interrupted is only ever set by the console)."""
-
 assert set(RUN_TRANSITIONS) == set(RunStatus)
 
 

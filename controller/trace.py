@@ -50,7 +50,5 @@ COLUMNS: tuple[TraceColumn, ...] = (
 TRACE_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 """The column names, in row order."""
 
-COLUMN_INDEX: dict[str, int] = {name: i for i, name in enumerate(TRACE_COLUMNS)}
-
 MIN_FORCE_FOR_MU_N = 5.0
 """Below this normal force F_t/F_v is noise over noise: friction_coefficient is nan."""

@@ -17,7 +17,6 @@ RAD_S_TO_RPM = 60.0 / TWO_PI
 """rpm per rad/s."""
 
 RAD_TO_DEG = 180.0 / math.pi
-DEG_TO_RAD = math.pi / 180.0
 
 MM_PER_M = 1e3
 M_PER_MM = 1e-3

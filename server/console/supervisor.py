@@ -166,10 +166,6 @@ class Console:
             self.ring.unlink()
 
     # --- what the API reads --------------------------------------------------------------
-    @property
-    def latched(self) -> bool:
-        return self.latch is not None
-
     def latch_state(self) -> dict[str, Any]:
         """The emergency-stop latch: whether it holds, why, since when, whether a reset
         would be accepted now (the control process reports the rig in its safe state, and

@@ -188,9 +188,6 @@ class ControlProcess:
         """Stop sending heartbeats (tests: the child must then safe-stop and exit)."""
         self._hb_paused.set()
 
-    def resume_heartbeat(self) -> None:
-        self._hb_paused.clear()
-
     # --- internals ---------------------------------------------------------------------
     def _send(self, cmd: Command) -> None:
         with self._lock:

@@ -7,7 +7,6 @@ Every method opens its own short transaction and returns plain JSON-ready dicts
 from __future__ import annotations
 
 import logging
-import math
 import threading
 from collections.abc import Iterator
 from datetime import datetime
@@ -338,24 +337,14 @@ class Store:
         return interrupted
 
     # --- trace --------------------------------------------------------------------------
-    def append_trace_block(self, run_id: int, block_index: int, t0_s: float,
-                           columns: np.ndarray) -> None:
-        """Store rows (n_rows, n_cols) of a run's trace; column 0 must be t_s.
-
-        t_s is kept exactly (float64), the other columns as float32. t0_s must be the first
-        row's t_s. Every block of a run has the same number of columns; a block index
-        already stored raises Conflict.
-        """
-        arr = trace.as_block(columns)
-        first = float(arr[0, 0])
-        if not math.isclose(float(t0_s), first, rel_tol=0.0, abs_tol=1e-6):
-            raise ValueError(f"t0_s {t0_s} is not the block's first t_s {first}")
-        self.append_trace_blocks(run_id, [(block_index, arr)])
-
     def append_trace_blocks(self, run_id: int, blocks: list[tuple[int, np.ndarray]]) -> None:
-        """Store several blocks `(block_index, rows)` of a run in one transaction (the
+        """Store blocks `(block_index, rows)` of a run's trace in one transaction (the
         recorder's batch: one commit however many blocks a fast run produced meanwhile).
-        The same rules as `append_trace_block`; nothing is stored if one is refused."""
+
+        `rows` is (n_rows, n_cols) with t_s in column 0, kept exactly (float64); the other
+        columns are kept as float32. Every block of a run has the same number of columns;
+        a block index already stored raises Conflict, and then nothing of the batch is.
+        """
         rows = []
         for block_index, columns in blocks:
             arr = trace.as_block(columns)

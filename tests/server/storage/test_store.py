@@ -302,7 +302,7 @@ def test_trace_block_round_trip_float32_values_exact_time(store):
     # times a float32 could not hold: 10^4 s plus 2 ms steps plus an odd offset
     blocks[2][:, 0] = 1e4 + np.arange(BLOCK_ROWS) * PERIOD_S + 1e-9
     for i, b in enumerate(blocks):
-        store.append_trace_block(run_id, i, b[0, 0], b)
+        store.append_trace_blocks(run_id, [(i, b)])
     assert store.trace_row_count(run_id) == 1500
     got = list(store.iter_trace_rows(run_id))
     assert [g.shape for g in got] == [(BLOCK_ROWS, 14)] * 3
@@ -319,24 +319,25 @@ def test_trace_keeps_nan_values(store):
     run_id = _run_in(store, "running")
     b = _block(0, n_cols=6)
     b[:100, 5] = np.nan  # friction_coefficient below 5 N
-    store.append_trace_block(run_id, 0, 0.0, b)
+    store.append_trace_blocks(run_id, [(0, b)])
     (got,) = list(store.iter_trace_rows(run_id))
     assert np.isnan(got[:100, 5]).all() and not np.isnan(got[100:, 5]).any()
 
 
 def test_trace_block_refusals(store):
     run_id = _run_in(store, "running")
-    store.append_trace_block(run_id, 0, 0.0, _block(0))
+    store.append_trace_blocks(run_id, [(0, _block(0))])
     with pytest.raises(Conflict):
-        store.append_trace_block(run_id, 0, 0.0, _block(0))
+        store.append_trace_blocks(run_id, [(0, _block(0))])
     with pytest.raises(ValueError, match="columns"):
-        store.append_trace_block(run_id, 1, 1.0, _block(1, n_cols=15))
-    with pytest.raises(ValueError, match="t0_s"):
-        store.append_trace_block(run_id, 1, 5.0, _block(1))
+        store.append_trace_blocks(run_id, [(1, _block(1, n_cols=15))])
+    with pytest.raises(Conflict):  # one refused: none of the batch is stored
+        store.append_trace_blocks(run_id, [(1, _block(1)), (0, _block(0))])
+    assert store.trace_row_count(run_id) == BLOCK_ROWS
     with pytest.raises(ValueError, match="2-D"):
-        store.append_trace_block(run_id, 1, 1.0, np.zeros(16))
+        store.append_trace_blocks(run_id, [(1, np.zeros(16))])
     with pytest.raises(NotFound):
-        store.append_trace_block(999, 0, 0.0, _block(0))
+        store.append_trace_blocks(999, [(0, _block(0))])
     with pytest.raises(NotFound):
         store.iter_trace_rows(999)
     with pytest.raises(ValueError, match="every"):
@@ -347,7 +348,7 @@ def test_trace_block_refusals(store):
 def test_trace_windows_and_decimation_give_exact_row_counts(store):
     run_id = _run_in(store, "running")
     for i in range(10):  # 10 s: rows k = 0..4999, t = k * 2 ms
-        store.append_trace_block(run_id, i, i * 1.0, _block(i, n_cols=4))
+        store.append_trace_blocks(run_id, [(i, _block(i, n_cols=4))])
     assert store.trace_row_count(run_id) == 5000
     assert store.trace_row_count(_run_in(store, "queued")) == 0
 
@@ -387,12 +388,12 @@ def test_trace_windows_and_decimation_give_exact_row_counts(store):
 def test_iter_trace_rows_is_lazy(store):
     run_id = _run_in(store, "running")
     for i in range(40):
-        store.append_trace_block(run_id, i, i * 1.0, _block(i, n_cols=3))
+        store.append_trace_blocks(run_id, [(i, _block(i, n_cols=3))])
     it = store.iter_trace_rows(run_id)
     first = next(it)
     assert first.shape == (BLOCK_ROWS, 3)
     # blocks written after iteration began are still delivered (a live run's trace)
-    store.append_trace_block(run_id, 40, 40.0, _block(40, n_cols=3))
+    store.append_trace_blocks(run_id, [(40, _block(40, n_cols=3))])
     assert sum(b.shape[0] for b in it) == 40 * BLOCK_ROWS
 
 
@@ -405,7 +406,7 @@ def test_one_hour_trace_3600_blocks_of_500_rows_16_columns(store):
     for i in range(n_blocks):
         template[:, 0] = (i * BLOCK_ROWS + k) * PERIOD_S
         template[:, 1] = i
-        store.append_trace_block(run_id, i, template[0, 0], template)
+        store.append_trace_blocks(run_id, [(i, template)])
     assert store.trace_row_count(run_id) == 1_800_000
 
     tracemalloc.start()
@@ -546,7 +547,7 @@ def test_runs_queued_from_several_threads_get_distinct_positions(store):
 
     def write() -> None:
         for i in range(20):
-            store.append_trace_block(run_id, i, i * 1.0, _block(i, n_cols=4))
+            store.append_trace_blocks(run_id, [(i, _block(i, n_cols=4))])
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         writer = pool.submit(write)
