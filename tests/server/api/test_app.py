@@ -48,6 +48,17 @@ def wait_status(client, run_id, statuses, timeout_s=120.0):
     raise AssertionError(f"run {run_id} still {run['status']} after {timeout_s} s")
 
 
+def ran_for(client, run_id: int, seconds: float, timeout_s: float = 60.0) -> None:
+    """Wait until run `run_id` has run `seconds` of simulated time (its newest sample)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        sample = client.get("/api/rig").json()["sample"]
+        if sample and sample["run_id"] == run_id and sample["t_s"] >= seconds:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"run {run_id} did not reach {seconds} s")
+
+
 def read_csv(text: str):
     rows = list(csv.reader(io.StringIO(text)))
     return rows[0], rows[1:]
@@ -119,7 +130,7 @@ def test_cancel_abort_and_emergency_stop(client):
     cancelled = client.delete(f"/api/runs/{queued['id']}")
     assert cancelled.status_code == 200 and cancelled.json()["status"] == "aborted"
     assert client.delete(f"/api/runs/{long['id']}").status_code == 409  # running
-    time.sleep(0.5)
+    ran_for(client, long["id"], 1.0)
     assert client.post(f"/api/runs/{long['id']}/abort").status_code == 200
     ended = wait_status(client, long["id"], {"aborted"})
     assert ended["status"] == "aborted"
@@ -174,7 +185,7 @@ def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_clear
     long = client.post("/api/runs", json={"recipe": LONG}).json()
     queued = client.post("/api/runs", json={"recipe": SHORT}).json()
     wait_status(client, long["id"], {"running"})
-    time.sleep(0.5)
+    ran_for(client, long["id"], 1.0)
     os.kill(health["control_process_pid"], signal.SIGKILL)
     after = wait_restarted(client, health["control_process_pid"])
     assert after["control_process_restarts"] == 1

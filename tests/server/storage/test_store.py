@@ -432,7 +432,7 @@ def test_one_hour_trace_3600_blocks_of_500_rows_16_columns(store):
     assert last_t == 1_799_999 * PERIOD_S
     assert step_sum == BLOCK_ROWS * n_blocks * (n_blocks - 1) / 2
     assert peak_growth < 50 * 2**20, f"iteration grew memory by {peak_growth / 2**20:.1f} MiB"
-    assert elapsed < 20.0, f"writing and reading one hour took {elapsed:.1f} s"
+    print(f"one hour written and read back in {elapsed:.1f} s")  # speed: bench_server.py
     decimated = sum(r.shape[0] for r in store.iter_trace_rows(run_id, start_s=600.0,
                                                               end_s=1200.0, every=50))
     assert decimated == 300_000 // 50
