@@ -52,7 +52,8 @@ def stats(page) -> dict:
     return page.evaluate("() => { const s = window.tribo.stats; return {samples: s.samples, "
                          "frames: s.frames, redraws: s.redraws, skipped: s.skipped, "
                          "lastT: s.lastT, lastRunId: s.lastRunId, arrivals: s.arrivals.length, "
-                         "segments: s.segments}; }")
+                         "segments: s.segments, every: s.every, decimated: s.decimated, "
+                         "gaps: s.gaps, lastSeq: s.lastSeq}; }")
 
 
 def wait_run(server, run_id: int, statuses: set[str], timeout_s: float = 60.0) -> dict:
@@ -147,6 +148,8 @@ def test_rig_and_tuning_panel(page, live_server):
     assert page.inner_text('[data-rig="control_process_restarts"]') == str(
         rig["control_process_restarts"])
     assert page.inner_text("#hdr-interlock") == "interlock: clear"
+    assert page.inner_text('[data-rig="estop"]') == "clear" and not rig["estop"]["latched"]
+    assert page.locator("#estop-banner").is_hidden()
     normal_range = page.inner_text('[data-param="load_cell.normal_range_n"]')
     assert float(normal_range) == rig["rig"]["load_cell"]["normal_range_n"]
 
@@ -219,6 +222,72 @@ def test_editor_validates_at_the_field_and_saves(page, live_server):
     assert live_server.api("GET", f"/api/recipes/{recipe_id}").status_code == 404
 
 
+def test_editor_form_built_from_the_schema(page, live_server):
+    schema = live_server.api("GET", "/api/schema/recipe").json()
+    defs = schema["$defs"]
+    items = schema["properties"]["steps"]["items"]
+    types = [next(t for t, ref in items["discriminator"]["mapping"].items() if ref == o["$ref"])
+             for o in items["oneOf"]]
+    open_dashboard(page, live_server, "#/recipes")
+    page.click("#ed-new")
+    page.wait_for_selector('#ed-form[data-schema="loaded"] [data-field="steps.0.force_n"]')
+    # the step types, in the server's order
+    options = page.eval_on_selector_all("#ed-add-type option", "os => os.map(o => o.value)")
+    assert options == types and "touchdown" in types
+    # a field: its unit, default, lower limit and description, all from the schema
+    lowering = defs["TouchdownStep"]["properties"]["lowering_speed_rpm"]
+    holder = page.locator('.fld[data-for="steps.0.lowering_speed_rpm"]')
+    assert holder.locator(".unit").inner_text().strip() == lowering["unit"] == "rpm"
+    field = page.locator('[data-field="steps.0.lowering_speed_rpm"]')
+    assert float(field.get_attribute("placeholder")) == lowering["default"] == 330
+    assert float(field.get_attribute("min")) == lowering["minimum"]
+    assert lowering["description"] in holder.get_attribute("title")
+    assert page.locator('.fld[data-for="steps.0.force_n"] .unit').inner_text().strip() == "N"
+    # the controller's settings too (the numeric ones folded away)
+    d2 = defs["ControllerConfig"]["properties"]["d2_omega"]
+    d2_field = page.locator('[data-field="controller.d2_omega"]')
+    assert float(d2_field.get_attribute("placeholder")) == d2["default"]
+    assert d2_field.is_hidden()
+
+    # a new step: the schema's defaults, a start value within the limits where none
+    page.select_option("#ed-add-type", "harmonic_speed")
+    page.click("#ed-add-step")
+    page.click('[data-edtab="json"]')
+    step = json.loads(page.input_value("#ed-json"))["steps"][3]
+    harmonic = defs["HarmonicSpeedStep"]
+    assert step["type"] == "harmonic_speed" and step["stribeck"] is harmonic["properties"][
+        "stribeck"]["default"] is False
+    for name in harmonic["required"]:
+        if name == "type":
+            continue
+        prop = harmonic["properties"][name]
+        assert prop.get("minimum", -1e9) <= step[name] <= prop.get("maximum", 1e9), name
+        assert step[name] > prop.get("exclusiveMinimum", -1e9), name
+    page.click('[data-edtab="form"]')
+    page.wait_for_function("() => document.querySelector('#ed-status').dataset.kind === 'ok'")
+    assert page.is_checked('[data-field="steps.3.stribeck"]') is False
+
+    # the server's 422 at the field its loc names, also in the folded settings
+    maximum = harmonic["properties"]["frequency_hz"]["maximum"]
+    frequency = page.locator('[data-field="steps.3.frequency_hz"]')
+    frequency.fill(str(maximum + 49))
+    freq_error = page.locator('.field-error[data-error-for="steps.3.frequency_hz"]')
+    freq_error.wait_for()
+    assert f"must be at most {maximum:g} Hz" in freq_error.inner_text()
+    fb, eb = frequency.bounding_box(), freq_error.bounding_box()
+    assert abs(eb["x"] - fb["x"]) < 2 and 0 <= eb["y"] - (fb["y"] + fb["height"]) < 6, (fb, eb)
+    page.click('[data-edtab="json"]')
+    recipe = json.loads(page.input_value("#ed-json"))
+    recipe["controller"]["d2_omega"] = 2
+    page.fill("#ed-json", json.dumps(recipe))
+    page.locator('#ed-json-errors [data-error-for="controller.d2_omega"]').wait_for()
+    page.click('[data-edtab="form"]')
+    error = page.locator('.field-error[data-error-for="controller.d2_omega"]')
+    assert error.is_visible() and f"at most {d2['maximum']:g}" in error.inner_text()
+    assert page.locator('[data-field="controller.d2_omega"]').input_value() == "2"
+    assert page.locator(".field-error").count() == 2
+
+
 def test_live_run_steps_and_results(page, live_server):
     open_dashboard(page, live_server)
     page.wait_for_function("() => window.tribo.stats.samples > 0")
@@ -259,6 +328,10 @@ def test_live_run_steps_and_results(page, live_server):
     expected = round((b["lastT"] - a["lastT"]) / PERIOD_S)
     assert b["samples"] - a["samples"] + b["skipped"] - a["skipped"] == pytest.approx(
         expected, abs=1)
+    # paced: the stream is not decimated, and every seq is accounted for
+    assert b["every"] == 1 and b["decimated"] == 0 and b["gaps"] == 0
+    assert (b["samples"] - a["samples"] + b["skipped"] - a["skipped"]
+            == b["lastSeq"] - a["lastSeq"])
     assert b["frames"] - a["frames"] >= 20 and b["redraws"] - a["redraws"] >= 5
     # new data at every animation frame of a 60 Hz display, for one second (the page's
     # clock stepped by hand): the charts are redrawn every other frame, 30 times
@@ -280,6 +353,15 @@ def test_live_run_steps_and_results(page, live_server):
     assert force != force_a  # measured with noise: the number moves
     assert float(force) == pytest.approx(200, abs=25)  # record_profile holds the touchdown force
     assert float(page.inner_text('#live-panels .val[data-col="normal_force_ref_n"]')) == 200.0
+    # units and printed decimals as the server defines its columns (t_s: 4 decimals)
+    columns = {c["name"]: c for c in live_server.api("GET", "/api/trace/columns").json()}
+    assert columns["t_s"]["decimals"] == 4
+    for col, text in [("t_s", page.inner_text("#live-t")), ("normal_force_n", force),
+                      *[(c, page.inner_text(f'#live-panels .val[data-col="{c}"]'))
+                        for c in ("disk_speed_rpm", "carrier_position_mm")]]:
+        assert len(text.split(".")[1]) == columns[col]["decimals"], (col, text)
+    for col in ("normal_force_n", "disk_speed_rpm", "carrier_position_mm"):
+        assert page.inner_text(f'#live-panels .unit[data-col="{col}"]') == columns[col]["unit"]
     assert float(page.get_attribute("#hdr-progress", "data-progress")) > progress_a
     assert float(page.get_attribute("#hdr-eta", "data-left-s")) < left_a
     points = page.evaluate("() => window.tribo.live.group.panels[0].u.data[0].length")
@@ -348,6 +430,10 @@ def test_live_run_steps_and_results(page, live_server):
     page.wait_for_function(f"() => location.hash === '#/runs/{run_id}' && "
                            "document.querySelector('#view-run').dataset.loaded === 'true'")
     samples = run["summary"]["samples"]
+    # every sample stored: said so, no warning
+    assert run["samples_lost"] == 0
+    assert page.inner_text('#run-info dd[data-key="samples lost"]') == "0"
+    assert page.locator("#run-warning").is_hidden()
     info = page.evaluate("() => window.tribo.run")
     assert info["every"] == -(-samples // 5000)
     assert 4000 < info["tracePoints"] <= 5000
@@ -376,6 +462,50 @@ def test_live_run_steps_and_results(page, live_server):
     touchdown = next(s for s in results["figures"] if s["type"] == "touchdown")
     peak = page.inner_text(f'[data-figure="{touchdown["index"]}.peak_force_n"] td.v')
     assert float(peak) == pytest.approx(touchdown["figures"]["peak_force_n"], rel=1e-3)
+
+
+def test_decimated_rows_are_not_counted_missing(page, live_server):
+    """In fast pace the server sends one row of `every`: the page counts the rows left out
+    as decimated, not as missing. Frames shaped as the stream worker hands them on (the
+    server's side of the decimation is tested in tests/server/live/test_stream.py), fed to
+    a page whose own stream is stopped."""
+    open_dashboard(page, live_server)
+    page.wait_for_function("() => window.tribo.stats.frames > 0")
+    columns = live_server.api("GET", "/api/trace/columns").json()
+    counts = page.evaluate("""info => {
+      const live = window.tribo.live;
+      live.worker.terminate();
+      const names = ["run_id", ...info.map(c => c.name)];
+      live.onMessage({type: "hello", columns: names, column_info: info, period_s: 0.002,
+                      wall_period_s: null, backlog_s: 10, decimated: true});
+      const s = window.tribo.stats;
+      const before = {samples: s.samples, skipped: s.skipped, decimated: s.decimated, gaps: s.gaps};
+      const frame = (seqs, every, skipped = 0) => {
+        const data = new Float64Array(seqs.length * names.length);
+        seqs.forEach((q, r) => {  // run_id -1 (idle), t_s
+          data[r * names.length] = -1;
+          data[r * names.length + 1] = q * 0.002;
+        });
+        live.onMessage({type: "samples", rows: seqs.length, width: names.length, data, skipped,
+          every, first_seq: seqs[0], newest_seq: seqs.at(-1), newest_wall_s: null,
+          backlog: false, arrival_epoch_ms: Date.now()});
+      };
+      const range = (a, b, step) =>
+        Array.from({length: Math.ceil((b - a) / step)}, (_, i) => a + i * step);
+      frame(range(1000, 1100, 4), 4);       // 25 rows of 100 (1097-1099 left out too)
+      frame(range(1100, 1200, 4), 4);       // 25 of 100
+      frame(range(1200, 1210, 1), 1);       // paced again: 10 of 10
+      frame(range(1215, 1220, 1), 1, 5);    // 1210-1214 skipped by the server (reported)
+      frame(range(1223, 1225, 1), 1);       // 1220-1222 neither sent nor reported
+      return {samples: s.samples - before.samples, skipped: s.skipped - before.skipped,
+              decimated: s.decimated - before.decimated, gaps: s.gaps - before.gaps,
+              every: s.every, lastSeq: s.lastSeq};
+    }""", columns)
+    assert counts["samples"] == 25 + 25 + 10 + 5 + 2
+    assert counts["decimated"] == 75 + 75 and counts["skipped"] == 5 and counts["gaps"] == 3
+    assert counts["samples"] + counts["skipped"] + counts["decimated"] + counts["gaps"] == \
+        1224 - 1000 + 1
+    assert counts["every"] == 1 and counts["lastSeq"] == 1224
 
 
 def _start_long_run(page, server) -> tuple[int, int]:
@@ -434,6 +564,8 @@ def test_queue_cancel_abort_and_emergency_stop(page, live_server):
     assert live_server.api("GET", f"/api/runs/{queued}").json()["status"] == "aborted"
     page.wait_for_function("() => document.querySelector('#hdr-step').textContent === "
                            "'no run active'")
+    # latched: queueing is off until the operator resets (the safe stop is over by now)
+    reset_latch(page, live_server)
 
     # Escape stops too, even while the operator is typing in a field
     active, queued = _start_long_run(page, live_server)
@@ -447,12 +579,36 @@ def test_queue_cancel_abort_and_emergency_stop(page, live_server):
     page.click('#tabs a[data-tab="runs"]')
     page.select_option("#runs-filter", "aborted")
     page.locator(f'#runs-table tr[data-run-id="{active}"][data-status="aborted"]').wait_for()
-    time.sleep(2.5)  # a periodic refresh too: the filter holds
+    # the banner is on this tab too
+    assert page.locator("#estop-banner").is_visible()
+    refreshes = page.evaluate("() => window.tribo.runs.refreshes")
+    page.wait_for_function(f"() => window.tribo.runs.refreshes >= {refreshes + 1}",
+                           timeout=10_000)  # a periodic refresh too: the filter holds
     statuses = page.eval_on_selector_all("#runs-table tr[data-run-id]",
                                          "rows => rows.map(r => r.dataset.status)")
-    aborted = [r for r in live_server.api("GET", "/api/runs").json() if r["status"] == "aborted"]
-    assert statuses == ["aborted"] * len(aborted) and len(aborted) >= 6
+    aborted = live_server.api("GET", "/api/runs?status=aborted").json()["total"]
+    assert statuses == ["aborted"] * aborted and aborted >= 6
+    assert page.inner_text("#runs-count") == f"{aborted} runs"
     assert page.locator(f'#runs-table tr[data-run-id="{queued}"]').count() == 1
+    reset_latch(page, live_server)
+
+
+def reset_latch(page, server) -> None:
+    """The latch holds (banner, queueing disabled) until the operator's Reset releases it."""
+    banner = page.locator("#estop-banner")
+    banner.wait_for()
+    assert "EMERGENCY STOP LATCHED since" in page.inner_text("#estop-banner-text")
+    assert server.api("GET", "/api/estop").json()["latched"] is True
+    assert page.is_disabled("#rc-queue-paste") and not page.evaluate(
+        "() => document.querySelector('#rc-latched').hidden")
+    page.wait_for_function("() => !document.querySelector('#estop-reset').disabled",
+                           timeout=20_000)  # once the rig reports its safe state
+    page.click("#estop-reset")
+    banner.wait_for(state="hidden")
+    assert page.get_attribute("#estop-result", "data-state") == "reset"
+    assert server.api("GET", "/api/estop").json()["latched"] is False
+    assert page.is_enabled("#rc-queue-paste") and page.evaluate(
+        "() => document.querySelector('#rc-latched').hidden")
 
 
 def test_layout_at_1920_and_1280(page, browser, live_server):

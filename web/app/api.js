@@ -17,6 +17,13 @@ export function locKey(loc) {
   return (loc || []).join(".");
 }
 
+/** "steps.0.force_n: 5000 N exceeds ...": a saved recipe's first error (GET /api/recipes). */
+export function firstError(recipe) {
+  const e = recipe.errors?.[0];
+  if (!e) return "";
+  return e.loc?.length ? `${locKey(e.loc)}: ${e.msg}` : e.msg;
+}
+
 export function describe(detail) {
   if (detail === undefined || detail === null) return "";
   if (typeof detail === "string") return detail;

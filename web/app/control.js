@@ -1,11 +1,14 @@
-// Run control: the header's run/step/progress indicator, queueing, the queue, abort and the
-// emergency stop (button and Escape).
+// Run control: the header's run/step/progress indicator, queueing, the queue, abort, the
+// emergency stop (button and Escape) and its latch: while the server holds it, a banner on
+// every tab says so, queueing is disabled, and only an explicit Reset releases it.
 
-import { del, get, post } from "./api.js";
-import { $, clock, duration, el, emit, message, on } from "./util.js";
+import { del, firstError, get, post } from "./api.js";
+import { $, $$, clock, duration, el, emit, message, on } from "./util.js";
 import { stats } from "./live.js";
 
 const POLL_MS = 1000;
+const QUEUE_LIMIT = 500;  // the API's largest page: the queue shown in one
+const NOT_LATCHED = {latched: false, reason: null, since: null, run_id: null, resettable: false};
 
 export const state = {
   activeRunId: null,   // from the live status frames, confirmed by the API
@@ -15,7 +18,11 @@ export const state = {
   queued: [],
   interlock: null,
   stepLog: [],         // every step change seen: {run_id, step, step_type, at_ms}
-  pace: 1,
+  pace: 1,             // the loop's pace factor; null in fast pace
+  controlState: "idle",  // idle | running | stopping (the control process's engine)
+  estop: NOT_LATCHED,  // GET /api/estop's shape, from the status frames and the polls
+  recipes: [],         // GET /api/recipes (for the queue picker)
+  polls: 0,            // polls answered (tests wait for the next one)
 };
 
 export class RunControl {
@@ -28,6 +35,10 @@ export class RunControl {
     $("#rc-queue-paste").addEventListener("click", () => this.queuePasted());
     $("#rc-abort").addEventListener("click", () => this.abort());
     $("#estop").addEventListener("click", () => this.estop("button"));
+    $("#estop-reset").addEventListener("click", () => this.resetEstop());
+    $("#rc-recipe").addEventListener("change", () => this.renderQueueButtons());
+    this._estopAt = -Infinity;  // when the latch state shown was obtained
+    this._releasedSince = null;  // `since` of the latch this page reset
     document.addEventListener("keydown", (e) => {
       if (e.key === "Escape" && !e.repeat) {
         e.preventDefault();
@@ -48,6 +59,8 @@ export class RunControl {
     state.stepType = s.step_type;
     state.queued = s.queued || [];
     state.interlock = s.interlock;
+    if (s.control_state) state.controlState = s.control_state;
+    this.applyEstop(s.estop, performance.now());
     if (changed && s.active_run_id !== null) {
       state.stepLog.push({run_id: s.active_run_id, step: s.current_step, step_type: s.step_type,
         at_ms: performance.now()});
@@ -59,14 +72,22 @@ export class RunControl {
   }
 
   async poll() {
+    const asked = performance.now();
     try {
-      const [queued, rig] = await Promise.all([get("/api/runs?status=queued"),
+      const [queued, rig] = await Promise.all([get(`/api/runs?status=queued&limit=${QUEUE_LIMIT}`),
         this._rigDue() ? get("/api/rig") : Promise.resolve(null)]);
       this.renderQueue(queued);
       if (rig) {
         state.interlock = rig.interlock;
-        state.pace = typeof rig.loop_timing?.pace === "number" ? rig.loop_timing.pace : 1;
+        state.controlState = rig.control_state;
+        // "5.0", "1.0" or "fast" (unpaced: no wall-time estimate)
+        const pace = Number(rig.loop_timing?.pace);
+        state.pace = Number.isFinite(pace) && pace > 0 ? pace : rig.loop_timing?.pace === "fast" ? null : 1;
         window.tribo.pace = state.pace;
+        this.applyEstop(rig.estop, asked);
+        const rigKey = JSON.stringify(rig.rig);
+        if (this._rigKey !== undefined && rigKey !== this._rigKey) this.loadRecipes();  // validity may differ
+        this._rigKey = rigKey;
         emit("rig", rig);
       }
       const id = state.activeRunId;
@@ -75,6 +96,7 @@ export class RunControl {
     } catch (err) {
       message(`API: ${err.message}`, "error");
     }
+    state.polls += 1;
     this.renderHeader();
     this.renderActive();
   }
@@ -93,6 +115,7 @@ export class RunControl {
     const active = state.activeRunId;
     const ind = $("#run-indicator");
     ind.dataset.state = active !== null ? "running" : "idle";
+    ind.dataset.control = state.controlState;
     $("#hdr-run").textContent = active !== null ? `run ${active}${run ? ` · ${run.recipe_name}` : ""}` : "idle";
     const step = $("#hdr-step");
     if (active !== null && state.currentStep !== null) {
@@ -122,7 +145,7 @@ export class RunControl {
       const est = run.estimated_duration_s;
       const t = stats.lastRunId === run.id ? stats.lastT : null;
       progress = t !== null && est > 0 ? Math.min(1, t / est) : run.progress;
-      if (progress !== null) left = Math.max(0, est * (1 - progress));
+      if (progress !== null && est > 0) left = Math.max(0, est * (1 - progress));  // est: may be null
     }
     $("#hdr-progress-bar").style.width = `${((progress || 0) * 100).toFixed(1)}%`;
     const p = $("#hdr-progress");
@@ -162,11 +185,13 @@ export class RunControl {
       el("span", {class: "muted"}, stepSummary(s)))));
   }
 
-  renderQueue(runs) {
+  /** page: GET /api/runs?status=queued (newest first); shown in the order they will run. */
+  renderQueue(page) {
+    const runs = page.items.slice().sort((a, b) => (a.queue_position ?? a.id) - (b.queue_position ?? b.id) || a.id - b.id);
     state.queued = runs.map((r) => r.id);
-    $("#hdr-queue").textContent = `queue: ${runs.length}`;
+    $("#hdr-queue").textContent = `queue: ${page.total}`;
     // rebuild only when the queue changed: a rebuild under the pointer loses the click
-    const key = JSON.stringify(runs.map((r) => [r.id, r.recipe_name, r.estimated_duration_s]));
+    const key = JSON.stringify([page.total, runs.map((r) => [r.id, r.recipe_name, r.estimated_duration_s])]);
     if (key === this._queueKey) return;
     this._queueKey = key;
     const table = $("#queue");
@@ -174,24 +199,119 @@ export class RunControl {
       table.replaceChildren(el("tr", {}, el("td", {class: "muted"}, "queue empty")));
       return;
     }
+    const more = page.total - runs.length;
     table.replaceChildren(el("tr", {}, el("th", {}, "#"), el("th", {}, "recipe"), el("th", {}, "est."), el("th")),
       ...runs.map((r) => el("tr", {dataset: {runId: r.id}},
         el("td", {}, r.id), el("td", {}, r.recipe_name), el("td", {class: "num"}, duration(r.estimated_duration_s)),
         el("td", {}, el("button", {type: "button", class: "small", dataset: {cancel: r.id},
-          onclick: () => this.cancel(r.id)}, "Cancel")))));
+          onclick: () => this.cancel(r.id)}, "Cancel")))),
+      more > 0 ? el("tr", {}, el("td", {colspan: 4, class: "muted"}, `+ ${more} more (see Runs)`)) : null);
   }
 
+  /** The picker: a saved recipe the current rig refuses is shown, with why, but not offered. */
   async loadRecipes() {
     try {
       const recipes = await get("/api/recipes");
+      state.recipes = recipes;
       const select = $("#rc-recipe");
       const keep = select.value;
-      select.replaceChildren(...(recipes.length ? recipes.map((r) => el("option", {value: r.id},
-        `${r.name} (${duration(r.estimated_duration_s)})`)) : [el("option", {value: ""}, "no saved recipes")]));
-      if (keep && recipes.some((r) => String(r.id) === keep)) select.value = keep;
+      select.replaceChildren(...(recipes.length ? recipes.map((r) => el("option", {
+        value: r.id, disabled: !r.valid, title: r.valid ? "" : `not valid on this rig: ${firstError(r)}`,
+        dataset: {valid: String(r.valid)}},
+      r.valid ? `${r.name} (${duration(r.estimated_duration_s)})` : `${r.name} — invalid: ${firstError(r)}`))
+        : [el("option", {value: ""}, "no saved recipes")]));
+      const valid = recipes.filter((r) => r.valid);
+      if (keep && valid.some((r) => String(r.id) === keep)) select.value = keep;
+      else if (valid.length) select.value = String(valid[0].id);
+      this.renderQueueButtons();
     } catch (err) {
       message(`recipes: ${err.message}`, "error");
     }
+  }
+
+  selectedRecipe() {
+    const id = Number($("#rc-recipe").value);
+    return state.recipes.find((r) => r.id === id) || null;
+  }
+
+  // --- the emergency-stop latch -------------------------------------------------------
+  /**
+   * Show the latch state `e`, obtained at `at` (performance.now() when it was asked for or
+   * arrived): a report older than the one shown is dropped, and so is one that still shows
+   * the latch this page has just reset (a frame or poll on its way before the reset).
+   */
+  applyEstop(e, at) {
+    if (!e || at < this._estopAt) return;
+    if (e.latched && e.since && e.since === this._releasedSince) return;
+    this._estopAt = at;
+    state.estop = e;
+    this.renderLatch();
+  }
+
+  renderLatch() {
+    const e = state.estop;
+    const banner = $("#estop-banner");
+    banner.hidden = !e.latched;
+    document.body.dataset.latched = String(e.latched);
+    banner.dataset.resettable = String(!!e.resettable);
+    if (e.latched) {
+      const run = e.run_id !== null && e.run_id !== undefined ? ` · run ${e.run_id} stopped` : "";
+      $("#estop-banner-text").textContent =
+        `EMERGENCY STOP LATCHED since ${e.since ? clock(e.since) : "–"} — ${e.reason || "emergency stop"}${run}`;
+      $("#estop-banner-state").textContent = e.resettable
+        ? "the rig is in its safe state: Reset releases the latch (it starts nothing)"
+        : state.controlState === "stopping"
+          ? "safe stop in progress: lifting the specimen, stopping the disk…"
+          : "waiting for the rig's safe state (specimen lifted, disk stopped)…";
+    }
+    const reset = $("#estop-reset");
+    reset.disabled = !e.latched || !e.resettable || this._resetting === true;
+    reset.title = reset.disabled && e.latched && !this._resetting
+      ? "not yet: the rig is not in its safe state" : "release the latch (starts nothing)";
+    this.renderQueueButtons();
+  }
+
+  /** Queueing: not while latched (the server answers 409), not an invalid saved recipe. */
+  renderQueueButtons() {
+    const latched = state.estop.latched;
+    $("#rc-latched").hidden = !latched;
+    for (const b of $$("[data-queue]")) {
+      b.disabled = latched;
+      b.title = latched ? "the emergency stop is latched: reset it before queueing runs" : "";
+    }
+    const saved = $("#rc-queue-saved");
+    const recipe = this.selectedRecipe();
+    if (!latched && (!recipe || !recipe.valid)) {
+      saved.disabled = true;
+      saved.title = recipe ? `not valid on this rig: ${firstError(recipe)}` : "no valid saved recipe selected";
+    }
+  }
+
+  /** The explicit reset (the button, enabled once the server says the rig is safe). */
+  async resetEstop() {
+    const box = $("#estop-result");
+    const at = new Date().toLocaleTimeString([], {hour12: false});
+    const since = state.estop.since;
+    this._resetting = true;
+    this.renderLatch();
+    try {
+      const e = await post("/api/estop/reset");
+      this._releasedSince = since;
+      box.dataset.state = "reset";
+      box.textContent = `E-STOP reset ${at}: latch released`;
+      message("emergency stop reset: runs can be queued again");
+      this._resetting = false;
+      this.applyEstop(e, performance.now());
+    } catch (err) {
+      // 409: the server's reason (the safe stop still running, or nothing latched)
+      box.dataset.state = "reset-refused";
+      box.textContent = `E-STOP reset ${at}: refused: ${err.message}`;
+      message(`reset refused: ${err.message}`, "error");
+      this._resetting = false;
+      this.renderLatch();
+    }
+    emit("estop-changed");
+    this.poll();
   }
 
   // --- commands -----------------------------------------------------------------------------
@@ -218,12 +338,13 @@ export class RunControl {
   }
 
   queueSaved() {
-    const id = Number($("#rc-recipe").value);
-    if (!id) {
-      $("#rc-result").textContent = "no saved recipe selected";
+    const recipe = this.selectedRecipe();
+    if (!recipe || !recipe.valid) {
+      $("#rc-result").textContent = recipe ? `recipe not valid: ${firstError(recipe)}` : "no saved recipe selected";
+      $("#rc-result").dataset.kind = "error";
       return null;
     }
-    return this.queue({recipe_id: id}, ", saved");
+    return this.queue({recipe_id: recipe.id}, ", saved");
   }
 
   queuePasted() {
@@ -271,6 +392,13 @@ export class RunControl {
     box.textContent = `E-STOP (${source}) ${at}: sent…`;
     try {
       const res = await post("/api/estop");
+      // latched now (the server says so); its time and reason come with the next report
+      const asked = performance.now();
+      const shown = state.estop.latched ? state.estop
+        : {...NOT_LATCHED, reason: "emergency stop", run_id: res.stopping_run_id};
+      this.applyEstop({...shown, latched: true, resettable: false}, asked);
+      get("/api/estop").then((e) => this.applyEstop(e, asked), () => {});
+      emit("estop-changed");
       const cleared = res.cleared_runs.length ? `; queue cleared (runs ${res.cleared_runs.join(", ")})` : "";
       const last = {source, at, active_run_id: active, cleared_runs: res.cleared_runs, run_status: null};
       window.tribo.estop.last = last;

@@ -1,43 +1,13 @@
 // Recipe editor: a form and a JSON tab over one recipe object, validated by the server
 // (POST /api/recipes/validate); each 422 error is shown at the input its loc names
-// (inputs carry data-field="steps.0.force_n").
+// (inputs carry data-field="steps.0.force_n"). The form is built from the server's recipe
+// schema (GET /api/schema/recipe): step types, fields, units, defaults, limits.
 
-import { ApiError, del, get, locKey, post, put } from "./api.js";
+import { ApiError, del, firstError, get, locKey, post, put } from "./api.js";
+import { newStep, recipeForm } from "./schema.js";
 import { $, $$, duration, el, emit, message } from "./util.js";
 
-// Every step type's fields: [name, kind, unit, default (null: required), help]
-export const STEP_FIELDS = {
-  touchdown: [
-    ["force_n", "number", "N", null, "normal force after contact"],
-    ["lowering_speed_rpm", "number", "rpm", 330, "vertical motor speed while lowering"],
-    ["speed_reversal", "bool", "", true, "reverse briefly after contact"],
-    ["timeout_s", "number", "s", 30, "fail when no contact within"],
-  ],
-  record_profile: [
-    ["rpm", "number", "rpm", 1.6, "disk speed while recording"],
-    ["revolutions", "number", "rev", 1, "revolutions to record"],
-  ],
-  force: [
-    ["force_n", "number", "N", null, "normal force reference"],
-    ["duration_s", "number", "s", null, "step duration"],
-    ["ramp_s", "number", "s", 0, "linear ramp from the previous reference"],
-  ],
-  disk_speed: [
-    ["rpm", "number", "rpm", null, "disk speed reference"],
-    ["duration_s", "number", "s", null, "step duration"],
-    ["ramp_s", "number", "s", 0, "linear ramp from the previous reference"],
-  ],
-  harmonic_speed: [
-    ["mean_rpm", "number", "rpm", null, "mean disk speed"],
-    ["amplitude_rpm", "number", "rpm", null, "speed amplitude"],
-    ["frequency_hz", "number", "Hz", null, "oscillation frequency"],
-    ["periods", "number", "", null, "number of periods"],
-    ["stribeck", "bool", "", false, "record a Stribeck curve"],
-  ],
-  hold: [["duration_s", "number", "s", null, "keep every reference for"]],
-  lift_off: [],
-};
-const STEP_TYPES = Object.keys(STEP_FIELDS);
+const SCHEMA_RETRY_MS = 2000;
 
 const TEMPLATE = {
   name: "new recipe",
@@ -49,15 +19,6 @@ const TEMPLATE = {
   ],
 };
 
-function newStep(type, from = {}) {
-  const step = {type};
-  for (const [name, , , def] of STEP_FIELDS[type]) {
-    if (from[name] !== undefined) step[name] = from[name];
-    else if (def === null) step[name] = name === "periods" ? 5 : name === "frequency_hz" ? 0.2 : 10;
-  }
-  return step;
-}
-
 export class RecipeEditor {
   constructor() {
     this.model = structuredClone(TEMPLATE);
@@ -67,6 +28,7 @@ export class RecipeEditor {
     this.validateTimer = null;
     this.validateSeq = 0;
     this.deleteArmed = false;
+    this.form = null;  // recipeForm(schema), once loaded
     window.tribo.editor = this;
     $("#ed-new").addEventListener("click", () => this.load(null, structuredClone(TEMPLATE)));
     $("#ed-validate").addEventListener("click", () => this.validate());
@@ -78,6 +40,19 @@ export class RecipeEditor {
     $("#ed-json").addEventListener("input", () => this.onJsonInput());
     this.renderForm();
     this.refreshList();
+    this.loadSchema();
+  }
+
+  async loadSchema() {
+    try {
+      this.form = recipeForm(await get("/api/schema/recipe"));
+    } catch (err) {
+      $("#ed-form").replaceChildren(el("div", {class: "error"}, `recipe schema not loaded: ${err.message} (retrying; the JSON tab works)`));
+      setTimeout(() => this.loadSchema(), SCHEMA_RETRY_MS);
+      return;
+    }
+    $("#ed-form").dataset.schema = "loaded";
+    if (this.tab === "form") this.renderForm();
   }
 
   enter(id) {
@@ -96,10 +71,16 @@ export class RecipeEditor {
       message(`recipes: ${err.message}`, "error");
       return;
     }
+    // a recipe the current rig refuses: marked, its first error as text and tooltip
     $("#ed-list").replaceChildren(...this.recipes.map((r) => el("li", {
-      class: r.id === this.recipeId ? "selected" : "", dataset: {recipeId: r.id},
+      class: `${r.id === this.recipeId ? "selected" : ""}${r.valid ? "" : " invalid-recipe"}`,
+      dataset: {recipeId: r.id, valid: String(r.valid)},
+      title: r.valid ? "" : `not valid on this rig: ${firstError(r)}`,
       onclick: () => this.load(r.id, r.recipe)},
-    el("span", {}, r.name), el("span", {class: "muted num"}, duration(r.estimated_duration_s)))));
+    el("span", {class: "name"}, r.name),
+    r.valid ? el("span", {class: "muted num"}, duration(r.estimated_duration_s))
+      : el("span", {class: "badge failed", title: firstError(r)}, "invalid"),
+    r.valid ? null : el("span", {class: "recipe-error"}, firstError(r)))));
     if (!this.recipes.length) $("#ed-list").append(el("li", {class: "muted"}, "none saved yet"));
   }
 
@@ -158,35 +139,37 @@ export class RecipeEditor {
     this.scheduleValidate();
   }
 
-  // --- form ---------------------------------------------------------------------------------
+  // --- form (built from the schema) -------------------------------------------------------
   renderForm() {
-    const m = this.model;
     const form = $("#ed-form");
+    const spec = this.form;
+    if (!spec) {
+      form.replaceChildren(el("div", {class: "muted"}, "loading the recipe schema…"));
+      return;
+    }
+    const m = this.model;
     const ctl = (m.controller = m.controller && typeof m.controller === "object" ? m.controller : {});
     const steps = Array.isArray(m.steps) ? m.steps : (m.steps = []);
-    const nameInput = el("input", {type: "text", value: m.name ?? "", dataset: {field: "name"},
-      oninput: (e) => { m.name = e.target.value; this.changed(); }});
-    const tuning = el("select", {dataset: {field: "controller.tuning"},
-      onchange: (e) => { ctl.tuning = e.target.value; this.changed(); }},
-    ...["damping_optimum", "symmetrical_optimum"].map((t) => el("option", {value: t, selected: (ctl.tuning || "damping_optimum") === t}, t.replace("_", " "))));
-    const check = (key, def, label) => field(label, "", el("input", {type: "checkbox",
-      checked: ctl[key] ?? def, dataset: {field: `controller.${key}`},
-      onchange: (e) => { ctl[key] = e.target.checked; this.changed(); }}), `controller.${key}`);
-    const others = Object.keys(ctl).filter((k) => !["tuning", "feedforward", "friction_compensation"].includes(k));
+    // switches and choices in sight, the numeric fine-tuning folded away
+    const main = spec.controller.filter((f) => f.kind !== "number");
+    const more = spec.controller.filter((f) => f.kind === "number");
+    const known = new Set(spec.controller.map((f) => f.name));
+    const others = Object.keys(ctl).filter((k) => !known.has(k));
     form.replaceChildren(
       el("div", {class: "ed-section", dataset: {field: ""}},
-        field("name", "", nameInput, "name"),
+        this.input(spec.name, m, "name"),
         el("fieldset", {class: "ctl", dataset: {field: "controller"}},
           el("legend", {}, "controller"),
-          field("tuning", "", tuning, "controller.tuning"),
-          check("feedforward", false, "feedforward"),
-          check("friction_compensation", true, "friction compensation"),
+          ...main.map((f) => this.input(f, ctl, `controller.${f.name}`)),
+          more.length ? el("details", {class: "ctl-more"},
+            el("summary", {}, `${more.length} more settings`),
+            el("div", {class: "ctl-more-fields"}, ...more.map((f) => this.input(f, ctl, `controller.${f.name}`)))) : null,
           others.length ? el("span", {class: "muted small-note", title: others.join(", ")},
-            `+ ${others.length} more settings (JSON tab)`) : null)),
+            `+ ${others.length} unknown (JSON tab)`) : null)),
       el("div", {class: "steps-head"}, el("h3", {}, `steps (${steps.length})`),
-        el("select", {id: "ed-add-type"}, ...STEP_TYPES.map((t) => el("option", {value: t}, t))),
+        el("select", {id: "ed-add-type"}, ...spec.types.map((t) => el("option", {value: t, title: spec.steps[t].description}, t))),
         el("button", {type: "button", class: "small", id: "ed-add-step", onclick: () => {
-          steps.push(newStep($("#ed-add-type").value));
+          steps.push(newStep(spec, $("#ed-add-type").value));
           this.renderForm();
           this.changed();
         }}, "Add step")),
@@ -195,34 +178,49 @@ export class RecipeEditor {
     this.showErrors();
   }
 
+  /** One field's input, bound to obj[f.name]; data-field = path (where errors land). */
+  input(f, obj, path) {
+    const set = (v) => {
+      if (v === undefined) delete obj[f.name]; else obj[f.name] = v;
+      this.changed();
+    };
+    let input;
+    if (f.kind === "bool") {
+      input = el("input", {type: "checkbox", checked: obj[f.name] ?? f.default ?? false, dataset: {field: path},
+        onchange: (e) => set(e.target.checked)});
+    } else if (f.kind === "enum") {
+      const value = obj[f.name] ?? f.default;
+      input = el("select", {dataset: {field: path}, onchange: (e) => set(e.target.value)},
+        ...(f.options.includes(value) ? [] : [el("option", {value: "", selected: true}, String(value ?? "–"))]),
+        ...f.options.map((o) => el("option", {value: o, selected: o === value}, String(o).replaceAll("_", " "))));
+    } else if (f.kind === "number") {
+      input = el("input", {type: "number", step: "any", value: obj[f.name] ?? "",
+        min: f.minimum ?? f.exclusiveMinimum, max: f.maximum ?? f.exclusiveMaximum,
+        placeholder: f.default !== undefined && f.default !== null ? String(f.default) : f.required ? "required" : "auto",
+        dataset: {field: path},
+        oninput: (e) => {
+          const text = e.target.value.trim();
+          set(text === "" ? undefined : Number(text));
+        }});
+    } else {
+      input = el("input", {type: "text", value: obj[f.name] ?? "", maxlength: f.maxLength,
+        dataset: {field: path}, oninput: (e) => set(e.target.value)});
+    }
+    return field(f.name, f.unit, input, path, describe(f));
+  }
+
   stepRow(step, i) {
+    const spec = this.form;
     const steps = this.model.steps;
-    const type = STEP_FIELDS[step?.type] ? step.type : null;
+    const type = spec.steps[step?.type] ? step.type : null;
     const typeSel = el("select", {dataset: {field: `steps.${i}.type`}, onchange: (e) => {
-      steps[i] = newStep(e.target.value, step);
+      steps[i] = newStep(spec, e.target.value, step);
       this.renderForm();
       this.changed();
     }}, ...(type ? [] : [el("option", {value: "", selected: true}, String(step?.type ?? "?"))]),
-    ...STEP_TYPES.map((t) => el("option", {value: t, selected: t === type}, t)));
-    const cells = [];
-    for (const [name, kind, unit, def, help] of type ? STEP_FIELDS[type] : []) {
-      const path = `steps.${i}.${name}`;
-      let input;
-      if (kind === "bool") {
-        input = el("input", {type: "checkbox", checked: step[name] ?? def, dataset: {field: path},
-          onchange: (e) => { step[name] = e.target.checked; this.changed(); }});
-      } else {
-        input = el("input", {type: "number", step: "any", value: step[name] ?? "",
-          placeholder: def === null ? "required" : String(def), dataset: {field: path},
-          oninput: (e) => {
-            const text = e.target.value.trim();
-            if (text === "") delete step[name]; else step[name] = Number(text);
-            this.changed();
-          }});
-      }
-      cells.push(field(name, unit, input, path, help));
-    }
-    const extra = type ? Object.keys(step).filter((k) => k !== "type" && !STEP_FIELDS[type].some((f) => f[0] === k)) : [];
+    ...spec.types.map((t) => el("option", {value: t, selected: t === type, title: spec.steps[t].description}, t)));
+    const fields = type ? spec.steps[type].fields : [];
+    const extra = type ? Object.keys(step).filter((k) => k !== "type" && !fields.some((f) => f.name === k)) : [];
     const move = (d) => {
       const j = i + d;
       if (j < 0 || j >= steps.length) return;
@@ -230,10 +228,10 @@ export class RecipeEditor {
       this.renderForm();
       this.changed();
     };
-    return el("li", {class: "ed-step", dataset: {field: `steps.${i}`, index: i}},
+    return el("li", {class: "ed-step", dataset: {field: `steps.${i}`, index: i}, title: type ? spec.steps[type].description : ""},
       el("span", {class: "idx"}, i),
       field("type", "", typeSel, `steps.${i}.type`),
-      ...cells,
+      ...fields.map((f) => this.input(f, step, `steps.${i}.${f.name}`)),
       extra.length ? el("span", {class: "muted small-note"}, `+ ${extra.join(", ")} (JSON)`) : null,
       el("span", {class: "step-tools"},
         el("button", {type: "button", class: "small", title: "move up", onclick: () => move(-1)}, "↑"),
@@ -303,6 +301,7 @@ export class RecipeEditor {
       }
       if (!target) { general.push(e); continue; }
       target.classList.add("invalid");
+      target.closest("details")?.setAttribute("open", "");  // an error in folded settings
       const holder = target.closest(".fld") || target;
       const note = el("div", {class: "field-error", dataset: {errorFor: locKey(loc)}}, e.msg);
       if (holder.tagName === "LI" || holder.tagName === "OL" || holder.tagName === "FIELDSET") holder.append(note);
@@ -384,6 +383,16 @@ export class RecipeEditor {
       this.failed(err, "recipe");
     }
   }
+}
+
+/** The tooltip: the schema's description, default and limits. */
+function describe(f) {
+  const limits = [
+    f.minimum !== undefined ? `≥ ${f.minimum}` : null, f.exclusiveMinimum !== undefined ? `> ${f.exclusiveMinimum}` : null,
+    f.maximum !== undefined ? `≤ ${f.maximum}` : null, f.exclusiveMaximum !== undefined ? `< ${f.exclusiveMaximum}` : null,
+  ].filter(Boolean).join(", ");
+  return [f.description, f.required ? "required" : f.default !== undefined && f.default !== null ? `default ${f.default}${f.unit ? ` ${f.unit}` : ""}` : null,
+    limits].filter(Boolean).join(" · ");
 }
 
 function field(name, unit, input, path, help) {

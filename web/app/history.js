@@ -30,29 +30,56 @@ export function parseCsv(text) {
   return {header, cols, rows: lines.length - 1};
 }
 
+/** The run history, a page at a time (GET /api/runs: newest first, `total` on all pages). */
 export class RunsView {
   constructor() {
-    $("#runs-filter").addEventListener("change", () => this.refresh());
+    this.offset = 0;
+    // window.tribo.runs: what the table shows, for tests
+    this.info = window.tribo.runs = {refreshes: 0, status: "", limit: null, offset: 0, total: null, ids: []};
+    $("#runs-filter").addEventListener("change", () => { this.offset = 0; this.refresh(); });
+    $("#runs-limit").addEventListener("change", () => { this.offset = 0; this.refresh(); });
+    $("#runs-prev").addEventListener("click", () => this.page(-1));
+    $("#runs-next").addEventListener("click", () => this.page(1));
     on("runs-changed", () => { if (!$("#view-runs").hidden) this.refresh(); });
     setInterval(() => { if (!$("#view-runs").hidden) this.refresh(); }, 2000);
   }
 
   enter() { this.refresh(); }
 
+  page(direction) {
+    const limit = Number($("#runs-limit").value);
+    this.offset = Math.max(0, this.offset + direction * limit);
+    this.refresh();
+  }
+
   async refresh() {
     const status = $("#runs-filter").value;
+    const limit = Number($("#runs-limit").value);
     const seq = (this.seq = (this.seq || 0) + 1);
-    let runs;
+    let page;
     try {
-      runs = await get(`/api/runs${status ? `?status=${status}` : ""}`);
+      const query = new URLSearchParams({limit, offset: this.offset});
+      if (status) query.set("status", status);
+      page = await get(`/api/runs?${query}`);
     } catch (err) {
       message(`runs: ${err.message}`, "error");
       return;
     }
-    if (seq !== this.seq) return;  // a newer refresh (another filter) is on its way
+    if (seq !== this.seq) return;  // a newer refresh (another filter or page) is on its way
+    if (page.total > 0 && page.offset >= page.total) {  // runs went away under this page
+      this.offset = Math.floor((page.total - 1) / limit) * limit;
+      this.refresh();
+      return;
+    }
+    const runs = page.items;
     $("#runs-table").dataset.filter = status;
-    runs.sort((a, b) => b.id - a.id);
-    $("#runs-count").textContent = `${runs.length} run${runs.length === 1 ? "" : "s"}`;
+    $("#runs-count").textContent = `${page.total} run${page.total === 1 ? "" : "s"}`;
+    $("#runs-range").textContent = runs.length
+      ? `${page.offset + 1}–${page.offset + runs.length} of ${page.total}` : "";
+    $("#runs-prev").disabled = page.offset === 0;
+    $("#runs-next").disabled = page.offset + runs.length >= page.total;
+    Object.assign(this.info, {refreshes: this.info.refreshes + 1, status, limit: page.limit,
+      offset: page.offset, total: page.total, ids: runs.map((r) => r.id)});
     const head = el("tr", {}, ...["#", "status", "recipe", "seed", "queued", "started", "duration",
       "samples", "reason"].map((h) => el("th", {}, h)));
     const rows = runs.map((r) => el("tr", {dataset: {runId: r.id, status: r.status},
@@ -65,7 +92,9 @@ export class RunsView {
     el("td", {class: "num"}, clock(r.started_at)),
     el("td", {class: "num", title: "rig (simulated) time"}, r.summary ? duration(r.summary.duration_s)
       : r.status === "running" ? `${((r.progress || 0) * 100).toFixed(0)} % of ${duration(r.estimated_duration_s)}` : "–"),
-    el("td", {class: "num"}, r.summary ? r.summary.samples : "–"),
+    el("td", {class: r.samples_lost > 0 ? "num warn" : "num",
+      title: r.samples_lost > 0 ? `${r.samples_lost} samples were not stored` : ""},
+    r.summary ? r.summary.samples : "–", r.samples_lost > 0 ? ` (${r.samples_lost} lost)` : ""),
     el("td", {class: "reason", title: r.reason || ""}, r.reason || "")));
     $("#runs-table").replaceChildren(head, ...(rows.length ? rows : [el("tr", {}, el("td", {colspan: 9, class: "muted"}, "no runs"))]));
   }
@@ -85,6 +114,7 @@ export class RunPage {
     const info = window.tribo.run;
     Object.assign(info, {id, tracePoints: 0, every: null, stribeckPoints: 0, fitPoints: 0, loaded: false});
     $("#view-run").dataset.loaded = "false";
+    $("#run-warning").hidden = true;
     $("#run-title").textContent = `run ${id}`;
     let run;
     let results;
@@ -116,11 +146,17 @@ export class RunPage {
     const items = [
       ["started", clock(run.started_at)], ["ended", clock(run.ended_at)],
       ["duration", s ? duration(s.duration_s) : "–"], ["samples", s ? String(s.samples) : "–"],
+      // null until the run ended; 0: every sample stored
+      ["samples lost", run.samples_lost === null || run.samples_lost === undefined ? "–" : String(run.samples_lost)],
       ["estimated", duration(run.estimated_duration_s)], ["seed", String(run.seed)],
       ["tuning", run.recipe_snapshot.controller?.tuning?.replace("_", " ") || "–"],
     ];
     if (run.reason) items.push(["reason", run.reason]);
     $("#run-info").replaceChildren(...items.flatMap(([k, v]) => [el("dt", {}, k), el("dd", {dataset: {key: k}}, v)]));
+    const warning = $("#run-warning");
+    warning.hidden = !(run.samples_lost > 0);
+    warning.textContent = run.samples_lost > 0
+      ? `⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)` : "";
     const trace = $("#dl-trace");
     trace.href = `/api/runs/${run.id}/trace.csv`;
     trace.setAttribute("download", `run-${run.id}-trace.csv`);
@@ -218,8 +254,9 @@ export class RunPage {
   }
 
   async renderTraces(run, results) {
+    // a running run: from the estimate (null for a recipe the rig refuses)
     const samples = run.summary?.samples
-      ?? Math.ceil(run.estimated_duration_s / run.rig_snapshot.sampling.period_s);
+      ?? Math.ceil((run.estimated_duration_s || 0) / run.rig_snapshot.sampling.period_s);
     const every = Math.max(1, Math.ceil(samples / TRACE_POINTS));
     let text;
     try {

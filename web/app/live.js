@@ -7,6 +7,11 @@
 //   samples      rows received            frames      sample frames received
 //   backlogRows  of those, rows of the recent past the server sent first on connecting
 //   statusFrames status frames received   skipped     rows the server skipped for us
+//   every        the newest frame's decimation: 1 row sent of `every` (>1 only in fast pace)
+//   decimated    rows the server left out of a decimated stream on purpose (not missing)
+//   gaps         rows neither received, nor reported skipped, nor decimated (should stay 0)
+//   lastSeq      ring seq of the newest row (samples + skipped + decimated + gaps = the seqs
+//                covered since the connection's first frame)
 //   redraws      chart redraws            lastT       t_s of the newest row
 //   lastRunId    run_id of the newest row (-1: idle)   segments  x restarts (run changes)
 //   lastArrival  performance.now() when the main thread took the newest frame
@@ -27,7 +32,7 @@
 //                `arrivals` / `drawn`, refreshed each second (null until the server dates
 //                its frames)
 
-import { PanelGroup, TRACE_COLUMNS_USED } from "./plots.js";
+import { PanelGroup, TRACE_COLUMNS_USED, decimalsOf, setColumns, unitOf } from "./plots.js";
 import { $, el, emit, fixed } from "./util.js";
 
 const MAX_WINDOW_S = 60;
@@ -42,6 +47,7 @@ const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
 export const stats = {
   connected: false, connects: 0, period_s: null, columns: null,
   samples: 0, backlogRows: 0, frames: 0, statusFrames: 0, skipped: 0, redraws: 0, segments: 0,
+  every: 1, decimated: 0, gaps: 0, lastSeq: null, decimatedStream: false,
   lastT: null, lastRunId: null, lastStep: null, lastArrival: null,
   arrivals: [], drawn: [], latency: null, drawMsLast: 0, drawMsMax: 0,
 };
@@ -113,6 +119,8 @@ export class LiveView {
     this.lastNumbers = 0;
     this.lastDraw = -Infinity;
     this.newestWallMs = null;
+    this.prevSeq = null;  // newest seq of the previous frame
+    this.prevEvery = 1;
     this.rate = {at: performance.now(), samples: 0, frames: 0, redraws: 0};
     this.group = new PanelGroup($("#live-panels"), {
       syncKey: "live",
@@ -178,7 +186,12 @@ export class LiveView {
   }
 
   onHello(msg) {
+    setColumns(msg.column_info);
+    this._latestTable();
     stats.columns = msg.columns;
+    stats.decimatedStream = msg.decimated === true;
+    this.prevSeq = null;  // a new connection: seqs are counted from its first frame
+    this.prevEvery = 1;
     stats.period_s = msg.period_s;
     stats.wall_period_s = msg.wall_period_s ?? null;
     this.index = Object.fromEntries(msg.columns.map((c, i) => [c, i]));
@@ -224,6 +237,7 @@ export class LiveView {
     stats.samples += n;
     stats.frames += 1;
     stats.skipped += msg.skipped;
+    this._countSeqs(msg);
     stats.lastArrival = now;
     const arrival = msg.arrival_epoch_ms;
     let newest = null;
@@ -241,6 +255,25 @@ export class LiveView {
       newest_ms: newest, oldest_ms: oldest, handed_ms: handed});
     this.lastRow = last;
     this.dirty = true;
+  }
+
+  /**
+   * Rows the frame's seqs cover but that did not come: reported `skipped` (the client fell
+   * behind), else decimated on purpose (fast pace: the frame, or the one before it, sent
+   * one row of `every`), else an unexplained gap.
+   */
+  _countSeqs(msg) {
+    const every = msg.every || 1;
+    stats.every = every;
+    if (msg.newest_seq === null || msg.first_seq === null) return;
+    const covered = this.prevSeq === null
+      ? msg.newest_seq - msg.first_seq + 1 : msg.newest_seq - this.prevSeq;
+    const missing = Math.max(0, covered - msg.rows - msg.skipped);
+    if (every > 1 || this.prevEvery > 1) stats.decimated += missing;
+    else stats.gaps += missing;
+    this.prevSeq = msg.newest_seq;
+    this.prevEvery = every;
+    stats.lastSeq = msg.newest_seq;
   }
 
   // --- drawing ---------------------------------------------------------------------------
@@ -311,21 +344,21 @@ export class LiveView {
   }
 
   // --- numbers ---------------------------------------------------------------------------
+  /** The side card's numbers: labels here, units and decimals as the server defines them. */
   _latestTable() {
     const rows = [
-      ["normal_force_n", "normal force", "N", 1], ["normal_force_ref_n", "  reference", "N", 1],
-      ["tangential_force_n", "tangential force", "N", 2], ["friction_coefficient", "friction coeff. μ", "–", 4],
-      ["disk_speed_rpm", "disk speed", "rpm", 2], ["disk_speed_ref_rpm", "  reference", "rpm", 2],
-      ["carrier_position_mm", "carrier position", "mm", 4], ["vertical_speed_rpm", "vertical motor", "rpm", 1],
-      ["t_s", "sample time t", "s", 3],
+      ["normal_force_n", "normal force"], ["normal_force_ref_n", "  reference"],
+      ["tangential_force_n", "tangential force"], ["friction_coefficient", "friction coeff. μ"],
+      ["disk_speed_rpm", "disk speed"], ["disk_speed_ref_rpm", "  reference"],
+      ["carrier_position_mm", "carrier position"], ["vertical_speed_rpm", "vertical motor"],
+      ["t_s", "sample time t"],
     ];
     this.latestCells = {};
-    const table = $("#latest");
-    for (const [col, label, unit, decimals] of rows) {
+    $("#latest").replaceChildren(...rows.map(([col, label]) => {
       const cell = el("td", {class: "v", dataset: {latest: col}}, "–");
-      this.latestCells[col] = [cell, decimals];
-      table.append(el("tr", {}, el("th", {}, label), cell, el("td", {class: "u"}, unit === "–" ? "" : unit)));
-    }
+      this.latestCells[col] = [cell, decimalsOf(col)];
+      return el("tr", {}, el("th", {}, label), cell, el("td", {class: "u"}, unitOf(col)));
+    }));
   }
 
   _numbers() {
@@ -337,7 +370,7 @@ export class LiveView {
       if (cell.textContent !== text) cell.textContent = text;
     }
     this.group.showLatest(this.latest);
-    const t = fixed(this.latest.t_s, 3);
+    const t = fixed(this.latest.t_s, decimalsOf("t_s", 4));
     if (this.tCell.textContent !== t) this.tCell.textContent = t;
   }
 
@@ -355,7 +388,8 @@ export class LiveView {
       : run >= 0 ? `run ${run}` : "idle rig";
     const rate = $("#live-rate");
     rate.textContent = `${samples.toFixed(0)} samples/s · ${frames.toFixed(0)} frames/s · `
-      + `${redraws.toFixed(0)} redraws/s${stats.skipped ? ` · skipped ${stats.skipped}` : ""}`;
+      + `${redraws.toFixed(0)} redraws/s${stats.skipped ? ` · skipped ${stats.skipped}` : ""}`
+      + (stats.every > 1 ? ` · 1 row in ${stats.every} (fast pace: the stream is thinned)` : "");
     const lat = stats.latency;
     rate.title = lat ? `latency sample -> page over ${lat.frames} frames: newest sample p50 `
       + `${lat.newest.p50_ms.toFixed(0)} ms, p95 ${lat.newest.p95_ms.toFixed(0)} ms; oldest sample p95 `

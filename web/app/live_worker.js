@@ -5,8 +5,8 @@
 //
 // main -> worker: {type: "connect", url}
 // worker -> main: {type: "conn", state: "connecting" | "open" | "closed"}
-//                 {type: "samples", rows, width, data, skipped, newest_wall_s, backlog,
-//                  arrival_epoch_ms}
+//                 {type: "samples", rows, width, data, skipped, every, first_seq,
+//                  newest_seq, newest_wall_s, backlog, arrival_epoch_ms}
 //                 hello and status frames as the server sent them
 
 const RECONNECT_MS = 1000;
@@ -24,7 +24,9 @@ function samples(msg, arrivalEpochMs) {
       data[base + k] = v === null ? NaN : v;
     }
   }
+  const seq = (v) => (typeof v === "number" ? v : null);
   return {type: "samples", rows: n, width, data, skipped: msg.skipped || 0,
+    every: msg.every || 1, first_seq: seq(msg.first_seq), newest_seq: seq(msg.newest_seq),
     newest_wall_s: typeof msg.newest_wall_s === "number" ? msg.newest_wall_s : null,
     backlog: msg.backlog === true, arrival_epoch_ms: arrivalEpochMs};
 }

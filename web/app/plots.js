@@ -2,32 +2,58 @@
 // x axes kept together (drag-zoom in any panel zooms all, double-click resets).
 
 import uPlot from "/vendor/uplot/uPlot.esm.js";
+import { get } from "./api.js";
 import { el, fixed } from "./util.js";
 
 export { uPlot };
 
+// The trace's columns as the server defines them (GET /api/trace/columns, and the live
+// stream's hello): units and printed decimals come from there, not from a copy here.
+const columnInfo = new Map();
+const groups = new Set();  // panel groups to relabel when the definitions arrive
+
+export function setColumns(list) {
+  if (!Array.isArray(list)) return;
+  for (const c of list) columnInfo.set(c.name, c);
+  for (const g of groups) g.relabel();
+}
+
+export const unitOf = (name) => columnInfo.get(name)?.unit ?? "";
+export const decimalsOf = (name, fallback = 3) => columnInfo.get(name)?.decimals ?? fallback;
+export const describeColumn = (name) => columnInfo.get(name)?.description ?? "";
+
+export const columnsLoaded = get("/api/trace/columns").then(setColumns)
+  .catch((err) => console.warn("trace columns not loaded (the live stream's hello brings them):", err));
+
 const DASH = [6, 4];
 
+// Which columns are drawn together, their symbols and colours: the console's choice.
 export const TRACE_PANELS = [
-  {key: "normal", title: "normal force", unit: "N", axis: "F_N (N)", decimals: 1, series: [
+  {key: "normal", title: "normal force", symbol: "F_N", series: [
     {col: "normal_force_n", label: "measured", color: "#4fc3f7"},
     {col: "normal_force_ref_n", label: "reference", color: "#ffb74d", dash: DASH},
   ]},
-  {key: "tangential", title: "tangential force", unit: "N", axis: "F_T (N)", decimals: 2, series: [
+  {key: "tangential", title: "tangential force", symbol: "F_T", series: [
     {col: "tangential_force_n", label: "measured", color: "#81c784"},
   ]},
-  {key: "mu", title: "friction coefficient", unit: "–", axis: "μ (–)", decimals: 4,
-    nullable: true, fallback: [0, 0.6], series: [
+  {key: "mu", title: "friction coefficient", symbol: "μ", nullable: true, fallback: [0, 0.6],
+    series: [
       {col: "friction_coefficient", label: "μ = F_T / F_N", color: "#f06292"},
     ]},
-  {key: "speed", title: "disk speed", unit: "rpm", axis: "n (rpm)", decimals: 2, series: [
+  {key: "speed", title: "disk speed", symbol: "n", series: [
     {col: "disk_speed_rpm", label: "measured", color: "#ba68c8"},
     {col: "disk_speed_ref_rpm", label: "reference", color: "#ffb74d", dash: DASH},
   ]},
-  {key: "position", title: "carrier position", unit: "mm", axis: "z (mm)", decimals: 4, series: [
+  {key: "position", title: "carrier position", symbol: "z", series: [
     {col: "carrier_position_mm", label: "travel below start", color: "#4db6ac"},
   ]},
 ];
+
+/** "F_N (N)"; a dimensionless column shows "(–)"; the unit is the panel's first column's. */
+function axisLabel(spec) {
+  if (!columnInfo.size) return spec.symbol;
+  return `${spec.symbol} (${unitOf(spec.series[0].col) || "–"})`;
+}
 
 export const TRACE_COLUMNS_USED = TRACE_PANELS.flatMap((p) => p.series.map((s) => s.col));
 
@@ -39,11 +65,13 @@ export const AXIS = {
   ticks: {stroke: "rgba(159,176,192,0.35)", width: 1, size: 4},
 };
 
-/** Tick labels with a unit, decimals from the tick step. */
+/** Tick labels with a unit (a string, or a function: read at each draw), decimals from the
+ * tick step. */
 export function tickValues(unit) {
   return (u, splits, axisIdx, space, incr) => {
     const d = Math.max(0, Math.min(6, -Math.floor(Math.log10(incr || 1) + 1e-9)));
-    return splits.map((v) => (v == null ? "" : v.toFixed(d) + (unit ? ` ${unit}` : "")));
+    const text = typeof unit === "function" ? unit() : unit;
+    return splits.map((v) => (v == null ? "" : v.toFixed(d) + (text ? ` ${text}` : "")));
   };
 }
 
@@ -116,15 +144,17 @@ export class PanelGroup {
     for (const [i, spec] of TRACE_PANELS.entries()) this.panels.push(this._panel(spec, i));
     this._ro = new ResizeObserver(() => this.resize());
     for (const p of this.panels) this._ro.observe(p.chartHost);
+    groups.add(this);
   }
 
   _panel(spec, index) {
     const values = spec.series.map((s) => el("span", {class: "val num", dataset: {col: s.col}}, "–"));
+    const units = spec.series.map((s) => el("span", {class: "unit", dataset: {col: s.col}}, unitOf(s.col)));
     const head = el("div", {class: "panel-head"},
       el("span", {class: "panel-title"}, spec.title),
-      spec.series.map((s, i) => el("span", {class: "legend"},
+      spec.series.map((s, i) => el("span", {class: "legend", title: describeColumn(s.col)},
         el("i", {class: s.dash ? "swatch dashed" : "swatch", style: `--c:${s.color}`}),
-        s.label, " ", values[i], el("span", {class: "unit"}, spec.unit === "–" ? "" : spec.unit))));
+        s.label, " ", values[i], units[i])));
     const chartHost = el("div", {class: "chart-host", dataset: {panel: spec.key}});
     const node = el("div", {class: "panel", dataset: {panel: spec.key}}, head, chartHost);
     this.host.append(node);
@@ -142,8 +172,8 @@ export class PanelGroup {
       select: {show: true},
       scales: {x: {time: false}, y: {range: yRange(spec.fallback)}},
       axes: [
-        {...AXIS, size: 22, values: tickValues("s"), space: 70},
-        {...AXIS, size: 58, label: spec.axis, labelSize: 14, labelGap: 0, space: 24,
+        {...AXIS, size: 22, values: tickValues(() => unitOf("t_s")), space: 70},
+        {...AXIS, size: 58, label: axisLabel(spec), labelSize: 14, labelGap: 0, space: 24,
           values: tickValues("")},
       ],
       series: [
@@ -177,7 +207,20 @@ export class PanelGroup {
       group.resetZoom();
       group.opts.onReset?.();
     });
-    return {spec, node, head, chartHost, values, u};
+    return {spec, node, head, chartHost, values, units, u};
+  }
+
+  /** The served column definitions arrived (or changed): units, axis labels, decimals. */
+  relabel() {
+    for (const p of this.panels) {
+      p.spec.series.forEach((s, i) => {
+        p.units[i].textContent = unitOf(s.col);
+        p.head.querySelectorAll(".legend")[i].title = describeColumn(s.col);
+      });
+      p.u.axes[1].label = axisLabel(p.spec);
+      p.u.redraw(false, true);
+    }
+    if (!this._hover && this.latest) this._write(this.latest);
   }
 
   resize() {
@@ -225,7 +268,7 @@ export class PanelGroup {
     for (const p of this.panels) {
       p.spec.series.forEach((s, i) => {
         const v = values ? values[s.col] : undefined;  // undefined: nothing to show
-        const text = v === undefined ? "" : fixed(v, p.spec.decimals);
+        const text = v === undefined ? "" : fixed(v, decimalsOf(s.col));
         if (p.values[i].textContent !== text) p.values[i].textContent = text;
       });
     }
@@ -244,6 +287,7 @@ export class PanelGroup {
   }
 
   destroy() {
+    groups.delete(this);
     this._ro.disconnect();
     for (const p of this.panels) p.u.destroy();
     this.host.replaceChildren();

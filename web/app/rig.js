@@ -1,8 +1,11 @@
 // Rig and tuning panel: rig parameters in use, the computed tuning with units, the control
-// loop's timing and the interlock state.
+// loop's timing, the interlock and emergency-stop state, the console's own events.
 
 import { get } from "./api.js";
-import { $, clock, el, fmt, on, short, splitUnit } from "./util.js";
+import { decimalsOf, unitOf } from "./plots.js";
+import { $, clock, el, fixed, fmt, on, short, splitUnit } from "./util.js";
+
+const EVENTS_SHOWN = 6;
 
 const TUNING = [
   ["omega0_rad_s", "ω₀", "axis natural freq.", "rad/s", "natural frequency of the vertical axis"],
@@ -29,6 +32,7 @@ const TIMING = [
 export class RigView {
   constructor() {
     on("rig", (rig) => this.render(rig));
+    on("estop-changed", () => this.loadEvents());
     $("#tuning-method").addEventListener("change", () => this.loadTuning());
     this.loadTuning();
     this.paramsKey = null;
@@ -104,7 +108,27 @@ export class RigView {
     this._viewerDown = !note.hidden;
   }
 
-  enter() { this.loadTuning(); }
+  enter() {
+    this.loadTuning();
+    this.loadEvents();
+  }
+
+  /** The latest few console events (E-STOPs, resets, control process exits), newest first. */
+  async loadEvents() {
+    if ($("#view-rig").hidden) return;
+    let page;
+    try {
+      page = await get(`/api/events?limit=${EVENTS_SHOWN}`);
+    } catch (err) {
+      $("#console-events").replaceChildren(el("tr", {}, el("td", {class: "error"}, `events: ${err.message}`)));
+      return;
+    }
+    $("#events-count").textContent = `${page.total} in all`;
+    $("#console-events").replaceChildren(...(page.items.length ? page.items.map((e) => el("tr", {
+      dataset: {eventId: e.id, kind: e.kind}, class: e.kind === "estop" || e.kind === "control_exit" ? "tripped" : ""},
+    el("td", {class: "num"}, clock(e.at)), el("td", {}, e.kind), el("td", {title: e.message}, e.message)))
+      : [el("tr", {}, el("td", {class: "muted"}, "no events yet"))]));
+  }
 
   async loadTuning() {
     const table = $("#tuning");
@@ -120,19 +144,25 @@ export class RigView {
 
   render(rig) {
     const s = rig.sample || {};
+    const e = rig.estop || {};
+    const sample = (label, col) => row(label, fixed(s[col], decimalsOf(col)), unitOf(col), col, "sample");
     $("#rig-state").replaceChildren(
       row("control state", rig.control_state, "", "control_state"),
       row("active run", rig.active_run_id ?? "none", "", "active_run_id"),
+      row("starting run", rig.starting_run_id ?? "none", "", "starting_run_id"),
       row("current step", rig.current_step ?? "–", "", "current_step"),
+      el("tr", {class: e.latched ? "tripped" : ""}, el("th", {}, "emergency stop"),
+        el("td", {class: "v", dataset: {rig: "estop"}, colspan: 2}, e.latched
+          ? `latched since ${clock(e.since)}${e.resettable ? " (resettable)" : " (not resettable yet)"}` : "clear")),
       el("tr", {class: rig.interlock ? "tripped" : ""}, el("th", {}, "interlock"),
         el("td", {class: "v", dataset: {rig: "interlock"}, colspan: 2}, rig.interlock || "clear")),
       el("tr", {class: rig.control_process_last_exit ? "tripped" : ""},
         el("th", {}, "control process restarts"),
         el("td", {class: "v", dataset: {rig: "control_process_restarts"}, colspan: 2},
           restarts(rig.control_process_restarts, rig.control_process_last_exit))),
-      row("normal force", fmt(s.normal_force_n, 4), "N"),
-      row("disk speed", fmt(s.disk_speed_rpm, 4), "rpm"),
-      row("carrier position", fmt(s.carrier_position_mm, 4), "mm"));
+      sample("normal force", "normal_force_n"),
+      sample("disk speed", "disk_speed_rpm"),
+      sample("carrier position", "carrier_position_mm"));
     const t = rig.loop_timing || {};
     $("#loop-timing").replaceChildren(...TIMING.filter(([k]) => k in t).map(([k, label, unit]) =>
       row(label, typeof t[k] === "boolean" ? (t[k] ? "yes" : "no") : fmt(t[k], 4), unit, k, "timing")));
@@ -141,6 +171,7 @@ export class RigView {
       this.paramsKey = key;
       this.renderParams(rig.rig);
     }
+    if (!$("#view-rig").hidden) this.loadEvents();  // polled with the rig while shown
   }
 
   renderParams(params) {
