@@ -24,7 +24,8 @@ class LiveServer:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         exe = Path(sys.executable).with_name("tribo")
-        self.log = open(tmp / "server.log", "w")  # noqa: SIM115 - closed in stop()
+        self.log_path = tmp / "server.log"
+        self.log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
             [str(exe), "serve", "--db", f"sqlite:///{tmp / 'tribo.db'}", "--port",
              str(self.port), "--pace", pace], stdout=self.log, stderr=subprocess.STDOUT)

@@ -11,7 +11,7 @@ from controller.config import RigConfig
 from controller.recipe import Recipe
 from server.api.dashboard import mount_web
 from server.api.errors import install_handlers
-from server.api.models import RunCreate
+from server.api.models import ErrorMessage, RunCreate, ValidationErrors
 from server.api.openapi import install
 from server.api.routes import estop, recipes, results, runs, state
 from server.console.supervisor import Console
@@ -52,6 +52,6 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
     app.include_router(live_router)
     app.include_router(viser_router(lambda: app.state.rig_view.port,
                                     info=lambda: app.state.rig_view.info()))
-    install(app, [Recipe, RigConfig, RunCreate])
+    install(app, [Recipe, RigConfig, RunCreate, ErrorMessage, ValidationErrors])
     mount_web(app)  # last: the dashboard at / must not shadow /api, /ws or /viser
     return app

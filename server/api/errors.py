@@ -32,12 +32,18 @@ MAX_DEPTH = 32
 """JSON nested deeper than this is refused (a recipe is 5 levels deep)."""
 
 
+_DESCRIPTIONS = {404: "Not found", 409: "Conflicts with the console's state",
+                 413: "Body too large", 415: "Body is not JSON", 422: "Validation error"}
+
+
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
-    """The `responses=` of a route that can answer with these refusals."""
+    """The `responses=` of a route that can answer with these refusals: always JSON, also
+    on a route whose own answer is CSV (hence the schemas by reference, not by model)."""
     out: dict[int | str, dict[str, Any]] = {}
     for code in codes:
         model = ValidationErrors if code == 422 else ErrorMessage
-        out[code] = {"model": model}
+        out[code] = {"description": _DESCRIPTIONS[code], "content": {"application/json": {
+            "schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}}
     return out
 
 

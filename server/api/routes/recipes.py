@@ -74,7 +74,8 @@ def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> V
     return Validation(estimated_duration_s=estimate_duration_s(recipe, console.rig))
 
 
-@router.get("/api/recipes/{recipe_id}", response_model=RecipeOut, responses=responses(404))
+@router.get("/api/recipes/{recipe_id}", response_model=RecipeOut,
+            responses=responses(404, 422))
 def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
     return recipe_out(_get(console, recipe_id), console, console.profile_available)
 
@@ -90,7 +91,7 @@ def put_recipe(console: ConsoleDep, recipe_id: RecipeId,
     return recipe_out(saved, console, console.profile_available)
 
 
-@router.delete("/api/recipes/{recipe_id}", status_code=204, responses=responses(404))
+@router.delete("/api/recipes/{recipe_id}", status_code=204, responses=responses(404, 422))
 def delete_recipe(console: ConsoleDep, recipe_id: RecipeId) -> None:
     _get(console, recipe_id)
     console.store.delete_recipe(recipe_id)

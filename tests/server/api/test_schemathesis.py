@@ -1,0 +1,282 @@
+"""The console's HTTP API fuzzed against its own OpenAPI document with schemathesis.
+
+`tribo serve --pace fast` runs as a user starts it (`LiveServer`: a subprocess on a free
+port, its own database); schemathesis loads the document the server serves at
+/openapi.json and sends, over HTTP (the real uvicorn stack), requests generated from it
+to every operation of it: schema-valid ones (positive mode: recipes, rig overrides and
+runs included, their bodies typed by the real pydantic models in the document's
+components Recipe, RigConfig and RunCreate) and schema-invalid ones (negative mode), in
+the three phases of schemathesis's pytest integration: the document's examples, coverage
+(deterministic boundary and near-boundary values of every parameter and body property,
+missing and unexpected properties, wrong types, wrong content types, unexpected
+methods) and fuzzing (hypothesis, MAX_EXAMPLES cases per operation from a fixed seed).
+
+Every response must conform to the document: no 5xx, a documented status code and
+content type, a body matching the documented schema, and a schema-invalid request must
+be refused. Nothing is excluded: the emergency stop and its reset are fuzzed like the
+rest (in document order, before any run is queued) and once more at the end, when the
+fuzzed runs are queued and one is active; a latched E-STOP makes queueing a run answer
+409 until a reset, which the document declares.
+
+The failures are collected (one example of each distinct failure, with a curl command
+that reproduces it) rather than raised from the first failing case, so that one run
+lists them all: the test fails at the end with the list, and also when the server is not
+healthy afterwards or wrote a traceback to its log.
+
+Deterministic: the requests are a function of SEED and MAX_EXAMPLES only (no example
+database, so no replay of an earlier run's failures; nothing is shrunk). The server's
+answers may depend on timing (a run queued by one case is queued, running or ended when
+a later case asks for it), but every such answer is one the document declares, so the
+verdict does not. TRIBO_FUZZ_SEED and TRIBO_FUZZ_EXAMPLES override the two to explore.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import hypothesis
+import pytest
+import requests
+import schemathesis
+from schemathesis.checks import not_a_server_error
+from schemathesis.errors import FailureGroup
+from schemathesis.specs.openapi.checks import (
+    content_type_conformance,
+    negative_data_rejection,
+    response_headers_conformance,
+    response_schema_conformance,
+    status_code_conformance,
+)
+
+from tests.liveserver import LiveServer
+
+ROOT = Path(__file__).resolve().parents[3]
+EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
+ENDED = {"completed", "failed", "aborted"}
+
+SEED = int(os.environ.get("TRIBO_FUZZ_SEED", "20240611"))
+MAX_EXAMPLES = int(os.environ.get("TRIBO_FUZZ_EXAMPLES", "100"))
+"""Fuzzing-phase cases per operation. The coverage phase adds its own deterministic
+cases (about 450 to 600 for each body operation), whatever this number. 100: the test
+takes about 40 s on an idle 2-core machine (2 minutes when other tests load it)."""
+REQUEST_TIMEOUT_S = 60.0
+"""Generous: PUT /api/rig/config is answered once the control process runs the new rig."""
+
+CHECKS = [
+    not_a_server_error,
+    status_code_conformance,
+    content_type_conformance,
+    response_schema_conformance,
+    # the document declares no response headers yet: this holds the ones it will declare
+    response_headers_conformance,
+    # a negative case answered 2xx. Schemathesis already discounts the negative cases that
+    # are not really invalid (an unknown query parameter, which the API ignores; a
+    # malformed Content-Type on a request without a body); no false positive otherwise.
+    negative_data_rejection,
+]
+# Not positive_data_acceptance: the document cannot say everything the console refuses,
+# so schema-valid bodies are refused with 422 by design: limits of the current rig
+# (rig_limit: force_n above the load-cell range, rpm above the disk's maximum speed),
+# rules across fields (ramp_s longer than duration_s, amplitude_rpm above mean_rpm,
+# periods / frequency_hz longer than a day, a force step with no touchdown before it,
+# exactly one of recipe_id and recipe), an untunable rig, a name with a control or format
+# character, an integer-valued float (224.0) where a model is strict about integers; and
+# 409 for a recipe name that exists.
+
+BODY_OPERATIONS = {"PUT /api/rig/config", "POST /api/recipes", "POST /api/recipes/validate",
+                   "PUT /api/recipes/{recipe_id}", "POST /api/runs"}
+"""Operations whose JSON body is typed by a pydantic model in the document."""
+ACCEPTING = {"PUT /api/rig/config": 200, "POST /api/recipes": 201,
+             "POST /api/recipes/validate": 200}
+"""Body operations that must accept some generated schema-valid bodies whatever the
+timing. Not POST /api/runs: an E-STOP fuzzed before it may still latch the console (409,
+declared) when the rig is slow to report its safe state; not PUT /api/recipes/{id}: it
+takes only the id of a saved recipe with a body whose name no other recipe has, which few
+cases combine."""
+ESTOP_PATHS = r"^/api/estop"
+
+CONFIG = schemathesis.Config.from_dict({
+    "seed": SEED,
+    # half of the ids drawn are of records that exist (runs queued by the fuzzing, recipes
+    # saved by it), so that the {id} routes answer from every state of a record (cancel a
+    # queued run, results of an aborted one, ...), not only 404
+    "dictionaries": {"run_ids": {"values": list(range(1, 101))},
+                     "recipe_ids": {"values": list(range(1, 9))}},
+    "parameters": {"path.run_id": {"dictionary": "run_ids", "probability": 0.5},
+                   "path.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5},
+                   "body.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5}},
+    "generation": {"mode": "all", "database": "none"},
+    # the refusals the document declares (413: a body larger than the console takes);
+    # a 5xx is not_a_server_error's to report
+    "checks": {"negative_data_rejection": {"expected-statuses": [
+        "400", "404", "405", "406", "409", "413", "415", "422", "5xx"]}},
+})
+
+
+@dataclass
+class Record:
+    """What was sent, per operation, and one example of each distinct failure."""
+
+    stage: str = "document order"
+    sent: dict[str, collections.Counter] = field(
+        default_factory=lambda: collections.defaultdict(collections.Counter))
+    seconds: collections.Counter = field(default_factory=collections.Counter)
+    failures: dict[tuple, dict] = field(default_factory=dict)
+
+    def case(self, case, status: int | str, seconds: float) -> None:
+        meta = case.meta
+        mode = meta.generation.mode.value if meta else "explicit"
+        phase = meta.phase.name.value if meta else "explicit"
+        self.sent[case.operation.label][(self.stage, phase, mode, status)] += 1
+        self.seconds[case.operation.label] += seconds
+
+    def failure(self, case, kind: str, status: int | str, report: str) -> None:
+        key = (case.operation.label, kind, status)
+        if key in self.failures:
+            self.failures[key]["cases"] += 1
+        else:
+            mode = case.meta.generation.mode.value if case.meta else "explicit"
+            self.failures[key] = {"cases": 1, "mode": mode, "stage": self.stage,
+                                  "report": report}
+
+    def count(self, label: str, *, mode: str | None = None,
+              status: int | None = None) -> int:
+        return sum(n for (_, _, m, s), n in self.sent[label].items()
+                   if (mode is None or m == mode) and (status is None or s == status))
+
+    def failure_list(self) -> list[str]:
+        return [f"{label}: {kind} (HTTP {status}; {f['cases']} {f['mode']} cases, first "
+                f"in {f['stage']})\n{f['report']}"
+                for (label, kind, status), f in self.failures.items()]
+
+    def summary(self) -> str:
+        lines = []
+        for label, sent in self.sent.items():
+            statuses = collections.Counter()
+            for (_, _, mode, status), n in sent.items():
+                statuses[f"{mode} {status}"] += n
+            lines.append(f"{label}: {sum(sent.values())} cases, {self.seconds[label]:.1f} s: "
+                         + ", ".join(f"{k} x{n}" for k, n in sorted(statuses.items())))
+        return "\n".join(lines)
+
+
+def seed_records(server: LiveServer) -> None:
+    """A saved recipe (id 1) and a completed run of it (id 1) with its trace, results and
+    Stribeck curve: the coverage phase tries id 1 on every {id} route, so those answer
+    200 with a full body too, not only 404."""
+    r = server.api("POST", "/api/recipes", json=EXAMPLE)
+    assert r.status_code == 201, r.text
+    r = server.api("POST", "/api/runs", json={"recipe_id": r.json()["id"], "seed": 1})
+    assert r.status_code == 201, r.text
+    run_id = r.json()["id"]
+    end = time.monotonic() + 120  # polled until it ended; 120 s is only a deadline
+    while (run := server.api("GET", f"/api/runs/{run_id}").json())["status"] not in ENDED:
+        assert time.monotonic() < end, f"the seeded run is still {run['status']} after 120 s"
+        time.sleep(0.05)
+    assert run["status"] == "completed", run
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("schemathesis")
+    server = LiveServer(tmp, pace="fast")
+    try:
+        seed_records(server)
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture(scope="module")
+def api_schema(live):
+    return schemathesis.openapi.from_url(live.url + "/openapi.json", config=CONFIG)
+
+
+@pytest.fixture(scope="module")
+def record():
+    return Record()
+
+
+@hypothesis.settings(
+    max_examples=MAX_EXAMPLES,
+    deadline=None,  # a case is an HTTP round trip to a busy server, not a pure function
+    database=None,  # no replay of an earlier run's failures: every run sends the same
+    suppress_health_check=[
+        # drawing a deep Recipe or RigConfig body takes longer than hypothesis allows on
+        # a 2-core machine where the server's control process runs a queued run flat
+        # out on one core (and tests run in parallel on the other)
+        hypothesis.HealthCheck.too_slow,
+        # schemathesis filters the negative draws that are valid once serialised (e.g.
+        # a negated query parameter); an operation with few parameters filters many
+        hypothesis.HealthCheck.filter_too_much,
+        # a recipe has up to 1000 steps, each one of 7 step models; a rig has 6 nested
+        # sections: big draws, by design
+        hypothesis.HealthCheck.data_too_large,
+        hypothesis.HealthCheck.large_base_example,
+    ],
+)
+def check_case(case, record: Record) -> None:
+    """One generated request: sent to the live server, its response checked."""
+    start = time.monotonic()
+    try:
+        response = case.call(timeout=REQUEST_TIMEOUT_S)
+    except requests.RequestException as exc:  # no answer at all: as bad as a 5xx
+        record.case(case, type(exc).__name__, time.monotonic() - start)
+        record.failure(case, "no response", type(exc).__name__,
+                       f"{exc!r}\n\nReproduce with:\n\n    {case.as_curl_command()}")
+        return
+    record.case(case, response.status_code, time.monotonic() - start)
+    try:
+        case.validate_response(response, checks=CHECKS)
+    except FailureGroup as group:
+        for failure in group.exceptions:
+            record.failure(case, f"{failure.code} {failure.title}", response.status_code,
+                           str(group))
+
+
+schema = schemathesis.pytest.from_fixture("api_schema")
+fuzz_all = schema.parametrize()(check_case)
+fuzz_estop = schema.include(path_regex=ESTOP_PATHS).parametrize()(check_case)
+
+
+def test_every_response_conforms_to_the_openapi_document(request, live, api_schema, record):
+    # schemathesis 4.32's lazy schema reads and renames the test item through the private
+    # `Node._nodeid`, which pytest 9.2 no longer has (node ids are `Node._id`)
+    if not hasattr(request.node, "_nodeid"):
+        request.node._nodeid = request.node.nodeid
+
+    fuzz_all(request=request)
+    queued = live.api("GET", "/api/runs", params={"status": "queued", "limit": 1}).json()
+    print(f"after the fuzzing in document order: {queued['total']} runs queued, rig "
+          f"{live.api('GET', '/api/rig').json()['control_state']}")
+    record.stage = "the E-STOP again, runs queued"
+    fuzz_estop(request=request)
+    print(record.summary())
+
+    problems = []
+    operations = {result.ok().label for result in api_schema.get_all_operations()}
+    if missing := operations - set(record.sent):
+        problems.append(f"operations not exercised: {sorted(missing)}")
+    for label in sorted(BODY_OPERATIONS):
+        positive, negative = (record.count(label, mode=m) for m in ("positive", "negative"))
+        if min(positive, negative) < 0.2 * (positive + negative):
+            problems.append(f"{label}: {positive} positive, {negative} negative cases")
+    for label, status in ACCEPTING.items():
+        if not record.count(label, mode="positive", status=status):
+            problems.append(f"{label}: no schema-valid body was accepted ({status})")
+    health = live.api("GET", "/api/health")
+    if health.status_code != 200 or not health.json()["control_process_alive"]:
+        problems.append(f"unhealthy after the fuzzing: {health.status_code} {health.text}")
+    live.stop()  # the whole log, its shutdown included (the fixture's stop is then a no-op)
+    log = live.log_path.read_text()
+    if "Traceback" in log:
+        problems.append(f"the server log has a traceback:\n{log[-20000:]}")
+    failures = record.failure_list()
+    if failures:
+        problems.append(f"{len(failures)} distinct failures:\n\n" + "\n\n".join(failures))
+    assert not problems, "\n\n".join(problems)
