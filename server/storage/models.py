@@ -6,7 +6,7 @@ from datetime import datetime
 from typing import Any
 
 import sqlalchemy as sa
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 from controller.lifecycle import RunStatus
 from server.storage.types import JSONDoc, UTCDateTime, utcnow
@@ -46,8 +46,10 @@ class Recipe(Base):
 
 
 class Run(Base):
-    """One execution of a recipe; it keeps its own snapshots, so editing or deleting the
-    recipe later changes nothing about what was run."""
+    """One execution of a recipe: its place in the queue and its life. Its documents (the
+    recipe, rig and tuning snapshots, the end summary) are in `RunDocument`, so that the
+    queue's rows stay small: an emergency stop clears thousands of them in one cheap
+    statement, whatever their recipes weigh."""
 
     __tablename__ = "runs"
     __table_args__ = (
@@ -59,9 +61,6 @@ class Run(Base):
     status: Mapped[str] = mapped_column(sa.String(16), index=True)
     recipe_id: Mapped[int | None] = mapped_column(
         sa.ForeignKey("recipes.id", ondelete="SET NULL"), index=True)
-    recipe_snapshot: Mapped[dict[str, Any]]
-    rig_snapshot: Mapped[dict[str, Any]]
-    tuning_snapshot: Mapped[dict[str, Any] | None]
     seed: Mapped[int] = mapped_column(sa.BigInteger)
     queue_position: Mapped[int | None]
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
@@ -69,11 +68,26 @@ class Run(Base):
     ended_at: Mapped[datetime | None]
     reason: Mapped[str | None] = mapped_column(sa.Text)
     current_step: Mapped[int | None]
-    summary: Mapped[dict[str, Any] | None]
     estimated_duration_s: Mapped[float | None] = mapped_column(sa.Double)
     samples_lost: Mapped[int | None] = mapped_column(sa.BigInteger)
-    """Rows the run wrote that the store does not hold (None until the run ended; 0: every
-    sample stored)."""
+    """Rows the run wrote that the store does not hold (None until the run ended, and for a
+    run that never started; 0: every sample stored)."""
+    documents: Mapped[RunDocument] = relationship(lazy="joined", cascade="all, delete-orphan",
+                                                  passive_deletes=True)
+
+
+class RunDocument(Base):
+    """A run's own copies: editing or deleting the recipe later changes nothing about what
+    was run."""
+
+    __tablename__ = "run_documents"
+
+    run_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True, autoincrement=False)
+    recipe_snapshot: Mapped[dict[str, Any]]
+    rig_snapshot: Mapped[dict[str, Any]]
+    tuning_snapshot: Mapped[dict[str, Any] | None]
+    summary: Mapped[dict[str, Any] | None]
 
 
 class ConsoleEvent(Base):

@@ -22,7 +22,16 @@ from controller.lifecycle import TERMINAL_STATUSES, RunStatus, transition_allowe
 from server.storage import trace
 from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
 from server.storage.errors import Conflict, InvalidTransition, NotFound
-from server.storage.models import ConsoleEvent, Event, Profile, Recipe, Result, Run, TraceBlock
+from server.storage.models import (
+    ConsoleEvent,
+    Event,
+    Profile,
+    Recipe,
+    Result,
+    Run,
+    RunDocument,
+    TraceBlock,
+)
 from server.storage.types import as_utc, utcnow
 
 log = logging.getLogger(__name__)
@@ -33,8 +42,10 @@ TRACE_PAGE_BLOCKS = 16
 """Blocks fetched per query while iterating a trace: ~0.5 MB at 16 columns, so memory is
 flat however long the run, and no connection is held between two yields."""
 
-RUN_FIELDS = frozenset(c.key for c in Run.__table__.columns) - {"id", "status", "created_at"}
-"""The columns `update_run` and `set_status` may set (status only through set_status)."""
+DOCUMENT_FIELDS = frozenset(c.key for c in RunDocument.__table__.columns) - {"run_id"}
+RUN_FIELDS = (frozenset(c.key for c in Run.__table__.columns) - {"id", "status", "created_at"}
+              | DOCUMENT_FIELDS)
+"""The fields `update_run` and `set_status` may set (status only through set_status)."""
 EVENT_KEYS = frozenset({"t_s", "kind", "step", "message", "data"})
 
 
@@ -48,15 +59,22 @@ def _recipe_dict(r: Recipe) -> dict[str, Any]:
 
 
 def _run_dict(r: Run) -> dict[str, Any]:
+    d = r.documents
     return {
         "id": r.id, "status": r.status, "recipe_id": r.recipe_id,
-        "recipe_snapshot": r.recipe_snapshot, "rig_snapshot": r.rig_snapshot,
-        "tuning_snapshot": r.tuning_snapshot, "seed": r.seed,
+        "recipe_snapshot": d.recipe_snapshot, "rig_snapshot": d.rig_snapshot,
+        "tuning_snapshot": d.tuning_snapshot, "seed": r.seed,
         "queue_position": r.queue_position, "created_at": _iso(r.created_at),
         "started_at": _iso(r.started_at), "ended_at": _iso(r.ended_at), "reason": r.reason,
-        "current_step": r.current_step, "summary": r.summary,
+        "current_step": r.current_step, "summary": d.summary,
         "estimated_duration_s": r.estimated_duration_s, "samples_lost": r.samples_lost,
     }
+
+
+def _split(fields: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A run's fields as (those of its row, those of its documents)."""
+    docs = {k: v for k, v in fields.items() if k in DOCUMENT_FIELDS}
+    return {k: v for k, v in fields.items() if k not in DOCUMENT_FIELDS}, docs
 
 
 def _event_dict(e: Event) -> dict[str, Any]:
@@ -209,11 +227,13 @@ class Store:
         with self._queue_lock, self._session() as s, s.begin():
             if recipe_id is not None and s.get(Recipe, recipe_id) is None:
                 raise NotFound(f"no recipe {recipe_id}")
-            last = s.scalar(sa.select(sa.func.max(Run.queue_position)))
-            run = Run(status=RunStatus.QUEUED, recipe_id=recipe_id,
-                      recipe_snapshot=recipe_snapshot, rig_snapshot=rig_snapshot,
-                      seed=int(seed), queue_position=(last or 0) + 1,
-                      estimated_duration_s=estimated_duration_s)
+            last = s.scalar(sa.select(sa.func.max(Run.queue_position))
+                            .where(Run.status == RunStatus.QUEUED))
+            run = Run(status=RunStatus.QUEUED, recipe_id=recipe_id, seed=int(seed),
+                      queue_position=(last or 0) + 1,
+                      estimated_duration_s=estimated_duration_s,
+                      documents=RunDocument(recipe_snapshot=recipe_snapshot,
+                                            rig_snapshot=rig_snapshot))
             s.add(run)
             s.flush()
             s.refresh(run)
@@ -288,6 +308,7 @@ class Store:
                 raise NotFound(f"no run {run_id}")
             if not transition_allowed(current, new):
                 raise InvalidTransition(run_id, current, new)
+            row, docs = _split(fields)
             values: dict[str, Any] = {"status": new}
             if current == RunStatus.QUEUED:
                 values["queue_position"] = None
@@ -295,26 +316,32 @@ class Store:
                 values["started_at"] = utcnow()
             if new in TERMINAL_STATUSES:
                 values["ended_at"] = utcnow()
-            values.update(fields)
+            values.update(row)
             changed = s.execute(
                 sa.update(Run).where(Run.id == run_id, Run.status == current).values(values)
             ).rowcount
             if not changed:  # someone else moved it between the read and the write
                 now = s.scalar(sa.select(Run.status).where(Run.id == run_id))
                 raise InvalidTransition(run_id, now or current, new)
+            if docs:
+                s.execute(sa.update(RunDocument).where(RunDocument.run_id == run_id)
+                          .values(docs))
             return _run_dict(s.get(Run, run_id, populate_existing=True))
 
     def update_run(self, run_id: int, **fields: Any) -> dict[str, Any]:
         """Set other run columns (current_step, tuning_snapshot, summary, reason, ...)."""
         _check_fields(fields)
+        row, docs = _split(fields)
         with self._session() as s, s.begin():
-            if fields:
-                changed = s.execute(
-                    sa.update(Run).where(Run.id == run_id).values(fields)).rowcount
+            if row:
+                changed = s.execute(sa.update(Run).where(Run.id == run_id).values(row)).rowcount
             else:
                 changed = s.scalar(sa.select(sa.func.count()).where(Run.id == run_id))
             if not changed:
                 raise NotFound(f"no run {run_id}")
+            if docs:
+                s.execute(sa.update(RunDocument).where(RunDocument.run_id == run_id)
+                          .values(docs))
             return _run_dict(s.get(Run, run_id, populate_existing=True))
 
     def mark_unfinished_interrupted(self) -> list[int]:

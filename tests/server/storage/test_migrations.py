@@ -3,6 +3,7 @@ through Store.upgrade() and through the alembic command line."""
 
 from __future__ import annotations
 
+import json
 import logging
 import subprocess
 import sys
@@ -20,7 +21,8 @@ from server.storage.db import ALEMBIC_INI, MIGRATIONS_DIR
 from server.storage.models import Base
 
 ROOT = Path(__file__).resolve().parents[3]
-TABLES = {"recipes", "runs", "trace_blocks", "events", "results", "profiles", "console_events"}
+TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
+          "console_events"}
 
 
 def _head() -> str:
@@ -169,3 +171,31 @@ def test_store_upgrade_leaves_the_applications_logging_alone(tmp_path):
         store.upgrade()
     assert app_log.disabled is False
     assert logging.getLogger().level == root_level
+
+
+def test_runs_of_the_first_schema_keep_their_documents_through_0002(tmp_path):
+    """0002 moves the snapshots and summaries out of the runs' rows: a database written by
+    the first wave keeps them, readable through the store, and comes back on downgrade."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    store = Store(url)
+    store.upgrade("0001")
+    recipe = {"name": "old", "steps": [{"type": "lift_off"}]}
+    with store.engine.begin() as conn:
+        conn.exec_driver_sql(
+            "INSERT INTO runs (status, recipe_snapshot, rig_snapshot, tuning_snapshot, seed, "
+            "created_at, summary) VALUES ('completed', ?, '{}', '{\"k_rf\": 0.01}', 3, "
+            "'2026-12-01 10:00:00', '{\"samples\": 7}')", (json.dumps(recipe),))
+    store.upgrade()
+    (run,) = store.list_runs()
+    assert run["recipe_snapshot"] == recipe and run["rig_snapshot"] == {}
+    assert run["tuning_snapshot"] == {"k_rf": 0.01} and run["summary"] == {"samples": 7}
+    assert run["samples_lost"] is None and run["estimated_duration_s"] is None
+    assert _diff(url) == []
+    store.close()
+    proc = _alembic("-x", f"url={url}", "downgrade", "0001", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    engine = sa.create_engine(url)
+    with engine.connect() as conn:
+        row = conn.exec_driver_sql("SELECT recipe_snapshot, summary FROM runs").one()
+    engine.dispose()
+    assert json.loads(row[0]) == recipe and json.loads(row[1]) == {"samples": 7}
