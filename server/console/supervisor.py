@@ -56,6 +56,7 @@ from server.control.messages import (
     StateChanged,
     Timing,
 )
+from server.control.pace import parse_pace
 from server.control.process import ControlProcess
 from server.control.ring import IDLE_RUN_ID, SampleRing
 from server.storage import InvalidTransition, Store
@@ -151,7 +152,8 @@ class Console:
         self.control = self._spawn_control()
         if not self._wait_ready(self.control):
             raise RuntimeError("the control process did not come up within 60 s")
-        self._cpus = leave_control_cpu()
+        if parse_pace(self.pace) is not None:  # paced: the loop has a CPU of its own
+            self._cpus = leave_control_cpu()
         self._thread = threading.Thread(target=self._loop, name="tribo-supervisor", daemon=True)
         self._thread.start()
 

@@ -73,7 +73,8 @@ from server.json_ready import json_ready
 HEARTBEAT_TIMEOUT_S = 3.0  # a hung (alive) server; a dead one is seen at once (pipe EOF)
 HEARTBEAT_LOST = "server heartbeat lost"
 EMERGENCY_STOP = "emergency stop"
-SPIN_NS = 300_000  # sleep until this long before the deadline, then spin
+SPIN_NS = 300_000  # sleep until this long before the deadline, then spin (at most)
+SPIN_FRACTION = 0.15  # of a shorter period: a busy-wait must not eat a sped-up loop's CPU
 STATS_WINDOW = 5000  # periods in the rolling statistics (10 s at 500 Hz)
 TIMING_INTERVAL_NS = 1_000_000_000
 CATCH_UP_PERIODS = 50  # further behind than this: re-anchor the deadlines (counted)
@@ -362,6 +363,7 @@ class ControlLoop:
         self._last_timing_ns = t0
         k = 0
         grid_ns = 0  # the period of the deadline grid t0 + k * grid_ns; 0: unpaced
+        spin_ns = SPIN_NS
         prev_start = 0
         while self.exit_request is None:
             # "fast" runs unpaced while a run is active and idles at real time
@@ -369,11 +371,12 @@ class ControlLoop:
             period_ns = round(self.engine.period_s * 1e9 / speedup) if paced else 0
             if period_ns != grid_ns:  # pacing (re)starts, or the rig's period changed
                 grid_ns, t0, k = period_ns, perf(), 0
+                spin_ns = min(SPIN_NS, int(SPIN_FRACTION * period_ns))
             if paced:
                 deadline = t0 + k * period_ns
                 remaining = deadline - perf()
-                if remaining > SPIN_NS:
-                    sleep((remaining - SPIN_NS) * 1e-9)
+                if remaining > spin_ns:
+                    sleep((remaining - spin_ns) * 1e-9)
                 while perf() < deadline:
                     pass
             elif ring.room() <= 0:  # fast pace: the recorder is a ring behind; wait for it

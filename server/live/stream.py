@@ -181,10 +181,16 @@ class LiveStream:
         return frames
 
     async def _run(self) -> None:
+        """A frame every FRAME_S on a fixed grid of deadlines: a late frame carries more
+        rows rather than the next one coming later too."""
         loop = asyncio.get_running_loop()
-        last = loop.time()
+        last = deadline = loop.time()
         while True:
-            await asyncio.sleep(FRAME_S)
+            deadline += FRAME_S
+            now = loop.time()
+            if deadline < now - 5 * FRAME_S:  # far behind (a stalled machine): re-anchor
+                deadline = now
+            await asyncio.sleep(max(0.0, deadline - now))
             try:
                 now = loop.time()
                 self._tick(now - last)

@@ -34,7 +34,9 @@ def restarts(console: Console) -> dict[str, Any]:
 
 
 @router.get("/api/health", response_model=Health)
-def health(console: ConsoleDep) -> Health:
+async def health(console: ConsoleDep) -> Health:
+    """On the event loop, not the thread pool: it must answer even when the pool is busy
+    (it only reads the console's state and polls the process without waiting)."""
     control = console.control
     return Health(control_process_alive=bool(control and control.is_alive()),
                   control_process_pid=control.pid if control else None, **restarts(console))
