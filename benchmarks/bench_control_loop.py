@@ -12,15 +12,28 @@ worst and the median of those windows) and max over the whole run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 
 import numpy as np
-from server.control_process import Abort, ControlProcess, StartRun, parse_pace
 
+from server.control.commands import Abort, StartRun
+from server.control.messages import Refused, RunStarted, Timing
+from server.control.pace import parse_pace
+from server.control.process import ControlProcess
 from server.control.ring import SampleRing
 
 READER_HZ = 20.0
+
+
+def take(messages: list, timings: list[dict], others: list) -> None:
+    """The control process's messages: Timing reports (as dicts) apart from the rest."""
+    for msg in messages:
+        if isinstance(msg, Timing):
+            timings.append(dataclasses.asdict(msg))
+        else:
+            others.append(msg)
 
 
 def main() -> int:
@@ -67,8 +80,7 @@ def main() -> int:
             read += len(rows)
             lost += dropped
             seq = next_seq
-            for msg in handle.poll_messages():
-                (timings if msg["type"] == "timing" else others).append(msg)
+            take(handle.poll_messages(), timings, others)
             if time.monotonic() - t0 >= args.seconds:
                 break
         wall = time.monotonic() - t0
@@ -76,13 +88,12 @@ def main() -> int:
             handle.send(Abort(1, "benchmark over"))
     finally:
         handle.stop()
-        for msg in handle.poll_messages():
-            (timings if msg["type"] == "timing" else others).append(msg)
+        take(handle.poll_messages(), timings, others)
         ring.close()
         ring.unlink()
 
-    errors = [m for m in others if m["type"] == "error"]
-    started = [m for m in others if m["type"] == "run_started"]
+    errors = [m for m in others if isinstance(m, Refused)]
+    started = [m for m in others if isinstance(m, RunStarted)]
     if not timings:
         print("no timing message arrived")
         return 1
@@ -106,7 +117,7 @@ def main() -> int:
     print(f"rows lost by reader: {lost} (seq gaps {gaps}); "
           f"messages dropped {last['dropped_messages']}")
     for e in errors:
-        print(f"error: {e['message']}")
+        print(f"refused: {e.command}: {e.message}")
     return 0 if lost == 0 and gaps == 0 and not errors and seq - first_seq == read else 1
 
 
