@@ -3,6 +3,7 @@ the dashboard, around one `Console`."""
 
 from __future__ import annotations
 
+import gc
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -34,6 +35,8 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
     async def lifespan(app: FastAPI):
         store.upgrade()
         console.start()
+        gc.collect()
+        gc.freeze()  # what start-up built stays out of the collector's scans (shorter pauses)
         app.state.live = LiveStream(console)
         app.state.live.start()
         app.state.rig_view = RigView(console.latest_sample, lambda: console.rig)

@@ -64,6 +64,7 @@ from server.storage import InvalidTransition, Store
 log = logging.getLogger("tribo.console")
 
 TICK_S = 0.02  # the supervisor looks at least this often
+CHECKPOINT_S = 5.0  # how often the supervisor checkpoints the database's log
 MIN_TICK_S = 0.002  # and at most this often (a busy fast run sends many messages)
 RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
 REPLY_TIMEOUT_S = 5.0  # how long a caller waits for the control process's answer
@@ -327,6 +328,7 @@ class Console:
     # --- the supervisor thread ----------------------------------------------------------
     def _loop(self) -> None:
         last = 0.0
+        checkpointed = time.monotonic()
         while not self._stop.is_set():
             try:
                 self.control.wait_readable(TICK_S)
@@ -335,6 +337,9 @@ class Console:
                     time.sleep(wait)
                 last = time.monotonic()
                 self.tick()
+                if last - checkpointed >= CHECKPOINT_S:
+                    checkpointed = last
+                    self.store.checkpoint()
                 if not self.control.is_alive() and not self._stop.is_set():
                     self.restart_control()
             except Exception:  # keep supervising: a failed tick must not stop recording

@@ -21,16 +21,23 @@ def _is_sqlite_memory(url: URL) -> bool:
     return db in (None, "", ":memory:") or url.query.get("mode") == "memory"
 
 
+WAL_AUTOCHECKPOINT_PAGES = 20000
+"""SQLite checkpoints the WAL by itself only past 80 MB: the supervisor checkpoints it
+every few seconds (`Store.checkpoint`), so a request's commit (an emergency stop's) does not
+pay for a checkpoint and its fsync."""
+
+
 def _on_sqlite_connect(dbapi_connection, connection_record) -> None:
     """Per connection: WAL (readers never block the run writing its trace), foreign keys
     enforced (SQLite leaves them off by default, so ON DELETE would silently not happen),
-    and synchronous=NORMAL, which WAL makes safe against corruption and which keeps one
-    commit per trace block cheap."""
+    synchronous=NORMAL, which WAL makes safe against corruption and which keeps one commit
+    per trace block cheap, and the checkpoints left to the supervisor."""
     cursor = dbapi_connection.cursor()
     try:
         cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute("PRAGMA synchronous=NORMAL")
+        cursor.execute(f"PRAGMA wal_autocheckpoint={WAL_AUTOCHECKPOINT_PAGES}")
     finally:
         cursor.close()
 

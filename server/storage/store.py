@@ -153,6 +153,14 @@ class Store:
     def _session(self) -> Session:
         return self._sessions()
 
+    def checkpoint(self) -> None:
+        """Move SQLite's write-ahead log into the database (PASSIVE: never waits for a
+        reader or writer); called by the supervisor, off the requests' path. Other
+        databases: nothing to do."""
+        if self.engine.dialect.name == "sqlite":
+            with self.engine.connect() as conn:
+                conn.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)")
+
     # --- schema -------------------------------------------------------------------------
     def upgrade(self, revision: str = "head") -> None:
         """Run `alembic upgrade <revision>` on this store's database, from any CWD.
