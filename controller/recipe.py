@@ -54,6 +54,7 @@ __all__ = [
     "TouchdownStep",
     "estimate_duration_s",
     "load_rig",
+    "loads_strict",
     "readable_errors",
     "recipe_context",
     "validate_recipe",
@@ -608,14 +609,20 @@ def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     result: dict[str, Any] = {}
     for key, value in pairs:
         if key in result:
-            raise ValueError(f"duplicate key {key!r} in a JSON object")
+            raise ValueError(f"duplicate key {key!r}")
         result[key] = value
     return result
 
 
+def loads_strict(text: str | bytes | bytearray) -> Any:
+    """JSON text, refusing an object with a key twice (which json.loads would silently
+    resolve to the last one): ValueError naming the key, JSONDecodeError for bad JSON."""
+    return json.loads(text, object_pairs_hook=_no_duplicate_keys)
+
+
 def _parse_json(text: str | bytes | bytearray, error: type[_FormatError], what: str) -> Any:
     try:
-        return json.loads(text, object_pairs_hook=_no_duplicate_keys)
+        return loads_strict(text)
     except json.JSONDecodeError as exc:
         message = f"invalid JSON {what}: {exc.msg} at line {exc.lineno} column {exc.colno}"
         raise error([{"loc": [], "msg": message, "type": "json_invalid"}]) from None

@@ -21,7 +21,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ValidationError
 
-from controller.recipe import RecipeError, RigConfigError, readable_errors
+from controller.recipe import RecipeError, RigConfigError, loads_strict, readable_errors
 from server.api.models import ErrorMessage, ValidationErrors
 from server.console.supervisor import ConflictError
 from server.storage.errors import Conflict, InvalidTransition, NotFound
@@ -82,15 +82,6 @@ def _depth(value: Any) -> int:
     return depth
 
 
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ValueError(f"duplicate key {key!r}")
-        out[key] = value
-    return out
-
-
 
 
 def parse_body(raw: bytes) -> Any:
@@ -99,7 +90,7 @@ def parse_body(raw: bytes) -> Any:
         raise invalid(["body"], "a JSON body is required", "missing")
     try:
         text = raw.decode("utf-8")
-        value = json.loads(text, object_pairs_hook=_no_duplicates)
+        value = loads_strict(text)
     except UnicodeDecodeError:
         raise invalid(["body"], "the body is not UTF-8 text", "json_invalid") from None
     except json.JSONDecodeError as exc:

@@ -31,13 +31,6 @@ LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
 """A day of recipe: even at fast pace it outlasts any test (ended by abort or stop)."""
 
 
-@pytest.fixture
-def client(tmp_path):
-    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "fast")
-    with TestClient(app) as c:
-        yield c
-
-
 def wait_status(client, run_id, statuses, timeout_s=120.0):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:

@@ -13,7 +13,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
@@ -28,14 +27,6 @@ WIDTH = len(TRACE_COLUMNS)
 RUN = {"name": "run", "steps": [{"type": "touchdown", "force_n": 100},
                                 {"type": "disk_speed", "rpm": 33, "duration_s": 3.0},
                                 {"type": "lift_off"}]}
-
-
-@pytest.fixture
-def store(tmp_path):
-    s = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
-    s.upgrade()
-    yield s
-    s.close()
 
 
 def write(ring: SampleRing, run_id: float, first: int, n: int) -> None:

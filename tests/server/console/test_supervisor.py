@@ -15,25 +15,13 @@ import signal
 import threading
 import time
 
-import pytest
 import sqlalchemy as sa
-from fastapi.testclient import TestClient
 
 from controller.lifecycle import TERMINAL_STATUSES, RunStatus
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.storage import Store
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
 LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
                                   {"type": "disk_speed", "rpm": 100, "duration_s": 86400}]}
-
-
-@pytest.fixture
-def client(tmp_path):
-    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "fast")
-    with TestClient(app) as c:
-        yield c
 
 
 def wait_for(predicate, what: str, timeout_s: float = 60.0):

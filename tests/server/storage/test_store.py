@@ -42,14 +42,6 @@ EXPECTED_TRANSITIONS = {
 }
 
 
-@pytest.fixture
-def store(tmp_path):
-    s = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
-    s.upgrade()
-    yield s
-    s.close()
-
-
 def _parse(ts: str) -> datetime:
     dt = datetime.fromisoformat(ts)
     assert dt.utcoffset() == timedelta(0), ts
