@@ -4,6 +4,11 @@ read sensors -> interlocks -> sequencer (current step) -> controllers -> write t
 plant. It knows no clock but the sample counter, so the same engine runs paced in the
 control process and as fast as the CPU allows in tests and headless runs. Noise is seeded:
 the same rig, recipe and seed give the same samples, bit for bit.
+
+The plant's advance and the next period's sensor reading are one compiled call at the end
+of a period (`SensorSuite.advance_and_sample`); the readings reach the controllers only
+when that next period begins, so between periods `sensors.reading` is still the reading
+the last period used, as with a read at the start of each period.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
 from controller.plant import SimulatedRig
 from controller.recipe import Recipe
-from controller.sensors import SensorSuite
+from controller.sensors import Measurement, SensorSuite
 from controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
 from controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS
 from controller.tuning import Tuning, tune
@@ -31,6 +36,9 @@ IDLE_STEP = -1
 
 SAFE_DISK_SPEED_RPM = 0.1
 """Below this measured disk speed the disk counts as stopped (the safe state)."""
+
+_IDLE = EngineState.IDLE  # an enum member's lookup costs more than the rest of a check
+_RUNNING = EngineState.RUNNING
 
 
 @dataclass
@@ -82,8 +90,12 @@ class Engine:
         self._index = -1
         self._normal_limit = rig.load_cell.normal_range_n
         self._tangential_limit = rig.load_cell.tangential_range_n
+        self._spindle_ratio = rig.spindle_ratio_rad_per_m
         self._configure(ControllerConfig())
         self.sensors.read(self.plant)
+        # the first period's readings; each period then takes the next period's with the
+        # plant's advance (one compiled call), published when that period begins
+        self._next = self.sensors.sample(self.plant)
 
     # --- set-up -------------------------------------------------------------------------
     def _configure(self, ctrl: ControllerConfig) -> None:
@@ -212,35 +224,18 @@ class Engine:
         step that ends hands over to the next one within the period, before the
         controllers run, so its last row already belongs to the next step.
         """
-        m = self.sensors.read(self.plant)
+        m = self.sensors.publish(self._next)
         ctx = self.ctx
         t = self.k * self.period_s
         ctx.t_s = t
         index = IDLE_STEP
-        if self.state is not EngineState.IDLE:
-            if (abs(m.normal_force_n) >= self._normal_limit
-                    or abs(m.tangential_force_n) >= self._tangential_limit):
-                trip = self._interlocks()
-                if trip is not None and self.state is EngineState.RUNNING:
-                    self._emit("limit", trip)
-                    self.abort(trip, status=RunStatus.FAILED)
-            step = self._steps[self._index]
-            try:
-                done = step.update(ctx)
-            except StepFailed as exc:
-                self._fail(str(exc))
-                done = False
-            step.elapsed_s += self.period_s
-            if done and self.state is not EngineState.IDLE:
-                self._end_step()
-                if self._index == len(self._steps) - 1:
-                    self._finish_run()
-                else:
-                    self._advance()
+        if self.state is not _IDLE:
+            self._sequence(m)
             index = self._index
-        torque_v = self.vertical.update(m)
+        vertical = self.vertical
+        torque_v = vertical.update(m)
         torque_d = self.disk.update(m)
-        self.plant.advance(torque_v, torque_d)
+        self._next = self.sensors.advance_and_sample(self.plant, torque_v, torque_d)
         self.k += 1
         fn = m.normal_force_n
         return (
@@ -248,9 +243,31 @@ class Engine:
             m.tangential_force_n / fn if fn > MIN_FORCE_FOR_MU_N else math.nan,
             m.disk_speed_rad_s * RAD_S_TO_RPM, self.disk.speed_ref_rad_s * RAD_S_TO_RPM,
             (m.disk_angle_rad * RAD_TO_DEG) % 360.0, m.vertical_speed_rad_s * RAD_S_TO_RPM,
-            m.vertical_angle_rad / self.rig.spindle_ratio_rad_per_m * MM_PER_M,
-            self.vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
+            m.vertical_angle_rad / self._spindle_ratio * MM_PER_M,
+            vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
         )
+
+    def _sequence(self, m: Measurement) -> None:
+        """The period's interlocks and step update, and the hand-over of a step that is done."""
+        if (abs(m.normal_force_n) >= self._normal_limit
+                or abs(m.tangential_force_n) >= self._tangential_limit):
+            trip = self._interlocks()
+            if trip is not None and self.state is _RUNNING:
+                self._emit("limit", trip)
+                self.abort(trip, status=RunStatus.FAILED)
+        step = self._steps[self._index]
+        try:
+            done = step.update(self.ctx)
+        except StepFailed as exc:
+            self._fail(str(exc))
+            done = False
+        step.elapsed_s += self.period_s
+        if done and self.state is not _IDLE:
+            self._end_step()
+            if self._index == len(self._steps) - 1:
+                self._finish_run()
+            else:
+                self._advance()
 
     def summary(self) -> dict:
         """The run's status, steps and figures, JSON-ready."""

@@ -13,8 +13,8 @@ friction F_t = mu(v) F_v at the wear-track radius loads it, and sticks like Coul
 friction when the disk is at rest. The disk drive is rigid and slow next to the contact,
 so it takes one step per period, loaded by the period's mean normal force.
 
-The period is one compiled kernel over a state vector (numba): at 100x real time the whole
-control period has 20 us, and a pure-Python plant alone took more than that.
+The period is one compiled kernel over a state vector (numba): at 400x real time the whole
+control period, trace included, has 5 us, and a pure-Python plant alone took 20 us.
 """
 
 from __future__ import annotations
@@ -28,16 +28,24 @@ from numba import njit
 from controller.config import RigConfig
 from controller.drive import drive_substep, lag_coefficients
 from controller.stribeck import mu_scalar
-from controller.surface import DiskSurface, surface_at
+from controller.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.units import M_PER_MM
 
 # state vector
 V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL = (
     range(10)
 )
+STATE_SIZE = 10
 # parameter vector
 (VJ, VCOUL, VVISC, VDECAY, VMEAN, H, DJ, DCOUL, DVISC, DDECAY, DMEAN, PERIOD, IV, GAP, STIFF,
- DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK) = range(26)
+ DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK, SCALE) = range(27)
+PARAM_SIZE = 27
+# the plant's buffer: state, parameters, then the surface's height, slope and curvature
+# tables; one array, so that a period's compiled call unpacks one argument, not six
+_P0 = STATE_SIZE
+_Z0 = _P0 + PARAM_SIZE
+_TABLE = TABLE_POINTS + 2
+BUFFER_SIZE = _Z0 + 3 * _TABLE
 
 
 @njit(cache=True)
@@ -113,6 +121,15 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
         state[TANGENTIAL] = share / lever
 
 
+@njit(cache=True)
+def advance_buffer(buf: np.ndarray, v_ref: float, d_ref: float) -> None:
+    """`advance_period` on a plant buffer (`SimulatedRig.buffer`), in place."""
+    z1 = _Z0 + _TABLE
+    z2 = z1 + _TABLE
+    advance_period(buf[:_P0], buf[_P0:_Z0], buf[_Z0:z1], buf[z1:z2], buf[z2:z2 + _TABLE],
+                   buf[_P0 + SCALE], v_ref, d_ref)
+
+
 @dataclass(frozen=True)
 class PlantTruth:
     """The simulation's hidden state, for tests and the 3D view; never for controllers."""
@@ -127,7 +144,11 @@ class PlantTruth:
 
 
 class SimulatedRig:
-    """Advances the physics by one controller period under constant torque references."""
+    """Advances the physics by one controller period under constant torque references.
+
+    Everything the compiled period needs lives in `buffer`; `state` and `_p` are views of
+    it. The readings below are computed from `state` when asked, not copied every period.
+    """
 
     def __init__(self, rig: RigConfig) -> None:
         self.config = rig
@@ -139,7 +160,9 @@ class SimulatedRig:
         c = rig.effective_stiffness_n_per_m
         zeta = rig.suspension.damping_ratio if rig.suspension.fitted else v.contact_damping_ratio
         damping = 2.0 * zeta * math.sqrt(c * i_v**2 * v.inertia_kgm2)
-        p = np.zeros(26)
+        self.buffer = np.zeros(BUFFER_SIZE)
+        self.state = self.buffer[:_P0]  # read by the sensors' kernel
+        p = self._p = self.buffer[_P0:_Z0]
         p[VJ], p[VCOUL], p[VVISC] = v.inertia_kgm2, v.coulomb_torque_nm, v.viscous_nm_s_per_rad
         p[VDECAY], p[VMEAN] = lag_coefficients(v.torque_lag_s, h)
         p[H] = h
@@ -151,30 +174,44 @@ class SimulatedRig:
         p[MU_S], p[MU_C], p[V_S] = fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s
         p[DELTA], p[MU_V], p[SUBSTEPS] = fp.exponent, fp.mu_viscous_s_per_m, n
         p[V_PEAK], p[D_PEAK] = v.peak_torque_nm, d.peak_torque_nm
-        self._p = p
-        self.state = np.zeros(10)  # read by the sensors' kernel
         self.surface = DiskSurface(d.profile_um)
-        self._tables = self.surface.tables
+        z, dz, ddz, scale = self.surface.tables
+        p[SCALE] = scale
+        self.buffer[_Z0:] = np.concatenate((z, dz, ddz))
         self._i_v = i_v
         self._belt = d.belt_ratio
-        self._publish()
-
-    def _publish(self) -> None:
-        s = self.state.tolist()  # plain floats for the Python side: numpy scalars are slow
-        self.normal_force_n = s[NORMAL]
-        self.tangential_force_n = s[TANGENTIAL]
-        self.vertical_angle_rad = s[V_ANGLE]
-        self.vertical_speed_rad_s = s[V_SPEED]
-        self.disk_motor_angle_rad = s[D_ANGLE]
-        self.disk_motor_speed_rad_s = s[D_SPEED]
-        self.in_contact = s[NORMAL] > 0.0
 
     def advance(self, vertical_torque_ref_nm: float, disk_torque_ref_nm: float) -> None:
         """One controller period T: the torque references are held (zero-order hold)."""
-        z, dz, ddz, scale = self._tables
-        advance_period(self.state, self._p, z, dz, ddz, scale, vertical_torque_ref_nm,
-                       disk_torque_ref_nm)
-        self._publish()
+        advance_buffer(self.buffer, vertical_torque_ref_nm, disk_torque_ref_nm)
+
+    @property
+    def normal_force_n(self) -> float:
+        return self.state.item(NORMAL)
+
+    @property
+    def tangential_force_n(self) -> float:
+        return self.state.item(TANGENTIAL)
+
+    @property
+    def vertical_angle_rad(self) -> float:
+        return self.state.item(V_ANGLE)
+
+    @property
+    def vertical_speed_rad_s(self) -> float:
+        return self.state.item(V_SPEED)
+
+    @property
+    def disk_motor_angle_rad(self) -> float:
+        return self.state.item(D_ANGLE)
+
+    @property
+    def disk_motor_speed_rad_s(self) -> float:
+        return self.state.item(D_SPEED)
+
+    @property
+    def in_contact(self) -> bool:
+        return self.state.item(NORMAL) > 0.0
 
     def truth(self) -> PlantTruth:
         return PlantTruth(

@@ -2,7 +2,9 @@
 
 A real rig's controllers never know the true force or speed, only these readings, so the
 controllers are fed only from here (design notes, "controllers see only what a real rig's
-sensors give them"). The period's reading is one compiled call (numba), like the plant.
+sensors give them"). The engine's period is one compiled call (numba): the plant's
+advance, then the readings of the next period, which the controllers see only when that
+period begins.
 """
 
 from __future__ import annotations
@@ -14,10 +16,23 @@ import numpy as np
 from numba import njit
 
 from controller.config import RigConfig
-from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
+from controller.plant import (
+    D_ANGLE,
+    NORMAL,
+    STATE_SIZE,
+    TANGENTIAL,
+    V_ANGLE,
+    SimulatedRig,
+    advance_buffer,
+)
 from controller.units import TWO_PI
 
 NOISE_BLOCK = 2048  # standard normal draws made at a time (numpy, seeded)
+# the suite's buffer: configuration, the encoders' last counts, the noise block
+V_STEP, M_STEP, D_STEP, PERIOD_S, NOISE_N, NORMAL_RANGE, TANGENTIAL_RANGE, BELT = range(8)
+_COUNTS = 8
+_NOISE = _COUNTS + 3
+BUFFER_SIZE = _NOISE + NOISE_BLOCK
 
 
 @njit(cache=True)
@@ -36,35 +51,37 @@ def _clip(value: float, limit: float) -> float:
 
 
 @njit(cache=True)
-def measure(state, cfg, counts, noise, at, out):
-    """Fill `out` with the readings of the plant `state`; `counts` keeps the encoders'."""
-    out[0] = _clip(state[NORMAL] + cfg[4] * noise[at], cfg[5])
-    out[1] = _clip(state[TANGENTIAL] + cfg[4] * noise[at + 1], cfg[6])
-    angles = (state[V_ANGLE], state[D_ANGLE], state[D_ANGLE] / cfg[7])
-    for i in range(3):
-        c, angle, speed = read_encoder(angles[i], cfg[i], counts[i], cfg[3])
-        counts[i] = c
-        out[2 + 2 * i] = angle
-        out[3 + 2 * i] = speed
+def measure(state: np.ndarray, cfg: np.ndarray, counts: np.ndarray, noise: np.ndarray,
+            at: int) -> tuple[float, ...]:
+    """The readings of the plant `state`, in `Measurement`'s field order; `counts` keeps
+    the encoders' counts for the next speed difference."""
+    normal = _clip(state[NORMAL] + cfg[NOISE_N] * noise[at], cfg[NORMAL_RANGE])
+    tangential = _clip(state[TANGENTIAL] + cfg[NOISE_N] * noise[at + 1], cfg[TANGENTIAL_RANGE])
+    period = cfg[PERIOD_S]
+    c0, v_angle, v_speed = read_encoder(state[V_ANGLE], cfg[V_STEP], counts[0], period)
+    c1, m_angle, m_speed = read_encoder(state[D_ANGLE], cfg[M_STEP], counts[1], period)
+    c2, d_angle, d_speed = read_encoder(state[D_ANGLE] / cfg[BELT], cfg[D_STEP], counts[2],
+                                        period)
+    counts[0] = c0
+    counts[1] = c1
+    counts[2] = c2
+    return normal, tangential, v_angle, v_speed, m_angle, m_speed, d_angle, d_speed
 
 
-class Encoder:
-    """Incremental encoder: angle quantised to counts, speed as a position difference / T."""
+@njit(cache=True)
+def measure_buffer(plant_buf: np.ndarray, sensor_buf: np.ndarray, at: int) -> tuple[float, ...]:
+    """`measure` on a plant buffer and a sensor buffer (`SensorSuite.buffer`)."""
+    return measure(plant_buf[:STATE_SIZE], sensor_buf[:_COUNTS], sensor_buf[_COUNTS:_NOISE],
+                   sensor_buf[_NOISE:], at)
 
-    __slots__ = ("_rad_per_count", "_period", "counts", "angle_rad", "speed_rad_s")
 
-    def __init__(self, counts_per_rev: float, period_s: float) -> None:
-        self._rad_per_count = TWO_PI / counts_per_rev
-        self._period = period_s
-        self.counts = 0
-        self.angle_rad = 0.0
-        self.speed_rad_s = 0.0
-
-    def read(self, true_angle_rad: float) -> None:
-        counts, self.angle_rad, self.speed_rad_s = read_encoder(
-            true_angle_rad, self._rad_per_count, float(self.counts), self._period
-        )
-        self.counts = int(counts)
+@njit(cache=True)
+def advance_and_measure(plant_buf: np.ndarray, sensor_buf: np.ndarray, v_ref: float,
+                        d_ref: float, at: int) -> tuple[float, ...]:
+    """The plant's period under the torque references, then its readings: one call, where
+    two cost twice numba's dispatch (a large part of a 5 us period)."""
+    advance_buffer(plant_buf, v_ref, d_ref)
+    return measure_buffer(plant_buf, sensor_buf, at)
 
 
 @dataclass(slots=True)
@@ -86,28 +103,48 @@ class SensorSuite:
 
     def __init__(self, rig: RigConfig, seed: int) -> None:
         lc = rig.load_cell
-        self._cfg = np.array([
+        self.buffer = np.zeros(BUFFER_SIZE)
+        self._cfg = self.buffer[:_COUNTS]
+        self._cfg[:] = (
             TWO_PI / rig.vertical.encoder_counts_per_rev,
             TWO_PI / rig.disk.motor_encoder_counts_per_rev,
             TWO_PI / rig.disk.disk_encoder_counts_per_rev,
             rig.sampling.period_s, lc.noise_n, lc.normal_range_n, lc.tangential_range_n,
             rig.disk.belt_ratio,
-        ])
-        self._counts = np.zeros(3)
-        self._out = np.zeros(8)
+        )
+        self._noise = self.buffer[_NOISE:]
         self._rng = np.random.default_rng(seed)
-        self._noise = self._rng.standard_normal(NOISE_BLOCK)
+        self._rng.standard_normal(out=self._noise)
         self._at = 0
         self.reading = Measurement()
 
+    def _draws(self) -> int:
+        """Where this reading's two noise draws are; a new block once this one is used."""
+        at = self._at
+        if at + 2 > NOISE_BLOCK:
+            self._rng.standard_normal(out=self._noise)
+            at = 0
+        self._at = at + 2
+        return at
+
     def read(self, plant: SimulatedRig) -> Measurement:
-        if self._at + 2 > NOISE_BLOCK:
-            self._noise = self._rng.standard_normal(NOISE_BLOCK)
-            self._at = 0
-        measure(plant.state, self._cfg, self._counts, self._noise, self._at, self._out)
-        self._at += 2
+        """Read the plant as it is now; the readings become `reading`."""
+        return self.publish(self.sample(plant))
+
+    def sample(self, plant: SimulatedRig) -> tuple[float, ...]:
+        """Read the plant as it is now, without publishing the readings."""
+        return measure_buffer(plant.buffer, self.buffer, self._draws())
+
+    def advance_and_sample(self, plant: SimulatedRig, vertical_torque_ref_nm: float,
+                           disk_torque_ref_nm: float) -> tuple[float, ...]:
+        """`plant.advance(...)`, then the readings after it (not yet `publish`ed)."""
+        return advance_and_measure(plant.buffer, self.buffer, vertical_torque_ref_nm,
+                                   disk_torque_ref_nm, self._draws())
+
+    def publish(self, readings: tuple[float, ...]) -> Measurement:
+        """Make readings (`advance_and_sample`) the current `reading`, in place."""
         m = self.reading
         (m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad, m.vertical_speed_rad_s,
          m.disk_motor_angle_rad, m.disk_motor_speed_rad_s, m.disk_angle_rad,
-         m.disk_speed_rad_s) = self._out.tolist()
+         m.disk_speed_rad_s) = readings
         return m

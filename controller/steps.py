@@ -320,25 +320,30 @@ class DiskSpeed(TimedStep):
         super().__init__()
         self.spec = spec
         self.duration_s = spec.duration_s
+        # plain copies of what every period reads: a pydantic field costs four times more
+        self._rpm = spec.rpm
+        self._ramp_s = spec.ramp_s
+        self._steady_from_s = 0.0
         self._from = 0.0
         self._rise: RiseTimer | None = None
         self._steady = SpeedFigures()
 
     def start(self, ctx: StepContext) -> None:
         self._from = ctx.disk_ref_rpm
-        self._rise = RiseTimer(ctx.meas.disk_speed_rad_s / RPM, self.spec.rpm)
+        self._steady_from_s = ctx.ctrl.analysis_settle_s + self._ramp_s
+        self._rise = RiseTimer(ctx.meas.disk_speed_rad_s / RPM, self._rpm)
         self._apply(ctx)
 
     def _apply(self, ctx: StepContext) -> None:
-        ramp = self.spec.ramp_s
+        ramp = self._ramp_s
         if ramp > 0.0 and self.elapsed_s < ramp:
-            ctx.set_disk_rpm(self._from + (self.spec.rpm - self._from) * self.elapsed_s / ramp)
+            ctx.set_disk_rpm(self._from + (self._rpm - self._from) * self.elapsed_s / ramp)
         else:
-            ctx.set_disk_rpm(self.spec.rpm)
+            ctx.set_disk_rpm(self._rpm)
 
     def update(self, ctx: StepContext) -> bool:
         self._rise.add(self.elapsed_s, ctx.meas.disk_speed_rad_s / RPM)
-        if self.elapsed_s >= ctx.ctrl.analysis_settle_s + self.spec.ramp_s:
+        if self.elapsed_s >= self._steady_from_s:
             self._steady.add(ctx)
         self._apply(ctx)
         return self.done(ctx)
@@ -362,6 +367,10 @@ class HarmonicSpeed(TimedStep):
         super().__init__()
         self.spec = spec
         self.duration_s = spec.periods / spec.frequency_hz
+        self._record = spec.stribeck  # plain copies of what every period reads (DiskSpeed)
+        self._mean_rpm, self._amplitude_rpm = spec.mean_rpm, spec.amplitude_rpm
+        self._frequency_hz = spec.frequency_hz
+        self._radius_m = 0.0
         self._speed = array("d")
         self._fn = array("d")
         self._ft = array("d")
@@ -369,19 +378,19 @@ class HarmonicSpeed(TimedStep):
         self.curve: StribeckCurve | None = None
 
     def start(self, ctx: StepContext) -> None:
-        if self.spec.stribeck and not ctx.in_contact:
+        if self._record and not ctx.in_contact:
             raise StepFailed("Stribeck recording with the specimen lifted")
+        self._radius_m = ctx.rig.disk.track_radius_m
         self._apply(ctx)
 
     def _apply(self, ctx: StepContext) -> None:
-        s = self.spec
-        ctx.set_disk_rpm(s.mean_rpm + s.amplitude_rpm * math.sin(TWO_PI * s.frequency_hz *
-                                                                 self.elapsed_s))
+        ctx.set_disk_rpm(self._mean_rpm + self._amplitude_rpm * math.sin(
+            TWO_PI * self._frequency_hz * self.elapsed_s))
 
     def update(self, ctx: StepContext) -> bool:
         m = ctx.meas
-        if self.spec.stribeck:
-            self._speed.append(m.disk_speed_rad_s * ctx.rig.disk.track_radius_m)
+        if self._record:
+            self._speed.append(m.disk_speed_rad_s * self._radius_m)
             self._fn.append(m.normal_force_n)
             self._ft.append(m.tangential_force_n)
         if ctx.in_contact:
@@ -418,6 +427,7 @@ class RecordProfile(Step):
         self._start_angle = 0.0
         self._disk = array("d")
         self._vertical = array("d")
+        self._turns_rad = spec.revolutions * TWO_PI
         self.profile: DiskProfile | None = None
 
     def expected_duration_s(self) -> float | None:
@@ -439,7 +449,7 @@ class RecordProfile(Step):
             return False
         self._disk.append(m.disk_angle_rad)
         self._vertical.append(m.vertical_angle_rad)
-        return m.disk_angle_rad - self._start_angle >= self.spec.revolutions * TWO_PI
+        return m.disk_angle_rad - self._start_angle >= self._turns_rad
 
     def finish(self, ctx: StepContext) -> None:
         ctx.set_disk_rpm(self._previous_rpm)

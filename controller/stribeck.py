@@ -9,6 +9,10 @@ Processing follows the paper: mu = F_t / F_v, a forward-backward (zero-phase) 4t
 Butterworth low-pass at 3 Hz, then an average over the periods of the harmonic speed
 profile, which removes the hysteresis between the accelerating and decelerating halves
 that a single sweep would show.
+
+scipy.signal and scipy.optimize are imported where a curve is processed or fitted, not with
+the module: the plant imports this module for `mu_scalar`, and the two take longer to
+import than a whole 70 s run takes to simulate.
 """
 
 from __future__ import annotations
@@ -20,8 +24,6 @@ from typing import Any, overload
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
-from scipy.signal import butter, sosfiltfilt
 
 from controller.config import FrictionPairConfig
 
@@ -222,6 +224,8 @@ def _initial_guesses(speed: FloatArray, mu: FloatArray) -> list[FloatArray]:
 def fit_stribeck(speed_m_s: ArrayLike, friction_coefficient: ArrayLike) -> StribeckFit:
     """Least-squares fit of the Stribeck model to (|v|, mu) points, within the bounds
     mu >= 0, v_s > 1e-4 m/s, delta in [0.2, 5], mu_v >= 0."""
+    from scipy.optimize import least_squares
+
     v = np.abs(_as_1d("speed_m_s", speed_m_s))
     mu = _as_1d("friction_coefficient", friction_coefficient)
     if v.size != mu.size:
@@ -305,6 +309,8 @@ def process_stribeck(
     valid = f_v >= min_normal_force_n
     if not valid.any():
         raise ValueError(f"no sample has a normal force of at least {min_normal_force_n:g} N")
+
+    from scipy.signal import butter, sosfiltfilt
 
     sos = butter(order, cutoff_hz, btype="low", output="sos", fs=1.0 / sample_period_s)
     padlen = 3 * (2 * len(sos) + 1)

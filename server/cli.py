@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from pathlib import Path
 
@@ -82,6 +83,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     reason = f" ({summary['reason']})" if summary.get("reason") else ""
     print(f"run {status}{reason}: {summary['duration_s']:.3f} s simulated, "
           f"{summary['samples']} samples -> {args.out}")
+    gc.freeze()  # the process ends here: its last collection need not walk numba and scipy
     return 0 if status == "completed" else EXIT_FAILED
 
 

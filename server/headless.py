@@ -1,16 +1,20 @@
 """Run a recipe on the simulated rig as fast as the CPU allows, streaming to files.
 
 Writes DIR/trace.csv (every period), DIR/summary.json, DIR/profile.csv when a profile was
-recorded, DIR/stribeck.csv when a Stribeck curve was. The engine's rows are only collected
-during the run; they are formatted a block at a time (`server.api.csv_writer`), outside
-the control period, and the memory stays flat however long the recipe runs.
+recorded, DIR/stribeck.csv when a Stribeck curve was. The engine's rows are only kept
+during the run (a list append, the cheapest thing Python does with a tuple); a block at a
+time they are packed into doubles and formatted (`server.api.csv_writer`), outside the
+control period, and the memory stays flat however long the recipe runs.
 """
 
 from __future__ import annotations
 
+import gc
 import json
-from array import array
-from collections.abc import Callable
+import struct
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from itertools import starmap
 from pathlib import Path
 
 import numpy as np
@@ -25,60 +29,79 @@ from server.json_ready import json_ready
 
 BLOCK_ROWS = 5000  # rows formatted and written at a time (10 s at 2 ms)
 MAX_RUN_S = 7 * 86400.0  # a runaway guard far beyond any valid recipe
+_ROW = struct.Struct(f"<{len(TRACE_COLUMNS)}d")
 
 
 def run_to_completion(engine: Engine, recipe: Recipe,
-                      on_row: Callable[[tuple], None] | None = None) -> None:
-    """Drive the engine through one run; `on_row(row)` sees every trace row."""
+                      on_row: Callable[[tuple], None] | None = None,
+                      on_block: Callable[[], None] | None = None) -> None:
+    """Drive the engine through one run; `on_row(row)` sees every trace row, `on_block()`
+    is called after every BLOCK_ROWS rows and once at the end."""
     engine.start(recipe)
     limit = int(MAX_RUN_S / engine.period_s)
     step = engine.step
     idle = EngineState.IDLE
     while engine.state is not idle:
-        row = step()
-        if on_row is not None:
-            on_row(row)
+        # the guard is checked after the period that crosses it, and then after every
+        # period of the safe stop, as if after every period
+        for _ in range(max(1, min(BLOCK_ROWS, limit + 1 - engine.k))):
+            row = step()
+            if on_row is not None:
+                on_row(row)
+            if engine.state is idle:
+                break
         if engine.k > limit:
             engine.abort("run exceeded the runaway guard", status=RunStatus.FAILED)
+        if on_block is not None:
+            on_block()
 
 
 class _TraceFile:
-    """Rows collected flat as floats, written as CSV a block at a time."""
+    """Rows kept as they come, written as CSV a block at a time."""
 
     def __init__(self, path: Path) -> None:
         self.f = open(path, "wb")  # noqa: SIM115 - closed in close()
         self.f.write(HEADER.encode())
-        self.values = array("d")
-        self.width = len(TRACE_COLUMNS)
-        self.limit = BLOCK_ROWS * self.width
-
-    def add(self, row: tuple) -> None:
-        values = self.values
-        values.extend(row)
-        if len(values) >= self.limit:
-            self.flush()
+        self.rows: list[tuple] = []
+        self.add = self.rows.append
 
     def flush(self) -> None:
-        if self.values:
-            block = np.frombuffer(self.values, dtype=np.float64).reshape(-1, self.width)
+        if self.rows:
+            packed = b"".join(starmap(_ROW.pack, self.rows))
+            block = np.frombuffer(packed, dtype=np.float64).reshape(len(self.rows), -1)
             self.f.write(format_rows(block))
-            del block
-            self.values = array("d")
+            self.rows.clear()
 
     def close(self) -> None:
         self.flush()
         self.f.close()
 
 
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """The cyclic garbage collector off for the block, as it was after it. A run leaves
+    about a hundred objects in reference cycles however long it lasts, and the collector
+    would walk numba's and scipy's 130 000 objects dozens of times meanwhile (30 ms of
+    the 70 s example's 0.95 s)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path) -> dict:
     """Run headless and write the run's files; returns the summary."""
-    engine = Engine(rig, seed=seed)  # before the folder: nothing is written if it fails
-    out_dir.mkdir(parents=True, exist_ok=True)
-    trace = _TraceFile(out_dir / "trace.csv")
-    try:
-        run_to_completion(engine, recipe, trace.add)
-    finally:
-        trace.close()
+    with _collector_paused():
+        engine = Engine(rig, seed=seed)  # before the folder: nothing is written if it fails
+        out_dir.mkdir(parents=True, exist_ok=True)
+        trace = _TraceFile(out_dir / "trace.csv")
+        try:
+            run_to_completion(engine, recipe, trace.add, trace.flush)
+        finally:
+            trace.close()
     summary = engine.summary()
     summary["recipe"] = recipe.name
     summary["seed"] = seed

@@ -3,9 +3,10 @@
 `tribo run` writes a trace.csv of 1.8 million rows for an hour of recipe and the API
 streams the same text, so formatting is a compiled kernel over blocks of rows: the same
 characters as Python's ``"%.{d}f" % value`` (nan, inf, -0.000 included), about 30 times
-faster. A value the kernel cannot print exactly (a decimal tie, or more than 15
-significant digits) sends its block through Python's formatting instead, so the text is
-always the one ``%`` would give.
+faster. It rounds the exact binary value, as Python does: the encoders' steps make many
+values lie within a rounding error of a decimal midpoint (0.0000005 mm a count), so the
+product by 10**d is carried with its exact error (Dekker) and ties go to even. A value too
+large for that (above 2**50 once scaled) sends its block through Python's formatting.
 """
 
 from __future__ import annotations
@@ -22,26 +23,65 @@ DECIMALS = np.array([c.decimals for c in COLUMNS], dtype=np.int64)
 ROW_FORMAT = ",".join(f"%.{c.decimals}f" for c in COLUMNS) + "\n"
 """The same row through Python's formatting: the kernel's reference."""
 
-_MAX_EXACT = 2.0**53  # a scaled value up to this is an exact integer in float64
+_MAX_EXACT = 2.0**50  # below this a scaled value's fraction and error add without loss
+_SPLIT = 134217729.0  # 2**27 + 1: Veltkamp's splitter for Dekker's exact product
 _BYTES_PER_VALUE = 32
 
 
+_POW10 = np.array([10**i for i in range(19)], dtype=np.int64)
+_SCALE = np.array([10.0**i for i in range(19)])
+
+
 @njit(cache=True)
-def _write_digits(out, pos, value, width):
-    """Write the non-negative integer `value` with at least `width` digits (zero padded)."""
-    n = 0
-    tmp = value
-    while True:
+def _write_fixed(out, pos, q, d):
+    """Write q / 10**d with exactly d decimals (0 <= q < 10**18, d < 18): q's digits, zero
+    padded to at least d + 1, written from the last, with a point before the last d."""
+    n = d + 1
+    while q >= _POW10[n]:
         n += 1
-        tmp //= 10
-        if tmp == 0:
-            break
-    if n < width:
-        n = width
-    for i in range(n - 1, -1, -1):
-        out[pos + i] = 48 + value % 10
-        value //= 10
-    return pos + n
+    end = pos + n + (1 if d > 0 else 0)
+    i = end - 1
+    for _ in range(d):
+        out[i] = 48 + q % 10
+        q //= 10
+        i -= 1
+    if d > 0:
+        out[i] = 46  # .
+        i -= 1
+    while i >= pos:
+        out[i] = 48 + q % 10
+        q //= 10
+        i -= 1
+    return end
+
+
+@njit(cache=True)
+def _product_error(a, b, p):
+    """The rounding error of p = a * b: a * b == p + error exactly (Dekker's two-product)."""
+    c = _SPLIT * a
+    a_hi = c - (c - a)
+    a_lo = a - a_hi
+    c = _SPLIT * b
+    b_hi = c - (c - b)
+    b_lo = b - b_hi
+    return ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
+
+
+@njit(cache=True)
+def _round_scaled(x, scale):
+    """x * scale rounded to the nearest integer as the exact product would be, ties to
+    even (what Python's float formatting does); -1 when the product is too large."""
+    y = x * scale
+    if y >= _MAX_EXACT:
+        return -1
+    whole = math.floor(y)
+    # the sign of (exact product - whole - 0.5): y - whole is exact, and so is its
+    # difference from 0.5 whenever it could come out near zero (Sterbenz)
+    above = (y - whole - 0.5) + _product_error(x, scale, y)
+    q = np.int64(whole)
+    if above > 0.0 or (above == 0.0 and q % 2 == 1):
+        q += 1
+    return q
 
 
 @njit(cache=True)
@@ -72,21 +112,10 @@ def _format_block(rows, decimals, out):
                 out[pos + 2] = 102
                 pos += 3
                 continue
-            scale = 10.0 ** d
-            y = x * scale
-            if y >= _MAX_EXACT:
+            q = _round_scaled(x, _SCALE[d])
+            if q < 0:
                 return -1
-            whole = math.floor(y)
-            frac = y - whole
-            if abs(frac - 0.5) <= y * 4e-16 + 1e-300:  # a tie, or too close to tell
-                return -1
-            q = np.int64(whole) + (1 if frac > 0.5 else 0)
-            p = np.int64(scale)
-            pos = _write_digits(out, pos, q // p, 1)
-            if d > 0:
-                out[pos] = 46  # .
-                pos += 1
-                pos = _write_digits(out, pos, q % p, d)
+            pos = _write_fixed(out, pos, q, d)
         out[pos] = 10  # newline
         pos += 1
     return pos

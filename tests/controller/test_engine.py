@@ -158,3 +158,25 @@ def test_friction_coefficient_column_is_nan_without_load():
     values = [r[mu] for r in loaded.rows if r[fn] > 100 and r[TRACE_COLUMNS.index(
         "disk_speed_rpm")] > 20]
     assert 0.33 < sum(values) / len(values) < 0.40  # mu_c = 0.35 at speed
+
+
+def test_the_headless_runaway_guard_fails_the_run_and_still_stops_safely(monkeypatch):
+    """run_to_completion checks its guard a block of rows at a time; it must trip in the
+    very period that crosses it, and the safe stop after it must run to its end."""
+    import server.headless as headless
+
+    monkeypatch.setattr(headless, "MAX_RUN_S", 3.0)  # 1500 periods: inside the first block
+    rig = load_rig({})
+    engine = Engine(rig)
+    recipe = {"name": "long", "steps": [{"type": "touchdown", "force_n": 200},
+                                        {"type": "disk_speed", "rpm": 100, "duration_s": 60}]}
+    rows: list[tuple] = []
+    blocks: list[int] = []
+    headless.run_to_completion(engine, validate_recipe(recipe, rig), rows.append,
+                               lambda: blocks.append(len(rows)))
+    assert engine.status == "failed" and "runaway guard" in engine.reason
+    failed = next(e for e in engine.events if e.kind == "run_failed")
+    assert failed.t_s == pytest.approx(1501 * 0.002)  # after the period that crossed it
+    assert len(rows) == engine.k > 1501  # then the safe stop, to its end
+    assert blocks[-1] == len(rows)  # on_block saw every row
+    _safe(engine, rows)

@@ -10,7 +10,7 @@ import pytest
 from controller.config import RigConfig
 from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
 from controller.recipe import load_rig
-from controller.sensors import Encoder, SensorSuite
+from controller.sensors import SensorSuite, read_encoder
 
 T = 0.002
 
@@ -26,8 +26,21 @@ def fake_plant(normal=0.0, tangential=0.0, vertical_angle=0.0, disk_motor_angle=
     s = state_of(plant)
     s[NORMAL], s[TANGENTIAL], s[V_ANGLE], s[D_ANGLE] = (
         normal, tangential, vertical_angle, disk_motor_angle)
-    plant._publish()
     return plant
+
+
+def encoder(counts_per_rev: float):
+    """read(true_angle) -> (counts, angle, speed), keeping the counts between reads as the
+    sensor suite does."""
+    step = 2 * math.pi / counts_per_rev
+    previous = [0.0]
+
+    def read(true_angle_rad: float) -> tuple[int, float, float]:
+        counts, angle, speed = read_encoder(true_angle_rad, step, previous[0], T)
+        previous[0] = float(counts)
+        return counts, angle, speed
+
+    return read
 
 
 # ------------------------------------------------------------------ encoder
@@ -36,46 +49,42 @@ def fake_plant(normal=0.0, tangential=0.0, vertical_angle=0.0, disk_motor_angle=
 @pytest.mark.parametrize("counts_per_rev", [2e6, 5e6, 1000.0])
 def test_encoder_angle_is_a_whole_count_at_or_below_the_truth(counts_per_rev):
     step = 2 * math.pi / counts_per_rev
-    enc = Encoder(counts_per_rev, T)
+    read = encoder(counts_per_rev)
     rng = np.random.default_rng(3)
     for truth in rng.uniform(-200.0, 200.0, 2000):
-        enc.read(float(truth))
-        assert enc.angle_rad == enc.counts * step
-        assert isinstance(enc.counts, int)
-        below = truth - enc.angle_rad
+        counts, angle, _ = read(float(truth))
+        assert angle == counts * step
+        assert isinstance(counts, int)
+        below = truth - angle
         assert -1e-12 * abs(truth) <= below < step * (1 + 1e-9)
 
 
 def test_encoder_quantisation_is_visible():
-    enc = Encoder(1000.0, T)  # 6.28 mrad a count
+    read = encoder(1000.0)  # 6.28 mrad a count
     step = 2 * math.pi / 1000
-    enc.read(2.5 * step)
-    assert enc.counts == 2 and enc.angle_rad == pytest.approx(2 * step, rel=1e-15)
-    enc.read(-0.5 * step)
-    assert enc.counts == -1  # floor, not truncation towards zero
-    enc.read(0.999 * step)
-    assert enc.counts == 0
+    counts, angle, _ = read(2.5 * step)
+    assert counts == 2 and angle == pytest.approx(2 * step, rel=1e-15)
+    assert read(-0.5 * step)[0] == -1  # floor, not truncation towards zero
+    assert read(0.999 * step)[0] == 0
 
 
 def test_encoder_speed_is_the_count_difference_over_the_period():
-    counts = 2e6
-    step = 2 * math.pi / counts
-    enc = Encoder(counts, T)
-    enc.read(1.0)
-    c0 = enc.counts
-    enc.read(1.0 + 50.0 * T)  # 50 rad/s for one period
-    assert enc.speed_rad_s == (enc.counts - c0) * step / T
-    assert enc.speed_rad_s == pytest.approx(50.0, abs=step / T)  # one count: 1.6 mrad/s
+    counts_per_rev = 2e6
+    step = 2 * math.pi / counts_per_rev
+    read = encoder(counts_per_rev)
+    c0, _, _ = read(1.0)
+    counts, _, speed = read(1.0 + 50.0 * T)  # 50 rad/s for one period
+    assert speed == (counts - c0) * step / T
+    assert speed == pytest.approx(50.0, abs=step / T)  # one count: 1.6 mrad/s
     # a constant speed well below one count per period reads 0 or one count per period
-    enc2 = Encoder(1000.0, T)
+    read2 = encoder(1000.0)
     seen = set()
     for k in range(1000):
-        enc2.read(k * 0.1 * T)  # 0.1 rad/s = 0.032 counts per period
-        seen.add(round(enc2.speed_rad_s * T / (2 * math.pi / 1000)))
+        speed2 = read2(k * 0.1 * T)[2]  # 0.1 rad/s = 0.032 counts per period
+        seen.add(round(speed2 * T / (2 * math.pi / 1000)))
     assert seen == {0, 1}
     # a standing encoder reads exactly zero speed
-    enc.read(1.0 + 50.0 * T)
-    assert enc.speed_rad_s == 0.0
+    assert read(1.0 + 50.0 * T)[2] == 0.0
 
 
 def test_suite_encoders_follow_the_plant():
@@ -200,14 +209,36 @@ def test_compiled_sensor_kernel_matches_its_source():
         pytest.skip("this sensors module has no compiled kernel")
     plant = fake_plant(normal=321.0, tangential=-12.0, vertical_angle=2.7, disk_motor_angle=9.1)
     a, b = SensorSuite(rig, seed=9), SensorSuite(rig, seed=9)
-    out = np.zeros(8)
     counts = np.zeros(3)
     state = state_of(plant)
-    measure.py_func(state, a._cfg, counts, a._noise, 0, out)
+    out = measure.py_func(state, a._cfg, counts, a._noise, 0)
     m = b.read(plant)
     expected = [m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad,
                 m.vertical_speed_rad_s, m.disk_motor_angle_rad, m.disk_motor_speed_rad_s,
                 m.disk_angle_rad, m.disk_speed_rad_s]
-    assert out.tolist() == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert list(out) == pytest.approx(expected, rel=1e-12, abs=1e-12)
     assert m.disk_motor_angle_rad == pytest.approx(9.1, abs=2 * math.pi / 2e6)
     assert m.normal_force_n == pytest.approx(321.0, abs=2.0)
+
+
+def test_the_engines_one_call_period_is_advance_then_read_bit_for_bit():
+    """The engine advances the plant and takes the next readings in one compiled call; it
+    must give exactly what plant.advance() then read() give."""
+    rig = RigConfig()
+    fused, separate = (SimulatedRig(rig), SensorSuite(rig, seed=5)), (
+        SimulatedRig(rig), SensorSuite(rig, seed=5))
+    rng = np.random.default_rng(2)
+    torques = np.column_stack([0.3 + 0.2 * rng.standard_normal(3000),  # lowers into contact
+                               10.0 * np.sin(np.arange(3000) / 200.0)])  # the disk reverses
+    peak = 0.0
+    for v, d in torques.tolist():
+        plant, sensors = fused
+        readings = sensors.advance_and_sample(plant, v, d)
+        m = sensors.publish(readings)
+        plant2, sensors2 = separate
+        plant2.advance(v, d)
+        m2 = sensors2.read(plant2)
+        assert m == m2
+        assert state_of(plant).tobytes() == state_of(plant2).tobytes()
+        peak = max(peak, plant.normal_force_n)
+    assert peak > 100.0  # the specimen was pressed onto the turning disk

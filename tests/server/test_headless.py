@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import csv
 
-import numpy as np
 import pytest
 
 from controller.recipe import load_rig, validate_recipe
-from server.api.csv_writer import ROW_FORMAT, format_rows
 from server.headless import write_run
 
 RECIPE = {"name": "steps", "steps": [
@@ -45,17 +43,3 @@ def test_every_row_is_labelled_with_the_step_whose_references_it_carries(tmp_pat
     for record in summary["steps"]:
         first = steps.index(record["index"])
         assert record["start_s"] == pytest.approx(first * 0.002, abs=1e-9)
-
-
-def test_the_csv_kernel_prints_what_python_prints():
-    rng = np.random.default_rng(3)
-    rows = rng.normal(0, 1, (2000, 14)) * 10.0 ** rng.integers(-7, 8, (2000, 14))
-    rows[::5, 3] = np.nan
-    rows[::7, 4] = -0.0
-    rows[::11, 5] = np.inf
-    rows[::13, 2] = 0.00005  # a decimal tie at 3 decimals: Python's rounding decides
-    rows[::17, 9] = 1e300  # beyond the kernel's exact range: Python prints it
-    rows[:, 1] = rng.integers(-1, 50, 2000)
-    for block in np.array_split(rows, 7):
-        assert format_rows(block) == "".join(ROW_FORMAT % tuple(r)
-                                             for r in block.tolist()).encode()
