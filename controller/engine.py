@@ -82,7 +82,7 @@ class Engine:
         self.profile = profile
         self.k = 0  # samples since the run started
         self.state = EngineState.IDLE
-        self.status: RunStatus | None = None  # how the last run ended (END_STATUSES)
+        self.status: RunStatus | None = None  # how the last run ended: completed, aborted, failed
         self.reason: str | None = None
         self.events: list[Event] = []
         self.records: list[StepRecord] = []

@@ -36,7 +36,3 @@ class DiscretePI:
             self.integral += self._ki * error
         self.output = out
         return out
-
-    def reset(self) -> None:
-        self.integral = 0.0
-        self.output = 0.0

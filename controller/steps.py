@@ -91,9 +91,6 @@ class Step:
     def finish(self, ctx: StepContext) -> None:
         """Called once when the step ends (done or aborted): complete the figures."""
 
-    def expected_duration_s(self) -> float | None:
-        return None
-
 
 class ForceStats:
     """Running RMS / peak of the normal-force deviation from its reference."""
@@ -222,9 +219,6 @@ class TimedStep(Step):
     """A step that lasts a fixed time."""
 
     duration_s = 0.0
-
-    def expected_duration_s(self) -> float | None:
-        return self.duration_s
 
     def done(self, ctx: StepContext) -> bool:
         return self.elapsed_s >= self.duration_s - 0.5 * ctx.period_s
@@ -429,9 +423,6 @@ class RecordProfile(Step):
         self._vertical = array("d")
         self._turns_rad = spec.revolutions * TWO_PI
         self.profile: DiskProfile | None = None
-
-    def expected_duration_s(self) -> float | None:
-        return self.spec.revolutions * 60.0 / self.spec.rpm + 0.5
 
     def start(self, ctx: StepContext) -> None:
         if not ctx.in_contact:

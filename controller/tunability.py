@@ -15,6 +15,7 @@ import math
 
 from controller.config import ControllerConfig, RigConfig
 from controller.tuning import TuningInfeasibleError, stable_tuning
+from controller.units import MS_PER_S
 
 # (section, field, unit, the side of the limit on which the rig stays tunable)
 _CAUSES: tuple[tuple[str, str, str, str], ...] = (
@@ -115,7 +116,7 @@ def controller_refusal(rig: RigConfig, controller: ControllerConfig) -> str | No
 def _circumstances(rig: RigConfig, reason: str) -> str:
     omega0 = math.sqrt(rig.effective_stiffness_n_per_m / (
         rig.spindle_ratio_rad_per_m ** 2 * rig.vertical.inertia_kgm2))
-    t_sigma_ms = (rig.vertical.torque_lag_s + rig.sampling.period_s) * 1e3
+    t_sigma_ms = (rig.vertical.torque_lag_s + rig.sampling.period_s) * MS_PER_S
     return f"Omega0 = {omega0:.4g} rad/s, T_sigma = {t_sigma_ms:.4g} ms: {_short(reason)}"
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from controller.config import ControllerConfig, RigConfig
+from controller.units import MS_PER_S
 
 __all__ = [
     "Tuning",
@@ -112,7 +113,7 @@ def damping_optimum_pi(
                            for name, value, lim in failed)
         raise TuningInfeasibleError(
             f"damping optimum infeasible at Omega0 = {w0:.4g} rad/s with T_sigma = "
-            f"{t_sig * 1e3:.4g} ms, D2 = {d2:g}, D3 = {d3:g}: {detail}; the largest feasible "
+            f"{t_sig * MS_PER_S:.4g} ms, D2 = {d2:g}, D3 = {d3:g}: {detail}; the largest feasible "
             f"Omega0 for this T_sigma is just below {w0_max:.4g} rad/s",
             omega0_rad_s=w0,
             omega0_max_rad_s=w0_max,
@@ -316,6 +317,6 @@ def stable_tuning(rig: RigConfig, controller: ControllerConfig) -> Tuning:
         raise TuningInfeasibleError(
             f"the force loop would be unstable under the {controller.tuning} tuning: a pole "
             f"at Re(s) = {worst:.4g} rad/s (Omega0 = {tuning.omega0_rad_s:.4g} rad/s, "
-            f"T_sigma = {tuning.t_sigma_s * 1e3:.4g} ms)",
+            f"T_sigma = {tuning.t_sigma_s * MS_PER_S:.4g} ms)",
             omega0_rad_s=tuning.omega0_rad_s)
     return tuning

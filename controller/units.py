@@ -24,6 +24,7 @@ UM_PER_M = 1e6
 M_PER_UM = 1e-6
 
 S_PER_MIN = 60.0
+MS_PER_S = 1e3
 
 _SUFFIX_UNITS: tuple[tuple[str, str], ...] = (
     ("_nm_s_per_rad", "N m s/rad"), ("_n_per_m", "N/m"), ("_rad_per_mm", "rad/mm"),

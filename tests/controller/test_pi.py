@@ -80,12 +80,3 @@ def test_saturated_integral_unwinds_while_the_error_opposes_the_limit():
     # a positive error at the upper limit is not integrated
     pi.update(0.5)
     assert pi.integral == pytest.approx(2.9, rel=1e-12)
-
-
-def test_reset():
-    pi = DiscretePI(gain=1.0, integral_time_s=0.01, period_s=T, limit=1.0)
-    for _ in range(3):
-        pi.update(0.2)
-    pi.reset()
-    assert (pi.integral, pi.output) == (0.0, 0.0)
-    assert pi.update(0.2) == pytest.approx(0.2, rel=1e-15)

@@ -309,8 +309,7 @@ def test_fig7_tuning_omega0_mismatch() -> None:
     """Tuned for a stiffer axis than the true one: slower real pole, better damped pair.
     Tuned for a softer axis: K_RF ~ 1/Omega0^2 is too large, the pair loses damping.
 
-    NB: equations.md (Fig. 7 paragraph) states the opposite direction; the figures below
-    are what eq. (16) gives.
+    These are what eq. (16) gives (docs/equations.md, "Robustness").
     """
     w0_true = omega0_of(C_SP)
     results = {}
