@@ -1,6 +1,6 @@
 """Whole `tribo run` processes, pinned to one core: start-up, engine and trace.csv included.
 
-Targets (issue 4): (a) a one-hour recipe at >= 400x real time; (b) the 70 s example
+Targets (issue 8): (a) a one-hour recipe at >= 400x real time; (b) the 70 s example
 (examples/stribeck-200N.json) in under 0.7 s wall. The numba kernels are first compiled
 into a fresh cache folder (the cold run, as on a new machine), then the warm runs load
 them from it, as every later run does; the targets are judged on the warm runs.
