@@ -22,7 +22,10 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from controller.units import MM_PER_M
+from controller.units import MM_PER_M, MM_PER_UM, MS_PER_S
+
+MIN_ENCODER_COUNTS = 1e4
+"""The coarsest encoder accepted (counts per revolution)."""
 
 
 class StrictModel(BaseModel):
@@ -70,16 +73,19 @@ class VerticalConfig(StrictModel):
         0.02, ge=0, lt=1, description="damping ratio of the vertical mode (reference)"
     )
     encoder_counts_per_rev: float = Field(
-        2e6, ge=4, le=1e9, description="vertical motor encoder counts per revolution after "
-        "interpolation (chosen: the paper's disk motor encoder, the same servo family)"
+        2e6, ge=MIN_ENCODER_COUNTS, le=1e9, description="vertical motor encoder counts per "
+        "revolution after interpolation (chosen: the paper's disk motor encoder, the same "
+        "servo family; at least 10 000: a coarser one makes the measured speed, the "
+        "controllers' input, a staircase)"
     )
     initial_gap_mm: float = Field(
-        0.5, gt=0, le=50, description="specimen height above the disk at start (chosen: 0.1 s of "
-        "touchdown lowering)"
+        0.5, ge=0.05, le=50, description="specimen height above the disk at start, mm "
+        "(chosen: 0.1 s of touchdown lowering; above the surface's highest point)"
     )
     lift_height_mm: float = Field(
-        0.5, gt=0, le=50, description="height the specimen is lifted to by lift_off and in the "
-        "safe state (chosen: back to the start height)"
+        0.5, ge=0.05, le=50, description="height above the contact the specimen is lifted to "
+        "by lift_off and in the safe state, mm (chosen: back to the start height; above the "
+        "surface's highest point)"
     )
 
 
@@ -130,9 +136,11 @@ class DiskConfig(StrictModel):
     track_radius_m: float = Field(
         0.1, ge=1e-3, le=1, description="wear-track radius, m (reference)")
     motor_encoder_counts_per_rev: float = Field(
-        2e6, ge=4, le=1e9, description="motor encoder counts per revolution (paper)")
+        2e6, ge=MIN_ENCODER_COUNTS, le=1e9, description="motor encoder counts per revolution "
+        "(paper; at least 10 000)")
     disk_encoder_counts_per_rev: float = Field(
-        5e6, ge=4, le=1e9, description="disk-side encoder counts per revolution (paper)")
+        5e6, ge=MIN_ENCODER_COUNTS, le=1e9, description="disk-side encoder counts per "
+        "revolution (paper; at least 10 000)")
     profile_um: list[ProfileHarmonic] = Field(
         default_factory=_default_profile, max_length=64, description="disk surface height"
     )
@@ -185,19 +193,48 @@ class RigConfig(StrictModel):
     def max_disk_speed_rpm(self) -> float:
         return self.disk.rated_speed_rpm / self.disk.belt_ratio
 
+    @property
+    def surface_peak_mm(self) -> float:
+        """The disk surface's highest point above its mean (the harmonics' amplitudes)."""
+        return sum(h.amplitude_um for h in self.disk.profile_um) * MM_PER_UM
+
     @model_validator(mode="after")
-    def _tunable(self) -> RigConfig:
-        """A rig is accepted only if the controllers can be tuned on it (default settings),
-        so a rig the loop cannot run is refused here, naming the field and its limit."""
+    def _runnable(self) -> RigConfig:
+        """A rig is accepted only if the simulation can integrate it, the specimen clears
+        the surface at rest, and the controllers can be tuned on it (default settings): a
+        rig the loop cannot run is refused here, naming the field and its limit."""
         from controller.tunability import untunable
 
-        refusal = untunable(self)
+        refusal = self._unintegrable() or untunable(self)
         if refusal is not None:
             loc, message = refusal
             raise ValidationError.from_exception_data(type(self).__name__, [InitErrorDetails(
-                type=PydanticCustomError("untunable", message), loc=loc,
+                type=PydanticCustomError("unrunnable", message), loc=loc,
                 input=getattr(getattr(self, loc[0]), loc[1]))])
         return self
+
+    def _unintegrable(self) -> tuple[tuple[str, str], str] | None:
+        """The first of the simulation's own conditions the rig breaks: a viscous friction
+        the explicit sub-step integrates stably (b h / J below 1), start and lift heights
+        above the surface's highest point."""
+        v, d = self.vertical, self.disk
+        sub_step_s = self.sampling.period_s / self.sampling.integration_substeps
+        for section, part, step_s in (("vertical", v, sub_step_s),
+                                      ("disk", d, self.sampling.period_s)):
+            limit = part.inertia_kgm2 / step_s
+            if part.viscous_nm_s_per_rad >= limit:
+                return (section, "viscous_nm_s_per_rad"), (
+                    f"{part.viscous_nm_s_per_rad:g} N m s/rad is too much for the simulation's "
+                    f"step of {step_s * MS_PER_S:g} ms with this inertia: it must stay below "
+                    f"{limit:.4g} N m s/rad (inertia / step)")
+        peak = self.surface_peak_mm
+        for field in ("initial_gap_mm", "lift_height_mm"):
+            height = getattr(v, field)
+            if height <= peak:
+                return ("vertical", field), (
+                    f"{height:g} mm does not clear the disk surface, whose highest point is "
+                    f"{peak:.4g} mm above its mean (disk.profile_um): it must be more")
+        return None
 
 
 TuningMethod = Literal["damping_optimum", "symmetrical_optimum"]

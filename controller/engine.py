@@ -161,9 +161,10 @@ class Engine:
             return "the run's safe stop is still lifting the specimen and stopping the disk"
         m = self.sensors.reading
         rpm = abs(m.disk_speed_rad_s) * RAD_S_TO_RPM
-        if rpm >= SAFE_DISK_SPEED_RPM:
+        # written as "not below": a reading that is not a number is never safe
+        if not rpm < SAFE_DISK_SPEED_RPM:
             return f"the disk still turns at {rpm:.2f} rpm"
-        if m.normal_force_n >= self.ctx.ctrl.contact_threshold_n:
+        if not m.normal_force_n < self.ctx.ctrl.contact_threshold_n:
             return (f"the specimen is not lifted: the load cell reads {m.normal_force_n:.1f} N "
                     f"(at least the contact threshold {self.ctx.ctrl.contact_threshold_n:g} N)")
         return None
@@ -208,11 +209,12 @@ class Engine:
         self._emit("run_ended", f"run {self.status}", status=self.status)
 
     def _interlocks(self) -> str | None:
+        """The limit the readings break (a reading that is not a number breaks them all)."""
         m = self.sensors.reading
         lc = self.rig.load_cell
-        if abs(m.normal_force_n) >= lc.normal_range_n:
+        if not abs(m.normal_force_n) < lc.normal_range_n:
             return f"normal force reached the load-cell range {lc.normal_range_n:g} N"
-        if abs(m.tangential_force_n) >= lc.tangential_range_n:
+        if not abs(m.tangential_force_n) < lc.tangential_range_n:
             return f"tangential force reached the load-cell range {lc.tangential_range_n:g} N"
         return None
 
@@ -249,8 +251,8 @@ class Engine:
 
     def _sequence(self, m: Measurement) -> None:
         """The period's interlocks and step update, and the hand-over of a step that is done."""
-        if (abs(m.normal_force_n) >= self._normal_limit
-                or abs(m.tangential_force_n) >= self._tangential_limit):
+        if not (abs(m.normal_force_n) < self._normal_limit  # a NaN trips it too
+                and abs(m.tangential_force_n) < self._tangential_limit):
             trip = self._interlocks()
             if trip is not None and self.state is _RUNNING:
                 self._emit("limit", trip)

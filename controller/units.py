@@ -22,6 +22,7 @@ MM_PER_M = 1e3
 M_PER_MM = 1e-3
 UM_PER_M = 1e6
 M_PER_UM = 1e-6
+MM_PER_UM = 1e-3
 
 S_PER_MIN = 60.0
 MS_PER_S = 1e3

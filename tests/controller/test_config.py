@@ -1,0 +1,92 @@
+"""The rig configuration: every accepted rig is one the simulation and the controllers can
+run; the others are refused naming the field and the limit.
+
+A fuzz over the field ranges (a fixed seed) runs every rig it accepts through a short
+recipe: no reading may ever be NaN or infinite, and a rig left idle must be safe.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from controller.config import RigConfig
+from controller.engine import Engine
+from controller.lifecycle import EngineState
+from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+
+RECIPE = {"name": "fuzz", "steps": [{"type": "touchdown", "force_n": 50},
+                                    {"type": "disk_speed", "rpm": 10, "duration_s": 0.5},
+                                    {"type": "lift_off"}]}
+SECTIONS = ("sampling", "vertical", "suspension", "disk", "friction_pair", "load_cell")
+
+
+def ranged_fields(rig: RigConfig):
+    """(section, field, low, high) of every float field with a finite range."""
+    for section in SECTIONS:
+        for name, field in type(getattr(rig, section)).model_fields.items():
+            if field.annotation is not float:
+                continue
+            low = next((getattr(m, a) for m in field.metadata for a in ("ge", "gt")
+                        if getattr(m, a, None) is not None), None)
+            high = next((getattr(m, a) for m in field.metadata for a in ("le", "lt")
+                         if getattr(m, a, None) is not None), None)
+            if low is not None and high is not None:
+                yield section, name, float(low), float(high)
+
+
+def random_overrides(rng: random.Random) -> dict:
+    """About a third of the fields set anywhere in their ranges (log-uniform on wide ones)."""
+    out: dict = {}
+    for section, name, low, high in ranged_fields(RigConfig()):
+        if rng.random() < 0.3:
+            floor = max(low, 1e-12)
+            value = (math.exp(rng.uniform(math.log(floor), math.log(high)))
+                     if high / floor > 100 else rng.uniform(low, high))
+            out.setdefault(section, {})[name] = value
+    return out
+
+
+def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
+    rng = random.Random(8)
+    accepted = 0
+    for _ in range(120):
+        overrides = random_overrides(rng)
+        try:
+            rig = load_rig(overrides)
+            recipe = validate_recipe(RECIPE, rig)
+        except (RigConfigError, RecipeError):
+            continue
+        accepted += 1
+        engine = Engine(rig, seed=1)
+        engine.start(recipe)
+        for _ in range(3000):
+            row = engine.step()
+            # every column but friction_coefficient (nan without load, on purpose)
+            assert all(math.isfinite(v) for i, v in enumerate(row) if i != 5), overrides
+            if engine.state is EngineState.IDLE:
+                break
+        if engine.state is EngineState.IDLE:
+            assert engine.unsafe_reason() is None, overrides
+    print(f"{accepted} of 120 random rigs accepted and run")
+    assert accepted > 40  # the fuzz is not vacuous
+
+
+@pytest.mark.parametrize("overrides,loc,needle", [
+    ({"vertical": {"viscous_nm_s_per_rad": 6.4}}, ["vertical", "viscous_nm_s_per_rad"],
+     "it must stay below 0.8 N m s/rad"),
+    ({"disk": {"viscous_nm_s_per_rad": 31.0, "inertia_kgm2": 0.05}},
+     ["disk", "viscous_nm_s_per_rad"], "it must stay below 25 N m s/rad"),
+    ({"vertical": {"lift_height_mm": 0.01}}, ["vertical", "lift_height_mm"], "at least 0.05"),
+    ({"disk": {"profile_um": [{"harmonic": 1, "amplitude_um": 800}]}},
+     ["vertical", "initial_gap_mm"], "does not clear the disk surface"),
+    ({"disk": {"motor_encoder_counts_per_rev": 11.4}},
+     ["disk", "motor_encoder_counts_per_rev"], "at least 10000"),
+])
+def test_rigs_the_simulation_cannot_run_are_refused_naming_the_field(overrides, loc, needle):
+    with pytest.raises(RigConfigError) as info:
+        load_rig(overrides)
+    (error,) = info.value.errors
+    assert error["loc"] == loc and needle in error["msg"], error
