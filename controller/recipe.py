@@ -38,6 +38,7 @@ from controller.config import ControllerConfig, RigConfig, StrictModel
 from controller.units import RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
+    "MAX_SEED",
     "MAX_STEP_DURATION_S",
     "LIFT_OFF_SPEED_RPM",
     "STEP_TYPES",
@@ -57,6 +58,7 @@ __all__ = [
     "loads_strict",
     "readable_errors",
     "recipe_context",
+    "step_type",
     "validate_recipe",
 ]
 
@@ -65,6 +67,9 @@ MAX_STEP_DURATION_S = 86400.0
 
 LIFT_OFF_SPEED_RPM = 330.0
 """Vertical motor speed of lift_off (paper: the touchdown lowering speed, reversed)."""
+
+MAX_SEED = 2**31 - 1
+"""The largest noise seed of a run (the simulated rig's sensor noise)."""
 
 MIN_FORCE_N = 1.0
 """The smallest normal force a step may ask for (chosen: three times the load cell's noise)."""
@@ -673,6 +678,23 @@ def validate_recipe(
         return Recipe.model_validate(data, context=recipe_context(rig, profile_available))
     except ValidationError as exc:
         raise RecipeError(_convert_errors(exc, Recipe)) from None
+
+
+SAFE_STOP = "safe_stop"
+"""The step type of the safe stop that ends every run (the index after the last step)."""
+
+
+def step_type(recipe: Any, index: int | None) -> str | None:
+    """The type of step `index` of a recipe (a stored snapshot, whatever its shape): the
+    safe stop past the last step, None when there is no step."""
+    if index is None:
+        return None
+    steps = recipe.get("steps") if isinstance(recipe, dict) else None
+    steps = steps if isinstance(steps, list) else []
+    if 0 <= index < len(steps):
+        entry = steps[index]
+        return entry.get("type") if isinstance(entry, dict) else None
+    return SAFE_STOP
 
 
 def _carrier_speed_mm_s(motor_rpm: float, rig: RigConfig) -> float:

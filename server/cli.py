@@ -8,7 +8,14 @@ import sys
 from pathlib import Path
 
 from controller.config import ControllerConfig, RigConfig
-from controller.recipe import Recipe, RecipeError, RigConfigError, load_rig, validate_recipe
+from controller.recipe import (
+    MAX_SEED,
+    Recipe,
+    RecipeError,
+    RigConfigError,
+    load_rig,
+    validate_recipe,
+)
 from server.control.pace import PACE_NAMES, parse_pace
 
 EXIT_FAILED = 1
@@ -78,7 +85,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     rig = _rig(args.rig)
     recipe = _recipe(args.recipe, rig)  # everything is checked before --out is touched
-    summary = write_run(recipe, rig, args.seed, Path(args.out))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError([f"{out}: --out must be a folder, and this is a file"])
+    try:
+        summary = write_run(recipe, rig, args.seed, out)
+    except OSError as exc:
+        raise InputError([f"{out}: cannot write the run there: {exc.strerror}"]) from None
     status = summary["status"]
     reason = f" ({summary['reason']})" if summary.get("reason") else ""
     print(f"run {status}{reason}: {summary['duration_s']:.3f} s simulated, "
@@ -100,13 +113,14 @@ def _seed(text: str) -> int:
         seed = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"a seed is an integer, got {text!r}") from None
-    if not 0 <= seed <= 2**31 - 1:
-        raise argparse.ArgumentTypeError(f"a seed is 0 to {2**31 - 1}, got {seed}")
+    if not 0 <= seed <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed is 0 to {MAX_SEED}, got {seed}")
     return seed
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
     from server.api.app import create_app
     from server.storage import Store
@@ -115,9 +129,17 @@ def cmd_serve(args: argparse.Namespace) -> int:
     url = args.db
     if url is None:
         data = Path(args.data_dir)
-        data.mkdir(parents=True, exist_ok=True)
+        try:
+            data.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError([f"{data}: cannot make the data folder: {exc.strerror}"]) from None
         url = f"sqlite:///{(data / 'tribo.db').resolve()}"
-    app = create_app(Store(url), rig, args.pace)
+    try:
+        store = Store(url)
+    except (ArgumentError, NoSuchModuleError, ValueError) as exc:
+        raise InputError([f"--db {url}: not a database URL this console can use ({exc})"]
+                         ) from None
+    app = create_app(store, rig, args.pace)
     print(f"tribo console on http://{args.host}:{args.port}/ (API docs at /docs), database {url}")
     # frames are encoded once for every live client: no per-client compression
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
@@ -133,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("tune", help="print the controller tuning as JSON (SI units)",
-                       description="Compute the paper's tuning (eqs. 5-15) for a rig and print "
+                       description="Compute the paper's tuning (eqs. 4-16) for a rig and print "
                        "omega0_rad_s, t_sigma_s, t_e_omega_s, k_rv, t_rv_s, k_e_omega, k_rf, "
                        "t_ef_s, k_rd, t_rd_s. Exit 1 with a reason when this tuning method "
                        "gives no stable loop, 2 for an invalid rig file (a rig the default "

@@ -7,11 +7,10 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from controller.lifecycle import EngineState, RunStatus
-from controller.recipe import Recipe
+from controller.recipe import MAX_SEED, Recipe
 
 MAX_ID = 2**63 - 1
 """The largest id a run or recipe can have (a 64-bit signed integer)."""
-MAX_SEED = 2**31 - 1
 
 
 class ErrorMessage(BaseModel):

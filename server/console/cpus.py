@@ -10,9 +10,11 @@ from server.control.loop import CONTROL_CPU
 
 
 def leave_control_cpu() -> set[int] | None:
-    """Move this process off CONTROL_CPU (its threads, and the children they spawn, inherit
-    it): the recorder, streaming and the 3D view must never delay a period. Returns the
-    CPUs it had before (None where affinity is not supported)."""
+    """Move the calling thread off CONTROL_CPU (Linux sets affinity per thread): the threads
+    and processes it starts from then on inherit it, so the recorder, streaming and the 3D
+    view never delay a period; threads started before keep their CPUs (the control
+    process's heartbeat, asleep but for a pipe write every 0.2 s). Returns the CPUs it had
+    before (None where affinity is not supported)."""
     try:
         before = os.sched_getaffinity(0)
         cpus = before - {CONTROL_CPU}

@@ -1,4 +1,5 @@
-"""The recorder: every ring row of the run being executed, into 1 s trace blocks.
+"""The recorder: every ring row of the run being executed, into trace blocks of 500 rows
+(1 s at 2 ms).
 
 It reads the ring with its own cursor and publishes how far it has read (`ring.hold`), so
 that a `fast` loop, which may wait, waits for it instead of overwriting rows it has not
@@ -22,7 +23,7 @@ from server.storage import Store
 log = logging.getLogger("tribo.recorder")
 
 BLOCK_ROWS = 500
-"""Rows per stored trace block: 1 s at 2 ms."""
+"""Rows per stored trace block (1 s at 2 ms)."""
 
 _RUN_ID = 1  # ring column of the run id; the trace row follows it
 _TRACE = slice(2, None)
@@ -37,7 +38,6 @@ class Recorder:
         self.seq = ring.count
         ring.hold(self.seq)
         self.run_id: int | None = None
-        self.dropped = 0  # rows the ring had overwritten before they were read, ever
         self._pending: list[np.ndarray] = []
         self._pending_rows = 0
         self._blocks = 0
@@ -66,7 +66,6 @@ class Recorder:
         rows, self.seq, dropped = self.ring.read_since(self.seq)
         self.ring.hold(self.seq)
         if dropped:
-            self.dropped += dropped
             log.error("recorder fell behind: %d samples lost", dropped)
         if self.run_id is None:
             return dropped
@@ -80,13 +79,20 @@ class Recorder:
         return dropped
 
     def end(self, run_id: int, samples: int | None) -> int:
-        """The run has ended: store what is pending; how many of its `samples` rows (the
-        engine's count; None: unknown) the store does not hold."""
+        """The run has ended: read the ring to now and store what is pending; how many of
+        its `samples` rows (the engine's count; None: unknown) the store does not hold (a
+        store that fails now loses what was pending, and says so in that number)."""
         if run_id != self.run_id:
             return samples or 0
-        self._store(final=True)
+        try:
+            self.drain()
+            self._store(final=True)
+        except Exception:
+            log.exception("run %d: its last trace rows could not be stored", run_id)
         stored = self.rows_stored
         self.run_id = None
+        self._pending = []
+        self._pending_rows = 0
         if samples is None:
             return self.rows_missed
         return max(0, int(samples) - stored)

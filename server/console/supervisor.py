@@ -25,6 +25,7 @@ on the same ring (at most once per RESTART_BACKOFF_S), latched if the console wa
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -32,6 +33,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
@@ -85,6 +87,15 @@ def _now() -> str:
     return datetime.now(UTC).isoformat()
 
 
+@contextlib.contextmanager
+def _logged(what: str) -> Iterator[None]:
+    """Log (not raise) a store write that failed: the record's other parts still go in."""
+    try:
+        yield
+    except Exception:
+        log.exception("%s could not be stored", what)
+
+
 @dataclass(frozen=True)
 class Latch:
     """The emergency-stop latch as the console knows it."""
@@ -95,10 +106,12 @@ class Latch:
 
 
 class _Request:
-    """A command waiting for the control process's `Reply` or `Refused`."""
+    """A command waiting for the control process's `Reply` or `Refused`; `payload` is what
+    the answer applies (the new rig, the latch generation a reset was asked in)."""
 
-    def __init__(self, request_id: int, payload: Any = None) -> None:
+    def __init__(self, request_id: int, command: str, payload: Any = None) -> None:
         self.id = request_id
+        self.command = command
         self.payload = payload
         self.answer: Reply | Refused | None = None
         self._done = threading.Event()
@@ -138,6 +151,8 @@ class Console:
         self._thread: threading.Thread | None = None
         self._requests: dict[int, _Request] = {}
         self._rig_request: _Request | None = None
+        self._latch_generation = 0  # bumped by every emergency stop
+        self._pending_clear: str | None = None  # a queue clearing the store still owes
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
@@ -202,13 +217,15 @@ class Console:
         return self.store.latest_profile(rig_key(self.rig)) is not None
 
     # --- commands -----------------------------------------------------------------------
-    def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None) -> dict[str, Any]:
-        """Put a validated recipe at the back of the queue (409 while latched)."""
+    def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None,
+                  validated_on: RigConfig) -> dict[str, Any]:
+        """Put a recipe validated on `validated_on` at the back of the queue (409 while
+        latched, or when the rig changed since the recipe was validated)."""
         with self._lock:
             if self.latch is not None:
                 raise ConflictError(f"the {self.latch.reason} is latched: reset it "
                                     "(POST /api/estop/reset) before queueing runs")
-            if self._rig_request is not None:
+            if self._rig_request is not None or validated_on is not self.rig:
                 raise ConflictError("the rig is being changed: queue the run once it is done")
             rig = self.rig
             run = self.store.create_run(recipe.model_dump(mode="json"),
@@ -246,28 +263,59 @@ class Console:
                                     "ended") from None
             return run
 
-    def emergency_stop(self) -> dict[str, Any]:
-        """Always accepted: the control process stops first; then the console latches and
-        clears the runs it has not offered. Returns what was stopped and cleared."""
+    def stop_now(self) -> ControlProcess | None:
+        """The emergency stop's first act, before anything else: the command to the control
+        process (never blocks on the console). The process it went to, None if none runs."""
+        control = self.control
         try:
-            self.control.send(EmergencyStop())
-        except RuntimeError:  # exited: the new process starts latched
+            control.send(EmergencyStop())
+        except RuntimeError:  # exited: its successor starts latched
             log.warning("emergency stop: the control process is not running")
+            return None
+        return control
+
+    def emergency_stop(self, sent_to: ControlProcess | None = None) -> dict[str, Any]:
+        """Always accepted: the control process stops first (`stop_now`, unless the caller
+        did it already); then the console latches and, in the same critical section as it
+        offers runs, clears every queued run it has not offered. What was stopped and
+        cleared."""
+        if sent_to is None:
+            sent_to = self.stop_now()
         with self._lock:
+            if self.control is not sent_to:  # replaced meanwhile: stop the one that runs
+                self.stop_now()
             stopping = self.active_run_id if self.active_run_id is not None else (
                 self.starting_run_id)
             if self.latch is None:
                 self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
-            keep = self.starting_run_id
+            self._latch_generation += 1  # a reset asked before this stop must not release it
+            self._pending_clear = QUEUE_CLEARED
+            cleared = self._clear_pending()
             self.version += 1
-        cleared = self.store.clear_queue(QUEUE_CLEARED, keep=keep)
-        self.store.add_console_event(
-            "estop", "emergency stop: " + (f"run {stopping} stopped" if stopping is not None
-                                           else "no run was active")
-            + (f", {len(cleared)} queued runs cleared" if cleared else ""),
-            run_id=stopping, data={"cleared_runs": len(cleared)})
+        try:
+            self.store.add_console_event(
+                "estop", "emergency stop: " + (f"run {stopping} stopped" if stopping is not None
+                                               else "no run was active")
+                + (f", {len(cleared)} queued runs cleared" if cleared else ""),
+                run_id=stopping, data={"cleared_runs": len(cleared)})
+        except Exception:  # the stop happened: its record must not make it fail
+            log.exception("emergency stop: the console event was not stored")
         return {"accepted": True, "latched": True, "stopping_run_id": stopping,
                 "cleared_runs": cleared}
+
+    def _clear_pending(self) -> list[int]:
+        """Clear the queue as an emergency stop or an exited process asked (with the lock
+        held): every queued run but the one offered. A store that fails now is asked again
+        at the next tick; until then nothing is offered and no reset accepted."""
+        if self._pending_clear is None:
+            return []
+        try:
+            cleared = self.store.clear_queue(self._pending_clear, keep=self.starting_run_id)
+        except Exception:
+            log.exception("the queue could not be cleared: trying again")
+            return []
+        self._pending_clear = None
+        return cleared
 
     def reset_latch(self) -> dict[str, Any]:
         """Release the latch if the control process agrees (the rig in its safe state);
@@ -275,7 +323,10 @@ class Console:
         with self._lock:
             if self.latch is None:
                 raise ConflictError("the emergency stop is not latched")
-            request = self._send_request(lambda rid: ResetLatch(rid))
+            if self._pending_clear is not None:
+                raise ConflictError("the queue is still being cleared: try again")
+            request = self._send_request(lambda rid: ResetLatch(rid),
+                                         payload=self._latch_generation)
         answer = request.wait(REPLY_TIMEOUT_S)
         self._check_answer(request, answer)
         self.store.add_console_event("estop_reset", "emergency stop reset by the operator")
@@ -290,6 +341,9 @@ class Console:
                                     "idle")
             if self._rig_request is not None:
                 raise ConflictError("another rig change is in progress")
+            if self.latch is not None:
+                raise ConflictError(f"the {self.latch.reason} is latched: reset it before "
+                                    "changing the rig")
             if self.store.count_runs(RunStatus.QUEUED):
                 raise ConflictError("runs are queued for the current rig: cancel them first")
             request = self._send_request(lambda rid: SetRig(rig.model_dump(mode="json"), rid),
@@ -306,10 +360,12 @@ class Console:
     def _send_request(self, make, payload: Any = None) -> _Request:
         """Send a command that is answered; with the lock held."""
         control = self.control
-        request = _Request(control.next_request_id(), payload)
+        request_id = control.next_request_id()
+        cmd = make(request_id)
+        request = _Request(request_id, type(cmd).__name__, payload)
         self._requests[request.id] = request
         try:
-            control.send(make(request.id))
+            control.send(cmd)
         except RuntimeError:
             del self._requests[request.id]
             raise ConflictError("the control process is not running (it is being "
@@ -317,11 +373,12 @@ class Console:
         return request
 
     def _check_answer(self, request: _Request, answer: Reply | Refused | None) -> None:
-        with self._lock:
-            self._requests.pop(request.id, None)
+        """Raise the refusal, or the silence, as a 409. A request not answered in time stays
+        registered: a late answer still takes effect (a rig change is then applied)."""
         if answer is None:
-            raise ConflictError("the control process did not answer (it may be restarting): "
-                                "try again in a few seconds")
+            raise ConflictError("the control process did not answer in "
+                                f"{REPLY_TIMEOUT_S:g} s (it may be restarting); the change may "
+                                "still take effect: see GET /api/rig")
         if isinstance(answer, Refused):
             raise ConflictError(answer.message)
 
@@ -357,7 +414,10 @@ class Console:
         before the messages that follow them. One message that fails is logged, the rest
         are still taken."""
         messages = control.poll_messages()
-        self.recorder.drain()
+        try:
+            self.recorder.drain()
+        except Exception:  # the rows stay pending and are stored at the next drain
+            log.exception("the recorder could not store the trace: trying again")
         events: list[RunEvent] = []  # consecutive events of a run: stored in one go
         for i, msg in enumerate(messages):
             if isinstance(msg, RunEvent):
@@ -376,7 +436,9 @@ class Console:
             events = []
 
     def _start_next(self) -> None:
-        if (self.latch is not None or self.active_run_id is not None
+        self._clear_pending()
+        if (self.latch is not None or self._pending_clear is not None
+                or self.active_run_id is not None
                 or self.starting_run_id is not None or self._rig_request is not None
                 or not self.control.is_alive()):
             return
@@ -423,6 +485,11 @@ class Console:
         self.safe = msg.safe
         if msg.latch is not None and self.latch is None:  # latched by the loop itself
             self.latch = Latch(msg.latch, _now(), msg.run_id)
+        elif msg.latch is None and self.latch is not None and not any(
+                r.command == "ResetLatch" for r in self._requests.values()):
+            # latched here, not there (a stop that missed a process being replaced), and
+            # no reset on its way: the loop is told again; a second stop changes nothing
+            self.stop_now()
         self.version += 1
 
     def _run_started(self, msg: RunStarted) -> None:
@@ -435,6 +502,7 @@ class Console:
         self.recorder.begin(msg.run_id)
         self.version += 1
         self.store.set_status(msg.run_id, RunStatus.RUNNING, tuning_snapshot=msg.tuning)
+        # (should this write fail, the run's end records the start: _record_end)
 
     def _run_events(self, events: list[RunEvent]) -> None:
         """Events of one run, in order: stored together, the step and interlock noted."""
@@ -452,6 +520,15 @@ class Console:
         self.store.add_events(run_id, [msg.as_dict() for msg in events])
 
     def _run_ended(self, msg: RunEnded) -> None:
+        """Record the run's end; the console goes idle whatever the store does."""
+        try:
+            self._record_end(msg)
+        finally:
+            self._idle()
+
+    def _record_end(self, msg: RunEnded) -> None:
+        """The run's results, profile and losses, each on its own (one that cannot be stored
+        is logged and the rest still is), then its status."""
         run_id = msg.run_id
         summary = msg.summary
         samples = summary.get("samples")
@@ -463,19 +540,24 @@ class Console:
         if msg.stribeck:
             points = {k: msg.stribeck[k] for k in ("sliding_speed_m_s", "friction_coefficient")}
             fit = msg.stribeck.get("fit")
-        self.store.set_results(run_id, figures, points, fit, msg.profile)
+        with _logged(f"run {run_id}: its results"):
+            self.store.set_results(run_id, figures, points, fit, msg.profile)
         if msg.profile:
-            rig = load_rig(self.store.get_run(run_id)["rig_snapshot"])
-            self.store.save_profile(rig_key(rig), run_id, msg.profile)
+            with _logged(f"run {run_id}: its disk profile"):
+                rig = load_rig(self.store.get_run(run_id)["rig_snapshot"])
+                self.store.save_profile(rig_key(rig), run_id, msg.profile)
         if lost:
             text = f"{lost} of {samples} samples were not stored (the recorder fell behind)"
             log.error("run %d: %s", run_id, text)
-            self.store.add_events(run_id, [{"t_s": summary.get("duration_s") or 0.0,
-                                            "kind": "samples_lost", "step": None,
-                                            "message": text, "data": {"samples_lost": lost}}])
+            with _logged(f"run {run_id}: its samples_lost event"):
+                self.store.add_events(run_id, [{"t_s": summary.get("duration_s") or 0.0,
+                                                "kind": "samples_lost", "step": None,
+                                                "message": text,
+                                                "data": {"samples_lost": lost}}])
+        if self.store.get_run(run_id)["status"] == RunStatus.QUEUED:  # its start went unrecorded
+            self.store.set_status(run_id, RunStatus.RUNNING)
         self.store.set_status(run_id, msg.status, reason=msg.reason, summary=summary,
                               current_step=None, samples_lost=lost)
-        self._idle()
 
     def _refused(self, msg: Refused) -> None:
         log.warning("control process refused %s: %s", msg.command, msg.message)
@@ -502,7 +584,10 @@ class Console:
     def _replied(self, msg: Reply) -> None:
         request = self._requests.pop(msg.request_id, None)
         if msg.command == "ResetLatch":
-            self.latch = None
+            if request is not None and request.payload == self._latch_generation:
+                self.latch = None
+            else:  # a stop came after the reset was asked: the loop holds it again
+                self.stop_now()
             self.version += 1
         elif msg.command == "SetRig" and request is not None:
             self.rig = request.payload
@@ -524,8 +609,8 @@ class Console:
         whether a new one runs."""
         old = self.control
         if self._exit_handled is not old:
+            self._book_exit(old)  # raises before it counts: tried again at the next tick
             self._exit_handled = old
-            self._book_exit(old)
         now = time.monotonic()
         if now - self._last_restart < RESTART_BACKOFF_S:
             return False
@@ -579,7 +664,8 @@ class Console:
             self.timing = {}
             self.interlock = None
             self._idle()
-        cleared = self.store.clear_queue(f"queue cleared: the control process exited ({reason})")
+            self._pending_clear = f"queue cleared: the control process exited ({reason})"
+            cleared = self._clear_pending()
         self.store.add_console_event("control_exit", f"the control process exited ({reason})",
                                      data={"exitcode": code, "cleared_runs": len(cleared)})
 

@@ -277,9 +277,8 @@ class ControlLoop:
             self._refuse(cmd, RefusalCause.INVALID, f"unknown command {type(cmd).__name__}")
 
     def _reset_latch(self, cmd: ResetLatch) -> None:
-        if self.latch is None:
-            self._refuse(cmd, RefusalCause.INVALID, "the emergency stop is not latched")
-            return
+        """Release the latch once the rig is safe. Not latched here (the console latched
+        while this process was being started): the same check, and nothing to release."""
         unsafe = self.engine.unsafe_reason()
         if unsafe is not None:
             self._refuse(cmd, RefusalCause.UNSAFE, f"not reset: {unsafe}")
@@ -291,6 +290,10 @@ class ControlLoop:
         if self.run_id is not None or self.engine.state is not EngineState.IDLE:
             self._refuse(cmd, RefusalCause.BUSY, f"the rig cannot change while run "
                          f"{self.run_id} is {self.engine.state}")
+            return
+        unsafe = self.engine.unsafe_reason()
+        if unsafe is not None:  # a new engine would hide it: the rig must be safe first
+            self._refuse(cmd, RefusalCause.UNSAFE, f"the rig cannot change: {unsafe}")
             return
         try:
             rig = load_rig(cmd.rig)

@@ -2,8 +2,9 @@
 
 One `LiveStream` task reads the ring for every client and encodes each frame once; the
 clients share it. Each client has a short queue: a client that does not keep up has its
-oldest frames dropped (the next frame it gets says how many rows it missed in `skipped`),
-so a slow client never slows the others, the event loop, the recorder or the loop.
+oldest samples frames dropped (the next frame it gets says how many rows it missed in
+`skipped`; status frames are never dropped), so a slow client never slows the others, the
+event loop, the recorder or the loop.
 
 Paced (real time or a factor), every sample is sent. In `fast` pace the loop writes tens
 of thousands of rows a second, more than a browser can draw: the stream is decimated to
@@ -15,7 +16,7 @@ A new client first gets the last BACKLOG_S of samples from the ring (frames mark
 the middle of a run shows its recent past straight away; live frames follow without a gap.
 
 Frames: ``{"type": "hello", "columns": [...], "column_info": [...], "period_s",
-"wall_period_s", "backlog_s"}`` once; ``{"type": "samples", "skipped", "every",
+"wall_period_s", "backlog_s", "decimated"}`` once; ``{"type": "samples", "skipped", "every",
 "first_seq", "newest_seq", "newest_wall_s", "backlog", "rows": [[run_id, *trace]...]}``;
 ``{"type": "status", "active_run_id", "current_step", "step_type", "control_state",
 "estop", "interlock", "queued"}`` on every change.
@@ -28,11 +29,14 @@ import contextlib
 import json
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from controller.lifecycle import RunStatus
+from controller.recipe import step_type
 from controller.trace import COLUMNS, TRACE_COLUMNS
 from server.console.supervisor import Console
 from server.control.pace import parse_pace
@@ -78,34 +82,53 @@ def samples_frame(rows: np.ndarray, newest_wall_s: float | None, backlog: bool,
 
 def status_frame(console: Console) -> str:
     """The console's state as the live view shows it."""
-    run_id = console.active_run_id
+    run_id, step = console.active_run_id, console.current_step
     run = console.store.get_run(run_id) if run_id is not None else None
-    step_type = None
-    if run is not None and console.current_step is not None:
-        steps = run["recipe_snapshot"].get("steps", [])
-        step = console.current_step
-        step_type = steps[step].get("type") if 0 <= step < len(steps) else "safe_stop"
     return json.dumps({
-        "type": "status", "active_run_id": run_id, "current_step": console.current_step,
-        "step_type": step_type, "control_state": console.control_state,
+        "type": "status", "active_run_id": run_id, "current_step": step,
+        "step_type": step_type(run["recipe_snapshot"], step) if run is not None else None,
+        "control_state": console.control_state,
         "estop": console.latch_state(), "interlock": console.interlock,
-        "queued": console.store.run_ids("queued")})
+        "queued": console.store.run_ids(RunStatus.QUEUED)})
 
 
 class Client:
-    """One connection's queue of shared frames."""
+    """One connection's queue of shared frames and status texts, in the order they came.
+
+    At most QUEUE_FRAMES samples frames wait; beyond that the oldest samples frame goes (its
+    rows counted in `skipped`). A status is never dropped: a newer one replaces one still
+    waiting behind the same frames, so the client always learns the latest state."""
 
     def __init__(self) -> None:
-        self.queue: asyncio.Queue[Frame | str] = asyncio.Queue(QUEUE_FRAMES)
+        self.items: deque[Frame | str] = deque()
+        self.frames = 0
         self.skipped = 0
+        self._ready = asyncio.Event()
 
-    def offer(self, frame: Frame | str) -> None:
-        """Queue without waiting: when full, the oldest frame goes (its rows counted)."""
-        while self.queue.full():
-            old = self.queue.get_nowait()
-            if isinstance(old, Frame):
-                self.skipped += old.rows
-        self.queue.put_nowait(frame)
+    def offer(self, item: Frame | str) -> None:
+        """Queue without waiting (see the class docstring)."""
+        if isinstance(item, Frame):
+            if self.frames >= QUEUE_FRAMES:
+                oldest = next(i for i, x in enumerate(self.items) if isinstance(x, Frame))
+                self.skipped += self.items[oldest].rows
+                del self.items[oldest]
+                self.frames -= 1
+            self.frames += 1
+            self.items.append(item)
+        elif self.items and isinstance(self.items[-1], str):
+            self.items[-1] = item
+        else:
+            self.items.append(item)
+        self._ready.set()
+
+    async def next(self) -> Frame | str:
+        while not self.items:
+            self._ready.clear()
+            await self._ready.wait()
+        item = self.items.popleft()
+        if isinstance(item, Frame):
+            self.frames -= 1
+        return item
 
 
 class LiveStream:
@@ -113,9 +136,7 @@ class LiveStream:
 
     def __init__(self, console: Console) -> None:
         self.console = console
-        self.period_s = console.rig.sampling.period_s
-        factor = parse_pace(console.pace)
-        self.wall_period_s = self.period_s / factor if factor else None
+        self.factor = parse_pace(console.pace)
         self.cursor = console.ring.count
         self.clients: set[Client] = set()
         self.frames = 0
@@ -131,6 +152,16 @@ class LiveStream:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
+
+    @property
+    def period_s(self) -> float:
+        """The current rig's sampling period (a rig change may change it)."""
+        return self.console.rig.sampling.period_s
+
+    @property
+    def wall_period_s(self) -> float | None:
+        """Wall time per period when paced; None in fast pace."""
+        return self.period_s / self.factor if self.factor else None
 
     def subscribe(self) -> tuple[Client, int]:
         """A new client, and the seq its first live frame starts at."""
@@ -193,12 +224,12 @@ class LiveStream:
             await asyncio.sleep(max(0.0, deadline - now))
             try:
                 now = loop.time()
-                self._tick(now - last)
+                await self._tick(now - last)
                 last = now
             except Exception:  # the stream must outlive a bad frame
                 log.exception("live frame failed")
 
-    def _tick(self, span_s: float) -> None:
+    async def _tick(self, span_s: float) -> None:
         console = self.console
         version = console.version  # read before the ring: rows precede the status change
         ring = console.ring
@@ -215,8 +246,9 @@ class LiveStream:
                 client.skipped += dropped
                 client.offer(frame)
         if version != self._version:
-            self._version = version
-            self._status = status_frame(console)
+            # built in a worker thread: it reads the store, which must not hold up the loop
+            self._status = await asyncio.to_thread(status_frame, console)
+            self._version = version  # only once built: a failed one is built again
             for client in self.clients:
                 client.offer(self._status)
 
@@ -231,7 +263,7 @@ async def live(ws: WebSocket) -> None:
         for frame in stream.backlog(first_seq):
             await ws.send_text(frame.text(0))
         while True:
-            item = await client.queue.get()
+            item = await client.next()
             if isinstance(item, Frame):
                 skipped, client.skipped = client.skipped, 0
                 await ws.send_text(item.text(skipped))

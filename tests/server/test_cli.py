@@ -156,3 +156,16 @@ def test_a_seed_outside_its_range_is_refused(tmp_path, seed, capsys):
         main(["run", str(EXAMPLE), "--seed", seed, "--out", str(tmp_path / "o")])
     assert info.value.code == 2 and "--seed" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_an_out_that_is_a_file_or_a_db_that_is_no_url_is_one_line(tmp_path):
+    target = tmp_path / "taken"
+    target.write_text("a file")
+    proc = _tribo("run", str(EXAMPLE), "--out", str(target))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.splitlines() == [f"tribo: {target}: --out must be a folder, and this "
+                                        "is a file"]
+    proc = _tribo("serve", "--db", "notadb://x", "--port", "1")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("tribo: --db notadb://x: not a database URL")
+    assert len(proc.stderr.splitlines()) == 1

@@ -21,8 +21,8 @@ def _alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     # a zombie child of the killed server counts as gone
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    try:  # the state follows the command name in parentheses, which may hold spaces
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
+from starlette.concurrency import run_in_threadpool
 
 from server.api.errors import responses
 from server.api.models import EstopResult, EstopState
@@ -17,8 +18,11 @@ router = APIRouter(tags=["emergency stop"])
              "not yet offered to the control process is aborted); no run can be queued or "
              "starts until POST /api/estop/reset. A software stop is not a safety-rated stop: "
              "the rig needs its own hardware emergency-stop chain.")
-def estop(console: ConsoleDep) -> dict:
-    return console.emergency_stop()
+async def estop(console: ConsoleDep) -> dict:
+    """The stop goes to the control process from the event loop itself, whatever the
+    thread pool is doing; the console's bookkeeping then runs in the pool."""
+    sent_to = console.stop_now()
+    return await run_in_threadpool(console.emergency_stop, sent_to)
 
 
 @router.get("/api/estop", response_model=EstopState, summary="The emergency-stop latch")

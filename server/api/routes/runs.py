@@ -7,11 +7,11 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Query
 
 from controller.lifecycle import RunStatus
-from controller.recipe import Recipe
+from controller.recipe import Recipe, step_type
 from server.api.errors import invalid, json_body, responses
 from server.api.models import RunCreate, RunOut, RunPage
 from server.api.openapi import request_body
-from server.api.routes import ConsoleDep, RunId, checked, checked_recipe
+from server.api.routes import ConsoleDep, RunId, checked
 from server.console.supervisor import Console
 
 router = APIRouter(tags=["runs"])
@@ -20,12 +20,7 @@ router = APIRouter(tags=["runs"])
 def run_out(r: dict[str, Any], console: Console) -> RunOut:
     """A stored run as the API shows it (never raises on an odd stored snapshot)."""
     snap = r["recipe_snapshot"] if isinstance(r["recipe_snapshot"], dict) else {}
-    steps = snap.get("steps") if isinstance(snap.get("steps"), list) else []
     step = r.get("current_step")
-    step_type = None
-    if step is not None:
-        entry = steps[step] if 0 <= step < len(steps) else None
-        step_type = entry.get("type") if isinstance(entry, dict) else "safe_stop"
     estimate = r.get("estimated_duration_s")
     progress = None
     if r["status"] == RunStatus.RUNNING:
@@ -36,7 +31,7 @@ def run_out(r: dict[str, Any], console: Console) -> RunOut:
         progress = 1.0
     return RunOut(id=r["id"], status=r["status"], recipe_id=r["recipe_id"],
                   recipe_name=str(snap.get("name", "")), queue_position=r["queue_position"],
-                  current_step=step, step_type=step_type, progress=progress,
+                  current_step=step, step_type=step_type(snap, step), progress=progress,
                   estimated_duration_s=estimate, seed=r["seed"], created_at=r["created_at"],
                   started_at=r["started_at"], ended_at=r["ended_at"], reason=r["reason"],
                   samples_lost=r.get("samples_lost"), recipe_snapshot=snap,
@@ -59,7 +54,8 @@ def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
              openapi_extra=request_body(RunCreate, "the run to queue"),
              responses=responses(404, 409, 413, 415, 422))
 def create_run(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> RunOut:
-    run: RunCreate = checked(console, RunCreate, body)
+    rig = console.rig  # the rig validated against; queued only if it is still the rig
+    run: RunCreate = checked(console, RunCreate, body, rig)
     if (run.recipe_id is None) == (run.recipe is None):
         raise invalid([], "give exactly one of recipe_id or recipe")
     recipe: Recipe | None = run.recipe
@@ -68,11 +64,11 @@ def create_run(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) ->
         if saved is None:
             raise HTTPException(404, f"no recipe {run.recipe_id}")
         try:
-            recipe = checked_recipe(console, saved["body"])
+            recipe = checked(console, Recipe, saved["body"], rig)
         except HTTPException as exc:  # the saved recipe, refused by the current rig
             raise HTTPException(422, [{**e, "loc": ["recipe", *e["loc"]]}
                                       for e in exc.detail]) from None
-    return run_out(console.queue_run(recipe, run.seed, run.recipe_id), console)
+    return run_out(console.queue_run(recipe, run.seed, run.recipe_id, rig), console)
 
 
 @router.get("/api/runs", response_model=RunPage, responses=responses(422),

@@ -195,3 +195,68 @@ def test_an_estop_with_thousands_queued_clears_them_in_one_statement(client):
     last = client.get("/api/runs", params={"status": "aborted", "limit": 500,
                                            "offset": 2000}).json()
     assert [r["id"] for r in last["items"]] == [first["id"]]
+
+
+def test_the_queue_is_cleared_while_the_console_is_held(client):
+    """A reset, or the offer of a run, cannot slip in between the latch and the clearing:
+    the emergency stop clears the queue with the console's lock held."""
+    console = client.app.state.console
+    original = console.store.clear_queue
+    held: list[bool] = []
+
+    def clear_queue(reason, keep=None):
+        held.append(console._lock._is_owned())
+        return original(reason, keep)
+
+    console.store.clear_queue = clear_queue
+    try:
+        client.post("/api/estop")
+    finally:
+        console.store.clear_queue = original
+    assert held == [True]
+    reset_when_safe(client)
+
+
+def test_a_stop_that_missed_a_replaced_process_reaches_its_successor(client, monkeypatch):
+    console = client.app.state.console
+    sent: list[int] = []
+    original = console.stop_now
+
+    def stop_now():
+        sent.append(len(sent))
+        return None if len(sent) == 1 else original()  # the first went to a dead process
+
+    monkeypatch.setattr(console, "stop_now", stop_now)
+    stop = client.post("/api/estop")
+    assert stop.status_code == 200 and len(sent) == 2  # sent again to the running one
+    wait_for(lambda: console.control_state is not None and client.get("/api/estop").json()[
+        "latched"], "the latch")
+    monkeypatch.undo()
+    run = client.post("/api/runs", json={"recipe": BLIP})
+    assert run.status_code == 409
+    reset_when_safe(client)
+
+
+def test_a_store_that_fails_once_wedges_nothing(client, monkeypatch):
+    """A drain or a results write that raises once: the run still ends in its record, the
+    console goes idle and the next run starts."""
+    console = client.app.state.console
+    failures = {"drain": 1, "results": 1}
+
+    def failing(name, method):
+        def wrapped(*args, **kwargs):
+            if failures[name]:
+                failures[name] -= 1
+                raise RuntimeError(f"injected {name} failure")
+            return method(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(console.recorder, "drain", failing("drain", console.recorder.drain))
+    monkeypatch.setattr(console.store, "set_results",
+                        failing("results", console.store.set_results))
+    first = client.post("/api/runs", json={"recipe": BLIP}).json()
+    done = wait_ended(client, first["id"])
+    assert done["status"] == "completed" and failures == {"drain": 0, "results": 0}
+    assert done["samples_lost"] == 0  # the failed drain lost no row: stored at the next one
+    nxt = client.post("/api/runs", json={"recipe": BLIP}).json()
+    assert wait_ended(client, nxt["id"])["status"] == "completed"

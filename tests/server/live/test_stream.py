@@ -51,9 +51,9 @@ def test_a_frame_is_encoded_once_and_shared_by_every_client(ring, monkeypatch):
     monkeypatch.setattr("server.live.stream.status_frame", lambda console: '{"type":"status"}')
     clients = [stream.subscribe()[0] for _ in range(30)]
     write(ring, 20)
-    stream._tick(0.04)
-    frames = [c.queue.get_nowait() for c in clients]
-    statuses = [c.queue.get_nowait() for c in clients]
+    asyncio.run(stream._tick(0.04))
+    frames = [c.items.popleft() for c in clients]
+    statuses = [c.items.popleft() for c in clients]
     assert all(f is frames[0] for f in frames)  # one object: encoded once
     assert isinstance(frames[0], Frame) and frames[0].rows == 20
     assert all(s is statuses[0] for s in statuses)
@@ -67,8 +67,24 @@ def test_a_client_that_does_not_keep_up_loses_its_oldest_frames_counted():
     frame = samples_frame(np.zeros((10, WIDTH + 2)), None, False)
     for _ in range(QUEUE_FRAMES + 7):  # never blocks
         client.offer(frame)
-    assert client.queue.qsize() == QUEUE_FRAMES
+    assert client.frames == len(client.items) == QUEUE_FRAMES
     assert client.skipped == 7 * 10
+
+
+def test_a_status_is_never_dropped_and_keeps_its_place_after_the_rows_before_it():
+    client = Client()
+    frame = samples_frame(np.zeros((10, WIDTH + 2)), None, False)
+    client.offer('{"type":"status","n":1}')
+    for _ in range(QUEUE_FRAMES):
+        client.offer(frame)
+    client.offer('{"type":"status","n":2}')
+    client.offer('{"type":"status","n":3}')  # replaces n 2: nothing came between them
+    for _ in range(5):
+        client.offer(frame)  # the five oldest frames go, the statuses stay
+    kinds = [x if isinstance(x, str) else "frame" for x in client.items]
+    assert kinds == ['{"type":"status","n":1}'] + ["frame"] * (QUEUE_FRAMES - 5) + [
+        '{"type":"status","n":3}'] + ["frame"] * 5
+    assert client.skipped == 5 * 10
 
 
 def test_in_fast_pace_the_stream_is_decimated(ring, monkeypatch):
@@ -76,8 +92,8 @@ def test_in_fast_pace_the_stream_is_decimated(ring, monkeypatch):
     monkeypatch.setattr("server.live.stream.status_frame", lambda console: '{"type":"status"}')
     client, _ = stream.subscribe()
     write(ring, 4000)  # 40 ms of a fast loop: 100 000 rows/s
-    stream._tick(0.04)
-    message = json.loads(client.queue.get_nowait().text(0))
+    asyncio.run(stream._tick(0.04))
+    message = json.loads(client.items.popleft().text(0))
     assert message["every"] == 200  # about 500 rows/s: 20 rows of 4000
     assert len(message["rows"]) == 20
     assert (message["newest_seq"] - message["first_seq"]) == 19 * 200

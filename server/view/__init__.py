@@ -1,0 +1,2 @@
+"""The 3D rig view: the viser scene fed from the ring (`rig_view`) and its relay under the
+console's own port (`viser_relay`)."""
