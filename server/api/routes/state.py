@@ -69,9 +69,9 @@ def tuning(console: ConsoleDep,
 @router.put("/api/rig/config", summary="Replace the simulated rig's overrides",
             description="Same format as a rig file: each section a partial override of the "
             "reference rig. Refused with 422 naming the field and its limit, also when the "
-            "controllers cannot be tuned on the rig; 409 while a run is active or queued, or "
-            "while the control process is being restarted. Answered once the control "
-            "process runs the new rig.",
+            "controllers cannot be tuned on the rig; 409 while a run is active or queued, "
+            "while the emergency stop is latched, or while the control process is being "
+            "restarted. Answered once the control process runs the new rig.",
             openapi_extra=request_body(RigConfig, "rig overrides"),
             responses=responses(409, 413, 415, 422))
 def put_rig(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
