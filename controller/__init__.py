@@ -11,7 +11,8 @@ import hashlib
 import os
 from pathlib import Path
 
-_KERNEL_SOURCES = ("drive.py", "surface.py", "stribeck.py", "plant.py", "sensors.py")
+_KERNEL_SOURCES = ("rig_io.py", "stribeck.py", "sim/drive.py", "sim/surface.py", "sim/plant.py",
+                   "sim/sensors.py")
 
 
 def _kernel_cache_dir() -> Path:

@@ -8,7 +8,7 @@ import math
 
 from controller.config import ControllerConfig, RigConfig
 from controller.pi import DiscretePI
-from controller.sensors import Measurement
+from controller.rig_io import Measurement
 from controller.tuning import Tuning
 
 

@@ -1,14 +1,11 @@
 """The engine: one `step()` advances the rig and its control system by exactly one period.
 
-read sensors -> interlocks -> sequencer (current step) -> controllers -> write torques ->
-plant. It knows no clock but the sample counter, so the same engine runs paced in the
-control process and as fast as the CPU allows in tests and headless runs. Noise is seeded:
-the same rig, recipe and seed give the same samples, bit for bit.
-
-The plant's advance and the next period's sensor reading are one compiled call at the end
-of a period (`SensorSuite.advance_and_sample`); the readings reach the controllers only
-when that next period begins, so between periods `sensors.reading` is still the reading
-the last period used, as with a read at the start of each period.
+read the rig -> interlocks -> sequencer (current step) -> controllers -> write the torques,
+all through the rig I/O seam (`controller.rig_io`): the engine is handed a `RigIO` and
+never knows what is behind it. It knows no clock but the sample counter, so the same
+engine runs paced in the control process and as fast as the CPU allows in tests and
+headless runs. On the simulated rig the noise is seeded: the same rig, recipe and seed
+give the same samples, bit for bit.
 """
 
 from __future__ import annotations
@@ -20,9 +17,8 @@ from controller.config import ControllerConfig, RigConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
-from controller.plant import SimulatedRig
 from controller.recipe import Recipe
-from controller.sensors import Measurement, SensorSuite
+from controller.rig_io import Measurement, RigIO
 from controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
 from controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS
 from controller.tuning import Tuning, tune
@@ -72,13 +68,12 @@ class StepRecord:
 
 
 class Engine:
-    """Hosts the simulated rig and runs one recipe at a time on it."""
+    """Runs one recipe at a time on the rig behind `io`, whose facts `rig` describes."""
 
-    def __init__(self, rig: RigConfig, seed: int = 0, profile: DiskProfile | None = None) -> None:
+    def __init__(self, io: RigIO, rig: RigConfig, profile: DiskProfile | None = None) -> None:
+        self.io = io
         self.rig = rig
         self.period_s = rig.sampling.period_s
-        self.plant = SimulatedRig(rig)
-        self.sensors = SensorSuite(rig, seed)
         self.profile = profile
         self.k = 0  # samples since the run started
         self.state = EngineState.IDLE
@@ -91,11 +86,8 @@ class Engine:
         self._normal_limit = rig.load_cell.normal_range_n
         self._tangential_limit = rig.load_cell.tangential_range_n
         self._spindle_ratio = rig.spindle_ratio_rad_per_m
+        self.meas = io.read()  # what the rig reads before the first period
         self._configure(ControllerConfig())
-        self.sensors.read(self.plant)
-        # the first period's readings; each period then takes the next period's with the
-        # plant's advance (one compiled call), published when that period begins
-        self._next = self.sensors.sample(self.plant)
 
     # --- set-up -------------------------------------------------------------------------
     def _configure(self, ctrl: ControllerConfig) -> None:
@@ -104,7 +96,7 @@ class Engine:
         self.disk = DiskSpeedController(self.rig, ctrl, self.tuning)
         self.ctx = StepContext(self.rig, ctrl, self.tuning, self.vertical, self.disk,
                                self.profile, self._emit)
-        self.ctx.meas = self.sensors.reading
+        self.ctx.meas = self.meas
 
     def start(self, recipe: Recipe) -> None:
         """Begin a run. The recipe was validated against this rig before it got here."""
@@ -159,7 +151,7 @@ class Engine:
             return "the run is still executing its steps"
         if self.state is EngineState.STOPPING:
             return "the run's safe stop is still lifting the specimen and stopping the disk"
-        m = self.sensors.reading
+        m = self.meas
         rpm = abs(m.disk_speed_rad_s) * RAD_S_TO_RPM
         # written as "not below": a reading that is not a number is never safe
         if not rpm < SAFE_DISK_SPEED_RPM:
@@ -210,7 +202,7 @@ class Engine:
 
     def _interlocks(self) -> str | None:
         """The limit the readings break (a reading that is not a number breaks them all)."""
-        m = self.sensors.reading
+        m = self.meas
         lc = self.rig.load_cell
         if not abs(m.normal_force_n) < lc.normal_range_n:
             return f"normal force reached the load-cell range {lc.normal_range_n:g} N"
@@ -226,8 +218,9 @@ class Engine:
         step that ends hands over to the next one within the period, before the
         controllers run, so its last row already belongs to the next step.
         """
-        m = self.sensors.publish(self._next)
+        m = self.meas = self.io.read()
         ctx = self.ctx
+        ctx.meas = m
         t = self.k * self.period_s
         ctx.t_s = t
         index = IDLE_STEP
@@ -237,7 +230,7 @@ class Engine:
         vertical = self.vertical
         torque_v = vertical.update(m)
         torque_d = self.disk.update(m)
-        self._next = self.sensors.advance_and_sample(self.plant, torque_v, torque_d)
+        self.io.write(torque_v, torque_d)
         self.k += 1
         fn = m.normal_force_n
         return (

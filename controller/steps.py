@@ -14,7 +14,7 @@ from controller import recipe as r
 from controller.config import ControllerConfig, RigConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskFeedforward, DiskProfile
-from controller.sensors import Measurement
+from controller.rig_io import Measurement
 from controller.stribeck import StribeckCurve, process_stribeck
 from controller.tuning import Tuning
 from controller.units import M_PER_MM, MM_PER_M, TWO_PI

@@ -12,7 +12,7 @@ import math
 from controller.config import ControllerConfig, RigConfig
 from controller.feedforward import DiskFeedforward
 from controller.pi import DiscretePI
-from controller.sensors import Measurement
+from controller.rig_io import Measurement
 from controller.tuning import Tuning
 from controller.units import RPM_TO_RAD_S
 

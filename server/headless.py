@@ -23,6 +23,7 @@ from controller.config import RigConfig
 from controller.engine import Engine
 from controller.lifecycle import EngineState, RunStatus
 from controller.recipe import Recipe
+from controller.sim import SimulatedRigIO
 from controller.trace import TRACE_COLUMNS
 from server.api.csv_writer import HEADER, format_rows, stribeck_lines
 from server.json_ready import json_ready
@@ -95,7 +96,8 @@ def _collector_paused() -> Iterator[None]:
 def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path) -> dict:
     """Run headless and write the run's files; returns the summary."""
     with _collector_paused():
-        engine = Engine(rig, seed=seed)  # before the folder: nothing is written if it fails
+        engine = Engine(SimulatedRigIO(rig, seed), rig)  # before the folder: nothing is
+        # written if it fails
         out_dir.mkdir(parents=True, exist_ok=True)
         trace = _TraceFile(out_dir / "trace.csv")
         try:

@@ -8,6 +8,7 @@ from functools import lru_cache
 
 from controller.engine import Engine
 from controller.recipe import load_rig, validate_recipe
+from controller.sim import SimulatedRigIO
 from server.headless import run_to_completion
 
 
@@ -25,7 +26,7 @@ class RunOutcome:
 def _run_cached(recipe_json: str, rig_json: str, seed: int) -> RunOutcome:
     rig = load_rig(json.loads(rig_json))
     recipe = validate_recipe(json.loads(recipe_json), rig)
-    engine = Engine(rig, seed=seed)
+    engine = Engine(SimulatedRigIO(rig, seed), rig)
     rows: list[tuple] = []
     run_to_completion(engine, recipe, rows.append)
     return RunOutcome(engine.summary(), tuple(rows))

@@ -40,10 +40,12 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
+from controller.config import RigConfig
 from controller.engine import Engine
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from controller.sim import SimulatedRigIO
 from server.control.commands import (
     Abort,
     EmergencyStop,
@@ -149,7 +151,7 @@ class ControlLoop:
         if self.ring.width != len(RING_COLUMNS):
             raise ValueError(f"ring {ring_name!r} has {self.ring.width} columns, the trace "
                              f"needs {len(RING_COLUMNS)}")
-        self.engine = Engine(load_rig(rig), seed=seed_base)
+        self.engine = self._engine(load_rig(rig), seed_base)
         self.run_id: int | None = None
         self.latch = latch
         self._row_run_id = float(IDLE_RUN_ID)
@@ -166,6 +168,11 @@ class ControlLoop:
         self.fifo = False
         self.cpu: int | None = None
         self._last_timing_ns = 0
+
+    @staticmethod
+    def _engine(rig: RigConfig, seed: int, profile: DiskProfile | None = None) -> Engine:
+        """An engine on the simulated rig of `rig` (the one backend this process runs)."""
+        return Engine(SimulatedRigIO(rig, seed), rig, profile=profile)
 
     # --- messages ----------------------------------------------------------------------
     def _send(self, msg: Message) -> None:
@@ -223,7 +230,7 @@ class ControlLoop:
             summary=json_ready(engine.summary()),
             profile=json_ready(ctx.profile.as_dict()) if ctx.profile is not None else None,
             stribeck=json_ready(ctx.stribeck[-1].as_dict()) if ctx.stribeck else None,
-            truth=json_ready(dataclasses.asdict(engine.plant.truth())),
+            truth=json_ready(dataclasses.asdict(engine.io.truth())),
         ))
         self.run_id = None
         self._row_run_id = float(IDLE_RUN_ID)
@@ -300,7 +307,7 @@ class ControlLoop:
         except RigConfigError as exc:
             self._refuse(cmd, RefusalCause.INVALID, f"rig refused: {exc}", errors=exc.errors)
             return
-        self.engine = Engine(rig, seed=self.seed_base)
+        self.engine = self._engine(rig, self.seed_base)
         self._events_sent = len(self.engine.events)
         self._send(Reply("SetRig", cmd.request_id))
 
@@ -329,7 +336,7 @@ class ControlLoop:
             self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: bad profile: "
                          f"{exc}", run_id=cmd.run_id)
             return
-        engine = Engine(rig, seed=cmd.seed, profile=profile)
+        engine = self._engine(rig, cmd.seed, profile)
         engine.start(recipe)
         self.engine = engine
         self.run_id = cmd.run_id

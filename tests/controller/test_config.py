@@ -16,6 +16,7 @@ from controller.config import RigConfig
 from controller.engine import Engine
 from controller.lifecycle import EngineState
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from controller.sim import SimulatedRigIO
 
 RECIPE = {"name": "fuzz", "steps": [{"type": "touchdown", "force_n": 50},
                                     {"type": "disk_speed", "rpm": 10, "duration_s": 0.5},
@@ -60,7 +61,7 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
         except (RigConfigError, RecipeError):
             continue
         accepted += 1
-        engine = Engine(rig, seed=1)
+        engine = Engine(SimulatedRigIO(rig, 1), rig)
         engine.start(recipe)
         for _ in range(3000):
             row = engine.step()

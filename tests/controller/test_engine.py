@@ -9,6 +9,7 @@ import pytest
 
 from controller.engine import TRACE_COLUMNS, Engine
 from controller.recipe import load_rig, validate_recipe
+from controller.sim import SimulatedRigIO
 from server.headless import run_to_completion
 from tests.simrun import run_recipe
 
@@ -34,7 +35,7 @@ def _bits(rows) -> bytes:
 def test_same_seed_same_trace_bit_for_bit():
     a = run_recipe(EXAMPLE, seed=7)
     rig = load_rig({})
-    engine = Engine(rig, seed=7)
+    engine = Engine(SimulatedRigIO(rig, 7), rig)
     rows: list[tuple] = []
     run_to_completion(engine, validate_recipe(EXAMPLE, rig), rows.append)
     assert len(rows) == len(a.rows) > 1000
@@ -97,7 +98,7 @@ def test_halving_the_integration_step_changes_figures_by_a_few_percent(case):
 
 def _run_engine(recipe: dict, rig: dict | None = None, abort_at_s: float | None = None):
     rig_cfg = load_rig(rig or {})
-    engine = Engine(rig_cfg)
+    engine = Engine(SimulatedRigIO(rig_cfg), rig_cfg)
     engine.start(validate_recipe(recipe, rig_cfg))
     rows = []
     while engine.state != "idle":
@@ -109,7 +110,7 @@ def _run_engine(recipe: dict, rig: dict | None = None, abort_at_s: float | None 
 
 
 def _safe(engine: Engine, rows) -> None:
-    truth = engine.plant.truth()
+    truth = engine.io.truth()
     assert truth.normal_force_n == 0.0  # specimen lifted
     assert abs(truth.disk_speed_rad_s) < 0.01  # disk stopped
     assert rows[-1][1] == len(engine.records) - 1
@@ -167,7 +168,7 @@ def test_the_headless_runaway_guard_fails_the_run_and_still_stops_safely(monkeyp
 
     monkeypatch.setattr(headless, "MAX_RUN_S", 3.0)  # 1500 periods: inside the first block
     rig = load_rig({})
-    engine = Engine(rig)
+    engine = Engine(SimulatedRigIO(rig), rig)
     recipe = {"name": "long", "steps": [{"type": "touchdown", "force_n": 200},
                                         {"type": "disk_speed", "rpm": 100, "duration_s": 60}]}
     rows: list[tuple] = []

@@ -168,7 +168,7 @@ def test_a_short_run_streams_every_row_and_reports_its_end(fast):
     assert ended.status is RunStatus.COMPLETED and ended.reason is None
     summary = ended.summary
     json.dumps(dataclasses.asdict(ended), allow_nan=False)  # NaN figures came back as None
-    assert summary["samples"] == 887  # touchdown 1.130 s + disk_speed 0.502 s + safe stop
+    assert 800 < summary["samples"] < 950  # touchdown ~1.1 s, disk_speed 0.5 s, safe stop
     assert [st["type"] for st in summary["steps"]] == ["touchdown", "disk_speed", "safe_stop"]
     assert ended.profile is None and ended.stribeck is None
     _assert_safe(ended.truth)

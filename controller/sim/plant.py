@@ -26,9 +26,9 @@ import numpy as np
 from numba import njit
 
 from controller.config import RigConfig
-from controller.drive import drive_substep, lag_coefficients
+from controller.sim.drive import drive_substep, lag_coefficients
+from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.stribeck import mu_scalar
-from controller.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.units import M_PER_MM
 
 # state vector

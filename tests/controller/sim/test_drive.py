@@ -1,4 +1,4 @@
-"""The servo drive sub-step (controller.drive) against closed forms written out here."""
+"""The servo drive sub-step (controller.sim.drive) against closed forms written out here."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from controller.drive import drive_substep, lag_coefficients
+from controller.sim.drive import drive_substep, lag_coefficients
 
 # reference rig vertical drive (docs/reference-rig.md), restated so the tests stand alone
 J = 2e-4  # kg m^2

@@ -1,22 +1,20 @@
-"""What the controllers may see: encoder counts, speeds from their differences, load cell.
+"""The simulated rig's sensors: encoders that count, a load cell with noise and ranges.
 
-A real rig's controllers never know the true force or speed, only these readings, so the
-controllers are fed only from here (design notes, "controllers see only what a real rig's
-sensors give them"). The engine's period is one compiled call (numba): the plant's
-advance, then the readings of the next period, which the controllers see only when that
-period begins.
+A real rig's controllers never know the true force or speed, only these readings. Each
+period is one compiled call (numba): the plant's advance, then the readings of the next
+period, which the controllers see only when that period begins (`SimulatedRigIO`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from controller.config import RigConfig
-from controller.plant import (
+from controller.rig_io import Measurement, angle_and_speed
+from controller.sim.plant import (
     D_ANGLE,
     NORMAL,
     STATE_SIZE,
@@ -39,10 +37,11 @@ BUFFER_SIZE = _NOISE + NOISE_BLOCK
 def read_encoder(
     true_angle_rad: float, rad_per_count: float, previous_counts: float, period_s: float
 ) -> tuple[float, float, float]:
-    """(counts, quantised angle, speed): the speed is the count difference over T, the
-    paper's speed measurement with its T/2 lag (Sec. 4.1)."""
+    """(counts, quantised angle, speed): an incremental encoder's count of the true angle,
+    read as every backend reads a count (`angle_and_speed`)."""
     counts = math.floor(true_angle_rad / rad_per_count)
-    return counts, counts * rad_per_count, (counts - previous_counts) * rad_per_count / period_s
+    angle, speed = angle_and_speed(counts, previous_counts, rad_per_count, period_s)
+    return counts, angle, speed
 
 
 @njit(cache=True)
@@ -82,20 +81,6 @@ def advance_and_measure(plant_buf: np.ndarray, sensor_buf: np.ndarray, v_ref: fl
     two cost twice numba's dispatch (a large part of a 5 us period)."""
     advance_buffer(plant_buf, v_ref, d_ref)
     return measure_buffer(plant_buf, sensor_buf, at)
-
-
-@dataclass(slots=True)
-class Measurement:
-    """One period's sensor readings (SI units); the only input of the control system."""
-
-    normal_force_n: float = 0.0
-    tangential_force_n: float = 0.0
-    vertical_angle_rad: float = 0.0
-    vertical_speed_rad_s: float = 0.0
-    disk_motor_angle_rad: float = 0.0
-    disk_motor_speed_rad_s: float = 0.0
-    disk_angle_rad: float = 0.0
-    disk_speed_rad_s: float = 0.0
 
 
 class SensorSuite:

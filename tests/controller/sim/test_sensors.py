@@ -1,4 +1,4 @@
-"""Encoders and load cell (controller.sensors): what the controllers are allowed to see."""
+"""Encoders and load cell (controller.sim.sensors): what the controllers are allowed to see."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from controller.config import RigConfig
-from controller.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
 from controller.recipe import load_rig
-from controller.sensors import SensorSuite, read_encoder
+from controller.sim.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
+from controller.sim.sensors import SensorSuite, read_encoder
 
 T = 0.002
 
@@ -201,7 +201,7 @@ def test_same_seed_same_readings_different_seed_different():
 def test_compiled_sensor_kernel_matches_its_source():
     """The compiled reading (numba, cache=True) must agree with its Python source; the cache
     does not see edits elsewhere (e.g. the plant's state indices it reads)."""
-    from controller import sensors as sensors_module
+    from controller.sim import sensors as sensors_module
 
     measure = getattr(sensors_module, "measure", None)
     rig = RigConfig()

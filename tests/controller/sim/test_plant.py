@@ -1,7 +1,7 @@
-"""The simulated rig (controller.plant) and the disk surface it reads (controller.surface).
+"""The simulated rig (controller.sim.plant) and the disk surface it reads (controller.sim.surface).
 
 The carrier and the disk are placed by writing the plant's state vector (indices from
-controller.plant); every expectation is a closed form of the reference rig written out here.
+controller.sim.plant); every expectation is a closed form of the reference rig written out here.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from controller.config import ProfileHarmonic, RigConfig
-from controller.plant import (
+from controller.recipe import load_rig
+from controller.sim.plant import (
     D_ANGLE,
     D_SPEED,
     D_TORQUE,
@@ -21,9 +22,8 @@ from controller.plant import (
     V_TORQUE,
     SimulatedRig,
 )
-from controller.recipe import load_rig
+from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.stribeck import stribeck_mu
-from controller.surface import TABLE_POINTS, DiskSurface, surface_at
 
 # reference rig (docs/reference-rig.md), restated so the tests do not trust config.py
 T = 0.002
@@ -465,7 +465,7 @@ def test_compiled_plant_kernel_matches_its_source():
     """numba's cache=True does not see edits to the functions advance_period calls from
     other files (drive_substep, surface_at, mu_scalar): its cached machine code can keep
     the old physics. The compiled kernel must agree with its own Python source."""
-    from controller.plant import advance_period
+    from controller.sim.plant import advance_period
 
     rig = rig_with(vertical=FREE)  # reference profile; frictionless carrier: reversals
     compiled, source = SimulatedRig(rig), SimulatedRig(rig)

@@ -1,0 +1,72 @@
+"""The rig I/O seam: everything the control system knows of a rig, and all it can do to it.
+
+Once a period the engine reads the rig (`RigIO.read`: the load cell's two channels and the
+three encoders, as SI values) and writes it (`RigIO.write`: the two torque commands, held
+for the period). Besides, the drives can be enabled and disabled, and report faults. The
+controllers, the steps, the tuning and the sequencer see the rig only through this; what
+is behind it may be the simulation (`controller.sim`), a bridge to real hardware over the
+network, or anything else that keeps the contract below.
+
+Encoders report counts; `angle_and_speed` turns a count into the angle and the speed
+(the count difference over a period, the paper's speed measurement with its T/2 lag), the
+one definition every backend uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+from numba import njit
+
+
+@dataclass(slots=True)
+class Measurement:
+    """One period's sensor readings (SI units); the only input of the control system."""
+
+    normal_force_n: float = 0.0
+    tangential_force_n: float = 0.0
+    vertical_angle_rad: float = 0.0
+    vertical_speed_rad_s: float = 0.0
+    disk_motor_angle_rad: float = 0.0
+    disk_motor_speed_rad_s: float = 0.0
+    disk_angle_rad: float = 0.0
+    disk_speed_rad_s: float = 0.0
+
+
+@njit(cache=True)
+def angle_and_speed(counts: float, previous_counts: float, rad_per_count: float,
+                    period_s: float) -> tuple[float, float]:
+    """An encoder's angle from its count, and its speed from the count's difference over
+    one period."""
+    return counts * rad_per_count, (counts - previous_counts) * rad_per_count / period_s
+
+
+@runtime_checkable
+class RigIO(Protocol):
+    """A rig as the control system drives it.
+
+    - `read()` returns the readings for the period that begins (the same object may be
+      updated in place by the next call: use it within the period);
+    - `write(vertical, disk)` commands the two motors' torques, N m, held until the next
+      write; on a simulated rig it is what advances the plant by one period;
+    - `enable()` / `disable()` switch the drives' power stages (a disabled drive produces no
+      torque whatever it is told); `enabled` says which;
+    - `faults()` lists what the drives report wrong now (empty: nothing).
+    """
+
+    @property
+    def period_s(self) -> float: ...
+
+    @property
+    def enabled(self) -> bool: ...
+
+    def read(self) -> Measurement: ...
+
+    def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None: ...
+
+    def enable(self) -> None: ...
+
+    def disable(self) -> None: ...
+
+    def faults(self) -> tuple[str, ...]: ...

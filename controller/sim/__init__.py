@@ -1,0 +1,14 @@
+"""The simulated tribometer: one backend of the rig I/O seam (`controller.rig_io`).
+
+- `plant`, `drive`, `surface`: the vertical spindle axis, the disk drive, the contact and
+  the disk's surface, integrated by compiled kernels;
+- `sensors`: encoders that count and a load cell with noise and ranges;
+- `rig`: `SimulatedRigIO`, the plant and its sensors behind the seam, with the hidden
+  truth reachable only through its simulation-only `truth()`.
+
+Nothing of the control system imports this package: the engine is handed a `RigIO`.
+"""
+
+from controller.sim.rig import SimulatedRigIO
+
+__all__ = ["SimulatedRigIO"]
