@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from controller.engine import Engine
+from controller.model import RigModel
 from controller.recipe import load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
 from server.headless import run_to_completion, write_run
@@ -72,7 +73,7 @@ def main() -> None:
         engines: list[Engine] = []
 
         def engine_only() -> None:
-            engines.append(Engine(SimulatedRigIO(rig), rig))
+            engines.append(Engine(SimulatedRigIO(rig), RigModel.build(rig)))
             run_to_completion(engines[-1], recipe)
 
         engine_runs = [_timed(engine_only) for _ in range(args.repeat)]

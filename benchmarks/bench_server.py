@@ -39,6 +39,7 @@ import numpy as np
 from websockets.sync.client import connect
 
 from controller.engine import TRACE_COLUMNS
+from controller.model import RigModel
 from controller.sim import SimulatedRigIO
 from server.storage import Store
 
@@ -273,7 +274,7 @@ def engine_alone_x(seconds: float = REFERENCE_S) -> float:
     from server.headless import run_to_completion
 
     rig = load_rig(None)
-    engine = Engine(SimulatedRigIO(rig), rig)
+    engine = Engine(SimulatedRigIO(rig), RigModel.build(rig))
     t0 = time.perf_counter()
     run_to_completion(engine, validate_recipe(recipe(seconds), rig))
     return engine.k * engine.period_s / (time.perf_counter() - t0)

@@ -164,6 +164,12 @@ class LoadCellConfig(StrictModel):
         600.0, ge=1, le=1e5, description="tangential force range, N (paper)")
     noise_n: float = Field(
         0.3, ge=0, le=100, description="RMS noise of each channel, N (reference)")
+    normal_offset_n: float = Field(
+        0.0, ge=-100, le=100, description="the normal channel's zero offset, N (simulation "
+        "truth: what a tare measures)")
+    tangential_offset_n: float = Field(
+        0.0, ge=-100, le=100, description="the tangential channel's zero offset, N "
+        "(simulation truth)")
 
 
 class RigConfig(StrictModel):

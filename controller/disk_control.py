@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import math
 
-from controller.config import ControllerConfig, RigConfig
+from controller.config import ControllerConfig
+from controller.model import RigModel
 from controller.pi import DiscretePI
 from controller.rig_io import Measurement
 from controller.tuning import Tuning
 
 
 class DiskSpeedController:
-    def __init__(self, rig: RigConfig, ctrl: ControllerConfig, tuning: Tuning) -> None:
+    def __init__(self, rig: RigModel, ctrl: ControllerConfig, tuning: Tuning) -> None:
         period = rig.sampling.period_s
         self.pi = DiscretePI(tuning.k_rd, tuning.t_rd_s, period, rig.disk.peak_torque_nm)
         self.belt_ratio = rig.disk.belt_ratio

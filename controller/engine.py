@@ -13,10 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from controller.config import ControllerConfig, RigConfig
+from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
+from controller.model import RigModel
 from controller.recipe import Recipe
 from controller.rig_io import Measurement, RigIO
 from controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
@@ -68,12 +69,14 @@ class StepRecord:
 
 
 class Engine:
-    """Runs one recipe at a time on the rig behind `io`, whose facts `rig` describes."""
+    """Runs one recipe at a time on the rig behind `io`, as the rig model `model` describes
+    it (its facts and measured parameters: what tunes the controllers, and the load cell's
+    zero offsets, removed from every reading)."""
 
-    def __init__(self, io: RigIO, rig: RigConfig, profile: DiskProfile | None = None) -> None:
+    def __init__(self, io: RigIO, model: RigModel, profile: DiskProfile | None = None) -> None:
         self.io = io
-        self.rig = rig
-        self.period_s = rig.sampling.period_s
+        self.rig = model
+        self.period_s = model.sampling.period_s
         self.profile = profile
         self.k = 0  # samples since the run started
         self.state = EngineState.IDLE
@@ -83,10 +86,11 @@ class Engine:
         self.records: list[StepRecord] = []
         self._steps: list[Step] = []
         self._index = -1
-        self._normal_limit = rig.load_cell.normal_range_n
-        self._tangential_limit = rig.load_cell.tangential_range_n
-        self._spindle_ratio = rig.spindle_ratio_rad_per_m
-        self.meas = io.read()  # what the rig reads before the first period
+        self._normal_limit = model.load_cell.normal_range_n
+        self._tangential_limit = model.load_cell.tangential_range_n
+        self._spindle_ratio = model.spindle_ratio_rad_per_m
+        self._offsets = (model.load_cell.normal_offset_n, model.load_cell.tangential_offset_n)
+        self.meas = self._read()  # what the rig reads before the first period
         self._configure(ControllerConfig())
 
     # --- set-up -------------------------------------------------------------------------
@@ -218,7 +222,7 @@ class Engine:
         step that ends hands over to the next one within the period, before the
         controllers run, so its last row already belongs to the next step.
         """
-        m = self.meas = self.io.read()
+        m = self.meas = self._read()
         ctx = self.ctx
         ctx.meas = m
         t = self.k * self.period_s
@@ -241,6 +245,15 @@ class Engine:
             m.vertical_angle_rad / self._spindle_ratio * MM_PER_M,
             vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
         )
+
+    def _read(self) -> Measurement:
+        """The rig's readings, the load cell's zero offsets (the model's) removed."""
+        m = self.io.read()
+        if self._offsets != (0.0, 0.0):
+            normal, tangential = self._offsets
+            m.normal_force_n -= normal
+            m.tangential_force_n -= tangential
+        return m
 
     def _sequence(self, m: Measurement) -> None:
         """The period's interlocks and step update, and the hand-over of a step that is done."""
@@ -272,6 +285,7 @@ class Engine:
             "duration_s": self.k * self.period_s,
             "samples": self.k,
             "tuning": self.tuning.as_dict(),
+            "model_source": self.rig.source,
             "steps": [rec.as_dict() for rec in self.records],
             "events": [e.as_dict() for e in self.events],
         }

@@ -35,6 +35,7 @@ from pydantic import (
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from controller.config import ControllerConfig, RigConfig, StrictModel
+from controller.model import RigModel
 from controller.units import RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
@@ -482,7 +483,8 @@ class Recipe(StrictModel):
         if self.controller != _DEFAULT_CONTROLLER:  # the rig's own validation tuned the default
             from controller.tunability import controller_refusal
 
-            refusal = controller_refusal(_rig(info), self.controller)
+            model = _context(info).get("model") or RigModel.build(_rig(info))
+            refusal = controller_refusal(model, self.controller)
             if refusal is not None:
                 refuse(("controller", "tuning"), "untunable", refusal)
 
@@ -652,20 +654,24 @@ def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
         raise RigConfigError(_convert_errors(exc, RigConfig)) from None
 
 
-def recipe_context(rig: RigConfig | None,
-                   profile_available: bool | Callable[[], bool]) -> dict[str, Any]:
-    """The validation context of a recipe (or of a model holding one) run on `rig`;
-    `profile_available` may be a callable, asked only if a recipe's feedforward needs it."""
+def recipe_context(rig: RigConfig | None, profile_available: bool | Callable[[], bool],
+                   model: RigModel | None = None) -> dict[str, Any]:
+    """The validation context of a recipe (or of a model holding one) run on `rig` and
+    tuned from `model` (None: the rig's nominal model); `profile_available` may be a
+    callable, asked only if a recipe's feedforward needs it."""
     return {"rig": rig if rig is not None else RigConfig(),
-            "profile_available": profile_available}
+            "profile_available": profile_available, "model": model}
 
 
 def validate_recipe(
     data: dict[str, Any] | str,
     rig: RigConfig | None = None,
     profile_available: bool = False,
+    model: RigModel | None = None,
 ) -> Recipe:
-    """Validate a recipe (dict or JSON text) against `rig` (default rig when None).
+    """Validate a recipe (dict or JSON text) against `rig` (default rig when None), its
+    controller settings against the rig model `model` that will tune the run (None: the
+    rig's nominal model).
 
     `profile_available`: a disk profile stored by an earlier run exists, so the feedforward
     may be used without a record_profile step. Raises `RecipeError`.
@@ -675,7 +681,8 @@ def validate_recipe(
     if isinstance(data, (str, bytes, bytearray)):
         data = _parse_json(data, RecipeError, "recipe")
     try:
-        return Recipe.model_validate(data, context=recipe_context(rig, profile_available))
+        return Recipe.model_validate(data, context=recipe_context(rig, profile_available,
+                                                                  model))
     except ValidationError as exc:
         raise RecipeError(_convert_errors(exc, Recipe)) from None
 

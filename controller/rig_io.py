@@ -46,8 +46,9 @@ def angle_and_speed(counts: float, previous_counts: float, rad_per_count: float,
 class RigIO(Protocol):
     """A rig as the control system drives it.
 
-    - `read()` returns the readings for the period that begins (the same object may be
-      updated in place by the next call: use it within the period);
+    - `read()` returns the readings for the period that begins, set anew on every call: a
+      new object, or the same one refilled (the engine corrects it in place for the load
+      cell's zero offsets, so a value must not survive from one call to the next);
     - `write(vertical, disk)` commands the two motors' torques, N m, held until the next
       write; on a simulated rig it is what advances the plant by one period;
     - `enable()` / `disable()` switch the drives' power stages (a disabled drive produces no

@@ -11,9 +11,10 @@ import math
 from array import array
 
 from controller import recipe as r
-from controller.config import ControllerConfig, RigConfig
+from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskFeedforward, DiskProfile
+from controller.model import RigModel
 from controller.rig_io import Measurement
 from controller.stribeck import StribeckCurve, process_stribeck
 from controller.tuning import Tuning
@@ -31,7 +32,7 @@ class StepContext:
 
     def __init__(
         self,
-        rig: RigConfig,
+        rig: RigModel,
         ctrl: ControllerConfig,
         tuning: Tuning,
         vertical: VerticalController,

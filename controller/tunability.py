@@ -1,5 +1,7 @@
 """Whether the controllers can be tuned on a rig, and if not, which field to change and to
-what: the check `RigConfig` (and a recipe's controller section) runs as part of validation.
+what: the check `RigConfig` runs as part of validation (its plant, taken as exactly
+measured, must be tunable, so that its commissioned model will be), and a recipe's
+controller section against the rig model that will tune the run.
 
 The vertical loop's tuning depends on the axis's natural frequency Omega0 (stiffness,
 inertia, spindle ratio, suspension) and on the lumped lag T_sigma (torque lag plus
@@ -14,6 +16,7 @@ from __future__ import annotations
 import math
 
 from controller.config import ControllerConfig, RigConfig
+from controller.model import RigModel
 from controller.tuning import TuningInfeasibleError, stable_tuning
 from controller.units import MS_PER_S
 
@@ -29,10 +32,12 @@ _CAUSES: tuple[tuple[str, str, str, str], ...] = (
 _BISECTIONS = 48
 
 
-def tuning_error(rig: RigConfig, controller: ControllerConfig) -> str | None:
-    """Why no stable tuning of `controller.tuning` exists on `rig` (None: one does)."""
+def tuning_error(rig: RigConfig | RigModel, controller: ControllerConfig) -> str | None:
+    """Why no stable tuning of `controller.tuning` exists on `rig` (None: one does): a rig
+    model, or a rig file, whose plant is then taken as exactly measured."""
+    model = rig if isinstance(rig, RigModel) else RigModel.of_rig_file(rig)
     try:
-        stable_tuning(rig, controller)
+        stable_tuning(model, controller)
     except (TuningInfeasibleError, ValueError, ZeroDivisionError, OverflowError) as exc:
         return str(exc)
     return None
@@ -102,9 +107,9 @@ def untunable(rig: RigConfig, controller: ControllerConfig | None = None
     return (section, field), f"{what}; {advice}"
 
 
-def controller_refusal(rig: RigConfig, controller: ControllerConfig) -> str | None:
+def controller_refusal(rig: RigModel, controller: ControllerConfig) -> str | None:
     """Why `controller`'s settings (tuning method, characteristic ratios) give no stable
-    tuning on `rig`, which the default settings can tune (None: they do)."""
+    tuning from the rig model that will tune the run (None: they do)."""
     reason = tuning_error(rig, controller)
     if reason is None:
         return None
@@ -113,7 +118,7 @@ def controller_refusal(rig: RigConfig, controller: ControllerConfig) -> str | No
             f"({_circumstances(rig, reason)})")
 
 
-def _circumstances(rig: RigConfig, reason: str) -> str:
+def _circumstances(rig: RigConfig | RigModel, reason: str) -> str:
     omega0 = math.sqrt(rig.effective_stiffness_n_per_m / (
         rig.spindle_ratio_rad_per_m ** 2 * rig.vertical.inertia_kgm2))
     t_sigma_ms = (rig.vertical.torque_lag_s + rig.sampling.period_s) * MS_PER_S

@@ -15,7 +15,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from controller.config import ControllerConfig, RigConfig
+from controller.config import ControllerConfig
+from controller.model import RigModel
 from controller.units import MS_PER_S
 
 __all__ = [
@@ -200,8 +201,9 @@ class Tuning:
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}
 
 
-def tune(rig: RigConfig, controller: ControllerConfig) -> Tuning:
-    """Tune the vertical speed PI, the force P and the disk speed PI for this rig.
+def tune(rig: RigModel, controller: ControllerConfig) -> Tuning:
+    """Tune the vertical speed PI, the force P and the disk speed PI from the rig model
+    (its facts and measured parameters: never the plant's truth).
 
     T_sigma = T_m + T for each drive; Omega0 from the effective vertical stiffness (the
     leaf springs in series when fitted). Raises TuningInfeasibleError, naming the stiffness
@@ -299,7 +301,7 @@ def force_loop_poles(
     return np.roots(char).astype(complex)
 
 
-def stable_tuning(rig: RigConfig, controller: ControllerConfig) -> Tuning:
+def stable_tuning(rig: RigModel, controller: ControllerConfig) -> Tuning:
     """`tune`, refusing a tuning under which the full-order force loop (16) on the rig's own
     axis is not stable.
 

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 
-from controller.config import ControllerConfig, RigConfig
+from controller.config import ControllerConfig
 from controller.feedforward import DiskFeedforward
+from controller.model import RigModel
 from controller.pi import DiscretePI
 from controller.rig_io import Measurement
 from controller.tuning import Tuning
@@ -18,7 +19,7 @@ from controller.units import RPM_TO_RAD_S
 
 
 class VerticalController:
-    def __init__(self, rig: RigConfig, ctrl: ControllerConfig, tuning: Tuning) -> None:
+    def __init__(self, rig: RigModel, ctrl: ControllerConfig, tuning: Tuning) -> None:
         period = rig.sampling.period_s
         self.pi = DiscretePI(tuning.k_rv, tuning.t_rv_s, period, rig.vertical.peak_torque_nm)
         self.k_rf = tuning.k_rf
@@ -27,7 +28,7 @@ class VerticalController:
         self._a_f = math.exp(-period / ctrl.friction_lag_s)
         self._b_f = 1.0 - self._a_f
         m_hat = ctrl.coulomb_estimate_nm
-        self._m_hat = rig.vertical.coulomb_torque_nm if m_hat is None else m_hat
+        self._m_hat = rig.vertical.coulomb_torque_nm if m_hat is None else m_hat  # the model's
         self.feedforward: DiskFeedforward | None = None
         self.mode = "speed"
         self.speed_ref_rad_s = 0.0

@@ -67,11 +67,12 @@ def _recipe(path: str, rig: RigConfig) -> Recipe:
 def cmd_tune(args: argparse.Namespace) -> int:
     import json
 
+    from controller.model import RigModel
     from controller.tuning import TuningInfeasibleError, stable_tuning
 
     rig = _rig(args.rig)
     try:
-        tuning = stable_tuning(rig, ControllerConfig(tuning=args.tuning))
+        tuning = stable_tuning(RigModel.build(rig), ControllerConfig(tuning=args.tuning))
     except TuningInfeasibleError as exc:
         print(f"tribo: no {args.tuning} tuning for this rig: {exc}".replace("\n", " "),
               file=sys.stderr)

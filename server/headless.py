@@ -22,6 +22,7 @@ import numpy as np
 from controller.config import RigConfig
 from controller.engine import Engine
 from controller.lifecycle import EngineState, RunStatus
+from controller.model import RigModel
 from controller.recipe import Recipe
 from controller.sim import SimulatedRigIO
 from controller.trace import TRACE_COLUMNS
@@ -93,10 +94,13 @@ def _collector_paused() -> Iterator[None]:
             gc.enable()
 
 
-def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path) -> dict:
-    """Run headless and write the run's files; returns the summary."""
+def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
+              model: RigModel | None = None) -> dict:
+    """Run headless on the simulated rig of `rig`, tuned from `model` (None: the rig's
+    nominal model), and write the run's files; returns the summary."""
     with _collector_paused():
-        engine = Engine(SimulatedRigIO(rig, seed), rig)  # before the folder: nothing is
+        engine = Engine(SimulatedRigIO(rig, seed), model or RigModel.build(rig))  # before
+        # the folder: nothing is
         # written if it fails
         out_dir.mkdir(parents=True, exist_ok=True)
         trace = _TraceFile(out_dir / "trace.csv")

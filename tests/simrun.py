@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from controller.engine import Engine
+from controller.model import RigModel
 from controller.recipe import load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
 from server.headless import run_to_completion
@@ -26,7 +27,7 @@ class RunOutcome:
 def _run_cached(recipe_json: str, rig_json: str, seed: int) -> RunOutcome:
     rig = load_rig(json.loads(rig_json))
     recipe = validate_recipe(json.loads(recipe_json), rig)
-    engine = Engine(SimulatedRigIO(rig, seed), rig)
+    engine = Engine(SimulatedRigIO(rig, seed), RigModel.of_rig_file(rig))
     rows: list[tuple] = []
     run_to_completion(engine, recipe, rows.append)
     return RunOutcome(engine.summary(), tuple(rows))

@@ -27,8 +27,9 @@ from controller.units import TWO_PI
 
 NOISE_BLOCK = 2048  # standard normal draws made at a time (numpy, seeded)
 # the suite's buffer: configuration, the encoders' last counts, the noise block
-V_STEP, M_STEP, D_STEP, PERIOD_S, NOISE_N, NORMAL_RANGE, TANGENTIAL_RANGE, BELT = range(8)
-_COUNTS = 8
+(V_STEP, M_STEP, D_STEP, PERIOD_S, NOISE_N, NORMAL_RANGE, TANGENTIAL_RANGE, BELT,
+ NORMAL_OFFSET, TANGENTIAL_OFFSET) = range(10)
+_COUNTS = 10
 _NOISE = _COUNTS + 3
 BUFFER_SIZE = _NOISE + NOISE_BLOCK
 
@@ -54,8 +55,10 @@ def measure(state: np.ndarray, cfg: np.ndarray, counts: np.ndarray, noise: np.nd
             at: int) -> tuple[float, ...]:
     """The readings of the plant `state`, in `Measurement`'s field order; `counts` keeps
     the encoders' counts for the next speed difference."""
-    normal = _clip(state[NORMAL] + cfg[NOISE_N] * noise[at], cfg[NORMAL_RANGE])
-    tangential = _clip(state[TANGENTIAL] + cfg[NOISE_N] * noise[at + 1], cfg[TANGENTIAL_RANGE])
+    normal = _clip(state[NORMAL] + cfg[NORMAL_OFFSET] + cfg[NOISE_N] * noise[at],
+                   cfg[NORMAL_RANGE])
+    tangential = _clip(state[TANGENTIAL] + cfg[TANGENTIAL_OFFSET] + cfg[NOISE_N] * noise[at + 1],
+                       cfg[TANGENTIAL_RANGE])
     period = cfg[PERIOD_S]
     c0, v_angle, v_speed = read_encoder(state[V_ANGLE], cfg[V_STEP], counts[0], period)
     c1, m_angle, m_speed = read_encoder(state[D_ANGLE], cfg[M_STEP], counts[1], period)
@@ -95,7 +98,7 @@ class SensorSuite:
             TWO_PI / rig.disk.motor_encoder_counts_per_rev,
             TWO_PI / rig.disk.disk_encoder_counts_per_rev,
             rig.sampling.period_s, lc.noise_n, lc.normal_range_n, lc.tangential_range_n,
-            rig.disk.belt_ratio,
+            rig.disk.belt_ratio, lc.normal_offset_n, lc.tangential_offset_n,
         )
         self._noise = self.buffer[_NOISE:]
         self._rng = np.random.default_rng(seed)

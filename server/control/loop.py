@@ -44,6 +44,7 @@ from controller.config import RigConfig
 from controller.engine import Engine
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
+from controller.model import RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
 from server.control.commands import (
@@ -172,7 +173,7 @@ class ControlLoop:
     @staticmethod
     def _engine(rig: RigConfig, seed: int, profile: DiskProfile | None = None) -> Engine:
         """An engine on the simulated rig of `rig` (the one backend this process runs)."""
-        return Engine(SimulatedRigIO(rig, seed), rig, profile=profile)
+        return Engine(SimulatedRigIO(rig, seed), RigModel.build(rig), profile=profile)
 
     # --- messages ----------------------------------------------------------------------
     def _send(self, msg: Message) -> None:

@@ -15,6 +15,7 @@ import pytest
 from controller.config import RigConfig
 from controller.engine import Engine
 from controller.lifecycle import EngineState
+from controller.model import RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
 
@@ -61,7 +62,7 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
         except (RigConfigError, RecipeError):
             continue
         accepted += 1
-        engine = Engine(SimulatedRigIO(rig, 1), rig)
+        engine = Engine(SimulatedRigIO(rig, 1), RigModel.of_rig_file(rig))  # commissioned
         engine.start(recipe)
         for _ in range(3000):
             row = engine.step()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from controller.engine import Engine
 from controller.lifecycle import EngineState, RunStatus
+from controller.model import RigModel
 from controller.recipe import load_rig, validate_recipe
 from controller.rig_io import Measurement, RigIO
 from controller.sim import SimulatedRigIO
@@ -57,11 +58,10 @@ class StillRig:
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
         self.enabled = True
-        self.reading = Measurement(normal_force_n=0.2)
         self.writes: list[tuple[float, float]] = []
 
     def read(self) -> Measurement:
-        return self.reading
+        return Measurement(normal_force_n=0.2)
 
     def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None:
         self.writes.append((vertical_torque_nm, disk_torque_nm))
@@ -80,7 +80,7 @@ def test_the_engine_runs_on_any_rig_io_and_writes_once_a_period():
     rig = load_rig(None)
     io = StillRig(rig.sampling.period_s)
     assert isinstance(io, RigIO) and isinstance(SimulatedRigIO(rig), RigIO)
-    engine = Engine(io, rig)
+    engine = Engine(io, RigModel.build(rig))
     engine.start(validate_recipe({"name": "spin", "steps": [
         {"type": "disk_speed", "rpm": 30, "duration_s": 0.1}]}, rig))
     rows = []

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from controller.config import ControllerConfig, RigConfig, SuspensionConfig, VerticalConfig
+from controller.model import RigModel
 from controller.tuning import (
     Tuning,
     TuningInfeasibleError,
@@ -35,15 +36,16 @@ DO = ControllerConfig(tuning="damping_optimum")
 SO = ControllerConfig(tuning="symmetrical_optimum")
 
 
-def stiff_rig(stiffness_n_per_m: float = C_SP) -> RigConfig:
-    """The reference rig with another stiffness, not validated: tune() itself must refuse
-    an axis too stiff for it (RigConfig's own validation would refuse it first)."""
-    return RigConfig().model_copy(
-        update={"vertical": VerticalConfig(stiffness_n_per_m=stiffness_n_per_m)})
+def stiff_rig(stiffness_n_per_m: float = C_SP) -> RigModel:
+    """The reference rig's model with another stiffness, from a rig file not validated:
+    tune() itself must refuse an axis too stiff for it (RigConfig's own validation would
+    refuse it first)."""
+    return RigModel.of_rig_file(RigConfig().model_copy(
+        update={"vertical": VerticalConfig(stiffness_n_per_m=stiffness_n_per_m)}))
 
 
-def suspended_rig() -> RigConfig:
-    return RigConfig(suspension=SuspensionConfig(fitted=True))
+def suspended_rig() -> RigModel:
+    return RigModel.of_rig_file(RigConfig(suspension=SuspensionConfig(fitted=True)))
 
 
 def omega0_of(c: float) -> float:

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, HTTPException, Query
 
 from controller.config import ControllerConfig, RigConfig
+from controller.model import RigModel
 from controller.recipe import Recipe
 from controller.trace import COLUMNS
 from controller.tuning import TuningInfeasibleError, stable_tuning
@@ -61,7 +62,8 @@ def tuning(console: ConsoleDep,
            method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum",
            ) -> dict[str, float]:
     try:
-        return stable_tuning(console.rig, ControllerConfig(tuning=method)).as_dict()
+        return stable_tuning(RigModel.build(console.rig),
+                             ControllerConfig(tuning=method)).as_dict()
     except TuningInfeasibleError as exc:
         raise HTTPException(409, str(exc)) from None
 
