@@ -72,6 +72,10 @@ class Run(Base):
     samples_lost: Mapped[int | None] = mapped_column(sa.BigInteger)
     """Rows the run wrote that the store does not hold (None until the run ended, and for a
     run that never started; 0: every sample stored)."""
+    model_version_id: Mapped[int | None] = mapped_column(index=True)
+    """The rig-model version its controllers were tuned from (None: the nominal model).
+    Versions are never deleted, so this needs no foreign key (and runs and versions do not
+    refer to each other in a cycle)."""
     documents: Mapped[RunDocument] = relationship(lazy="joined", cascade="all, delete-orphan",
                                                   passive_deletes=True)
 
@@ -164,3 +168,20 @@ class Profile(Base):
     run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     body: Mapped[dict[str, Any]]
+
+
+class RigModelVersion(Base):
+    """What a commissioning run measured on one rig (`rig_key`, as for profiles): the
+    measured parameters (`body`, the model.json document) and the figures they came from.
+    The active version of a rig is the one activated last; none activated: nominal."""
+
+    __tablename__ = "rig_model_versions"
+    __table_args__ = (sa.Index(None, "rig_key", "activated_at"), {"sqlite_autoincrement": True})
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rig_key: Mapped[str] = mapped_column(sa.String(200))
+    run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    activated_at: Mapped[datetime | None]
+    body: Mapped[dict[str, Any]]
+    figures: Mapped[dict[str, Any] | None]

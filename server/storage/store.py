@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Iterator
-from datetime import datetime
+from datetime import datetime, timedelta
 from typing import Any
 
 import numpy as np
@@ -28,6 +28,7 @@ from server.storage.models import (
     Profile,
     Recipe,
     Result,
+    RigModelVersion,
     Run,
     RunDocument,
     TraceBlock,
@@ -68,6 +69,7 @@ def _run_dict(r: Run) -> dict[str, Any]:
         "started_at": _iso(r.started_at), "ended_at": _iso(r.ended_at), "reason": r.reason,
         "current_step": r.current_step, "summary": d.summary,
         "estimated_duration_s": r.estimated_duration_s, "samples_lost": r.samples_lost,
+        "model_version_id": r.model_version_id,
     }
 
 
@@ -102,6 +104,12 @@ def _status(value: RunStatus | str) -> RunStatus:
 def _profile_dict(p: Profile) -> dict[str, Any]:
     return {"id": p.id, "rig_key": p.rig_key, "run_id": p.run_id,
             "created_at": _iso(p.created_at), "body": p.body}
+
+
+def _model_version_dict(m: RigModelVersion) -> dict[str, Any]:
+    return {"id": m.id, "rig_key": m.rig_key, "run_id": m.run_id,
+            "created_at": _iso(m.created_at), "activated_at": _iso(m.activated_at),
+            "body": m.body, "figures": m.figures}
 
 
 def _check_name(name: str) -> str:
@@ -229,17 +237,23 @@ class Store:
     # --- runs ---------------------------------------------------------------------------
     def create_run(self, recipe_snapshot: dict[str, Any], rig_snapshot: dict[str, Any],
                    seed: int, recipe_id: int | None = None,
-                   estimated_duration_s: float | None = None) -> dict[str, Any]:
-        """Queue a run at the back of the queue; it carries its own recipe and rig copies
-        and its estimated duration (computed once, when it was validated)."""
+                   estimated_duration_s: float | None = None,
+                   model_version_id: int | None = None) -> dict[str, Any]:
+        """Queue a run at the back of the queue; it carries its own recipe and rig copies,
+        its estimated duration (computed once, when it was validated) and the rig-model
+        version that will tune it (None: the nominal model)."""
         with self._queue_lock, self._session() as s, s.begin():
             if recipe_id is not None and s.get(Recipe, recipe_id) is None:
                 raise NotFound(f"no recipe {recipe_id}")
+            if (model_version_id is not None
+                    and s.get(RigModelVersion, model_version_id) is None):
+                raise NotFound(f"no rig-model version {model_version_id}")
             last = s.scalar(sa.select(sa.func.max(Run.queue_position))
                             .where(Run.status == RunStatus.QUEUED))
             run = Run(status=RunStatus.QUEUED, recipe_id=recipe_id, seed=int(seed),
                       queue_position=(last or 0) + 1,
                       estimated_duration_s=estimated_duration_s,
+                      model_version_id=model_version_id,
                       documents=RunDocument(recipe_snapshot=recipe_snapshot,
                                             rig_snapshot=rig_snapshot))
             s.add(run)
@@ -576,3 +590,67 @@ class Store:
         with self._session() as s:
             profile = s.scalars(stmt).first()
             return None if profile is None else _profile_dict(profile)
+
+    # --- rig-model versions -------------------------------------------------------------
+    def create_model_version(self, rig_key: str, run_id: int | None, body: dict[str, Any],
+                             figures: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Keep what commissioning run `run_id` measured on rig `rig_key` (not active)."""
+        with self._session() as s, s.begin():
+            if run_id is not None and s.get(Run, run_id) is None:
+                raise NotFound(f"no run {run_id}")
+            version = RigModelVersion(rig_key=rig_key, run_id=run_id, body=body,
+                                      figures=figures)
+            s.add(version)
+            s.flush()
+            s.refresh(version)
+            return _model_version_dict(version)
+
+    def get_model_version(self, version_id: int) -> dict[str, Any] | None:
+        """One rig-model version, or None when there is no such id."""
+        with self._session() as s:
+            version = s.get(RigModelVersion, version_id)
+            return None if version is None else _model_version_dict(version)
+
+    def list_model_versions(self, rig_key: str | None = None, *, limit: int | None = None,
+                            offset: int = 0) -> list[dict[str, Any]]:
+        """Rig-model versions, newest first (of rig `rig_key` only, if given)."""
+        stmt = sa.select(RigModelVersion).order_by(RigModelVersion.id.desc())
+        if rig_key is not None:
+            stmt = stmt.where(RigModelVersion.rig_key == rig_key)
+        with self._session() as s:
+            return [_model_version_dict(m) for m in s.scalars(stmt.offset(offset).limit(limit))]
+
+    def count_model_versions(self, rig_key: str | None = None) -> int:
+        stmt = sa.select(sa.func.count()).select_from(RigModelVersion)
+        if rig_key is not None:
+            stmt = stmt.where(RigModelVersion.rig_key == rig_key)
+        with self._session() as s:
+            return int(s.scalar(stmt))
+
+    def activate_model_version(self, version_id: int) -> dict[str, Any]:
+        """Make a version its rig's active one: activated now, and strictly after the
+        rig's last activation (the clock's resolution cannot make two activations tie)."""
+        with self._queue_lock, self._session() as s, s.begin():
+            version = s.get(RigModelVersion, version_id)
+            if version is None:
+                raise NotFound(f"no rig-model version {version_id}")
+            last = s.scalar(sa.select(sa.func.max(RigModelVersion.activated_at))
+                            .where(RigModelVersion.rig_key == version.rig_key))
+            now = utcnow()
+            if last is not None and as_utc(last) >= now:
+                now = as_utc(last) + timedelta(microseconds=1)
+            version.activated_at = now
+            s.flush()
+            s.refresh(version)
+            return _model_version_dict(version)
+
+    def active_model_version(self, rig_key: str) -> dict[str, Any] | None:
+        """The version of rig `rig_key` activated last; None: the rig runs on nominal."""
+        stmt = (sa.select(RigModelVersion)
+                .where(RigModelVersion.rig_key == rig_key,
+                       RigModelVersion.activated_at.is_not(None))
+                .order_by(RigModelVersion.activated_at.desc(), RigModelVersion.id.desc())
+                .limit(1))
+        with self._session() as s:
+            version = s.scalars(stmt).first()
+            return None if version is None else _model_version_dict(version)

@@ -22,7 +22,7 @@ from server.storage.models import Base
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
-          "console_events"}
+          "console_events", "rig_model_versions"}
 
 
 def _head() -> str:

@@ -519,6 +519,48 @@ def test_profiles_round_trip_and_latest_is_the_newest(store):
         store.save_profile("rig-1", 999, {})
 
 
+def test_model_versions_round_trip_and_the_active_one_is_activated_last(store):
+    run_a = _run_in(store, "completed")
+    body = {"source": "identified", "disk": {"inertia_kgm2": 0.031}}
+    assert store.active_model_version("rig-1") is None  # nothing activated: nominal
+    v1 = store.create_model_version("rig-1", run_a, body, {"disk": {"fit_rms": 0.1}})
+    v2 = store.create_model_version("rig-1", None, {"source": "identified"})
+    w1 = store.create_model_version("rig-2", run_a, body)
+    assert v1["body"] == body and v1["figures"] == {"disk": {"fit_rms": 0.1}}
+    assert v1["run_id"] == run_a and v1["activated_at"] is None and v2["figures"] is None
+    _parse(v1["created_at"])
+    assert store.active_model_version("rig-1") is None  # created is not activated
+
+    store.activate_model_version(v2["id"])
+    assert store.active_model_version("rig-1")["id"] == v2["id"]
+    # back to the older one, at once: activated strictly later however fast the clock
+    a1 = store.activate_model_version(v1["id"])
+    assert store.active_model_version("rig-1") == a1
+    assert _parse(a1["activated_at"]) > _parse(store.get_model_version(v2["id"])["activated_at"])
+    assert store.active_model_version("rig-2") is None  # another rig's choice is its own
+    store.activate_model_version(w1["id"])
+    assert store.active_model_version("rig-1")["id"] == v1["id"]
+
+    assert [v["id"] for v in store.list_model_versions("rig-1")] == [v2["id"], v1["id"]]
+    assert [v["id"] for v in store.list_model_versions(limit=1, offset=1)] == [v2["id"]]
+    assert store.count_model_versions() == 3 and store.count_model_versions("rig-2") == 1
+    assert store.get_model_version(999) is None
+    with pytest.raises(NotFound):
+        store.activate_model_version(999)
+    with pytest.raises(NotFound):
+        store.create_model_version("rig-1", 999, body)
+
+
+def test_a_run_records_the_model_version_that_tunes_it(store):
+    version = store.create_model_version("rig-1", None, {"source": "identified"})
+    run = store.create_run(RECIPE, RIG, seed=1, model_version_id=version["id"])
+    assert store.get_run(run["id"])["model_version_id"] == version["id"]
+    assert store.create_run(RECIPE, RIG, seed=1)["model_version_id"] is None  # nominal
+    with pytest.raises(NotFound):
+        store.create_run(RECIPE, RIG, seed=1, model_version_id=999)
+    assert store.count_runs() == 2  # the refused one was not queued
+
+
 def test_the_database_itself_refuses_an_unknown_status(store):
     run_id = store.create_run(RECIPE, RIG, seed=1)["id"]
     with pytest.raises(sa.exc.IntegrityError), store.engine.begin() as conn:
