@@ -14,7 +14,7 @@ from server.api.dashboard import mount_web
 from server.api.errors import install_handlers
 from server.api.models import ErrorMessage, RunCreate, ValidationErrors
 from server.api.openapi import install
-from server.api.routes import estop, recipes, results, runs, state
+from server.api.routes import estop, recipes, results, rig_config, rig_models, runs, state
 from server.console.supervisor import Console
 from server.live.stream import LiveStream
 from server.live.stream import router as live_router
@@ -50,7 +50,7 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
                   description=DESCRIPTION)
     app.state.console = console
     install_handlers(app)
-    for module in (state, estop, recipes, runs, results):
+    for module in (state, rig_config, rig_models, estop, recipes, runs, results):
         app.include_router(module.router)
     app.include_router(live_router)
     app.include_router(viser_router(lambda: app.state.rig_view.port,

@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from controller.lifecycle import EngineState, RunStatus
+from controller.model import MeasuredParameters, ModelSource
 from controller.recipe import MAX_SEED, Recipe
 
 MAX_ID = 2**63 - 1
@@ -82,6 +83,10 @@ class RigState(ControlRestarts):
         None, description="newest sample: seq, run_id (null while idle) and the trace columns")
     loop_timing: dict[str, Any]
     rig: dict[str, Any]
+    model_version_id: int | None = Field(None, description="the rig-model version that tunes "
+                                         "the runs queued now (null: the nominal model)")
+    model_source: ModelSource = Field("nominal", description="nominal (design values: the "
+                                      "rig is not commissioned) or identified")
 
 
 class TraceColumnOut(BaseModel):
@@ -134,6 +139,8 @@ class RunOut(BaseModel):
     reason: str | None
     samples_lost: int | None = Field(None, description="samples the run wrote that the store "
                                      "does not hold (null until it ended; 0: all stored)")
+    model_version_id: int | None = Field(None, description="the rig-model version that tuned "
+                                         "it (null: the rig's nominal model)")
     recipe_snapshot: dict[str, Any]
     rig_snapshot: dict[str, Any]
     tuning_snapshot: dict[str, Any] | None
@@ -153,7 +160,8 @@ class RunPage(BaseModel):
 class ConsoleEventOut(BaseModel):
     id: int
     at: str
-    kind: str = Field(description="estop, estop_reset, control_exit, control_restart")
+    kind: str = Field(description="estop, estop_reset, control_exit, control_restart, "
+                      "model_created, model_activated")
     message: str
     run_id: int | None
     data: dict[str, Any]
@@ -182,3 +190,52 @@ class Results(BaseModel):
     stribeck_points: dict[str, Any] | None
     stribeck_fit: dict[str, Any] | None
     profile: dict[str, Any] | None
+
+
+class ModelTuning(BaseModel):
+    """What a rig model tunes on the current rig, with the default controllers."""
+
+    tuning: dict[str, float] | None = Field(description="gains and the figures they give "
+                                            "(null when the controllers cannot be tuned)")
+    refusal: str | None = Field(description="why they cannot be tuned (null when they can)")
+
+
+class ActiveModelOut(ModelTuning):
+    """The rig model that tunes the runs queued now."""
+
+    version_id: int | None = Field(description="its stored version (null: the nominal model, "
+                                   "the rig is not commissioned)")
+    source: ModelSource
+    rig_key: str = Field(description="the rig configuration it belongs to")
+    run_id: int | None = Field(description="the commissioning run it came from")
+    created_at: str | None
+    activated_at: str | None
+    parameters: MeasuredParameters = Field(description="the measured parameters (model.json)")
+
+
+class ModelVersionOut(BaseModel):
+    """A stored rig-model version: what one commissioning run measured."""
+
+    id: int
+    rig_key: str
+    run_id: int | None = Field(description="the commissioning run it came from")
+    created_at: str
+    activated_at: str | None = Field(description="when it was last activated")
+    active: bool = Field(description="it tunes the runs queued now")
+    current_rig: bool = Field(description="it was identified on the current rig "
+                              "configuration (only such a version can be activated)")
+    parameters: dict[str, Any] = Field(description="the measured parameters (model.json)")
+    figures: dict[str, Any] | None = Field(description="the identification's figures")
+
+
+class ModelVersionDetail(ModelVersionOut, ModelTuning):
+    """A rig-model version and the tuning it would give on the current rig."""
+
+
+class ModelVersionPage(BaseModel):
+    """One page of rig-model versions, newest first."""
+
+    total: int
+    limit: int
+    offset: int
+    items: list[ModelVersionOut]

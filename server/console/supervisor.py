@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
-import json
 import logging
 import math
 import threading
@@ -44,6 +42,7 @@ from controller.recipe import Recipe, estimate_duration_s, load_rig
 from controller.trace import TRACE_COLUMNS
 from server.console.cpus import leave_control_cpu, thread_cpus
 from server.console.recorder import Recorder
+from server.console.rig_model import ActiveModel, active_model, rig_key, tuning_refusal
 from server.control.commands import Abort, EmergencyStop, ResetLatch, SetRig, StartRun
 from server.control.loop import EMERGENCY_STOP
 from server.control.messages import (
@@ -75,12 +74,6 @@ QUEUE_CLEARED = "queue cleared by the emergency stop"
 
 class ConflictError(RuntimeError):
     """The request conflicts with the console's state (HTTP 409)."""
-
-
-def rig_key(rig: RigConfig) -> str:
-    """Which rig a disk profile belongs to: a hash of its full configuration."""
-    text = json.dumps(rig.model_dump(mode="json"), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _now() -> str:
@@ -131,6 +124,7 @@ class Console:
     def __init__(self, store: Store, rig: RigConfig, pace: str | float = "realtime") -> None:
         self.store = store
         self.rig = rig
+        self.active = ActiveModel.of(rig, None)  # the store's choice once started
         self.pace = pace
         self.ring: SampleRing | None = None
         self.control: ControlProcess | None = None
@@ -163,6 +157,7 @@ class Console:
         interrupted = self.store.mark_unfinished_interrupted()
         if interrupted:
             log.warning("runs %s were unfinished at start-up: marked interrupted", interrupted)
+        self.active = active_model(self.store, self.rig)
         self.ring = SampleRing()
         self.recorder = Recorder(self.ring, self.store)
         self.control = self._spawn_control()
@@ -218,19 +213,22 @@ class Console:
 
     # --- commands -----------------------------------------------------------------------
     def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None,
-                  validated_on: RigConfig) -> dict[str, Any]:
-        """Put a recipe validated on `validated_on` at the back of the queue (409 while
-        latched, or when the rig changed since the recipe was validated)."""
+                  validated_on: ActiveModel) -> dict[str, Any]:
+        """Put a recipe validated on `validated_on` (the rig and its active model, as
+        `self.active` was then) at the back of the queue: it will be tuned by that model
+        version (409 while latched, or when the rig or its model changed since)."""
         with self._lock:
             if self.latch is not None:
                 raise ConflictError(f"the {self.latch.reason} is latched: reset it "
                                     "(POST /api/estop/reset) before queueing runs")
-            if self._rig_request is not None or validated_on is not self.rig:
-                raise ConflictError("the rig is being changed: queue the run once it is done")
+            if self._rig_request is not None or validated_on is not self.active:
+                raise ConflictError("the rig or its model is being changed: queue the run "
+                                    "once it is done")
             rig = self.rig
             run = self.store.create_run(recipe.model_dump(mode="json"),
                                         rig.model_dump(mode="json"), seed, recipe_id,
-                                        estimated_duration_s=estimate_duration_s(recipe, rig))
+                                        estimated_duration_s=estimate_duration_s(recipe, rig),
+                                        model_version_id=self.active.version_id)
             self.version += 1
             return run
 
@@ -347,7 +345,7 @@ class Console:
             if self.store.count_runs(RunStatus.QUEUED):
                 raise ConflictError("runs are queued for the current rig: cancel them first")
             request = self._send_request(lambda rid: SetRig(rig.model_dump(mode="json"), rid),
-                                         payload=rig)
+                                         payload=active_model(self.store, rig))
             self._rig_request = request
         try:
             answer = request.wait(REPLY_TIMEOUT_S)
@@ -356,6 +354,41 @@ class Console:
                 self._rig_request = None
         self._check_answer(request, answer)
         return rig
+
+    def activate_model(self, version_id: int) -> ActiveModel:
+        """Make a stored rig-model version the one that tunes the runs queued from now on
+        (KeyError: no such version; 409 during a run or a rig change, for a version of
+        another rig, or one the controllers cannot be tuned from). Runs already queued keep
+        the version they were validated against."""
+        with self._lock:
+            version = self.store.get_model_version(version_id)
+            if version is None:
+                raise KeyError(version_id)
+            if self.active_run_id is not None or self.starting_run_id is not None:
+                run = self.active_run_id or self.starting_run_id
+                raise ConflictError(f"run {run} is active: a rig model can only be "
+                                    "activated between runs")
+            if self._rig_request is not None:
+                raise ConflictError("the rig is being changed: activate the model once it "
+                                    "is done")
+            if version["rig_key"] != rig_key(self.rig):
+                raise ConflictError(f"rig-model version {version_id} was identified on "
+                                    "another rig configuration than the current one")
+            try:
+                candidate = ActiveModel.of(self.rig, version)
+            except ValueError as exc:
+                raise ConflictError(str(exc)) from None
+            refusal = tuning_refusal(candidate.model)
+            if refusal is not None:
+                raise ConflictError(f"rig-model version {version_id} is not activated: "
+                                    f"{refusal}")
+            stored = self.store.activate_model_version(version_id)
+            self.active = ActiveModel.of(self.rig, stored)
+            self.version += 1
+        self.store.add_console_event("model_activated", f"rig-model version {version_id} "
+                                     "activated", run_id=version["run_id"],
+                                     data={"version_id": version_id})
+        return self.active
 
     def _send_request(self, make, payload: Any = None) -> _Request:
         """Send a command that is answered; with the lock held."""
@@ -450,9 +483,18 @@ class Console:
         if recipe.get("controller", {}).get("feedforward"):
             stored = self.store.latest_profile(rig_key(load_rig(run["rig_snapshot"])))
             profile = stored["body"] if stored else None
+        model = None
+        if run["model_version_id"] is not None:
+            version = self.store.get_model_version(run["model_version_id"])
+            if version is None:  # versions are never deleted: a store that lost one
+                self.store.set_status(run["id"], RunStatus.FAILED, reason="not started: its "
+                                      f"rig-model version {run['model_version_id']} is gone")
+                self.version += 1
+                return
+            model = version["body"]
         try:
             self.control.send(StartRun(run["id"], recipe, run["rig_snapshot"], run["seed"],
-                                       profile))
+                                       profile, model))
         except RuntimeError:  # it has just exited: the run stays queued for the next one
             return
         self.starting_run_id = run["id"]
@@ -590,7 +632,8 @@ class Console:
                 self.stop_now()
             self.version += 1
         elif msg.command == "SetRig" and request is not None:
-            self.rig = request.payload
+            self.active = request.payload
+            self.rig = self.active.rig
             self.version += 1
         if request is not None:
             request.resolve(msg)

@@ -13,15 +13,17 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class StartRun:
     """Run `recipe` (a recipe dict) on `rig` (a rig dict) with noise `seed`; `profile` is a
-    stored disk profile (`DiskProfile.as_dict()`) or None. Answered by `RunStarted` or by
-    `Refused` (busy: another run is active; latched: the emergency stop is latched;
-    invalid: the recipe, rig or profile was refused)."""
+    stored disk profile (`DiskProfile.as_dict()`) or None; `model` the measured parameters
+    (model.json) that tune it, None for the rig's nominal model. Answered by `RunStarted`
+    or by `Refused` (busy: another run is active; latched: the emergency stop is latched;
+    invalid: the recipe, rig, profile or model was refused)."""
 
     run_id: int
     recipe: dict
     rig: dict
     seed: int
     profile: dict | None = None
+    model: dict | None = None
 
 
 @dataclass(frozen=True)

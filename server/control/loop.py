@@ -39,12 +39,13 @@ import traceback
 from multiprocessing.connection import Connection
 
 import numpy as np
+from pydantic import ValidationError
 
 from controller.config import RigConfig
 from controller.engine import Engine
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
+from controller.model import MeasuredParameters, RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
 from server.control.commands import (
@@ -133,6 +134,10 @@ def _ms(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+class _ModelRefused(ValueError):
+    """StartRun's measured parameters are not a valid model."""
+
+
 class ControlLoop:
     """The child's state: the engine, the run it executes, the latch, the statistics."""
 
@@ -171,9 +176,23 @@ class ControlLoop:
         self._last_timing_ns = 0
 
     @staticmethod
-    def _engine(rig: RigConfig, seed: int, profile: DiskProfile | None = None) -> Engine:
-        """An engine on the simulated rig of `rig` (the one backend this process runs)."""
-        return Engine(SimulatedRigIO(rig, seed), RigModel.build(rig), profile=profile)
+    def _engine(rig: RigConfig, seed: int, profile: DiskProfile | None = None,
+                model: RigModel | None = None) -> Engine:
+        """An engine on the simulated rig of `rig` (the one backend this process runs),
+        tuned from `model` (None: the rig's nominal model)."""
+        return Engine(SimulatedRigIO(rig, seed), model or RigModel.build(rig), profile=profile)
+
+    @staticmethod
+    def _model(rig: RigConfig, measured: dict | None) -> RigModel:
+        """The rig model of `rig` with the measured parameters `measured` (None: nominal)."""
+        if measured is None:
+            return RigModel.build(rig)
+        try:
+            return RigModel.build(rig, MeasuredParameters.model_validate(measured))
+        except ValidationError as exc:
+            error = exc.errors()[0]
+            where = ".".join(str(p) for p in error["loc"])
+            raise _ModelRefused(f"{where}: {error['msg']}" if where else error["msg"]) from None
 
     # --- messages ----------------------------------------------------------------------
     def _send(self, msg: Message) -> None:
@@ -327,8 +346,14 @@ class ControlLoop:
             return
         try:
             rig = load_rig(cmd.rig)
+            model = self._model(rig, cmd.model)
             profile = DiskProfile.from_dict(cmd.profile) if cmd.profile else None
-            recipe = validate_recipe(cmd.recipe, rig, profile_available=profile is not None)
+            recipe = validate_recipe(cmd.recipe, rig, profile_available=profile is not None,
+                                     model=model)
+        except _ModelRefused as exc:
+            self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: bad rig "
+                         f"model: {exc}", run_id=cmd.run_id)
+            return
         except (RecipeError, RigConfigError) as exc:
             self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: {exc}",
                          run_id=cmd.run_id, errors=exc.errors)
@@ -337,7 +362,7 @@ class ControlLoop:
             self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: bad profile: "
                          f"{exc}", run_id=cmd.run_id)
             return
-        engine = self._engine(rig, cmd.seed, profile)
+        engine = self._engine(rig, cmd.seed, profile, model)
         engine.start(recipe)
         self.engine = engine
         self.run_id = cmd.run_id

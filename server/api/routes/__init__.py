@@ -7,10 +7,10 @@ from typing import Annotated, Any
 from fastapi import Depends, Path, Request
 from pydantic import BaseModel
 
-from controller.config import RigConfig
 from controller.recipe import Recipe, recipe_context
 from server.api.errors import validated
 from server.api.models import MAX_ID
+from server.console.rig_model import ActiveModel
 from server.console.supervisor import Console
 
 
@@ -24,11 +24,13 @@ RecipeId = Annotated[int, Path(ge=1, le=MAX_ID, description="a recipe's id")]
 
 
 def checked(console: Console, model: type[BaseModel], body: Any,
-            rig: RigConfig | None = None) -> Any:
-    """`body` validated as `model` against `rig` (default: the console's; its limits, its
-    stored disk profile for the feedforward), or a 422 naming every field."""
-    return validated(model, body, recipe_context(rig or console.rig,
-                                                 console.profile_available))
+            active: ActiveModel | None = None) -> Any:
+    """`body` validated as `model` on the rig and rig model of `active` (default: the
+    console's now; the rig's limits, its stored disk profile for the feedforward, the model
+    that will tune it), or a 422 naming every field."""
+    active = active or console.active
+    return validated(model, body, recipe_context(active.rig, console.profile_available,
+                                                 active.model))
 
 
 def checked_recipe(console: Console, body: Any) -> Recipe:

@@ -31,8 +31,10 @@ def recipe_out(r: dict[str, Any], console: Console,
     errors: list[dict[str, Any]] = []
     estimate = None
     try:
-        recipe = validate_recipe(r["body"], console.rig, profile_available=profile_available)
-        estimate = estimate_duration_s(recipe, console.rig)
+        active = console.active
+        recipe = validate_recipe(r["body"], active.rig, profile_available=profile_available,
+                                 model=active.model)
+        estimate = estimate_duration_s(recipe, active.rig)
     except RecipeError as exc:
         errors = exc.errors
     except Exception as exc:  # a stored record must never break the list

@@ -34,7 +34,8 @@ def run_out(r: dict[str, Any], console: Console) -> RunOut:
                   current_step=step, step_type=step_type(snap, step), progress=progress,
                   estimated_duration_s=estimate, seed=r["seed"], created_at=r["created_at"],
                   started_at=r["started_at"], ended_at=r["ended_at"], reason=r["reason"],
-                  samples_lost=r.get("samples_lost"), recipe_snapshot=snap,
+                  samples_lost=r.get("samples_lost"),
+                  model_version_id=r.get("model_version_id"), recipe_snapshot=snap,
                   rig_snapshot=r["rig_snapshot"], tuning_snapshot=r["tuning_snapshot"],
                   summary=r.get("summary"))
 
@@ -49,13 +50,15 @@ def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
 @router.post("/api/runs", response_model=RunOut, status_code=201,
              summary="Queue a run of a saved or an inline recipe",
              description="Exactly one of recipe_id and recipe. The recipe is validated "
-             "against the current rig and copied into the run with the rig. 409 while the "
-             "emergency stop is latched.",
+             "against the current rig and its active rig model, and copied into the run with "
+             "the rig; the run records that model version (model_version_id, null: the "
+             "nominal model) and is tuned from it. 409 while the emergency stop is latched, "
+             "or when the rig or its model changed meanwhile.",
              openapi_extra=request_body(RunCreate, "the run to queue"),
              responses=responses(404, 409, 413, 415, 422))
 def create_run(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> RunOut:
-    rig = console.rig  # the rig validated against; queued only if it is still the rig
-    run: RunCreate = checked(console, RunCreate, body, rig)
+    active = console.active  # validated against; queued only if it is still the one
+    run: RunCreate = checked(console, RunCreate, body, active)
     if (run.recipe_id is None) == (run.recipe is None):
         raise invalid([], "give exactly one of recipe_id or recipe")
     recipe: Recipe | None = run.recipe
@@ -64,11 +67,11 @@ def create_run(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) ->
         if saved is None:
             raise HTTPException(404, f"no recipe {run.recipe_id}")
         try:
-            recipe = checked(console, Recipe, saved["body"], rig)
+            recipe = checked(console, Recipe, saved["body"], active)
         except HTTPException as exc:  # the saved recipe, refused by the current rig
             raise HTTPException(422, [{**e, "loc": ["recipe", *e["loc"]]}
                                       for e in exc.detail]) from None
-    return run_out(console.queue_run(recipe, run.seed, run.recipe_id, rig), console)
+    return run_out(console.queue_run(recipe, run.seed, run.recipe_id, active), console)
 
 
 @router.get("/api/runs", response_model=RunPage, responses=responses(422),

@@ -8,7 +8,6 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, HTTPException, Query
 
 from controller.config import ControllerConfig, RigConfig
-from controller.model import RigModel
 from controller.recipe import Recipe
 from controller.trace import COLUMNS
 from controller.tuning import TuningInfeasibleError, stable_tuning
@@ -46,24 +45,25 @@ async def health(console: ConsoleDep) -> Health:
 @router.get("/api/rig", response_model=RigState,
             summary="Live rig state: forces, speeds, positions, run, step, latch, timing")
 def rig_state(console: ConsoleDep) -> RigState:
+    active = console.active
     return RigState(control_state=console.control_state,
                     active_run_id=console.active_run_id,
                     starting_run_id=console.starting_run_id,
                     current_step=console.current_step,
                     estop=EstopState(**console.latch_state()),
                     interlock=console.interlock, sample=json_ready(console.latest_sample()),
-                    loop_timing=console.timing, rig=console.rig.model_dump(mode="json"),
+                    loop_timing=console.timing, rig=active.rig.model_dump(mode="json"),
+                    model_version_id=active.version_id, model_source=active.model.source,
                     **restarts(console))
 
 
-@router.get("/api/tuning", summary="Tuning of the current rig (as tribo tune)",
-            responses=responses(409, 422))
+@router.get("/api/tuning", summary="Tuning of the current rig from its active rig model "
+            "(as tribo tune --model)", responses=responses(409, 422))
 def tuning(console: ConsoleDep,
            method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum",
            ) -> dict[str, float]:
     try:
-        return stable_tuning(RigModel.build(console.rig),
-                             ControllerConfig(tuning=method)).as_dict()
+        return stable_tuning(console.active.model, ControllerConfig(tuning=method)).as_dict()
     except TuningInfeasibleError as exc:
         raise HTTPException(409, str(exc)) from None
 

@@ -1,0 +1,107 @@
+"""Rig models: what commissioning measured, and which version tunes the runs."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException, Path, Query
+
+from controller.config import ControllerConfig
+from controller.tuning import TuningInfeasibleError, stable_tuning
+from server.api.errors import responses
+from server.api.models import (
+    MAX_ID,
+    ActiveModelOut,
+    ModelVersionDetail,
+    ModelVersionOut,
+    ModelVersionPage,
+)
+from server.api.routes import ConsoleDep
+from server.console.rig_model import ActiveModel, rig_key
+from server.console.supervisor import Console
+
+log = logging.getLogger("tribo.api")
+
+router = APIRouter(tags=["rig model"])
+
+VersionId = Annotated[int, Path(ge=1, le=MAX_ID, description="a rig-model version's id")]
+
+
+def tuning_of(active: ActiveModel) -> dict[str, Any]:
+    """The tuning the default controllers get from a model, or why they get none."""
+    try:
+        return {"tuning": stable_tuning(active.model, ControllerConfig()).as_dict(),
+                "refusal": None}
+    except TuningInfeasibleError as exc:
+        return {"tuning": None, "refusal": str(exc)}
+
+
+def version_out(v: dict[str, Any], console: Console) -> ModelVersionOut:
+    """A stored version as listed (never raises on an odd stored body)."""
+    active = console.active
+    body = v["body"] if isinstance(v["body"], dict) else {"value": v["body"]}
+    figures = v["figures"] if isinstance(v["figures"], dict) or v["figures"] is None else {
+        "value": v["figures"]}
+    return ModelVersionOut(id=v["id"], rig_key=v["rig_key"], run_id=v["run_id"],
+                           created_at=v["created_at"], activated_at=v["activated_at"],
+                           active=v["id"] == active.version_id,
+                           current_rig=v["rig_key"] == rig_key(active.rig),
+                           parameters=body, figures=figures)
+
+
+def active_out(active: ActiveModel) -> ActiveModelOut:
+    return ActiveModelOut(**active.as_dict(), **tuning_of(active))
+
+
+@router.get("/api/rig/model", response_model=ActiveModelOut,
+            summary="The rig model that tunes the runs queued now, and its tuning",
+            description="Before the rig is commissioned (no version activated on the current "
+            "rig configuration) this is the nominal model: `source` nominal, `version_id` "
+            "null, the reference rig's design values.")
+def get_active_model(console: ConsoleDep) -> ActiveModelOut:
+    return active_out(console.active)
+
+
+@router.get("/api/rig/models", response_model=ModelVersionPage, responses=responses(422),
+            summary="Rig-model versions, newest first",
+            description="Each successful commissioning run (its identification steps all "
+            "gave figures) stores one, not active until activated. `all_rigs` false: only "
+            "those identified on the current rig configuration.")
+def list_models(console: ConsoleDep, all_rigs: bool = False,
+                limit: Annotated[int, Query(ge=1, le=500)] = 50,
+                offset: Annotated[int, Query(ge=0, le=2**62)] = 0) -> ModelVersionPage:
+    key = None if all_rigs else rig_key(console.rig)
+    store = console.store
+    items = store.list_model_versions(key, limit=limit, offset=offset)
+    return ModelVersionPage(total=store.count_model_versions(key), limit=limit, offset=offset,
+                            items=[version_out(v, console) for v in items])
+
+
+@router.get("/api/rig/models/{version_id}", response_model=ModelVersionDetail,
+            responses=responses(404, 422),
+            summary="One rig-model version and the tuning it would give on the current rig")
+def get_model(console: ConsoleDep, version_id: VersionId) -> ModelVersionDetail:
+    v = console.store.get_model_version(version_id)
+    if v is None:
+        raise HTTPException(404, f"no rig-model version {version_id}")
+    listed = version_out(v, console)
+    try:
+        tuning = tuning_of(ActiveModel.of(console.rig, v))
+    except ValueError as exc:  # not a model for this rig
+        tuning = {"tuning": None, "refusal": str(exc)}
+    return ModelVersionDetail(**listed.model_dump(), **tuning)
+
+
+@router.post("/api/rig/models/{version_id}/activate", response_model=ActiveModelOut,
+             responses=responses(404, 409, 422),
+             summary="Make a version the one that tunes the runs queued from now on",
+             description="409 while a run is active or being started, during a rig change, "
+             "for a version identified on another rig configuration, or one the controllers "
+             "cannot be tuned from. Runs already queued keep the version they were validated "
+             "against.")
+def activate_model(console: ConsoleDep, version_id: VersionId) -> ActiveModelOut:
+    try:
+        return active_out(console.activate_model(version_id))
+    except KeyError:
+        raise HTTPException(404, f"no rig-model version {version_id}") from None
