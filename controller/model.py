@@ -214,3 +214,23 @@ class RigModel(StrictModel):
     @property
     def max_disk_speed_rpm(self) -> float:
         return self.disk.rated_speed_rpm / self.disk.belt_ratio
+
+
+def rig_file_facts() -> frozenset[str]:
+    """(a) as dotted rig-file paths (`disk.track_radius_m`): the fields `RigModel` takes from
+    the rig file, derived from the classes (a section's fields less those `MeasuredParameters`
+    supplies; a flattened scalar such as `suspension_fitted` is `suspension.fitted`), so a
+    fact added to `RigModel` is one here. Everything else of the rig file is (c)."""
+    measured = MeasuredParameters.model_fields
+    facts: set[str] = set()
+    for name, field in RigModel.model_fields.items():
+        if name == "source":
+            continue
+        part = field.annotation
+        if isinstance(part, type) and issubclass(part, StrictModel):
+            supplied = measured[name].annotation.model_fields if name in measured else {}
+            facts.update(f"{name}.{f}" for f in part.model_fields if f not in supplied)
+        else:
+            section = next(s for s in RigConfig.model_fields if name.startswith(f"{s}_"))
+            facts.add(f"{section}.{name.removeprefix(section + '_')}")
+    return frozenset(facts)

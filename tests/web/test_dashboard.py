@@ -166,14 +166,14 @@ def test_editor_validates_at_the_field_and_saves(page, live_server):
     # shown at the field: right under its input, in the same form cell
     fb, eb = force.bounding_box(), error.bounding_box()
     assert abs(eb["x"] - fb["x"]) < 2 and 0 <= eb["y"] - (fb["y"] + fb["height"]) < 6, (fb, eb)
-    assert page.locator(".field-error").count() == 1
+    assert page.locator("#view-recipes .field-error").count() == 1
     assert page.get_attribute("#ed-status", "data-kind") == "error"
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SCREENSHOTS / "editor_field_error.png"))
 
     force.fill("150")
     page.wait_for_function("() => document.querySelector('#ed-status').dataset.kind === 'ok'")
-    assert page.locator(".field-error").count() == 0
+    assert page.locator("#view-recipes .field-error").count() == 0
     estimate = live_server.api("POST", "/api/recipes/validate", json={
         "name": "new recipe", "steps": [{"type": "touchdown", "force_n": 150},
                                         {"type": "disk_speed", "rpm": 30, "duration_s": 5},
@@ -285,7 +285,7 @@ def test_editor_form_built_from_the_schema(page, live_server):
     error = page.locator('.field-error[data-error-for="controller.d2_omega"]')
     assert error.is_visible() and f"at most {d2['maximum']:g}" in error.inner_text()
     assert page.locator('[data-field="controller.d2_omega"]').input_value() == "2"
-    assert page.locator(".field-error").count() == 2
+    assert page.locator("#view-recipes .field-error").count() == 2
 
 
 def test_live_run_steps_and_results(page, live_server):

@@ -1,6 +1,8 @@
-// The operator dashboard: hash routes #/live, #/recipes[/id], #/runs, #/runs/{id}, #/rig.
+// The operator dashboard: hash routes #/live, #/recipes[/id], #/runs, #/runs/{id}, #/commissioning,
+// #/rig.
 // window.tribo exposes the live counters and view state to tests and benchmarks.
 
+import { CommissioningView } from "./commissioning.js";
 import { RunControl } from "./control.js";
 import { RecipeEditor } from "./editor.js";
 import { RunPage, RunsView } from "./history.js";
@@ -17,6 +19,7 @@ const views = {
   recipes: new RecipeEditor(),
   runs: new RunsView(),
   run: new RunPage(),
+  commissioning: new CommissioningView(),
   rig: new RigView(),
 };
 window.tribo.control = control;

@@ -1,13 +1,15 @@
-// Rig and tuning panel: rig parameters in use, the computed tuning with units, the control
-// loop's timing, the interlock and emergency-stop state, the console's own events.
+// Rig and tuning panel: the rig configuration form (rig_edit.js), the computed tuning with
+// units, the control loop's timing, the interlock and emergency-stop state, the console's
+// own events.
 
 import { get } from "./api.js";
 import { decimalsOf, unitOf } from "./plots.js";
-import { $, clock, el, fixed, fmt, on, short, splitUnit } from "./util.js";
+import { RigEditor } from "./rig_edit.js";
+import { $, clock, el, fixed, fmt, on } from "./util.js";
 
 const EVENTS_SHOWN = 6;
 
-const TUNING = [
+export const TUNING = [
   ["omega0_rad_s", "ω₀", "axis natural freq.", "rad/s", "natural frequency of the vertical axis"],
   ["t_sigma_s", "T_Σ", "small time consts.", "s", "sum of the small time constants"],
   ["t_e_omega_s", "T_eω", "speed loop equiv.", "s", "equivalent time constant of the vertical speed loop"],
@@ -35,7 +37,7 @@ export class RigView {
     on("estop-changed", () => this.loadEvents());
     $("#tuning-method").addEventListener("change", () => this.loadTuning());
     this.loadTuning();
-    this.paramsKey = null;
+    this.editor = new RigEditor();  // the rig configuration form (rig_edit.js)
     this.initViewer();
   }
 
@@ -109,6 +111,7 @@ export class RigView {
   }
 
   enter() {
+    this.editor.enter();
     this.loadTuning();
     this.loadEvents();
   }
@@ -166,35 +169,8 @@ export class RigView {
     const t = rig.loop_timing || {};
     $("#loop-timing").replaceChildren(...TIMING.filter(([k]) => k in t).map(([k, label, unit]) =>
       row(label, typeof t[k] === "boolean" ? (t[k] ? "yes" : "no") : fmt(t[k], 4), unit, k, "timing")));
-    const key = JSON.stringify(rig.rig);
-    if (key !== this.paramsKey) {
-      this.paramsKey = key;
-      this.renderParams(rig.rig);
-    }
+    this.editor.rigChanged(rig);
     if (!$("#view-rig").hidden) this.loadEvents();  // polled with the rig while shown
-  }
-
-  renderParams(params) {
-    const host = $("#rig-params");
-    const groups = [];
-    for (const [group, values] of Object.entries(params || {})) {
-      const rows = [];
-      for (const [k, v] of Object.entries(values)) {
-        if (Array.isArray(v)) {  // the disk profile's harmonics
-          const [name] = splitUnit(k);
-          v.forEach((h, i) => rows.push(el("tr", {}, el("th", {}, `${name} h${h.harmonic ?? i + 1}`),
-            el("td", {class: "v", dataset: {param: `${group}.${k}.${i}`}},
-              Object.entries(h).filter(([a]) => a !== "harmonic").map(([, b]) => short(b)).join(" / ")),
-            el("td", {class: "u"}, Object.keys(h).filter((a) => a !== "harmonic").map((a) => splitUnit(a)[1]).join(" / ")))));
-          continue;
-        }
-        const [name, unit] = splitUnit(k);
-        rows.push(el("tr", {}, el("th", {}, name),
-          el("td", {class: "v", dataset: {param: `${group}.${k}`}}, short(v)), el("td", {class: "u"}, unit)));
-      }
-      groups.push(el("table", {class: "kv num params"}, el("caption", {}, group.replaceAll("_", " ")), ...rows));
-    }
-    host.replaceChildren(...groups);
   }
 }
 

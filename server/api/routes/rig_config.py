@@ -1,0 +1,182 @@
+"""The rig file field by field, for the dashboard's Rig form: each leaf with its value, its
+default, unit, range and kind (a hardware fact the controllers are told, or the simulated
+plant's truth they never see), and a dry run of PUT /api/rig/config that stores nothing,
+so the form can show the server's own refusal at each field as the operator types."""
+
+from __future__ import annotations
+
+import functools
+import typing
+from typing import Annotated, Any, Literal
+
+from annotated_types import Ge, Gt, Le, Lt, MaxLen
+from fastapi import APIRouter, Depends, HTTPException
+from pydantic import BaseModel, Field
+from pydantic.fields import FieldInfo
+
+from controller.config import RigConfig
+from controller.model import rig_file_facts
+from controller.units import unit_of
+from server.api.errors import json_body, responses, unprocessable, validated
+from server.api.routes import ConsoleDep
+
+router = APIRouter(tags=["state"])
+
+FieldType = Literal["number", "integer", "boolean", "list"]
+_TYPES: dict[Any, FieldType] = {float: "number", int: "integer", bool: "boolean"}
+
+SHAPE_ERRORS = frozenset({"extra_forbidden", "model_type", "model_attributes_type"})
+"""Refusals of a body that is not a rig file at all (not an object, an unknown key, a
+section that is not an object): the dry run answers them 422, as the document declares,
+and reports the rest (values out of range, of the wrong type, an untunable rig)."""
+
+
+class RigFieldSpec(BaseModel):
+    """What a field of the rig file takes, from its pydantic definition."""
+
+    name: str = Field(description="the field's own name (its unit as the suffix)")
+    type: FieldType
+    unit: str = Field(description="from the name's suffix; '' when it has none")
+    description: str = Field(description="the definition's description (its source)")
+    required: bool = Field(description="no default (a profile harmonic's order)")
+    default: Any = Field(None, description="the reference rig's value")
+    minimum: float | None = None
+    minimum_exclusive: bool = Field(False, description="true: the minimum itself is refused")
+    maximum: float | None = None
+    maximum_exclusive: bool = Field(False, description="true: the maximum itself is refused")
+    max_items: int | None = Field(None, description="a list's longest length")
+
+
+class RigField(RigFieldSpec):
+    """A leaf of the rig file with its value on the console's rig."""
+
+    path: str = Field(description="dotted path in the rig file, e.g. vertical.inertia_kgm2")
+    kind: Literal["fact", "simulation"] = Field(
+        description="fact: a hardware fact the rig model takes from the rig file; "
+        "simulation: the simulated plant's truth, unknown to the controllers")
+    value: Any = Field(description="on the console's rig now")
+    differs_from_default: bool
+    items: list[RigFieldSpec] | None = Field(
+        None, description="a list's entries' fields (the disk profile's harmonics)")
+
+
+class RigFieldError(BaseModel):
+    field: str = Field(description="dotted path of the field refused ('' for the whole rig)")
+    message: str = Field(description="what PUT /api/rig/config would answer, with the limit")
+
+
+class RigValidation(BaseModel):
+    valid: bool
+    errors: list[RigFieldError]
+
+
+def _spec(name: str, info: FieldInfo, default: Any) -> dict[str, Any]:
+    """The field's type, unit and range as its definition states them: the form's tooltip
+    and the server's refusal then say the same limit."""
+    annotation = info.annotation
+    origin = typing.get_origin(annotation)
+    spec: dict[str, Any] = {
+        "name": name, "type": "list" if origin is list else _TYPES[annotation],
+        "unit": unit_of(name), "description": info.description or "",
+        "required": info.is_required(), "default": default}
+    for meta in info.metadata:
+        if isinstance(meta, (Ge, Gt)):
+            spec["minimum"] = meta.ge if isinstance(meta, Ge) else meta.gt
+            spec["minimum_exclusive"] = isinstance(meta, Gt)
+        elif isinstance(meta, (Le, Lt)):
+            spec["maximum"] = meta.le if isinstance(meta, Le) else meta.lt
+            spec["maximum_exclusive"] = isinstance(meta, Lt)
+        elif isinstance(meta, MaxLen):
+            spec["max_items"] = meta.max_length
+    return spec
+
+
+def _item_specs(model: type[BaseModel]) -> list[RigFieldSpec]:
+    """The fields of a list's entries (a profile harmonic), for a form to add one."""
+    return [RigFieldSpec(**_spec(name, info, None if info.is_required() else info.get_default(
+        call_default_factory=True))) for name, info in model.model_fields.items()]
+
+
+@functools.cache
+def _defaults() -> RigConfig:
+    """The reference rig: what a rig file overrides."""
+    return RigConfig()
+
+
+def rig_fields(rig: RigConfig) -> list[RigField]:
+    """Every leaf of the rig file, in the file's order."""
+    facts = rig_file_facts()
+    default_rig = _defaults()
+    out: list[RigField] = []
+    for section in RigConfig.model_fields:
+        part, default_part = getattr(rig, section), getattr(default_rig, section)
+        for name, info in type(part).model_fields.items():
+            path = f"{section}.{name}"
+            value = _plain(getattr(part, name))
+            default = _plain(getattr(default_part, name))
+            spec = _spec(name, info, default)
+            items = None
+            if spec["type"] == "list":
+                items = _item_specs(typing.get_args(info.annotation)[0])
+            out.append(RigField(**spec, path=path, value=value,
+                                kind="fact" if path in facts else "simulation",
+                                differs_from_default=value != default, items=items))
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """A leaf's value as JSON has it (a list of harmonics as a list of objects)."""
+    if isinstance(value, list):
+        return [v.model_dump(mode="json") if isinstance(v, BaseModel) else v for v in value]
+    return value
+
+
+def rig_errors(body: Any) -> list[dict[str, Any]]:
+    """The `{loc, msg, type}` refusals PUT /api/rig/config gives `body` ([] if it takes it):
+    the same validation, never stored."""
+    try:
+        validated(RigConfig, body)
+    except HTTPException as exc:
+        if exc.status_code != 422:
+            raise
+        return list(exc.detail)
+    return []
+
+
+@router.get("/api/rig/fields", response_model=list[RigField],
+            summary="Every leaf of the rig file: value, default, unit, range, kind",
+            description="`kind` fact: a hardware fact the rig model takes from the rig file "
+            "(the controllers are told it); simulation: the simulated plant's truth "
+            "(friction pair, surface, damping, noise, the true values of what "
+            "commissioning measures), which the controllers never see. Values are the "
+            "console's rig now; `default` the reference rig's.")
+def get_rig_fields(console: ConsoleDep) -> list[RigField]:
+    return rig_fields(console.rig)
+
+
+_BODY_SHAPE = {
+    "type": "object", "additionalProperties": False,
+    "description": "the body PUT /api/rig/config takes (RigConfig: each section a partial "
+    "override). Only its shape is declared here: its values are what this route checks.",
+    "properties": {name: {"type": "object", "description": info.description or name}
+                   for name, info in RigConfig.model_fields.items()}}
+
+
+@router.post("/api/rig/config/validate", response_model=RigValidation,
+             summary="Dry run of PUT /api/rig/config: would the rig be taken?",
+             description="The same validation as PUT /api/rig/config (ranges, types, the "
+             "simulation's limits, the controllers' tunability), nothing stored, whatever "
+             "the console's state: 200 with `valid` and each refusal's field and message "
+             "(naming the limit). A body that is not a rig file (not JSON, a key twice, an "
+             "unknown key, a section that is not an object) is refused with 422.",
+             openapi_extra={"requestBody": {"required": True, "content": {
+                 "application/json": {"schema": _BODY_SHAPE}}}},
+             responses=responses(413, 415, 422))
+def validate_rig_config(body: Annotated[Any, Depends(json_body)]) -> RigValidation:
+    errors = rig_errors(body)
+    shape = [e for e in errors if e["type"] in SHAPE_ERRORS]
+    if shape:
+        raise unprocessable(shape)
+    return RigValidation(valid=not errors, errors=[
+        RigFieldError(field=".".join(str(p) for p in e["loc"]), message=e["msg"])
+        for e in errors])
