@@ -9,6 +9,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query
 
 from controller.config import ControllerConfig, RigConfig
 from controller.recipe import Recipe
+from controller.robustness import tuning_limits
 from controller.trace import COLUMNS
 from controller.tuning import TuningInfeasibleError, stable_tuning
 from controller.units import unit_of
@@ -58,14 +59,20 @@ def rig_state(console: ConsoleDep) -> RigState:
 
 
 @router.get("/api/tuning", summary="Tuning of the current rig from its active rig model "
-            "(as tribo tune --model)", responses=responses(409, 422))
+            "(as tribo tune --model)", description="The gains, and `warnings`: a model "
+            "within 10 % of the tuning's stability limit of Omega0 (GET /api/rig/robustness "
+            "has the limits and the loci).", responses=responses(409, 422))
 def tuning(console: ConsoleDep,
            method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum",
-           ) -> dict[str, float]:
+           ) -> dict[str, float | list[str]]:
+    ctrl = ControllerConfig(tuning=method)
+    model = console.active.model
     try:
-        return stable_tuning(console.active.model, ControllerConfig(tuning=method)).as_dict()
-    except TuningInfeasibleError as exc:
-        raise HTTPException(409, str(exc)) from None
+        gains: dict[str, float | list[str]] = {**stable_tuning(model, ctrl).as_dict()}
+    except TuningInfeasibleError as exc:  # the refusal naming the limit, where there is one
+        raise HTTPException(409, tuning_limits(model, ctrl)["refusal"] or str(exc)) from None
+    gains["warnings"] = tuning_limits(model, ctrl)["warnings"]
+    return gains
 
 
 @router.put("/api/rig/config", summary="Replace the simulated rig's overrides",
