@@ -18,6 +18,14 @@ unpaced until the engine is idle (specimen lifted, disk stopped), sends what it 
 exits. `Shutdown` and SIGTERM do the same with status aborted. SIGINT is ignored: the
 parent decides.
 
+Rig I/O: "sim" (the default) gives each run a simulated rig of its own, seeded by the
+run; a bridge ("udp://HOST:PORT", `server.bridge`) is one `UdpRigIO` for the life of the
+process, connected once. Each run starts a new session with it (restarting a simulated
+bridge's rig with the run's seed, so that a run gives the numbers it gives in process),
+and a bridge that does not answer then refuses the run (invalid, with the reason). A
+lost link trips the engine (`Engine._rig_fault`): drives off, the run failed with the
+reason; a latch reset first tries to reach the bridge again.
+
 Pace: real time (period T, the rig's sampling period) or a factor f (period T / f), both
 with SCHED_FIFO and CPU 1 where allowed, never waiting for anything but the deadline;
 "fast" steps unpaced while a run is active (and waits only for the recorder, when the
@@ -47,7 +55,9 @@ from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import MeasuredParameters, RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from controller.rig_io import RigIO
 from controller.sim import SimulatedRigIO
+from server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO, parse_io
 from server.control.commands import (
     Abort,
     EmergencyStop,
@@ -70,7 +80,7 @@ from server.control.messages import (
     StateChanged,
     Timing,
 )
-from server.control.pace import parse_pace
+from server.control.pace import Pacer, parse_pace
 from server.control.ring import IDLE_RUN_ID, RING_COLUMNS, SampleRing
 from server.json_ready import json_ready
 
@@ -84,6 +94,7 @@ TIMING_INTERVAL_NS = 1_000_000_000
 CATCH_UP_PERIODS = 50  # further behind than this: re-anchor the deadlines (counted)
 MAX_COMMANDS_PER_PERIOD = 32
 RECORDER_WAIT_S = 0.0005  # fast pace, ring full: how long to wait before looking again
+BRIDGE_HELLO_TIMEOUT_S = 0.5  # a run's handshake: the loop waits, so not long (LAN: < 1 ms)
 SAFE_STOP_GUARD_S = 300.0  # simulated seconds the final safe stop may take at most
 EXIT_FLUSH_S = 0.5  # how long an exiting child tries to hand over its last messages
 FIFO_PRIORITY = 10
@@ -143,7 +154,7 @@ class ControlLoop:
 
     def __init__(self, ring_name: str, rig: dict | None, pace: str | float, seed_base: int,
                  cmd_conn: Connection, msg_conn: Connection, parent_pid: int,
-                 latch: str | None = None) -> None:
+                 latch: str | None = None, io: str = "sim") -> None:
         self.factor = parse_pace(pace)
         self.pace = str(pace)
         self.seed_base = seed_base
@@ -157,7 +168,9 @@ class ControlLoop:
         if self.ring.width != len(RING_COLUMNS):
             raise ValueError(f"ring {ring_name!r} has {self.ring.width} columns, the trace "
                              f"needs {len(RING_COLUMNS)}")
-        self.engine = self._engine(load_rig(rig), seed_base)
+        rig_config = load_rig(rig)
+        self.bridge = self._open_bridge(io, rig_config)
+        self.engine = self._engine(rig_config, seed_base, io=self.bridge)
         self.run_id: int | None = None
         self.latch = latch
         self._row_run_id = float(IDLE_RUN_ID)
@@ -177,10 +190,39 @@ class ControlLoop:
 
     @staticmethod
     def _engine(rig: RigConfig, seed: int, profile: DiskProfile | None = None,
-                model: RigModel | None = None) -> Engine:
-        """An engine on the simulated rig of `rig` (the one backend this process runs),
+                model: RigModel | None = None, io: RigIO | None = None) -> Engine:
+        """An engine on `io` (None: a simulated rig of `rig` of its own, seeded by `seed`),
         tuned from `model` (None: the rig's nominal model)."""
-        return Engine(SimulatedRigIO(rig, seed), model or RigModel.build(rig), profile=profile)
+        return Engine(io or SimulatedRigIO(rig, seed), model or RigModel.build(rig),
+                      profile=profile)
+
+    @staticmethod
+    def _open_bridge(io: str, rig: RigConfig) -> UdpRigIO | None:
+        """The bridge of `io` (None for "sim"), connected if it answers; if not, its link
+        is down (`faults()`) and runs are refused until a handshake succeeds."""
+        address = parse_io(io)
+        if address is None:
+            return None
+        bridge = UdpRigIO(address.host, address.port, rig, connect=False, **address.options())
+        try:
+            bridge.handshake(None, HELLO_TIMEOUT_S)
+        except BridgeError:
+            pass
+        return bridge
+
+    def _new_session(self, seed: int | None, rig: RigConfig | None = None,
+                     enable: bool = False) -> str | None:
+        """A new session with the bridge for what comes next (a run, a rig, a latch
+        reset): its simulated rig restarted with `seed` (None: as it is) if it can be,
+        checked against `rig`, the drives enabled again if `enable`. Why it failed, or
+        None."""
+        try:
+            self.bridge.handshake(seed, BRIDGE_HELLO_TIMEOUT_S, rig=rig, require_reset=False)
+        except BridgeError as exc:
+            return str(exc)
+        if enable:
+            self.bridge.enable()
+        return None
 
     @staticmethod
     def _model(rig: RigConfig, measured: dict | None) -> RigModel:
@@ -228,7 +270,9 @@ class ControlLoop:
             work_max_ms=_ms(work_max), window=min(self.stats.n, self.stats.window),
             periods=self.periods, missed=self.missed, skipped=self.skipped,
             waited=self.waited, fifo=self.fifo, cpu=self.cpu, pace=self.pace,
-            dropped_messages=self.out.dropped), droppable=True)
+            dropped_messages=self.out.dropped,
+            io=self.bridge.link_stats() if self.bridge is not None else {"backend": "sim"}),
+            droppable=True)
 
     # --- the period --------------------------------------------------------------------
     def _period(self) -> None:
@@ -245,12 +289,16 @@ class ControlLoop:
     def _end_run(self) -> None:
         engine = self.engine
         ctx = engine.ctx
+        summary = engine.summary()
+        if self.bridge is not None:
+            summary["io"] = self.bridge.link_stats()
+        truth = getattr(engine.io, "truth", None)  # a simulated rig's only
         self._send(RunEnded(
             run_id=self.run_id, status=engine.status, reason=engine.reason,
-            summary=json_ready(engine.summary()),
+            summary=json_ready(summary),
             profile=json_ready(ctx.profile.as_dict()) if ctx.profile is not None else None,
             stribeck=json_ready(ctx.stribeck[-1].as_dict()) if ctx.stribeck else None,
-            truth=json_ready(dataclasses.asdict(engine.io.truth())),
+            truth=json_ready(dataclasses.asdict(truth())) if truth is not None else {},
         ))
         self.run_id = None
         self._row_run_id = float(IDLE_RUN_ID)
@@ -305,7 +353,23 @@ class ControlLoop:
 
     def _reset_latch(self, cmd: ResetLatch) -> None:
         """Release the latch once the rig is safe. Not latched here (the console latched
-        while this process was being started): the same check, and nothing to release."""
+        while this process was being started): the same check, and nothing to release. A
+        bridge whose link is down is first asked for a new session: the rig as it is now,
+        its drives still off until a run."""
+        if self.bridge is not None and self.bridge.faults() and self.run_id is None:
+            if self._new_session(None) is None:
+                self.engine = Engine(self.bridge, self.engine.rig)
+                self._events_sent = len(self.engine.events)
+                # the welcome's speeds are 0 by construction (no count difference yet):
+                # the rig is judged on a reading measured over a period of the new
+                # session (the first period sends its cycle, the second reads the reply)
+                self._period()
+                self._period()
+                if not self.bridge.replies:
+                    self._refuse(cmd, RefusalCause.UNSAFE, "not reset: the bridge answered "
+                                 "the handshake but not the cycle after it: the rig's speeds "
+                                 "are not known")
+                    return
         unsafe = self.engine.unsafe_reason()
         if unsafe is not None:
             self._refuse(cmd, RefusalCause.UNSAFE, f"not reset: {unsafe}")
@@ -327,7 +391,12 @@ class ControlLoop:
         except RigConfigError as exc:
             self._refuse(cmd, RefusalCause.INVALID, f"rig refused: {exc}", errors=exc.errors)
             return
-        self.engine = self._engine(rig, self.seed_base)
+        if self.bridge is not None:
+            error = self._new_session(None, rig)
+            if error is not None:
+                self._refuse(cmd, RefusalCause.INVALID, f"rig refused: {error}")
+                return
+        self.engine = self._engine(rig, self.seed_base, io=self.bridge)
         self._events_sent = len(self.engine.events)
         self._send(Reply("SetRig", cmd.request_id))
 
@@ -362,7 +431,13 @@ class ControlLoop:
             self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} refused: bad profile: "
                          f"{exc}", run_id=cmd.run_id)
             return
-        engine = self._engine(rig, cmd.seed, profile, model)
+        if self.bridge is not None:
+            error = self._new_session(cmd.seed, rig, enable=True)
+            if error is not None:
+                self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} not started: "
+                             f"{error}", run_id=cmd.run_id)
+                return
+        engine = self._engine(rig, cmd.seed, profile, model, io=self.bridge)
         engine.start(recipe)
         self.engine = engine
         self.run_id = cmd.run_id
@@ -455,7 +530,11 @@ class ControlLoop:
             engine.abort(reason, status=status)
             self._forward_events()
         guard = int(SAFE_STOP_GUARD_S / engine.period_s)
+        # a bridge's rig moves in real time: its safe stop is paced (a simulation's is not)
+        pacer = Pacer(engine.period_s) if self.bridge is not None else None
         while self.run_id is not None and guard > 0:
+            if pacer is not None:
+                pacer.wait()
             self._period()
             self.out.flush()
             guard -= 1
@@ -469,7 +548,7 @@ class ControlLoop:
 
 def control_main(ring_name: str, rig: dict | None, pace: str | float, seed_base: int,
                  cmd_conn: Connection, msg_conn: Connection, parent_pid: int,
-                 latch: str | None = None) -> None:
+                 latch: str | None = None, io: str = "sim") -> None:
     """The control process's entry point (run by `ControlProcess.start`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     loop: ControlLoop | None = None
@@ -483,7 +562,7 @@ def control_main(ring_name: str, rig: dict | None, pace: str | float, seed_base:
     signal.signal(signal.SIGTERM, on_sigterm)
     try:
         loop = ControlLoop(ring_name, rig, pace, seed_base, cmd_conn, msg_conn, parent_pid,
-                           latch)
+                           latch, io)
         code = loop.run()
     except Exception as exc:
         message = traceback.format_exc()
@@ -501,4 +580,6 @@ def control_main(ring_name: str, rig: dict | None, pace: str | float, seed_base:
     finally:
         if loop is not None:
             loop.ring.close()
+            if loop.bridge is not None:
+                loop.bridge.close()
     sys.exit(code)

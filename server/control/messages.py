@@ -88,6 +88,7 @@ class Timing:
     cpu: int | None
     pace: str
     dropped_messages: int
+    io: dict[str, Any] | None = None  # the rig I/O: {"backend": "sim"}, or a bridge's link
 
 
 class RefusalCause(StrEnum):

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 
 from controller.recipe import load_rig
+from server.bridge.rig_io import parse_io
 from server.control.commands import COMMANDS, Command, Heartbeat, Shutdown
 from server.control.framing import Inbox, grow_pipe
 from server.control.loop import control_main
@@ -33,18 +34,21 @@ class ControlProcess:
     (None: default rig); `pace`: "realtime", "fast" or a speed-up factor; `seed_base`: the
     idle engine's noise seed (each run brings its own); `latch`: start with the
     emergency-stop latch held for this reason (a replaced process keeps its predecessor's
-    latch)."""
+    latch); `io`: the rig I/O, "sim" (a simulated rig per run) or a bridge's
+    "udp://HOST:PORT[?max_missed=N]" (`server.bridge`), connected once by the child."""
 
     def __init__(self, ring_name: str, rig: dict | None = None,
                  pace: str | float = "realtime", seed_base: int = 0,
-                 latch: str | None = None) -> None:
+                 latch: str | None = None, io: str = "sim") -> None:
         load_rig(rig)  # refuse a bad rig here, not in the child
         parse_pace(pace)
+        parse_io(io)
         self.ring_name = ring_name
         self.rig = rig
         self.pace = pace
         self.seed_base = seed_base
         self.latch = latch
+        self.io = io
         self._proc = None
         self._cmd: Connection | None = None
         self._inbox: Inbox | None = None
@@ -71,6 +75,7 @@ class ControlProcess:
             target=control_main, name="tribo-control", daemon=True,
             args=(self.ring_name, self.rig, self.pace, self.seed_base, cmd_r, msg_w,
                   os.getpid(), self.latch),
+            kwargs={"io": self.io},
         )
         self._proc.start()
         cmd_r.close()

@@ -1,0 +1,239 @@
+"""The rig over UDP, end to end, against a `tribo plant` process started by the test:
+
+- `tribo run --io udp://...` at real time gives the trace and the per-step figures of the
+  same recipe in process with the same seed, with no missed reply;
+- killing the plant mid-run fails the run with the link's reason within the configured
+  number of periods (counted in samples, not in wall time); the next run is refused while
+  the plant is down and runs again once it is back;
+- the console (`create_app(..., io=...)`) runs a run over UDP and shows the link.
+
+The recipe is a shortened stribeck-200N (the same steps, ~7.5 s at real time rather
+than 70 s); the full example is benchmarks/bench_udp.py's.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from controller.lifecycle import RunStatus
+from controller.recipe import load_rig, validate_recipe
+from server.api.app import create_app
+from server.cli import main
+from server.control.commands import Abort, StartRun
+from server.control.messages import RefusalCause, Refused, RunEnded, RunStarted, StateChanged
+from server.control.process import ControlProcess
+from server.control.ring import SampleRing
+from server.headless import write_run
+from server.storage import Store
+from tests.server.bridge.conftest import PlantProcess
+
+STRIBECK_SHORT = {
+    "name": "stribeck-short",
+    "controller": {"tuning": "damping_optimum", "feedforward": False,
+                   "friction_compensation": True},
+    "steps": [
+        {"type": "touchdown", "force_n": 200, "lowering_speed_rpm": 330, "speed_reversal": True},
+        {"type": "record_profile", "rpm": 20, "revolutions": 1},
+        {"type": "force", "force_n": 250, "duration_s": 0.5},
+        {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
+        {"type": "harmonic_speed", "mean_rpm": 50, "amplitude_rpm": 48, "frequency_hz": 1.0,
+         "periods": 1, "stribeck": True},
+        {"type": "hold", "duration_s": 0.5},
+        {"type": "lift_off"},
+    ],
+}
+LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 100},
+                                  {"type": "disk_speed", "rpm": 33, "duration_s": 3600}]}
+SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
+                                    {"type": "disk_speed", "rpm": 33, "duration_s": 0.5},
+                                    {"type": "lift_off"}]}
+WAIT_S = 60.0  # what a test waits for an event at most (never reached when all is well)
+
+
+def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys):
+    """Tolerance: none. The plant is the in-process simulation itself, restarted with the
+    run's seed by the hello, and what crosses the wire is lossless (encoder counts as
+    int64, the load cell's newtons as float64), converted to angles and speeds by the one
+    function every backend uses; so with no reply missed the trace is the same bit for
+    bit, and so are the figures. A missed reply would repeat a period's readings and
+    change what follows, so the run is unpaced (`--pace fast`, which a simulated bridge
+    accepts) with a reply deadline of 1 s: a reply is waited for, however busy the host,
+    and the test asserts none was missed. (The paced loop over UDP is the console's, below.)"""
+    recipe_file = tmp_path / "recipe.json"
+    recipe_file.write_text(json.dumps(STRIBECK_SHORT))
+    code = main(["run", str(recipe_file), "--seed", "3", "--out", str(tmp_path / "udp"),
+                 "--io", f"{plant.url}?reply_timeout_ms=1000", "--pace", "fast"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "0 missed, 0 late" in out
+    rig = load_rig(None)
+    reference = write_run(validate_recipe(STRIBECK_SHORT, rig), rig, 3, tmp_path / "sim")
+    over_udp = json.loads((tmp_path / "udp" / "summary.json").read_text())
+    assert over_udp["io"]["missed_replies"] == 0 and over_udp["io"]["late_replies"] == 0
+    assert over_udp["io"]["replies"] == over_udp["samples"] - 1  # the last is never read
+    assert [s["type"] for s in over_udp["steps"]] == [s["type"] for s in reference["steps"]]
+    assert [s["figures"] for s in over_udp["steps"]] == json.loads(json.dumps(
+        [s["figures"] for s in reference["steps"]]))
+    assert over_udp["stribeck_fit"] == pytest.approx(reference["stribeck_fit"], rel=0, abs=0)
+    for name in ("trace.csv", "profile.csv", "stribeck.csv"):
+        assert (tmp_path / "udp" / name).read_bytes() == (tmp_path / "sim" / name).read_bytes()
+
+
+def test_tribo_identify_over_udp_finds_the_in_process_model(plant, tmp_path, capsys):
+    """Commissioning a rig behind a bridge: the same model.json as in process with the same
+    seed (unpaced with a reply deadline of 1 s, as above: no reply missed)."""
+    io = f"{plant.url}?reply_timeout_ms=1000"
+    code = main(["identify", "--seed", "5", "--out", str(tmp_path / "udp"), "--io", io,
+                 "--pace", "fast"])
+    assert code == 0, capsys.readouterr()
+    assert main(["identify", "--seed", "5", "--out", str(tmp_path / "sim")]) == 0
+    over_udp = json.loads((tmp_path / "udp" / "model.json").read_text())
+    assert over_udp == json.loads((tmp_path / "sim" / "model.json").read_text())
+    assert over_udp["source"] == "identified"
+    assert json.loads((tmp_path / "udp" / "summary.json").read_text())["io"][
+        "missed_replies"] == 0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--io", "udp://127.0.0.1"], "argument --io: a bridge is udp://HOST:PORT"),
+    (["--io", "udp://127.0.0.1:9000?max_missed=0"], "max_missed is an integer from 1"),
+    (["--io", "serial:///dev/ttyS0"], "argument --io: --io is 'sim' or udp://HOST:PORT"),
+])
+def test_a_bad_io_is_refused_in_one_line(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["run", "examples/stribeck-200N.json", "--out", str(tmp_path), *argv])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert message in err[-1] and "Traceback" not in "".join(err)
+
+
+def test_an_unreachable_bridge_is_refused_in_one_line(tmp_path, capsys):
+    import socket
+
+    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    silent.bind(("127.0.0.1", 0))  # bound, never answers
+    port = silent.getsockname()[1]
+    try:
+        code = main(["run", str(Path(__file__).parents[3] / "examples" / "stribeck-200N.json"),
+                     "--out", str(tmp_path / "out"), "--io", f"udp://127.0.0.1:{port}"])
+    finally:
+        silent.close()
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"tribo: --io udp://127.0.0.1:{port}: bridge 127.0.0.1:{port}: no answer "
+                   "to the handshake within 2 s (is `tribo plant` or the rig's bridge running "
+                   "there?)"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_serve_refuses_an_unreachable_bridge_in_one_line(tmp_path, capsys):
+    import socket
+
+    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    silent.bind(("127.0.0.1", 0))
+    port = silent.getsockname()[1]
+    try:
+        code = main(["serve", "--data-dir", str(tmp_path / "data"), "--io",
+                     f"udp://127.0.0.1:{port}?max_missed=5"])
+    finally:
+        silent.close()
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no answer to the handshake" in err[0]
+    assert not (tmp_path / "data").exists()  # refused before anything was made
+
+
+class _Messages:
+    """A control process's messages, read as they come, waited for by predicate."""
+
+    def __init__(self, handle: ControlProcess, ring: SampleRing) -> None:
+        self.handle, self.ring, self.seq = handle, ring, ring.count
+        self.all: list = []
+        self.cursor = 0
+
+    def wait(self, predicate, timeout_s: float = WAIT_S):
+        end = time.monotonic() + timeout_s
+        while True:
+            _, self.seq, _ = self.ring.read_since(self.seq)  # keep the ring drained
+            self.all.extend(self.handle.poll_messages())
+            for i in range(self.cursor, len(self.all)):
+                if predicate(self.all[i]):
+                    self.cursor = i + 1
+                    return self.all[i]
+            assert time.monotonic() < end, f"timed out; last messages: {self.all[-5:]}"
+            self.handle.wait_readable(0.05)
+
+
+def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(tmp_path):
+    max_missed = 10
+    plant = PlantProcess("--seed", "1")
+    url = f"{plant.url}?max_missed={max_missed}"
+    reason = f"bridge {plant.host}:{plant.port}: no reply for {max_missed} periods"
+    with SampleRing() as ring:
+        handle = ControlProcess(ring.name, {}, "realtime", io=url)
+        handle.start()
+        try:
+            assert handle.wait_ready(60)
+            m = _Messages(handle, ring)
+            handle.send(StartRun(1, LONG, {}, 4))
+            m.wait(lambda x: isinstance(x, RunStarted) and x.run_id == 1)
+            m.wait(lambda x: isinstance(x, StateChanged) and x.run_id == 1 and x.step == 1)
+            stopped = plant.stop()  # SIGTERM: it says how many periods it stepped
+            periods = int(re.search(r"\((\d+) since the last reset\)", stopped).group(1))
+            ended = m.wait(lambda x: isinstance(x, RunEnded) and x.run_id == 1)
+            assert ended.status is RunStatus.FAILED and ended.reason == reason
+            samples = ended.summary["samples"]
+            # the run stopped within max_missed periods of the plant's last one: the
+            # period that sees the tenth miss in a row is the run's last
+            assert periods < samples <= periods + max_missed + 1
+            assert ended.summary["duration_s"] == pytest.approx(samples * 0.002)
+            assert ended.summary["io"]["max_consecutive_missed"] >= max_missed
+            assert "rig_fault" in [e["kind"] for e in ended.summary["events"]]
+            assert ended.truth == {}
+            # while the plant is down the next run is refused, naming the bridge
+            handle.send(StartRun(2, SHORT, {}, 4))
+            refused = m.wait(lambda x: isinstance(x, Refused) and x.run_id == 2)
+            assert refused.cause is RefusalCause.INVALID
+            assert (f"run 2 not started: bridge {plant.host}:{plant.port}: no answer to the "
+                    "handshake") in refused.message
+            # the plant is back on the same port: runs run again
+            plant = PlantProcess("--listen", f"{plant.host}:{plant.port}")
+            handle.send(StartRun(3, LONG, {}, 4))
+            m.wait(lambda x: isinstance(x, RunStarted) and x.run_id == 3)
+            m.wait(lambda x: isinstance(x, StateChanged) and x.run_id == 3 and x.step == 1)
+            handle.send(Abort(3))
+            ended = m.wait(lambda x: isinstance(x, RunEnded) and x.run_id == 3)
+            assert ended.status is RunStatus.ABORTED
+            # a miss at real time is a reply that came late, counted when the next period
+            # reads it; the run's last period's, if it missed, is read by no period of it
+            io = ended.summary["io"]
+            assert io["late_replies"] <= io["missed_replies"] <= io["late_replies"] + 1
+        finally:
+            handle.stop()
+            plant.stop()
+
+
+def test_the_console_runs_over_udp(plant, tmp_path):
+    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "realtime",
+                     io=plant.url)
+    with TestClient(app) as client:
+        run = client.post("/api/runs", json={"recipe": SHORT, "seed": 5}).json()
+        end = time.monotonic() + WAIT_S
+        while (got := client.get(f"/api/runs/{run['id']}").json())["status"] not in (
+                "completed", "failed", "aborted"):
+            assert time.monotonic() < end, got
+            time.sleep(0.05)
+        assert got["status"] == "completed", got
+        assert got["summary"]["io"]["backend"] == "udp"
+        assert got["summary"]["io"]["address"] == f"{plant.host}:{plant.port}"
+        while not (timing := client.get("/api/rig").json()["loop_timing"]).get("io"):
+            assert time.monotonic() < end
+            time.sleep(0.05)
+        assert timing["io"]["backend"] == "udp" and timing["io"]["connected"] is True
+        assert timing["io"]["faults"] == []
