@@ -165,11 +165,11 @@ class LoadCellConfig(StrictModel):
     noise_n: float = Field(
         0.3, ge=0, le=100, description="RMS noise of each channel, N (reference)")
     normal_offset_n: float = Field(
-        0.0, ge=-100, le=100, description="the normal channel's zero offset, N (simulation "
-        "truth: what a tare measures)")
+        0.6, ge=-100, le=100, description="the normal channel's zero offset, N (simulation "
+        "truth: what a tare measures; reference: a small zero drift, 0.03 % of the range)")
     tangential_offset_n: float = Field(
-        0.0, ge=-100, le=100, description="the tangential channel's zero offset, N "
-        "(simulation truth)")
+        -0.4, ge=-100, le=100, description="the tangential channel's zero offset, N "
+        "(simulation truth; reference: 0.07 % of the range)")
 
 
 class RigConfig(StrictModel):

@@ -6,6 +6,10 @@ never knows what is behind it. It knows no clock but the sample counter, so the 
 engine runs paced in the control process and as fast as the CPU allows in tests and
 headless runs. On the simulated rig the noise is seeded: the same rig, recipe and seed
 give the same samples, bit for bit.
+
+A fault the rig I/O reports (a drive's, a lost link) trips the engine at once: the drives
+are disabled, the torques held at zero, the run ends failed with the fault as its reason
+(a rig that no longer answers cannot be steered through a safe stop).
 """
 
 from __future__ import annotations
@@ -59,12 +63,16 @@ class StepRecord:
     end_s: float | None = None
     figures: dict = field(default_factory=dict)
     error: str | None = None
+    plot: dict[str, list[float]] = field(default_factory=dict)
+    """The step's plot series (identification steps: curves and fits), JSON-ready."""
 
     def as_dict(self) -> dict:
         d = {"index": self.index, "type": self.type, "start_s": self.start_s,
              "end_s": self.end_s, "figures": self.figures}
         if self.error:
             d["error"] = self.error
+        if self.plot:
+            d["plot"] = self.plot
         return d
 
 
@@ -82,6 +90,7 @@ class Engine:
         self.state = EngineState.IDLE
         self.status: RunStatus | None = None  # how the last run ended: completed, aborted, failed
         self.reason: str | None = None
+        self.io_fault: str | None = None  # what tripped the engine; its drives stay off
         self.events: list[Event] = []
         self.records: list[StepRecord] = []
         self._steps: list[Step] = []
@@ -95,12 +104,20 @@ class Engine:
 
     # --- set-up -------------------------------------------------------------------------
     def _configure(self, ctrl: ControllerConfig) -> None:
+        # a run starts from the model's load-cell offsets; a tare step may replace them
+        lc = self.rig.load_cell
+        self._offsets = (lc.normal_offset_n, lc.tangential_offset_n)
         self.tuning: Tuning = tune(self.rig, ctrl)
         self.vertical = VerticalController(self.rig, ctrl, self.tuning)
         self.disk = DiskSpeedController(self.rig, ctrl, self.tuning)
         self.ctx = StepContext(self.rig, ctrl, self.tuning, self.vertical, self.disk,
                                self.profile, self._emit)
         self.ctx.meas = self.meas
+        self.ctx.on_tare = self._set_offsets
+
+    def _set_offsets(self, normal_n: float, tangential_n: float) -> None:
+        """A tare step measured the load cell's zero: removed from the next reading on."""
+        self._offsets = (normal_n, tangential_n)
 
     def start(self, recipe: Recipe) -> None:
         """Begin a run. The recipe was validated against this rig before it got here."""
@@ -155,6 +172,9 @@ class Engine:
             return "the run is still executing its steps"
         if self.state is EngineState.STOPPING:
             return "the run's safe stop is still lifting the specimen and stopping the disk"
+        faults = self.io.faults()
+        if faults:  # the readings may be stale: nothing can be said of the rig
+            return "the rig I/O reports: " + "; ".join(faults)
         m = self.meas
         rpm = abs(m.disk_speed_rad_s) * RAD_S_TO_RPM
         # written as "not below": a reading that is not a number is never safe
@@ -171,6 +191,7 @@ class Engine:
         rec = self.records[-1]
         rec.end_s = self.k * self.period_s
         rec.figures = step.figures
+        rec.plot = step.plot
         rec.error = error
         self._emit("step_ended", f"step {self._index} ({step.kind}) ended")
 
@@ -195,7 +216,7 @@ class Engine:
             self.status = RunStatus.FAILED
             self.reason = reason
             self.vertical.set_speed_mode(0.0)
-            self.disk.speed_ref_rad_s = 0.0
+            self.disk.set_speed_ref(0.0)
             self._finish_run()
 
     def _finish_run(self) -> None:
@@ -204,13 +225,34 @@ class Engine:
         self.state = EngineState.IDLE
         self._emit("run_ended", f"run {self.status}", status=self.status)
 
+    def _rig_fault(self) -> None:
+        """The rig I/O reports faults: disable the drives and end the active run failed,
+        without a safe stop (the fault may be that the rig no longer answers). Once."""
+        if self.io_fault is not None:
+            return
+        reason = self.io_fault = "; ".join(self.io.faults())
+        self.io.disable()
+        self._emit("rig_fault", reason)
+        if self.state is EngineState.IDLE:
+            return
+        self._end_step(error=reason)
+        self.status = RunStatus.FAILED
+        if self.reason is not None:  # it was already stopping: say after what
+            reason = f"{reason} (while stopping after: {self.reason})"
+        self.reason = reason
+        self._emit("run_failed", reason)
+        self.vertical.set_speed_mode(0.0)
+        self.disk.set_speed_ref(0.0)
+        self._finish_run()
+
     def _interlocks(self) -> str | None:
         """The limit the readings break (a reading that is not a number breaks them all)."""
         m = self.meas
         lc = self.rig.load_cell
-        if not abs(m.normal_force_n) < lc.normal_range_n:
+        off_n, off_t = self._offsets
+        if not abs(m.normal_force_n + off_n) < lc.normal_range_n:
             return f"normal force reached the load-cell range {lc.normal_range_n:g} N"
-        if not abs(m.tangential_force_n) < lc.tangential_range_n:
+        if not abs(m.tangential_force_n + off_t) < lc.tangential_range_n:
             return f"tangential force reached the load-cell range {lc.tangential_range_n:g} N"
         return None
 
@@ -223,6 +265,8 @@ class Engine:
         controllers run, so its last row already belongs to the next step.
         """
         m = self.meas = self._read()
+        if self.io.faults():
+            self._rig_fault()
         ctx = self.ctx
         ctx.meas = m
         t = self.k * self.period_s
@@ -234,6 +278,8 @@ class Engine:
         vertical = self.vertical
         torque_v = vertical.update(m)
         torque_d = self.disk.update(m)
+        if self.io_fault is not None:  # tripped: the drives are off, nothing is commanded
+            torque_v = torque_d = 0.0
         self.io.write(torque_v, torque_d)
         self.k += 1
         fn = m.normal_force_n
@@ -257,8 +303,11 @@ class Engine:
 
     def _sequence(self, m: Measurement) -> None:
         """The period's interlocks and step update, and the hand-over of a step that is done."""
-        if not (abs(m.normal_force_n) < self._normal_limit  # a NaN trips it too
-                and abs(m.tangential_force_n) < self._tangential_limit):
+        # the raw readings (the offsets added back) against the ranges: a load cell
+        # saturates at its range, whatever zero offset is removed afterwards
+        off_n, off_t = self._offsets
+        if not (abs(m.normal_force_n + off_n) < self._normal_limit  # a NaN trips it too
+                and abs(m.tangential_force_n + off_t) < self._tangential_limit):
             trip = self._interlocks()
             if trip is not None and self.state is _RUNNING:
                 self._emit("limit", trip)
@@ -289,6 +338,8 @@ class Engine:
             "steps": [rec.as_dict() for rec in self.records],
             "events": [e.as_dict() for e in self.events],
         }
+        if self.io_fault is not None:
+            out["io_fault"] = self.io_fault
         if self.ctx.stribeck:
             out["stribeck_fit"] = self.ctx.stribeck[-1].fit.as_dict()
         return out

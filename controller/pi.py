@@ -36,3 +36,9 @@ class DiscretePI:
             self.integral += self._ki * error
         self.output = out
         return out
+
+    def preset(self, output: float) -> None:
+        """Start the next update from `output` (the integral takes it): a bumpless hand-over
+        after the torque was commanded directly, without this controller."""
+        self.integral = output
+        self.output = output

@@ -36,7 +36,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from controller.config import ControllerConfig, RigConfig, StrictModel
 from controller.model import RigModel
-from controller.units import RPM_TO_RAD_S, S_PER_MIN, unit_of
+from controller.units import M_PER_MM, RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
     "MAX_SEED",
@@ -47,12 +47,15 @@ __all__ = [
     "ForceStep",
     "HarmonicSpeedStep",
     "HoldStep",
+    "IdentifyDriveStep",
     "LiftOffStep",
+    "LoadingCurveStep",
     "Recipe",
     "RecipeError",
     "RecordProfileStep",
     "RigConfigError",
     "Step",
+    "TareStep",
     "TouchdownStep",
     "estimate_duration_s",
     "load_rig",
@@ -78,6 +81,7 @@ MIN_FORCE_N = 1.0
 TOUCHDOWN_SETTLE_S = 0.5
 RECORD_PROFILE_EXTRA_S = 1.0
 LIFT_OFF_EXTRA_S = 0.2
+LOADING_EXTRA_S = 0.3
 
 _DEFAULT_RIG: RigConfig | None = None
 _DEFAULT_CONTROLLER = ControllerConfig()
@@ -361,6 +365,236 @@ class LiftOffStep(_StepModel):
     type: Literal["lift_off"] = Field("lift_off", description="step type tag")
 
 
+# --------------------------------------------------------------------------- commissioning
+
+DriveAxis = Literal["disk", "vertical"]
+
+DRIVE_DEFAULTS: dict[str, dict[str, float]] = {
+    # vertical: 0.4 of the rated 0.5 N m, four times the nominal Coulomb torque; 10-100 rad/s
+    # stays within a few mm of travel and passes the range in about 60 samples on the
+    # reference rig. Disk: 0.2 of the rated 9.8 N m, twenty times the nominal Coulomb
+    # torque; 5-30 rad/s coasts down in about 2 s on the reference rig (chosen).
+    "vertical": {"torque_nm": 0.2, "speed_low_rad_s": 10.0, "speed_high_rad_s": 100.0,
+                 "direction": -1},
+    "disk": {"torque_nm": 2.0, "speed_low_rad_s": 5.0, "speed_high_rad_s": 30.0,
+             "direction": 1},
+}
+"""An identify_drive step's defaults per axis (the fields left out or null)."""
+
+SPEED_OVERRUN = 0.05
+"""The start runs this fraction past speed_high_rad_s, the coast this fraction below
+speed_low_rad_s, so that both fitted curves span the whole range (chosen)."""
+
+BRAKE_TORQUE_SHARE = 0.25
+"""Braking is reckoned at this share of the peak torque on twice the model's inertia: the
+speed loop brakes at up to the peak torque, the inertia is not measured yet (chosen)."""
+
+TRAVEL_MARGIN_MM = 0.2
+"""Kept clear of the end of travel_mm besides the braking distance (chosen)."""
+
+LOADING_PRESS_S = 1.0
+"""loading_curve's default speed presses from zero to max_force_n in this time at the
+model's stiffness (chosen: some 250 samples in the fit's upper half)."""
+
+DRIVE_REST_S = 0.1
+"""identify_drive holds the drive at zero torque this long before each torque step
+(chosen: fifty torque lags of 2 ms)."""
+
+
+def _drive_facts(model: RigModel, axis: str) -> tuple[float, float, float, float, float]:
+    """(peak torque, rated speed rad/s, J, M_c, b) of an axis by the rig model."""
+    part = model.vertical if axis == "vertical" else model.disk
+    return (part.peak_torque_nm, part.rated_speed_rpm * RPM_TO_RAD_S, part.inertia_kgm2,
+            part.coulomb_torque_nm, part.viscous_nm_s_per_rad)
+
+
+def drive_experiment_plan(step: IdentifyDriveStep, model: RigModel) -> tuple[float, float]:
+    """(duration s, carrier travel rad) of an identify_drive step as the rig model predicts
+    it (`_drive_plan`)."""
+    return _drive_plan(model, step.axis, step.torque_nm, step.speed_low_rad_s,
+                       step.speed_high_rad_s, step.repeats, step.return_speed_rpm)
+
+
+def _drive_plan(model: RigModel, axis: str, torque_nm: float, low_rad_s: float,
+                high_rad_s: float, repeats: int, return_rpm: float) -> tuple[float, float]:
+    """(duration s, travel rad of one cycle): the start to the upper speed, the coast to the
+    lower one under the friction there, the braking, the rest before each cycle, the
+    vertical carrier's return."""
+    peak, _, j, mc, b = _drive_facts(model, axis)
+    hi = high_rad_s * (1.0 + SPEED_OVERRUN)
+    lo = low_rad_s * (1.0 - SPEED_OVERRUN)
+    a_start = max(torque_nm - mc - b * hi, 1e-9) / j
+    a_coast = max(mc + b * lo, 1e-9) / j
+    a_brake = BRAKE_TORQUE_SHARE * peak / j
+    travel = hi * hi / (2 * a_start) + (hi * hi - lo * lo) / (2 * a_coast) + lo * lo / (
+        2 * a_brake)
+    duration = DRIVE_REST_S + hi / a_start + (hi - lo) / a_coast + lo / a_brake + 0.05
+    if axis == "vertical":
+        duration += travel / (return_rpm * RPM_TO_RAD_S) + 0.3
+    return duration * repeats, travel
+
+
+class IdentifyDriveStep(_StepModel):
+    """Drive starting and stopping experiment (paper Sec. 4.1): from rest, a constant
+    torque until the speed passes speed_high_rad_s, then no torque until it coasts below
+    speed_low_rad_s, then speed control to rest (and, for the vertical axis, back to where
+    it started); gives the drive's inertia, Coulomb and viscous friction and torque lag.
+    Needs the specimen lifted; the vertical axis moves away from the disk."""
+
+    type: Literal["identify_drive"] = Field("identify_drive", description="step type tag")
+    axis: DriveAxis = Field(..., description="the drive to identify: disk or vertical")
+    direction: Literal[1, -1] | None = Field(
+        None, description="sense of the torque step: 1 or -1 (default: 1 for the disk; -1 for "
+        "the vertical axis, away from the disk, the only one allowed there)")
+    torque_nm: float | None = Field(
+        None, gt=0, description="the starting torque step M_m, N m (default: 2 for the disk, "
+        "0.2 for the vertical axis; at most the motor's peak torque, at least twice the "
+        "model's Coulomb torque)")
+    speed_low_rad_s: float | None = Field(
+        None, gt=0, description="lower end w_l of the fitted speed range, motor rad/s "
+        "(default: 5 for the disk, 10 for the vertical axis)")
+    speed_high_rad_s: float | None = Field(
+        None, gt=0, description="upper end w_u of the fitted speed range, motor rad/s "
+        "(default: 30 for the disk, 100 for the vertical axis; above speed_low_rad_s, at "
+        "most the motor's rated speed)")
+    repeats: int = Field(1, ge=1, le=10, description="start-stop cycles, their estimates "
+                         "averaged (1 to 10)")
+    travel_mm: float = Field(
+        20.0, gt=0, le=1000, validate_default=True, description="vertical axis: carrier "
+        "travel free above where the step starts, mm (chosen default 20 mm; the experiment "
+        "is refused when the rig model says it needs more, and stopped before it leaves it)")
+    return_speed_rpm: float = Field(
+        1000.0, ge=1, description="vertical axis: motor speed of the carrier's return to "
+        "where it started, rpm (chosen: 16.7 mm/s; at most the motor's rated speed)")
+    timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_DURATION_S, description="fail the run "
+                             "when the experiment has not ended within this time, s")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _axis_defaults(cls, data: Any) -> Any:
+        # a tag of the wrong type (a list, an object) is left to the field's own error
+        if isinstance(data, dict) and isinstance(data.get("axis"), str) \
+                and data["axis"] in DRIVE_DEFAULTS:
+            data = dict(data)
+            for name, value in DRIVE_DEFAULTS[data["axis"]].items():
+                if data.get(name) is None:
+                    data[name] = value
+        return data
+
+    @field_validator("direction")
+    @classmethod
+    def _direction_away(cls, value: int | None, info: ValidationInfo) -> int | None:
+        if info.data.get("axis") == "vertical" and value != -1:
+            raise PydanticCustomError(
+                "direction", "the vertical axis must move away from the disk: direction -1 "
+                "(the motor angle grows towards the disk)")
+        return value
+
+    @field_validator("torque_nm")
+    @classmethod
+    def _torque_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
+        axis = info.data.get("axis")
+        if value is None or axis is None:
+            return value
+        peak, _, _, mc, _ = _drive_facts(_model(info), axis)
+        if value > peak:
+            raise _rig_limit(f"{_fmt(value)} N m exceeds the {axis} motor's peak torque "
+                             f"{_fmt(peak)} N m", limit=peak)
+        if value < 2 * mc:
+            raise _rig_limit(f"{_fmt(value)} N m is less than twice the rig model's {axis} "
+                             f"Coulomb torque {_fmt(mc)} N m: the drive would hardly start",
+                             limit=2 * mc)
+        return value
+
+    @field_validator("speed_high_rad_s")
+    @classmethod
+    def _range_in_limits(cls, value: float | None, info: ValidationInfo) -> float | None:
+        axis, low = info.data.get("axis"), info.data.get("speed_low_rad_s")
+        if value is None or axis is None:
+            return value
+        if low is not None and not value > 1.5 * low:
+            raise PydanticCustomError(
+                "speed_range", f"{_fmt(value)} rad/s must be more than 1.5 times "
+                f"speed_low_rad_s {_fmt(low)} rad/s (the fits need a range)",
+                {"limit": 1.5 * low})
+        _, rated, *_ = _drive_facts(_model(info), axis)
+        if value * (1.0 + SPEED_OVERRUN) > rated:
+            raise _rig_limit(f"{_fmt(value)} rad/s (and the start's {SPEED_OVERRUN:.0%} past "
+                             f"it) exceeds the {axis} motor's rated speed {rated:.4g} rad/s",
+                             limit=rated / (1.0 + SPEED_OVERRUN))
+        return value
+
+    @field_validator("return_speed_rpm")
+    @classmethod
+    def _return_speed(cls, value: float, info: ValidationInfo) -> float:
+        limit = _rig(info).vertical.rated_speed_rpm
+        if value > limit:
+            raise _rig_limit(f"{_fmt(value)} rpm exceeds the vertical motor's rated speed "
+                             f"{_fmt(limit)} rpm", limit=limit)
+        return value
+
+    @field_validator("travel_mm")
+    @classmethod
+    def _fits_travel(cls, value: float, info: ValidationInfo) -> float:
+        d = info.data
+        names = ("axis", "torque_nm", "speed_low_rad_s", "speed_high_rad_s", "repeats")
+        if d.get("axis") != "vertical" or any(d.get(n) is None for n in names):
+            return value
+        model = _model(info)
+        _, travel_rad = _drive_plan(model, *(d[n] for n in names), 1.0)
+        need_mm = travel_rad / model.vertical.spindle_ratio_rad_per_mm + TRAVEL_MARGIN_MM
+        if need_mm > value:
+            raise PydanticCustomError(
+                "travel", f"the experiment needs about {need_mm:.3g} mm of carrier travel by "
+                f"the rig model, more than travel_mm = {_fmt(value)} mm: lower "
+                "speed_high_rad_s, raise torque_nm, or give the travel the carrier has",
+                {"limit": need_mm})
+        return value
+
+
+class LoadingCurveStep(_StepModel):
+    """Loading curve (paper Fig. 4): from contact, press slowly in speed control (force
+    feedback off) up to max_force_n and release back to the force held before; the vertical
+    stiffness c is the slope of force against carrier travel (the motor encoder's: with the
+    suspension fitted, the spindle and the leaf springs in series) over the upper part of
+    the curve. Needs the specimen in contact; ends in force control at the force it found."""
+
+    type: Literal["loading_curve"] = Field("loading_curve", description="step type tag")
+    max_force_n: float = Field(
+        200.0, ge=MIN_FORCE_N, description="the curve's top force, N (default 200, the "
+        "paper's test force; at most the load-cell normal range)")
+    speed_mm_s: float | None = Field(
+        None, gt=0, le=10, description="carrier speed while pressing and releasing, mm/s "
+        "(default: the speed that would press from zero to max_force_n in 1 s at the rig "
+        "model's stiffness: about 0.02 mm/s on the stiff axis, 2 mm/s with the suspension)")
+    fit_from_fraction: float = Field(
+        0.5, ge=0.1, le=0.9, description="the stiffness is fitted over forces from this "
+        "fraction of max_force_n up to 0.95 of it (0.1 to 0.9; the force held before the "
+        "step must not be above it)")
+    timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_DURATION_S, description="fail the run "
+                             "when the curve has not ended within this time, s")
+
+    @field_validator("max_force_n")
+    @classmethod
+    def _force_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_force(value, info)
+
+
+class TareStep(_StepModel):
+    """Tare the load cell: with the specimen lifted, average both channels for duration_s;
+    the run then removes these zero offsets from every reading."""
+
+    type: Literal["tare"] = Field("tare", description="step type tag")
+    duration_s: float = Field(
+        0.5, gt=0, le=60, description="averaging time, s (default 0.5: 250 samples, the "
+        "mean's noise about 0.02 N at the load cell's 0.3 N; at most 60)")
+
+
+def _model(info: ValidationInfo) -> RigModel:
+    """The rig model of the validation context, or the rig's nominal model."""
+    return _context(info).get("model") or RigModel.build(_rig(info))
+
+
 _STEP_MODELS: tuple[type[_StepModel], ...] = (
     TouchdownStep,
     RecordProfileStep,
@@ -369,6 +603,9 @@ _STEP_MODELS: tuple[type[_StepModel], ...] = (
     HarmonicSpeedStep,
     HoldStep,
     LiftOffStep,
+    TareStep,
+    IdentifyDriveStep,
+    LoadingCurveStep,
 )
 
 STEP_TYPES: tuple[str, ...] = tuple(
@@ -382,14 +619,18 @@ Step = Annotated[
     | DiskSpeedStep
     | HarmonicSpeedStep
     | HoldStep
-    | LiftOffStep,
+    | LiftOffStep
+    | TareStep
+    | IdentifyDriveStep
+    | LoadingCurveStep,
     Field(discriminator="type"),
 ]
 """One recipe step, told apart by its `type` field."""
 
 _MODEL_BY_TAG: dict[str, type[_StepModel]] = dict(zip(STEP_TYPES, _STEP_MODELS, strict=True))
 
-_NEEDS_CONTACT = frozenset({"force", "record_profile"})
+_NEEDS_CONTACT = frozenset({"force", "record_profile", "loading_curve"})
+_NEEDS_LIFTED = frozenset({"tare", "identify_drive"})
 
 
 # --------------------------------------------------------------------------- recipe
@@ -442,6 +683,7 @@ class Recipe(StrictModel):
         profile = False  # asked only when the feedforward needs it (it may query a store)
         available = _context(info).get("profile_available", False)
         feedforward_checked = False
+        force_ref = 0.0  # the force reference held at this point of the sequence
 
         def lifted_note() -> str:
             if lifted_at is None:
@@ -468,6 +710,20 @@ class Recipe(StrictModel):
                 refuse(("steps", i, "stribeck"), "sequence",
                        f"a Stribeck measurement needs the specimen in contact, but "
                        f"{lifted_note()}; add a touchdown step before it")
+            elif kind in _NEEDS_LIFTED and in_contact:
+                refuse(("steps", i), "sequence",
+                       f"a {kind} step needs the specimen lifted, but it is in contact since "
+                       f"steps.{touchdown_at}; add a lift_off step before it")
+            if kind == "loading_curve" and in_contact:
+                top = step.fit_from_fraction * step.max_force_n
+                if force_ref > top:
+                    refuse(("steps", i, "max_force_n"), "sequence",
+                           f"the loading curve starts from the {_fmt(force_ref)} N held "
+                           f"before it, above the fit's lower end fit_from_fraction x "
+                           f"max_force_n = {_fmt(top)} N: raise max_force_n to at least "
+                           f"{_fmt(force_ref / step.fit_from_fraction)} N or lower the force")
+            if kind in ("touchdown", "force"):
+                force_ref = step.force_n
 
             if kind == "record_profile":
                 profile = True
@@ -714,9 +970,13 @@ def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
     touchdown: the gap (initial_gap_mm, or lift_height_mm after a lift_off) at the lowering
     speed, plus 0.5 s to settle; record_profile: its revolutions plus 1 s; force,
     disk_speed, hold: duration_s; harmonic_speed: periods / frequency_hz; lift_off:
-    lift_height_mm at 330 rpm (or the vertical motor's rated speed, if lower) plus 0.2 s.
+    lift_height_mm at 330 rpm (or the vertical motor's rated speed, if lower) plus 0.2 s;
+    tare: duration_s; identify_drive: the experiment as the rig's nominal model predicts it
+    (`drive_experiment_plan`); loading_curve: pressing to max_force_n and back at the
+    nominal stiffness plus 0.3 s.
     """
     vertical = rig.vertical
+    model = RigModel.build(rig)  # the nominal model: the estimate must not know the plant
     lift_rpm = min(LIFT_OFF_SPEED_RPM, vertical.rated_speed_rpm)
     total = 0.0
     lifted_before = False
@@ -734,4 +994,13 @@ def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
             total += vertical.lift_height_mm / _carrier_speed_mm_s(lift_rpm, rig)
             total += LIFT_OFF_EXTRA_S
             lifted_before = True
+        elif isinstance(step, TareStep):
+            total += step.duration_s
+        elif isinstance(step, IdentifyDriveStep):
+            total += drive_experiment_plan(step, model)[0]
+        elif isinstance(step, LoadingCurveStep):
+            c = model.effective_stiffness_n_per_m
+            speed_m_s = (step.speed_mm_s * M_PER_MM if step.speed_mm_s is not None
+                         else step.max_force_n / c / LOADING_PRESS_S)
+            total += 2.0 * step.max_force_n / c / speed_m_s + LOADING_EXTRA_S
     return total

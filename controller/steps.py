@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections.abc import Callable
 
 from controller import recipe as r
 from controller.config import ControllerConfig
@@ -55,14 +56,24 @@ class StepContext:
         self.contact_angle_rad: float | None = None
         self.spindle_ratio_rad_per_m = rig.spindle_ratio_rad_per_m
         self.stribeck: list[StribeckCurve] = []
+        # the load cell's zero offsets the engine removes, and how a tare changes them
+        self.load_cell_offsets_n = (rig.load_cell.normal_offset_n,
+                                    rig.load_cell.tangential_offset_n)
+        self.on_tare: Callable[[float, float], None] | None = None
         if ctrl.feedforward and profile is not None:
             self.attach_feedforward(profile)
+
+    def set_load_cell_offsets(self, normal_n: float, tangential_n: float) -> None:
+        """A tare's result: the engine removes these offsets from the next reading on."""
+        self.load_cell_offsets_n = (normal_n, tangential_n)
+        if self.on_tare is not None:
+            self.on_tare(normal_n, tangential_n)
 
     def attach_feedforward(self, profile: DiskProfile) -> None:
         self.vertical.feedforward = DiskFeedforward(profile, self.tuning.t_e_omega_s)
 
     def set_disk_rpm(self, rpm: float) -> None:
-        self.disk.speed_ref_rad_s = rpm * RPM
+        self.disk.set_speed_ref(rpm * RPM)
 
     @property
     def disk_ref_rpm(self) -> float:
@@ -80,7 +91,8 @@ class Step:
 
     def __init__(self) -> None:
         self.elapsed_s = 0.0
-        self.figures: dict[str, float | int | bool | None] = {}
+        self.figures: dict[str, float | int | bool | str | None] = {}
+        self.plot: dict[str, list[float]] = {}  # plot series (JSON-ready), for the record
 
     def start(self, ctx: StepContext) -> None:
         """Called once, in the period the step begins."""
@@ -536,6 +548,8 @@ class SafeStop(Lift):
 
 
 def build_step(spec: r.Step) -> Step:
+    from controller.identification_steps import IDENTIFICATION_STEPS  # they build on these
+
     table = {
         "touchdown": Touchdown,
         "record_profile": RecordProfile,
@@ -544,5 +558,6 @@ def build_step(spec: r.Step) -> Step:
         "harmonic_speed": HarmonicSpeed,
         "hold": Hold,
         "lift_off": Lift,
+        **IDENTIFICATION_STEPS,
     }
     return table[spec.type](spec)

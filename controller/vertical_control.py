@@ -2,7 +2,9 @@
 with the relay Coulomb-friction compensator (13) and the disk-unevenness feedforward (1).
 
 Two modes, as the touchdown strategy needs (Fig. 8): `speed` follows a vertical speed
-reference with the force feedback disconnected; `force` closes the force loop.
+reference with the force feedback disconnected; `force` closes the force loop. A third,
+`torque`, bypasses both loops and commands the motor torque directly: the drive
+identification's torque steps (eqs. 17-18) need the drive alone, without a controller.
 """
 
 from __future__ import annotations
@@ -33,19 +35,39 @@ class VerticalController:
         self.mode = "speed"
         self.speed_ref_rad_s = 0.0
         self.force_ref_n = 0.0
+        self.torque_ref_nm = 0.0
         self.friction_torque_nm = 0.0
         self.applied_speed_ref_rad_s = 0.0
 
+    def _leave_torque_mode(self) -> None:
+        """Hand the torque back to the speed PI without a jump (its integral takes the
+        torque last commanded; the compensator starts from zero)."""
+        if self.mode == "torque":
+            self.pi.preset(self.torque_ref_nm)
+            self.friction_torque_nm = 0.0
+
     def set_speed_mode(self, speed_ref_rad_s: float) -> None:
+        self._leave_torque_mode()
         self.mode = "speed"
         self.speed_ref_rad_s = speed_ref_rad_s
 
     def set_force_mode(self, force_ref_n: float) -> None:
+        self._leave_torque_mode()
         self.mode = "force"
         self.force_ref_n = force_ref_n
 
+    def set_torque_mode(self, torque_nm: float) -> None:
+        """Command the motor torque directly (clipped to the peak torque): no speed or
+        force loop, no compensator; the applied speed reference reads NaN meanwhile."""
+        self.mode = "torque"
+        lim = self.pi.limit
+        self.torque_ref_nm = lim if torque_nm > lim else (-lim if torque_nm < -lim else torque_nm)
+
     def update(self, m: Measurement) -> float:
         """Torque reference for this period."""
+        if self.mode == "torque":
+            self.applied_speed_ref_rad_s = math.nan
+            return self.torque_ref_nm
         y = self.friction_torque_nm * self._a_f
         if self.mode == "force":
             error = self.force_ref_n - m.normal_force_n

@@ -20,6 +20,13 @@ from server.control.pace import PACE_NAMES, parse_pace
 
 EXIT_FAILED = 1
 EXIT_INVALID = 2
+MODEL_HELP = ("tune from this model.json (`tribo identify`) instead of the rig's nominal "
+              "model; the plant stays what --rig says (exit 2 when the model was measured "
+              "with the suspension otherwise fitted)")
+IO_HELP = ("rig I/O: sim (default: the simulated rig in process) or udp://HOST:PORT, the rig "
+           "behind a UDP bridge (docs/udp-protocol.md), e.g. `tribo plant`; add "
+           "?max_missed=N to fail a run after N missing replies in a row (default 25 "
+           "periods, 50 ms at 2 ms).")
 
 
 class InputError(Exception):
@@ -57,11 +64,25 @@ def _rig(path: str | None) -> RigConfig:
         raise _refused(path, exc) from None
 
 
-def _recipe(path: str, rig: RigConfig) -> Recipe:
+def _recipe(path: str, rig: RigConfig, model=None) -> Recipe:
     try:
-        return validate_recipe(_read(path, "recipe"), rig)
+        return validate_recipe(_read(path, "recipe"), rig, model=model)
     except RecipeError as exc:
         raise _refused(path, exc) from None
+
+
+def _model(path: str | None, rig: RigConfig):
+    """`--model MODEL.json`: the rig model of `rig`'s facts with the measured parameters of
+    a `tribo identify` model.json (None without --model: the rig's nominal model)."""
+    if path is None:
+        return None
+    from controller.model import RigModel
+    from server.commissioning import ModelFileError, read_model
+
+    try:
+        return RigModel.build(rig, read_model(path, _read(path, "model file"), rig))
+    except ModelFileError as exc:
+        raise InputError(exc.lines) from None
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -71,8 +92,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from controller.tuning import TuningInfeasibleError, stable_tuning
 
     rig = _rig(args.rig)
+    model = _model(args.model, rig)
+    if model is None:
+        model = RigModel.build(rig)
     try:
-        tuning = stable_tuning(RigModel.build(rig), ControllerConfig(tuning=args.tuning))
+        tuning = stable_tuning(model, ControllerConfig(tuning=args.tuning))
     except TuningInfeasibleError as exc:
         print(f"tribo: no {args.tuning} tuning for this rig: {exc}".replace("\n", " "),
               file=sys.stderr)
@@ -85,20 +109,100 @@ def cmd_run(args: argparse.Namespace) -> int:
     from server.headless import write_run  # the engine is only loaded when a run is asked
 
     rig = _rig(args.rig)
-    recipe = _recipe(args.recipe, rig)  # everything is checked before --out is touched
+    model = _model(args.model, rig)
+    recipe = _recipe(args.recipe, rig, model)  # everything is checked before --out is touched
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError([f"{out}: --out must be a folder, and this is a file"])
+    io = _bridge(args.io, rig, args.seed, args.pace)
+    pace = parse_pace(args.pace or ("realtime" if io is not None else "fast"))
     try:
-        summary = write_run(recipe, rig, args.seed, out)
+        summary = write_run(recipe, rig, args.seed, out, model=model, io=io, pace=pace)
     except OSError as exc:
         raise InputError([f"{out}: cannot write the run there: {exc.strerror}"]) from None
+    finally:
+        if io is not None:
+            io.close()
+    if io is not None:
+        link = summary["io"]
+        print(f"bridge {link['address']}: {link['replies']} replies, "
+              f"{link['missed_replies']} missed, {link['late_replies']} late")
     status = summary["status"]
     reason = f" ({summary['reason']})" if summary.get("reason") else ""
     print(f"run {status}{reason}: {summary['duration_s']:.3f} s simulated, "
           f"{summary['samples']} samples -> {args.out}")
+    tuned = f"{args.model} ({summary['model_source']})" if args.model else "nominal model"
+    print(f"tuned from {tuned}: " + ", ".join(f"{k} {v:.6g}"
+                                             for k, v in summary["tuning"].items()))
     gc.freeze()  # the process ends here: its last collection need not walk numba and scipy
     return 0 if status == "completed" else EXIT_FAILED
+
+
+def _io(text: str) -> str:
+    """`--io`: "sim" or a bridge's udp:// URL, checked here (exit 2 naming the form)."""
+    from server.bridge.rig_io import parse_io
+
+    try:
+        parse_io(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _bridge(io: str, rig: RigConfig, seed: int | None, pace: str | float | None):
+    """The rig behind the bridge of `--io` (None for "sim"), connected, its simulated rig
+    restarted with `seed` (None: as it is) when it can be; refused (exit 2) when it does
+    not answer, does not match the rig file, or is a real rig asked to run off real time."""
+    from server.bridge import BridgeError, connect, parse_io
+
+    address = parse_io(io)
+    if address is None:
+        return None
+    try:
+        bridge = connect(address, rig, seed)
+    except BridgeError as exc:
+        raise InputError([f"--io {io}: {exc}"]) from None
+    if not bridge.can_reset and pace is not None and parse_pace(pace) != 1.0:
+        bridge.close()
+        raise InputError([f"--pace {pace}: the bridge at {address.url} is a real rig (it "
+                          "cannot reset): it runs at real time only"])
+    return bridge
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from server.commissioning import identify
+
+    rig = _rig(args.rig)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError([f"{out}: --out must be a folder, and this is a file"])
+    io = _bridge(args.io, rig, args.seed, args.pace)
+    pace = parse_pace(args.pace or ("realtime" if io is not None else "fast"))
+    try:
+        result = identify(rig, args.seed, out, io=io, pace=pace)
+    except OSError as exc:
+        raise InputError([f"{out}: cannot write the identification there: {exc.strerror}"]
+                         ) from None
+    finally:
+        if io is not None:
+            io.close()
+    summary = result.summary
+    reason = f" ({summary['reason']})" if summary.get("reason") else ""
+    print(f"commissioning {summary['status']}{reason}: {summary['duration_s']:.3f} s "
+          f"simulated -> {args.out}")
+    m = result.measured
+    if m is None:
+        print("tribo: nothing identified: no model.json written", file=sys.stderr)
+        return EXIT_FAILED
+    v, d, lc = m.vertical, m.disk, m.load_cell
+    print(f"vertical: J {v.inertia_kgm2:.4g} kg m^2, T_m {v.torque_lag_s * 1e3:.3f} ms, "
+          f"M_c {v.coulomb_torque_nm:.4g} N m, c {v.effective_stiffness_n_per_m:.4g} N/m "
+          f"(suspension {'fitted' if m.suspension.fitted else 'not fitted'})")
+    print(f"disk: J {d.inertia_kgm2:.4g} kg m^2, T_m {d.torque_lag_s * 1e3:.3f} ms, "
+          f"M_c {d.coulomb_torque_nm:.4g} N m; load cell offsets {lc.normal_offset_n:+.3f} N "
+          f"normal, {lc.tangential_offset_n:+.3f} N tangential -> {out / 'model.json'}")
+    gc.freeze()  # the process ends here (as cmd_run)
+    return 0 if summary["status"] == "completed" else EXIT_FAILED
 
 
 def _pace(text: str) -> str | float:
@@ -127,6 +231,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from server.storage import Store
 
     rig = _rig(args.rig)
+    probe = _bridge(args.io, rig, None, args.pace)  # the control process connects again
+    if probe is not None:
+        probe.close()
     url = args.db
     if url is None:
         data = Path(args.data_dir)
@@ -140,12 +247,79 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except (ArgumentError, NoSuchModuleError, ValueError) as exc:
         raise InputError([f"--db {url}: not a database URL this console can use ({exc})"]
                          ) from None
-    app = create_app(store, rig, args.pace)
-    print(f"tribo console on http://{args.host}:{args.port}/ (API docs at /docs), database {url}")
+    app = create_app(store, rig, args.pace, io=args.io)
+    print(f"tribo console on http://{args.host}:{args.port}/ (API docs at /docs), database {url}"
+          + (f", rig I/O {args.io}" if args.io != "sim" else ""))
     # frames are encoded once for every live client: no per-client compression
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
                 ws_per_message_deflate=False)
     return 0
+
+
+def _listen(text: str) -> tuple[str, int]:
+    """HOST:PORT ([HOST]:PORT for IPv6) of `tribo plant --listen`; port 0 takes a free one."""
+    host, sep, port = text.rpartition(":")
+    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"--listen is HOST:PORT (port 0 to 65535), got {text!r}")
+    return host, int(port)
+
+
+def cmd_plant(args: argparse.Namespace) -> int:
+    from server.bridge.plant import PlantBridge, bind, run
+
+    rig = _rig(args.rig)
+    host, port = args.listen
+    try:
+        sock = bind(host, port)
+    except OSError as exc:
+        raise InputError([f"--listen {host}:{port}: cannot listen there: "
+                          f"{exc.strerror or exc}"]) from None
+    return run(sock, PlantBridge(rig, args.seed), args.rig or "reference rig")
+
+
+def _add_plant_parser(sub: argparse._SubParsersAction) -> None:
+    pl = sub.add_parser("plant", help="run the simulated rig behind the UDP bridge protocol",
+                        description="Serve the simulated rig over UDP (docs/udp-protocol.md): "
+                        "one request, one reply per period; the plant steps once per request "
+                        "and never paces itself (the console's loop is the clock). Drive it "
+                        "with --io udp://HOST:PORT. Runs until SIGTERM or Ctrl-C; exit 2 for "
+                        "an invalid rig file or an address it cannot listen on.")
+    pl.add_argument("--listen", type=_listen, default=("127.0.0.1", 9000), metavar="HOST:PORT",
+                    help="address to listen on (default 127.0.0.1:9000; port 0: a free one)")
+    pl.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
+    pl.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0; "
+                    "a console may restart the rig with its own)")
+    pl.set_defaults(func=cmd_plant)
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from server.robustness_report import run_robustness, write
+
+    lines, ok, text = run_robustness(_rig(args.rig), args.tuning, args.check, args.out)
+    if text is not None:
+        try:
+            write(args.out, text)
+        except OSError as exc:
+            raise InputError([f"{args.out}: cannot write the analysis: {exc.strerror}"]) from None
+    print("\n".join(lines))
+    return 0 if ok else EXIT_FAILED
+
+
+def _add_robustness_parser(sub: argparse._SubParsersAction) -> None:
+    rb = sub.add_parser("robustness", help="the force loop's root loci and limits (Figs. 6-7)",
+                        description="Print the stability limits of the full-order force loop "
+                        "(16), the DO/SO crossover, Fig. 7's stable range and the warnings for "
+                        "the rig file's nominal model (docs/robustness.md). --check adds a force "
+                        "step simulated with the plant's stiffness x 0.5 and x 2 of the model's. "
+                        "Exit 1 when the tuning is refused or the check disagrees with the "
+                        "loci, 2 for an invalid rig file or an unwritable --out.")
+    rb.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
+    rb.add_argument("--tuning", choices=["damping_optimum", "symmetrical_optimum"],
+                    default="damping_optimum", help="vertical speed controller tuning")
+    rb.add_argument("--check", action="store_true", help="run the time-domain check too")
+    rb.add_argument("--out", metavar="FILE", help="also write the whole analysis as JSON")
+    rb.set_defaults(func=cmd_robustness)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -158,25 +332,55 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("tune", help="print the controller tuning as JSON (SI units)",
                        description="Compute the paper's tuning (eqs. 4-16) for a rig and print "
                        "omega0_rad_s, t_sigma_s, t_e_omega_s, k_rv, t_rv_s, k_e_omega, k_rf, "
-                       "t_ef_s, k_rd, t_rd_s. Exit 1 with a reason when this tuning method "
-                       "gives no stable loop, 2 for an invalid rig file (a rig the default "
-                       "tuning cannot run is invalid).")
+                       "t_ef_s, k_rd, t_rd_s, from the rig's nominal model or, with --model, "
+                       "from an identified one. Exit 1 with a reason when this tuning method "
+                       "gives no stable loop, 2 for an invalid rig or model file (a rig the "
+                       "default tuning cannot run is invalid).")
     t.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
     t.add_argument("--tuning", choices=["damping_optimum", "symmetrical_optimum"],
                    default="damping_optimum", help="vertical speed controller tuning")
+    t.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
     t.set_defaults(func=cmd_tune)
 
     r = sub.add_parser("run", help="run a recipe headless, as fast as the CPU allows",
-                       description="Run RECIPE.json on the simulated rig and write trace.csv "
-                       "(every sample), summary.json, and profile.csv / stribeck.csv when "
-                       "recorded, into --out DIR. Exit 0 when the run completed, 1 when it "
-                       "failed or was aborted, 2 for an invalid recipe or rig file (one line "
-                       "per error, nothing written).")
+                       description="Run RECIPE.json on the simulated rig (or, with --io "
+                       "udp://HOST:PORT, on the rig behind a bridge such as `tribo plant`) and "
+                       "write trace.csv (every sample), summary.json, and profile.csv / "
+                       "stribeck.csv when recorded, into --out DIR. Exit 0 when the run "
+                       "completed, 1 when it failed or was aborted (a lost bridge fails it), "
+                       "2 for an invalid recipe, rig file, model file or --io, or a bridge "
+                       "that does not answer (one line per error, nothing written).")
     r.add_argument("recipe", metavar="RECIPE.json")
     r.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
     r.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0)")
     r.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    r.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
+    r.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT", help=IO_HELP
+                   + " A simulated bridge's rig is restarted with --seed.")
+    r.add_argument("--pace", type=_pace, default=None, metavar="realtime|fast|FACTOR",
+                   help="loop pace (default: fast, as fast as the CPU allows, on the "
+                   "simulated rig; realtime over a bridge; a real rig runs at real time only)")
     r.set_defaults(func=cmd_run)
+
+    i = sub.add_parser("identify", help="commission a rig: write its model.json",
+                       description="Run the commissioning recipe (examples/commissioning.json: "
+                       "tare, disk and vertical drive identification, touchdown, loading "
+                       "curve, lift-off) on the simulated rig, or the rig behind --io, and "
+                       "write into --out DIR: "
+                       "model.json (the measured parameters, the rig file's names; for "
+                       "--model), one CSV per experiment (its trace rows), plots.json (each "
+                       "experiment's curves and fits), trace.csv and summary.json. Exit 0 when "
+                       "it completed, 1 when it failed (no model.json), 2 for an invalid rig "
+                       "file.")
+    i.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
+    i.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0)")
+    i.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    i.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT", help=IO_HELP
+                   + " A simulated bridge's rig is restarted with --seed.")
+    i.add_argument("--pace", type=_pace, default=None, metavar="realtime|fast|FACTOR",
+                   help="loop pace (default: fast on the simulated rig; realtime over a "
+                   "bridge; a real rig runs at real time only)")
+    i.set_defaults(func=cmd_identify)
 
     s = sub.add_parser("serve", help="start the console server on the simulated rig",
                        description="Start the console: the control loop in its own process, "
@@ -192,7 +396,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--pace", type=_pace, default="realtime", metavar="realtime|fast|FACTOR",
                    help="loop pace: real time, as fast as the CPU allows (the live view is "
                    "then decimated), or N times real time (0 < N <= 1000)")
+    s.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT",
+                   help=IO_HELP + " Each run restarts a simulated bridge's rig with the run's "
+                   "seed; a bridge that is down refuses runs until it answers again.")
     s.set_defaults(func=cmd_serve)
+    _add_plant_parser(sub)
+    _add_robustness_parser(sub)
     return p
 
 

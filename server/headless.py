@@ -1,4 +1,5 @@
-"""Run a recipe on the simulated rig as fast as the CPU allows, streaming to files.
+"""Run a recipe on the simulated rig as fast as the CPU allows (or on the rig behind a
+bridge, paced), streaming to files.
 
 Writes DIR/trace.csv (every period), DIR/summary.json, DIR/profile.csv when a profile was
 recorded, DIR/stribeck.csv when a Stribeck curve was. The engine's rows are only kept
@@ -24,9 +25,11 @@ from controller.engine import Engine
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import Recipe
+from controller.rig_io import RigIO
 from controller.sim import SimulatedRigIO
 from controller.trace import TRACE_COLUMNS
 from server.api.csv_writer import HEADER, format_rows, stribeck_lines
+from server.control.pace import Pacer
 from server.json_ready import json_ready
 
 BLOCK_ROWS = 5000  # rows formatted and written at a time (10 s at 2 ms)
@@ -36,12 +39,21 @@ _ROW = struct.Struct(f"<{len(TRACE_COLUMNS)}d")
 
 def run_to_completion(engine: Engine, recipe: Recipe,
                       on_row: Callable[[tuple], None] | None = None,
-                      on_block: Callable[[], None] | None = None) -> None:
+                      on_block: Callable[[], None] | None = None,
+                      pacer: Pacer | None = None) -> None:
     """Drive the engine through one run; `on_row(row)` sees every trace row, `on_block()`
-    is called after every BLOCK_ROWS rows and once at the end."""
+    is called after every BLOCK_ROWS rows and once at the end; `pacer` (None: as fast as
+    the CPU allows) holds each period to its deadline, for a rig that moves in real time."""
     engine.start(recipe)
     limit = int(MAX_RUN_S / engine.period_s)
     step = engine.step
+    if pacer is not None:
+        unpaced, wait = step, pacer.wait
+
+        def step() -> tuple:
+            wait()
+            return unpaced()
+
     idle = EngineState.IDLE
     while engine.state is not idle:
         # the guard is checked after the period that crosses it, and then after every
@@ -95,22 +107,28 @@ def _collector_paused() -> Iterator[None]:
 
 
 def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
-              model: RigModel | None = None) -> dict:
-    """Run headless on the simulated rig of `rig`, tuned from `model` (None: the rig's
-    nominal model), and write the run's files; returns the summary."""
+              model: RigModel | None = None, io: RigIO | None = None,
+              pace: float | None = None) -> dict:
+    """Run headless on the simulated rig of `rig` (or on `io`, e.g. a bridge's: its
+    link counters go into the summary as `io`), tuned from `model` (None: the rig's
+    nominal model), paced at `pace` times real time (None: unpaced), and write the run's
+    files; returns the summary."""
     with _collector_paused():
-        engine = Engine(SimulatedRigIO(rig, seed), model or RigModel.build(rig))  # before
-        # the folder: nothing is
-        # written if it fails
+        # the engine before the folder: nothing is written if it fails
+        engine = Engine(io or SimulatedRigIO(rig, seed), model or RigModel.build(rig))
         out_dir.mkdir(parents=True, exist_ok=True)
         trace = _TraceFile(out_dir / "trace.csv")
         try:
-            run_to_completion(engine, recipe, trace.add, trace.flush)
+            run_to_completion(engine, recipe, trace.add, trace.flush,
+                              None if pace is None else Pacer(engine.period_s, pace))
         finally:
             trace.close()
     summary = engine.summary()
     summary["recipe"] = recipe.name
     summary["seed"] = seed
+    link_stats = getattr(engine.io, "link_stats", None)
+    if link_stats is not None:
+        summary["io"] = link_stats()
     profile = engine.ctx.profile
     if profile is not None:
         with open(out_dir / "profile.csv", "w") as f:

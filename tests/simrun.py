@@ -24,16 +24,21 @@ class RunOutcome:
 
 
 @lru_cache(maxsize=64)
-def _run_cached(recipe_json: str, rig_json: str, seed: int) -> RunOutcome:
+def _run_cached(recipe_json: str, rig_json: str, seed: int, nominal: bool) -> RunOutcome:
     rig = load_rig(json.loads(rig_json))
-    recipe = validate_recipe(json.loads(recipe_json), rig)
-    engine = Engine(SimulatedRigIO(rig, seed), RigModel.of_rig_file(rig))
+    model = RigModel.build(rig) if nominal else RigModel.of_rig_file(rig)
+    recipe = validate_recipe(json.loads(recipe_json), rig, model=model)
+    engine = Engine(SimulatedRigIO(rig, seed), model)
     rows: list[tuple] = []
     run_to_completion(engine, recipe, rows.append)
     return RunOutcome(engine.summary(), tuple(rows))
 
 
-def run_recipe(recipe: dict, rig: dict | None = None, seed: int = 0) -> RunOutcome:
-    """Run on the reference rig with `rig` overrides; identical runs are computed once."""
+def run_recipe(recipe: dict, rig: dict | None = None, seed: int = 0,
+               nominal: bool = False) -> RunOutcome:
+    """Run on the reference rig with `rig` overrides, tuned from the plant's exact
+    parameters (as a perfect commissioning would find them: the findings are the paper's,
+    judged on a commissioned rig) or, `nominal`, from the nominal model an uncommissioned
+    console uses; identical runs are computed once."""
     return _run_cached(json.dumps(recipe, sort_keys=True), json.dumps(rig or {}, sort_keys=True),
-                       seed)
+                       seed, nominal)

@@ -129,6 +129,13 @@ class SensorSuite:
         return advance_and_measure(plant.buffer, self.buffer, vertical_torque_ref_nm,
                                    disk_torque_ref_nm, self._draws())
 
+    @property
+    def counts(self) -> tuple[int, int, int]:
+        """The encoders' counts of the last reading (vertical motor, disk motor, disk): what
+        a bridge to hardware sends over the network instead of angles."""
+        c = self.buffer[_COUNTS:_NOISE]
+        return int(c[0]), int(c[1]), int(c[2])
+
     def publish(self, readings: tuple[float, ...]) -> Measurement:
         """Make readings (`advance_and_sample`) the current `reading`, in place."""
         m = self.reading

@@ -14,7 +14,16 @@ from server.api.dashboard import mount_web
 from server.api.errors import install_handlers
 from server.api.models import ErrorMessage, RunCreate, ValidationErrors
 from server.api.openapi import install
-from server.api.routes import estop, recipes, results, rig_config, rig_models, runs, state
+from server.api.routes import (
+    estop,
+    recipes,
+    results,
+    rig_config,
+    rig_models,
+    robustness,
+    runs,
+    state,
+)
 from server.console.supervisor import Console
 from server.live.stream import LiveStream
 from server.live.stream import router as live_router
@@ -28,8 +37,10 @@ DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (s
                "field and its limit, 404 an unknown id, 409 a conflicting state.")
 
 
-def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> FastAPI:
-    console = Console(store, rig, pace)
+def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
+               io: str = "sim") -> FastAPI:
+    """The console on `rig` at `pace`, its rig I/O `io`: "sim" or a bridge's udp:// URL."""
+    console = Console(store, rig, pace, io)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -50,7 +61,7 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime") -> 
                   description=DESCRIPTION)
     app.state.console = console
     install_handlers(app)
-    for module in (state, rig_config, rig_models, estop, recipes, runs, results):
+    for module in (state, rig_config, rig_models, robustness, estop, recipes, runs, results):
         app.include_router(module.router)
     app.include_router(live_router)
     app.include_router(viser_router(lambda: app.state.rig_view.port,

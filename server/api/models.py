@@ -161,7 +161,8 @@ class ConsoleEventOut(BaseModel):
     id: int
     at: str
     kind: str = Field(description="estop, estop_reset, control_exit, control_restart, "
-                      "model_created, model_activated")
+                      "model_created, model_refused (a commissioning run that measured "
+                      "nothing usable), model_activated")
     message: str
     run_id: int | None
     data: dict[str, Any]
@@ -186,7 +187,9 @@ class RunEventOut(BaseModel):
 
 class Results(BaseModel):
     run_id: int
-    figures: list[dict[str, Any]] | None
+    figures: list[dict[str, Any]] | None = Field(
+        description="per step: index, type, start_s, end_s, figures, error, and for the "
+        "identification steps `plot`: JSON-ready series (curves and their fits)")
     stribeck_points: dict[str, Any] | None
     stribeck_fit: dict[str, Any] | None
     profile: dict[str, Any] | None

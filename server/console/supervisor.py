@@ -37,6 +37,11 @@ from datetime import UTC, datetime
 from typing import Any
 
 from controller.config import RigConfig
+from controller.identification import (
+    COMMISSIONING_STEP_TYPES,
+    IDENTIFICATION_STEP_TYPES,
+    measured_from_steps,
+)
 from controller.lifecycle import EngineState, RunStatus
 from controller.recipe import Recipe, estimate_duration_s, load_rig
 from controller.trace import TRACE_COLUMNS
@@ -121,8 +126,10 @@ class _Request:
 class Console:
     """Owns the control process and the ring; the web layer calls these methods."""
 
-    def __init__(self, store: Store, rig: RigConfig, pace: str | float = "realtime") -> None:
+    def __init__(self, store: Store, rig: RigConfig, pace: str | float = "realtime",
+                 io: str = "sim") -> None:
         self.store = store
+        self.io = io  # the control process's rig I/O: "sim" or a bridge's udp:// URL
         self.rig = rig
         self.active = ActiveModel.of(rig, None)  # the store's choice once started
         self.pace = pace
@@ -576,7 +583,8 @@ class Console:
         samples = summary.get("samples")
         lost = self.recorder.end(run_id, samples)
         figures = [{"index": s["index"], "type": s["type"], "start_s": s["start_s"],
-                    "end_s": s["end_s"], "figures": s["figures"], "error": s.get("error")}
+                    "end_s": s["end_s"], "figures": s["figures"], "error": s.get("error"),
+                    **({"plot": s["plot"]} if s.get("plot") else {})}
                    for s in summary.get("steps", [])]
         points = fit = None
         if msg.stribeck:
@@ -596,10 +604,45 @@ class Console:
                                                 "kind": "samples_lost", "step": None,
                                                 "message": text,
                                                 "data": {"samples_lost": lost}}])
+        if msg.status is RunStatus.COMPLETED:
+            with _logged(f"run {run_id}: its rig-model version"):
+                self._record_model_version(run_id, figures)
         if self.store.get_run(run_id)["status"] == RunStatus.QUEUED:  # its start went unrecorded
             self.store.set_status(run_id, RunStatus.RUNNING)
         self.store.set_status(run_id, msg.status, reason=msg.reason, summary=summary,
                               current_step=None, samples_lost=lost)
+
+    def _record_model_version(self, run_id: int, steps: list[dict[str, Any]]) -> None:
+        """A completed commissioning run (one that identified a drive or measured a loading
+        curve; a tare alone only zeroes that run's load cell) becomes a new rig-model
+        version of its rig, not active until an operator activates it. What it did not
+        measure is kept from the version that tuned it."""
+        if not any(s["type"] in COMMISSIONING_STEP_TYPES for s in steps):
+            return
+        run = self.store.get_run(run_id)
+        rig = load_rig(run["rig_snapshot"])
+        version = (self.store.get_model_version(run["model_version_id"])
+                   if run["model_version_id"] is not None else None)
+        try:
+            base = ActiveModel.of(rig, version).measured
+        except ValueError:  # a version that no longer builds: start from nominal
+            base = ActiveModel.of(rig, None).measured
+        try:
+            measured = measured_from_steps(steps, base)
+        except ValueError as exc:
+            self.store.add_console_event("model_refused", f"run {run_id} measured no usable "
+                                         f"rig model: {exc}", run_id=run_id)
+            return
+        if measured is None:
+            return
+        figures = {f"{s['index']}:{s['type']}": s["figures"] for s in steps
+                   if s["type"] in IDENTIFICATION_STEP_TYPES}
+        created = self.store.create_model_version(rig_key(rig), run_id,
+                                                  measured.model_dump(mode="json"), figures)
+        self.version += 1
+        self.store.add_console_event("model_created", f"run {run_id} identified rig-model "
+                                     f"version {created['id']} (not active until activated)",
+                                     run_id=run_id, data={"version_id": created["id"]})
 
     def _refused(self, msg: Refused) -> None:
         log.warning("control process refused %s: %s", msg.command, msg.message)
@@ -724,7 +767,7 @@ class Console:
         """A control process on the ring, spawned on the CPUs the server had before it left
         CONTROL_CPU (a child inherits the spawning thread's), so it can claim that CPU."""
         control = ControlProcess(self.ring.name, self.rig.model_dump(mode="json"), self.pace,
-                                 latch=self.latch.reason if self.latch else None)
+                                 latch=self.latch.reason if self.latch else None, io=self.io)
         with thread_cpus(self._cpus):
             control.start()
         return control

@@ -28,7 +28,12 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "stribeck-200N.json
 
 @pytest.fixture
 def example() -> dict:
-    return json.loads(EXAMPLE.read_text())
+    """The example less its leading tare: the step indices below count from its touchdown
+    (test_example_validates_from_text checks the whole file)."""
+    data = json.loads(EXAMPLE.read_text())
+    assert data["steps"][0]["type"] == "tare"
+    data["steps"] = data["steps"][1:]
+    return data
 
 
 def refused(data, **kwargs) -> RecipeError:
@@ -49,14 +54,14 @@ def test_example_validates_from_text():
     recipe = validate_recipe(EXAMPLE.read_text())
     assert recipe.name == "stribeck-200N"
     assert [s.type for s in recipe.steps] == [
-        "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
+        "tare", "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
         "lift_off",
     ]
-    harmonic = recipe.steps[4]
+    harmonic = recipe.steps[5]
     assert isinstance(harmonic, HarmonicSpeedStep)
     assert harmonic.stribeck is True and harmonic.amplitude_rpm == 48
     assert recipe.controller.friction_compensation is True
-    assert recipe.steps[0].timeout_s == 30  # default filled in
+    assert recipe.steps[1].timeout_s == 30  # default filled in
 
 
 def test_example_round_trips(example):
@@ -100,7 +105,7 @@ def test_second_touchdown_estimate_uses_lift_height():
 def test_step_types_exported():
     assert STEP_TYPES == (
         "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
-        "lift_off",
+        "lift_off", "tare", "identify_drive", "loading_curve",
     )
 
 

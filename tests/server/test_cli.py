@@ -55,8 +55,8 @@ def test_run_writes_trace_summary_profile_and_stribeck(tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "completed" and summary["seed"] == 3
-    assert [s["type"] for s in summary["steps"]][:7] == [
-        "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
+    assert [s["type"] for s in summary["steps"]][:8] == [
+        "tare", "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
         "lift_off"]
     with open(tmp_path / "trace.csv") as f:
         reader = csv.reader(f)
@@ -169,3 +169,139 @@ def test_an_out_that_is_a_file_or_a_db_that_is_no_url_is_one_line(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("tribo: --db notadb://x: not a database URL")
     assert len(proc.stderr.splitlines()) == 1
+
+
+# ------------------------------------------------------------------ identify and --model
+
+OTHER_RIG = {"vertical": {"inertia_kgm2": 3.5e-4, "torque_lag_s": 0.0035,
+                          "stiffness_n_per_m": 5e6},
+             "disk": {"inertia_kgm2": 0.012, "coulomb_torque_nm": 0.15}}
+
+
+def _identify(tmp_path: Path, rig: dict | None, name: str) -> Path:
+    out = tmp_path / name
+    args = ["identify", "--seed", "4", "--out", str(out)]
+    if rig is not None:
+        (tmp_path / f"{name}-rig.json").write_text(json.dumps(rig))
+        args += ["--rig", str(tmp_path / f"{name}-rig.json")]
+    assert main(args) == 0
+    return out
+
+
+def test_identify_writes_the_model_experiments_and_plots(tmp_path, capsys):
+    out = _identify(tmp_path, OTHER_RIG, "other")
+    printed = capsys.readouterr().out
+    print(printed)
+    assert printed.startswith("commissioning completed")
+    model = json.loads((out / "model.json").read_text())
+    assert model["source"] == "identified" and model["suspension"] == {"fitted": False}
+    assert model["vertical"]["inertia_kgm2"] == pytest.approx(3.5e-4, rel=0.03)
+    assert model["vertical"]["torque_lag_s"] == pytest.approx(0.0035, abs=5e-4)
+    assert model["vertical"]["effective_stiffness_n_per_m"] == pytest.approx(5e6, rel=0.05)
+    assert model["disk"]["inertia_kgm2"] == pytest.approx(0.012, rel=0.03)
+    assert model["disk"]["coulomb_torque_nm"] == pytest.approx(0.15, rel=0.1)
+    assert model["load_cell"]["normal_offset_n"] == pytest.approx(0.6, abs=0.2)
+    assert model["load_cell"]["tangential_offset_n"] == pytest.approx(-0.4, abs=0.2)
+    experiments = sorted(p.name for p in out.glob("0*.csv"))
+    assert experiments == ["00-tare.csv", "01-identify_drive-disk.csv",
+                           "02-identify_drive-vertical.csv", "04-loading_curve.csv"]
+    summary = json.loads((out / "summary.json").read_text())
+    with open(out / "01-identify_drive-disk.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:2] == ["t_s", "step"] and {r[1] for r in rows[1:]} == {"1"}
+    disk = summary["steps"][1]
+    assert len(rows) - 1 == round((disk["end_s"] - disk["start_s"]) / 0.002)
+    plots = json.loads((out / "plots.json").read_text())
+    assert set(plots) == {"01-identify_drive-disk", "02-identify_drive-vertical",
+                          "04-loading_curve"}
+    assert "friction_torque_nm" in plots["01-identify_drive-disk"]
+    assert "loading_force_n" in plots["04-loading_curve"]
+
+
+def test_run_with_the_model_of_another_rig_tunes_otherwise(tmp_path, capsys):
+    model = _identify(tmp_path, OTHER_RIG, "other") / "model.json"
+    capsys.readouterr()
+    recipe = ROOT / "examples" / "commissioning.json"
+    assert main(["run", str(recipe), "--out", str(tmp_path / "nominal")]) == 0
+    nominal = capsys.readouterr().out.splitlines()[-1]
+    assert main(["run", str(recipe), "--model", str(model), "--out",
+                 str(tmp_path / "modelled")]) == 0
+    modelled = capsys.readouterr().out.splitlines()[-1]
+    print(f"\n{nominal}\n{modelled}")
+    assert nominal.startswith("tuned from nominal model: omega0_rad_s 35.588")
+    assert modelled.startswith(f"tuned from {model} (identified): ")
+    a = json.loads((tmp_path / "nominal" / "summary.json").read_text())
+    b = json.loads((tmp_path / "modelled" / "summary.json").read_text())
+    assert b["model_source"] == "identified" and a["model_source"] == "nominal"
+    # the other rig's model: softer spindle, more inertia; the plant stayed the reference
+    assert b["tuning"]["omega0_rad_s"] == pytest.approx(
+        a["tuning"]["omega0_rad_s"] * (0.5 / 1.75) ** 0.5, rel=0.03)
+    assert b["tuning"]["k_rd"] == pytest.approx(a["tuning"]["k_rd"] * 1.5, rel=0.05)
+    ident = next(s for s in b["steps"] if s["type"] == "identify_drive")["figures"]
+    assert ident["inertia_kgm2"] == pytest.approx(0.008, rel=0.03)  # the reference plant
+
+
+def test_tune_from_a_model(tmp_path, capsys):
+    model = _identify(tmp_path, OTHER_RIG, "other") / "model.json"
+    capsys.readouterr()
+    assert main(["tune", "--model", str(model)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["t_sigma_s"] == pytest.approx(0.0055, abs=5e-4)
+    assert out["omega0_rad_s"] == pytest.approx(35.59 * (0.5 / 1.75) ** 0.5, rel=0.03)
+
+
+def test_a_model_of_the_other_suspension_is_one_line(tmp_path):
+    model = _identify(tmp_path, None, "stiff") / "model.json"
+    rig = tmp_path / "suspended.json"
+    rig.write_text(json.dumps({"suspension": {"fitted": True}}))
+    for args in (("tune",), ("run", str(EXAMPLE), "--out", str(tmp_path / "o"))):
+        proc = _tribo(*args, "--rig", str(rig), "--model", str(model))
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr
+        assert proc.stderr.splitlines() == [
+            f"tribo: {model}: suspension.fitted: the model was measured with the suspension "
+            "not fitted, the rig has it fitted: its stiffness is not this rig's (commission "
+            "the rig as it is: tribo identify)"]
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_invalid_model_names_each_field(tmp_path, capsys):
+    model = tmp_path / "model.json"
+    good = json.loads(json.dumps({
+        "source": "identified",
+        "vertical": {"inertia_kgm2": 2e-4, "torque_lag_s": 0.002, "coulomb_torque_nm": 0.05,
+                     "viscous_nm_s_per_rad": 1e-5, "effective_stiffness_n_per_m": 1e7},
+        "suspension": {"fitted": False},
+        "disk": {"inertia_kgm2": 8e-3, "torque_lag_s": 0.002, "coulomb_torque_nm": 0.1,
+                 "viscous_nm_s_per_rad": 2e-4}}))
+    model.write_text(json.dumps(good))
+    assert main(["tune", "--model", str(model)]) == 0
+    capsys.readouterr()
+    good["vertical"]["inertia_kgm2"] = -1
+    good["disk"]["spin"] = 3
+    model.write_text(json.dumps(good))
+    assert main(["tune", "--model", str(model)]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"tribo: {model}: vertical.inertia_kgm2: must be at least 1e-07 kg m^2, got -1",
+        f"tribo: {model}: disk.spin: unknown field 'spin'; allowed: inertia_kgm2, "
+        "torque_lag_s, coulomb_torque_nm, viscous_nm_s_per_rad"]
+    model.write_text("{not json")
+    assert main(["tune", "--model", str(model)]) == 2
+    assert capsys.readouterr().err.startswith(f"tribo: {model}: invalid JSON model")
+    assert main(["tune", "--model", str(tmp_path / "missing.json")]) == 2
+    assert "cannot read the model file" in capsys.readouterr().err
+
+
+def test_identify_refuses_an_out_that_is_a_file(tmp_path):
+    target = tmp_path / "taken"
+    target.write_text("a file")
+    proc = _tribo("identify", "--out", str(target))
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [f"tribo: {target}: --out must be a folder, and this "
+                                        "is a file"]
+
+
+def test_identify_help_is_true():
+    proc = _tribo("identify", "--help")
+    assert proc.returncode == 0
+    for word in ("model.json", "plots.json", "--rig", "--seed", "--out"):
+        assert word in proc.stdout

@@ -303,14 +303,14 @@ def test_live_run_steps_and_results(page, live_server):
     run_id = int(page.get_attribute("#rc-result", "data-run-id"))
     assert page.inner_text("#rc-result") == f"queued run {run_id}"
 
-    # the step indicator moves on: touchdown, then record_profile
+    # the step indicator moves on: tare, touchdown, then record_profile
     page.wait_for_function("() => document.querySelector('#hdr-step').dataset.stepType === "
                            "'record_profile'", timeout=20000)
     page.wait_for_function("() => document.querySelector('#hdr-step').textContent === "
-                           "'step 2/7 · record_profile'")  # 7 steps: once the run is read
+                           "'step 3/8 · record_profile'")  # 8 steps: once the run is read
     log = page.evaluate(f"() => window.tribo.state.stepLog.filter(s => s.run_id === {run_id})")
     kinds = [s["step_type"] for s in log]
-    assert kinds[:2] == ["touchdown", "record_profile"], log
+    assert kinds[:3] == ["tare", "touchdown", "record_profile"], log
     assert page.inner_text("#hdr-run").startswith(f"run {run_id} · stribeck-200N")
     page.locator('#active-steps li.current[data-type="record_profile"]').wait_for()
 

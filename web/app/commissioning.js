@@ -138,7 +138,7 @@ export class CommissioningView {
     }
     try {
       const results = await get(`/api/runs/${v.run_id}/results`);
-      identificationPlots(host, results.steps || []);
+      identificationPlots(host, results.figures || []);
     } catch (err) {
       host.replaceChildren(el("div", {class: "error"}, `run ${v.run_id}: ${err.message}`));
     }
@@ -156,13 +156,13 @@ export class CommissioningView {
       label: j === 0 ? name : "", x: b.re_rad_s, y: b.im_rad_s, color: COLORS[i] || color, points: true,
     }));
     xyPlot($("#fig6"), {
-      title: "root loci of the force loop (16) over ω₀: damping vs symmetrical optimum",
+      title: "Fig. 6: loci of (16) over ω₀, DO vs SO",
       x: {label: "Re p", unit: "rad/s"}, y: {label: "Im p", unit: "rad/s"}, zeroLines: true,
       series: [...locus("damping optimum", r.fig6?.damping_optimum, COLORS[0], 0),
         ...locus("symmetrical optimum", r.fig6?.symmetrical_optimum, COLORS[1], 1)],
     });
     xyPlot($("#fig7"), {
-      title: `tuned for ω₀ = ${fmt(r.fig7?.tuned_omega0_rad_s, 3)} rad/s, true ω₀ varied`,
+      title: `Fig. 7: tuned for ω₀ = ${fmt(r.fig7?.tuned_omega0_rad_s, 3)} rad/s, true ω₀ varied`,
       x: {label: "Re p", unit: "rad/s"}, y: {label: "Im p", unit: "rad/s"}, zeroLines: true,
       series: locus("true ω₀ / model's ω₀ varied", r.fig7?.locus, COLORS[2], 2),
     });

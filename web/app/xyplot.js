@@ -101,7 +101,7 @@ export function xyPlot(host, spec) {
         "stroke-dasharray": s.dash ? "5 3" : undefined}));
     }
     root.append(g);
-    legend.append(el("span", {class: "xy-key"}, el("i", {style: `background:${s.color}`}), s.label));
+    if (s.label) legend.append(el("span", {class: "xy-key"}, el("i", {style: `background:${s.color}`}), s.label));
   }
   root.querySelectorAll(".xy-series").forEach((g) => g.setAttribute("clip-path", "url(#xy-clip)"));
   const clip = svg("clipPath", {id: "xy-clip"});

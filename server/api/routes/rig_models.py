@@ -8,6 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Path, Query
 
 from controller.config import ControllerConfig
+from controller.identification_steps import commissioning_recipe
 from controller.tuning import TuningInfeasibleError, stable_tuning
 from server.api.errors import responses
 from server.api.models import (
@@ -105,3 +106,12 @@ def activate_model(console: ConsoleDep, version_id: VersionId) -> ActiveModelOut
         return active_out(console.activate_model(version_id))
     except KeyError:
         raise HTTPException(404, f"no rig-model version {version_id}") from None
+
+
+@router.get("/api/rig/commissioning", summary="The commissioning recipe",
+            description="Tare, the disk and vertical drives' starting and stopping "
+            "experiments, a touchdown and a loading curve, ending safe (what `tribo "
+            "identify` runs). Queue it with `POST /api/runs {\"recipe\": ...}`; once it "
+            "completes, its rig-model version is listed in `GET /api/rig/models`.")
+def get_commissioning_recipe() -> dict[str, Any]:
+    return commissioning_recipe()

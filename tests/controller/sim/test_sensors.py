@@ -134,8 +134,9 @@ def test_load_cell_noise_statistics():
     ft = np.empty(n)
     for k in range(n):
         m = sensors.read(plant)
-        fn[k] = m.normal_force_n - 150.0
-        ft[k] = m.tangential_force_n + 40.0
+        # less the channels' zero offsets (+0.6 N and -0.4 N: what a tare measures)
+        fn[k] = m.normal_force_n - 150.0 - rig.load_cell.normal_offset_n
+        ft[k] = m.tangential_force_n + 40.0 - rig.load_cell.tangential_offset_n
     for e in (fn, ft):
         assert abs(e.mean()) < 0.02
         assert math.sqrt(np.mean(e**2)) == pytest.approx(0.3, rel=0.10)
@@ -146,7 +147,8 @@ def test_load_cell_noise_statistics():
 
 
 def test_zero_noise_reads_the_true_forces():
-    rig = load_rig({"load_cell": {"noise_n": 0}})
+    rig = load_rig({"load_cell": {"noise_n": 0, "normal_offset_n": 0.0,
+                                  "tangential_offset_n": 0.0}})
     sensors = SensorSuite(rig, seed=0)
     m = sensors.read(fake_plant(normal=123.456, tangential=-7.5))
     assert (m.normal_force_n, m.tangential_force_n) == (123.456, -7.5)
@@ -161,7 +163,8 @@ def test_zero_noise_reads_the_true_forces():
     ],
 )
 def test_readings_clip_at_the_ranges(normal, tangential, expected):
-    rig = load_rig({"load_cell": {"noise_n": 0}})
+    rig = load_rig({"load_cell": {"noise_n": 0, "normal_offset_n": 0.0,
+                                  "tangential_offset_n": 0.0}})
     m = SensorSuite(rig, seed=0).read(fake_plant(normal, tangential))
     assert (m.normal_force_n, m.tangential_force_n) == expected
 

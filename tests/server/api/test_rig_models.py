@@ -161,3 +161,48 @@ def test_the_active_version_belongs_to_its_rig_and_survives_a_restart(client, tm
     r = client.put("/api/rig/config", json={})
     assert r.status_code == 200, r.text
     assert client.get("/api/rig/model").json()["version_id"] == vid  # back on its rig
+
+
+def test_a_commissioning_run_yields_a_version_close_to_the_truth_and_a_tare_does_not(client):
+    """The console's side of commissioning: the recipe it serves, run to completion, stores
+    one version (not active) whose values are the plant's within the identification's
+    accuracy; activating it tunes the next runs from it. A run whose only measurement is a
+    tare stores none."""
+    recipe = client.get("/api/rig/commissioning").json()
+    assert [s["type"] for s in recipe["steps"]] == [
+        "tare", "identify_drive", "identify_drive", "touchdown", "loading_curve", "lift_off"]
+    run = client.post("/api/runs", json={"recipe": recipe}).json()
+    done = wait_ended(client, run["id"])
+    assert done["status"] == "completed", done
+    listed = client.get("/api/rig/models").json()
+    assert listed["total"] == 1
+    version = listed["items"][0]
+    assert (version["run_id"], version["active"]) == (run["id"], False)
+    events = client.get("/api/events").json()["items"]
+    assert events[0]["kind"] == "model_created"
+    assert events[0]["data"]["version_id"] == version["id"]
+
+    truth = client.app.state.console.rig
+    found = version["parameters"]
+    assert found["source"] == "identified"
+    assert found["vertical"]["inertia_kgm2"] == pytest.approx(truth.vertical.inertia_kgm2,
+                                                              rel=0.03)
+    assert found["disk"]["inertia_kgm2"] == pytest.approx(truth.disk.inertia_kgm2, rel=0.03)
+    assert found["disk"]["coulomb_torque_nm"] == pytest.approx(truth.disk.coulomb_torque_nm,
+                                                               rel=0.10)
+    assert found["vertical"]["effective_stiffness_n_per_m"] == pytest.approx(
+        truth.effective_stiffness_n_per_m, rel=0.05)
+    assert found["load_cell"]["normal_offset_n"] == pytest.approx(
+        truth.load_cell.normal_offset_n, abs=0.2)
+    assert abs(truth.load_cell.normal_offset_n) > 0.2  # the tare had something to find
+    results = client.get(f"/api/runs/{run['id']}/results").json()["figures"]
+    plotted = {s["type"] for s in results if s.get("plot")}
+    assert plotted == {"identify_drive", "loading_curve"}
+
+    assert client.post(f"/api/rig/models/{version['id']}/activate").status_code == 200
+    tared = {"name": "tared", "steps": [{"type": "tare", "duration_s": 0.2},
+                                        {"type": "disk_speed", "rpm": 30, "duration_s": 0.1}]}
+    after = client.post("/api/runs", json={"recipe": tared}).json()
+    assert after["model_version_id"] == version["id"]
+    assert wait_ended(client, after["id"])["status"] == "completed"
+    assert client.get("/api/rig/models").json()["total"] == 1  # a tare is no commissioning

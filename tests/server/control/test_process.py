@@ -186,8 +186,9 @@ def test_a_short_run_streams_every_row_and_reports_its_end(fast):
     assert np.all(disk_ref[steps != 1] == 0.0)
     assert np.all(rows[steps == 2, COL["normal_force_ref_n"]] == 0.0)
     assert np.all(rows[steps != 2, COL["normal_force_ref_n"]] == 100.0)
-    # the same rig, recipe and seed run headless give the same trace, bit for bit
-    headless = run_recipe(SHORT, seed=3)
+    # the same rig, recipe, seed and (nominal) model run headless give the same trace, bit
+    # for bit
+    headless = run_recipe(SHORT, seed=3, nominal=True)
     np.testing.assert_array_equal(rows[:, 2:], np.array(headless.rows, dtype=float))
     assert headless.summary["samples"] == summary["samples"]
 

@@ -1,0 +1,69 @@
+"""The Commissioning tab in headless Chromium against a `tribo serve --pace fast` of its own:
+the nominal model said so, the commissioning run started from the page (after a
+confirmation), its plots drawn with data (Figs. 9, 10, 4 and the root loci of Figs. 6-7),
+the version it produced compared with the active model, and activated after a
+confirmation. Every wait is for a state of the page or the server, never for a time."""
+
+from __future__ import annotations
+
+import pytest
+from playwright.sync_api import expect
+
+from tests.liveserver import LiveServer
+from tests.web.test_dashboard import open_dashboard
+
+RUN_MS = 120_000  # the commissioning is about 15 s of rig time, unpaced here
+
+
+@pytest.fixture(scope="module")
+def fast_server(tmp_path_factory):
+    server = LiveServer(tmp_path_factory.mktemp("console"), pace="fast")
+    yield server
+    server.stop()
+
+
+def points(page, selector: str) -> list[int]:
+    return page.eval_on_selector_all(selector, "ns => ns.map(n => Number(n.dataset.points))")
+
+
+def test_commission_from_the_page_see_the_plots_and_activate(page, fast_server):
+    open_dashboard(page, fast_server, "#/commissioning")
+    state = page.locator("#model-state")
+    expect(state).to_have_attribute("data-source", "nominal")
+    assert "Not commissioned" in state.inner_text()
+    # the root loci of the nominal model are drawn before anything is measured
+    page.wait_for_function("() => Number(document.querySelector('#fig6').dataset.points) > 0")
+    assert all(n > 100 for n in points(page, "#fig6, #fig7"))
+
+    page.once("dialog", lambda d: d.accept())
+    page.click("#commission-run")
+    version_row = page.locator("#model-versions tr[data-version-id]")
+    version_row.first.wait_for(timeout=RUN_MS)
+    runs = fast_server.api("GET", "/api/runs").json()["items"]
+    assert runs[0]["status"] == "completed" and runs[0]["recipe_name"] == "commissioning"
+    expect(page.locator("#commission-status")).to_contain_text("completed")
+
+    # Fig. 9 (curves with fits, friction torque) and Fig. 10 (delay) for both drives, Fig. 4
+    plots = page.locator("#identification-plots .xy-host")
+    expect(plots).to_have_count(7)
+    drawn = points(page, "#identification-plots .xy-host")
+    assert min(drawn) >= 4, drawn
+    titles = page.eval_on_selector_all("#identification-plots .xy-host",
+                                       "ns => ns.map(n => n.dataset.plot)")
+    assert sum("starting and stopping" in t for t in titles) == 2
+    assert sum("initial delay" in t for t in titles) == 2
+    assert any(t.startswith("loading curve: c = ") for t in titles)
+
+    # identified against the active (nominal) model, side by side
+    version = fast_server.api("GET", "/api/rig/models").json()["items"][0]
+    cell = page.locator('#model-compare [data-selected="disk.inertia_kgm2"]')
+    j_d = version["parameters"]["disk"]["inertia_kgm2"]
+    assert float(cell.inner_text()) == pytest.approx(j_d, rel=1e-3)
+
+    page.once("dialog", lambda d: d.accept())
+    page.click("#model-activate")
+    expect(state).to_have_attribute("data-source", "identified")
+    expect(state).to_contain_text(f"rig-model version {version['id']}")
+    active = fast_server.api("GET", "/api/rig/model").json()
+    assert (active["version_id"], active["source"]) == (version["id"], "identified")
+    expect(page.locator("#model-activate")).to_be_disabled()  # the active one is selected
