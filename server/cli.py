@@ -296,7 +296,9 @@ def _add_plant_parser(sub: argparse._SubParsersAction) -> None:
 def cmd_robustness(args: argparse.Namespace) -> int:
     from server.robustness_report import run_robustness, write
 
-    lines, ok, text = run_robustness(_rig(args.rig), args.tuning, args.check, args.out)
+    rig = _rig(args.rig)
+    lines, ok, text = run_robustness(rig, args.tuning, args.check, args.out,
+                                     _model(args.model, rig))
     if text is not None:
         try:
             write(args.out, text)
@@ -310,13 +312,15 @@ def _add_robustness_parser(sub: argparse._SubParsersAction) -> None:
     rb = sub.add_parser("robustness", help="the force loop's root loci and limits (Figs. 6-7)",
                         description="Print the stability limits of the full-order force loop "
                         "(16), the DO/SO crossover, Fig. 7's stable range and the warnings for "
-                        "the rig file's nominal model (docs/robustness.md). --check adds a force "
+                        "the rig file's nominal model, or --model's (docs/robustness.md). --check "
+                        "adds a force "
                         "step simulated with the plant's stiffness x 0.5 and x 2 of the model's. "
                         "Exit 1 when the tuning is refused or the check disagrees with the "
                         "loci, 2 for an invalid rig file or an unwritable --out.")
     rb.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
     rb.add_argument("--tuning", choices=["damping_optimum", "symmetrical_optimum"],
                     default="damping_optimum", help="vertical speed controller tuning")
+    rb.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
     rb.add_argument("--check", action="store_true", help="run the time-domain check too")
     rb.add_argument("--out", metavar="FILE", help="also write the whole analysis as JSON")
     rb.set_defaults(func=cmd_robustness)

@@ -80,11 +80,12 @@ def _check_lines(check: dict[str, Any]) -> list[str]:
 
 
 def run_robustness(rig: RigConfig, method: TuningMethod, with_check: bool,
-                   out: str | None) -> tuple[list[str], bool, str | None]:
+                   out: str | None, model: RigModel | None = None
+                   ) -> tuple[list[str], bool, str | None]:
     """(the lines, whether all is well: not refused and the checks consistent, the JSON
-    text when `out` asks for it). The model is the rig file's nominal one, as `tribo tune`
-    tunes; the checks' plant is the rig file's, and its ideal version."""
-    model = RigModel.build(rig)
+    text when `out` asks for it). The model is `model` (None: the rig file's nominal one),
+    as `tribo tune` tunes; the checks' plant is the rig file's, and its ideal version."""
+    model = model or RigModel.build(rig)
     ctrl = ControllerConfig(tuning=method)
     analysis = robustness_analysis(model, ctrl)
     checks: dict[str, dict[str, Any]] | None = None

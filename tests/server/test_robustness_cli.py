@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from server.cli import main
 
 
@@ -19,6 +21,30 @@ def test_prints_the_limits_and_the_check(tmp_path, capsys) -> None:
     data = json.loads(out.read_text())
     assert set(data) == {"analysis", "check"} and set(data["check"]) == {"rig", "ideal"}
     assert data["analysis"]["limits"]["stability_limit_omega0_rad_s"] > 85.0
+
+
+def test_a_model_file_is_analysed_instead_of_the_nominal_model(tmp_path, capsys) -> None:
+    """A model.json of an axis four times stiffer: its Omega0 doubles, and so does where
+    the analysis places the model's own point."""
+    from controller.model import MeasuredParameters
+    from controller.recipe import load_rig
+
+    measured = MeasuredParameters.nominal(False).model_dump(mode="json")
+    measured["source"] = "identified"
+    measured["vertical"]["effective_stiffness_n_per_m"] *= 4
+    path = tmp_path / "model.json"
+    path.write_text(json.dumps(measured))
+    plain, stiff = tmp_path / "plain.json", tmp_path / "stiff.json"
+    assert main(["robustness", "--out", str(plain)]) == 0
+    assert main(["robustness", "--model", str(path), "--out", str(stiff)]) == 0
+    capsys.readouterr()
+    w = [json.loads(p.read_text())["analysis"]["model"]["omega0_rad_s"] for p in (plain, stiff)]
+    assert w[1] == pytest.approx(2 * w[0], rel=1e-9)
+    assert load_rig(None).suspension.fitted is False
+    path.write_text(json.dumps({**measured, "suspension": {"fitted": True}}))
+    assert main(["robustness", "--model", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "suspension.fitted" in err[0]
 
 
 def test_a_refused_tuning_exits_1_and_says_why(tmp_path, capsys) -> None:

@@ -4,33 +4,14 @@ be tuned from), and every run records the version that tuned it."""
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
 from controller.model import MeasuredParameters
 from server.console.rig_model import rig_key
+from tests.server.console.test_supervisor import wait_ended, wait_for
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
 LONG = {"name": "long", "steps": [{"type": "disk_speed", "rpm": 100, "duration_s": 86400}]}
-
-
-def wait_for(predicate, what: str, timeout_s: float = 60.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.01)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def wait_ended(client, run_id: int) -> dict:
-    def ended() -> dict | None:
-        run = client.get(f"/api/runs/{run_id}").json()
-        return run if run["status"] in {"completed", "failed", "aborted"} else None
-
-    return wait_for(ended, f"run {run_id} to end")
 
 
 def measured(**changes: float) -> dict:
