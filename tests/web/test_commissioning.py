@@ -31,6 +31,8 @@ def test_commission_from_the_page_see_the_plots_and_activate(page, fast_server):
     state = page.locator("#model-state")
     expect(state).to_have_attribute("data-source", "nominal")
     assert "Not commissioned" in state.inner_text()
+    pill = page.locator("#hdr-model")  # every tab's header says it too
+    expect(pill).to_have_text("model: nominal (not commissioned)")
     # the root loci of the nominal model are drawn before anything is measured
     page.wait_for_function("() => Number(document.querySelector('#fig6').dataset.points) > 0")
     assert all(n > 100 for n in points(page, "#fig6, #fig7"))
@@ -67,3 +69,4 @@ def test_commission_from_the_page_see_the_plots_and_activate(page, fast_server):
     active = fast_server.api("GET", "/api/rig/model").json()
     assert (active["version_id"], active["source"]) == (version["id"], "identified")
     expect(page.locator("#model-activate")).to_be_disabled()  # the active one is selected
+    expect(pill).to_have_text(f"model: version {version['id']}")

@@ -88,6 +88,7 @@ export class RunControl {
         const rigKey = JSON.stringify(rig.rig);
         if (this._rigKey !== undefined && rigKey !== this._rigKey) this.loadRecipes();  // validity may differ
         this._rigKey = rigKey;
+        this.showModel(rig);
         emit("rig", rig);
       }
       const id = state.activeRunId;
@@ -240,6 +241,14 @@ export class RunControl {
    * arrived): a report older than the one shown is dropped, and so is one that still shows
    * the latch this page has just reset (a frame or poll on its way before the reset).
    */
+  /** The header says which model tunes the runs: nominal (not commissioned) or a version. */
+  showModel(rig) {
+    const pill = $("#hdr-model");
+    pill.dataset.source = rig.model_source || "";
+    pill.textContent = rig.model_source === "nominal" ? "model: nominal (not commissioned)"
+      : `model: version ${rig.model_version_id}`;
+  }
+
   applyEstop(e, at) {
     if (!e || at < this._estopAt) return;
     if (e.latched && e.since && e.since === this._releasedSince) return;
