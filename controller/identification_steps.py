@@ -18,11 +18,13 @@ from array import array
 import numpy as np
 
 from controller import recipe as r
+from controller.config import ControllerConfig
 from controller.identification import (
     SpeedCurve,
     fit_loading_curve,
     identify_drive,
 )
+from controller.model import RigModel
 from controller.steps import Step, StepContext, StepFailed, TimedStep
 from controller.units import MM_PER_M
 from controller.units import RPM_TO_RAD_S as RPM
@@ -38,6 +40,15 @@ STILL_PERIODS = 10
 
 PARK_TOLERANCE_MM = 0.01
 """The vertical carrier is parked back when within this of where the step started, mm."""
+
+STALL_PROGRESS = 0.02
+"""In the start and the coast, the speed must move on towards the phase's end by this share
+of the speed range within each stall window (chosen) ..."""
+
+STALL_MIN_S = 0.2
+"""... the window being as long as the whole phase by the rig model's least acceleration,
+at least this, s (chosen: the truth may be fifty times slower than the model before a
+drive that still moves is taken for one that levelled off)."""
 
 PARK_LAGS = 4.0
 """The carrier's return is a position P loop of time constant PARK_LAGS T_ew over the speed
@@ -139,6 +150,9 @@ class IdentifyDrive(Step):
         self._brake_rad_s2 = math.inf
         self._margin_rad = 0.0
         self._peak_rise_mm = 0.0
+        self._stall_s = {"start": math.inf, "coast": math.inf}
+        self._best_rad_s = 0.0  # the phase's fastest (start) or slowest (coast) speed so far
+        self._best_t = 0.0
         self._complete = False
         self.result = None
 
@@ -164,6 +178,8 @@ class IdentifyDrive(Step):
     def _enter(self, ctx: StepContext, phase: str) -> None:
         self.phase = phase
         self._phase_t0 = ctx.t_s
+        self._best_rad_s = 0.0 if phase == "start" else math.inf
+        self._best_t = ctx.t_s
         self._still = 0
         self._t = array("d")
         self._w = array("d")
@@ -185,8 +201,36 @@ class IdentifyDrive(Step):
             # inertia is what this step measures, the model's is nominal until then
             self._brake_rad_s2 = (r.BRAKE_TORQUE_SHARE * rig.vertical.peak_torque_nm
                                   / (2.0 * rig.vertical.inertia_kgm2))
+        a_start, a_coast = r.drive_accelerations(ctx.rig, self.spec.axis, self.spec.torque_nm,
+                                                 self.low, self.high)
+        span = self.high * (1.0 + r.SPEED_OVERRUN)
+        self._stall_s = {"start": max(span / a_start, STALL_MIN_S),
+                         "coast": max((span - self.low * (1.0 - r.SPEED_OVERRUN)) / a_coast,
+                                      STALL_MIN_S)}
         self._speed_control(ctx)
         self._enter(ctx, "stopping")
+
+    def _watch_progress(self, ctx: StepContext, w: float) -> None:
+        """Fail, the drive back in speed control, when the start or the coast no longer
+        moves towards its end: the rig's friction is not the model's (the drive levelled
+        off short of the range's top, or coasts on without slowing)."""
+        phase = self.phase
+        step = STALL_PROGRESS * (self.high - self.low)
+        if (w > self._best_rad_s + step) if phase == "start" else (w < self._best_rad_s - step):
+            self._best_rad_s, self._best_t = w, ctx.t_s
+            return
+        if ctx.t_s - self._best_t <= self._stall_s[phase]:
+            return
+        if phase == "start":
+            raise StepFailed(
+                f"the {self.spec.axis} drive levelled off at {w:.4g} rad/s under torque_nm = "
+                f"{self.spec.torque_nm:g} N m, short of speed_high_rad_s = {self.high:g} rad/s "
+                "(and its overrun): its friction is more than the rig model's; lower "
+                "speed_high_rad_s or raise torque_nm")
+        raise StepFailed(
+            f"the {self.spec.axis} drive coasts on at {w:.4g} rad/s without slowing towards "
+            f"speed_low_rad_s = {self.low:g} rad/s: its friction is less than the rig "
+            "model's; raise speed_low_rad_s")
 
     def update(self, ctx: StepContext) -> bool:
         if self.elapsed_s > self.spec.timeout_s:
@@ -211,6 +255,7 @@ class IdentifyDrive(Step):
                 self._record(ctx, w)
         elif phase == "start":
             self._record(ctx, w)
+            self._watch_progress(ctx, w)
             if w > self.high * (1.0 + r.SPEED_OVERRUN):
                 self.starts.append(self._curve(self.spec.torque_nm))
                 self._torque(ctx, 0.0)
@@ -218,6 +263,7 @@ class IdentifyDrive(Step):
                 self._record(ctx, w)
         elif phase == "coast":
             self._record(ctx, w)
+            self._watch_progress(ctx, w)
             if w < self.low * (1.0 - r.SPEED_OVERRUN):
                 self.stops.append(self._curve(0.0))
                 self._speed_control(ctx)
@@ -398,9 +444,60 @@ _COMMISSIONING = {
 }
 
 
-def commissioning_recipe() -> dict:
+COMMISSIONING_SPEED_SHARE = 0.9
+"""On a motor too slow for an experiment's default speed range, the commissioning recipe
+ends the range's overrun at this share of the rated speed (chosen)."""
+
+COMMISSIONING_TORQUE_COULOMBS = 2.5
+"""... and on a drive whose model Coulomb torque the default torque step does not exceed
+enough, it steps by this many Coulomb torques (the step needs at least two; chosen)."""
+
+
+def _fit_drive(step: dict, model: RigModel) -> None:
+    """An identify_drive step's torque and speed range put within what the rig model
+    allows, where its defaults are not (the reference rig's values are left unwritten)."""
+    d = r.DRIVE_DEFAULTS[step["axis"]]
+    part = model.vertical if step["axis"] == "vertical" else model.disk
+    peak, mc, b = part.peak_torque_nm, part.coulomb_torque_nm, part.viscous_nm_s_per_rad
+    torque = min(max(d["torque_nm"], COMMISSIONING_TORQUE_COULOMBS * mc), peak)
+    high = min(d["speed_high_rad_s"], COMMISSIONING_SPEED_SHARE * part.rated_speed_rpm * RPM
+               / (1.0 + r.SPEED_OVERRUN))
+    if b > 0.0:  # half the torque step left to accelerate at the top of the range
+        high = min(high, 0.5 * (torque - mc) / b / (1.0 + r.SPEED_OVERRUN))
+    if torque != d["torque_nm"]:
+        step["torque_nm"] = torque
+    if high != d["speed_high_rad_s"] and high > 0.0:
+        step["speed_high_rad_s"] = high
+        step["speed_low_rad_s"] = d["speed_low_rad_s"] * high / d["speed_high_rad_s"]
+
+
+def commissioning_recipe(model: RigModel | None = None) -> dict:
     """The recipe that commissions a rig (`tribo identify`, `examples/commissioning.json`):
     tare with the specimen lifted, identify the disk drive and the vertical drive, touch
-    down at 50 N, the loading curve up to 200 N, lift off. A fresh copy on every call."""
-    return copy.deepcopy(_COMMISSIONING)
+    down at 50 N, the loading curve up to 200 N, lift off. A fresh copy on every call.
 
+    With the rig model `model` that will run it, the values the model refuses are put
+    within its limits: a motor too slow for a default speed range gets the range scaled
+    down, a drive with more Coulomb friction than the default torque step suits a larger
+    step, a load cell with a normal range under 400 N a loading curve to half its range
+    (and the touchdown force a quarter of that, at least 1.2 times the contact
+    threshold), a vertical motor slower than 100 rpm its
+    rated speed to lower at. On the reference rig it is the recipe above, unchanged."""
+    recipe = copy.deepcopy(_COMMISSIONING)
+    if model is None:
+        return recipe
+    steps = recipe["steps"]
+    for step in steps:
+        if step["type"] == "identify_drive":
+            _fit_drive(step, model)
+        elif step["type"] == "touchdown":
+            step["lowering_speed_rpm"] = min(step["lowering_speed_rpm"],
+                                             model.vertical.rated_speed_rpm)
+    loading = next(s for s in steps if s["type"] == "loading_curve")
+    top = 0.5 * model.load_cell.normal_range_n
+    if loading["max_force_n"] > top:
+        loading["max_force_n"] = top
+        touchdown = next(s for s in steps if s["type"] == "touchdown")
+        floor = r.LOADING_CONTACT_MARGIN * ControllerConfig().contact_threshold_n
+        touchdown["force_n"] = min(touchdown["force_n"], max(top / 4.0, floor))
+    return recipe

@@ -36,7 +36,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from controller.config import ControllerConfig, RigConfig, StrictModel
 from controller.model import RigModel
-from controller.units import M_PER_MM, RPM_TO_RAD_S, S_PER_MIN, unit_of
+from controller.units import M_PER_MM, MM_PER_M, RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
     "MAX_SEED",
@@ -392,6 +392,16 @@ speed loop brakes at up to the peak torque, the inertia is not measured yet (cho
 TRAVEL_MARGIN_MM = 0.2
 """Kept clear of the end of travel_mm besides the braking distance (chosen)."""
 
+LOADING_CONTACT_MARGIN = 1.2
+"""A loading curve starts from, and releases back to, the force held before it: at least
+this many times the contact threshold, or the release would read as contact lost (chosen:
+the load cell's noise is some 0.02 of the default threshold)."""
+
+MIN_LOADING_FIT_SAMPLES = 20
+"""A loading curve's speed must leave at least this many samples per branch in the fit's
+band at the rig model's stiffness (twice the fit's minimum of 10: the true axis may be
+stiffer than the model says)."""
+
 LOADING_PRESS_S = 1.0
 """loading_curve's default speed presses from zero to max_force_n in this time at the
 model's stiffness (chosen: some 250 samples in the fit's upper half)."""
@@ -415,16 +425,27 @@ def drive_experiment_plan(step: IdentifyDriveStep, model: RigModel) -> tuple[flo
                        step.speed_high_rad_s, step.repeats, step.return_speed_rpm)
 
 
+def drive_accelerations(model: RigModel, axis: str, torque_nm: float, low_rad_s: float,
+                        high_rad_s: float) -> tuple[float, float]:
+    """(start, coast) of an identify_drive experiment as the rig model predicts them: the
+    least acceleration under the torque step (at the top of the range, its overrun
+    included) and the least deceleration coasting (at the bottom), rad/s^2; 1e-9 / J where
+    the model says the drive would not move at all."""
+    _, _, j, mc, b = _drive_facts(model, axis)
+    hi = high_rad_s * (1.0 + SPEED_OVERRUN)
+    lo = low_rad_s * (1.0 - SPEED_OVERRUN)
+    return max(torque_nm - mc - b * hi, 1e-9) / j, max(mc + b * lo, 1e-9) / j
+
+
 def _drive_plan(model: RigModel, axis: str, torque_nm: float, low_rad_s: float,
                 high_rad_s: float, repeats: int, return_rpm: float) -> tuple[float, float]:
     """(duration s, travel rad of one cycle): the start to the upper speed, the coast to the
     lower one under the friction there, the braking, the rest before each cycle, the
     vertical carrier's return."""
-    peak, _, j, mc, b = _drive_facts(model, axis)
+    peak, _, j, _, _ = _drive_facts(model, axis)
     hi = high_rad_s * (1.0 + SPEED_OVERRUN)
     lo = low_rad_s * (1.0 - SPEED_OVERRUN)
-    a_start = max(torque_nm - mc - b * hi, 1e-9) / j
-    a_coast = max(mc + b * lo, 1e-9) / j
+    a_start, a_coast = drive_accelerations(model, axis, torque_nm, low_rad_s, high_rad_s)
     a_brake = BRAKE_TORQUE_SHARE * peak / j
     travel = hi * hi / (2 * a_start) + (hi * hi - lo * lo) / (2 * a_coast) + lo * lo / (
         2 * a_brake)
@@ -466,8 +487,9 @@ class IdentifyDriveStep(_StepModel):
     return_speed_rpm: float = Field(
         1000.0, ge=1, description="vertical axis: motor speed of the carrier's return to "
         "where it started, rpm (chosen: 16.7 mm/s; at most the motor's rated speed)")
-    timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_DURATION_S, description="fail the run "
-                             "when the experiment has not ended within this time, s")
+    timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_DURATION_S, validate_default=True,
+                             description="fail the run when the experiment has not ended "
+                             "within this time, s (at least what the rig model says it takes)")
 
     @model_validator(mode="before")
     @classmethod
@@ -517,11 +539,20 @@ class IdentifyDriveStep(_StepModel):
                 "speed_range", f"{_fmt(value)} rad/s must be more than 1.5 times "
                 f"speed_low_rad_s {_fmt(low)} rad/s (the fits need a range)",
                 {"limit": 1.5 * low})
-        _, rated, *_ = _drive_facts(_model(info), axis)
-        if value * (1.0 + SPEED_OVERRUN) > rated:
+        _, rated, _, mc, b = _drive_facts(_model(info), axis)
+        top = value * (1.0 + SPEED_OVERRUN)
+        if top > rated:
             raise _rig_limit(f"{_fmt(value)} rad/s (and the start's {SPEED_OVERRUN:.0%} past "
                              f"it) exceeds the {axis} motor's rated speed {rated:.4g} rad/s",
                              limit=rated / (1.0 + SPEED_OVERRUN))
+        torque = info.data.get("torque_nm")
+        if torque is not None and b > 0.0 and not torque > mc + b * top:
+            limit = (torque - mc) / b / (1.0 + SPEED_OVERRUN)
+            raise _rig_limit(
+                f"the rig model's {axis} friction at {_fmt(top)} rad/s ({mc + b * top:.4g} N m) "
+                f"is not below torque_nm {_fmt(torque)} N m: the drive would never reach "
+                f"{_fmt(value)} rad/s; lower speed_high_rad_s below {limit:.4g} rad/s or raise "
+                "torque_nm", limit=max(limit, 0.0))
         return value
 
     @field_validator("return_speed_rpm")
@@ -551,6 +582,23 @@ class IdentifyDriveStep(_StepModel):
                 {"limit": need_mm})
         return value
 
+    @field_validator("timeout_s")
+    @classmethod
+    def _outlasts_the_plan(cls, value: float, info: ValidationInfo) -> float:
+        # a step its own rig model says cannot end within timeout_s would only fail late
+        d = info.data
+        names = ("axis", "torque_nm", "speed_low_rad_s", "speed_high_rad_s", "repeats",
+                 "return_speed_rpm")
+        if any(d.get(n) is None for n in names):
+            return value
+        duration, _ = _drive_plan(_model(info), *(d[n] for n in names))
+        if duration > value:
+            raise PydanticCustomError(
+                "duration_limit", f"the experiment takes about {duration:.3g} s by the rig "
+                f"model, more than timeout_s = {_fmt(value)} s: raise timeout_s, or lower "
+                "repeats or speed_high_rad_s", {"limit": duration})
+        return value
+
 
 class LoadingCurveStep(_StepModel):
     """Loading curve (paper Fig. 4): from contact, press slowly in speed control (force
@@ -563,21 +611,66 @@ class LoadingCurveStep(_StepModel):
     max_force_n: float = Field(
         200.0, ge=MIN_FORCE_N, description="the curve's top force, N (default 200, the "
         "paper's test force; at most the load-cell normal range)")
-    speed_mm_s: float | None = Field(
-        None, gt=0, le=10, description="carrier speed while pressing and releasing, mm/s "
-        "(default: the speed that would press from zero to max_force_n in 1 s at the rig "
-        "model's stiffness: about 0.02 mm/s on the stiff axis, 2 mm/s with the suspension)")
     fit_from_fraction: float = Field(
         0.5, ge=0.1, le=0.9, description="the stiffness is fitted over forces from this "
         "fraction of max_force_n up to 0.95 of it (0.1 to 0.9; the force held before the "
         "step must not be above it)")
-    timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_DURATION_S, description="fail the run "
-                             "when the curve has not ended within this time, s")
+    speed_mm_s: float | None = Field(
+        None, ge=1e-4, le=10, description="carrier speed while pressing and releasing, mm/s "
+        "(default: the speed that would press from zero to max_force_n in 1 s at the rig "
+        "model's stiffness: about 0.02 mm/s on the stiff axis, 2 mm/s with the suspension; "
+        f"at most what leaves {MIN_LOADING_FIT_SAMPLES} samples per branch in the fit's "
+        "band at that stiffness)")
+    timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_DURATION_S, validate_default=True,
+                             description="fail the run when the curve has not ended within "
+                             "this time, s (at least what the rig model says it takes)")
 
     @field_validator("max_force_n")
     @classmethod
     def _force_in_range(cls, value: float, info: ValidationInfo) -> float:
         return _check_force(value, info)
+
+    @field_validator("speed_mm_s")
+    @classmethod
+    def _enough_samples(cls, value: float | None, info: ValidationInfo) -> float | None:
+        d = info.data
+        if value is None or d.get("max_force_n") is None or d.get("fit_from_fraction") is None:
+            return value
+        model = _model(info)
+        band_m = ((0.95 - d["fit_from_fraction"]) * d["max_force_n"]
+                  / model.effective_stiffness_n_per_m)
+        limit = band_m * MM_PER_M / (MIN_LOADING_FIT_SAMPLES * model.sampling.period_s)
+        if value > limit:
+            raise _rig_limit(
+                f"{_fmt(value)} mm/s crosses the fit's band in fewer than "
+                f"{MIN_LOADING_FIT_SAMPLES} samples at the rig model's stiffness "
+                f"{model.effective_stiffness_n_per_m:.4g} N/m: at most {limit:.4g} mm/s",
+                limit=limit)
+        return value
+
+    @field_validator("timeout_s")
+    @classmethod
+    def _outlasts_the_plan(cls, value: float, info: ValidationInfo) -> float:
+        d = info.data
+        if d.get("max_force_n") is None or "speed_mm_s" not in d:
+            return value
+        duration = loading_curve_duration_s(d["max_force_n"], d["speed_mm_s"], _model(info))
+        if duration > value:
+            raise PydanticCustomError(
+                "duration_limit", f"the loading curve takes about {duration:.3g} s at "
+                f"speed_mm_s by the rig model, more than timeout_s = {_fmt(value)} s: raise "
+                "timeout_s or speed_mm_s", {"limit": duration})
+        return value
+
+
+def loading_curve_duration_s(max_force_n: float, speed_mm_s: float | None,
+                             model: RigModel) -> float:
+    """A loading curve's time as the rig model predicts it: pressing to max_force_n from
+    zero and back at speed_mm_s (None: the default speed) at the model's stiffness."""
+    c = model.effective_stiffness_n_per_m
+    speed_m_s = (speed_mm_s * M_PER_MM if speed_mm_s is not None
+                 else max_force_n / c / LOADING_PRESS_S)
+    return 2.0 * max_force_n / c / speed_m_s
 
 
 class TareStep(_StepModel):
@@ -684,6 +777,7 @@ class Recipe(StrictModel):
         available = _context(info).get("profile_available", False)
         feedforward_checked = False
         force_ref = 0.0  # the force reference held at this point of the sequence
+        force_at = 0  # ... and the step that set it
 
         def lifted_note() -> str:
             if lifted_at is None:
@@ -715,6 +809,13 @@ class Recipe(StrictModel):
                        f"a {kind} step needs the specimen lifted, but it is in contact since "
                        f"steps.{touchdown_at}; add a lift_off step before it")
             if kind == "loading_curve" and in_contact:
+                floor = LOADING_CONTACT_MARGIN * self.controller.contact_threshold_n
+                if force_ref < floor:
+                    refuse(("steps", force_at, "force_n"), "sequence",
+                           f"the loading curve at steps.{i} starts from (and releases back "
+                           f"to) this {_fmt(force_ref)} N, less than {LOADING_CONTACT_MARGIN:g} "
+                           f"x the contact threshold {_fmt(self.controller.contact_threshold_n)}"
+                           f" N: it would read as contact lost; at least {_fmt(floor)} N")
                 top = step.fit_from_fraction * step.max_force_n
                 if force_ref > top:
                     refuse(("steps", i, "max_force_n"), "sequence",
@@ -723,7 +824,7 @@ class Recipe(StrictModel):
                            f"max_force_n = {_fmt(top)} N: raise max_force_n to at least "
                            f"{_fmt(force_ref / step.fit_from_fraction)} N or lower the force")
             if kind in ("touchdown", "force"):
-                force_ref = step.force_n
+                force_ref, force_at = step.force_n, i
 
             if kind == "record_profile":
                 profile = True
@@ -999,8 +1100,6 @@ def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
         elif isinstance(step, IdentifyDriveStep):
             total += drive_experiment_plan(step, model)[0]
         elif isinstance(step, LoadingCurveStep):
-            c = model.effective_stiffness_n_per_m
-            speed_m_s = (step.speed_mm_s * M_PER_MM if step.speed_mm_s is not None
-                         else step.max_force_n / c / LOADING_PRESS_S)
-            total += 2.0 * step.max_force_n / c / speed_m_s + LOADING_EXTRA_S
+            total += (loading_curve_duration_s(step.max_force_n, step.speed_mm_s, model)
+                      + LOADING_EXTRA_S)
     return total

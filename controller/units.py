@@ -29,7 +29,8 @@ MS_PER_S = 1e3
 
 _SUFFIX_UNITS: tuple[tuple[str, str], ...] = (
     ("_nm_s_per_rad", "N m s/rad"), ("_n_per_m", "N/m"), ("_rad_per_mm", "rad/mm"),
-    ("_rad_per_m", "rad/m"), ("_s_per_m", "s/m"), ("_kgm2", "kg m^2"), ("_m_s", "m/s"),
+    ("_rad_per_m", "rad/m"), ("_s_per_m", "s/m"), ("_kgm2", "kg m^2"), ("_mm_s", "mm/s"),
+    ("_m_s", "m/s"),
     ("_rad_s", "rad/s"), ("_rpm", "rpm"), ("_hz", "Hz"), ("_nm", "N m"), ("_mm", "mm"),
     ("_um", "um"), ("_deg", "deg"), ("_rad", "rad"), ("_pct", "%"), ("_n", "N"), ("_s", "s"),
     ("_m", "m"),

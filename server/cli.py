@@ -180,6 +180,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     pace = parse_pace(args.pace or ("realtime" if io is not None else "fast"))
     try:
         result = identify(rig, args.seed, out, io=io, pace=pace)
+    except RecipeError as exc:  # a rig the commissioning recipe cannot run on
+        raise _refused("commissioning recipe", exc) from None
     except OSError as exc:
         raise InputError([f"{out}: cannot write the identification there: {exc.strerror}"]
                          ) from None
@@ -192,7 +194,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"simulated -> {args.out}")
     m = result.measured
     if m is None:
-        print("tribo: nothing identified: no model.json written", file=sys.stderr)
+        why = f" ({result.refusal})" if result.refusal else ""
+        print(f"tribo: nothing identified{why}: no model.json written", file=sys.stderr)
         return EXIT_FAILED
     v, d, lc = m.vertical, m.disk, m.load_cell
     print(f"vertical: J {v.inertia_kgm2:.4g} kg m^2, T_m {v.torque_lag_s * 1e3:.3f} ms, "

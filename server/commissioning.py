@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from controller.config import RigConfig
 from controller.identification import IDENTIFICATION_STEP_TYPES, measured_from_steps
 from controller.identification_steps import commissioning_recipe
-from controller.model import MeasuredParameters
+from controller.model import MeasuredParameters, RigModel
 from controller.recipe import loads_strict, readable_errors, validate_recipe
 from controller.rig_io import RigIO
 from controller.trace import TRACE_COLUMNS
@@ -69,6 +69,7 @@ class Identification:
     summary: dict[str, Any]
     measured: MeasuredParameters | None
     files: list[Path] = field(default_factory=list)
+    refusal: str | None = None  # why a completed run gave no model.json
 
 
 def _experiment_name(step: dict[str, Any]) -> str:
@@ -99,10 +100,12 @@ def identify(rig: RigConfig, seed: int, out: Path, io: RigIO | None = None,
              pace: float | None = None) -> Identification:
     """Commission the simulated `rig` (noise seed `seed`), or the rig behind `io` (e.g. a
     connected bridge), paced at `pace` times real time (None: unpaced), and write the
-    results into `out`; model.json only when the run completed and identified something."""
+    results into `out`; model.json only when the run completed and identified something.
+    RecipeError (nothing written) when the rig cannot run the commissioning recipe."""
     from server.headless import write_run  # the engine is only loaded when a run is asked
 
-    recipe = validate_recipe(commissioning_recipe(), rig)
+    model = RigModel.build(rig)  # nominal: the rig is not commissioned yet
+    recipe = validate_recipe(commissioning_recipe(model), rig, model=model)  # RecipeError
     summary = write_run(recipe, rig, seed, out, io=io, pace=pace)
     steps = summary["steps"]
     experiments = {s["index"]: _experiment_name(s) for s in steps
@@ -112,10 +115,23 @@ def identify(rig: RigConfig, seed: int, out: Path, io: RigIO | None = None,
     plots = {experiments[s["index"]]: s["plot"] for s in steps if s.get("plot")}
     (out / "plots.json").write_text(json.dumps(json_ready(plots), indent=1) + "\n")
     files.append(out / "plots.json")
-    measured = None
+    measured = refusal = None
     if summary["status"] == "completed":
-        measured = measured_from_steps(steps, MeasuredParameters.nominal(rig.suspension.fitted))
+        try:
+            measured = measured_from_steps(steps,
+                                           MeasuredParameters.nominal(rig.suspension.fitted))
+        except ValueError as exc:  # a value outside the model's ranges: a failed experiment
+            refusal = f"the measured values are no rig model: {_first_error(exc)}"
     if measured is not None:
         (out / "model.json").write_text(measured.model_dump_json(indent=2) + "\n")
         files.append(out / "model.json")
-    return Identification(summary, measured, files)
+    return Identification(summary, measured, files, refusal)
+
+
+def _first_error(exc: ValueError) -> str:
+    """A refusal's first problem, naming the field (a ValidationError's first error)."""
+    if isinstance(exc, ValidationError):
+        error = exc.errors(include_url=False)[0]
+        loc = ".".join(str(part) for part in error["loc"])
+        return f"{loc}: {error['msg']}" if loc else error["msg"]
+    return str(exc)

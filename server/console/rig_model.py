@@ -51,8 +51,10 @@ class ActiveModel:
             try:
                 measured = MeasuredParameters.model_validate(version["body"])
             except ValidationError as exc:
+                error = exc.errors(include_url=False)[0]
+                loc = ".".join(str(part) for part in error["loc"])
                 raise ValueError(f"rig-model version {version['id']} is not a valid model: "
-                                 f"{exc.errors()[0]['msg']}") from None
+                                 + (f"{loc}: " if loc else "") + error["msg"]) from None
             if measured.suspension.fitted != rig.suspension.fitted:
                 state = "fitted" if measured.suspension.fitted else "not fitted"
                 raise ValueError(f"rig-model version {version['id']} was measured with the "

@@ -424,6 +424,10 @@ def test_vertical_experiment_stops_before_leaving_its_travel():
     ([{"type": "touchdown", "force_n": 50}, {"type": "loading_curve", "max_force_n": 2500}],
      ["steps", 1, "max_force_n"], "exceeds the load-cell normal range"),
     ([{"type": "tare", "duration_s": 0}], ["steps", 0, "duration_s"], "more than 0 s"),
+    # a speed that would divide by nearly zero is the field's limit, in its own unit
+    ([{"type": "touchdown", "force_n": 50},
+      {"type": "loading_curve", "max_force_n": 200, "speed_mm_s": 5e-324}],
+     ["steps", 1, "speed_mm_s"], "must be at least 0.0001 mm/s, got 4.94066e-324"),
     # a tag of the wrong type is the field's error, never a crash of the defaults' filling
     ([{"type": "identify_drive", "axis": {}}], ["steps", 0, "axis"], "'disk' or"),
     ([{"type": "identify_drive", "axis": ["disk"]}], ["steps", 0, "axis"], "'disk' or"),
@@ -456,3 +460,124 @@ def test_validation_uses_the_model_it_is_given():
         "inertia_kgm2": 4e-4, "coulomb_torque_nm": 0.025})})
     with pytest.raises(RecipeError, match="travel_mm = 8 mm"):
         validate_recipe({"name": "x", "steps": [step]}, rig, model=RigModel.build(rig, slow))
+
+
+# --------------------------------------------------------------------------- review fixes
+
+
+@pytest.mark.parametrize("overrides, changed", [
+    ({"vertical": {"rated_speed_rpm": 900}}, {"steps.2.speed_high_rad_s"}),
+    ({"disk": {"rated_speed_rpm": 200}}, {"steps.1.speed_high_rad_s"}),
+    ({"vertical": {"peak_torque_nm": 0.15}}, {"steps.2.torque_nm"}),
+    ({"load_cell": {"normal_range_n": 100}}, {"steps.3.force_n", "steps.4.max_force_n"}),
+])
+def test_the_commissioning_recipe_fits_a_rig_its_defaults_do_not(overrides, changed):
+    """A rig whose motor is too slow, too weak or whose load cell too small for the
+    reference values: the plain recipe is refused at the field, the rig's own recipe is
+    taken, the same recipe elsewhere, and it commissions the rig."""
+    rig = load_rig(overrides)
+    model = RigModel.build(rig)
+    with pytest.raises(RecipeError) as exc:
+        validate_recipe(commissioning_recipe(), rig)
+    refused = {".".join(map(str, e["loc"])) for e in exc.value.errors}
+    assert refused & changed, exc.value.errors
+    fitted = commissioning_recipe(model)
+    differs = {f"steps.{i}.{k}" for i, (a, b) in enumerate(zip(
+        commissioning_recipe()["steps"], fitted["steps"], strict=True))
+        for k in b if a.get(k) != b[k]}
+    assert changed <= differs, differs
+    _, summary = run(fitted, overrides)
+    assert summary["status"] == "completed", summary["reason"]
+    measured = measured_from_steps(summary["steps"], MeasuredParameters.nominal(False))
+    truth = MeasuredParameters.of_rig_file(rig)
+    assert measured.vertical.inertia_kgm2 == pytest.approx(truth.vertical.inertia_kgm2, rel=0.05)
+    assert measured.disk.inertia_kgm2 == pytest.approx(truth.disk.inertia_kgm2, rel=0.05)
+
+
+def test_the_reference_rig_gets_the_plain_commissioning_recipe():
+    assert commissioning_recipe(RigModel.build(load_rig({}))) == commissioning_recipe()
+
+
+def test_a_recommissioning_steps_above_the_identified_coulomb_torque():
+    """An identified vertical Coulomb torque of 0.12 N m: the plain 0.2 N m step is less
+    than twice it, refused; the model's own recipe steps by 2.5 of it, 0.3 N m."""
+    rig = load_rig({})
+    base = MeasuredParameters.nominal(False)
+    sticky = RigModel.build(rig, base.model_copy(update={"vertical": base.vertical.model_copy(
+        update={"coulomb_torque_nm": 0.12})}))
+    with pytest.raises(RecipeError, match="twice the rig model's vertical Coulomb"):
+        validate_recipe(commissioning_recipe(), rig, model=sticky)
+    recipe = validate_recipe(commissioning_recipe(sticky), rig, model=sticky)
+    assert recipe.steps[2].torque_nm == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("steps, loc, needle", [
+    # ten cycles of the slow weak-torque experiment: some 54 s by the model, 53.6 > 30
+    ([{"type": "identify_drive", "axis": "disk", "torque_nm": 0.2, "repeats": 10,
+       "timeout_s": 30}], ["steps", 0, "timeout_s"], "more than timeout_s = 30 s"),
+    ([{"type": "identify_drive", "axis": "disk", "speed_high_rad_s": 200, "repeats": 10}],
+     ["steps", 0, "timeout_s"], "more than timeout_s = 60 s"),
+    # 10 mm/s on the 1e7 N/m axis crosses the 90 N band in under one sample
+    ([{"type": "touchdown", "force_n": 50}, {"type": "loading_curve", "speed_mm_s": 10}],
+     ["steps", 1, "speed_mm_s"], "fewer than 20 samples"),
+    ([{"type": "touchdown", "force_n": 50}, {"type": "loading_curve", "speed_mm_s": 1e-4}],
+     ["steps", 1, "timeout_s"], "the loading curve takes about 400 s"),
+    # held below 1.2 x the 15 N contact threshold: the release would read as contact lost
+    ([{"type": "touchdown", "force_n": 12}, {"type": "loading_curve", "max_force_n": 100}],
+     ["steps", 0, "force_n"], "less than 1.2 x the contact threshold 15 N: it would read as "
+     "contact lost; at least 18 N"),
+])
+def test_bodies_certain_to_fail_are_refused_at_the_field(steps, loc, needle):
+    with pytest.raises(RecipeError) as exc:
+        validate_recipe({"name": "x", "steps": steps})
+    errors = exc.value.errors
+    print(f"\n{errors}")
+    assert any(e["loc"] == loc and needle in e["msg"] for e in errors), errors
+
+
+def test_a_range_the_models_friction_never_lets_the_drive_reach_is_refused():
+    """A model with 0.1 N m s/rad of disk viscous friction: the 2 N m step levels off at
+    19 rad/s, below the default range's 31.5; refused naming the limit (2 - 0.1) / 0.1 /
+    1.05 = 18.1 rad/s. The model's own commissioning recipe halves the margin: 9.05 rad/s."""
+    rig = load_rig({})
+    base = MeasuredParameters.nominal(False)
+    viscous = RigModel.build(rig, base.model_copy(update={"disk": base.disk.model_copy(
+        update={"viscous_nm_s_per_rad": 0.1})}))
+    step = {"type": "identify_drive", "axis": "disk"}
+    with pytest.raises(RecipeError) as exc:
+        validate_recipe({"name": "x", "steps": [step]}, rig, model=viscous)
+    (error,) = exc.value.errors
+    assert error["loc"] == ["steps", 0, "speed_high_rad_s"]
+    assert "would never reach 30 rad/s; lower speed_high_rad_s below 18.1 rad/s" in error["msg"]
+    fitted = validate_recipe(commissioning_recipe(viscous), rig, model=viscous)
+    assert fitted.steps[1].speed_high_rad_s == pytest.approx(0.5 * 1.9 / 0.1 / 1.05)
+    assert fitted.steps[1].speed_low_rad_s == pytest.approx(
+        fitted.steps[1].speed_high_rad_s / 6)
+
+
+@pytest.mark.parametrize("overrides, axis, needle, within_s", [
+    # the truth's 0.1 N m s/rad levels the 2 N m step off at (2 - 0.1) / 0.1 = 19 rad/s
+    ({"disk": {"viscous_nm_s_per_rad": 0.1}}, "disk", "disk drive levelled off at 18.9", 1.0),
+    # a frictionless disk never coasts down: failed within the model's coast (some 2.1 s)
+    ({"disk": {"coulomb_torque_nm": 0.0, "viscous_nm_s_per_rad": 0.0}}, "disk",
+     "disk drive coasts on at 32.", 3.0),
+    ({"vertical": {"viscous_nm_s_per_rad": 0.0015}}, "vertical",
+     "vertical drive levelled off at 99.", 1.5),
+])
+def test_a_drive_that_cannot_cover_its_range_fails_early_and_safe(overrides, axis, needle,
+                                                                   within_s):
+    """The nominal model says the range is reachable; the plant's friction says otherwise.
+    The step fails as soon as the speed stops moving towards the phase's end (not after
+    timeout_s = 60 s of torque mode), saying which limit to change, and the rig ends safe."""
+    engine, summary = run({"name": "x", "steps": [{"type": "identify_drive", "axis": axis}]},
+                          overrides)
+    print(f"\n{summary['reason']} after {summary['duration_s']:.3f} s")
+    assert summary["status"] == "failed"
+    assert needle in summary["reason"], summary["reason"]
+    fig = summary["steps"][0]["figures"]
+    assert fig["identified"] is False and fig["phase"] in ("start", "coast")
+    ended = next(e["t_s"] for e in summary["events"] if e["kind"] == "run_failed")
+    assert ended < within_s
+    assert engine.vertical.mode != "torque" and engine.disk.torque_ref_nm is None
+    assert engine.unsafe_reason() is None
+    assert engine.io.truth().in_contact is False

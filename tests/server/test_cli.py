@@ -305,3 +305,30 @@ def test_identify_help_is_true():
     assert proc.returncode == 0
     for word in ("model.json", "plots.json", "--rig", "--seed", "--out"):
         assert word in proc.stdout
+
+
+def test_identify_fits_the_recipe_to_a_slow_motor(tmp_path, capsys):
+    """A vertical motor rated 900 rpm (94.2 rad/s) cannot run the reference range's
+    100 rad/s: identify scales the range down (to 0.9 x 94.2 / 1.05 = 80.8 rad/s) and
+    commissions the rig, instead of a traceback."""
+    out = _identify(tmp_path, {"vertical": {"rated_speed_rpm": 900}}, "slow")
+    assert capsys.readouterr().out.startswith("commissioning completed")
+    summary = json.loads((out / "summary.json").read_text())
+    vertical = next(s for s in summary["steps"] if s["type"] == "identify_drive"
+                    and s["figures"]["axis"] == "vertical")["figures"]
+    assert vertical["fit_to_rad_s"] == pytest.approx(80.8, rel=0.02)
+    model = json.loads((out / "model.json").read_text())
+    assert model["vertical"]["inertia_kgm2"] == pytest.approx(2e-4, rel=0.03)
+
+
+def test_identify_refuses_a_rig_it_cannot_commission_naming_the_field(tmp_path, capsys):
+    """A 5 N load cell: even the smallest touchdown the loading curve can start from
+    (18 N, 1.2 x the contact threshold) is out of its range: exit 2, one line, nothing
+    written."""
+    (tmp_path / "tiny.json").write_text(json.dumps({"load_cell": {"normal_range_n": 5}}))
+    out = tmp_path / "tiny"
+    assert main(["identify", "--rig", str(tmp_path / "tiny.json"), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        "tribo: commissioning recipe: steps.3.force_n: 18 N exceeds the load-cell normal "
+        "range 5 N"]
+    assert not out.exists()

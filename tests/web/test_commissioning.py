@@ -70,3 +70,68 @@ def test_commission_from_the_page_see_the_plots_and_activate(page, fast_server):
     assert (active["version_id"], active["source"]) == (version["id"], "identified")
     expect(page.locator("#model-activate")).to_be_disabled()  # the active one is selected
     expect(pill).to_have_text(f"model: version {version['id']}")
+
+
+def _store_versions(server, *disk_inertias_kgm2: float) -> list[int]:
+    """Versions of the server's current rig written into its database (as a commissioning
+    run stores them), not active; their disk inertias as given."""
+    from controller.model import MeasuredParameters
+    from controller.recipe import load_rig
+    from server.console.rig_model import rig_key
+    from server.storage import Store
+
+    store = Store(f"sqlite:///{server.log_path.parent / 'tribo.db'}")
+    rig = load_rig(server.api("GET", "/api/rig").json()["rig"])
+    ids = []
+    for j in disk_inertias_kgm2:
+        body = MeasuredParameters.of_rig_file(rig).model_dump(mode="json")
+        body["disk"]["inertia_kgm2"] = j
+        ids.append(store.create_model_version(rig_key(rig), None, body, {"note": "test"})["id"])
+    return ids
+
+
+def test_a_rig_change_shows_the_new_rigs_versions_though_both_are_nominal(page, live_server):
+    """Versions of rig A, none active (nominal); the rig changed to B (nominal too): the
+    tab lists B's versions (none), not A's, though the active version id stayed null."""
+    _store_versions(live_server, 9e-3)
+    open_dashboard(page, live_server, "#/commissioning")
+    count = page.locator("#versions-count")
+    expect(count).to_have_text("1 on this rig")
+    expect(page.locator("#model-state")).to_have_attribute("data-source", "nominal")
+    try:
+        r = live_server.api("PUT", "/api/rig/config", json={"disk": {"track_radius_m": 0.05}})
+        assert r.status_code == 200, r.text
+        expect(count).to_have_text("0 on this rig", timeout=30_000)
+        expect(page.locator("#model-versions")).to_contain_text("no versions yet")
+    finally:
+        assert live_server.api("PUT", "/api/rig/config", json={}).status_code == 200
+    expect(count).to_have_text("1 on this rig", timeout=30_000)
+
+
+def test_a_late_answer_for_an_earlier_selection_never_overwrites_the_current(page,
+                                                                            live_server):
+    """Version 1's detail held back until version 2 is selected and drawn: when it comes,
+    the comparison still shows version 2 (its disk inertia), titled version 2."""
+    first, second = _store_versions(live_server, 7e-3, 1.1e-2)
+    open_dashboard(page, live_server, "#/commissioning")
+    page.locator(f'#model-versions tr[data-version-id="{second}"]').wait_for()
+    page.evaluate("""(held) => {
+      const fetch0 = window.fetch;
+      window.fetch = (url, init) => {
+        if (String(url).endsWith(`/api/rig/models/${held}`) && !window.__release) {
+          return new Promise((resolve) => { window.__release = () => resolve(fetch0(url, init)); });
+        }
+        return fetch0(url, init);
+      };
+    }""", first)
+    view = "window.tribo.commissioning"
+    page.click(f'#model-versions tr[data-version-id="{first}"]')
+    page.wait_for_function("() => typeof window.__release === 'function'")
+    page.evaluate(f"() => {{ window.__first = {view}.selecting; }}")
+    page.click(f'#model-versions tr[data-version-id="{second}"]')
+    page.evaluate(f"() => {view}.selecting")  # version 2 drawn
+    cell = page.locator('#model-compare [data-selected="disk.inertia_kgm2"]')
+    assert float(cell.inner_text()) == pytest.approx(1.1e-2)
+    page.evaluate("async () => { window.__release(); await window.__first; }")  # 1 answers
+    assert float(cell.inner_text()) == pytest.approx(1.1e-2)
+    assert page.inner_text("#selected-title") == f"version {second}"

@@ -658,3 +658,19 @@ def test_layout_at_1920_and_1280(page, browser, live_server):
     page.wait_for_function("() => document.querySelector('#live-t').textContent !== '–'",
                            timeout=SLOW_MS)
     page.screenshot(path=str(SCREENSHOTS / "dashboard_1280x800.png"), timeout=SLOW_MS)
+
+
+def test_a_tab_whose_rig_listener_throws_never_stops_the_others(page, live_server):
+    """A listener of the rig state that throws (one tab's bug) is counted and the others
+    still get the update: the Rig tab's rendering goes on."""
+    open_dashboard(page, live_server, "#/rig")
+    page.evaluate("""async () => {
+      const util = await import('/app/util.js');
+      window.__after = 0;
+      window.__errorsBefore = window.tribo.listenerErrors || 0;
+      util.on('rig', () => { throw new Error('a broken tab'); });
+      util.on('rig', () => { window.__after += 1; });
+      util.emit('rig', await (await fetch('/api/rig')).json());
+    }""")
+    assert page.evaluate("() => [window.__after, window.tribo.listenerErrors - "
+                         "window.__errorsBefore]") == [1, 1]

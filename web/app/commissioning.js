@@ -32,6 +32,9 @@ export class CommissioningView {
     this.selected = null;  // the version shown beside the active model
     this.active = null;
     this.runId = null;     // the commissioning run this page started, while it runs
+    this.rigKey = null;    // the rig configuration the page shows (its versions are that rig's)
+    this.loads = 0;        // each load and each selection's rendering is numbered: a response
+    this.shown = 0;        // that comes back after a newer one was asked for is dropped
     $("#commission-run").addEventListener("click", () => this.commission());
     $("#model-activate").addEventListener("click", () => this.activate());
     on("rig", (rig) => this.onRig(rig));
@@ -46,15 +49,21 @@ export class CommissioningView {
     const busy = rig.active_run_id !== null || rig.starting_run_id !== null || rig.estop?.latched;
     $("#commission-run").disabled = Boolean(busy);
     $("#model-activate").disabled = Boolean(busy) || !this.selected || this.selected.active;
-    if (rig.model_version_id !== (this.active?.version_id ?? null)) this.load();
+    const rigKey = JSON.stringify(rig.rig);
+    if (rigKey !== this.rigKey || rig.model_version_id !== (this.active?.version_id ?? null)) {
+      this.rigKey = rigKey;  // another rig (or its model): its own versions, its own model
+      this.load();
+    }
     if (this.runId !== null && rig.active_run_id !== this.runId && rig.starting_run_id !== this.runId) {
       this.watchRun();
     }
   }
 
   async load() {
+    const n = ++this.loads;
     try {
       const [active, page] = await Promise.all([get("/api/rig/model"), get("/api/rig/models?limit=20")]);
+      if (n !== this.loads) return;  // a newer load was asked for (a rig or model change)
       this.active = active;
       this.versions = page.items;
       if (this.selected) this.selected = page.items.find((v) => v.id === this.selected.id) || null;
@@ -79,7 +88,7 @@ export class CommissioningView {
   renderVersions(page) {
     const rows = page.items.map((v) => el("tr", {
       class: v.id === this.selected?.id ? "selected" : "",
-      dataset: {versionId: v.id}, onclick: () => { this.selected = v; this.renderVersions(page); this.renderSelected(); },
+      dataset: {versionId: v.id}, onclick: () => { this.selected = v; this.renderVersions(page); this.selecting = this.renderSelected(); },
     }, el("td", {class: "num"}, v.id), el("td", {class: "num"}, clock(v.created_at)),
     el("td", {}, v.run_id ? el("a", {href: `#/runs/${v.run_id}`}, `run ${v.run_id}`) : "–"),
     el("td", {}, v.active ? "active" : "")));
@@ -91,16 +100,19 @@ export class CommissioningView {
 
   async renderSelected() {
     const v = this.selected;
+    const n = ++this.shown;
+    const current = () => n === this.shown;  // no newer selection or load since
     $("#model-activate").disabled = !v || v.active;
     $("#selected-title").textContent = v ? `version ${v.id}` : "no version";
     let detail = null;
     if (v) {
       try { detail = await get(`/api/rig/models/${v.id}`); } catch (err) { message(err.message, "error"); }
     }
+    if (!current()) return;
     this.renderCompare(detail);
     this.renderTuning(detail);
-    this.renderPlots(v);
-    this.renderRobustness(v);
+    this.renderPlots(v, current);
+    this.renderRobustness(v, current);
   }
 
   renderCompare(detail) {
@@ -130,7 +142,7 @@ export class CommissioningView {
       el("th", {}, "active"), el("th", {}, $("#selected-title").textContent)), ...rows, ...refusal);
   }
 
-  async renderPlots(v) {
+  async renderPlots(v, current = () => true) {
     const host = $("#identification-plots");
     if (!v?.run_id) {
       host.replaceChildren(el("div", {class: "muted"}, "the plots of a commissioning run appear here"));
@@ -138,20 +150,21 @@ export class CommissioningView {
     }
     try {
       const results = await get(`/api/runs/${v.run_id}/results`);
-      identificationPlots(host, results.figures || []);
+      if (current()) identificationPlots(host, results.figures || []);
     } catch (err) {
-      host.replaceChildren(el("div", {class: "error"}, `run ${v.run_id}: ${err.message}`));
+      if (current()) host.replaceChildren(el("div", {class: "error"}, `run ${v.run_id}: ${err.message}`));
     }
   }
 
-  async renderRobustness(v) {
+  async renderRobustness(v, current = () => true) {
     let r;
     try {
       r = await get(`/api/rig/robustness${v ? `?version_id=${v.id}` : ""}`);
     } catch (err) {
-      $("#robustness-note").textContent = `robustness: ${err.message}`;
+      if (current()) $("#robustness-note").textContent = `robustness: ${err.message}`;
       return;
     }
+    if (!current()) return;
     const locus = (name, l, color, i) => (l?.branches || []).map((b, j) => ({
       label: j === 0 ? name : "", x: b.re_rad_s, y: b.im_rad_s, color: COLORS[i] || color, points: true,
     }));

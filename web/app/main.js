@@ -23,6 +23,7 @@ const views = {
   rig: new RigView(),
 };
 window.tribo.control = control;
+window.tribo.commissioning = views.commissioning;
 
 let current = null;
 

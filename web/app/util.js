@@ -70,7 +70,7 @@ export function clock(iso) {
 const SUFFIXES = [
   ["_nm_s_per_rad", "N·m·s/rad"], ["_counts_per_rev", "counts/rev"], ["_n_per_m", "N/m"],
   ["_rad_per_mm", "rad/mm"], ["_s_per_m", "s/m"], ["_kgm2", "kg·m²"], ["_rad_s", "rad/s"],
-  ["_m_s", "m/s"], ["_nm", "N·m"], ["_rpm", "rpm"], ["_mm", "mm"], ["_um", "µm"],
+  ["_mm_s", "mm/s"], ["_m_s", "m/s"], ["_nm", "N·m"], ["_rpm", "rpm"], ["_mm", "mm"], ["_um", "µm"],
   ["_ms", "ms"], ["_pct", "%"], ["_hz", "Hz"], ["_deg", "°"], ["_rad", "rad"], ["_n", "N"],
   ["_s", "s"], ["_m", "m"],
 ];
@@ -92,7 +92,16 @@ export function on(name, fn) {
   listeners.get(name).add(fn);
 }
 export function emit(name, detail) {
-  for (const fn of listeners.get(name) || []) fn(detail);
+  // a listener that throws (one tab's bug) is reported and never keeps the others from
+  // their update
+  for (const fn of listeners.get(name) || []) {
+    try {
+      fn(detail);
+    } catch (err) {
+      console.error(`listener of "${name}" failed:`, err);
+      window.tribo && (window.tribo.listenerErrors = (window.tribo.listenerErrors || 0) + 1);
+    }
+  }
 }
 
 /** The header's message line. */

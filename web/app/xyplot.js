@@ -19,12 +19,19 @@ function svg(tag, attrs = {}, text) {
 
 /** Round tick positions covering [lo, hi], about `n` of them. */
 export function ticks(lo, hi, n = 5) {
-  if (!(hi > lo)) return [lo];
+  if (!(hi > lo) || !Number.isFinite(hi - lo)) return Number.isFinite(lo) ? [lo] : [];
   const raw = (hi - lo) / n;
   const mag = 10 ** Math.floor(Math.log10(raw));
   const step = [1, 2, 2.5, 5, 10].map((f) => f * mag).find((s) => s >= raw) ?? 10 * mag;
   const out = [];
-  for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9; t += step) out.push(Math.abs(t) < step * 1e-9 ? 0 : t);
+  const first = Math.ceil(lo / step);
+  // counted, not summed: a step below the values' resolution (1e16 + 0.5) must end too
+  for (let i = 0; i <= 2 * n + 2; i++) {
+    const t = (first + i) * step;
+    if (!(t <= hi + step * 1e-9)) break;
+    if (out.length && t === out[out.length - 1]) break;
+    out.push(Math.abs(t) < step * 1e-9 ? 0 : t);
+  }
   return out;
 }
 

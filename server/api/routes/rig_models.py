@@ -111,7 +111,9 @@ def activate_model(console: ConsoleDep, version_id: VersionId) -> ActiveModelOut
 @router.get("/api/rig/commissioning", summary="The commissioning recipe",
             description="Tare, the disk and vertical drives' starting and stopping "
             "experiments, a touchdown and a loading curve, ending safe (what `tribo "
-            "identify` runs). Queue it with `POST /api/runs {\"recipe\": ...}`; once it "
-            "completes, its rig-model version is listed in `GET /api/rig/models`.")
-def get_commissioning_recipe() -> dict[str, Any]:
-    return commissioning_recipe()
+            "identify` runs), its values put within what the current rig and its active "
+            "model allow (a slow motor's speed range scaled down, a small load cell's "
+            "loading curve lowered). Queue it with `POST /api/runs {\"recipe\": ...}`; once "
+            "it completes, its rig-model version is listed in `GET /api/rig/models`.")
+def get_commissioning_recipe(console: ConsoleDep) -> dict[str, Any]:
+    return commissioning_recipe(console.active.model)

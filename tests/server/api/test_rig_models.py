@@ -187,3 +187,40 @@ def test_a_commissioning_run_yields_a_version_close_to_the_truth_and_a_tare_does
     assert after["model_version_id"] == version["id"]
     assert wait_ended(client, after["id"])["status"] == "completed"
     assert client.get("/api/rig/models").json()["total"] == 1  # a tare is no commissioning
+
+
+def test_the_commissioning_recipe_served_fits_the_current_rig_and_model(client):
+    """A vertical motor rated 900 rpm: the reference recipe's 100 rad/s is refused at the
+    field, the recipe the console serves for it (0.9 x 94.25 / 1.05 = 80.8 rad/s) is taken.
+    An active version whose vertical Coulomb torque is 0.12 N m gets a 0.3 N m step (2.5 x),
+    where the reference 0.2 N m would be refused."""
+    from controller.identification_steps import commissioning_recipe
+
+    plain = commissioning_recipe()
+    assert client.get("/api/rig/commissioning").json() == plain  # the reference rig
+    assert client.put("/api/rig/config", json={"vertical": {"rated_speed_rpm": 900}}
+                      ).status_code == 200
+    r = client.post("/api/recipes/validate", json=plain)
+    assert r.status_code == 422 and "rated speed 94.25 rad/s" in r.text, r.text
+    served = client.get("/api/rig/commissioning").json()
+    assert served["steps"][2]["speed_high_rad_s"] == pytest.approx(80.78, rel=1e-3)
+    assert client.post("/api/recipes/validate", json=served).status_code == 200
+
+    assert client.put("/api/rig/config", json={}).status_code == 200
+    vid = store_version(client, measured(vertical_coulomb_torque_nm=0.12))
+    assert client.post(f"/api/rig/models/{vid}/activate").status_code == 200
+    r = client.post("/api/recipes/validate", json=plain)
+    assert r.status_code == 422 and "twice the rig model's vertical Coulomb" in r.text, r.text
+    served = client.get("/api/rig/commissioning").json()
+    assert served["steps"][2]["torque_nm"] == pytest.approx(0.3)
+    assert client.post("/api/recipes/validate", json=served).status_code == 200
+
+
+def test_an_invalid_stored_body_is_refused_naming_its_field(client):
+    vid = store_version(client, {**measured(), "disk": {**measured()["disk"],
+                                                        "inertia_kgm2": -1}})
+    r = client.post(f"/api/rig/models/{vid}/activate")
+    assert r.status_code == 409
+    assert r.json()["detail"] == (f"rig-model version {vid} is not a valid model: "
+                                  "disk.inertia_kgm2: Input should be greater than or equal "
+                                  "to 0.0000001")
