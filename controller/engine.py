@@ -15,6 +15,7 @@ are disabled, the torques held at zero, the run ends failed with the fault as it
 from __future__ import annotations
 
 import math
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 from controller.config import ControllerConfig
@@ -81,8 +82,12 @@ class Engine:
     it (its facts and measured parameters: what tunes the controllers, and the load cell's
     zero offsets, removed from every reading)."""
 
-    def __init__(self, io: RigIO, model: RigModel, profile: DiskProfile | None = None) -> None:
+    def __init__(self, io: RigIO, model: RigModel, profile: DiskProfile | None = None,
+                 analysis: Executor | None = None) -> None:
+        """`analysis`: where the steps' end-of-step analyses run (None: at once, inside the
+        period; a real-time loop hands a worker thread's executor)."""
         self.io = io
+        self.analysis = analysis
         self.rig = model
         self.period_s = model.sampling.period_s
         self.profile = profile
@@ -114,6 +119,7 @@ class Engine:
                                self.profile, self._emit)
         self.ctx.meas = self.meas
         self.ctx.on_tare = self._set_offsets
+        self.ctx.analysis = self.analysis
 
     def _set_offsets(self, normal_n: float, tangential_n: float) -> None:
         """A tare step measured the load cell's zero: removed from the next reading on."""
@@ -327,7 +333,9 @@ class Engine:
                 self._advance()
 
     def summary(self) -> dict:
-        """The run's status, steps and figures, JSON-ready."""
+        """The run's status, steps and figures, JSON-ready (once the steps' analyses are
+        done)."""
+        self.ctx.wait_analyses()
         out: dict = {
             "status": self.status if self.state is EngineState.IDLE else self.state,
             "reason": self.reason,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from array import array
 from collections.abc import Callable
+from concurrent.futures import Executor, Future
 
 from controller import recipe as r
 from controller.config import ControllerConfig
@@ -60,8 +61,26 @@ class StepContext:
         self.load_cell_offsets_n = (rig.load_cell.normal_offset_n,
                                     rig.load_cell.tangential_offset_n)
         self.on_tare: Callable[[float, float], None] | None = None
+        # where a step's end-of-step analysis runs: None, at once (headless runs, tests); an
+        # executor (the real-time loop's worker thread), so that no control period waits
+        # for it; `wait_analyses` collects what is pending before a run's results are read
+        self.analysis: Executor | None = None
+        self._pending: list[Future[None]] = []
         if ctrl.feedforward and profile is not None:
             self.attach_feedforward(profile)
+
+    def run_later(self, job: Callable[[], None]) -> None:
+        """Run an analysis that only writes figures and curves, on `analysis` if set."""
+        if self.analysis is None:
+            job()
+        else:
+            self._pending.append(self.analysis.submit(job))
+
+    def wait_analyses(self) -> None:
+        """Until every analysis handed to `run_later` is done (its error raised here)."""
+        pending, self._pending = self._pending, []
+        for job in pending:
+            job.result()
 
     def set_load_cell_offsets(self, normal_n: float, tangential_n: float) -> None:
         """A tare's result: the engine removes these offsets from the next reading on."""
@@ -407,8 +426,10 @@ class HarmonicSpeed(TimedStep):
 
     def finish(self, ctx: StepContext) -> None:
         self.figures = {"rms_force_deviation_n": self._force.rms()}
-        if not self.spec.stribeck:
-            return
+        if self.spec.stribeck:  # filtering and fitting take ~20 ms: off the control period
+            ctx.run_later(lambda: self._analyse(ctx))
+
+    def _analyse(self, ctx: StepContext) -> None:
         try:
             self.curve = process_stribeck(
                 self._speed, self._fn, self._ft, ctx.period_s, self.spec.frequency_hz

@@ -342,3 +342,13 @@ def process_stribeck(
         friction_coefficient=mu_avg,
         fit=fit_stribeck(v_avg, mu_avg),
     )
+
+
+def warm_up() -> None:
+    """Analyse a small synthetic recording once: scipy's filter and least-squares code is
+    imported and run before a real-time loop needs it (the first analysis otherwise costs
+    about half a second inside one control period)."""
+    t = np.arange(1000) * 0.002
+    speed = 0.2 + 0.19 * np.sin(2 * math.pi * t)
+    normal = np.full(t.size, 100.0)
+    process_stribeck(speed, normal, normal * (0.35 + 0.1 * np.exp(-speed / 0.05)), 0.002, 1.0)

@@ -44,11 +44,13 @@ import signal
 import sys
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 from multiprocessing.connection import Connection
 
 import numpy as np
 from pydantic import ValidationError
 
+from controller import stribeck
 from controller.config import RigConfig
 from controller.engine import Engine
 from controller.feedforward import DiskProfile
@@ -95,6 +97,7 @@ CATCH_UP_PERIODS = 50  # further behind than this: re-anchor the deadlines (coun
 MAX_COMMANDS_PER_PERIOD = 32
 RECORDER_WAIT_S = 0.0005  # fast pace, ring full: how long to wait before looking again
 BRIDGE_HELLO_TIMEOUT_S = 0.5  # a run's handshake: the loop waits, so not long (LAN: < 1 ms)
+ANALYSIS_SWITCH_INTERVAL_S = 0.0002  # the GIL's hand-over while the analysis thread works
 SAFE_STOP_GUARD_S = 300.0  # simulated seconds the final safe stop may take at most
 EXIT_FLUSH_S = 0.5  # how long an exiting child tries to hand over its last messages
 FIFO_PRIORITY = 10
@@ -169,6 +172,9 @@ class ControlLoop:
             raise ValueError(f"ring {ring_name!r} has {self.ring.width} columns, the trace "
                              f"needs {len(RING_COLUMNS)}")
         rig_config = load_rig(rig)
+        # one worker thread for the steps' analyses (a Stribeck fit takes ~20 ms, ten
+        # periods): the loop hands them over and reads their results at the run's end
+        self.analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="analysis")
         self.bridge = self._open_bridge(io, rig_config)
         self.engine = self._engine(rig_config, seed_base, io=self.bridge)
         self.run_id: int | None = None
@@ -438,6 +444,7 @@ class ControlLoop:
                              f"{error}", run_id=cmd.run_id)
                 return
         engine = self._engine(rig, cmd.seed, profile, model, io=self.bridge)
+        engine.analysis = self.analysis  # a step's end-of-step analysis: off the period
         engine.start(recipe)
         self.engine = engine
         self.run_id = cmd.run_id
@@ -462,6 +469,10 @@ class ControlLoop:
         speedup = self.factor if realtime else 1.0
         self.fifo, self.cpu = realtime_setup(realtime)
         self.engine.step()  # warm-up: the numba kernels are loaded before the first deadline
+        stribeck.warm_up()  # and the Stribeck analysis's scipy code, run at a step's end
+        # the analysis thread gives the interpreter back within 0.2 ms, not Python's 5 ms:
+        # the loop thread never waits a period for it
+        sys.setswitchinterval(ANALYSIS_SWITCH_INTERVAL_S)
         gc.collect()
         gc.freeze()  # modules and set-up objects out of the collector's scans
         self._publish_state()

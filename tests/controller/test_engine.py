@@ -182,3 +182,50 @@ def test_the_headless_runaway_guard_fails_the_run_and_still_stops_safely(monkeyp
     assert len(rows) == engine.k > 1501  # then the safe stop, to its end
     assert blocks[-1] == len(rows)  # on_block saw every row
     _safe(engine, rows)
+
+
+class _HeldExecutor:
+    """An executor that keeps the jobs handed to it until told to run them: shows what the
+    engine does before an analysis has run (the real-time loop's worker thread)."""
+
+    def __init__(self) -> None:
+        self.jobs: list = []
+
+    def submit(self, job):
+        from concurrent.futures import Future
+
+        future: Future = Future()
+        self.jobs.append((job, future))
+        return future
+
+    def run_all(self) -> None:
+        for job, future in self.jobs:
+            job()
+            future.set_result(None)
+
+
+STRIBECK_SHORT = {"name": "stribeck-short", "steps": [
+    {"type": "touchdown", "force_n": 200},
+    {"type": "harmonic_speed", "mean_rpm": 50, "amplitude_rpm": 48, "frequency_hz": 1.0,
+     "periods": 2, "stribeck": True},
+    {"type": "lift_off"}]}
+
+
+def test_the_stribeck_analysis_is_handed_off_the_period_and_gives_the_same_fit():
+    """With an executor the harmonic step's end only hands the ~20 ms fit over; the run's
+    summary waits for it, and the fit is the one computed inside the period."""
+    rig = load_rig(None)
+    recipe = validate_recipe(STRIBECK_SHORT, rig)
+    inline = Engine(SimulatedRigIO(rig, 4), RigModel.build(rig))
+    run_to_completion(inline, recipe)
+    expected = inline.summary()
+    assert 0.3 < expected["stribeck_fit"]["mu_static"] < 0.6  # a curve was fitted
+
+    held = _HeldExecutor()
+    engine = Engine(SimulatedRigIO(rig, 4), RigModel.build(rig), analysis=held)
+    run_to_completion(engine, recipe)
+    assert len(held.jobs) == 1  # handed over at the step's end, not run
+    harmonic = next(r for r in engine.records if r.type == "harmonic_speed")
+    assert "stribeck_mu_static" not in harmonic.figures and engine.ctx.stribeck == []
+    held.run_all()
+    assert engine.summary() == expected
