@@ -20,6 +20,7 @@ from server.control.pace import PACE_NAMES, parse_pace
 
 EXIT_FAILED = 1
 EXIT_INVALID = 2
+RIG_HELP = "rig overrides (default: reference rig)"
 MODEL_HELP = ("tune from this model.json (`tribo identify`) instead of the rig's nominal "
               "model; the plant stays what --rig says (exit 2 when the model was measured "
               "with the suspension otherwise fitted)")
@@ -290,7 +291,7 @@ def _add_plant_parser(sub: argparse._SubParsersAction) -> None:
                         "an invalid rig file or an address it cannot listen on.")
     pl.add_argument("--listen", type=_listen, default=("127.0.0.1", 9000), metavar="HOST:PORT",
                     help="address to listen on (default 127.0.0.1:9000; port 0: a free one)")
-    pl.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
+    pl.add_argument("--rig", metavar="RIG.json", help=RIG_HELP)
     pl.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0; "
                     "a console may restart the rig with its own)")
     pl.set_defaults(func=cmd_plant)
@@ -320,19 +321,37 @@ def _add_robustness_parser(sub: argparse._SubParsersAction) -> None:
                         "step simulated with the plant's stiffness x 0.5 and x 2 of the model's. "
                         "Exit 1 when the tuning is refused or the check disagrees with the "
                         "loci, 2 for an invalid rig file or an unwritable --out.")
-    rb.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
-    rb.add_argument("--tuning", choices=["damping_optimum", "symmetrical_optimum"],
-                    default="damping_optimum", help="vertical speed controller tuning")
-    rb.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
+    _add_tuning_args(rb)
     rb.add_argument("--check", action="store_true", help="run the time-domain check too")
     rb.add_argument("--out", metavar="FILE", help="also write the whole analysis as JSON")
     rb.set_defaults(func=cmd_robustness)
 
 
+def _add_tuning_args(p: argparse.ArgumentParser) -> None:
+    """--rig, --tuning and --model: what a tuning is computed from."""
+    p.add_argument("--rig", metavar="RIG.json", help=RIG_HELP)
+    p.add_argument("--tuning", choices=["damping_optimum", "symmetrical_optimum"],
+                   default="damping_optimum", help="vertical speed controller tuning")
+    p.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
+
+
+def _add_headless_args(p: argparse.ArgumentParser) -> None:
+    """--rig, --seed, --out, --io and --pace of a headless run (`run`, `identify`)."""
+    p.add_argument("--rig", metavar="RIG.json", help=RIG_HELP)
+    p.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT", help=IO_HELP
+                   + " A simulated bridge's rig is restarted with --seed.")
+    p.add_argument("--pace", type=_pace, default=None, metavar="realtime|fast|FACTOR",
+                   help="loop pace (default: fast, as fast as the CPU allows, on the "
+                   "simulated rig; realtime over a bridge; a real rig runs at real time only)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="tribo",
-        description="Pin-on-disk tribometer console: run recipes on the simulated rig.",
+        description="Pin-on-disk tribometer console: commission a rig and run recipes on "
+        "the simulated rig or a rig behind a UDP bridge.",
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -343,10 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "from an identified one. Exit 1 with a reason when this tuning method "
                        "gives no stable loop, 2 for an invalid rig or model file (a rig the "
                        "default tuning cannot run is invalid).")
-    t.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
-    t.add_argument("--tuning", choices=["damping_optimum", "symmetrical_optimum"],
-                   default="damping_optimum", help="vertical speed controller tuning")
-    t.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
+    _add_tuning_args(t)
     t.set_defaults(func=cmd_tune)
 
     r = sub.add_parser("run", help="run a recipe headless, as fast as the CPU allows",
@@ -358,15 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "2 for an invalid recipe, rig file, model file or --io, or a bridge "
                        "that does not answer (one line per error, nothing written).")
     r.add_argument("recipe", metavar="RECIPE.json")
-    r.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
-    r.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0)")
-    r.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    _add_headless_args(r)
     r.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
-    r.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT", help=IO_HELP
-                   + " A simulated bridge's rig is restarted with --seed.")
-    r.add_argument("--pace", type=_pace, default=None, metavar="realtime|fast|FACTOR",
-                   help="loop pace (default: fast, as fast as the CPU allows, on the "
-                   "simulated rig; realtime over a bridge; a real rig runs at real time only)")
     r.set_defaults(func=cmd_run)
 
     i = sub.add_parser("identify", help="commission a rig: write its model.json",
@@ -378,15 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "--model), one CSV per experiment (its trace rows), plots.json (each "
                        "experiment's curves and fits), trace.csv and summary.json. Exit 0 when "
                        "it completed, 1 when it failed (no model.json), 2 for an invalid rig "
-                       "file.")
-    i.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
-    i.add_argument("--seed", type=_seed, default=0, help="noise seed, 0 to 2^31-1 (default 0)")
-    i.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    i.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT", help=IO_HELP
-                   + " A simulated bridge's rig is restarted with --seed.")
-    i.add_argument("--pace", type=_pace, default=None, metavar="realtime|fast|FACTOR",
-                   help="loop pace (default: fast on the simulated rig; realtime over a "
-                   "bridge; a real rig runs at real time only)")
+                       "file or --io, a bridge that does not answer, or a rig the "
+                       "commissioning recipe cannot be fitted to (one line per error).")
+    _add_headless_args(i)
     i.set_defaults(func=cmd_identify)
 
     s = sub.add_parser("serve", help="start the console server on the simulated rig",
@@ -399,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--db", metavar="URL", help="SQLAlchemy URL (default: SQLite in --data-dir)")
     s.add_argument("--data-dir", default="data", help="folder of the default SQLite database "
                    "(created if missing; default ./data)")
-    s.add_argument("--rig", metavar="RIG.json", help="rig overrides (default: reference rig)")
+    s.add_argument("--rig", metavar="RIG.json", help=RIG_HELP)
     s.add_argument("--pace", type=_pace, default="realtime", metavar="realtime|fast|FACTOR",
                    help="loop pace: real time, as fast as the CPU allows (the live view is "
                    "then decimated), or N times real time (0 < N <= 1000)")
