@@ -544,6 +544,17 @@ def test_queue_cancel_abort_and_emergency_stop(page, live_server):
     cancelled = live_server.api("GET", f"/api/runs/{second}").json()
     assert cancelled["status"] == "aborted" and "cancelled" in cancelled["reason"]
     assert page.inner_text("#active-info").startswith(f"#{first} long-spin")
+    # abort asks first: dismissed, nothing is sent and the run goes on
+    asked: list[str] = []
+    page.once("dialog", lambda d: (asked.append(d.message), d.dismiss()))
+    page.click("#rc-abort")
+    for _ in range(1000):  # until the dialog was handled (an event, not a time)
+        if asked:
+            break
+        page.wait_for_timeout(10)
+    assert asked and asked[0].startswith(f"Abort run {first}?")
+    assert live_server.api("GET", f"/api/runs/{first}").json()["status"] == "running"
+    page.once("dialog", lambda d: d.accept())
     page.click("#rc-abort")
     assert wait_run(live_server, first, {"aborted", "failed", "completed"})["status"] == "aborted"
     page.wait_for_function(f"() => document.querySelector('#message').textContent.includes("

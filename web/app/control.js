@@ -378,9 +378,12 @@ export class RunControl {
     this.poll();
   }
 
+  /** Abort asks first (a slip of the mouse must not end a long test); the E-STOP never does. */
   async abort() {
     const id = state.run?.id;
     if (id === undefined) return;
+    if (!confirm(`Abort run ${id}? It stops into the safe stop (specimen lifted, disk `
+      + "stopped); its data so far is kept.")) return;
     try {
       await post(`/api/runs/${id}/abort`);
       message(`abort sent to run ${id}`);

@@ -176,6 +176,12 @@ export class LiveView {
     node.dataset.state = state;
     node.textContent = {connecting: "live: connecting", open: "live: connected",
       closed: "live: disconnected (retrying)"}[state];
+    // the stream lost: nothing shown can be trusted until it is back
+    if (state === "closed" || state === "open") {
+      const gone = state === "closed";
+      $("#server-gone").hidden = !gone;
+      document.body.dataset.server = gone ? "gone" : "up";
+    }
   }
 
   onMessage(msg) {
