@@ -9,7 +9,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 from controller.lifecycle import RunStatus
-from server.storage.types import JSONDoc, UTCDateTime, utcnow
+from server.storage.types import JSONDoc, LenientJSONDoc, UTCDateTime, utcnow
 
 # Every constraint and index gets a deterministic name: SQLite's batch migrations
 # (copy-and-move tables) can only drop or alter a constraint that has one.
@@ -183,5 +183,5 @@ class RigModelVersion(Base):
     run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     activated_at: Mapped[datetime | None]
-    body: Mapped[dict[str, Any]]
-    figures: Mapped[dict[str, Any] | None]
+    body: Mapped[dict[str, Any]] = mapped_column(LenientJSONDoc())
+    figures: Mapped[dict[str, Any] | None] = mapped_column(LenientJSONDoc())

@@ -21,6 +21,27 @@ class JSONDoc(TypeDecorator):
         return json_ready(value)
 
 
+class LenientJSONDoc(JSONDoc):
+    """JSONDoc whose stored text, when it is not JSON (a row edited by hand), reads back as
+    that text: the reader gets a value to refuse, not an exception that fails every query
+    of the row."""
+
+    cache_ok = True
+
+    def result_processor(self, dialect: sa.Dialect, coltype: Any) -> Any:
+        process = super().result_processor(dialect, coltype)
+        if process is None:
+            return None
+
+        def lenient(value: Any) -> Any:
+            try:
+                return process(value)
+            except ValueError:  # json.JSONDecodeError
+                return value
+
+        return lenient
+
+
 class UTCDateTime(TypeDecorator):
     """A timestamp that is always an aware UTC datetime in Python, whatever the backend.
 

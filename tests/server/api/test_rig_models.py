@@ -224,3 +224,22 @@ def test_an_invalid_stored_body_is_refused_naming_its_field(client):
     assert r.json()["detail"] == (f"rig-model version {vid} is not a valid model: "
                                   "disk.inertia_kgm2: Input should be greater than or equal "
                                   "to 0.0000001")
+
+
+def test_a_stored_body_that_is_not_json_is_listed_shown_and_refused_never_a_5xx(client):
+    import sqlalchemy as sa
+
+    vid = store_version(client, measured())
+    with client.app.state.console.store.engine.begin() as conn:
+        conn.execute(sa.text("UPDATE rig_model_versions SET body = 'not json{' WHERE id = :i"),
+                     {"i": vid})
+    listed = client.get("/api/rig/models")
+    assert listed.status_code == 200, listed.text
+    assert listed.json()["items"][0]["parameters"] == {"value": "not json{"}
+    shown = client.get(f"/api/rig/models/{vid}")
+    assert shown.status_code == 200, shown.text
+    assert shown.json()["tuning"] is None
+    assert shown.json()["refusal"].startswith(f"rig-model version {vid} is not a valid model")
+    r = client.post(f"/api/rig/models/{vid}/activate")
+    assert r.status_code == 409 and "is not a valid model" in r.json()["detail"], r.text
+    assert client.get("/api/rig/model").json()["source"] == "nominal"

@@ -561,6 +561,23 @@ def test_a_run_records_the_model_version_that_tunes_it(store):
     assert store.count_runs() == 2  # the refused one was not queued
 
 
+def test_a_model_version_whose_stored_text_is_not_json_reads_back_as_that_text(store):
+    """A row edited by hand: its body and figures come back as the text, for the reader to
+    refuse, and every query of the versions still answers (valid JSON reads as before)."""
+    version = store.create_model_version("rig-1", None, {"source": "identified"}, {"a": 1})
+    with store.engine.begin() as conn:
+        conn.execute(sa.text("UPDATE rig_model_versions SET body = 'not json{', "
+                             "figures = '[1,' WHERE id = :i"), {"i": version["id"]})
+    got = store.get_model_version(version["id"])
+    assert (got["body"], got["figures"]) == ("not json{", "[1,")
+    assert [v["body"] for v in store.list_model_versions("rig-1")] == ["not json{"]
+    store.activate_model_version(version["id"])
+    assert store.active_model_version("rig-1")["body"] == "not json{"
+    other = store.create_model_version("rig-1", None, {"source": "identified"}, None)
+    assert store.get_model_version(other["id"])["body"] == {"source": "identified"}
+    assert store.get_model_version(other["id"])["figures"] is None
+
+
 def test_the_database_itself_refuses_an_unknown_status(store):
     run_id = store.create_run(RECIPE, RIG, seed=1)["id"]
     with pytest.raises(sa.exc.IntegrityError), store.engine.begin() as conn:
