@@ -33,6 +33,7 @@ from controller.model import (
     SuspensionState,
     VerticalParameters,
 )
+from controller.units import MM_PER_M
 
 __all__ = [
     "COMMISSIONING_STEP_TYPES",
@@ -222,13 +223,11 @@ def identify_drive(starts: Sequence[SpeedCurve], stops: Sequence[SpeedCurve],
     # the transient to skip needs T_m, T_m the Coulomb torque: a first pass with the guess
     lag = lag_guess_s
     coulomb = 0.0
-    result: tuple | None = None
     for _ in range(2):
         _, lag, _ = initial_delay(starts[0], period_s, lag, coulomb)
         skip = SETTLE_LAGS * lag + period_s
         inertias: list[np.ndarray] = []
         speeds: list[np.ndarray] = []
-        frictions: list[np.ndarray] = []
         fits: list[tuple[CurveFit, CurveFit]] = []
         for start, stop in zip(starts, stops, strict=True):
             fit_i = fit_speed_curve(start, (lo, hi), skip)
@@ -249,20 +248,17 @@ def identify_drive(starts: Sequence[SpeedCurve], stops: Sequence[SpeedCurve],
             fits.append((fit_i, fit_ii))
         j_all = np.concatenate(inertias)
         inertia = float(np.mean(j_all))
-        for grid, (_, fit_ii) in zip(speeds, fits, strict=True):
-            frictions.append(-inertia * fit_ii.slope_at(grid))
+        frictions = [frictions_of(inertia, fit_ii, grid)
+                     for grid, (_, fit_ii) in zip(speeds, fits, strict=True)]
         w_all, mf_all = np.concatenate(speeds), np.concatenate(frictions)
         b, mc = np.polyfit(w_all, mf_all, 1)
         coulomb = float(mc)
-        result = (inertia, j_all, float(b), w_all, mf_all, fits, speeds, inertias)
-    assert result is not None
-    inertia, j_all, b, w_all, mf_all, fits, speeds, inertias = result
+    b = float(b)
     delay, lag, (slope, intercept) = initial_delay(starts[0], period_s, lag, coulomb)
     mf_fit = coulomb + b * w_all
     fit_i, fit_ii = fits[0]
     plot = _drive_plot(starts[0], stops[0], fit_i, fit_ii, speeds[0], inertias[0],
-                       frictions_of(inertia, fit_ii, speeds[0]), coulomb, b, delay,
-                       slope, intercept, lag, period_s)
+                       frictions[0], coulomb, b, delay, slope, intercept, lag, period_s)
     return DriveIdentification(
         inertia_kgm2=inertia, coulomb_torque_nm=coulomb, viscous_nm_s_per_rad=b,
         torque_lag_s=lag, initial_delay_s=delay,
@@ -370,13 +366,13 @@ def fit_loading_curve(load_travel_m: Sequence[float], load_force_n: Sequence[flo
     fit_x_l = np.array([xk_l.min(), xk_l.max()])
     fit_x_u = np.array([xk_u.min(), xk_u.max()])
     plot = {
-        "loading_travel_mm": downsample(x_load * 1e3),
+        "loading_travel_mm": downsample(x_load * MM_PER_M),
         "loading_force_n": downsample(load_force_n),
-        "unloading_travel_mm": downsample(x_unload * 1e3),
+        "unloading_travel_mm": downsample(x_unload * MM_PER_M),
         "unloading_force_n": downsample(unload_force_n),
-        "loading_fit_travel_mm": downsample(fit_x_l * 1e3),
+        "loading_fit_travel_mm": downsample(fit_x_l * MM_PER_M),
         "loading_fit_force_n": downsample(c_l * fit_x_l + f0_l),
-        "unloading_fit_travel_mm": downsample(fit_x_u * 1e3),
+        "unloading_fit_travel_mm": downsample(fit_x_u * MM_PER_M),
         "unloading_fit_force_n": downsample(c_u * fit_x_u + f0_u),
     }
     return LoadingCurveFit(

@@ -26,7 +26,7 @@ from controller.identification import (
 )
 from controller.model import RigModel
 from controller.steps import Step, StepContext, StepFailed, TimedStep
-from controller.units import MM_PER_M
+from controller.units import MM_PER_M, MS_PER_S
 from controller.units import RPM_TO_RAD_S as RPM
 
 __all__ = ["IDENTIFICATION_STEPS", "IdentifyDrive", "LoadingCurve", "Tare",
@@ -345,7 +345,7 @@ class IdentifyDrive(Step):
         self.plot = result.plot
         ctx.emit("drive_identified", f"{self.spec.axis} drive: J = {result.inertia_kgm2:.4g} "
                  f"kg m^2, M_c = {result.coulomb_torque_nm:.4g} N m, T_m = "
-                 f"{result.torque_lag_s * 1e3:.2f} ms", axis=self.spec.axis)
+                 f"{result.torque_lag_s * MS_PER_S:.2f} ms", axis=self.spec.axis)
 
 
 class LoadingCurve(Step):

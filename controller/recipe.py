@@ -840,8 +840,7 @@ class Recipe(StrictModel):
         if self.controller != _DEFAULT_CONTROLLER:  # the rig's own validation tuned the default
             from controller.tunability import controller_refusal
 
-            model = _context(info).get("model") or RigModel.build(_rig(info))
-            refusal = controller_refusal(model, self.controller)
+            refusal = controller_refusal(_model(info), self.controller)
             if refusal is not None:
                 refuse(("controller", "tuning"), "untunable", refusal)
 

@@ -494,15 +494,12 @@ def _fig7(axis: _Axis, factors: Sequence[float] = FIG7_FACTORS,
 
     out["locus"] = _locus(poles_at(f))
     out["locus"]["at_model"] = _point(poles_at(np.array([1.0]))[0], w0)
-    lo = hi = None
-    own = bool(stable(np.array([1.0]))[0])
-    if own:  # else there is no stable interval around the model's axis
-        lo = _first_loss(stable, np.geomspace(1.0, FIG7_SEARCH[0], _SEARCH_POINTS))
-        hi = _first_loss(stable, np.geomspace(1.0, FIG7_SEARCH[1], _SEARCH_POINTS))
+    bounds = _losses_around_one(stable)  # None: no stable interval around the model's axis
+    lo, hi = bounds or (None, None)
     out["stability_lost_above_omega0_factor"] = hi
     out["stability_lost_below_omega0_factor"] = lo
-    out["stable_stiffness_factor_range"] = [None if lo is None else lo * lo,
-                                            None if hi is None else hi * hi] if own else None
+    out["stable_stiffness_factor_range"] = None if bounds is None else [
+        None if lo is None else lo * lo, None if hi is None else hi * hi]
     # a true axis stiffer than the model's (factor > 1) means a tuning for a lower Omega0
     sides = [name for name, bound in (("below_true", hi), ("above_true", lo))
              if bound is not None]
@@ -523,14 +520,20 @@ def _mistuned(axis: _Axis, ratios: np.ndarray) -> dict[str, Any]:
     def stable(r: np.ndarray) -> np.ndarray:
         return _max_real(poles_at(r)) < 0.0
 
-    lo = hi = None
-    if stable(np.array([1.0]))[0]:
-        lo = _first_loss(stable, np.geomspace(1.0, FIG7_SEARCH[0], _SEARCH_POINTS))
-        hi = _first_loss(stable, np.geomspace(1.0, FIG7_SEARCH[1], _SEARCH_POINTS))
+    lo, hi = _losses_around_one(stable) or (None, None)
     return {"actual_omega0_rad_s": w0, "tuned_over_actual": ratios.tolist(),
             "tuned_omega0_rad_s": (ratios * w0).tolist(), "locus": _locus(poles_at(ratios)),
             "stability_lost_below_tuned_over_actual": lo,
             "stability_lost_above_tuned_over_actual": hi}
+
+
+def _losses_around_one(stable: StableFn) -> tuple[float | None, float | None] | None:
+    """(below, above): the ratios, searched over FIG7_SEARCH from 1, at which (16) loses
+    stability (None: stable all the way); None when it is not stable at the ratio 1."""
+    if not stable(np.array([1.0]))[0]:
+        return None
+    return (_first_loss(stable, np.geomspace(1.0, FIG7_SEARCH[0], _SEARCH_POINTS)),
+            _first_loss(stable, np.geomspace(1.0, FIG7_SEARCH[1], _SEARCH_POINTS)))
 
 
 # --------------------------------------------------------------------------- the whole

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from controller.config import ControllerConfig, RigConfig
@@ -112,18 +114,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     rig = _rig(args.rig)
     model = _model(args.model, rig)
     recipe = _recipe(args.recipe, rig, model)  # everything is checked before --out is touched
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError([f"{out}: --out must be a folder, and this is a file"])
-    io = _bridge(args.io, rig, args.seed, args.pace)
-    pace = parse_pace(args.pace or ("realtime" if io is not None else "fast"))
-    try:
+    with _headless(args, rig, "the run") as (out, io, pace):
         summary = write_run(recipe, rig, args.seed, out, model=model, io=io, pace=pace)
-    except OSError as exc:
-        raise InputError([f"{out}: cannot write the run there: {exc.strerror}"]) from None
-    finally:
-        if io is not None:
-            io.close()
     if io is not None:
         link = summary["io"]
         print(f"bridge {link['address']}: {link['replies']} replies, "
@@ -170,25 +162,34 @@ def _bridge(io: str, rig: RigConfig, seed: int | None, pace: str | float | None)
     return bridge
 
 
-def cmd_identify(args: argparse.Namespace) -> int:
-    from server.commissioning import identify
-
-    rig = _rig(args.rig)
+@contextlib.contextmanager
+def _headless(args: argparse.Namespace, rig: RigConfig, what: str) -> Iterator[tuple]:
+    """(--out, the bridge of --io or None, the pace) of a headless run (`run`, `identify`):
+    --out refused (exit 2) when it is a file, the bridge closed after the block, an OSError
+    writing `what` into --out refused (exit 2)."""
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError([f"{out}: --out must be a folder, and this is a file"])
     io = _bridge(args.io, rig, args.seed, args.pace)
     pace = parse_pace(args.pace or ("realtime" if io is not None else "fast"))
     try:
-        result = identify(rig, args.seed, out, io=io, pace=pace)
-    except RecipeError as exc:  # a rig the commissioning recipe cannot run on
-        raise _refused("commissioning recipe", exc) from None
+        yield out, io, pace
     except OSError as exc:
-        raise InputError([f"{out}: cannot write the identification there: {exc.strerror}"]
-                         ) from None
+        raise InputError([f"{out}: cannot write {what} there: {exc.strerror}"]) from None
     finally:
         if io is not None:
             io.close()
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from server.commissioning import identify
+
+    rig = _rig(args.rig)
+    with _headless(args, rig, "the identification") as (out, io, pace):
+        try:
+            result = identify(rig, args.seed, out, io=io, pace=pace)
+        except RecipeError as exc:  # a rig the commissioning recipe cannot run on
+            raise _refused("commissioning recipe", exc) from None
     summary = result.summary
     reason = f" ({summary['reason']})" if summary.get("reason") else ""
     print(f"commissioning {summary['status']}{reason}: {summary['duration_s']:.3f} s "

@@ -75,6 +75,15 @@ class ActiveModel:
                 "parameters": self.measured.model_dump(mode="json")}
 
 
+def version_on(rig: RigConfig, version: dict[str, Any]) -> ActiveModel:
+    """Stored `version` as a model of the current `rig`: ValueError if it was identified on
+    another rig configuration, or (`ActiveModel.of`) its body is no model of this rig."""
+    if version["rig_key"] != rig_key(rig):
+        raise ValueError(f"rig-model version {version['id']} was identified on another rig "
+                         "configuration than the current one")
+    return ActiveModel.of(rig, version)
+
+
 def tuning_refusal(model: RigModel) -> str | None:
     """Why the default controllers cannot be tuned from `model` (None: they can)."""
     try:

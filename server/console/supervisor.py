@@ -47,7 +47,13 @@ from controller.recipe import Recipe, estimate_duration_s, load_rig
 from controller.trace import TRACE_COLUMNS
 from server.console.cpus import leave_control_cpu, thread_cpus
 from server.console.recorder import Recorder
-from server.console.rig_model import ActiveModel, active_model, rig_key, tuning_refusal
+from server.console.rig_model import (
+    ActiveModel,
+    active_model,
+    rig_key,
+    tuning_refusal,
+    version_on,
+)
 from server.control.commands import Abort, EmergencyStop, ResetLatch, SetRig, StartRun
 from server.control.loop import EMERGENCY_STOP
 from server.control.messages import (
@@ -378,11 +384,8 @@ class Console:
             if self._rig_request is not None:
                 raise ConflictError("the rig is being changed: activate the model once it "
                                     "is done")
-            if version["rig_key"] != rig_key(self.rig):
-                raise ConflictError(f"rig-model version {version_id} was identified on "
-                                    "another rig configuration than the current one")
             try:
-                candidate = ActiveModel.of(self.rig, version)
+                candidate = version_on(self.rig, version)
             except ValueError as exc:
                 raise ConflictError(str(exc)) from None
             refusal = tuning_refusal(candidate.model)

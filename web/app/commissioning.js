@@ -65,7 +65,6 @@ export class CommissioningView {
       const [active, page] = await Promise.all([get("/api/rig/model"), get("/api/rig/models?limit=20")]);
       if (n !== this.loads) return;  // a newer load was asked for (a rig or model change)
       this.active = active;
-      this.versions = page.items;
       if (this.selected) this.selected = page.items.find((v) => v.id === this.selected.id) || null;
       if (!this.selected && page.items.length) this.selected = page.items[0];
       this.renderActive();

@@ -235,12 +235,6 @@ export class RunControl {
     return state.recipes.find((r) => r.id === id) || null;
   }
 
-  // --- the emergency-stop latch -------------------------------------------------------
-  /**
-   * Show the latch state `e`, obtained at `at` (performance.now() when it was asked for or
-   * arrived): a report older than the one shown is dropped, and so is one that still shows
-   * the latch this page has just reset (a frame or poll on its way before the reset).
-   */
   /** The header says which model tunes the runs: nominal (not commissioned) or a version. */
   showModel(rig) {
     const pill = $("#hdr-model");
@@ -249,6 +243,12 @@ export class RunControl {
       : `model: version ${rig.model_version_id}`;
   }
 
+  // --- the emergency-stop latch -------------------------------------------------------
+  /**
+   * Show the latch state `e`, obtained at `at` (performance.now() when it was asked for or
+   * arrived): a report older than the one shown is dropped, and so is one that still shows
+   * the latch this page has just reset (a frame or poll on its way before the reset).
+   */
   applyEstop(e, at) {
     if (!e || at < this._estopAt) return;
     if (e.latched && e.since && e.since === this._releasedSince) return;

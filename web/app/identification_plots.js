@@ -25,7 +25,7 @@ function drivePlots(step) {
         line("4th-order fits", p.start_fit_time_s, p.start_fit_speed_rad_s, FIT, true),
         line("", p.stop_fit_time_s, p.stop_fit_speed_rad_s, FIT, true)]},
     {title: `${name}: friction torque, J = ${fmt(f.inertia_kgm2, 4)} kg·m²`,
-      x: {label: "ω", unit: "rad/s"}, y: {label: "M_f", unit: "N·m"}, xRange: undefined,
+      x: {label: "ω", unit: "rad/s"}, y: {label: "M_f", unit: "N·m"},
       series: [line("M_f(ω) = −J dω_II/dt (18)", p.friction_speed_rad_s, p.friction_torque_nm, MEASURED),
         line(`M_c + b ω: M_c = ${fmt(f.coulomb_torque_nm, 3)} N·m`, p.friction_fit_speed_rad_s,
           p.friction_fit_torque_nm, FIT, true)]},

@@ -170,7 +170,7 @@ export class RigView {
     $("#loop-timing").replaceChildren(...TIMING.filter(([k]) => k in t).map(([k, label, unit]) =>
       row(label, typeof t[k] === "boolean" ? (t[k] ? "yes" : "no") : fmt(t[k], 4), unit, k, "timing")));
     this.editor.rigChanged(rig);
-    if (!$("#view-rig").hidden) this.loadEvents();  // polled with the rig while shown
+    this.loadEvents();  // polled with the rig (loadEvents skips a hidden tab)
   }
 }
 

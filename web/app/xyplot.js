@@ -88,7 +88,7 @@ export function xyPlot(host, spec) {
   let drawn = 0;
   const legend = el("div", {class: "xy-legend"});
   for (const s of series) {
-    const g = svg("g", {class: "xy-series"});
+    const g = svg("g", {class: "xy-series", "clip-path": "url(#xy-clip)"});
     if (s.points) {
       for (let i = 0; i < s.x.length; i++) {
         if (!Number.isFinite(s.x[i]) || !Number.isFinite(s.y[i])) continue;
@@ -110,7 +110,6 @@ export function xyPlot(host, spec) {
     root.append(g);
     if (s.label) legend.append(el("span", {class: "xy-key"}, el("i", {style: `background:${s.color}`}), s.label));
   }
-  root.querySelectorAll(".xy-series").forEach((g) => g.setAttribute("clip-path", "url(#xy-clip)"));
   const clip = svg("clipPath", {id: "xy-clip"});
   clip.append(svg("rect", {x: PAD.left, y: PAD.top, width: W - PAD.left - PAD.right, height: H - PAD.top - PAD.bottom}));
   const defs = svg("defs");

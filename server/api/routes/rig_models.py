@@ -29,6 +29,14 @@ router = APIRouter(tags=["rig model"])
 VersionId = Annotated[int, Path(ge=1, le=MAX_ID, description="a rig-model version's id")]
 
 
+def stored_version(console: Console, version_id: int) -> dict[str, Any]:
+    """A stored rig-model version, or a 404."""
+    v = console.store.get_model_version(version_id)
+    if v is None:
+        raise HTTPException(404, f"no rig-model version {version_id}")
+    return v
+
+
 def tuning_of(active: ActiveModel) -> dict[str, Any]:
     """The tuning the default controllers get from a model, or why they get none."""
     try:
@@ -83,9 +91,7 @@ def list_models(console: ConsoleDep, all_rigs: bool = False,
             responses=responses(404, 422),
             summary="One rig-model version and the tuning it would give on the current rig")
 def get_model(console: ConsoleDep, version_id: VersionId) -> ModelVersionDetail:
-    v = console.store.get_model_version(version_id)
-    if v is None:
-        raise HTTPException(404, f"no rig-model version {version_id}")
+    v = stored_version(console, version_id)
     listed = version_out(v, console)
     try:
         tuning = tuning_of(ActiveModel.of(console.rig, v))

@@ -13,7 +13,8 @@ from server.api.errors import responses
 from server.api.models import MAX_ID
 from server.api.robustness_models import RobustnessCheckOut, RobustnessOut
 from server.api.routes import ConsoleDep
-from server.console.rig_model import ActiveModel, rig_key
+from server.api.routes.rig_models import stored_version
+from server.console.rig_model import ActiveModel, version_on
 from server.console.supervisor import Console
 
 router = APIRouter(tags=["rig model"])
@@ -34,17 +35,7 @@ def _model(console: Console, version_id: int | None) -> ActiveModel:
     if version_id is None:
         return console.active
     try:
-        v = console.store.get_model_version(version_id)
-    except ValueError:  # a stored body that is not even JSON
-        raise HTTPException(409, f"rig-model version {version_id} is not a valid model: its "
-                            "stored body cannot be read") from None
-    if v is None:
-        raise HTTPException(404, f"no rig-model version {version_id}")
-    if v["rig_key"] != rig_key(console.rig):
-        raise HTTPException(409, f"rig-model version {version_id} was identified on another "
-                            "rig configuration than the current one")
-    try:
-        return ActiveModel.of(console.rig, v)
+        return version_on(console.rig, stored_version(console, version_id))
     except ValueError as exc:
         raise HTTPException(409, str(exc)) from None
 
