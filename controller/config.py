@@ -19,21 +19,19 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from controller.faults import MAX_FAULTS, Fault
+from controller.strict import StrictModel
 from controller.units import MM_PER_M, MM_PER_UM, MS_PER_S
+
+__all__ = ["StrictModel"]  # defined in controller.strict, imported from here by most code
 
 MIN_ENCODER_COUNTS = 1e4
 """The coarsest encoder accepted (counts per revolution)."""
 
 
-class StrictModel(BaseModel):
-    """Refuses unknown fields, NaN and infinity, and values of the wrong type (a boolean or
-    a string for a number): a typo must never silently fall back or be coerced."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True,
-                              strict=True)
 
 
 class SamplingConfig(StrictModel):
@@ -86,6 +84,11 @@ class VerticalConfig(StrictModel):
         0.5, ge=0.05, le=50, description="height above the contact the specimen is lifted to "
         "by lift_off and in the safe state, mm (chosen: back to the start height; above the "
         "surface's highest point)"
+    )
+    end_stop_margin_mm: float = Field(
+        1.0, ge=0.01, le=100, description="simulation: the carrier's hard end stops lie this "
+        "far beyond the soft travel limits (interlocks.travel_min_mm, travel_max_mm), mm "
+        "(chosen: 1 mm, a typical stop clearance)"
     )
 
 
@@ -172,6 +175,66 @@ class LoadCellConfig(StrictModel):
         "(simulation truth; reference: 0.07 % of the range)")
 
 
+class InterlockConfig(StrictModel):
+    """The trip limits the control process checks every period during a run (rig facts).
+
+    Every default is chosen (no source gives them for this rig); the reason is given, and
+    `docs/safety.md` says how each is detected and tested.
+    """
+
+    normal_force_limit_pct: float = Field(
+        90.0, ge=10, le=100, description="normal force trip, % of the load cell's normal "
+        "range (chosen: 10 % under the range, room for a touchdown's overshoot before the "
+        "cell saturates)")
+    tangential_force_limit_pct: float = Field(
+        95.0, ge=10, le=100, description="tangential force trip, % of the load cell's "
+        "tangential range (chosen)")
+    saturation_pct: float = Field(
+        99.5, ge=50, le=100, description="a raw load-cell reading at this % of its range "
+        "counts as saturated (chosen: an amplifier clips within 0.5 % of its range)")
+    load_cell_frozen_periods: int = Field(
+        10, ge=0, le=10000, description="a load-cell channel whose reading does not change "
+        "for this many periods is stuck or dropped out, 0 turns the check off (chosen: "
+        "20 ms; a live channel's noise changes every reading of any real amplifier)")
+    disk_overspeed_pct: float = Field(
+        125.0, ge=100, le=200, description="disk overspeed trip, % of the maximum disk speed "
+        "(disk motor rated speed / belt ratio) (chosen: a drive identification's torque step "
+        "carries a motor up to some 15 % past its rated speed before it coasts)")
+    vertical_overspeed_pct: float = Field(
+        125.0, ge=100, le=200, description="vertical motor overspeed trip, % of its rated "
+        "speed (chosen: as the disk's)")
+    travel_min_mm: float = Field(
+        -30.0, ge=-1000, le=0, description="soft limit of the carrier's travel away from the "
+        "disk, from its start position, mm (positive towards the disk; chosen: room for a "
+        "vertical drive identification's 20 mm)")
+    travel_max_mm: float = Field(
+        75.0, ge=0.05, le=1000, description="soft limit of the carrier's travel towards the "
+        "disk, from its start position, mm (chosen: the largest start gap accepted, 50 mm, "
+        "plus the reference leaf springs' 20 mm under the load cell's full range)")
+    disk_following_error_rpm: float = Field(
+        100.0, ge=1, le=10000, description="disk speed following error band: measured against "
+        "the (prefiltered) reference, rpm (chosen)")
+    vertical_following_error_rpm: float = Field(
+        300.0, ge=1, le=100000, description="vertical motor speed following error band, "
+        "speed-controlled phases only, rpm (chosen: above a touchdown's braking transient)")
+    following_error_s: float = Field(
+        0.5, ge=0.01, le=60, description="how long a following error must last to trip, s "
+        "(chosen: longer than the reference disk's full-range spin-up at its peak torque, "
+        "0.17 s)")
+    contact_lost_s: float = Field(
+        0.2, ge=0.01, le=60, description="in force control, the normal force below the "
+        "contact threshold for longer than this trips, s (chosen: a revolution at 300 rpm)")
+    encoder_frozen_periods: int = Field(
+        25, ge=1, le=10000, description="one of the disk's two encoders holding its count "
+        "for this many periods while the other one counts has frozen (chosen: 50 ms; a "
+        "count that holds at once from a speed its drive cannot brake in a period trips at "
+        "once)")
+    encoder_jump_factor: float = Field(
+        5.0, ge=1.5, le=1000, description="an encoder speed that changes within a period by "
+        "more than this many times what the peak torque can do to the drive's inertia has "
+        "jumped (chosen)")
+
+
 class RigConfig(StrictModel):
     """The simulated tribometer. Defaults are the reference rig (`docs/reference-rig.md`)."""
 
@@ -181,6 +244,10 @@ class RigConfig(StrictModel):
     disk: DiskConfig = Field(default_factory=DiskConfig)
     friction_pair: FrictionPairConfig = Field(default_factory=FrictionPairConfig)
     load_cell: LoadCellConfig = Field(default_factory=LoadCellConfig)
+    interlocks: InterlockConfig = Field(default_factory=InterlockConfig)
+    faults: list[Fault] = Field(
+        default_factory=list, max_length=MAX_FAULTS, description="simulation only: faults "
+        "the simulated rig develops during a run (`controller.faults`)")
 
     @property
     def spindle_ratio_rad_per_m(self) -> float:
@@ -222,7 +289,7 @@ class RigConfig(StrictModel):
     def _unintegrable(self) -> tuple[tuple[str, str], str] | None:
         """The first of the simulation's own conditions the rig breaks: a viscous friction
         the explicit sub-step integrates stably (b h / J below 1), start and lift heights
-        above the surface's highest point."""
+        above the surface's highest point, a soft travel limit beyond it."""
         v, d = self.vertical, self.disk
         sub_step_s = self.sampling.period_s / self.sampling.integration_substeps
         for section, part, step_s in (("vertical", v, sub_step_s),
@@ -240,6 +307,12 @@ class RigConfig(StrictModel):
                 return ("vertical", field), (
                     f"{height:g} mm does not clear the disk surface, whose highest point is "
                     f"{peak:.4g} mm above its mean (disk.profile_um): it must be more")
+        reach = v.initial_gap_mm + peak
+        if self.interlocks.travel_max_mm <= reach:
+            return ("interlocks", "travel_max_mm"), (
+                f"{self.interlocks.travel_max_mm:g} mm does not reach the disk surface, "
+                f"whose highest point is {reach:.4g} mm from the carrier's start "
+                "(vertical.initial_gap_mm and disk.profile_um): it must be more")
         return None
 
 

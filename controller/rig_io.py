@@ -19,6 +19,9 @@ from typing import Protocol, runtime_checkable
 
 from numba import njit
 
+DEFAULT_MAX_MISSED_PERIODS = 25
+"""Replies missed in a row before a link counts as lost: 50 ms at 2 ms."""
+
 
 @dataclass(slots=True)
 class Measurement:
@@ -51,16 +54,21 @@ class RigIO(Protocol):
       cell's zero offsets, so a value must not survive from one call to the next);
     - `write(vertical, disk)` commands the two motors' torques, N m, held until the next
       write; on a simulated rig it is what advances the plant by one period;
-    - `enable()` / `disable()` switch the drives' power stages (a disabled drive produces no
-      torque whatever it is told); `enabled` says which;
-    - `faults()` lists what the drives report wrong now (empty: nothing).
+    - `enable()` / `disable(vertical, disk)` switch the drives' power stages (a disabled
+      drive produces no torque whatever it is told); `enabled` says both drives are on;
+    - `faults()` lists what the drives report wrong now (empty: nothing);
+    - `answering` says whether the last `read()` brought new readings (False: the rig did
+      not answer this period and the readings repeat older ones; nothing is to be judged
+      on them, and a rig that stays silent reports it in `faults()`).
     """
 
     @property
     def period_s(self) -> float: ...
 
     @property
-    def enabled(self) -> bool: ...
+    def enabled(self) -> bool:
+        """Both drives on."""
+        ...
 
     def read(self) -> Measurement: ...
 
@@ -68,6 +76,11 @@ class RigIO(Protocol):
 
     def enable(self) -> None: ...
 
-    def disable(self) -> None: ...
+    def disable(self, vertical: bool = True, disk: bool = True) -> None:
+        """Switch off the named drives' power stages; `enable()` switches both on."""
+        ...
 
     def faults(self) -> tuple[str, ...]: ...
+
+    @property
+    def answering(self) -> bool: ...

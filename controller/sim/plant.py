@@ -8,6 +8,11 @@ carrier is massless next to the reflected motor inertia (i_v^2 J_v ~ 7900 kg), s
 series springs act as one; the light damping d is set by a damping ratio of the vertical
 mode. Contact is unilateral: no force is ever pulled, and the specimen can lift off.
 
+The carrier's travel ends at hard stops a margin beyond the soft travel limits
+(`interlocks.travel_min_mm`, `travel_max_mm`, `vertical.end_stop_margin_mm`): an inelastic
+stop, so a carrier that runs away (a specimen that broke, a lost encoder) is held there,
+not sent on without end.
+
 Disk (paper Sec. 2.1): the motor turns the disk through a belt of ratio i_bd; the pad's
 friction F_t = mu(v) F_v at the wear-track radius loads it, and sticks like Coulomb
 friction when the disk is at rest. The disk drive is rigid and slow next to the contact,
@@ -31,15 +36,15 @@ from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.stribeck import mu_scalar
 from controller.units import M_PER_MM
 
-# state vector
-V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL = (
-    range(10)
-)
-STATE_SIZE = 10
-# parameter vector
+# state vector (PERIODS: the periods advanced, the simulated rig's clock)
+(V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL,
+ PERIODS) = range(11)
+STATE_SIZE = 11
+# parameter vector (STOP_LO, STOP_HI: the carrier's end stops as vertical motor angles, rad)
 (VJ, VCOUL, VVISC, VDECAY, VMEAN, H, DJ, DCOUL, DVISC, DDECAY, DMEAN, PERIOD, IV, GAP, STIFF,
- DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK, SCALE) = range(27)
-PARAM_SIZE = 27
+ DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK, SCALE, STOP_LO,
+ STOP_HI) = range(29)
+PARAM_SIZE = 29
 # the plant's buffer: state, parameters, then the surface's height, slope and curvature
 # tables; one array, so that a period's compiled call unpacks one argument, not six
 _P0 = STATE_SIZE
@@ -53,6 +58,8 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
     """One controller period under held torque references (zero-order hold), in place.
 
     Each drive's amplifier clips its reference to the peak torque, as a real drive does.
+    The carrier's end stops are inelastic: at a stop the position is held and the speed
+    into it dropped, so the drive stays against it until its torque pulls it back.
     """
     v_ref = min(max(v_ref, -p[V_PEAK]), p[V_PEAK])
     d_ref = min(max(d_ref, -p[D_PEAK]), p[D_PEAK])
@@ -90,6 +97,14 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
             torque, v_ref, speed, angle, force / i_v, p[VCOUL], p[VJ], p[VVISC], p[VDECAY],
             p[VMEAN], h,
         )
+        if angle > p[STOP_HI]:
+            angle = p[STOP_HI]
+            if speed > 0.0:
+                speed = 0.0
+        elif angle < p[STOP_LO]:
+            angle = p[STOP_LO]
+            if speed < 0.0:
+                speed = 0.0
     state[V_TORQUE] = torque
     state[V_SPEED] = speed
     state[V_ANGLE] = angle
@@ -119,6 +134,7 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
         total = pad_limit + p[DCOUL]
         share = dstuck * pad_limit / total if total > 0.0 else 0.0
         state[TANGENTIAL] = share / lever
+    state[PERIODS] += 1.0
 
 
 @njit(cache=True)
@@ -174,6 +190,9 @@ class SimulatedRig:
         p[MU_S], p[MU_C], p[V_S] = fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s
         p[DELTA], p[MU_V], p[SUBSTEPS] = fp.exponent, fp.mu_viscous_s_per_m, n
         p[V_PEAK], p[D_PEAK] = v.peak_torque_nm, d.peak_torque_nm
+        limits, margin_mm = rig.interlocks, v.end_stop_margin_mm
+        p[STOP_LO] = (limits.travel_min_mm - margin_mm) * M_PER_MM * i_v
+        p[STOP_HI] = (limits.travel_max_mm + margin_mm) * M_PER_MM * i_v
         self.surface = DiskSurface(d.profile_um)
         z, dz, ddz, scale = self.surface.tables
         p[SCALE] = scale
@@ -184,6 +203,11 @@ class SimulatedRig:
     def advance(self, vertical_torque_ref_nm: float, disk_torque_ref_nm: float) -> None:
         """One controller period T: the torque references are held (zero-order hold)."""
         advance_buffer(self.buffer, vertical_torque_ref_nm, disk_torque_ref_nm)
+
+    @property
+    def periods(self) -> int:
+        """Periods advanced since the start: the simulated rig's clock."""
+        return int(self.state.item(PERIODS))
 
     @property
     def normal_force_n(self) -> float:

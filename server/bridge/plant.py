@@ -14,6 +14,12 @@ answered; a repeat of the last one is answered again from the stored reply witho
 stepping; an older one is ignored (counted). A cycle whose torque is not a finite
 number is refused without stepping. A datagram of another version is answered with a
 `Refused` naming the versions spoken; one that is not this protocol at all is ignored.
+
+Faults (the rig file's `faults`, simulation only) are the simulated rig's own, by its
+clock: each reset starts them again from run time 0. The counts sent are the faulted
+encoders', a drive fault sets its fault bit, and while an io_timeout is active the bridge
+answers no cycle (it still steps them, so the fault ends on time): the console sees the
+missing replies itself, as it would see a real link fail. Hellos are always answered.
 """
 
 from __future__ import annotations
@@ -27,10 +33,12 @@ import socket
 from dataclasses import dataclass
 
 from controller.config import RigConfig
+from controller.rig_io import angle_and_speed
 from controller.sim import SimulatedRigIO
 from server.bridge.protocol import (
     CAN_RESET,
     DISK_DRIVE,
+    FAULT_BITS,
     HELLO_RESET,
     KIND_NAMES,
     VERSION,
@@ -62,6 +70,7 @@ class BridgeCounters:
     hellos: int = 0  # sessions opened (a repeated hello is not counted)
     refused: int = 0  # datagrams answered with Refused
     ignored: int = 0  # datagrams that are not this protocol
+    timeouts: int = 0  # cycles left unanswered: the simulated rig's io_timeout
 
 
 class PlantBridge:
@@ -87,8 +96,10 @@ class PlantBridge:
 
     def _sample(self) -> RawReadings:
         m = self.io.read()
-        v, dm, d = self.io.sensors.counts
-        return RawReadings(self.drive_status, 0, self.bridge_periods, v, dm, d,
+        v, dm, d = self.io.counts
+        faults = self.io.faults()
+        bits = sum(bit for bit, name in FAULT_BITS.items() if name in faults) if faults else 0
+        return RawReadings(self.drive_status, bits, self.bridge_periods, v, dm, d,
                            m.normal_force_n, m.tangential_force_n)
 
     # --- requests -----------------------------------------------------------------------
@@ -138,7 +149,9 @@ class PlantBridge:
             return self._refuse(msg.pack(), "session superseded: another console said hello"
                                 if self.session else "no session: say hello first")
         if msg.sequence == self.last_sequence:
-            if self.last_reply is None:  # the hello's own sequence: nothing to repeat
+            if self.last_reply is None and not self.io.answering:  # a repeat, unanswered
+                self.counters.timeouts += 1
+            elif self.last_reply is None:  # the hello's own sequence: nothing to repeat
                 self.counters.stale += 1
             else:
                 self.counters.repeats += 1
@@ -156,16 +169,22 @@ class PlantBridge:
         self.io.write(vertical, disk)
         self.bridge_periods += 1
         self.drive_status = enable & (VERTICAL_DRIVE | DISK_DRIVE)
-        self._readings = self._sample()
         self.last_sequence = msg.sequence
-        self.last_reply = Readings(msg.sequence, msg.session, self._readings).pack()
         self.counters.cycles += 1
+        if not self.io.answering:  # the rig's io_timeout: stepped, never answered
+            self.last_reply = None
+            self.counters.timeouts += 1
+            return None
+        self._readings = self._sample()
+        self.last_reply = Readings(msg.sequence, msg.session, self._readings).pack()
         return self.last_reply
 
 
 def _warm_up(rig: RigConfig) -> None:
-    """The compiled kernels loaded before the first request, on a throwaway simulation."""
+    """The compiled kernels loaded before the first request, on a throwaway simulation
+    (and the count conversion a faulted encoder needs)."""
     SimulatedRigIO(rig, 0).write(0.0, 0.0)
+    angle_and_speed(0.0, 0.0, 1.0, 1.0)
 
 
 def bind(host: str, port: int) -> socket.socket:
@@ -238,5 +257,6 @@ def run(sock: socket.socket, bridge: PlantBridge, rig_name: str) -> int:
     c = bridge.counters
     print(f"tribo plant stopped: {c.cycles} periods stepped ({bridge.bridge_periods} since "
           f"the last reset), {c.repeats} repeated, {c.stale} stale, {c.hellos} hellos, "
-          f"{c.refused} refused, {c.ignored} ignored", flush=True)
+          f"{c.refused} refused, {c.ignored} ignored, {c.timeouts} unanswered "
+          "(io_timeout)", flush=True)
     return 0

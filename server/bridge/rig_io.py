@@ -35,16 +35,18 @@ import numpy as np
 
 from controller.config import RigConfig
 from controller.model import RigModel
-from controller.rig_io import Measurement, angle_and_speed
+from controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, Measurement, angle_and_speed
 from controller.units import TWO_PI
 from server.bridge.protocol import (
     BOTH_DRIVES,
     CAN_RESET,
+    DISK_DRIVE,
     HELLO_RESET,
     READINGS,
     REFUSED,
     SEQUENCE_MODULUS,
     VERSION,
+    VERTICAL_DRIVE,
     Cycle,
     Hello,
     ProtocolError,
@@ -67,8 +69,9 @@ REPLY_GRACE_PERIODS = 0.25
 """A reply is also waited for this long (in periods, 0.5 ms at 2 ms; never longer than the
 reply timeout) from the moment the loop asks for it: a loop that was itself held up (the
 host stalled both it and the bridge) does not count the link's reply missed for it."""
-MAX_MISSED_PERIODS = 25
-"""Default misses in a row before `faults()` reports the link lost: 50 ms at T = 2 ms,
+MAX_MISSED_PERIODS = DEFAULT_MAX_MISSED_PERIODS
+"""Default misses in a row before `faults()` reports the link lost (the seam's
+`DEFAULT_MAX_MISSED_PERIODS`, under the name this module always had): 50 ms at T = 2 ms,
 long enough to ride out a hiccup of the host (a page fault, a scheduling delay), short
 enough that the controllers have not acted long on frozen readings (the disk turns 2.75 deg
 at 33 rpm, the force loop's bandwidth is about 10 Hz)."""
@@ -102,7 +105,7 @@ class BridgeAddress:
 
     host: str
     port: int
-    max_missed_periods: int = MAX_MISSED_PERIODS
+    max_missed_periods: int = DEFAULT_MAX_MISSED_PERIODS
     reply_timeout_s: float | None = None  # None: REPLY_TIMEOUT_PERIODS of the rig's period
 
     @property
@@ -147,7 +150,7 @@ def parse_udp_url(url: str) -> BridgeAddress:
     for name, values in query.items():
         if len(values) > 1:
             raise ValueError(f"{url!r}: option {name!r} given {len(values)} times")
-    max_missed = MAX_MISSED_PERIODS
+    max_missed = DEFAULT_MAX_MISSED_PERIODS
     if "max_missed" in query:
         text = query["max_missed"][0]
         if not (text.isascii() and text.isdigit() and len(text) <= 6
@@ -192,7 +195,7 @@ class UdpRigIO:
 
     def __init__(self, host: str, port: int, rig: RigModel | RigConfig, *,
                  reply_timeout_s: float | None = None,
-                 max_missed_periods: int = MAX_MISSED_PERIODS,
+                 max_missed_periods: int = DEFAULT_MAX_MISSED_PERIODS,
                  hello_timeout_s: float = HELLO_TIMEOUT_S,
                  reset_seed: int | None = None, connect: bool = True) -> None:
         if max_missed_periods < 1:
@@ -386,18 +389,29 @@ class UdpRigIO:
 
     @property
     def enabled(self) -> bool:
-        return self._enable != 0
+        """Both drives on."""
+        return self._enable == BOTH_DRIVES
 
     def enable(self) -> None:
         """Both drives on from the next request on."""
         self._enable = BOTH_DRIVES
 
-    def disable(self) -> None:
-        """Both drives off from the next request on (the bridge then makes no torque)."""
-        self._enable = 0
+    def disable(self, vertical: bool = True, disk: bool = True) -> None:
+        """The named drives off from the next request on (the bridge then makes no torque
+        with them)."""
+        if vertical:
+            self._enable &= ~VERTICAL_DRIVE
+        if disk:
+            self._enable &= ~DISK_DRIVE
 
     def faults(self) -> tuple[str, ...]:
         return self._faults
+
+    @property
+    def answering(self) -> bool:
+        """The last read() brought the bridge's reply to the last cycle (False: it missed,
+        the readings repeat the last ones received)."""
+        return self.consecutive_missed_replies == 0 and self._session != 0
 
     def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None:
         if not self._session:  # the link is down until a handshake: nothing to send to

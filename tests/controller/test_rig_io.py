@@ -53,7 +53,10 @@ def test_the_engine_loads_without_the_simulation():
 
 
 class StillRig:
-    """A rig that never moves: readings fixed, commands recorded (a RigIO of our own)."""
+    """A rig that never moves: readings fixed but for the load cell's flicker in its last
+    digit (a live amplifier's), commands recorded (a RigIO of our own)."""
+
+    answering = True
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
@@ -61,7 +64,8 @@ class StillRig:
         self.writes: list[tuple[float, float]] = []
 
     def read(self) -> Measurement:
-        return Measurement(normal_force_n=0.2)
+        flicker = 1e-3 * (len(self.writes) % 2)
+        return Measurement(normal_force_n=0.2 + flicker, tangential_force_n=flicker)
 
     def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None:
         self.writes.append((vertical_torque_nm, disk_torque_nm))
@@ -69,7 +73,7 @@ class StillRig:
     def enable(self) -> None:
         self.enabled = True
 
-    def disable(self) -> None:
+    def disable(self, vertical: bool = True, disk: bool = True) -> None:
         self.enabled = False
 
     def faults(self) -> tuple[str, ...]:
@@ -90,4 +94,5 @@ def test_the_engine_runs_on_any_rig_io_and_writes_once_a_period():
     assert len(io.writes) == len(rows) == engine.k
     disk_torques = [d for _, d in io.writes[:50]]
     assert max(disk_torques) > 0.0  # the speed loop pushes a disk that does not turn
-    assert all(row[2] == 0.2 for row in rows)  # the rows are the readings it was given
+    # the rows are the readings it was given
+    assert [row[2] for row in rows[:4]] == [0.2, 0.201, 0.2, 0.201]

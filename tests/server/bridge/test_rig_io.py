@@ -227,6 +227,8 @@ def test_connect_restarts_a_simulated_bridge_with_the_seed(hand_bridge):
 class FaultyIO:
     """The simulated rig, whose faults the test sets (a lost link, a drive's fault)."""
 
+    answering = True
+
     def __init__(self, rig) -> None:
         self.sim = SimulatedRigIO(rig, 0)
         self.fault: tuple[str, ...] = ()
@@ -245,8 +247,8 @@ class FaultyIO:
     def enable(self) -> None:
         self.sim.enable()
 
-    def disable(self) -> None:
-        self.sim.disable()
+    def disable(self, vertical: bool = True, disk: bool = True) -> None:
+        self.sim.disable(vertical, disk)
 
     def faults(self) -> tuple[str, ...]:
         return self.fault
@@ -273,15 +275,17 @@ def test_a_rig_io_fault_trips_the_engine_drives_off_the_run_failed(stopping):
     k = engine.k
     row = engine.step()
     assert engine.state is EngineState.IDLE and engine.status is RunStatus.FAILED
-    assert engine.reason.startswith("bridge 10.0.0.2:9000: no reply for 25 periods")
+    assert engine.reason.startswith("interlock rig_io: bridge 10.0.0.2:9000: no reply for 25 "
+                                    "periods")
     assert ("(while stopping after: aborted by the operator)" in engine.reason) is stopping
     assert engine.k == k + 1  # ended in the period the fault was seen
     assert not io.enabled and io.written[-1] == (0.0, 0.0) and row[-2:] == (0.0, 0.0)
     summary = engine.summary()
     assert summary["io_fault"] == io.fault[0]
-    assert summary["steps"][-1]["error"] == io.fault[0]
+    assert summary["steps"][-1]["error"] == "interlock rig_io: " + io.fault[0]
+    assert summary["interlock"]["name"] == "rig_io"
     kinds = [e["kind"] for e in summary["events"]]
-    assert kinds[-4:] == ["rig_fault", "step_ended", "run_failed", "run_ended"]
+    assert kinds[-5:] == ["rig_fault", "interlock", "step_ended", "run_failed", "run_ended"]
     assert engine.unsafe_reason() == "the rig I/O reports: " + io.fault[0]
     engine.step()
     assert io.written[-1] == (0.0, 0.0)  # stays off
