@@ -7,9 +7,13 @@ engine runs paced in the control process and as fast as the CPU allows in tests 
 headless runs. On the simulated rig the noise is seeded: the same rig, recipe and seed
 give the same samples, bit for bit.
 
-A fault the rig I/O reports (a drive's, a lost link) trips the engine at once: the drives
-are disabled, the torques held at zero, the run ends failed with the fault as its reason
-(a rig that no longer answers cannot be steered through a safe stop).
+Every period of a run the interlocks (`controller.interlocks`) judge the readings; a trip
+ends the run failed with the interlock's name and values, and the safe stop goes by the
+path that still works: a drive whose axis can no longer be trusted is switched off, a load
+cell that failed is not used to see the specimen lifted. The trip stays in `trip` for the
+control process to latch. A fault the rig I/O reports (a drive's, a lost link) trips
+`rig_io` at once: both drives disabled, the torques held at zero, no safe stop (a rig that
+no longer answers cannot be steered through one).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from dataclasses import dataclass, field
 from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskProfile
+from controller.interlocks import DISK, VERTICAL, Monitor, Trip, rig_io_trip
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import Recipe
@@ -96,16 +101,20 @@ class Engine:
         self.status: RunStatus | None = None  # how the last run ended: completed, aborted, failed
         self.reason: str | None = None
         self.io_fault: str | None = None  # what tripped the engine; its drives stay off
+        self.trip: Trip | None = None  # the interlock that tripped the run (or the idle rig)
+        self.untrusted: frozenset[str] = frozenset()  # what the trips left untrusted
+        self._vertical_off = False  # a drive an interlock switched off: no torque
+        self._disk_off = False
         self.events: list[Event] = []
         self.records: list[StepRecord] = []
         self._steps: list[Step] = []
         self._index = -1
-        self._normal_limit = model.load_cell.normal_range_n
-        self._tangential_limit = model.load_cell.tangential_range_n
         self._spindle_ratio = model.spindle_ratio_rad_per_m
         self._offsets = (model.load_cell.normal_offset_n, model.load_cell.tangential_offset_n)
         self.meas = self._read()  # what the rig reads before the first period
         self._configure(ControllerConfig())
+        self.monitor = Monitor(model, self.ctx.ctrl.contact_threshold_n)
+        self.monitor.watch(self.vertical, self.disk, self.ctx)
 
     # --- set-up -------------------------------------------------------------------------
     def _configure(self, ctrl: ControllerConfig) -> None:
@@ -138,7 +147,16 @@ class Engine:
         self.records = []
         self.status = None
         self.reason = None
+        if self.io_fault is None:  # a drive an interlock switched off: on again for this run
+            if self._vertical_off or self._disk_off:
+                self.io.enable()
+            self._vertical_off = self._disk_off = False
+            self.trip = None
+            self.untrusted = frozenset()
         self._steps = [build_step(s) for s in recipe.steps] + [SafeStop()]
+        self.monitor = Monitor(self.rig, recipe.controller.contact_threshold_n,
+                               recipe.max_normal_force_n)
+        self.monitor.watch(self.vertical, self.disk, self.ctx)
         self.state = EngineState.RUNNING
         self._index = -1
         self._emit("run_started", f"run '{recipe.name}' started")
@@ -158,7 +176,7 @@ class Engine:
         self._advance()
 
     # --- sequencing ---------------------------------------------------------------------
-    def _emit(self, kind: str, message: str, **data) -> None:
+    def _emit(self, kind: str, message: str, /, **data) -> None:
         self.events.append(Event(self.k * self.period_s, kind, self._index, message, data))
 
     @property
@@ -182,7 +200,9 @@ class Engine:
         if faults:  # the readings may be stale: nothing can be said of the rig
             return "the rig I/O reports: " + "; ".join(faults)
         m = self.meas
-        rpm = abs(m.disk_speed_rad_s) * RAD_S_TO_RPM
+        # both disk encoders must read it stopped: one of them may be the one that failed
+        rpm = max(abs(m.disk_speed_rad_s), abs(m.disk_motor_speed_rad_s / self.rig.disk.belt_ratio)
+                  ) * RAD_S_TO_RPM
         # written as "not below": a reading that is not a number is never safe
         if not rpm < SAFE_DISK_SPEED_RPM:
             return f"the disk still turns at {rpm:.2f} rpm"
@@ -207,6 +227,8 @@ class Engine:
         if self._index == len(self._steps) - 1 and self.state is EngineState.RUNNING:
             self.state = EngineState.STOPPING
         step = self._steps[self._index]
+        # contact lost counts once the touchdown is over (it may bounce while it settles)
+        self.monitor.pressing = step.kind != "touchdown"
         self.records.append(StepRecord(self._index, step.kind, self.k * self.period_s))
         self._emit("step_started", f"step {self._index} ({step.kind}) started")
         try:
@@ -236,11 +258,18 @@ class Engine:
         without a safe stop (the fault may be that the rig no longer answers). Once."""
         if self.io_fault is not None:
             return
-        reason = self.io_fault = "; ".join(self.io.faults())
+        trip = rig_io_trip(self.io.faults())
+        self.io_fault = trip.message
         self.io.disable()
-        self._emit("rig_fault", reason)
+        self._vertical_off = self._disk_off = True
+        self.untrusted = trip.untrusted
+        if self.trip is None:
+            self.trip = trip
+        self._emit("rig_fault", trip.message)
+        self._emit("interlock", trip.reason, **trip.as_dict())
         if self.state is EngineState.IDLE:
             return
+        reason = trip.reason
         self._end_step(error=reason)
         self.status = RunStatus.FAILED
         if self.reason is not None:  # it was already stopping: say after what
@@ -251,16 +280,31 @@ class Engine:
         self.disk.set_speed_ref(0.0)
         self._finish_run()
 
-    def _interlocks(self) -> str | None:
-        """The limit the readings break (a reading that is not a number breaks them all)."""
-        m = self.meas
-        lc = self.rig.load_cell
-        off_n, off_t = self._offsets
-        if not abs(m.normal_force_n + off_n) < lc.normal_range_n:
-            return f"normal force reached the load-cell range {lc.normal_range_n:g} N"
-        if not abs(m.tangential_force_n + off_t) < lc.tangential_range_n:
-            return f"tangential force reached the load-cell range {lc.tangential_range_n:g} N"
-        return None
+    def _tripped(self, trip: Trip) -> None:
+        """An interlock tripped: the run fails into a safe stop that does without what the
+        trip leaves untrusted; a trip that adds nothing untrusted to an earlier one (its
+        condition lasting) changes nothing."""
+        new = trip.untrusted - self.untrusted
+        if self.trip is not None and not new:
+            return
+        self.untrusted |= trip.untrusted
+        if self.trip is None:
+            self.trip = trip
+        self._emit("interlock", trip.reason, **trip.as_dict())
+        vertical_off, disk_off = VERTICAL in self.untrusted, DISK in self.untrusted
+        if (vertical_off and not self._vertical_off) or (disk_off and not self._disk_off):
+            self.io.disable(vertical=vertical_off, disk=disk_off)
+            self._vertical_off, self._disk_off = vertical_off, disk_off
+        safe_stop = self._steps[-1]
+        safe_stop.distrust(self.untrusted)
+        if self.state is _RUNNING:
+            self.abort(trip.reason, status=RunStatus.FAILED)
+        elif self.status is not RunStatus.FAILED:  # it tripped in the safe stop
+            self.status = RunStatus.FAILED
+            self.reason = (trip.reason if self.reason is None
+                           else f"{trip.reason} (while stopping after: {self.reason})")
+            self.records[-1].error = trip.reason
+            self._emit("run_failed", self.reason)
 
     # --- the period ---------------------------------------------------------------------
     def step(self) -> tuple:
@@ -284,8 +328,11 @@ class Engine:
         vertical = self.vertical
         torque_v = vertical.update(m)
         torque_d = self.disk.update(m)
-        if self.io_fault is not None:  # tripped: the drives are off, nothing is commanded
-            torque_v = torque_d = 0.0
+        if self._vertical_off or self._disk_off:  # a drive an interlock switched off
+            if self._vertical_off:
+                torque_v = 0.0
+            if self._disk_off:
+                torque_d = 0.0
         self.io.write(torque_v, torque_d)
         self.k += 1
         fn = m.normal_force_n
@@ -309,15 +356,12 @@ class Engine:
 
     def _sequence(self, m: Measurement) -> None:
         """The period's interlocks and step update, and the hand-over of a step that is done."""
-        # the raw readings (the offsets added back) against the ranges: a load cell
-        # saturates at its range, whatever zero offset is removed afterwards
+        # the raw readings (the offsets added back): a load cell saturates at its range,
+        # whatever zero offset is removed afterwards
         off_n, off_t = self._offsets
-        if not (abs(m.normal_force_n + off_n) < self._normal_limit  # a NaN trips it too
-                and abs(m.tangential_force_n + off_t) < self._tangential_limit):
-            trip = self._interlocks()
-            if trip is not None and self.state is _RUNNING:
-                self._emit("limit", trip)
-                self.abort(trip, status=RunStatus.FAILED)
+        trip = self.monitor.check(m, m.normal_force_n + off_n, m.tangential_force_n + off_t)
+        if trip is not None and self.io.answering:  # stale readings: nothing to judge
+            self._tripped(trip)
         step = self._steps[self._index]
         try:
             done = step.update(self.ctx)
@@ -348,6 +392,8 @@ class Engine:
         }
         if self.io_fault is not None:
             out["io_fault"] = self.io_fault
+        if self.trip is not None:
+            out["interlock"] = self.trip.as_dict()
         if self.ctx.stribeck:
             out["stribeck_fit"] = self.ctx.stribeck[-1].fit.as_dict()
         return out

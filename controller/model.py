@@ -5,15 +5,16 @@ Three kinds of numbers describe a rig:
 (a) facts of the hardware a lab writes down: the sampling period, the spindle and belt
     ratios, the track radius, the encoders' resolutions, the load cell's ranges, the
     motors' torque and speed limits, the start and lift heights, whether the leaf-spring
-    suspension is fitted; they come from the rig file (`RigConfig`);
+    suspension is fitted, the interlocks' trip limits; they come from the rig file
+    (`RigConfig`);
 (b) parameters that must be measured on the rig (commissioning): per drive its inertia,
     torque lag, Coulomb and viscous friction; the vertical axis's effective stiffness (the
     spindle alone, or in series with the suspension); the load cell's zero offsets. Before
     a rig is commissioned they hold the reference rig's nominal (design) values, and the
     model says so (`source: nominal`); `MeasuredParameters` is their file, `model.json`,
     with the rig file's names and nesting;
-(c) the simulated plant's truth (friction pair, surface, damping, noise, the true values
-    of (b)), which only the simulation knows.
+(c) the simulated plant's truth (friction pair, surface, damping, noise, end stops, the
+    true values of (b), the faults it is told to develop), which only the simulation knows.
 
 `RigModel` is (a) + (b), with the same names as the rig file: the tuning, the controllers,
 the steps and the engine are handed a `RigModel` and never see (c).
@@ -25,7 +26,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from controller.config import RigConfig, StrictModel
+from controller.config import InterlockConfig, RigConfig, StrictModel
 from controller.units import MM_PER_M
 
 ModelSource = Literal["nominal", "identified"]
@@ -168,6 +169,7 @@ class RigModel(StrictModel):
     suspension_fitted: bool
     disk: DiskModel
     load_cell: LoadCellModel
+    interlocks: InterlockConfig
 
     @classmethod
     def build(cls, rig: RigConfig, measured: MeasuredParameters | None = None) -> RigModel:
@@ -195,7 +197,8 @@ class RigModel(StrictModel):
                 disk_encoder_counts_per_rev=d.disk_encoder_counts_per_rev, **md.model_dump()),
             load_cell=LoadCellModel(normal_range_n=lc.normal_range_n,
                                     tangential_range_n=lc.tangential_range_n,
-                                    **ml.model_dump()))
+                                    **ml.model_dump()),
+            interlocks=rig.interlocks)
 
     @classmethod
     def of_rig_file(cls, rig: RigConfig) -> RigModel:

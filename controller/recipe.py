@@ -115,13 +115,19 @@ def _rig_limit(message: str, **ctx: Any) -> PydanticCustomError:
     return PydanticCustomError("rig_limit", message, ctx or None)
 
 
+def normal_force_limit_n(rig: RigConfig) -> float:
+    """The normal force interlock's limit on `rig` (a share of the load cell's range)."""
+    return rig.load_cell.normal_range_n * rig.interlocks.normal_force_limit_pct / 100.0
+
+
 def _check_force(value: float, info: ValidationInfo) -> float:
-    limit = _rig(info).load_cell.normal_range_n
+    rig = _rig(info)
+    limit = normal_force_limit_n(rig)
     if value > limit:
         raise _rig_limit(
-            f"{_fmt(value)} N exceeds the load-cell normal range {_fmt(limit)} N",
-            limit=limit,
-        )
+            f"{_fmt(value)} N exceeds the normal force interlock's limit {_fmt(limit)} N "
+            f"({_fmt(rig.interlocks.normal_force_limit_pct)} % of the load-cell normal range "
+            f"{_fmt(rig.load_cell.normal_range_n)} N)", limit=limit)
     return value
 
 
@@ -760,6 +766,9 @@ class Recipe(StrictModel):
     steps: list[Step] = Field(
         ..., min_length=1, max_length=1000, description="steps, run in order (1 to 1000)"
     )
+    max_normal_force_n: float | None = Field(
+        None, ge=1, le=1e5, description="this test's own normal force trip limit, N (null: the "
+        "rig's interlock limit only; below it, the lower one trips); no step may ask for more")
 
     @model_validator(mode="after")
     def _check_sequence(self, info: ValidationInfo) -> Recipe:
@@ -825,6 +834,14 @@ class Recipe(StrictModel):
                            f"{_fmt(force_ref / step.fit_from_fraction)} N or lower the force")
             if kind in ("touchdown", "force"):
                 force_ref, force_at = step.force_n, i
+            top_force = step.max_force_n if kind == "loading_curve" else (
+                step.force_n if kind in ("touchdown", "force") else None)
+            if (top_force is not None and self.max_normal_force_n is not None
+                    and top_force > self.max_normal_force_n):
+                field = "max_force_n" if kind == "loading_curve" else "force_n"
+                refuse(("steps", i, field), "rig_limit",
+                       f"{_fmt(top_force)} N exceeds the recipe's max_normal_force_n "
+                       f"{_fmt(self.max_normal_force_n)} N")
 
             if kind == "record_profile":
                 profile = True

@@ -16,6 +16,7 @@ from controller import recipe as r
 from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskFeedforward, DiskProfile
+from controller.interlocks import DISK, LOAD_CELL, VERTICAL
 from controller.model import RigModel
 from controller.rig_io import Measurement
 from controller.stribeck import StribeckCurve, process_stribeck
@@ -528,6 +529,8 @@ class Lift(Step):
         super().__init__()
         self._target_rad = 0.0
         self._stopped_s: float | None = None
+        self.lift = True  # False: the vertical axis is switched off, nothing to lift with
+        self.by_position = False  # True: the load cell failed; lifted means at the target
 
     def start(self, ctx: StepContext) -> None:
         lift = ctx.rig.vertical.lift_height_mm * M_PER_MM * ctx.spindle_ratio_rad_per_m
@@ -544,16 +547,19 @@ class Lift(Step):
 
     def update(self, ctx: StepContext) -> bool:
         m = ctx.meas
-        if self._stopped_s is None and m.vertical_angle_rad <= self._target_rad:
+        if self._stopped_s is None and (m.vertical_angle_rad <= self._target_rad
+                                        or not self.lift):
             ctx.vertical.set_speed_mode(0.0)
             self._stopped_s = self.elapsed_s
-        if ctx.in_contact and m.normal_force_n < ctx.ctrl.contact_threshold_n:
+        if ctx.in_contact and (m.normal_force_n < ctx.ctrl.contact_threshold_n
+                               or (self.by_position and self._stopped_s is not None)):
             ctx.in_contact = False
-        lifted = self._stopped_s is not None and self.elapsed_s - self._stopped_s >= 0.05
+        lifted = (self._stopped_s is not None and self.elapsed_s - self._stopped_s >= 0.05
+                  and (not ctx.in_contact or not self.lift))
         disk_still = not self.stop_disk or abs(m.disk_speed_rad_s) < 0.05 * RPM
         if self.elapsed_s > 60.0:
             raise StepFailed("lift did not complete within 60 s")
-        return lifted and disk_still and not ctx.in_contact
+        return lifted and disk_still
 
     def finish(self, ctx: StepContext) -> None:
         ctx.in_contact = False
@@ -562,10 +568,19 @@ class Lift(Step):
 
 
 class SafeStop(Lift):
-    """The end of every run, completed or aborted: specimen lifted, disk stopped."""
+    """The end of every run, completed or aborted: specimen lifted, disk stopped, by the
+    paths an interlock trip left trusted (`distrust`)."""
 
     kind = "safe_stop"
     stop_disk = True
+
+    def distrust(self, untrusted: frozenset[str]) -> None:
+        """Do without what `untrusted` names (`controller.interlocks`): an axis switched
+        off is neither lifted nor waited for, a failed load cell is not asked whether the
+        specimen has lifted (the carrier's position says it)."""
+        self.lift = VERTICAL not in untrusted
+        self.stop_disk = DISK not in untrusted
+        self.by_position = LOAD_CELL in untrusted
 
 
 def build_step(spec: r.Step) -> Step:

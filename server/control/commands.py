@@ -58,6 +58,19 @@ class SetRig:
 
 
 @dataclass(frozen=True)
+class SimFaults:
+    """Simulation only: clear the simulated rig's faults if `clear`, then add `add` (fault
+    dicts, `controller.faults.Fault`; `at_s` is the run time of the rig's clock, a time
+    already past begins at once). Answered by `Reply` whose `data` is
+    `{"t_s": the rig's run time, "faults": [each fault with its "state"]}`, or `Refused`
+    (invalid: the rig I/O is not an in-process simulation, or a fault is refused)."""
+
+    request_id: int
+    add: tuple[dict, ...] = ()
+    clear: bool = False
+
+
+@dataclass(frozen=True)
 class Heartbeat:
     """The server is alive (any command counts as one)."""
 
@@ -67,5 +80,6 @@ class Shutdown:
     """Bring the rig to its safe state and exit."""
 
 
-Command = StartRun | Abort | EmergencyStop | ResetLatch | SetRig | Heartbeat | Shutdown
-COMMANDS = (StartRun, Abort, EmergencyStop, ResetLatch, SetRig, Heartbeat, Shutdown)
+Command = (StartRun | Abort | EmergencyStop | ResetLatch | SetRig | SimFaults | Heartbeat
+           | Shutdown)
+COMMANDS = (StartRun, Abort, EmergencyStop, ResetLatch, SetRig, SimFaults, Heartbeat, Shutdown)

@@ -6,9 +6,10 @@ engine events, notice a run's end, then take the commands that came (so a comman
 e.g. building the engine of a new run, uses the slack of the period it arrived in rather
 than delaying a step), flush the outgoing messages and keep the period statistics.
 
-The loop owns the emergency-stop latch: `EmergencyStop` aborts the active run and latches;
-while latched no run starts; `ResetLatch` releases it only once the rig is in its safe
-state (the run's safe stop over, the specimen lifted, the disk stopped).
+The loop owns the latch: `EmergencyStop` aborts the active run and latches, and so does an
+interlock trip (`Engine.trip`: the run failed into its safe stop, the latch reason names the
+interlock); while latched no run starts; `ResetLatch` releases it only once the rig is in
+its safe state (the run's safe stop over, the specimen lifted, the disk stopped).
 
 Watchdog: when no command (heartbeats included) arrived for HEARTBEAT_TIMEOUT_S (3 s: a
 server that is alive but starved, e.g. by a browser on a 2-core machine, must not stop a
@@ -53,12 +54,14 @@ from pydantic import ValidationError
 from controller import stribeck
 from controller.config import RigConfig
 from controller.engine import Engine
+from controller.faults import MAX_FAULTS
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import MeasuredParameters, RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
 from controller.rig_io import RigIO
 from controller.sim import SimulatedRigIO
+from controller.sim.fault_injection import validated
 from server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO, parse_io
 from server.control.commands import (
     Abort,
@@ -67,6 +70,7 @@ from server.control.commands import (
     ResetLatch,
     SetRig,
     Shutdown,
+    SimFaults,
     StartRun,
 )
 from server.control.framing import Outbox
@@ -89,6 +93,8 @@ from server.json_ready import json_ready
 HEARTBEAT_TIMEOUT_S = 3.0  # a hung (alive) server; a dead one is seen at once (pipe EOF)
 HEARTBEAT_LOST = "server heartbeat lost"
 EMERGENCY_STOP = "emergency stop"
+INTERLOCK_LATCH = "interlock trip ({name})"
+"""The latch reason of an interlock trip (its values are in the run's interlock event)."""
 SPIN_NS = 300_000  # sleep until this long before the deadline, then spin (at most)
 SPIN_FRACTION = 0.15  # of a shorter period: a busy-wait must not eat a sped-up loop's CPU
 STATS_WINDOW = 5000  # periods in the rolling statistics (10 s at 500 Hz)
@@ -179,6 +185,7 @@ class ControlLoop:
         self.engine = self._engine(rig_config, seed_base, io=self.bridge)
         self.run_id: int | None = None
         self.latch = latch
+        self._latched_trip: object | None = None  # the engine's trip the latch was set for
         self._row_run_id = float(IDLE_RUN_ID)
         self._events_sent = 0
         self._state_key: tuple | None = None
@@ -286,6 +293,10 @@ class ControlLoop:
         row = engine.step()
         self.ring.write((self._row_run_id, *row))
         self.periods += 1
+        if engine.trip is not self._latched_trip:  # an interlock tripped: latch, like a stop
+            self._latched_trip = engine.trip
+            if engine.trip is not None and self.latch is None:
+                self.latch = INTERLOCK_LATCH.format(name=engine.trip.name)
         if self.run_id is not None:
             self._forward_events()
             if engine.state is EngineState.IDLE:
@@ -352,6 +363,8 @@ class ControlLoop:
             self._reset_latch(cmd)
         elif isinstance(cmd, SetRig):
             self._set_rig(cmd)
+        elif isinstance(cmd, SimFaults):
+            self._sim_faults(cmd)
         elif isinstance(cmd, Shutdown):
             self.exit_request = ("control process shut down", RunStatus.ABORTED)
         else:
@@ -382,6 +395,33 @@ class ControlLoop:
             return
         self.latch = None
         self._send(Reply("ResetLatch", cmd.request_id))
+
+    def _sim_faults(self, cmd: SimFaults) -> None:
+        """Simulation only: change the faults of the simulated rig the engine runs on."""
+        io = self.engine.io
+        if not isinstance(io, SimulatedRigIO):
+            self._refuse(cmd, RefusalCause.INVALID, "fault injection needs the in-process "
+                         "simulated rig; this console's rig I/O is a bridge (give a bridge's "
+                         "simulated rig its faults in its rig file)")
+            return
+        try:
+            faults = [validated(f) for f in cmd.add]
+        except ValidationError as exc:
+            error = exc.errors()[0]
+            where = ".".join(str(p) for p in error["loc"])
+            self._refuse(cmd, RefusalCause.INVALID, f"fault refused: {where}: {error['msg']}")
+            return
+        live = 0 if cmd.clear else sum(f["state"] != "ended" for f in io.fault_states())
+        if live + len(faults) > MAX_FAULTS:
+            self._refuse(cmd, RefusalCause.INVALID, f"fault refused: the simulated rig has "
+                         f"{live} faults pending or active, at most {MAX_FAULTS}")
+            return
+        if cmd.clear:
+            io.clear_faults()
+        for fault in faults:
+            io.inject(fault)
+        self._send(Reply("SimFaults", cmd.request_id,
+                         json_ready({"t_s": io.t_s, "faults": io.fault_states()})))
 
     def _set_rig(self, cmd: SetRig) -> None:
         if self.run_id is not None or self.engine.state is not EngineState.IDLE:

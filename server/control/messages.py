@@ -115,10 +115,11 @@ class Refused:
 
 @dataclass(frozen=True)
 class Reply:
-    """A command with a request id took effect."""
+    """A command with a request id took effect (`data`: what it answers, if anything)."""
 
     command: str
     request_id: int
+    data: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)

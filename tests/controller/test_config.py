@@ -14,7 +14,8 @@ import pytest
 
 from controller.config import RigConfig
 from controller.engine import Engine
-from controller.lifecycle import EngineState
+from controller.interlocks import VERTICAL
+from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
@@ -53,7 +54,7 @@ def random_overrides(rng: random.Random) -> dict:
 
 def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
     rng = random.Random(8)
-    accepted = 0
+    accepted = tripped = 0
     for _ in range(120):
         overrides = random_overrides(rng)
         try:
@@ -71,9 +72,15 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
             if engine.state is EngineState.IDLE:
                 break
         if engine.state is EngineState.IDLE:
-            assert engine.unsafe_reason() is None, overrides
-    print(f"{accepted} of 120 random rigs accepted and run")
+            trip = engine.trip
+            if trip is not None:  # a rig too weak or too small for the recipe trips
+                tripped += 1
+                assert engine.status is RunStatus.FAILED and trip.reason == engine.reason
+            if VERTICAL not in engine.untrusted:  # else its drive is off, the specimen down
+                assert engine.unsafe_reason() is None, (overrides, engine.reason)
+    print(f"{accepted} of 120 random rigs accepted and run, {tripped} of them tripped")
     assert accepted > 40  # the fuzz is not vacuous
+    assert tripped < accepted / 3  # most of them run their recipe through
 
 
 @pytest.mark.parametrize("overrides,loc,needle", [

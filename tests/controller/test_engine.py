@@ -145,8 +145,12 @@ def test_load_cell_range_interlock_trips_the_run():
                                          "speed_reversal": False}]}
     engine, rows = _run_engine(recipe, {"load_cell": {"normal_range_n": 300}})
     assert engine.status == "failed"
-    assert "load-cell range 300 N" in engine.reason
-    assert any(e.kind == "limit" for e in engine.events)
+    # the impact takes the reading past 90 % of the range and to the range itself within
+    # one period: the cell is saturated, and it is not used to lift
+    assert engine.reason.startswith("interlock load_cell_saturated: the load cell's normal "
+                                    "channel read 300.0 N raw")
+    assert [e.data["name"] for e in engine.events if e.kind == "interlock"] == [
+        "load_cell_saturated"]
     _safe(engine, rows)
 
 

@@ -422,7 +422,7 @@ def test_vertical_experiment_stops_before_leaving_its_travel():
     ([{"type": "touchdown", "force_n": 150}, {"type": "loading_curve", "max_force_n": 200}],
      ["steps", 1, "max_force_n"], "raise max_force_n to at least 300 N"),
     ([{"type": "touchdown", "force_n": 50}, {"type": "loading_curve", "max_force_n": 2500}],
-     ["steps", 1, "max_force_n"], "exceeds the load-cell normal range"),
+     ["steps", 1, "max_force_n"], "exceeds the normal force interlock's limit"),
     ([{"type": "tare", "duration_s": 0}], ["steps", 0, "duration_s"], "more than 0 s"),
     # a speed that would divide by nearly zero is the field's limit, in its own unit
     ([{"type": "touchdown", "force_n": 50},

@@ -111,7 +111,8 @@ def test_step_types_exported():
 
 def test_python_construction_uses_defaults_and_default_rig():
     assert TouchdownStep(force_n=200).lowering_speed_rpm == 330
-    with pytest.raises(ValueError, match="2500 N exceeds the load-cell normal range 2000 N"):
+    with pytest.raises(ValueError, match="2500 N exceeds the normal force interlock's limit "
+                       r"1800 N \(90 % of the load-cell normal range 2000 N\)"):
         ForceStep(force_n=2500, duration_s=1)
 
 
@@ -150,9 +151,9 @@ def test_json_schema_requires_the_type_tag():
         (5, "duration_s", True, ["steps", 5, "duration_s"], "valid number"),
         (0, "speed_reversal", 1, ["steps", 0, "speed_reversal"], "valid boolean"),
         (2, "force_n", 2500, ["steps", 2, "force_n"],
-         "2500 N exceeds the load-cell normal range 2000 N"),
-        (0, "force_n", 2000.5, ["steps", 0, "force_n"],
-         "2000.5 N exceeds the load-cell normal range 2000 N"),
+         "2500 N exceeds the normal force interlock's limit 1800 N"),
+        (0, "force_n", 1800.5, ["steps", 0, "force_n"],
+         "1800.5 N exceeds the normal force interlock's limit 1800 N"),
         (0, "lowering_speed_rpm", 7000, ["steps", 0, "lowering_speed_rpm"],
          "7000 rpm exceeds the vertical motor's rated speed 6000 rpm"),
         (3, "rpm", 2001, ["steps", 3, "rpm"], "2001 rpm exceeds the maximum disk speed 2000 rpm"),
@@ -171,8 +172,8 @@ def test_bad_value_names_field_and_limit(example, step, field, value, loc, needl
 def test_error_str_reads_dotted_location(example):
     example["steps"][2]["force_n"] = 2500
     assert str(refused(example)) == (
-        "steps.2.force_n: 2500 N exceeds the load-cell normal range 2000 N"
-    )
+        "steps.2.force_n: 2500 N exceeds the normal force interlock's limit 1800 N (90 % of "
+        "the load-cell normal range 2000 N)")
 
 
 def test_union_tag_is_stripped_from_every_location(example):
@@ -392,7 +393,8 @@ def test_smaller_load_cell_refuses_200_n(example):
     assert rig.load_cell.tangential_range_n == 600  # other values keep their defaults
     exc = refused(example, rig=rig)
     assert [e["loc"] for e in exc.errors] == [["steps", 0, "force_n"], ["steps", 2, "force_n"]]
-    assert exc.errors[0]["msg"] == "200 N exceeds the load-cell normal range 100 N"
+    assert exc.errors[0]["msg"] == ("200 N exceeds the normal force interlock's limit 90 N "
+                                    "(90 % of the load-cell normal range 100 N)")
     assert exc.errors[0]["type"] == "rig_limit"
 
 

@@ -323,12 +323,12 @@ def test_identify_fits_the_recipe_to_a_slow_motor(tmp_path, capsys):
 
 def test_identify_refuses_a_rig_it_cannot_commission_naming_the_field(tmp_path, capsys):
     """A 5 N load cell: even the smallest touchdown the loading curve can start from
-    (18 N, 1.2 x the contact threshold) is out of its range: exit 2, one line, nothing
+    (18 N, 1.2 x the contact threshold) is beyond its interlock limit: exit 2, one line, nothing
     written."""
     (tmp_path / "tiny.json").write_text(json.dumps({"load_cell": {"normal_range_n": 5}}))
     out = tmp_path / "tiny"
     assert main(["identify", "--rig", str(tmp_path / "tiny.json"), "--out", str(out)]) == 2
     assert capsys.readouterr().err.splitlines() == [
-        "tribo: commissioning recipe: steps.3.force_n: 18 N exceeds the load-cell normal "
-        "range 5 N"]
+        "tribo: commissioning recipe: steps.3.force_n: 18 N exceeds the normal force "
+        "interlock's limit 4.5 N (90 % of the load-cell normal range 5 N)"]
     assert not out.exists()

@@ -156,4 +156,4 @@ def test_the_documented_figures_of_the_nominal_model_on_the_rig_plant() -> None:
     eight = cases[8.0]
     assert eight["predicted"]["max_real_part_rad_s"] == pytest.approx(2.2, abs=0.05)
     assert eight["simulated"]["status"] == "failed" and eight["agrees"]
-    assert eight["simulated"]["reason"] == "normal force reached the load-cell range 2000 N"
+    assert eight["simulated"]["reason"].startswith("interlock normal_force: the normal force read")

@@ -25,8 +25,15 @@ from controller.lifecycle import RunStatus
 from controller.recipe import load_rig, validate_recipe
 from server.api.app import create_app
 from server.cli import main
-from server.control.commands import Abort, StartRun
-from server.control.messages import RefusalCause, Refused, RunEnded, RunStarted, StateChanged
+from server.control.commands import Abort, ResetLatch, StartRun
+from server.control.messages import (
+    RefusalCause,
+    Refused,
+    Reply,
+    RunEnded,
+    RunStarted,
+    StateChanged,
+)
 from server.control.process import ControlProcess
 from server.control.ring import SampleRing
 from server.headless import write_run
@@ -174,7 +181,8 @@ def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(t
     max_missed = 10
     plant = PlantProcess("--seed", "1")
     url = f"{plant.url}?max_missed={max_missed}"
-    reason = f"bridge {plant.host}:{plant.port}: no reply for {max_missed} periods"
+    reason = (f"interlock rig_io: bridge {plant.host}:{plant.port}: no reply for {max_missed} "
+              "periods")
     with SampleRing() as ring:
         handle = ControlProcess(ring.name, {}, "realtime", io=url)
         handle.start()
@@ -196,14 +204,20 @@ def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(t
             assert ended.summary["io"]["max_consecutive_missed"] >= max_missed
             assert "rig_fault" in [e["kind"] for e in ended.summary["events"]]
             assert ended.truth == {}
-            # while the plant is down the next run is refused, naming the bridge
+            # the trip latched: the next run is refused until a reset, which is refused
+            # while the plant is down, naming the bridge
             handle.send(StartRun(2, SHORT, {}, 4))
             refused = m.wait(lambda x: isinstance(x, Refused) and x.run_id == 2)
-            assert refused.cause is RefusalCause.INVALID
-            assert (f"run 2 not started: bridge {plant.host}:{plant.port}: no answer to the "
-                    "handshake") in refused.message
-            # the plant is back on the same port: runs run again
+            assert refused.cause is RefusalCause.LATCHED
+            assert "interlock trip (rig_io) is latched" in refused.message
+            handle.send(ResetLatch(7))
+            refused = m.wait(lambda x: isinstance(x, Refused) and x.request_id == 7)
+            assert refused.cause is RefusalCause.UNSAFE
+            assert f"bridge {plant.host}:{plant.port}" in refused.message
+            # the plant is back on the same port: the reset succeeds, runs run again
             plant = PlantProcess("--listen", f"{plant.host}:{plant.port}")
+            handle.send(ResetLatch(8))
+            m.wait(lambda x: isinstance(x, Reply) and x.request_id == 8)
             handle.send(StartRun(3, LONG, {}, 4))
             m.wait(lambda x: isinstance(x, RunStarted) and x.run_id == 3)
             m.wait(lambda x: isinstance(x, StateChanged) and x.run_id == 3 and x.step == 1)

@@ -1,0 +1,443 @@
+"""The interlocks: trip limits checked every period of a run, inside the control process.
+
+Each interlock judges the period's readings (and the torques commanded in the period
+before) against a limit of the rig model (`interlocks` of the rig file, the load cell's
+ranges, the motors' ratings) and, when it trips, says by which path the rig can still be
+brought to its safe state: a failed sensor must not be used to get there (a load cell
+that is stuck cannot say the specimen has lifted; an encoder that froze cannot steer its
+drive), so the trip names what is no longer to be trusted and the safe stop does without
+it, switching off a drive it can no longer steer. The rig I/O's own faults (a drive
+fault, a lost link) trip `rig_io`: both drives off, since the rig may not answer at all.
+
+`Monitor.check` is on the control period's path: one pass of plain comparisons on
+precomputed limits while nothing is wrong (`benchmarks/bench_interlocks.py`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from controller.disk_control import DiskSpeedController
+from controller.model import RigModel
+from controller.rig_io import Measurement
+from controller.vertical_control import VerticalController
+from controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, RPM_TO_RAD_S, TWO_PI
+
+if TYPE_CHECKING:  # the steps import this module
+    from controller.steps import StepContext
+
+LOAD_CELL = "load_cell"
+VERTICAL = "vertical"
+DISK = "disk"
+"""What a trip can leave untrusted: the load cell, the vertical axis (its encoder or its
+drive: its drive is switched off), the disk axis (likewise)."""
+
+MIN_COUNTS = 20
+"""A jump or a hold is judged on at least this many encoder counts in a period (chosen)."""
+
+ENCODERS_AGREE_RPM = 1.0
+"""The disk's two encoders (the motor's through the belt, the disk's own) agree within this
+(chosen: 20 times the coarser one's speed quantum at 2 ms)."""
+
+
+@dataclass(frozen=True)
+class Interlock:
+    """One interlock as the operator reads it."""
+
+    name: str
+    title: str
+    reading: str | None
+    """The trace column whose value the limit judges (None: no single column)."""
+    unit: str
+    detection: str
+    """How soon it trips once the condition is there (periods or the condition's time)."""
+    safe_path: str
+    what_to_do: str
+    untrusted: tuple[str, ...] = ()
+
+
+INTERLOCKS: tuple[Interlock, ...] = (
+    Interlock("load_cell_saturated", "load cell saturated", "normal_force_n", "% of range",
+              "1 period", "lift by the carrier position (not by the force), stop the disk",
+              "check the load cell and its amplifier before the reset; the reset needs the "
+              "cell to read under the contact threshold", (LOAD_CELL,)),
+    Interlock("load_cell_frozen", "load cell stuck or dropped out", "normal_force_n",
+              "periods", "interlocks.load_cell_frozen_periods",
+              "lift by the carrier position (not by the force), stop the disk",
+              "check the load cell's cable and amplifier: its reading stopped changing",
+              (LOAD_CELL,)),
+    Interlock("normal_force", "normal force", "normal_force_n", "N", "1 period",
+              "lift the specimen, stop the disk",
+              "look for what overloaded the specimen (touchdown speed, force steps, the "
+              "recipe's max_normal_force_n)"),
+    Interlock("tangential_force", "tangential force", "tangential_force_n", "N", "1 period",
+              "lift the specimen, stop the disk",
+              "look for seizure of the friction pair; lower the load or the speed"),
+    Interlock("encoder_jump", "encoder jump", None, "rpm per period", "1 period",
+              "switch off the drive of the axis, bring the other axis to rest",
+              "check the encoder's cable and shield for interference"),
+    Interlock("vertical_overspeed", "vertical overspeed", "vertical_speed_rpm", "rpm",
+              "1 period", "switch off the vertical drive, stop the disk",
+              "check the vertical drive's tuning and the encoder", (VERTICAL,)),
+    Interlock("disk_overspeed", "disk overspeed", "disk_speed_rpm", "rpm", "1 period",
+              "switch off the disk drive, lift the specimen",
+              "check the disk drive's tuning and the encoders", (DISK,)),
+    Interlock("encoder_frozen", "encoder frozen", None, "rpm",
+              "1 period from a speed the drive cannot brake in one; at rest or slow: the "
+              "following error, or (disk) interlocks.encoder_frozen_periods of the two disk "
+              "encoders disagreeing",
+              "switch off the drive of the axis, bring the other axis to rest",
+              "check the encoder and its cable; an axis blocked mechanically looks the same"),
+    Interlock("carrier_travel", "carrier travel", "carrier_position_mm", "mm", "1 period",
+              "lift the specimen (back inside the limits), stop the disk",
+              "check the specimen's length and the soft travel limits of the rig"),
+    Interlock("disk_following_error", "disk speed following error", "disk_speed_rpm", "rpm",
+              "interlocks.following_error_s", "switch off the disk drive, lift the specimen",
+              "look for a jam of the disk or a failing disk drive", (DISK,)),
+    Interlock("vertical_following_error", "vertical speed following error",
+              "vertical_speed_rpm", "rpm", "interlocks.following_error_s",
+              "switch off the vertical drive, stop the disk",
+              "look for a lost vertical drive torque (coupling, power stage) or a blocked "
+              "spindle", (VERTICAL,)),
+    Interlock("contact_lost", "contact lost in force control", "normal_force_n", "s",
+              "interlocks.contact_lost_s", "lift the specimen, stop the disk",
+              "inspect the specimen: it may have broken or worn through"),
+    Interlock("rig_io", "rig I/O fault", None, "", "1 period",
+              "switch off both drives (the rig may no longer answer)",
+              "check the drives' fault displays and the link to the rig", (VERTICAL, DISK)),
+)
+BY_NAME: dict[str, Interlock] = {i.name: i for i in INTERLOCKS}
+
+
+@dataclass
+class Trip:
+    """An interlock that tripped: its name, what it measured, what is no longer trusted."""
+
+    name: str
+    message: str
+    values: dict[str, float | str]
+    untrusted: frozenset[str] = field(default_factory=frozenset)
+
+    @property
+    def reason(self) -> str:
+        """The run's reason."""
+        return f"interlock {self.name}: {self.message}"
+
+    def as_dict(self) -> dict:
+        spec = BY_NAME[self.name]
+        return {"name": self.name, "title": spec.title, "message": self.message,
+                "values": self.values, "untrusted": sorted(self.untrusted),
+                "safe_path": spec.safe_path, "what_to_do": spec.what_to_do}
+
+
+def _trip(name: str, message: str, untrusted: tuple[str, ...] = (), **values) -> Trip:
+    return Trip(name, message, values, frozenset(untrusted or BY_NAME[name].untrusted))
+
+
+class Monitor:
+    """The interlocks of one run on the rig `model` (with the recipe's own maximum normal
+    force, if any), checked once per period by `check`."""
+
+    def __init__(self, model: RigModel, contact_threshold_n: float,
+                 max_normal_force_n: float | None = None) -> None:
+        lim = model.interlocks
+        lc, v, d = model.load_cell, model.vertical, model.disk
+        period = model.sampling.period_s
+        self.normal_limit_n = lc.normal_range_n * lim.normal_force_limit_pct / 100.0
+        if max_normal_force_n is not None and max_normal_force_n < self.normal_limit_n:
+            self.normal_limit_n = max_normal_force_n
+        self.tangential_limit_n = lc.tangential_range_n * lim.tangential_force_limit_pct / 100
+        self.saturation_n = (lc.normal_range_n * lim.saturation_pct / 100.0,
+                             lc.tangential_range_n * lim.saturation_pct / 100.0)
+        self.frozen_load_cell_periods = lim.load_cell_frozen_periods or math.inf
+        max_disk_rad_s = model.max_disk_speed_rpm * RPM_TO_RAD_S
+        self.disk_overspeed_rad_s = max_disk_rad_s * lim.disk_overspeed_pct / 100.0
+        self.vertical_overspeed_rad_s = (v.rated_speed_rpm * RPM_TO_RAD_S
+                                         * lim.vertical_overspeed_pct / 100.0)
+        i_v = model.spindle_ratio_rad_per_m
+        self.travel_rad = (lim.travel_min_mm * M_PER_MM * i_v, lim.travel_max_mm * M_PER_MM * i_v)
+        self.spindle_ratio_rad_per_m = i_v
+        self.belt = d.belt_ratio
+        self.disk_band_rad_s = lim.disk_following_error_rpm * RPM_TO_RAD_S
+        self.vertical_band_rad_s = lim.vertical_following_error_rpm * RPM_TO_RAD_S
+        self.following_periods = round(lim.following_error_s / period)
+        self.contact_threshold_n = contact_threshold_n
+        self.contact_lost_periods = round(lim.contact_lost_s / period)
+        self.frozen_encoder_periods = lim.encoder_frozen_periods
+        # the most a drive's speed can change in a period: its peak torque on its inertia
+        brake = (period * v.peak_torque_nm / v.inertia_kgm2,
+                 period * d.peak_torque_nm / d.inertia_kgm2,
+                 period * d.peak_torque_nm / d.inertia_kgm2 / d.belt_ratio)
+        # ... but never less than a few counts of the encoder in a period (a weak drive on
+        # a heavy axis changes its speed by less than its encoder can tell)
+        quantum = (TWO_PI / v.encoder_counts_per_rev / period,
+                   TWO_PI / d.motor_encoder_counts_per_rev / period,
+                   TWO_PI / d.disk_encoder_counts_per_rev / period)
+        self.jump_rad_s = tuple(max(lim.encoder_jump_factor * b, MIN_COUNTS * q)
+                                for b, q in zip(brake, quantum, strict=True))
+        # a count that holds right after a speed twice what the drive can brake in a period
+        # has frozen (twice: room for the load's own braking)
+        self.frozen_from_rad_s = tuple(max(2.0 * b, MIN_COUNTS * q)
+                                       for b, q in zip(brake, quantum, strict=True))
+        self.agree_rad_s = ENCODERS_AGREE_RPM * RPM_TO_RAD_S
+        self.period_s = period
+
+        sat_n, sat_t = self.saturation_n
+        # the common period's limits in one tuple: one load, one unpack (`check`); the disk's
+        # jump and overspeed tightened by what its two encoders may disagree, so that they
+        # cover the disk motor's too
+        self._jv = self.jump_rad_s[0]
+        agree = self.agree_rad_s
+        self._fast = (sat_n, sat_t, self.normal_limit_n, self.tangential_limit_n,
+                      min(self.jump_rad_s[2], self.jump_rad_s[1] / d.belt_ratio) - 2 * agree,
+                      *self.frozen_from_rad_s,
+                      self.vertical_overspeed_rad_s, self.disk_overspeed_rad_s - agree,
+                      1.0 / self.belt, agree, *self.travel_rad, self.disk_band_rad_s,
+                      self.vertical_band_rad_s, contact_threshold_n)
+        self.pressing = False  # the step presses in force control, its touchdown over
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history (a new run)."""
+        self._last = (math.nan, math.nan, 0.0, 0.0, 0.0)  # raw n, t; speeds v, m, d
+        self._same = [0, 0]
+        self._first = True
+        self._frozen = [0, 0, 0]  # (unused), disk motor, disk: periods held
+        self._disk_late = 0
+        self._vertical_late = 0
+        self._lost = 0
+        self._counting = True  # a counter may be running: the full check (and the first)
+
+    def limits(self) -> dict[str, float]:
+        """Each interlock's limit in its unit (`Interlock.unit`); `rig_io` has none."""
+        return {
+            "load_cell_saturated": self.saturation_n[0],
+            "load_cell_frozen": self.frozen_load_cell_periods,
+            "normal_force": self.normal_limit_n,
+            "tangential_force": self.tangential_limit_n,
+            "encoder_jump": self.jump_rad_s[0] * RAD_S_TO_RPM,
+            "vertical_overspeed": self.vertical_overspeed_rad_s * RAD_S_TO_RPM,
+            "disk_overspeed": self.disk_overspeed_rad_s * RAD_S_TO_RPM,
+            "encoder_frozen": self.frozen_from_rad_s[0] * RAD_S_TO_RPM,
+            "carrier_travel": self.travel_rad[1] / self.spindle_ratio_rad_per_m * MM_PER_M,
+            "disk_following_error": self.disk_band_rad_s * RAD_S_TO_RPM,
+            "vertical_following_error": self.vertical_band_rad_s * RAD_S_TO_RPM,
+            "contact_lost": self.contact_lost_periods * self.period_s,
+        }
+
+    def watch(self, vertical: VerticalController, disk: DiskSpeedController,
+              ctx: StepContext) -> None:
+        """The loops and the run whose references and contact `check` judges."""
+        self._vertical = vertical
+        self._disk = disk
+        self._ctx = ctx
+
+    def check(self, m: Measurement, raw_normal_n: float, raw_tangential_n: float) -> Trip | None:
+        """The first interlock this period's readings trip, or None.
+
+        `raw_*`: the load cell's channels as read (its zero offsets not removed: it
+        saturates at its range). The common period (nothing near a limit, no counter
+        running) is one expression of comparisons, written so that a reading that is not a
+        number fails it; any other goes through every interlock in turn (`_check`).
+        """
+        fn = m.normal_force_n
+        ft = m.tangential_force_n
+        wv = m.vertical_speed_rad_s
+        wm = m.disk_motor_speed_rad_s
+        wd = m.disk_speed_rad_s
+        last = self._last
+        self._last = (raw_normal_n, raw_tangential_n, wv, wm, wd)
+        (sat_n, sat_t, lim_n, lim_t, jd, fv, fm, fd, over_v, over_d, per_belt, agree, low, high,
+         band_d, band_v, threshold) = self._fast
+        ln, lt, pv, pm, pd = last
+        w_disk = wm * per_belt
+        # a speed of exactly 0 (a count that held) must come from one the drive could brake;
+        # the disk motor's jump and overspeed follow from the disk's while the two agree
+        if (not self._counting and abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t
+                and raw_normal_n != ln and raw_tangential_n != lt and abs(fn) <= lim_n
+                and abs(ft) <= lim_t and (wv or abs(pv) <= fv) and (wm or abs(pm) <= fm)
+                and (wd or abs(pd) <= fd) and abs(wv - pv) <= self._jv
+                and abs(wd - pd) <= jd and abs(wv) <= over_v and abs(wd) <= over_d
+                and abs(w_disk - wd) <= agree and low <= m.vertical_angle_rad <= high
+                and abs(self._disk.filtered_ref_rad_s - w_disk) <= band_d
+                and abs(self._vertical.applied_speed_ref_rad_s - wv) <= band_v
+                and (fn >= threshold or not self._ctx.in_contact)):
+            return None
+        vertical, disk = self._vertical, self._disk
+        trip = self._check(
+            m, raw_normal_n, raw_tangential_n,
+            vertical.applied_speed_ref_rad_s if vertical.mode == "speed" else math.nan,
+            vertical.mode == "force" and self.pressing, self._ctx.in_contact,
+            disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last)
+        self._counting = bool(self._same[0] or self._same[1] or self._frozen[1]
+                              or self._frozen[2] or self._disk_late or self._vertical_late
+                              or self._lost)
+        return trip
+
+    def _check(self, m: Measurement, raw_normal_n: float, raw_tangential_n: float,
+               vertical_ref_rad_s: float, force_mode: bool, in_contact: bool,
+               disk_ref_rad_s: float, last: tuple[float, ...]) -> Trip | None:
+        """Every interlock in turn; the counters kept (`last`: the previous period's)."""
+        # --- the load cell: saturated, frozen, over its limits
+        sat_n, sat_t = self.saturation_n
+        if not (abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t):
+            return self._saturated(raw_normal_n, raw_tangential_n)
+        last_n, last_t, pv, pm, pd = last
+        same = self._same
+        if raw_normal_n == last_n:
+            same[0] += 1
+            if same[0] >= self.frozen_load_cell_periods:
+                return self._frozen_cell("normal", raw_normal_n, same[0])
+        else:
+            same[0] = 0
+        if raw_tangential_n == last_t:
+            same[1] += 1
+            if same[1] >= self.frozen_load_cell_periods:
+                return self._frozen_cell("tangential", raw_tangential_n, same[1])
+        else:
+            same[1] = 0
+        fn = m.normal_force_n
+        if not abs(fn) <= self.normal_limit_n:
+            return _trip("normal_force", f"the normal force read {fn:.1f} N, beyond the limit "
+                         f"{self.normal_limit_n:.1f} N", normal_force_n=fn,
+                         limit_n=self.normal_limit_n)
+        ft = m.tangential_force_n
+        if not abs(ft) <= self.tangential_limit_n:
+            return _trip("tangential_force", f"the tangential force read {ft:.1f} N, beyond "
+                         f"the limit {self.tangential_limit_n:.1f} N", tangential_force_n=ft,
+                         limit_n=self.tangential_limit_n)
+        # --- the encoders: frozen counts, jumps, overspeed
+        wv, wm, wd = m.vertical_speed_rad_s, m.disk_motor_speed_rad_s, m.disk_speed_rad_s
+        if wv == 0.0 or wm == 0.0 or wd == 0.0:  # a count held: from a speed it can't be?
+            fv, fm, fd = self.frozen_from_rad_s
+            for w, p, f, axis, what in ((wv, pv, fv, VERTICAL, "the vertical motor's"),
+                                        (wm, pm, fm, DISK, "the disk motor's"),
+                                        (wd, pd, fd, DISK, "the disk's")):
+                if w == 0.0 and abs(p) > f:
+                    return _trip("encoder_frozen", f"{what} encoder stopped counting at once "
+                                 f"from {p * RAD_S_TO_RPM:.0f} rpm, faster than its drive can "
+                                 f"brake (from {f * RAD_S_TO_RPM:.0f} rpm at most)", (axis,),
+                                 encoder=what, speed_before_rpm=p * RAD_S_TO_RPM,
+                                 limit_rpm=f * RAD_S_TO_RPM)
+        jv, jm, jd = self.jump_rad_s
+        if not (abs(wv - pv) <= jv and abs(wm - pm) <= jm and abs(wd - pd) <= jd):
+            if not self._first:
+                return self._jump(wv - pv, wm - pm, wd - pd)
+        self._first = False
+        if not abs(wv) <= self.vertical_overspeed_rad_s:
+            return self._overspeed("vertical_overspeed", "vertical motor", wv,
+                                   self.vertical_overspeed_rad_s)
+        w_disk = wm / self.belt
+        if not (abs(wd) <= self.disk_overspeed_rad_s
+                and abs(w_disk) <= self.disk_overspeed_rad_s):
+            w = wd if abs(wd) > abs(w_disk) else w_disk
+            return self._overspeed("disk_overspeed", "disk", w, self.disk_overspeed_rad_s)
+        # the disk's two encoders: one that holds its count while the other one moves
+        # (slowly: faster, the hold is seen at once above)
+        frozen = self._frozen
+        if abs(w_disk - wd) > self.agree_rad_s:
+            if wm == 0.0:
+                frozen[1] += 1
+                if frozen[1] >= self.frozen_encoder_periods:
+                    return self._frozen_encoder("the disk motor's encoder", frozen[1],
+                                                disk_speed_rpm=wd * RAD_S_TO_RPM)
+            elif wd == 0.0:
+                frozen[2] += 1
+                if frozen[2] >= self.frozen_encoder_periods:
+                    return self._frozen_encoder("the disk's encoder", frozen[2],
+                                                disk_motor_speed_rpm=wm * RAD_S_TO_RPM)
+        else:
+            frozen[1] = frozen[2] = 0
+        # --- the carrier's travel
+        angle = m.vertical_angle_rad
+        low, high = self.travel_rad
+        if not low <= angle <= high:
+            return self._travel(angle)
+        # --- following errors (a NaN reference: torque mode, nothing to follow)
+        if abs(disk_ref_rad_s - w_disk) > self.disk_band_rad_s:
+            self._disk_late += 1
+            if self._disk_late >= self.following_periods:
+                return self._following("disk_following_error", "disk", disk_ref_rad_s, w_disk,
+                                       self.disk_band_rad_s, self._disk_late)
+        else:
+            self._disk_late = 0
+        if abs(vertical_ref_rad_s - wv) > self.vertical_band_rad_s:
+            self._vertical_late += 1
+            if self._vertical_late >= self.following_periods:
+                return self._following("vertical_following_error", "vertical motor",
+                                       vertical_ref_rad_s, wv, self.vertical_band_rad_s,
+                                       self._vertical_late)
+        else:
+            self._vertical_late = 0
+        # --- contact lost while the force loop presses
+        if force_mode and in_contact and fn < self.contact_threshold_n:
+            self._lost += 1
+            if self._lost >= self.contact_lost_periods:
+                return _trip("contact_lost", f"the normal force stayed under the contact "
+                             f"threshold {self.contact_threshold_n:g} N for "
+                             f"{self._lost * self.period_s:.3f} s in force control (now "
+                             f"{fn:.1f} N)", normal_force_n=fn,
+                             threshold_n=self.contact_threshold_n,
+                             duration_s=self._lost * self.period_s)
+        else:
+            self._lost = 0
+        return None
+
+    # --- the trips' messages (off the common path) --------------------------------------
+    def _saturated(self, raw_n: float, raw_t: float) -> Trip:
+        sat_n, sat_t = self.saturation_n
+        channel, raw, sat = (("normal", raw_n, sat_n) if not abs(raw_n) < sat_n
+                             else ("tangential", raw_t, sat_t))
+        return _trip("load_cell_saturated", f"the load cell's {channel} channel read {raw:.1f} "
+                     f"N raw, at its saturation {sat:.1f} N", channel=channel, raw_n=raw,
+                     saturation_n=sat)
+
+    def _frozen_cell(self, channel: str, raw: float, periods: int) -> Trip:
+        what = "dropped out (reads exactly 0)" if raw == 0.0 else "stuck"
+        return _trip("load_cell_frozen", f"the load cell's {channel} channel {what}: "
+                     f"{raw:.3f} N raw for {periods} periods", channel=channel, raw_n=raw,
+                     periods=periods)
+
+    def _jump(self, dv: float, dm: float, dd: float) -> Trip:
+        jv, jm, jd = self.jump_rad_s
+        name, change, limit, axis = max(
+            (("the vertical motor's", dv, jv, VERTICAL), ("the disk motor's", dm, jm, DISK),
+             ("the disk's", dd, jd, DISK)), key=lambda c: abs(c[1]) / c[2])
+        return _trip("encoder_jump", f"{name} encoder speed changed by "
+                     f"{change * RAD_S_TO_RPM:.0f} rpm in one period, more than the drive can "
+                     f"({limit * RAD_S_TO_RPM:.0f} rpm)", (axis,), encoder=name,
+                     speed_change_rpm=change * RAD_S_TO_RPM, limit_rpm=limit * RAD_S_TO_RPM)
+
+    def _overspeed(self, name: str, what: str, w: float, limit: float) -> Trip:
+        return _trip(name, f"the {what} turned at {w * RAD_S_TO_RPM:.0f} rpm, beyond "
+                     f"{limit * RAD_S_TO_RPM:.0f} rpm", speed_rpm=w * RAD_S_TO_RPM,
+                     limit_rpm=limit * RAD_S_TO_RPM)
+
+    def _frozen_encoder(self, what: str, periods: int, **values: float) -> Trip:
+        return _trip("encoder_frozen", f"{what} stopped counting for {periods} periods "
+                     f"while the disk's other encoder counted", (DISK,), periods=periods,
+                     **values)
+
+    def _travel(self, angle: float) -> Trip:
+        mm = angle / self.spindle_ratio_rad_per_m * MM_PER_M
+        low, high = (a / self.spindle_ratio_rad_per_m * MM_PER_M for a in self.travel_rad)
+        side = (f"past the soft limit {high:g} mm towards the disk"
+                if not angle <= self.travel_rad[1]
+                else f"past the soft limit {low:g} mm away from the disk")
+        return _trip("carrier_travel", f"the carrier travelled to {mm:.3f} mm, {side}",
+                     carrier_position_mm=mm, travel_min_mm=low, travel_max_mm=high)
+
+    def _following(self, name: str, what: str, ref: float, w: float, band: float,
+                   periods: int) -> Trip:
+        return _trip(name, f"the {what} speed {w * RAD_S_TO_RPM:.0f} rpm stayed more than "
+                     f"{band * RAD_S_TO_RPM:.0f} rpm off its reference {ref * RAD_S_TO_RPM:.0f}"
+                     f" rpm for {periods * self.period_s:.2f} s",
+                     speed_rpm=w * RAD_S_TO_RPM, reference_rpm=ref * RAD_S_TO_RPM,
+                     band_rpm=band * RAD_S_TO_RPM, duration_s=periods * self.period_s)
+
+
+def rig_io_trip(faults: tuple[str, ...]) -> Trip:
+    """The trip of the rig I/O's own faults."""
+    return _trip("rig_io", "; ".join(faults), faults="; ".join(faults))
