@@ -225,10 +225,18 @@ class InterlockConfig(StrictModel):
         0.2, ge=0.01, le=60, description="in force control, the normal force below the "
         "contact threshold for longer than this trips, s (chosen: a revolution at 300 rpm)")
     encoder_frozen_periods: int = Field(
-        25, ge=1, le=10000, description="one of the disk's two encoders holding its count "
-        "for this many periods while the other one counts has frozen (chosen: 50 ms; a "
-        "count that holds at once from a speed its drive cannot brake in a period trips at "
-        "once)")
+        10, ge=1, le=10000, description="an encoder holding its count for this many periods "
+        "while its drive is torqued (vertical) or while the disk's other encoder counts "
+        "(disk) has frozen (chosen: 20 ms; a count that holds at once from a speed its drive "
+        "cannot brake in a period trips at once)")
+    encoder_frozen_torque_pct: float = Field(
+        50.0, ge=1, le=100, description="'torqued': the vertical torque command at least this "
+        "% of the peak torque (chosen: above what holding the full load takes, 25 %)")
+    encoder_frozen_force_pct: float = Field(
+        10.0, ge=1, le=100, description="the vertical encoder holding its count while the "
+        "normal force rises by more than this % of the load cell's normal range has "
+        "frozen, or its axis does not move (chosen: 200 N on the reference rig, 20 um of "
+        "the spindle's compression: a carrier under force control moves long before)")
     encoder_jump_factor: float = Field(
         5.0, ge=1.5, le=1000, description="an encoder speed that changes within a period by "
         "more than this many times what the peak torque can do to the drive's inertia has "

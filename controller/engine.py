@@ -333,6 +333,7 @@ class Engine:
                 torque_v = 0.0
             if self._disk_off:
                 torque_d = 0.0
+        self.monitor.vertical_torque_nm = torque_v
         self.io.write(torque_v, torque_d)
         self.k += 1
         fn = m.normal_force_n

@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 from controller.disk_control import DiskSpeedController
 from controller.model import RigModel
 from controller.rig_io import Measurement
-from controller.vertical_control import VerticalController
 from controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, RPM_TO_RAD_S, TWO_PI
+from controller.vertical_control import VerticalController
 
 if TYPE_CHECKING:  # the steps import this module
     from controller.steps import StepContext
@@ -33,6 +33,9 @@ VERTICAL = "vertical"
 DISK = "disk"
 """What a trip can leave untrusted: the load cell, the vertical axis (its encoder or its
 drive: its drive is switched off), the disk axis (likewise)."""
+
+MAX_OFFSET_N = 100.0
+"""The largest zero offset a load-cell channel may have (`LoadCellParameters`' range)."""
 
 MIN_COUNTS = 20
 """A jump or a hold is judged on at least this many encoder counts in a period (chosen)."""
@@ -59,7 +62,7 @@ class Interlock:
 
 
 INTERLOCKS: tuple[Interlock, ...] = (
-    Interlock("load_cell_saturated", "load cell saturated", "normal_force_n", "% of range",
+    Interlock("load_cell_saturated", "load cell saturated", "normal_force_n", "N",
               "1 period", "lift by the carrier position (not by the force), stop the disk",
               "check the load cell and its amplifier before the reset; the reset needs the "
               "cell to read under the contact threshold", (LOAD_CELL,)),
@@ -84,12 +87,14 @@ INTERLOCKS: tuple[Interlock, ...] = (
     Interlock("disk_overspeed", "disk overspeed", "disk_speed_rpm", "rpm", "1 period",
               "switch off the disk drive, lift the specimen",
               "check the disk drive's tuning and the encoders", (DISK,)),
-    Interlock("encoder_frozen", "encoder frozen", None, "rpm",
-              "1 period from a speed the drive cannot brake in one; at rest or slow: the "
-              "following error, or (disk) interlocks.encoder_frozen_periods of the two disk "
-              "encoders disagreeing",
+    Interlock("encoder_frozen", "encoder frozen or axis not moving", None, "rpm",
+              "1 period from a speed the drive cannot brake in one, or (vertical) once the "
+              "force rose by interlocks.encoder_frozen_force_pct of the range without a "
+              "count; interlocks.encoder_frozen_periods under torque (vertical) or of the "
+              "two disk encoders disagreeing",
               "switch off the drive of the axis, bring the other axis to rest",
-              "check the encoder and its cable; an axis blocked mechanically looks the same"),
+              "check the encoder and its cable, the motor's torque (coupling, power stage) "
+              "and the spindle: a blocked axis or a lost torque looks the same"),
     Interlock("carrier_travel", "carrier travel", "carrier_position_mm", "mm", "1 period",
               "lift the specimen (back inside the limits), stop the disk",
               "check the specimen's length and the soft travel limits of the rig"),
@@ -185,26 +190,39 @@ class Monitor:
         self.period_s = period
 
         sat_n, sat_t = self.saturation_n
+        self._torqued_nm = v.peak_torque_nm * lim.encoder_frozen_torque_pct / 100.0
+        self.frozen_force_n = lc.normal_range_n * lim.encoder_frozen_force_pct / 100.0
         # the common period's limits in one tuple: one load, one unpack (`check`); the disk's
         # jump and overspeed tightened by what its two encoders may disagree, so that they
         # cover the disk motor's too
         self._jv = self.jump_rad_s[0]
         agree = self.agree_rad_s
-        self._fast = (sat_n, sat_t, self.normal_limit_n, self.tangential_limit_n,
+        # a raw reading this far from zero keeps the corrected force within its limit and
+        # the cell short of saturation, whatever zero offset a tare removes
+        self._fast = (min(sat_n, self.normal_limit_n - MAX_OFFSET_N),
+                      min(sat_t, self.tangential_limit_n - MAX_OFFSET_N),
                       min(self.jump_rad_s[2], self.jump_rad_s[1] / d.belt_ratio) - 2 * agree,
-                      *self.frozen_from_rad_s,
-                      self.vertical_overspeed_rad_s, self.disk_overspeed_rad_s - agree,
-                      1.0 / self.belt, agree, *self.travel_rad, self.disk_band_rad_s,
-                      self.vertical_band_rad_s, contact_threshold_n)
+                      *self.frozen_from_rad_s, 1.0 / self.belt, agree, *self.travel_rad,
+                      # a speed within these bands of its reference (never beyond the
+                      # motor's rating: the recipe's and the loops' limits) is under its
+                      # overspeed limit: the bands, narrowed where needed, check both
+                      min(self.disk_band_rad_s, self.disk_overspeed_rad_s - agree
+                          - max_disk_rad_s),
+                      min(self.vertical_band_rad_s, self.vertical_overspeed_rad_s
+                          - v.rated_speed_rpm * RPM_TO_RAD_S),
+                      contact_threshold_n, self._jv, self._torqued_nm, self.frozen_force_n)
         self.pressing = False  # the step presses in force control, its touchdown over
+        self.vertical_torque_nm = 0.0  # the command that led to these readings (the engine's)
         self.reset()
 
     def reset(self) -> None:
         """Forget the history (a new run)."""
-        self._last = (math.nan, math.nan, 0.0, 0.0, 0.0)  # raw n, t; speeds v, m, d
+        # raw n, t; speeds v, d; the normal force when the vertical encoder last counted;
+        # the disk motor's speed
+        self._last = (math.nan, math.nan, 0.0, 0.0, math.nan, 0.0)
         self._same = [0, 0]
         self._first = True
-        self._frozen = [0, 0, 0]  # (unused), disk motor, disk: periods held
+        self._frozen = [0, 0, 0]  # vertical (under torque), disk motor, disk: periods held
         self._disk_late = 0
         self._vertical_late = 0
         self._lost = 0
@@ -243,25 +261,29 @@ class Monitor:
         number fails it; any other goes through every interlock in turn (`_check`).
         """
         fn = m.normal_force_n
-        ft = m.tangential_force_n
         wv = m.vertical_speed_rad_s
-        wm = m.disk_motor_speed_rad_s
         wd = m.disk_speed_rad_s
+        wm = m.disk_motor_speed_rad_s
         last = self._last
-        self._last = (raw_normal_n, raw_tangential_n, wv, wm, wd)
-        (sat_n, sat_t, lim_n, lim_t, jd, fv, fm, fd, over_v, over_d, per_belt, agree, low, high,
-         band_d, band_v, threshold) = self._fast
-        ln, lt, pv, pm, pd = last
-        w_disk = wm * per_belt
-        # a speed of exactly 0 (a count that held) must come from one the drive could brake;
+        ln, lt, pv, pd, moving_n, pm = last
+        if wv:  # the vertical encoder counts: the force it moved at
+            moving_n = fn
+        self._last = (raw_normal_n, raw_tangential_n, wv, wd, moving_n, wm)
+        (cell_n, cell_t, jd, fv, fm, fd, per_belt, agree, low, high, band_d, band_v, threshold,
+         jv, torqued, frozen_n) = self._fast
+        # a speed of exactly 0 (a count that held) must come from one the drive could brake
+        # (the vertical's, without a torque or a rising force that would have moved it);
         # the disk motor's jump and overspeed follow from the disk's while the two agree
-        if (not self._counting and abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t
-                and raw_normal_n != ln and raw_tangential_n != lt and abs(fn) <= lim_n
-                and abs(ft) <= lim_t and (wv or abs(pv) <= fv) and (wm or abs(pm) <= fm)
-                and (wd or abs(pd) <= fd) and abs(wv - pv) <= self._jv
-                and abs(wd - pd) <= jd and abs(wv) <= over_v and abs(wd) <= over_d
-                and abs(w_disk - wd) <= agree and low <= m.vertical_angle_rad <= high
-                and abs(self._disk.filtered_ref_rad_s - w_disk) <= band_d
+        if (not self._counting and raw_normal_n != ln and raw_tangential_n != lt
+                and abs(raw_normal_n) < cell_n and abs(raw_tangential_n) < cell_t
+                and abs(wv - pv) <= jv
+                and (wv or (abs(pv) <= fv and abs(self.vertical_torque_nm) < torqued
+                            and fn - moving_n <= frozen_n))
+                and abs(wd - pd) <= jd and (wd or abs(pd) <= fd)
+                and (wm or abs(pm) <= fm)
+                and abs(wm * per_belt - wd) <= agree
+                and low <= m.vertical_angle_rad <= high
+                and abs(self._disk.filtered_ref_rad_s - wd) <= band_d
                 and abs(self._vertical.applied_speed_ref_rad_s - wv) <= band_v
                 and (fn >= threshold or not self._ctx.in_contact)):
             return None
@@ -271,7 +293,7 @@ class Monitor:
             vertical.applied_speed_ref_rad_s if vertical.mode == "speed" else math.nan,
             vertical.mode == "force" and self.pressing, self._ctx.in_contact,
             disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last)
-        self._counting = bool(self._same[0] or self._same[1] or self._frozen[1]
+        self._counting = bool(self._same[0] or self._same[1] or self._frozen[0] or self._frozen[1]
                               or self._frozen[2] or self._disk_late or self._vertical_late
                               or self._lost)
         return trip
@@ -284,7 +306,7 @@ class Monitor:
         sat_n, sat_t = self.saturation_n
         if not (abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t):
             return self._saturated(raw_normal_n, raw_tangential_n)
-        last_n, last_t, pv, pm, pd = last
+        last_n, last_t, pv, pd, moving_n, pm = last
         same = self._same
         if raw_normal_n == last_n:
             same[0] += 1
@@ -321,6 +343,30 @@ class Monitor:
                                  f"brake (from {f * RAD_S_TO_RPM:.0f} rpm at most)", (axis,),
                                  encoder=what, speed_before_rpm=p * RAD_S_TO_RPM,
                                  limit_rpm=f * RAD_S_TO_RPM)
+        # a vertical count that holds while the force rises (the carrier must have moved in;
+        # a force that falls may be a broken specimen or a failed cell) or while the drive
+        # is torqued: the encoder froze, or the axis does not move
+        if wv == 0.0:
+            if math.isnan(moving_n):  # the run's first reading
+                moving_n = fn
+                self._last = (*self._last[:4], fn, wm)
+            change = fn - moving_n
+            if not change <= self.frozen_force_n:
+                return _trip("encoder_frozen", f"the normal force rose by {change:.0f} N "
+                             "while the vertical motor's encoder did not count: a frozen "
+                             "encoder, a lost motor torque or a blocked axis", (VERTICAL,),
+                             force_change_n=change, limit_n=self.frozen_force_n)
+        frozen = self._frozen
+        if wv == 0.0 and abs(self.vertical_torque_nm) >= self._torqued_nm:
+            frozen[0] += 1
+            if frozen[0] >= self.frozen_encoder_periods:
+                return _trip("encoder_frozen", f"the vertical motor's encoder did not count for "
+                             f"{frozen[0]} periods under a torque command of "
+                             f"{self.vertical_torque_nm:.2f} N m: a frozen encoder, a lost "
+                             "motor torque or a blocked axis", (VERTICAL,), periods=frozen[0],
+                             torque_nm=self.vertical_torque_nm)
+        else:
+            frozen[0] = 0
         jv, jm, jd = self.jump_rad_s
         if not (abs(wv - pv) <= jv and abs(wm - pm) <= jm and abs(wd - pd) <= jd):
             if not self._first:
@@ -336,7 +382,6 @@ class Monitor:
             return self._overspeed("disk_overspeed", "disk", w, self.disk_overspeed_rad_s)
         # the disk's two encoders: one that holds its count while the other one moves
         # (slowly: faster, the hold is seen at once above)
-        frozen = self._frozen
         if abs(w_disk - wd) > self.agree_rad_s:
             if wm == 0.0:
                 frozen[1] += 1

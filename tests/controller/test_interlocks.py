@@ -196,17 +196,17 @@ def test_a_disk_encoder_frozen_at_speed_trips_at_once(encoder):
     assert_data_kept(out)
 
 
-def test_a_disk_encoder_frozen_at_a_crawl_trips_when_the_encoders_disagree_25_periods():
+def test_a_disk_encoder_frozen_at_a_crawl_trips_when_the_encoders_disagree_10_periods():
     """At 20 rpm the motor encoder's hold is not a jump: the two disk encoders disagree, and
-    after 25 periods it trips."""
+    after 10 periods it trips."""
     recipe = {"name": "crawl", "steps": [
         {"type": "touchdown", "force_n": 200.0},
         {"type": "disk_speed", "rpm": 20.0, "duration_s": 3.0}]}
     out = run([{"type": "encoder_frozen", "encoder": "disk_motor", "at_s": FAULT_AT_S}],
               recipe)
     assert_failed_by(out, "encoder_frozen")
-    assert 24 <= out.trip_period() - fault_period() <= 26
-    assert out.trip.values["periods"] == 25
+    assert 9 <= out.trip_period() - fault_period() <= 11
+    assert out.trip.values["periods"] == 10
 
 
 @pytest.mark.parametrize("encoder,axis", [("vertical", VERTICAL), ("disk_motor", DISK),
@@ -218,28 +218,68 @@ def test_an_encoder_jump_trips_in_the_period_it_is_read(encoder, axis):
     assert out.trip.untrusted == {axis}
     assert abs(out.trip.values["speed_change_rpm"]) > out.trip.values["limit_rpm"]
     assert_force_bounded(out)
+    assert not out.io.enabled  # the axis's drive is off, it commands no torque
     if axis == DISK:
-        assert not out.truth().in_contact
+        assert not out.truth().in_contact and out.rows[-1][13] == 0.0
     else:
         assert abs(out.truth().disk_speed_rad_s) * RAD_S_TO_RPM < SAFE_RPM
+        assert out.rows[-1][12] == 0.0
     assert_data_kept(out)
 
 
 # --- the drives ---------------------------------------------------------------------------
 
 
-def test_a_lost_vertical_torque_trips_the_following_error_when_the_lift_does_not_move():
-    """The vertical motor loses its torque, the drive says nothing: in force control the
-    spindle's friction holds the carrier; the lift's speed reference is not followed, and
-    0.5 s later the vertical drive is switched off, the disk stopped."""
+def test_a_vertical_encoder_frozen_at_rest_in_force_control_trips_as_the_force_rises():
+    """Frozen while the carrier rests under force control: the speed loop sees no motion
+    and presses on; the force rises with no count, 200 N (10 % of the range) later it trips,
+    and the true force stays far under its limit."""
+    out = run([{"type": "encoder_frozen", "encoder": "vertical", "at_s": FAULT_AT_S}])
+    assert_failed_by(out, "encoder_frozen")
+    assert out.trip.untrusted == {VERTICAL}
+    assert out.trip.values["force_change_n"] > 200.0 == out.trip.values["limit_n"]
+    # the force when the encoder last counted, and the first reading 200 N above it
+    k0 = fault_period()
+    moved = max(k for k in range(k0) if out.rows[k][9] != 0.0)
+    rise = next(k for k in range(k0, len(out.rows))
+                if out.rows[k][2] - out.rows[moved][2] > 200.0)
+    assert out.trip_period() == rise
+    assert max(out.true_force_n) < 600.0
+    assert abs(out.truth().disk_speed_rad_s) * RAD_S_TO_RPM < SAFE_RPM
+    assert not out.io.enabled and out.rows[-1][12] == 0.0
+    assert_data_kept(out)
+
+
+def test_a_lost_vertical_torque_trips_when_the_torqued_axis_does_not_move():
+    """The vertical motor loses its torque, the drive says nothing: the spindle's friction
+    holds the carrier, the force loop's speed loop drives the torque up, the count holds
+    under it, 10 periods later the vertical drive is switched off, the disk stopped."""
     out = run([{"type": "vertical_torque_lost", "at_s": FAULT_AT_S}])
-    assert_failed_by(out, "vertical_following_error")
-    lift = next(r for r in out.engine.records if r.type == "lift_off")
-    assert 249 <= out.trip_period() - round(lift.start_s / PERIOD_S) <= 260
+    assert_failed_by(out, "encoder_frozen")
+    assert "a lost motor torque" in out.trip.message
+    assert out.trip.values["periods"] == 10 and abs(out.trip.values["torque_nm"]) >= 0.75
+    torqued = next(k for k in range(fault_period(), len(out.rows))
+                   if abs(out.rows[k][12]) >= 0.75)
+    assert 10 <= out.trip_period() - torqued <= 11
     assert out.trip.untrusted == {VERTICAL}
     assert abs(out.truth().disk_speed_rad_s) * RAD_S_TO_RPM < SAFE_RPM
     assert_force_bounded(out)
     assert_data_kept(out)
+
+
+def test_a_vertical_drive_too_weak_for_its_reference_trips_the_following_error():
+    """A spindle so stiff with friction that the motor tops out at 100 rpm, asked to lower
+    at 600 rpm: 500 rpm behind for 0.5 s (250 periods) trips, the vertical drive off."""
+    recipe = {"name": "weak", "steps": [
+        {"type": "touchdown", "force_n": 200.0, "lowering_speed_rpm": 600.0}]}
+    out = run([], recipe, rig={"vertical": {"viscous_nm_s_per_rad": 0.138,
+                                            "initial_gap_mm": 5.0}})
+    assert_failed_by(out, "vertical_following_error")
+    assert max(row[9] for row in out.rows) < 101.0  # it never got near 600 rpm
+    late = next(k for k, row in enumerate(out.rows) if abs(row[11] - row[9]) > 300.0)
+    assert 249 <= out.trip_period() - late <= 250
+    assert out.trip.untrusted == {VERTICAL} and out.trip.values["band_rpm"] == 300.0
+    assert not out.io.enabled and out.rows[-1][12] == 0.0
 
 
 def test_a_disk_jam_trips_the_disk_following_error_and_lifts():
