@@ -111,10 +111,12 @@ Fault = Annotated[
 ]
 """One fault of the list (its `type` says which)."""
 
-FAULT_TYPES: tuple[str, ...] = tuple(
-    cls.model_fields["type"].annotation.__args__[0]
+FAULT_MODELS: dict[str, type[_Fault]] = {
+    cls.model_fields["type"].annotation.__args__[0]: cls
     for cls in (LoadCellStuck, LoadCellDropout, LoadCellSaturated, EncoderFrozen, EncoderJump,
-                VerticalTorqueLost, DiskJam, SpecimenBreak, IoTimeout, DriveFault))
+                VerticalTorqueLost, DiskJam, SpecimenBreak, IoTimeout, DriveFault)}
+"""Each fault type's model, by its `type`."""
+FAULT_TYPES: tuple[str, ...] = tuple(FAULT_MODELS)
 
 MAX_FAULTS = 64
 """The longest fault list a rig file may hold."""

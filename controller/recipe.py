@@ -35,6 +35,7 @@ from pydantic import (
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from controller.config import ControllerConfig, RigConfig, StrictModel
+from controller.faults import FAULT_MODELS
 from controller.model import RigModel
 from controller.units import M_PER_MM, MM_PER_M, RPM_TO_RAD_S, S_PER_MIN, unit_of
 
@@ -728,6 +729,10 @@ Step = Annotated[
 
 _MODEL_BY_TAG: dict[str, type[_StepModel]] = dict(zip(STEP_TYPES, _STEP_MODELS, strict=True))
 
+_TAGGED: dict[str, tuple[str, dict[str, type[BaseModel]]]] = {
+    "steps": ("step", _MODEL_BY_TAG), "faults": ("fault", FAULT_MODELS)}
+"""The lists of tagged unions (a recipe's steps, a rig's faults): what their items are."""
+
 _NEEDS_CONTACT = frozenset({"force", "record_profile", "loading_curve"})
 _NEEDS_LIFTED = frozenset({"tare", "identify_drive"})
 
@@ -916,7 +921,7 @@ def _model_at(root: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | 
         elif typing.get_origin(current) in (list, tuple) and isinstance(part, int):
             current = typing.get_args(current)[0]
         elif typing.get_origin(current) in (Union, types.UnionType) and isinstance(part, str):
-            current = _MODEL_BY_TAG.get(part)  # the only tagged union is Step
+            current = _MODEL_BY_TAG.get(part) or FAULT_MODELS.get(part)  # a step's, a fault's
             if current is None:
                 return None
         else:
@@ -946,31 +951,34 @@ def _range_message(kind: str, ctx: dict[str, Any], value: Any, loc: tuple[Any, .
 
 def readable_errors(errors: list[dict[str, Any]],
                     root: type[BaseModel] | None = None) -> list[dict[str, Any]]:
-    """pydantic's errors as ``{loc, msg, type}`` an operator can act on: step union tags
-    dropped from the locations (``steps.2.force_n``), ranges stated with the field's unit
-    ("must be at least 1 N, got -5"), unknown fields with the allowed ones (when `root`, the
-    model validated, is known). Nothing else of the input is echoed (it may hold NaN)."""
+    """pydantic's errors as ``{loc, msg, type}`` an operator can act on: the union tags of
+    steps and faults dropped from the locations (``steps.2.force_n``, ``faults.0.at_s``),
+    ranges stated with the field's unit ("must be at least 1 N, got -5"), unknown fields
+    with the allowed ones (when `root`, the model validated, is known). Nothing else of the
+    input is echoed (it may hold NaN)."""
     out: list[dict[str, Any]] = []
-    expected = ", ".join(STEP_TYPES)
     for error in errors:
         raw = tuple(error["loc"])
         kind, msg = error["type"], error["msg"]
         loc = list(raw)
         # pydantic puts the union tag in the location: (..., 'steps', 2, 'force', 'force_n').
         for i in range(len(loc) - 2, 0, -1):
-            if (loc[i - 1] == "steps" and isinstance(loc[i], int) and i + 1 < len(loc)
-                    and loc[i + 1] in _MODEL_BY_TAG):
+            if (loc[i - 1] in _TAGGED and isinstance(loc[i], int) and i + 1 < len(loc)
+                    and loc[i + 1] in _TAGGED[loc[i - 1]][1]):
                 del loc[i + 1]
-        in_steps = len(loc) >= 2 and loc[-2] == "steps" and isinstance(loc[-1], int)
+        lists = [part for part in loc if part in _TAGGED]
+        what, models = _TAGGED[lists[-1]] if lists else ("step", _MODEL_BY_TAG)
+        expected = ", ".join(models)
+        in_list = len(loc) >= 2 and loc[-2] in _TAGGED and isinstance(loc[-1], int)
         if kind == "union_tag_invalid":
             loc.append("type")
             tag = (error.get("ctx") or {}).get("tag", "")
-            msg = f"unknown step type {tag!r}; expected one of: {expected}"
+            msg = f"unknown {what} type {tag!r}; expected one of: {expected}"
         elif kind == "union_tag_not_found":
             loc.append("type")
-            msg = f"missing step type; expected one of: {expected}"
-        elif kind == "model_attributes_type" and in_steps:
-            msg = f"a step must be an object with a 'type' field (one of: {expected})"
+            msg = f"missing {what} type; expected one of: {expected}"
+        elif kind == "model_attributes_type" and in_list:
+            msg = f"a {what} must be an object with a 'type' field (one of: {expected})"
         elif kind in _RANGE_WORDS and isinstance(error.get("ctx"), dict):
             msg = _range_message(kind, error["ctx"], error.get("input"), raw)
         elif kind == "extra_forbidden":

@@ -22,7 +22,8 @@ from server.control.pace import PACE_NAMES, parse_pace
 
 EXIT_FAILED = 1
 EXIT_INVALID = 2
-RIG_HELP = "rig overrides (default: reference rig)"
+RIG_HELP = ("rig overrides (default: reference rig); its interlocks section sets the trip "
+            "limits, its faults list makes the simulated rig fail (docs/safety.md)")
 MODEL_HELP = ("tune from this model.json (`tribo identify`) instead of the rig's nominal "
               "model; the plant stays what --rig says (exit 2 when the model was measured "
               "with the suspension otherwise fitted)")

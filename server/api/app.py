@@ -12,16 +12,18 @@ from controller.config import RigConfig
 from controller.recipe import Recipe
 from server.api.dashboard import mount_web
 from server.api.errors import install_handlers
-from server.api.models import ErrorMessage, RunCreate, ValidationErrors
+from server.api.models import ErrorMessage, RunCreate, SimFaultsIn, ValidationErrors
 from server.api.openapi import install
 from server.api.routes import (
     estop,
+    interlocks,
     recipes,
     results,
     rig_config,
     rig_models,
     robustness,
     runs,
+    sim_faults,
     state,
 )
 from server.console.supervisor import Console
@@ -61,11 +63,12 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
                   description=DESCRIPTION)
     app.state.console = console
     install_handlers(app)
-    for module in (state, rig_config, rig_models, robustness, estop, recipes, runs, results):
+    for module in (state, rig_config, rig_models, robustness, estop, interlocks, recipes, runs,
+                   results, sim_faults):
         app.include_router(module.router)
     app.include_router(live_router)
     app.include_router(viser_router(lambda: app.state.rig_view.port,
                                     info=lambda: app.state.rig_view.info()))
-    install(app, [Recipe, RigConfig, RunCreate, ErrorMessage, ValidationErrors])
+    install(app, [Recipe, RigConfig, RunCreate, SimFaultsIn, ErrorMessage, ValidationErrors])
     mount_web(app)  # last: the dashboard at / must not shadow /api, /ws or /viser
     return app

@@ -6,9 +6,11 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from controller.faults import MAX_FAULTS, Fault
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import MeasuredParameters, ModelSource
 from controller.recipe import MAX_SEED, Recipe
+from controller.strict import StrictModel
 
 MAX_ID = 2**63 - 1
 """The largest id a run or recipe can have (a 64-bit signed integer)."""
@@ -71,6 +73,22 @@ class EstopResult(BaseModel):
     cleared_runs: list[int] = Field(description="queued runs cleared (aborted, never started)")
 
 
+class InterlockTrip(BaseModel):
+    """An interlock that tripped during a run: what its run event of kind `interlock` said."""
+
+    name: str = Field(description="the interlock (GET /api/interlocks lists them)")
+    title: str
+    message: str = Field(description="what it measured, with the limit")
+    values: dict[str, int | float | str | None] = Field(
+        description="the readings and limits the message states (null: not a number)")
+    untrusted: list[str] = Field(description="what the safe stop did without: load_cell, "
+                                 "vertical, disk")
+    safe_path: str = Field(description="how the safe stop brought the rig to rest")
+    what_to_do: str = Field(description="what to check before the reset")
+    run_id: int = Field(description="the run it ended")
+    t_s: float = Field(description="the run's time when it tripped, s")
+
+
 class RigState(ControlRestarts):
     control_state: EngineState = Field(description=EngineState.described())
     active_run_id: int | None
@@ -78,7 +96,9 @@ class RigState(ControlRestarts):
                                         "not yet started")
     current_step: int | None
     estop: EstopState
-    interlock: str | None = Field(None, description="the last limit that tripped, if any")
+    interlock: str | None = Field(None, description="the interlock trip the latch holds for, "
+                                  "as the run's reason says it (null: none since the last "
+                                  "reset; GET /api/interlocks has it in full)")
     sample: dict[str, float | int | None] | None = Field(
         None, description="newest sample: seq, run_id (null while idle) and the trace columns")
     loop_timing: dict[str, Any]
@@ -160,7 +180,9 @@ class RunPage(BaseModel):
 class ConsoleEventOut(BaseModel):
     id: int
     at: str
-    kind: str = Field(description="estop, estop_reset, control_exit, control_restart, "
+    kind: str = Field(description="estop, interlock (a trip latched: `data` has its name "
+                      "and, when a run reported it, the trip), estop_reset (the latch "
+                      "released, whichever it was), control_exit, control_restart, "
                       "model_created, model_refused (a commissioning run that measured "
                       "nothing usable), model_activated")
     message: str
@@ -242,3 +264,66 @@ class ModelVersionPage(BaseModel):
     limit: int
     offset: int
     items: list[ModelVersionOut]
+
+
+class InterlockOut(BaseModel):
+    """One interlock: its limit on the current rig and its active model, the reading it
+    judges as the newest sample has it, and whether it tripped."""
+
+    name: str
+    title: str
+    limit: float | None = Field(description="the trip limit in `unit` (null: none, e.g. "
+                                "rig_io, or the check turned off)")
+    unit: str
+    reading: str | None = Field(description="the trace column the limit judges (null: no "
+                                "single column)")
+    value: float | None = Field(description="that column in the newest sample, in the "
+                                "column's own unit (GET /api/trace/columns; null: no column, "
+                                "no sample or not a number)")
+    detection: str = Field(description="how soon it trips once the condition is there "
+                           "(a period, or the rig file's setting that says)")
+    safe_path: str = Field(description="how the safe stop brings the rig to rest after it")
+    what_to_do: str = Field(description="what to check before the reset")
+    state: Literal["tripped", "clear"] = Field(description="tripped: since the last reset")
+
+
+class InterlocksState(BaseModel):
+    """The interlocks, the latch and the trip it holds for."""
+
+    latched: bool = Field(description="the latch holds (an interlock trip or an emergency "
+                          "stop): no run starts, none can be queued until POST "
+                          "/api/estop/reset")
+    latch_reason: str | None = Field(description="why: 'interlock trip (NAME)' or "
+                                     "'emergency stop'")
+    trip: InterlockTrip | None = Field(description="the first trip since the last reset, as "
+                                       "its run event said it (null: none, or a latch "
+                                       "without a run event: the rig I/O fault of an idle "
+                                       "rig, which the latch reason names)")
+    interlocks: list[InterlockOut]
+
+
+class SimFaultsIn(StrictModel):
+    """Faults for the simulated rig to develop: added to those it has (`clear`: instead)."""
+
+    faults: list[Fault] = Field(
+        ..., min_length=1, max_length=MAX_FAULTS, description="the faults to add (their "
+        "`at_s`: the simulated rig's run time, the active run's; a time already past begins "
+        "at once)")
+    clear: bool = Field(False, description="clear the faults it has first")
+
+
+class SimFaultOut(BaseModel):
+    """A fault of the simulated rig (its fields as given) and its state now."""
+
+    model_config = ConfigDict(extra="allow")
+    type: str
+    at_s: float
+    duration_s: float | None = None
+    state: Literal["pending", "active", "ended"] = Field(
+        description="pending: its at_s is still to come; active; ended: its duration is over")
+
+
+class SimFaultsOut(BaseModel):
+    t_s: float = Field(description="the simulated rig's run time now, s (the active run's; "
+                       "at_s is on this clock)")
+    faults: list[SimFaultOut]

@@ -15,7 +15,10 @@ command methods; a lock guards the in-memory state they share with it.
 Emergency stop: the command goes to the control process first, whatever else is going on;
 then the console latches (no run is offered, none can be queued), and clears every queued
 run it has not offered, in one statement. The latch is released only by a reset that the
-control process accepts (rig in its safe state); the reset starts nothing.
+control process accepts (rig in its safe state); the reset starts nothing. An interlock
+trip latches in the control process itself (the run failed into its safe stop): the console
+adopts that latch as it is reported, and keeps the trip the run's interlock event described
+(`interlock_state`) until the reset releases the latch.
 
 A control process that exits unasked (its heartbeat was lost, it crashed or was killed) has
 left the rig in its safe state or died with it: at once, the run it had is ended (failed
@@ -54,8 +57,15 @@ from server.console.rig_model import (
     tuning_refusal,
     version_on,
 )
-from server.control.commands import Abort, EmergencyStop, ResetLatch, SetRig, StartRun
-from server.control.loop import EMERGENCY_STOP
+from server.control.commands import (
+    Abort,
+    EmergencyStop,
+    ResetLatch,
+    SetRig,
+    SimFaults,
+    StartRun,
+)
+from server.control.loop import EMERGENCY_STOP, INTERLOCK_LATCH
 from server.control.messages import (
     Exiting,
     Message,
@@ -81,10 +91,22 @@ MIN_TICK_S = 0.002  # and at most this often (a busy fast run sends many message
 RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
 REPLY_TIMEOUT_S = 5.0  # how long a caller waits for the control process's answer
 QUEUE_CLEARED = "queue cleared by the emergency stop"
+_LATCH_PREFIX, _LATCH_SUFFIX = INTERLOCK_LATCH.split("{name}")
 
 
 class ConflictError(RuntimeError):
     """The request conflicts with the console's state (HTTP 409)."""
+
+
+class FaultRefused(ValueError):
+    """The control process refused a simulated fault (HTTP 422)."""
+
+
+def latch_interlock(reason: str | None) -> str | None:
+    """The interlock a latch reason names (`INTERLOCK_LATCH`), None for another latch."""
+    if reason and reason.startswith(_LATCH_PREFIX) and reason.endswith(_LATCH_SUFFIX):
+        return reason[len(_LATCH_PREFIX):len(reason) - len(_LATCH_SUFFIX)] or None
+    return None
 
 
 def _now() -> str:
@@ -148,7 +170,9 @@ class Console:
         self.control_state = EngineState.IDLE
         self.safe = False  # the control process says the rig is in its safe state
         self.latch: Latch | None = None
-        self.interlock: str | None = None
+        self.interlock: str | None = None  # the header's short text: the trip's reason
+        self.trip: dict[str, Any] | None = None  # the first trip since the last reset
+        self._tripped: list[str] = []  # every interlock that tripped since then
         self.timing: dict[str, Any] = {}
         self.version = 0  # bumps on every change a live client shows
         self.control_restarts = 0
@@ -205,6 +229,23 @@ class Console:
                     "resettable": (latch is not None and self.safe
                                    and self.active_run_id is None
                                    and self.starting_run_id is None)}
+
+    def interlock_state(self) -> dict[str, Any]:
+        """The latch and the interlock trip it holds for: `trip` the first trip's run event
+        since the last reset (`Trip.as_dict()` with its run_id and t_s; None when the latch
+        came without one, e.g. the rig I/O fault of an idle rig), `tripped` the names of
+        every interlock that tripped since then (the latch's own first), `interlock` the
+        header's short text."""
+        with self._lock:
+            latch = self.latch
+            tripped = list(self._tripped)
+            named = latch_interlock(latch.reason) if latch is not None else None
+            if named is not None and named not in tripped:
+                tripped.insert(0, named)
+            return {"latched": latch is not None,
+                    "latch_reason": latch.reason if latch else None,
+                    "trip": dict(self.trip) if self.trip is not None else None,
+                    "tripped": tripped, "interlock": self.interlock}
 
     def latest_sample(self) -> dict[str, Any] | None:
         """The newest ring row: seq and run_id as integers (run_id None while idle)."""
@@ -336,11 +377,12 @@ class Console:
                 raise ConflictError("the emergency stop is not latched")
             if self._pending_clear is not None:
                 raise ConflictError("the queue is still being cleared: try again")
+            reason = self.latch.reason
             request = self._send_request(lambda rid: ResetLatch(rid),
                                          payload=self._latch_generation)
         answer = request.wait(REPLY_TIMEOUT_S)
         self._check_answer(request, answer)
-        self.store.add_console_event("estop_reset", "emergency stop reset by the operator")
+        self.store.add_console_event("estop_reset", f"{reason} reset by the operator")
         return self.latch_state()
 
     def set_rig(self, rig: RigConfig) -> RigConfig:
@@ -399,6 +441,25 @@ class Console:
                                      "activated", run_id=version["run_id"],
                                      data={"version_id": version_id})
         return self.active
+
+    def sim_faults(self, add: tuple[dict[str, Any], ...] = (), clear: bool = False
+                   ) -> dict[str, Any]:
+        """Simulation only: clear the simulated rig's faults if `clear`, then add `add`
+        (validated fault dicts); the faults with their states and the rig's run time, as
+        the control process answers. 409 on a bridge (the control process refuses it), or
+        when it does not answer; FaultRefused when it refuses a fault."""
+        with self._lock:
+            request = self._send_request(lambda rid: SimFaults(rid, tuple(add), clear))
+        answer = request.wait(REPLY_TIMEOUT_S)
+        if answer is None:
+            raise ConflictError("the control process did not answer in "
+                                f"{REPLY_TIMEOUT_S:g} s (it may be restarting); the change may "
+                                "still take effect: see GET /api/sim/faults")
+        if isinstance(answer, Refused):
+            if answer.cause is RefusalCause.INVALID and self.io == "sim":
+                raise FaultRefused(answer.message)
+            raise ConflictError(answer.message)
+        return answer.data or {"t_s": 0.0, "faults": []}
 
     def _send_request(self, make, payload: Any = None) -> _Request:
         """Send a command that is answered; with the lock held."""
@@ -537,6 +598,14 @@ class Console:
         self.safe = msg.safe
         if msg.latch is not None and self.latch is None:  # latched by the loop itself
             self.latch = Latch(msg.latch, _now(), msg.run_id)
+            name = latch_interlock(msg.latch)
+            if name is not None:
+                if self.interlock is None:  # a trip without a run event: the idle rig's
+                    self.interlock = msg.latch
+                with _logged("the interlock trip's console event"):
+                    self.store.add_console_event(
+                        "interlock", self.interlock, run_id=msg.run_id,
+                        data={"name": name, **({"trip": self.trip} if self.trip else {})})
         elif msg.latch is None and self.latch is not None and not any(
                 r.command == "ResetLatch" for r in self._requests.values()):
             # latched here, not there (a stop that missed a process being replaced), and
@@ -562,14 +631,29 @@ class Console:
         for msg in events:
             if msg.kind == "step_started":
                 step = msg.step
-            elif msg.kind == "limit":
-                self.interlock = msg.message
+            elif msg.kind == "interlock":
+                self._tripped_by(msg)
             self.version += 1
         run_id = events[0].run_id
         if step is not None:
             self.current_step = step
             self.store.update_run(run_id, current_step=step)
         self.store.add_events(run_id, [msg.as_dict() for msg in events])
+
+    def _tripped_by(self, msg: RunEvent) -> None:
+        """An interlock's run event: the first since the last reset is the trip (the one
+        the latch names); later ones (what the safe stop met) are counted as tripped."""
+        name = (msg.data or {}).get("name")
+        if self.trip is None:
+            self.trip = {**(msg.data or {}), "run_id": msg.run_id, "t_s": msg.t_s}
+            self.interlock = msg.message
+        if isinstance(name, str) and name not in self._tripped:
+            self._tripped.append(name)
+
+    def _clear_trip(self) -> None:
+        self.trip = None
+        self._tripped = []
+        self.interlock = None
 
     def _run_ended(self, msg: RunEnded) -> None:
         """Record the run's end; the console goes idle whatever the store does."""
@@ -674,6 +758,7 @@ class Console:
         if msg.command == "ResetLatch":
             if request is not None and request.payload == self._latch_generation:
                 self.latch = None
+                self._clear_trip()
             else:  # a stop came after the reset was asked: the loop holds it again
                 self.stop_now()
             self.version += 1
@@ -751,7 +836,8 @@ class Console:
             self.control_state = EngineState.IDLE
             self.safe = False
             self.timing = {}
-            self.interlock = None
+            if self.latch is None:  # a trip the latch holds for stays shown until its reset
+                self._clear_trip()
             self._idle()
             self._pending_clear = f"queue cleared: the control process exited ({reason})"
             cleared = self._clear_pending()

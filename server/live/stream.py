@@ -19,7 +19,9 @@ Frames: ``{"type": "hello", "columns": [...], "column_info": [...], "period_s",
 "wall_period_s", "backlog_s", "decimated"}`` once; ``{"type": "samples", "skipped", "every",
 "first_seq", "newest_seq", "newest_wall_s", "backlog", "rows": [[run_id, *trace]...]}``;
 ``{"type": "status", "active_run_id", "current_step", "step_type", "control_state",
-"estop", "interlock", "queued"}`` on every change.
+"estop", "interlock", "trip", "tripped", "queued"}`` on every change (`interlock`: the trip's
+reason, `trip`: the trip in full as GET /api/interlocks has it, `tripped`: the names of the
+interlocks tripped since the last reset).
 """
 
 from __future__ import annotations
@@ -84,11 +86,13 @@ def status_frame(console: Console) -> str:
     """The console's state as the live view shows it."""
     run_id, step = console.active_run_id, console.current_step
     run = console.store.get_run(run_id) if run_id is not None else None
+    interlocks = console.interlock_state()
     return json.dumps({
         "type": "status", "active_run_id": run_id, "current_step": step,
         "step_type": step_type(run["recipe_snapshot"], step) if run is not None else None,
         "control_state": console.control_state,
-        "estop": console.latch_state(), "interlock": console.interlock,
+        "estop": console.latch_state(), "interlock": interlocks["interlock"],
+        "trip": interlocks["trip"], "tripped": interlocks["tripped"],
         "queued": console.store.run_ids(RunStatus.QUEUED)})
 
 

@@ -161,7 +161,7 @@ def test_editor_validates_at_the_field_and_saves(page, live_server):
     force.fill("5000")
     error = page.locator('.field-error[data-error-for="steps.0.force_n"]')
     error.wait_for()
-    assert "5000 N exceeds the load-cell normal range 2000 N" in error.inner_text()
+    assert "5000 N exceeds the normal force interlock's limit 1800 N" in error.inner_text()
     assert "invalid" in force.get_attribute("class")
     # shown at the field: right under its input, in the same form cell
     fb, eb = force.bounding_box(), error.bounding_box()

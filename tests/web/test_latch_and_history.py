@@ -92,7 +92,7 @@ def test_latch_banner_until_an_explicit_reset(page, server):
         assert page.locator("#estop-banner").is_visible(), tab
     assert page.is_disabled("#ed-queue")
     page.wait_for_function("() => document.querySelector('[data-rig=\"estop\"]')"
-                           "?.textContent.startsWith('latched since')")  # the next rig poll
+                           "?.textContent.startsWith('emergency stop since')")  # next rig poll
     page.click('#tabs a[data-tab="live"]')
 
     # the safe stop over: Reset enabled, the latch still holding (never released by itself)

@@ -1,9 +1,11 @@
 // Run control: the header's run/step/progress indicator, queueing, the queue, abort, the
-// emergency stop (button and Escape) and its latch: while the server holds it, a banner on
-// every tab says so, queueing is disabled, and only an explicit Reset releases it.
+// emergency stop (button and Escape) and the latch, an E-STOP's or an interlock trip's:
+// while the server holds it, a banner on every tab says so (for a trip: which interlock,
+// what it measured, what the safe stop did, what to do), queueing is disabled, and only an
+// explicit Reset releases it. The header's interlock pill names the interlock tripped.
 
 import { del, firstError, get, post } from "./api.js";
-import { $, $$, clock, duration, el, emit, message, on } from "./util.js";
+import { $, $$, clock, duration, el, emit, message, on, short, splitUnit } from "./util.js";
 import { stats } from "./live.js";
 
 const POLL_MS = 1000;
@@ -16,7 +18,9 @@ export const state = {
   currentStep: null,
   stepType: null,
   queued: [],
-  interlock: null,
+  interlock: null,     // the trip's reason, as the run's reason says it (GET /api/rig)
+  trip: null,          // the trip the latch holds for (the status frames' `trip`)
+  tripped: [],         // the interlocks tripped since the last reset (`tripped`)
   stepLog: [],         // every step change seen: {run_id, step, step_type, at_ms}
   pace: 1,             // the loop's pace factor; null in fast pace
   controlState: "idle",  // idle | running | stopping (the control process's engine)
@@ -60,7 +64,7 @@ export class RunControl {
     state.queued = s.queued || [];
     state.interlock = s.interlock;
     if (s.control_state) state.controlState = s.control_state;
-    this.applyEstop(s.estop, performance.now());
+    this.applyEstop(s.estop, performance.now(), {trip: s.trip ?? null, tripped: s.tripped || []});
     if (changed && s.active_run_id !== null) {
       state.stepLog.push({run_id: s.active_run_id, step: s.current_step, step_type: s.step_type,
         at_ms: performance.now()});
@@ -129,12 +133,20 @@ export class RunControl {
       step.dataset.stepType = "";
       step.dataset.stepIndex = "";
     }
-    const il = $("#hdr-interlock");
-    il.dataset.state = state.interlock ? "tripped" : "clear";
-    il.textContent = state.interlock ? `interlock: ${state.interlock}` : "interlock: clear";
-    il.title = il.textContent;
+    this.renderPill();
     $("#hdr-queue").textContent = `queue: ${state.queued.length}`;
     this.renderProgress();
+  }
+
+  /** "interlock: clear", or "interlock: NAME tripped" until the reset. */
+  renderPill() {
+    const name = trippedName();
+    const il = $("#hdr-interlock");
+    il.dataset.state = name ? "tripped" : "clear";
+    il.dataset.interlock = name || "";
+    il.textContent = name ? `interlock: ${name} tripped` : "interlock: clear";
+    il.title = name ? state.interlock || state.estop.reason || il.textContent
+      : "no interlock has tripped since the last reset";
   }
 
   /** Progress and time left: from the live sample time when it is the active run's. */
@@ -246,14 +258,23 @@ export class RunControl {
   // --- the emergency-stop latch -------------------------------------------------------
   /**
    * Show the latch state `e`, obtained at `at` (performance.now() when it was asked for or
-   * arrived): a report older than the one shown is dropped, and so is one that still shows
-   * the latch this page has just reset (a frame or poll on its way before the reset).
+   * arrived), with the trip it came with (`interlocks`: {trip, tripped} of a status frame;
+   * undefined: a report that does not say, the trip shown is kept while latched): a report
+   * older than the one shown is dropped, and so is one that still shows the latch this page
+   * has just reset (a frame or poll on its way before the reset).
    */
-  applyEstop(e, at) {
+  applyEstop(e, at, interlocks) {
     if (!e || at < this._estopAt) return;
     if (e.latched && e.since && e.since === this._releasedSince) return;
     this._estopAt = at;
     state.estop = e;
+    if (interlocks) {
+      state.trip = interlocks.trip;
+      state.tripped = interlocks.tripped;
+    } else if (!e.latched) {
+      state.trip = null;
+      state.tripped = [];
+    }
     this.renderLatch();
   }
 
@@ -263,10 +284,29 @@ export class RunControl {
     banner.hidden = !e.latched;
     document.body.dataset.latched = String(e.latched);
     banner.dataset.resettable = String(!!e.resettable);
+    const trip = e.latched ? state.trip : null;
+    const interlock = latchInterlock(e.reason);
+    banner.dataset.kind = e.latched && interlock ? "interlock" : "estop";
+    banner.dataset.interlock = trip?.name || interlock || "";
+    $("#trip-detail").hidden = !trip;
+    banner.dataset.detail = String(!!trip);
     if (e.latched) {
       const run = e.run_id !== null && e.run_id !== undefined ? ` · run ${e.run_id} stopped` : "";
-      $("#estop-banner-text").textContent =
-        `EMERGENCY STOP LATCHED since ${e.since ? clock(e.since) : "–"} — ${e.reason || "emergency stop"}${run}`;
+      const since = e.since ? clock(e.since) : "–";
+      $("#estop-banner-text").textContent = interlock
+        ? `INTERLOCK TRIP LATCHED since ${since} — ${trip && trip.name === interlock ? trip.title : e.reason}${run}`
+        : `EMERGENCY STOP LATCHED since ${since} — ${e.reason || "emergency stop"}${run}`;
+      if (trip) {
+        $("#trip-title").textContent = trip.name === interlock ? `${trip.title}:`
+          : `${trip.title} (tripped in the safe stop):`;
+        $("#trip-message").textContent = trip.message;
+        const values = valuesText(trip.values);
+        $("#trip-values").textContent = values ? `(${values})` : "";
+        $("#trip-safe").textContent = trip.untrusted?.length
+          ? `${trip.safe_path} (without the ${trip.untrusted.join(", ").replaceAll("_", " ")}: no longer trusted)`
+          : trip.safe_path;
+        $("#trip-todo").textContent = trip.what_to_do;
+      }
       $("#estop-banner-state").textContent = e.resettable
         ? "the rig is in its safe state: Reset releases the latch (it starts nothing)"
         : state.controlState === "stopping"
@@ -278,15 +318,29 @@ export class RunControl {
     reset.title = reset.disabled && e.latched && !this._resetting
       ? "not yet: the rig is not in its safe state" : "release the latch (starts nothing)";
     this.renderQueueButtons();
+    this.renderPill();
+    this.fitBanner();
+  }
+
+  /** The views move down by the banner's height (a trip's takes more than a line). */
+  fitBanner() {
+    const banner = $("#estop-banner");
+    if (!this._bannerObserver && window.ResizeObserver) {
+      this._bannerObserver = new ResizeObserver(() => this.fitBanner());
+      this._bannerObserver.observe(banner);
+    }
+    if (!banner.hidden) document.body.style.setProperty("--latch-h", `${banner.offsetHeight}px`);
   }
 
   /** Queueing: not while latched (the server answers 409), not an invalid saved recipe. */
   renderQueueButtons() {
     const latched = state.estop.latched;
+    const what = latchInterlock(state.estop.reason) ? "the interlock trip" : "the emergency stop";
     $("#rc-latched").hidden = !latched;
+    if (latched) $("#rc-latched").textContent = `queueing is disabled while ${what} is latched: reset it first`;
     for (const b of $$("[data-queue]")) {
       b.disabled = latched;
-      b.title = latched ? "the emergency stop is latched: reset it before queueing runs" : "";
+      b.title = latched ? `${what} is latched: reset it before queueing runs` : "";
     }
     const saved = $("#rc-queue-saved");
     const recipe = this.selectedRecipe();
@@ -449,6 +503,32 @@ export class RunControl {
     };
     check();
   }
+}
+
+/** The interlock a latch reason names ("interlock trip (NAME)"), or null. */
+export function latchInterlock(reason) {
+  const m = /^interlock trip \((\w+)\)$/.exec(reason || "");
+  return m ? m[1] : null;
+}
+
+/** The interlock tripped since the last reset: the trip's, else the latch's, else the one
+ * the run's reason names (a poll before the first status frame). */
+function trippedName() {
+  if (state.trip) return state.trip.name;
+  if (state.tripped.length) return state.tripped[0];
+  const latched = state.estop.latched ? latchInterlock(state.estop.reason) : null;
+  if (latched) return latched;
+  const m = /^interlock (\w+):/.exec(state.interlock || "");
+  return m ? m[1] : null;
+}
+
+/** A trip's values as the operator reads them: "raw 2000 N · saturation 1990 N". */
+export function valuesText(values) {
+  return Object.entries(values || {}).map(([key, v]) => {
+    const [label, unit] = splitUnit(key);
+    if (typeof v !== "number") return `${label} ${v ?? "–"}`;
+    return `${label} ${short(v)}${unit ? ` ${unit}` : ""}`;
+  }).join(" · ");
 }
 
 export function stepSummary(s) {

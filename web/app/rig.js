@@ -1,8 +1,9 @@
 // Rig and tuning panel: the rig configuration form (rig_edit.js), the computed tuning with
-// units, the control loop's timing, the interlock and emergency-stop state, the console's
-// own events.
+// units, the control loop's timing, the interlocks (interlocks.js) and the emergency-stop
+// state, the console's own events.
 
 import { get } from "./api.js";
+import { InterlocksPanel } from "./interlocks.js";
 import { decimalsOf, unitOf } from "./plots.js";
 import { RigEditor } from "./rig_edit.js";
 import { $, clock, el, fixed, fmt, on } from "./util.js";
@@ -38,6 +39,7 @@ export class RigView {
     $("#tuning-method").addEventListener("change", () => this.loadTuning());
     this.loadTuning();
     this.editor = new RigEditor();  // the rig configuration form (rig_edit.js)
+    this.interlocks = new InterlocksPanel();  // limits, readings, trips (interlocks.js)
     this.initViewer();
   }
 
@@ -112,6 +114,7 @@ export class RigView {
 
   enter() {
     this.editor.enter();
+    this.interlocks.enter();
     this.loadTuning();
     this.loadEvents();
   }
@@ -128,7 +131,7 @@ export class RigView {
     }
     $("#events-count").textContent = `${page.total} in all`;
     $("#console-events").replaceChildren(...(page.items.length ? page.items.map((e) => el("tr", {
-      dataset: {eventId: e.id, kind: e.kind}, class: e.kind === "estop" || e.kind === "control_exit" ? "tripped" : ""},
+      dataset: {eventId: e.id, kind: e.kind}, class: ["estop", "interlock", "control_exit"].includes(e.kind) ? "tripped" : ""},
     el("td", {class: "num"}, clock(e.at)), el("td", {}, e.kind), el("td", {title: e.message}, e.message)))
       : [el("tr", {}, el("td", {class: "muted"}, "no events yet"))]));
   }
@@ -154,9 +157,9 @@ export class RigView {
       row("active run", rig.active_run_id ?? "none", "", "active_run_id"),
       row("starting run", rig.starting_run_id ?? "none", "", "starting_run_id"),
       row("current step", rig.current_step ?? "–", "", "current_step"),
-      el("tr", {class: e.latched ? "tripped" : ""}, el("th", {}, "emergency stop"),
+      el("tr", {class: e.latched ? "tripped" : ""}, el("th", {}, "latch"),
         el("td", {class: "v", dataset: {rig: "estop"}, colspan: 2}, e.latched
-          ? `latched since ${clock(e.since)}${e.resettable ? " (resettable)" : " (not resettable yet)"}` : "clear")),
+          ? `${e.reason} since ${clock(e.since)}${e.resettable ? " (resettable)" : " (not resettable yet)"}` : "clear")),
       el("tr", {class: rig.interlock ? "tripped" : ""}, el("th", {}, "interlock"),
         el("td", {class: "v", dataset: {rig: "interlock"}, colspan: 2}, rig.interlock || "clear")),
       el("tr", {class: rig.control_process_last_exit ? "tripped" : ""},

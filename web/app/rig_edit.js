@@ -2,7 +2,9 @@
 // hardware facts first, then the simulated plant's truth, marked as simulation-only. The
 // server validates as the operator types (POST /api/rig/config/validate, debounced) and its
 // message is shown at the field; Apply replaces the rig's overrides (PUT /api/rig/config)
-// after a confirmation, never during a run or while the emergency stop is latched.
+// after a confirmation, never during a run or while the emergency stop is latched. The
+// rig file's top-level `faults` (simulation only) is shown read-only as JSON and kept as it
+// is when the form is applied.
 
 import { ApiError, get, locKey, post, put } from "./api.js";
 import { $, $$, el, message, short, splitUnit } from "./util.js";
@@ -114,14 +116,14 @@ export class RigEditor {
     return this.fields.some((f) => !same(this.values[f.path], f.value));
   }
 
-  /** The rig file the form describes: every value that differs from the default. */
+  /** The rig file the form describes: every value that differs from the default (the
+   * faults among them, as the rig has them). */
   overrides() {
     const body = {};
     for (const f of this.fields) {
       const v = this.values[f.path];
       if (same(v, f.default)) continue;
-      const [section, name] = f.path.split(".");
-      (body[section] ??= {})[name] = v;
+      setAt(body, f.path, v);
     }
     return body;
   }
@@ -153,7 +155,7 @@ export class RigEditor {
               el("tr", {class: "rig-head"}, el("th", {}), el("th", {}, "in use"), el("th", {}, "set"),
                 el("th", {}), el("th", {}, "default")),
               ...scalars.flatMap((f) => this.row(f))) : null,
-            ...lists.map((f) => this.listTable(f, section)));
+            ...lists.map((f) => (f.items ? this.listTable(f, section) : this.jsonList(f))));
         })));
     }));
   }
@@ -225,6 +227,21 @@ export class RigEditor {
       el("span", {class: "muted"}, ` in use: ${(f.value || []).length}, default: ${(f.default || []).length}`))));
   }
 
+  /** A list whose entries are of several kinds (the rig file's faults): read-only JSON. */
+  jsonList(f) {
+    const list = this.values[f.path] || [];
+    return el("div", {class: "rig-field rig-json", dataset: {field: f.path, kind: f.kind}, title: tooltip(f)},
+      el("div", {class: "rig-json-head"},
+        el("span", {class: "differs-mark", title: "differs from the default"}, "●"),
+        el("span", {class: "rig-json-name"}, f.path.replaceAll("_", " ")),
+        el("span", {class: "muted"}, ` ${list.length} of at most ${f.max_items ?? "–"}, read-only here: `
+          + "kept as they are when the form is applied (the rig file sets them; POST /api/sim/faults "
+          + "injects faults during a run)")),
+      el("pre", {class: "num", dataset: {json: f.path}}, list.length ? JSON.stringify(list, null, 1) : "[]"),
+      el("div", {class: "err-row", dataset: {errorRow: f.path}, hidden: true},
+        el("div", {class: "field-error", dataset: {errorFor: f.path}})));
+  }
+
   /** One field's new value (`rerender`: the list's rows changed). */
   set(path, value, rerender = false) {
     this.values[path] = value;
@@ -266,7 +283,8 @@ export class RigEditor {
     const unplaced = [];
     for (const e of this.errors) {
       const input = $(`#rig-params [data-input="${CSS.escape(e.field)}"]`);
-      const top = e.field.split(".").slice(0, 2).join(".");
+      const top = this.fields.find((f) => e.field === f.path || e.field.startsWith(`${f.path}.`))?.path
+        ?? e.field.split(".").slice(0, 2).join(".");
       const holder = $(`#rig-params [data-error-row="${CSS.escape(top)}"]`);
       if (!holder) { unplaced.push(e); continue; }
       (input || $(`#rig-params [data-field="${CSS.escape(top)}"]`))?.classList.add("invalid");
@@ -339,7 +357,7 @@ export class RigEditor {
   askApply() {
     if ($("#rig-apply").disabled) return;
     const changes = this.fields.filter((f) => !same(this.values[f.path], f.value)).map((f) => {
-      const shown = (v) => (f.type === "list" ? `${v.length} harmonics` : valueText(v));
+      const shown = (v) => (f.type === "list" ? `${v.length} ${f.items ? "harmonics" : f.name}` : valueText(v));
       return el("li", {dataset: {change: f.path}}, el("code", {}, f.path), ` ${shown(f.value)} → ${shown(this.values[f.path])}${f.unit ? ` ${f.unit}` : ""}`,
         f.kind === "simulation" ? el("span", {class: "sim-tag"}, " simulation only") : null);
     });
@@ -379,12 +397,16 @@ export class RigEditor {
   }
 }
 
-/** {section: {name: pick(field)}} from the list of fields. */
+/** {section: {name: pick(field)}} from the list of fields (a top-level field: its value). */
 function sectioned(fields, pick) {
   const out = {};
-  for (const f of fields) {
-    const [section, name] = f.path.split(".");
-    (out[section] ??= {})[name] = pick(f);
-  }
+  for (const f of fields) setAt(out, f.path, pick(f));
   return out;
+}
+
+/** `value` at `path` ("section.name", or a top-level "faults") of a rig file. */
+function setAt(body, path, value) {
+  const [section, name] = path.split(".");
+  if (name === undefined) body[section] = value;
+  else (body[section] ??= {})[name] = value;
 }

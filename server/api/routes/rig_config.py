@@ -27,7 +27,8 @@ _TYPES: dict[Any, FieldType] = {float: "number", int: "integer", bool: "boolean"
 
 SHAPE_ERRORS = frozenset({"extra_forbidden", "model_type", "model_attributes_type"})
 """Refusals of a body that is not a rig file at all (not an object, an unknown key, a
-section that is not an object): the dry run answers them 422, as the document declares,
+section that is not an object; the top-level faults not a list): the dry run answers them
+422, as the document declares,
 and reports the rest (values out of range, of the wrong type, an untunable rig)."""
 
 
@@ -50,14 +51,16 @@ class RigFieldSpec(BaseModel):
 class RigField(RigFieldSpec):
     """A leaf of the rig file with its value on the console's rig."""
 
-    path: str = Field(description="dotted path in the rig file, e.g. vertical.inertia_kgm2")
+    path: str = Field(description="dotted path in the rig file, e.g. vertical.inertia_kgm2; "
+                      "a field of the file's top level has no section (faults)")
     kind: Literal["fact", "simulation"] = Field(
         description="fact: a hardware fact the rig model takes from the rig file; "
         "simulation: the simulated plant's truth, unknown to the controllers")
     value: Any = Field(description="on the console's rig now")
     differs_from_default: bool
     items: list[RigFieldSpec] | None = Field(
-        None, description="a list's entries' fields (the disk profile's harmonics)")
+        None, description="a list's entries' fields (the disk profile's harmonics); null "
+        "for a list of entries of several kinds (the faults: see POST /api/sim/faults)")
 
 
 class RigFieldError(BaseModel):
@@ -104,12 +107,20 @@ def _defaults() -> RigConfig:
 
 
 def rig_fields(rig: RigConfig) -> list[RigField]:
-    """Every leaf of the rig file, in the file's order."""
+    """Every leaf of the rig file, in the file's order: each section's fields, and the
+    top-level `faults` list (simulation only) as one field of its own, its entries as JSON
+    (they are of several types: no `items`)."""
     facts = rig_file_facts()
     default_rig = _defaults()
     out: list[RigField] = []
-    for section in RigConfig.model_fields:
+    for section, section_info in RigConfig.model_fields.items():
         part, default_part = getattr(rig, section), getattr(default_rig, section)
+        if not isinstance(part, BaseModel):  # a list of the file's top level: the faults
+            value, default = _plain(part), _plain(default_part)
+            out.append(RigField(**_spec(section, section_info, default), path=section,
+                                value=value, kind="simulation",
+                                differs_from_default=value != default, items=None))
+            continue
         for name, info in type(part).model_fields.items():
             path = f"{section}.{name}"
             value = _plain(getattr(part, name))
@@ -158,7 +169,8 @@ _BODY_SHAPE = {
     "type": "object", "additionalProperties": False,
     "description": "the body PUT /api/rig/config takes (RigConfig: each section a partial "
     "override). Only its shape is declared here: its values are what this route checks.",
-    "properties": {name: {"type": "object", "description": info.description or name}
+    "properties": {name: {"type": "array" if typing.get_origin(info.annotation) is list
+                          else "object", "description": info.description or name}
                    for name, info in RigConfig.model_fields.items()}}
 
 
@@ -168,13 +180,15 @@ _BODY_SHAPE = {
              "simulation's limits, the controllers' tunability), nothing stored, whatever "
              "the console's state: 200 with `valid` and each refusal's field and message "
              "(naming the limit). A body that is not a rig file (not JSON, a key twice, an "
-             "unknown key, a section that is not an object) is refused with 422.",
+             "unknown key, a section that is not an object, faults that are not a list) is "
+             "refused with 422.",
              openapi_extra={"requestBody": {"required": True, "content": {
                  "application/json": {"schema": _BODY_SHAPE}}}},
              responses=responses(413, 415, 422))
 def validate_rig_config(body: Annotated[Any, Depends(json_body)]) -> RigValidation:
     errors = rig_errors(body)
-    shape = [e for e in errors if e["type"] in SHAPE_ERRORS]
+    shape = [e for e in errors if e["type"] in SHAPE_ERRORS
+             or (e["type"] == "list_type" and len(e["loc"]) == 1)]  # faults not a list
     if shape:
         raise unprocessable(shape)
     return RigValidation(valid=not errors, errors=[

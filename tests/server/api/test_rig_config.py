@@ -9,7 +9,8 @@ import math
 import pytest
 from fastapi.testclient import TestClient
 
-from controller.config import RigConfig
+from controller.config import InterlockConfig, RigConfig
+from controller.faults import MAX_FAULTS
 from controller.model import RigModel, rig_file_facts
 from controller.recipe import load_rig
 from server.api.app import create_app
@@ -47,7 +48,9 @@ def state(client) -> tuple:
 
 
 def _changed(value: float) -> float:
-    """Another value (the rig model does not validate it)."""
+    """Another value of the same type (the rig model does not validate it)."""
+    if isinstance(value, int):
+        return value * 2 if value else 1
     return value * 1.5 if value else 0.5
 
 
@@ -58,8 +61,16 @@ def test_the_facts_are_exactly_what_the_rig_model_takes_from_the_rig_file():
     base = RigModel.build(rig).model_dump()
     facts = rig_file_facts()
     leaves = {f.path for f in rig_fields(rig)}
-    assert facts <= leaves and len(facts) == 18
+    # 18 of the hardware, and every trip limit of the interlocks
+    assert facts <= leaves and len(facts) == 18 + len(InterlockConfig.model_fields)
+    assert {f"interlocks.{name}" for name in InterlockConfig.model_fields} <= facts
     for f in rig_fields(rig):
+        if f.path == "faults":  # the file's top-level list: the simulated rig's faults
+            changed = rig.model_copy(update={"faults": RigConfig.model_validate(
+                {"faults": [{"type": "io_timeout", "at_s": 1.0}]}).faults})
+            model = RigModel.build(changed).model_dump()
+            assert (model != base) is False and f.kind == "simulation"
+            continue
         section, name = f.path.split(".")
         if f.type == "list":
             new: object = []
@@ -75,7 +86,9 @@ def test_the_facts_are_exactly_what_the_rig_model_takes_from_the_rig_file():
 
 def test_fields_report_default_unit_range_and_kind(client):
     fields = by_path(client)
-    assert len(fields) == 40  # 2 sampling, 13 vertical, 3 suspension, 12 disk, 5 + 5
+    # 2 sampling, 14 vertical, 3 suspension, 12 disk, 5 friction pair, 5 load cell, the
+    # interlocks' limits, and the faults list
+    assert len(fields) == 2 + 14 + 3 + 12 + 5 + 5 + len(InterlockConfig.model_fields) + 1
     radius = fields["disk.track_radius_m"]
     assert radius == {**radius, "kind": "fact", "type": "number", "value": 0.1, "default": 0.1,
                       "differs_from_default": False, "unit": "m", "minimum": 0.001,
@@ -98,7 +111,35 @@ def test_fields_report_default_unit_range_and_kind(client):
     items = {i["name"]: i for i in profile["items"]}
     assert items["harmonic"]["required"] and items["harmonic"]["maximum"] == 360
     assert items["amplitude_um"]["unit"] == "um" and items["phase_rad"]["default"] == 0.0
+    limit = fields["interlocks.normal_force_limit_pct"]
+    assert (limit["kind"], limit["type"], limit["unit"], limit["value"], limit["maximum"]) == (
+        "fact", "number", "%", 90.0, 100)
+    faults = fields["faults"]
+    assert faults == {**faults, "name": "faults", "type": "list", "kind": "simulation",
+                      "value": [], "default": [], "items": None, "max_items": MAX_FAULTS,
+                      "differs_from_default": False}
     assert not any(f["differs_from_default"] for f in fields.values())
+
+
+def test_a_rigs_faults_are_one_field_of_json(client):
+    faults = [{"type": "load_cell_saturated", "at_s": 1e5, "duration_s": 0.5}]
+    try:
+        r = client.put("/api/rig/config", json={"faults": faults})
+        assert r.status_code == 200, r.text
+        field = by_path(client)["faults"]
+        assert field["differs_from_default"] and field["value"] == [
+            {**faults[0], "channel": "normal", "direction": "positive"}]
+        assert validate(client, {"faults": field["value"]}) == {"valid": True, "errors": []}
+    finally:
+        assert client.put("/api/rig/config", json={}).status_code == 200
+    assert by_path(client)["faults"]["value"] == []
+    # a list is the rig file's shape: anything else is no rig file (422); a bad entry is
+    # the operator's to fix at the field
+    r = client.post("/api/rig/config/validate", json={"faults": {}})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["faults"]
+    result = validate(client, {"faults": [{"type": "io_timeout", "at_s": -1}]})
+    assert result["valid"] is False
+    assert [e["field"].split(".")[0] for e in result["errors"]] == ["faults"]
 
 
 def test_an_override_differs_from_the_default(client):
@@ -198,4 +239,6 @@ def test_the_document_declares_both_routes(client):
     body = validate_op["requestBody"]["content"]["application/json"]["schema"]
     assert body["additionalProperties"] is False
     assert set(body["properties"]) == set(RigConfig.model_fields)
+    assert body["properties"]["faults"]["type"] == "array"
+    assert body["properties"]["disk"]["type"] == "object"
     assert {"200", "413", "415", "422"} <= set(validate_op["responses"])

@@ -1,0 +1,83 @@
+"""Simulation only: faults the simulated rig develops, injected while it runs.
+
+The control process's in-process simulated rig takes them at its rig I/O seam, so the
+control system meets them only as a real rig's failure would show (its readings, its
+drives, its link) and its interlocks judge them; a console on a bridge (`tribo serve --io
+udp://...`) refuses them with 409 (a bridge's simulated rig takes its faults from its own
+rig file)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException
+from pydantic import ValidationError
+
+from controller.faults import MAX_FAULTS
+from controller.recipe import readable_errors
+from server.api.errors import json_body, responses, unprocessable
+from server.api.models import SimFaultsIn, SimFaultsOut
+from server.api.openapi import request_body
+from server.api.routes import ConsoleDep
+from server.console.supervisor import Console, FaultRefused
+
+router = APIRouter(tags=["simulation"])
+
+AT_S = ("`at_s` is run time on the simulated rig's clock: the active run's time since it "
+        "began (the answer's `t_s` is that clock now); a fault whose at_s is already past "
+        "begins at once, one with a duration_s ends that long after its at_s.")
+
+
+def faults_body(body: Any) -> SimFaultsIn:
+    """The body validated, or a 422 naming every field."""
+    try:
+        return SimFaultsIn.model_validate(body)
+    except ValidationError as exc:
+        raise unprocessable(readable_errors(exc.errors(include_url=False), SimFaultsIn)) from None
+
+
+def _send(console: Console, add: tuple[dict[str, Any], ...] = (), clear: bool = False
+          ) -> dict[str, Any]:
+    try:
+        return console.sim_faults(add, clear)
+    except FaultRefused as exc:  # the simulated rig refused a fault the schema took
+        raise HTTPException(422, [{"loc": ["faults"], "msg": str(exc),
+                                   "type": "value_error"}]) from None
+
+
+@router.post("/api/sim/faults", response_model=SimFaultsOut,
+             summary="Simulation only: the simulated rig develops these faults",
+             description="Adds the faults (or, with `clear`, replaces the simulated rig's "
+             "faults by them) and answers the rig's faults with their states. " + AT_S
+             + " The faults act at the rig I/O seam: the control system sees only what a "
+             "real failure would show, and its interlocks trip on it. Strict: an unknown "
+             "field, a wrong type or a value out of range is refused with 422 naming the "
+             "field. 409 when the console's rig I/O is a bridge (no in-process simulation), "
+             f"when the rig would have more than {MAX_FAULTS} faults not ended, or when the "
+             "control process does not answer (it is being restarted).",
+             openapi_extra=request_body(SimFaultsIn, "the faults to add"),
+             responses=responses(409, 413, 415, 422))
+def post_faults(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]
+                ) -> dict[str, Any]:
+    request = faults_body(body)
+    return _send(console, tuple(f.model_dump(mode="json") for f in request.faults),
+                 request.clear)
+
+
+@router.get("/api/sim/faults", response_model=SimFaultsOut,
+            summary="Simulation only: the simulated rig's faults and their states",
+            description=AT_S + " 409 when the console's rig I/O is a bridge, or the control "
+            "process does not answer.", responses=responses(409))
+def get_faults(console: ConsoleDep) -> dict[str, Any]:
+    return _send(console)
+
+
+@router.delete("/api/sim/faults", response_model=SimFaultsOut,
+               summary="Simulation only: clear the simulated rig's faults",
+               description="Every fault of the simulated rig ends now, pending ones too: its "
+               "readings, drives and link are its own again (what a fault tripped stays "
+               "latched until POST /api/estop/reset). The answer lists the faults, each "
+               "ended. 409 when the console's rig I/O is a bridge, or the control process "
+               "does not answer.", responses=responses(409))
+def delete_faults(console: ConsoleDep) -> dict[str, Any]:
+    return _send(console, clear=True)

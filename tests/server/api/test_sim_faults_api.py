@@ -1,0 +1,220 @@
+"""The simulation-only fault API (POST, GET, DELETE /api/sim/faults): a strict body whose
+refusals name the field, the simulated rig's faults listed with their states, cleared on
+request; refused with 409 on a console whose rig I/O is a bridge."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi import HTTPException
+from fastapi.testclient import TestClient
+
+from controller.config import RigConfig
+from controller.faults import FAULT_TYPES, MAX_FAULTS
+from controller.recipe import load_rig
+from server.api.app import create_app
+from server.api.routes.sim_faults import _send
+from server.console.supervisor import ConflictError, Console
+from server.control.messages import RefusalCause, Refused, Reply
+from server.storage import Store
+from tests.server.bridge.conftest import PlantProcess
+
+LATER = 1e5
+"""An at_s no test reaches: the fault stays pending (the idle rig's clock runs too)."""
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory):
+    db = tmp_path_factory.mktemp("sim_faults") / "tribo.db"
+    app = create_app(Store(f"sqlite:///{db}"), load_rig(None), "fast")
+    with TestClient(app) as c:
+        yield c
+
+
+@pytest.fixture(autouse=True)
+def no_faults(client):
+    """Each test starts and ends with every fault of the rig ended."""
+    assert client.delete("/api/sim/faults").status_code == 200
+    yield
+    assert client.delete("/api/sim/faults").status_code == 200
+    assert not client.get("/api/estop").json()["latched"]  # nothing here may trip
+
+
+def post(client, body):
+    return client.post("/api/sim/faults", json=body)
+
+
+def refusal(response) -> tuple[list, str]:
+    assert response.status_code == 422, response.text
+    errors = response.json()["detail"]
+    assert len(errors) == 1, errors
+    return errors[0]["loc"], errors[0]["msg"]
+
+
+def live(listing: dict) -> list[dict]:
+    return [f for f in listing["faults"] if f["state"] != "ended"]
+
+
+def test_a_fault_is_added_listed_and_cleared(client):
+    r = post(client, {"faults": [{"type": "load_cell_saturated", "at_s": LATER,
+                                  "duration_s": 0.3}]})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert isinstance(body["t_s"], float) and body["t_s"] >= 0
+    assert live(body) == [{"type": "load_cell_saturated", "at_s": LATER, "duration_s": 0.3,
+                           "channel": "normal", "direction": "positive", "state": "pending"}]
+    # added to those it has; GET adds nothing
+    r = post(client, {"faults": [{"type": "disk_jam", "at_s": LATER, "torque_nm": 5}]})
+    assert [f["type"] for f in live(r.json())] == ["load_cell_saturated", "disk_jam"]
+    listed = client.get("/api/sim/faults")
+    assert listed.status_code == 200
+    assert live(listed.json()) == live(r.json())
+    assert listed.json()["t_s"] >= body["t_s"]
+    # `clear`: instead of them
+    r = post(client, {"faults": [{"type": "io_timeout", "at_s": LATER}], "clear": True})
+    assert [f["type"] for f in live(r.json())] == ["io_timeout"]
+    # DELETE ends every one of them
+    cleared = client.delete("/api/sim/faults")
+    assert cleared.status_code == 200 and live(cleared.json()) == []
+    assert live(client.get("/api/sim/faults").json()) == []
+
+
+def test_every_fault_type_is_taken_with_its_defaults(client):
+    r = post(client, {"faults": [{"type": t, "at_s": LATER} for t in FAULT_TYPES]})
+    assert r.status_code == 200, r.text
+    faults = live(r.json())
+    assert [f["type"] for f in faults] == list(FAULT_TYPES)
+    assert all(f["state"] == "pending" and f["duration_s"] is None for f in faults)
+    jump = next(f for f in faults if f["type"] == "encoder_jump")
+    assert (jump["encoder"], jump["counts"]) == ("vertical", 100_000)
+
+
+@pytest.mark.parametrize("fault,loc,needle", [
+    ({"type": "load_cell_melted", "at_s": 0}, ["faults", 0, "type"],
+     "unknown fault type 'load_cell_melted'; expected one of: load_cell_stuck"),
+    ({"at_s": 0}, ["faults", 0, "type"], "missing fault type"),
+    ({"type": "io_timeout", "at_s": 0, "where": "x"}, ["faults", 0, "where"],
+     "unknown field 'where'; allowed: at_s, duration_s, type"),
+    ({"type": "io_timeout", "at_s": -1}, ["faults", 0, "at_s"], "must be at least 0 s, got -1"),
+    ({"type": "io_timeout", "at_s": 2e6}, ["faults", 0, "at_s"], "must be at most"),
+    ({"type": "io_timeout", "at_s": "1"}, ["faults", 0, "at_s"], "valid number"),
+    ({"type": "io_timeout", "at_s": True}, ["faults", 0, "at_s"], "valid number"),
+    ({"type": "io_timeout"}, ["faults", 0, "at_s"], "required"),
+    ({"type": "io_timeout", "at_s": 0, "duration_s": 0}, ["faults", 0, "duration_s"],
+     "must be more than 0 s"),
+    ({"type": "encoder_jump", "at_s": 0, "counts": 1.5}, ["faults", 0, "counts"],
+     "valid integer"),
+    ({"type": "load_cell_saturated", "at_s": 0, "channel": "both"}, ["faults", 0, "channel"],
+     "'normal' or 'tangential'"),
+    ({"type": "drive_fault", "at_s": 0, "drive": "spindle"}, ["faults", 0, "drive"],
+     "'vertical' or 'disk'"),
+    (5, ["faults", 0], "a fault must be an object with a 'type' field"),
+])
+def test_a_bad_fault_is_422_naming_its_field(client, fault, loc, needle):
+    got_loc, msg = refusal(post(client, {"faults": [fault]}))
+    assert got_loc == loc and needle in msg, msg
+    assert live(client.get("/api/sim/faults").json()) == []  # nothing was added
+
+
+@pytest.mark.parametrize("body,loc,needle", [
+    ({"faults": [{"type": "io_timeout", "at_s": 0}], "now": True}, ["now"],
+     "unknown field 'now'; allowed: faults, clear"),
+    ({"faults": [{"type": "io_timeout", "at_s": 0}], "clear": "yes"}, ["clear"],
+     "valid boolean"),
+    ({"faults": []}, ["faults"], "at least 1 item"),
+    ({"faults": [{"type": "io_timeout", "at_s": LATER}] * (MAX_FAULTS + 1)}, ["faults"],
+     f"at most {MAX_FAULTS} items"),
+    ({"faults": {"type": "io_timeout", "at_s": 0}}, ["faults"], "valid list"),
+    ({"clear": True}, ["faults"], "required"),
+    ([], [], "valid dictionary"),
+])
+def test_a_bad_body_is_422_naming_its_field(client, body, loc, needle):
+    got_loc, msg = refusal(post(client, body))
+    assert got_loc == loc and needle in msg, msg
+
+
+class AnsweringControl:
+    """A control process stand-in that answers each command at once with `answer(cmd)`
+    (None: never)."""
+
+    def __init__(self, console: Console, answer) -> None:
+        self.console, self.answer, self.ids = console, answer, 0
+
+    def next_request_id(self) -> int:
+        self.ids += 1
+        return self.ids
+
+    def send(self, cmd) -> None:
+        msg = self.answer(cmd)
+        if msg is not None:
+            self.console._handle(msg)
+
+
+@pytest.mark.parametrize("io,answer,status,needle", [
+    ("sim", lambda c: Refused("SimFaults", RefusalCause.INVALID, "fault refused: at_s: no",
+                              request_id=c.request_id), 422, "fault refused: at_s: no"),
+    ("udp://127.0.0.1:1", lambda c: Refused("SimFaults", RefusalCause.INVALID, "a bridge",
+                                            request_id=c.request_id), 409, "a bridge"),
+    ("sim", lambda c: Refused("SimFaults", RefusalCause.FAILED, "SimFaults failed: full",
+                              request_id=c.request_id), 409, "SimFaults failed: full"),
+    ("sim", lambda c: None, 409, "did not answer in 0.05 s"),
+])
+def test_the_control_processs_refusals_are_422_or_409(store, monkeypatch, io, answer, status,
+                                                      needle):
+    monkeypatch.setattr("server.console.supervisor.REPLY_TIMEOUT_S", 0.05)
+    console = Console(store, RigConfig(), io=io)
+    console.control = AnsweringControl(console, answer)
+    with pytest.raises(HTTPException if status == 422 else ConflictError) as refused:
+        _send(console, ({"type": "io_timeout", "at_s": 0.0},))
+    if status == 422:
+        assert refused.value.status_code == 422
+        assert refused.value.detail == [{"loc": ["faults"], "msg": needle,
+                                         "type": "value_error"}]
+    else:
+        assert needle in str(refused.value)
+    # answered: the faults as the control process lists them
+    console.control = AnsweringControl(console, lambda c: Reply(
+        "SimFaults", c.request_id, {"t_s": 1.5, "faults": []}))
+    assert _send(console, clear=True) == {"t_s": 1.5, "faults": []}
+
+
+def test_a_body_that_is_not_json_is_refused(client):
+    r = client.post("/api/sim/faults", content="x", headers={"content-type": "text/plain"})
+    assert r.status_code == 415
+    r = client.post("/api/sim/faults", content='{"faults": [{"type": "io_timeout", '
+                    '"at_s": NaN}]}', headers={"content-type": "application/json"})
+    assert refusal(r)[0] == ["faults", 0, "at_s"]
+    r = client.post("/api/sim/faults", content='{"faults": [], "faults": []}',
+                    headers={"content-type": "application/json"})
+    assert "duplicate key" in refusal(r)[1]
+
+
+def test_the_document_declares_the_routes(client):
+    paths = client.get("/openapi.json").json()["paths"]
+    ops = paths["/api/sim/faults"]
+    assert set(ops) == {"get", "post", "delete"}
+    assert all(op["tags"] == ["simulation"] for op in ops.values())
+    post_op = ops["post"]
+    assert post_op["requestBody"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/SimFaultsIn"}
+    assert {"200", "409", "413", "415", "422"} <= set(post_op["responses"])
+    assert "run time on the simulated rig's clock" in post_op["description"]
+    assert "already past begins at once" in post_op["description"]
+    assert "409" in ops["get"]["responses"] and "409" in ops["delete"]["responses"]
+
+
+def test_a_console_on_a_bridge_refuses_with_409(tmp_path):
+    plant = PlantProcess("--seed", "7")
+    try:
+        app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None),
+                         "realtime", io=plant.url)
+        with TestClient(app) as c:
+            for r in (c.post("/api/sim/faults", json={"faults": [
+                          {"type": "io_timeout", "at_s": 0}]}),
+                      c.get("/api/sim/faults"), c.delete("/api/sim/faults")):
+                assert r.status_code == 409, r.text
+                assert "rig I/O is a bridge" in r.json()["detail"]
+            # still strict first: a bad body is the caller's to fix, wherever it goes
+            assert c.post("/api/sim/faults", json={"faults": []}).status_code == 422
+            assert not c.get("/api/estop").json()["latched"]
+    finally:
+        plant.stop()
