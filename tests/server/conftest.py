@@ -1,12 +1,18 @@
-"""Fixtures of the server's tests: a migrated store, and the console app in fast pace."""
+"""Fixtures of the server's tests: a migrated store, the console app in fast pace, and a
+control loop stepped by the test."""
 
 from __future__ import annotations
+
+import os
+from multiprocessing import Pipe
 
 import pytest
 from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
 from server.api.app import create_app
+from server.control.loop import ControlLoop
+from server.control.ring import SampleRing
 from server.storage import Store
 
 
@@ -17,6 +23,22 @@ def store(tmp_path):
     s.upgrade()
     yield s
     s.close()
+
+
+@pytest.fixture
+def loop():
+    """A control loop (no process of its own, fast pace, the reference rig) that the test
+    steps (`_period`) and commands (`_handle`); its messages are collected in `sent`."""
+    cmd_r, cmd_w = Pipe(duplex=False)
+    msg_r, msg_w = Pipe(duplex=False)
+    with SampleRing() as ring:
+        control = ControlLoop(ring.name, {}, "fast", 0, cmd_r, msg_w, os.getpid())
+        control.sent = []
+        control._send = control.sent.append
+        yield control
+        control.ring.close()
+    for conn in (cmd_r, cmd_w, msg_r, msg_w):
+        conn.close()
 
 
 @pytest.fixture

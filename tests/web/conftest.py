@@ -62,3 +62,12 @@ def page(browser, request):
         pg.screenshot(path=str(SCREENSHOTS / f"{request.node.name}.png"), full_page=False)
     finally:
         context.close()
+
+
+@pytest.fixture
+def no_page_errors(page):
+    """A script error on the page fails the test (it would otherwise only be logged)."""
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    yield
+    assert not errors, errors

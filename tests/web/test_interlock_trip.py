@@ -12,6 +12,8 @@ from playwright.sync_api import expect
 
 from tests.web.test_dashboard import SCREENSHOTS, open_dashboard, wait_run
 
+pytestmark = pytest.mark.usefixtures("no_page_errors")  # a script error fails
+
 TIMEOUT_MS = 60_000
 SPIN = {"name": "spin", "steps": [{"type": "touchdown", "force_n": 150},
                                   {"type": "disk_speed", "rpm": 100, "duration_s": 600}]}
@@ -127,12 +129,3 @@ def test_the_rig_forms_faults_are_shown_and_kept(page, live_server):
 def _no_faults_left(live_server):
     yield
     live_server.api("DELETE", "/api/sim/faults")
-
-
-@pytest.fixture(autouse=True)
-def _no_page_errors(page):
-    """A script error fails the test (it would otherwise only be logged)."""
-    errors: list[str] = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    yield
-    assert not errors, errors

@@ -11,6 +11,8 @@ from playwright.sync_api import expect
 
 from tests.web.test_dashboard import open_dashboard, wait_run
 
+pytestmark = pytest.mark.usefixtures("no_page_errors")  # a script error fails
+
 RIG_CHANGE_MS = 60_000  # a PUT is answered once the control process runs the new rig
 LONG = {"name": "long-hold", "steps": [{"type": "hold", "duration_s": 600}]}
 
@@ -128,12 +130,3 @@ def test_apply_is_refused_during_a_run_then_a_truth_applied_and_defaults_restore
     assert not any(f["differs_from_default"]
                    for f in live_server.api("GET", "/api/rig/fields").json())
     assert page.locator("#rig-params .differs").count() == 0
-
-
-@pytest.fixture(autouse=True)
-def _no_page_errors(page):
-    """A script error in the form fails the test (it would otherwise only be logged)."""
-    errors: list[str] = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    yield
-    assert not errors, errors

@@ -11,14 +11,8 @@ from pathlib import Path
 import pytest
 
 from server.cli import EXIT_FAILED, main
+from tests.controller.test_interlocks import FAULT_AT_S, PERIOD_S, RECIPE
 from tests.server.bridge.conftest import PlantProcess
-
-FAULT_AT_S = 1.5
-PERIOD_S = 0.002
-RECIPE = {"name": "interlocks", "steps": [
-    {"type": "touchdown", "force_n": 200.0},
-    {"type": "disk_speed", "rpm": 300.0, "duration_s": 3.0},
-    {"type": "lift_off"}]}
 
 
 @pytest.mark.parametrize("fault,interlock,within_periods", [

@@ -3,9 +3,6 @@ thread answers at once): what a latch reset and a refused rig change do to the l
 
 from __future__ import annotations
 
-import os
-from multiprocessing import Pipe
-
 import pytest
 
 from controller.engine import Engine
@@ -13,27 +10,11 @@ from controller.model import RigModel
 from controller.recipe import load_rig
 from server.bridge import BridgeError, UdpRigIO
 from server.control.commands import ResetLatch
-from server.control.loop import EMERGENCY_STOP, ControlLoop
+from server.control.loop import EMERGENCY_STOP
 from server.control.messages import RefusalCause, Refused, Reply
-from server.control.ring import SampleRing
 
 LONG_TIMEOUT_S = 10.0  # the thread answers at once: a reply is never waited for this long
 DISK_TORQUE_NM = 0.3  # above the disk's Coulomb friction (0.1 N m): it spins up
-
-
-@pytest.fixture
-def loop():
-    """A control loop (no process of its own) whose messages the test collects."""
-    cmd_r, cmd_w = Pipe(duplex=False)
-    msg_r, msg_w = Pipe(duplex=False)
-    with SampleRing() as ring:
-        control = ControlLoop(ring.name, {}, "fast", 0, cmd_r, msg_w, os.getpid())
-        control.sent = []
-        control._send = control.sent.append
-        yield control
-        control.ring.close()
-    for conn in (cmd_r, cmd_w, msg_r, msg_w):
-        conn.close()
 
 
 def _spin_the_disk(io: UdpRigIO, periods: int = 300) -> None:

@@ -5,35 +5,16 @@ test, its messages collected."""
 
 from __future__ import annotations
 
-import os
-from multiprocessing import Pipe
-
 import pytest
 
 from controller.lifecycle import EngineState, RunStatus
 from server.control.commands import ResetLatch, SimFaults, StartRun
-from server.control.loop import ControlLoop
 from server.control.messages import RefusalCause, Refused, Reply, RunEnded, RunEvent
-from server.control.ring import SampleRing
 
 RECIPE = {"name": "press", "steps": [
     {"type": "touchdown", "force_n": 200.0},
     {"type": "disk_speed", "rpm": 100.0, "duration_s": 2.0}]}
 MAX_PERIODS = 20_000
-
-
-@pytest.fixture
-def loop():
-    cmd_r, cmd_w = Pipe(duplex=False)
-    msg_r, msg_w = Pipe(duplex=False)
-    with SampleRing() as ring:
-        control = ControlLoop(ring.name, {}, "fast", 0, cmd_r, msg_w, os.getpid())
-        control.sent = []
-        control._send = control.sent.append
-        yield control
-        control.ring.close()
-    for conn in (cmd_r, cmd_w, msg_r, msg_w):
-        conn.close()
 
 
 def _until(loop, predicate) -> None:
