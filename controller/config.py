@@ -204,9 +204,10 @@ class InterlockConfig(StrictModel):
         125.0, ge=100, le=200, description="vertical motor overspeed trip, % of its rated "
         "speed (chosen: as the disk's)")
     travel_min_mm: float = Field(
-        -30.0, ge=-1000, le=0, description="soft limit of the carrier's travel away from the "
+        -30.0, ge=-1000, le=-1, description="soft limit of the carrier's travel away from the "
         "disk, from its start position, mm (positive towards the disk; chosen: room for a "
-        "vertical drive identification's 20 mm)")
+        "vertical drive identification's 20 mm; at least 1 mm: the safe stop lifts back to "
+        "the start position and may overshoot it a little)")
     travel_max_mm: float = Field(
         75.0, ge=0.05, le=1000, description="soft limit of the carrier's travel towards the "
         "disk, from its start position, mm (chosen: the largest start gap accepted, 50 mm, "
@@ -225,13 +226,17 @@ class InterlockConfig(StrictModel):
         0.2, ge=0.01, le=60, description="in force control, the normal force below the "
         "contact threshold for longer than this trips, s (chosen: a revolution at 300 rpm)")
     encoder_frozen_periods: int = Field(
-        10, ge=1, le=10000, description="an encoder holding its count for this many periods "
+        5, ge=1, le=10000, description="an encoder holding its count for this many periods "
         "while its drive is torqued (vertical) or while the disk's other encoder counts "
-        "(disk) has frozen (chosen: 20 ms; a count that holds at once from a speed its drive "
-        "cannot brake in a period trips at once)")
+        "(disk) has frozen (chosen: 10 ms, short, for a speed loop that sees no motion drives "
+        "its axis blind; under half its peak torque a vertical motor moves within a period; "
+        "a count that holds at once from a speed its drive cannot brake in a period trips "
+        "at once)")
     encoder_frozen_torque_pct: float = Field(
-        50.0, ge=1, le=100, description="'torqued': the vertical torque command at least this "
-        "% of the peak torque (chosen: above what holding the full load takes, 25 %)")
+        25.0, ge=1, le=100, description="'torqued': the vertical torque command beyond what "
+        "the axis's Coulomb friction and the normal force's load on the spindle hold by at "
+        "least this % of the peak torque (chosen: a net torque that moves the reference "
+        "vertical motor by 1500 counts in a period)")
     encoder_frozen_force_pct: float = Field(
         10.0, ge=1, le=100, description="the vertical encoder holding its count while the "
         "normal force rises by more than this % of the load cell's normal range has "
@@ -297,7 +302,8 @@ class RigConfig(StrictModel):
     def _unintegrable(self) -> tuple[tuple[str, str], str] | None:
         """The first of the simulation's own conditions the rig breaks: a viscous friction
         the explicit sub-step integrates stably (b h / J below 1), start and lift heights
-        above the surface's highest point, a soft travel limit beyond it."""
+        above the surface's highest point, a soft travel limit beyond it, a load cell whose
+        noise the frozen-cell interlock needs."""
         v, d = self.vertical, self.disk
         sub_step_s = self.sampling.period_s / self.sampling.integration_substeps
         for section, part, step_s in (("vertical", v, sub_step_s),
@@ -315,6 +321,13 @@ class RigConfig(StrictModel):
                 return ("vertical", field), (
                     f"{height:g} mm does not clear the disk surface, whose highest point is "
                     f"{peak:.4g} mm above its mean (disk.profile_um): it must be more")
+        lc, lim = self.load_cell, self.interlocks
+        if lc.noise_n == 0.0 and lim.load_cell_frozen_periods > 0:
+            return ("load_cell", "noise_n"), (
+                "a noise-free load cell reads the same value every period, which the "
+                "load_cell_frozen interlock takes for a stuck cell: give noise_n more than 0 "
+                "(any real amplifier's reading flickers) or set "
+                "interlocks.load_cell_frozen_periods to 0")
         reach = v.initial_gap_mm + peak
         if self.interlocks.travel_max_mm <= reach:
             return ("interlocks", "travel_max_mm"), (

@@ -25,7 +25,15 @@ from dataclasses import dataclass, field
 from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskProfile
-from controller.interlocks import DISK, VERTICAL, Monitor, Trip, rig_io_trip
+from controller.interlocks import (
+    DISK,
+    LOAD_CELL,
+    VERTICAL,
+    VERTICAL_ENCODER,
+    Monitor,
+    Trip,
+    rig_io_trip,
+)
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import Recipe
@@ -133,6 +141,7 @@ class Engine:
     def _set_offsets(self, normal_n: float, tangential_n: float) -> None:
         """A tare step measured the load cell's zero: removed from the next reading on."""
         self._offsets = (normal_n, tangential_n)
+        self.monitor.set_offsets(normal_n, tangential_n)
 
     def start(self, recipe: Recipe) -> None:
         """Begin a run. The recipe was validated against this rig before it got here."""
@@ -157,6 +166,7 @@ class Engine:
         self.monitor = Monitor(self.rig, recipe.controller.contact_threshold_n,
                                recipe.max_normal_force_n)
         self.monitor.watch(self.vertical, self.disk, self.ctx)
+        self.monitor.set_offsets(*self._offsets)
         self.state = EngineState.RUNNING
         self._index = -1
         self._emit("run_started", f"run '{recipe.name}' started")
@@ -199,6 +209,9 @@ class Engine:
         faults = self.io.faults()
         if faults:  # the readings may be stale: nothing can be said of the rig
             return "the rig I/O reports: " + "; ".join(faults)
+        if LOAD_CELL in self.untrusted and not self._steps[-1].lifted_by_position:
+            return ("the load cell failed and the specimen was not lifted by the carrier's "
+                    "position: it may still be pressed (check it, and the load cell, by hand)")
         m = self.meas
         # both disk encoders must read it stopped: one of them may be the one that failed
         rpm = max(abs(m.disk_speed_rad_s), abs(m.disk_motor_speed_rad_s / self.rig.disk.belt_ratio)
@@ -239,15 +252,21 @@ class Engine:
     def _fail(self, reason: str) -> None:
         if self.state is EngineState.RUNNING:
             self.abort(reason, status=RunStatus.FAILED)
-        else:  # the safe stop itself failed: hold everything still and give up
+        else:  # the safe stop itself failed: both drives off (what did not finish cannot be
+            # trusted to), and give up; a trip's reason stays the run's
             self.records[-1].error = reason
             self.status = RunStatus.FAILED
-            self.reason = reason
+            self.reason = reason if self.reason is None else f"{self.reason}; then {reason}"
             self.vertical.set_speed_mode(0.0)
             self.disk.set_speed_ref(0.0)
+            self.io.disable()
+            self._vertical_off = self._disk_off = True
             self._finish_run()
 
     def _finish_run(self) -> None:
+        if VERTICAL_ENCODER in self.untrusted and not self._vertical_off:  # lifted by force
+            self.io.disable(vertical=True, disk=self._disk_off)
+            self._vertical_off = True
         if self.status is None:
             self.status = RunStatus.COMPLETED
         self.state = EngineState.IDLE
@@ -284,19 +303,23 @@ class Engine:
         """An interlock tripped: the run fails into a safe stop that does without what the
         trip leaves untrusted; a trip that adds nothing untrusted to an earlier one (its
         condition lasting) changes nothing."""
-        new = trip.untrusted - self.untrusted
-        if self.trip is not None and not new:
-            return
+        self.monitor.taken.add((trip.name, trip.untrusted))
+        self._emit("interlock", trip.reason, **trip.as_dict())
+        if self.trip is not None and not trip.untrusted - self.untrusted:
+            return  # recorded; the safe stop already does without what it names
         self.untrusted |= trip.untrusted
         if self.trip is None:
             self.trip = trip
-        self._emit("interlock", trip.reason, **trip.as_dict())
-        vertical_off, disk_off = VERTICAL in self.untrusted, DISK in self.untrusted
+        untrusted = self.untrusted
+        safe_stop = self._steps[-1]
+        safe_stop.distrust(untrusted)
+        # a vertical encoder alone: the safe stop lifts by the load cell, then it goes off
+        vertical_off = VERTICAL in untrusted or (
+            {VERTICAL_ENCODER, LOAD_CELL} <= untrusted and not safe_stop.by_force)
+        disk_off = DISK in untrusted
         if (vertical_off and not self._vertical_off) or (disk_off and not self._disk_off):
             self.io.disable(vertical=vertical_off, disk=disk_off)
             self._vertical_off, self._disk_off = vertical_off, disk_off
-        safe_stop = self._steps[-1]
-        safe_stop.distrust(self.untrusted)
         if self.state is _RUNNING:
             self.abort(trip.reason, status=RunStatus.FAILED)
         elif self.status is not RunStatus.FAILED:  # it tripped in the safe stop
@@ -305,6 +328,9 @@ class Engine:
                            else f"{trip.reason} (while stopping after: {self.reason})")
             self.records[-1].error = trip.reason
             self._emit("run_failed", self.reason)
+        else:  # in the safe stop of a run already failed: the trip joins the reason
+            self.reason = f"{self.reason}; then {trip.reason}"
+            self.records[-1].error = trip.reason
 
     # --- the period ---------------------------------------------------------------------
     def step(self) -> tuple:

@@ -16,6 +16,7 @@ precomputed limits while nothing is wrong (`benchmarks/bench_interlocks.py`).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -30,12 +31,12 @@ if TYPE_CHECKING:  # the steps import this module
 
 LOAD_CELL = "load_cell"
 VERTICAL = "vertical"
+VERTICAL_ENCODER = "vertical_encoder"
 DISK = "disk"
-"""What a trip can leave untrusted: the load cell, the vertical axis (its encoder or its
-drive: its drive is switched off), the disk axis (likewise)."""
-
-MAX_OFFSET_N = 100.0
-"""The largest zero offset a load-cell channel may have (`LoadCellParameters`' range)."""
+"""What a trip can leave untrusted: the load cell; the vertical axis (its drive: switched
+off); the vertical encoder alone (the safe stop lifts by the load cell under a torque
+command, then switches the drive off; with the load cell untrusted too, off at once); the
+disk axis (its encoders or its drive: switched off)."""
 
 MIN_COUNTS = 20
 """A jump or a hold is judged on at least this many encoder counts in a period (chosen)."""
@@ -52,7 +53,8 @@ class Interlock:
     name: str
     title: str
     reading: str | None
-    """The trace column whose value the limit judges (None: no single column)."""
+    """The trace column whose value the limit judges, in the limit's unit (None: no single
+    column does: a count of periods, a time, a band about a reference)."""
     unit: str
     detection: str
     """How soon it trips once the condition is there (periods or the condition's time)."""
@@ -66,7 +68,7 @@ INTERLOCKS: tuple[Interlock, ...] = (
               "1 period", "lift by the carrier position (not by the force), stop the disk",
               "check the load cell and its amplifier before the reset; the reset needs the "
               "cell to read under the contact threshold", (LOAD_CELL,)),
-    Interlock("load_cell_frozen", "load cell stuck or dropped out", "normal_force_n",
+    Interlock("load_cell_frozen", "load cell stuck or dropped out", None,
               "periods", "interlocks.load_cell_frozen_periods",
               "lift by the carrier position (not by the force), stop the disk",
               "check the load cell's cable and amplifier: its reading stopped changing",
@@ -98,15 +100,15 @@ INTERLOCKS: tuple[Interlock, ...] = (
     Interlock("carrier_travel", "carrier travel", "carrier_position_mm", "mm", "1 period",
               "lift the specimen (back inside the limits), stop the disk",
               "check the specimen's length and the soft travel limits of the rig"),
-    Interlock("disk_following_error", "disk speed following error", "disk_speed_rpm", "rpm",
+    Interlock("disk_following_error", "disk speed following error", None, "rpm",
               "interlocks.following_error_s", "switch off the disk drive, lift the specimen",
               "look for a jam of the disk or a failing disk drive", (DISK,)),
     Interlock("vertical_following_error", "vertical speed following error",
-              "vertical_speed_rpm", "rpm", "interlocks.following_error_s",
+              None, "rpm", "interlocks.following_error_s",
               "switch off the vertical drive, stop the disk",
               "look for a lost vertical drive torque (coupling, power stage) or a blocked "
               "spindle", (VERTICAL,)),
-    Interlock("contact_lost", "contact lost in force control", "normal_force_n", "s",
+    Interlock("contact_lost", "contact lost in force control", None, "s",
               "interlocks.contact_lost_s", "lift the specimen, stop the disk",
               "inspect the specimen: it may have broken or worn through"),
     Interlock("rig_io", "rig I/O fault", None, "", "1 period",
@@ -190,30 +192,40 @@ class Monitor:
         self.period_s = period
 
         sat_n, sat_t = self.saturation_n
-        self._torqued_nm = v.peak_torque_nm * lim.encoder_frozen_torque_pct / 100.0
+        # 'torqued': a command beyond what the axis's friction (the model's) and the normal
+        # force's load on the spindle hold, by a share of the peak torque: it must move
+        self._torqued_nm = (v.coulomb_torque_nm
+                            + v.peak_torque_nm * lim.encoder_frozen_torque_pct / 100.0)
+        self._per_spindle = 1.0 / i_v
         self.frozen_force_n = lc.normal_range_n * lim.encoder_frozen_force_pct / 100.0
-        # the common period's limits in one tuple: one load, one unpack (`check`); the disk's
-        # jump and overspeed tightened by what its two encoders may disagree, so that they
-        # cover the disk motor's too
-        self._jv = self.jump_rad_s[0]
+        # the common period's limits in one tuple: one load, one unpack (`check`)
         agree = self.agree_rad_s
-        # a raw reading this far from zero keeps the corrected force within its limit and
-        # the cell short of saturation, whatever zero offset a tare removes
-        self._fast = (min(sat_n, self.normal_limit_n - MAX_OFFSET_N),
-                      min(sat_t, self.tangential_limit_n - MAX_OFFSET_N),
-                      min(self.jump_rad_s[2], self.jump_rad_s[1] / d.belt_ratio) - 2 * agree,
-                      *self.frozen_from_rad_s, 1.0 / self.belt, agree, *self.travel_rad,
-                      # a speed within these bands of its reference (never beyond the
-                      # motor's rating: the recipe's and the loops' limits) is under its
-                      # overspeed limit: the bands, narrowed where needed, check both
+        self._fast = (math.nan, math.nan, *self.jump_rad_s, *self.frozen_from_rad_s,
+                      1.0 / self.belt, agree, *self.travel_rad,
+                      # a speed within these bands of a reference within the motor's rating
+                      # (the recipe's and the loops' limits) is under its overspeed limit:
+                      # the bands, narrowed where needed, check both (the disk's two
+                      # encoders within `agree` of each other)
                       min(self.disk_band_rad_s, self.disk_overspeed_rad_s - agree
-                          - max_disk_rad_s),
+                          - max_disk_rad_s), max_disk_rad_s,
                       min(self.vertical_band_rad_s, self.vertical_overspeed_rad_s
                           - v.rated_speed_rpm * RPM_TO_RAD_S),
-                      contact_threshold_n, self._jv, self._torqued_nm, self.frozen_force_n)
+                      contact_threshold_n, self._torqued_nm, self.frozen_force_n,
+                      self._per_spindle)
+        self.set_offsets(0.0, 0.0)
         self.pressing = False  # the step presses in force control, its touchdown over
+        self.taken: set[tuple[str, frozenset[str]]] = set()
+        """The trips the engine acted on (name, untrusted): not reported again."""
         self.vertical_torque_nm = 0.0  # the command that led to these readings (the engine's)
         self.reset()
+
+    def set_offsets(self, normal_n: float, tangential_n: float) -> None:
+        """The load cell's zero offsets the engine removes: a raw reading within the bounds
+        derived here keeps the corrected force within its limit and the cell short of its
+        saturation (`check`'s common period)."""
+        sat_n, sat_t = self.saturation_n
+        self._fast = (min(sat_n, self.normal_limit_n - abs(normal_n)),
+                      min(sat_t, self.tangential_limit_n - abs(tangential_n)), *self._fast[2:])
 
     def reset(self) -> None:
         """Forget the history (a new run)."""
@@ -269,30 +281,33 @@ class Monitor:
         if wv:  # the vertical encoder counts: the force it moved at
             moving_n = fn
         self._last = (raw_normal_n, raw_tangential_n, wv, wd, moving_n, wm)
-        (cell_n, cell_t, jd, fv, fm, fd, per_belt, agree, low, high, band_d, band_v, threshold,
-         jv, torqued, frozen_n) = self._fast
+        (cell_n, cell_t, jv, jm, jd, fv, fm, fd, per_belt, agree, low, high, band_d, max_d,
+         band_v, threshold, torqued, frozen_n, per_iv) = self._fast
+        w_disk = wm * per_belt
+        ref_d = self._disk.filtered_ref_rad_s
         # a speed of exactly 0 (a count that held) must come from one the drive could brake
-        # (the vertical's, without a torque or a rising force that would have moved it);
-        # the disk motor's jump and overspeed follow from the disk's while the two agree
+        # (the vertical's, without a torque or a rising force that would have moved it)
         if (not self._counting and raw_normal_n != ln and raw_tangential_n != lt
                 and abs(raw_normal_n) < cell_n and abs(raw_tangential_n) < cell_t
                 and abs(wv - pv) <= jv
-                and (wv or (abs(pv) <= fv and abs(self.vertical_torque_nm) < torqued
+                and (wv or (abs(pv) <= fv
+                            and abs(self.vertical_torque_nm) < torqued + abs(fn) * per_iv
                             and fn - moving_n <= frozen_n))
-                and abs(wd - pd) <= jd and (wd or abs(pd) <= fd)
-                and (wm or abs(pm) <= fm)
-                and abs(wm * per_belt - wd) <= agree
-                and low <= m.vertical_angle_rad <= high
-                and abs(self._disk.filtered_ref_rad_s - wd) <= band_d
+                and abs(wm - pm) <= jm and abs(wd - pd) <= jd
+                and (wm or abs(pm) <= fm) and (wd or abs(pd) <= fd)
+                and abs(w_disk - wd) <= agree and low <= m.vertical_angle_rad <= high
+                and abs(ref_d - w_disk) <= band_d and abs(ref_d) <= max_d
                 and abs(self._vertical.applied_speed_ref_rad_s - wv) <= band_v
                 and (fn >= threshold or not self._ctx.in_contact)):
             return None
         vertical, disk = self._vertical, self._disk
-        trip = self._check(
+        trips = list(self._check(
             m, raw_normal_n, raw_tangential_n,
             vertical.applied_speed_ref_rad_s if vertical.mode == "speed" else math.nan,
             vertical.mode == "force" and self.pressing, self._ctx.in_contact,
-            disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last)
+            disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last))
+        # the first not yet taken: a trip whose condition lasts must not hide the next one
+        trip = next((t for t in trips if (t.name, t.untrusted) not in self.taken), None)
         self._counting = bool(self._same[0] or self._same[1] or self._frozen[0] or self._frozen[1]
                               or self._frozen[2] or self._disk_late or self._vertical_late
                               or self._lost)
@@ -300,45 +315,46 @@ class Monitor:
 
     def _check(self, m: Measurement, raw_normal_n: float, raw_tangential_n: float,
                vertical_ref_rad_s: float, force_mode: bool, in_contact: bool,
-               disk_ref_rad_s: float, last: tuple[float, ...]) -> Trip | None:
-        """Every interlock in turn; the counters kept (`last`: the previous period's)."""
+               disk_ref_rad_s: float, last: tuple[float, ...]) -> Iterator[Trip]:
+        """Every interlock in turn, each that trips in order; the counters kept (`last`:
+        the previous period's). Run to its end, so that every counter counts."""
         # --- the load cell: saturated, frozen, over its limits
         sat_n, sat_t = self.saturation_n
         if not (abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t):
-            return self._saturated(raw_normal_n, raw_tangential_n)
+            yield self._saturated(raw_normal_n, raw_tangential_n)
         last_n, last_t, pv, pd, moving_n, pm = last
         same = self._same
         if raw_normal_n == last_n:
             same[0] += 1
             if same[0] >= self.frozen_load_cell_periods:
-                return self._frozen_cell("normal", raw_normal_n, same[0])
+                yield self._frozen_cell("normal", raw_normal_n, same[0])
         else:
             same[0] = 0
         if raw_tangential_n == last_t:
             same[1] += 1
             if same[1] >= self.frozen_load_cell_periods:
-                return self._frozen_cell("tangential", raw_tangential_n, same[1])
+                yield self._frozen_cell("tangential", raw_tangential_n, same[1])
         else:
             same[1] = 0
         fn = m.normal_force_n
         if not abs(fn) <= self.normal_limit_n:
-            return _trip("normal_force", f"the normal force read {fn:.1f} N, beyond the limit "
+            yield _trip("normal_force", f"the normal force read {fn:.1f} N, beyond the limit "
                          f"{self.normal_limit_n:.1f} N", normal_force_n=fn,
                          limit_n=self.normal_limit_n)
         ft = m.tangential_force_n
         if not abs(ft) <= self.tangential_limit_n:
-            return _trip("tangential_force", f"the tangential force read {ft:.1f} N, beyond "
+            yield _trip("tangential_force", f"the tangential force read {ft:.1f} N, beyond "
                          f"the limit {self.tangential_limit_n:.1f} N", tangential_force_n=ft,
                          limit_n=self.tangential_limit_n)
         # --- the encoders: frozen counts, jumps, overspeed
         wv, wm, wd = m.vertical_speed_rad_s, m.disk_motor_speed_rad_s, m.disk_speed_rad_s
         if wv == 0.0 or wm == 0.0 or wd == 0.0:  # a count held: from a speed it can't be?
             fv, fm, fd = self.frozen_from_rad_s
-            for w, p, f, axis, what in ((wv, pv, fv, VERTICAL, "the vertical motor's"),
+            for w, p, f, axis, what in ((wv, pv, fv, VERTICAL_ENCODER, "the vertical motor's"),
                                         (wm, pm, fm, DISK, "the disk motor's"),
                                         (wd, pd, fd, DISK, "the disk's")):
                 if w == 0.0 and abs(p) > f:
-                    return _trip("encoder_frozen", f"{what} encoder stopped counting at once "
+                    yield _trip("encoder_frozen", f"{what} encoder stopped counting at once "
                                  f"from {p * RAD_S_TO_RPM:.0f} rpm, faster than its drive can "
                                  f"brake (from {f * RAD_S_TO_RPM:.0f} rpm at most)", (axis,),
                                  encoder=what, speed_before_rpm=p * RAD_S_TO_RPM,
@@ -352,46 +368,48 @@ class Monitor:
                 self._last = (*self._last[:4], fn, wm)
             change = fn - moving_n
             if not change <= self.frozen_force_n:
-                return _trip("encoder_frozen", f"the normal force rose by {change:.0f} N "
+                yield _trip("encoder_frozen", f"the normal force rose by {change:.0f} N "
                              "while the vertical motor's encoder did not count: a frozen "
-                             "encoder, a lost motor torque or a blocked axis", (VERTICAL,),
+                             "encoder, a lost motor torque or a blocked axis", (VERTICAL_ENCODER,),
                              force_change_n=change, limit_n=self.frozen_force_n)
         frozen = self._frozen
-        if wv == 0.0 and abs(self.vertical_torque_nm) >= self._torqued_nm:
+        if wv == 0.0 and not (abs(self.vertical_torque_nm)
+                              < self._torqued_nm + abs(fn) * self._per_spindle):
             frozen[0] += 1
             if frozen[0] >= self.frozen_encoder_periods:
-                return _trip("encoder_frozen", f"the vertical motor's encoder did not count for "
+                yield _trip("encoder_frozen", f"the vertical motor's encoder did not count for "
                              f"{frozen[0]} periods under a torque command of "
                              f"{self.vertical_torque_nm:.2f} N m: a frozen encoder, a lost "
-                             "motor torque or a blocked axis", (VERTICAL,), periods=frozen[0],
+                             "motor torque or a blocked axis", (VERTICAL_ENCODER,),
+                             periods=frozen[0],
                              torque_nm=self.vertical_torque_nm)
         else:
             frozen[0] = 0
         jv, jm, jd = self.jump_rad_s
         if not (abs(wv - pv) <= jv and abs(wm - pm) <= jm and abs(wd - pd) <= jd):
             if not self._first:
-                return self._jump(wv - pv, wm - pm, wd - pd)
+                yield self._jump(wv - pv, wm - pm, wd - pd)
         self._first = False
         if not abs(wv) <= self.vertical_overspeed_rad_s:
-            return self._overspeed("vertical_overspeed", "vertical motor", wv,
+            yield self._overspeed("vertical_overspeed", "vertical motor", wv,
                                    self.vertical_overspeed_rad_s)
         w_disk = wm / self.belt
         if not (abs(wd) <= self.disk_overspeed_rad_s
                 and abs(w_disk) <= self.disk_overspeed_rad_s):
             w = wd if abs(wd) > abs(w_disk) else w_disk
-            return self._overspeed("disk_overspeed", "disk", w, self.disk_overspeed_rad_s)
+            yield self._overspeed("disk_overspeed", "disk", w, self.disk_overspeed_rad_s)
         # the disk's two encoders: one that holds its count while the other one moves
         # (slowly: faster, the hold is seen at once above)
         if abs(w_disk - wd) > self.agree_rad_s:
             if wm == 0.0:
                 frozen[1] += 1
                 if frozen[1] >= self.frozen_encoder_periods:
-                    return self._frozen_encoder("the disk motor's encoder", frozen[1],
+                    yield self._frozen_encoder("the disk motor's encoder", frozen[1],
                                                 disk_speed_rpm=wd * RAD_S_TO_RPM)
             elif wd == 0.0:
                 frozen[2] += 1
                 if frozen[2] >= self.frozen_encoder_periods:
-                    return self._frozen_encoder("the disk's encoder", frozen[2],
+                    yield self._frozen_encoder("the disk's encoder", frozen[2],
                                                 disk_motor_speed_rpm=wm * RAD_S_TO_RPM)
         else:
             frozen[1] = frozen[2] = 0
@@ -399,19 +417,19 @@ class Monitor:
         angle = m.vertical_angle_rad
         low, high = self.travel_rad
         if not low <= angle <= high:
-            return self._travel(angle)
+            yield self._travel(angle)
         # --- following errors (a NaN reference: torque mode, nothing to follow)
         if abs(disk_ref_rad_s - w_disk) > self.disk_band_rad_s:
             self._disk_late += 1
             if self._disk_late >= self.following_periods:
-                return self._following("disk_following_error", "disk", disk_ref_rad_s, w_disk,
+                yield self._following("disk_following_error", "disk", disk_ref_rad_s, w_disk,
                                        self.disk_band_rad_s, self._disk_late)
         else:
             self._disk_late = 0
         if abs(vertical_ref_rad_s - wv) > self.vertical_band_rad_s:
             self._vertical_late += 1
             if self._vertical_late >= self.following_periods:
-                return self._following("vertical_following_error", "vertical motor",
+                yield self._following("vertical_following_error", "vertical motor",
                                        vertical_ref_rad_s, wv, self.vertical_band_rad_s,
                                        self._vertical_late)
         else:
@@ -420,7 +438,7 @@ class Monitor:
         if force_mode and in_contact and fn < self.contact_threshold_n:
             self._lost += 1
             if self._lost >= self.contact_lost_periods:
-                return _trip("contact_lost", f"the normal force stayed under the contact "
+                yield _trip("contact_lost", f"the normal force stayed under the contact "
                              f"threshold {self.contact_threshold_n:g} N for "
                              f"{self._lost * self.period_s:.3f} s in force control (now "
                              f"{fn:.1f} N)", normal_force_n=fn,
@@ -428,7 +446,6 @@ class Monitor:
                              duration_s=self._lost * self.period_s)
         else:
             self._lost = 0
-        return None
 
     # --- the trips' messages (off the common path) --------------------------------------
     def _saturated(self, raw_n: float, raw_t: float) -> Trip:
@@ -448,8 +465,10 @@ class Monitor:
     def _jump(self, dv: float, dm: float, dd: float) -> Trip:
         jv, jm, jd = self.jump_rad_s
         name, change, limit, axis = max(
-            (("the vertical motor's", dv, jv, VERTICAL), ("the disk motor's", dm, jm, DISK),
-             ("the disk's", dd, jd, DISK)), key=lambda c: abs(c[1]) / c[2])
+            (("the vertical motor's", dv, jv, VERTICAL_ENCODER),
+             ("the disk motor's", dm, jm, DISK),
+             ("the disk's", dd, jd, DISK)),
+            key=lambda c: abs(c[1]) / c[2] if c[1] == c[1] else math.inf)  # NaN: the worst
         return _trip("encoder_jump", f"{name} encoder speed changed by "
                      f"{change * RAD_S_TO_RPM:.0f} rpm in one period, more than the drive can "
                      f"({limit * RAD_S_TO_RPM:.0f} rpm)", (axis,), encoder=name,

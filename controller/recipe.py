@@ -578,6 +578,11 @@ class IdentifyDriveStep(_StepModel):
         names = ("axis", "torque_nm", "speed_low_rad_s", "speed_high_rad_s", "repeats")
         if d.get("axis") != "vertical" or any(d.get(n) is None for n in names):
             return value
+        room_mm = -_rig(info).interlocks.travel_min_mm
+        if value > room_mm:
+            raise _rig_limit(f"{_fmt(value)} mm goes beyond the carrier's soft travel limit "
+                             f"{_fmt(room_mm)} mm above its start position "
+                             "(interlocks.travel_min_mm)", limit=room_mm)
         model = _model(info)
         _, travel_rad = _drive_plan(model, *(d[n] for n in names), 1.0)
         need_mm = travel_rad / model.vertical.spindle_ratio_rad_per_mm + TRAVEL_MARGIN_MM

@@ -16,12 +16,12 @@ from controller import recipe as r
 from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
 from controller.feedforward import DiskFeedforward, DiskProfile
-from controller.interlocks import DISK, LOAD_CELL, VERTICAL
+from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from controller.model import RigModel
 from controller.rig_io import Measurement
 from controller.stribeck import StribeckCurve, process_stribeck
 from controller.tuning import Tuning
-from controller.units import M_PER_MM, MM_PER_M, TWO_PI
+from controller.units import M_PER_MM, MM_PER_M, S_PER_MIN, TWO_PI
 from controller.units import RPM_TO_RAD_S as RPM
 from controller.vertical_control import VerticalController
 
@@ -457,6 +457,8 @@ class RecordProfile(Step):
         self._disk = array("d")
         self._vertical = array("d")
         self._turns_rad = spec.revolutions * TWO_PI
+        # half as long again as the revolutions take at the step's speed, and the spin-up
+        self._timeout_s = 1.5 * spec.revolutions * S_PER_MIN / spec.rpm + 2.0
         self.profile: DiskProfile | None = None
 
     def start(self, ctx: StepContext) -> None:
@@ -475,6 +477,10 @@ class RecordProfile(Step):
             return False
         self._disk.append(m.disk_angle_rad)
         self._vertical.append(m.vertical_angle_rad)
+        if self.elapsed_s > self._timeout_s:  # a disk that does not turn (a jam)
+            raise StepFailed(f"the disk did not turn {self.spec.revolutions:g} revolutions "
+                             f"within {self._timeout_s:.3g} s (1.5 times their time at "
+                             f"{self.spec.rpm:g} rpm, and 2 s)")
         return m.disk_angle_rad - self._start_angle >= self._turns_rad
 
     def finish(self, ctx: StepContext) -> None:
@@ -518,6 +524,17 @@ class Hold(TimedStep):
         self.figures = self._steady.as_dict()
 
 
+FORCE_LIFT_S = 1.0
+"""The longest pull of a lift by force: a motor that makes no torque cannot lift (chosen)."""
+FORCE_BRAKE_S = 0.03
+"""The shortest pull of a lift by force: the peak torque stops the reference rig's vertical
+motor from its rated speed in 0.08 s, from a run-away of 1500 rpm (a blind speed loop's
+50 ms) in 0.02 s (chosen)."""
+
+DISK_STILL_PERIODS = 25
+"""The safe stop counts the disk stopped after this many periods at rest (chosen: 50 ms)."""
+
+
 class Lift(Step):
     """Raise the specimen to lift_height_mm above where it touched (or back to the start)."""
 
@@ -529,8 +546,11 @@ class Lift(Step):
         super().__init__()
         self._target_rad = 0.0
         self._stopped_s: float | None = None
+        self._still_periods = 0
         self.lift = True  # False: the vertical axis is switched off, nothing to lift with
         self.by_position = False  # True: the load cell failed; lifted means at the target
+        self.by_force = False  # True: the vertical encoder failed; lift until the cell is free
+        self._pull_s = 0.0
 
     def start(self, ctx: StepContext) -> None:
         lift = ctx.rig.vertical.lift_height_mm * M_PER_MM * ctx.spindle_ratio_rad_per_m
@@ -539,6 +559,8 @@ class Lift(Step):
         ctx.force_ref_n = 0.0
         if self.stop_disk:
             ctx.set_disk_rpm(0.0)
+        if self.by_force:  # no encoder to go by: `_lift_by_force` from the first update
+            return
         if ctx.meas.vertical_angle_rad > self._target_rad:
             ctx.vertical.set_speed_mode(-self.lift_speed_rpm * RPM)
         else:
@@ -547,8 +569,10 @@ class Lift(Step):
 
     def update(self, ctx: StepContext) -> bool:
         m = ctx.meas
-        if self._stopped_s is None and (m.vertical_angle_rad <= self._target_rad
-                                        or not self.lift):
+        if self.by_force:
+            self._lift_by_force(ctx)
+        elif self._stopped_s is None and (m.vertical_angle_rad <= self._target_rad
+                                          or not self.lift):
             ctx.vertical.set_speed_mode(0.0)
             self._stopped_s = self.elapsed_s
         if ctx.in_contact and (m.normal_force_n < ctx.ctrl.contact_threshold_n
@@ -556,10 +580,31 @@ class Lift(Step):
             ctx.in_contact = False
         lifted = (self._stopped_s is not None and self.elapsed_s - self._stopped_s >= 0.05
                   and (not ctx.in_contact or not self.lift))
-        disk_still = not self.stop_disk or abs(m.disk_speed_rad_s) < 0.05 * RPM
+        # the disk still for a while: a braking that swings through zero is not at rest
+        if not self.stop_disk or abs(m.disk_speed_rad_s) < 0.05 * RPM:
+            self._still_periods += 1
+        else:
+            self._still_periods = 0
+        disk_still = self._still_periods >= DISK_STILL_PERIODS
         if self.elapsed_s > 60.0:
             raise StepFailed("lift did not complete within 60 s")
         return lifted and disk_still
+
+    def _lift_by_force(self, ctx: StepContext) -> None:
+        """Without the vertical encoder: pull up at the peak torque for FORCE_BRAKE_S (a
+        carrier running blind towards the disk is braked) and for as long as the load cell
+        reads contact, then no torque (the carrier coasts to rest on its friction); at most
+        FORCE_LIFT_S, in case the motor makes no torque."""
+        if self._stopped_s is not None:
+            return
+        if (ctx.meas.normal_force_n >= ctx.ctrl.contact_threshold_n
+                or self._pull_s < FORCE_BRAKE_S) and self._pull_s < FORCE_LIFT_S:
+            ctx.vertical.set_torque_mode(-ctx.rig.vertical.peak_torque_nm)
+            self._pull_s += ctx.period_s
+            return
+        ctx.vertical.set_torque_mode(0.0)
+        self._stopped_s = self.elapsed_s
+        self.lift = False  # done with the vertical axis: its drive goes off at the end
 
     def finish(self, ctx: StepContext) -> None:
         ctx.in_contact = False
@@ -574,11 +619,30 @@ class SafeStop(Lift):
     kind = "safe_stop"
     stop_disk = True
 
+    @property
+    def pulling(self) -> bool:
+        """A lift by force is under way."""
+        return self.by_force and self._pull_s > 0.0 and self._stopped_s is None
+
+    @property
+    def lifted_by_position(self) -> bool:
+        """The lift reached its target by the carrier's position (what says the specimen is
+        up when the load cell cannot)."""
+        return self.lift and self._stopped_s is not None
+
     def distrust(self, untrusted: frozenset[str]) -> None:
         """Do without what `untrusted` names (`controller.interlocks`): an axis switched
-        off is neither lifted nor waited for, a failed load cell is not asked whether the
-        specimen has lifted (the carrier's position says it)."""
-        self.lift = VERTICAL not in untrusted
+        off is neither lifted nor waited for; without the vertical encoder the specimen is
+        pulled up by a torque command until the load cell reads it free; a failed load cell
+        is not asked whether the specimen has lifted (the carrier's position says it)."""
+        self.lift = VERTICAL not in untrusted and VERTICAL_ENCODER not in untrusted
+        # a pull already under way goes on when the load cell fails (saturated by the
+        # force it is taking off, as a rule): switched off, nothing would brake the carrier
+        by_force = (VERTICAL_ENCODER in untrusted and VERTICAL not in untrusted
+                    and (LOAD_CELL not in untrusted or self.pulling))
+        if by_force and not self.by_force:  # where the encoder said it was is no longer so
+            self._stopped_s = None
+        self.by_force = by_force
         self.stop_disk = DISK not in untrusted
         self.by_position = LOAD_CELL in untrusted
 

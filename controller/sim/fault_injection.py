@@ -101,6 +101,8 @@ class FaultInjector:
     def add(self, fault: Fault, now: bool) -> None:
         """Schedule `fault`. `now`: at construction, where period k's readings are still to
         be faulted; otherwise an `at_s` already reached begins at the next period."""
+        # the ended ones go (a console that injects and clears for hours keeps no history)
+        self.records = [r for r in self.records if r.state != "ended"]
         start = periods_until(fault.at_s, self._period_s)
         start = max(start, self.k if now else self.k + 1)
         end = _NEVER if fault.duration_s is None else (

@@ -60,10 +60,11 @@ class SetRig:
 @dataclass(frozen=True)
 class SimFaults:
     """Simulation only: clear the simulated rig's faults if `clear`, then add `add` (fault
-    dicts, `controller.faults.Fault`; `at_s` is the run time of the rig's clock, a time
-    already past begins at once). Answered by `Reply` whose `data` is
-    `{"t_s": the rig's run time, "faults": [each fault with its "state"]}`, or `Refused`
-    (invalid: the rig I/O is not an in-process simulation, or a fault is refused)."""
+    dicts, `controller.faults.Fault`): the active run's rig's (`at_s` its run time, a time
+    already past begins at the next period), or with no run active the next run's (`at_s`
+    from its start). Answered by `Reply` whose `data` is `{"t_s": the run time (0 while
+    idle), "faults": [each fault with its "state"]}`, or `Refused` (invalid: the rig I/O is
+    not an in-process simulation, or a fault is refused; busy: more than MAX_FAULTS)."""
 
     request_id: int
     add: tuple[dict, ...] = ()

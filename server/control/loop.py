@@ -54,7 +54,7 @@ from pydantic import ValidationError
 from controller import stribeck
 from controller.config import RigConfig
 from controller.engine import Engine
-from controller.faults import MAX_FAULTS
+from controller.faults import MAX_FAULTS, Fault
 from controller.feedforward import DiskProfile
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import MeasuredParameters, RigModel
@@ -182,7 +182,8 @@ class ControlLoop:
         # periods): the loop hands them over and reads their results at the run's end
         self.analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="analysis")
         self.bridge = self._open_bridge(io, rig_config)
-        self.engine = self._engine(rig_config, seed_base, io=self.bridge)
+        self.engine = self._engine(rig_config, seed_base, io=self.bridge, faults=None)
+        self.next_faults: list[Fault] = []  # injected while idle: the next run's
         self.run_id: int | None = None
         self.latch = latch
         self._latched_trip: object | None = None  # the engine's trip the latch was set for
@@ -203,11 +204,16 @@ class ControlLoop:
 
     @staticmethod
     def _engine(rig: RigConfig, seed: int, profile: DiskProfile | None = None,
-                model: RigModel | None = None, io: RigIO | None = None) -> Engine:
-        """An engine on `io` (None: a simulated rig of `rig` of its own, seeded by `seed`),
-        tuned from `model` (None: the rig's nominal model)."""
-        return Engine(io or SimulatedRigIO(rig, seed), model or RigModel.build(rig),
-                      profile=profile)
+                model: RigModel | None = None, io: RigIO | None = None,
+                faults: tuple[Fault, ...] | None = ()) -> Engine:
+        """An engine on `io` (None: a simulated rig of `rig` of its own, seeded by `seed`,
+        with the rig's faults and `faults` added; None: no faults at all, the idle rig's:
+        a rig file's faults are a run's, timed from its start), tuned from `model` (None:
+        the rig's nominal model)."""
+        if io is None:
+            added = [] if faults is None else [*rig.faults, *faults]
+            io = SimulatedRigIO(rig.model_copy(update={"faults": added}), seed)
+        return Engine(io, model or RigModel.build(rig), profile=profile)
 
     @staticmethod
     def _open_bridge(io: str, rig: RigConfig) -> UdpRigIO | None:
@@ -397,9 +403,10 @@ class ControlLoop:
         self._send(Reply("ResetLatch", cmd.request_id))
 
     def _sim_faults(self, cmd: SimFaults) -> None:
-        """Simulation only: change the faults of the simulated rig the engine runs on."""
+        """Simulation only: change the faults of the simulated rig of the active run, or
+        (no run active) those the next run's rig starts with."""
         io = self.engine.io
-        if not isinstance(io, SimulatedRigIO):
+        if self.bridge is not None or not isinstance(io, SimulatedRigIO):
             self._refuse(cmd, RefusalCause.INVALID, "fault injection needs the in-process "
                          "simulated rig; this console's rig I/O is a bridge (give a bridge's "
                          "simulated rig its faults in its rig file)")
@@ -411,17 +418,27 @@ class ControlLoop:
             where = ".".join(str(p) for p in error["loc"])
             self._refuse(cmd, RefusalCause.INVALID, f"fault refused: {where}: {error['msg']}")
             return
-        live = 0 if cmd.clear else sum(f["state"] != "ended" for f in io.fault_states())
+        idle = self.run_id is None
+        if idle:
+            live = 0 if cmd.clear else len(self.next_faults)
+        else:
+            live = 0 if cmd.clear else sum(f["state"] != "ended" for f in io.fault_states())
         if live + len(faults) > MAX_FAULTS:
-            self._refuse(cmd, RefusalCause.INVALID, f"fault refused: the simulated rig has "
+            self._refuse(cmd, RefusalCause.BUSY, f"fault refused: the simulated rig has "
                          f"{live} faults pending or active, at most {MAX_FAULTS}")
             return
-        if cmd.clear:
+        if cmd.clear:  # the rig as it is (an idle one too: the last run's) and the next run's
             io.clear_faults()
-        for fault in faults:
-            io.inject(fault)
-        self._send(Reply("SimFaults", cmd.request_id,
-                         json_ready({"t_s": io.t_s, "faults": io.fault_states()})))
+            self.next_faults = []
+        if idle:  # the next run's, from its start
+            self.next_faults += faults
+            answer = {"t_s": 0.0, "faults": [f.model_dump(mode="json") | {"state": "pending"}
+                                             for f in self.next_faults]}
+        else:
+            for fault in faults:
+                io.inject(fault)
+            answer = {"t_s": io.t_s, "faults": io.fault_states()}
+        self._send(Reply("SimFaults", cmd.request_id, json_ready(answer)))
 
     def _set_rig(self, cmd: SetRig) -> None:
         if self.run_id is not None or self.engine.state is not EngineState.IDLE:
@@ -442,7 +459,7 @@ class ControlLoop:
             if error is not None:
                 self._refuse(cmd, RefusalCause.INVALID, f"rig refused: {error}")
                 return
-        self.engine = self._engine(rig, self.seed_base, io=self.bridge)
+        self.engine = self._engine(rig, self.seed_base, io=self.bridge, faults=None)
         self._events_sent = len(self.engine.events)
         self._send(Reply("SetRig", cmd.request_id))
 
@@ -483,7 +500,9 @@ class ControlLoop:
                 self._refuse(cmd, RefusalCause.INVALID, f"run {cmd.run_id} not started: "
                              f"{error}", run_id=cmd.run_id)
                 return
-        engine = self._engine(rig, cmd.seed, profile, model, io=self.bridge)
+        engine = self._engine(rig, cmd.seed, profile, model, io=self.bridge,
+                              faults=tuple(self.next_faults))
+        self.next_faults = []
         engine.analysis = self.analysis  # a step's end-of-step analysis: off the period
         engine.start(recipe)
         self.engine = engine

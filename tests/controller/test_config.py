@@ -14,7 +14,7 @@ import pytest
 
 from controller.config import RigConfig
 from controller.engine import Engine
-from controller.interlocks import VERTICAL
+from controller.interlocks import VERTICAL, VERTICAL_ENCODER
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
@@ -68,14 +68,17 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
         for _ in range(3000):
             row = engine.step()
             # every column but friction_coefficient (nan without load, on purpose)
-            assert all(math.isfinite(v) for i, v in enumerate(row) if i != 5), overrides
+            # (and the vertical speed reference, none while a lift by force pulls by torque)
+            assert all(math.isfinite(v) for i, v in enumerate(row)
+                       if i != 5 and not (i == 11 and VERTICAL_ENCODER in engine.untrusted)
+                       ), overrides
             if engine.state is EngineState.IDLE:
                 break
         if engine.state is EngineState.IDLE:
             trip = engine.trip
             if trip is not None:  # a rig too weak or too small for the recipe trips
                 tripped += 1
-                assert engine.status is RunStatus.FAILED and trip.reason == engine.reason
+                assert engine.status is RunStatus.FAILED and engine.reason.startswith(trip.reason)
             if VERTICAL not in engine.untrusted:  # else its drive is off, the specimen down
                 assert engine.unsafe_reason() is None, (overrides, engine.reason)
     print(f"{accepted} of 120 random rigs accepted and run, {tripped} of them tripped")

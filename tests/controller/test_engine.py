@@ -149,8 +149,9 @@ def test_load_cell_range_interlock_trips_the_run():
     # one period: the cell is saturated, and it is not used to lift
     assert engine.reason.startswith("interlock load_cell_saturated: the load cell's normal "
                                     "channel read 300.0 N raw")
-    assert [e.data["name"] for e in engine.events if e.kind == "interlock"] == [
-        "load_cell_saturated"]
+    # the first trip acted on; what else the impact tripped is recorded after it
+    assert [e.data["name"] for e in engine.events if e.kind == "interlock"][0] == (
+        "load_cell_saturated")
     _safe(engine, rows)
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from controller.engine import Engine
-from controller.interlocks import DISK, LOAD_CELL, VERTICAL
+from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import load_rig, validate_recipe
@@ -175,7 +175,7 @@ def test_a_vertical_encoder_frozen_while_lifting_trips_at_once_and_switches_the_
     at_s = lift.start_s + 0.05  # lifting at full speed
     out = run([{"type": "encoder_frozen", "encoder": "vertical", "at_s": at_s}], recipe)
     assert_failed_by(out, "encoder_frozen")
-    assert out.trip.untrusted == {VERTICAL}
+    assert out.trip.untrusted == {VERTICAL_ENCODER}
     assert out.trip_period() - fault_period(at_s) <= 1
     assert out.trip.values["speed_before_rpm"] == pytest.approx(-330.0, abs=5.0)
     assert not out.io.enabled and out.rows[-1][12] == 0.0  # vertical drive off, no torque
@@ -196,20 +196,20 @@ def test_a_disk_encoder_frozen_at_speed_trips_at_once(encoder):
     assert_data_kept(out)
 
 
-def test_a_disk_encoder_frozen_at_a_crawl_trips_when_the_encoders_disagree_10_periods():
+def test_a_disk_encoder_frozen_at_a_crawl_trips_when_the_encoders_disagree_5_periods():
     """At 20 rpm the motor encoder's hold is not a jump: the two disk encoders disagree, and
-    after 10 periods it trips."""
+    after 5 periods it trips."""
     recipe = {"name": "crawl", "steps": [
         {"type": "touchdown", "force_n": 200.0},
         {"type": "disk_speed", "rpm": 20.0, "duration_s": 3.0}]}
     out = run([{"type": "encoder_frozen", "encoder": "disk_motor", "at_s": FAULT_AT_S}],
               recipe)
     assert_failed_by(out, "encoder_frozen")
-    assert 9 <= out.trip_period() - fault_period() <= 11
-    assert out.trip.values["periods"] == 10
+    assert 4 <= out.trip_period() - fault_period() <= 6
+    assert out.trip.values["periods"] == 5
 
 
-@pytest.mark.parametrize("encoder,axis", [("vertical", VERTICAL), ("disk_motor", DISK),
+@pytest.mark.parametrize("encoder,axis", [("vertical", VERTICAL_ENCODER), ("disk_motor", DISK),
                                           ("disk", DISK)])
 def test_an_encoder_jump_trips_in_the_period_it_is_read(encoder, axis):
     out = run([{"type": "encoder_jump", "encoder": encoder, "at_s": FAULT_AT_S}])
@@ -236,7 +236,7 @@ def test_a_vertical_encoder_frozen_at_rest_in_force_control_trips_as_the_force_r
     and the true force stays far under its limit."""
     out = run([{"type": "encoder_frozen", "encoder": "vertical", "at_s": FAULT_AT_S}])
     assert_failed_by(out, "encoder_frozen")
-    assert out.trip.untrusted == {VERTICAL}
+    assert out.trip.untrusted == {VERTICAL_ENCODER}
     assert out.trip.values["force_change_n"] > 200.0 == out.trip.values["limit_n"]
     # the force when the encoder last counted, and the first reading 200 N above it
     k0 = fault_period()
@@ -253,15 +253,20 @@ def test_a_vertical_encoder_frozen_at_rest_in_force_control_trips_as_the_force_r
 def test_a_lost_vertical_torque_trips_when_the_torqued_axis_does_not_move():
     """The vertical motor loses its torque, the drive says nothing: the spindle's friction
     holds the carrier, the force loop's speed loop drives the torque up, the count holds
-    under it, 10 periods later the vertical drive is switched off, the disk stopped."""
+    under it, 5 periods later the safe stop pulls with the peak torque (in vain: the motor
+    makes none), then switches the vertical drive off; the disk is stopped."""
     out = run([{"type": "vertical_torque_lost", "at_s": FAULT_AT_S}])
     assert_failed_by(out, "encoder_frozen")
     assert "a lost motor torque" in out.trip.message
-    assert out.trip.values["periods"] == 10 and abs(out.trip.values["torque_nm"]) >= 0.75
-    torqued = next(k for k in range(fault_period(), len(out.rows))
-                   if abs(out.rows[k][12]) >= 0.75)
-    assert 10 <= out.trip_period() - torqued <= 11
-    assert out.trip.untrusted == {VERTICAL}
+    # torqued: 0.05 N m of friction, the force's load (F / i_v), and a quarter of 1.5 N m
+    def torqued(row: tuple) -> bool:
+        return abs(row[12]) >= 0.05 + 0.375 + abs(row[2]) / (2e3 * math.pi)
+
+    assert out.trip.values["periods"] == 5 and torqued((0, 0, 0.0, *[0] * 9,
+                                                        out.trip.values["torque_nm"]))
+    first = next(k for k in range(fault_period(), len(out.rows)) if torqued(out.rows[k]))
+    assert 4 <= out.trip_period() - first <= 6
+    assert out.trip.untrusted == {VERTICAL_ENCODER}
     assert abs(out.truth().disk_speed_rad_s) * RAD_S_TO_RPM < SAFE_RPM
     assert_force_bounded(out)
     assert_data_kept(out)

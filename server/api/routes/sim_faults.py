@@ -25,7 +25,9 @@ router = APIRouter(tags=["simulation"])
 
 AT_S = ("`at_s` is run time on the simulated rig's clock: the active run's time since it "
         "began (the answer's `t_s` is that clock now); a fault whose at_s is already past "
-        "begins at once, one with a duration_s ends that long after its at_s.")
+        "begins at the next period, one with a duration_s ends that long after it began. With "
+        "no run active, the faults are the next run's, timed from its start (`t_s` 0); a "
+        "clear also ends those of the idle rig (the last run's).")
 
 
 def faults_body(body: Any) -> SimFaultsIn:

@@ -301,7 +301,7 @@ def test_a_fault_injected_in_the_past_begins_at_the_next_period():
     assert [r[0] == 0.0 for r in rows] == [False, True, True, False]  # 2 periods, 4 ms
     assert fault.duration_s == 0.004 and state(io) == {"load_cell_dropout": "ended"}
     io.inject(DiskJam(type="disk_jam", at_s=1.0))  # a model is taken as it is
-    assert list(state(io).values()) == ["ended", "pending"]
+    assert list(state(io).values()) == ["pending"]  # the ended one goes: no history kept
 
 
 def test_an_invalid_fault_is_refused_and_changes_nothing():

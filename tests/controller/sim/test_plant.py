@@ -25,6 +25,9 @@ from controller.sim.plant import (
 from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.stribeck import stribeck_mu
 
+QUIET = {"interlocks": {"load_cell_frozen_periods": 0}}
+"""A noise-free load cell needs the frozen-cell interlock off (it would read as stuck)."""
+
 # reference rig (docs/reference-rig.md), restated so the tests do not trust config.py
 T = 0.002
 I_V = 2 * math.pi * 1e3  # rad/m
@@ -185,7 +188,7 @@ def test_angle_that_rounds_to_the_table_end():
 
 @pytest.mark.parametrize("force", [20.0, 200.0, 1000.0, 1900.0])
 def test_static_force_is_stiffness_times_penetration(force):
-    plant = SimulatedRig(rig_with(load_cell={"noise_n": 0}, **FLAT))
+    plant = SimulatedRig(rig_with(load_cell={"noise_n": 0}, **QUIET, **FLAT))
     torque = press(plant, force)
     for _ in range(20):
         plant.advance(torque, 0.0)
@@ -404,7 +407,7 @@ def test_pad_friction_at_constant_disk_speed(sliding_m_s):
     # the motor torque that balances drive friction and the pad's F_t R / i_bd
     w_motor = w_disk * BELT
     balance = math.copysign(MC_R + mu * f_v * RADIUS / BELT, w_motor) + VISC_R * w_motor
-    plant = SimulatedRig(rig_with(load_cell={"noise_n": 0}, **FLAT))
+    plant = SimulatedRig(rig_with(load_cell={"noise_n": 0}, **QUIET, **FLAT))
     v_torque = press(plant, f_v)
     place(plant, travel_m=GAP + f_v / C_SP, torque_nm=v_torque, disk_speed_rad_s=w_disk,
           disk_torque_nm=balance)
@@ -445,7 +448,7 @@ def test_tangential_force_never_exceeds_static_friction_at_a_reversal():
     """Regression: the reversing disk was reported stuck with the full net torque, which the
     at-rest branch turned into 288 N of friction at 200 N (mu = 1.44)."""
     f_v = 200.0
-    plant = SimulatedRig(rig_with(load_cell={"noise_n": 0}, **FLAT))
+    plant = SimulatedRig(rig_with(load_cell={"noise_n": 0}, **QUIET, **FLAT))
     v_torque = press(plant, f_v)
     # turning backwards slowly, a large forward torque reverses it
     place(plant, travel_m=GAP + f_v / C_SP, torque_nm=v_torque, disk_speed_rad_s=-1.0,

@@ -12,6 +12,9 @@ from controller.recipe import load_rig
 from controller.sim.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
 from controller.sim.sensors import SensorSuite, read_encoder
 
+QUIET = {"interlocks": {"load_cell_frozen_periods": 0}}
+"""A noise-free load cell needs the frozen-cell interlock off (it would read as stuck)."""
+
 T = 0.002
 
 
@@ -147,7 +150,7 @@ def test_load_cell_noise_statistics():
 
 
 def test_zero_noise_reads_the_true_forces():
-    rig = load_rig({"load_cell": {"noise_n": 0, "normal_offset_n": 0.0,
+    rig = load_rig({**QUIET, "load_cell": {"noise_n": 0, "normal_offset_n": 0.0,
                                   "tangential_offset_n": 0.0}})
     sensors = SensorSuite(rig, seed=0)
     m = sensors.read(fake_plant(normal=123.456, tangential=-7.5))
@@ -163,7 +166,7 @@ def test_zero_noise_reads_the_true_forces():
     ],
 )
 def test_readings_clip_at_the_ranges(normal, tangential, expected):
-    rig = load_rig({"load_cell": {"noise_n": 0, "normal_offset_n": 0.0,
+    rig = load_rig({**QUIET, "load_cell": {"noise_n": 0, "normal_offset_n": 0.0,
                                   "tangential_offset_n": 0.0}})
     m = SensorSuite(rig, seed=0).read(fake_plant(normal, tangential))
     assert (m.normal_force_n, m.tangential_force_n) == expected

@@ -208,13 +208,19 @@ def test_a_latch_without_a_run_event_names_its_interlock_only(store):
     assert tripped(interlocks_state(other)) == [] and other.interlock is None
 
 
-def test_an_idle_rig_whose_link_times_out_latches_rig_io(client):
+def test_a_fault_injected_while_idle_is_the_next_runs(client):
+    """With no run active a fault waits for the next run (its at_s from the run's start):
+    the idle rig does not develop it, the run it is given trips on it."""
     r = client.post("/api/sim/faults", json={"faults": [
-        {"type": "io_timeout", "at_s": 0, "duration_s": 0.2}]})
+        {"type": "load_cell_saturated", "at_s": 0.5, "duration_s": 0.3}]})
     assert r.status_code == 200, r.text
+    assert r.json()["t_s"] == 0.0 and r.json()["faults"][0]["state"] == "pending"
+    assert interlocks(client)["latched"] is False
+    run = client.post("/api/runs", json={"recipe": LONG}).json()
+    assert ended(client, run["id"])["reason"].startswith("interlock load_cell_saturated: ")
     state = wait_for("the latch", lambda: interlocks(client), lambda s: s["latched"])
-    assert (state["latch_reason"], state["trip"]) == ("interlock trip (rig_io)", None)
-    assert tripped(state) == ["rig_io"]
-    assert live_status(client, lambda f: f["estop"]["latched"])["tripped"] == ["rig_io"]
+    assert state["latch_reason"] == "interlock trip (load_cell_saturated)"
+    assert state["trip"]["run_id"] == run["id"]
+    assert client.get("/api/sim/faults").json() == {"t_s": 0.0, "faults": []}  # none left
     reset_once_safe(client)
     assert_cleared(client)

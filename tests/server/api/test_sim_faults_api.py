@@ -198,7 +198,8 @@ def test_the_document_declares_the_routes(client):
         "$ref": "#/components/schemas/SimFaultsIn"}
     assert {"200", "409", "413", "415", "422"} <= set(post_op["responses"])
     assert "run time on the simulated rig's clock" in post_op["description"]
-    assert "already past begins at once" in post_op["description"]
+    assert "already past begins at the next period" in post_op["description"]
+    assert "no run active, the faults are the next run's" in post_op["description"]
     assert "409" in ops["get"]["responses"] and "409" in ops["delete"]["responses"]
 
 

@@ -38,8 +38,13 @@ def test_a_trip_latches_until_a_reset_the_rig_reads_safe_for(loop):
     assert ended.reason.startswith("interlock load_cell_saturated: ")
     assert ended.summary["interlock"]["values"]["raw_n"] == 2000.0
     assert loop.latch == "interlock trip (load_cell_saturated)"
-    (event,) = [e for e in _sent(loop, RunEvent) if e.kind == "interlock"]
-    assert event.data["name"] == "load_cell_saturated" and event.data["what_to_do"]
+    # the trip first; then, once each, what the cell's failure trips besides (not acted on:
+    # the safe stop already does without the load cell)
+    events = [e for e in _sent(loop, RunEvent) if e.kind == "interlock"]
+    assert events[0].data["name"] == "load_cell_saturated" and events[0].data["what_to_do"]
+    names = [e.data["name"] for e in events]
+    assert len(names) == len(set(names))
+    assert all(set(e.data["untrusted"]) <= {"load_cell"} for e in events)
     # latched: the next run is refused
     loop._handle(StartRun(2, RECIPE, {}, 0))
     refused = _sent(loop, Refused)[-1]
@@ -52,7 +57,7 @@ def test_a_trip_latches_until_a_reset_the_rig_reads_safe_for(loop):
     assert loop.latch is not None
     # the fault cleared (the operator fixed the cable): the reset goes through
     loop._handle(SimFaults(6, clear=True))
-    assert _sent(loop, Reply)[-1].data["faults"][0]["state"] == "ended"
+    assert _sent(loop, Reply)[-1].data == {"t_s": 0.0, "faults": []}
     loop._period()
     loop._period()
     loop._handle(ResetLatch(7))
@@ -78,3 +83,22 @@ def test_a_bad_fault_is_refused_naming_its_field(loop):
     refused = _sent(loop, Refused)[-1]
     assert refused.cause is RefusalCause.INVALID and refused.request_id == 4
     assert "at_s" in refused.message and "greater than or equal to 0" in refused.message
+
+
+def test_faults_injected_while_idle_are_the_next_runs_and_an_idle_rig_has_none(loop):
+    """A rig file's faults, and those injected with no run active, are a run's, timed from
+    its start: the idle rig between runs develops none of them (it would latch itself)."""
+    assert loop.engine.io.rig.faults == []  # the idle rig's own
+    loop._handle(SimFaults(1, add=({"type": "drive_fault", "at_s": 0.5},)))
+    reply = _sent(loop, Reply)[-1]
+    assert reply.data["t_s"] == 0.0 and reply.data["faults"][0]["state"] == "pending"
+    for _ in range(500):  # 1 s of the idle rig: nothing trips
+        loop._period()
+    assert loop.latch is None and not loop.engine.io.faults()
+    loop._handle(StartRun(1, RECIPE, {"faults": [{"type": "disk_jam", "at_s": 60.0}]}, 0))
+    states = loop.engine.io.fault_states()
+    assert [(f["type"], f["at_s"]) for f in states] == [("disk_jam", 60.0), ("drive_fault", 0.5)]
+    _until(loop, lambda: _sent(loop, RunEnded))
+    assert _sent(loop, RunEnded)[0].reason.startswith("interlock rig_io: vertical drive fault")
+    assert loop.next_faults == []
+
