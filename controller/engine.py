@@ -281,7 +281,7 @@ class Engine:
         self.io_fault = trip.message
         self.io.disable()
         self._vertical_off = self._disk_off = True
-        self.untrusted = trip.untrusted
+        self.untrusted = self.monitor.untrusted = self.untrusted | trip.untrusted
         if self.trip is None:
             self.trip = trip
         self._emit("rig_fault", trip.message)
@@ -308,6 +308,7 @@ class Engine:
         if self.trip is not None and not trip.untrusted - self.untrusted:
             return  # recorded; the safe stop already does without what it names
         self.untrusted |= trip.untrusted
+        self.monitor.untrusted = self.untrusted
         if self.trip is None:
             self.trip = trip
         untrusted = self.untrusted

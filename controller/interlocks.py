@@ -81,7 +81,8 @@ INTERLOCKS: tuple[Interlock, ...] = (
               "lift the specimen, stop the disk",
               "look for seizure of the friction pair; lower the load or the speed"),
     Interlock("encoder_jump", "encoder jump", None, "rpm per period", "1 period",
-              "switch off the drive of the axis, bring the other axis to rest",
+              "vertical: pull the specimen up by force, then its drive off; disk: its drive "
+              "off; the other axis to rest",
               "check the encoder's cable and shield for interference"),
     Interlock("vertical_overspeed", "vertical overspeed", "vertical_speed_rpm", "rpm",
               "1 period", "switch off the vertical drive, stop the disk",
@@ -94,7 +95,8 @@ INTERLOCKS: tuple[Interlock, ...] = (
               "force rose by interlocks.encoder_frozen_force_pct of the range without a "
               "count; interlocks.encoder_frozen_periods under torque (vertical) or of the "
               "two disk encoders disagreeing",
-              "switch off the drive of the axis, bring the other axis to rest",
+              "vertical: pull the specimen up by force, then its drive off; disk: its drive "
+              "off; the other axis to rest",
               "check the encoder and its cable, the motor's torque (coupling, power stage) "
               "and the spindle: a blocked axis or a lost torque looks the same"),
     Interlock("carrier_travel", "carrier travel", "carrier_position_mm", "mm", "1 period",
@@ -116,6 +118,16 @@ INTERLOCKS: tuple[Interlock, ...] = (
               "check the drives' fault displays and the link to the rig", (VERTICAL, DISK)),
 )
 BY_NAME: dict[str, Interlock] = {i.name: i for i in INTERLOCKS}
+
+JUDGES: dict[str, frozenset[str]] = {
+    **dict.fromkeys(("load_cell_saturated", "load_cell_frozen", "normal_force",
+                     "tangential_force", "contact_lost"), frozenset({LOAD_CELL})),
+    **dict.fromkeys(("vertical_overspeed", "carrier_travel", "vertical_following_error"),
+                    frozenset({VERTICAL, VERTICAL_ENCODER})),
+    **dict.fromkeys(("disk_overspeed", "disk_following_error"), frozenset({DISK})),
+}
+"""What each interlock judges by (the encoders' own trips: the axis they name): once that
+is untrusted, what it reads trips nothing."""
 
 
 @dataclass
@@ -216,6 +228,8 @@ class Monitor:
         self.pressing = False  # the step presses in force control, its touchdown over
         self.taken: set[tuple[str, frozenset[str]]] = set()
         """The trips the engine acted on (name, untrusted): not reported again."""
+        self.untrusted: frozenset[str] = frozenset()
+        """What the trips so far left untrusted (the engine's): not judged any more."""
         self.vertical_torque_nm = 0.0  # the command that led to these readings (the engine's)
         self.reset()
 
@@ -306,8 +320,10 @@ class Monitor:
             vertical.applied_speed_ref_rad_s if vertical.mode == "speed" else math.nan,
             vertical.mode == "force" and self.pressing, self._ctx.in_contact,
             disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last))
-        # the first not yet taken: a trip whose condition lasts must not hide the next one
-        trip = next((t for t in trips if (t.name, t.untrusted) not in self.taken), None)
+        # the first not yet taken, on readings still trusted: a trip whose condition lasts
+        # must not hide the next one, and what a failed sensor reads is no news
+        trip = next((t for t in trips if (t.name, t.untrusted) not in self.taken
+                     and not (JUDGES.get(t.name, t.untrusted) & self.untrusted)), None)
         self._counting = bool(self._same[0] or self._same[1] or self._frozen[0] or self._frozen[1]
                               or self._frozen[2] or self._disk_late or self._vertical_late
                               or self._lost)
