@@ -121,8 +121,7 @@ class Engine:
         self._offsets = (model.load_cell.normal_offset_n, model.load_cell.tangential_offset_n)
         self.meas = self._read()  # what the rig reads before the first period
         self._configure(ControllerConfig())
-        self.monitor = Monitor(model, self.ctx.ctrl.contact_threshold_n)
-        self.monitor.watch(self.vertical, self.disk, self.ctx)
+        self._watch(self.ctx.ctrl.contact_threshold_n)
 
     # --- set-up -------------------------------------------------------------------------
     def _configure(self, ctrl: ControllerConfig) -> None:
@@ -137,6 +136,13 @@ class Engine:
         self.ctx.meas = self.meas
         self.ctx.on_tare = self._set_offsets
         self.ctx.analysis = self.analysis
+
+    def _watch(self, contact_threshold_n: float, max_normal_force_n: float | None = None
+               ) -> None:
+        """The interlocks of the run to come, on the loops just configured."""
+        self.monitor = Monitor(self.rig, contact_threshold_n, max_normal_force_n)
+        self.monitor.watch(self.vertical, self.disk, self.ctx)
+        self.monitor.set_offsets(*self._offsets)
 
     def _set_offsets(self, normal_n: float, tangential_n: float) -> None:
         """A tare step measured the load cell's zero: removed from the next reading on."""
@@ -163,10 +169,7 @@ class Engine:
             self.trip = None
             self.untrusted = frozenset()
         self._steps = [build_step(s) for s in recipe.steps] + [SafeStop()]
-        self.monitor = Monitor(self.rig, recipe.controller.contact_threshold_n,
-                               recipe.max_normal_force_n)
-        self.monitor.watch(self.vertical, self.disk, self.ctx)
-        self.monitor.set_offsets(*self._offsets)
+        self._watch(recipe.controller.contact_threshold_n, recipe.max_normal_force_n)
         self.state = EngineState.RUNNING
         self._index = -1
         self._emit("run_started", f"run '{recipe.name}' started")
@@ -355,11 +358,10 @@ class Engine:
         vertical = self.vertical
         torque_v = vertical.update(m)
         torque_d = self.disk.update(m)
-        if self._vertical_off or self._disk_off:  # a drive an interlock switched off
-            if self._vertical_off:
-                torque_v = 0.0
-            if self._disk_off:
-                torque_d = 0.0
+        if self._vertical_off:  # a drive an interlock switched off makes no torque
+            torque_v = 0.0
+        if self._disk_off:
+            torque_d = 0.0
         self.monitor.vertical_torque_nm = torque_v
         self.io.write(torque_v, torque_d)
         self.k += 1

@@ -23,7 +23,7 @@ The types and what they do:
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import Field
 
@@ -113,9 +113,8 @@ Fault = Annotated[
 
 FAULT_MODELS: dict[str, type[_Fault]] = {
     cls.model_fields["type"].annotation.__args__[0]: cls
-    for cls in (LoadCellStuck, LoadCellDropout, LoadCellSaturated, EncoderFrozen, EncoderJump,
-                VerticalTorqueLost, DiskJam, SpecimenBreak, IoTimeout, DriveFault)}
-"""Each fault type's model, by its `type`."""
+    for cls in get_args(get_args(Fault)[0])}
+"""Each fault type's model, by its `type` (the members of `Fault`)."""
 FAULT_TYPES: tuple[str, ...] = tuple(FAULT_MODELS)
 
 MAX_FAULTS = 64

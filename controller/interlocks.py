@@ -202,8 +202,6 @@ class Monitor:
                                        for b, q in zip(brake, quantum, strict=True))
         self.agree_rad_s = ENCODERS_AGREE_RPM * RPM_TO_RAD_S
         self.period_s = period
-
-        sat_n, sat_t = self.saturation_n
         # 'torqued': a command beyond what the axis's friction (the model's) and the normal
         # force's load on the spindle hold, by a share of the peak torque: it must move
         self._torqued_nm = (v.coulomb_torque_nm

@@ -154,6 +154,13 @@ def _ms(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def _first_error(exc: ValidationError) -> str:
+    """A refusal's first problem in a line: 'where: what' (the dotted field, if any)."""
+    error = exc.errors()[0]
+    where = ".".join(str(p) for p in error["loc"])
+    return f"{where}: {error['msg']}" if where else error["msg"]
+
+
 class _ModelRefused(ValueError):
     """StartRun's measured parameters are not a valid model."""
 
@@ -251,9 +258,7 @@ class ControlLoop:
         try:
             return RigModel.build(rig, MeasuredParameters.model_validate(measured))
         except ValidationError as exc:
-            error = exc.errors()[0]
-            where = ".".join(str(p) for p in error["loc"])
-            raise _ModelRefused(f"{where}: {error['msg']}" if where else error["msg"]) from None
+            raise _ModelRefused(_first_error(exc)) from None
 
     # --- messages ----------------------------------------------------------------------
     def _send(self, msg: Message) -> None:
@@ -414,9 +419,7 @@ class ControlLoop:
         try:
             faults = [validated(f) for f in cmd.add]
         except ValidationError as exc:
-            error = exc.errors()[0]
-            where = ".".join(str(p) for p in error["loc"])
-            self._refuse(cmd, RefusalCause.INVALID, f"fault refused: {where}: {error['msg']}")
+            self._refuse(cmd, RefusalCause.INVALID, f"fault refused: {_first_error(exc)}")
             return
         idle = self.run_id is None
         if idle:
