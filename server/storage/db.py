@@ -13,7 +13,9 @@ DEFAULT_URL = "sqlite:///data/tribo.db"
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 ALEMBIC_INI = PROJECT_ROOT / "alembic.ini"
-MIGRATIONS_DIR = PROJECT_ROOT / "migrations"
+"""The developers' Alembic configuration (a checkout only; an installed wheel has none)."""
+MIGRATIONS_DIR = Path(__file__).resolve().parent / "migrations"
+"""The migrations are part of the package, so an installed wheel upgrades its database."""
 
 
 def _is_sqlite_memory(url: URL) -> bool:

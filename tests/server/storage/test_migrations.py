@@ -70,7 +70,8 @@ def elsewhere(tmp_path: Path) -> Path:
 
 def test_the_store_finds_its_migrations_from_the_package_not_the_cwd():
     assert ALEMBIC_INI == ROOT / "alembic.ini" and ALEMBIC_INI.is_file()
-    assert MIGRATIONS_DIR == ROOT / "migrations" and (MIGRATIONS_DIR / "env.py").is_file()
+    assert MIGRATIONS_DIR == ROOT / "server" / "storage" / "migrations"
+    assert (MIGRATIONS_DIR / "env.py").is_file()
 
 
 def test_one_linear_history_with_a_single_head():

@@ -15,7 +15,7 @@ from alembic import context
 from sqlalchemy.types import TypeDecorator
 
 # The checkout these migrations belong to comes first, whatever the CWD or what is installed.
-_ROOT = str(Path(__file__).resolve().parents[1])
+_ROOT = str(Path(__file__).resolve().parents[3])
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
 
