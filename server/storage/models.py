@@ -22,6 +22,13 @@ NAMING_CONVENTION = {
 }
 
 STATUS_CHECK = "status IN ({})".format(", ".join(f"'{s.value}'" for s in RunStatus))
+ROLES = ("viewer", "operator", "admin")
+"""The accounts' roles, least to most: each can do what the one before it can, and more."""
+ROLE_CHECK = "role IN ({})".format(", ".join(f"'{r}'" for r in ROLES))
+DEFAULT_RIG_NAME = "default"
+"""The rig a console serves when `tribo serve --rig-name` names none (and the one rows
+stored before rigs had names belong to)."""
+RIG_NAME_LENGTH = 64
 
 
 class Base(DeclarativeBase):
@@ -58,6 +65,9 @@ class Run(Base):
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
+    rig_name: Mapped[str] = mapped_column(sa.String(RIG_NAME_LENGTH), index=True,
+                                          server_default=DEFAULT_RIG_NAME)
+    """The rig (the console) that queued and runs it: each console works its own queue."""
     status: Mapped[str] = mapped_column(sa.String(16), index=True)
     recipe_id: Mapped[int | None] = mapped_column(
         sa.ForeignKey("recipes.id", ondelete="SET NULL"), index=True)
@@ -76,6 +86,10 @@ class Run(Base):
     """The rig-model version its controllers were tuned from (None: the nominal model).
     Versions are never deleted, so this needs no foreign key (and runs and versions do not
     refer to each other in a cycle)."""
+    queued_by: Mapped[str | None] = mapped_column(sa.String(200))
+    """Who queued it (an account, `token N (account)`, `local` or `cli`)."""
+    stopped_by: Mapped[str | None] = mapped_column(sa.String(200))
+    """Who aborted, cancelled or emergency-stopped it (None: it ended by itself)."""
     documents: Mapped[RunDocument] = relationship(lazy="joined", cascade="all, delete-orphan",
                                                   passive_deletes=True)
 
@@ -102,6 +116,8 @@ class ConsoleEvent(Base):
     __table_args__ = ({"sqlite_autoincrement": True},)
 
     id: Mapped[int] = mapped_column(primary_key=True)
+    rig_name: Mapped[str] = mapped_column(sa.String(RIG_NAME_LENGTH), index=True,
+                                          server_default=DEFAULT_RIG_NAME)
     at: Mapped[datetime] = mapped_column(default=utcnow)
     kind: Mapped[str] = mapped_column(sa.String(64))
     message: Mapped[str] = mapped_column(sa.Text)
@@ -164,6 +180,8 @@ class Profile(Base):
     __table_args__ = (sa.Index(None, "rig_key", "created_at"), {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
+    rig_name: Mapped[str] = mapped_column(sa.String(RIG_NAME_LENGTH), index=True,
+                                          server_default=DEFAULT_RIG_NAME)
     rig_key: Mapped[str] = mapped_column(sa.String(200))
     run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
@@ -179,9 +197,82 @@ class RigModelVersion(Base):
     __table_args__ = (sa.Index(None, "rig_key", "activated_at"), {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
+    rig_name: Mapped[str] = mapped_column(sa.String(RIG_NAME_LENGTH), index=True,
+                                          server_default=DEFAULT_RIG_NAME)
     rig_key: Mapped[str] = mapped_column(sa.String(200))
     run_id: Mapped[int | None] = mapped_column(sa.ForeignKey("runs.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     activated_at: Mapped[datetime | None]
     body: Mapped[dict[str, Any]] = mapped_column(LenientJSONDoc())
     figures: Mapped[dict[str, Any] | None] = mapped_column(LenientJSONDoc())
+
+
+class User(Base):
+    """An account: lab-wide, shared by every rig's console on one database."""
+
+    __tablename__ = "users"
+    __table_args__ = (sa.UniqueConstraint("name"), sa.CheckConstraint(ROLE_CHECK, name="role"),
+                      {"sqlite_autoincrement": True})
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(sa.String(64))
+    role: Mapped[str] = mapped_column(sa.String(16))
+    password_hash: Mapped[str | None] = mapped_column(sa.Text)
+    """The password's argon2id hash (PHC string); None: the account cannot log in (tokens
+    only)."""
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ApiToken(Base):
+    """A bearer token for automation, acting as its account. Only its SHA-256 is kept."""
+
+    __tablename__ = "api_tokens"
+    __table_args__ = (sa.UniqueConstraint("token_hash"), {"sqlite_autoincrement": True})
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    user_id: Mapped[int] = mapped_column(sa.ForeignKey("users.id", ondelete="CASCADE"),
+                                         index=True)
+    token_hash: Mapped[str] = mapped_column(sa.String(64))
+    label: Mapped[str] = mapped_column(sa.String(200), default="")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    created_by: Mapped[str | None] = mapped_column(sa.String(200))
+    revoked_at: Mapped[datetime | None]
+
+
+class LoginSession(Base):
+    """A browser session: the cookie's SHA-256, its account and when it expires."""
+
+    __tablename__ = "login_sessions"
+    __table_args__ = (sa.UniqueConstraint("token_hash"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    user_id: Mapped[int] = mapped_column(sa.ForeignKey("users.id", ondelete="CASCADE"),
+                                         index=True)
+    token_hash: Mapped[str] = mapped_column(sa.String(64))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    expires_at: Mapped[datetime]
+
+
+class AuditRecord(Base):
+    """One state-changing action, as it was asked and answered: never updated, never
+    deleted (the store has no method that would)."""
+
+    __tablename__ = "audit_records"
+    __table_args__ = (sa.Index(None, "rig_name", "at"), {"sqlite_autoincrement": True})
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rig_name: Mapped[str] = mapped_column(sa.String(RIG_NAME_LENGTH))
+    at: Mapped[datetime] = mapped_column(default=utcnow)
+    actor: Mapped[str] = mapped_column(sa.String(200), index=True)
+    """The account's name; `local` for the local mode, `cli` for the command line, the name
+    tried for a failed login."""
+    via: Mapped[str] = mapped_column(sa.String(16))
+    """How it was authenticated: session, token, local, cli or none (a refused login)."""
+    token_id: Mapped[int | None]
+    source: Mapped[str | None] = mapped_column(sa.String(100))
+    """The client's address (None from the command line)."""
+    action: Mapped[str] = mapped_column(sa.String(64), index=True)
+    target: Mapped[str | None] = mapped_column(sa.String(200))
+    status_code: Mapped[int]
+    """The answer: 2xx done, otherwise refused (the detail says why)."""
+    detail: Mapped[dict[str, Any] | None] = mapped_column(LenientJSONDoc())

@@ -22,7 +22,8 @@ from server.storage.models import Base
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
-          "console_events", "rig_model_versions"}
+          "console_events", "rig_model_versions", "users", "api_tokens", "login_sessions",
+          "audit_records"}
 
 
 def _head() -> str:
