@@ -18,10 +18,10 @@ from controller.recipe import (
     load_rig,
     validate_recipe,
 )
+from server.cli_accounts import add_account_parsers, database_url, open_store
+from server.cli_input import EXIT_FAILED, EXIT_INVALID, InputError
 from server.control.pace import PACE_NAMES, parse_pace
 
-EXIT_FAILED = 1
-EXIT_INVALID = 2
 RIG_HELP = ("rig overrides (default: reference rig); its interlocks section sets the trip "
             "limits, its faults list makes the simulated rig fail (docs/safety.md)")
 MODEL_HELP = ("tune from this model.json (`tribo identify`) instead of the rig's nominal "
@@ -31,14 +31,6 @@ IO_HELP = ("rig I/O: sim (default: the simulated rig in process) or udp://HOST:P
            "behind a UDP bridge (docs/udp-protocol.md), e.g. `tribo plant`; add "
            "?max_missed=N to fail a run after N missing replies in a row (default 25 "
            "periods, 50 ms at 2 ms).")
-
-
-class InputError(Exception):
-    """Input refused: one line per problem, each prefixed with the file it came from."""
-
-    def __init__(self, lines: list[str]) -> None:
-        self.lines = lines
-        super().__init__("\n".join(lines))
 
 
 def _read(path: str, what: str) -> str:
@@ -231,35 +223,60 @@ def _seed(text: str) -> int:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
-    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
     from server.api.app import create_app
-    from server.storage import Store
+    from server.auth.config import AuthConfig, is_loopback, machine_names
+    from server.storage.accounts import Accounts
 
     rig = _rig(args.rig)
+    ssl = _ssl_files(args.ssl_certfile, args.ssl_keyfile)
     probe = _bridge(args.io, rig, None, args.pace)  # the control process connects again
     if probe is not None:
         probe.close()
-    url = args.db
-    if url is None:
-        data = Path(args.data_dir)
-        try:
-            data.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError([f"{data}: cannot make the data folder: {exc.strerror}"]) from None
-        url = f"sqlite:///{(data / 'tribo.db').resolve()}"
-    try:
-        store = Store(url)
-    except (ArgumentError, NoSuchModuleError, ValueError) as exc:
-        raise InputError([f"--db {url}: not a database URL this console can use ({exc})"]
-                         ) from None
-    app = create_app(store, rig, args.pace, io=args.io)
-    print(f"tribo console on http://{args.host}:{args.port}/ (API docs at /docs), database {url}"
+    url = database_url(args.db, args.data_dir)
+    store = open_store(url, args.rig_name)
+    accounts = Accounts(store.engine)
+    local = is_loopback(args.host)
+    if not local and accounts.count_admins() == 0:
+        store.close()
+        db = (f" --db {args.db}" if args.db is not None
+              else f" --data-dir {args.data_dir}" if args.data_dir != "data" else "")
+        raise InputError([f"--host {args.host}: no admin account exists, and a console open "
+                          "to the network needs one: add it first with `tribo user add NAME "
+                          f"--role admin{db}`"])
+    auth = AuthConfig(local_mode=local, allowed_hosts=machine_names() | set(args.allowed_host),
+                      secure_cookies=ssl is not None)
+    app = create_app(store, rig, args.pace, io=args.io, auth=auth)
+    scheme = "https" if ssl else "http"
+    print(f"tribo console of rig {store.rig_name} on {scheme}://{args.host}:{args.port}/ (API "
+          f"docs at /docs), database {url}"
           + (f", rig I/O {args.io}" if args.io != "sim" else ""))
+    if local and not accounts.has_users():
+        print("local mode: no account exists, so requests from this machine act as an admin "
+              "(add accounts with `tribo user add NAME --role ROLE`; then everyone logs in)")
     # frames are encoded once for every live client: no per-client compression
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
-                ws_per_message_deflate=False)
+                ws_per_message_deflate=False, **(ssl or {}))
     return 0
+
+
+def _ssl_files(certfile: str | None, keyfile: str | None) -> dict[str, str] | None:
+    """uvicorn's TLS options, or None; both files or neither, each readable."""
+    if certfile is None and keyfile is None:
+        return None
+    if certfile is None or keyfile is None:
+        raise InputError(["--ssl-certfile and --ssl-keyfile go together: give both"])
+    for flag, path in (("--ssl-certfile", certfile), ("--ssl-keyfile", keyfile)):
+        if not Path(path).is_file():
+            raise InputError([f"{flag} {path}: no such file"])
+    return {"ssl_certfile": certfile, "ssl_keyfile": keyfile}
+
+
+def _host_name(text: str) -> str:
+    name = text.strip().lower().rstrip(".")
+    if not name or len(name) > 253 or any(c in name for c in " /:@[]"):
+        raise argparse.ArgumentTypeError(f"--allowed-host is a DNS name (no port), got {text!r}")
+    return name
 
 
 def _listen(text: str) -> tuple[str, int]:
@@ -398,7 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Start the console: the control loop in its own process, "
                        "the REST API under /api (docs at /docs), the live stream and the "
                        "dashboard at /. The database is upgraded to the newest migration on "
-                       "start.")
+                       "start. On loopback (the default) with no account defined, requests "
+                       "from this machine act as an admin (the local mode); on any other "
+                       "address an admin account must exist (`tribo user add`).")
     s.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback)")
     s.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     s.add_argument("--db", metavar="URL", help="SQLAlchemy URL (default: SQLite in --data-dir)")
@@ -411,7 +430,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--io", type=_io, default="sim", metavar="sim|udp://HOST:PORT",
                    help=IO_HELP + " Each run restarts a simulated bridge's rig with the run's "
                    "seed; a bridge that is down refuses runs until it answers again.")
+    s.add_argument("--rig-name", metavar="NAME", help="the rig this console serves, when "
+                   "several share one database (each its own queue, models and audit trail; "
+                   "1 to 64 letters, digits, . _ -; default: default)")
+    s.add_argument("--allowed-host", action="append", default=[], type=_host_name,
+                   metavar="NAME", help="a DNS name the console is reached by (repeatable); "
+                   "besides it, the Host header may name this machine (localhost, its host "
+                   "name) or any IP address; other names are refused (DNS rebinding)")
+    s.add_argument("--ssl-certfile", metavar="FILE", help="serve HTTPS with this certificate "
+                   "(PEM; with --ssl-keyfile); or run behind a TLS reverse proxy (README)")
+    s.add_argument("--ssl-keyfile", metavar="FILE", help="the certificate's private key (PEM)")
     s.set_defaults(func=cmd_serve)
+    add_account_parsers(sub)
     _add_plant_parser(sub)
     _add_robustness_parser(sub)
     return p

@@ -32,8 +32,11 @@ MAX_DEPTH = 32
 """JSON nested deeper than this is refused (a recipe is 5 levels deep)."""
 
 
-_DESCRIPTIONS = {404: "Not found", 409: "Conflicts with the console's state",
-                 413: "Body too large", 415: "Body is not JSON", 422: "Validation error"}
+_DESCRIPTIONS = {400: "Host not allowed", 401: "Authentication required",
+                 403: "Not allowed (role, or a cross-origin request)", 404: "Not found",
+                 409: "Conflicts with the console's state",
+                 413: "Body too large", 415: "Body is not JSON", 422: "Validation error",
+                 429: "Too many failed logins: retry after Retry-After seconds"}
 
 
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -106,12 +109,20 @@ def parse_body(raw: bytes) -> Any:
     return value
 
 
+def media_type(content_type: str | None) -> str:
+    return (content_type or "").split(";")[0].strip().lower()
+
+
+def not_json(kind: str) -> str:
+    """The refusal of a body that is not JSON."""
+    return f"the body must be JSON (content-type application/json), not {kind or 'none given'!r}"
+
+
 async def json_body(request: Request) -> Any:
     """A dependency: the request's JSON body, parsed strictly (415 for another type)."""
-    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    kind = media_type(request.headers.get("content-type"))
     if kind != "application/json":
-        raise HTTPException(415, f"the body must be JSON (content-type application/json), "
-                            f"not {kind or 'none given'!r}")
+        raise HTTPException(415, not_json(kind))
     declared = request.headers.get("content-length", "")
     if declared.isdigit() and int(declared) > MAX_BODY_BYTES:
         raise HTTPException(413, f"the body is larger than {MAX_BODY_BYTES} bytes")

@@ -12,10 +12,52 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute, iter_route_contexts
 from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 
+from server.auth.config import SESSION_COOKIE
+from server.auth.guard import role_of
+
 REF = "#/components/schemas/{model}"
+ROLE_KEY = "x-required-role"
+"""Each operation's role: public, viewer, operator or admin."""
+SECURITY_SCHEMES = {
+    "session": {"type": "apiKey", "in": "cookie", "name": SESSION_COOKIE,
+                "description": "the dashboard's session (POST /api/auth/login)"},
+    "token": {"type": "http", "scheme": "bearer",
+              "description": "an API token (tribo token create, or POST /api/tokens)"},
+}
+_REFUSED = {"401": "Authentication required (no session or token, or a revoked one)",
+            "403": "The account's role is not enough, or a cross-origin request"}
+
+
+def route_role(route: Any) -> str | None:
+    """The role a route declares ("public" included); None if it declares none."""
+    roles = [r for r in (role_of(d.dependency) for d in route.dependencies or ())
+             if r is not False]
+    if not roles:
+        return None
+    return max(("public" if r is None else r.value for r in roles),
+               key=["public", "viewer", "operator", "admin"].index)
+
+
+def _declare_roles(app: FastAPI, schema: dict[str, Any]) -> None:
+    for route in iter_route_contexts(app.routes):
+        if not isinstance(route.original_route, APIRoute) or not route.include_in_schema:
+            continue
+        role = route_role(route)
+        for method in route.methods:
+            op = schema["paths"].get(route.path_format, {}).get(method.lower())
+            if op is None:
+                continue
+            op[ROLE_KEY] = role  # None: undeclared, which the tests refuse
+            if role not in (None, "public"):
+                op["security"] = [{"session": []}, {"token": []}]
+                for code, text in _REFUSED.items():
+                    op.setdefault("responses", {}).setdefault(code, {
+                        "description": text, "content": {"application/json": {
+                            "schema": {"$ref": REF.format(model="ErrorMessage")}}}})
 
 
 def request_body(model: type[BaseModel], description: str = "") -> dict[str, Any]:
@@ -36,6 +78,8 @@ def install(app: FastAPI, models: list[type[BaseModel]]) -> None:
             components = schema.setdefault("components", {}).setdefault("schemas", {})
             for name, definition in defs.get("$defs", {}).items():
                 components.setdefault(name, definition)
+            schema["components"]["securitySchemes"] = SECURITY_SCHEMES
+            _declare_roles(app, schema)
             app.openapi_schema = schema
         return app.openapi_schema
 

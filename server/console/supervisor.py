@@ -267,10 +267,11 @@ class Console:
 
     # --- commands -----------------------------------------------------------------------
     def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None,
-                  validated_on: ActiveModel) -> dict[str, Any]:
+                  validated_on: ActiveModel, by: str | None = None) -> dict[str, Any]:
         """Put a recipe validated on `validated_on` (the rig and its active model, as
         `self.active` was then) at the back of the queue: it will be tuned by that model
-        version (409 while latched, or when the rig or its model changed since)."""
+        version (409 while latched, or when the rig or its model changed since). `by`:
+        who queued it."""
         with self._lock:
             if self.latch is not None:
                 raise ConflictError(f"the {self.latch.reason} is latched: reset it "
@@ -282,11 +283,12 @@ class Console:
             run = self.store.create_run(recipe.model_dump(mode="json"),
                                         rig.model_dump(mode="json"), seed, recipe_id,
                                         estimated_duration_s=estimate_duration_s(recipe, rig),
-                                        model_version_id=self.active.version_id)
+                                        model_version_id=self.active.version_id,
+                                        queued_by=by)
             self.version += 1
             return run
 
-    def cancel(self, run_id: int) -> dict[str, Any]:
+    def cancel(self, run_id: int, by: str | None = None) -> dict[str, Any]:
         with self._lock:
             run = self.store.get_run(run_id)
             if run is None:
@@ -297,11 +299,13 @@ class Console:
             if run_id == self.starting_run_id:
                 raise ConflictError(f"run {run_id} is being started: abort it instead")
             self.version += 1
-            return self.store.set_status(run_id, RunStatus.ABORTED,
-                                         reason="cancelled before it started")
+            return self.store.set_status(run_id, RunStatus.ABORTED, stopped_by=by,
+                                         reason="cancelled before it started"
+                                         + (f" by {by}" if by else ""))
 
-    def abort(self, run_id: int) -> dict[str, Any]:
-        """Ask the control process to abort `run_id` (active, or being started)."""
+    def abort(self, run_id: int, by: str | None = None) -> dict[str, Any]:
+        """Ask the control process to abort `run_id` (active, or being started); `by`:
+        who asked."""
         with self._lock:
             run = self.store.get_run(run_id)
             if run is None:
@@ -309,10 +313,12 @@ class Console:
             if run_id not in (self.active_run_id, self.starting_run_id):
                 raise ConflictError(f"run {run_id} is {run['status']}, not the active run")
             try:
-                self.control.send(Abort(run_id, "aborted by the operator"))
+                self.control.send(Abort(run_id, f"aborted by {by or 'the operator'}"))
             except RuntimeError:
                 raise ConflictError("the control process has exited: the run is being "
                                     "ended") from None
+            if by is not None:
+                run = self.store.update_run(run_id, stopped_by=by)
             return run
 
     def stop_now(self) -> ControlProcess | None:
@@ -326,7 +332,8 @@ class Console:
             return None
         return control
 
-    def emergency_stop(self, sent_to: ControlProcess | None = None) -> dict[str, Any]:
+    def emergency_stop(self, sent_to: ControlProcess | None = None,
+                       by: str | None = None) -> dict[str, Any]:
         """Always accepted: the control process stops first (`stop_now`, unless the caller
         did it already); then the console latches and, in the same critical section as it
         offers runs, clears every queued run it has not offered. What was stopped and
@@ -345,11 +352,13 @@ class Console:
             cleared = self._clear_pending()
             self.version += 1
         try:
+            if stopping is not None and by is not None:
+                self.store.update_run(stopping, stopped_by=by)
             self.store.add_console_event(
-                "estop", "emergency stop: " + (f"run {stopping} stopped" if stopping is not None
-                                               else "no run was active")
+                "estop", "emergency stop" + (f" by {by}" if by else "") + ": "
+                + (f"run {stopping} stopped" if stopping is not None else "no run was active")
                 + (f", {len(cleared)} queued runs cleared" if cleared else ""),
-                run_id=stopping, data={"cleared_runs": len(cleared)})
+                run_id=stopping, data={"cleared_runs": len(cleared), "by": by})
         except Exception:  # the stop happened: its record must not make it fail
             log.exception("emergency stop: the console event was not stored")
         return {"accepted": True, "latched": True, "stopping_run_id": stopping,
@@ -369,7 +378,7 @@ class Console:
         self._pending_clear = None
         return cleared
 
-    def reset_latch(self) -> dict[str, Any]:
+    def reset_latch(self, by: str | None = None) -> dict[str, Any]:
         """Release the latch if the control process agrees (the rig in its safe state);
         409 with its reason otherwise. Starts nothing."""
         with self._lock:
@@ -382,7 +391,8 @@ class Console:
                                          payload=self._latch_generation)
         answer = request.wait(REPLY_TIMEOUT_S)
         self._check_answer(request, answer)
-        self.store.add_console_event("estop_reset", f"{reason} reset by the operator")
+        self.store.add_console_event("estop_reset",
+                                     f"{reason} reset by {by or 'the operator'}")
         return self.latch_state()
 
     def set_rig(self, rig: RigConfig) -> RigConfig:

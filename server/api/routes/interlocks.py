@@ -12,6 +12,7 @@ from controller.config import ControllerConfig
 from controller.interlocks import INTERLOCKS, Monitor
 from server.api.models import InterlocksState
 from server.api.routes import ConsoleDep
+from server.auth.guard import VIEWER
 from server.console.supervisor import Console
 
 router = APIRouter(tags=["interlocks"])
@@ -41,7 +42,7 @@ def interlocks_state(console: Console) -> dict[str, Any]:
             "state": "tripped" if i.name in tripped else "clear"} for i in INTERLOCKS]}
 
 
-@router.get("/api/interlocks", response_model=InterlocksState,
+@router.get("/api/interlocks", dependencies=[VIEWER], response_model=InterlocksState,
             summary="The interlocks: limits, current readings, the trip the latch holds for",
             description="Every interlock the control process checks each period of a run, "
             "with its limit on the console's rig and its active rig model (with the default "

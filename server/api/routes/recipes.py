@@ -8,13 +8,16 @@ import logging
 from collections.abc import Callable
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, Depends, HTTPException, Request
 
 from controller.recipe import Recipe, RecipeError, estimate_duration_s, validate_recipe
+from server.api.audit_trail import note
+from server.api.diff import json_diff
 from server.api.errors import json_body, responses
 from server.api.models import RecipeOut, Validation
 from server.api.openapi import request_body
 from server.api.routes import ConsoleDep, RecipeId, checked_recipe
+from server.auth.guard import OPERATOR, VIEWER
 from server.console.supervisor import Console
 
 log = logging.getLogger("tribo.api")
@@ -53,22 +56,26 @@ def _get(console: Console, recipe_id: int) -> dict[str, Any]:
     return r
 
 
-@router.get("/api/recipes", response_model=list[RecipeOut],
+@router.get("/api/recipes", dependencies=[VIEWER], response_model=list[RecipeOut],
             summary="Saved recipes, by name; each says whether it is valid on the current rig")
 def list_recipes(console: ConsoleDep) -> list[RecipeOut]:
     available = functools.cache(console.profile_available)  # asked once, if at all
     return [recipe_out(r, console, available) for r in console.store.list_recipes()]
 
 
-@router.post("/api/recipes", response_model=RecipeOut, status_code=201,
+@router.post("/api/recipes", dependencies=[OPERATOR], response_model=RecipeOut, status_code=201,
              openapi_extra=BODY, responses=responses(409, 413, 415, 422))
-def create_recipe(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
+def create_recipe(console: ConsoleDep, request: Request,
+                  body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
     recipe = checked_recipe(console, body)
+    note(request, name=recipe.name)
     saved = console.store.create_recipe(recipe.name, recipe.model_dump(mode="json"))
+    note(request, target=f"recipe {saved['id']}")
     return recipe_out(saved, console, console.profile_available)
 
 
-@router.post("/api/recipes/validate", response_model=Validation, openapi_extra=BODY,
+@router.post("/api/recipes/validate", dependencies=[OPERATOR],
+             response_model=Validation, openapi_extra=BODY,
              responses=responses(413, 415, 422),
              summary="Validate a recipe against the current rig; 422 lists every error")
 def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> Validation:
@@ -76,24 +83,27 @@ def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> V
     return Validation(estimated_duration_s=estimate_duration_s(recipe, console.rig))
 
 
-@router.get("/api/recipes/{recipe_id}", response_model=RecipeOut,
+@router.get("/api/recipes/{recipe_id}", dependencies=[VIEWER], response_model=RecipeOut,
             responses=responses(404, 422))
 def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
     return recipe_out(_get(console, recipe_id), console, console.profile_available)
 
 
-@router.put("/api/recipes/{recipe_id}", response_model=RecipeOut, openapi_extra=BODY,
+@router.put("/api/recipes/{recipe_id}", dependencies=[OPERATOR],
+            response_model=RecipeOut, openapi_extra=BODY,
             responses=responses(404, 409, 413, 415, 422))
-def put_recipe(console: ConsoleDep, recipe_id: RecipeId,
+def put_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId,
                body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
-    _get(console, recipe_id)
+    old = _get(console, recipe_id)
     recipe = checked_recipe(console, body)
+    note(request, name=recipe.name, diff=json_diff(old["body"], recipe.model_dump(mode="json")))
     saved = console.store.update_recipe(recipe_id, name=recipe.name,
                                         body=recipe.model_dump(mode="json"))
     return recipe_out(saved, console, console.profile_available)
 
 
-@router.delete("/api/recipes/{recipe_id}", status_code=204, responses=responses(404, 422))
-def delete_recipe(console: ConsoleDep, recipe_id: RecipeId) -> None:
-    _get(console, recipe_id)
+@router.delete("/api/recipes/{recipe_id}", dependencies=[OPERATOR],
+               status_code=204, responses=responses(404, 422))
+def delete_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId) -> None:
+    note(request, name=_get(console, recipe_id)["name"])
     console.store.delete_recipe(recipe_id)

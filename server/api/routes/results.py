@@ -13,6 +13,7 @@ from server.api.errors import invalid, responses
 from server.api.models import Results, RunEventOut
 from server.api.routes import ConsoleDep, RunId
 from server.api.routes.runs import get_run_or_404
+from server.auth.guard import VIEWER
 
 router = APIRouter(tags=["results"])
 
@@ -27,7 +28,7 @@ CSV = {200: {"content": {"text/csv": {"schema": {"type": "string"}}},
              "description": "CSV text with a header line"}}
 
 
-@router.get("/api/runs/{run_id}/trace.csv", response_class=CSVResponse,
+@router.get("/api/runs/{run_id}/trace.csv", dependencies=[VIEWER], response_class=CSVResponse,
             responses={**CSV, **responses(404, 422)},
             summary="The run's trace, streamed (the columns of GET /api/trace/columns, as "
             "tribo run writes them)",
@@ -53,7 +54,7 @@ def trace_csv(console: ConsoleDep, run_id: RunId,
         "Content-Disposition": f'attachment; filename="run-{run_id}-trace.csv"'})
 
 
-@router.get("/api/runs/{run_id}/results", response_model=Results,
+@router.get("/api/runs/{run_id}/results", dependencies=[VIEWER], response_model=Results,
             responses=responses(404, 422),
             summary="Per-step figures, Stribeck points and fit, recorded profile")
 def results(console: ConsoleDep, run_id: RunId) -> dict[str, Any]:
@@ -63,7 +64,7 @@ def results(console: ConsoleDep, run_id: RunId) -> dict[str, Any]:
         "profile": None}
 
 
-@router.get("/api/runs/{run_id}/stribeck.csv", response_class=CSVResponse,
+@router.get("/api/runs/{run_id}/stribeck.csv", dependencies=[VIEWER], response_class=CSVResponse,
             responses={**CSV, **responses(404, 422)},
             summary="The run's Stribeck curve: period-averaged friction coefficient against "
             "sliding speed")
@@ -78,7 +79,7 @@ def stribeck_csv(console: ConsoleDep, run_id: RunId) -> CSVResponse:
         "Content-Disposition": f'attachment; filename="run-{run_id}-stribeck.csv"'})
 
 
-@router.get("/api/runs/{run_id}/events", response_model=list[RunEventOut],
+@router.get("/api/runs/{run_id}/events", dependencies=[VIEWER], response_model=list[RunEventOut],
             responses=responses(404, 422), summary="The run's events, in time order")
 def events(console: ConsoleDep, run_id: RunId) -> list[dict[str, Any]]:
     get_run_or_404(console, run_id)

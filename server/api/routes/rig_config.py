@@ -19,6 +19,7 @@ from controller.model import rig_file_facts
 from controller.units import unit_of
 from server.api.errors import json_body, responses, unprocessable, validated
 from server.api.routes import ConsoleDep
+from server.auth.guard import ADMIN, VIEWER
 
 router = APIRouter(tags=["state"])
 
@@ -154,7 +155,7 @@ def rig_errors(body: Any) -> list[dict[str, Any]]:
     return []
 
 
-@router.get("/api/rig/fields", response_model=list[RigField],
+@router.get("/api/rig/fields", dependencies=[VIEWER], response_model=list[RigField],
             summary="Every leaf of the rig file: value, default, unit, range, kind",
             description="`kind` fact: a hardware fact the rig model takes from the rig file "
             "(the controllers are told it); simulation: the simulated plant's truth "
@@ -174,7 +175,7 @@ _BODY_SHAPE = {
                    for name, info in RigConfig.model_fields.items()}}
 
 
-@router.post("/api/rig/config/validate", response_model=RigValidation,
+@router.post("/api/rig/config/validate", dependencies=[ADMIN], response_model=RigValidation,
              summary="Dry run of PUT /api/rig/config: would the rig be taken?",
              description="The same validation as PUT /api/rig/config (ranges, types, the "
              "simulation's limits, the controllers' tunability), nothing stored, whatever "

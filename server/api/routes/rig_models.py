@@ -19,6 +19,7 @@ from server.api.models import (
     ModelVersionPage,
 )
 from server.api.routes import ConsoleDep
+from server.auth.guard import ADMIN, VIEWER
 from server.console.rig_model import ActiveModel, rig_key
 from server.console.supervisor import Console
 
@@ -63,7 +64,7 @@ def active_out(active: ActiveModel) -> ActiveModelOut:
     return ActiveModelOut(**active.as_dict(), **tuning_of(active))
 
 
-@router.get("/api/rig/model", response_model=ActiveModelOut,
+@router.get("/api/rig/model", dependencies=[VIEWER], response_model=ActiveModelOut,
             summary="The rig model that tunes the runs queued now, and its tuning",
             description="Before the rig is commissioned (no version activated on the current "
             "rig configuration) this is the nominal model: `source` nominal, `version_id` "
@@ -72,7 +73,8 @@ def get_active_model(console: ConsoleDep) -> ActiveModelOut:
     return active_out(console.active)
 
 
-@router.get("/api/rig/models", response_model=ModelVersionPage, responses=responses(422),
+@router.get("/api/rig/models", dependencies=[VIEWER],
+            response_model=ModelVersionPage, responses=responses(422),
             summary="Rig-model versions, newest first",
             description="Each successful commissioning run (its identification steps all "
             "gave figures) stores one, not active until activated. `all_rigs` false: only "
@@ -87,7 +89,8 @@ def list_models(console: ConsoleDep, all_rigs: bool = False,
                             items=[version_out(v, console) for v in items])
 
 
-@router.get("/api/rig/models/{version_id}", response_model=ModelVersionDetail,
+@router.get("/api/rig/models/{version_id}", dependencies=[VIEWER],
+            response_model=ModelVersionDetail,
             responses=responses(404, 422),
             summary="One rig-model version and the tuning it would give on the current rig")
 def get_model(console: ConsoleDep, version_id: VersionId) -> ModelVersionDetail:
@@ -100,7 +103,8 @@ def get_model(console: ConsoleDep, version_id: VersionId) -> ModelVersionDetail:
     return ModelVersionDetail(**listed.model_dump(), **tuning)
 
 
-@router.post("/api/rig/models/{version_id}/activate", response_model=ActiveModelOut,
+@router.post("/api/rig/models/{version_id}/activate", dependencies=[ADMIN],
+             response_model=ActiveModelOut,
              responses=responses(404, 409, 422),
              summary="Make a version the one that tunes the runs queued from now on",
              description="409 while a run is active or being started, during a rig change, "
@@ -114,12 +118,14 @@ def activate_model(console: ConsoleDep, version_id: VersionId) -> ActiveModelOut
         raise HTTPException(404, f"no rig-model version {version_id}") from None
 
 
-@router.get("/api/rig/commissioning", summary="The commissioning recipe",
+@router.get("/api/rig/commissioning", dependencies=[VIEWER], summary="The commissioning recipe",
             description="Tare, the disk and vertical drives' starting and stopping "
             "experiments, a touchdown and a loading curve, ending safe (what `tribo "
             "identify` runs), its values put within what the current rig and its active "
             "model allow (a slow motor's speed range scaled down, a small load cell's "
             "loading curve lowered). Queue it with `POST /api/runs {\"recipe\": ...}`; once "
-            "it completes, its rig-model version is listed in `GET /api/rig/models`.")
+            "it completes, its rig-model version is listed in `GET /api/rig/models`.",
+            response_model=None, responses={200: {"description": "A recipe", "content": {
+                "application/json": {"schema": {"$ref": "#/components/schemas/Recipe"}}}}})
 def get_commissioning_recipe(console: ConsoleDep) -> dict[str, Any]:
     return commissioning_recipe(console.active.model)

@@ -14,6 +14,7 @@ from server.api.models import MAX_ID
 from server.api.robustness_models import RobustnessCheckOut, RobustnessOut
 from server.api.routes import ConsoleDep
 from server.api.routes.rig_models import stored_version
+from server.auth.guard import VIEWER
 from server.console.rig_model import ActiveModel, version_on
 from server.console.supervisor import Console
 
@@ -40,7 +41,7 @@ def _model(console: Console, version_id: int | None) -> ActiveModel:
         raise HTTPException(409, str(exc)) from None
 
 
-@router.get("/api/rig/robustness", response_model=RobustnessOut,
+@router.get("/api/rig/robustness", dependencies=[VIEWER], response_model=RobustnessOut,
             responses=responses(404, 409, 422),
             summary="Root loci of the full-order force loop (16) and the tuning's limits",
             description="From the active rig model (or `version_id`): Fig. 6, the damping "
@@ -56,7 +57,7 @@ def get_robustness(console: ConsoleDep, version_id: VersionQuery = None,
             **robustness_analysis(active.model, ControllerConfig(tuning=method))}
 
 
-@router.get("/api/rig/robustness/check", response_model=RobustnessCheckOut,
+@router.get("/api/rig/robustness/check", dependencies=[VIEWER], response_model=RobustnessCheckOut,
             responses=responses(404, 409, 422),
             summary="The loci checked by a force step simulated with the plant's stiffness "
             "x 0.5 and x 2 of the model's",

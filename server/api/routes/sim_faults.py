@@ -19,6 +19,7 @@ from server.api.errors import json_body, responses, unprocessable
 from server.api.models import SimFaultsIn, SimFaultsOut
 from server.api.openapi import request_body
 from server.api.routes import ConsoleDep
+from server.auth.guard import OPERATOR, VIEWER
 from server.console.supervisor import Console, FaultRefused
 
 router = APIRouter(tags=["simulation"])
@@ -47,7 +48,7 @@ def _send(console: Console, add: tuple[dict[str, Any], ...] = (), clear: bool = 
                                    "type": "value_error"}]) from None
 
 
-@router.post("/api/sim/faults", response_model=SimFaultsOut,
+@router.post("/api/sim/faults", dependencies=[OPERATOR], response_model=SimFaultsOut,
              summary="Simulation only: the simulated rig develops these faults",
              description="Adds the faults (or, with `clear`, replaces the simulated rig's "
              "faults by them) and answers the rig's faults with their states. " + AT_S
@@ -66,7 +67,7 @@ def post_faults(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]
                  request.clear)
 
 
-@router.get("/api/sim/faults", response_model=SimFaultsOut,
+@router.get("/api/sim/faults", dependencies=[VIEWER], response_model=SimFaultsOut,
             summary="Simulation only: the simulated rig's faults and their states",
             description=AT_S + " 409 when the console's rig I/O is a bridge, or the control "
             "process does not answer.", responses=responses(409))
@@ -74,7 +75,7 @@ def get_faults(console: ConsoleDep) -> dict[str, Any]:
     return _send(console)
 
 
-@router.delete("/api/sim/faults", response_model=SimFaultsOut,
+@router.delete("/api/sim/faults", dependencies=[OPERATOR], response_model=SimFaultsOut,
                summary="Simulation only: clear the simulated rig's faults",
                description="Every fault of the simulated rig ends now, pending ones too: its "
                "readings, drives and link are its own again (what a fault tripped stays "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Query
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 
 from controller.config import ControllerConfig, RigConfig
 from controller.recipe import Recipe
@@ -13,6 +13,8 @@ from controller.robustness import tuning_limits
 from controller.trace import COLUMNS
 from controller.tuning import TuningInfeasibleError, stable_tuning
 from controller.units import unit_of
+from server.api.audit_trail import note
+from server.api.diff import json_diff
 from server.api.errors import json_body, responses, validated
 from server.api.models import (
     ConsoleEventPage,
@@ -23,6 +25,7 @@ from server.api.models import (
 )
 from server.api.openapi import request_body
 from server.api.routes import ConsoleDep
+from server.auth.guard import ADMIN, PUBLIC, VIEWER
 from server.console.supervisor import Console
 from server.json_ready import json_ready
 
@@ -34,7 +37,7 @@ def restarts(console: Console) -> dict[str, Any]:
             "control_process_last_exit": console.last_control_exit}
 
 
-@router.get("/api/health", response_model=Health)
+@router.get("/api/health", dependencies=[PUBLIC], response_model=Health)
 async def health(console: ConsoleDep) -> Health:
     """On the event loop, not the thread pool: it must answer even when the pool is busy
     (it only reads the console's state and polls the process without waiting)."""
@@ -43,7 +46,7 @@ async def health(console: ConsoleDep) -> Health:
                   control_process_pid=control.pid if control else None, **restarts(console))
 
 
-@router.get("/api/rig", response_model=RigState,
+@router.get("/api/rig", dependencies=[VIEWER], response_model=RigState,
             summary="Live rig state: forces, speeds, positions, run, step, latch, timing")
 def rig_state(console: ConsoleDep) -> RigState:
     active = console.active
@@ -58,7 +61,8 @@ def rig_state(console: ConsoleDep) -> RigState:
                     **restarts(console))
 
 
-@router.get("/api/tuning", summary="Tuning of the current rig from its active rig model "
+@router.get("/api/tuning", dependencies=[VIEWER],
+            summary="Tuning of the current rig from its active rig model "
             "(as tribo tune --model)", description="The gains, and `warnings`: a model "
             "within 10 % of the tuning's stability limit of Omega0 (GET /api/rig/robustness "
             "has the limits and the loci).", responses=responses(409, 422))
@@ -75,25 +79,33 @@ def tuning(console: ConsoleDep,
     return gains
 
 
-@router.put("/api/rig/config", summary="Replace the simulated rig's overrides",
+@router.put("/api/rig/config", dependencies=[ADMIN],
+            summary="Replace the simulated rig's overrides",
             description="Same format as a rig file: each section a partial override of the "
             "reference rig. Refused with 422 naming the field and its limit, also when the "
             "controllers cannot be tuned on the rig; 409 while a run is active or queued, "
             "while the emergency stop is latched, or while the control process is being "
             "restarted. Answered once the control process runs the new rig.",
-            openapi_extra=request_body(RigConfig, "rig overrides"),
-            responses=responses(409, 413, 415, 422))
-def put_rig(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
-    return console.set_rig(validated(RigConfig, body)).model_dump(mode="json")
+            openapi_extra=request_body(RigConfig, "rig overrides"), response_model=None,
+            responses={200: {"description": "The rig now run, every field", "content": {
+                "application/json": {"schema": {"$ref": "#/components/schemas/RigConfig"}}}},
+                **responses(409, 413, 415, 422)})
+def put_rig(console: ConsoleDep, request: Request,
+            body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
+    before = console.rig.model_dump(mode="json")
+    after = console.set_rig(validated(RigConfig, body)).model_dump(mode="json")
+    note(request, target="rig", diff=json_diff(before, after))
+    return after
 
 
-@router.get("/api/trace/columns", response_model=list[TraceColumnOut],
+@router.get("/api/trace/columns", dependencies=[VIEWER], response_model=list[TraceColumnOut],
             summary="The trace's columns: name, unit, printed decimals, meaning")
 def trace_columns() -> list[dict[str, Any]]:
     return [c.as_dict() for c in COLUMNS]
 
 
-@router.get("/api/schema/recipe", summary="The recipe's JSON schema (what the editor builds "
+@router.get("/api/schema/recipe", dependencies=[VIEWER],
+            summary="The recipe's JSON schema (what the editor builds "
             "its form from)", description="Recipe.model_json_schema(); every property whose "
             "name carries a unit (force_n, duration_s, rpm...) has it as `unit`.")
 def recipe_schema() -> dict[str, Any]:
@@ -115,7 +127,7 @@ def with_units(schema: Any) -> Any:
     return schema
 
 
-@router.get("/api/events", response_model=ConsoleEventPage,
+@router.get("/api/events", dependencies=[VIEWER], response_model=ConsoleEventPage,
             summary="The console's own events, newest first: emergency stops and their "
             "resets, control processes that exited and were replaced",
             responses=responses(422))

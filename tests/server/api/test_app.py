@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig, validate_recipe
 from server.api.app import create_app
@@ -20,6 +19,7 @@ from server.api.csv_writer import ROW_FORMAT
 from server.control.loop import CONTROL_CPU
 from server.headless import write_run
 from server.storage import Store
+from tests.localclient import local_client
 
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
@@ -334,10 +334,10 @@ def test_a_run_the_control_process_refuses_fails_and_the_queue_goes_on(client):
 
 
 @pytest.fixture
-def paced_client(tmp_path):
+def paced_client(db_url):
     """5x real time: 2500 samples/s, which a live client must receive without a gap."""
-    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), 5.0)
-    with TestClient(app) as c:
+    app = create_app(Store(db_url), load_rig(None), 5.0)
+    with local_client(app) as c:
         yield c
 
 

@@ -152,7 +152,7 @@ def test_a_trip_is_reported_latched_and_cleared_by_the_reset(client):
     # the console's own record: the trip latched, then the reset
     reset, latched = client.get("/api/events", params={"limit": 2}).json()["items"]
     assert (reset["kind"], reset["message"]) == (
-        "estop_reset", "interlock trip (normal_force) reset by the operator")
+        "estop_reset", "interlock trip (normal_force) reset by local")
     assert (latched["kind"], latched["message"], latched["run_id"]) == (
         "interlock", done["reason"], run["id"])
     assert latched["data"] == {"name": "normal_force", "trip": trip}

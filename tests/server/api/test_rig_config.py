@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 
 import pytest
-from fastapi.testclient import TestClient
 
 from controller.config import InterlockConfig, RigConfig
 from controller.faults import MAX_FAULTS
@@ -16,6 +15,7 @@ from controller.recipe import load_rig
 from server.api.app import create_app
 from server.api.routes.rig_config import rig_fields
 from server.storage import Store
+from tests.localclient import local_client
 
 UNTUNABLE = {"vertical": {"stiffness_n_per_m": 1e10}}
 
@@ -24,7 +24,7 @@ UNTUNABLE = {"vertical": {"stiffness_n_per_m": 1e10}}
 def client(tmp_path_factory):
     db = tmp_path_factory.mktemp("rig_config") / "tribo.db"
     app = create_app(Store(f"sqlite:///{db}"), load_rig(None), "fast")
-    with TestClient(app) as c:
+    with local_client(app) as c:
         yield c
 
 

@@ -43,6 +43,7 @@ import hypothesis
 import pytest
 import requests
 import schemathesis
+import sqlalchemy as sa
 from schemathesis.checks import not_a_server_error
 from schemathesis.errors import FailureGroup
 from schemathesis.specs.openapi.checks import (
@@ -53,6 +54,9 @@ from schemathesis.specs.openapi.checks import (
     status_code_conformance,
 )
 
+from server.storage import Store
+from server.storage.accounts import Accounts
+from server.storage.models import ApiToken
 from tests.liveserver import LiveServer
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -99,6 +103,8 @@ declared) when the rig is slow to report its safe state; not PUT /api/recipes/{i
 takes only the id of a saved recipe with a body whose name no other recipe has, which few
 cases combine."""
 ESTOP_PATHS = r"^/api/estop"
+AUTH: dict[str, str] = {}
+"""The fuzzer's credentials (an admin's bearer token), set up with the server."""
 
 CONFIG = schemathesis.Config.from_dict({
     "seed": SEED,
@@ -165,17 +171,40 @@ class Record:
         return "\n".join(lines)
 
 
+FUZZ_TOKEN_ID = 987_654_321
+"""The fuzzer's own token's id: one its DELETE /api/tokens/{id} cases will not draw (they
+revoke the decoy token 1 and its boundary neighbours instead)."""
+
+
+def seed_admin(db_url: str) -> dict[str, str]:
+    """An admin account and a token for the fuzzer (so the console is not in its local
+    mode, which the fuzzed POST /api/users would end mid-run), and a decoy token 1."""
+    store = Store(db_url)
+    store.upgrade()
+    accounts = Accounts(store.engine)
+    accounts.add_user("fuzz-admin", "admin", None)
+    accounts.create_token("fuzz-admin", "decoy")
+    record, secret = accounts.create_token("fuzz-admin", "the fuzzer")
+    with store.engine.begin() as conn:
+        conn.execute(sa.update(ApiToken).where(ApiToken.id == record["id"])
+                     .values(id=FUZZ_TOKEN_ID))
+    store.close()
+    return {"authorization": f"Bearer {secret}"}
+
+
 def seed_records(server: LiveServer) -> None:
     """A saved recipe (id 1) and a completed run of it (id 1) with its trace, results and
     Stribeck curve: the coverage phase tries id 1 on every {id} route, so those answer
     200 with a full body too, not only 404."""
-    r = server.api("POST", "/api/recipes", json=EXAMPLE)
+    r = server.api("POST", "/api/recipes", json=EXAMPLE, headers=AUTH)
     assert r.status_code == 201, r.text
-    r = server.api("POST", "/api/runs", json={"recipe_id": r.json()["id"], "seed": 1})
+    r = server.api("POST", "/api/runs", json={"recipe_id": r.json()["id"], "seed": 1},
+                   headers=AUTH)
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
     end = time.monotonic() + 120  # polled until it ended; 120 s is only a deadline
-    while (run := server.api("GET", f"/api/runs/{run_id}").json())["status"] not in ENDED:
+    while (run := server.api("GET", f"/api/runs/{run_id}", headers=AUTH).json()
+           )["status"] not in ENDED:
         assert time.monotonic() < end, f"the seeded run is still {run['status']} after 120 s"
         time.sleep(0.05)
     assert run["status"] == "completed", run
@@ -184,6 +213,7 @@ def seed_records(server: LiveServer) -> None:
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("schemathesis")
+    AUTH.update(seed_admin(f"sqlite:///{tmp / 'tribo.db'}"))
     server = LiveServer(tmp, pace="fast")
     try:
         seed_records(server)
@@ -224,7 +254,7 @@ def check_case(case, record: Record) -> None:
     """One generated request: sent to the live server, its response checked."""
     start = time.monotonic()
     try:
-        response = case.call(timeout=REQUEST_TIMEOUT_S)
+        response = case.call(timeout=REQUEST_TIMEOUT_S, headers=AUTH)
     except requests.RequestException as exc:  # no answer at all: as bad as a 5xx
         record.case(case, type(exc).__name__, time.monotonic() - start)
         record.failure(case, "no response", type(exc).__name__,
@@ -251,9 +281,10 @@ def test_every_response_conforms_to_the_openapi_document(request, live, api_sche
         request.node._nodeid = request.node.nodeid
 
     fuzz_all(request=request)
-    queued = live.api("GET", "/api/runs", params={"status": "queued", "limit": 1}).json()
+    queued = live.api("GET", "/api/runs", params={"status": "queued", "limit": 1},
+                      headers=AUTH).json()
     print(f"after the fuzzing in document order: {queued['total']} runs queued, rig "
-          f"{live.api('GET', '/api/rig').json()['control_state']}")
+          f"{live.api('GET', '/api/rig', headers=AUTH).json()['control_state']}")
     record.stage = "the E-STOP again, runs queued"
     fuzz_estop(request=request)
     print(record.summary())
@@ -269,6 +300,11 @@ def test_every_response_conforms_to_the_openapi_document(request, live, api_sche
     for label, status in ACCEPTING.items():
         if not record.count(label, mode="positive", status=status):
             problems.append(f"{label}: no schema-valid body was accepted ({status})")
+    unauthenticated = {label: sum(n for (_, _, _, s), n in sent.items() if s == 401)
+                       for label, sent in record.sent.items()
+                       if label != "POST /api/auth/login"}
+    if any(unauthenticated.values()):  # the fuzzer's token must have stayed valid
+        problems.append(f"401 answers: {unauthenticated}")
     health = live.api("GET", "/api/health")
     if health.status_code != 200 or not health.json()["control_process_alive"]:
         problems.append(f"unhealthy after the fuzzing: {health.status_code} {health.text}")

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import pytest
 from fastapi import HTTPException
-from fastapi.testclient import TestClient
 
 from controller.config import RigConfig
 from controller.faults import FAULT_TYPES, MAX_FAULTS
@@ -16,6 +15,7 @@ from server.api.routes.sim_faults import _send
 from server.console.supervisor import ConflictError, Console
 from server.control.messages import RefusalCause, Refused, Reply
 from server.storage import Store
+from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
 
 LATER = 1e5
@@ -26,7 +26,7 @@ LATER = 1e5
 def client(tmp_path_factory):
     db = tmp_path_factory.mktemp("sim_faults") / "tribo.db"
     app = create_app(Store(f"sqlite:///{db}"), load_rig(None), "fast")
-    with TestClient(app) as c:
+    with local_client(app) as c:
         yield c
 
 
@@ -208,7 +208,7 @@ def test_a_console_on_a_bridge_refuses_with_409(tmp_path):
     try:
         app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None),
                          "realtime", io=plant.url)
-        with TestClient(app) as c:
+        with local_client(app) as c:
             for r in (c.post("/api/sim/faults", json={"faults": [
                           {"type": "io_timeout", "at_s": 0}]}),
                       c.get("/api/sim/faults"), c.delete("/api/sim/faults")):

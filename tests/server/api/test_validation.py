@@ -10,11 +10,11 @@ from __future__ import annotations
 import json
 
 import pytest
-from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
 from server.api.app import create_app
 from server.storage import Store
+from tests.localclient import local_client
 
 SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 0.2},
@@ -28,10 +28,9 @@ ID_ROUTES = [("GET", "/api/runs/{}"), ("DELETE", "/api/runs/{}"),
 
 
 @pytest.fixture(scope="module")
-def client(tmp_path_factory):
-    db = tmp_path_factory.mktemp("validation") / "tribo.db"
-    app = create_app(Store(f"sqlite:///{db}"), load_rig(None), "fast")
-    with TestClient(app) as c:
+def client(module_db_url):
+    app = create_app(Store(module_db_url), load_rig(None), "fast")
+    with local_client(app) as c:
         yield c
 
 

@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 import pytest
-from fastapi.testclient import TestClient
 
 from controller.lifecycle import RunStatus
 from controller.recipe import load_rig, validate_recipe
@@ -38,6 +37,7 @@ from server.control.process import ControlProcess
 from server.control.ring import SampleRing
 from server.headless import write_run
 from server.storage import Store
+from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
 
 STRIBECK_SHORT = {
@@ -236,7 +236,7 @@ def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(t
 def test_the_console_runs_over_udp(plant, tmp_path):
     app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "realtime",
                      io=plant.url)
-    with TestClient(app) as client:
+    with local_client(app) as client:
         run = client.post("/api/runs", json={"recipe": SHORT, "seed": 5}).json()
         end = time.monotonic() + WAIT_S
         while (got := client.get(f"/api/runs/{run['id']}").json())["status"] not in (

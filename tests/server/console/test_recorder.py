@@ -13,7 +13,6 @@ import threading
 import time
 
 import numpy as np
-from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
 from controller.trace import TRACE_COLUMNS
@@ -22,6 +21,7 @@ from server.console import supervisor
 from server.console.recorder import BLOCK_ROWS, Recorder
 from server.control.ring import SampleRing
 from server.storage import Store
+from tests.localclient import local_client
 
 WIDTH = len(TRACE_COLUMNS)
 RUN = {"name": "run", "steps": [{"type": "touchdown", "force_n": 100},
@@ -99,7 +99,7 @@ def test_at_real_time_a_recorder_that_fell_behind_says_so_in_the_run(tmp_path, m
     monkeypatch.setattr(supervisor, "SampleRing", functools.partial(SampleRing, capacity=128))
     store = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
     app = create_app(store, load_rig(None), 5.0)
-    with TestClient(app) as client:
+    with local_client(app) as client:
         stalled = _stalling_store(store, stalls=2, seconds=1.0)
         run = _run(client, RUN)
         assert stalled.is_set()
@@ -119,7 +119,7 @@ def test_in_fast_pace_the_loop_waits_for_a_stalled_recorder_and_nothing_is_lost(
     monkeypatch.setattr(supervisor, "SampleRing", functools.partial(SampleRing, capacity=2048))
     store = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
     app = create_app(store, load_rig(None), "fast")
-    with TestClient(app) as client:
+    with local_client(app) as client:
         stalled = _stalling_store(store, stalls=3, seconds=0.3)
         run = _run(client, {**RUN, "steps": [RUN["steps"][0], {
             "type": "disk_speed", "rpm": 33, "duration_s": 20.0}, RUN["steps"][2]]})

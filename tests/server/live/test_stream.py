@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
 from controller.trace import TRACE_COLUMNS
@@ -17,6 +16,7 @@ from server.api.app import create_app
 from server.control.ring import SampleRing
 from server.live.stream import QUEUE_FRAMES, Client, Frame, LiveStream, samples_frame
 from server.storage import Store
+from tests.localclient import local_client
 
 WIDTH = len(TRACE_COLUMNS)
 RUN = {"name": "run", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 30.0}]}
@@ -104,7 +104,7 @@ def test_in_fast_pace_the_stream_is_decimated(ring, monkeypatch):
 @pytest.mark.parametrize("pace,decimated", [("fast", True), (5.0, False)])
 def test_many_clients_on_a_real_server_all_get_frames(tmp_path, pace, decimated):
     app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), pace)
-    with TestClient(app) as client:
+    with local_client(app) as client:
         sockets = [client.websocket_connect("/ws/live") for _ in range(8)]
         try:
             hellos = [ws.__enter__().receive_json() for ws in sockets]

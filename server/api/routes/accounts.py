@@ -1,0 +1,79 @@
+"""Accounts and API tokens (admins only). The same as `tribo user ...` and `tribo token
+...` on the command line."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Path, Request
+from starlette.concurrency import run_in_threadpool
+
+from server.api.account_models import NAME_REGEX, NewToken, TokenIn, TokenOut, UserIn, UserOut
+from server.api.audit_trail import note
+from server.api.errors import json_body, responses, validated
+from server.api.models import MAX_ID
+from server.api.openapi import request_body
+from server.auth.guard import ADMIN, label
+from server.auth.passwords import hash_password
+from server.storage.accounts import Accounts
+
+router = APIRouter(tags=["accounts"])
+UserName = Annotated[str, Path(pattern=NAME_REGEX, description="an account's name")]
+TokenId = Annotated[int, Path(ge=1, le=MAX_ID, description="a token's id")]
+
+
+def _accounts(request: Request) -> Accounts:
+    return request.app.state.auth.accounts
+
+
+@router.get("/api/users", dependencies=[ADMIN], response_model=list[UserOut],
+            summary="The accounts (lab-wide: every rig's console on this database)")
+def list_users(request: Request) -> list[dict[str, Any]]:
+    return _accounts(request).list_users()
+
+
+@router.post("/api/users", dependencies=[ADMIN], response_model=UserOut, status_code=201,
+             summary="Add an account", description="409 when the name is taken.",
+             openapi_extra=request_body(UserIn, "the account"),
+             responses=responses(409, 413, 415, 422))
+async def create_user(request: Request, body: Annotated[Any, Depends(json_body)]) -> Any:
+    user: UserIn = validated(UserIn, body)
+    note(request, target=f"user {user.name}", role=user.role.value)
+    password_hash = (None if user.password is None else
+                     await request.app.state.auth.hashing(hash_password, user.password))
+    return await run_in_threadpool(_accounts(request).add_user, user.name, user.role,
+                                   password_hash)
+
+
+@router.delete("/api/users/{name}", dependencies=[ADMIN], response_model=UserOut,
+               summary="Remove an account, its sessions and its tokens",
+               description="409 for the last admin while other accounts remain.",
+               responses=responses(404, 409, 422))
+def remove_user(request: Request, name: UserName) -> Any:
+    note(request, target=f"user {name}")
+    return _accounts(request).remove_user(name)
+
+
+@router.get("/api/tokens", dependencies=[ADMIN], response_model=list[TokenOut],
+            summary="The API tokens (never their secrets)")
+def list_tokens(request: Request) -> list[dict[str, Any]]:
+    return _accounts(request).list_tokens()
+
+
+@router.post("/api/tokens", dependencies=[ADMIN], response_model=NewToken, status_code=201,
+             summary="Create an API token for an account: its secret is shown this once",
+             openapi_extra=request_body(TokenIn, "the account and what the token is for"),
+             responses=responses(404, 413, 415, 422))
+def create_token(request: Request, body: Annotated[Any, Depends(json_body)]) -> Any:
+    token: TokenIn = validated(TokenIn, body)
+    note(request, user=token.user, label=token.label)
+    record, secret = _accounts(request).create_token(token.user, token.label, label(request))
+    note(request, target=f"token {record['id']}")
+    return {**record, "token": secret}
+
+
+@router.delete("/api/tokens/{token_id}", dependencies=[ADMIN], response_model=TokenOut,
+               summary="Revoke a token: it authenticates nothing from now on",
+               responses=responses(404, 422))
+def revoke_token(request: Request, token_id: TokenId) -> Any:
+    return _accounts(request).revoke_token(token_id)

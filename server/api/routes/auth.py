@@ -1,0 +1,86 @@
+"""Logging in and out of the dashboard, and who the console takes the asker for."""
+
+from __future__ import annotations
+
+from math import ceil
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from starlette.concurrency import run_in_threadpool
+
+from server.api.account_models import LoginIn, Me
+from server.api.audit_trail import note
+from server.api.errors import json_body, responses, validated
+from server.api.openapi import request_body
+from server.auth.authenticator import Authenticator
+from server.auth.config import SESSION_COOKIE
+from server.auth.guard import PUBLIC, VIEWER, who
+from server.auth.identity import Identity
+from server.auth.passwords import verify_password
+from server.auth.roles import Role
+
+router = APIRouter(tags=["accounts"])
+WRONG = "wrong account name or password"
+
+
+def _auth(request: Request) -> Authenticator:
+    return request.app.state.auth
+
+
+def _me(request: Request, identity: Identity) -> Me:
+    return Me(name=identity.name, role=identity.role, via=identity.via,
+              local_mode=identity.via == "local",
+              rig_name=request.app.state.console.store.rig_name)
+
+
+@router.post("/api/auth/login", dependencies=[PUBLIC], response_model=Me,
+             summary="Log in: a session cookie (HttpOnly, SameSite=Strict) for the dashboard",
+             description="401 for a wrong name or password (which of the two is not said); "
+             "429 (with Retry-After) after 5 failures of one account or 20 from one address "
+             "within a minute; every attempt is in the audit trail. The session lasts 12 "
+             "hours.",
+             openapi_extra=request_body(LoginIn, "the account and its password"),
+             responses=responses(401, 403, 413, 415, 422, 429))
+async def login(request: Request, response: Response,
+                body: Annotated[Any, Depends(json_body)]) -> Me:
+    creds: LoginIn = validated(LoginIn, body)
+    note(request, actor=creds.name)
+    auth = _auth(request)
+    source = request.client.host if request.client else None
+    wait = auth.throttle.retry_after_s(creds.name, source)
+    if wait is not None:
+        note(request, reason="too many failed logins")
+        raise HTTPException(429, f"too many failed logins: try again in {ceil(wait)} s",
+                            headers={"Retry-After": str(ceil(wait))})
+    found = await run_in_threadpool(auth.accounts.password_hash, creds.name)
+    user, password_hash = found if found is not None else (None, None)
+    if not await auth.hashing(verify_password, password_hash, creds.password) or (
+            user is None):
+        auth.throttle.failed(creds.name, source)
+        note(request, reason=WRONG)
+        raise HTTPException(401, WRONG)
+    auth.throttle.succeeded(creds.name)
+    secret = await run_in_threadpool(auth.accounts.open_session, user["id"],
+                                     auth.config.session_ttl_s)
+    response.set_cookie(SESSION_COOKIE, secret, max_age=int(auth.config.session_ttl_s),
+                        path="/", httponly=True, samesite="strict",
+                        secure=auth.config.secure_cookies or request.url.scheme == "https")
+    identity = Identity(user["name"], Role(user["role"]), "session", user["id"])
+    request.state.identity = identity
+    return _me(request, identity)
+
+
+@router.post("/api/auth/logout", dependencies=[VIEWER], status_code=204,
+             summary="Log out: the session ends on the server and its cookie is cleared",
+             responses=responses(401, 403))
+async def logout(request: Request, response: Response) -> None:
+    secret = request.cookies.get(SESSION_COOKIE)
+    if secret:
+        await run_in_threadpool(_auth(request).accounts.close_session, secret)
+    response.delete_cookie(SESSION_COOKIE, path="/", httponly=True, samesite="strict")
+
+
+@router.get("/api/auth/me", dependencies=[VIEWER], response_model=Me,
+            summary="Who the console takes the asker for (401: nobody: log in)")
+def me(request: Request) -> Me:
+    return _me(request, who(request))

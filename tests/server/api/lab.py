@@ -1,0 +1,72 @@
+"""Test helper: a console as a networked lab runs it (no local mode), with one account of
+each role, a browser session and an API token for each."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from controller.recipe import load_rig
+from server.api.app import create_app
+from server.auth.config import SESSION_COOKIE, AuthConfig
+from server.auth.passwords import hash_password
+from server.storage import Store
+from server.storage.accounts import Accounts
+from tests.localclient import ORIGIN, local_client
+
+PASSWORDS = {"vera": "viewer-password-1", "otto": "operator-password-2",
+             "ada": "admin-password-3"}
+ROLES = {"vera": "viewer", "otto": "operator", "ada": "admin"}
+LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 100},
+                                  {"type": "disk_speed", "rpm": 60, "duration_s": 86400}]}
+SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
+                                    {"type": "disk_speed", "rpm": 33, "duration_s": 0.5},
+                                    {"type": "lift_off"}]}
+
+
+@dataclass
+class Lab:
+    client: object
+    sessions: dict[str, str] = field(default_factory=dict)
+    tokens: dict[str, str] = field(default_factory=dict)
+
+    def session(self, name: str, origin: bool = True) -> dict[str, str]:
+        """Headers of a browser logged in as `name` (with the dashboard's Origin)."""
+        return {"cookie": f"{SESSION_COOKIE}={self.sessions[name]}", **(ORIGIN if origin
+                                                                          else {})}
+
+    def token(self, name: str) -> dict[str, str]:
+        return {"authorization": f"Bearer {self.tokens[name]}"}
+
+    def wait_status(self, run_id: int, statuses: set[str], timeout_s: float = 120) -> dict:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            run = self.client.get(f"/api/runs/{run_id}", headers=self.token("vera")).json()
+            if run["status"] in statuses:
+                return run
+            time.sleep(0.02)
+        raise AssertionError(f"run {run_id} still {run['status']}")
+
+
+def open_lab(db_url: str):
+    """A context manager: the networked console on `db_url` and its accounts."""
+    store = Store(db_url)
+    store.upgrade()
+    accounts = Accounts(store.engine)
+    lab_sessions, lab_tokens = {}, {}
+    for name, role in ROLES.items():
+        user = accounts.add_user(name, role, hash_password(PASSWORDS[name]))
+        lab_sessions[name] = accounts.open_session(user["id"], 3600)
+        lab_tokens[name] = accounts.create_token(name, "test")[1]
+    app = create_app(store, load_rig(None), "fast", auth=AuthConfig(local_mode=False))
+
+    class _Lab:
+        def __enter__(self) -> Lab:
+            self.client = local_client(app)
+            self.client.__enter__()
+            return Lab(self.client, lab_sessions, lab_tokens)
+
+        def __exit__(self, *exc) -> None:
+            self.client.__exit__(*exc)
+
+    return _Lab()
