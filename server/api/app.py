@@ -10,11 +10,16 @@ from fastapi import FastAPI
 
 from controller.config import RigConfig
 from controller.recipe import Recipe
+from server.api.account_models import LoginIn, TokenIn, UserIn
+from server.api.audit_trail import AuditMiddleware
 from server.api.dashboard import mount_web
+from server.api.docs import install_docs
 from server.api.errors import install_handlers
 from server.api.models import ErrorMessage, RunCreate, SimFaultsIn, ValidationErrors
 from server.api.openapi import install
 from server.api.routes import (
+    accounts,
+    audit,
     estop,
     interlocks,
     recipes,
@@ -26,10 +31,18 @@ from server.api.routes import (
     sim_faults,
     state,
 )
+from server.api.routes import auth as auth_routes
+from server.api.security import SecurityMiddleware
+from server.auth.authenticator import Authenticator
+from server.auth.config import AuthConfig
+from server.auth.guard import VIEWER
+from server.auth.ws_watch import CredentialWatch
 from server.console.supervisor import Console
 from server.live.stream import LiveStream
 from server.live.stream import router as live_router
 from server.storage import Store
+from server.storage.accounts import Accounts
+from server.storage.audit import AuditLog
 from server.view.rig_view import RigView
 from server.view.viser_relay import viser_router
 
@@ -40,8 +53,11 @@ DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (s
 
 
 def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
-               io: str = "sim") -> FastAPI:
-    """The console on `rig` at `pace`, its rig I/O `io`: "sim" or a bridge's udp:// URL."""
+               io: str = "sim", auth: AuthConfig | None = None) -> FastAPI:
+    """The console on `rig` at `pace`, its rig I/O `io`: "sim" or a bridge's udp:// URL;
+    `auth`: how it authenticates (default: loopback only, the local mode while no account
+    exists)."""
+    auth = auth or AuthConfig()
     console = Console(store, rig, pace, io)
 
     @asynccontextmanager
@@ -60,15 +76,23 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
         console.stop()
 
     app = FastAPI(title="tribo console", version="0.2.0", lifespan=lifespan,
-                  description=DESCRIPTION)
+                  description=DESCRIPTION, docs_url=None, redoc_url=None)  # /docs: install_docs
     app.state.console = console
+    app.state.auth = Authenticator(Accounts(store.engine), auth)
+    app.state.audit = AuditLog(store.engine, store.rig_name)
     install_handlers(app)
     for module in (state, rig_config, rig_models, robustness, estop, interlocks, recipes, runs,
-                   results, sim_faults):
+                   results, sim_faults, auth_routes, accounts, audit):
         app.include_router(module.router)
-    app.include_router(live_router)
+    app.include_router(live_router, dependencies=[VIEWER])
     app.include_router(viser_router(lambda: app.state.rig_view.port,
-                                    info=lambda: app.state.rig_view.info()))
-    install(app, [Recipe, RigConfig, RunCreate, SimFaultsIn, ErrorMessage, ValidationErrors])
+                                    info=lambda: app.state.rig_view.info()),
+                       dependencies=[VIEWER])
+    app.add_middleware(CredentialWatch)
+    app.add_middleware(AuditMiddleware, audit=app.state.audit)
+    app.add_middleware(SecurityMiddleware, allowed_hosts=auth.allowed_hosts)  # outermost
+    install(app, [Recipe, RigConfig, RunCreate, SimFaultsIn, ErrorMessage, ValidationErrors,
+                  LoginIn, UserIn, TokenIn])
+    install_docs(app)  # Swagger UI from npm, no CDN (before mount_web: its / takes all)
     mount_web(app)  # last: the dashboard at / must not shadow /api, /ws or /viser
     return app
