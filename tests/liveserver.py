@@ -17,6 +17,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def db_url(tmp: Path) -> str:
+    """The database a LiveServer started in `tmp` uses (`tribo user add --db` before it)."""
+    return f"sqlite:///{tmp / 'tribo.db'}"
+
+
 class LiveServer:
     """`tribo serve` on a free loopback port with its own database."""
 
@@ -27,7 +32,7 @@ class LiveServer:
         self.log_path = tmp / "server.log"
         self.log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
-            [str(exe), "serve", "--db", f"sqlite:///{tmp / 'tribo.db'}", "--port",
+            [str(exe), "serve", "--db", db_url(tmp), "--port",
              str(self.port), "--pace", pace], stdout=self.log, stderr=subprocess.STDOUT)
         end = time.monotonic() + 90
         while time.monotonic() < end:

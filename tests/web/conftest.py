@@ -66,8 +66,11 @@ def page(browser, request):
 
 @pytest.fixture
 def no_page_errors(page):
-    """A script error on the page fails the test (it would otherwise only be logged)."""
+    """A script error on the page, or anything the Content-Security-Policy refused, fails
+    the test (either would otherwise only be logged)."""
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.on("console", lambda msg: errors.append(msg.text)
+            if "Content Security Policy" in msg.text else None)
     yield
     assert not errors, errors

@@ -1,4 +1,16 @@
-// fetch() wrappers for the console's REST API.
+// fetch() wrappers for the console's REST API. A 401 (no session, or one that ended) calls
+// the handler auth.js sets, which brings the login page; a refused change (403) is said in
+// the header whichever view sent it.
+
+import { message } from "./util.js";
+
+let unauthorized = null;
+
+/** `fn(sentAt)` on each 401 of a call outside /api/auth/ (those handle their own);
+ * sentAt: performance.now() when the request was sent. */
+export function onUnauthorized(fn) {
+  unauthorized = fn;
+}
 
 export class ApiError extends Error {
   constructor(status, detail, text) {
@@ -40,6 +52,7 @@ export async function api(method, path, body) {
     init.headers["content-type"] = "application/json";
     init.body = JSON.stringify(body);
   }
+  const sentAt = performance.now();
   const res = await fetch(path, init);
   const text = await res.text();
   let data = null;
@@ -47,7 +60,10 @@ export async function api(method, path, body) {
     try { data = JSON.parse(text); } catch { data = text; }
   }
   if (!res.ok) {
-    throw new ApiError(res.status, data && typeof data === "object" ? data.detail : data, text);
+    const error = new ApiError(res.status, data && typeof data === "object" ? data.detail : data, text);
+    if (res.status === 401 && !path.startsWith("/api/auth/")) unauthorized?.(sentAt);
+    if (res.status === 403 && method !== "GET") message(`refused: ${error.message}`, "error");
+    throw error;
   }
   return data;
 }

@@ -4,6 +4,7 @@
 // robustness (root loci) it gives, and activate it.
 
 import { ApiError, get, post } from "./api.js";
+import { gate } from "./auth.js";
 import { identificationPlots } from "./identification_plots.js";
 import { TUNING } from "./rig.js";
 import { $, clock, el, fmt, message, on, splitUnit } from "./util.js";
@@ -47,8 +48,8 @@ export class CommissioningView {
   onRig(rig) {
     if ($("#view-commissioning").hidden) return;
     const busy = rig.active_run_id !== null || rig.starting_run_id !== null || rig.estop?.latched;
-    $("#commission-run").disabled = Boolean(busy);
-    $("#model-activate").disabled = Boolean(busy) || !this.selected || this.selected.active;
+    gate($("#commission-run"), Boolean(busy));
+    gate($("#model-activate"), Boolean(busy || !this.selected || this.selected.active));
     const rigKey = JSON.stringify(rig.rig);
     if (rigKey !== this.rigKey || rig.model_version_id !== (this.active?.version_id ?? null)) {
       this.rigKey = rigKey;  // another rig (or its model): its own versions, its own model
@@ -101,7 +102,7 @@ export class CommissioningView {
     const v = this.selected;
     const n = ++this.shown;
     const current = () => n === this.shown;  // no newer selection or load since
-    $("#model-activate").disabled = !v || v.active;
+    gate($("#model-activate"), Boolean(!v || v.active));
     $("#selected-title").textContent = v ? `version ${v.id}` : "no version";
     let detail = null;
     if (v) {

@@ -5,6 +5,7 @@
 // explicit Reset releases it. The header's interlock pill names the interlock tripped.
 
 import { del, firstError, get, post } from "./api.js";
+import { applyRoles, can, gate, needsText } from "./auth.js";
 import { $, $$, clock, duration, el, emit, message, on, short, splitUnit } from "./util.js";
 import { stats } from "./live.js";
 
@@ -180,7 +181,7 @@ export class RunControl {
     const run = state.run;
     const info = $("#active-info");
     const list = $("#active-steps");
-    $("#rc-abort").disabled = !run;
+    gate($("#rc-abort"), !run);
     if (!run) {
       info.textContent = state.activeRunId !== null ? `run ${state.activeRunId} starting…` : "no run active";
       info.className = "muted";
@@ -216,9 +217,10 @@ export class RunControl {
     table.replaceChildren(el("tr", {}, el("th", {}, "#"), el("th", {}, "recipe"), el("th", {}, "est."), el("th")),
       ...runs.map((r) => el("tr", {dataset: {runId: r.id}},
         el("td", {}, r.id), el("td", {}, r.recipe_name), el("td", {class: "num"}, duration(r.estimated_duration_s)),
-        el("td", {}, el("button", {type: "button", class: "small", dataset: {cancel: r.id},
+        el("td", {}, el("button", {type: "button", class: "small", dataset: {cancel: r.id, needs: "operator"},
           onclick: () => this.cancel(r.id)}, "Cancel")))),
       more > 0 ? el("tr", {}, el("td", {colspan: 4, class: "muted"}, `+ ${more} more (see Runs)`)) : null);
+    applyRoles(table);
   }
 
   /** The picker: a saved recipe the current rig refuses is shown, with why, but not offered. */
@@ -313,10 +315,9 @@ export class RunControl {
           ? "safe stop in progress: lifting the specimen, stopping the disk…"
           : "waiting for the rig's safe state (specimen lifted, disk stopped)…";
     }
-    const reset = $("#estop-reset");
-    reset.disabled = !e.latched || !e.resettable || this._resetting === true;
-    reset.title = reset.disabled && e.latched && !this._resetting
-      ? "not yet: the rig is not in its safe state" : "release the latch (starts nothing)";
+    const off = !e.latched || !e.resettable || this._resetting === true;
+    gate($("#estop-reset"), off, off && e.latched && !this._resetting
+      ? "not yet: the rig is not in its safe state" : "release the latch (starts nothing)");
     this.renderQueueButtons();
     this.renderPill();
     this.fitBanner();
@@ -339,14 +340,12 @@ export class RunControl {
     $("#rc-latched").hidden = !latched;
     if (latched) $("#rc-latched").textContent = `queueing is disabled while ${what} is latched: reset it first`;
     for (const b of $$("[data-queue]")) {
-      b.disabled = latched;
-      b.title = latched ? `${what} is latched: reset it before queueing runs` : "";
+      gate(b, latched, latched ? `${what} is latched: reset it before queueing runs` : "");
     }
     const saved = $("#rc-queue-saved");
     const recipe = this.selectedRecipe();
     if (!latched && (!recipe || !recipe.valid)) {
-      saved.disabled = true;
-      saved.title = recipe ? `not valid on this rig: ${firstError(recipe)}` : "no valid saved recipe selected";
+      gate(saved, true, recipe ? `not valid on this rig: ${firstError(recipe)}` : "no valid saved recipe selected");
     }
   }
 
@@ -451,6 +450,11 @@ export class RunControl {
     const box = $("#estop-result");
     const active = state.activeRunId;
     const at = new Date().toLocaleTimeString([], {hour12: false});
+    if (!can("operator")) {  // the console would refuse it: say so at once, and what is left
+      box.dataset.state = "error";
+      box.textContent = `E-STOP (${source}) ${at}: not sent: ${needsText("operator")}; use the hardware emergency stop`;
+      return;
+    }
     window.tribo.estop.count += 1;
     document.body.classList.add("estopped");
     setTimeout(() => document.body.classList.remove("estopped"), 1500);

@@ -4,6 +4,7 @@
 // schema (GET /api/schema/recipe): step types, fields, units, defaults, limits.
 
 import { ApiError, del, firstError, get, locKey, post, put } from "./api.js";
+import { can, gate, needsText } from "./auth.js";
 import { newStep, recipeForm } from "./schema.js";
 import { $, $$, duration, el, emit, message } from "./util.js";
 
@@ -55,7 +56,15 @@ export class RecipeEditor {
     if (this.tab === "form") this.renderForm();
   }
 
+  /** A viewer's editor: for reading (the console would refuse a validation); says so. */
+  readOnly() {
+    if (can("operator")) return false;
+    this.status(`read only: validating, saving and queueing recipes ${needsText("operator")}`, "");
+    return true;
+  }
+
   enter(id) {
+    this.readOnly();
     this.refreshList().then(() => {
       if (id !== undefined && Number(id) !== this.recipeId) {
         const r = this.recipes?.find((x) => x.id === Number(id));
@@ -91,8 +100,8 @@ export class RecipeEditor {
     this.deleteArmed = false;
     this.errors = [];
     $("#ed-title").textContent = id === null ? "new recipe (not saved)" : `recipe #${id}`;
-    $("#ed-update").disabled = id === null;
-    $("#ed-delete").disabled = id === null;
+    gate($("#ed-update"), id === null);
+    gate($("#ed-delete"), id === null);
     $("#ed-delete").textContent = "Delete";
     $$("#ed-list li").forEach((li) => li.classList.toggle("selected", Number(li.dataset.recipeId) === id));
     this.renderForm();
@@ -253,6 +262,7 @@ export class RecipeEditor {
   async validate() {
     clearTimeout(this.validateTimer);
     if (this.jsonError) return false;
+    if (this.readOnly()) return false;
     const seq = ++this.validateSeq;
     this.status("validating…", "busy");
     try {

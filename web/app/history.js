@@ -81,7 +81,7 @@ export class RunsView {
     Object.assign(this.info, {refreshes: this.info.refreshes + 1, status, limit: page.limit,
       offset: page.offset, total: page.total, ids: runs.map((r) => r.id)});
     const head = el("tr", {}, ...["#", "status", "recipe", "seed", "queued", "started", "duration",
-      "samples", "reason"].map((h) => el("th", {}, h)));
+      "samples", "queued by", "stopped by", "reason"].map((h) => el("th", {}, h)));
     const rows = runs.map((r) => el("tr", {dataset: {runId: r.id, status: r.status},
       onclick: () => { location.hash = `#/runs/${r.id}`; }},
     el("td", {class: "num"}, el("a", {href: `#/runs/${r.id}`}, r.id)),
@@ -95,8 +95,10 @@ export class RunsView {
     el("td", {class: r.samples_lost > 0 ? "num warn" : "num",
       title: r.samples_lost > 0 ? `${r.samples_lost} samples were not stored` : ""},
     r.summary ? r.summary.samples : "–", r.samples_lost > 0 ? ` (${r.samples_lost} lost)` : ""),
+    el("td", {class: "who", dataset: {col: "queued_by"}}, r.queued_by ?? ""),
+    el("td", {class: "who", dataset: {col: "stopped_by"}}, r.stopped_by ?? ""),
     el("td", {class: "reason", title: r.reason || ""}, r.reason || "")));
-    $("#runs-table").replaceChildren(head, ...(rows.length ? rows : [el("tr", {}, el("td", {colspan: 9, class: "muted"}, "no runs"))]));
+    $("#runs-table").replaceChildren(head, ...(rows.length ? rows : [el("tr", {}, el("td", {colspan: 11, class: "muted"}, "no runs"))]));
   }
 }
 
@@ -151,6 +153,8 @@ export class RunPage {
       ["estimated", duration(run.estimated_duration_s)], ["seed", String(run.seed)],
       ["tuning", run.recipe_snapshot.controller?.tuning?.replace("_", " ") || "–"],
     ];
+    if (run.queued_by) items.push(["queued by", run.queued_by]);
+    if (run.stopped_by) items.push(["stopped by", run.stopped_by]);
     if (run.reason) items.push(["reason", run.reason]);
     $("#run-info").replaceChildren(...items.flatMap(([k, v]) => [el("dt", {}, k), el("dd", {dataset: {key: k}}, v)]));
     const warning = $("#run-warning");
@@ -261,6 +265,7 @@ export class RunPage {
     let text;
     try {
       const res = await fetch(`/api/runs/${run.id}/trace.csv?every=${every}`);
+      if (!res.ok) throw new Error(`trace: HTTP ${res.status}`);
       text = await res.text();
     } catch (err) {
       $("#run-trace-note").textContent = err.message;

@@ -1,7 +1,10 @@
 // The operator dashboard: hash routes #/live, #/recipes[/id], #/runs, #/runs/{id}, #/commissioning,
-// #/rig.
-// window.tribo exposes the live counters and view state to tests and benchmarks.
+// #/rig, #/audit (admins).
+// Nothing starts (no poll, no stream) until auth.js knows who is asking: the login page
+// until then. window.tribo exposes the live counters and view state to tests and benchmarks.
 
+import { AuditView } from "./audit.js";
+import { initAuth } from "./auth.js";
 import { CommissioningView } from "./commissioning.js";
 import { RunControl } from "./control.js";
 import { RecipeEditor } from "./editor.js";
@@ -12,20 +15,25 @@ import { $$ } from "./util.js";
 
 window.tribo = {stats: {}, ready: false};
 
-const live = new LiveView();
-const control = new RunControl();
-const views = {
-  live: {enter: () => live.group.resize()},
-  recipes: new RecipeEditor(),
-  runs: new RunsView(),
-  run: new RunPage(),
-  commissioning: new CommissioningView(),
-  rig: new RigView(),
-};
-window.tribo.control = control;
-window.tribo.commissioning = views.commissioning;
-
+let views = null;
 let current = null;
+
+function start() {
+  const live = new LiveView();
+  const control = new RunControl();
+  views = {
+    live: {enter: () => live.group.resize()},
+    recipes: new RecipeEditor(),
+    runs: new RunsView(),
+    run: new RunPage(),
+    commissioning: new CommissioningView(),
+    rig: new RigView(),
+    audit: new AuditView(),
+  };
+  window.tribo.control = control;
+  window.tribo.commissioning = views.commissioning;
+  window.addEventListener("hashchange", route);
+}
 
 function route() {
   const parts = location.hash.replace(/^#\/?/, "").split("/").filter(Boolean);
@@ -43,6 +51,10 @@ function route() {
   views[name].enter?.(arg);
 }
 
-window.addEventListener("hashchange", route);
-route();
-window.tribo.ready = true;
+// after each login (another account may have logged in after a session ended): the views
+// start once, the current one is entered again for the account's eyes
+initAuth(() => {
+  if (!views) start();
+  route();
+  window.tribo.ready = true;
+});

@@ -7,6 +7,7 @@
 // is when the form is applied.
 
 import { ApiError, get, locKey, post, put } from "./api.js";
+import { can, gate, needsText } from "./auth.js";
 import { $, $$, el, message, short, splitUnit } from "./util.js";
 
 const VALIDATE_DELAY_MS = 350;  // as the recipe editor
@@ -307,8 +308,7 @@ export class RigEditor {
         : this.busy || this.validateTimer ? "validating…"
           : this.errors.length ? "the rig is refused: see the marked fields"
             : !this.dirty() ? "nothing changed" : "";
-    apply.disabled = Boolean(reason);
-    apply.title = reason || "replace the simulated rig's overrides with the form's (asks first)";
+    gate(apply, reason, reason || "replace the simulated rig's overrides with the form's (asks first)");
     apply.dataset.reason = reason;
     $("#rig-discard").disabled = !this.dirty();
     $("#rig-apply-note").textContent = this.blocked;
@@ -332,6 +332,11 @@ export class RigEditor {
   async validate() {
     clearTimeout(this.validateTimer);
     this.validateTimer = null;
+    if (!can("admin")) {  // the console would refuse it: the form is for reading
+      this.status(`read only: changing the rig ${needsText("admin")}`, "");
+      this.updateButtons();
+      return;
+    }
     const seq = ++this.seq;
     this.busy = true;
     this.updateButtons();

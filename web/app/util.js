@@ -66,6 +66,15 @@ export function clock(iso) {
   return `${d.toISOString().slice(0, 10)} ${time}`;
 }
 
+/** "2025-03-04 13:05:09": local date and time, always with the date (records, logs). */
+export function dateTime(iso) {
+  if (!iso) return "–";
+  const d = new Date(iso);
+  const p = (n) => String(n).padStart(2, "0");
+  return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} `
+    + `${p(d.getHours())}:${p(d.getMinutes())}:${p(d.getSeconds())}`;
+}
+
 // Units from the API's SI-suffixed names (longest suffix first).
 const SUFFIXES = [
   ["_nm_s_per_rad", "N·m·s/rad"], ["_counts_per_rev", "counts/rev"], ["_n_per_m", "N/m"],
