@@ -144,6 +144,8 @@ class RunCreate(BaseModel):
 
 class RunOut(BaseModel):
     id: int
+    rig_name: str = Field(description="the rig (the console) whose queue it is in and that "
+                          "runs it")
     status: RunStatus = Field(description=RunStatus.described())
     recipe_id: int | None
     recipe_name: str
@@ -161,6 +163,10 @@ class RunOut(BaseModel):
                                      "does not hold (null until it ended; 0: all stored)")
     model_version_id: int | None = Field(None, description="the rig-model version that tuned "
                                          "it (null: the rig's nominal model)")
+    queued_by: str | None = Field(None, description="who queued it (an account, `token N "
+                                  "(account)`, `local` or `cli`)")
+    stopped_by: str | None = Field(None, description="who aborted, cancelled or "
+                                   "emergency-stopped it (null: it ended by itself)")
     recipe_snapshot: dict[str, Any]
     rig_snapshot: dict[str, Any]
     tuning_snapshot: dict[str, Any] | None

@@ -44,14 +44,37 @@ def _on_sqlite_connect(dbapi_connection, connection_record) -> None:
         cursor.close()
 
 
+PG_POOL_SIZE = 5
+"""Connections a console keeps open to PostgreSQL: its supervisor, its recorder, the live
+stream and a few requests at once (each holds one only for its short transaction)."""
+PG_MAX_OVERFLOW = 15
+"""Extra connections under a burst of requests, closed again when returned."""
+PG_CONNECT_TIMEOUT_S = 10
+"""A server that does not answer fails the start-up or the request instead of hanging."""
+
+
 def make_engine(url: str | URL = DEFAULT_URL, **kwargs) -> Engine:
     """An engine for any SQLAlchemy URL; SQLite gets WAL and foreign keys on every connection.
 
     A file database's folder is created if missing. An in-memory SQLite database is one
     shared connection (StaticPool), so the migrations and the store see the same database.
+    PostgreSQL (`postgresql+psycopg://`): a small pool whose connections are tested before
+    use (pool_pre_ping: a restarted server or a dropped connection costs a reconnect, not a
+    failed request) and a connect timeout.
     """
     u = make_url(url)
     is_sqlite = u.get_backend_name() == "sqlite"
+    if u.get_backend_name() == "postgresql":
+        if u.drivername == "postgresql":  # SQLAlchemy's default is psycopg2: we ship psycopg 3
+            u = u.set(drivername="postgresql+psycopg")
+        kwargs.setdefault("pool_pre_ping", True)
+        if "poolclass" not in kwargs:  # a NullPool or StaticPool takes no size
+            kwargs.setdefault("pool_size", PG_POOL_SIZE)
+            kwargs.setdefault("max_overflow", PG_MAX_OVERFLOW)
+        if u.get_driver_name() in ("psycopg", "psycopg2") and "connect_timeout" not in u.query:
+            connect_args = dict(kwargs.get("connect_args") or {})
+            connect_args.setdefault("connect_timeout", PG_CONNECT_TIMEOUT_S)
+            kwargs["connect_args"] = connect_args
     if is_sqlite:
         if _is_sqlite_memory(u):
             kwargs.setdefault("poolclass", StaticPool)

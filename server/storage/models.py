@@ -9,6 +9,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 from controller.lifecycle import RunStatus
+from server.auth.roles import Role
 from server.storage.types import JSONDoc, LenientJSONDoc, UTCDateTime, utcnow
 
 # Every constraint and index gets a deterministic name: SQLite's batch migrations
@@ -22,8 +23,7 @@ NAMING_CONVENTION = {
 }
 
 STATUS_CHECK = "status IN ({})".format(", ".join(f"'{s.value}'" for s in RunStatus))
-ROLES = ("viewer", "operator", "admin")
-"""The accounts' roles, least to most: each can do what the one before it can, and more."""
+ROLES = tuple(r.value for r in Role)
 ROLE_CHECK = "role IN ({})".format(", ".join(f"'{r}'" for r in ROLES))
 DEFAULT_RIG_NAME = "default"
 """The rig a console serves when `tribo serve --rig-name` names none (and the one rows

@@ -2,11 +2,17 @@
 
 Every method opens its own short transaction and returns plain JSON-ready dicts
 (datetimes as ISO 8601 strings in UTC), so callers never hold ORM objects or sessions.
+
+A store works for one rig (`Store(url, rig_name=...)`): several consoles, one per rig, can
+share one database (PostgreSQL), each with its own queue, console events, disk profiles and
+rig-model versions. Recipes are shared; any rig's run can be read by id.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import re
 import threading
 from collections.abc import Iterator
 from datetime import datetime, timedelta
@@ -23,6 +29,8 @@ from server.storage import trace
 from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
 from server.storage.errors import Conflict, InvalidTransition, NotFound
 from server.storage.models import (
+    DEFAULT_RIG_NAME,
+    RIG_NAME_LENGTH,
     ConsoleEvent,
     Event,
     Profile,
@@ -38,15 +46,24 @@ from server.storage.types import as_utc, utcnow
 log = logging.getLogger(__name__)
 
 INTERRUPTED_REASON = "server stopped during the run"
+ALL_RIGS = "*"
+"""`rig_name=ALL_RIGS` lists or counts the runs of every rig (never a valid rig name)."""
+RIG_NAME_PATTERN = re.compile(rf"[A-Za-z0-9._-]{{1,{RIG_NAME_LENGTH}}}")
+RIG_NAME_RULE = f"1 to {RIG_NAME_LENGTH} characters: letters, digits and . _ -"
+INT32_MAX = 2**31 - 1
+"""PostgreSQL's INTEGER, the ids' type: a larger id is no row (and not an out-of-range
+error from the database)."""
+MIGRATION_LOCK = "tribo:migrations"
 QUEUE_CLEARED_REASON = "queue cleared at restart"
 TRACE_PAGE_BLOCKS = 16
 """Blocks fetched per query while iterating a trace: ~0.5 MB at 16 columns, so memory is
 flat however long the run, and no connection is held between two yields."""
 
 DOCUMENT_FIELDS = frozenset(c.key for c in RunDocument.__table__.columns) - {"run_id"}
-RUN_FIELDS = (frozenset(c.key for c in Run.__table__.columns) - {"id", "status", "created_at"}
-              | DOCUMENT_FIELDS)
-"""The fields `update_run` and `set_status` may set (status only through set_status)."""
+RUN_FIELDS = (frozenset(c.key for c in Run.__table__.columns)
+              - {"id", "status", "created_at", "rig_name"} | DOCUMENT_FIELDS)
+"""The fields `update_run` and `set_status` may set (status only through set_status; a
+run's rig never changes)."""
 EVENT_KEYS = frozenset({"t_s", "kind", "step", "message", "data"})
 
 
@@ -59,17 +76,32 @@ def _recipe_dict(r: Recipe) -> dict[str, Any]:
             "created_at": _iso(r.created_at), "updated_at": _iso(r.updated_at)}
 
 
+def check_rig_name(name: str) -> str:
+    """`name` if it is a valid rig name, else ValueError naming the rule (the CLI's and the
+    API's refusal)."""
+    if not isinstance(name, str) or RIG_NAME_PATTERN.fullmatch(name) is None:
+        raise ValueError(f"a rig name is {RIG_NAME_RULE}, got {name!r}")
+    return name
+
+
+def _lock_key(name: str) -> int:
+    """A stable signed 64-bit key for pg_advisory_xact_lock (the same in every process)."""
+    return int.from_bytes(hashlib.blake2b(name.encode(), digest_size=8).digest(), "big",
+                          signed=True)
+
+
 def _run_dict(r: Run) -> dict[str, Any]:
     d = r.documents
     return {
-        "id": r.id, "status": r.status, "recipe_id": r.recipe_id,
+        "id": r.id, "rig_name": r.rig_name, "status": r.status, "recipe_id": r.recipe_id,
         "recipe_snapshot": d.recipe_snapshot, "rig_snapshot": d.rig_snapshot,
         "tuning_snapshot": d.tuning_snapshot, "seed": r.seed,
         "queue_position": r.queue_position, "created_at": _iso(r.created_at),
         "started_at": _iso(r.started_at), "ended_at": _iso(r.ended_at), "reason": r.reason,
         "current_step": r.current_step, "summary": d.summary,
         "estimated_duration_s": r.estimated_duration_s, "samples_lost": r.samples_lost,
-        "model_version_id": r.model_version_id,
+        "model_version_id": r.model_version_id, "queued_by": r.queued_by,
+        "stopped_by": r.stopped_by,
     }
 
 
@@ -138,14 +170,18 @@ def _commit_recipe(s: Session, recipe: Recipe, name: str | None) -> dict[str, An
 
 
 class Store:
-    """The console's database. `Store(url)` connects lazily; call `upgrade()` once at
-    start-up so the schema is the one these methods expect."""
+    """The console's database, as rig `rig_name`'s console sees it. `Store(url)` connects
+    lazily; call `upgrade()` once at start-up so the schema is the one these methods
+    expect."""
 
-    def __init__(self, url: str | URL = DEFAULT_URL) -> None:
+    def __init__(self, url: str | URL = DEFAULT_URL, rig_name: str = DEFAULT_RIG_NAME) -> None:
+        self.rig_name = check_rig_name(rig_name)
         self.url = url
         self.engine = make_engine(url)
+        self._is_postgresql = self.engine.dialect.name == "postgresql"
+        self._max_id = INT32_MAX if self._is_postgresql else 2**63 - 1
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
-        # Queue positions are read-then-written: one writer at a time in this process.
+        # One queue writer at a time in this process; other processes: _lock_rig.
         self._queue_lock = threading.Lock()
 
     def close(self) -> None:
@@ -161,6 +197,38 @@ class Store:
     def _session(self) -> Session:
         return self._sessions()
 
+    def _fits(self, row_id: Any) -> bool:
+        """Whether `row_id` can be an id in this database (False: an int out of the ids'
+        range, so there is no such row; anything else is the database's to judge)."""
+        return not isinstance(row_id, int) or -self._max_id - 1 <= row_id <= self._max_id
+
+    def _lock_rig(self, s: Session, what: str) -> None:
+        """Serialise `what` (the queue, the model activations) of this rig across every
+        console on the database until the transaction ends. PostgreSQL: an advisory
+        transaction lock. SQLite takes its write lock at the writing statement, which
+        computes what it needs itself (see create_run)."""
+        if self._is_postgresql:
+            s.execute(sa.select(sa.func.pg_advisory_xact_lock(
+                _lock_key(f"tribo:{what}:{self.rig_name}"))))
+
+    def _rig(self, rig_name: str | None) -> str | None:
+        """The rig a listing is for: None -> this store's, ALL_RIGS -> None (every rig)."""
+        if rig_name is None:
+            return self.rig_name
+        if rig_name == ALL_RIGS:
+            return None
+        return check_rig_name(rig_name)
+
+    def _check_own_run(self, run_id: int, rig_name: str) -> None:
+        if rig_name != self.rig_name:
+            raise Conflict(f"run {run_id} is rig {rig_name!r}'s: only its own console "
+                           f"changes it (this is rig {self.rig_name!r})")
+
+    def _check_own_version(self, version: RigModelVersion) -> None:
+        if version.rig_name != self.rig_name:
+            raise Conflict(f"rig-model version {version.id} was measured on rig "
+                           f"{version.rig_name!r}, not on this rig {self.rig_name!r}")
+
     def checkpoint(self) -> None:
         """Move SQLite's write-ahead log into the database (PASSIVE: never waits for a
         reader or writer); called by the supervisor, off the requests' path. Other
@@ -175,7 +243,8 @@ class Store:
 
         alembic.ini and migrations/ are found from this package's location; the store's own
         connection is handed to env.py, so even an in-memory database is migrated in place,
-        and the application's logging configuration is left alone.
+        and the application's logging configuration is left alone. On PostgreSQL the
+        migration holds an advisory lock, so consoles started at once do not race it.
         """
         from alembic import command
         from alembic.config import Config
@@ -186,6 +255,12 @@ class Store:
         cfg.set_main_option("script_location", str(MIGRATIONS_DIR).replace("%", "%%"))
         cfg.attributes["configure_logger"] = False
         with self.engine.begin() as connection:
+            if self._is_postgresql:
+                # Consoles starting together migrate one after the other: the next one
+                # finds the schema done (DDL is transactional here; the lock is released
+                # when this transaction commits).
+                connection.execute(sa.select(sa.func.pg_advisory_xact_lock(
+                    _lock_key(MIGRATION_LOCK))))
             cfg.attributes["connection"] = connection
             command.upgrade(cfg, revision)
 
@@ -200,6 +275,8 @@ class Store:
 
     def get_recipe(self, recipe_id: int) -> dict[str, Any] | None:
         """One recipe, or None when there is no such id."""
+        if not self._fits(recipe_id):
+            return None
         with self._session() as s:
             recipe = s.get(Recipe, recipe_id)
             return None if recipe is None else _recipe_dict(recipe)
@@ -214,6 +291,8 @@ class Store:
         """Rename and/or replace a recipe's body. Runs already made keep their snapshots."""
         if name is not None:
             _check_name(name)
+        if not self._fits(recipe_id):
+            raise NotFound(f"no recipe {recipe_id}")
         with self._session() as s:
             recipe = s.get(Recipe, recipe_id)
             if recipe is None:
@@ -227,6 +306,8 @@ class Store:
 
     def delete_recipe(self, recipe_id: int) -> None:
         """Delete a recipe; its runs stay, with recipe_id set to NULL (they own snapshots)."""
+        if not self._fits(recipe_id):
+            raise NotFound(f"no recipe {recipe_id}")
         with self._session() as s, s.begin():
             # Explicit as well as ON DELETE SET NULL: correct even where FKs are not enforced.
             s.execute(sa.update(Run).where(Run.recipe_id == recipe_id).values(recipe_id=None))
@@ -238,22 +319,34 @@ class Store:
     def create_run(self, recipe_snapshot: dict[str, Any], rig_snapshot: dict[str, Any],
                    seed: int, recipe_id: int | None = None,
                    estimated_duration_s: float | None = None,
-                   model_version_id: int | None = None) -> dict[str, Any]:
-        """Queue a run at the back of the queue; it carries its own recipe and rig copies,
-        its estimated duration (computed once, when it was validated) and the rig-model
-        version that will tune it (None: the nominal model)."""
+                   model_version_id: int | None = None,
+                   queued_by: str | None = None) -> dict[str, Any]:
+        """Queue a run at the back of this rig's queue; it carries its own recipe and rig
+        copies, its estimated duration (computed once, when it was validated), the
+        rig-model version of this rig that will tune it (None: the nominal model) and who
+        queued it."""
+        if recipe_id is not None and not self._fits(recipe_id):
+            raise NotFound(f"no recipe {recipe_id}")
+        if model_version_id is not None and not self._fits(model_version_id):
+            raise NotFound(f"no rig-model version {model_version_id}")
         with self._queue_lock, self._session() as s, s.begin():
             if recipe_id is not None and s.get(Recipe, recipe_id) is None:
                 raise NotFound(f"no recipe {recipe_id}")
-            if (model_version_id is not None
-                    and s.get(RigModelVersion, model_version_id) is None):
-                raise NotFound(f"no rig-model version {model_version_id}")
-            last = s.scalar(sa.select(sa.func.max(Run.queue_position))
-                            .where(Run.status == RunStatus.QUEUED))
-            run = Run(status=RunStatus.QUEUED, recipe_id=recipe_id, seed=int(seed),
-                      queue_position=(last or 0) + 1,
+            if model_version_id is not None:
+                version = s.get(RigModelVersion, model_version_id)
+                if version is None:
+                    raise NotFound(f"no rig-model version {model_version_id}")
+                self._check_own_version(version)
+            self._lock_rig(s, "queue")
+            # The position is computed by the INSERT itself: one statement, so SQLite's
+            # write lock covers it, and on PostgreSQL the advisory lock above does.
+            last = (sa.select(sa.func.coalesce(sa.func.max(Run.queue_position), 0) + 1)
+                    .where(Run.rig_name == self.rig_name, Run.status == RunStatus.QUEUED)
+                    .scalar_subquery())
+            run = Run(rig_name=self.rig_name, status=RunStatus.QUEUED, recipe_id=recipe_id,
+                      seed=int(seed), queue_position=last,
                       estimated_duration_s=estimated_duration_s,
-                      model_version_id=model_version_id,
+                      model_version_id=model_version_id, queued_by=queued_by,
                       documents=RunDocument(recipe_snapshot=recipe_snapshot,
                                             rig_snapshot=rig_snapshot))
             s.add(run)
@@ -262,42 +355,57 @@ class Store:
             return _run_dict(run)
 
     def get_run(self, run_id: int) -> dict[str, Any] | None:
-        """One run, or None when there is no such id."""
+        """One run of any rig (browsing across rigs), or None when there is no such id."""
+        if not self._fits(run_id):
+            return None
         with self._session() as s:
             run = s.get(Run, run_id)
             return None if run is None else _run_dict(run)
 
-    def list_runs(self, status: RunStatus | str | None = None, *, limit: int | None = None,
-                  offset: int = 0, newest_first: bool = False) -> list[dict[str, Any]]:
-        """Runs by id (oldest first, or newest first); `status` keeps only those in that
-        state; `limit` and `offset` page through them."""
-        order = Run.id.desc() if newest_first else Run.id
-        stmt = sa.select(Run).order_by(order).offset(offset).limit(limit)
+    def _runs_where(self, status: RunStatus | str | None, rig_name: str | None) -> list[Any]:
+        where = []
         if status is not None:
-            stmt = stmt.where(Run.status == _status(status))
+            where.append(Run.status == _status(status))
+        rig = self._rig(rig_name)
+        if rig is not None:
+            where.append(Run.rig_name == rig)
+        return where
+
+    def list_runs(self, status: RunStatus | str | None = None, *, limit: int | None = None,
+                  offset: int = 0, newest_first: bool = False,
+                  rig_name: str | None = None) -> list[dict[str, Any]]:
+        """This rig's runs by id (oldest first, or newest first); `status` keeps only those
+        in that state; `limit` and `offset` page through them. `rig_name`: another rig's
+        runs, or ALL_RIGS for every rig's."""
+        order = Run.id.desc() if newest_first else Run.id
+        stmt = (sa.select(Run).where(*self._runs_where(status, rig_name)).order_by(order)
+                .offset(offset).limit(limit))
         with self._session() as s:
             return [_run_dict(r) for r in s.scalars(stmt)]
 
-    def count_runs(self, status: RunStatus | str | None = None) -> int:
-        """How many runs there are (in `status`)."""
-        stmt = sa.select(sa.func.count()).select_from(Run)
-        if status is not None:
-            stmt = stmt.where(Run.status == _status(status))
+    def count_runs(self, status: RunStatus | str | None = None, *,
+                   rig_name: str | None = None) -> int:
+        """How many runs this rig (or `rig_name`, or ALL_RIGS) has (in `status`)."""
+        stmt = (sa.select(sa.func.count()).select_from(Run)
+                .where(*self._runs_where(status, rig_name)))
         with self._session() as s:
             return int(s.scalar(stmt))
 
-    def run_ids(self, status: RunStatus | str) -> list[int]:
-        """The ids of the runs in `status`, oldest first."""
-        stmt = sa.select(Run.id).where(Run.status == _status(status)).order_by(Run.id)
+    def run_ids(self, status: RunStatus | str, *, rig_name: str | None = None) -> list[int]:
+        """The ids of this rig's (or `rig_name`'s, or ALL_RIGS') runs in `status`, oldest
+        first."""
+        stmt = sa.select(Run.id).where(*self._runs_where(status, rig_name)).order_by(Run.id)
         with self._session() as s:
             return list(s.scalars(stmt))
 
     def clear_queue(self, reason: str, keep: int | None = None) -> list[int]:
-        """Every queued run but `keep` becomes aborted with `reason`, in one statement (an
-        emergency stop with thousands queued must answer at once). Their ids."""
+        """Every run queued on this rig but `keep` becomes aborted with `reason`, in one
+        statement (an emergency stop with thousands queued must answer at once). Their
+        ids."""
         now = utcnow()
         with self._queue_lock, self._session() as s, s.begin():
-            where = [Run.status == RunStatus.QUEUED]
+            self._lock_rig(s, "queue")
+            where = [Run.rig_name == self.rig_name, Run.status == RunStatus.QUEUED]
             if keep is not None:
                 where.append(Run.id != keep)
             ids = list(s.scalars(sa.select(Run.id).where(*where).order_by(Run.id)))
@@ -308,8 +416,9 @@ class Store:
             return ids
 
     def next_queued_run(self) -> dict[str, Any] | None:
-        """The queued run at the front of the queue (what the sequencer starts next)."""
-        stmt = (sa.select(Run).where(Run.status == RunStatus.QUEUED)
+        """The run at the front of this rig's queue (what its sequencer starts next)."""
+        stmt = (sa.select(Run).where(Run.rig_name == self.rig_name,
+                                     Run.status == RunStatus.QUEUED)
                 .order_by(Run.queue_position, Run.id).limit(1))
         with self._session() as s:
             run = s.scalars(stmt).first()
@@ -320,14 +429,19 @@ class Store:
 
         Going to running stamps started_at, to a terminal state ended_at (unless given in
         `fields`); leaving the queue clears queue_position. The update is a compare-and-set
-        on the old status, so two writers cannot both move the same run.
+        on the old status, so two writers cannot both move the same run. Only this rig's
+        runs: another rig's raises Conflict (its console owns it).
         """
         new = _status(new)
         _check_fields(fields)
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         with self._session() as s, s.begin():
-            current = s.scalar(sa.select(Run.status).where(Run.id == run_id))
-            if current is None:
+            found = s.execute(sa.select(Run.status, Run.rig_name).where(Run.id == run_id)).first()
+            if found is None:
                 raise NotFound(f"no run {run_id}")
+            current = found.status
+            self._check_own_run(run_id, found.rig_name)
             if not transition_allowed(current, new):
                 raise InvalidTransition(run_id, current, new)
             row, docs = _split(fields)
@@ -351,26 +465,34 @@ class Store:
             return _run_dict(s.get(Run, run_id, populate_existing=True))
 
     def update_run(self, run_id: int, **fields: Any) -> dict[str, Any]:
-        """Set other run columns (current_step, tuning_snapshot, summary, reason, ...)."""
+        """Set other columns of one of this rig's runs (current_step, tuning_snapshot,
+        summary, reason, ...); another rig's raises Conflict."""
         _check_fields(fields)
         row, docs = _split(fields)
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         with self._session() as s, s.begin():
+            own = (Run.id == run_id, Run.rig_name == self.rig_name)
             if row:
-                changed = s.execute(sa.update(Run).where(Run.id == run_id).values(row)).rowcount
+                changed = s.execute(sa.update(Run).where(*own).values(row)).rowcount
             else:
-                changed = s.scalar(sa.select(sa.func.count()).where(Run.id == run_id))
+                changed = s.scalar(sa.select(sa.func.count()).where(*own))
             if not changed:
-                raise NotFound(f"no run {run_id}")
+                rig_name = s.scalar(sa.select(Run.rig_name).where(Run.id == run_id))
+                if rig_name is None:
+                    raise NotFound(f"no run {run_id}")
+                self._check_own_run(run_id, rig_name)
             if docs:
                 s.execute(sa.update(RunDocument).where(RunDocument.run_id == run_id)
                           .values(docs))
             return _run_dict(s.get(Run, run_id, populate_existing=True))
 
     def mark_unfinished_interrupted(self) -> list[int]:
-        """At start-up: runs left `running` become `interrupted` (ended_at now, reason
-        "server stopped during the run"), and the queue is cleared: queued runs become
-        `aborted` with reason "queue cleared at restart", so nothing starts by surprise on a
-        rig nobody is watching. Returns the ids of the interrupted runs."""
+        """At start-up: this rig's runs left `running` become `interrupted` (ended_at now,
+        reason "server stopped during the run"), and its queue is cleared: queued runs
+        become `aborted` with reason "queue cleared at restart", so nothing starts by
+        surprise on a rig nobody is watching. Other rigs' runs are their consoles' (and may
+        be running now). Returns the ids of the interrupted runs."""
         interrupted: list[int] = []
         for run_id in self.run_ids(RunStatus.RUNNING):
             try:
@@ -403,6 +525,8 @@ class Store:
                          "n_rows": n_rows, "n_cols": n_cols, "data": trace.pack(arr)})
         if not rows:
             return
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         widths = {r["n_cols"] for r in rows}
         tb = TraceBlock.__table__
         try:
@@ -422,6 +546,8 @@ class Store:
 
     def trace_row_count(self, run_id: int) -> int:
         """How many trace rows a run has stored."""
+        if not self._fits(run_id):
+            return 0
         blocks = TraceBlock.__table__
         with self.engine.connect() as conn:
             return int(conn.scalar(
@@ -497,6 +623,8 @@ class Store:
                               data=ev.get("data") or None))
         if not rows:
             return 0
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         with self._session() as s, s.begin():
             if s.get(Run, run_id) is None:
                 raise NotFound(f"no run {run_id}")
@@ -505,6 +633,8 @@ class Store:
 
     def list_events(self, run_id: int) -> list[dict[str, Any]]:
         """A run's events in time order."""
+        if not self._fits(run_id):
+            return []
         stmt = sa.select(Event).where(Event.run_id == run_id).order_by(Event.t_s, Event.id)
         with self._session() as s:
             return [_event_dict(e) for e in s.scalars(stmt)]
@@ -519,6 +649,8 @@ class Store:
             missing = {"sliding_speed_m_s", "friction_coefficient"} - set(stribeck_points)
             if missing:
                 raise ValueError(f"stribeck_points lacks {', '.join(sorted(missing))}")
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         with self._session() as s, s.begin():
             if s.get(Run, run_id) is None:
                 raise NotFound(f"no run {run_id}")
@@ -536,6 +668,8 @@ class Store:
 
     def get_results(self, run_id: int) -> dict[str, Any] | None:
         """A run's analysis, or None before set_results."""
+        if not self._fits(run_id):
+            return None
         with self._session() as s:
             result = s.get(Result, run_id)
             return None if result is None else _result_dict(result)
@@ -543,12 +677,15 @@ class Store:
     # --- console events -----------------------------------------------------------------
     def add_console_event(self, kind: str, message: str, run_id: int | None = None,
                           data: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Record something that happened to the console (emergency stop, reset, a
+        """Record something that happened to this rig's console (emergency stop, reset, a
         replaced control process)."""
+        if run_id is not None and not self._fits(run_id):
+            run_id = None
         with self._session() as s, s.begin():
             if run_id is not None and s.get(Run, run_id) is None:
                 run_id = None  # the run went away: the event stays
-            event = ConsoleEvent(kind=kind, message=message, run_id=run_id, data=data or None)
+            event = ConsoleEvent(rig_name=self.rig_name, kind=kind, message=message,
+                                 run_id=run_id, data=data or None)
             s.add(event)
             s.flush()
             s.refresh(event)
@@ -556,15 +693,18 @@ class Store:
 
     def list_console_events(self, *, limit: int | None = None, offset: int = 0,
                             kind: str | None = None) -> list[dict[str, Any]]:
-        """Console events, newest first."""
-        stmt = sa.select(ConsoleEvent).order_by(ConsoleEvent.id.desc())
+        """This rig's console events, newest first."""
+        stmt = (sa.select(ConsoleEvent).where(ConsoleEvent.rig_name == self.rig_name)
+                .order_by(ConsoleEvent.id.desc()))
         if kind is not None:
             stmt = stmt.where(ConsoleEvent.kind == kind)
         with self._session() as s:
             return [_console_event_dict(e) for e in s.scalars(stmt.offset(offset).limit(limit))]
 
     def count_console_events(self, kind: str | None = None) -> int:
-        stmt = sa.select(sa.func.count()).select_from(ConsoleEvent)
+        """How many console events this rig has (of `kind`)."""
+        stmt = (sa.select(sa.func.count()).select_from(ConsoleEvent)
+                .where(ConsoleEvent.rig_name == self.rig_name))
         if kind is not None:
             stmt = stmt.where(ConsoleEvent.kind == kind)
         with self._session() as s:
@@ -573,19 +713,25 @@ class Store:
     # --- profiles -----------------------------------------------------------------------
     def save_profile(self, rig_key: str, run_id: int | None,
                      body: dict[str, Any]) -> dict[str, Any]:
-        """Keep a disk profile recorded on rig `rig_key` (by run `run_id`)."""
+        """Keep a disk profile recorded on this rig, configured as `rig_key` (by run
+        `run_id`)."""
+        if run_id is not None and not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         with self._session() as s, s.begin():
             if run_id is not None and s.get(Run, run_id) is None:
                 raise NotFound(f"no run {run_id}")
-            profile = Profile(rig_key=rig_key, run_id=run_id, body=body)
+            profile = Profile(rig_name=self.rig_name, rig_key=rig_key, run_id=run_id,
+                              body=body)
             s.add(profile)
             s.flush()
             s.refresh(profile)
             return _profile_dict(profile)
 
     def latest_profile(self, rig_key: str) -> dict[str, Any] | None:
-        """The newest profile of a rig: the one a run with feedforward uses."""
-        stmt = (sa.select(Profile).where(Profile.rig_key == rig_key)
+        """The newest profile of this rig in configuration `rig_key`: the one a run with
+        feedforward uses (another rig's disk is another disk, whatever its configuration)."""
+        stmt = (sa.select(Profile).where(Profile.rig_name == self.rig_name,
+                                         Profile.rig_key == rig_key)
                 .order_by(Profile.created_at.desc(), Profile.id.desc()).limit(1))
         with self._session() as s:
             profile = s.scalars(stmt).first()
@@ -594,48 +740,63 @@ class Store:
     # --- rig-model versions -------------------------------------------------------------
     def create_model_version(self, rig_key: str, run_id: int | None, body: dict[str, Any],
                              figures: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Keep what commissioning run `run_id` measured on rig `rig_key` (not active)."""
+        """Keep what commissioning run `run_id` measured on this rig, configured as
+        `rig_key` (not active)."""
+        if run_id is not None and not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
         with self._session() as s, s.begin():
             if run_id is not None and s.get(Run, run_id) is None:
                 raise NotFound(f"no run {run_id}")
-            version = RigModelVersion(rig_key=rig_key, run_id=run_id, body=body,
-                                      figures=figures)
+            version = RigModelVersion(rig_name=self.rig_name, rig_key=rig_key, run_id=run_id,
+                                      body=body, figures=figures)
             s.add(version)
             s.flush()
             s.refresh(version)
             return _model_version_dict(version)
 
     def get_model_version(self, version_id: int) -> dict[str, Any] | None:
-        """One rig-model version, or None when there is no such id."""
+        """One rig-model version of any rig, or None when there is no such id."""
+        if not self._fits(version_id):
+            return None
         with self._session() as s:
             version = s.get(RigModelVersion, version_id)
             return None if version is None else _model_version_dict(version)
 
     def list_model_versions(self, rig_key: str | None = None, *, limit: int | None = None,
                             offset: int = 0) -> list[dict[str, Any]]:
-        """Rig-model versions, newest first (of rig `rig_key` only, if given)."""
-        stmt = sa.select(RigModelVersion).order_by(RigModelVersion.id.desc())
+        """This rig's model versions, newest first (of configuration `rig_key` only, if
+        given)."""
+        stmt = (sa.select(RigModelVersion).where(RigModelVersion.rig_name == self.rig_name)
+                .order_by(RigModelVersion.id.desc()))
         if rig_key is not None:
             stmt = stmt.where(RigModelVersion.rig_key == rig_key)
         with self._session() as s:
             return [_model_version_dict(m) for m in s.scalars(stmt.offset(offset).limit(limit))]
 
     def count_model_versions(self, rig_key: str | None = None) -> int:
-        stmt = sa.select(sa.func.count()).select_from(RigModelVersion)
+        """How many model versions this rig has (of configuration `rig_key`)."""
+        stmt = (sa.select(sa.func.count()).select_from(RigModelVersion)
+                .where(RigModelVersion.rig_name == self.rig_name))
         if rig_key is not None:
             stmt = stmt.where(RigModelVersion.rig_key == rig_key)
         with self._session() as s:
             return int(s.scalar(stmt))
 
     def activate_model_version(self, version_id: int) -> dict[str, Any]:
-        """Make a version its rig's active one: activated now, and strictly after the
-        rig's last activation (the clock's resolution cannot make two activations tie)."""
+        """Make a version of this rig its active one: activated now, and strictly after the
+        rig's last activation (the clock's resolution cannot make two activations tie). A
+        version of another rig raises Conflict."""
+        if not self._fits(version_id):
+            raise NotFound(f"no rig-model version {version_id}")
         with self._queue_lock, self._session() as s, s.begin():
             version = s.get(RigModelVersion, version_id)
             if version is None:
                 raise NotFound(f"no rig-model version {version_id}")
+            self._check_own_version(version)
+            self._lock_rig(s, "model")
             last = s.scalar(sa.select(sa.func.max(RigModelVersion.activated_at))
-                            .where(RigModelVersion.rig_key == version.rig_key))
+                            .where(RigModelVersion.rig_name == self.rig_name,
+                                   RigModelVersion.rig_key == version.rig_key))
             now = utcnow()
             if last is not None and as_utc(last) >= now:
                 now = as_utc(last) + timedelta(microseconds=1)
@@ -645,9 +806,11 @@ class Store:
             return _model_version_dict(version)
 
     def active_model_version(self, rig_key: str) -> dict[str, Any] | None:
-        """The version of rig `rig_key` activated last; None: the rig runs on nominal."""
+        """This rig's version in configuration `rig_key` activated last; None: the rig runs
+        on nominal."""
         stmt = (sa.select(RigModelVersion)
-                .where(RigModelVersion.rig_key == rig_key,
+                .where(RigModelVersion.rig_name == self.rig_name,
+                       RigModelVersion.rig_key == rig_key,
                        RigModelVersion.activated_at.is_not(None))
                 .order_by(RigModelVersion.activated_at.desc(), RigModelVersion.id.desc())
                 .limit(1))

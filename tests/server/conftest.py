@@ -1,5 +1,5 @@
-"""Fixtures of the server's tests: a migrated store, the console app in fast pace, and a
-control loop stepped by the test."""
+"""Fixtures of the server's tests: a migrated store, the console app in fast pace (both on
+SQLite and on PostgreSQL), and a control loop stepped by the test."""
 
 from __future__ import annotations
 
@@ -7,19 +7,44 @@ import os
 from multiprocessing import Pipe
 
 import pytest
-from fastapi.testclient import TestClient
 
 from controller.recipe import load_rig
 from server.api.app import create_app
 from server.control.loop import ControlLoop
 from server.control.ring import SampleRing
 from server.storage import Store
+from tests.localclient import local_client
+
+
+@pytest.fixture(params=["sqlite", "postgresql"], ids=["sqlite", "postgresql"])
+def db_url(request, tmp_path):
+    """A database of the test's own: a SQLite file, or a fresh PostgreSQL database at the
+    newest migration (tests.pg.SQLITE_ONLY keeps a test on SQLite)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'tribo.db'}"
+        return
+    server = request.getfixturevalue("pg_server")
+    url = server.migrated_database()
+    yield url
+    server.drop_database(url)
+
+
+@pytest.fixture(scope="module", params=["sqlite", "postgresql"], ids=["sqlite", "postgresql"])
+def module_db_url(request, tmp_path_factory):
+    """`db_url` for a module's one console (a module-scoped `client` of its own)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path_factory.mktemp('db') / 'tribo.db'}"
+        return
+    server = request.getfixturevalue("pg_server")
+    url = server.migrated_database()
+    yield url
+    server.drop_database(url)
 
 
 @pytest.fixture
-def store(tmp_path):
-    """An upgraded SQLite store of its own."""
-    s = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
+def store(db_url):
+    """An upgraded store of its own (SQLite and PostgreSQL)."""
+    s = Store(db_url)
     s.upgrade()
     yield s
     s.close()
@@ -42,8 +67,10 @@ def loop():
 
 
 @pytest.fixture
-def client(tmp_path):
+def client(db_url):
     """The console (its own database, the reference rig, fast pace), started."""
-    app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "fast")
-    with TestClient(app) as c:
+    store = Store(db_url)
+    app = create_app(store, load_rig(None), "fast")
+    with local_client(app) as c:
         yield c
+    store.close()  # its pooled connections, before a PostgreSQL database is dropped

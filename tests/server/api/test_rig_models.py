@@ -8,6 +8,7 @@ import pytest
 
 from controller.model import MeasuredParameters
 from server.console.rig_model import rig_key
+from tests.pg import SQLITE_ONLY
 from tests.server.console.test_supervisor import wait_ended, wait_for
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
@@ -226,6 +227,7 @@ def test_an_invalid_stored_body_is_refused_naming_its_field(client):
                                   "to 0.0000001")
 
 
+@SQLITE_ONLY  # PostgreSQL's json type refuses such a row (tests/server/storage/test_store.py)
 def test_a_stored_body_that_is_not_json_is_listed_shown_and_refused_never_a_5xx(client):
     import sqlalchemy as sa
 

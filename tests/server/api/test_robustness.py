@@ -123,6 +123,8 @@ def test_a_stored_body_that_is_garbage_conflicts_never_a_5xx(client, raw_body: s
 
     vid = store_version(client)
     store = client.app.state.console.store
+    if raw_body == "'not json{'" and store.engine.dialect.name == "postgresql":
+        pytest.skip("PostgreSQL's json type refuses such a row itself")
     with store.engine.begin() as conn:
         conn.execute(sa.text(f"UPDATE rig_model_versions SET body = {raw_body} WHERE id = :i"),
                      {"i": vid})

@@ -1,5 +1,7 @@
-"""Alembic: `upgrade head` on an empty database gives exactly the models' schema, from any CWD,
-through Store.upgrade() and through the alembic command line."""
+"""Alembic on SQLite files (WAL, in-memory, the CLI's default data/tribo.db): `upgrade head`
+on an empty database gives exactly the models' schema, from any CWD, through
+Store.upgrade() and through the alembic command line. The same on PostgreSQL, with every
+downgrade and the migration lock: test_postgresql.py."""
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
 """The console's store: SQLite pragmas, recipes, the run status machine, traces (exactness,
-windows, a one-hour run at flat memory), events, results, profiles and start-up recovery."""
+windows, a one-hour run at flat memory), events, results, profiles and start-up recovery.
+Each test runs on SQLite and on PostgreSQL (the `store` fixture) unless marked
+SQLITE_ONLY."""
 
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from server.storage import (
     NotFound,
     Store,
 )
+from tests.pg import POSTGRESQL_ONLY, SQLITE_ONLY
 
 RUN_STATUSES = tuple(s.value for s in RunStatus)
 
@@ -72,6 +75,7 @@ def _run_in(store: Store, status: str) -> int:
 
 
 # --- SQLite set-up ----------------------------------------------------------------------
+@SQLITE_ONLY
 def test_sqlite_is_in_wal_mode_with_foreign_keys_on(store):
     with store.engine.connect() as conn:
         assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
@@ -561,6 +565,7 @@ def test_a_run_records_the_model_version_that_tunes_it(store):
     assert store.count_runs() == 2  # the refused one was not queued
 
 
+@SQLITE_ONLY  # PostgreSQL's json type refuses such a row (the next test)
 def test_a_model_version_whose_stored_text_is_not_json_reads_back_as_that_text(store):
     """A row edited by hand: its body and figures come back as the text, for the reader to
     refuse, and every query of the versions still answers (valid JSON reads as before)."""
@@ -576,6 +581,15 @@ def test_a_model_version_whose_stored_text_is_not_json_reads_back_as_that_text(s
     other = store.create_model_version("rig-1", None, {"source": "identified"}, None)
     assert store.get_model_version(other["id"])["body"] == {"source": "identified"}
     assert store.get_model_version(other["id"])["figures"] is None
+
+
+@POSTGRESQL_ONLY
+def test_postgresql_refuses_a_model_version_that_is_not_json(store):
+    version = store.create_model_version("rig-1", None, {"source": "identified"})
+    with pytest.raises(sa.exc.DataError), store.engine.begin() as conn:
+        conn.execute(sa.text("UPDATE rig_model_versions SET body = 'not json{' WHERE id = :i"),
+                     {"i": version["id"]})
+    assert store.get_model_version(version["id"])["body"] == {"source": "identified"}
 
 
 def test_the_database_itself_refuses_an_unknown_status(store):
