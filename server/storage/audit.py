@@ -13,10 +13,8 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import sessionmaker
 
-from server.storage.models import AuditRecord
+from server.storage.models import ALL_RIGS, AuditRecord
 from server.storage.types import as_utc
-
-ALL_RIGS = "*"
 
 
 @dataclass(frozen=True)

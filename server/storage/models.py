@@ -29,6 +29,8 @@ DEFAULT_RIG_NAME = "default"
 """The rig a console serves when `tribo serve --rig-name` names none (and the one rows
 stored before rigs had names belong to)."""
 RIG_NAME_LENGTH = 64
+ALL_RIGS = "*"
+"""`rig_name=ALL_RIGS` lists or counts every rig's rows (never a valid rig name)."""
 
 
 class Base(DeclarativeBase):

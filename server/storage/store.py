@@ -29,6 +29,7 @@ from server.storage import trace
 from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
 from server.storage.errors import Conflict, InvalidTransition, NotFound
 from server.storage.models import (
+    ALL_RIGS,
     DEFAULT_RIG_NAME,
     RIG_NAME_LENGTH,
     ConsoleEvent,
@@ -46,8 +47,6 @@ from server.storage.types import as_utc, utcnow
 log = logging.getLogger(__name__)
 
 INTERRUPTED_REASON = "server stopped during the run"
-ALL_RIGS = "*"
-"""`rig_name=ALL_RIGS` lists or counts the runs of every rig (never a valid rig name)."""
 RIG_NAME_PATTERN = re.compile(rf"[A-Za-z0-9._-]{{1,{RIG_NAME_LENGTH}}}")
 RIG_NAME_RULE = f"1 to {RIG_NAME_LENGTH} characters: letters, digits and . _ -"
 INT32_MAX = 2**31 - 1
