@@ -9,9 +9,10 @@ import getpass
 import sys
 from pathlib import Path
 
+from server.auth.roles import Role
 from server.cli_input import InputError
 
-ROLE_NAMES = ("viewer", "operator", "admin")
+ROLE_NAMES = tuple(role.value for role in Role)
 DB_HELP = "SQLAlchemy URL (default: SQLite in --data-dir, as `tribo serve`)"
 
 

@@ -4,19 +4,25 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, field_validator
 
 from controller.strict import StrictModel
 from server.auth.passwords import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
 from server.auth.roles import Role
-from server.storage.accounts import LABEL_LENGTH, NAME_PATTERN, NAME_RULE, TEXT_PATTERN
+from server.storage.accounts import (
+    LABEL_LENGTH,
+    NAME_PATTERN,
+    NAME_RULE,
+    TEXT_PATTERN,
+    check_user_name,
+)
 
 NAME_REGEX = f"^{NAME_PATTERN.pattern}$"
 NAME = Field(pattern=NAME_REGEX, description=f"the account's name: {NAME_RULE}")
 
 
 class LoginIn(StrictModel):
-    name: str = Field(pattern=NAME_REGEX, description=f"the account's name: {NAME_RULE}")
+    name: str = NAME
     password: str = Field(min_length=1, max_length=MAX_PASSWORD_LENGTH)
 
 
@@ -37,6 +43,11 @@ class UserIn(StrictModel):
     password: str | None = Field(None, min_length=MIN_PASSWORD_LENGTH,
                                  max_length=MAX_PASSWORD_LENGTH,
                                  description="null: the account logs in only by API tokens")
+
+    @field_validator("name")
+    @classmethod
+    def _not_reserved(cls, name: str) -> str:
+        return check_user_name(name)  # the reserved names (local, cli, anonymous) too
 
 
 class UserOut(BaseModel):

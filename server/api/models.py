@@ -163,8 +163,8 @@ class RunOut(BaseModel):
                                      "does not hold (null until it ended; 0: all stored)")
     model_version_id: int | None = Field(None, description="the rig-model version that tuned "
                                          "it (null: the rig's nominal model)")
-    queued_by: str | None = Field(None, description="who queued it (an account, `token N "
-                                  "(account)`, `local` or `cli`)")
+    queued_by: str | None = Field(None, description="who queued it: an account (`otto`), "
+                                  "an account's API token (`otto (token 3)`) or `local`")
     stopped_by: str | None = Field(None, description="who aborted, cancelled or "
                                    "emergency-stopped it (null: it ended by itself)")
     recipe_snapshot: dict[str, Any]

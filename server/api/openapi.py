@@ -17,7 +17,8 @@ from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 
 from server.auth.config import SESSION_COOKIE
-from server.auth.guard import role_of
+from server.auth.guard import SAFE_METHODS, role_of
+from server.auth.roles import Role
 
 REF = "#/components/schemas/{model}"
 ROLE_KEY = "x-required-role"
@@ -29,7 +30,19 @@ SECURITY_SCHEMES = {
               "description": "an API token (tribo token create, or POST /api/tokens)"},
 }
 _REFUSED = {"401": "Authentication required (no session or token, or a revoked one)",
-            "403": "The account's role is not enough, or a cross-origin request"}
+            "403": "The account's role is not enough, or a cross-origin request",
+            "503": "The database does not answer and the credentials were not seen lately"}
+_EVERY = {"400": "The Host header is not a name of this console, or a header given twice"}
+_CHANGING = {"415": "A body that is not JSON (content-type application/json)"}
+"""What the HTTP rules (server/api/security.py) refuse before any route: every operation,
+every state-changing one."""
+
+
+def _declare(op: dict[str, Any], refusals: dict[str, str]) -> None:
+    for code, text in refusals.items():
+        op.setdefault("responses", {}).setdefault(code, {
+            "description": text, "content": {"application/json": {
+                "schema": {"$ref": REF.format(model="ErrorMessage")}}}})
 
 
 def route_role(route: Any) -> str | None:
@@ -39,7 +52,7 @@ def route_role(route: Any) -> str | None:
     if not roles:
         return None
     return max(("public" if r is None else r.value for r in roles),
-               key=["public", "viewer", "operator", "admin"].index)
+               key=["public", *(role.value for role in Role)].index)
 
 
 def _declare_roles(app: FastAPI, schema: dict[str, Any]) -> None:
@@ -52,12 +65,12 @@ def _declare_roles(app: FastAPI, schema: dict[str, Any]) -> None:
             if op is None:
                 continue
             op[ROLE_KEY] = role  # None: undeclared, which the tests refuse
+            _declare(op, _EVERY)
+            if method not in SAFE_METHODS:
+                _declare(op, _CHANGING)
             if role not in (None, "public"):
                 op["security"] = [{"session": []}, {"token": []}]
-                for code, text in _REFUSED.items():
-                    op.setdefault("responses", {}).setdefault(code, {
-                        "description": text, "content": {"application/json": {
-                            "schema": {"$ref": REF.format(model="ErrorMessage")}}}})
+                _declare(op, _REFUSED)
 
 
 def request_body(model: type[BaseModel], description: str = "") -> dict[str, Any]:

@@ -22,6 +22,7 @@ from urllib.parse import urlsplit
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from server.api.errors import media_type, not_json
+from server.auth.config import split_host
 from server.auth.guard import SAFE_METHODS
 
 CSP = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
@@ -39,18 +40,6 @@ this console's own origin."""
 VISER_PREFIX = "/viser"
 SINGLE = frozenset({"host", "origin", "content-type", "authorization"})
 """Headers a request may carry once only."""
-
-
-def split_host(value: str) -> tuple[str, str]:
-    """(name, port) of a Host header or an origin's netloc; the name lower-case."""
-    value = value.strip().lower()
-    if value.startswith("["):
-        name, _, rest = value[1:].partition("]")
-        return name, rest.lstrip(":")
-    name, sep, port = value.rpartition(":")
-    if sep and port.isdigit():
-        return name.rstrip("."), port
-    return value.rstrip("."), ""
 
 
 def _is_ip(name: str) -> bool:

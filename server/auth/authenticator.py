@@ -1,14 +1,23 @@
 """Who is asking, from a request's credentials: a bearer token, a session cookie, or the
 local mode. Looked up in the database on every request, so a revoked token or a closed
-session stops working at once, on every console of the database."""
+session stops working at once, on every console of the database.
+
+Should the database not answer, credentials seen valid within FALLBACK_S still are (and
+the local mode stays as it was): an operator's emergency stop must not depend on the
+database. Others get 503."""
 
 from __future__ import annotations
 
-import anyio
+import threading
+import time
 
-from server.auth.config import SESSION_COOKIE, AuthConfig, is_loopback
+import anyio
+from sqlalchemy.exc import SQLAlchemyError
+
+from server.auth.config import SESSION_COOKIE, AuthConfig, is_loopback, split_host
 from server.auth.identity import LOCAL, Identity
 from server.auth.roles import Role
+from server.auth.secrets import digest
 from server.auth.throttle import LoginThrottle
 from server.storage.accounts import Accounts
 
@@ -20,8 +29,16 @@ HASH_THREADS = 2
 beside the control process."""
 
 
+FALLBACK_S = 300.0
+"""How long credentials seen valid still are while the database does not answer."""
+
+
 class Unauthorized(Exception):
     """Credentials were given and are not valid (-> 401 with the message)."""
+
+
+class Unavailable(Exception):
+    """The database does not answer, and the credentials were not seen valid lately (503)."""
 
 
 class Authenticator:
@@ -30,6 +47,9 @@ class Authenticator:
         self.config = config
         self.throttle = LoginThrottle()
         self._limiter: anyio.CapacityLimiter | None = None
+        self._seen: dict[str, tuple[Identity, float]] = {}
+        self._seen_lock = threading.Lock()
+        self._no_users: bool | None = None
         self._hash_limiter: anyio.CapacityLimiter | None = None
 
     async def hashing(self, fn, *args):
@@ -40,27 +60,62 @@ class Authenticator:
 
     def local_mode_active(self) -> bool:
         """The console is in its local mode now (loopback only, no account exists)."""
-        return self.config.local_mode and not self.accounts.has_users()
+        if not self.config.local_mode:
+            return False
+        try:
+            self._no_users = not self.accounts.has_users()
+        except SQLAlchemyError:
+            if self._no_users is None:
+                raise Unavailable("the database does not answer") from None
+        return self._no_users
+
+    def _remember(self, key: str, identity: Identity) -> Identity:
+        with self._seen_lock:
+            self._seen[key] = (identity, time.monotonic())
+            if len(self._seen) > 10_000:
+                self._seen.pop(next(iter(self._seen)))
+        return identity
+
+    def _recalled(self, key: str) -> Identity:
+        with self._seen_lock:
+            identity, at = self._seen.get(key, (None, -FALLBACK_S))
+        if identity is None or time.monotonic() - at > FALLBACK_S:
+            raise Unavailable("the database does not answer, and these credentials were "
+                              "not seen lately")
+        return identity
 
     def identify_sync(self, authorization: str | None, session: str | None,
-                      client_host: str | None) -> Identity | None:
+                      client_host: str | None, host: str | None = None) -> Identity | None:
         """The identity behind these credentials; None: none given (or an unknown or
         expired session cookie, which counts as none). Raises Unauthorized for a bad
-        token."""
+        token, Unavailable when the database does not answer (see FALLBACK_S). The local
+        mode needs a loopback client and a loopback Host (`host`): behind a reverse proxy
+        on this machine, requests name the proxy's host and never act as the local admin."""
         if authorization:
             scheme, _, secret = authorization.partition(" ")
             if scheme.lower() != "bearer" or not secret.strip():
                 raise Unauthorized("the Authorization header must be `Bearer TOKEN`")
-            owner = self.accounts.token_owner(secret.strip())
+            key = "token:" + digest(secret.strip())
+            try:
+                owner = self.accounts.token_owner(secret.strip())
+            except SQLAlchemyError:
+                return self._recalled(key)
             if owner is None:
                 raise Unauthorized("the bearer token is not valid (unknown or revoked)")
             user, token_id = owner
-            return Identity(user["name"], Role(user["role"]), "token", user["id"], token_id)
+            return self._remember(key, Identity(user["name"], Role(user["role"]), "token",
+                                                user["id"], token_id))
         if session:
-            user = self.accounts.session_owner(session)
+            key = "session:" + digest(session)
+            try:
+                user = self.accounts.session_owner(session)
+            except SQLAlchemyError:
+                return self._recalled(key)
             if user is not None:
-                return Identity(user["name"], Role(user["role"]), "session", user["id"])
-        if is_loopback(client_host) and self.local_mode_active():
+                return self._remember(key, Identity(user["name"], Role(user["role"]),
+                                                    "session", user["id"]))
+        if is_loopback(client_host) and (host is None or is_loopback(split_host(host)[0])) and (
+                self.local_mode_active()):
             return Identity(LOCAL, Role.ADMIN, "local")
         return None
 
@@ -69,4 +124,5 @@ class Authenticator:
             self._limiter = anyio.CapacityLimiter(LOOKUP_THREADS)
         return await anyio.to_thread.run_sync(
             self.identify_sync, headers.get("authorization"), cookies.get(SESSION_COOKIE),
-            client_host, limiter=self._limiter)
+            client_host, headers.get("host"), limiter=self._limiter)
+

@@ -23,6 +23,18 @@ def is_loopback(host: str | None) -> bool:
         return False
 
 
+def split_host(value: str) -> tuple[str, str]:
+    """(name, port) of a Host header or an origin's netloc; the name lower-case."""
+    value = value.strip().lower()
+    if value.startswith("["):
+        name, _, rest = value[1:].partition("]")
+        return name, rest.lstrip(":")
+    name, sep, port = value.rpartition(":")
+    if sep and port.isdigit():
+        return name.rstrip("."), port
+    return value.rstrip("."), ""
+
+
 def machine_names() -> frozenset[str]:
     """The names this machine answers to by default: localhost, its host name and FQDN."""
     names = {"localhost", socket.gethostname(), socket.getfqdn()}

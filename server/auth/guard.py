@@ -11,7 +11,7 @@ from fastapi import Depends, HTTPException, WebSocketException
 from starlette.requests import HTTPConnection
 from starlette.status import WS_1008_POLICY_VIOLATION
 
-from server.auth.authenticator import Authenticator, Unauthorized
+from server.auth.authenticator import Authenticator, Unauthorized, Unavailable
 from server.auth.identity import Identity
 from server.auth.roles import Role, allows
 
@@ -41,6 +41,8 @@ class Need:
                                            conn.client.host if conn.client else None)
         except Unauthorized as exc:
             raise _refuse(conn, 401, str(exc)) from None
+        except Unavailable as exc:
+            raise _refuse(conn, 503, str(exc)) from None
         conn.state.identity = identity
         if identity is None:
             raise _refuse(conn, 401, f"authentication required: {LOGIN_HINT}")

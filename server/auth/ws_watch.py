@@ -16,7 +16,7 @@ from starlette.datastructures import Headers
 from starlette.requests import cookie_parser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from server.auth.authenticator import Authenticator, Unauthorized
+from server.auth.authenticator import Authenticator, Unauthorized, Unavailable
 from server.auth.config import SESSION_COOKIE
 
 REVALIDATE_S = 2.0
@@ -57,11 +57,12 @@ class CredentialWatch:
             while True:
                 await asyncio.sleep(self.every_s)
                 try:
-                    identity = await auth.identify({"authorization": headers.get(
-                        "authorization")}, {SESSION_COOKIE: cookie} if cookie else {},
-                        client[0] if client else None)
+                    identity = await auth.identify(headers, {SESSION_COOKIE: cookie} if
+                                                   cookie else {}, client[0] if client else None)
                 except Unauthorized:
                     identity = None
+                except Unavailable:  # the database, not the credentials: ask again later
+                    continue
                 if identity is None:
                     closed = True
                     await send({"type": "websocket.close", "code": 1008,

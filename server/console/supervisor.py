@@ -184,6 +184,8 @@ class Console:
         self._rig_request: _Request | None = None
         self._latch_generation = 0  # bumped by every emergency stop
         self._pending_clear: str | None = None  # a queue clearing the store still owes
+        self._cleared_by: str | None = None  # who asked for it (an emergency stop's)
+        self._abort_by: dict[int, str] = {}  # who asked to abort a run, until it ends
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
@@ -317,8 +319,8 @@ class Console:
             except RuntimeError:
                 raise ConflictError("the control process has exited: the run is being "
                                     "ended") from None
-            if by is not None:
-                run = self.store.update_run(run_id, stopped_by=by)
+            if by is not None:  # recorded if the run ends aborted (it may complete first)
+                self._abort_by[run_id] = by
             return run
 
     def stop_now(self) -> ControlProcess | None:
@@ -348,12 +350,14 @@ class Console:
             if self.latch is None:
                 self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
             self._latch_generation += 1  # a reset asked before this stop must not release it
-            self._pending_clear = QUEUE_CLEARED
+            self._pending_clear = QUEUE_CLEARED + (f" by {by}" if by else "")
+            self._cleared_by = by
             cleared = self._clear_pending()
             self.version += 1
         try:
             if stopping is not None and by is not None:
-                self.store.update_run(stopping, stopped_by=by)
+                with self._lock:
+                    self._abort_by[stopping] = by
             self.store.add_console_event(
                 "estop", "emergency stop" + (f" by {by}" if by else "") + ": "
                 + (f"run {stopping} stopped" if stopping is not None else "no run was active")
@@ -371,7 +375,8 @@ class Console:
         if self._pending_clear is None:
             return []
         try:
-            cleared = self.store.clear_queue(self._pending_clear, keep=self.starting_run_id)
+            cleared = self.store.clear_queue(self._pending_clear, keep=self.starting_run_id,
+                                             stopped_by=self._cleared_by)
         except Exception:
             log.exception("the queue could not be cleared: trying again")
             return []
@@ -706,8 +711,11 @@ class Console:
                 self._record_model_version(run_id, figures)
         if self.store.get_run(run_id)["status"] == RunStatus.QUEUED:  # its start went unrecorded
             self.store.set_status(run_id, RunStatus.RUNNING)
+        by = self._abort_by.pop(run_id, None)
         self.store.set_status(run_id, msg.status, reason=msg.reason, summary=summary,
-                              current_step=None, samples_lost=lost)
+                              current_step=None, samples_lost=lost,
+                              **({"stopped_by": by} if by and msg.status is not
+                                 RunStatus.COMPLETED else {}))
 
     def _record_model_version(self, run_id: int, steps: list[dict[str, Any]]) -> None:
         """A completed commissioning run (one that identified a drive or measured a loading
@@ -850,6 +858,7 @@ class Console:
                 self._clear_trip()
             self._idle()
             self._pending_clear = f"queue cleared: the control process exited ({reason})"
+            self._cleared_by = None
             cleared = self._clear_pending()
         self.store.add_console_event("control_exit", f"the control process exited ({reason})",
                                      data={"exitcode": code, "cleared_runs": len(cleared)})

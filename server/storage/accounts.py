@@ -111,7 +111,10 @@ class Accounts:
             if user is None:
                 raise NotFound(f"no account named {name!r}")
             if user.role == Role.ADMIN:
-                admins = s.scalar(sa.select(sa.func.count()).where(User.role == Role.ADMIN))
+                # every admin row locked (PostgreSQL): two removals at once cannot both
+                # see another admin left
+                admins = len(s.scalars(sa.select(User.id).where(User.role == Role.ADMIN)
+                                       .with_for_update()).all())
                 others = s.scalar(sa.select(sa.func.count()).where(User.id != user.id))
                 if admins == 1 and others:
                     raise Conflict(f"{name!r} is the last admin: add another admin before "
@@ -136,8 +139,9 @@ class Accounts:
                      created_by: str | None = None) -> tuple[dict[str, Any], str]:
         """A new token of `user_name`: its record and the secret (shown once, never
         stored)."""
-        if len(label) > LABEL_LENGTH:
-            raise ValueError(f"a token's label is at most {LABEL_LENGTH} characters")
+        if len(label) > LABEL_LENGTH or re.fullmatch(TEXT_PATTERN, label) is None:
+            raise ValueError(f"a token's label is at most {LABEL_LENGTH} characters, none of "
+                             "them a control character")
         secret = new_secret(TOKEN_PREFIX)
         with self._sessions() as s:
             user = s.scalar(sa.select(User).where(User.name == user_name))

@@ -89,7 +89,7 @@ class Run(Base):
     Versions are never deleted, so this needs no foreign key (and runs and versions do not
     refer to each other in a cycle)."""
     queued_by: Mapped[str | None] = mapped_column(sa.String(200))
-    """Who queued it (an account, `token N (account)`, `local` or `cli`)."""
+    """Who queued it: an account (`otto`), its API token (`otto (token 3)`) or `local`."""
     stopped_by: Mapped[str | None] = mapped_column(sa.String(200))
     """Who aborted, cancelled or emergency-stopped it (None: it ended by itself)."""
     documents: Mapped[RunDocument] = relationship(lazy="joined", cascade="all, delete-orphan",

@@ -397,10 +397,11 @@ class Store:
         with self._session() as s:
             return list(s.scalars(stmt))
 
-    def clear_queue(self, reason: str, keep: int | None = None) -> list[int]:
-        """Every run queued on this rig but `keep` becomes aborted with `reason`, in one
-        statement (an emergency stop with thousands queued must answer at once). Their
-        ids."""
+    def clear_queue(self, reason: str, keep: int | None = None,
+                    stopped_by: str | None = None) -> list[int]:
+        """Every run queued on this rig but `keep` becomes aborted with `reason` (and who
+        stopped it), in one statement (an emergency stop with thousands queued must answer
+        at once). Their ids."""
         now = utcnow()
         with self._queue_lock, self._session() as s, s.begin():
             self._lock_rig(s, "queue")
@@ -411,7 +412,7 @@ class Store:
             if ids:
                 s.execute(sa.update(Run).where(*where).values(
                     status=RunStatus.ABORTED, reason=reason, ended_at=now,
-                    queue_position=None))
+                    queue_position=None, stopped_by=stopped_by))
             return ids
 
     def next_queued_run(self) -> dict[str, Any] | None:

@@ -27,6 +27,7 @@ import pytest
 from playwright.sync_api import expect
 
 from server.api.docs import SWAGGER_FILES
+from server.api.security import CSP  # applied to /docs if the server sent none
 from tests.liveserver import free_port
 from tests.web.conftest import CHROMIUM_FLAGS, SCREENSHOTS, chromium_path
 
@@ -37,10 +38,6 @@ WEB = ROOT / "web"
 NPM = WEB / "node_modules"
 MIGRATIONS = ROOT / "server" / "storage" / "migrations"
 PACKAGED = "server/web_dist/"
-CSP = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
-       "img-src 'self' data: blob:; connect-src 'self'; worker-src 'self' blob:; "
-       "frame-ancestors 'self'; object-src 'none'; base-uri 'self'; form-action 'self'")
-"""The console's policy, applied to /docs here if the server does not send one itself."""
 SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
                                     {"type": "lift_off"}]}

@@ -12,6 +12,8 @@ from server.api.errors import validated
 from server.api.models import MAX_ID
 from server.console.rig_model import ActiveModel
 from server.console.supervisor import Console
+from server.storage.models import ALL_RIGS
+from server.storage.store import RIG_NAME_PATTERN
 
 
 def _console(request: Request) -> Console:
@@ -21,6 +23,8 @@ def _console(request: Request) -> Console:
 ConsoleDep = Annotated[Console, Depends(_console)]
 RunId = Annotated[int, Path(ge=1, le=MAX_ID, description="a run's id")]
 RecipeId = Annotated[int, Path(ge=1, le=MAX_ID, description="a recipe's id")]
+RIG_NAME_QUERY = rf"^(\{ALL_RIGS}|{RIG_NAME_PATTERN.pattern})$"
+"""A `rig_name` query parameter: a rig's name, or ALL_RIGS for every rig."""
 
 
 def checked(console: Console, model: type[BaseModel], body: Any,

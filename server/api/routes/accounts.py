@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Request
+from fastapi import APIRouter, Depends, HTTPException, Path, Request
 from starlette.concurrency import run_in_threadpool
 
 from server.api.account_models import NAME_REGEX, NewToken, TokenIn, TokenOut, UserIn, UserOut
@@ -15,6 +15,7 @@ from server.api.models import MAX_ID
 from server.api.openapi import request_body
 from server.auth.guard import ADMIN, label
 from server.auth.passwords import hash_password
+from server.auth.roles import Role
 from server.storage.accounts import Accounts
 
 router = APIRouter(tags=["accounts"])
@@ -33,16 +34,20 @@ def list_users(request: Request) -> list[dict[str, Any]]:
 
 
 @router.post("/api/users", dependencies=[ADMIN], response_model=UserOut, status_code=201,
-             summary="Add an account", description="409 when the name is taken.",
+             summary="Add an account", description="409 when the name is taken, or for a "
+             "first account that is not an admin.",
              openapi_extra=request_body(UserIn, "the account"),
              responses=responses(409, 413, 415, 422))
 async def create_user(request: Request, body: Annotated[Any, Depends(json_body)]) -> Any:
     user: UserIn = validated(UserIn, body)
     note(request, target=f"user {user.name}", role=user.role.value)
+    accounts = _accounts(request)
+    if user.role != Role.ADMIN and not await run_in_threadpool(accounts.has_users):
+        raise HTTPException(409, "the first account must be an admin: once an account "
+                            "exists, the local mode ends and only accounts can manage others")
     password_hash = (None if user.password is None else
                      await request.app.state.auth.hashing(hash_password, user.password))
-    return await run_in_threadpool(_accounts(request).add_user, user.name, user.role,
-                                   password_hash)
+    return await run_in_threadpool(accounts.add_user, user.name, user.role, password_hash)
 
 
 @router.delete("/api/users/{name}", dependencies=[ADMIN], response_model=UserOut,

@@ -9,17 +9,18 @@ from fastapi import APIRouter, Query, Request
 
 from server.api.account_models import AuditPage
 from server.api.errors import invalid, responses
+from server.api.routes import RIG_NAME_QUERY
 from server.auth.guard import ADMIN
 from server.storage.accounts import TEXT_PATTERN
 from server.storage.audit import AuditFilter, AuditLog
 from server.storage.models import ALL_RIGS
-from server.storage.store import check_rig_name
 
 router = APIRouter(tags=["audit"])
-ISO_8601 = (r"^\d{4}-\d{2}-\d{2}([T ]\d{2}:\d{2}(:\d{2}(\.\d{1,6})?)?)?"
-            r"(Z|[+-]\d{2}:?\d{2})?$")
-"""A date or a time as ISO 8601 writes it (not a number: pydantic would read one as a Unix
-time)."""
+ISO_8601 = (r"^\d{4}-\d{2}-\d{2}([T ]\d{2}:\d{2}(:\d{2}(\.\d{1,6})?)?"
+            r"(Z|[+-]\d{2}:?\d{2})?)?$")
+"""A date, or a date and time with an optional offset, as ISO 8601 writes them (not a
+number: pydantic would read one as a Unix time; no offset after a bare date, which Python
+would read as a time of day)."""
 
 
 def _instant(name: str, text: str | None) -> datetime | None:
@@ -57,16 +58,12 @@ def list_audit(request: Request,
                refused: Annotated[bool | None, Query(description="true: refused only "
                                                      "(status 400 or more); false: done "
                                                      "only")] = None,
-               rig_name: Annotated[str | None, Query(max_length=64, description="another "
-                                                     f"rig, or {ALL_RIGS} for all")] = None,
+               rig_name: Annotated[str | None, Query(pattern=RIG_NAME_QUERY,
+                                                     description="another rig, or "
+                                                     f"{ALL_RIGS} for all")] = None,
                limit: Annotated[int, Query(ge=1, le=1000)] = 100,
                offset: Annotated[int, Query(ge=0, le=2**62)] = 0) -> AuditPage:
     log: AuditLog = request.app.state.audit
-    if rig_name not in (None, ALL_RIGS):
-        try:
-            check_rig_name(rig_name)
-        except ValueError as exc:
-            raise invalid(["query", "rig_name"], str(exc)) from None
     f = AuditFilter(actor=actor, action=action, since=_instant("since", since),
                     until=_instant("until", until), refused=refused, rig_name=rig_name)
     return AuditPage(total=log.count(f), limit=limit, offset=offset,

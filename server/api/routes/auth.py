@@ -13,11 +13,12 @@ from server.api.audit_trail import note
 from server.api.errors import json_body, responses, validated
 from server.api.openapi import request_body
 from server.auth.authenticator import Authenticator
-from server.auth.config import SESSION_COOKIE
+from server.auth.config import SESSION_COOKIE, SESSION_TTL_S
 from server.auth.guard import PUBLIC, VIEWER, who
 from server.auth.identity import Identity
 from server.auth.passwords import verify_password
 from server.auth.roles import Role
+from server.auth.throttle import PER_ACCOUNT, PER_ACCOUNT_SOURCE, PER_SOURCE, WINDOW_S
 
 router = APIRouter(tags=["accounts"])
 WRONG = "wrong account name or password"
@@ -36,9 +37,11 @@ def _me(request: Request, identity: Identity) -> Me:
 @router.post("/api/auth/login", dependencies=[PUBLIC], response_model=Me,
              summary="Log in: a session cookie (HttpOnly, SameSite=Strict) for the dashboard",
              description="401 for a wrong name or password (which of the two is not said); "
-             "429 (with Retry-After) after 5 failures of one account or 20 from one address "
-             "within a minute; every attempt is in the audit trail. The session lasts 12 "
-             "hours.",
+             f"429 (with Retry-After) after {PER_ACCOUNT_SOURCE} failures of one account "
+             f"from one address, {PER_SOURCE} from one address or {PER_ACCOUNT} of one "
+             f"account within {WINDOW_S:.0f} s. Every attempt that names an account is in "
+             "the audit trail (not a malformed or cross-origin one). The session lasts "
+             f"{SESSION_TTL_S / 3600:.0f} hours.",
              openapi_extra=request_body(LoginIn, "the account and its password"),
              responses=responses(401, 403, 413, 415, 422, 429))
 async def login(request: Request, response: Response,
@@ -47,7 +50,7 @@ async def login(request: Request, response: Response,
     note(request, actor=creds.name)
     auth = _auth(request)
     source = request.client.host if request.client else None
-    wait = auth.throttle.retry_after_s(creds.name, source)
+    wait = auth.throttle.attempt(creds.name, source)
     if wait is not None:
         note(request, reason="too many failed logins")
         raise HTTPException(429, f"too many failed logins: try again in {ceil(wait)} s",
@@ -56,10 +59,9 @@ async def login(request: Request, response: Response,
     user, password_hash = found if found is not None else (None, None)
     if not await auth.hashing(verify_password, password_hash, creds.password) or (
             user is None):
-        auth.throttle.failed(creds.name, source)
         note(request, reason=WRONG)
         raise HTTPException(401, WRONG)
-    auth.throttle.succeeded(creds.name)
+    auth.throttle.succeeded(creds.name, source)
     secret = await run_in_threadpool(auth.accounts.open_session, user["id"],
                                      auth.config.session_ttl_s)
     response.set_cookie(SESSION_COOKIE, secret, max_age=int(auth.config.session_ttl_s),

@@ -12,13 +12,11 @@ from server.api.audit_trail import note
 from server.api.errors import invalid, json_body, responses
 from server.api.models import RunCreate, RunOut, RunPage
 from server.api.openapi import request_body
-from server.api.routes import ConsoleDep, RunId, checked
+from server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
 from server.auth.guard import OPERATOR, VIEWER, label
 from server.console.supervisor import Console
-from server.storage.models import RIG_NAME_LENGTH
 
 router = APIRouter(tags=["runs"])
-RIG_NAME_QUERY = rf"^(\*|[A-Za-z0-9._-]{{1,{RIG_NAME_LENGTH}}})$"
 
 
 def run_out(r: dict[str, Any], console: Console) -> RunOut:

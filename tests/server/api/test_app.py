@@ -140,7 +140,7 @@ def test_cancel_abort_and_emergency_stop(client):
     assert wait_status(client, first["id"], {"aborted"})["reason"] == "emergency stop"
     cleared = client.get(f"/api/runs/{second['id']}").json()
     assert (cleared["status"], cleared["started_at"]) == ("aborted", None)
-    assert cleared["reason"] == "queue cleared by the emergency stop"
+    assert cleared["reason"] == "queue cleared by the emergency stop by local"
     _lifted_and_stopped(client)
     refused = client.post("/api/runs", json={"recipe": SHORT})
     assert refused.status_code == 409 and "latched" in refused.json()["detail"]

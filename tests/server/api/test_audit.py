@@ -69,6 +69,7 @@ def test_each_run_action_leaves_one_record_and_the_runs_name_who(lab):
 
 def test_the_emergency_stop_and_its_reset_are_recorded_with_the_stopped_run(lab):
     _, run = act(lab, "run.queue", "POST", "/api/runs", "otto", json={"recipe": LONG})
+    _, queued = act(lab, "run.queue", "POST", "/api/runs", "otto", json={"recipe": SHORT})
     lab.wait_status(run["id"], {"running"})
     before = count(lab, "estop")
     stop = lab.client.post("/api/estop", headers=lab.token("otto"))
@@ -78,6 +79,9 @@ def test_the_emergency_stop_and_its_reset_are_recorded_with_the_stopped_run(lab)
     assert rec["token_id"] is not None
     ended = lab.wait_status(run["id"], {"aborted", "failed"})
     assert ended["stopped_by"] == f"otto (token {rec['token_id']})"
+    cleared = lab.wait_status(queued["id"], {"aborted"})  # cleared from the queue by it
+    assert cleared["stopped_by"] == ended["stopped_by"]
+    assert cleared["reason"] == f"queue cleared by the emergency stop by {ended['stopped_by']}"
     wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
              ["resettable"], "the safe state")
     rec, _ = act(lab, "estop.reset", "POST", "/api/estop/reset", "otto")
@@ -187,7 +191,7 @@ def test_passwords_are_never_stored_or_logged_in_clear(lab, caplog):
 
 
 @pytest.mark.parametrize("value", ["0.5", "1765800000", "2026-13-01", "yesterday",
-                                   "2026-12-15T25:00"])
+                                   "2026-12-15T25:00", "2026-12-15+02:00"])
 def test_a_time_filter_must_be_an_iso_8601_date_or_time(lab, value):
     r = lab.client.get("/api/audit", params={"until": value}, headers=lab.token("ada"))
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "until"]

@@ -320,3 +320,87 @@ def test_failed_logins_are_throttled_before_any_password_is_checked(lab):
     finally:
         auth.throttle = kept
         lab.client.cookies.clear()
+
+
+def test_an_emergency_stop_works_while_the_database_does_not_answer(lab, monkeypatch):
+    """Credentials seen valid lately still stop the rig; unknown ones get 503, not 500."""
+    from sqlalchemy.exc import OperationalError
+
+    accounts = lab.client.app.state.auth.accounts
+    assert lab.client.get("/api/auth/me", headers=lab.token("otto")).status_code == 200
+
+    def down(*_):
+        raise OperationalError("SELECT", {}, Exception("the database is gone"))
+
+    monkeypatch.setattr(accounts, "token_owner", down)
+    monkeypatch.setattr(accounts, "session_owner", down)
+    r = lab.client.post("/api/estop", headers=lab.token("otto"))
+    assert r.status_code == 200 and r.json()["latched"] is True
+    unseen = lab.client.post("/api/estop", headers={"authorization": "Bearer tribo_unseen"})
+    assert unseen.status_code == 503 and "does not answer" in unseen.json()["detail"]
+    monkeypatch.undo()
+    from tests.server.console.test_supervisor import wait_for
+
+    wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
+             ["resettable"], "the safe state")
+    assert lab.client.post("/api/estop/reset", headers=lab.token("otto")).status_code == 200
+
+
+def test_the_local_mode_needs_a_loopback_host_too(tmp_path):
+    """Behind a reverse proxy on this machine a request comes from 127.0.0.1 but names the
+    proxy's host: it must not act as the local admin."""
+    from server.auth.authenticator import Authenticator
+    from server.auth.config import AuthConfig
+    from server.storage import Store
+    from server.storage.accounts import Accounts
+
+    store = Store(f"sqlite:///{tmp_path / 'x.db'}")
+    store.upgrade()
+    auth = Authenticator(Accounts(store.engine), AuthConfig(local_mode=True))
+    assert auth.identify_sync(None, None, "127.0.0.1", "127.0.0.1:8000").name == "local"
+    assert auth.identify_sync(None, None, "127.0.0.1", "localhost").name == "local"
+    assert auth.identify_sync(None, None, "127.0.0.1", "[::1]:8000").name == "local"
+    assert auth.identify_sync(None, None, "127.0.0.1", "rig1.lab.example") is None
+    assert auth.identify_sync(None, None, "10.0.0.5", "127.0.0.1:8000") is None
+    store.close()
+
+
+@pytest.mark.parametrize("name", ["local", "Local", "cli", "anonymous"])
+def test_reserved_names_are_refused_with_422(lab, name):
+    r = lab.client.post("/api/users", json={"name": name, "role": "viewer", "password":
+                                            "long enough 1"}, headers=lab.session("ada"))
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["name"]
+    assert "reserved" in r.json()["detail"][0]["msg"]
+
+
+def test_in_the_local_mode_the_first_account_must_be_an_admin(tmp_path):
+    from controller.recipe import load_rig
+    from server.api.app import create_app
+    from server.storage import Store
+    from tests.localclient import local_client
+
+    app = create_app(Store(f"sqlite:///{tmp_path / 'x.db'}"), load_rig(None), "fast")
+    with local_client(app) as c:
+        r = c.post("/api/users", json={"name": "otto", "role": "operator", "password": None})
+        assert r.status_code == 409 and "first account must be an admin" in r.json()["detail"]
+        assert c.get("/api/auth/me").json()["via"] == "local"  # still the local mode
+        assert c.post("/api/users", json={"name": "ada", "role": "admin"}).status_code == 201
+        assert c.get("/api/auth/me").status_code == 401
+
+
+def test_every_state_changing_route_has_an_audit_action(lab):
+    from server.api.audit_trail import ACTIONS
+
+    names = {ctx.name for ctx in iter_route_contexts(lab.client.app.routes)
+             if isinstance(ctx.original_route, APIRoute)
+             and set(ctx.methods or ()) - {"GET", "HEAD", "OPTIONS"}}
+    assert len(names) >= 20
+    assert names - set(ACTIONS) == set()
+    assert len(set(ACTIONS.values())) == len(ACTIONS)  # one route per action name
+
+
+def test_the_document_declares_the_http_rules_refusals(lab):
+    for path, method, op in operations(lab.client):
+        assert "400" in op["responses"], (path, method)
+        if method not in SAFE:
+            assert "415" in op["responses"], (path, method)

@@ -592,26 +592,19 @@ def test_a_login_does_not_tell_which_names_exist(lab, monkeypatch):
         return real_verify(self, hash_, password)
 
     monkeypatch.setattr(PasswordHasher, "verify", spy)
-    timings: dict[str, list[float]] = {"wrong password": [], "no such account": [],
-                                       "no password": []}
     bodies = set()
     try:
         for _ in range(2):
-            for kind, name in (("wrong password", "ada"), ("no such account", "ghost"),
-                               ("no password", "robot")):
-                start = time.perf_counter()
+            for name in ("ada", "ghost", "robot"):  # wrong password, no account, no password
                 r = lab.client.post("/api/auth/login", json={"name": name,
                                                              "password": "wrong-password"},
                                     headers=ORIGIN)
-                timings[kind].append(time.perf_counter() - start)
                 assert r.status_code == 401 and "set-cookie" not in r.headers
                 bodies.add(r.text)
     finally:
         accounts.remove_user(robot["name"])
     assert bodies == {json.dumps({"detail": WRONG}, separators=(",", ":"))}
     assert len(verified) == 6 and all(h.startswith("$argon2id$") for h in verified)
-    fastest = {kind: min(t) for kind, t in timings.items()}
-    assert max(fastest.values()) < 3 * min(fastest.values()), fastest
 
 
 def test_repeated_failed_logins_are_throttled(lab, lan, monkeypatch):

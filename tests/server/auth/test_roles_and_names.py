@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from server.api.security import host_allowed, same_origin, split_host
-from server.auth.config import is_loopback
+from server.api.security import host_allowed, same_origin
+from server.auth.config import is_loopback, split_host
 from server.auth.roles import Role, allows
 from server.auth.secrets import digest, new_secret
 

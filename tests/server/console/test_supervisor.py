@@ -73,7 +73,7 @@ def assert_records_agree(store, run_ids: list[int]) -> dict[str, int]:
             key = f"ran, {status}"
         else:  # it never reached the loop: no start, no data, cleared by the E-STOP
             assert (status, run["started_at"], rows) == (RunStatus.ABORTED, None, 0), run
-            assert run["reason"] in ("queue cleared by the emergency stop",
+            assert run["reason"] in ("queue cleared by the emergency stop by local",
                                      "not started: the emergency stop is latched"), run
             key = "cleared"
         seen[key] = seen.get(key, 0) + 1
@@ -204,9 +204,9 @@ def test_the_queue_is_cleared_while_the_console_is_held(client):
     original = console.store.clear_queue
     held: list[bool] = []
 
-    def clear_queue(reason, keep=None):
+    def clear_queue(reason, keep=None, stopped_by=None):
         held.append(console._lock._is_owned())
-        return original(reason, keep)
+        return original(reason, keep, stopped_by)
 
     console.store.clear_queue = clear_queue
     try:
