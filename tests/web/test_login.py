@@ -203,6 +203,110 @@ def test_a_session_that_ends_brings_the_login_back_without_a_reload(page, server
                                                     timeout=TIMEOUT_S * 1000)
 
 
+# records what the page showed between two checks: whether the unreachable banner was ever
+# unhidden, and the live pill's states (consecutive repeats dropped)
+WATCH_JS = """() => {
+  const banner = document.querySelector('#server-gone');
+  const conn = document.querySelector('#conn');
+  const seen = window.__seen = {banner: false, conn: [conn.dataset.state]};
+  new MutationObserver(() => { if (!banner.hidden) seen.banner = true; })
+    .observe(banner, {attributes: true, attributeFilter: ['hidden']});
+  new MutationObserver(() => {
+    const s = conn.dataset.state;
+    if (seen.conn[seen.conn.length - 1] !== s) seen.conn.push(s);
+  }).observe(conn, {attributes: true, attributeFilter: ['data-state']});
+}"""
+
+
+def test_a_session_ended_server_side_closes_the_stream_into_the_login_page(page, server):
+    """The console closes the live stream (1008) once its session has ended: the page brings
+    the login page, not the unreachable banner, holds the stream meanwhile and reconnects it
+    once after the next login. The API answers 503 in between, so that the stream's close,
+    not a poll's 401, is what brings the login page."""
+    logged_in(page, server, "vera")
+    conn = page.locator("#conn")
+    expect(conn).to_have_attribute("data-state", "open", timeout=TIMEOUT_S * 1000)
+    page.wait_for_function("() => window.tribo.stats.frames > 0", timeout=TIMEOUT_S * 1000)
+    assert page.evaluate("() => document.querySelector('#server-gone').hidden") is True
+    page.evaluate(WATCH_JS)
+    page.route("**/api/**", lambda route: route.fulfill(
+        status=503, content_type="application/json", body='{"detail": "held by the test"}'))
+
+    # the page's session logged out from another client (its cookie, another connection)
+    cookie = {c["name"]: c["value"] for c in page.context.cookies()}["tribo_session"]
+    out = httpx.post(f"{server.url}/api/auth/logout", cookies={"tribo_session": cookie},
+                     headers={"origin": server.url}, timeout=30)
+    assert out.status_code < 300, out.text
+    expect(page.locator("#login-form")).to_be_visible(timeout=TIMEOUT_S * 1000)
+    expect(page.locator("#login-status")).to_have_text("your session has ended: log in again")
+    shown = page.evaluate("""() => ({hidden: document.querySelector('#server-gone').hidden,
+      server: document.body.dataset.server, seen: window.__seen, held: window.tribo.live.held,
+      close: window.tribo.stats.lastClose, connected: window.tribo.stats.connected,
+      connects: window.tribo.stats.connects, frames: window.tribo.stats.frames})""")
+    assert shown["seen"]["banner"] is False and shown["hidden"] is True, shown
+    assert shown["server"] == "up", shown
+    assert shown["close"]["code"] == 1008 and "log in again" in shown["close"]["reason"], shown
+    assert shown["held"] is True and shown["connected"] is False, shown
+    assert shown["seen"]["conn"] == ["open", "ended"], shown  # no reconnecting meanwhile
+    assert page.input_value("#login-name") == "vera"
+
+    page.unroute("**/api/**")
+    log_in(page, "vera")
+    expect(page.locator("#top")).to_be_visible()
+    expect(conn).to_have_attribute("data-state", "open", timeout=TIMEOUT_S * 1000)
+    page.wait_for_function(f"() => window.tribo.stats.frames > {shown['frames']}",
+                           timeout=TIMEOUT_S * 1000)
+    after = page.evaluate("() => ({seen: window.__seen, connects: window.tribo.stats.connects,"
+                          " hidden: document.querySelector('#server-gone').hidden})")
+    assert after["connects"] == shown["connects"] + 1, after  # reconnected once
+    assert after["seen"]["conn"] == ["open", "ended", "connecting", "open"], after
+    assert after["seen"]["banner"] is False and after["hidden"] is True, after
+
+
+def test_a_401_of_the_trace_download_brings_the_login_page(page, server):
+    otto = client(server, "otto")
+    run = otto.post("/api/runs", json={"recipe": SHORT})
+    assert run.status_code == 201, run.text
+    run_id = run.json()["id"]
+    wait_run(otto, run_id, {"completed", "failed", "aborted"})
+    logged_in(page, server, "vera")
+    # the trace alone answers 401 (as a session that ended just then)
+    page.route("**/trace.csv*", lambda route: route.fulfill(
+        status=401, content_type="application/json", body='{"detail": "log in"}'))
+    page.evaluate(f"location.hash = '#/runs/{run_id}'")
+    expect(page.locator("#login-form")).to_be_visible(timeout=TIMEOUT_S * 1000)
+    expect(page.locator("#login-status")).to_have_text("your session has ended: log in again")
+    assert "HTTP 401" not in page.locator("#run-trace-note").text_content()
+    page.unroute("**/trace.csv*")
+    log_in(page, "vera")
+    expect(page.locator("#top")).to_be_visible()
+    page.wait_for_function("() => window.tribo.run && window.tribo.run.tracePoints > 0",
+                           timeout=TIMEOUT_S * 1000)
+
+
+def test_the_audit_view_keeps_nothing_of_the_last_account(page, server):
+    logged_in(page, server, "ada", "#/audit")
+    page.wait_for_function("() => window.tribo.audit.loads > 0")
+    expect(page.locator("#audit-count")).not_to_have_text("")
+    expect(page.locator("#audit-table tr[data-audit-id]").first).to_be_attached()
+    page.fill("#audit-actor", "ada")
+    page.press("#audit-actor", "Enter")
+    page.wait_for_function("() => window.tribo.audit.query === 'actor=ada'")
+    page.context.clear_cookies()  # the session ends: the next API call answers 401
+    expect(page.locator("#login")).to_be_visible(timeout=TIMEOUT_S * 1000)
+    # cleared as the login page comes, whoever logs in next
+    for sel in ("#audit-count", "#audit-range", "#audit-error"):
+        assert page.locator(sel).text_content() == "", sel
+    assert page.locator("#audit-table tr").count() == 0
+    assert page.input_value("#audit-actor") == ""
+    log_in(page, "vera")
+    expect(page.locator("#user-name")).to_have_text("vera · viewer")
+    expect(page.locator("#audit-table")).to_contain_text("the audit trail needs the admin role")
+    for sel in ("#audit-count", "#audit-range"):
+        assert page.locator(sel).text_content() == "", sel
+    assert page.locator("#audit-table tr[data-audit-id]").count() == 0
+
+
 def test_an_admin_sees_the_audit_trail_filters_and_pages_it(page, server):
     otto = client(server, "otto")
     run = otto.post("/api/runs", json={"recipe": SHORT})

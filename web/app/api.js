@@ -1,15 +1,22 @@
 // fetch() wrappers for the console's REST API. A 401 (no session, or one that ended) calls
 // the handler auth.js sets, which brings the login page; a refused change (403) is said in
-// the header whichever view sent it.
+// the header whichever view sent it. The live stream's close for ended credentials (1008)
+// goes to the same handler (reportUnauthorized).
 
 import { message } from "./util.js";
 
 let unauthorized = null;
 
-/** `fn(sentAt)` on each 401 of a call outside /api/auth/ (those handle their own);
- * sentAt: performance.now() when the request was sent. */
+/** `fn(sentAt)` on each 401 of a call outside /api/auth/ (those handle their own), and on
+ * each reportUnauthorized; sentAt: performance.now() when the request was sent. */
 export function onUnauthorized(fn) {
   unauthorized = fn;
+}
+
+/** The credentials a request (or a socket) sent at `sentAt` (performance.now()) were
+ * refused: the same as a 401 of an API call. */
+export function reportUnauthorized(sentAt) {
+  unauthorized?.(sentAt);
 }
 
 export class ApiError extends Error {
@@ -46,27 +53,36 @@ export function describe(detail) {
   return JSON.stringify(detail);
 }
 
+/** fetch(path, init) and its body as text; an error status throws an ApiError (a 401 and a
+ * refused change handled as said above). */
+async function request(method, path, init) {
+  const sentAt = performance.now();
+  const res = await fetch(path, {...init, method});
+  const text = await res.text();
+  if (!res.ok) {
+    let data = text || null;
+    try { data = JSON.parse(text); } catch { /* not JSON: the text itself */ }
+    const error = new ApiError(res.status, data && typeof data === "object" ? data.detail : data, text);
+    if (res.status === 401 && !path.startsWith("/api/auth/")) reportUnauthorized(sentAt);
+    if (res.status === 403 && method !== "GET") message(`refused: ${error.message}`, "error");
+    throw error;
+  }
+  return text;
+}
+
 export async function api(method, path, body) {
-  const init = {method, headers: {accept: "application/json"}};
+  const init = {headers: {accept: "application/json"}};
   if (body !== undefined) {
     init.headers["content-type"] = "application/json";
     init.body = JSON.stringify(body);
   }
-  const sentAt = performance.now();
-  const res = await fetch(path, init);
-  const text = await res.text();
-  let data = null;
-  if (text) {
-    try { data = JSON.parse(text); } catch { data = text; }
-  }
-  if (!res.ok) {
-    const error = new ApiError(res.status, data && typeof data === "object" ? data.detail : data, text);
-    if (res.status === 401 && !path.startsWith("/api/auth/")) unauthorized?.(sentAt);
-    if (res.status === 403 && method !== "GET") message(`refused: ${error.message}`, "error");
-    throw error;
-  }
-  return data;
+  const text = await request(method, path, init);
+  if (!text) return null;
+  try { return JSON.parse(text); } catch { return text; }
 }
+
+/** GET a non-JSON resource (a CSV) as text, with the API's 401 and error handling. */
+export const getText = (path, accept = "*/*") => request("GET", path, {headers: {accept}});
 
 export const get = (path) => api("GET", path);
 export const post = (path, body) => api("POST", path, body);

@@ -1,11 +1,12 @@
 // The audit trail (#/audit, admins only): who did what, through what, from where, and what
 // the console answered; newest first, 100 a page (GET /api/audit), filtered by actor,
 // action, refused only and a start date. Each record's detail is summarised in its row, the
-// full JSON a click away.
+// full JSON a click away. Nothing of it outlives the account that saw it: the login page
+// (a session's end, a log-out) clears the records, the counts and the filters.
 
 import { get } from "./api.js";
 import { can, needsText } from "./auth.js";
-import { $, dateTime, el } from "./util.js";
+import { $, dateTime, el, on } from "./util.js";
 
 const LIMIT = 100;
 const SUMMARY_CHARS = 90;
@@ -44,6 +45,23 @@ export class AuditView {
     }
     $("#audit-prev").addEventListener("click", () => this.page(-1));
     $("#audit-next").addEventListener("click", () => this.page(1));
+    on("auth", (a) => { if (a.state !== "in") this.clear(true); });
+  }
+
+  /** Nothing shown (and, with `filters`, the filters back to none); an answer on its way
+   * is dropped. */
+  clear(filters = false) {
+    this.seq += 1;
+    this.offset = 0;
+    if (filters) {
+      for (const id of ["#audit-actor", "#audit-action", "#audit-since"]) $(id).value = "";
+      $("#audit-refused").checked = false;
+    }
+    for (const id of ["#audit-count", "#audit-range", "#audit-error"]) $(id).textContent = "";
+    $("#audit-prev").disabled = true;
+    $("#audit-next").disabled = true;
+    $("#audit-table").replaceChildren();
+    Object.assign(this.info, {total: null, offset: 0, ids: [], query: ""});
   }
 
   enter() { this.refresh(); }
@@ -73,6 +91,7 @@ export class AuditView {
   async refresh() {
     const table = $("#audit-table");
     if (!can("admin")) {
+      this.clear();
       table.replaceChildren(el("tr", {}, el("td", {class: "muted"}, `the audit trail ${needsText("admin")}`)));
       return;
     }

@@ -2,9 +2,12 @@
 // answers 401), the header's user menu, the local-mode notice, and the role gates of the
 // controls (data-needs="operator|admin": disabled, with a title naming the role, for an
 // account below it; the server refuses anyway, this only spares the surprise).
+// Each change is announced on the views' bus: emit("auth", {state: "in", me}) after a login,
+// {state: "login", me: null} when the login page comes up (synchronously, from the 401 or
+// the stream's close that brought it), so that the views drop what the last account saw.
 
 import { ApiError, get, onUnauthorized, post } from "./api.js";
-import { $, $$, message } from "./util.js";
+import { $, $$, emit, message } from "./util.js";
 
 const RANK = {viewer: 0, operator: 1, admin: 2};
 const RETRY_MS = 2000;
@@ -122,6 +125,7 @@ function signedIn(me, onIn) {
   $("#login-status").textContent = "";
   renderUser(me);
   applyRoles();
+  emit("auth", {state: "in", me});
   onIn(me);
 }
 
@@ -133,6 +137,7 @@ function showLogin(note) {
   if (session.me?.name) $("#login-name").value = session.me.name;
   showError("");
   ($("#login-name").value ? $("#login-password") : $("#login-name")).focus();
+  emit("auth", {state: "login", me: null});
 }
 
 function showError(text) {

@@ -1,7 +1,7 @@
 // Run history (#/runs) and one run's results (#/runs/{id}): recorded traces (downsampled by
 // the server to about 5000 points), per-step figures, the Stribeck curve and its fit.
 
-import { get } from "./api.js";
+import { get, getText } from "./api.js";
 import { AXIS, PanelGroup, tickValues, uPlot } from "./plots.js";
 import { $, clock, duration, el, fmt, message, on, splitUnit } from "./util.js";
 
@@ -264,11 +264,11 @@ export class RunPage {
     const every = Math.max(1, Math.ceil(samples / TRACE_POINTS));
     let text;
     try {
-      const res = await fetch(`/api/runs/${run.id}/trace.csv?every=${every}`);
-      if (!res.ok) throw new Error(`trace: HTTP ${res.status}`);
-      text = await res.text();
+      // through the API's wrapper: a 401 brings the login page like any other call's
+      text = await getText(`/api/runs/${run.id}/trace.csv?every=${every}`,
+        "text/csv, application/json");
     } catch (err) {
-      $("#run-trace-note").textContent = err.message;
+      $("#run-trace-note").textContent = `trace: ${err.message}`;
       return;
     }
     if (this.runId !== run.id) return;

@@ -1,7 +1,9 @@
 // Live traces from WS /ws/live: every 2 ms sample into typed-array ring buffers, the charts
 // redrawn at most once per animation frame and about MAX_REDRAWS_PER_S times a second at
 // most (never per message). The stream is received in a worker (live_worker.js), so frames are
-// taken and dated on arrival even while the main thread is drawing.
+// taken and dated on arrival even while the main thread is drawing. A close for ended
+// credentials (1008) is a session's end, not a server gone: it brings the login page as an
+// API call's 401 does, and the stream waits (no reconnecting) until the next login.
 //
 // window.tribo.stats, for tests and the latency benchmark:
 //   samples      rows received            frames      sample frames received
@@ -14,6 +16,7 @@
 //                covered since the connection's first frame)
 //   redraws      chart redraws            lastT       t_s of the newest row
 //   lastRunId    run_id of the newest row (-1: idle)   segments  x restarts (run changes)
+//   lastClose    {code, reason} of the stream's last close (null: none yet)
 //   lastArrival  performance.now() when the main thread took the newest frame
 //   arrivals     the last ARRIVALS_KEPT frames: {seq, perf_ms, epoch_ms, run_id, t_first_s,
 //                t_last_s, rows, newest_ms, oldest_ms, handed_ms}: seq = 1, 2, ... (frames
@@ -32,20 +35,22 @@
 //                `arrivals` / `drawn`, refreshed each second (null until the server dates
 //                its frames)
 
+import { reportUnauthorized } from "./api.js";
 import { PanelGroup, TRACE_COLUMNS_USED, decimalsOf, setColumns, unitOf } from "./plots.js";
-import { $, el, emit, fixed } from "./util.js";
+import { $, el, emit, fixed, on } from "./util.js";
 
 const MAX_WINDOW_S = 60;
 const ARRIVALS_KEPT = 2000;
 const MAX_REDRAWS_PER_S = 30;  // smooth to the eye; the rest of the frame budget stays free
 const REDRAW_JITTER_MS = 4;  // a frame that comes this much early still draws
 const WORKER_RESTART_MS = 1000;
+const CREDENTIALS_ENDED = 1008;  // the server's close when the stream's credentials end
 const NUMBERS_EVERY_MS = 200;
 const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
   "vertical_speed_rpm", "tangential_force_n"].filter((c, i, a) => a.indexOf(c) === i);
 
 export const stats = {
-  connected: false, connects: 0, period_s: null, columns: null,
+  connected: false, connects: 0, lastClose: null, period_s: null, columns: null,
   samples: 0, backlogRows: 0, frames: 0, statusFrames: 0, skipped: 0, redraws: 0, segments: 0,
   every: 1, decimated: 0, gaps: 0, lastSeq: null, decimatedStream: false,
   lastT: null, lastRunId: null, lastStep: null, lastArrival: null,
@@ -138,6 +143,9 @@ export class LiveView {
     window.tribo.stats = stats;
     window.tribo.latency = latency;
     window.tribo.live = this;
+    this.held = false;  // the login page is up: no reconnecting until the next login
+    this.worker = null;
+    on("auth", (a) => (a.state === "in" ? this.resume() : this.hold()));
     this.connect();
     const tick = () => {
       requestAnimationFrame(tick);
@@ -148,9 +156,8 @@ export class LiveView {
   }
 
   // --- stream ----------------------------------------------------------------------------
-  /** The stream worker reconnects by itself; one that fails is replaced. */
+  /** The stream worker reconnects by itself (but after a 1008); one that fails is replaced. */
   connect() {
-    const proto = location.protocol === "https:" ? "wss:" : "ws:";
     const worker = new Worker(new URL("./live_worker.js", import.meta.url), {type: "module"});
     this.worker = worker;
     worker.onmessage = (e) => this.onMessage(e.data);
@@ -158,16 +165,53 @@ export class LiveView {
       e.preventDefault?.();
       console.error("live stream worker failed:", e.message || e);
       worker.terminate();
-      this.onConn("closed");
-      setTimeout(() => this.connect(), WORKER_RESTART_MS);
+      if (this.worker === worker) this.worker = null;
+      this.onConn({state: "closed"});
+      setTimeout(() => { if (!this.held && !this.worker) this.connect(); }, WORKER_RESTART_MS);
     };
     this._conn("connecting");
-    worker.postMessage({type: "connect", url: `${proto}//${location.host}/ws/live`});
+    this._ask();
   }
 
-  onConn(state) {
+  _ask() {
+    const proto = location.protocol === "https:" ? "wss:" : "ws:";
+    this.worker.postMessage({type: "connect", url: `${proto}//${location.host}/ws/live`});
+  }
+
+  /** The login page is up: the stream is not reconnected after its next close. */
+  hold() {
+    this.held = true;
+    this.worker?.postMessage({type: "hold"});
+    if ($("#conn").dataset.state === "closed") this._conn("held");  // no server gone said
+  }
+
+  /** Logged in (again): the stream connects once, unless it is still open. */
+  resume() {
+    if (!this.held) return;
+    this.held = false;
+    if (this.worker) this._ask(); else this.connect();
+  }
+
+  onConn({state, code, reason, since_epoch_ms: since}) {
     if (state === "open") { stats.connected = true; stats.connects += 1; }
-    if (state === "closed") stats.connected = false;
+    if (state === "closed") {
+      stats.connected = false;
+      stats.lastClose = {code: code ?? null, reason: reason ?? ""};
+      if (code === CREDENTIALS_ENDED) {
+        this._conn("ended");
+        // the socket's credentials, as of when it connected, ended: as a 401 of a request
+        // sent then (one from before the latest login is not this session's end)
+        reportUnauthorized(typeof since === "number" ? since - performance.timeOrigin
+          : performance.now());
+        // unless the handler brought the login page (which holds the stream at once), the
+        // credentials that ended were those before the latest login: connect with the new
+        if (!this.held) {
+          setTimeout(() => { if (!this.held && this.worker) this._ask(); }, WORKER_RESTART_MS);
+        }
+        return;
+      }
+      if (this.held) { this._conn("held"); return; }  // logged out: not a server gone
+    }
     this._conn(state);
   }
 
@@ -175,9 +219,11 @@ export class LiveView {
     const node = $("#conn");
     node.dataset.state = state;
     node.textContent = {connecting: "live: connecting", open: "live: connected",
-      closed: "live: disconnected (retrying)"}[state];
-    // the stream lost: nothing shown can be trusted until it is back
-    if (state === "closed" || state === "open") {
+      closed: "live: disconnected (retrying)", ended: "live: session ended",
+      held: "live: waiting for a login"}[state];
+    // the stream lost: nothing shown can be trusted until it is back (a session's end is
+    // no server gone: the login page says it)
+    if (state !== "connecting") {
       const gone = state === "closed";
       $("#server-gone").hidden = !gone;
       document.body.dataset.server = gone ? "gone" : "up";
@@ -186,7 +232,7 @@ export class LiveView {
 
   onMessage(msg) {
     if (msg.type === "samples") this.onSamples(msg);
-    else if (msg.type === "conn") this.onConn(msg.state);
+    else if (msg.type === "conn") this.onConn(msg);
     else if (msg.type === "status") { stats.statusFrames += 1; emit("status", msg); }
     else if (msg.type === "hello") this.onHello(msg);
   }
