@@ -10,19 +10,9 @@ import pytest
 
 from server.console.rig_model import rig_key
 from tests.localclient import ORIGIN
-from tests.server.api.lab import LONG, PASSWORDS, SHORT, open_lab
+from tests.server.api.lab import LONG, PASSWORDS, SHORT
 from tests.server.api.test_rig_models import measured
 from tests.server.console.test_supervisor import wait_for
-
-
-@pytest.fixture(scope="module", params=["sqlite", "postgresql"])
-def lab(request, tmp_path_factory):
-    if request.param == "sqlite":
-        url = f"sqlite:///{tmp_path_factory.mktemp('audit') / 'tribo.db'}"
-    else:
-        url = request.getfixturevalue("pg_server").create_database()
-    with open_lab(url) as lab:
-        yield lab
 
 
 def records(lab, **filters) -> list[dict]:

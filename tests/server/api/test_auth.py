@@ -13,22 +13,12 @@ from starlette.websockets import WebSocketDisconnect
 
 from server.api.openapi import ROLE_KEY, route_role
 from tests.localclient import ORIGIN
-from tests.server.api.lab import LONG, PASSWORDS, open_lab
+from tests.server.api.lab import LONG, PASSWORDS
 
 PUBLIC = {("/api/health", "get"), ("/api/auth/login", "post")}
 ANY_ACCOUNT = {("/api/auth/logout", "post")}
 """Changes only the asker's own session: a viewer may."""
 SAFE = {"get", "head", "options"}
-
-
-@pytest.fixture(scope="module", params=["sqlite", "postgresql"])
-def lab(request, tmp_path_factory):
-    if request.param == "sqlite":
-        url = f"sqlite:///{tmp_path_factory.mktemp('lab') / 'tribo.db'}"
-    else:
-        url = request.getfixturevalue("pg_server").create_database()
-    with open_lab(url) as lab:
-        yield lab
 
 
 def operations(client) -> list[tuple[str, str, dict]]:

@@ -13,14 +13,13 @@ from pathlib import Path
 
 import pytest
 import sqlalchemy as sa
-from alembic.autogenerate import compare_metadata
 from alembic.config import Config
-from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 
 from server.storage import Store
 from server.storage.db import ALEMBIC_INI, MIGRATIONS_DIR
 from server.storage.models import Base
+from tests.server.storage.schema import schema_diff, tables_and_version
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
@@ -31,30 +30,6 @@ TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results
 def _head() -> str:
     cfg = Config(str(ROOT / "alembic.ini"))
     return ScriptDirectory.from_config(cfg).get_current_head()
-
-
-def _diff(url: str, metadata: sa.MetaData = Base.metadata) -> list:
-    engine = sa.create_engine(url)
-    try:
-        with engine.connect() as conn:
-            mc = MigrationContext.configure(conn, opts={"compare_type": True})
-            return compare_metadata(mc, metadata)
-    finally:
-        engine.dispose()
-
-
-def _tables_and_version(url: str) -> tuple[set[str], list[str]]:
-    engine = sa.create_engine(url)
-    try:
-        with engine.connect() as conn:
-            tables = set(sa.inspect(conn).get_table_names())
-            versions = []
-            if "alembic_version" in tables:
-                versions = list(conn.exec_driver_sql("SELECT version_num FROM alembic_version")
-                                .scalars())
-        return tables, versions
-    finally:
-        engine.dispose()
 
 
 def _alembic(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -92,10 +67,10 @@ def test_store_upgrade_on_an_empty_database_matches_the_models(tmp_path, elsewhe
     store.upgrade()
     store.upgrade()  # a second upgrade is a no-op, not an error
     store.close()
-    tables, versions = _tables_and_version(url)
+    tables, versions = tables_and_version(url)
     assert tables == TABLES | {"alembic_version"}
     assert versions == [_head()]
-    assert _diff(url) == []
+    assert schema_diff(url) == []
     assert not (elsewhere / "data").exists()  # the Store's URL was used, not the default
 
 
@@ -109,7 +84,7 @@ def test_the_comparison_is_not_vacuous(tmp_path):
         table.to_metadata(extra)
     sa.Table("not_migrated", extra, sa.Column("id", sa.Integer, primary_key=True))
     extra.tables["runs"].append_column(sa.Column("operator", sa.String(40)))
-    diff = _diff(url, extra)
+    diff = schema_diff(url, extra)
     kinds = sorted(d[0] for d in diff if isinstance(d, tuple))
     assert kinds == ["add_column", "add_table"]
 
@@ -118,21 +93,21 @@ def test_alembic_cli_from_another_cwd_upgrades_checks_and_downgrades(tmp_path, e
     url = f"sqlite:///{tmp_path / 'cli.db'}"
     up = _alembic("-x", f"url={url}", "upgrade", "head", cwd=elsewhere)
     assert up.returncode == 0, up.stderr
-    tables, versions = _tables_and_version(url)
+    tables, versions = tables_and_version(url)
     assert tables == TABLES | {"alembic_version"}
     assert versions == [_head()]
-    assert _diff(url) == []
+    assert schema_diff(url) == []
     check = _alembic("-x", f"url={url}", "check", cwd=elsewhere)
     assert check.returncode == 0, check.stderr
     assert "No new upgrade operations detected" in check.stdout + check.stderr
 
     down = _alembic("-x", f"url={url}", "downgrade", "base", cwd=elsewhere)
     assert down.returncode == 0, down.stderr
-    tables, versions = _tables_and_version(url)
+    tables, versions = tables_and_version(url)
     assert tables == {"alembic_version"} and versions == []
     again = _alembic("-x", f"url={url}", "upgrade", "head", cwd=elsewhere)
     assert again.returncode == 0, again.stderr
-    assert _diff(url) == []
+    assert schema_diff(url) == []
 
 
 def test_alembic_cli_default_url_is_data_tribo_db_under_the_cwd(elsewhere):
@@ -140,7 +115,7 @@ def test_alembic_cli_default_url_is_data_tribo_db_under_the_cwd(elsewhere):
     assert up.returncode == 0, up.stderr
     db = elsewhere / "data" / "tribo.db"
     assert db.is_file()
-    assert _diff(f"sqlite:///{db}") == []
+    assert schema_diff(f"sqlite:///{db}") == []
 
 
 def test_the_cli_leaves_a_wal_database(tmp_path, elsewhere):
@@ -194,7 +169,7 @@ def test_runs_of_the_first_schema_keep_their_documents_through_0002(tmp_path):
     assert run["recipe_snapshot"] == recipe and run["rig_snapshot"] == {}
     assert run["tuning_snapshot"] == {"k_rf": 0.01} and run["summary"] == {"samples": 7}
     assert run["samples_lost"] is None and run["estimated_duration_s"] is None
-    assert _diff(url) == []
+    assert schema_diff(url) == []
     store.close()
     proc = _alembic("-x", f"url={url}", "downgrade", "0001", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

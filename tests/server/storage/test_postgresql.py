@@ -16,14 +16,13 @@ from pathlib import Path
 
 import pytest
 import sqlalchemy as sa
-from alembic.autogenerate import compare_metadata
 from alembic.config import Config
-from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 
 from server.storage import INTERRUPTED_REASON, QUEUE_CLEARED_REASON, Conflict, NotFound, Store
 from server.storage.models import DEFAULT_RIG_NAME, RIG_NAME_LENGTH, Base
 from server.storage.store import ALL_RIGS, MIGRATION_LOCK, _lock_key
+from tests.server.storage.schema import schema_diff, tables_and_version
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
@@ -46,30 +45,6 @@ def _script() -> ScriptDirectory:
     return ScriptDirectory.from_config(Config(str(ROOT / "alembic.ini")))
 
 
-def _diff(url: str, metadata: sa.MetaData = Base.metadata) -> list:
-    engine = sa.create_engine(url)
-    try:
-        with engine.connect() as conn:
-            mc = MigrationContext.configure(conn, opts={"compare_type": True})
-            return compare_metadata(mc, metadata)
-    finally:
-        engine.dispose()
-
-
-def _tables_and_version(url: str) -> tuple[set[str], list[str]]:
-    engine = sa.create_engine(url)
-    try:
-        with engine.connect() as conn:
-            tables = set(sa.inspect(conn).get_table_names())
-            versions = []
-            if "alembic_version" in tables:
-                versions = list(conn.exec_driver_sql("SELECT version_num FROM alembic_version")
-                                .scalars())
-        return tables, versions
-    finally:
-        engine.dispose()
-
-
 def _alembic(url: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "alembic", "-c", str(ROOT / "alembic.ini"), "-x", f"url={url}",
@@ -81,10 +56,10 @@ def test_store_upgrade_on_an_empty_postgresql_database_matches_the_models(pg_url
     with Store(pg_url) as store:
         store.upgrade()
         store.upgrade()  # a second upgrade is a no-op, not an error
-    tables, versions = _tables_and_version(pg_url)
+    tables, versions = tables_and_version(pg_url)
     assert tables == TABLES | {"alembic_version"}
     assert versions == [_script().get_current_head()]
-    assert _diff(pg_url) == []
+    assert schema_diff(pg_url) == []
 
 
 def test_the_postgresql_comparison_is_not_vacuous(pg_url):
@@ -95,7 +70,7 @@ def test_the_postgresql_comparison_is_not_vacuous(pg_url):
         table.to_metadata(extra)
     extra.tables["runs"].append_column(sa.Column("operator", sa.String(40)))
     extra.tables["trace_blocks"].c.n_rows.type = sa.BigInteger()
-    kinds = sorted(d[0] if isinstance(d, tuple) else d[0][0] for d in _diff(pg_url, extra))
+    kinds = sorted(d[0] if isinstance(d, tuple) else d[0][0] for d in schema_diff(pg_url, extra))
     assert kinds == ["add_column", "modify_type"]
 
 
@@ -110,11 +85,11 @@ def test_alembic_cli_upgrades_checks_and_downgrades_every_revision_on_postgresql
     for below in [*revisions[1:], "base"]:  # one revision down at a time, then back up
         down = _alembic(pg_url, "downgrade", below, cwd=tmp_path)
         assert down.returncode == 0, f"downgrade to {below}: {down.stderr}"
-        assert _tables_and_version(pg_url)[1] == ([] if below == "base" else [below])
-    assert _tables_and_version(pg_url)[0] == {"alembic_version"}
+        assert tables_and_version(pg_url)[1] == ([] if below == "base" else [below])
+    assert tables_and_version(pg_url)[0] == {"alembic_version"}
     again = _alembic(pg_url, "upgrade", "head", cwd=tmp_path)
     assert again.returncode == 0, again.stderr
-    assert _diff(pg_url) == []
+    assert schema_diff(pg_url) == []
 
 
 def test_offline_sql_for_postgresql_names_every_table(tmp_path):
@@ -169,12 +144,12 @@ def test_consoles_starting_together_migrate_one_after_the_other(pg_url):
                 while probe.execute(waiting).scalar() < len(threads):
                     assert datetime.now(UTC) < deadline, "the upgrades did not wait"
                     probe.rollback()
-            assert _tables_and_version(pg_url)[0] == set()  # nobody got past the lock
+            assert tables_and_version(pg_url)[0] == set()  # nobody got past the lock
             holder.execute(sa.select(sa.func.pg_advisory_unlock(_lock_key(MIGRATION_LOCK))))
         for t in threads:
             t.join(WAIT_S)
         assert not errors, errors
-        tables, versions = _tables_and_version(pg_url)
+        tables, versions = tables_and_version(pg_url)
         assert tables == TABLES | {"alembic_version"}
         assert versions == [_script().get_current_head()]
     finally:
