@@ -321,10 +321,14 @@ def test_live_run_steps_and_results(page, live_server):
     force_a = page.inner_text('#live-panels .val[data-col="normal_force_n"]')
     progress_a = float(page.get_attribute("#hdr-progress", "data-progress"))
     left_a = float(page.get_attribute("#hdr-eta", "data-left-s"))
-    time.sleep(2.0)
+    # 2000 samples, 20 frames and 5 redraws more (2 s at pace 5 bring about 5000): waited
+    # for, not slept for, so that a loaded machine only takes longer
+    page.wait_for_function(
+        f"() => {{ const s = window.tribo.stats; return s.samples > {a['samples'] + 2000} && "
+        f"s.frames >= {a['frames'] + 20} && s.redraws >= {a['redraws'] + 5}; }}",
+        timeout=60000)
     b = stats(page)
     assert b["lastRunId"] == run_id and b["segments"] == a["segments"]
-    assert b["samples"] - a["samples"] > 2000  # 2 s at pace 5: about 5000
     expected = round((b["lastT"] - a["lastT"]) / PERIOD_S)
     assert b["samples"] - a["samples"] + b["skipped"] - a["skipped"] == pytest.approx(
         expected, abs=1)
@@ -395,8 +399,8 @@ def test_live_run_steps_and_results(page, live_server):
                            "[p.u.scales.x.min, p.u.scales.x.max])")
     assert all(sc == pytest.approx(zoom) for sc in scales)
     frozen = stats(page)
-    time.sleep(0.6)
-    later = stats(page)
+    page.wait_for_function(f"() => window.tribo.stats.samples > {frozen['samples'] + 300}")
+    later = stats(page)  # samples kept arriving, paused charts were not redrawn
     assert later["redraws"] == frozen["redraws"] and later["samples"] > frozen["samples"]
     assert page.inner_text("#live-pause") == "Resume"
     over.dblclick()
