@@ -310,7 +310,14 @@ def test_live_run_steps_and_results(page, live_server):
                            "'step 3/8 · record_profile'")  # 8 steps: once the run is read
     log = page.evaluate(f"() => window.tribo.state.stepLog.filter(s => s.run_id === {run_id})")
     kinds = [s["step_type"] for s in log]
-    assert kinds[:3] == ["tare", "touchdown", "record_profile"], log
+    # the page saw the steps in order; a step shorter than one status frame (the tare, 40 ms
+    # of wall time at pace 5) may be passed over on a loaded machine: the status is the
+    # console's state when the frame is built. The run's own events have every step.
+    order = ["tare", "touchdown", "record_profile"]
+    assert kinds[-1] == "record_profile" and kinds == [k for k in order if k in kinds], log
+    events = live_server.api("GET", f"/api/runs/{run_id}/events").json()
+    started = [e["message"] for e in events if e["kind"] == "step_started"]
+    assert [m.split("(")[1].split(")")[0] for m in started[:3]] == order, started
     assert page.inner_text("#hdr-run").startswith(f"run {run_id} · stribeck-200N")
     page.locator('#active-steps li.current[data-type="record_profile"]').wait_for()
 
@@ -321,12 +328,13 @@ def test_live_run_steps_and_results(page, live_server):
     force_a = page.inner_text('#live-panels .val[data-col="normal_force_n"]')
     progress_a = float(page.get_attribute("#hdr-progress", "data-progress"))
     left_a = float(page.get_attribute("#hdr-eta", "data-left-s"))
-    # 2000 samples, 20 frames and 5 redraws more (2 s at pace 5 bring about 5000): waited
-    # for, not slept for, so that a loaded machine only takes longer
+    # 2000 samples, 20 frames and 5 redraws more, and the 10 s window filled (2 s at pace
+    # 5 bring about 5000 samples): waited for, not slept for, so that a loaded machine only
+    # takes longer
     page.wait_for_function(
         f"() => {{ const s = window.tribo.stats; return s.samples > {a['samples'] + 2000} && "
-        f"s.frames >= {a['frames'] + 20} && s.redraws >= {a['redraws'] + 5}; }}",
-        timeout=60000)
+        f"s.frames >= {a['frames'] + 20} && s.redraws >= {a['redraws'] + 5} && "
+        "window.tribo.live.group.panels[0].u.data[0].length >= 4000; }", timeout=60000)
     b = stats(page)
     assert b["lastRunId"] == run_id and b["segments"] == a["segments"]
     expected = round((b["lastT"] - a["lastT"]) / PERIOD_S)
