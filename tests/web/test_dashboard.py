@@ -687,13 +687,15 @@ def test_a_tab_whose_rig_listener_throws_never_stops_the_others(page, live_serve
     """A listener of the rig state that throws (one tab's bug) is counted and the others
     still get the update: the Rig tab's rendering goes on."""
     open_dashboard(page, live_server, "#/rig")
+    # only the test's own event counts (the page's polls emit 'rig' too, at any moment)
     page.evaluate("""async () => {
       const util = await import('/app/util.js');
+      const mine = await (await fetch('/api/rig')).json();
       window.__after = 0;
       window.__errorsBefore = window.tribo.listenerErrors || 0;
-      util.on('rig', () => { throw new Error('a broken tab'); });
-      util.on('rig', () => { window.__after += 1; });
-      util.emit('rig', await (await fetch('/api/rig')).json());
+      util.on('rig', (s) => { if (s === mine) throw new Error('a broken tab'); });
+      util.on('rig', (s) => { if (s === mine) window.__after += 1; });
+      util.emit('rig', mine);
     }""")
     assert page.evaluate("() => [window.__after, window.tribo.listenerErrors - "
                          "window.__errorsBefore]") == [1, 1]
