@@ -6,6 +6,8 @@
   from this console's own origin, else 403: a cross-origin form post to abort or E-STOP,
   or another site's script opening the live stream, is refused;
 - a body of a state-changing request is JSON (415 otherwise): an HTML form cannot send it;
+- a query parameter is given once (422 naming it): `?action=x&action=y` would otherwise be
+  read as its last value, unchecked against what the first said;
 - every response says nosniff, may be framed only by this console (X-Frame-Options and
   CSP frame-ancestors), and carries a Content-Security-Policy.
 
@@ -16,8 +18,9 @@ from __future__ import annotations
 
 import ipaddress
 import json
+from collections import Counter
 from collections.abc import Iterable
-from urllib.parse import urlsplit
+from urllib.parse import parse_qsl, urlsplit
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -72,6 +75,15 @@ def same_origin(origin: str, host: str, scheme: str = "http") -> bool:
     return o_name == h_name and (o_port or default) == (h_port or default)
 
 
+def _repeated_query(scope: Scope) -> str | None:
+    """The name of a query parameter given more than once, if any."""
+    query = scope.get("query_string", b"").decode("latin-1")
+    if "&" not in query:
+        return None
+    counts = Counter(k for k, _ in parse_qsl(query, keep_blank_values=True))
+    return next((k for k, n in counts.items() if n > 1), None)
+
+
 def _headers(scope: Scope) -> tuple[dict[str, str], str | None]:
     """The request's headers, and the name of one given twice that must be given once (a
     proxy and the app could each read another copy of it)."""
@@ -113,6 +125,11 @@ class SecurityMiddleware:
             elif kind == "http" and unsafe and "content-type" in headers and (
                     media_type(headers["content-type"]) != "application/json"):
                 refusal = (415, not_json(media_type(headers["content-type"])))
+        if refusal is None and kind == "http" and (twice := _repeated_query(scope)):
+            await self._refuse(scope, send, 422, [{"loc": ["query", twice], "msg": "given "
+                               "more than once: give each query parameter once",
+                               "type": "duplicate_parameter"}])
+            return
         if refusal is not None:
             await self._refuse(scope, send, *refusal)
             return
@@ -133,9 +150,9 @@ class SecurityMiddleware:
 
         await self.app(scope, receive, send_with_headers)
 
-    async def _refuse(self, scope: Scope, send: Send, status: int, message: str) -> None:
+    async def _refuse(self, scope: Scope, send: Send, status: int, message: str | list) -> None:
         if scope["type"] == "websocket":
-            await send({"type": "websocket.close", "code": 1008, "reason": message[:120]})
+            await send({"type": "websocket.close", "code": 1008, "reason": str(message)[:120]})
             return
         body = json.dumps({"detail": message}).encode()
         await send({"type": "http.response.start", "status": status, "headers": [

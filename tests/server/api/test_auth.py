@@ -394,3 +394,11 @@ def test_the_document_declares_the_http_rules_refusals(lab):
         assert "400" in op["responses"], (path, method)
         if method not in SAFE:
             assert "415" in op["responses"], (path, method)
+
+
+def test_a_query_parameter_given_twice_is_refused_naming_it(lab):
+    r = lab.client.get("/api/audit?action=login&action=%1A", headers=lab.token("ada"))
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["query", "action"]
+    assert lab.client.get("/api/runs?limit=2&offset=0", headers=lab.token("vera")
+                          ).status_code == 200
