@@ -6,6 +6,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+from starlette.websockets import WebSocketDisconnect
+
 from controller.recipe import load_rig
 from server.api.app import create_app
 from server.auth.config import SESSION_COOKIE, AuthConfig
@@ -46,6 +48,19 @@ class Lab:
                 return run
             time.sleep(0.02)
         raise AssertionError(f"run {run_id} still {run['status']}")
+
+
+def close_code(ws, within_s: float = 60.0) -> int | None:
+    """The close code an open live stream gets from the console within `within_s` (None:
+    still streaming). Frames come 25 times a second, so each read returns soon; the bound
+    is generous, since the credentials are checked again only every 2 s."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        try:
+            ws.receive_text()
+        except WebSocketDisconnect as exc:
+            return exc.code
+    return None
 
 
 def open_lab(db_url: str):

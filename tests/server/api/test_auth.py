@@ -13,7 +13,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from server.api.openapi import ROLE_KEY, route_role
 from tests.localclient import ORIGIN
-from tests.server.api.lab import LONG, PASSWORDS
+from tests.server.api.lab import LONG, PASSWORDS, close_code
 
 PUBLIC = {("/api/health", "get"), ("/api/auth/login", "post")}
 ANY_ACCOUNT = {("/api/auth/logout", "post")}
@@ -239,19 +239,6 @@ def test_a_malformed_login_is_422_naming_the_field(lab, body):
     assert r.json()["detail"][0]["loc"]
 
 
-def receive_until_closed(ws, timeout_s: float = 60.0) -> int:
-    """Read the stream until the console closes it; its close code."""
-    import time
-
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        try:
-            ws.receive_text()
-        except WebSocketDisconnect as closed:
-            return closed.code
-    raise AssertionError(f"the stream was still open after {timeout_s} s")
-
-
 def test_an_open_live_stream_ends_when_its_token_is_revoked_or_its_session_closed(lab):
     made = lab.client.post("/api/tokens", json={"user": "vera", "label": "screen"},
                            headers=lab.session("ada")).json()
@@ -259,7 +246,7 @@ def test_an_open_live_stream_ends_when_its_token_is_revoked_or_its_session_close
             "authorization": f"Bearer {made['token']}"}) as ws:
         ws.receive_text()
         lab.client.delete(f"/api/tokens/{made['id']}", headers=lab.session("ada"))
-        assert receive_until_closed(ws) == 1008
+        assert close_code(ws) == 1008
     accounts = lab.client.app.state.auth.accounts
     user = accounts.get_user("vera")
     secret = accounts.open_session(user["id"], 3600)
@@ -267,7 +254,7 @@ def test_an_open_live_stream_ends_when_its_token_is_revoked_or_its_session_close
     with lab.client.websocket_connect("/ws/live", headers=headers) as ws:
         ws.receive_text()
         accounts.close_session(secret)  # a log-out elsewhere
-        assert receive_until_closed(ws) == 1008
+        assert close_code(ws) == 1008
 
 
 def test_an_open_3d_view_ends_when_its_token_is_revoked(lab):

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 
 import pytest
 import sqlalchemy as sa
@@ -29,7 +28,7 @@ from server.auth.throttle import LoginThrottle
 from server.storage import Store
 from server.storage.accounts import Accounts
 from tests.localclient import BASE_URL, ORIGIN, LocalClient, local_client
-from tests.server.api.lab import LONG, PASSWORDS, open_lab
+from tests.server.api.lab import LONG, PASSWORDS, close_code, open_lab
 
 LOOPBACK = ("127.0.0.1", 50000)
 LAN = ("192.168.1.9", 5000)
@@ -573,7 +572,7 @@ def test_a_live_stream_of_the_local_mode_ends_when_an_account_is_added(local):
         assert json.loads(ws.receive_text())["type"] == "hello"
         Accounts(other.engine).add_user("zed", "viewer", None)
         try:
-            assert closes_soon(ws) == 1008
+            assert close_code(ws) == 1008
         finally:
             Accounts(other.engine).remove_user("zed")
 
@@ -688,18 +687,6 @@ def test_a_revoked_token_is_dead_for_http_and_websockets(lab):
     assert latched(lab) is False
 
 
-def closes_soon(ws, within_s: float = 5.0) -> int | None:
-    """The close code an open live stream gets within `within_s` (None: still streaming;
-    frames come 25 times a second, so the wait never blocks long)."""
-    deadline = time.monotonic() + within_s
-    while time.monotonic() < deadline:
-        try:
-            ws.receive_text()
-        except WebSocketDisconnect as exc:
-            return exc.code
-    return None
-
-
 def test_open_live_streams_stop_when_their_credentials_end(lab):
     """The role check of a WebSocket is not only at its handshake: an account removed, a
     token revoked, a session logged out close the streams they opened (1008)."""
@@ -720,7 +707,7 @@ def test_open_live_streams_stop_when_their_credentials_end(lab):
             accounts.remove_user("watcher")
             accounts.revoke_token(revoked_id)
             accounts.close_session(session)
-            assert [closes_soon(ws) for ws in (removed, revoked, logged_out)] == [1008] * 3
+            assert [close_code(ws) for ws in (removed, revoked, logged_out)] == [1008] * 3
     finally:
         for name in ("watcher", "robot2", "leaver2"):
             if accounts.get_user(name) is not None:
