@@ -186,6 +186,10 @@ class Console:
         self._pending_clear: str | None = None  # a queue clearing the store still owes
         self._cleared_by: str | None = None  # who asked for it (an emergency stop's)
         self._abort_by: dict[int, str] = {}  # who asked to abort a run, until it ends
+        # who sent the last emergency stop, and the run active when it was sent: the run
+        # may end before the stop's bookkeeping takes the lock, and still names them
+        self._estop_by: str | None = None
+        self._estop_run_id: int | None = None
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
@@ -323,9 +327,14 @@ class Console:
                 self._abort_by[run_id] = by
             return run
 
-    def stop_now(self) -> ControlProcess | None:
+    def stop_now(self, by: str | None = None) -> ControlProcess | None:
         """The emergency stop's first act, before anything else: the command to the control
-        process (never blocks on the console). The process it went to, None if none runs."""
+        process (never blocks on the console); `by`: who sent it (the console's own repeats
+        name nobody). The process it went to, None if none runs."""
+        if by is not None:
+            self._estop_by = by
+            self._estop_run_id = (self.active_run_id if self.active_run_id is not None
+                                  else self.starting_run_id)
         control = self.control
         try:
             control.send(EmergencyStop())
@@ -341,12 +350,14 @@ class Console:
         offers runs, clears every queued run it has not offered. What was stopped and
         cleared."""
         if sent_to is None:
-            sent_to = self.stop_now()
+            sent_to = self.stop_now(by)
         with self._lock:
             if self.control is not sent_to:  # replaced meanwhile: stop the one that runs
                 self.stop_now()
             stopping = self.active_run_id if self.active_run_id is not None else (
                 self.starting_run_id)
+            if stopping is None and by is not None:  # it ended already, stopped by this
+                stopping = self._estop_run_id
             if self.latch is None:
                 self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
             self._latch_generation += 1  # a reset asked before this stop must not release it
@@ -355,9 +366,6 @@ class Console:
             cleared = self._clear_pending()
             self.version += 1
         try:
-            if stopping is not None and by is not None:
-                with self._lock:
-                    self._abort_by[stopping] = by
             self.store.add_console_event(
                 "estop", "emergency stop" + (f" by {by}" if by else "") + ": "
                 + (f"run {stopping} stopped" if stopping is not None else "no run was active")
@@ -712,6 +720,8 @@ class Console:
         if self.store.get_run(run_id)["status"] == RunStatus.QUEUED:  # its start went unrecorded
             self.store.set_status(run_id, RunStatus.RUNNING)
         by = self._abort_by.pop(run_id, None)
+        if by is None and (msg.reason or "").startswith(EMERGENCY_STOP):
+            by = self._estop_by
         self.store.set_status(run_id, msg.status, reason=msg.reason, summary=summary,
                               current_step=None, samples_lost=lost,
                               **({"stopped_by": by} if by and msg.status is not

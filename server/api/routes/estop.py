@@ -23,8 +23,9 @@ router = APIRouter(tags=["emergency stop"])
 async def estop(console: ConsoleDep, request: Request) -> dict:
     """The stop goes to the control process from the event loop itself, whatever the
     thread pool is doing; the console's bookkeeping then runs in the pool."""
-    sent_to = console.stop_now()
-    return await run_in_threadpool(console.emergency_stop, sent_to, label(request))
+    by = label(request)
+    sent_to = console.stop_now(by)
+    return await run_in_threadpool(console.emergency_stop, sent_to, by)
 
 
 @router.get("/api/estop", dependencies=[VIEWER],

@@ -80,6 +80,35 @@ def test_the_emergency_stop_and_its_reset_are_recorded_with_the_stopped_run(lab)
     assert events[1]["message"].startswith("emergency stop by otto (token")
 
 
+def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it(
+        lab, monkeypatch):
+    """The stop reaches the control process first; on a loaded machine the run can end
+    before the console's bookkeeping of the stop takes its lock. It is made to here."""
+    console = lab.client.app.state.console
+    _, run = act(lab, "run.queue", "POST", "/api/runs", "otto", json={"recipe": LONG})
+    lab.wait_status(run["id"], {"running"})
+    bookkeeping = console.emergency_stop
+
+    def after_the_run_ended(sent_to, by):
+        wait_for(lambda: console.store.get_run(run["id"])["status"] != "running",
+                 "the stopped run's end")
+        return bookkeeping(sent_to, by)
+
+    monkeypatch.setattr(console, "emergency_stop", after_the_run_ended)
+    stop = lab.client.post("/api/estop", headers=lab.token("otto"))
+    assert stop.status_code == 200 and stop.json()["stopping_run_id"] == run["id"]
+    monkeypatch.undo()
+    ended = lab.wait_status(run["id"], {"aborted", "failed"})
+    assert ended["stopped_by"].startswith("otto (token ")
+    events = lab.client.get("/api/events", headers=lab.token("vera")).json()["items"]
+    stopper = ended["stopped_by"]
+    assert events[0]["message"].startswith(f"emergency stop by {stopper}: run {run['id']} "
+                                           "stopped")
+    wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
+             ["resettable"], "the safe state")
+    act(lab, "estop.reset", "POST", "/api/estop/reset", "otto")
+
+
 def test_rig_changes_are_recorded_with_their_diff(lab):
     rec, rig = act(lab, "rig.change", "PUT", "/api/rig/config", "ada",
                    json={"suspension": {"fitted": True}})

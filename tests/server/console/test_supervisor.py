@@ -222,9 +222,9 @@ def test_a_stop_that_missed_a_replaced_process_reaches_its_successor(client, mon
     sent: list[int] = []
     original = console.stop_now
 
-    def stop_now():
+    def stop_now(by=None):
         sent.append(len(sent))
-        return None if len(sent) == 1 else original()  # the first went to a dead process
+        return None if len(sent) == 1 else original(by)  # the first went to a dead process
 
     monkeypatch.setattr(console, "stop_now", stop_now)
     stop = client.post("/api/estop")
