@@ -158,6 +158,71 @@ class FrictionPairConfig(StrictModel):
         0.05, ge=1e-4, le=10, description="v_s, m/s (reference)")
     exponent: float = Field(1.0, ge=0.1, le=10, description="delta (reference)")
     mu_viscous_s_per_m: float = Field(0.0, ge=0, le=10, description="mu_v (chosen: dry pair)")
+    fade_per_k: float = Field(
+        0.0, ge=0, le=0.05, description="fade: mu(v) is multiplied by 1 - fade_per_k (T - "
+        "T_ambient) with T the specimen's temperature, at least by FADE_FLOOR, 1/K (chosen: "
+        "0, a pair without fade; a clutch facing fades by about 0.002/K)")
+    specific_wear_rate_mm3_per_n_m: float = Field(
+        1e-5, ge=0, le=1e-2, description="the pin's Archard specific wear rate k: worn "
+        "volume per normal force and sliding distance, mm^3/(N m) (chosen: 1e-5, the mild "
+        "wear of a dry organic facing on steel, 1e-6 to 1e-4; simulation truth)")
+    pin_contact_area_mm2: float = Field(
+        28.3, ge=0.1, le=1e4, description="the pin's flat contact face, mm^2 (chosen: a "
+        "6 mm diameter pin; a fact of the specimen the control system knows)")
+    pin_expansion_um_per_k: float = Field(
+        0.24, ge=0, le=100, description="the pin's thermal lengthening per kelvin above "
+        "ambient, um/K (chosen: 20 mm of steel, 12e-6/K; a fact of the specimen)")
+
+
+FADE_FLOOR = 0.2
+"""The least fraction of mu(v) fade leaves: a hot pair still rubs (chosen)."""
+
+
+class ThermalConfig(StrictModel):
+    """The simulated rig's lumped thermal model (simulation truth; `docs/thermal-and-wear.md`).
+
+    The friction power mu F_n v heats the contact; `partition_specimen` of it flows into the
+    specimen, the rest into the disk; each is one lumped heat capacity that loses heat to
+    the surroundings through one resistance (time constant tau = R C). The load cell sits
+    behind the specimen holder: its temperature follows `load_cell_coupling` of the
+    specimen's rise with its own time constant. Thermocouples read each with a first-order
+    lag and noise. No source gives these for the reference rig: every value is chosen for a
+    steel pin in a holder, a steel disk and a piezoelectric cell, reason given.
+    """
+
+    ambient_temp_c: float = Field(
+        23.0, ge=-50, le=150, description="the room and every body at the start, degC "
+        "(chosen: a laboratory's standard 23 degC)")
+    partition_specimen: float = Field(
+        0.5, ge=0, le=1, description="share of the friction power into the specimen "
+        "(chosen: equal shares, between Blok's partition for a slow and a fast disk)")
+    specimen_heat_capacity_j_per_k: float = Field(
+        100.0, ge=0.1, le=1e6, description="specimen and holder, J/K (chosen: 0.2 kg of "
+        "steel, 460 J/(kg K))")
+    specimen_time_constant_s: float = Field(
+        120.0, ge=0.1, le=1e6, description="specimen cooling time constant R C, s (chosen: "
+        "2 min for a small holder in still air)")
+    disk_heat_capacity_j_per_k: float = Field(
+        1500.0, ge=0.1, le=1e7, description="the disk, J/K (chosen: 3.3 kg of steel)")
+    disk_time_constant_s: float = Field(
+        900.0, ge=0.1, le=1e7, description="disk cooling time constant R C, s (chosen: "
+        "15 min for a turning disk on its spindle)")
+    load_cell_coupling: float = Field(
+        0.2, ge=0, le=1, description="share of the specimen's temperature rise the load cell "
+        "reaches in the steady state (chosen: the holder between them is a heat break)")
+    load_cell_time_constant_s: float = Field(
+        600.0, ge=0.1, le=1e7, description="the load cell's thermal time constant, s "
+        "(chosen: a steel-housed cell, 10 min)")
+    normal_drift_n_per_k: float = Field(
+        0.04, ge=-100, le=100, description="the normal channel's zero drift per kelvin of "
+        "the load cell above ambient, N/K (chosen: 0.002 % of the 2000 N range per K, a "
+        "piezoelectric cell with its charge amplifier)")
+    thermocouple_lag_s: float = Field(
+        1.0, ge=0, le=100, description="each thermocouple's first-order lag, s (chosen: a "
+        "1.5 mm sheathed type K in a drilled hole)")
+    thermocouple_noise_c: float = Field(
+        0.05, ge=0, le=10, description="RMS noise of each thermocouple reading, degC "
+        "(chosen: a type K amplifier's flicker)")
 
 
 class LoadCellConfig(StrictModel):
@@ -258,6 +323,7 @@ class RigConfig(StrictModel):
     friction_pair: FrictionPairConfig = Field(default_factory=FrictionPairConfig)
     load_cell: LoadCellConfig = Field(default_factory=LoadCellConfig)
     interlocks: InterlockConfig = Field(default_factory=InterlockConfig)
+    thermal: ThermalConfig = Field(default_factory=ThermalConfig)
     faults: list[Fault] = Field(
         default_factory=list, max_length=MAX_FAULTS, description="simulation only: faults "
         "the simulated rig develops during a run (`controller.faults`)")

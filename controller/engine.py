@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
+from typing import Any
 
 from controller.config import ControllerConfig
 from controller.disk_control import DiskSpeedController
@@ -77,8 +78,9 @@ class StepRecord:
     end_s: float | None = None
     figures: dict = field(default_factory=dict)
     error: str | None = None
-    plot: dict[str, list[float]] = field(default_factory=dict)
-    """The step's plot series (identification steps: curves and fits), JSON-ready."""
+    plot: dict[str, Any] = field(default_factory=dict)
+    """The step's plot series (identification steps: curves and fits; disk_speed and
+    wear_test: mu_vs_distance), JSON-ready."""
 
     def as_dict(self) -> dict:
         d = {"index": self.index, "type": self.type, "start_s": self.start_s,
@@ -118,8 +120,11 @@ class Engine:
         self._steps: list[Step] = []
         self._index = -1
         self._spindle_ratio = model.spindle_ratio_rad_per_m
+        self._track_radius_m = model.disk.track_radius_m
+        self.sliding_distance_m = 0.0  # since the run started, from the disk encoder
         self._offsets = (model.load_cell.normal_offset_n, model.load_cell.tangential_offset_n)
         self.meas = self._read()  # what the rig reads before the first period
+        self._disk_angle_rad = self.meas.disk_angle_rad  # the last, for the distance
         self._configure(ControllerConfig())
         self._watch(self.ctx.ctrl.contact_threshold_n)
 
@@ -158,6 +163,7 @@ class Engine:
         self.ctx.in_contact = previous.in_contact
         self.ctx.contact_angle_rad = previous.contact_angle_rad
         self.k = 0
+        self.sliding_distance_m = 0.0
         self.events = []
         self.records = []
         self.status = None
@@ -349,6 +355,11 @@ class Engine:
             self._rig_fault()
         ctx = self.ctx
         ctx.meas = m
+        # the distance slid: the disk encoder's increments at the track radius, either way
+        angle = m.disk_angle_rad
+        self.sliding_distance_m += abs(angle - self._disk_angle_rad) * self._track_radius_m
+        self._disk_angle_rad = angle
+        ctx.sliding_distance_m = self.sliding_distance_m
         t = self.k * self.period_s
         ctx.t_s = t
         index = IDLE_STEP
@@ -373,6 +384,8 @@ class Engine:
             (m.disk_angle_rad * RAD_TO_DEG) % 360.0, m.vertical_speed_rad_s * RAD_S_TO_RPM,
             m.vertical_angle_rad / self._spindle_ratio * MM_PER_M,
             vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
+            m.disk_speed_rad_s * self._track_radius_m, self.sliding_distance_m,
+            m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c,
         )
 
     def _read(self) -> Measurement:

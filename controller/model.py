@@ -160,6 +160,14 @@ class LoadCellModel(StrictModel):
     tangential_offset_n: float
 
 
+class FrictionPairModel(StrictModel):
+    """The specimen's facts a lab writes down (its friction and wear are the test's
+    result, not the model's)."""
+
+    pin_contact_area_mm2: float
+    pin_expansion_um_per_k: float
+
+
 class RigModel(StrictModel):
     """(a) + (b): everything the control system may know of the rig."""
 
@@ -169,6 +177,7 @@ class RigModel(StrictModel):
     suspension_fitted: bool
     disk: DiskModel
     load_cell: LoadCellModel
+    friction_pair: FrictionPairModel
     interlocks: InterlockConfig
 
     @classmethod
@@ -198,6 +207,9 @@ class RigModel(StrictModel):
             load_cell=LoadCellModel(normal_range_n=lc.normal_range_n,
                                     tangential_range_n=lc.tangential_range_n,
                                     **ml.model_dump()),
+            friction_pair=FrictionPairModel(
+                pin_contact_area_mm2=rig.friction_pair.pin_contact_area_mm2,
+                pin_expansion_um_per_k=rig.friction_pair.pin_expansion_um_per_k),
             interlocks=rig.interlocks)
 
     @classmethod

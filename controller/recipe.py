@@ -58,6 +58,7 @@ __all__ = [
     "Step",
     "TareStep",
     "TouchdownStep",
+    "WearTestStep",
     "estimate_duration_s",
     "load_rig",
     "loads_strict",
@@ -65,6 +66,7 @@ __all__ = [
     "recipe_context",
     "step_type",
     "validate_recipe",
+    "wear_test_duration_s",
 ]
 
 MAX_STEP_DURATION_S = 86400.0
@@ -299,6 +301,102 @@ class DiskSpeedStep(_StepModel):
     @classmethod
     def _ramp_in_duration(cls, value: float, info: ValidationInfo) -> float:
         return _check_ramp(value, info)
+
+
+def _track_speed_m_s(rpm: float, rig: RigConfig) -> float:
+    """The sliding speed at the wear track of a disk turning at `rpm`, m/s."""
+    return rpm * RPM_TO_RAD_S * rig.disk.track_radius_m
+
+
+def wear_test_duration_s(step: WearTestStep, rig: RigConfig) -> float:
+    """A wear test's planned time: duration_s, or distance_m at rpm on the rig's track
+    radius plus half the speed ramp (a linear ramp from rest slides half as far as the same
+    time at full speed)."""
+    if step.duration_s is not None:
+        return step.duration_s
+    return step.distance_m / _track_speed_m_s(step.rpm, rig) + 0.5 * step.ramp_s
+
+
+class WearTestStep(_StepModel):
+    """A pin-on-disk wear test (the usual ASTM G99 one): the normal force held at `force_n`
+    and the disk at `rpm` (ramped over `ramp_s`) for a sliding distance `distance_m` or a
+    time `duration_s` (exactly one of them). Gives the wear depth from the carrier's
+    travel, the wear volume and specific wear rate, and the friction coefficient's mean and
+    spread. Needs the specimen in contact."""
+
+    type: Literal["wear_test"] = Field("wear_test", description="step type tag")
+    force_n: float = Field(
+        ..., ge=MIN_FORCE_N, description="normal force held through the test, N (at least "
+        "1 N, at most the load-cell normal range)"
+    )
+    rpm: float = Field(
+        ..., gt=0, description="disk speed, rpm (more than 0; at most the rig's maximum disk "
+        "speed; the sliding speed is this at the track radius)"
+    )
+    distance_m: float | None = Field(
+        None, gt=0, description="sliding distance the test runs for, m, measured by the disk "
+        "encoder at the track radius (give this or duration_s; the time it implies at most "
+        "one day)"
+    )
+    duration_s: float | None = Field(
+        None, gt=0, le=MAX_STEP_DURATION_S, description="test duration, s (give this or "
+        "distance_m; at most one day)"
+    )
+    ramp_s: float = Field(
+        0.0, ge=0, description="linear disk speed ramp from the previous speed reference, s "
+        "(0: a step; at most duration_s, or what slides less than distance_m from rest)"
+    )
+
+    @field_validator("force_n")
+    @classmethod
+    def _force_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_force(value, info)
+
+    @field_validator("rpm")
+    @classmethod
+    def _rpm_in_range(cls, value: float, info: ValidationInfo) -> float:
+        return _check_disk_rpm(value, info)
+
+    @field_validator("ramp_s")
+    @classmethod
+    def _ramp_in_test(cls, value: float, info: ValidationInfo) -> float:
+        _check_ramp(value, info)
+        distance, rpm = info.data.get("distance_m"), info.data.get("rpm")
+        if distance is not None and rpm is not None:
+            ramp_m = 0.5 * value * _track_speed_m_s(rpm, _rig(info))
+            if ramp_m > distance:
+                raise PydanticCustomError(
+                    "ramp_too_long",
+                    f"ramp {_fmt(value)} s from rest to {_fmt(rpm)} rpm slides {_fmt(ramp_m)} "
+                    f"m, more than the step's distance_m {_fmt(distance)} m",
+                    {"limit": 2.0 * distance / _track_speed_m_s(rpm, _rig(info))},
+                )
+        return value
+
+    @model_validator(mode="after")
+    def _one_end(self, info: ValidationInfo) -> WearTestStep:
+        def refuse(field: str, kind: str, message: str, limit: float | None = None) -> None:
+            error = PydanticCustomError(kind, message,
+                                        {"limit": limit} if limit is not None else None)
+            raise ValidationError.from_exception_data(type(self).__name__, [
+                InitErrorDetails(type=error, loc=(field,), input=None)])
+
+        if self.distance_m is not None and self.duration_s is not None:
+            refuse("duration_s", "one_of", "give distance_m or duration_s, not both (the "
+                   "test ends at one of them)")
+        if self.distance_m is None and self.duration_s is None:
+            refuse("distance_m", "one_of", "a wear_test needs distance_m or duration_s "
+                   "(exactly one): where the test ends")
+        if self.distance_m is not None:
+            rig = _rig(info)
+            try:
+                _check_implied_duration(
+                    wear_test_duration_s(self, rig),
+                    f"{_fmt(self.distance_m)} m at {_fmt(self.rpm)} rpm on the "
+                    f"{_fmt(rig.disk.track_radius_m)} m track radius")
+            except PydanticCustomError as exc:
+                refuse("distance_m", exc.type, exc.message(), MAX_STEP_DURATION_S)
+        return self
 
 
 class HarmonicSpeedStep(_StepModel):
@@ -711,6 +809,7 @@ _STEP_MODELS: tuple[type[_StepModel], ...] = (
     TareStep,
     IdentifyDriveStep,
     LoadingCurveStep,
+    WearTestStep,
 )
 
 STEP_TYPES: tuple[str, ...] = tuple(
@@ -727,7 +826,8 @@ Step = Annotated[
     | LiftOffStep
     | TareStep
     | IdentifyDriveStep
-    | LoadingCurveStep,
+    | LoadingCurveStep
+    | WearTestStep,
     Field(discriminator="type"),
 ]
 """One recipe step, told apart by its `type` field."""
@@ -738,8 +838,12 @@ _TAGGED: dict[str, tuple[str, dict[str, type[BaseModel]]]] = {
     "steps": ("step", _MODEL_BY_TAG), "faults": ("fault", FAULT_MODELS)}
 """The lists of tagged unions (a recipe's steps, a rig's faults): what their items are."""
 
-_NEEDS_CONTACT = frozenset({"force", "record_profile", "loading_curve"})
+_NEEDS_CONTACT = frozenset({"force", "record_profile", "loading_curve", "wear_test"})
 _NEEDS_LIFTED = frozenset({"tare", "identify_drive"})
+_SETS_FORCE = frozenset({"touchdown", "force", "wear_test"})
+"""The steps whose force_n is the force reference held after them."""
+_TURNS_DISK = frozenset({"disk_speed", "harmonic_speed", "wear_test"})
+"""The steps that turn the disk under the feedforward (which needs a profile)."""
 
 
 # --------------------------------------------------------------------------- recipe
@@ -842,10 +946,10 @@ class Recipe(StrictModel):
                            f"before it, above the fit's lower end fit_from_fraction x "
                            f"max_force_n = {_fmt(top)} N: raise max_force_n to at least "
                            f"{_fmt(force_ref / step.fit_from_fraction)} N or lower the force")
-            if kind in ("touchdown", "force"):
+            if kind in _SETS_FORCE:
                 force_ref, force_at = step.force_n, i
             top_force = step.max_force_n if kind == "loading_curve" else (
-                step.force_n if kind in ("touchdown", "force") else None)
+                step.force_n if kind in _SETS_FORCE else None)
             if (top_force is not None and self.max_normal_force_n is not None
                     and top_force > self.max_normal_force_n):
                 field = "max_force_n" if kind == "loading_curve" else "force_n"
@@ -855,7 +959,7 @@ class Recipe(StrictModel):
 
             if kind == "record_profile":
                 profile = True
-            elif kind in ("disk_speed", "harmonic_speed") and not feedforward_checked:
+            elif kind in _TURNS_DISK and not feedforward_checked:
                 feedforward_checked = True
                 if self.controller.feedforward and not profile and not (
                         available() if callable(available) else available):
@@ -1099,7 +1203,8 @@ def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
 
     touchdown: the gap (initial_gap_mm, or lift_height_mm after a lift_off) at the lowering
     speed, plus 0.5 s to settle; record_profile: its revolutions plus 1 s; force,
-    disk_speed, hold: duration_s; harmonic_speed: periods / frequency_hz; lift_off:
+    disk_speed, hold: duration_s; harmonic_speed: periods / frequency_hz; wear_test:
+    `wear_test_duration_s`; lift_off:
     lift_height_mm at 330 rpm (or the vertical motor's rated speed, if lower) plus 0.2 s;
     tare: duration_s; identify_drive: the experiment as the rig's nominal model predicts it
     (`drive_experiment_plan`); loading_curve: pressing to max_force_n and back at the
@@ -1120,6 +1225,8 @@ def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
             total += step.duration_s
         elif isinstance(step, HarmonicSpeedStep):
             total += step.periods / step.frequency_hz
+        elif isinstance(step, WearTestStep):
+            total += wear_test_duration_s(step, rig)
         elif isinstance(step, LiftOffStep):
             total += vertical.lift_height_mm / _carrier_speed_mm_s(lift_rpm, rig)
             total += LIFT_OFF_EXTRA_S

@@ -14,6 +14,7 @@ one definition every backend uses.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -25,7 +26,8 @@ DEFAULT_MAX_MISSED_PERIODS = 25
 
 @dataclass(slots=True)
 class Measurement:
-    """One period's sensor readings (SI units); the only input of the control system."""
+    """One period's sensor readings (SI units, temperatures in degC); the only input of the
+    control system."""
 
     normal_force_n: float = 0.0
     tangential_force_n: float = 0.0
@@ -35,6 +37,10 @@ class Measurement:
     disk_motor_speed_rad_s: float = 0.0
     disk_angle_rad: float = 0.0
     disk_speed_rad_s: float = 0.0
+    # thermocouples, degC (nan: the rig has none)
+    specimen_temp_c: float = math.nan
+    disk_temp_c: float = math.nan
+    load_cell_temp_c: float = math.nan
 
 
 @njit(cache=True)

@@ -656,7 +656,8 @@ def force_step_figures(t_s: np.ndarray, force_n: np.ndarray, rate_n_per_s: np.nd
                        ) -> dict[str, float | None]:
     """The figures of a force step, read the same way from the simulation and from (16):
 
-    overshoot_pct and rise_time_90_s as the force step's own figures; settling_time_s,
+    overshoot_pct (percent of the step here, where the force step reports overshoot_n) and
+    rise_time_90_s as the force step's own figures; settling_time_s,
     after which the force stays within `band` of the step of the target (null: not within
     the record); speed_rebound_pct, the oscillation measure: how far the force's rate (the
     vertical motor's speed, dF/dt = c/i_v w_v) climbs again after its first peak has

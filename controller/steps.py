@@ -11,6 +11,9 @@ import math
 from array import array
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
+from typing import Any
+
+import numpy as np
 
 from controller import recipe as r
 from controller.config import ControllerConfig
@@ -20,8 +23,9 @@ from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from controller.model import RigModel
 from controller.rig_io import Measurement
 from controller.stribeck import StribeckCurve, process_stribeck
+from controller.trace import MIN_FORCE_FOR_MU_N
 from controller.tuning import Tuning
-from controller.units import M_PER_MM, MM_PER_M, S_PER_MIN, TWO_PI
+from controller.units import M_PER_MM, M_PER_UM, MM_PER_M, S_PER_MIN, TWO_PI, UM_PER_M
 from controller.units import RPM_TO_RAD_S as RPM
 from controller.vertical_control import VerticalController
 
@@ -53,6 +57,7 @@ class StepContext:
         self.emit = emit  # emit(kind, message, **data)
         self.meas = Measurement()
         self.t_s = 0.0
+        self.sliding_distance_m = 0.0  # since the run started (the engine's, each period)
         self.in_contact = False
         self.force_ref_n = 0.0
         self.contact_angle_rad: float | None = None
@@ -112,7 +117,7 @@ class Step:
     def __init__(self) -> None:
         self.elapsed_s = 0.0
         self.figures: dict[str, float | int | bool | str | None] = {}
-        self.plot: dict[str, list[float]] = {}  # plot series (JSON-ready), for the record
+        self.plot: dict[str, Any] = {}  # plot series (JSON-ready), for the record
 
     def start(self, ctx: StepContext) -> None:
         """Called once, in the period the step begins."""
@@ -147,7 +152,11 @@ class ForceStats:
 
 
 class RiseTimer:
-    """90 % rise time and overshoot of a response to a reference change start -> target."""
+    """90 % rise time and overshoot of a response to a reference change start -> target.
+
+    The overshoot is in the unit of the quantity that overshoots (N for a force, rpm for a
+    disk speed: `overshoot_n`, `overshoot_rpm`), as a touchdown's is: one unit per kind,
+    comparable with the interlocks' limits whatever the size of the change."""
 
     __slots__ = ("start", "target", "rise_time_s", "extreme")
 
@@ -167,11 +176,14 @@ class RiseTimer:
         if (value - self.extreme) * span > 0.0:
             self.extreme = value
 
-    def overshoot_pct(self) -> float | None:
+    def overshoot(self) -> float | None:
+        """How far the response went past the target, in the response's unit (0: never
+        past it; None: no change was asked)."""
         span = self.target - self.start
         if span == 0.0:
             return None
-        return max(0.0, (self.extreme - self.target) / span * 100.0)
+        past = self.extreme - self.target
+        return max(0.0, past if span > 0.0 else -past)
 
 
 class Touchdown(Step):
@@ -300,7 +312,7 @@ class ForceChange(TimedStep):
             "force_from_n": self._from,
             "force_ref_n": self.spec.force_n,
             "rise_time_90_s": rise.rise_time_s if rise else None,
-            "overshoot_pct": rise.overshoot_pct() if rise else None,
+            "overshoot_n": rise.overshoot() if rise else None,
             "rms_deviation_n": self._tail.rms(),
         }
 
@@ -338,6 +350,132 @@ class SpeedFigures:
         }
 
 
+MU_PLOT_POINTS = 2000
+"""The most points of a step's `mu_vs_distance` plot series (chosen: about a report plot's
+width in pixels; a step of any length keeps this many bins)."""
+
+FIRST_BIN_M = 1e-3
+"""The width a `mu_vs_distance` bin starts at, m (chosen: 1 mm, finer than one period's
+sliding at most speeds; it doubles as the step slides on)."""
+
+
+def steady_from_s(ctx: StepContext, ramp_s: float) -> float:
+    """Where the steady part of a constant-speed step (disk_speed, wear_test) begins, s
+    into the step: `analysis_settle_s` after the speed ramp ends. The one definition of
+    "steady" for their figures: it leaves out the disk's spin-up and, in a wear test, the
+    force's settling at its new reference (within some 0.2 s on the reference rig, well
+    inside the default 1 s)."""
+    return ramp_s + ctx.ctrl.analysis_settle_s
+
+
+class RunningStats:
+    """Mean and standard deviation of a signal, sample by sample (Welford's update: no
+    samples kept, no cancellation in a long step)."""
+
+    __slots__ = ("n", "mean", "_m2")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.mean = 0.0
+        self._m2 = 0.0
+
+    def add(self, value: float) -> None:
+        self.n += 1
+        delta = value - self.mean
+        self.mean += delta / self.n
+        self._m2 += delta * (value - self.mean)
+
+    def mean_or_none(self) -> float | None:
+        return self.mean if self.n else None
+
+    def std(self) -> float | None:
+        """The sample standard deviation (n - 1); None below two samples."""
+        return math.sqrt(self._m2 / (self.n - 1)) if self.n > 1 else None
+
+
+class DistanceBins:
+    """Means of a signal over bins of sliding distance, at most `points` bins: whenever
+    the next sample would fall past the last bin, neighbouring bins are merged in pairs
+    (the width doubles), so a step of any length keeps O(points) memory and a constant time
+    per sample (the rare merges aside), and the plot is decimated where it is made."""
+
+    def __init__(self, points: int = MU_PLOT_POINTS, width_m: float = FIRST_BIN_M) -> None:
+        if points < 2 or points % 2:
+            raise ValueError(f"points must be even and at least 2, got {points}")
+        self.points = points
+        self.width_m = width_m
+        self._sum_x = array("d", bytes(8 * points))
+        self._sum_y = array("d", bytes(8 * points))
+        self._n = array("d", bytes(8 * points))
+        # the same memory as numpy arrays, for the merge (add goes by the arrays: a scalar
+        # access to an array.array costs less than one to a numpy array)
+        self._views = tuple(np.frombuffer(a, dtype=np.float64)
+                            for a in (self._sum_x, self._sum_y, self._n))
+
+    def add(self, x_m: float, y: float) -> None:
+        """One sample at distance `x_m` (>= 0, not decreasing: a distance slid)."""
+        i = int(x_m / self.width_m)
+        while i >= self.points:
+            self._merge()
+            i = int(x_m / self.width_m)
+        self._sum_x[i] += x_m
+        self._sum_y[i] += y
+        self._n[i] += 1.0
+
+    def _merge(self) -> None:
+        # bin j takes bins 2j and 2j + 1, by numpy views of the arrays (a few microseconds:
+        # it may run within a control period); the sum is made before it is stored
+        half = self.points // 2
+        for view in self._views:
+            view[:half] = view[0::2] + view[1::2]
+            view[half:] = 0.0
+        self.width_m *= 2.0
+
+    def series(self, x_name: str, y_name: str) -> dict[str, list[float]]:
+        """{x_name: the mean distance of each bin with samples, y_name: their means}."""
+        xs: list[float] = []
+        ys: list[float] = []
+        for sx, sy, n in zip(self._sum_x, self._sum_y, self._n, strict=True):
+            if n:
+                xs.append(sx / n)
+                ys.append(sy / n)
+        return {x_name: xs, y_name: ys}
+
+
+class SlidingFigures:
+    """A step's sliding distance (the engine's, from the disk encoder), the friction
+    coefficient's mean and standard deviation over its steady part, and mu against the
+    distance slid in the step (where the specimen is in contact: mu = F_t / F_n, above
+    `MIN_FORCE_FOR_MU_N` as in the trace)."""
+
+    def __init__(self) -> None:
+        self.start_m = 0.0
+        self.distance_m = 0.0
+        self.mu = RunningStats()
+        self.bins = DistanceBins()
+
+    def begin(self, ctx: StepContext) -> None:
+        self.start_m = ctx.sliding_distance_m
+
+    def add(self, ctx: StepContext, steady: bool) -> None:
+        s = self.distance_m = ctx.sliding_distance_m - self.start_m
+        fn = ctx.meas.normal_force_n
+        if ctx.in_contact and fn > MIN_FORCE_FOR_MU_N:
+            mu = ctx.meas.tangential_force_n / fn
+            self.bins.add(s, mu)
+            if steady:
+                self.mu.add(mu)
+
+    def as_dict(self) -> dict[str, float | None]:
+        return {"sliding_distance_m": self.distance_m, "mu_mean": self.mu.mean_or_none(),
+                "mu_std": self.mu.std()}
+
+    def plot(self) -> dict[str, Any]:
+        """The `mu_vs_distance` series, or nothing when mu was never defined."""
+        series = self.bins.series("sliding_distance_m", "friction_coefficient")
+        return {"mu_vs_distance": series} if series["sliding_distance_m"] else {}
+
+
 class DiskSpeed(TimedStep):
     """Constant disk speed (after an optional ramp); the force loop keeps its reference."""
 
@@ -354,11 +492,13 @@ class DiskSpeed(TimedStep):
         self._from = 0.0
         self._rise: RiseTimer | None = None
         self._steady = SpeedFigures()
+        self._sliding = SlidingFigures()
 
     def start(self, ctx: StepContext) -> None:
         self._from = ctx.disk_ref_rpm
-        self._steady_from_s = ctx.ctrl.analysis_settle_s + self._ramp_s
+        self._steady_from_s = steady_from_s(ctx, self._ramp_s)
         self._rise = RiseTimer(ctx.meas.disk_speed_rad_s / RPM, self._rpm)
+        self._sliding.begin(ctx)
         self._apply(ctx)
 
     def _apply(self, ctx: StepContext) -> None:
@@ -370,8 +510,10 @@ class DiskSpeed(TimedStep):
 
     def update(self, ctx: StepContext) -> bool:
         self._rise.add(self.elapsed_s, ctx.meas.disk_speed_rad_s / RPM)
-        if self.elapsed_s >= self._steady_from_s:
+        steady = self.elapsed_s >= self._steady_from_s
+        if steady:
             self._steady.add(ctx)
+        self._sliding.add(ctx, steady)
         self._apply(ctx)
         return self.done(ctx)
 
@@ -380,9 +522,214 @@ class DiskSpeed(TimedStep):
         self.figures = {
             "disk_speed_ref_rpm": self.spec.rpm,
             "rise_time_90_s": rise.rise_time_s if rise else None,
-            "overshoot_pct": rise.overshoot_pct() if rise else None,
+            "overshoot_rpm": rise.overshoot() if rise else None,
             **self._steady.as_dict(),
+            **self._sliding.as_dict(),
         }
+        self.plot = self._sliding.plot()
+
+
+MIN_WEAR_REVOLUTIONS = 5
+"""A wear estimate needs a steady part of at least this many whole disk revolutions
+(chosen: a line through five per-revolution means, enough to see it is one)."""
+
+
+class LineFit:
+    """Least-squares line y = a + b x, accumulated sample by sample (no samples kept; the
+    sums taken about the first sample, so that a long record keeps its precision)."""
+
+    __slots__ = ("n", "_x0", "_y0", "_sx", "_sy", "_sxx", "_sxy")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._x0 = self._y0 = 0.0
+        self._sx = self._sy = self._sxx = self._sxy = 0.0
+
+    def add(self, x: float, y: float) -> None:
+        if not self.n:
+            self._x0, self._y0 = x, y
+        dx, dy = x - self._x0, y - self._y0
+        self.n += 1
+        self._sx += dx
+        self._sy += dy
+        self._sxx += dx * dx
+        self._sxy += dx * dy
+
+    def slope(self) -> float | None:
+        """b, or None below two samples or without a spread in x."""
+        if self.n < 2:
+            return None
+        den = self.n * self._sxx - self._sx * self._sx
+        return (self.n * self._sxy - self._sx * self._sy) / den if den > 0.0 else None
+
+
+class RevolutionLine:
+    """A least-squares line of a signal against the sliding distance through its means over
+    whole disk revolutions. A mean over a whole turn takes out all that repeats once per
+    revolution (the disk's surface profile, which the carrier follows, whatever its
+    harmonics), which a line through the samples would only average down as one over the
+    turns. The last, incomplete revolution is left out."""
+
+    def __init__(self, revolution_m: float) -> None:
+        self.revolution_m = revolution_m
+        self.line = LineFit()
+        self.from_m: float | None = None  # the distance of the first sample
+        self._turn = 0
+        self._sx = self._sy = 0.0
+        self._n = 0
+
+    def add(self, distance_m: float, value: float) -> None:
+        if self.from_m is None:
+            self.from_m = distance_m
+        turn = int((distance_m - self.from_m) / self.revolution_m)
+        if turn != self._turn:
+            if self._n:
+                self.line.add(self._sx / self._n, self._sy / self._n)
+            self._turn, self._sx, self._sy, self._n = turn, 0.0, 0.0, 0
+        self._sx += distance_m
+        self._sy += value
+        self._n += 1
+
+    @property
+    def revolutions(self) -> int:
+        """The whole revolutions in the line."""
+        return self.line.n
+
+    def slope(self) -> float | None:
+        return self.line.slope()
+
+
+class WearTest(Step):
+    """A pin-on-disk wear test: force control at force_n, the disk at rpm (ramped over
+    ramp_s), until the distance slid in the step reaches distance_m (the engine's, from the
+    disk encoder) or duration_s has passed.
+
+    The wear depth comes from the carrier's travel: at a constant normal force the
+    spindle's compression does not change, so the carrier moves towards the disk by what
+    the pin loses, less what the pin lengthens as it warms (the rig model's
+    pin_expansion_um_per_k times the specimen thermocouple's rise, added back). Over the
+    steady part (`steady_from_s`) a least-squares line of that corrected travel against the
+    distance slid, through its means over whole disk revolutions (`RevolutionLine`: the
+    disk's surface profile taken out), gives the depth per metre; times the step's whole
+    sliding distance, the wear depth (Archard: at a constant load the wear grows in
+    proportion to the distance, so the steady part's rate stands for the start too; a
+    running-in that wears faster at first is under-counted). Without a specimen
+    thermocouple (nan) the travel is taken as it is and `thermal_correction` is false.
+    The wear volume is the depth times the pin's contact area (a flat pin: the area stays
+    as it wears); the specific wear rate is the volume over the mean measured normal force
+    and the sliding distance."""
+
+    kind = "wear_test"
+
+    def __init__(self, spec: r.WearTestStep) -> None:
+        super().__init__()
+        self.spec = spec
+        # plain copies of what every period reads (DiskSpeed)
+        self._force_n, self._rpm, self._ramp_s = spec.force_n, spec.rpm, spec.ramp_s
+        self._distance_m = spec.distance_m
+        self._duration_s = spec.duration_s
+        self._from = 0.0
+        self._steady_from_s = 0.0
+        self._timeout_s = math.inf
+        self._expansion_m_per_k = 0.0
+        self._sliding = SlidingFigures()
+        self._steady = SpeedFigures()
+        self._force = RunningStats()
+        self._travel: RevolutionLine | None = None  # from the start, on the rig's track
+        self._steady_begun = False
+        self._temp_from_c = math.nan  # the specimen temperature where the steady part began
+        self._temp_c = math.nan  # the last specimen temperature read
+
+    def start(self, ctx: StepContext) -> None:
+        if not ctx.in_contact:
+            raise StepFailed("wear test with the specimen lifted")
+        ctx.force_ref_n = self._force_n
+        ctx.vertical.set_force_mode(self._force_n)
+        self._from = ctx.disk_ref_rpm
+        self._steady_from_s = steady_from_s(ctx, self._ramp_s)
+        self._expansion_m_per_k = ctx.rig.friction_pair.pin_expansion_um_per_k * M_PER_UM
+        self._travel = RevolutionLine(TWO_PI * ctx.rig.disk.track_radius_m)
+        if self._distance_m is not None:
+            # a disk that does not slide (a jam the interlocks did not catch) must not
+            # hold the run: half as long again as planned, and 2 s (as record_profile)
+            speed_m_s = self._rpm * RPM * ctx.rig.disk.track_radius_m
+            self._timeout_s = 1.5 * (self._distance_m / speed_m_s + 0.5 * self._ramp_s) + 2.0
+        self._sliding.begin(ctx)
+        self._apply(ctx)
+
+    def _apply(self, ctx: StepContext) -> None:
+        ramp = self._ramp_s
+        if ramp > 0.0 and self.elapsed_s < ramp:
+            ctx.set_disk_rpm(self._from + (self._rpm - self._from) * self.elapsed_s / ramp)
+        else:
+            ctx.set_disk_rpm(self._rpm)
+
+    def update(self, ctx: StepContext) -> bool:
+        m = ctx.meas
+        steady = self.elapsed_s >= self._steady_from_s
+        sliding = self._sliding
+        sliding.add(ctx, steady)
+        if steady and ctx.in_contact:
+            self._steady.add(ctx)
+            self._force.add(m.normal_force_n)
+            temp = m.specimen_temp_c
+            if temp == temp:  # not nan
+                self._temp_c = temp
+            if not self._steady_begun:
+                self._steady_begun = True
+                self._temp_from_c = self._temp_c
+            travel = ctx.carrier_travel_m
+            if self._temp_from_c == self._temp_from_c:
+                travel += self._expansion_m_per_k * (self._temp_c - self._temp_from_c)
+            self._travel.add(sliding.distance_m, travel)
+        self._apply(ctx)
+        if self._distance_m is None:
+            return self.elapsed_s >= self._duration_s - 0.5 * ctx.period_s
+        if sliding.distance_m >= self._distance_m:
+            return True
+        if self.elapsed_s > self._timeout_s:
+            raise StepFailed(f"the disk did not slide distance_m = {self._distance_m:g} m "
+                             f"within {self._timeout_s:.3g} s (1.5 times its time at "
+                             f"{self._rpm:g} rpm, and 2 s)")
+        return False
+
+    def finish(self, ctx: StepContext) -> None:
+        sliding = self._sliding
+        distance_m = sliding.distance_m
+        corrected = self._temp_from_c == self._temp_from_c
+        line = self._travel
+        steady_m = (distance_m - line.from_m if line is not None and line.from_m is not None
+                    else 0.0)
+        slope = line.slope() if line is not None else None
+        turns = line.revolutions if line is not None else 0
+        depth_um = volume_mm3 = rate = None
+        error = None
+        if turns < MIN_WEAR_REVOLUTIONS or slope is None:
+            error = (f"the steady part slid {steady_m:.4g} m, {turns} whole disk revolutions, "
+                     f"fewer than {MIN_WEAR_REVOLUTIONS}: no wear estimate")
+        else:
+            depth_m = slope * distance_m
+            depth_um = depth_m * UM_PER_M
+            volume_mm3 = depth_m * MM_PER_M * ctx.rig.friction_pair.pin_contact_area_mm2
+            force_n = self._force.mean
+            rate = volume_mm3 / (force_n * distance_m) if force_n > 0.0 else None
+        self.figures = {
+            "force_ref_n": self._force_n,
+            "disk_speed_ref_rpm": self._rpm,
+            "duration_s": self.elapsed_s,
+            **sliding.as_dict(),
+            "mean_normal_force_n": self._force.mean_or_none(),
+            **self._steady.as_dict(),
+            "steady_distance_m": steady_m,
+            "wear_depth_um": depth_um,
+            "wear_volume_mm3": volume_mm3,
+            "specific_wear_rate_mm3_per_n_m": rate,
+            "thermal_correction": corrected,
+            "specimen_temp_rise_c": (self._temp_c - self._temp_from_c) if corrected else None,
+        }
+        if error is not None:
+            self.figures["wear_error"] = error
+        self.plot = sliding.plot()
 
 
 class HarmonicSpeed(TimedStep):
@@ -439,7 +786,9 @@ class HarmonicSpeed(TimedStep):
             self.figures["stribeck_error"] = str(exc)
             return
         ctx.stribeck.append(self.curve)
-        self.figures.update({f"stribeck_{k}": v for k, v in self.curve.fit.as_dict().items()})
+        # the fitted parameters by the fit's own names, prefixed fit_ (fit_mu_static,
+        # fit_stribeck_speed_m_s, ...): one rule, no doubled "stribeck_stribeck_"
+        self.figures.update({f"fit_{k}": v for k, v in self.curve.fit.as_dict().items()})
 
 
 class RecordProfile(Step):
@@ -655,6 +1004,7 @@ def build_step(spec: r.Step) -> Step:
         "record_profile": RecordProfile,
         "force": ForceChange,
         "disk_speed": DiskSpeed,
+        "wear_test": WearTest,
         "harmonic_speed": HarmonicSpeed,
         "hold": Hold,
         "lift_off": Lift,

@@ -45,7 +45,21 @@ COLUMNS: tuple[TraceColumn, ...] = (
                 "(force controller output, or the speed-mode reference)"),
     TraceColumn("vertical_torque_ref_nm", "N m", 5, "vertical motor torque command"),
     TraceColumn("disk_torque_ref_nm", "N m", 5, "disk motor torque command"),
+    # appended later: a run stored before has only the columns above (readers give nan)
+    TraceColumn("sliding_speed_m_s", "m/s", 5, "sliding speed at the wear track: the disk "
+                "encoder's speed times the track radius"),
+    TraceColumn("sliding_distance_m", "m", 4, "sliding distance since the run started: the "
+                "disk encoder's angle increments times the track radius"),
+    TraceColumn("specimen_temp_c", "degC", 3, "specimen thermocouple; empty (nan) without "
+                "one"),
+    TraceColumn("disk_temp_c", "degC", 3, "disk thermocouple; empty (nan) without one"),
+    TraceColumn("load_cell_temp_c", "degC", 3, "load-cell thermocouple; empty (nan) without "
+                "one"),
 )
+
+FIRST_TRACE_COLUMNS = 14
+"""The columns every stored run has: runs recorded before the sliding and temperature
+columns were appended have only these."""
 
 TRACE_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 """The column names, in row order."""

@@ -112,7 +112,8 @@ def identify(rig: RigConfig, seed: int, out: Path, io: RigIO | None = None,
                    if s["type"] in IDENTIFICATION_STEP_TYPES}
     files = [out / "trace.csv", out / "summary.json"]
     files += _split_trace(out / "trace.csv", out, experiments)
-    plots = {experiments[s["index"]]: s["plot"] for s in steps if s.get("plot")}
+    plots = {experiments[s["index"]]: s["plot"] for s in steps
+             if s.get("plot") and s["index"] in experiments}  # identification plots only
     (out / "plots.json").write_text(json.dumps(json_ready(plots), indent=1) + "\n")
     files.append(out / "plots.json")
     measured = refusal = None

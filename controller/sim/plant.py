@@ -18,6 +18,12 @@ friction F_t = mu(v) F_v at the wear-track radius loads it, and sticks like Coul
 friction when the disk is at rest. The disk drive is rigid and slow next to the contact,
 so it takes one step per period, loaded by the period's mean normal force.
 
+Heat and wear (`docs/thermal-and-wear.md`): the period's friction power mu F_v v heats the
+specimen and the disk, lumped bodies that cool to the room, and the load cell behind the
+specimen; mu fades with the specimen's temperature (`friction_pair.fade_per_k`); the pin
+wears by Archard's law (k F_v s / A) and lengthens with its heat, so the gap the carrier
+closes grows by the wear and shrinks by the expansion.
+
 The period is one compiled kernel over a state vector (numba): at 400x real time the whole
 control period, trace included, has 5 us, and a pure-Python plant alone took 20 us.
 """
@@ -30,21 +36,26 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from controller.config import RigConfig
+from controller.config import FADE_FLOOR, RigConfig
 from controller.sim.drive import drive_substep, lag_coefficients
 from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
 from controller.stribeck import mu_scalar
-from controller.units import M_PER_MM
+from controller.units import M_PER_MM, M_PER_UM, MM_PER_M
 
-# state vector (PERIODS: the periods advanced, the simulated rig's clock)
+# state vector (PERIODS: the periods advanced, the simulated rig's clock; WEAR: the pin's
+# worn length, m; T_SPECIMEN, T_DISK, T_LOAD_CELL: temperature rises above ambient, K)
 (V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL,
- PERIODS) = range(11)
-STATE_SIZE = 11
-# parameter vector (STOP_LO, STOP_HI: the carrier's end stops as vertical motor angles, rad)
+ PERIODS, WEAR, T_SPECIMEN, T_DISK, T_LOAD_CELL) = range(15)
+STATE_SIZE = 15
+# parameter vector (STOP_LO, STOP_HI: the carrier's end stops as vertical motor angles, rad;
+# WEAR_COEF: worn length per newton and metre of sliding, m/(N m); EXPANSION: the pin's
+# lengthening, m/K; *_DECAY, *_GAIN: a thermal body's exact one-period update, see
+# `thermal_coefficients`; LC_COUPLING: the load cell's share of the specimen's rise)
 (VJ, VCOUL, VVISC, VDECAY, VMEAN, H, DJ, DCOUL, DVISC, DDECAY, DMEAN, PERIOD, IV, GAP, STIFF,
  DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK, SCALE, STOP_LO,
- STOP_HI) = range(29)
-PARAM_SIZE = 29
+ STOP_HI, WEAR_COEF, EXPANSION, FADE, PARTITION, S_DECAY, S_GAIN, TD_DECAY, TD_GAIN,
+ LC_DECAY, LC_COUPLING) = range(39)
+PARAM_SIZE = 39
 # the plant's buffer: state, parameters, then the surface's height, slope and curvature
 # tables; one array, so that a period's compiled call unpacks one argument, not six
 _P0 = STATE_SIZE
@@ -75,6 +86,8 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
     speed = state[V_SPEED]
     angle = state[V_ANGLE]
     stuck = state[V_STUCK]
+    # the pin, shorter by its wear and longer by its heat: the gap the carrier must close
+    gap = p[GAP] + state[WEAR] - p[EXPANSION] * state[T_SPECIMEN]
     offset = -0.5 * period + 0.5 * h  # the first sub-step's midpoint, from the period's
     force = 0.0
     force_sum = 0.0
@@ -86,7 +99,7 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
         z = z_mid + d * (dz_mid + 0.5 * d * ddz_mid)
         dz = dz_mid + d * ddz_mid
         offset += h
-        penetration = (angle + 0.5 * h * speed) / i_v - p[GAP] + z
+        penetration = (angle + 0.5 * h * speed) / i_v - gap + z
         force = 0.0
         if penetration > 0.0:
             force = p[STIFF] * penetration + p[DAMP] * (speed / i_v + dz * disk_speed)
@@ -114,6 +127,7 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
         mu = p[MU_S]
     else:
         mu = mu_scalar(disk_speed * p[RADIUS], p[MU_S], p[MU_C], p[V_S], p[DELTA], p[MU_V])
+    mu *= max(FADE_FLOOR, 1.0 - p[FADE] * state[T_SPECIMEN])  # exactly 1 without fade
     mean_force = force_sum / n
     pad_limit = mu * mean_force * lever
     dt, ds, da, dstuck = drive_substep(
@@ -134,6 +148,16 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
         total = pad_limit + p[DCOUL]
         share = dstuck * pad_limit / total if total > 0.0 else 0.0
         state[TANGENTIAL] = share / lever
+    # the period's friction power and wear at its mean sliding speed; each body's
+    # temperature by the exact solution of its first-order model for the period
+    sliding = 0.5 * abs(disk_speed + ds / belt) * p[RADIUS]
+    power = mu * mean_force * sliding
+    state[WEAR] += p[WEAR_COEF] * mean_force * sliding * period
+    share = p[PARTITION]
+    state[T_SPECIMEN] = state[T_SPECIMEN] * p[S_DECAY] + share * power * p[S_GAIN]
+    state[T_DISK] = state[T_DISK] * p[TD_DECAY] + (1.0 - share) * power * p[TD_GAIN]
+    state[T_LOAD_CELL] = (state[T_LOAD_CELL] * p[LC_DECAY]
+                          + p[LC_COUPLING] * state[T_SPECIMEN] * (1.0 - p[LC_DECAY]))
     state[PERIODS] += 1.0
 
 
@@ -144,6 +168,16 @@ def advance_buffer(buf: np.ndarray, v_ref: float, d_ref: float) -> None:
     z2 = z1 + _TABLE
     advance_period(buf[:_P0], buf[_P0:_Z0], buf[_Z0:z1], buf[z1:z2], buf[z2:z2 + _TABLE],
                    buf[_P0 + SCALE], v_ref, d_ref)
+
+
+def thermal_coefficients(time_constant_s: float, heat_capacity_j_per_k: float,
+                         period_s: float) -> tuple[float, float]:
+    """(a, b) of a lumped body's exact update over one period of constant heat input P:
+    theta' = a theta + b P, from C dtheta/dt = P - theta / R with R = tau / C, so that a
+    run's temperatures follow the closed form theta(t) = P R (1 - exp(-t / tau)) exactly
+    at the periods, whatever the period."""
+    a = math.exp(-period_s / time_constant_s)
+    return a, time_constant_s / heat_capacity_j_per_k * (1.0 - a)
 
 
 @dataclass(frozen=True)
@@ -157,6 +191,10 @@ class PlantTruth:
     disk_angle_rad: float
     disk_speed_rad_s: float
     in_contact: bool
+    wear_depth_m: float = 0.0
+    specimen_temp_c: float = math.nan
+    disk_temp_c: float = math.nan
+    load_cell_temp_c: float = math.nan
 
 
 class SimulatedRig:
@@ -197,6 +235,19 @@ class SimulatedRig:
         z, dz, ddz, scale = self.surface.tables
         p[SCALE] = scale
         self.buffer[_Z0:] = np.concatenate((z, dz, ddz))
+        k_mm3, area_mm2 = fp.specific_wear_rate_mm3_per_n_m, fp.pin_contact_area_mm2
+        p[WEAR_COEF] = k_mm3 / area_mm2 / MM_PER_M  # mm^3/(N m) / mm^2 = mm/(N m), in m
+        p[EXPANSION] = fp.pin_expansion_um_per_k * M_PER_UM
+        p[FADE] = fp.fade_per_k
+        th = rig.thermal
+        p[PARTITION] = th.partition_specimen
+        p[S_DECAY], p[S_GAIN] = thermal_coefficients(
+            th.specimen_time_constant_s, th.specimen_heat_capacity_j_per_k, period)
+        p[TD_DECAY], p[TD_GAIN] = thermal_coefficients(
+            th.disk_time_constant_s, th.disk_heat_capacity_j_per_k, period)
+        p[LC_DECAY] = math.exp(-period / th.load_cell_time_constant_s)
+        p[LC_COUPLING] = th.load_cell_coupling
+        self._ambient_c = th.ambient_temp_c
         self._i_v = i_v
         self._belt = d.belt_ratio
 
@@ -246,4 +297,8 @@ class SimulatedRig:
             disk_angle_rad=self.disk_motor_angle_rad / self._belt,
             disk_speed_rad_s=self.disk_motor_speed_rad_s / self._belt,
             in_contact=self.in_contact,
+            wear_depth_m=self.state.item(WEAR),
+            specimen_temp_c=self._ambient_c + self.state.item(T_SPECIMEN),
+            disk_temp_c=self._ambient_c + self.state.item(T_DISK),
+            load_cell_temp_c=self._ambient_c + self.state.item(T_LOAD_CELL),
         )

@@ -23,14 +23,23 @@ from controller.sim import SimulatedRigIO
 RECIPE = {"name": "fuzz", "steps": [{"type": "touchdown", "force_n": 50},
                                     {"type": "disk_speed", "rpm": 10, "duration_s": 0.5},
                                     {"type": "lift_off"}]}
-SECTIONS = ("sampling", "vertical", "suspension", "disk", "friction_pair", "load_cell")
+SECTIONS = ("sampling", "vertical", "suspension", "disk", "friction_pair", "load_cell",
+            "thermal")
+HEAT_AND_WEAR = {("friction_pair", f) for f in ("fade_per_k", "specific_wear_rate_mm3_per_n_m",
+                                                "pin_contact_area_mm2",
+                                                "pin_expansion_um_per_k")}
+"""Fields drawn from a stream of their own (with the thermal section), so that the
+mechanical fields keep the cases the fuzz has always run."""
 
 
-def ranged_fields(rig: RigConfig):
-    """(section, field, low, high) of every float field with a finite range."""
+def ranged_fields(rig: RigConfig, heat_and_wear: bool = False):
+    """(section, field, low, high) of every float field with a finite range: the mechanical
+    ones, or (`heat_and_wear`) the thermal and wear ones."""
     for section in SECTIONS:
         for name, field in type(getattr(rig, section)).model_fields.items():
             if field.annotation is not float:
+                continue
+            if heat_and_wear != (section == "thermal" or (section, name) in HEAT_AND_WEAR):
                 continue
             low = next((getattr(m, a) for m in field.metadata for a in ("ge", "gt")
                         if getattr(m, a, None) is not None), None)
@@ -40,23 +49,26 @@ def ranged_fields(rig: RigConfig):
                 yield section, name, float(low), float(high)
 
 
-def random_overrides(rng: random.Random) -> dict:
-    """About a third of the fields set anywhere in their ranges (log-uniform on wide ones)."""
+def random_overrides(rng: random.Random, heat_rng: random.Random | None = None) -> dict:
+    """About a third of the fields set anywhere in their ranges (log-uniform on wide ones);
+    the thermal and wear fields from `heat_rng` when given."""
     out: dict = {}
-    for section, name, low, high in ranged_fields(RigConfig()):
-        if rng.random() < 0.3:
-            floor = max(low, 1e-12)
-            value = (math.exp(rng.uniform(math.log(floor), math.log(high)))
-                     if high / floor > 100 else rng.uniform(low, high))
-            out.setdefault(section, {})[name] = value
+    streams = [(rng, False)] + ([(heat_rng, True)] if heat_rng is not None else [])
+    for stream, heat_and_wear in streams:
+        for section, name, low, high in ranged_fields(RigConfig(), heat_and_wear):
+            if stream.random() < 0.3:
+                floor = max(low, 1e-12)
+                value = (math.exp(stream.uniform(math.log(floor), math.log(high)))
+                         if high / floor > 100 else stream.uniform(low, high))
+                out.setdefault(section, {})[name] = value
     return out
 
 
 def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
-    rng = random.Random(8)
+    rng, heat_rng = random.Random(8), random.Random(80)
     accepted = tripped = 0
     for _ in range(120):
-        overrides = random_overrides(rng)
+        overrides = random_overrides(rng, heat_rng)
         try:
             rig = load_rig(overrides)
             recipe = validate_recipe(RECIPE, rig)

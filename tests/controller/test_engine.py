@@ -231,6 +231,6 @@ def test_the_stribeck_analysis_is_handed_off_the_period_and_gives_the_same_fit()
     run_to_completion(engine, recipe)
     assert len(held.jobs) == 1  # handed over at the step's end, not run
     harmonic = next(r for r in engine.records if r.type == "harmonic_speed")
-    assert "stribeck_mu_static" not in harmonic.figures and engine.ctx.stribeck == []
+    assert "fit_mu_static" not in harmonic.figures and engine.ctx.stribeck == []
     held.run_all()
     assert engine.summary() == expected

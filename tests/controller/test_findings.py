@@ -52,10 +52,10 @@ def test_force_step_well_damped_and_as_fast_with_and_without_suspension():
     stiff = force_step(None, compensation=False)
     soft = force_step(SUSPENDED, compensation=False)
     print(f"\nforce step 100->200 N, no compensation: stiff rise {stiff['rise_time_90_s']:.3f} s "
-          f"overshoot {stiff['overshoot_pct']:.2f} %; suspended rise {soft['rise_time_90_s']:.3f}"
-          f" s overshoot {soft['overshoot_pct']:.2f} %")
-    assert stiff["overshoot_pct"] < 10.0
-    assert soft["overshoot_pct"] < 10.0
+          f"overshoot {stiff['overshoot_n']:.2f} N; suspended rise {soft['rise_time_90_s']:.3f}"
+          f" s overshoot {soft['overshoot_n']:.2f} N")
+    assert stiff["overshoot_n"] < 10.0  # 10 % of the 100 N step
+    assert soft["overshoot_n"] < 10.0
     ratio = stiff["rise_time_90_s"] / soft["rise_time_90_s"]
     assert 1 / 1.3 <= ratio <= 1.3
     # the paper's critically damped design: T_ef = 64 ms gives a 90 % rise near 0.12-0.2 s
@@ -69,7 +69,7 @@ def test_friction_compensation_is_no_slower(rig):
     print(f"\nrise with compensation {on['rise_time_90_s']:.3f} s, without "
           f"{off['rise_time_90_s']:.3f} s")
     assert on["rise_time_90_s"] <= off["rise_time_90_s"] + 1e-9
-    assert on["overshoot_pct"] < 10.0
+    assert on["overshoot_n"] < 10.0  # 10 % of the 100 N step
 
 
 def test_disk_speed_step_no_load():
@@ -77,8 +77,8 @@ def test_disk_speed_step_no_load():
                                                  "duration_s": 2.0}]})
     fig = out.figures("disk_speed")
     print(f"\ndisk step 0->33 rpm: rise {fig['rise_time_90_s'] * 1e3:.0f} ms, "
-          f"overshoot {fig['overshoot_pct']:.2f} %")
-    assert fig["overshoot_pct"] < 10.0
+          f"overshoot {fig['overshoot_rpm']:.2f} rpm")
+    assert fig["overshoot_rpm"] < 3.3  # 10 % of the 33 rpm step
     assert 0.015 <= fig["rise_time_90_s"] <= 0.060
     assert abs(fig["mean_disk_speed_rpm"] - 33.0) < 0.05
 
@@ -157,7 +157,7 @@ def test_stribeck_recording_recovers_the_friction_pair(pair):
     print(f"\nfitted {dict(zip(('mu_s', 'mu_c', 'v_s', 'delta', 'mu_v'), fitted, strict=True))}"
           f"; RMS against the configured curve {rms_fit:.4f}")
     assert rms_fit < 0.01
-    assert fig["stribeck_mu_coulomb"] == pytest.approx(fp.mu_coulomb, abs=0.01)
+    assert fig["fit_mu_coulomb"] == pytest.approx(fp.mu_coulomb, abs=0.01)
 
 
 def test_stribeck_points_follow_the_configured_curve(tmp_path):

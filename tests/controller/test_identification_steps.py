@@ -188,9 +188,9 @@ def _tuned_figures(overrides: dict, model: RigModel) -> dict[str, float]:
         fa = next(s["figures"] for s in a["steps"] if s["type"] == "force")
         fb = next(s["figures"] for s in b["steps"] if s["type"] == "disk_speed")
         for name, value in (("force_rise_s", fa["rise_time_90_s"]),
-                            ("force_overshoot_pct", fa["overshoot_pct"]),
+                            ("force_overshoot_n", fa["overshoot_n"]),
                             ("disk_rise_s", fb["rise_time_90_s"]),
-                            ("disk_overshoot_pct", fb["overshoot_pct"])):
+                            ("disk_overshoot_rpm", fb["overshoot_rpm"])):
             runs.setdefault(name, []).append(value)
     return {name: float(np.mean(values)) for name, values in runs.items()}
 
@@ -199,8 +199,7 @@ def _tuned_figures(overrides: dict, model: RigModel) -> dict[str, float]:
 def test_identified_model_tunes_like_the_truth(overrides):
     """The force-step and disk-step figures (as test_findings computes them) tuned from
     the identified model, against tuned from the plant's truth: within 5 % (a force
-    overshoot below 1 %, the load cell's noise on the peak, within 0.1 percentage point
-    besides)."""
+    overshoot below 1 N, the load cell's noise on the peak, within 0.1 N besides)."""
     rig = load_rig(overrides)
     _, measured = commission(overrides)
     identified = _tuned_figures(overrides, RigModel.build(rig, measured))
@@ -208,7 +207,7 @@ def test_identified_model_tunes_like_the_truth(overrides):
     print(f"\nidentified { {k: round(v, 4) for k, v in identified.items()} }"
           f"\ntruth      { {k: round(v, 4) for k, v in truth.items()} }")
     for name, value in truth.items():
-        tolerance = 0.05 * abs(value) + (0.1 if name == "force_overshoot_pct" else 0.0)
+        tolerance = 0.05 * abs(value) + (0.1 if name == "force_overshoot_n" else 0.0)
         assert abs(identified[name] - value) <= tolerance, name
 
 

@@ -16,6 +16,7 @@ from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
+from controller.trace import TRACE_COLUMNS
 from controller.units import RAD_S_TO_RPM
 
 FAULT_AT_S = 1.5
@@ -29,6 +30,10 @@ SAFE_RPM = 0.1
 FORCE_MARGIN_N = 150.0
 """The true normal force may exceed the trip limit by at most this (1800 N on the reference
 rig): the faults below press at 200 N, so it holds with room to spare."""
+
+TORQUES = slice(TRACE_COLUMNS.index("vertical_torque_ref_nm"),
+                TRACE_COLUMNS.index("disk_torque_ref_nm") + 1)
+"""The trace row's two torque commands."""
 
 
 @dataclass
@@ -307,7 +312,7 @@ def test_a_drive_fault_trips_rig_io_at_once_with_both_drives_off(drive):
     assert_failed_by(out, "rig_io")
     assert out.trip_period() - fault_period() <= 1
     assert f"{drive} drive fault" in out.trip.message
-    assert not out.io.enabled and out.rows[-1][12:] == (0.0, 0.0)
+    assert not out.io.enabled and out.rows[-1][TORQUES] == (0.0, 0.0)
     assert_force_bounded(out)
     assert_data_kept(out)
 
@@ -317,7 +322,7 @@ def test_an_io_timeout_trips_rig_io_after_25_missed_periods():
     assert_failed_by(out, "rig_io")
     assert 0 <= out.trip_period() - fault_period() - 25 <= 1
     assert "no reply for 25 periods" in out.trip.message
-    assert not out.io.enabled and out.rows[-1][12:] == (0.0, 0.0)
+    assert not out.io.enabled and out.rows[-1][TORQUES] == (0.0, 0.0)
     assert_force_bounded(out)
     assert_data_kept(out)
 

@@ -105,7 +105,7 @@ def test_second_touchdown_estimate_uses_lift_height():
 def test_step_types_exported():
     assert STEP_TYPES == (
         "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
-        "lift_off", "tare", "identify_drive", "loading_curve",
+        "lift_off", "tare", "identify_drive", "loading_curve", "wear_test",
     )
 
 

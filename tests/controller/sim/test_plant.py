@@ -54,7 +54,13 @@ def state_of(plant: SimulatedRig) -> np.ndarray:
     return plant.state if hasattr(plant, "state") else plant._state
 
 
+RIGID_PIN = {"specific_wear_rate_mm3_per_n_m": 0.0, "pin_expansion_um_per_k": 0.0}
+"""The mechanics alone: a pin that neither wears nor lengthens with its heat (both are
+tested in test_thermal_and_wear.py)."""
+
+
 def rig_with(**sections) -> RigConfig:
+    sections["friction_pair"] = {**RIGID_PIN, **sections.get("friction_pair", {})}
     return load_rig(sections)
 
 

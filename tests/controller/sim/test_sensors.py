@@ -215,13 +215,14 @@ def test_compiled_sensor_kernel_matches_its_source():
         pytest.skip("this sensors module has no compiled kernel")
     plant = fake_plant(normal=321.0, tangential=-12.0, vertical_angle=2.7, disk_motor_angle=9.1)
     a, b = SensorSuite(rig, seed=9), SensorSuite(rig, seed=9)
-    counts = np.zeros(3)
+    counts, lag = np.zeros(3), np.zeros(3)
     state = state_of(plant)
-    out = measure.py_func(state, a._cfg, counts, a._noise, 0)
+    out = measure.py_func(state, a._cfg, counts, a._noise, lag, a._temp_noise, 0)
     m = b.read(plant)
     expected = [m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad,
                 m.vertical_speed_rad_s, m.disk_motor_angle_rad, m.disk_motor_speed_rad_s,
-                m.disk_angle_rad, m.disk_speed_rad_s]
+                m.disk_angle_rad, m.disk_speed_rad_s, m.specimen_temp_c, m.disk_temp_c,
+                m.load_cell_temp_c]
     assert list(out) == pytest.approx(expected, rel=1e-12, abs=1e-12)
     assert m.disk_motor_angle_rad == pytest.approx(9.1, abs=2 * math.pi / 2e6)
     assert m.normal_force_n == pytest.approx(321.0, abs=2.0)

@@ -38,10 +38,10 @@ def ring():
 
 def test_layout_and_default_capacity():
     assert RING_COLUMNS[:2] == ("seq", "run_id") and RING_COLUMNS[2:] == TRACE_COLUMNS
-    assert WIDTH == 16
+    assert WIDTH == 2 + len(TRACE_COLUMNS) == 21
     assert DEFAULT_CAPACITY == 65536
     with SampleRing() as r:
-        assert r.capacity == 65536 and r.width == 16 and r.count == 0
+        assert r.capacity == 65536 and r.width == WIDTH and r.count == 0
         assert r.latest() is None
 
 
@@ -137,7 +137,7 @@ def test_attach_from_another_process_reads_and_writes_the_same_block():
             rows, nxt, dropped = r.read_since(0)
             print(len(rows), nxt, dropped, rows[:, 0].sum(), rows[-1, 2])
             for i in range(10, 30):
-                r.write((2.0, *([float(i)] * 14)))
+                r.write((2.0, *([float(i)] * (r.width - 2))))
             r.close()
         """)
         out = subprocess.run([sys.executable, "-c", code, ring.name], cwd=ROOT,
@@ -162,8 +162,7 @@ def test_a_reader_racing_a_fast_writer_never_sees_a_torn_row():
             from server.control.ring import SampleRing
             r = SampleRing.attach(sys.argv[1])
             for i in range(int(sys.argv[2])):
-                v = float(i)
-                r.write((v, v, v, v, v, v, v, v, v, v, v, v, v, v, v))
+                r.write((float(i),) * (r.width - 1))
             r.close()
         """)
         writer = subprocess.Popen([sys.executable, "-c", code, ring.name, str(total)],
