@@ -4,7 +4,8 @@ The plant is stepped once per new `Cycle` request and never paces itself: the co
 loop is the clock, as it would be for a bridge whose real-time target follows the
 supervisor. The simulation is `controller.sim.SimulatedRigIO` itself, so a run over the
 bridge computes the same numbers as a run in process; what the bridge sends are its
-sensors' raw values (encoder counts, the load cell's newtons).
+sensors' raw values (encoder counts, the load cell's newtons, the thermocouples' degC as
+the simulated rig reads them, lag and noise included).
 
 Sessions: a hello with a new session number opens a session (and resets a simulated rig
 when asked); a repeated hello of the current session is answered again, changing nothing.
@@ -100,7 +101,8 @@ class PlantBridge:
         faults = self.io.faults()
         bits = sum(bit for bit, name in FAULT_BITS.items() if name in faults) if faults else 0
         return RawReadings(self.drive_status, bits, self.bridge_periods, v, dm, d,
-                           m.normal_force_n, m.tangential_force_n)
+                           m.normal_force_n, m.tangential_force_n, m.specimen_temp_c,
+                           m.disk_temp_c, m.load_cell_temp_c)
 
     # --- requests -----------------------------------------------------------------------
     def handle(self, data: bytes) -> bytes | None:

@@ -13,26 +13,31 @@ kind (u16). So a peer can always tell which version it was sent, and the refusal
 - `Cycle` (console -> bridge), one per period: the session, the sequence number, the
   drives' enable bits and the two torque commands;
 - `Readings` (bridge -> console), the answer to a cycle: the session and sequence it
-  answers, the raw
-  readings taken after that cycle's period (encoder counts, the load cell's two
-  channels in N), the drives' status and fault bits, the bridge's count of periods;
+  answers, the raw readings taken after that cycle's period (encoder counts, the load
+  cell's two channels in N, the three thermocouples in degC), the drives' status and
+  fault bits, the bridge's count of periods;
 - `Refused` (bridge -> console): a request the bridge will not serve, with its reason.
 
 Values are raw, as a real bridge gives them: the console turns counts into angles and
 speeds itself (`controller.rig_io.angle_and_speed`), the one definition of every backend.
-Torques and forces are float64: the console computes in double, and a bridge that
-narrows them does so on its side.
+Torques, forces and temperatures are float64: the console computes in double, and a
+bridge that narrows them does so on its side. A thermocouple that is not fitted (or that a
+bridge cannot read: open circuit, out of its range) is sent as NaN; any other temperature
+must be a number from MIN_TEMP_C to MAX_TEMP_C, or the datagram is malformed.
+
+Version 2 added the thermocouples to `Readings` and `Welcome`; version 1 had none.
 """
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass
 from typing import ClassVar
 
 MAGIC = b"TRBO"
-VERSION = 1
-"""The protocol version this console and this bridge speak."""
+VERSION = 2
+"""The protocol version this console and this bridge speak (2: with the thermocouples)."""
 
 SEQUENCE_MODULUS = 2**32
 """Sequence numbers are u32 and wrap (after 99 days at 2 ms)."""
@@ -67,6 +72,14 @@ FAULT_BITS: dict[int, str] = {
 REASON_BYTES = 64
 """The length of `Refused.reason` (UTF-8, NUL-padded)."""
 
+MIN_TEMP_C = -273.15
+"""The lowest temperature a reading may carry, degC: absolute zero."""
+MAX_TEMP_C = 2000.0
+"""The highest, degC: above the top of every standard thermocouple type (type B reads to
+1820 degC, type K to 1372 degC), so a number beyond it is no reading but a broken one."""
+TEMPERATURE_FIELDS = ("specimen_temp_c", "disk_temp_c", "load_cell_temp_c")
+"""The thermocouples, in the order they are sent (`controller.rig_io.Measurement`'s names)."""
+
 
 class ProtocolError(ValueError):
     """A datagram that is not a valid one of this protocol's kinds (the reason says why)."""
@@ -98,6 +111,21 @@ class RawReadings:
     disk_counts: int
     normal_force_n: float
     tangential_force_n: float
+    # thermocouples, degC; NaN: not fitted (or not readable)
+    specimen_temp_c: float = math.nan
+    disk_temp_c: float = math.nan
+    load_cell_temp_c: float = math.nan
+
+
+def check_temperatures(values: tuple[float, ...], kind: str) -> None:
+    """ProtocolError unless each of the thermocouple `values` of a `kind` datagram is NaN
+    (not fitted) or a temperature a thermocouple can read: a broken value is never taken
+    for a reading."""
+    for name, value in zip(TEMPERATURE_FIELDS, values, strict=True):
+        if not (math.isnan(value) or MIN_TEMP_C <= value <= MAX_TEMP_C):
+            raise ProtocolError(f"a {kind} datagram's {name} is {value!r}: a thermocouple "
+                                f"reads NaN (not fitted) or {MIN_TEMP_C:g} to {MAX_TEMP_C:g} "
+                                "degC")
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,7 +145,7 @@ class Hello:
 @dataclass(frozen=True, slots=True)
 class Welcome:
     KIND: ClassVar[int] = WELCOME
-    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<4sHHIIII4dHHIQ3q2d")  # 112 bytes
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<4sHHIIII4dHHIQ3q5d")  # 136 bytes
     sequence: int  # the hello's
     session: int  # the hello's
     capabilities: int  # CAN_RESET
@@ -134,7 +162,7 @@ class Welcome:
             self.period_s, self.vertical_counts_per_rev, self.disk_motor_counts_per_rev,
             self.disk_counts_per_rev, r.drive_status, r.faults, 0, r.bridge_periods,
             r.vertical_motor_counts, r.disk_motor_counts, r.disk_counts, r.normal_force_n,
-            r.tangential_force_n)
+            r.tangential_force_n, r.specimen_temp_c, r.disk_temp_c, r.load_cell_temp_c)
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,7 +184,7 @@ class Cycle:
 @dataclass(frozen=True, slots=True)
 class Readings:
     KIND: ClassVar[int] = READINGS
-    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<4sHHIIHHIQ3q2d")  # 72 bytes
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<4sHHIIHHIQ3q5d")  # 96 bytes
     sequence: int  # the cycle this answers
     session: int  # the cycle's
     readings: RawReadings  # taken at the end of that cycle's period
@@ -166,7 +194,8 @@ class Readings:
         return self.LAYOUT.pack(
             MAGIC, VERSION, READINGS, self.sequence, self.session, r.drive_status, r.faults,
             0, r.bridge_periods, r.vertical_motor_counts, r.disk_motor_counts, r.disk_counts,
-            r.normal_force_n, r.tangential_force_n)
+            r.normal_force_n, r.tangential_force_n, r.specimen_temp_c, r.disk_temp_c,
+            r.load_cell_temp_c)
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,7 +242,8 @@ def header(data: bytes | memoryview) -> tuple[int, int]:
 
 def decode(data: bytes | memoryview) -> Message:
     """The message in `data`. Raises VersionMismatch for another version (a `Refused` is
-    read whatever its version), ProtocolError for anything malformed."""
+    read whatever its version), ProtocolError for anything malformed (a temperature that
+    is neither NaN nor one a thermocouple can read, too)."""
     version, kind = header(data)
     cls = _KINDS.get(kind)
     if cls is None and version == VERSION:
@@ -228,10 +258,12 @@ def decode(data: bytes | memoryview) -> Message:
     if cls is Hello:  # reserved fields (always 0 when sent) are not read
         return Hello(f[0], f[1], f[2], f[4])
     if cls is Welcome:
+        check_temperatures(f[-3:], KIND_NAMES[kind])
         return Welcome(*f[:3], *f[4:8], RawReadings(f[8], f[9], *f[11:]))
     if cls is Cycle:
         return Cycle(*f[:3], *f[4:])
     if cls is Readings:
+        check_temperatures(f[-3:], KIND_NAMES[kind])
         return Readings(f[0], f[1], RawReadings(f[2], f[3], *f[5:]))
     reason = f[3].rstrip(b"\0").decode(errors="replace")
     return Refused(*f[:3], reason, version=version)

@@ -5,17 +5,21 @@ number); `read()` takes the bridge's `Readings` answering it, waiting at most un
 request's send time + `reply_timeout_s` (and at least a quarter period from the read, so
 a loop the host held up does not blame the link), and turns the counts into angles and speeds with
 the rig's facts (`controller.rig_io.angle_and_speed`, the one definition every backend
-uses). In the paced loop the next `read()` comes a period after the `write()`, so a reply
-has the whole period's slack; unpaced, `read()` follows `write()` at once and waits for
-the round trip.
+uses). The thermocouples' temperatures are taken as sent, NaN (not fitted) included. In
+the paced loop the next `read()` comes a period after the `write()`, so a reply has the
+whole period's slack; unpaced, `read()` follows `write()` at once and waits for the round
+trip.
 
-A reply not there in time is a miss: the period gets the last good readings again, the
-miss is counted (`missed_replies`, and `consecutive_missed_replies` in a row), and a reply
-that turns up later for an old sequence is discarded (`late_replies`). After
-`max_missed_periods` misses in a row `faults()` reports the link as lost, e.g. "bridge
-127.0.0.1:9000: no reply for 25 periods", until a reply comes again; the control loop
-trips into its safe state on a fault. A speed after a gap is the count difference over the
-periods the bridge actually stepped (its own period count), not over one period.
+A malformed reply (one with a temperature no thermocouple reads, say) is discarded and
+counted (`malformed_replies`): its period's reply is missing. A reply not there in time is
+a miss: the period gets the last good readings again, the miss is counted
+(`missed_replies`, and `consecutive_missed_replies` in a row), and a reply that turns up
+later for an old sequence is discarded (`late_replies`). After `max_missed_periods` misses
+in a row `faults()` reports the link as lost, e.g. "bridge 127.0.0.1:9000: no reply for 25
+periods" (with the reason when the last reply was malformed), until a reply comes again;
+the control loop trips into its safe state on a fault. A speed after a gap is the count
+difference over the periods the bridge actually stepped (its own period count), not over
+one period.
 """
 
 from __future__ import annotations
@@ -222,7 +226,7 @@ class UdpRigIO:
         self._down: str | None = "not connected: no handshake yet"
         self._faults: tuple[str, ...] = ()
         self._meas = Measurement()
-        self._last: tuple[float, ...] = (math.nan,) * 8  # nothing known of the rig yet
+        self._last: tuple[float, ...] = (math.nan,) * 11  # nothing known of the rig yet
         self._counts = (0.0, 0.0, 0.0)
         self._bridge_periods = 0
         self._buf = bytearray(RECEIVE_BYTES)
@@ -278,6 +282,7 @@ class UdpRigIO:
         self.send_errors = 0  # requests the network refused to send (bridge unreachable)
         self.last_round_trip_s = 0.0  # send to uptake of the last reply taken in time
         self._rtt_n = 0
+        self._malformed: str | None = None  # why the last reply was, since the last good one
 
     # --- the handshake --------------------------------------------------------------------
     def handshake(self, reset_seed: int | None = None,
@@ -434,7 +439,7 @@ class UdpRigIO:
         m = self._meas
         (m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad, m.vertical_speed_rad_s,
          m.disk_motor_angle_rad, m.disk_motor_speed_rad_s, m.disk_angle_rad,
-         m.disk_speed_rad_s) = self._last
+         m.disk_speed_rad_s, m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c) = self._last
         return m
 
     def close(self) -> None:
@@ -517,10 +522,12 @@ class UdpRigIO:
                         self.stray_replies += 1
                     return False
             msg = decode(data)
-        except ProtocolError:
+        except ProtocolError as exc:
             self.malformed_replies += 1
+            self._malformed = str(exc)
             return False
         if isinstance(msg, Readings):
+            self._malformed = None
             r = msg.readings
             periods = r.bridge_periods - self._bridge_periods
             self._bridge_periods = r.bridge_periods
@@ -542,7 +549,7 @@ class UdpRigIO:
 
     def _take(self, r: RawReadings, periods: int) -> None:
         """The readings of `r`, the speeds over the `periods` the bridge stepped since the
-        last reading taken."""
+        last reading taken; the temperatures as sent (`decode` checked them)."""
         dt = self._period_s if periods == 1 else self._period_s * periods
         v_step, m_step, d_step = self._rad_per_count
         pv, pm, pd = self._counts
@@ -552,7 +559,8 @@ class UdpRigIO:
         self._counts = (float(r.vertical_motor_counts), float(r.disk_motor_counts),
                         float(r.disk_counts))
         self._last = (r.normal_force_n, r.tangential_force_n, v_angle, v_speed, m_angle,
-                      m_speed, d_angle, d_speed)
+                      m_speed, d_angle, d_speed, r.specimen_temp_c, r.disk_temp_c,
+                      r.load_cell_temp_c)
         self.drive_status = r.drive_status
         if r.faults != self._bridge_faults:
             self._bridge_faults = r.faults
@@ -573,8 +581,10 @@ class UdpRigIO:
         if self._down is not None:
             faults.append(f"bridge {self.address}: {self._down}")
         elif self._link_lost:
+            why = ("" if self._malformed is None
+                   else f" (the last reply was malformed: {self._malformed})")
             faults.append(f"bridge {self.address}: no reply for {self.max_missed_periods} "
-                          "periods")
+                          f"periods{why}")
         faults += [f"bridge {self.address}: {name}" for name in
                    fault_names(self._bridge_faults)]
         if self.refusal is not None:

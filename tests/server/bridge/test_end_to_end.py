@@ -1,7 +1,8 @@
 """The rig over UDP, end to end, against a `tribo plant` process started by the test:
 
-- `tribo run --io udp://...` at real time gives the trace and the per-step figures of the
-  same recipe in process with the same seed, with no missed reply;
+- `tribo run --io udp://...` gives the trace and the per-step figures of the same recipe
+  in process with the same seed, with no missed reply: the thermocouples' temperatures
+  too, at the room's temperature at the start and rising with the friction's heat;
 - killing the plant mid-run fails the run with the link's reason within the configured
   number of periods (counted in samples, not in wall time); the next run is refused while
   the plant is down and runs again once it is back;
@@ -13,11 +14,14 @@ than 70 s); the full example is benchmarks/bench_udp.py's.
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 import re
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from controller.lifecycle import RunStatus
@@ -61,6 +65,14 @@ SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 0.5},
                                     {"type": "lift_off"}]}
 WAIT_S = 60.0  # what a test waits for an event at most (never reached when all is well)
+TEMPERATURES = ("specimen_temp_c", "disk_temp_c", "load_cell_temp_c")
+
+
+def _columns(trace: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Columns of a trace.csv as numbers (an empty cell: nan)."""
+    with trace.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {n: np.array([float(r[n]) if r[n] else math.nan for r in rows]) for n in names}
 
 
 def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys):
@@ -90,6 +102,26 @@ def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys
     assert over_udp["stribeck_fit"] == pytest.approx(reference["stribeck_fit"], rel=0, abs=0)
     for name in ("trace.csv", "profile.csv", "stribeck.csv"):
         assert (tmp_path / "udp" / name).read_bytes() == (tmp_path / "sim" / name).read_bytes()
+    # the thermocouples crossed the bridge: what the simulated rig read, in every period
+    names = (*TEMPERATURES, "tangential_force_n", "sliding_speed_m_s")
+    udp = _columns(tmp_path / "udp" / "trace.csv", names)
+    sim = _columns(tmp_path / "sim" / "trace.csv", names)
+    th = rig.thermal
+    for name in TEMPERATURES:
+        assert np.isfinite(udp[name]).all(), name
+        assert np.array_equal(udp[name], sim[name]), name
+        # the first half second: the room's temperature, within 10 sigma of the noise
+        assert np.abs(udp[name][:250] - th.ambient_temp_c).max() < 10 * th.thermocouple_noise_c
+    # the specimen warms by the friction's heat: at most its share of the work over its heat
+    # capacity (it also cools, and its thermocouple lags a second), but most of it, for the
+    # 7.6 s run is short of its 120 s time constant
+    work_j = float(np.sum(np.abs(udp["tangential_force_n"] * udp["sliding_speed_m_s"]))
+                   * rig.sampling.period_s)
+    adiabatic_k = th.partition_specimen * work_j / th.specimen_heat_capacity_j_per_k
+    rise = {n: float(udp[n][-125:].mean() - udp[n][:250].mean()) for n in TEMPERATURES}
+    assert adiabatic_k > 0.5  # heat enough to tell from the 0.05 degC noise
+    assert 0.5 * adiabatic_k < rise["specimen_temp_c"] < 1.05 * adiabatic_k, (rise, adiabatic_k)
+    assert rise["disk_temp_c"] < 0.5 * rise["specimen_temp_c"]  # 15 times the heat capacity
 
 
 def test_tribo_identify_over_udp_finds_the_in_process_model(plant, tmp_path, capsys):

@@ -54,6 +54,10 @@ def test_a_hello_opens_a_session_with_the_rigs_facts(bridge):
                                        RIG.disk.motor_encoder_counts_per_rev,
                                        RIG.disk.disk_encoder_counts_per_rev)
     assert w.readings.bridge_periods == 0 and w.readings.drive_status == BOTH_DRIVES
+    # the thermocouples of the simulated rig, at the start: the room's temperature
+    ambient = RIG.thermal.ambient_temp_c
+    for t in (w.readings.specimen_temp_c, w.readings.disk_temp_c, w.readings.load_cell_temp_c):
+        assert abs(t - ambient) < 10 * RIG.thermal.thermocouple_noise_c  # 10 sigma
 
 
 def test_cycles_step_once_each_repeats_are_answered_again_older_ones_ignored(bridge):
@@ -109,12 +113,15 @@ def test_without_a_session_cycles_are_refused():
     assert isinstance(msg, Refused) and msg.reason == "no session: say hello first"
 
 
-def test_another_version_is_refused_naming_the_versions_spoken():
+@pytest.mark.parametrize("version", [1, 7])
+def test_another_version_is_refused_naming_the_versions_spoken(version):
+    """A version-1 console (no thermocouples) learns that this bridge speaks version 2."""
     b = PlantBridge(RIG, 0)
     data = Hello(9, 1).pack()
-    msg = decode(b.handle(data[:4] + struct.pack("<H", 7) + data[6:]))
+    msg = decode(b.handle(data[:4] + struct.pack("<H", version) + data[6:]))
     assert isinstance(msg, Refused) and msg.sequence == 9
-    assert msg.reason == f"this bridge speaks protocol version {VERSION}, not 7"
+    assert VERSION == 2
+    assert msg.reason == f"this bridge speaks protocol version 2, not {version}"
     assert (msg.version, msg.min_version, msg.max_version) == (VERSION, VERSION, VERSION)
     assert b.session == 0  # nothing opened
 
@@ -148,5 +155,9 @@ def test_the_bridge_computes_what_the_in_process_rig_computes():
                                                             m.tangential_force_n)
         assert (r.vertical_motor_counts, r.disk_motor_counts,
                 r.disk_counts) == sim.sensors.counts
+        assert (r.specimen_temp_c, r.disk_temp_c, r.load_cell_temp_c) == (
+            m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c)
         assert r.drive_status == enable
     assert sim.sensors.counts[0] != 0  # the rig moved
+    assert all(math.isfinite(t) for t in (r.specimen_temp_c, r.disk_temp_c,
+                                          r.load_cell_temp_c))

@@ -1,8 +1,11 @@
-"""The datagrams (server.bridge.protocol): fixed sizes, the documented offsets, round trips,
-and the refusal of another version."""
+"""The datagrams (server.bridge.protocol): fixed sizes, the documented offsets, round trips
+(thermocouples and their NaN included), the refusal of another version (version 1 among
+them) and of a temperature no thermocouple reads."""
 
 from __future__ import annotations
 
+import math
+import re
 import struct
 
 import pytest
@@ -10,6 +13,8 @@ import pytest
 from server.bridge.protocol import (
     HEADER,
     MAGIC,
+    MAX_TEMP_C,
+    MIN_TEMP_C,
     REASON_BYTES,
     VERSION,
     Cycle,
@@ -27,7 +32,8 @@ from server.bridge.protocol import (
 
 RAW = RawReadings(drive_status=3, faults=0b0101, bridge_periods=2**40 + 7,
                   vertical_motor_counts=-123_456_789_012, disk_motor_counts=2**62,
-                  disk_counts=-1, normal_force_n=199.875, tangential_force_n=-0.1)
+                  disk_counts=-1, normal_force_n=199.875, tangential_force_n=-0.1,
+                  specimen_temp_c=87.25, disk_temp_c=-12.5, load_cell_temp_c=23.125)
 MESSAGES = [
     Hello(sequence=2**32 - 1, session=0xDEADBEEF, flags=1, seed=2**31 - 1),
     Welcome(sequence=5, session=9, capabilities=1, period_s=0.002,
@@ -38,7 +44,9 @@ MESSAGES = [
     Readings(sequence=17, session=9, readings=RAW),
     Refused(sequence=17, min_version=1, max_version=1, reason="no session: say hello first"),
 ]
-SIZES = {Hello: 32, Welcome: 112, Cycle: 40, Readings: 72, Refused: 80}
+SIZES = {Hello: 32, Welcome: 136, Cycle: 40, Readings: 96, Refused: 80}
+V1_WELCOME = struct.Struct("<4sHHIIII4dHHIQ3q2d")  # version 1's layouts: no thermocouples
+V1_READINGS = struct.Struct("<4sHHIIHHIQ3q2d")
 
 
 @pytest.mark.parametrize("msg", MESSAGES, ids=lambda m: type(m).__name__)
@@ -65,10 +73,57 @@ def test_the_cycle_and_readings_offsets_are_the_documented_ones():
     assert struct.unpack_from("<Q", r, 24)[0] == 2**40 + 7
     assert struct.unpack_from("<3q", r, 32) == (-123_456_789_012, 2**62, -1)
     assert struct.unpack_from("<2d", r, 56) == (199.875, -0.1)
+    assert struct.unpack_from("<3d", r, 72) == (87.25, -12.5, 23.125)
+    assert len(r) == 96
     w = MESSAGES[1].pack()
     assert struct.unpack_from("<4d", w, 24) == (0.002, 2e6, 2e6, 5e6)
     assert struct.unpack_from("<Q3q2d", w, 64) == (2**40 + 7, -123_456_789_012, 2**62, -1,
                                                    199.875, -0.1)
+    assert struct.unpack_from("<3d", w, 112) == (87.25, -12.5, 23.125)
+    assert len(w) == 136
+    assert HEADER.unpack_from(w)[1] == 2  # the version these layouts are
+
+
+def _welcome(readings: RawReadings) -> Welcome:
+    return Welcome(sequence=5, session=9, capabilities=1, period_s=0.002,
+                   vertical_counts_per_rev=2e6, disk_motor_counts_per_rev=2e6,
+                   disk_counts_per_rev=5e6, readings=readings)
+
+
+@pytest.mark.parametrize("kind", [Readings, Welcome])
+def test_a_thermocouple_not_fitted_crosses_as_nan(kind):
+    """NaN is "no thermocouple": sent as NaN, read as NaN, the others untouched."""
+    raw = RawReadings(3, 0, 1, 0, 0, 0, 0.0, 0.0, specimen_temp_c=math.nan,
+                      disk_temp_c=41.5, load_cell_temp_c=math.nan)
+    msg = Readings(17, 9, raw) if kind is Readings else _welcome(raw)
+    got = decode(msg.pack()).readings
+    assert math.isnan(got.specimen_temp_c) and math.isnan(got.load_cell_temp_c)
+    assert got.disk_temp_c == 41.5
+    # a rig without any (the default) sends three NaN
+    bare = RawReadings(3, 0, 1, 0, 0, 0, 0.0, 0.0)
+    data = (Readings(1, 1, bare) if kind is Readings else _welcome(bare)).pack()
+    assert all(math.isnan(t) for t in struct.unpack_from("<3d", data, len(data) - 24))
+
+
+@pytest.mark.parametrize("kind", [Readings, Welcome])
+@pytest.mark.parametrize("field", ["specimen_temp_c", "disk_temp_c", "load_cell_temp_c"])
+@pytest.mark.parametrize("value", [math.inf, -math.inf, MIN_TEMP_C - 0.01, MAX_TEMP_C + 0.5,
+                                   1e300])
+def test_a_temperature_no_thermocouple_reads_is_malformed(kind, field, value):
+    raw = RawReadings(3, 0, 1, 0, 0, 0, 0.0, 0.0, **{field: value})
+    msg = Readings(17, 9, raw) if kind is Readings else _welcome(raw)
+    name = "READINGS" if kind is Readings else "WELCOME"
+    with pytest.raises(ProtocolError, match=re.escape(
+            f"a {name} datagram's {field} is {value!r}: a thermocouple reads NaN (not "
+            "fitted) or -273.15 to 2000 degC")):
+        decode(msg.pack())
+
+
+def test_the_temperature_range_ends_are_readings():
+    raw = RawReadings(3, 0, 1, 0, 0, 0, 0.0, 0.0, MIN_TEMP_C, MAX_TEMP_C, -0.0)
+    got = decode(Readings(1, 1, raw).pack()).readings
+    assert (got.specimen_temp_c, got.disk_temp_c, got.load_cell_temp_c) == (
+        -273.15, 2000.0, 0.0)
 
 
 def _with_version(data: bytes, version: int) -> bytes:
@@ -76,11 +131,26 @@ def _with_version(data: bytes, version: int) -> bytes:
 
 
 @pytest.mark.parametrize("msg", MESSAGES[:4], ids=lambda m: type(m).__name__)
-def test_another_version_is_refused_naming_it(msg):
-    with pytest.raises(VersionMismatch, match="protocol version 2; this side speaks version 1"
-                       ) as info:
-        decode(_with_version(msg.pack(), 2))
-    assert info.value.version == 2
+@pytest.mark.parametrize("version", [1, 3])
+def test_another_version_is_refused_naming_it(msg, version):
+    assert VERSION == 2
+    with pytest.raises(VersionMismatch, match=f"protocol version {version}; this side speaks "
+                       "version 2") as info:
+        decode(_with_version(msg.pack(), version))
+    assert info.value.version == version
+
+
+@pytest.mark.parametrize("layout, kind", [(V1_READINGS, 4), (V1_WELCOME, 2)],
+                         ids=["READINGS", "WELCOME"])
+def test_a_version_1_datagram_in_its_own_layout_is_refused_naming_version_1(layout, kind):
+    """A version-1 peer's datagram, at version 1's size (72 or 112 bytes, no thermocouples):
+    the version is named, not a size that does not fit."""
+    fields = len(layout.unpack(bytes(layout.size))) - 3  # after magic, version, kind
+    data = layout.pack(MAGIC, 1, kind, *[0] * fields)
+    with pytest.raises(VersionMismatch, match="protocol version 1; this side speaks "
+                       "version 2") as info:
+        decode(data)
+    assert (info.value.version, info.value.kind) == (1, kind)
 
 
 def test_a_refusal_is_read_whatever_its_version():
@@ -95,7 +165,8 @@ def test_a_refusal_is_read_whatever_its_version():
     (b"TRB", "shorter than the 8-byte header"),
     (b"XXXX" + bytes(28), "not this protocol"),
     (Cycle(1, 1, 3, 0.0, 0.0).pack()[:-1], "a CYCLE datagram has 40 bytes, got 39"),
-    (Readings(1, 1, RAW).pack() + b"\0", "a READINGS datagram has 72 bytes, got 73"),
+    (Readings(1, 1, RAW).pack() + b"\0", "a READINGS datagram has 96 bytes, got 97"),
+    (Readings(1, 1, RAW).pack()[:72], "a READINGS datagram has 96 bytes, got 72"),
     (MAGIC + struct.pack("<HH", VERSION, 99) + bytes(24), "unknown kind 99"),
 ])
 def test_malformed_datagrams_are_refused_with_the_reason(data, reason):

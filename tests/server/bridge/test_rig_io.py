@@ -1,12 +1,16 @@
 """The console side (server.bridge.rig_io.UdpRigIO) against a bridge the test answers by
 hand: readings as the in-process rig gives them, misses, late replies, the link reported
 lost after N misses in a row and back with the next reply, refusals, the handshake's
-refusals, the io URL; and the engine tripping into its safe state on a rig I/O fault."""
+refusals (a version-1 bridge's among them), the thermocouples passed through (NaN too) and
+a temperature no thermocouple reads discarded, the io URL; and the engine tripping into its
+safe state on a rig I/O fault."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import socket
+import struct
 
 import pytest
 
@@ -16,10 +20,13 @@ from controller.model import RigModel
 from controller.recipe import load_rig, validate_recipe
 from controller.rig_io import Measurement
 from controller.sim import SimulatedRigIO
+from controller.trace import TRACE_COLUMNS
 from controller.units import TWO_PI
 from server.bridge import BridgeAddress, BridgeError, UdpRigIO, connect, parse_io, parse_udp_url
 from server.bridge.protocol import (
     BOTH_DRIVES,
+    MAGIC,
+    WELCOME,
     Readings,
     Refused,
     Welcome,
@@ -29,11 +36,19 @@ from server.bridge.rig_io import MAX_MISSED_PERIODS
 
 LONG_TIMEOUT_S = 30.0  # a reply the test already sent is taken at once; this never expires
 
+TORQUES = slice(TRACE_COLUMNS.index("vertical_torque_ref_nm"),
+                TRACE_COLUMNS.index("disk_torque_ref_nm") + 1)
+"""The trace row's two torque commands."""
+
 
 def _fields(m: Measurement) -> tuple[float, ...]:
     return (m.normal_force_n, m.tangential_force_n, m.vertical_angle_rad,
             m.vertical_speed_rad_s, m.disk_motor_angle_rad, m.disk_motor_speed_rad_s,
             m.disk_angle_rad, m.disk_speed_rad_s)
+
+
+def _temps(m: Measurement) -> tuple[float, float, float]:
+    return (m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c)
 
 
 def _period(hand, io: UdpRigIO, v: float = 1.0, d: float = 0.2, answer: bool = True) -> bytes:
@@ -48,12 +63,17 @@ def _period(hand, io: UdpRigIO, v: float = 1.0, d: float = 0.2, answer: bool = T
 def test_readings_are_those_of_the_in_process_rig(hand_bridge):
     io = hand_bridge.connect(reply_timeout_s=LONG_TIMEOUT_S)
     sim = SimulatedRigIO(hand_bridge.rig, 0)
-    assert _fields(io.read()) == _fields(sim.read())
+    first = io.read()
+    assert _fields(first) == _fields(sim.read())
+    assert _temps(first) == _temps(sim.read())  # the welcome's thermocouples
+    assert all(math.isfinite(t) for t in _temps(first))
     for k in range(200):
         v, d = (3.0, 0.4) if k < 150 else (-2.0, 0.0)
         _period(hand_bridge, io, v, d)
         sim.write(v, d)
-        assert _fields(io.read()) == _fields(sim.read())
+        got, want = io.read(), sim.read()
+        assert _fields(got) == _fields(want)
+        assert _temps(got) == _temps(want)
     assert io.replies == 200 and io.missed_replies == 0 and io.faults() == ()
     assert io.drive_status == BOTH_DRIVES
     stats = io.link_stats()
@@ -119,6 +139,90 @@ def test_a_refusal_and_a_bridges_fault_bits_are_faults(hand_bridge):
     io.read()
     assert io.faults() == (f"bridge 127.0.0.1:{hand_bridge.port}: disk drive fault",)
     io.close()
+
+
+def test_a_thermocouple_not_fitted_reads_nan_and_a_miss_repeats_the_temperatures(hand_bridge):
+    io = hand_bridge.connect(reply_timeout_s=LONG_TIMEOUT_S)
+    request = _period(hand_bridge, io, answer=False)
+    r = decode(hand_bridge.bridge.handle(request))
+    no_disk = dataclasses.replace(r.readings, specimen_temp_c=31.5, disk_temp_c=math.nan,
+                                  load_cell_temp_c=24.25)
+    hand_bridge.send(Readings(r.sequence, r.session, no_disk).pack())
+    m = io.read()
+    assert (m.specimen_temp_c, m.load_cell_temp_c) == (31.5, 24.25)
+    assert math.isnan(m.disk_temp_c)
+    io.reply_timeout_s = 0.0
+    _period(hand_bridge, io, answer=False)
+    m = io.read()  # missed: the last good readings again, temperatures included
+    assert io.missed_replies == 1
+    assert (m.specimen_temp_c, m.load_cell_temp_c) == (31.5, 24.25)
+    assert math.isnan(m.disk_temp_c)
+    io.close()
+
+
+@pytest.mark.parametrize("bad", [math.inf, -300.0, 2500.0])
+def test_a_temperature_no_thermocouple_reads_is_a_malformed_reply(hand_bridge, bad):
+    """Treated as any malformed reply: discarded and counted, its period a miss (the last
+    good readings again), the link lost after max_missed in a row, with the reason."""
+    n = 3
+    io = hand_bridge.connect(reply_timeout_s=LONG_TIMEOUT_S, max_missed_periods=n)
+    _period(hand_bridge, io)
+    good = io.read()
+    good_fields, good_temps = _fields(good), _temps(good)
+    io.reply_timeout_s = 0.05  # a bad reply is waited past: it is no reply
+    for k in range(1, n + 1):
+        request = _period(hand_bridge, io, answer=False)
+        r = decode(hand_bridge.bridge.handle(request))
+        broken = dataclasses.replace(r.readings, disk_temp_c=bad)
+        hand_bridge.send(Readings(r.sequence, r.session, broken).pack())
+        m = io.read()
+        assert (_fields(m), _temps(m)) == (good_fields, good_temps)
+        assert (io.malformed_replies, io.missed_replies, io.replies) == (k, k, 1)
+    address = f"127.0.0.1:{hand_bridge.port}"
+    assert io.faults() == (f"bridge {address}: no reply for {n} periods (the last reply was "
+                           f"malformed: a READINGS datagram's disk_temp_c is {bad!r}: a "
+                           "thermocouple reads NaN (not fitted) or -273.15 to 2000 degC)",)
+    io.reply_timeout_s = LONG_TIMEOUT_S
+    _period(hand_bridge, io)
+    assert math.isfinite(io.read().disk_temp_c)
+    assert io.faults() == ()  # back with the next good reply
+    io.close()
+
+
+def _welcome_with(data: bytes, specimen_temp_c: float) -> bytes:
+    """The bridge's welcome `data`, its specimen temperature changed."""
+    w = decode(data)
+    return dataclasses.replace(w, readings=dataclasses.replace(
+        w.readings, specimen_temp_c=specimen_temp_c)).pack()
+
+
+def test_a_welcome_with_a_temperature_no_thermocouple_reads_fails_the_handshake(hand_bridge):
+    real = hand_bridge.bridge
+    real.handle = lambda data: _welcome_with(type(real).handle(real, data), -math.inf)
+    with pytest.raises(BridgeError, match=r"answered the handshake with a bad datagram: a "
+                       r"WELCOME datagram's specimen_temp_c is -inf"):
+        hand_bridge.connect()
+
+
+def test_a_version_1_bridge_is_refused_naming_both_versions(hand_bridge):
+    """A bridge of version 1 (no thermocouples) answers in its own 112-byte layout: the
+    console says which version it got and which it speaks."""
+    real = hand_bridge.bridge
+
+    def version_1(data: bytes) -> bytes:
+        w = decode(type(real).handle(real, data))
+        r = w.readings
+        return struct.pack("<4sHHIIII4dHHIQ3q2d", MAGIC, 1, WELCOME, w.sequence, w.session,
+                           w.capabilities, 0, w.period_s, w.vertical_counts_per_rev,
+                           w.disk_motor_counts_per_rev, w.disk_counts_per_rev,
+                           r.drive_status, r.faults, 0, r.bridge_periods,
+                           r.vertical_motor_counts, r.disk_motor_counts, r.disk_counts,
+                           r.normal_force_n, r.tangential_force_n)
+
+    real.handle = version_1
+    with pytest.raises(BridgeError, match=rf"bridge 127.0.0.1:{hand_bridge.port} speaks "
+                       r"protocol version 1; this console speaks version 2"):
+        hand_bridge.connect()
 
 
 def test_disable_is_sent_and_a_disabled_rig_makes_no_torque(hand_bridge):
@@ -279,7 +383,7 @@ def test_a_rig_io_fault_trips_the_engine_drives_off_the_run_failed(stopping):
                                     "periods")
     assert ("(while stopping after: aborted by the operator)" in engine.reason) is stopping
     assert engine.k == k + 1  # ended in the period the fault was seen
-    assert not io.enabled and io.written[-1] == (0.0, 0.0) and row[-2:] == (0.0, 0.0)
+    assert not io.enabled and io.written[-1] == (0.0, 0.0) and row[TORQUES] == (0.0, 0.0)
     summary = engine.summary()
     assert summary["io_fault"] == io.fault[0]
     assert summary["steps"][-1]["error"] == "interlock rig_io: " + io.fault[0]
