@@ -18,9 +18,11 @@ from controller.recipe import (
     load_rig,
     validate_recipe,
 )
+from server import cli_report
 from server.cli_accounts import add_account_parsers, database_url, open_store
 from server.cli_input import EXIT_FAILED, EXIT_INVALID, InputError
 from server.control.pace import PACE_NAMES, parse_pace
+from server.run_folder import RUN_FILES, run_files
 
 RIG_HELP = ("rig overrides (default: reference rig); its interlocks section sets the trip "
             "limits, its faults list makes the simulated rig fail (docs/safety.md)")
@@ -43,11 +45,43 @@ def _read(path: str, what: str) -> str:
 
 
 def _refused(path: str, exc: RecipeError | RigConfigError) -> InputError:
+    return _error_lines(path, exc.errors)
+
+
+def _error_lines(path: str, errors: list[dict]) -> InputError:
+    """One line per `{loc, msg}` error: the file, the field's path, what is wrong."""
     lines = []
-    for error in exc.errors:
+    for error in errors:
         loc = ".".join(str(part) for part in error["loc"])
         lines.append(f"{path}: {loc}: {error['msg']}" if loc else f"{path}: {error['msg']}")
     return InputError(lines)
+
+
+def _test(path: str | None) -> dict | None:
+    """`--test TEST.json`: the run's test section, validated as the API's `test` (None
+    without --test)."""
+    if path is None:
+        return None
+    import json
+
+    from pydantic import ValidationError
+
+    from controller.recipe import loads_strict, readable_errors
+    from server.api.test_metadata import TestMetadata
+
+    text = _read(path, "test file")
+    try:
+        data = loads_strict(text)
+    except json.JSONDecodeError as exc:
+        raise InputError([f"{path}: invalid JSON test file: {exc.msg} at line {exc.lineno} "
+                          f"column {exc.colno}"]) from None
+    except ValueError as exc:  # a duplicate key
+        raise InputError([f"{path}: invalid JSON test file: {exc}"]) from None
+    try:
+        return TestMetadata.model_validate(data).stored()
+    except ValidationError as exc:
+        raise _error_lines(path, readable_errors(exc.errors(include_url=False),
+                                                 TestMetadata)) from None
 
 
 def _rig(path: str | None) -> RigConfig:
@@ -107,8 +141,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     rig = _rig(args.rig)
     model = _model(args.model, rig)
     recipe = _recipe(args.recipe, rig, model)  # everything is checked before --out is touched
+    test = _test(args.test)
+    stale = run_files(Path(args.out))
+    if stale and not args.force:
+        raise InputError([f"{args.out}: --out already holds a run ("
+                          + ", ".join(p.name for p in stale) + "): give another folder, or "
+                          "--force to delete those files first"])
     with _headless(args, rig, "the run") as (out, io, pace):
-        summary = write_run(recipe, rig, args.seed, out, model=model, io=io, pace=pace)
+        for path in stale:  # --force, once every input is accepted
+            try:
+                path.unlink()
+            except OSError as exc:
+                raise InputError([f"{path}: --force cannot delete it: {exc.strerror}"]) from None
+        summary = write_run(recipe, rig, args.seed, out, model=model, io=io, pace=pace,
+                            test=test)
     if io is not None:
         link = summary["io"]
         print(f"bridge {link['address']}: {link['replies']} replies, "
@@ -387,14 +433,23 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a recipe headless, as fast as the CPU allows",
                        description="Run RECIPE.json on the simulated rig (or, with --io "
                        "udp://HOST:PORT, on the rig behind a bridge such as `tribo plant`) and "
-                       "write trace.csv (every sample), summary.json, and profile.csv / "
-                       "stribeck.csv when recorded, into --out DIR. Exit 0 when the run "
-                       "completed, 1 when it failed or was aborted (a lost bridge fails it), "
-                       "2 for an invalid recipe, rig file, model file or --io, or a bridge "
-                       "that does not answer (one line per error, nothing written).")
+                       "write trace.csv (every sample), summary.json (with the --test "
+                       "section), and profile.csv / stribeck.csv when recorded, into --out "
+                       "DIR. Exit 0 when the run completed, 1 when it failed or was aborted "
+                       "(a lost bridge fails it), 2 for an invalid recipe, rig file, model "
+                       "file, test file or --io, a bridge that does not answer, or an --out "
+                       "that already holds a run without --force (one line per error, "
+                       "nothing written).")
     r.add_argument("recipe", metavar="RECIPE.json")
     _add_headless_args(r)
     r.add_argument("--model", metavar="MODEL.json", help=MODEL_HELP)
+    r.add_argument("--test", metavar="TEST.json", help="the run's test section, kept in "
+                   "summary.json: specimen and counterface {material, id}, lubricant (dry: "
+                   "none), ambient {temperature_c, humidity_pct}, operator, notes, tags; all "
+                   "optional, unknown fields refused (the API's `test`)")
+    r.add_argument("--force", action="store_true", help="when --out already holds a run "
+                   "(any of " + ", ".join(RUN_FILES) + "), delete those files first "
+                   "(no other file); without it such a folder is refused")
     r.set_defaults(func=cmd_run)
 
     i = sub.add_parser("identify", help="commission a rig: write its model.json",
@@ -444,6 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_account_parsers(sub)
     _add_plant_parser(sub)
     _add_robustness_parser(sub)
+    cli_report.register(sub)
     return p
 
 

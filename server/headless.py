@@ -1,11 +1,12 @@
 """Run a recipe on the simulated rig as fast as the CPU allows (or on the rig behind a
 bridge, paced), streaming to files.
 
-Writes DIR/trace.csv (every period), DIR/summary.json, DIR/profile.csv when a profile was
-recorded, DIR/stribeck.csv when a Stribeck curve was. The engine's rows are only kept
-during the run (a list append, the cheapest thing Python does with a tuple); a block at a
-time they are packed into doubles and formatted (`server.api.csv_writer`), outside the
-control period, and the memory stays flat however long the recipe runs.
+Writes DIR/trace.csv (every period), DIR/summary.json (with the run's test section, when
+given), DIR/profile.csv when a profile was recorded, DIR/stribeck.csv when a Stribeck curve
+was (`server.run_folder.RUN_FILES`). The engine's rows are only kept during the run (a list
+append, the cheapest thing Python does with a tuple); a block at a time they are packed
+into doubles and formatted (`server.api.csv_writer`), outside the control period, and the
+memory stays flat however long the recipe runs.
 """
 
 from __future__ import annotations
@@ -108,11 +109,12 @@ def _collector_paused() -> Iterator[None]:
 
 def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
               model: RigModel | None = None, io: RigIO | None = None,
-              pace: float | None = None) -> dict:
+              pace: float | None = None, test: dict | None = None) -> dict:
     """Run headless on the simulated rig of `rig` (or on `io`, e.g. a bridge's: its
     link counters go into the summary as `io`), tuned from `model` (None: the rig's
     nominal model), paced at `pace` times real time (None: unpaced), and write the run's
-    files; returns the summary."""
+    files; returns the summary. `test`: the run's test section (`TestMetadata.stored()`),
+    kept in the summary as `test` (None: none given)."""
     with _collector_paused():
         # the engine before the folder: nothing is written if it fails
         engine = Engine(io or SimulatedRigIO(rig, seed), model or RigModel.build(rig))
@@ -126,6 +128,7 @@ def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
     summary = engine.summary()
     summary["recipe"] = recipe.name
     summary["seed"] = seed
+    summary["test"] = test
     link_stats = getattr(engine.io, "link_stats", None)
     if link_stats is not None:
         summary["io"] = link_stats()

@@ -4,16 +4,20 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from controller.faults import MAX_FAULTS, Fault
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import MeasuredParameters, ModelSource
 from controller.recipe import MAX_SEED, Recipe
 from controller.strict import StrictModel
+from server.api.test_metadata import TestMetadata
 
 MAX_ID = 2**63 - 1
 """The largest id a run or recipe can have (a 64-bit signed integer)."""
+STEP_INDEX = ("the step whose references are in force: zero-based, its place in the "
+              "recipe's steps (shown to people as step_index + 1, `step 1` being the first); "
+              "one past the last step during the safe stop")
 
 
 class ErrorMessage(BaseModel):
@@ -94,7 +98,8 @@ class RigState(ControlRestarts):
     active_run_id: int | None
     starting_run_id: int | None = Field(None, description="offered to the control process, "
                                         "not yet started")
-    current_step: int | None
+    step_index: int | None = Field(description="of the active run: " + STEP_INDEX
+                                   + " (null while idle)")
     estop: EstopState
     interlock: str | None = Field(None, description="the interlock trip the latch holds for, "
                                   "as the run's reason says it (null: none since the last "
@@ -140,6 +145,9 @@ class RunCreate(BaseModel):
                                   "body is copied)")
     recipe: Recipe | None = Field(None, description="or a recipe given inline")
     seed: int = Field(0, ge=0, le=MAX_SEED, description="noise seed of the simulated rig")
+    test: TestMetadata | None = Field(None, description="the run's test section: specimen, "
+                                      "counterface, lubricant, ambient, operator (default: "
+                                      "the account queueing it), notes, tags; all optional")
 
 
 class RunOut(BaseModel):
@@ -150,8 +158,9 @@ class RunOut(BaseModel):
     recipe_id: int | None
     recipe_name: str
     queue_position: int | None
-    current_step: int | None
-    step_type: str | None
+    step_index: int | None = Field(description=STEP_INDEX + " (null when it is not running)")
+    step_type: str | None = Field(description="the type of that step (`safe_stop` past "
+                                  "the last)")
     progress: float | None = Field(None, description="fraction of the estimated duration")
     estimated_duration_s: float | None
     seed: int
@@ -167,6 +176,10 @@ class RunOut(BaseModel):
                                   "an account's API token (`otto (token 3)`) or `local`")
     stopped_by: str | None = Field(None, description="who aborted, cancelled or "
                                    "emergency-stopped it (null: it ended by itself)")
+    test: dict[str, Any] | None = Field(None, description="its test section as given "
+                                        "(TestMetadata; fields not given are absent), the "
+                                        "operator defaulted to the account that queued it; "
+                                        "null: none")
     recipe_snapshot: dict[str, Any]
     rig_snapshot: dict[str, Any]
     tuning_snapshot: dict[str, Any] | None
@@ -208,7 +221,9 @@ class RunEventOut(BaseModel):
     run_id: int
     t_s: float
     kind: str
-    step: int | None
+    step_index: int | None = Field(validation_alias=AliasChoices("step_index", "step"),
+                                   description="the step it happened in: " + STEP_INDEX
+                                   + " (null: none)")
     message: str
     data: dict[str, Any]
 

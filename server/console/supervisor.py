@@ -273,11 +273,12 @@ class Console:
 
     # --- commands -----------------------------------------------------------------------
     def queue_run(self, recipe: Recipe, seed: int, recipe_id: int | None,
-                  validated_on: ActiveModel, by: str | None = None) -> dict[str, Any]:
+                  validated_on: ActiveModel, by: str | None = None,
+                  test: dict[str, Any] | None = None) -> dict[str, Any]:
         """Put a recipe validated on `validated_on` (the rig and its active model, as
         `self.active` was then) at the back of the queue: it will be tuned by that model
         version (409 while latched, or when the rig or its model changed since). `by`:
-        who queued it."""
+        who queued it; `test`: its test section (`TestMetadata.stored()`)."""
         with self._lock:
             if self.latch is not None:
                 raise ConflictError(f"the {self.latch.reason} is latched: reset it "
@@ -290,7 +291,7 @@ class Console:
                                         rig.model_dump(mode="json"), seed, recipe_id,
                                         estimated_duration_s=estimate_duration_s(recipe, rig),
                                         model_version_id=self.active.version_id,
-                                        queued_by=by)
+                                        queued_by=by, test=test)
             self.version += 1
             return run
 

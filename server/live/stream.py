@@ -18,7 +18,7 @@ the middle of a run shows its recent past straight away; live frames follow with
 Frames: ``{"type": "hello", "columns": [...], "column_info": [...], "period_s",
 "wall_period_s", "backlog_s", "decimated"}`` once; ``{"type": "samples", "skipped", "every",
 "first_seq", "newest_seq", "newest_wall_s", "backlog", "rows": [[run_id, *trace]...]}``;
-``{"type": "status", "active_run_id", "current_step", "step_type", "control_state",
+``{"type": "status", "active_run_id", "step_index", "step_type", "control_state",
 "estop", "interlock", "trip", "tripped", "queued"}`` on every change (`interlock`: the trip's
 reason, `trip`: the trip in full as GET /api/interlocks has it, `tripped`: the names of the
 interlocks tripped since the last reset).
@@ -88,7 +88,7 @@ def status_frame(console: Console) -> str:
     run = console.store.get_run(run_id) if run_id is not None else None
     interlocks = console.interlock_state()
     return json.dumps({
-        "type": "status", "active_run_id": run_id, "current_step": step,
+        "type": "status", "active_run_id": run_id, "step_index": step,
         "step_type": step_type(run["recipe_snapshot"], step) if run is not None else None,
         "control_state": console.control_state,
         "estop": console.latch_state(), "interlock": interlocks["interlock"],

@@ -108,6 +108,15 @@ class RunDocument(Base):
     rig_snapshot: Mapped[dict[str, Any]]
     tuning_snapshot: Mapped[dict[str, Any] | None]
     summary: Mapped[dict[str, Any] | None]
+    test: Mapped[dict[str, Any] | None] = mapped_column(LenientJSONDoc())
+    """The run's test section (`server.api.test_metadata`: the friction pair, the
+    environment, the operator, notes, tags); None: none given."""
+    search_text: Mapped[str | None] = mapped_column(sa.Text)
+    """The recipe's name and the test section's texts, lower-cased, one per line: what the
+    history's `q` searches (`server.storage.search`; written with the run)."""
+    filter_keys: Mapped[str | None] = mapped_column(sa.Text)
+    """The test section's exact keys (`material=...`, `tag=...`, `lubricant=...`),
+    lower-cased, between line breaks: what the history's filters match."""
 
 
 class ConsoleEvent(Base):

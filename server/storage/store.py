@@ -25,7 +25,8 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from controller.lifecycle import TERMINAL_STATUSES, RunStatus, transition_allowed
-from server.storage import trace
+from controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
+from server.storage import search, trace
 from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
 from server.storage.errors import Conflict, InvalidTransition, NotFound
 from server.storage.models import (
@@ -59,10 +60,14 @@ TRACE_PAGE_BLOCKS = 16
 flat however long the run, and no connection is held between two yields."""
 
 DOCUMENT_FIELDS = frozenset(c.key for c in RunDocument.__table__.columns) - {"run_id"}
+TEST_FIELDS = frozenset({"test", "search_text", "filter_keys"})
+"""A run's test section and the texts it is found by: set together (create_run, set_test)."""
 RUN_FIELDS = (frozenset(c.key for c in Run.__table__.columns)
-              - {"id", "status", "created_at", "rig_name"} | DOCUMENT_FIELDS)
+              - {"id", "status", "created_at", "rig_name"} | DOCUMENT_FIELDS) - TEST_FIELDS
 """The fields `update_run` and `set_status` may set (status only through set_status; a
-run's rig never changes)."""
+run's rig never changes; the test section only with its search texts)."""
+SEARCH_LENGTH = 200
+"""The longest `q` or filter value taken: the longest name a test section holds."""
 EVENT_KEYS = frozenset({"t_s", "kind", "step", "message", "data"})
 
 
@@ -100,8 +105,33 @@ def _run_dict(r: Run) -> dict[str, Any]:
         "current_step": r.current_step, "summary": d.summary,
         "estimated_duration_s": r.estimated_duration_s, "samples_lost": r.samples_lost,
         "model_version_id": r.model_version_id, "queued_by": r.queued_by,
-        "stopped_by": r.stopped_by,
+        "stopped_by": r.stopped_by, "test": d.test,
     }
+
+
+def _search_columns(recipe_snapshot: Any, test: dict[str, Any] | None) -> dict[str, Any]:
+    """The test section and the texts the history finds the run by (server.storage.search)."""
+    name = recipe_snapshot.get("name") if isinstance(recipe_snapshot, dict) else None
+    return {"test": test, "search_text": search.search_text(name, test),
+            "filter_keys": search.filter_keys(test) or None}
+
+
+def _full_width(rows: np.ndarray) -> np.ndarray:
+    """Trace rows of a run stored before columns were appended to the trace (at least
+    FIRST_TRACE_COLUMNS, fewer than TRACE_COLUMNS), widened to every column with nan for
+    those it did not record; any other width as stored."""
+    n_rows, n_cols = rows.shape
+    if not FIRST_TRACE_COLUMNS <= n_cols < len(TRACE_COLUMNS):
+        return rows
+    out = np.full((n_rows, len(TRACE_COLUMNS)), np.nan)
+    out[:, :n_cols] = rows
+    return out
+
+
+def _check_search(**values: str | None) -> None:
+    for name, value in values.items():
+        if value is not None and (not isinstance(value, str) or len(value) > SEARCH_LENGTH):
+            raise ValueError(f"{name} is a text of at most {SEARCH_LENGTH} characters")
 
 
 def _split(fields: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -319,11 +349,13 @@ class Store:
                    seed: int, recipe_id: int | None = None,
                    estimated_duration_s: float | None = None,
                    model_version_id: int | None = None,
-                   queued_by: str | None = None) -> dict[str, Any]:
+                   queued_by: str | None = None,
+                   test: dict[str, Any] | None = None) -> dict[str, Any]:
         """Queue a run at the back of this rig's queue; it carries its own recipe and rig
         copies, its estimated duration (computed once, when it was validated), the
-        rig-model version of this rig that will tune it (None: the nominal model) and who
-        queued it."""
+        rig-model version of this rig that will tune it (None: the nominal model), who
+        queued it and its test section (validated by the caller: `TestMetadata.stored()`;
+        None: none given), with the texts the history finds it by."""
         if recipe_id is not None and not self._fits(recipe_id):
             raise NotFound(f"no recipe {recipe_id}")
         if model_version_id is not None and not self._fits(model_version_id):
@@ -347,7 +379,8 @@ class Store:
                       estimated_duration_s=estimated_duration_s,
                       model_version_id=model_version_id, queued_by=queued_by,
                       documents=RunDocument(recipe_snapshot=recipe_snapshot,
-                                            rig_snapshot=rig_snapshot))
+                                            rig_snapshot=rig_snapshot,
+                                            **_search_columns(recipe_snapshot, test)))
             s.add(run)
             s.flush()
             s.refresh(run)
@@ -361,34 +394,68 @@ class Store:
             run = s.get(Run, run_id)
             return None if run is None else _run_dict(run)
 
-    def _runs_where(self, status: RunStatus | str | None, rig_name: str | None) -> list[Any]:
+    def _runs_where(self, status: RunStatus | str | None, rig_name: str | None,
+                    q: str | None = None, material: str | None = None,
+                    tag: str | None = None, lubricant: str | None = None) -> list[Any]:
         where = []
         if status is not None:
             where.append(Run.status == _status(status))
         rig = self._rig(rig_name)
         if rig is not None:
             where.append(Run.rig_name == rig)
+        _check_search(q=q, material=material, tag=tag, lubricant=lubricant)
+        found = [RunDocument.search_text.contains(word, autoescape=True)
+                 for word in (search.query_words(q) if q else [])]
+        found += [RunDocument.filter_keys.contains(search.filter_key(kind, value),
+                                                   autoescape=True)
+                  for kind, value in (("material", material), ("tag", tag),
+                                      ("lubricant", lubricant)) if value is not None]
+        if found:
+            where.append(Run.documents.has(sa.and_(*found)))
         return where
 
     def list_runs(self, status: RunStatus | str | None = None, *, limit: int | None = None,
-                  offset: int = 0, newest_first: bool = False,
-                  rig_name: str | None = None) -> list[dict[str, Any]]:
+                  offset: int = 0, newest_first: bool = False, rig_name: str | None = None,
+                  q: str | None = None, material: str | None = None, tag: str | None = None,
+                  lubricant: str | None = None) -> list[dict[str, Any]]:
         """This rig's runs by id (oldest first, or newest first); `status` keeps only those
         in that state; `limit` and `offset` page through them. `rig_name`: another rig's
-        runs, or ALL_RIGS for every rig's."""
+        runs, or ALL_RIGS for every rig's. The history's search (`server.storage.search`,
+        ignoring case): `q` keeps the runs whose recipe name or test texts contain each of
+        its words; `material` those whose specimen or counterface is of that material,
+        `tag` those with that tag, `lubricant` those with that lubricant (whole values)."""
         order = Run.id.desc() if newest_first else Run.id
-        stmt = (sa.select(Run).where(*self._runs_where(status, rig_name)).order_by(order)
-                .offset(offset).limit(limit))
+        where = self._runs_where(status, rig_name, q, material, tag, lubricant)
+        stmt = sa.select(Run).where(*where).order_by(order).offset(offset).limit(limit)
         with self._session() as s:
             return [_run_dict(r) for r in s.scalars(stmt)]
 
     def count_runs(self, status: RunStatus | str | None = None, *,
-                   rig_name: str | None = None) -> int:
-        """How many runs this rig (or `rig_name`, or ALL_RIGS) has (in `status`)."""
+                   rig_name: str | None = None, q: str | None = None,
+                   material: str | None = None, tag: str | None = None,
+                   lubricant: str | None = None) -> int:
+        """How many runs this rig (or `rig_name`, or ALL_RIGS) has (in `status`, matching
+        the search as list_runs)."""
         stmt = (sa.select(sa.func.count()).select_from(Run)
-                .where(*self._runs_where(status, rig_name)))
+                .where(*self._runs_where(status, rig_name, q, material, tag, lubricant)))
         with self._session() as s:
             return int(s.scalar(stmt))
+
+    def set_test(self, run_id: int, test: dict[str, Any] | None) -> dict[str, Any]:
+        """Replace the test section of one of this rig's runs (validated by the caller),
+        and the texts the history finds it by; another rig's raises Conflict."""
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
+        with self._session() as s, s.begin():
+            run = s.get(Run, run_id)
+            if run is None:
+                raise NotFound(f"no run {run_id}")
+            self._check_own_run(run_id, run.rig_name)
+            for key, value in _search_columns(run.documents.recipe_snapshot, test).items():
+                setattr(run.documents, key, value)
+            s.flush()
+            s.refresh(run.documents)  # what was stored, not what was passed
+            return _run_dict(run)
 
     def run_ids(self, status: RunStatus | str, *, rig_name: str | None = None) -> list[int]:
         """The ids of this rig's (or `rig_name`'s, or ALL_RIGS') runs in `status`, oldest
@@ -556,7 +623,9 @@ class Store:
 
     def iter_trace_rows(self, run_id: int, start_s: float | None = None,
                         end_s: float | None = None, every: int = 1) -> Iterator[np.ndarray]:
-        """Yield a run's trace rows as float64 arrays (n, n_cols), one per stored block.
+        """Yield a run's trace rows as float64 arrays (n, n_cols), one per stored block: a
+        run stored before columns were appended to the trace gets every column, nan for
+        those it did not record.
 
         Rows with start_s <= t_s < end_s (either bound optional; half-open so adjacent
         windows never share a row); `every` keeps every n-th of those rows, counting from
@@ -604,7 +673,7 @@ class Store:
                     rows = rows[(-kept) % every::every]
                 kept += n_in
                 if rows.shape[0]:
-                    yield trace.unpack_rows(data, n_rows, n_cols, rows)
+                    yield _full_width(trace.unpack_rows(data, n_rows, n_cols, rows))
             del page
 
     # --- events -------------------------------------------------------------------------

@@ -332,3 +332,98 @@ def test_identify_refuses_a_rig_it_cannot_commission_naming_the_field(tmp_path, 
         "tribo: commissioning recipe: steps.3.force_n: 18 N exceeds the normal force "
         "interlock's limit 4.5 N (90 % of the load-cell normal range 5 N)"]
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ --test, --out, --force
+
+BRIEF = {"name": "brief", "steps": [{"type": "touchdown", "force_n": 100},
+                                    {"type": "disk_speed", "rpm": 30, "duration_s": 0.2},
+                                    {"type": "lift_off"}]}
+TEST = {"specimen": {"material": "AISI 52100 steel", "id": "P-1"},
+        "counterface": {"material": "grey cast iron"}, "lubricant": "dry",
+        "ambient": {"temperature_c": 23.0, "humidity_pct": 45}, "operator": "Ana",
+        "notes": "first\nsecond", "tags": ["series-a"]}
+
+
+def _files(tmp_path: Path, test: object | None = None) -> tuple[Path, Path]:
+    recipe = tmp_path / "brief.json"
+    recipe.write_text(json.dumps(BRIEF))
+    test_file = tmp_path / "test.json"
+    if test is not None:
+        test_file.write_text(test if isinstance(test, str) else json.dumps(test))
+    return recipe, test_file
+
+
+def test_run_keeps_the_test_section_in_its_summary(tmp_path, capsys):
+    recipe, test_file = _files(tmp_path, TEST)
+    out = tmp_path / "out"
+    assert main(["run", str(recipe), "--test", str(test_file), "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["test"] == TEST
+    assert main(["run", str(recipe), "--out", str(tmp_path / "bare")]) == 0
+    assert json.loads((tmp_path / "bare" / "summary.json").read_text())["test"] is None
+
+
+@pytest.mark.parametrize("test,lines", [
+    ({"specimen": {"material": "x" * 201, "colour": "red"}, "ambient": {"humidity_pct": 101}},
+     ["specimen.material: String should have at most 200 characters",
+      "specimen.colour: unknown field 'colour'; allowed: material, id",
+      "ambient.humidity_pct: must be at most 100 %, got 101"]),
+    ('{"lubricant": "dry", "lubricant": "oil"}',
+     ["invalid JSON test file: duplicate key 'lubricant'"]),
+    ('{"tags": [', ["invalid JSON test file: Expecting value at line 1 column 11"]),
+    ('{"ambient": {"temperature_c": NaN}}',
+     ["ambient.temperature_c: Input should be a finite number"]),
+])
+def test_an_invalid_test_file_is_one_line_per_error_and_writes_nothing(tmp_path, capsys,
+                                                                        test, lines):
+    recipe, test_file = _files(tmp_path, test)
+    out = tmp_path / "out"
+    assert main(["run", str(recipe), "--test", str(test_file), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"tribo: {test_file}: {line}"
+                                                    for line in lines]
+    assert not out.exists()
+    assert main(["run", str(recipe), "--test", str(tmp_path / "none.json"), "--out",
+                 str(out)]) == 2
+    assert "cannot read the test file" in capsys.readouterr().err and not out.exists()
+
+
+def test_an_out_holding_a_run_is_refused_and_force_clears_only_the_runs_files(tmp_path,
+                                                                              capsys):
+    recipe, test_file = _files(tmp_path, TEST)
+    out = tmp_path / "out"
+    out.mkdir()
+    stale = {"trace.csv": "old trace", "profile.csv": "old profile", "report.pdf": "old"}
+    for name, text in stale.items():
+        (out / name).write_text(text)
+    (out / "notes.txt").write_text("the user's own")
+    (out / "plots").mkdir()
+    assert main(["run", str(recipe), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"tribo: {out}: --out already holds a run (trace.csv, profile.csv, report.pdf): give "
+        "another folder, or --force to delete those files first"]
+    assert {p.name: p.read_text() for p in out.iterdir() if p.is_file()} == {
+        **stale, "notes.txt": "the user's own"}  # nothing touched
+    # --force with an invalid input deletes nothing either
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"operator": 3}))
+    assert main(["run", str(recipe), "--test", str(bad), "--force", "--out", str(out)]) == 2
+    assert (out / "profile.csv").read_text() == "old profile"
+    capsys.readouterr()
+
+    assert main(["run", str(recipe), "--test", str(test_file), "--force", "--out",
+                 str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "plots", "summary.json",
+                                                     "trace.csv"]  # no stale profile, report
+    assert (out / "notes.txt").read_text() == "the user's own"
+    assert (out / "trace.csv").read_text().startswith("t_s,step,")
+    assert json.loads((out / "summary.json").read_text())["test"] == TEST
+
+
+def test_run_help_is_true():
+    proc = _tribo("run", "--help")
+    assert proc.returncode == 0
+    text = " ".join(proc.stdout.split())
+    for words in ("--test TEST.json", "kept in summary.json", "--force",
+                  "trace.csv, summary.json, profile.csv, stribeck.csv, report.html, report.pdf",
+                  "already holds a run without --force"):
+        assert words in text, words

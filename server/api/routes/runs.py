@@ -1,4 +1,4 @@
-"""Runs: queue, page through, watch, cancel, abort."""
+"""Runs: queue, page through and search, watch, cancel, abort."""
 
 from __future__ import annotations
 
@@ -13,8 +13,12 @@ from server.api.errors import invalid, json_body, responses
 from server.api.models import RunCreate, RunOut, RunPage
 from server.api.openapi import request_body
 from server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
-from server.auth.guard import OPERATOR, VIEWER, label
+from server.api.test_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
+from server.auth.guard import OPERATOR, VIEWER, label, who
 from server.console.supervisor import Console
+from server.storage.accounts import TEXT_PATTERN
+from server.storage.search import MAX_QUERY_WORDS, query_words
+from server.storage.store import SEARCH_LENGTH
 
 router = APIRouter(tags=["runs"])
 
@@ -22,7 +26,8 @@ router = APIRouter(tags=["runs"])
 def run_out(r: dict[str, Any], console: Console) -> RunOut:
     """A stored run as the API shows it (never raises on an odd stored snapshot)."""
     snap = r["recipe_snapshot"] if isinstance(r["recipe_snapshot"], dict) else {}
-    step = r.get("current_step")
+    step = r.get("current_step")  # the store's column: the API's step_index
+    test = r.get("test")
     estimate = r.get("estimated_duration_s")
     progress = None
     if r["status"] == RunStatus.RUNNING:
@@ -35,11 +40,12 @@ def run_out(r: dict[str, Any], console: Console) -> RunOut:
                   recipe_id=r["recipe_id"], queued_by=r.get("queued_by"),
                   stopped_by=r.get("stopped_by"),
                   recipe_name=str(snap.get("name", "")), queue_position=r["queue_position"],
-                  current_step=step, step_type=step_type(snap, step), progress=progress,
+                  step_index=step, step_type=step_type(snap, step), progress=progress,
                   estimated_duration_s=estimate, seed=r["seed"], created_at=r["created_at"],
                   started_at=r["started_at"], ended_at=r["ended_at"], reason=r["reason"],
                   samples_lost=r.get("samples_lost"),
-                  model_version_id=r.get("model_version_id"), recipe_snapshot=snap,
+                  model_version_id=r.get("model_version_id"),
+                  test=test if isinstance(test, dict) else None, recipe_snapshot=snap,
                   rig_snapshot=r["rig_snapshot"], tuning_snapshot=r["tuning_snapshot"],
                   summary=r.get("summary"))
 
@@ -56,8 +62,10 @@ def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
              description="Exactly one of recipe_id and recipe. The recipe is validated "
              "against the current rig and its active rig model, and copied into the run with "
              "the rig; the run records that model version (model_version_id, null: the "
-             "nominal model) and is tuned from it. 409 while the emergency stop is latched, "
-             "or when the rig or its model changed meanwhile.",
+             "nominal model) and is tuned from it. `test`, the run's test section, is stored "
+             "with it; its operator defaults to the account queueing the run (none in the "
+             "local mode). 409 while the emergency stop is latched, or when the rig or its "
+             "model changed meanwhile.",
              openapi_extra=request_body(RunCreate, "the run to queue"),
              responses=responses(404, 409, 413, 415, 422))
 def create_run(console: ConsoleDep, request: Request,
@@ -76,24 +84,54 @@ def create_run(console: ConsoleDep, request: Request,
         except HTTPException as exc:  # the saved recipe, refused by the current rig
             raise HTTPException(422, [{**e, "loc": ["recipe", *e["loc"]]}
                                       for e in exc.detail]) from None
-    queued = console.queue_run(recipe, run.seed, run.recipe_id, active, by=label(request))
+    identity = who(request)
+    account = identity.name if identity is not None and identity.user_id is not None else None
+    test = with_operator(run.test, account)
+    queued = console.queue_run(recipe, run.seed, run.recipe_id, active, by=label(request),
+                               test=None if test is None else test.stored())
     note(request, target=f"run {queued['id']}", recipe=str(recipe.name))
     return run_out(queued, console)
 
 
+def _search_text(length: int, description: str, min_length: int = 1) -> Any:
+    return Query(min_length=min_length, max_length=length, pattern=TEXT_PATTERN,
+                 description=description + f" ({min_length} to {length} characters, no "
+                 "control characters)")
+
+
 @router.get("/api/runs", dependencies=[VIEWER], response_model=RunPage, responses=responses(422),
-            summary="Runs, newest first, a page at a time")
+            summary="Runs, newest first, a page at a time, searched and filtered",
+            description="The filters combine (a run must match all given); text is compared "
+            "ignoring case; `total` counts the runs matching them.")
 def list_runs(console: ConsoleDep, status: RunStatus | None = None,
               limit: Annotated[int, Query(ge=1, le=500)] = 50,
               offset: Annotated[int, Query(ge=0, le=2**62)] = 0,
               rig_name: Annotated[str | None, Query(
                   pattern=RIG_NAME_QUERY, description="whose runs: a rig's name (default: "
                   "this console's rig), or `*` for every rig's on the database")] = None,
+              q: Annotated[str | None, _search_text(
+                  SEARCH_LENGTH, "free text: runs whose recipe name or test section "
+                  "(materials, ids, lubricant, operator, notes, tags) contains each of its "
+                  f"words (at most {MAX_QUERY_WORDS}); empty: no search",
+                  min_length=0)] = None,
+              material: Annotated[str | None, _search_text(
+                  TEXT_LENGTH, "runs whose specimen or counterface is of this material "
+                  "(the whole name)")] = None,
+              tag: Annotated[str | None, _search_text(
+                  TAG_LENGTH, "runs with this tag")] = None,
+              lubricant: Annotated[str | None, _search_text(
+                  TEXT_LENGTH, "runs with this lubricant (the whole name; `dry` for dry "
+                  "runs)")] = None,
               ) -> RunPage:
     store = console.store
+    try:
+        query_words(q or "")
+    except ValueError as exc:
+        raise invalid(["query", "q"], str(exc), "too_many_words") from None
+    search = {"q": q, "material": material, "tag": tag, "lubricant": lubricant}
     items = store.list_runs(status, limit=limit, offset=offset, newest_first=True,
-                            rig_name=rig_name)
-    return RunPage(total=store.count_runs(status, rig_name=rig_name), limit=limit,
+                            rig_name=rig_name, **search)
+    return RunPage(total=store.count_runs(status, rig_name=rig_name, **search), limit=limit,
                    offset=offset, items=[run_out(r, console) for r in items])
 
 

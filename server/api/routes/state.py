@@ -53,7 +53,7 @@ def rig_state(console: ConsoleDep) -> RigState:
     return RigState(control_state=console.control_state,
                     active_run_id=console.active_run_id,
                     starting_run_id=console.starting_run_id,
-                    current_step=console.current_step,
+                    step_index=console.current_step,
                     estop=EstopState(**console.latch_state()),
                     interlock=console.interlock, sample=json_ready(console.latest_sample()),
                     loop_timing=console.timing, rig=active.rig.model_dump(mode="json"),

@@ -167,7 +167,7 @@ def test_a_trip_is_reported_latched_and_cleared_by_the_reset(client):
 def test_a_fault_injected_during_a_run_trips_its_interlock(client):
     run = client.post("/api/runs", json={"recipe": LONG}).json()
     wait_for("the disk_speed step", lambda: client.get("/api/rig").json(),
-             lambda s: s["active_run_id"] == run["id"] and s["current_step"] == 1)
+             lambda s: s["active_run_id"] == run["id"] and s["step_index"] == 1)
     r = client.post("/api/sim/faults", json={"faults": [
         {"type": "load_cell_saturated", "at_s": 0, "duration_s": 0.3}]})
     assert r.status_code == 200, r.text

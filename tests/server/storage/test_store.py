@@ -16,6 +16,7 @@ import pytest
 import sqlalchemy as sa
 
 from controller.lifecycle import RUN_TRANSITIONS, RunStatus
+from controller.trace import TRACE_COLUMNS
 from server.storage import (
     INTERRUPTED_REASON,
     QUEUE_CLEARED_REASON,
@@ -51,7 +52,10 @@ def _parse(ts: str) -> datetime:
     return dt
 
 
-def _block(block_index: int, n_cols: int = 16, rows: int = BLOCK_ROWS,
+WIDTH = len(TRACE_COLUMNS)  # a trace row's columns now
+
+
+def _block(block_index: int, n_cols: int = WIDTH, rows: int = BLOCK_ROWS,
            seed: int = 0) -> np.ndarray:
     """Rows like the engine's: t_s = k * T, the int step, then measured values."""
     rng = np.random.default_rng(seed + block_index)
@@ -294,14 +298,14 @@ def test_mark_unfinished_interrupted(store):
 # --- trace ------------------------------------------------------------------------------
 def test_trace_block_round_trip_float32_values_exact_time(store):
     run_id = _run_in(store, "running")
-    blocks = [_block(i, n_cols=14) for i in range(3)]
+    blocks = [_block(i) for i in range(3)]
     # times a float32 could not hold: 10^4 s plus 2 ms steps plus an odd offset
     blocks[2][:, 0] = 1e4 + np.arange(BLOCK_ROWS) * PERIOD_S + 1e-9
     for i, b in enumerate(blocks):
         store.append_trace_blocks(run_id, [(i, b)])
     assert store.trace_row_count(run_id) == 1500
     got = list(store.iter_trace_rows(run_id))
-    assert [g.shape for g in got] == [(BLOCK_ROWS, 14)] * 3
+    assert [g.shape for g in got] == [(BLOCK_ROWS, WIDTH)] * 3
     for g, b in zip(got, blocks, strict=True):
         assert g.dtype == np.float64
         assert np.array_equal(g[:, 0], b[:, 0])  # t_s bit-exact
@@ -326,7 +330,7 @@ def test_trace_block_refusals(store):
     with pytest.raises(Conflict):
         store.append_trace_blocks(run_id, [(0, _block(0))])
     with pytest.raises(ValueError, match="columns"):
-        store.append_trace_blocks(run_id, [(1, _block(1, n_cols=15))])
+        store.append_trace_blocks(run_id, [(1, _block(1, n_cols=WIDTH - 1))])
     with pytest.raises(Conflict):  # one refused: none of the batch is stored
         store.append_trace_blocks(run_id, [(1, _block(1)), (0, _block(0))])
     assert store.trace_row_count(run_id) == BLOCK_ROWS
@@ -393,9 +397,9 @@ def test_iter_trace_rows_is_lazy(store):
     assert sum(b.shape[0] for b in it) == 40 * BLOCK_ROWS
 
 
-def test_one_hour_trace_3600_blocks_of_500_rows_16_columns(store):
+def test_one_hour_trace_3600_blocks_of_500_rows_of_every_column(store):
     run_id = _run_in(store, "running")
-    n_blocks, n_cols = 3600, 16
+    n_blocks, n_cols = 3600, WIDTH
     template = np.random.default_rng(1).normal(0.0, 100.0, size=(BLOCK_ROWS, n_cols))
     k = np.arange(BLOCK_ROWS)
     t_start = time.perf_counter()
