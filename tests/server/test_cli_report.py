@@ -1,0 +1,42 @@
+"""`tribo report DIR`: the report of a headless run's folder, written beside its files."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+from pypdf import PdfReader
+
+from controller.recipe import load_rig, validate_recipe
+from server import cli_report
+from server.cli_input import InputError
+from server.headless import write_run
+from server.report import present
+from tests.server.report.conftest import TEST, WEAR
+
+
+def _tribo(*argv: str) -> int:
+    parser = argparse.ArgumentParser(prog="tribo")
+    cli_report.register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(list(argv))
+    return args.func(args)
+
+
+def test_report_writes_html_and_pdf(tmp_path, capsys):
+    rig = load_rig(None)
+    summary = write_run(validate_recipe(WEAR, rig), rig, 3, tmp_path, test=TEST)
+    assert _tribo("report", str(tmp_path)) == 0
+    assert "report.html" in capsys.readouterr().out
+    html = (tmp_path / "report.html").read_text()
+    text = "\n".join(p.extract_text() for p in PdfReader(tmp_path / "report.pdf").pages)
+    mu = present.mu(summary["steps"][1]["figures"]["mu_mean"])
+    for body in (html, text):
+        assert TEST["specimen"]["material"] in body
+        assert "100.0, 120.0" in body and mu in body
+    assert html.count("<svg") == 4
+
+
+def test_a_folder_that_is_not_a_run_is_refused(tmp_path):
+    with pytest.raises(InputError, match="no summary.json"):
+        _tribo("report", str(tmp_path))
+    assert not (tmp_path / "report.html").exists()
