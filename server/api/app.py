@@ -20,9 +20,11 @@ from server.api.openapi import install
 from server.api.routes import (
     accounts,
     audit,
+    compare,
     estop,
     interlocks,
     recipes,
+    reports,
     results,
     rig_config,
     rig_models,
@@ -82,7 +84,7 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
     app.state.audit = AuditLog(store.engine, store.rig_name)
     install_handlers(app)
     for module in (state, rig_config, rig_models, robustness, estop, interlocks, recipes, runs,
-                   results, sim_faults, auth_routes, accounts, audit):
+                   results, compare, reports, sim_faults, auth_routes, accounts, audit):
         app.include_router(module.router)
     app.include_router(live_router, dependencies=[VIEWER])
     app.include_router(viser_router(lambda: app.state.rig_view.port,

@@ -1,18 +1,70 @@
-// Run history (#/runs) and one run's results (#/runs/{id}): recorded traces (downsampled by
-// the server to about 5000 points), per-step figures, the Stribeck curve and its fit.
+// Run history (#/runs: searched and filtered, runs selected for a comparison) and one
+// run's results (#/runs/{id}): its test metadata, recorded traces (downsampled by the
+// server to about 5000 points), per-step figures, the Stribeck curve and its fit. A
+// comparison of runs (#/runs/compare/{id},{id},...) is compare.js, entered from here.
+// Step numbers people read are 1-based: the API's zero-based `index` + 1.
 
-import { get, getText } from "./api.js";
+import { ApiError, get, getText } from "./api.js";
+import { CompareView, FIT_POINTS, MAX_COMPARE, stribeckMu } from "./compare.js";
 import { AXIS, PanelGroup, tickValues, uPlot } from "./plots.js";
-import { $, clock, duration, el, fmt, message, on, splitUnit } from "./util.js";
+import { $, dateTime, duration, el, fmt, message, on, splitUnit } from "./util.js";
+
+export { stribeckMu };
 
 const TRACE_POINTS = 5000;
-const FIT_POINTS = 200;
+const REASON_CHARS = 80;  // a reason longer than this is shortened, the whole on demand
+const SEARCH_DELAY_MS = 300;  // typing pauses this long before the history is searched
+const SEARCH_FIELDS = [["q", "#runs-q"], ["material", "#runs-material"], ["tag", "#runs-tag"],
+  ["lubricant", "#runs-lubricant"]];
 
-/** mu(v) = mu_c + (mu_s - mu_c) exp(-(|v|/v_s)^delta) + mu_v |v| */
-export function stribeckMu(fit, v) {
-  const a = Math.abs(v);
-  return fit.mu_coulomb + (fit.mu_static - fit.mu_coulomb)
-    * Math.exp(-((a / fit.stribeck_speed_m_s) ** fit.exponent)) + fit.mu_viscous_s_per_m * a;
+/** A long text shortened to its first `chars` characters, the whole in a <details> the
+ * reader opens (a click there does not open the row's run). */
+export function shortened(text, chars = REASON_CHARS) {
+  if (!text) return "";
+  if (text.length <= chars) return el("span", {class: "reason-text"}, text);
+  const cut = text.slice(0, chars).replace(/\s+\S*$/, "");
+  return el("details", {class: "reason-more", onclick: (e) => e.stopPropagation()},
+    el("summary", {title: "show the whole reason"}, `${cut || text.slice(0, chars)}…`),
+    el("div", {class: "reason-full"}, text));
+}
+
+/** The materials of a test section as one line: "AISI 52100 on grey cast iron". */
+export function pairText(test) {
+  const pin = test?.specimen?.material;
+  const disk = test?.counterface?.material;
+  if (pin && disk) return `${pin} on ${disk}`;
+  return pin || (disk ? `– on ${disk}` : "");
+}
+
+/** A run's test section as [label, text] pairs, only what was given. */
+export function testItems(test) {
+  if (!test) return [];
+  const part = (p) => [p?.material, p?.id && `id ${p.id}`].filter(Boolean).join(", ");
+  const items = [];
+  if (part(test.specimen)) items.push(["specimen", part(test.specimen)]);
+  if (part(test.counterface)) items.push(["counterface", part(test.counterface)]);
+  if (test.lubricant) items.push(["lubricant", test.lubricant]);
+  const amb = test.ambient || {};
+  const ambient = [amb.temperature_c != null && `${fmt(amb.temperature_c, 3)} °C`,
+    amb.humidity_pct != null && `${fmt(amb.humidity_pct, 3)} % RH`].filter(Boolean).join(", ");
+  if (ambient) items.push(["ambient", ambient]);
+  if (test.operator) items.push(["operator", test.operator]);
+  if (test.tags?.length) items.push(["tags", test.tags.join(", ")]);
+  if (test.notes) items.push(["notes", test.notes]);
+  return items;
+}
+
+/** Whether a run ever ran: started, with rows (a run refused, cancelled or cleared before
+ * its start has neither). */
+export function ranAtAll(run) {
+  return !!run.started_at && (run.summary ? run.summary.samples > 0 : true);
+}
+
+/** "did not start: REASON" for a run that never ran, by its status. */
+function notStarted(run) {
+  if (run.status === "queued") return "queued: nothing recorded yet";
+  const why = run.reason ? `: ${run.reason}` : "";
+  return `this run did not start (${run.status}${why}): nothing was recorded`;
 }
 
 export function parseCsv(text) {
@@ -35,8 +87,20 @@ export class RunsView {
   constructor() {
     this.offset = 0;
     // window.tribo.runs: what the table shows, for tests
-    this.info = window.tribo.runs = {refreshes: 0, status: "", limit: null, offset: 0, total: null, ids: []};
+    this.info = window.tribo.runs = {refreshes: 0, status: "", limit: null, offset: 0, total: null, ids: [],
+      search: {}, selected: []};
+    this.selected = new Map();  // run id -> its row's run, kept across pages and refreshes
     $("#runs-filter").addEventListener("change", () => { this.offset = 0; this.refresh(); });
+    for (const [, sel] of SEARCH_FIELDS) {
+      $(sel).addEventListener("input", () => {
+        clearTimeout(this.searchTimer);
+        this.searchTimer = setTimeout(() => { this.offset = 0; this.refresh(); }, SEARCH_DELAY_MS);
+      });
+    }
+    $("#runs-compare").addEventListener("click", () => {
+      if (this.selected.size >= 2) location.hash = `#/runs/compare/${[...this.selected.keys()].join(",")}`;
+    });
+    $("#runs-clear").addEventListener("click", () => { this.selected.clear(); this.refresh(); });
     $("#runs-limit").addEventListener("change", () => { this.offset = 0; this.refresh(); });
     $("#runs-prev").addEventListener("click", () => this.page(-1));
     $("#runs-next").addEventListener("click", () => this.page(1));
@@ -52,20 +116,60 @@ export class RunsView {
     this.refresh();
   }
 
+  /** The search fields' values that are set: {q, material, tag, lubricant}. */
+  search() {
+    const out = {};
+    for (const [key, sel] of SEARCH_FIELDS) {
+      const v = $(sel).value.trim();
+      if (v) out[key] = v;
+    }
+    return out;
+  }
+
+  toggle(run, on) {
+    if (on && this.selected.size < MAX_COMPARE) this.selected.set(run.id, run);
+    else this.selected.delete(run.id);
+    this.showSelection();
+  }
+
+  showSelection() {
+    const n = this.selected.size;
+    const ids = [...this.selected.keys()];
+    $("#runs-selected").textContent = n === 0 ? `select 2 to ${MAX_COMPARE} runs to compare them`
+      : `${n} selected (${ids.map((id) => `#${id}`).join(", ")})${n >= MAX_COMPARE ? ": the most one comparison takes" : ""}`;
+    $("#runs-compare").disabled = n < 2;
+    $("#runs-compare").textContent = n >= 2 ? `Compare ${n} runs` : "Compare";
+    $("#runs-clear").disabled = n === 0;
+    this.info.selected = ids;
+    for (const box of document.querySelectorAll("#runs-table input.run-select")) {
+      const id = Number(box.dataset.runId);
+      box.checked = this.selected.has(id);
+      box.disabled = !box.checked && n >= MAX_COMPARE;
+    }
+  }
+
   async refresh() {
     const status = $("#runs-filter").value;
     const limit = Number($("#runs-limit").value);
+    const search = this.search();
     const seq = (this.seq = (this.seq || 0) + 1);
     let page;
     try {
-      const query = new URLSearchParams({limit, offset: this.offset});
+      const query = new URLSearchParams({limit, offset: this.offset, ...search});
       if (status) query.set("status", status);
       page = await get(`/api/runs?${query}`);
     } catch (err) {
+      if (seq !== this.seq) return;
+      // a search the server refuses (422 naming the field): said next to the fields
+      if (err instanceof ApiError && err.status === 422) {
+        $("#runs-search-error").textContent = err.errors.map((e) => `${e.loc.at(-1)}: ${e.msg}`).join("; ") || err.message;
+        return;
+      }
       message(`runs: ${err.message}`, "error");
       return;
     }
     if (seq !== this.seq) return;  // a newer refresh (another filter or page) is on its way
+    $("#runs-search-error").textContent = "";
     if (page.total > 0 && page.offset >= page.total) {  // runs went away under this page
       this.offset = Math.floor((page.total - 1) / limit) * limit;
       this.refresh();
@@ -79,17 +183,25 @@ export class RunsView {
     $("#runs-prev").disabled = page.offset === 0;
     $("#runs-next").disabled = page.offset + runs.length >= page.total;
     Object.assign(this.info, {refreshes: this.info.refreshes + 1, status, limit: page.limit,
-      offset: page.offset, total: page.total, ids: runs.map((r) => r.id)});
-    const head = el("tr", {}, ...["#", "status", "recipe", "seed", "queued", "started", "duration",
-      "samples", "queued by", "stopped by", "reason"].map((h) => el("th", {}, h)));
+      offset: page.offset, total: page.total, ids: runs.map((r) => r.id), search});
+    const head = el("tr", {}, el("th", {title: `select up to ${MAX_COMPARE} runs to compare`}, "cmp"),
+      ...["#", "status", "recipe", "materials", "tags", "seed", "queued", "started", "duration",
+        "samples", "queued by", "stopped by", "reason"].map((h) => el("th", {}, h)));
     const rows = runs.map((r) => el("tr", {dataset: {runId: r.id, status: r.status},
       onclick: () => { location.hash = `#/runs/${r.id}`; }},
+    el("td", {class: "select", onclick: (e) => e.stopPropagation()},
+      el("input", {type: "checkbox", class: "run-select", dataset: {runId: r.id},
+        title: `compare run ${r.id}`, "aria-label": `select run ${r.id} for a comparison`,
+        onchange: (e) => this.toggle(r, e.target.checked)})),
     el("td", {class: "num"}, el("a", {href: `#/runs/${r.id}`}, r.id)),
     el("td", {}, el("span", {class: `badge ${r.status}`}, r.status)),
     el("td", {}, r.recipe_name),
+    el("td", {class: "materials", dataset: {col: "materials"}, title: testItems(r.test).map((i) => i.join(": ")).join("\n")},
+      pairText(r.test), r.test?.lubricant ? el("span", {class: "muted"}, ` · ${r.test.lubricant}`) : ""),
+    el("td", {class: "tags", dataset: {col: "tags"}}, (r.test?.tags || []).map((t) => el("span", {class: "tag"}, t))),
     el("td", {class: "num"}, r.seed),
-    el("td", {class: "num"}, clock(r.created_at)),
-    el("td", {class: "num"}, clock(r.started_at)),
+    el("td", {class: "num"}, dateTime(r.created_at)),
+    el("td", {class: "num"}, dateTime(r.started_at)),
     el("td", {class: "num", title: "rig (simulated) time"}, r.summary ? duration(r.summary.duration_s)
       : r.status === "running" ? `${((r.progress || 0) * 100).toFixed(0)} % of ${duration(r.estimated_duration_s)}` : "–"),
     el("td", {class: r.samples_lost > 0 ? "num warn" : "num",
@@ -97,8 +209,10 @@ export class RunsView {
     r.summary ? r.summary.samples : "–", r.samples_lost > 0 ? ` (${r.samples_lost} lost)` : ""),
     el("td", {class: "who", dataset: {col: "queued_by"}}, r.queued_by ?? ""),
     el("td", {class: "who", dataset: {col: "stopped_by"}}, r.stopped_by ?? ""),
-    el("td", {class: "reason", title: r.reason || ""}, r.reason || "")));
-    $("#runs-table").replaceChildren(head, ...(rows.length ? rows : [el("tr", {}, el("td", {colspan: 11, class: "muted"}, "no runs"))]));
+    el("td", {class: "reason", title: r.reason || ""}, shortened(r.reason))));
+    const none = Object.keys(search).length || status ? "no runs match" : "no runs";
+    $("#runs-table").replaceChildren(head, ...(rows.length ? rows : [el("tr", {}, el("td", {colspan: 14, class: "muted"}, none))]));
+    this.showSelection();
   }
 }
 
@@ -107,14 +221,29 @@ export class RunPage {
     this.group = null;
     this.stribeck = null;
     this.runId = null;
-    window.tribo.run = {id: null, tracePoints: 0, every: null, stribeckPoints: 0, fitPoints: 0, loaded: false};
+    this.compare = null;
+    window.tribo.run = {id: null, tracePoints: 0, every: null, stribeckPoints: 0, fitPoints: 0, loaded: false,
+      ran: null};
   }
 
+  /** #/runs/{id}, or #/runs/compare/{ids}: the comparison (its own section). */
   async enter(id) {
+    if (id === "compare") {
+      this.runId = null;
+      this.compare = this.compare || new CompareView();
+      $("#view-run").hidden = true;
+      $("#view-compare").hidden = false;
+      document.body.dataset.view = "compare";
+      const ids = location.hash.replace(/^#\/?/, "").split("/")[2] || "";
+      return this.compare.enter(ids);
+    }
+    this.compare?.leave();
+    $("#view-compare").hidden = true;
     id = Number(id);
     this.runId = id;
     const info = window.tribo.run;
-    Object.assign(info, {id, tracePoints: 0, every: null, stribeckPoints: 0, fitPoints: 0, loaded: false});
+    Object.assign(info, {id, tracePoints: 0, every: null, stribeckPoints: 0, fitPoints: 0, loaded: false,
+      ran: null});
     $("#view-run").dataset.loaded = "false";
     $("#run-warning").hidden = true;
     $("#run-title").textContent = `run ${id}`;
@@ -128,7 +257,7 @@ export class RunPage {
     }
     if (this.runId !== id) return;
     this.renderHead(run, results);
-    this.renderFigures(results);
+    this.renderFigures(results, run);
     this.renderStribeck(results);
     await this.renderTraces(run, results);
     if (this.runId !== id) return;
@@ -139,14 +268,18 @@ export class RunPage {
     }
   }
 
-  leave() { this.runId = null; }
+  leave() {
+    this.runId = null;
+    this.compare?.leave();
+  }
 
   renderHead(run, results) {
     const s = run.summary;
     $("#run-title").replaceChildren(`run ${run.id} · ${run.recipe_name} `,
       el("span", {class: `badge ${run.status}`, id: "run-status", dataset: {status: run.status}}, run.status));
+    const ran = ranAtAll(run);
     const items = [
-      ["started", clock(run.started_at)], ["ended", clock(run.ended_at)],
+      ["queued", dateTime(run.created_at)], ["started", dateTime(run.started_at)], ["ended", dateTime(run.ended_at)],
       ["duration", s ? duration(s.duration_s) : "–"], ["samples", s ? String(s.samples) : "–"],
       // null until the run ended; 0: every sample stored
       ["samples lost", run.samples_lost === null || run.samples_lost === undefined ? "–" : String(run.samples_lost)],
@@ -155,16 +288,22 @@ export class RunPage {
     ];
     if (run.queued_by) items.push(["queued by", run.queued_by]);
     if (run.stopped_by) items.push(["stopped by", run.stopped_by]);
-    if (run.reason) items.push(["reason", run.reason]);
+    if (run.reason) items.push(["reason", shortened(run.reason, 160)]);
     $("#run-info").replaceChildren(...items.flatMap(([k, v]) => [el("dt", {}, k), el("dd", {dataset: {key: k}}, v)]));
+    const test = testItems(run.test);
+    $("#run-test").hidden = !test.length;
+    $("#run-test").replaceChildren(...test.flatMap(([k, v]) => [el("dt", {}, k),
+      el("dd", {dataset: {key: k}}, k === "tags" ? run.test.tags.map((t) => el("span", {class: "tag"}, t)) : v)]));
     const warning = $("#run-warning");
     warning.hidden = !(run.samples_lost > 0);
     warning.textContent = run.samples_lost > 0
       ? `⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)` : "";
     const trace = $("#dl-trace");
-    trace.href = `/api/runs/${run.id}/trace.csv`;
+    trace.hidden = !ran;  // no CSV of a header alone
+    trace.href = ran ? `/api/runs/${run.id}/trace.csv` : "";
     trace.setAttribute("download", `run-${run.id}-trace.csv`);
     trace.textContent = `trace.csv${s ? ` (${s.samples} samples)` : ""}`;
+    this.renderReportLinks(run, ran);
     const st = $("#dl-stribeck");
     const has = !!(results.stribeck_points && results.stribeck_points.sliding_speed_m_s.length);
     st.hidden = !has;
@@ -172,17 +311,38 @@ export class RunPage {
     st.setAttribute("download", `run-${run.id}-stribeck.csv`);
   }
 
-  renderFigures(results) {
+  /** The run's report (a page of its own), its PDF and the bundle of its files. */
+  renderReportLinks(run, ran) {
+    const host = $("#view-run .downloads");
+    let links = $("#run-report-links");
+    if (!links) {
+      links = el("span", {id: "run-report-links", class: "report-links"});
+      host.append(links);
+    }
+    const terminal = !["queued", "running"].includes(run.status);
+    links.hidden = !terminal;
+    links.replaceChildren(
+      el("a", {class: "button", id: "dl-report", href: `/api/runs/${run.id}/report.html`, target: "_blank",
+        rel: "noopener", title: "the run's test report (ASTM G99's items), as a page"}, "report"),
+      el("a", {class: "button", id: "dl-report-pdf", href: `/api/runs/${run.id}/report.pdf`,
+        download: `run-${run.id}-report.pdf`}, "report.pdf"),
+      el("a", {class: "button", id: "dl-bundle", href: `/api/runs/${run.id}/bundle.zip`,
+        download: `run-${run.id}.zip`, title: "trace.csv, metadata.json, results.json, stribeck.csv and the report"},
+      ran ? "bundle.zip" : "bundle.zip (no trace)"));
+  }
+
+  renderFigures(results, run) {
     const table = $("#run-figures");
     const steps = results.figures || [];
     if (!steps.length) {
-      table.replaceChildren(el("tr", {}, el("td", {class: "muted"}, "no figures (the run has not ended)")));
+      const why = ranAtAll(run) ? "no figures (the run has not ended)" : "no figures: the run did not start";
+      table.replaceChildren(el("tr", {}, el("td", {class: "muted"}, why)));
       return;
     }
     const rows = [];
     for (const s of steps) {
       rows.push(el("tr", {class: "step-row", dataset: {step: s.index}},
-        el("th", {colspan: 3}, `${s.index + 1}. ${s.type}`,
+        el("th", {colspan: 3}, el("span", {class: "step-no"}, `step ${s.index + 1}`), ` ${s.type}`,
           el("span", {class: "muted"}, `  ${fmt(s.start_s, 4)} – ${fmt(s.end_s, 4)} s`))));
       if (s.error) rows.push(el("tr", {}, el("td", {colspan: 3, class: "error"}, s.error)));
       for (const [k, v] of Object.entries(s.figures || {})) {
@@ -258,6 +418,14 @@ export class RunPage {
   }
 
   async renderTraces(run, results) {
+    window.tribo.run.ran = ranAtAll(run);
+    if (!ranAtAll(run)) {  // nothing recorded: said so, no empty charts or "0 points"
+      this.group?.destroy();
+      this.group = null;
+      $("#run-panels").replaceChildren(el("div", {class: "muted empty run-empty"}, notStarted(run)));
+      $("#run-trace-note").textContent = "";
+      return;
+    }
     // a running run: from the estimate (null for a recipe the rig refuses)
     const samples = run.summary?.samples
       ?? Math.ceil((run.estimated_duration_s || 0) / run.rig_snapshot.sampling.period_s);
@@ -274,7 +442,8 @@ export class RunPage {
     if (this.runId !== run.id) return;
     const csv = parseCsv(text);
     if (!this.group) this.group = new PanelGroup($("#run-panels"), {syncKey: "run"});
-    this.group.markers = (results.figures || []).map((s) => ({t: s.start_s, label: s.type}));
+    // step markers numbered as people read them (step 1 is the first)
+    this.group.markers = (results.figures || []).map((s) => ({t: s.start_s, label: `${s.index + 1} ${s.type}`}));
     const x = csv.cols.t_s || [];
     this.group.zoomed = null;
     this.group.setData(x, csv.cols, x.length ? [x[0], x[x.length - 1]] : [0, 1]);
