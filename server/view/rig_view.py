@@ -389,7 +389,10 @@ class RigView:
         s.scene.add_label("/rig/normal_force/label", "normal force (1 cm = 20 N)",
                           anchor="center-left", position=(0.012, 0.0, 0.02))
 
-        with s.gui.add_folder("Rig view"):
+        # folded, and the control panel minimized (a bar the viewer opens): in the
+        # dashboard's small frame (viser's narrow layout, a bottom sheet) an open panel
+        # covers most of the scene
+        with s.gui.add_folder("Rig view", expand_by_default=False):
             self._gui_readout = s.gui.add_markdown("")
             self._gui_scale = s.gui.add_markdown("")
             options = ["auto", *[f"×{v:g}" for v in VERTICAL_SCALES]]
@@ -399,6 +402,8 @@ class RigView:
             self._gui_scale_choice = s.gui.add_dropdown(
                 "Vertical scale", options, initial_value=initial,
                 hint="Vertical motion is magnified; horizontal sizes are to scale.")
+
+        s.gui.main_panel.minimize()
 
         @self._gui_scale_choice.on_update
         def _(_event) -> None:

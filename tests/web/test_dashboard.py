@@ -675,9 +675,9 @@ def test_layout_at_1920_and_1280(page, browser, live_server):
     ticks = page.evaluate("() => window.tribo.live.group.panels.map(p => "
                           "p.u.axes[0].values(p.u, [10, 12.5], 0, 50, 0.5))")
     assert ticks == [["10.0 s", "12.5 s"]] * 5
-    # the latest values: in each panel's head (the side card only on tall screens)
+    # the latest values: in each panel's head, and all of them in the side card, in sight
     assert page.locator("#live-panels .val").count() == 7
-    assert page.locator("#latest-card").is_hidden()
+    assert_in_viewport(page, ["#latest-card"])
     page.wait_for_function("() => document.querySelector('#live-t').textContent !== '–'",
                            timeout=SLOW_MS)
     page.screenshot(path=str(SCREENSHOTS / "dashboard_1280x800.png"), timeout=SLOW_MS)

@@ -72,9 +72,11 @@ def test_latch_banner_until_an_explicit_reset(page, server):
     latch = server.api("GET", "/api/estop").json()
     assert latch["latched"] and latch["run_id"] == active and latch["reason"] == "emergency stop"
     assert not banner_hidden(page)
-    since = page.evaluate("s => new Date(s).toLocaleTimeString([], {hour12: false})",
-                          latch["since"])
-    assert re.fullmatch(r"\d\d:\d\d:\d\d", since)
+    # the local date and time (a time always carries its date)
+    since = page.evaluate("""s => { const d = new Date(s); const p = (n) => String(n)
+        .padStart(2, '0'); return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} `
+        + `${p(d.getHours())}:${p(d.getMinutes())}:${p(d.getSeconds())}`; }""", latch["since"])
+    assert re.fullmatch(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d", since)
     text = page.inner_text("#estop-banner-text")
     assert text.startswith(f"EMERGENCY STOP LATCHED since {since} — emergency stop"), text
     assert f"run {active} stopped" in text

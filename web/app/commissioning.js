@@ -7,7 +7,7 @@ import { ApiError, get, post } from "./api.js";
 import { gate } from "./auth.js";
 import { identificationPlots } from "./identification_plots.js";
 import { TUNING } from "./rig.js";
-import { $, clock, el, fmt, message, on, splitUnit } from "./util.js";
+import { $, dateTime, el, fmt, message, on, splitUnit } from "./util.js";
 import { xyPlot } from "./xyplot.js";
 
 const ENDED = new Set(["completed", "failed", "aborted", "interrupted"]);
@@ -82,14 +82,14 @@ export class CommissioningView {
     state.dataset.source = a.source;
     state.textContent = a.source === "nominal"
       ? "Not commissioned: the controllers are tuned from the design (nominal) values. Run the commissioning, then activate the version it produces."
-      : `Active: rig-model version ${a.version_id}, identified by run ${a.run_id ?? "–"}, activated ${clock(a.activated_at)}.`;
+      : `Active: rig-model version ${a.version_id}, identified by run ${a.run_id ?? "–"}, activated ${dateTime(a.activated_at)}.`;
   }
 
   renderVersions(page) {
     const rows = page.items.map((v) => el("tr", {
       class: v.id === this.selected?.id ? "selected" : "",
       dataset: {versionId: v.id}, onclick: () => { this.selected = v; this.renderVersions(page); this.selecting = this.renderSelected(); },
-    }, el("td", {class: "num"}, v.id), el("td", {class: "num"}, clock(v.created_at)),
+    }, el("td", {class: "num"}, v.id), el("td", {class: "num"}, dateTime(v.created_at)),
     el("td", {}, v.run_id ? el("a", {href: `#/runs/${v.run_id}`}, `run ${v.run_id}`) : "–"),
     el("td", {}, v.active ? "active" : "")));
     $("#model-versions").replaceChildren(el("tr", {}, el("th", {}, "version"), el("th", {}, "created"),

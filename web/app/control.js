@@ -4,13 +4,14 @@
 // what it measured, what the safe stop did, what to do), queueing is disabled, and only an
 // explicit Reset releases it. The header's interlock pill names the interlock tripped.
 
-import { del, firstError, get, post } from "./api.js";
+import { del, firstError, get, locKey, post } from "./api.js";
 import { applyRoles, can, gate, needsText } from "./auth.js";
-import { $, $$, clock, duration, el, emit, message, on, short, splitUnit } from "./util.js";
+import { $, $$, dateTime, duration, el, emit, message, now, on, short, splitUnit } from "./util.js";
 import { stats } from "./live.js";
 
 const POLL_MS = 1000;
 const QUEUE_LIMIT = 500;  // the API's largest page: the queue shown in one
+const RUN_EVENTS_SHOWN = 6;
 const NOT_LATCHED = {latched: false, reason: null, since: null, run_id: null, resettable: false};
 
 export const state = {
@@ -27,6 +28,7 @@ export const state = {
   controlState: "idle",  // idle | running | stopping (the control process's engine)
   estop: NOT_LATCHED,  // GET /api/estop's shape, from the status frames and the polls
   recipes: [],         // GET /api/recipes (for the queue picker)
+  runEvents: null,     // {id, events}: GET /api/runs/{id}/events of the active run
   polls: 0,            // polls answered (tests wait for the next one)
 };
 
@@ -42,6 +44,7 @@ export class RunControl {
     $("#estop").addEventListener("click", () => this.estop("button"));
     $("#estop-reset").addEventListener("click", () => this.resetEstop());
     $("#rc-recipe").addEventListener("change", () => this.renderQueueButtons());
+    $("#rc-test").addEventListener("input", () => countTestFields());
     this._estopAt = -Infinity;  // when the latch state shown was obtained
     this._releasedSince = null;  // `since` of the latch this page reset
     document.addEventListener("keydown", (e) => {
@@ -58,16 +61,17 @@ export class RunControl {
 
   // --- live status -------------------------------------------------------------------------
   onStatus(s) {
-    const changed = s.active_run_id !== state.activeRunId || s.current_step !== state.currentStep;
+    const step = stepIndexOf(s);
+    const changed = s.active_run_id !== state.activeRunId || step !== state.currentStep;
     state.activeRunId = s.active_run_id;
-    state.currentStep = s.current_step;
+    state.currentStep = step;
     state.stepType = s.step_type;
     state.queued = s.queued || [];
     state.interlock = s.interlock;
     if (s.control_state) state.controlState = s.control_state;
     this.applyEstop(s.estop, performance.now(), {trip: s.trip ?? null, tripped: s.tripped || []});
     if (changed && s.active_run_id !== null) {
-      state.stepLog.push({run_id: s.active_run_id, step: s.current_step, step_type: s.step_type,
+      state.stepLog.push({run_id: s.active_run_id, step, step_type: s.step_type,
         at_ms: performance.now()});
     }
     if (s.active_run_id === null) state.run = null;
@@ -99,6 +103,7 @@ export class RunControl {
       const id = state.activeRunId;
       state.run = id !== null ? await get(`/api/runs/${id}`) : null;
       if (state.run && state.run.status !== "running") state.run = null;
+      if (state.run) await this.loadRunEvents(state.run.id);
     } catch (err) {
       message(`API: ${err.message}`, "error");
     }
@@ -126,7 +131,9 @@ export class RunControl {
     const step = $("#hdr-step");
     if (active !== null && state.currentStep !== null) {
       const total = run ? run.recipe_snapshot.steps.length : null;
-      step.textContent = `step ${state.currentStep + 1}${total ? `/${total}` : ""} · ${state.stepType || "…"}`;
+      // people count steps from 1; the API's index is zero-based (the safe stop: the index
+      // after the last step)
+      step.textContent = stepLabel(state.currentStep, total, state.stepType);
       step.dataset.stepType = state.stepType || "";
       step.dataset.stepIndex = String(state.currentStep);
     } else {
@@ -186,17 +193,43 @@ export class RunControl {
       info.textContent = state.activeRunId !== null ? `run ${state.activeRunId} starting…` : "no run active";
       info.className = "muted";
       list.replaceChildren();
+      $("#active-events").replaceChildren();
       return;
     }
     info.className = "";
     info.replaceChildren(el("b", {}, `#${run.id} ${run.recipe_name}`),
-      ` · seed ${run.seed} · started ${clock(run.started_at)} · est. ${duration(run.estimated_duration_s)}`);
+      ` · seed ${run.seed} · started ${dateTime(run.started_at)} · est. ${duration(run.estimated_duration_s)}`);
     const steps = run.recipe_snapshot.steps;
     const current = state.currentStep;
     list.replaceChildren(...steps.map((s, i) => el("li", {
       class: i < current ? "done" : i === current ? "current" : "",
-      dataset: {index: i, type: s.type}}, el("span", {class: "idx"}, i < current ? "✓" : i + 1), s.type, " ",
-      el("span", {class: "muted"}, stepSummary(s)))));
+      dataset: {index: i, type: s.type}}, el("span", {class: "idx"}, i + 1),
+    el("span", {class: "mark", title: i < current ? "done" : ""}, i < current ? "✓" : ""), s.type, " ",
+    el("span", {class: "muted"}, stepSummary(s)))));
+    this.renderRunEvents();
+  }
+
+  /** The active run's events (GET /api/runs/{id}/events), read on each poll while it runs. */
+  async loadRunEvents(id) {
+    try {
+      const events = await get(`/api/runs/${id}/events`);
+      if (state.run?.id === id) state.runEvents = {id, events};
+    } catch { /* the next poll reads them again */ }
+  }
+
+  /** The last few events of the active run: time in the run, then what happened, the step
+   * counted from 1 as everywhere a person reads it. */
+  renderRunEvents() {
+    const run = state.run;
+    const list = $("#active-events");
+    const events = run && state.runEvents?.id === run.id ? state.runEvents.events : [];
+    const shown = events.slice(-RUN_EVENTS_SHOWN);
+    const key = JSON.stringify([run?.id, events.length]);
+    if (key === this._eventsKey) return;
+    this._eventsKey = key;
+    list.replaceChildren(...shown.map((e) => el("li", {dataset: {kind: e.kind, stepIndex: eventStep(e) ?? ""},
+      title: e.message},
+    el("span", {class: "num muted"}, `${e.t_s.toFixed(2)} s`), " ", eventText(e, run.recipe_snapshot.steps))));
   }
 
   /** page: GET /api/runs?status=queued (newest first); shown in the order they will run. */
@@ -294,7 +327,7 @@ export class RunControl {
     banner.dataset.detail = String(!!trip);
     if (e.latched) {
       const run = e.run_id !== null && e.run_id !== undefined ? ` · run ${e.run_id} stopped` : "";
-      const since = e.since ? clock(e.since) : "–";
+      const since = e.since ? dateTime(e.since) : "–";
       $("#estop-banner-text").textContent = interlock
         ? `INTERLOCK TRIP LATCHED since ${since} — ${trip && trip.name === interlock ? trip.title : e.reason}${run}`
         : `EMERGENCY STOP LATCHED since ${since} — ${e.reason || "emergency stop"}${run}`;
@@ -352,7 +385,7 @@ export class RunControl {
   /** The explicit reset (the button, enabled once the server says the rig is safe). */
   async resetEstop() {
     const box = $("#estop-result");
-    const at = new Date().toLocaleTimeString([], {hour12: false});
+    const at = now();
     const since = state.estop.since;
     this._resetting = true;
     this.renderLatch();
@@ -384,8 +417,15 @@ export class RunControl {
 
   async queue(body, what) {
     const result = $("#rc-result");
+    const test = testMetadata();
+    if (test === null) {
+      result.textContent = "test metadata: see the marked fields";
+      result.dataset.kind = "error";
+      return null;
+    }
     try {
-      const run = await post("/api/runs", {...body, seed: this._seed()});
+      const run = await post("/api/runs", {...body, ...(test ? {test} : {}), seed: this._seed()});
+      showTestErrors([]);
       result.textContent = `queued run ${run.id}`;
       result.dataset.kind = "ok";
       result.dataset.runId = run.id;
@@ -393,7 +433,14 @@ export class RunControl {
       this.poll();
       return run;
     } catch (err) {
-      result.textContent = err.message;
+      // a 422 of the test metadata at the field its loc names; the recipe's in the line
+      const loc = (e) => (e.loc?.[0] === "body" ? e.loc.slice(1) : e.loc || []);
+      const mine = err.errors?.filter((e) => loc(e)[0] === "test") || [];
+      showTestErrors(mine.map((e) => ({...e, loc: loc(e).slice(1)})));
+      const others = err.errors?.filter((e) => loc(e)[0] !== "test") || [];
+      result.textContent = mine.length && !others.length
+        ? `test metadata: ${mine.length} error${mine.length > 1 ? "s" : ""}, see the marked fields`
+        : err.message;
       result.dataset.kind = "error";
       return null;
     }
@@ -449,7 +496,7 @@ export class RunControl {
   async estop(source) {
     const box = $("#estop-result");
     const active = state.activeRunId;
-    const at = new Date().toLocaleTimeString([], {hour12: false});
+    const at = now();
     if (!can("operator")) {  // the console would refuse it: say so at once, and what is left
       box.dataset.state = "error";
       box.textContent = `E-STOP (${source}) ${at}: not sent: ${needsText("operator")}; use the hardware emergency stop`;
@@ -545,4 +592,95 @@ export function stepSummary(s) {
   }
   if (s.stribeck) parts.push("Stribeck");
   return parts.join(", ");
+}
+
+/** The zero-based step index of a status frame or a run (`step_index`; `current_step`, its
+ * older name, while a console still sends that); null: none. */
+export function stepIndexOf(s) {
+  const v = s.step_index !== undefined ? s.step_index : s.current_step;
+  return v === undefined ? null : v;
+}
+
+/** "step 2/3 · touchdown": a zero-based step index as people read it (from 1), of `total`
+ * steps (null: not known yet); the index after the last is the safe stop. */
+export function stepLabel(index, total, type) {
+  if (total !== null && index >= total) return `safe stop (after step ${total}/${total})`;
+  return `step ${index + 1}${total ? `/${total}` : ""} · ${type || "…"}`;
+}
+
+/** A run event's zero-based step index (`step_index`; `step`, its older name), or null. */
+function eventStep(e) {
+  const v = e.step_index !== undefined ? e.step_index : e.step;
+  return v === undefined || v === null || v < 0 ? null : v;
+}
+
+/** A run event as the operator reads it: a step's start or end by its 1-based number and
+ * type (the safe stop after the last step by name), anything else by its message. */
+export function eventText(e, steps) {
+  const m = /^step_(started|ended)$/.exec(e.kind);
+  const index = eventStep(e);
+  if (!m || index === null) return e.message;
+  const step = index >= steps.length ? "safe stop" : `step ${index + 1} (${steps[index]?.type ?? "?"})`;
+  return `${step} ${m[1]}`;
+}
+
+/**
+ * The queue form's test metadata (the card's inputs named data-test="specimen.material",
+ * ...): only the fields filled in, nested as POST /api/runs takes them; tags split at commas;
+ * null when a number field holds no number (marked at the field, nothing is sent); undefined
+ * when nothing is filled in. The operator is left out: the server takes it from the account.
+ */
+export function testMetadata() {
+  const test = {};
+  const bad = [];
+  for (const input of $$("#rc-test [data-test]")) {
+    const path = input.dataset.test;
+    const text = input.value.trim();
+    let value = text;
+    if (input.type === "number") {
+      if (input.validity.badInput) { bad.push({loc: path.split("."), msg: "not a number"}); continue; }
+      value = text === "" ? "" : Number(text);
+    } else if (path === "tags") {
+      value = text.split(",").map((t) => t.trim()).filter(Boolean);
+      if (!value.length) value = "";
+    }
+    if (value === "") continue;
+    const keys = path.split(".");
+    let node = test;
+    for (const k of keys.slice(0, -1)) node = node[k] ??= {};
+    node[keys.at(-1)] = value;
+  }
+  showTestErrors(bad);
+  if (bad.length) return null;
+  return Object.keys(test).length ? test : undefined;
+}
+
+/** The section's summary says how many fields are filled in (it is folded by default). */
+function countTestFields() {
+  const filled = $$("#rc-test [data-test]").filter((i) => i.value.trim()).length;
+  $("#rc-test-count").textContent = filled ? `${filled} filled in` : "optional";
+}
+
+/** Each error [{loc (within `test`), msg}] under the input its loc names (or its nearest
+ * named parent's), the section opened; the others' marks cleared. */
+export function showTestErrors(errors) {
+  const card = $("#rc-test");
+  for (const n of $$(".field-error", card)) n.remove();
+  for (const n of $$(".invalid", card)) n.classList.remove("invalid");
+  for (const e of errors) {
+    let target = null;
+    for (let n = e.loc.length; n > 0 && !target; n--) {
+      target = card.querySelector(`[data-test="${CSS.escape(e.loc.slice(0, n).join("."))}"]`);
+    }
+    const note = el("div", {class: "field-error", dataset: {errorFor: `test.${locKey(e.loc)}`}},
+      target ? e.msg : `${locKey(e.loc) || "test"}: ${e.msg}`);
+    if (target) {
+      target.classList.add("invalid");
+      target.closest("label").append(note);
+    } else {
+      card.querySelector(".rc-test-grid").prepend(note);
+    }
+  }
+  if (errors.length) card.open = true;
+  card.dataset.errors = String(errors.length);
 }

@@ -6,7 +6,7 @@
 import { ApiError, del, firstError, get, locKey, post, put } from "./api.js";
 import { can, gate, needsText } from "./auth.js";
 import { newStep, recipeForm } from "./schema.js";
-import { $, $$, duration, el, emit, message } from "./util.js";
+import { $, $$, duration, el, emit, fieldLabel, message } from "./util.js";
 
 const SCHEMA_RETRY_MS = 2000;
 
@@ -31,7 +31,19 @@ export class RecipeEditor {
     this.deleteArmed = false;
     this.form = null;  // recipeForm(schema), once loaded
     window.tribo.editor = this;
-    $("#ed-new").addEventListener("click", () => this.load(null, structuredClone(TEMPLATE)));
+    this.saved = canonical(this.model);  // the recipe as last loaded or saved
+    this.pending = null;  // the load an unsaved edit holds back: {what, go}
+    $("#ed-new").addEventListener("click", () => this.guard("a new recipe",
+      () => this.load(null, structuredClone(TEMPLATE))));
+    $("#ed-discard").addEventListener("click", () => this.discardAndGo());
+    $("#ed-keep").addEventListener("click", () => this.keepEditing());
+    // leaving (or reloading) the page drops the edit: the browser asks first
+    window.addEventListener("beforeunload", (e) => {
+      if (!this.dirty()) return;
+      e.preventDefault();
+      e.returnValue = "";
+    });
+    $("#ed-form").addEventListener("focusin", (e) => this.help(e.target));
     $("#ed-validate").addEventListener("click", () => this.validate());
     $("#ed-save").addEventListener("click", () => this.save());
     $("#ed-update").addEventListener("click", () => this.update());
@@ -68,9 +80,70 @@ export class RecipeEditor {
     this.refreshList().then(() => {
       if (id !== undefined && Number(id) !== this.recipeId) {
         const r = this.recipes?.find((x) => x.id === Number(id));
-        if (r) this.load(r.id, r.recipe);
+        if (r) this.guard(`recipe #${r.id} '${r.name}'`, () => this.load(r.id, r.recipe));
       }
     });
+  }
+
+  /** Leaving the tab keeps the edit (this page holds it), but says so. */
+  leave() {
+    if (this.dirty()) message("recipe editor: unsaved changes kept there (not saved yet)", "info");
+  }
+
+  // --- unsaved edits --------------------------------------------------------------------
+  /** The recipe differs from the one last loaded or saved (or its JSON does not parse). */
+  dirty() {
+    return this.jsonError !== null && this.jsonError !== undefined
+      || canonical(this.model) !== this.saved;
+  }
+
+  /** Run `go` (which replaces the recipe being edited by `what`) at once, or, with unsaved
+   * changes, only once the operator has said to discard them. */
+  guard(what, go) {
+    if (!this.dirty()) {
+      this.keepEditing();
+      go();
+      return true;
+    }
+    this.pending = {what, go};
+    $("#ed-unsaved-text").textContent = `Unsaved changes to ${this.titleText()} would be lost by opening ${what}.`;
+    $("#ed-unsaved").hidden = false;
+    return false;
+  }
+
+  discardAndGo() {
+    const pending = this.pending;
+    this.keepEditing();
+    pending?.go();
+  }
+
+  keepEditing() {
+    this.pending = null;
+    $("#ed-unsaved").hidden = true;
+  }
+
+  titleText() {
+    const name = typeof this.model?.name === "string" ? ` '${this.model.name}'` : "";
+    return this.recipeId === null ? `the new recipe${name}` : `recipe #${this.recipeId}${name}`;
+  }
+
+  /** The Recipes tab and the title say whether there are unsaved changes. */
+  markDirty() {
+    const dirty = this.dirty();
+    const tab = $('#tabs a[data-tab="recipes"]');
+    tab.dataset.unsaved = String(dirty);
+    tab.title = dirty ? "the recipe editor has unsaved changes" : "";
+    $("#ed-title").dataset.unsaved = String(dirty);
+    $("#view-recipes").dataset.unsaved = String(dirty);
+  }
+
+  /** The help of the field in focus, in sight (not only as a tooltip). */
+  help(target) {
+    const holder = target?.closest?.(".fld");
+    const node = $("#ed-help");
+    if (!holder) return;
+    node.textContent = holder.dataset.help || "";
+    node.dataset.for = holder.dataset.for || "";
   }
 
   async refreshList() {
@@ -85,7 +158,7 @@ export class RecipeEditor {
       class: `${r.id === this.recipeId ? "selected" : ""}${r.valid ? "" : " invalid-recipe"}`,
       dataset: {recipeId: r.id, valid: String(r.valid)},
       title: r.valid ? "" : `not valid on this rig: ${firstError(r)}`,
-      onclick: () => this.load(r.id, r.recipe)},
+      onclick: () => this.guard(`recipe #${r.id} '${r.name}'`, () => this.load(r.id, r.recipe))},
     el("span", {class: "name"}, r.name),
     r.valid ? el("span", {class: "muted num"}, duration(r.estimated_duration_s))
       : el("span", {class: "badge failed", title: firstError(r)}, "invalid"),
@@ -106,6 +179,8 @@ export class RecipeEditor {
     $$("#ed-list li").forEach((li) => li.classList.toggle("selected", Number(li.dataset.recipeId) === id));
     this.renderForm();
     this.syncJson();
+    this.saved = canonical(this.model);
+    this.markDirty();
     this.status("", "");
     if (validate) this.scheduleValidate();
   }
@@ -141,10 +216,12 @@ export class RecipeEditor {
       this.jsonError = err.message;
       this.status(`not valid JSON: ${err.message}`, "error");
     }
+    this.markDirty();
   }
 
   changed() {
     if (this.tab === "json") this.syncJson();
+    this.markDirty();
     this.scheduleValidate();
   }
 
@@ -215,7 +292,7 @@ export class RecipeEditor {
       input = el("input", {type: "text", value: obj[f.name] ?? "", maxlength: f.maxLength,
         dataset: {field: path}, oninput: (e) => set(e.target.value)});
     }
-    return field(f.name, f.unit, input, path, describe(f));
+    return field(f, input, path);
   }
 
   stepRow(step, i) {
@@ -238,10 +315,11 @@ export class RecipeEditor {
       this.changed();
     };
     return el("li", {class: "ed-step", dataset: {field: `steps.${i}`, index: i}, title: type ? spec.steps[type].description : ""},
-      el("span", {class: "idx"}, i),
-      field("type", "", typeSel, `steps.${i}.type`),
+      el("span", {class: "idx", title: `step ${i + 1}`}, i + 1),
+      field({name: "type", description: "the step's type"}, typeSel, `steps.${i}.type`),
       ...fields.map((f) => this.input(f, step, `steps.${i}.${f.name}`)),
       extra.length ? el("span", {class: "muted small-note"}, `+ ${extra.join(", ")} (JSON)`) : null,
+      type ? el("div", {class: "step-desc"}, spec.steps[type].description) : null,
       el("span", {class: "step-tools"},
         el("button", {type: "button", class: "small", title: "move up", onclick: () => move(-1)}, "↑"),
         el("button", {type: "button", class: "small", title: "move down", onclick: () => move(1)}, "↓"),
@@ -395,17 +473,43 @@ export class RecipeEditor {
   }
 }
 
-/** The tooltip: the schema's description, default and limits. */
-function describe(f) {
-  const limits = [
+/** The field's limits and default, short: shown under its input. */
+function limits(f) {
+  const u = f.unit ? ` ${f.unit}` : "";
+  const parts = [
     f.minimum !== undefined ? `≥ ${f.minimum}` : null, f.exclusiveMinimum !== undefined ? `> ${f.exclusiveMinimum}` : null,
     f.maximum !== undefined ? `≤ ${f.maximum}` : null, f.exclusiveMaximum !== undefined ? `< ${f.exclusiveMaximum}` : null,
-  ].filter(Boolean).join(", ");
-  return [f.description, f.required ? "required" : f.default !== undefined && f.default !== null ? `default ${f.default}${f.unit ? ` ${f.unit}` : ""}` : null,
-    limits].filter(Boolean).join(" · ");
+  ].filter(Boolean);
+  const def = f.required ? "required" : f.default !== undefined && f.default !== null
+    ? `default ${f.default}${f.kind === "number" ? u : ""}` : null;
+  return [parts.join(", "), def].filter(Boolean).join(" · ");
 }
 
-function field(name, unit, input, path, help) {
-  return el("label", {class: "fld", title: help || name, dataset: {for: path}},
-    el("span", {class: "fld-name"}, name, unit ? el("span", {class: "unit"}, ` ${unit}`) : null), input);
+/** The field's help: its JSON name, the schema's description, limits and default. */
+function describe(f) {
+  return [f.name, f.description, limits(f)].filter(Boolean).join(" · ");
+}
+
+/**
+ * One form cell: the label with its unit said once ("duration s", not "duration_s s"), the
+ * input, and under it the limits and default in sight (replaced by the field's error when
+ * there is one: the cell keeps its width and height, the columns do not move). The full
+ * help (the schema's description) is the tooltip, and the help line's text while the
+ * field has the focus.
+ */
+function field(f, input, path) {
+  const [label, unit] = fieldLabel(f.name, f.unit || "");
+  const help = describe(f);
+  return el("label", {class: `fld fld-${f.kind || "enum"}`, title: help, dataset: {for: path, help}},
+    el("span", {class: "fld-name"}, label, unit ? el("span", {class: "unit"}, ` ${unit}`) : null), input,
+    el("span", {class: "fld-hint"}, f.kind ? limits(f) || "\u00a0" : "\u00a0"));
+}
+
+/** The recipe as a string with its keys sorted (and the sections the form adds when they
+ * are missing counted as empty): equal for equal recipes, whatever the keys' order. */
+function canonical(recipe) {
+  const sort = (v) => (Array.isArray(v) ? v.map(sort) : v && typeof v === "object"
+    ? Object.fromEntries(Object.keys(v).sort().map((k) => [k, sort(v[k])])) : v);
+  if (!recipe || typeof recipe !== "object" || Array.isArray(recipe)) return JSON.stringify(recipe);
+  return JSON.stringify(sort({controller: {}, steps: [], ...recipe}));
 }

@@ -36,7 +36,8 @@
 //                its frames)
 
 import { reportUnauthorized } from "./api.js";
-import { PanelGroup, TRACE_COLUMNS_USED, decimalsOf, setColumns, unitOf } from "./plots.js";
+import { PanelGroup, TRACE_COLUMNS_USED, columnNames, decimalsOf, describeColumn, setColumns,
+  unitOf } from "./plots.js";
 import { $, el, emit, fixed, on } from "./util.js";
 
 const MAX_WINDOW_S = 60;
@@ -48,6 +49,18 @@ const CREDENTIALS_ENDED = 1008;  // the server's close when the stream's credent
 const NUMBERS_EVERY_MS = 200;
 const RING_COLUMNS = ["t_s", "run_id", "step", ...TRACE_COLUMNS_USED,
   "vertical_speed_rpm", "tangential_force_n"].filter((c, i, a) => a.indexOf(c) === i);
+
+// the latest values' labels (the console's wording; the units come from the server)
+const LATEST_LABELS = {
+  normal_force_n: "normal force", normal_force_ref_n: "  reference",
+  tangential_force_n: "tangential", friction_coefficient: "friction μ",
+  disk_speed_rpm: "disk speed", sliding_speed_m_s: "sliding speed",
+  sliding_distance_m: "distance", carrier_position_mm: "carrier",
+  vertical_speed_rpm: "vert. motor", specimen_temp_c: "T specimen",
+  disk_temp_c: "T disk", load_cell_temp_c: "T load cell",
+};
+const LATEST_HIDDEN = new Set(["t_s", "run_id", "seq", "step", "disk_speed_ref_rpm",
+  "disk_angle_deg", "vertical_speed_ref_rpm", "vertical_torque_ref_nm", "disk_torque_ref_nm"]);
 
 export const stats = {
   connected: false, connects: 0, lastClose: null, period_s: null, columns: null,
@@ -125,6 +138,9 @@ export class LiveView {
     this.lastDraw = -Infinity;
     this.newestWallMs = null;
     this.prevSeq = null;  // newest seq of the previous frame
+    // what the charts hold: {run: run id (-1 the idle rig, null nothing yet), originT: the
+    // t_s of x = 0, ended: the run has ended (its data kept), endedT: t_s then}
+    this.segment = {run: null, originT: 0, ended: false, endedT: null};
     this.prevEvery = 1;
     this.rate = {at: performance.now(), samples: 0, frames: 0, redraws: 0};
     this.group = new PanelGroup($("#live-panels"), {
@@ -239,7 +255,6 @@ export class LiveView {
 
   onHello(msg) {
     setColumns(msg.column_info);
-    this._latestTable();
     stats.columns = msg.columns;
     stats.decimatedStream = msg.decimated === true;
     this.prevSeq = null;  // a new connection: seqs are counted from its first frame
@@ -249,6 +264,8 @@ export class LiveView {
     this.index = Object.fromEntries(msg.columns.map((c, i) => [c, i]));
     const cap = Math.ceil(MAX_WINDOW_S / msg.period_s) + 16;
     this.ring = new Ring(cap, RING_COLUMNS.filter((c) => c in this.index));
+    this.segment = {run: null, originT: 0, ended: false, endedT: null};
+    this._latestTable();
     // [buffer, column index in a row] for each column kept
     this.ringCols = Object.entries(this.ring.cols).map(([c, buffer]) => [buffer, this.index[c]]);
   }
@@ -265,21 +282,42 @@ export class LiveView {
     const iT = this.index.t_s;
     const iRun = this.index.run_id;
     const pairs = this.ringCols;
+    const iRingT = pairs.findIndex(([buffer]) => buffer === ring.cols.t_s);
+    let drawn = false;
     for (let r = 0; r < n; r++) {
       const base = r * width;
       const t = data[base + iT];
       const run = data[base + iRun];
-      if (!Object.is(run, stats.lastRunId) || (stats.lastT !== null && t < stats.lastT)) {
-        ring.clear();  // t_s restarts at 0 with each run: a new x segment
-        stats.segments += 1;
+      const restarted = stats.lastT !== null && t < stats.lastT;
+      const segment = this.segment;
+      const kept = segment.run !== null && segment.run >= 0;  // a run's data in the charts
+      if (run >= 0) {  // a run's row (idle rows: null, NaN here, or -1)
+        // t_s restarts at 0 with each run: a new x segment
+        if (segment.run !== run || restarted) this._newSegment(run, 0);
+      } else if (kept) {
+        // the run ended (completed, aborted, E-STOPped): its data stays in the charts
+        // until the next run starts; the idle rows only update the numbers
+        if (!segment.ended) { segment.ended = true; segment.endedT = t; }
+        stats.lastT = t;
+        stats.lastRunId = run;
+        continue;
+      } else if (segment.run === null || restarted) {
+        // an idle rig: its own clock, from the first idle row seen (the server's idle
+        // t_s runs on from the last run's start)
+        this._newSegment(-1, t);
       }
       const w = ring.w;
       for (let k = 0; k < pairs.length; k++) {
         const a = pairs[k][0];
         a[w] = a[w + cap] = data[base + pairs[k][1]];
       }
+      if (this.segment.originT) {
+        const a = pairs[iRingT][0];
+        a[w] = a[w + cap] = t - this.segment.originT;
+      }
       ring.w = w + 1 === cap ? 0 : w + 1;
       if (ring.n < cap) ring.n += 1;
+      drawn = true;
       stats.lastT = t;
       stats.lastRunId = run;
     }
@@ -306,7 +344,19 @@ export class LiveView {
       run_id: stats.lastRunId, t_first_s: data[iT], t_last_s: stats.lastT, rows: n,
       newest_ms: newest, oldest_ms: oldest, handed_ms: handed});
     this.lastRow = last;
-    this.dirty = true;
+    if (drawn) this.dirty = true;
+  }
+
+  /** The charts start a new segment: a run's (run id, x = its t_s) or the idle rig's
+   * (run -1, x = t_s - originT). */
+  _newSegment(run, originT) {
+    this.ring.clear();
+    this.segment = {run, originT, ended: false, endedT: null};
+    stats.segments += 1;
+    const node = $("#view-live");
+    node.dataset.segmentRun = String(run);
+    node.dataset.segmentEnded = "false";
+    window.tribo.segment = this.segment;
   }
 
   /**
@@ -396,20 +446,23 @@ export class LiveView {
   }
 
   // --- numbers ---------------------------------------------------------------------------
-  /** The side card's numbers: labels here, units and decimals as the server defines them. */
+  /**
+   * The side card's numbers: every trace column the server streams (its column info), in
+   * its order, labelled here (LATEST_LABELS) or by its name; references, torques and the
+   * disk angle are left to the charts (LATEST_HIDDEN). A column the server adds shows up by
+   * itself; units and decimals are the server's. Two columns of label, value, unit.
+   */
   _latestTable() {
-    const rows = [
-      ["normal_force_n", "normal force"], ["normal_force_ref_n", "  reference"],
-      ["tangential_force_n", "tangential force"], ["friction_coefficient", "friction coeff. μ"],
-      ["disk_speed_rpm", "disk speed"], ["disk_speed_ref_rpm", "  reference"],
-      ["carrier_position_mm", "carrier position"], ["vertical_speed_rpm", "vertical motor"],
-      ["t_s", "sample time t"],
-    ];
+    const names = this.index ? Object.keys(this.index) : [...columnNames()];
+    const cols = (names.length ? names : Object.keys(LATEST_LABELS))
+      .filter((c) => !LATEST_HIDDEN.has(c));
     this.latestCells = {};
-    $("#latest").replaceChildren(...rows.map(([col, label]) => {
-      const cell = el("td", {class: "v", dataset: {latest: col}}, "–");
+    $("#latest").replaceChildren(...cols.map((col) => {
+      const cell = el("span", {class: "v", dataset: {latest: col}}, "–");
       this.latestCells[col] = [cell, decimalsOf(col)];
-      return el("tr", {}, el("th", {}, label), cell, el("td", {class: "u"}, unitOf(col)));
+      return el("div", {class: "latest-item", title: describeColumn(col), dataset: {col}},
+        el("span", {class: "k"}, LATEST_LABELS[col] || col.replaceAll("_", " ")), cell,
+        el("span", {class: "u"}, unitOf(col)));
     }));
   }
 
@@ -422,8 +475,23 @@ export class LiveView {
       if (cell.textContent !== text) cell.textContent = text;
     }
     this.group.showLatest(this.latest);
-    const t = fixed(this.latest.t_s, decimalsOf("t_s", 4));
+    // the charts' time: the run's (its last sample's, once it has ended) or the idle rig's
+    // own clock, never the idle rows' t_s running on from the run's
+    const seg = this.segment;
+    const chartT = this.ring && this.ring.n ? this.ring.last("t_s") : NaN;
+    const t = fixed(chartT, decimalsOf("t_s", 4));
     if (this.tCell.textContent !== t) this.tCell.textContent = t;
+    this.tCell.dataset.latestT = Number.isNaN(chartT) ? "" : String(chartT);
+    const label = seg.run === null ? "no samples yet"
+      : seg.run === -1 ? "idle rig"
+        : seg.ended ? `run ${seg.run} ended (kept)` : `run ${seg.run}`;
+    const node = $("#live-segment");
+    if (node.textContent !== label) {
+      node.textContent = label;
+      node.title = seg.run === -1 ? "the idle rig's time counts from the first idle sample this page received"
+        : seg.ended ? "the charts keep the run's last samples until the next run starts; the numbers are the rig's now" : "";
+    }
+    $("#view-live").dataset.segmentEnded = String(seg.ended);
   }
 
   _rates() {
@@ -435,9 +503,6 @@ export class LiveView {
     this.rate = {at: now, samples: stats.samples, frames: stats.frames, redraws: stats.redraws};
     stats.rates = {samples_per_s: samples, frames_per_s: frames, redraws_per_s: redraws};
     stats.latency = latency();
-    const run = stats.lastRunId;
-    $("#live-segment").textContent = stats.lastT === null ? "no samples yet"
-      : run >= 0 ? `run ${run}` : "idle rig";
     const rate = $("#live-rate");
     rate.textContent = `${samples.toFixed(0)} samples/s · ${frames.toFixed(0)} frames/s · `
       + `${redraws.toFixed(0)} redraws/s${stats.skipped ? ` · skipped ${stats.skipped}` : ""}`

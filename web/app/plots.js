@@ -3,7 +3,7 @@
 
 import uPlot from "/vendor/uplot/uPlot.esm.js";
 import { get } from "./api.js";
-import { el, fixed } from "./util.js";
+import { el, fixed, tickLabel } from "./util.js";
 
 export { uPlot };
 
@@ -18,6 +18,8 @@ export function setColumns(list) {
   for (const g of groups) g.relabel();
 }
 
+/** The served columns' names, in the server's order. */
+export const columnNames = () => columnInfo.keys();
 export const unitOf = (name) => columnInfo.get(name)?.unit ?? "";
 export const decimalsOf = (name, fallback = 3) => columnInfo.get(name)?.decimals ?? fallback;
 export const describeColumn = (name) => columnInfo.get(name)?.description ?? "";
@@ -65,13 +67,12 @@ export const AXIS = {
   ticks: {stroke: "rgba(159,176,192,0.35)", width: 1, size: 4},
 };
 
-/** Tick labels with a unit (a string, or a function: read at each draw), decimals from the
- * tick step. */
+/** Tick labels with a unit (a string, or a function: read at each draw), with the decimals
+ * the tick step needs (util.tickLabel: a 2.5 step prints 2.5 and 7.5, not 3 and 8). */
 export function tickValues(unit) {
   return (u, splits, axisIdx, space, incr) => {
-    const d = Math.max(0, Math.min(6, -Math.floor(Math.log10(incr || 1) + 1e-9)));
     const text = typeof unit === "function" ? unit() : unit;
-    return splits.map((v) => (v == null ? "" : v.toFixed(d) + (text ? ` ${text}` : "")));
+    return splits.map((v) => (v == null ? "" : tickLabel(v, incr || 1) + (text ? ` ${text}` : "")));
   };
 }
 

@@ -3,10 +3,11 @@
 // state, the console's own events.
 
 import { get } from "./api.js";
+import { state, stepIndexOf, stepLabel } from "./control.js";
 import { InterlocksPanel } from "./interlocks.js";
 import { decimalsOf, unitOf } from "./plots.js";
 import { RigEditor } from "./rig_edit.js";
-import { $, clock, el, fixed, fmt, on } from "./util.js";
+import { $, dateTime, el, fixed, fmt, on } from "./util.js";
 
 const EVENTS_SHOWN = 6;
 
@@ -132,7 +133,7 @@ export class RigView {
     $("#events-count").textContent = `${page.total} in all`;
     $("#console-events").replaceChildren(...(page.items.length ? page.items.map((e) => el("tr", {
       dataset: {eventId: e.id, kind: e.kind}, class: ["estop", "interlock", "control_exit"].includes(e.kind) ? "tripped" : ""},
-    el("td", {class: "num"}, clock(e.at)), el("td", {}, e.kind), el("td", {title: e.message}, e.message)))
+    el("td", {class: "num"}, dateTime(e.at)), el("td", {}, e.kind), el("td", {title: e.message}, e.message)))
       : [el("tr", {}, el("td", {class: "muted"}, "no events yet"))]));
   }
 
@@ -156,10 +157,10 @@ export class RigView {
       row("control state", rig.control_state, "", "control_state"),
       row("active run", rig.active_run_id ?? "none", "", "active_run_id"),
       row("starting run", rig.starting_run_id ?? "none", "", "starting_run_id"),
-      row("current step", rig.current_step ?? "–", "", "current_step"),
+      row("current step", stepText(rig), "", "current_step"),
       el("tr", {class: e.latched ? "tripped" : ""}, el("th", {}, "latch"),
         el("td", {class: "v", dataset: {rig: "estop"}, colspan: 2}, e.latched
-          ? `${e.reason} since ${clock(e.since)}${e.resettable ? " (resettable)" : " (not resettable yet)"}` : "clear")),
+          ? `${e.reason} since ${dateTime(e.since)}${e.resettable ? " (resettable)" : " (not resettable yet)"}` : "clear")),
       el("tr", {class: rig.interlock ? "tripped" : ""}, el("th", {}, "interlock"),
         el("td", {class: "v", dataset: {rig: "interlock"}, colspan: 2}, rig.interlock || "clear")),
       el("tr", {class: rig.control_process_last_exit ? "tripped" : ""},
@@ -177,10 +178,21 @@ export class RigView {
   }
 }
 
+/** The active run's step as people count it (from 1; the API's index is zero-based), or
+ * "–" with no run. */
+function stepText(rig) {
+  const index = stepIndexOf(rig);
+  if (index === null || index === undefined || rig.active_run_id === null) return "–";
+  const run = state.run && state.run.id === rig.active_run_id ? state.run : null;
+  const steps = run ? run.recipe_snapshot.steps : null;
+  return stepLabel(index, steps ? steps.length : null,
+    steps?.[index]?.type ?? (state.currentStep === index ? state.stepType : null));
+}
+
 /** "0", or the count with the last unasked exit's reason and time. */
 function restarts(count, last) {
   if (!last) return String(count ?? 0);
-  return `${count} (last: ${last.reason}, ${clock(last.at)})`;
+  return `${count} (last: ${last.reason}, ${dateTime(last.at)})`;
 }
 
 function row(label, value, unit, key, kind = "rig") {

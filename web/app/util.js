@@ -57,15 +57,6 @@ export function duration(s) {
   return `${Math.floor(m / 60)} h ${String(m % 60).padStart(2, "0")} min`;
 }
 
-export function clock(iso) {
-  if (!iso) return "–";
-  const d = new Date(iso);
-  const today = new Date();
-  const time = d.toLocaleTimeString([], {hour12: false});
-  if (d.toDateString() === today.toDateString()) return time;
-  return `${d.toISOString().slice(0, 10)} ${time}`;
-}
-
 /** "2025-03-04 13:05:09": local date and time, always with the date (records, logs). */
 export function dateTime(iso) {
   if (!iso) return "–";
@@ -75,14 +66,60 @@ export function dateTime(iso) {
     + `${p(d.getHours())}:${p(d.getMinutes())}:${p(d.getSeconds())}`;
 }
 
+/** A time as people read it in the console: always with its date (a log read the next
+ * morning, or a run that ended before midnight, must not look like today's). */
+
+/** The date and time of now, as `dateTime` prints them. */
+export const now = () => dateTime(new Date().toISOString());
+
+/**
+ * Decimals a tick label needs at a tick step (and at ticks that are multiples of it), so
+ * that round values print as themselves: 2.5 -> 1 ("2.5", "5.0", "7.5"), 0.25 -> 2, 20 -> 0,
+ * 1e-3 -> 3. Rounding the step's logarithm instead printed 0, 3, 5, 8 for 0, 2.5, 5, 7.5.
+ * The step's floating-point error (0.1 + 0.2) is ignored up to 1e-9 of it; at most `max`.
+ */
+export function tickDecimals(step, max = 6) {
+  const a = Math.abs(step);
+  if (!Number.isFinite(a) || a === 0) return 0;
+  for (let d = 0; d < max; d++) {
+    const scaled = a * 10 ** d;
+    if (Math.abs(scaled - Math.round(scaled)) <= 1e-9 * Math.max(1, scaled)) return d;
+  }
+  return max;
+}
+
+/** A tick label: `v` with the decimals its step needs; an exponent for values a fixed
+ * number of decimals cannot show (below 1e-4 or from 1e7 on). */
+export function tickLabel(v, step) {
+  if (v === null || v === undefined || !Number.isFinite(v)) return "";
+  const a = Math.abs(v);
+  if (a !== 0 && (a >= 1e7 || Math.abs(step) < 1e-4)) return fmt(v, 4);
+  const text = v.toFixed(tickDecimals(step));
+  return /^-0(\.0*)?$/.test(text) ? text.slice(1) : text;  // no "-0.0"
+}
+
 // Units from the API's SI-suffixed names (longest suffix first).
 const SUFFIXES = [
+  ["_mm3_per_n_m", "mm³/(N·m)"], ["_um_per_k", "µm/K"], ["_n_per_k", "N/K"],
+  ["_mm3", "mm³"], ["_mm2", "mm²"], ["_c", "°C"],
   ["_nm_s_per_rad", "N·m·s/rad"], ["_counts_per_rev", "counts/rev"], ["_n_per_m", "N/m"],
   ["_rad_per_mm", "rad/mm"], ["_s_per_m", "s/m"], ["_kgm2", "kg·m²"], ["_rad_s", "rad/s"],
   ["_mm_s", "mm/s"], ["_m_s", "m/s"], ["_nm", "N·m"], ["_rpm", "rpm"], ["_mm", "mm"], ["_um", "µm"],
   ["_ms", "ms"], ["_pct", "%"], ["_hz", "Hz"], ["_deg", "°"], ["_rad", "rad"], ["_n", "N"],
   ["_s", "s"], ["_m", "m"],
 ];
+
+const NAMED_BY_UNIT = {rpm: "disk speed"};
+
+/** A recipe field's label and unit, the unit said once: "duration_s" -> ["duration",
+ * "s"], "force_n" -> ["force", "N"]; a field named by its unit alone ("rpm": the disk
+ * speed, see the README) -> ["disk speed", "rpm"]. `unit`: the schema's, when it has one. */
+export function fieldLabel(name, unit = "") {
+  const [label, suffixUnit] = splitUnit(name);
+  const u = unit || suffixUnit;
+  if (u && label === u) return [NAMED_BY_UNIT[name] || name, u];
+  return [label, u];
+}
 
 /** "normal_range_n" -> ["normal range", "N"] */
 export function splitUnit(key) {

@@ -3,7 +3,7 @@
 // which the time-series panels (uPlot, x sorted) do not draw. Axes with ticks and units,
 // a legend, lines or points; the number of points drawn is in data-points for the tests.
 
-import { el, fmt } from "./util.js";
+import { el, tickLabel } from "./util.js";
 
 const SVG = "http://www.w3.org/2000/svg";
 const W = 460;
@@ -33,6 +33,12 @@ export function ticks(lo, hi, n = 5) {
     out.push(Math.abs(t) < step * 1e-9 ? 0 : t);
   }
   return out;
+}
+
+/** The step of ticks() (a lone tick: its own magnitude, for its label's decimals). */
+export function tickStep(list) {
+  if (list.length > 1) return list[1] - list[0];
+  return list.length && list[0] !== 0 ? Math.abs(list[0]) : 1;
 }
 
 function range(values, fallback) {
@@ -66,13 +72,15 @@ export function xyPlot(host, spec) {
     "aria-label": spec.title || ""});
   root.append(svg("text", {x: PAD.left, y: 14, class: "xy-title"}, spec.title || ""));
   const frame = svg("g", {class: "xy-axes"});
-  for (const t of ticks(x0, x1)) {
+  const xt = ticks(x0, x1);
+  const yt = ticks(y0, y1);
+  for (const t of xt) {
     frame.append(svg("line", {x1: px(t), x2: px(t), y1: PAD.top, y2: H - PAD.bottom, class: "xy-grid"}));
-    frame.append(svg("text", {x: px(t), y: H - PAD.bottom + 14, "text-anchor": "middle"}, fmt(t, 3)));
+    frame.append(svg("text", {x: px(t), y: H - PAD.bottom + 14, "text-anchor": "middle"}, tickLabel(t, tickStep(xt))));
   }
-  for (const t of ticks(y0, y1)) {
+  for (const t of yt) {
     frame.append(svg("line", {x1: PAD.left, x2: W - PAD.right, y1: py(t), y2: py(t), class: "xy-grid"}));
-    frame.append(svg("text", {x: PAD.left - 5, y: py(t) + 4, "text-anchor": "end"}, fmt(t, 3)));
+    frame.append(svg("text", {x: PAD.left - 5, y: py(t) + 4, "text-anchor": "end"}, tickLabel(t, tickStep(yt))));
   }
   if (spec.zeroLines) {
     if (x0 < 0 && x1 > 0) frame.append(svg("line", {x1: px(0), x2: px(0), y1: PAD.top, y2: H - PAD.bottom, class: "xy-zero"}));
