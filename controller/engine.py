@@ -241,7 +241,14 @@ class Engine:
         rec.figures = step.figures
         rec.plot = step.plot
         rec.error = error
-        self._emit("step_ended", f"step {self._index} ({step.kind}) ended")
+        self._emit("step_ended", f"{self._step_name()} ended")
+
+    def _step_name(self) -> str:
+        """The current step as people count it, from 1, with its type (the events' `step`
+        keeps the zero-based index)."""
+        if self._index == len(self._steps) - 1:
+            return "the safe stop"
+        return f"step {self._index + 1} ({self._steps[self._index].kind})"
 
     def _advance(self) -> None:
         """Start the next step (or the safe stop after the last one)."""
@@ -252,7 +259,7 @@ class Engine:
         # contact lost counts once the touchdown is over (it may bounce while it settles)
         self.monitor.pressing = step.kind != "touchdown"
         self.records.append(StepRecord(self._index, step.kind, self.k * self.period_s))
-        self._emit("step_started", f"step {self._index} ({step.kind}) started")
+        self._emit("step_started", f"{self._step_name()} started")
         try:
             step.start(self.ctx)
         except StepFailed as exc:

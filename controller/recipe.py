@@ -15,6 +15,7 @@ applies. Use `validate_recipe` and `load_rig`: they turn pydantic's errors into
 from __future__ import annotations
 
 import json
+import math
 import types
 import typing
 import unicodedata
@@ -314,7 +315,10 @@ def wear_test_duration_s(step: WearTestStep, rig: RigConfig) -> float:
     time at full speed)."""
     if step.duration_s is not None:
         return step.duration_s
-    return step.distance_m / _track_speed_m_s(step.rpm, rig) + 0.5 * step.ramp_s
+    speed = _track_speed_m_s(step.rpm, rig)
+    if not speed > 0.0:  # an rpm so small that the speed underflows: it never gets there
+        return math.inf
+    return step.distance_m / speed + 0.5 * step.ramp_s
 
 
 class WearTestStep(_StepModel):

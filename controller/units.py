@@ -45,6 +45,6 @@ def unit_of(name: str) -> str:
     if name == "rpm":
         return "rpm"
     for suffix, unit in _SUFFIX_UNITS:
-        if name.endswith(suffix):
+        if name.endswith(suffix) or (len(suffix) > 4 and name == suffix[1:]):  # temperature_c
             return unit
     return ""

@@ -3,9 +3,11 @@ the simulated rig's Archard wear (the plant's truth)."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 
 import pytest
 
@@ -64,6 +66,8 @@ def errors(data: dict) -> list[dict]:
     ({"distance_m": 1.0, "ramp_s": 5.0}, "ramp_s", "slides 1.5708 m, more than the step's "
      "distance_m 1 m"),
     ({"duration_s": 1.0, "rpm": 0.0}, "rpm", "must be more than 0 rpm"),
+    # a speed that underflows to 0 m/s never covers the distance (the fuzz found a 500)
+    ({"distance_m": 10.0, "rpm": 5e-324}, "distance_m", "last inf s, longer than"),
     ({"duration_s": 1.0, "rpm": 5000.0}, "rpm", "exceeds the maximum disk speed 2000 rpm"),
     ({"duration_s": 1.0, "force_n": 1900.0}, "force_n", "interlock's limit 1800 N"),
     ({"duration_s": 1.0, "cycles": 3}, "cycles", "unknown field 'cycles'"),
@@ -125,6 +129,17 @@ def test_the_run_time_estimate_of_a_wear_test():
     # 100 m at 0.6283 m/s is 159.15 s; a ramp from rest adds half its time
     assert estimate_duration_s(by_distance, rig) - touchdown == pytest.approx(
         100.0 / SPEED_M_S + 2.0)
+
+
+def test_the_example_wear_test_is_a_valid_recipe_of_1000_m():
+    example = json.loads((Path(__file__).parents[2] / "examples" / "wear-test-dry.json")
+                         .read_text())
+    rig = load_rig(None)
+    recipe = validate_recipe(example, rig)
+    wear = next(s for s in recipe.steps if s.type == "wear_test")
+    assert wear.distance_m == 1000.0
+    # 1000 m at 300 rpm on the 0.1 m track (3.14 m/s) is 318 s, the ramp adds 1 s
+    assert 318.0 < estimate_duration_s(recipe, rig) < 330.0
 
 
 # --------------------------------------------------------------------------- the rig
