@@ -6,8 +6,9 @@ Stribeck curve of 300 points with its fit, a test section) are written straight 
 fresh SQLite store with synthetic traces (fast: no simulation), then `tribo serve` is
 started on it and:
 - GET /api/compare of the ten runs is timed cold (the first look reads each run's
-  columns from the store) and warm (the server keeps decimated series while a run's row
-  count is unchanged), with the response's size;
+  columns from the store: what a run written by another program costs once) and warm (the
+  series is then kept with the run, as the console keeps it for every run that ends on
+  it), with the response's size;
 - the dashboard's comparison view (#/runs/compare/...) is opened in Debian's Chromium:
   the page's own record (`window.tribo.compare`) gives the fetch time and the draw time
   (from the data's arrival until two animation frames after the charts and the table

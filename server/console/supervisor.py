@@ -35,6 +35,7 @@ import math
 import threading
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
@@ -81,6 +82,7 @@ from server.control.messages import (
 from server.control.pace import parse_pace
 from server.control.process import ControlProcess
 from server.control.ring import IDLE_RUN_ID, SampleRing
+from server.results.series import kept_series
 from server.storage import InvalidTransition, Store
 
 log = logging.getLogger("tribo.console")
@@ -194,6 +196,9 @@ class Console:
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
         self._cpus: set[int] | None = None  # the process's CPUs before leaving CONTROL_CPU
+        # an ended run's trace decimated for comparisons, made off the supervisor's thread
+        # (an hour's run takes a fraction of a second that the recorder must not wait)
+        self._series = ThreadPoolExecutor(1, thread_name_prefix="tribo-series")
 
     # --- life cycle ---------------------------------------------------------------------
     def start(self) -> None:
@@ -215,6 +220,7 @@ class Console:
         self._stop.set()
         if self._thread is not None:  # a restart in progress gives up within 0.5 s
             self._thread.join(timeout=15)
+        self._series.shutdown(wait=True, cancel_futures=True)
         if self.control is not None:
             self.control.stop()
         if self.ring is not None:
@@ -685,6 +691,13 @@ class Console:
             self._record_end(msg)
         finally:
             self._idle()
+        with contextlib.suppress(RuntimeError):  # stopping: made when first compared
+            self._series.submit(self._keep_series, msg.run_id)
+
+    def _keep_series(self, run_id: int) -> None:
+        """Keep the ended run's comparison series (`server.results.series`)."""
+        with _logged(f"run {run_id}: its comparison series"):
+            kept_series(self.store, run_id, ended=True)
 
     def _record_end(self, msg: RunEnded) -> None:
         """The run's results, profile and losses, each on its own (one that cannot be stored

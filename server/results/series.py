@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import sqlalchemy as sa
@@ -174,3 +175,42 @@ def column_pages(store: Store, run_id: int, indexes: list[int]
                                  f"{n_rows} rows)")
             columns.append(np.frombuffer(raw, dtype=dtype).astype(np.float64))
         yield n_rows, columns
+
+
+COMPARISON_POINTS = 1000
+"""Points per series and run in a comparison: a chart is about 1000 pixels wide, so more
+would not show."""
+TEMPERATURES = ("specimen_temp_c", "disk_temp_c", "load_cell_temp_c")
+COMPARISON_COLUMNS = ("t_s", "friction_coefficient", "sliding_distance_m", *TEMPERATURES)
+
+
+def comparison_series(store: Store, run_id: int) -> dict[str, Any]:
+    """What the comparison view draws of a run: mu against the sliding distance and the
+    temperatures against time, COMPARISON_POINTS bin means each, with the total sliding
+    distance and each thermocouple's highest reading (None where the run's trace lacks
+    the column)."""
+    b = binned_means(store, run_id, COMPARISON_COLUMNS, COMPARISON_POINTS)
+    cols = b.columns
+    mu = None
+    if cols["sliding_distance_m"] is not None and cols["friction_coefficient"] is not None:
+        mu = {"sliding_distance_m": cols["sliding_distance_m"],
+              "friction_coefficient": cols["friction_coefficient"]}
+    temps = None
+    if cols["t_s"] is not None and any(cols[t] is not None for t in TEMPERATURES):
+        temps = {"t_s": cols["t_s"], **{t: cols[t] for t in TEMPERATURES}}
+    return {"rows": b.rows, "rows_per_bin": b.rows_per_bin, "mu_vs_distance": mu,
+            "temperatures": temps, "sliding_distance_m": b.last.get("sliding_distance_m"),
+            "max_temp_c": {t: b.maximum.get(t) for t in TEMPERATURES}}
+
+
+def kept_series(store: Store, run_id: int, ended: bool) -> dict[str, Any]:
+    """The run's comparison series: the kept one while the stored rows are those it was
+    made of, else made now (and kept once the run has `ended`: its trace no longer
+    grows)."""
+    kept = store.get_series(run_id)
+    if kept is not None and kept.get("rows") == store.trace_row_count(run_id):
+        return kept
+    series = comparison_series(store, run_id)
+    if ended:
+        store.set_series(run_id, series)
+    return series

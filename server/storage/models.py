@@ -117,6 +117,10 @@ class RunDocument(Base):
     filter_keys: Mapped[str | None] = mapped_column(sa.Text)
     """The test section's exact keys (`material=...`, `tag=...`, `lubricant=...`),
     lower-cased, between line breaks: what the history's filters match."""
+    series: Mapped[dict[str, Any] | None] = mapped_column(LenientJSONDoc())
+    """The run's trace decimated for comparisons (`server.results.series.
+    comparison_series`), kept once it ended so that comparing long runs reads a few kB
+    each instead of their whole traces; None: not made yet."""
 
 
 class ConsoleEvent(Base):

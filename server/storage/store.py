@@ -735,6 +735,26 @@ class Store:
             s.refresh(result)  # what was stored (NaN -> null), not what was passed
             return _result_dict(result)
 
+    def set_series(self, run_id: int, series: dict[str, Any]) -> None:
+        """Keep a run's decimated trace (`server.results.series.comparison_series`): made
+        from the stored trace, of any rig's run (a cross-rig comparison keeps it too)."""
+        if not self._fits(run_id):
+            raise NotFound(f"no run {run_id}")
+        with self._session() as s, s.begin():
+            doc = s.get(RunDocument, run_id)
+            if doc is None:
+                raise NotFound(f"no run {run_id}")
+            doc.series = series
+
+    def get_series(self, run_id: int) -> dict[str, Any] | None:
+        """A run's kept decimated trace, None if none is kept (or the run is unknown)."""
+        if not self._fits(run_id):
+            return None
+        with self._session() as s:
+            series = s.scalar(sa.select(RunDocument.series)
+                              .where(RunDocument.run_id == run_id))
+            return series if isinstance(series, dict) else None
+
     def get_results(self, run_id: int) -> dict[str, Any] | None:
         """A run's analysis, or None before set_results."""
         if not self._fits(run_id):

@@ -4,20 +4,17 @@ temperatures), each run's trace decimated on the server (`server.results.series`
 
 from __future__ import annotations
 
-import threading
-import weakref
-from collections import OrderedDict
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, Field
 
-from controller.lifecycle import RunStatus
+from controller.lifecycle import TERMINAL_STATUSES, RunStatus
 from server.api.errors import invalid, responses
 from server.api.models import MAX_ID
 from server.api.routes import ConsoleDep
 from server.auth.guard import VIEWER
-from server.results.series import binned_means
+from server.results.series import COMPARISON_POINTS, kept_series
 from server.storage import Store
 
 router = APIRouter(tags=["results"])
@@ -25,21 +22,11 @@ router = APIRouter(tags=["results"])
 MAX_RUNS = 10
 """The most runs one comparison takes: ten curves are about what one chart can still tell
 apart (and what the dashboard has colours for)."""
-MAX_POINTS = 1000
-"""Points per series and run: a chart is about 1000 pixels wide, so more would not show."""
-TEMPERATURES = ("specimen_temp_c", "disk_temp_c", "load_cell_temp_c")
-SERIES_COLUMNS = ("t_s", "friction_coefficient", "sliding_distance_m", *TEMPERATURES)
-CACHED_RUNS = 32
-"""Decimated series kept per store: a trace only grows (blocks are appended, never
-changed), so a run's series stays right while its stored row count is the same; a second
-look at an hour's run then costs one count instead of reading 1.8 million rows again."""
+MAX_POINTS = COMPARISON_POINTS
 _IDS_LENGTH = MAX_RUNS * (len(str(MAX_ID)) + 1)
 _ID_DIGITS = len(str(MAX_ID))
 IDS_PATTERN = rf"^[0-9]{{1,{_ID_DIGITS}}}(,[0-9]{{1,{_ID_DIGITS}}}){{0,{MAX_RUNS - 1}}}$"
 """What `ids` looks like (documented; parse_ids refuses the rest with its own message)."""
-_cache: weakref.WeakKeyDictionary[Store, OrderedDict[int, tuple[int, dict[str, Any]]]] = (
-    weakref.WeakKeyDictionary())
-_cache_lock = threading.Lock()
 
 
 class MuVsDistance(BaseModel):
@@ -123,39 +110,6 @@ def parse_ids(text: str) -> list[int]:
     return ids
 
 
-def _series(store: Store, run_id: int) -> dict[str, Any]:
-    """The run's decimated series, from the cache while its stored rows are unchanged."""
-    rows = store.trace_row_count(run_id)
-    with _cache_lock:
-        runs = _cache.setdefault(store, OrderedDict())
-        hit = runs.get(run_id)
-        if hit is not None and hit[0] == rows:
-            runs.move_to_end(run_id)
-            return hit[1]
-    series = _decimated(store, run_id)
-    with _cache_lock:
-        runs[run_id] = (series["rows"], series)
-        runs.move_to_end(run_id)
-        while len(runs) > CACHED_RUNS:
-            runs.popitem(last=False)
-    return series
-
-
-def _decimated(store: Store, run_id: int) -> dict[str, Any]:
-    b = binned_means(store, run_id, SERIES_COLUMNS, MAX_POINTS)
-    cols = b.columns
-    mu = None
-    if cols["sliding_distance_m"] is not None and cols["friction_coefficient"] is not None:
-        mu = {"sliding_distance_m": cols["sliding_distance_m"],
-              "friction_coefficient": cols["friction_coefficient"]}
-    temps = None
-    if cols["t_s"] is not None and any(cols[t] is not None for t in TEMPERATURES):
-        temps = {"t_s": cols["t_s"], **{t: cols[t] for t in TEMPERATURES}}
-    return {"rows": b.rows, "rows_per_bin": b.rows_per_bin, "mu_vs_distance": mu,
-            "temperatures": temps, "sliding_distance_m": b.last.get("sliding_distance_m"),
-            "max_temp_c": {t: b.maximum.get(t) for t in TEMPERATURES}}
-
-
 def _steps(results: dict[str, Any] | None, summary: dict[str, Any] | None
            ) -> list[dict[str, Any]]:
     """The step records (the results', else the summary's) without their plot series."""
@@ -175,10 +129,11 @@ def compare_run(store: Store, run: dict[str, Any]) -> dict[str, Any]:
             "started_at": run["started_at"], "ended_at": run["ended_at"],
             "reason": run.get("reason"),
             "duration_s": duration if run["started_at"] else None,
-            "test": run.get("test"), "recipe": snap, "steps": _steps(results, summary),
+            "test": run["test"] if isinstance(run.get("test"), dict) else None,
+            "recipe": snap, "steps": _steps(results, summary),
             "stribeck_points": (results or {}).get("stribeck_points"),
             "stribeck_fit": (results or {}).get("stribeck_fit"),
-            "series": _series(store, run["id"])}
+            "series": kept_series(store, run["id"], ended=run["status"] in TERMINAL_STATUSES)}
 
 
 @router.get("/api/compare", dependencies=[VIEWER], response_model=Comparison,

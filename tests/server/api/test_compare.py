@@ -277,3 +277,31 @@ def test_a_real_run_compared(client):
     assert distance == sorted(distance) and distance[-1] > 1.0
     assert any(m is not None and 0 < m < 2 for m in s["mu_vs_distance"]["friction_coefficient"])
     assert len(s["temperatures"]["t_s"]) <= MAX_POINTS
+
+
+def test_an_ended_run_keeps_its_series_and_a_comparison_reads_it(client, monkeypatch):
+    """The console keeps an ended run's decimated series (made off its own thread), so a
+    comparison of long runs reads a few kB each, not their traces; a kept series whose rows
+    are no longer the trace's is made again."""
+    store = client.app.state.console.store
+    run_id = client.post("/api/runs", json={"recipe": RECIPE, "seed": 2}).json()["id"]
+    end = time.monotonic() + 120
+    while (store.get_series(run_id)) is None:  # kept once the run ended
+        assert time.monotonic() < end, store.get_run(run_id)["status"]
+        time.sleep(0.05)
+    kept = store.get_series(run_id)
+    assert store.get_run(run_id)["status"] == "completed"
+    assert kept["rows"] == store.trace_row_count(run_id) > 1000
+
+    import server.results.series as series
+
+    def no_trace_read(*args, **kwargs):
+        raise AssertionError("the trace was read again")
+
+    monkeypatch.setattr(series, "binned_means", no_trace_read)
+    got = client.get("/api/compare", params={"ids": str(run_id)})
+    assert got.status_code == 200 and got.json()["runs"][0]["series"] == kept
+    monkeypatch.undo()
+    store.set_series(run_id, {**kept, "rows": kept["rows"] - 1})  # stale: made again
+    again = client.get("/api/compare", params={"ids": str(run_id)}).json()["runs"][0]
+    assert again["series"] == kept and store.get_series(run_id) == kept

@@ -1,5 +1,6 @@
 """A run's test section (specimen, counterface, lubricant, ambient, operator, notes, tags)
-and the two lower-cased texts the history searches and filters (server.storage.search).
+and the two lower-cased texts the history searches and filters (server.storage.search);
+the run's trace decimated for comparisons (made when a run is first compared or ends).
 
 Runs stored before have no test section; their search text is their recipe's name,
 lower-cased (what server.storage.search.search_text gives without a test section), written
@@ -61,11 +62,14 @@ def upgrade() -> None:
                                              nullable=True))
     op.add_column("run_documents", sa.Column("search_text", sa.Text(), nullable=True))
     op.add_column("run_documents", sa.Column("filter_keys", sa.Text(), nullable=True))
+    op.add_column("run_documents", sa.Column("series", sa.JSON(none_as_null=True),
+                                             nullable=True))
     if not context.is_offline_mode():
         _backfill()
 
 
 def downgrade() -> None:
+    op.drop_column("run_documents", "series")
     op.drop_column("run_documents", "filter_keys")
     op.drop_column("run_documents", "search_text")
     op.drop_column("run_documents", "test")
