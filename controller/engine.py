@@ -364,7 +364,9 @@ class Engine:
         ctx.meas = m
         # the distance slid: the disk encoder's increments at the track radius, either way
         angle = m.disk_angle_rad
-        self.sliding_distance_m += abs(angle - self._disk_angle_rad) * self._track_radius_m
+        turned = abs(angle - self._disk_angle_rad)
+        if turned < math.inf:  # not after a reading that was none (nan): it counts nothing
+            self.sliding_distance_m += turned * self._track_radius_m
         self._disk_angle_rad = angle
         ctx.sliding_distance_m = self.sliding_distance_m
         t = self.k * self.period_s

@@ -476,6 +476,15 @@ class SlidingFigures:
         return {"mu_vs_distance": series} if series["sliding_distance_m"] else {}
 
 
+def ramp_disk(ctx: StepContext, from_rpm: float, to_rpm: float, elapsed_s: float,
+              ramp_s: float) -> None:
+    """The disk's reference on a linear ramp from `from_rpm` to `to_rpm` over `ramp_s`."""
+    if ramp_s > 0.0 and elapsed_s < ramp_s:
+        ctx.set_disk_rpm(from_rpm + (to_rpm - from_rpm) * elapsed_s / ramp_s)
+    else:
+        ctx.set_disk_rpm(to_rpm)
+
+
 class DiskSpeed(TimedStep):
     """Constant disk speed (after an optional ramp); the force loop keeps its reference."""
 
@@ -502,11 +511,7 @@ class DiskSpeed(TimedStep):
         self._apply(ctx)
 
     def _apply(self, ctx: StepContext) -> None:
-        ramp = self._ramp_s
-        if ramp > 0.0 and self.elapsed_s < ramp:
-            ctx.set_disk_rpm(self._from + (self._rpm - self._from) * self.elapsed_s / ramp)
-        else:
-            ctx.set_disk_rpm(self._rpm)
+        ramp_disk(ctx, self._from, self._rpm, self.elapsed_s, self._ramp_s)
 
     def update(self, ctx: StepContext) -> bool:
         self._rise.add(self.elapsed_s, ctx.meas.disk_speed_rad_s / RPM)
@@ -658,11 +663,7 @@ class WearTest(Step):
         self._apply(ctx)
 
     def _apply(self, ctx: StepContext) -> None:
-        ramp = self._ramp_s
-        if ramp > 0.0 and self.elapsed_s < ramp:
-            ctx.set_disk_rpm(self._from + (self._rpm - self._from) * self.elapsed_s / ramp)
-        else:
-            ctx.set_disk_rpm(self._rpm)
+        ramp_disk(ctx, self._from, self._rpm, self.elapsed_s, self._ramp_s)
 
     def update(self, ctx: StepContext) -> bool:
         m = ctx.meas
@@ -725,7 +726,7 @@ class WearTest(Step):
             "wear_volume_mm3": volume_mm3,
             "specific_wear_rate_mm3_per_n_m": rate,
             "thermal_correction": corrected,
-            "specimen_temp_rise_c": (self._temp_c - self._temp_from_c) if corrected else None,
+            "specimen_temp_rise_k": (self._temp_c - self._temp_from_c) if corrected else None,
         }
         if error is not None:
             self.figures["wear_error"] = error

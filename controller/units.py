@@ -29,8 +29,8 @@ MS_PER_S = 1e3
 
 _SUFFIX_UNITS: tuple[tuple[str, str], ...] = (
     ("_mm3_per_n_m", "mm^3/(N m)"), ("_j_per_k", "J/K"), ("_n_per_k", "N/K"),
-    ("_um_per_k", "um/K"), ("_per_k", "1/K"), ("_temp_c", "degC"), ("_noise_c", "degC"),
-    ("_temperature_c", "degC"), ("_mm2", "mm^2"), ("_mm3", "mm^3"),
+    ("_um_per_k", "um/K"), ("_per_k", "1/K"), ("_rise_k", "K"), ("_temp_c", "degC"),
+    ("_noise_c", "degC"), ("_temperature_c", "degC"), ("_mm2", "mm^2"), ("_mm3", "mm^3"),
     ("_nm_s_per_rad", "N m s/rad"), ("_n_per_m", "N/m"), ("_rad_per_mm", "rad/mm"),
     ("_rad_per_m", "rad/m"), ("_s_per_m", "s/m"), ("_kgm2", "kg m^2"), ("_mm_s", "mm/s"),
     ("_m_s", "m/s"),

@@ -129,6 +129,9 @@ def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
     summary["recipe"] = recipe.name
     summary["seed"] = seed
     summary["test"] = test
+    # what ran, as a stored run keeps it: `tribo report DIR` states the recipe and the rig
+    summary["recipe_snapshot"] = recipe.model_dump(mode="json")
+    summary["rig"] = rig.model_dump(mode="json")
     link_stats = getattr(engine.io, "link_stats", None)
     if link_stats is not None:
         summary["io"] = link_stats()

@@ -68,8 +68,9 @@ def _trimmed(text: str) -> str:
 
 
 Text = Annotated[str, Field(min_length=1, max_length=TEXT_LENGTH),
-                 AfterValidator(_no_control)]
-"""A name or an id: 1 to 200 characters, no control characters."""
+                 AfterValidator(_no_control), AfterValidator(_trimmed)]
+"""A name or an id: 1 to 200 characters, no control characters, no space around it (the
+history's filters match whole values)."""
 Tag = Annotated[str, Field(min_length=1, max_length=TAG_LENGTH),
                 AfterValidator(_no_control), AfterValidator(_trimmed)]
 

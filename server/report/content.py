@@ -148,32 +148,30 @@ def _iso_mtime(path: Path) -> str:
 
 def from_folder(folder: Path) -> RunSource:
     """A headless run's output folder (`tribo run --out DIR`): its summary.json, trace.csv
-    and stribeck.csv, and the run's recipe, rig and test section where the folder keeps
-    them (metadata.json, or the summary). FileNotFoundError without a summary.json."""
+    and stribeck.csv, and the run's recipe, rig and test section where its summary keeps
+    them (a folder written before it did has the recipe's name only). FileNotFoundError
+    without a summary.json."""
     folder = Path(folder)
     summary_path = folder / "summary.json"
     if not summary_path.is_file():
         raise FileNotFoundError(f"{folder}: no summary.json (not a `tribo run --out` folder)")
     summary = _read_json(summary_path) or {}
-    meta = _read_json(folder / "metadata.json") or {}
-    recipe = next((r for r in (meta.get("recipe"), summary.get("recipe_snapshot"))
-                   if isinstance(r, dict)), None)
-    if recipe is None:
+    recipe = summary.get("recipe_snapshot")
+    if not isinstance(recipe, dict):
         named = summary.get("recipe")
         recipe = named if isinstance(named, dict) else {"name": named}
     trace_path = folder / "trace.csv"
     samples = summary.get("samples")
     run = {
         "id": None, "status": summary.get("status"), "reason": summary.get("reason"),
-        "rig_name": meta.get("rig_name"), "recipe_snapshot": recipe,
-        "rig_snapshot": meta.get("rig") or summary.get("rig"),
+        "rig_name": None, "recipe_snapshot": recipe,
+        "rig_snapshot": summary.get("rig") if isinstance(summary.get("rig"), dict) else None,
         "tuning_snapshot": summary.get("tuning"), "seed": summary.get("seed"),
-        "created_at": meta.get("created_at") or summary.get("created_at"),
-        "started_at": meta.get("started_at") or summary.get("started_at"),
-        "ended_at": (meta.get("ended_at") or summary.get("ended_at")
-                     or _iso_mtime(summary_path)),
+        "created_at": summary.get("created_at"),
+        "started_at": summary.get("started_at"),
+        "ended_at": summary.get("ended_at") or _iso_mtime(summary_path),
         "summary": summary, "model_version_id": None,
-        "test": meta.get("test") if "test" in meta else summary.get("test"),
+        "test": summary.get("test"),
     }
     points = _stribeck_points(folder / "stribeck.csv")
     results = {"figures": None, "stribeck_points": points,
@@ -206,7 +204,8 @@ def _test_section(test: Any) -> dict[str, Any]:
             "ambient": {"temperature_c": _finite(ambient.get("temperature_c")),
                         "humidity_pct": _finite(ambient.get("humidity_pct"))},
             "operator": test.get("operator"), "notes": test.get("notes"),
-            "tags": list(test.get("tags") or [])}
+            "tags": [str(t) for t in tags] if isinstance(tags := test.get("tags"), list)
+            else []}
 
 
 def _track_radius_m(rig: dict[str, Any], steps: dict[int, dict[str, Any]]) -> float | None:
@@ -261,7 +260,9 @@ def _step_entry(rec: dict[str, Any], spec: dict[str, Any], stats: dict[str, Any]
         speed = stats["disk_speed_mean_rpm"] * RPM_TO_RAD_S * radius  # a run stored before
     sliding = speed is not None and abs(speed) >= MIN_SLIDING_SPEED_M_S
     return {
-        "number": rec["index"] + 1, "index": rec["index"], "type": rec.get("type"),
+        # people count steps from 1; the safe stop after the last has no number
+        "number": None if rec.get("type") == "safe_stop" else rec["index"] + 1,
+        "index": rec["index"], "type": rec.get("type"),
         "start_s": _finite(rec.get("start_s")), "end_s": _finite(rec.get("end_s")),
         "error": rec.get("error"), "force_n": _finite(spec.get("force_n")),
         "rpm": _finite(spec.get("rpm")),

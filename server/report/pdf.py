@@ -107,8 +107,9 @@ def _section(s: dict[str, Any], drawn: list[Plot], width: float) -> list[Any]:
     out: list[Any] = [_p(s["title"], "h2")]
     if s["kind"] == "pairs":
         rows = [[_p(label, "label"), _p(value, "cell")] for label, value in s["rows"]]
+        # a row may split across pages: a test's notes can be taller than a page
         out.append(Table(rows, colWidths=[0.38 * width, 0.62 * width], style=_GRID,
-                         hAlign="LEFT"))
+                         hAlign="LEFT", splitInRow=1))
     elif s["kind"] == "table":
         if not s["rows"]:
             out.append(_p(s["empty"], "label"))

@@ -1,13 +1,17 @@
 """The report's plots, drawn once with matplotlib (Agg, no display) from the content's
 decimated series: SVG for the HTML page, PNG for the PDF.
 
-Figures are built on `matplotlib.figure.Figure` directly, not through pyplot: no global
-figure registry, so concurrent requests each draw their own.
+Figures are built on `matplotlib.figure.Figure` directly, not through pyplot (no global
+figure registry); matplotlib's style (rcParams) is global all the same, so drawing holds
+one lock (`_styled`): concurrent reports draw one after the other.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +20,7 @@ import matplotlib
 matplotlib.use("Agg")  # before anything imports pyplot: a server has no display
 
 import numpy as np  # noqa: E402
-from matplotlib import rc_context  # noqa: E402
+from matplotlib import rc_context  # noqa: E402  (only through _styled)
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from PIL import Image  # noqa: E402
@@ -39,6 +43,17 @@ STYLE = {"font.size": 8, "axes.grid": True, "grid.alpha": 0.3, "lines.linewidth"
 """svg.fonttype none: the SVG keeps its text as text (smaller, searchable, selectable)."""
 
 
+_DRAWING = threading.RLock()
+
+
+@contextlib.contextmanager
+def _styled(style: dict[str, Any]) -> Iterator[None]:
+    """matplotlib's global style for the drawing inside, one drawing at a time (a
+    report's route runs in a thread pool)."""
+    with _DRAWING, rc_context(style):
+        yield
+
+
 @dataclass
 class Plot:
     id: str
@@ -49,14 +64,14 @@ class Plot:
         """The plot as an <svg> element to put inline in an HTML page (no XML prolog);
         its ids salted with the plot's id so several plots on a page never share one."""
         buf = io.StringIO()
-        with rc_context({**STYLE, "svg.hashsalt": f"tribo-{self.id}"}):
+        with _styled({**STYLE, "svg.hashsalt": f"tribo-{self.id}"}):
             self.figure.savefig(buf, format="svg", metadata={"Date": None})
         text = buf.getvalue()
         return text[text.index("<svg"):]
 
     def raster(self) -> Image.Image:
         """The plot as an RGB image (for the PDF: no PNG to encode and decode again)."""
-        with rc_context(STYLE):
+        with _styled(STYLE):
             self.figure.set_dpi(RASTER_DPI)
             canvas = FigureCanvasAgg(self.figure)
             canvas.draw()
@@ -71,7 +86,7 @@ class Plot:
 
 
 def _figure(xlabel: str, ylabel: str) -> tuple[Figure, Any]:
-    with rc_context(STYLE):
+    with _styled(STYLE):
         fig = Figure(figsize=SIZE_IN)
         fig.subplots_adjust(**MARGINS)
         ax = fig.add_subplot()
@@ -86,7 +101,7 @@ def _mu_vs_distance(series: dict[str, Any]) -> Plot | None:
     if not x:
         return None
     fig, ax = _figure("sliding distance (m)", "friction coefficient μ")
-    with rc_context(STYLE):
+    with _styled(STYLE):
         ax.plot(x, y, color="C0")
     return Plot("mu_vs_distance", "Friction coefficient against sliding distance", fig)
 
@@ -97,7 +112,7 @@ def _normal_force(series: dict[str, Any]) -> Plot | None:
     if not s.get("t_s"):
         return None
     fig, ax = _figure("time (s)", "normal force (N)")
-    with rc_context(STYLE):
+    with _styled(STYLE):
         ax.plot(s["t_s"], s["normal_force_n"], color="C0", label="measured")
         if ref.get("t_s"):
             ax.plot(ref["t_s"], ref["normal_force_ref_n"], color="C1", linestyle="--",
@@ -112,7 +127,7 @@ def _temperatures(series: dict[str, Any]) -> Plot | None:
     if not present:
         return None
     fig, ax = _figure("time (s)", "temperature (°C)")
-    with rc_context(STYLE):
+    with _styled(STYLE):
         for i, (name, s) in enumerate(present):
             ax.plot(s["t_s"], s[name], color=f"C{i}", label=TEMPERATURE_LABELS[name])
         ax.legend(loc="best")
@@ -130,7 +145,7 @@ def _stribeck(stribeck: dict[str, Any] | None) -> Plot | None:
         return None
     v, m = np.array(pairs).T
     fig, ax = _figure("sliding speed (m/s)", "friction coefficient μ")
-    with rc_context(STYLE):
+    with _styled(STYLE):
         ax.plot(v, m, linestyle="none", marker=".", markersize=3, color="C0",
                 label="period averages")
         fit = stribeck["fit"]

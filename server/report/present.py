@@ -22,6 +22,11 @@ TEMPERATURE_LABELS = {"specimen_temp_c": "specimen (pin)", "disk_temp_c": "disk"
                       "load_cell_temp_c": "load cell"}
 
 
+
+def step_number(step: dict[str, Any]) -> str:
+    """A step's number as people read it (from 1), "safe stop" for the one after the last."""
+    return "safe stop" if step.get("number") is None else str(step["number"])
+
 def fixed(value: Any, decimals: int) -> str:
     """A number with `decimals` decimals; DASH for None, nan or anything not a number."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
@@ -150,7 +155,7 @@ def _conditions_section(c: dict[str, Any]) -> dict[str, Any]:
 
 
 def _friction_section(c: dict[str, Any]) -> dict[str, Any]:
-    rows = [[str(s["number"]), text(s["type"]), force(s["normal_force_mean_n"]),
+    rows = [[step_number(s), text(s["type"]), force(s["normal_force_mean_n"]),
              fixed(s["sliding_speed_mean_m_s"], 3), fixed(s["sliding_distance_m"], 2),
              mu(s["mu_mean"]), mu(s["mu_std"]), text(s["mu_basis"])]
             for s in c["steps"] if s["mu_mean"] is not None]
@@ -166,7 +171,7 @@ def _wear_section(c: dict[str, Any]) -> dict[str, Any] | None:
     return {"id": "wear", "title": "Wear", "kind": "table",
             "header": ["Step", "Normal load (N)", "Sliding distance (m)", "Wear depth (µm)",
                        "Wear volume (mm³)", "Specific wear rate (mm³/(N m))"],
-            "rows": [[str(w["number"]), force(w["force_n"]), fixed(w["sliding_distance_m"], 2),
+            "rows": [[step_number(w), force(w["force_n"]), fixed(w["sliding_distance_m"], 2),
                       fixed(w["wear_depth_um"], 2), general(w["wear_volume_mm3"]),
                       general(w["specific_wear_rate_mm3_per_n_m"])] for w in c["wear"]]}
 
@@ -202,10 +207,10 @@ def _figures_section(c: dict[str, Any]) -> dict[str, Any]:
     rows = []
     for s in c["steps"]:
         for name, value in s["figures"].items():
-            rows.append([str(s["number"]), text(s["type"]), name, general(value),
+            rows.append([step_number(s), text(s["type"]), name, general(value),
                          unit_of(name)])
         if s["error"]:
-            rows.append([str(s["number"]), text(s["type"]), "error", str(s["error"]), ""])
+            rows.append([step_number(s), text(s["type"]), "error", str(s["error"]), ""])
     return {"id": "figures", "title": "Step figures", "kind": "table",
             "header": ["Step", "Type", "Figure", "Value", "Unit"], "rows": rows,
             "empty": "No step recorded figures."}
@@ -221,7 +226,7 @@ def _recipe_sections(c: dict[str, Any]) -> list[dict[str, Any]]:
     return [
         {"id": "recipe", "title": f"Recipe {text(recipe['name'])}", "kind": "table",
          "header": ["Step", "Type", "Parameters"],
-         "rows": [[str(s["number"]), text(s["type"]), _parameters(s["parameters"])]
+         "rows": [[step_number(s), text(s["type"]), _parameters(s["parameters"])]
                   for s in recipe["steps"]], "empty": "The run keeps no recipe steps."},
         {"id": "controller", "title": "Controller settings", "kind": "pairs",
          "rows": [[k, general(v) if not isinstance(v, bool) else str(v).lower()]

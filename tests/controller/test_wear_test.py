@@ -226,7 +226,7 @@ def test_a_wear_test_by_distance_ends_there_and_its_wear_is_archards():
         fig["wear_volume_mm3"] / (fig["mean_normal_force_n"] * fig["sliding_distance_m"]))
     assert fig["specific_wear_rate_mm3_per_n_m"] == pytest.approx(K_MM3_PER_N_M, rel=0.10)
     assert fig["mu_mean"] == pytest.approx(0.35, abs=0.005)  # the pair's mu_c at 0.63 m/s
-    assert fig["thermal_correction"] is True and fig["specimen_temp_rise_c"] > 1.0
+    assert fig["thermal_correction"] is True and fig["specimen_temp_rise_k"] > 1.0
     assert "wear_error" not in fig
     series = out.step["plot"]["mu_vs_distance"]
     assert len(series["sliding_distance_m"]) <= 2000
@@ -241,11 +241,11 @@ def test_the_wear_estimate_takes_out_the_pins_thermal_expansion():
     corrected = run_wear(POLYMER)
     blind = run_wear(POLYMER, thermocouples=False)
     fig, raw = corrected.figures, blind.figures
-    rise = fig["specimen_temp_rise_c"]
+    rise = fig["specimen_temp_rise_k"]
     print(f"\nwear: true {corrected.true_wear_um:.2f} um, corrected {fig['wear_depth_um']:.2f}"
           f" um, uncorrected {raw['wear_depth_um']:.2f} um; specimen rise {rise:.2f} K")
     assert fig["thermal_correction"] is True and raw["thermal_correction"] is False
-    assert raw["specimen_temp_rise_c"] is None
+    assert raw["specimen_temp_rise_k"] is None
     assert fig["wear_depth_um"] == pytest.approx(corrected.true_wear_um, rel=0.10)
     # the plant wears the same whether or not its thermocouples are read
     assert blind.true_wear_um == pytest.approx(corrected.true_wear_um, rel=1e-6)

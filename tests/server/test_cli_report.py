@@ -34,6 +34,12 @@ def test_report_writes_html_and_pdf(tmp_path, capsys):
         assert TEST["specimen"]["material"] in body
         assert "100.0, 120.0" in body and mu in body
     assert html.count("<svg") == 4
+    # the folder keeps the recipe and the rig as run: the report states both
+    assert summary["recipe_snapshot"]["steps"][1]["distance_m"] == 1.5
+    for body in (html, text):
+        assert "wear_test" in body and "distance_m" in body
+    assert 'Track radius (mm)</th><td>100.0</td>' in html  # the rig snapshot's
+    assert "Track radius (mm) 100.0" in text
 
 
 def test_a_folder_that_is_not_a_run_is_refused(tmp_path):

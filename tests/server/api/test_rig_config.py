@@ -61,8 +61,12 @@ def test_the_facts_are_exactly_what_the_rig_model_takes_from_the_rig_file():
     base = RigModel.build(rig).model_dump()
     facts = rig_file_facts()
     leaves = {f.path for f in rig_fields(rig)}
-    # 18 of the hardware, and every trip limit of the interlocks
-    assert facts <= leaves and len(facts) == 18 + len(InterlockConfig.model_fields)
+    # 18 of the hardware, 2 of the specimen (its contact area and thermal lengthening),
+    # and every trip limit of the interlocks
+    assert facts <= leaves and len(facts) == 18 + 2 + len(InterlockConfig.model_fields)
+    assert {"friction_pair.pin_contact_area_mm2", "friction_pair.pin_expansion_um_per_k"
+            } <= facts
+    assert "friction_pair.specific_wear_rate_mm3_per_n_m" not in facts  # the result
     assert {f"interlocks.{name}" for name in InterlockConfig.model_fields} <= facts
     for f in rig_fields(rig):
         if f.path == "faults":  # the file's top-level list: the simulated rig's faults
@@ -86,9 +90,12 @@ def test_the_facts_are_exactly_what_the_rig_model_takes_from_the_rig_file():
 
 def test_fields_report_default_unit_range_and_kind(client):
     fields = by_path(client)
-    # 2 sampling, 14 vertical, 3 suspension, 12 disk, 5 friction pair, 5 load cell, the
-    # interlocks' limits, and the faults list
-    assert len(fields) == 2 + 14 + 3 + 12 + 5 + 5 + len(InterlockConfig.model_fields) + 1
+    # 2 sampling, 14 vertical, 3 suspension, 12 disk, 9 friction pair, 5 load cell, the
+    # interlocks' limits, 11 thermal, and the faults list
+    assert len(fields) == (2 + 14 + 3 + 12 + 9 + 5 + len(InterlockConfig.model_fields) + 11
+                           + 1)
+    assert fields["thermal.ambient_temp_c"]["unit"] == "degC"
+    assert fields["friction_pair.specific_wear_rate_mm3_per_n_m"]["unit"] == "mm^3/(N m)"
     radius = fields["disk.track_radius_m"]
     assert radius == {**radius, "kind": "fact", "type": "number", "value": 0.1, "default": 0.1,
                       "differs_from_default": False, "unit": "m", "minimum": 0.001,

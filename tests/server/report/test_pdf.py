@@ -9,7 +9,9 @@ import numpy as np
 import pypdfium2 as pdfium
 from pypdf import PdfReader
 
+from server.api.test_metadata import TestMetadata
 from server.report import present
+from server.storage import Store
 from tests.server.report.conftest import TEST
 
 
@@ -69,3 +71,20 @@ def test_the_pdf_of_a_run_that_never_started(lab):
 def test_refusals(lab):
     assert lab.client.get("/api/runs/99999/report.pdf").status_code == 404
     assert lab.client.get(f"/api/runs/{lab.queued['id']}/report.pdf").status_code == 409
+
+
+def test_the_longest_notes_a_test_takes_flow_over_pages(lab):
+    """Notes at their 4000-character limit, one line each: a table row taller than a page
+    (reportlab cannot place one unless it splits)."""
+    other = Store(lab.store.engine.url, rig_name="notes-rig")
+    try:
+        notes = "a\n" * 2000
+        TestMetadata.model_validate({"notes": notes})  # what the API accepts
+        run = other.create_run(lab.run["recipe_snapshot"], lab.run["rig_snapshot"], seed=0,
+                               test={"notes": notes})
+        other.set_status(run["id"], "failed", reason="refused before it started")
+        reader = PdfReader(io.BytesIO(_pdf(lab, run["id"])))
+        assert len(reader.pages) >= 20  # 2000 lines of notes
+        assert reader.pages[-1].extract_text().count("a") > 10
+    finally:
+        other.close()
