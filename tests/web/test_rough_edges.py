@@ -177,19 +177,21 @@ def test_queue_form_sends_the_filled_test_metadata(page, live_server):
     page.fill('[data-test="ambient.temperature_c"]', "22.5")
     page.fill('[data-test="ambient.humidity_pct"]', "45")
     page.fill('[data-test="tags"]', "wear, baseline ,")
+    page.fill('[data-test="operator"]', "Ana")  # local mode: no account to take it from
     page.fill("#rc-paste", json.dumps(SHORT))
     with page.expect_request(lambda r: r.url.endswith("/api/runs") and r.method == "POST") as req:
         page.click("#rc-queue-paste")
     sent = req.value.post_data_json["test"]
     expected = {"specimen": {"material": "100Cr6"}, "counterface": {"material": "X5CrNi18-10"},
                 "lubricant": "dry", "ambient": {"temperature_c": 22.5, "humidity_pct": 45},
-                "tags": ["wear", "baseline"]}
-    assert sent == expected  # only what was filled in; the operator from the account
+                "operator": "Ana", "tags": ["wear", "baseline"]}
+    assert sent == expected  # only what was filled in
     page.wait_for_function("() => document.querySelector('#rc-result').dataset.kind === 'ok'")
     run_id = int(page.get_attribute("#rc-result", "data-run-id"))
     stored = live_server.api("GET", f"/api/runs/{run_id}").json()["test"]
     assert stored["specimen"]["material"] == "100Cr6" and stored["tags"] == ["wear", "baseline"]
     assert stored["ambient"] == {"temperature_c": 22.5, "humidity_pct": 45}
+    assert stored["operator"] == "Ana"
     wait_run(live_server, run_id, {"completed", "failed", "aborted"})
 
     # a value the server refuses: its 422 at the field it names, nothing queued

@@ -55,3 +55,13 @@ def test_the_same_step_has_the_same_number_on_every_view(page, live_server):
         live_server.api("POST", f"/api/runs/{run_id}/abort")
         assert wait_run(live_server, run_id, {"aborted", "failed", "completed"})["status"] \
             == "aborted"
+    # the run page: its step records by the same numbers, the safe stop after them
+    page.evaluate(f"location.hash = '#/runs/{run_id}'")
+    page.wait_for_function("() => document.querySelectorAll('tr.step-row').length >= 4",
+                           timeout=30_000)
+    shown = page.eval_on_selector_all(
+        "tr.step-row", "rs => rs.map(r => [r.dataset.step, r.querySelector('.step-no')"
+        ".textContent, r.querySelector('th').textContent])")
+    assert [s[:2] for s in shown[:3]] == [["0", "step 1"], ["1", "step 2"], ["2", "step 3"]]
+    assert "tare" in shown[0][2] and "touchdown" in shown[1][2] and "disk_speed" in shown[2][2]
+    assert shown[3][1] == "safe stop" and "after step 3" in shown[3][2]

@@ -628,7 +628,8 @@ export function eventText(e, steps) {
  * The queue form's test metadata (the card's inputs named data-test="specimen.material",
  * ...): only the fields filled in, nested as POST /api/runs takes them; tags split at commas;
  * null when a number field holds no number (marked at the field, nothing is sent); undefined
- * when nothing is filled in. The operator is left out: the server takes it from the account.
+ * when nothing is filled in. An operator left empty is the account's (the server's
+ * default; none in local mode).
  */
 export function testMetadata() {
   const test = {};

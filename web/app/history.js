@@ -342,7 +342,9 @@ export class RunPage {
     const rows = [];
     for (const s of steps) {
       rows.push(el("tr", {class: "step-row", dataset: {step: s.index}},
-        el("th", {colspan: 3}, el("span", {class: "step-no"}, `step ${s.index + 1}`), ` ${s.type}`,
+        el("th", {colspan: 3}, el("span", {class: "step-no"},
+          s.type === "safe_stop" ? "safe stop" : `step ${s.index + 1}`),
+        s.type === "safe_stop" ? ` (after step ${s.index})` : ` ${s.type}`,
           el("span", {class: "muted"}, `  ${fmt(s.start_s, 4)} – ${fmt(s.end_s, 4)} s`))));
       if (s.error) rows.push(el("tr", {}, el("td", {colspan: 3, class: "error"}, s.error)));
       for (const [k, v] of Object.entries(s.figures || {})) {
@@ -443,7 +445,8 @@ export class RunPage {
     const csv = parseCsv(text);
     if (!this.group) this.group = new PanelGroup($("#run-panels"), {syncKey: "run"});
     // step markers numbered as people read them (step 1 is the first)
-    this.group.markers = (results.figures || []).map((s) => ({t: s.start_s, label: `${s.index + 1} ${s.type}`}));
+    this.group.markers = (results.figures || []).map((s) => ({t: s.start_s,
+      label: s.type === "safe_stop" ? "safe stop" : `${s.index + 1} ${s.type}`}));
     const x = csv.cols.t_s || [];
     this.group.zoomed = null;
     this.group.setData(x, csv.cols, x.length ? [x[0], x[x.length - 1]] : [0, 1]);

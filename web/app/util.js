@@ -101,6 +101,7 @@ export function tickLabel(v, step) {
 // Units from the API's SI-suffixed names (longest suffix first).
 const SUFFIXES = [
   ["_mm3_per_n_m", "mm³/(N·m)"], ["_um_per_k", "µm/K"], ["_n_per_k", "N/K"],
+  ["_j_per_k", "J/K"], ["_per_k", "1/K"], ["_rise_k", "K"],
   ["_mm3", "mm³"], ["_mm2", "mm²"], ["_c", "°C"],
   ["_nm_s_per_rad", "N·m·s/rad"], ["_counts_per_rev", "counts/rev"], ["_n_per_m", "N/m"],
   ["_rad_per_mm", "rad/mm"], ["_s_per_m", "s/m"], ["_kgm2", "kg·m²"], ["_rad_s", "rad/s"],
