@@ -139,9 +139,9 @@ def test_the_comparison_overlays_two_runs_stribeck_curves(page, server, pair_run
     steps = page.eval_on_selector_all("#run-figures tr.step-row th",
                                       "cells => cells.map(c => c.firstChild.textContent + "
                                       "c.childNodes[1].textContent)")
-    # the recipe's steps, then the safe stop that ends every run (the index after them)
+    # the recipe's steps, then the safe stop that ends every run (unnumbered, as elsewhere)
     assert steps == ["step 1 touchdown", "step 2 harmonic_speed", "step 3 lift_off",
-                     "step 4 safe_stop"]
+                     "safe stop (after step 3)"]
     started = page.inner_text('#run-info dd[data-key="started"]')
     assert len(started) == 19 and started[4] == "-" and started[13] == ":"  # a date and a time
 
