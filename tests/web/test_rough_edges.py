@@ -99,8 +99,10 @@ def test_live_charts_keep_a_run_after_it_ends_and_after_an_estop(page, live_serv
                            f"{ended['lastX']} + 60", timeout=30_000)
     page.click("#estop")
     assert wait_run(live_server, active, {"aborted", "failed"})["status"] == "aborted"
+    # ended, and the stream on idle rows: the run's last (safe-stop) rows have all arrived
     page.wait_for_function(f"() => window.tribo.live.segment.run === {active} && "
-                           "window.tribo.live.segment.ended", timeout=20_000)
+                           "window.tribo.live.segment.ended && "
+                           "window.tribo.stats.lastRunId === -1", timeout=20_000)
     stopped = _segment(page)
     page.wait_for_function(f"() => window.tribo.stats.samples > {stopped['samples'] + 500}")
     after = _segment(page)
