@@ -57,6 +57,9 @@ COLUMNS: tuple[TraceColumn, ...] = (
                 "one"),
 )
 
+TEMPERATURE_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS if c.unit == "degC")
+"""The thermocouples' columns (specimen, disk, load cell)."""
+
 FIRST_TRACE_COLUMNS = 14
 """The columns every stored run has: runs recorded before the sliding and temperature
 columns were appended have only these."""

@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from controller.lifecycle import RunStatus
-from controller.trace import TRACE_COLUMNS
+from controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
 from controller.units import RPM_TO_RAD_S
-from server.report.scan import NEEDED, TEMPERATURE_COLUMNS, Columns, TraceScan, columns_of
+from server.report.scan import NEEDED, Columns, TraceScan, columns_of
 from server.results.series import column_pages
 from server.storage import Store
 from server.storage.errors import NotFound

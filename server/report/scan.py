@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.trace import TRACE_COLUMNS
+from controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
 
 COLUMN_INDEX = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 MAX_POINTS = 2000
@@ -27,7 +27,6 @@ page, at 300 dpi (chosen)."""
 CHUNK_ROWS = 65536
 """Rows gathered before they are processed: the store yields 500-row blocks, and numpy's
 per-call cost is paid once per 65 536 rows instead (chosen: a few MB of memory)."""
-TEMPERATURE_COLUMNS = ("specimen_temp_c", "disk_temp_c", "load_cell_temp_c")
 SERIES: dict[str, tuple[str, str]] = {
     "mu_vs_distance": ("sliding_distance_m", "friction_coefficient"),
     "normal_force": ("t_s", "normal_force_n"),

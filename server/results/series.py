@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import sqlalchemy as sa
 
-from controller.trace import COLUMNS, TRACE_COLUMNS
+from controller.trace import COLUMNS, TEMPERATURE_COLUMNS, TRACE_COLUMNS
 from server.storage import Store, trace
 from server.storage.models import TraceBlock
 
@@ -180,7 +180,7 @@ def column_pages(store: Store, run_id: int, indexes: list[int]
 COMPARISON_POINTS = 1000
 """Points per series and run in a comparison: a chart is about 1000 pixels wide, so more
 would not show."""
-TEMPERATURES = ("specimen_temp_c", "disk_temp_c", "load_cell_temp_c")
+TEMPERATURES = TEMPERATURE_COLUMNS
 COMPARISON_COLUMNS = ("t_s", "friction_coefficient", "sliding_distance_m", *TEMPERATURES)
 
 
