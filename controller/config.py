@@ -278,11 +278,57 @@ class InterlockConfig(StrictModel):
         "disk, from its start position, mm (chosen: the largest start gap accepted, 50 mm, "
         "plus the reference leaf springs' 20 mm under the load cell's full range)")
     disk_following_error_rpm: float = Field(
-        100.0, ge=1, le=10000, description="disk speed following error band: measured against "
-        "the (prefiltered) reference, rpm (chosen)")
+        100.0, ge=1, le=10000, description="the widest the disk speed following error band "
+        "gets (at high speed): the band about the (prefiltered) reference is "
+        "disk_following_error_pct of the reference, at least disk_standstill_rpm and at most "
+        "this, rpm (chosen)")
+    disk_following_error_pct: float = Field(
+        20.0, ge=1, le=50, description="the disk speed following error band as a % of its "
+        "(prefiltered) reference's magnitude, between disk_standstill_rpm and "
+        "disk_following_error_rpm; counted while the disk moves (at rest a jam is the stall's "
+        "and the standstill's to find) (chosen: 20 %; the example recipes leave it only in "
+        "transients of at most 0.12 s: their speed steps, the harmonic sweep's slow turns; "
+        "at most 50 %, so that a disk within the band of a reference of twice its standstill "
+        "speed is moving)")
+    disk_standstill_rpm: float = Field(
+        0.5, ge=0.01, le=1000, description="the disk counts as not moving while both its "
+        "encoders read under this speed; it is the floor of its following-error band, and a "
+        "reference of twice it asks the disk to turn, rpm (chosen: 0.5 rpm, under a third of "
+        "the slowest speed the example recipes use, record_profile's 1.6 rpm, and 100 speed "
+        "quanta of the reference disk motor's encoder at 2 ms)")
     vertical_following_error_rpm: float = Field(
-        300.0, ge=1, le=100000, description="vertical motor speed following error band, "
-        "speed-controlled phases only, rpm (chosen: above a touchdown's braking transient)")
+        300.0, ge=1, le=100000, description="the widest the vertical motor speed following "
+        "error band gets (speed-controlled phases only): the band is "
+        "vertical_following_error_pct of the reference, at least vertical_standstill_rpm and "
+        "at most this, rpm (chosen: above a touchdown's braking transient)")
+    vertical_following_error_pct: float = Field(
+        20.0, ge=1, le=50, description="the vertical motor speed following error band as a % "
+        "of its reference's magnitude, between vertical_standstill_rpm and "
+        "vertical_following_error_rpm, speed-controlled phases only, counted while the motor "
+        "moves (chosen: 20 %, as the disk's; the example recipes leave it for at most 24 "
+        "periods, a touchdown's braking and reversal)")
+    vertical_standstill_rpm: float = Field(
+        10.0, ge=0.01, le=10000, description="the vertical motor counts as not moving under "
+        "this speed; the floor of its following-error band, and a speed reference of twice it "
+        "asks it to move, rpm (chosen: 10 rpm, 0.17 mm/s of the reference carrier; a 33rd of "
+        "a touchdown's 330 rpm and a tenth of the commissioning's 100 rpm lowering)")
+    stall_torque_pct: float = Field(
+        95.0, ge=50, le=100, description="a motor commanded at least this % of its peak torque "
+        "is at its torque limit (chosen: 95 %, the speed loop's output saturated, with room "
+        "for its anti-windup backing off a little)")
+    stall_s: float = Field(
+        0.1, ge=0.01, le=60, description="a motor at its torque limit while its axis does not "
+        "move (under its standstill speed) for this long has stalled: a jam, a blocked "
+        "spindle, a drive that does not make its torque, s (chosen: 0.1 s; the reference "
+        "drives' peak torque carries a free axis past its standstill speed within a period, "
+        "and the example recipes never hold a motor at its limit at rest for more than one)")
+    standstill_s: float = Field(
+        1.0, ge=0.01, le=60, description="an axis asked to move (a reference of at least twice "
+        "its standstill speed: the disk in any step that turns it, the vertical motor in a "
+        "speed-controlled phase) that stays under its standstill speed this long trips, s "
+        "(chosen: 1 s, longer than the static friction's breakaway at a crawl, which the "
+        "disk's speed loop takes while its integral builds up the torque: on the reference "
+        "rig 0.14 s at 300 N and 0.48 s at 1000 N for record_profile's 1.6 rpm)")
     following_error_s: float = Field(
         0.5, ge=0.01, le=60, description="how long a following error must last to trip, s "
         "(chosen: longer than the reference disk's full-range spin-up at its peak torque, "

@@ -104,12 +104,28 @@ INTERLOCKS: tuple[Interlock, ...] = (
               "check the specimen's length and the soft travel limits of the rig"),
     Interlock("disk_following_error", "disk speed following error", None, "rpm",
               "interlocks.following_error_s", "switch off the disk drive, lift the specimen",
-              "look for a jam of the disk or a failing disk drive", (DISK,)),
+              "look for a jam of the disk, a slipping belt or a failing disk drive", (DISK,)),
     Interlock("vertical_following_error", "vertical speed following error",
               None, "rpm", "interlocks.following_error_s",
               "switch off the vertical drive, stop the disk",
               "look for a lost vertical drive torque (coupling, power stage) or a blocked "
               "spindle", (VERTICAL,)),
+    Interlock("disk_stall", "disk motor stalled at its torque limit", None, "N m",
+              "interlocks.stall_s", "switch off the disk drive, lift the specimen",
+              "free the disk: something jams it (debris, a seized bearing, the specimen "
+              "holder), or its drive does not make the torque commanded", (DISK,)),
+    Interlock("vertical_stall", "vertical motor stalled at its torque limit", None, "N m",
+              "interlocks.stall_s", "switch off the vertical drive, stop the disk",
+              "look for a blocked spindle or carrier guide, or a vertical drive that does not "
+              "make the torque commanded", (VERTICAL,)),
+    Interlock("disk_standstill", "disk not turning", None, "s",
+              "interlocks.standstill_s", "switch off the disk drive, lift the specimen",
+              "look for a jam of the disk, a broken belt or coupling, or a disk drive that "
+              "does not answer its commands", (DISK,)),
+    Interlock("vertical_standstill", "vertical motor not moving", None, "s",
+              "interlocks.standstill_s", "switch off the vertical drive, stop the disk",
+              "look for a blocked spindle, a broken coupling or a vertical drive that does "
+              "not answer its commands", (VERTICAL,)),
     Interlock("contact_lost", "contact lost in force control", None, "s",
               "interlocks.contact_lost_s", "lift the specimen, stop the disk",
               "inspect the specimen: it may have broken or worn through"),
@@ -122,9 +138,11 @@ BY_NAME: dict[str, Interlock] = {i.name: i for i in INTERLOCKS}
 JUDGES: dict[str, frozenset[str]] = {
     **dict.fromkeys(("load_cell_saturated", "load_cell_frozen", "normal_force",
                      "tangential_force", "contact_lost"), frozenset({LOAD_CELL})),
-    **dict.fromkeys(("vertical_overspeed", "carrier_travel", "vertical_following_error"),
+    **dict.fromkeys(("vertical_overspeed", "carrier_travel", "vertical_following_error",
+                     "vertical_stall", "vertical_standstill"),
                     frozenset({VERTICAL, VERTICAL_ENCODER})),
-    **dict.fromkeys(("disk_overspeed", "disk_following_error"), frozenset({DISK})),
+    **dict.fromkeys(("disk_overspeed", "disk_following_error", "disk_stall",
+                     "disk_standstill"), frozenset({DISK})),
 }
 """What each interlock judges by (the encoders' own trips: the axis they name): once that
 is untrusted, what it reads trips nothing."""
@@ -179,9 +197,20 @@ class Monitor:
         self.travel_rad = (lim.travel_min_mm * M_PER_MM * i_v, lim.travel_max_mm * M_PER_MM * i_v)
         self.spindle_ratio_rad_per_m = i_v
         self.belt = d.belt_ratio
+        # following-error bands: a share of the reference, between the standstill speed
+        # (the floor) and the widest band (the cap)
         self.disk_band_rad_s = lim.disk_following_error_rpm * RPM_TO_RAD_S
         self.vertical_band_rad_s = lim.vertical_following_error_rpm * RPM_TO_RAD_S
+        self.disk_band_share = lim.disk_following_error_pct / 100.0
+        self.vertical_band_share = lim.vertical_following_error_pct / 100.0
+        self.disk_still_rad_s = lim.disk_standstill_rpm * RPM_TO_RAD_S
+        self.vertical_still_rad_s = lim.vertical_standstill_rpm * RPM_TO_RAD_S
         self.following_periods = round(lim.following_error_s / period)
+        # a motor at its torque limit, its axis not moving: stalled
+        self.stall_torque_nm = (v.peak_torque_nm * lim.stall_torque_pct / 100.0,
+                                d.peak_torque_nm * lim.stall_torque_pct / 100.0)
+        self.stall_periods = round(lim.stall_s / period)
+        self.standstill_periods = round(lim.standstill_s / period)
         self.contact_threshold_n = contact_threshold_n
         self.contact_lost_periods = round(lim.contact_lost_s / period)
         self.frozen_encoder_periods = lim.encoder_frozen_periods
@@ -221,7 +250,11 @@ class Monitor:
                       min(self.vertical_band_rad_s, self.vertical_overspeed_rad_s
                           - v.rated_speed_rpm * RPM_TO_RAD_S),
                       contact_threshold_n, self._torqued_nm, self.frozen_force_n,
-                      self._per_spindle)
+                      self._per_spindle,
+                      # within the bands (a share of at most 50 %) of a reference that asks
+                      # an axis to move, the axis moves: no standstill counts
+                      self.disk_still_rad_s, self.disk_band_share, self.vertical_still_rad_s,
+                      self.vertical_band_share, *self.stall_torque_nm)
         self.set_offsets(0.0, 0.0)
         self.pressing = False  # the step presses in force control, its touchdown over
         self.taken: set[tuple[str, frozenset[str]]] = set()
@@ -249,6 +282,8 @@ class Monitor:
         self._frozen = [0, 0, 0]  # vertical (under torque), disk motor, disk: periods held
         self._disk_late = 0
         self._vertical_late = 0
+        self._stalled = [0, 0]  # vertical, disk: periods at the torque limit without moving
+        self._still = [0, 0]  # vertical, disk: periods not moving while asked to
         self._lost = 0
         self._counting = True  # a counter may be running: the full check (and the first)
 
@@ -266,6 +301,10 @@ class Monitor:
             "carrier_travel": self.travel_rad[1] / self.spindle_ratio_rad_per_m * MM_PER_M,
             "disk_following_error": self.disk_band_rad_s * RAD_S_TO_RPM,
             "vertical_following_error": self.vertical_band_rad_s * RAD_S_TO_RPM,
+            "disk_stall": self.stall_torque_nm[1],
+            "vertical_stall": self.stall_torque_nm[0],
+            "disk_standstill": self.standstill_periods * self.period_s,
+            "vertical_standstill": self.standstill_periods * self.period_s,
             "contact_lost": self.contact_lost_periods * self.period_s,
         }
 
@@ -294,9 +333,13 @@ class Monitor:
             moving_n = fn
         self._last = (raw_normal_n, raw_tangential_n, wv, wd, moving_n, wm)
         (cell_n, cell_t, jv, jm, jd, fv, fm, fd, per_belt, agree, low, high, band_d, max_d,
-         band_v, threshold, torqued, frozen_n, per_iv) = self._fast
+         band_v, threshold, torqued, frozen_n, per_iv, still_d, share_d, still_v, share_v,
+         stall_v, stall_d) = self._fast
         w_disk = wm * per_belt
-        ref_d = self._disk.filtered_ref_rad_s
+        disk = self._disk
+        ref_d = disk.filtered_ref_rad_s
+        ref_v = self._vertical.applied_speed_ref_rad_s
+        torque_v = self.vertical_torque_nm
         # a speed of exactly 0 (a count that held) must come from one the drive could brake
         # (the vertical's, without a torque or a rising force that would have moved it)
         if (not self._counting and raw_normal_n != ln and raw_tangential_n != lt
@@ -308,8 +351,11 @@ class Monitor:
                 and abs(wm - pm) <= jm and abs(wd - pd) <= jd
                 and (wm or abs(pm) <= fm) and (wd or abs(pd) <= fd)
                 and abs(w_disk - wd) <= agree and low <= m.vertical_angle_rad <= high
-                and abs(ref_d - w_disk) <= band_d and abs(ref_d) <= max_d
-                and abs(self._vertical.applied_speed_ref_rad_s - wv) <= band_v
+                and abs(ref_d - w_disk) <= min(band_d, max(still_d, share_d * abs(ref_d)))
+                and abs(ref_d) <= max_d
+                and abs(ref_v - wv) <= min(band_v, max(still_v, share_v * abs(ref_v)))
+                and abs(torque_v) < stall_v
+                and disk.torque_ref_nm is None and abs(disk.pi.output) < stall_d
                 and (fn >= threshold or not self._ctx.in_contact)):
             return None
         vertical, disk = self._vertical, self._disk
@@ -317,21 +363,25 @@ class Monitor:
             m, raw_normal_n, raw_tangential_n,
             vertical.applied_speed_ref_rad_s if vertical.mode == "speed" else math.nan,
             vertical.mode == "force" and self.pressing, self._ctx.in_contact,
-            disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last))
+            disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last,
+            disk.pi.output if disk.torque_ref_nm is None else disk.torque_ref_nm))
         # the first not yet taken, on readings still trusted: a trip whose condition lasts
         # must not hide the next one, and what a failed sensor reads is no news
         trip = next((t for t in trips if (t.name, t.untrusted) not in self.taken
                      and not (JUDGES.get(t.name, t.untrusted) & self.untrusted)), None)
         self._counting = bool(self._same[0] or self._same[1] or self._frozen[0] or self._frozen[1]
                               or self._frozen[2] or self._disk_late or self._vertical_late
-                              or self._lost)
+                              or self._stalled[0] or self._stalled[1] or self._still[0]
+                              or self._still[1] or self._lost)
         return trip
 
     def _check(self, m: Measurement, raw_normal_n: float, raw_tangential_n: float,
                vertical_ref_rad_s: float, force_mode: bool, in_contact: bool,
-               disk_ref_rad_s: float, last: tuple[float, ...]) -> Iterator[Trip]:
+               disk_ref_rad_s: float, last: tuple[float, ...],
+               disk_torque_nm: float) -> Iterator[Trip]:
         """Every interlock in turn, each that trips in order; the counters kept (`last`:
-        the previous period's). Run to its end, so that every counter counts."""
+        the previous period's; the torques: those commanded in the previous period, which
+        led to these readings). Run to its end, so that every counter counts."""
         # --- the load cell: saturated, frozen, over its limits
         sat_n, sat_t = self.saturation_n
         if not (abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t):
@@ -432,22 +482,64 @@ class Monitor:
         low, high = self.travel_rad
         if not low <= angle <= high:
             yield self._travel(angle)
-        # --- following errors (a NaN reference: torque mode, nothing to follow)
-        if abs(disk_ref_rad_s - w_disk) > self.disk_band_rad_s:
+        # --- following errors (a NaN reference: torque mode, nothing to follow), counted
+        # while the axis moves: from rest, its static friction's breakaway may take the
+        # loop's integral a while at a crawl, and an axis that does not move at all is the
+        # stall's and the standstill's to judge
+        still_d, still_v = self.disk_still_rad_s, self.vertical_still_rad_s
+        moving_d = abs(w_disk) >= still_d or abs(wd) >= still_d
+        moving_v = abs(wv) >= still_v
+        band = min(self.disk_band_rad_s, max(still_d, self.disk_band_share * abs(disk_ref_rad_s)))
+        if moving_d and abs(disk_ref_rad_s - w_disk) > band:
             self._disk_late += 1
             if self._disk_late >= self.following_periods:
                 yield self._following("disk_following_error", "disk", disk_ref_rad_s, w_disk,
-                                       self.disk_band_rad_s, self._disk_late)
+                                       band, self._disk_late)
         else:
             self._disk_late = 0
-        if abs(vertical_ref_rad_s - wv) > self.vertical_band_rad_s:
+        band = min(self.vertical_band_rad_s,
+                   max(still_v, self.vertical_band_share * abs(vertical_ref_rad_s)))
+        if moving_v and abs(vertical_ref_rad_s - wv) > band:
             self._vertical_late += 1
             if self._vertical_late >= self.following_periods:
                 yield self._following("vertical_following_error", "vertical motor",
-                                       vertical_ref_rad_s, wv, self.vertical_band_rad_s,
-                                       self._vertical_late)
+                                       vertical_ref_rad_s, wv, band, self._vertical_late)
         else:
             self._vertical_late = 0
+        # --- stalls: a motor at its torque limit, its axis not moving
+        stalled, limit_v, limit_d = self._stalled, *self.stall_torque_nm
+        if not moving_v and abs(self.vertical_torque_nm) >= limit_v:
+            stalled[0] += 1
+            if stalled[0] >= self.stall_periods:
+                yield self._stall("vertical_stall", "vertical motor", self.vertical_torque_nm,
+                                  limit_v, wv, still_v, stalled[0])
+        else:
+            stalled[0] = 0
+        if not moving_d and abs(disk_torque_nm) >= limit_d:
+            stalled[1] += 1
+            if stalled[1] >= self.stall_periods:
+                yield self._stall("disk_stall", "disk motor", disk_torque_nm, limit_d,
+                                  max(abs(w_disk), abs(wd)), still_d, stalled[1])
+        else:
+            stalled[1] = 0
+        # --- standstill: an axis asked to move (a reference of twice its standstill speed:
+        # the disk in any step that turns it, the vertical motor in speed control) that
+        # does not
+        still = self._still
+        if not moving_v and abs(vertical_ref_rad_s) >= 2.0 * still_v:
+            still[0] += 1
+            if still[0] >= self.standstill_periods:
+                yield self._standstill("vertical_standstill", "vertical motor",
+                                       vertical_ref_rad_s, wv, still_v, still[0])
+        else:
+            still[0] = 0
+        if not moving_d and abs(disk_ref_rad_s) >= 2.0 * still_d:
+            still[1] += 1
+            if still[1] >= self.standstill_periods:
+                yield self._standstill("disk_standstill", "disk", disk_ref_rad_s,
+                                       max(abs(w_disk), abs(wd)), still_d, still[1])
+        else:
+            still[1] = 0
         # --- contact lost while the force loop presses
         if force_mode and in_contact and fn < self.contact_threshold_n:
             self._lost += 1
@@ -514,6 +606,23 @@ class Monitor:
                      f" rpm for {periods * self.period_s:.2f} s",
                      speed_rpm=w * RAD_S_TO_RPM, reference_rpm=ref * RAD_S_TO_RPM,
                      band_rpm=band * RAD_S_TO_RPM, duration_s=periods * self.period_s)
+
+
+    def _stall(self, name: str, what: str, torque: float, limit: float, w: float,
+               still: float, periods: int) -> Trip:
+        return _trip(name, f"the {what} was commanded {torque:.2f} N m, at its torque limit "
+                     f"({limit:.2f} N m), for {periods * self.period_s:.3f} s while it did not "
+                     f"move ({abs(w) * RAD_S_TO_RPM:.2f} rpm, under {still * RAD_S_TO_RPM:g} "
+                     "rpm)", torque_nm=torque, limit_nm=limit, speed_rpm=w * RAD_S_TO_RPM,
+                     standstill_rpm=still * RAD_S_TO_RPM, duration_s=periods * self.period_s)
+
+    def _standstill(self, name: str, what: str, ref: float, w: float, still: float,
+                    periods: int) -> Trip:
+        return _trip(name, f"the {what} stood still ({abs(w) * RAD_S_TO_RPM:.2f} rpm, under "
+                     f"{still * RAD_S_TO_RPM:g} rpm) for {periods * self.period_s:.3f} s while "
+                     f"its reference asked {ref * RAD_S_TO_RPM:.2f} rpm",
+                     speed_rpm=w * RAD_S_TO_RPM, reference_rpm=ref * RAD_S_TO_RPM,
+                     standstill_rpm=still * RAD_S_TO_RPM, duration_s=periods * self.period_s)
 
 
 def rig_io_trip(faults: tuple[str, ...]) -> Trip:
