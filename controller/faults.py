@@ -16,6 +16,11 @@ The types and what they do:
 - `vertical_torque_lost`: the vertical motor makes no torque, the drive reporting nothing
   (a broken coupling or a failed power stage that does not say so);
 - `disk_jam`: a friction torque of `torque_nm` on the disk motor shaft (something caught);
+- `vertical_jam`: a friction torque of `torque_nm` on the vertical motor shaft (a seized
+  spindle nut, a blocked carrier guide);
+- `disk_runaway`: the disk drive adds `torque_nm` to the torque it is commanded (a failed
+  current loop's offset), its amplifier clipping the sum at its peak torque, the drive
+  reporting nothing;
 - `specimen_break`: the contact stiffness drops to `stiffness_factor` times its value;
 - `io_timeout`: the rig stops answering (readings stale, the link reported lost);
 - `drive_fault`: the drive reports a fault and makes no torque.
@@ -88,6 +93,23 @@ class DiskJam(_Fault):
         "(chosen default: beyond the reference disk motor's 30 N m peak, so it stops the disk)")
 
 
+class VerticalJam(_Fault):
+    type: Literal["vertical_jam"]
+    torque_nm: float = Field(
+        5.0, gt=0, le=1e4, description="the friction torque at the vertical motor shaft, N m "
+        "(chosen default: beyond the reference vertical motor's 1.5 N m peak, so it blocks "
+        "the carrier)")
+
+
+class DiskRunaway(_Fault):
+    type: Literal["disk_runaway"]
+    torque_nm: float = Field(
+        40.0, ge=-1e4, le=1e4, description="the torque the disk drive adds to its command, "
+        "N m (the sum clipped at the drive's peak torque; chosen default: beyond the "
+        "reference disk motor's 30 N m peak, so that its speed loop's full braking cannot "
+        "hold it)")
+
+
 class SpecimenBreak(_Fault):
     type: Literal["specimen_break"]
     stiffness_factor: float = Field(
@@ -106,7 +128,8 @@ class DriveFault(_Fault):
 
 Fault = Annotated[
     LoadCellStuck | LoadCellDropout | LoadCellSaturated | EncoderFrozen | EncoderJump
-    | VerticalTorqueLost | DiskJam | SpecimenBreak | IoTimeout | DriveFault,
+    | VerticalTorqueLost | DiskJam | VerticalJam | DiskRunaway | SpecimenBreak | IoTimeout
+    | DriveFault,
     Field(discriminator="type"),
 ]
 """One fault of the list (its `type` says which)."""

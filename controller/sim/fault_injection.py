@@ -24,7 +24,7 @@ from pydantic import TypeAdapter
 from controller.config import RigConfig
 from controller.faults import Fault
 from controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, angle_and_speed
-from controller.sim.plant import DAMP, DCOUL, STIFF, SimulatedRig
+from controller.sim.plant import DAMP, DCOUL, STIFF, VCOUL, SimulatedRig
 from controller.sim.sensors import _COUNTS, _NOISE, D_STEP, M_STEP, V_STEP, SensorSuite
 
 VERTICAL_DRIVE_FAULT = "vertical drive fault"
@@ -79,7 +79,7 @@ class FaultInjector:
         self._plant = plant
         self._sensors = sensors
         self._p = plant.buffer[plant.state.size:]  # parameters first: DCOUL, STIFF, DAMP
-        self._base = {i: float(self._p[i]) for i in (DCOUL, STIFF, DAMP)}
+        self._base = {i: float(self._p[i]) for i in (DCOUL, VCOUL, STIFF, DAMP)}
         self._counts = sensors.buffer[_COUNTS:_NOISE]  # the last counts, as published
         cfg = sensors.buffer
         self._rad_per_count = (float(cfg[V_STEP]), float(cfg[M_STEP]), float(cfg[D_STEP]))
@@ -91,6 +91,7 @@ class FaultInjector:
         self.next_event = _NEVER
         self.busy = False  # a fault is pending or active: the rig takes the faulted path
         self.vertical_off = self.disk_off = False
+        self.disk_offset_nm = 0.0  # disk_runaway's torque, added to the command
         self.names: tuple[str, ...] = ()
         self.stale: tuple[float, ...] | None = None
         self._load: tuple[tuple[int, float], ...] = ()
@@ -164,6 +165,10 @@ class FaultInjector:
         p, base = self._p, self._base
         jams = [r.fault.torque_nm for r in active if r.fault.type == "disk_jam"]
         p[DCOUL] = base[DCOUL] + sum(jams) if jams else base[DCOUL]
+        jams = [r.fault.torque_nm for r in active if r.fault.type == "vertical_jam"]
+        p[VCOUL] = base[VCOUL] + sum(jams) if jams else base[VCOUL]
+        self.disk_offset_nm = sum(r.fault.torque_nm for r in active
+                                  if r.fault.type == "disk_runaway")
         factors = [r.fault.stiffness_factor for r in active if r.fault.type == "specimen_break"]
         factor = math.prod(factors)
         p[STIFF] = base[STIFF] * factor if factors else base[STIFF]
@@ -202,13 +207,17 @@ class FaultInjector:
         self.busy = bool(active) or any(r.state == "pending" for r in self.records)
 
     # --- a period -----------------------------------------------------------------------
-    def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> tuple[float, ...]:
+    def write(self, vertical_torque_nm: float, disk_torque_nm: float,
+              powered: tuple[bool, bool] = (True, True)) -> tuple[float, ...]:
         """The period under the torques (as the faulted drives make them), then the next
-        period's readings, as the faulted sensors give them."""
-        if self.vertical_off:
+        period's readings, as the faulted sensors give them. `powered`: which power stages
+        are on (one switched off makes no torque, a runaway's neither)."""
+        # a runaway's torque adds to the command (the amplifier clips the sum); a drive
+        # that is off makes none
+        if self.vertical_off or not powered[0]:
             vertical_torque_nm = 0.0
-        if self.disk_off:
-            disk_torque_nm = 0.0
+        disk_torque_nm = 0.0 if self.disk_off or not powered[1] else (
+            disk_torque_nm + self.disk_offset_nm)
         k = self.k + 1
         previous = (tuple(self._counts.tolist())
                     if self._encoders or self.next_event <= k else None)

@@ -72,7 +72,8 @@ class SimulatedRigIO:
             self._next = self.sensors.advance_and_sample(self.plant, vertical_torque_nm,
                                                          disk_torque_nm)
             return
-        self._next = inj.write(vertical_torque_nm, disk_torque_nm)
+        self._next = inj.write(vertical_torque_nm, disk_torque_nm,
+                               (self._vertical_on, self._disk_on))
         if not inj.busy or inj.names is not self._fault_names:  # a fault began or ended
             self._settle()
 
