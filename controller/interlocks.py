@@ -601,9 +601,9 @@ class Monitor:
 
     def _following(self, name: str, what: str, ref: float, w: float, band: float,
                    periods: int) -> Trip:
-        return _trip(name, f"the {what} speed {w * RAD_S_TO_RPM:.0f} rpm stayed more than "
-                     f"{band * RAD_S_TO_RPM:.0f} rpm off its reference {ref * RAD_S_TO_RPM:.0f}"
-                     f" rpm for {periods * self.period_s:.2f} s",
+        return _trip(name, f"the {what} speed {w * RAD_S_TO_RPM:.4g} rpm stayed more than "
+                     f"{band * RAD_S_TO_RPM:.4g} rpm off its reference "
+                     f"{ref * RAD_S_TO_RPM:.4g} rpm for {periods * self.period_s:.2f} s",
                      speed_rpm=w * RAD_S_TO_RPM, reference_rpm=ref * RAD_S_TO_RPM,
                      band_rpm=band * RAD_S_TO_RPM, duration_s=periods * self.period_s)
 

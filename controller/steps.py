@@ -22,7 +22,7 @@ from controller.feedforward import DiskFeedforward, DiskProfile
 from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from controller.model import RigModel
 from controller.rig_io import Measurement
-from controller.stribeck import StribeckCurve, process_stribeck
+from controller.stribeck import MIN_SPEED_SPAN_M_S, StribeckCurve, process_stribeck
 from controller.trace import MIN_FORCE_FOR_MU_N
 from controller.tuning import Tuning
 from controller.units import M_PER_MM, M_PER_UM, MM_PER_M, S_PER_MIN, TWO_PI, UM_PER_M
@@ -733,8 +733,18 @@ class WearTest(Step):
         self.plot = sliding.plot()
 
 
+STRIBECK_MIN_SPAN_SHARE = 0.5
+"""A Stribeck recording must span at least this share of the sliding speeds its harmonic
+asks, and at least `MIN_SPEED_SPAN_M_S` (chosen: half; on the reference rig the example's
+sweep spans 96 % of them, a disk that stalls or slips spans next to nothing)."""
+
+
 class HarmonicSpeed(TimedStep):
-    """Disk speed mean + amplitude sin(2 pi f t); optionally records the Stribeck curve."""
+    """Disk speed mean + amplitude sin(2 pi f t); optionally records the Stribeck curve.
+
+    A recording that did not cover the speeds asked (a disk that stood still or slipped:
+    a Stribeck curve of one speed) fails the step at its end, naming what it spanned,
+    rather than give a fit of nothing; a step that did not complete is not fitted."""
 
     kind = "harmonic_speed"
 
@@ -750,6 +760,10 @@ class HarmonicSpeed(TimedStep):
         self._fn = array("d")
         self._ft = array("d")
         self._force = ForceStats()
+        self._slowest_m_s = math.inf  # the recording's sliding speeds, |v|
+        self._fastest_m_s = 0.0
+        self._completed = False
+        self._error: str | None = None  # why the recording is not fitted
         self.curve: StribeckCurve | None = None
 
     def start(self, ctx: StepContext) -> None:
@@ -758,6 +772,21 @@ class HarmonicSpeed(TimedStep):
         self._radius_m = ctx.rig.disk.track_radius_m
         self._apply(ctx)
 
+    def _check_span(self) -> None:
+        """The recording spans the sliding speeds asked, or the step fails."""
+        asked = 2.0 * self._amplitude_rpm * RPM * self._radius_m
+        need = max(STRIBECK_MIN_SPAN_SHARE * asked, MIN_SPEED_SPAN_M_S)
+        span = self._fastest_m_s - self._slowest_m_s
+        if not span >= need:
+            self._error = (
+                f"the Stribeck recording's sliding speed spanned {max(span, 0.0):.3g} m/s "
+                f"({self._slowest_m_s:.4g} to {self._fastest_m_s:.4g} m/s), under the "
+                f"{need:.3g} m/s needed ({STRIBECK_MIN_SPAN_SHARE:.0%} of the {asked:.3g} m/s "
+                f"its harmonic of {self._mean_rpm:g} +- {self._amplitude_rpm:g} rpm asks, and "
+                f"at least {MIN_SPEED_SPAN_M_S:g} m/s): a curve of one speed, no fit (did "
+                "the disk turn?)")
+            raise StepFailed(self._error)
+
     def _apply(self, ctx: StepContext) -> None:
         ctx.set_disk_rpm(self._mean_rpm + self._amplitude_rpm * math.sin(
             TWO_PI * self._frequency_hz * self.elapsed_s))
@@ -765,25 +794,40 @@ class HarmonicSpeed(TimedStep):
     def update(self, ctx: StepContext) -> bool:
         m = ctx.meas
         if self._record:
-            self._speed.append(m.disk_speed_rad_s * self._radius_m)
+            v = m.disk_speed_rad_s * self._radius_m
+            self._speed.append(v)
             self._fn.append(m.normal_force_n)
             self._ft.append(m.tangential_force_n)
+            a = abs(v)
+            if a < self._slowest_m_s:
+                self._slowest_m_s = a
+            if a > self._fastest_m_s:
+                self._fastest_m_s = a
         if ctx.in_contact:
             self._force.add(m.normal_force_n - ctx.force_ref_n)
         self._apply(ctx)
-        return self.done(ctx)
+        done = self.done(ctx)
+        if done and self._record:
+            self._check_span()
+        self._completed = done
+        return done
 
     def finish(self, ctx: StepContext) -> None:
         self.figures = {"rms_force_deviation_n": self._force.rms()}
-        if self.spec.stribeck:  # filtering and fitting take ~20 ms: off the control period
-            ctx.run_later(lambda: self._analyse(ctx))
+        if not self.spec.stribeck:
+            return
+        if not self._completed:  # aborted: what it recorded may be the fault's, no fit
+            self.figures["stribeck_error"] = self._error or (
+                "the step did not complete: its recording is not fitted")
+            return
+        ctx.run_later(lambda: self._analyse(ctx))  # ~20 ms: off the control period
 
     def _analyse(self, ctx: StepContext) -> None:
         try:
             self.curve = process_stribeck(
                 self._speed, self._fn, self._ft, ctx.period_s, self.spec.frequency_hz
             )
-        except ValueError as exc:  # aborted before a whole period: no curve, say why
+        except ValueError as exc:  # no curve (too short, unloaded, of one speed): say why
             self.figures["stribeck_error"] = str(exc)
             return
         ctx.stribeck.append(self.curve)

@@ -34,6 +34,12 @@ _LOWER = np.array([0.0, 0.0, 1e-4, 0.2, 0.0])
 _UPPER = np.array([np.inf, np.inf, np.inf, 5.0, np.inf])
 _N_PARAMS = 5
 
+MIN_SPEED_SPAN_M_S = 1e-3
+"""A Stribeck curve spans at least this sliding speed, m/s; one that spans less is a curve
+of one speed, which no fit can describe (chosen: 0.1 rpm at the reference rig's 0.1 m track
+radius, a twentieth of the slowest speed of the example's sweep; the reference pair's
+Stribeck speed is 50 times more)."""
+
 
 @njit(cache=True)
 def mu_scalar(
@@ -267,6 +273,7 @@ def process_stribeck(
     order: int = 4,
     min_normal_force_n: float = 5.0,
     phase_bins: int = 200,
+    min_speed_span_m_s: float = MIN_SPEED_SPAN_M_S,
 ) -> StribeckCurve:
     """The paper's Stribeck recording: mu = F_t/F_v, zero-phase low-pass, period average.
 
@@ -275,7 +282,9 @@ def process_stribeck(
     loaded) are bridged by interpolation for the filter and left out of the average.
     Only whole periods are averaged; a trailing partial period is dropped after
     filtering (it still helps the filter's end transient). Phase bins that end up empty
-    are dropped. mu is used as measured (sign included); the speed as |v|.
+    are dropped. mu is used as measured (sign included); the speed as |v|. Points that
+    span less than `min_speed_span_m_s` of sliding speed are a curve of one speed (a disk
+    that did not turn): refused, never fitted.
     """
     speed = _as_1d("sliding_speed_m_s", sliding_speed_m_s)
     f_v = _as_1d("normal_force_n", normal_force_n)
@@ -335,6 +344,13 @@ def process_stribeck(
         )
     v_avg = sum_v[filled] / counts[filled]
     mu_avg = sum_mu[filled] / counts[filled]
+    span = float(np.ptp(v_avg))
+    if not span >= min_speed_span_m_s:
+        raise ValueError(
+            f"the points span {span:.3g} m/s of sliding speed (from {v_avg.min():.4g} m/s), "
+            f"under {min_speed_span_m_s:g} m/s: a curve of one speed, which no fit can "
+            "describe (did the disk turn?)"
+        )
     by_speed = np.argsort(v_avg, kind="stable")
     v_avg, mu_avg = v_avg[by_speed], mu_avg[by_speed]
     return StribeckCurve(

@@ -279,16 +279,17 @@ def test_a_lost_vertical_torque_trips_when_the_torqued_axis_does_not_move():
 
 def test_a_vertical_drive_too_weak_for_its_reference_trips_the_following_error():
     """A spindle so stiff with friction that the motor tops out at 100 rpm, asked to lower
-    at 600 rpm: 500 rpm behind for 0.5 s (250 periods) trips, the vertical drive off."""
+    at 600 rpm: 500 rpm behind, beyond the band of 20 % of the reference (120 rpm), for 0.5 s
+    (250 periods) trips, the vertical drive off."""
     recipe = {"name": "weak", "steps": [
         {"type": "touchdown", "force_n": 200.0, "lowering_speed_rpm": 600.0}]}
     out = run([], recipe, rig={"vertical": {"viscous_nm_s_per_rad": 0.138,
                                             "initial_gap_mm": 5.0}})
     assert_failed_by(out, "vertical_following_error")
     assert max(row[9] for row in out.rows) < 101.0  # it never got near 600 rpm
-    late = next(k for k, row in enumerate(out.rows) if abs(row[11] - row[9]) > 300.0)
+    late = next(k for k, row in enumerate(out.rows) if abs(row[11] - row[9]) > 120.0)
     assert 249 <= out.trip_period() - late <= 250
-    assert out.trip.untrusted == {VERTICAL} and out.trip.values["band_rpm"] == 300.0
+    assert out.trip.untrusted == {VERTICAL} and out.trip.values["band_rpm"] == 120.0
     assert not out.io.enabled and out.rows[-1][12] == 0.0
 
 
