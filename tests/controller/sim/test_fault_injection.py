@@ -21,7 +21,7 @@ from controller.recipe import load_rig
 from controller.rig_io import DEFAULT_MAX_MISSED_PERIODS
 from controller.sim import SimulatedRigIO
 from controller.sim.fault_injection import DISK_DRIVE_FAULT, VERTICAL_DRIVE_FAULT
-from controller.sim.plant import D_TORQUE, DCOUL, V_ANGLE, V_TORQUE
+from controller.sim.plant import D_TORQUE, DCOUL, V_ANGLE, V_TORQUE, VCOUL
 from controller.units import TWO_PI
 
 T = 0.002
@@ -188,6 +188,35 @@ def test_a_disk_jam_brakes_the_disk_to_rest_under_a_torque_below_it():
     assert io.plant._p[DCOUL] == friction_nm  # restored exactly
     run(io, 20, disk_nm=20.0)
     assert io.truth().disk_speed_rad_s > 10.0
+
+
+def test_a_vertical_jam_holds_the_carrier_under_the_peak_torque_then_lets_it_go():
+    friction_nm = rig_io().plant._p[VCOUL]  # the spindle's own, 0.05 N m
+    io = rig_io({"type": "vertical_jam", "at_s": 0.0, "duration_s": 0.2})  # 5 N m
+    run(io, 1, vertical_nm=-1.5)  # the peak torque, up, away from the disk
+    assert io.plant._p[VCOUL] == friction_nm + 5.0
+    run(io, 98, vertical_nm=-1.5)
+    assert io.truth().carrier_travel_m == 0.0 and io.truth().vertical_speed_rad_s == 0.0
+    assert io.faults() == ()  # the drive says nothing
+    run(io, 1, vertical_nm=-1.5)  # t = 0.2 s: over
+    assert io.plant._p[VCOUL] == friction_nm  # restored exactly
+    run(io, 20, vertical_nm=-1.5)
+    assert io.truth().carrier_travel_m < -1e-5  # 1500 rpm/s^2 of the free motor: it moves
+
+
+def test_a_disk_runaway_adds_its_torque_to_the_command_clipped_at_the_peak_none_when_off():
+    io = rig_io({"type": "disk_runaway", "at_s": 0.0, "torque_nm": 40.0})
+    run(io, 50, disk_nm=-30.0)  # the full braking of the speed loop: 10 N m net forwards
+    assert io.plant.state[D_TORQUE] == pytest.approx(10.0)
+    assert io.truth().disk_speed_rad_s > 0.0 and io.faults() == ()
+    run(io, 50, disk_nm=0.0)  # 40 N m asked of the drive, its amplifier clips it at 30
+    assert io.plant.state[D_TORQUE] == pytest.approx(30.0)
+    io.disable(vertical=False, disk=True)  # the power stage off: no runaway torque either
+    run(io, 50, disk_nm=0.0)
+    assert abs(io.plant.state[D_TORQUE]) < 1e-9
+    braked = rig_io({"type": "disk_runaway", "at_s": 0.0, "torque_nm": -5.0})
+    run(braked, 50, disk_nm=5.0)  # within the peak: the command makes up for it
+    assert abs(braked.plant.state[D_TORQUE]) < 1e-9 and braked.truth().disk_speed_rad_s == 0.0
 
 
 def test_a_broken_specimen_pushes_back_with_a_fraction_of_the_force_at_the_same_depth():
