@@ -1,0 +1,380 @@
+"""Stalls and runaways caught at every speed and force the example recipes use: a jam of
+the disk or of the spindle, a disk drive that runs away, a drive too weak for its
+reference, each injected on the simulated reference rig at the examples' operating points
+(record_profile's 1.6 rpm, the 33 rpm run-in, the harmonic Stribeck sweep's slow and fast
+turns, the 300 rpm wear test; forces of 50 to 300 N; the touchdown's 330 and the
+commissioning's 100 rpm lowering, the lift-off), each trip with its time from the fault
+in the test's numbers; and none of them tripping on any example recipe run clean on the
+reference rig and on the suspended one.
+
+The interlocks judge the rig only by its readings (`Measurement`) and the torques the
+loops commanded; the simulation's truth is used here only to check the rig's end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.engine import Engine
+from controller.interlocks import DISK, VERTICAL
+from controller.lifecycle import EngineState, RunStatus
+from controller.model import RigModel
+from controller.recipe import load_rig, validate_recipe
+from controller.sim import SimulatedRigIO
+from controller.stribeck import process_stribeck
+from controller.units import RAD_S_TO_RPM
+
+PERIOD_S = 0.002
+EXAMPLES = Path(__file__).parents[2] / "examples"
+DISK_STILL_RPM = 0.5  # the defaults of the rig file's interlocks section
+VERTICAL_STILL_RPM = 10.0
+DISK_STALL_NM = 0.95 * 30.0  # 95 % of the reference disk motor's peak torque
+VERTICAL_STALL_NM = 0.95 * 1.5
+STALL_PERIODS = 50  # 0.1 s
+STANDSTILL_PERIODS = 500  # 1 s
+FOLLOWING_PERIODS = 250  # 0.5 s
+SAFE_RPM = 0.1
+
+FROZEN_OFF = {"encoder_frozen_torque_pct": 100.0}
+"""The vertical encoder_frozen check under torque never fires (a command beyond the friction
+and the force's load by the whole peak torque): what the vertical stall finds alone."""
+STALL_OFF = {"stall_s": 60.0}
+
+
+@dataclass
+class Outcome:
+    engine: Engine
+    io: SimulatedRigIO
+    rows: list[tuple] = field(default_factory=list)
+    motor_rpm: list[float] = field(default_factory=list)
+    """The disk motor encoder's speed at the disk (through the belt), as read."""
+    counters: dict[str, int] = field(default_factory=dict)
+    """The longest each new counter of the monitor ran (periods)."""
+
+    @property
+    def trip(self):
+        return self.engine.trip
+
+    def trip_period(self) -> int:
+        event = next(e for e in self.engine.events if e.kind == "interlock")
+        return round(event.t_s / PERIOD_S)
+
+    def disk_rpm(self, k: int) -> float:
+        """Both disk encoders' speed at the disk in period k, the faster one."""
+        return max(abs(self.rows[k][6]), abs(self.motor_rpm[k]))
+
+
+def run(recipe: dict, faults: list[dict] = (), rig: dict | None = None,
+        max_s: float = 400.0, seed: int = 0) -> Outcome:
+    """`recipe` on the reference rig (with `rig` overrides and `faults`) to its end."""
+    config = load_rig({**(rig or {}), "faults": list(faults)})
+    model = RigModel.of_rig_file(config)
+    io = SimulatedRigIO(config, seed)
+    engine = Engine(io, model)
+    engine.start(validate_recipe(recipe, config, model=model))
+    out = Outcome(engine, io)
+    mon = engine.monitor
+    longest = dict.fromkeys(("disk_following", "vertical_following", "disk_stall",
+                             "vertical_stall", "disk_standstill", "vertical_standstill"), 0)
+    belt = config.disk.belt_ratio
+    for _ in range(round(max_s / PERIOD_S)):
+        out.rows.append(engine.step())
+        out.motor_rpm.append(engine.meas.disk_motor_speed_rad_s / belt * RAD_S_TO_RPM)
+        for name, value in (("disk_following", mon._disk_late),
+                            ("vertical_following", mon._vertical_late),
+                            ("disk_stall", mon._stalled[1]), ("vertical_stall", mon._stalled[0]),
+                            ("disk_standstill", mon._still[1]),
+                            ("vertical_standstill", mon._still[0])):
+            longest[name] = max(longest[name], value)
+        if engine.state is EngineState.IDLE:
+            break
+    assert engine.state is EngineState.IDLE, "the run did not end"
+    out.counters = longest
+    return out
+
+
+def pressed(force_n: float, *steps: dict, **touchdown) -> dict:
+    return {"name": "stall", "steps": [{"type": "touchdown", "force_n": force_n, **touchdown},
+                                       *steps, {"type": "lift_off"}]}
+
+
+def assert_failed_by(out: Outcome, name: str) -> None:
+    summary = out.engine.summary()
+    assert summary["status"] == RunStatus.FAILED, summary["reason"]
+    assert summary["reason"].startswith(f"interlock {name}: "), summary["reason"]
+    assert summary["interlock"]["name"] == name
+
+
+def assert_disk_off_and_lifted(out: Outcome) -> None:
+    assert out.trip.untrusted == {DISK}
+    assert out.io.disabled_drives() == (False, True) and out.rows[-1][13] == 0.0
+    assert not out.io.truth().in_contact
+
+
+PROFILE = {"type": "record_profile", "rpm": 1.6, "revolutions": 1}
+RUN_IN = {"type": "disk_speed", "rpm": 33.0, "duration_s": 4.0}
+SWEEP = {"type": "harmonic_speed", "mean_rpm": 50.0, "amplitude_rpm": 48.0,
+         "frequency_hz": 0.2, "periods": 2, "stribeck": True}
+WEAR = {"type": "wear_test", "force_n": 200.0, "rpm": 300.0, "distance_m": 30.0,
+        "ramp_s": 2.0}
+
+
+def held_for(condition, k: int) -> int:
+    """How many periods up to period k in a row `condition(j)` holds."""
+    n = 0
+    while k - n >= 1 and condition(k - n):
+        n += 1
+    return n
+
+
+def assert_counted(condition, k: int, periods: int) -> None:
+    """The trip in period k came after the condition had held `periods` periods in a row
+    (within one: the trace's references are this period's, the monitor's the last one's)."""
+    assert periods - 1 <= held_for(condition, k) <= periods + 1, held_for(condition, k)
+
+
+def step_start_s(out: Outcome, index: int) -> float:
+    return out.engine.records[index].start_s
+
+
+# --- the disk: jams ---------------------------------------------------------------------
+
+# (what, recipe, the jam's time after its step began, the longest time to trip, s);
+# measured: 0.968, 0.856, 0.128, 0.562, 0.106, 0.128 s
+DISK_JAMS = {
+    "record_profile 1.6 rpm, 50 N": (pressed(50.0, PROFILE), 4.0, 1.0),
+    "record_profile 1.6 rpm, 300 N": (pressed(300.0, PROFILE), 4.0, 0.9),
+    "run-in 33 rpm, 250 N": (pressed(250.0, RUN_IN), 1.5, 0.15),
+    "Stribeck sweep at its slowest, 2 rpm, 250 N": (pressed(250.0, SWEEP), 3.7, 0.6),
+    "Stribeck sweep at its fastest, 98 rpm, 250 N": (pressed(250.0, SWEEP), 1.2, 0.15),
+    "wear test 300 rpm, 200 N": (pressed(200.0, WEAR), 2.5, 0.15),
+}
+
+
+@pytest.mark.parametrize("case", list(DISK_JAMS))
+def test_a_disk_jam_trips_the_disk_stall_at_every_speed_and_force_of_the_examples(case):
+    """The jam (50 N m, beyond the motor's 30 N m) stops the disk; the speed loop drives its
+    motor to the peak torque; 0.1 s at the limit without a count of motion trips, the disk
+    drive off, the specimen lifted. At a crawl the loop's integral takes most of the time
+    (record_profile: 0.87 s to wind up from a 1.6 rpm error); before this trip the disk
+    stood at 0 rpm under the peak torque until the step's timeout."""
+    recipe, after_s, within_s = DISK_JAMS[case]
+    probe = run(recipe)  # the same run without the fault: where its step begins
+    at_s = round(step_start_s(probe, 1) + after_s, 3)
+    out = run(recipe, [{"type": "disk_jam", "at_s": at_s}])
+    assert_failed_by(out, "disk_stall")
+    k = out.trip_period()
+    assert 0.0 < k * PERIOD_S - at_s <= within_s
+    # the 50 periods before the trip: the torque commanded at its limit in the period
+    # before, the disk under its standstill speed on both encoders; not so one earlier
+    assert_counted(lambda j: abs(out.rows[j - 1][13]) >= DISK_STALL_NM
+                   and out.disk_rpm(j) < DISK_STILL_RPM, k, STALL_PERIODS)
+    assert out.trip.values["duration_s"] == pytest.approx(0.1)
+    assert_disk_off_and_lifted(out)
+    summary = out.engine.summary()
+    assert "stribeck_fit" not in summary  # a sweep cut short by a jam reports no fit
+
+
+def test_a_disk_stalled_from_rest_trips_before_record_profile_starts_it():
+    """Jammed before record_profile asks it to turn: it trips from rest as well."""
+    out = run(pressed(300.0, PROFILE), [{"type": "disk_jam", "at_s": 0.0}])
+    assert_failed_by(out, "disk_stall")
+    assert out.engine.records[-2].type == "record_profile"
+    assert out.trip_period() * PERIOD_S - step_start_s(out, 1) < 1.2
+    assert_disk_off_and_lifted(out)
+
+
+@pytest.mark.parametrize("case", ["record_profile 1.6 rpm, 300 N", "wear test 300 rpm, 200 N"])
+def test_a_disk_asked_to_turn_that_stands_still_trips_the_standstill_on_its_own(case):
+    """With the stall timer off (60 s) the standstill check finds the jam alone: the disk
+    under 0.5 rpm on both encoders for 1 s while its reference asks at least 1 rpm."""
+    recipe, after_s, _ = DISK_JAMS[case]
+    probe = run(recipe)
+    at_s = round(step_start_s(probe, 1) + after_s, 3)
+    out = run(recipe, [{"type": "disk_jam", "at_s": at_s}], rig={"interlocks": STALL_OFF})
+    assert_failed_by(out, "disk_standstill")
+    k = out.trip_period()
+    # (the reference the monitor judges by is the one the loops used: the last period's)
+    assert_counted(lambda j: out.disk_rpm(j) < DISK_STILL_RPM
+                   and abs(out.rows[j - 1][7]) >= 2 * DISK_STILL_RPM, k, STANDSTILL_PERIODS)
+    assert 0.99 < k * PERIOD_S - at_s <= 1.2
+    assert out.trip.values["reference_rpm"] == pytest.approx(
+        PROFILE["rpm"] if "profile" in case else WEAR["rpm"], rel=1e-3)
+    assert_disk_off_and_lifted(out)
+
+
+# --- the disk: runaways -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("case,band_rpm,earlier_s", [
+    ("record_profile 1.6 rpm, 300 N", 0.5, 0.01), ("wear test 300 rpm, 200 N", 60.0, 0.0)])
+def test_a_disk_runaway_trips_the_following_error_in_a_band_relative_to_the_reference(
+        case, band_rpm, earlier_s):
+    """The disk drive adds 40 N m its speed loop cannot brake (30 N m): the disk runs away
+    from its reference. The band is 20 % of the reference, at least 0.5 rpm, at most 100
+    rpm: the disk trips 0.5 s after it left the band (at 1.6 rpm: 0.5 rpm), earlier than
+    the old absolute band of 100 rpm would have."""
+    recipe, after_s, _ = DISK_JAMS[case]
+    probe = run(recipe)
+    at_s = round(step_start_s(probe, 1) + after_s, 3)
+    out = run(recipe, [{"type": "disk_runaway", "at_s": at_s}])
+    assert_failed_by(out, "disk_following_error")
+    k = out.trip_period()
+    assert out.trip.values["band_rpm"] == pytest.approx(band_rpm, rel=1e-3)
+    assert_counted(lambda j: abs(out.rows[j - 1][7] - out.motor_rpm[j]) > band_rpm, k,
+                   FOLLOWING_PERIODS)
+    assert 0.49 < k * PERIOD_S - at_s <= 0.52
+    old = next(j for j in range(round(at_s / PERIOD_S), k + 1)
+               if abs(out.rows[j - 1][7] - out.motor_rpm[j]) > 100.0) + FOLLOWING_PERIODS
+    assert (old - k) * PERIOD_S > earlier_s
+    assert_disk_off_and_lifted(out)
+
+
+# --- the vertical axis ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("lowering_rpm,force_n", [(330.0, 200.0), (100.0, 50.0)])
+def test_a_spindle_jammed_while_lowering_trips_the_vertical_stall(lowering_rpm, force_n):
+    """The spindle seizes (5 N m, beyond the motor's 1.5 N m) as the touchdown lowers: the
+    speed loop drives the motor to its peak; 0.1 s at the limit without moving trips, the
+    vertical drive off, the disk stopped. (By default the encoder_frozen check under
+    torque finds it first, within 5 periods; it is turned off here.)"""
+    recipe = pressed(force_n, lowering_speed_rpm=lowering_rpm)
+    out = run(recipe, [{"type": "vertical_jam", "at_s": 0.03}], rig={"interlocks": FROZEN_OFF})
+    assert_failed_by(out, "vertical_stall")
+    k = out.trip_period()
+    assert_counted(lambda j: abs(out.rows[j - 1][12]) >= VERTICAL_STALL_NM
+                   and abs(out.rows[j][9]) < VERTICAL_STILL_RPM, k, STALL_PERIODS)
+    assert k * PERIOD_S - 0.03 <= 0.2  # measured: 0.114 s (330 rpm), 0.184 s (100 rpm)
+    assert out.trip.untrusted == {VERTICAL} and out.io.disabled_drives() == (True, False)
+    assert abs(out.io.truth().disk_speed_rad_s) * RAD_S_TO_RPM < SAFE_RPM
+
+
+def test_by_default_a_spindle_jammed_while_lowering_trips_within_5_periods():
+    out = run(pressed(200.0), [{"type": "vertical_jam", "at_s": 0.03}])
+    assert_failed_by(out, "encoder_frozen")
+    assert out.trip_period() * PERIOD_S - 0.03 <= 0.015
+
+
+def test_a_spindle_jammed_in_the_lift_off_trips_the_vertical_stall():
+    """Pressed at 300 N, jammed just before the lift-off: the lift pulls at the peak torque
+    in vain; 0.1 s of it trips (the disk at rest: nothing else to stop)."""
+    recipe = pressed(300.0, {"type": "hold", "duration_s": 1.0})
+    probe = run(recipe)
+    at_s = round(step_start_s(probe, 2) - 0.01, 3)
+    out = run(recipe, [{"type": "vertical_jam", "at_s": at_s}], rig={"interlocks": FROZEN_OFF})
+    assert_failed_by(out, "vertical_stall")
+    assert out.engine.records[-2].type == "lift_off"
+    assert out.trip.values["torque_nm"] == pytest.approx(-1.5)
+    assert 0.1 < out.trip_period() * PERIOD_S - at_s <= 0.2
+    assert out.trip.untrusted == {VERTICAL}
+
+
+def test_a_spindle_asked_to_move_that_stands_still_trips_the_standstill_on_its_own():
+    """With both the encoder_frozen torque check and the stall timer off, the standstill
+    check finds the seized spindle of a 100 rpm lowering: 1 s under 10 rpm while asked at
+    least 20 rpm."""
+    out = run(pressed(50.0, lowering_speed_rpm=100.0), [{"type": "vertical_jam", "at_s": 0.03}],
+              rig={"interlocks": FROZEN_OFF | STALL_OFF})
+    assert_failed_by(out, "vertical_standstill")
+    k = out.trip_period()
+    assert_counted(lambda j: abs(out.rows[j][9]) < VERTICAL_STILL_RPM
+                   and abs(out.rows[j - 1][11]) >= 20.0, k, STANDSTILL_PERIODS)
+    assert 1.0 < k * PERIOD_S - 0.03 <= 1.02
+    assert out.trip.untrusted == {VERTICAL}
+
+
+def test_a_vertical_drive_too_weak_for_a_slow_lowering_trips_the_relative_following_error():
+    """Viscous friction tops the motor out at 50 rpm, asked to lower at 100 rpm: 50 rpm
+    behind, beyond the band of 20 % (20 rpm), not the old absolute 300 rpm: trips 0.5 s
+    after it left the band."""
+    out = run(pressed(200.0, lowering_speed_rpm=100.0),
+              rig={"vertical": {"viscous_nm_s_per_rad": 0.277, "initial_gap_mm": 2.0}})
+    assert_failed_by(out, "vertical_following_error")
+    k = out.trip_period()
+    assert out.trip.values["band_rpm"] == pytest.approx(20.0)
+    assert max(abs(row[9]) for row in out.rows[:k + 1]) < 51.0
+    # counted once the motor moves (10 rpm): from rest its first periods are not
+    assert_counted(lambda j: abs(out.rows[j - 1][11] - out.rows[j][9]) > 20.0
+                   and abs(out.rows[j][9]) >= VERTICAL_STILL_RPM, k, FOLLOWING_PERIODS)
+    assert out.trip.untrusted == {VERTICAL}
+
+
+# --- a Stribeck curve of one speed --------------------------------------------------------
+
+SLOW_TRIPS = {"stall_s": 60.0, "standstill_s": 60.0, "following_error_s": 60.0}
+"""The disk's trips slowed down to a minute: what the Stribeck step does on its own."""
+
+
+def test_a_stribeck_sweep_of_a_disk_that_did_not_turn_fails_the_step_instead_of_a_fit():
+    """Jammed from the start with the disk's trips slowed down, the 2 s sweep records its
+    2000 samples all at 0 m/s: the step fails at its end, naming the span it recorded, and
+    no fit is reported (before: a fit mu_s = mu_c of one speed, RMS 5e-5)."""
+    sweep = SWEEP | {"frequency_hz": 1.0, "periods": 2}
+    out = run(pressed(200.0, sweep), [{"type": "disk_jam", "at_s": 0.0}],
+              rig={"interlocks": SLOW_TRIPS})
+    summary = out.engine.summary()
+    assert summary["status"] == RunStatus.FAILED and out.engine.trip is None
+    assert summary["reason"].startswith("the Stribeck recording's sliding speed spanned 0 m/s")
+    assert "a curve of one speed, no fit" in summary["reason"]
+    assert "0.503 m/s needed" in summary["reason"]  # half of 2 x 48 rpm at the 0.1 m track
+    sweep_record = summary["steps"][1]
+    assert sweep_record["type"] == "harmonic_speed"
+    assert "stribeck_fit" not in summary and "fit_mu_static" not in sweep_record["figures"]
+    assert sweep_record["figures"]["stribeck_error"] == summary["reason"]
+    assert sweep_record["end_s"] - sweep_record["start_s"] == pytest.approx(2.0, abs=0.003)
+
+
+def test_the_examples_sweep_spans_most_of_the_speeds_it_asks():
+    """The check leaves a good sweep alone: the reference rig's follows 2 to 98 rpm."""
+    recipe = pressed(250.0, SWEEP | {"frequency_hz": 1.0, "periods": 2})
+    out = run(recipe)
+    assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
+    k0 = round(step_start_s(out, 1) / PERIOD_S)
+    k1 = round(out.engine.records[1].end_s / PERIOD_S)
+    v = [abs(row[6]) for row in out.rows[k0:k1]]
+    assert (max(v) - min(v)) / 96.0 > 0.9
+    assert "stribeck_fit" in out.engine.summary()
+
+
+def test_process_stribeck_refuses_points_of_one_speed():
+    n = 5000
+    speed = np.full(n, 0.0)
+    normal = np.full(n, 200.0)
+    with pytest.raises(ValueError, match="a curve of one speed"):
+        process_stribeck(speed, normal, 0.25 * normal, PERIOD_S, 1.0)
+    # the same, turning: fitted
+    t = np.arange(n) * PERIOD_S
+    speed = 0.5 + 0.48 * np.sin(2 * math.pi * t)
+    curve = process_stribeck(speed, normal, normal * (0.35 + 0.1 * np.exp(-speed / 0.05)),
+                             PERIOD_S, 1.0)
+    assert np.ptp(curve.sliding_speed_m_s) > 0.9
+
+
+# --- no false trips ------------------------------------------------------------------------
+
+RIGS = {"reference": {}, "suspended": {"suspension": {"fitted": True}}}
+
+
+@pytest.mark.parametrize("rig", list(RIGS))
+@pytest.mark.parametrize("example", ["stribeck-200N", "commissioning", "wear-test-dry"])
+def test_no_stall_or_runaway_trips_on_an_example_recipe_run_clean(example, rig):
+    """Every example recipe (harmonic sweeps through 2 rpm, touchdowns and lift-offs, disk
+    ramps to 300 rpm, force steps, the drive identifications) on the reference and the
+    suspended rig: completed, no interlock event, and each new counter stays at most a
+    quarter of its limit (measured: following errors 56 periods of 250, stalls 1 of 50,
+    standstills 49 of 500: record_profile's breakaway at 250 N)."""
+    recipe = json.loads((EXAMPLES / f"{example}.json").read_text())
+    out = run(recipe, rig=RIGS[rig], seed=3)
+    assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
+    assert not any(e.kind == "interlock" for e in out.engine.events)
+    c = out.counters
+    assert max(c["disk_following"], c["vertical_following"]) <= FOLLOWING_PERIODS / 4, c
+    assert max(c["disk_stall"], c["vertical_stall"]) <= STALL_PERIODS / 4, c
+    assert max(c["disk_standstill"], c["vertical_standstill"]) <= STANDSTILL_PERIODS / 4, c
