@@ -293,13 +293,16 @@ def test_a_vertical_drive_too_weak_for_its_reference_trips_the_following_error()
     assert not out.io.enabled and out.rows[-1][12] == 0.0
 
 
-def test_a_disk_jam_trips_the_disk_following_error_and_lifts():
+def test_a_disk_jam_trips_the_disk_stall_and_lifts():
+    """The jam stops the disk from 300 rpm within 0.04 s under the motor's peak torque;
+    0.1 s (50 periods) at the torque limit without motion trips (other speeds and forces:
+    `test_stall_trips.py`)."""
     out = run([{"type": "disk_jam", "at_s": FAULT_AT_S}])
-    assert_failed_by(out, "disk_following_error")
-    band = out.engine.rig.interlocks.disk_following_error_rpm
-    late = next(k for k, row in enumerate(out.rows)
-                if k > fault_period() and abs(row[7] - row[6]) > band)
-    assert 248 <= out.trip_period() - late <= 252  # 0.5 s = 250 periods
+    assert_failed_by(out, "disk_stall")
+    still = next(k for k, row in enumerate(out.rows)
+                 if k > fault_period() and abs(row[6]) < 0.5)
+    assert 49 <= out.trip_period() - still <= 51
+    assert out.trip_period() - fault_period() <= 75  # 0.15 s from the jam
     assert out.trip.untrusted == {DISK}
     assert not out.truth().in_contact
     assert abs(out.truth().disk_speed_rad_s) * RAD_S_TO_RPM < SAFE_RPM  # jammed

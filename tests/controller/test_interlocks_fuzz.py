@@ -14,9 +14,10 @@ each judged by properties that must hold whatever the fault:
   the truth of the simulation, not the readings) unless the vertical axis was left
   untrusted, the disk stopped unless the disk axis was. The only fault that may keep a
   trusted axis from it is an I/O timeout still in force at the end: the readings are
-  stale and the rig cannot be judged (io.answering is False). A lost vertical torque, a
-  jam, a frozen or jumping encoder either do not prevent the safe state or must trip an
-  interlock that leaves their axis untrusted;
+  stale and the rig cannot be judged (io.answering is False); nor can a vertical axis lift
+  that makes no torque, or whose spindle a jam beyond its peak torque holds. A jam, a
+  runaway, a frozen or jumping encoder either do not prevent the safe state or must trip
+  an interlock that leaves their axis untrusted;
 - the true normal force never passes the normal force limit by more than
   `FORCE_MARGIN_N`: every recipe here presses at most 400 N, so nothing but a fault and
   the reaction to it can bring the force near the 1800 N limit;
@@ -116,8 +117,10 @@ def fault_of(kind: str, rng: random.Random, run_s: float) -> dict:
         fault["encoder"] = rng.choice(["vertical", "disk_motor", "disk"])
         if kind == "encoder_jump":
             fault["counts"] = rng.choice([1, -1]) * round(_log_uniform(rng, 1.0, 1e9))
-    elif kind == "disk_jam":
-        fault["torque_nm"] = round(_log_uniform(rng, 0.1, 1e4), 3)
+    elif kind in ("disk_jam", "vertical_jam"):
+        fault["torque_nm"] = round(_log_uniform(rng, 0.1 if kind == "disk_jam" else 1e-3, 1e4), 3)
+    elif kind == "disk_runaway":
+        fault["torque_nm"] = rng.choice([1, -1]) * round(_log_uniform(rng, 0.1, 1e4), 3)
     elif kind == "specimen_break":
         fault["stiffness_factor"] = round(_log_uniform(rng, 1e-4, 0.99), 5)
     elif kind == "drive_fault":
@@ -289,9 +292,13 @@ def violations(case: Case, out: Outcome) -> list[str]:
     disk_rpm = abs(truth.disk_speed_rad_s) * RAD_S_TO_RPM
     if out.io.answering:  # stale readings (an I/O timeout not yet declared): not judged
         # the vertical axis can lift: its drive on, and its encoder or the load cell to go by
-        # (and a motor that makes no torque, as a lost torque leaves it, lifts nothing)
-        torque_lost = any(f["type"] == "vertical_torque_lost" and f["state"] == "active"
-                          for f in out.io.fault_states())
+        # (and a motor that makes no torque, as a lost torque leaves it, lifts nothing, nor
+        # one whose spindle a jam beyond its peak torque holds)
+        peak_nm = out.engine.rig.vertical.peak_torque_nm
+        torque_lost = any(f["state"] == "active" and (
+            f["type"] == "vertical_torque_lost"
+            or (f["type"] == "vertical_jam" and f["torque_nm"] >= peak_nm))
+            for f in out.io.fault_states())
         can_lift = VERTICAL not in engine.untrusted and not torque_lost and not (
             {VERTICAL_ENCODER, LOAD_CELL} <= engine.untrusted)
         if can_lift and truth.in_contact:

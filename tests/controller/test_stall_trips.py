@@ -368,8 +368,8 @@ def test_no_stall_or_runaway_trips_on_an_example_recipe_run_clean(example, rig):
     """Every example recipe (harmonic sweeps through 2 rpm, touchdowns and lift-offs, disk
     ramps to 300 rpm, force steps, the drive identifications) on the reference and the
     suspended rig: completed, no interlock event, and each new counter stays at most a
-    quarter of its limit (measured: following errors 56 periods of 250, stalls 1 of 50,
-    standstills 49 of 500: record_profile's breakaway at 250 N)."""
+    quarter of its limit (measured: following errors at most 30 periods of 250, stalls 0
+    of 50, standstills 48 of 500: record_profile's breakaway at 250 N)."""
     recipe = json.loads((EXAMPLES / f"{example}.json").read_text())
     out = run(recipe, rig=RIGS[rig], seed=3)
     assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
