@@ -14,7 +14,7 @@ import pytest
 
 from controller.config import RigConfig
 from controller.engine import Engine
-from controller.interlocks import VERTICAL, VERTICAL_ENCODER
+from controller.interlocks import DISK, VERTICAL, VERTICAL_ENCODER
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
@@ -92,10 +92,21 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
                 tripped += 1
                 assert engine.status is RunStatus.FAILED and engine.reason.startswith(trip.reason)
             if VERTICAL not in engine.untrusted:  # else its drive is off, the specimen down
-                assert engine.unsafe_reason() is None, (overrides, engine.reason)
+                unsafe = engine.unsafe_reason()
+                # a disk drive switched off (a stall, a runaway) lets the disk coast on its
+                # own friction: the reset waits for it to stop, as for a hardware stop
+                if DISK in engine.untrusted and unsafe is not None:
+                    assert unsafe.startswith("the disk still turns"), (overrides, unsafe)
+                    assert engine.io.disabled_drives()[1], overrides
+                else:
+                    assert unsafe is None, (overrides, engine.reason)
     print(f"{accepted} of 120 random rigs accepted and run, {tripped} of them tripped")
     assert accepted > 40  # the fuzz is not vacuous
-    assert tripped < accepted / 3  # most of them run their recipe through
+    # most of them run their recipe through; the others are too weak or too small for it,
+    # and since the stall and relative following-error trips, a drive whose peak torque
+    # cannot move its axis (a 0.01 N m disk motor, a spindle's friction beyond the peak)
+    # trips instead of "completing" with an axis that never moved (24 of 58 trip)
+    assert tripped < accepted / 2
 
 
 @pytest.mark.parametrize("overrides,loc,needle", [

@@ -85,8 +85,10 @@ def test_the_engine_runs_on_any_rig_io_and_writes_once_a_period():
     io = StillRig(rig.sampling.period_s)
     assert isinstance(io, RigIO) and isinstance(SimulatedRigIO(rig), RigIO)
     engine = Engine(io, RigModel.build(rig))
+    # slow enough that the speed loop stays under its torque limit (at 30 rpm it reaches it
+    # within 0.03 s, and a disk that does not turn under it trips disk_stall)
     engine.start(validate_recipe({"name": "spin", "steps": [
-        {"type": "disk_speed", "rpm": 30, "duration_s": 0.1}]}, rig))
+        {"type": "disk_speed", "rpm": 3, "duration_s": 0.1}]}, rig))
     rows = []
     while engine.state is not EngineState.IDLE and len(rows) < 10_000:
         rows.append(engine.step())
