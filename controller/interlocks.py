@@ -252,7 +252,9 @@ class Monitor:
                       contact_threshold_n, self._torqued_nm, self.frozen_force_n,
                       self._per_spindle,
                       # within the bands (a share of at most 50 %) of a reference that asks
-                      # an axis to move, the axis moves: no standstill counts
+                      # an axis to move, the axis moves: no standstill counts (the vertical
+                      # motor's judged in speed control only: in force control it follows
+                      # the surface, tens of rpm off the force loop's speed reference)
                       self.disk_still_rad_s, self.disk_band_share, self.vertical_still_rad_s,
                       self.vertical_band_share, *self.stall_torque_nm)
         self.set_offsets(0.0, 0.0)
@@ -353,7 +355,9 @@ class Monitor:
                 and abs(w_disk - wd) <= agree and low <= m.vertical_angle_rad <= high
                 and abs(ref_d - w_disk) <= min(band_d, max(still_d, share_d * abs(ref_d)))
                 and abs(ref_d) <= max_d
-                and abs(ref_v - wv) <= min(band_v, max(still_v, share_v * abs(ref_v)))
+                and abs(ref_v - wv) <= band_v
+                and (abs(ref_v - wv) <= max(still_v, share_v * abs(ref_v))
+                     or self._vertical.mode != "speed")
                 and abs(torque_v) < stall_v
                 and disk.torque_ref_nm is None and abs(disk.pi.output) < stall_d
                 and (fn >= threshold or not self._ctx.in_contact)):
