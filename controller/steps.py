@@ -736,7 +736,8 @@ class WearTest(Step):
 STRIBECK_MIN_SPAN_SHARE = 0.5
 """A Stribeck recording must span at least this share of the sliding speeds its harmonic
 asks, and at least `MIN_SPEED_SPAN_M_S` (chosen: half; on the reference rig the example's
-sweep spans 96 % of them, a disk that stalls or slips spans next to nothing)."""
+sweep at 0.2 Hz spans all of them, 1.99 to 98.9 rpm for 2 to 98 asked, and over 90 % at
+1 Hz; a disk that stalls or slips spans next to nothing)."""
 
 
 class HarmonicSpeed(TimedStep):
