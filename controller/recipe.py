@@ -18,7 +18,6 @@ import json
 import math
 import types
 import typing
-import unicodedata
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, Union
 
@@ -38,6 +37,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 from controller.config import ControllerConfig, RigConfig, StrictModel
 from controller.faults import FAULT_MODELS
 from controller.model import RigModel
+from controller.text import RULE, check_text
 from controller.units import M_PER_MM, MM_PER_M, RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
@@ -853,30 +853,18 @@ _TURNS_DISK = frozenset({"disk_speed", "harmonic_speed", "wear_test"})
 # --------------------------------------------------------------------------- recipe
 
 
-def _printable(value: str) -> str:
-    """Refuse control and format characters (NUL, line breaks, bidirectional overrides
-    such as U+202E): a name is shown in lists, logs and file names as it is."""
-    for ch in value:
-        if unicodedata.category(ch) in _UNPRINTABLE:
-            raise PydanticCustomError(
-                "unprintable", f"must not contain the control or format character "
-                f"U+{ord(ch):04X} ({unicodedata.name(ch, 'unnamed')})")
-    return value
-
-
-_UNPRINTABLE = frozenset({"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"})
-
 Name = Annotated[
     str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100),
-    AfterValidator(_printable),
+    AfterValidator(check_text),
 ]
-"""A name shown to people: 1 to 100 printable characters, surrounding spaces removed."""
+"""A name shown to people: 1 to 100 characters, surrounding spaces removed, none that
+`controller.text` refuses (it is shown in lists, logs and file names as it is)."""
 
 
 class Recipe(StrictModel):
     """A test recipe: controller settings and the steps run in order."""
 
-    name: Name = Field(..., description="recipe name, 1 to 100 printable characters "
+    name: Name = Field(..., description=f"recipe name, 1 to 100 characters, {RULE} "
                        "(surrounding spaces removed)")
     controller: ControllerConfig = Field(
         default_factory=ControllerConfig, description="control system settings for this run"

@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, field_validator
+from pydantic import AfterValidator, BaseModel, Field, field_validator
 
 from controller.strict import StrictModel
+from controller.text import RULE, check_text
 from server.auth.passwords import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
 from server.auth.roles import Role
 from server.storage.accounts import (
     LABEL_LENGTH,
     NAME_PATTERN,
     NAME_RULE,
-    TEXT_PATTERN,
     check_user_name,
 )
 
@@ -60,8 +60,9 @@ class UserOut(BaseModel):
 
 class TokenIn(StrictModel):
     user: str = Field(pattern=NAME_REGEX, description="the account it acts as")
-    label: str = Field("", max_length=LABEL_LENGTH, pattern=TEXT_PATTERN,
-                       description="what it is for (no control characters)")
+    label: Annotated[str, AfterValidator(check_text)] = Field(
+        "", max_length=LABEL_LENGTH, description=f"what it is for (at most {LABEL_LENGTH} "
+        f"characters, {RULE})")
 
 
 class TokenOut(BaseModel):

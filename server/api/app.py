@@ -51,7 +51,8 @@ from server.view.viser_relay import viser_router
 DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (simulated rig). "
                "Recipes are validated before they run; runs execute one at a time in queue "
                "order; every sample is stored and downloadable. Refusals: 422 names each "
-               "field and its limit, 404 an unknown id, 409 a conflicting state.")
+               "field and its limit, 404 an unknown id or path, 405 a method the path does "
+               "not take (its `Allow` lists those it does), 409 a conflicting state.")
 
 
 def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
@@ -88,7 +89,8 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
         app.include_router(module.router)
     app.include_router(live_router, dependencies=[VIEWER])
     app.include_router(viser_router(lambda: app.state.rig_view.port,
-                                    info=lambda: app.state.rig_view.info()),
+                                    info=lambda: app.state.rig_view.info(),
+                                    get_key=lambda: app.state.rig_view.key),
                        dependencies=[VIEWER])
     app.add_middleware(CredentialWatch)
     app.add_middleware(AuditMiddleware, audit=app.state.audit)

@@ -5,23 +5,34 @@ Swagger UI for /docs in `server.api.docs`) is installed from npm into `web/node_
 (`npm ci` in `web/`) and served from there, never copied into the repository. A wheel
 carries its own copy, made when the wheel is built (setup.py), in `server/web_dist/` with
 the npm files under `vendor/`: `web_assets()` is the one place that decides which is served.
+
+The dashboard is mounted at `/`, last, so it is what answers a path no route took. A path
+some route of the app takes with other methods (`GET /api/auth/login`, `PUT /api/estop`)
+is not the dashboard's: it gets 405 with `Allow` listing every method the app serves there
+(FastAPI's own 405 names only the first route's); a path nothing takes, 404.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from fastapi import FastAPI, HTTPException
+from fastapi import FastAPI
+from starlette.exceptions import HTTPException
 from starlette.responses import Response
+from starlette.routing import BaseRoute, Match
 from starlette.staticfiles import StaticFiles
-from starlette.types import Scope
+from starlette.types import Receive, Scope, Send
 
 CHECKOUT_WEB = Path(__file__).resolve().parents[2] / "web"
 """The dashboard in a checkout (a source or editable install): npm's files in node_modules/."""
 PACKAGED_WEB = Path(__file__).resolve().parents[1] / "web_dist"
 """The copy an installed wheel carries (setup.py makes it): npm's files in vendor/."""
 _HIDDEN = ("node_modules", "vendor", "package.json", "package-lock.json")
+METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+"""The methods a 405's `Allow` may list: every one a route of the app could serve."""
+_STATIC_METHODS = ("GET", "HEAD")
 
 
 class WebAssetsMissing(RuntimeError):
@@ -71,13 +82,50 @@ def web_assets(web_dir: Path | str | None = None) -> WebAssets:
     return WebAssets.checkout(CHECKOUT_WEB)
 
 
+def allowed_methods(routes: Sequence[BaseRoute], scope: Scope) -> list[str]:
+    """The methods (of `METHODS`, in that order) for which one of `routes` takes the path of
+    `scope` (an HTTP request's): what a 405 for it lists in `Allow`. Asked of the routes
+    themselves (`matches`), so that routers included in routers and path convertors count
+    as they do when a request is routed; a route that takes every method (a mount, this
+    dashboard) says nothing about methods and is left out."""
+    allowed: set[str] = set()
+    for route in routes:
+        taken = {method for method in METHODS
+                 if route.matches({**scope, "method": method})[0] is Match.FULL}
+        if len(taken) < len(METHODS):
+            allowed |= taken
+    return [method for method in METHODS if method in allowed]
+
+
 class _Dashboard(StaticFiles):
-    """The dashboard's folder without its npm files and manifests; always revalidated."""
+    """The dashboard's folder without its npm files and manifests; always revalidated; a
+    path that routes of the app take with other methods gets their 405."""
+
+    def __init__(self, *, directory: Path, routes: Callable[[], Sequence[BaseRoute]]) -> None:
+        super().__init__(directory=directory, html=True)
+        self._routes = routes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        try:
+            await super().__call__(scope, receive, send)
+        except HTTPException as exc:
+            # not a file of the dashboard (asked only then: the dashboard's own files are
+            # served without looking at every route): the app's path with another method?
+            if exc.status_code in (404, 405) and scope["type"] == "http":
+                allowed = allowed_methods(self._routes(), scope)
+                if allowed:
+                    raise HTTPException(status_code=405,
+                                        headers={"Allow": ", ".join(allowed)}) from None
+            raise
 
     async def get_response(self, path: str, scope: Scope) -> Response:
         first = Path(path).parts[0] if Path(path).parts else ""
         if first in _HIDDEN or first.startswith("."):
             raise HTTPException(status_code=404)
+        if scope["method"] not in _STATIC_METHODS:
+            # 405 for a file of the dashboard, 404 for a path that is nothing at all
+            await super().get_response(path, {**scope, "method": "GET"})
+            raise HTTPException(status_code=405, headers={"Allow": ", ".join(_STATIC_METHODS)})
         response = await super().get_response(path, scope)
         response.headers.setdefault("cache-control", "no-cache")
         return response
@@ -87,8 +135,9 @@ def mount_web(app: FastAPI, web_dir: Path | str | None = None) -> None:
     """Serve the dashboard at `/` and uPlot at `/vendor/uplot/` (`web_assets(web_dir)`).
 
     Call it after every other route and mount of the app: the dashboard is mounted at
-    `/`, so it answers every path no earlier route took. Raises `WebAssetsMissing` when
-    `index.html` or uPlot (`web/node_modules`, installed by `npm ci`) is missing.
+    `/`, so it answers every path no earlier route took (405 for a path a route takes with
+    another method). Raises `WebAssetsMissing` when `index.html` or uPlot
+    (`web/node_modules`, installed by `npm ci`) is missing.
     """
     assets = web_assets(web_dir)
     if not (assets.root / "index.html").is_file():
@@ -96,4 +145,5 @@ def mount_web(app: FastAPI, web_dir: Path | str | None = None) -> None:
     if not (assets.uplot / "uPlot.esm.js").is_file():
         raise assets.missing(assets.uplot)
     app.mount("/vendor/uplot", StaticFiles(directory=assets.uplot), name="vendor-uplot")
-    app.mount("/", _Dashboard(directory=assets.root, html=True), name="web")
+    app.mount("/", _Dashboard(directory=assets.root, routes=lambda: app.router.routes),
+              name="web")

@@ -15,7 +15,9 @@ Limits and why:
   hold line breaks and tabs;
 - tags: at most MAX_TAGS (20), each 1 to TAG_LENGTH (50) characters without surrounding
   spaces, none repeated (compared ignoring case, as the history's filter compares them);
-- no control characters anywhere else (they would break the CSV and report lines);
+- no control or format characters (C0 and C1 controls, bidirectional overrides, ...) in
+  any field: the one rule of `controller.text` for every free text, recipe names too (they
+  would break the CSV and report lines, or make a name read differently from what it is);
 - ambient temperature -50 to 150 degC and relative humidity 0 to 100 %: the physical range
   of relative humidity, and a temperature range wider than any laboratory or climatic
   chamber a tribometer stands in, so that only a wrong unit or a typo is refused.
@@ -23,13 +25,13 @@ Limits and why:
 
 from __future__ import annotations
 
-import re
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, Field, field_validator
 from pydantic_core import PydanticCustomError
 
 from controller.strict import StrictModel
+from controller.text import RULE, check_multiline, check_text
 
 TEXT_LENGTH = 200
 NOTES_LENGTH = 4000
@@ -40,26 +42,6 @@ MAX_AMBIENT_TEMPERATURE_C = 150.0
 DRY = "dry"
 """The `lubricant` of a test run without one."""
 
-_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
-_CONTROL_BUT_LINES = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")  # \t and \n allowed
-
-
-def _no_control(text: str) -> str:
-    if _CONTROL.search(text):
-        raise PydanticCustomError("control_character",
-                                  "must not contain a control character (U+0000 to U+001F, "
-                                  "U+007F)")
-    return text
-
-
-def _no_control_but_lines(text: str) -> str:
-    if _CONTROL_BUT_LINES.search(text):
-        raise PydanticCustomError("control_character",
-                                  "must not contain a control character other than a line "
-                                  "break or a tab")
-    return text
-
-
 def _trimmed(text: str) -> str:
     if text != text.strip():
         raise PydanticCustomError("surrounding_space",
@@ -68,11 +50,11 @@ def _trimmed(text: str) -> str:
 
 
 Text = Annotated[str, Field(min_length=1, max_length=TEXT_LENGTH),
-                 AfterValidator(_no_control), AfterValidator(_trimmed)]
-"""A name or an id: 1 to 200 characters, no control characters, no space around it (the
-history's filters match whole values)."""
+                 AfterValidator(check_text), AfterValidator(_trimmed)]
+"""A name or an id: 1 to 200 characters, none `controller.text` refuses, no space around it
+(the history's filters match whole values)."""
 Tag = Annotated[str, Field(min_length=1, max_length=TAG_LENGTH),
-                AfterValidator(_no_control), AfterValidator(_trimmed)]
+                AfterValidator(check_text), AfterValidator(_trimmed)]
 
 
 class Part(StrictModel):
@@ -110,8 +92,9 @@ class TestMetadata(StrictModel):
                                   "that queued the run (none in the local mode or from the "
                                   "command line)")
     notes: Annotated[str, Field(min_length=1, max_length=NOTES_LENGTH),
-                     AfterValidator(_no_control_but_lines)] | None = Field(
-        None, description="free notes (line breaks allowed); default: none")
+                     AfterValidator(check_multiline)] | None = Field(
+        None, description=f"free notes (line breaks and tabs allowed, otherwise {RULE}); "
+        "default: none")
     tags: list[Tag] | None = Field(None, max_length=MAX_TAGS,
                                    description="labels to find the run by (e.g. a project or "
                                    "a series), each 1 to 50 characters, none repeated; "

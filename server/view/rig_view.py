@@ -24,14 +24,25 @@ Horizontal sizes are to scale (track radius); only vertical motion is magnified.
 value shown is measured or commanded, as in the trace. `update(sample, rig)` is the pure
 scene update (tests call it directly); `start()` runs it at 30 Hz from `get_sample()` in
 a daemon thread, and it is never called from the control process.
+
+viser has no access control, and its loopback port is open to every process on the
+machine (in the network mode too). So the view admits to viser's WebSocket (the scene,
+its updates and the GUI) only a connection that presents its `key`, a random secret the
+console's relay sends in the `VIEW_KEY_HEADER` header: any other is closed (1008) before
+viser sends it a message. The port's plain HTTP answers only viser's own client files,
+the same bytes for every installation of viser, no rig data: the browser reaches the view
+through the relay (`/viser/`, behind the VIEWER role), never the port itself.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import hmac
 import io
 import logging
 import math
+import secrets
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -45,7 +56,14 @@ from controller.config import RigConfig
 
 log = logging.getLogger("tribo.rig_view")
 
-__all__ = ["FORCE_SCALE_M_PER_N", "RigView", "auto_vertical_scale", "force_error_color"]
+__all__ = ["FORCE_SCALE_M_PER_N", "VIEW_KEY_HEADER", "RigView", "auto_vertical_scale",
+           "force_error_color"]
+
+VIEW_KEY_HEADER = "X-Tribo-View-Key"
+"""The header of the WebSocket handshake that carries `RigView.key` (the relay's)."""
+REFUSED_CLOSE_CODE = 1008
+"""The close code of a connection to viser without the key (policy violation)."""
+REFUSED_REASON = "the 3D view is served through the console's /viser/"
 
 UPDATE_HZ = 30.0
 READOUT_EVERY = 6
@@ -214,15 +232,65 @@ class RigView:
         self._busy_s = 0.0
         self._sent: dict[tuple[int, str], Any] = {}
         self._stopped = False
+        self.key = secrets.token_urlsafe(32)
+        """What a connection to viser's WebSocket must present (`VIEW_KEY_HEADER`)."""
+        self.refused_connections = 0
 
         # viser prints a banner with its own address even when not verbose; the operator's
         # address is the console's /viser/, so the banner is swallowed
         with contextlib.redirect_stdout(io.StringIO()):
             self.server = viser.ViserServer(host=host, port=port, label="tribo rig",
                                             verbose=False)
+        try:
+            self._guard()
+        except BaseException:
+            self.server.stop()
+            raise
         log.info("3D rig view: viser on %s:%d", host, self.server.get_port())
         self._build_scene()
         self.update({}, get_rig())
+
+    # --- the key ------------------------------------------------------------------------
+    def _guard(self) -> None:
+        """Admit to viser's WebSocket only connections that present `key`.
+
+        viser's own WebSocket server (`ViserServer` keeps it as `_websock_server`: viser
+        has no public hook for this) calls its connect callbacks with each new connection
+        before it sends the connection anything, and keeps the websockets connection, with
+        its handshake's headers, in `_live_connections`. A viser without them cannot be
+        guarded: the view refuses to start rather than serve the scene to anyone.
+        """
+        ws_server = getattr(self.server, "_websock_server", None)
+        live = getattr(ws_server, "_live_connections", None)
+        loop = getattr(ws_server, "_background_event_loop", None)
+        if not (isinstance(live, dict) and isinstance(loop, asyncio.AbstractEventLoop)
+                and callable(getattr(ws_server, "on_client_connect", None))):
+            raise RuntimeError(f"viser {viser.__version__} cannot be guarded (its WebSocket "
+                               "server is not the one this view knows): no 3D view")
+
+        async def admit(conn: Any) -> None:
+            connection = live.get(conn.client_id)
+            if connection is not None and not self._presents_key(connection):
+                await self._refuse(connection)
+
+        ws_server.on_client_connect(admit)
+
+        async def refuse_earlier() -> None:  # connected before the callback was in place
+            await asyncio.gather(*(self._refuse(c) for c in list(live.values())))
+
+        asyncio.run_coroutine_threadsafe(refuse_earlier(), loop).result(timeout=30)
+
+    def _presents_key(self, connection: Any) -> bool:
+        request = getattr(connection, "request", None)
+        presented = request.headers.get(VIEW_KEY_HEADER, "") if request is not None else ""
+        return hmac.compare_digest(presented.encode("utf-8", "surrogateescape"),
+                                   self.key.encode())
+
+    async def _refuse(self, connection: Any) -> None:
+        self.refused_connections += 1
+        if self.refused_connections <= 3:  # a local process may knock often: not every time
+            log.warning("3D rig view: refused a connection to viser's port without the key")
+        await connection.close(REFUSED_CLOSE_CODE, REFUSED_REASON)
 
     # --- life cycle ---------------------------------------------------------------------
     @property
@@ -280,7 +348,8 @@ class RigView:
             self._stop.wait(next_t - t1)
 
     def info(self) -> dict[str, Any]:
-        """Port, connected viser clients and the update loop's figures (for the API)."""
+        """Port, connected viser clients, the update loop's figures and the connections
+        to viser refused for want of the key (for the API)."""
         w = self._rate_window
         rate = (len(w) - 1) / (w[-1] - w[0]) if len(w) > 1 and w[-1] > w[0] else 0.0
         return {"port": self.port, "clients": self.client_count,
@@ -288,7 +357,8 @@ class RigView:
                 "updates": self.updates, "update_rate_hz": round(rate, 2),
                 "update_busy_s": round(self._busy_s, 3),
                 "vertical_scale": self._scale, "vertical_scale_text": _scale_text(self._scale),
-                "force_scale_m_per_n": FORCE_SCALE_M_PER_N}
+                "force_scale_m_per_n": FORCE_SCALE_M_PER_N,
+                "refused_connections": self.refused_connections}
 
     # --- read-only views of the scene (tests) -------------------------------------------
     @property

@@ -17,6 +17,12 @@ operator needs one address, so this router relays both:
   reason (so a version mismatch, close code 1002, reaches the browser as such).
 - ``GET /api/rig-view``: the viser port, the relayed connections and, when given, the
   view's own figures (connected viser clients, update rate).
+
+The path is passed on percent-encoded again as it came (``/viser/index.html%00`` asks viser
+for ``/index.html%00``, which it has not: 404), so no path makes an invalid upstream URL.
+The upstream WebSocket presents the view's key (`server.view.rig_view.VIEW_KEY_HEADER`):
+viser's port admits no other, so the relay, behind the console's credentials, is the one
+way to the scene.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import asyncio
 import logging
 from collections.abc import Callable
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 import websockets
@@ -33,6 +40,8 @@ from fastapi import APIRouter, Request, WebSocket
 from fastapi.responses import PlainTextResponse, RedirectResponse, Response, StreamingResponse
 from starlette.background import BackgroundTask
 from starlette.websockets import WebSocketState
+
+from server.view.rig_view import VIEW_KEY_HEADER
 
 log = logging.getLogger("tribo.viser_relay")
 
@@ -43,6 +52,8 @@ PASSED_HEADERS = ("content-type", "content-encoding", "content-length", "cache-c
                   "last-modified", "etag")
 MAX_MESSAGE_BYTES = 64 * 1024 * 1024  # viser itself allows 50 MB messages
 _UNSENDABLE_CLOSE_CODES = {1005, 1006, 1015}
+_PATH_SAFE = "/:@!$&'()*+,;=-._~"
+"""What a path segment may hold unencoded besides letters and digits (RFC 3986 pchar)."""
 
 
 class _Counters:
@@ -57,13 +68,21 @@ def _close_code(code: int | None, fallback: int = 1000) -> int:
     return code
 
 
+def _upstream_path(path: str) -> str:
+    """The path as the browser sent it (the server decoded it): percent-encoded again."""
+    return quote(path, safe=_PATH_SAFE)
+
+
 def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
                  info: Callable[[], dict[str, Any]] | None = None,
-                 info_path: str | None = "/api/rig-view") -> APIRouter:
+                 info_path: str | None = "/api/rig-view",
+                 get_key: Callable[[], str] | None = None) -> APIRouter:
     """A router relaying the viser server on ``127.0.0.1:get_port()`` under `prefix`.
 
     `get_port` is called per request (the view may be started after the router is made).
     `info`, when given, adds its dict to ``GET {info_path}`` (None leaves that route out).
+    `get_key` gives the key the upstream WebSocket presents (a `RigView`'s `key`, which
+    its viser requires); default None presents none, for a viser that asks for none.
     """
     prefix = "/" + prefix.strip("/")
     router = APIRouter()
@@ -77,15 +96,19 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
 
     @router.api_route(prefix + "/{path:path}", methods=["GET", "HEAD"], include_in_schema=False)
     async def relay_http(request: Request, path: str = "") -> Response:
-        url = f"http://{UPSTREAM_HOST}:{get_port()}/{path}"
+        url = f"http://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         client = httpx.AsyncClient(timeout=httpx.Timeout(30.0, connect=5.0))
         headers = {"accept-encoding": request.headers.get("accept-encoding", "identity")}
         try:
             upstream = await client.send(
                 client.build_request("GET", url, params=request.query_params, headers=headers),
                 stream=True)
-        except httpx.HTTPError as exc:
+        except BaseException as exc:  # the client is closed whatever went wrong
             await client.aclose()
+            if isinstance(exc, httpx.InvalidURL):  # not a URL of any file of the view
+                return PlainTextResponse("no such file of the 3D view", status_code=404)
+            if not isinstance(exc, httpx.HTTPError):
+                raise
             log.warning("3D view relay: %s unreachable: %s", url, exc)
             return PlainTextResponse("the 3D view is not available", status_code=502)
 
@@ -117,11 +140,13 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
     # --- WebSocket ----------------------------------------------------------------------
     async def relay_ws(ws: WebSocket, path: str = "") -> None:
         offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")]
-        url = f"ws://{UPSTREAM_HOST}:{get_port()}/{path}"
+        url = f"ws://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
+        key = get_key() if get_key is not None else None
         try:
             upstream = await websockets.asyncio.client.connect(
                 url, subprotocols=offered or None, max_size=MAX_MESSAGE_BYTES,
-                compression=None, open_timeout=10, user_agent_header=None)
+                compression=None, open_timeout=10, user_agent_header=None,
+                additional_headers={VIEW_KEY_HEADER: key} if key is not None else None)
         except (OSError, TimeoutError, websockets.exceptions.WebSocketException) as exc:
             log.warning("3D view relay: %s unreachable: %s", url, exc)
             await ws.close(code=1011)  # before accept: the handshake is refused

@@ -482,3 +482,15 @@ def test_example_is_not_mutated_by_validation(example):
     before = copy.deepcopy(example)
     validate_recipe(example)
     assert example == before
+
+
+@pytest.mark.parametrize("char,named", [
+    ("\x85", "U+0085 (a control character)"), ("\x9b", "U+009B (a control character)"),
+    ("\u202e", "U+202E (RIGHT-TO-LEFT OVERRIDE)"), ("\u200b", "U+200B (ZERO WIDTH SPACE)"),
+    ("\n", "U+000A (a control character)")])
+def test_a_name_refuses_what_every_free_text_refuses(char, named):
+    error = only_error(refused({"name": f"disk{char}17", "steps": [{"type": "lift_off"}]}))
+    assert error["loc"] == ["name"] and error["type"] == "unprintable"
+    assert error["msg"] == f"must not contain the control or format character {named}"
+    name = validate_recipe({"name": "  Kranjčević 摩擦 🙂 ", "steps": [{"type": "lift_off"}]}).name
+    assert name == "Kranjčević 摩擦 🙂"  # surrounding spaces removed, letters of any script kept

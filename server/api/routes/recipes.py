@@ -1,5 +1,10 @@
 """Saved recipes: create, list (each with whether it is valid on the current rig), edit,
-delete, and validate without saving."""
+delete, and validate without saving.
+
+A recipe's path takes its id as an `id` segment (`IdConvertor`: digits, maybe signed), so
+that `/api/recipes/validate` is never taken for a recipe whatever the method: `PUT
+/api/recipes/validate` gets 405 (the path is validate's, which takes POST), not a 422 for
+an id "validate". An id out of range still reaches the parameter's own check (422)."""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ from collections.abc import Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
+from starlette.convertors import Convertor, register_url_convertor
 
 from controller.recipe import Recipe, RecipeError, estimate_duration_s, validate_recipe
 from server.api.audit_trail import note
@@ -21,6 +27,23 @@ from server.auth.guard import OPERATOR, VIEWER
 from server.console.supervisor import Console
 
 log = logging.getLogger("tribo.api")
+
+
+class IdConvertor(Convertor[str]):
+    """A record's id in a path: an optionally signed decimal integer, left as text for the
+    parameter's own validation (its range, with its 422); any other segment is no id, so
+    a fixed sibling path (`validate`) is never read as one."""
+
+    regex = "-?[0-9]+"
+
+    def convert(self, value: str) -> str:
+        return value
+
+    def to_string(self, value: str) -> str:
+        return str(value)
+
+
+register_url_convertor("id", IdConvertor())
 
 router = APIRouter(tags=["recipes"])
 
@@ -83,13 +106,13 @@ def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> V
     return Validation(estimated_duration_s=estimate_duration_s(recipe, console.rig))
 
 
-@router.get("/api/recipes/{recipe_id}", dependencies=[VIEWER], response_model=RecipeOut,
+@router.get("/api/recipes/{recipe_id:id}", dependencies=[VIEWER], response_model=RecipeOut,
             responses=responses(404, 422))
 def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
     return recipe_out(_get(console, recipe_id), console, console.profile_available)
 
 
-@router.put("/api/recipes/{recipe_id}", dependencies=[OPERATOR],
+@router.put("/api/recipes/{recipe_id:id}", dependencies=[OPERATOR],
             response_model=RecipeOut, openapi_extra=BODY,
             responses=responses(404, 409, 413, 415, 422))
 def put_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId,
@@ -102,7 +125,7 @@ def put_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId,
     return recipe_out(saved, console, console.profile_available)
 
 
-@router.delete("/api/recipes/{recipe_id}", dependencies=[OPERATOR],
+@router.delete("/api/recipes/{recipe_id:id}", dependencies=[OPERATOR],
                status_code=204, responses=responses(404, 422))
 def delete_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId) -> None:
     note(request, name=_get(console, recipe_id)["name"])

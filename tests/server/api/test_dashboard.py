@@ -83,7 +83,8 @@ def test_serves_uplot_from_node_modules(client):
 def test_api_routes_win_and_npm_files_stay_private(client):
     assert client.get("/api/health").json()["status"] == "ok"
     assert client.get("/openapi.json").json()["info"]["title"] == "tribo console"
-    assert client.get("/api/recipes/x").status_code == 422  # the API's route, not a file
+    # the API's route, not a file: an id beyond 64 bits is its 422
+    assert client.get("/api/recipes/99999999999999999999").status_code == 422
     for path in ("/node_modules/uplot/package.json", "/package.json", "/package-lock.json",
                  "/no-such-file.js"):
         assert client.get(path).status_code == 404, path

@@ -123,7 +123,7 @@ def test_the_operator_defaults_to_the_account_and_a_given_one_is_kept(lab):
     ({"lubricant": "oil\x07"}, ["test", "lubricant"], "control character"),
     ({"operator": "a\nb"}, ["test", "operator"], "control character"),
     ({"notes": "n" * 4001}, ["test", "notes"], "at most 4000 characters"),
-    ({"notes": "bell\x07"}, ["test", "notes"], "other than a line break or a tab"),
+    ({"notes": "bell\x07"}, ["test", "notes"], "U+0007 (a control character); line breaks"),
     ({"tags": [f"t{i}" for i in range(21)]}, ["test", "tags"], "at most 20 items"),
     ({"tags": ["t" * 51]}, ["test", "tags", 0], "at most 50 characters"),
     ({"tags": ["ok", " padded"]}, ["test", "tags", 1], "begin or end with a space"),

@@ -1,6 +1,7 @@
 """The viser relay: an app with just the router and a RigView. viser's client page comes
 through `/viser/` byte for byte, and its WebSocket through `/viser` (the URL the client
-derives from the page `/viser/`) with the `viser-v…` subprotocol echoed."""
+derives from the page `/viser/`) with the `viser-v…` subprotocol echoed; viser's own port
+gives the scene to no connection without the view's key; no path breaks the relay."""
 
 from __future__ import annotations
 
@@ -9,9 +10,11 @@ import socket
 import time
 from pathlib import Path
 
+import httpx
 import msgspec
 import pytest
 import viser
+import websockets.sync.client
 import zstandard
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
@@ -19,7 +22,8 @@ from starlette.websockets import WebSocketDisconnect
 from viser import _messages
 
 from controller.config import RigConfig
-from server.view.rig_view import RigView
+from server.view import viser_relay
+from server.view.rig_view import VIEW_KEY_HEADER, RigView
 from server.view.viser_relay import viser_router
 
 PROTOCOL = f"viser-v{viser.__version__}"
@@ -36,7 +40,8 @@ def view():
 @pytest.fixture(scope="module")
 def client(view):
     app = FastAPI()
-    app.include_router(viser_router(lambda: view.port, info=view.info))
+    app.include_router(viser_router(lambda: view.port, info=view.info,
+                                    get_key=lambda: view.key))
     with TestClient(app) as c:
         yield c
 
@@ -157,3 +162,56 @@ def test_relay_without_viser_answers_502_and_refuses_the_websocket():
         assert c.get("/api/rig-view").json() == {"path": "/viser/", "port": dead,
                                                  "relay_connections": 0,
                                                  "relay_connections_total": 0}
+
+
+def direct(view, **headers):
+    """A WebSocket straight to viser's port, as any process on the machine could open."""
+    return websockets.sync.client.connect(f"ws://127.0.0.1:{view.port}",
+                                          subprotocols=[PROTOCOL], additional_headers=headers,
+                                          open_timeout=10, close_timeout=10)
+
+
+def test_viser_port_gives_the_scene_only_to_the_key(view):
+    before = view.refused_connections
+    for headers in ({}, {VIEW_KEY_HEADER: "guessed"}, {VIEW_KEY_HEADER: view.key[:-1]},
+                    {"Authorization": f"Bearer {view.key}"}):
+        with direct(view, **headers) as ws:
+            with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
+                ws.recv(timeout=10)  # closed before viser sends the first message
+        assert closed.value.rcvd.code == 1008, headers
+        assert "/viser/" in closed.value.rcvd.reason
+    assert view.refused_connections == before + 4
+    assert view.info()["refused_connections"] == before + 4
+    with direct(view, **{VIEW_KEY_HEADER: view.key}) as ws:  # the relay's way in
+        seen: list[dict] = []
+        while not any(m["type"] == "ReplayDoneMessage" for m in seen):
+            seen.extend(decode(ws.recv(timeout=10)))
+        assert ("CylinderMessage", "/rig/disk") in {(m["type"], m.get("name")) for m in seen}
+    assert view.refused_connections == before + 4
+
+
+def test_a_relay_without_the_key_gets_no_scene(view):
+    app = FastAPI()
+    app.include_router(viser_router(lambda: view.port, info_path=None))
+    with TestClient(app) as c:
+        with c.websocket_connect("/viser", subprotocols=[PROTOCOL]) as ws:
+            with pytest.raises(WebSocketDisconnect) as closed:
+                ws.receive_bytes()
+    assert closed.value.code == 1008
+
+
+@pytest.mark.parametrize("path", ["/viser/index.html%00", "/viser/index.html%7f",
+                                  "/viser/%1b%5b31m", "/viser/index.html%e2%80%ae",
+                                  "/viser/a%20b?x=%00"])
+def test_any_path_is_a_404_and_the_upstream_client_is_closed(client, monkeypatch, path):
+    made: list[httpx.AsyncClient] = []
+
+    class Recorded(httpx.AsyncClient):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(viser_relay.httpx, "AsyncClient", Recorded)
+    r = client.get(path)
+    assert r.status_code == 404, r.text
+    assert len(made) == 1 and made[0].is_closed
