@@ -171,23 +171,28 @@ def direct(view, **headers):
                                           open_timeout=10, close_timeout=10)
 
 
-def test_viser_port_gives_the_scene_only_to_the_key(view):
-    before = view.refused_connections
-    for headers in ({}, {VIEW_KEY_HEADER: "guessed"}, {VIEW_KEY_HEADER: view.key[:-1]},
-                    {"Authorization": f"Bearer {view.key}"}):
-        with direct(view, **headers) as ws:
-            with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
-                ws.recv(timeout=10)  # closed before viser sends the first message
-        assert closed.value.rcvd.code == 1008, headers
-        assert "/viser/" in closed.value.rcvd.reason
-    assert view.refused_connections == before + 4
-    assert view.info()["refused_connections"] == before + 4
-    with direct(view, **{VIEW_KEY_HEADER: view.key}) as ws:  # the relay's way in
-        seen: list[dict] = []
-        while not any(m["type"] == "ReplayDoneMessage" for m in seen):
-            seen.extend(decode(ws.recv(timeout=10)))
-        assert ("CylinderMessage", "/rig/disk") in {(m["type"], m.get("name")) for m in seen}
-    assert view.refused_connections == before + 4
+def test_viser_port_gives_the_scene_only_to_the_key():
+    view = RigView(lambda: None, RigConfig)  # its own: the refusals counted from 0
+    try:
+        for headers in ({}, {VIEW_KEY_HEADER: "guessed"}, {VIEW_KEY_HEADER: view.key[:-1]},
+                        {"Authorization": f"Bearer {view.key}"}):
+            with direct(view, **headers) as ws:
+                with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
+                    ws.recv(timeout=10)  # closed before viser sends the first message
+            assert closed.value.rcvd.code == 1008, headers
+            assert "/viser/" in closed.value.rcvd.reason
+        assert view.refused_connections == 4
+        assert view.info()["refused_connections"] == 4
+        assert view.client_count == 0
+        with direct(view, **{VIEW_KEY_HEADER: view.key}) as ws:  # the relay's way in
+            seen: list[dict] = []
+            while not any(m["type"] == "ReplayDoneMessage" for m in seen):
+                seen.extend(decode(ws.recv(timeout=10)))
+            created = {(m["type"], m.get("name")) for m in seen}
+            assert ("CylinderMessage", "/rig/disk") in created
+        assert view.refused_connections == 4
+    finally:
+        view.stop()
 
 
 def test_a_relay_without_the_key_gets_no_scene(view):
