@@ -7,9 +7,9 @@ format characters (the bidirectional overrides, embeddings and isolates such as 
 zero-width characters, the soft hyphen, U+FEFF), surrogates, private-use and unassigned
 code points, and the line and paragraph separators U+2028/U+2029. Such text would break
 the CSV and report lines, drive the terminal a log is read in (CSI), or read differently
-from what it is (a right-to-left override turns ``gpj.\u202eexe`` into ``gpj.exe``
-reversed). Multi-line text (notes) may hold line breaks (U+000A) and tabs (U+0009), and
-nothing else of these.
+from what it is (after U+202E RIGHT-TO-LEFT OVERRIDE the rest shows reversed: "photo",
+U+202E, "gpj.exe" reads as "photoexe.jpg"). Multi-line text (notes) may hold line breaks
+(U+000A) and tabs (U+0009), and nothing else of these.
 """
 
 from __future__ import annotations
