@@ -220,3 +220,30 @@ def test_any_path_is_a_404_and_the_upstream_client_is_closed(client, monkeypatch
     r = client.get(path)
     assert r.status_code == 404, r.text
     assert len(made) == 1 and made[0].is_closed
+
+
+def test_a_connection_made_before_the_guard_is_closed_before_the_scene(monkeypatch):
+    """viser listens from its construction on; a process that connects in the moment
+    before the view guards the port is closed too, before the scene is built."""
+    early: dict = {}
+
+    class Early(viser.ViserServer):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            early["ws"] = websockets.sync.client.connect(
+                f"ws://127.0.0.1:{self.get_port()}", subprotocols=[PROTOCOL], open_timeout=10)
+            wait_for(lambda: len(self._websock_server._live_connections) == 1)
+
+    monkeypatch.setattr(viser, "ViserServer", Early)
+    view = RigView(lambda: None, RigConfig)
+    try:
+        seen: list[dict] = []
+        with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
+            while True:
+                seen.extend(decode(early["ws"].recv(timeout=10)))
+        assert closed.value.rcvd.code == 1008
+        assert not [m for m in seen if str(m.get("name", "")).startswith("/rig")]
+        assert view.refused_connections == 1
+    finally:
+        early["ws"].close()
+        view.stop()
