@@ -281,7 +281,9 @@ class InterlockConfig(StrictModel):
         100.0, ge=1, le=10000, description="the widest the disk speed following error band "
         "gets (at high speed): the band about the (prefiltered) reference is "
         "disk_following_error_pct of the reference, at least disk_standstill_rpm and at most "
-        "this, rpm (chosen)")
+        "this, rpm (chosen: 100 rpm, a third of the wear test's 300 rpm; at most 10000 rpm, "
+        "beyond any disk's speed: the band is then the share alone; above "
+        "disk_standstill_rpm)")
     disk_following_error_pct: float = Field(
         20.0, ge=1, le=50, description="the disk speed following error band as a % of its "
         "(prefiltered) reference's magnitude, between disk_standstill_rpm and "
@@ -291,16 +293,21 @@ class InterlockConfig(StrictModel):
         "at most 50 %, so that a disk within the band of a reference of twice its standstill "
         "speed is moving)")
     disk_standstill_rpm: float = Field(
-        0.5, ge=0.01, le=1000, description="the disk counts as not moving while both its "
-        "encoders read under this speed; it is the floor of its following-error band, and a "
-        "reference of twice it asks the disk to turn, rpm (chosen: 0.5 rpm, under a third of "
-        "the slowest speed the example recipes use, record_profile's 1.6 rpm, and 100 speed "
-        "quanta of the reference disk motor's encoder at 2 ms)")
+        0.5, ge=0.01, le=100, description="the disk counts as not moving while both its "
+        "encoders read under this speed (for the standstill check: while its own encoder "
+        "does, the motor's may turn on a slipping belt); it is the floor of its "
+        "following-error band, and a reference of twice it asks the disk to turn, rpm "
+        "(chosen: 0.5 rpm, under a third of the slowest speed the example recipes use, "
+        "record_profile's 1.6 rpm, and 100 speed quanta of the reference disk motor's "
+        "encoder at 2 ms; at most 100 rpm, a third of the wear test's speed, and under "
+        "disk_following_error_rpm: a floor above the band's cap would invert the band)")
     vertical_following_error_rpm: float = Field(
         300.0, ge=1, le=100000, description="the widest the vertical motor speed following "
         "error band gets (speed-controlled phases only): the band is "
         "vertical_following_error_pct of the reference, at least vertical_standstill_rpm and "
-        "at most this, rpm (chosen: above a touchdown's braking transient)")
+        "at most this, rpm (chosen: above a touchdown's braking transient; at most 100000 "
+        "rpm, beyond any motor's speed: the band is then the share alone; above "
+        "vertical_standstill_rpm)")
     vertical_following_error_pct: float = Field(
         20.0, ge=1, le=50, description="the vertical motor speed following error band as a % "
         "of its reference's magnitude, between vertical_standstill_rpm and "
@@ -308,10 +315,12 @@ class InterlockConfig(StrictModel):
         "moves (chosen: 20 %, as the disk's; the example recipes leave it for at most 24 "
         "periods, a touchdown's braking and reversal)")
     vertical_standstill_rpm: float = Field(
-        10.0, ge=0.01, le=10000, description="the vertical motor counts as not moving under "
+        10.0, ge=0.01, le=1000, description="the vertical motor counts as not moving under "
         "this speed; the floor of its following-error band, and a speed reference of twice it "
         "asks it to move, rpm (chosen: 10 rpm, 0.17 mm/s of the reference carrier; a 33rd of "
-        "a touchdown's 330 rpm and a tenth of the commissioning's 100 rpm lowering)")
+        "a touchdown's 330 rpm and a tenth of the commissioning's 100 rpm lowering; at most "
+        "1000 rpm, the commissioning's return speed, and under vertical_following_error_rpm: "
+        "a floor above the band's cap would invert the band)")
     stall_torque_pct: float = Field(
         95.0, ge=50, le=100, description="a motor commanded at least this % of its peak torque "
         "is at its torque limit (chosen: 95 %, the speed loop's output saturated, with room "
@@ -323,12 +332,15 @@ class InterlockConfig(StrictModel):
         "drives' peak torque carries a free axis past its standstill speed within a period, "
         "and the example recipes never hold a motor at its limit at rest for more than one)")
     standstill_s: float = Field(
-        1.0, ge=0.01, le=60, description="an axis asked to move (a reference of at least twice "
-        "its standstill speed: the disk in any step that turns it, the vertical motor in a "
-        "speed-controlled phase) that stays under its standstill speed this long trips, s "
-        "(chosen: 1 s, longer than the static friction's breakaway at a crawl, which the "
-        "disk's speed loop takes while its integral builds up the torque: on the reference "
-        "rig 0.14 s at 300 N and 0.48 s at 1000 N for record_profile's 1.6 rpm)")
+        2.0, ge=0.01, le=60, description="an axis asked to move (a reference of at least twice "
+        "its standstill speed, before the disk's prefilter: the disk in any step that turns "
+        "it, the vertical motor in a speed-controlled phase) that stays under its standstill "
+        "speed (the disk: by its own encoder) this long trips, s (chosen: 2 s, twice the "
+        "longest breakaway a recipe can ask of the reference rig: the disk's speed loop "
+        "builds up the static friction's torque by its integral, slowest at the lowest "
+        "reference judged, twice disk_standstill_rpm, and the highest friction force a run "
+        "reaches, the tangential force limit: 0.98 s at 1 rpm and 1260 N; 0.14 s at 300 N "
+        "for record_profile's 1.6 rpm; at most 60 s)")
     following_error_s: float = Field(
         0.5, ge=0.01, le=60, description="how long a following error must last to trip, s "
         "(chosen: longer than the reference disk's full-range spin-up at its peak torque, "
@@ -357,6 +369,23 @@ class InterlockConfig(StrictModel):
         5.0, ge=1.5, le=1000, description="an encoder speed that changes within a period by "
         "more than this many times what the peak torque can do to the drive's inertia has "
         "jumped (chosen)")
+
+    @model_validator(mode="after")
+    def _bands_not_inverted(self) -> InterlockConfig:
+        """A standstill speed at or above its following-error cap inverts the band (its
+        floor above its cap) and leaves no reference that asks the axis to move within the
+        band: refused, naming the field and the limit."""
+        for axis in ("disk", "vertical"):
+            still = getattr(self, f"{axis}_standstill_rpm")
+            cap = getattr(self, f"{axis}_following_error_rpm")
+            if not still < cap:
+                raise ValidationError.from_exception_data(type(self).__name__, [
+                    InitErrorDetails(type=PydanticCustomError(
+                        "band_inverted", f"{axis}_standstill_rpm {still:g} rpm must be under "
+                        f"{axis}_following_error_rpm {cap:g} rpm: the standstill speed is "
+                        "the floor of the following-error band, the other its cap",
+                        {"limit": cap}), loc=(f"{axis}_standstill_rpm",), input=still)])
+        return self
 
 
 class RigConfig(StrictModel):

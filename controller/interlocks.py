@@ -102,11 +102,14 @@ INTERLOCKS: tuple[Interlock, ...] = (
     Interlock("carrier_travel", "carrier travel", "carrier_position_mm", "mm", "1 period",
               "lift the specimen (back inside the limits), stop the disk",
               "check the specimen's length and the soft travel limits of the rig"),
-    Interlock("disk_following_error", "disk speed following error", None, "rpm",
+    Interlock("disk_following_error", "disk speed following error", None, "% of the reference",
               "interlocks.following_error_s", "switch off the disk drive, lift the specimen",
-              "look for a jam of the disk, a slipping belt or a failing disk drive", (DISK,)),
+              "look for a jam of the disk or a failing disk drive (judged by the motor's "
+              "encoder, which the speed loop follows: a slipping or broken belt shows as the "
+              "disk not turning, disk_standstill, or its encoders disagreeing, "
+              "encoder_frozen)", (DISK,)),
     Interlock("vertical_following_error", "vertical speed following error",
-              None, "rpm", "interlocks.following_error_s",
+              None, "% of the reference", "interlocks.following_error_s",
               "switch off the vertical drive, stop the disk",
               "look for a lost vertical drive torque (coupling, power stage) or a blocked "
               "spindle", (VERTICAL,)),
@@ -120,8 +123,9 @@ INTERLOCKS: tuple[Interlock, ...] = (
               "make the torque commanded", (VERTICAL,)),
     Interlock("disk_standstill", "disk not turning", None, "s",
               "interlocks.standstill_s", "switch off the disk drive, lift the specimen",
-              "look for a jam of the disk, a broken belt or coupling, or a disk drive that "
-              "does not answer its commands", (DISK,)),
+              "look for a jam of the disk, a slipping or broken belt (judged by the disk's "
+              "own encoder: a motor that turns on a broken belt does not count), or a disk "
+              "drive that does not answer its commands", (DISK,)),
     Interlock("vertical_standstill", "vertical motor not moving", None, "s",
               "interlocks.standstill_s", "switch off the vertical drive, stop the disk",
               "look for a blocked spindle, a broken coupling or a vertical drive that does "
@@ -207,6 +211,8 @@ class Monitor:
         self.vertical_still_rad_s = lim.vertical_standstill_rpm * RPM_TO_RAD_S
         self.following_periods = round(lim.following_error_s / period)
         # a motor at its torque limit, its axis not moving: stalled
+        self.stall_share = lim.stall_torque_pct / 100.0
+        self.peak_torque_nm = (v.peak_torque_nm, d.peak_torque_nm)
         self.stall_torque_nm = (v.peak_torque_nm * lim.stall_torque_pct / 100.0,
                                 d.peak_torque_nm * lim.stall_torque_pct / 100.0)
         self.stall_periods = round(lim.stall_s / period)
@@ -290,7 +296,9 @@ class Monitor:
         self._counting = True  # a counter may be running: the full check (and the first)
 
     def limits(self) -> dict[str, float]:
-        """Each interlock's limit in its unit (`Interlock.unit`); `rig_io` has none."""
+        """Each interlock's limit in its unit (`Interlock.unit`); `rig_io` has none. The
+        following errors' is their band's share of the reference (its floor and cap:
+        `bands`)."""
         return {
             "load_cell_saturated": self.saturation_n[0],
             "load_cell_frozen": self.frozen_load_cell_periods,
@@ -301,13 +309,27 @@ class Monitor:
             "disk_overspeed": self.disk_overspeed_rad_s * RAD_S_TO_RPM,
             "encoder_frozen": self.frozen_from_rad_s[0] * RAD_S_TO_RPM,
             "carrier_travel": self.travel_rad[1] / self.spindle_ratio_rad_per_m * MM_PER_M,
-            "disk_following_error": self.disk_band_rad_s * RAD_S_TO_RPM,
-            "vertical_following_error": self.vertical_band_rad_s * RAD_S_TO_RPM,
+            "disk_following_error": self.disk_band_share * 100.0,
+            "vertical_following_error": self.vertical_band_share * 100.0,
             "disk_stall": self.stall_torque_nm[1],
             "vertical_stall": self.stall_torque_nm[0],
             "disk_standstill": self.standstill_periods * self.period_s,
             "vertical_standstill": self.standstill_periods * self.period_s,
             "contact_lost": self.contact_lost_periods * self.period_s,
+        }
+
+    def bands(self) -> dict[str, dict[str, float]]:
+        """The following errors' bands: a share of the reference (%), at least the axis's
+        standstill speed (the floor), at most the widest band (the cap), rpm."""
+        return {
+            "disk_following_error": {
+                "pct_of_reference": self.disk_band_share * 100.0,
+                "floor_rpm": self.disk_still_rad_s * RAD_S_TO_RPM,
+                "cap_rpm": self.disk_band_rad_s * RAD_S_TO_RPM},
+            "vertical_following_error": {
+                "pct_of_reference": self.vertical_band_share * 100.0,
+                "floor_rpm": self.vertical_still_rad_s * RAD_S_TO_RPM,
+                "cap_rpm": self.vertical_band_rad_s * RAD_S_TO_RPM},
         }
 
     def watch(self, vertical: VerticalController, disk: DiskSpeedController,
@@ -340,6 +362,7 @@ class Monitor:
         w_disk = wm * per_belt
         disk = self._disk
         ref_d = disk.filtered_ref_rad_s
+        asked_d = disk.speed_ref_rad_s
         ref_v = self._vertical.applied_speed_ref_rad_s
         torque_v = self.vertical_torque_nm
         # a speed of exactly 0 (a count that held) must come from one the drive could brake
@@ -355,6 +378,7 @@ class Monitor:
                 and abs(w_disk - wd) <= agree and low <= m.vertical_angle_rad <= high
                 and abs(ref_d - w_disk) <= min(band_d, max(still_d, share_d * abs(ref_d)))
                 and abs(ref_d) <= max_d
+                and (abs(wd) >= still_d or abs(asked_d) < 2.0 * still_d)
                 and abs(ref_v - wv) <= band_v
                 and (abs(ref_v - wv) <= max(still_v, share_v * abs(ref_v))
                      or self._vertical.mode != "speed")
@@ -368,7 +392,8 @@ class Monitor:
             vertical.applied_speed_ref_rad_s if vertical.mode == "speed" else math.nan,
             vertical.mode == "force" and self.pressing, self._ctx.in_contact,
             disk.filtered_ref_rad_s if disk.torque_ref_nm is None else math.nan, last,
-            disk.pi.output if disk.torque_ref_nm is None else disk.torque_ref_nm))
+            disk.pi.output if disk.torque_ref_nm is None else disk.torque_ref_nm,
+            disk.speed_ref_rad_s if disk.torque_ref_nm is None else math.nan))
         # the first not yet taken, on readings still trusted: a trip whose condition lasts
         # must not hide the next one, and what a failed sensor reads is no news
         trip = next((t for t in trips if (t.name, t.untrusted) not in self.taken
@@ -382,10 +407,11 @@ class Monitor:
     def _check(self, m: Measurement, raw_normal_n: float, raw_tangential_n: float,
                vertical_ref_rad_s: float, force_mode: bool, in_contact: bool,
                disk_ref_rad_s: float, last: tuple[float, ...],
-               disk_torque_nm: float) -> Iterator[Trip]:
+               disk_torque_nm: float, disk_asked_rad_s: float) -> Iterator[Trip]:
         """Every interlock in turn, each that trips in order; the counters kept (`last`:
         the previous period's; the torques: those commanded in the previous period, which
-        led to these readings). Run to its end, so that every counter counts."""
+        led to these readings; `disk_asked_rad_s`: the disk's reference before its
+        prefilter, which asks it to turn). Run to its end, so that every counter counts."""
         # --- the load cell: saturated, frozen, over its limits
         sat_n, sat_t = self.saturation_n
         if not (abs(raw_normal_n) < sat_n and abs(raw_tangential_n) < sat_t):
@@ -527,8 +553,10 @@ class Monitor:
         else:
             stalled[1] = 0
         # --- standstill: an axis asked to move (a reference of twice its standstill speed:
-        # the disk in any step that turns it, the vertical motor in speed control) that
-        # does not
+        # the disk in any step that turns it, by its reference before the prefilter, which
+        # a reference of exactly twice the standstill speed only approaches; the vertical
+        # motor in speed control) that does not. The disk is judged by its own encoder: a
+        # motor that turns on a slipping or broken belt does not turn the disk
         still = self._still
         if not moving_v and abs(vertical_ref_rad_s) >= 2.0 * still_v:
             still[0] += 1
@@ -537,11 +565,11 @@ class Monitor:
                                        vertical_ref_rad_s, wv, still_v, still[0])
         else:
             still[0] = 0
-        if not moving_d and abs(disk_ref_rad_s) >= 2.0 * still_d:
+        if not abs(wd) >= still_d and abs(disk_asked_rad_s) >= 2.0 * still_d:
             still[1] += 1
             if still[1] >= self.standstill_periods:
-                yield self._standstill("disk_standstill", "disk", disk_ref_rad_s,
-                                       max(abs(w_disk), abs(wd)), still_d, still[1])
+                yield self._standstill("disk_standstill", "disk", disk_asked_rad_s, wd,
+                                       still_d, still[1])
         else:
             still[1] = 0
         # --- contact lost while the force loop presses
@@ -614,11 +642,14 @@ class Monitor:
 
     def _stall(self, name: str, what: str, torque: float, limit: float, w: float,
                still: float, periods: int) -> Trip:
+        peak = self.peak_torque_nm[0 if name == "vertical_stall" else 1]
         return _trip(name, f"the {what} was commanded {torque:.2f} N m, at its torque limit "
-                     f"({limit:.2f} N m), for {periods * self.period_s:.3f} s while it did not "
+                     f"(at least {self.stall_share * 100:g} % of its {peak:g} N m peak: "
+                     f"{limit:.2f} N m), for {periods * self.period_s:.3f} s while it did not "
                      f"move ({abs(w) * RAD_S_TO_RPM:.2f} rpm, under {still * RAD_S_TO_RPM:g} "
-                     "rpm)", torque_nm=torque, limit_nm=limit, speed_rpm=w * RAD_S_TO_RPM,
-                     standstill_rpm=still * RAD_S_TO_RPM, duration_s=periods * self.period_s)
+                     "rpm)", torque_nm=torque, limit_nm=limit, peak_torque_nm=peak,
+                     speed_rpm=w * RAD_S_TO_RPM, standstill_rpm=still * RAD_S_TO_RPM,
+                     duration_s=periods * self.period_s)
 
     def _standstill(self, name: str, what: str, ref: float, w: float, still: float,
                     periods: int) -> Trip:

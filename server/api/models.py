@@ -287,6 +287,17 @@ class ModelVersionPage(BaseModel):
     items: list[ModelVersionOut]
 
 
+class FollowingBand(BaseModel):
+    """A following error's band about its reference: a share of it, between a floor and a
+    cap."""
+
+    pct_of_reference: float = Field(description="the band's width, % of the reference's "
+                                    "magnitude (the interlock's `limit`)")
+    floor_rpm: float = Field(description="the narrowest it gets (the axis's standstill "
+                             "speed), rpm")
+    cap_rpm: float = Field(description="the widest it gets, rpm")
+
+
 class InterlockOut(BaseModel):
     """One interlock: its limit on the current rig and its active model, the reading it
     judges as the newest sample has it, and whether it tripped."""
@@ -296,6 +307,9 @@ class InterlockOut(BaseModel):
     limit: float | None = Field(description="the trip limit in `unit` (null: none, e.g. "
                                 "rig_io, or the check turned off)")
     unit: str
+    band: FollowingBand | None = Field(None, description="a following error's band: its "
+                                       "share of the reference, floor and cap (null: not a "
+                                       "following error)")
     reading: str | None = Field(description="the trace column the limit judges (null: no "
                                 "single column)")
     value: float | None = Field(description="that column in the newest sample, in the "

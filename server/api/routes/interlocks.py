@@ -27,7 +27,8 @@ def _number(value: Any) -> float | None:
 
 def interlocks_state(console: Console) -> dict[str, Any]:
     """GET /api/interlocks's body (see its description)."""
-    limits = Monitor(console.active.model, ControllerConfig().contact_threshold_n).limits()
+    monitor = Monitor(console.active.model, ControllerConfig().contact_threshold_n)
+    limits, bands = monitor.limits(), monitor.bands()
     state = console.interlock_state()
     sample = console.latest_sample() or {}
     tripped = set(state["tripped"])
@@ -36,7 +37,7 @@ def interlocks_state(console: Console) -> dict[str, Any]:
         "trip": state["trip"],
         "interlocks": [{
             "name": i.name, "title": i.title, "limit": _number(limits.get(i.name)),
-            "unit": i.unit, "reading": i.reading,
+            "unit": i.unit, "band": bands.get(i.name), "reading": i.reading,
             "value": _number(sample.get(i.reading)) if i.reading else None,
             "detection": i.detection, "safe_path": i.safe_path, "what_to_do": i.what_to_do,
             "state": "tripped" if i.name in tripped else "clear"} for i in INTERLOCKS]}
