@@ -403,6 +403,12 @@ class WearTestStep(_StepModel):
         return self
 
 
+STRIBECK_MIN_AMPLITUDE_RPM = 2.0
+"""The smallest amplitude_rpm a Stribeck recording is accepted with (chosen: a sweep of
+4 rpm, five times the 0.76 rpm peak-to-peak speed ripple the reference disk reads at a
+constant 50 rpm; a smaller one records the ripple, a curve of one speed)."""
+
+
 class HarmonicSpeedStep(_StepModel):
     """Disk speed mean_rpm + amplitude_rpm sin(2 pi f t) for a number of periods; with
     `stribeck` the friction coefficient is recorded against sliding speed (needs the
@@ -425,7 +431,8 @@ class HarmonicSpeedStep(_StepModel):
     )
     stribeck: bool = Field(
         False, description="record a Stribeck curve (friction coefficient against sliding "
-        "speed); needs the specimen in contact"
+        "speed); needs the specimen in contact and amplitude_rpm at least "
+        f"{STRIBECK_MIN_AMPLITUDE_RPM:g} rpm"
     )
 
     @field_validator("mean_rpm")
@@ -448,6 +455,21 @@ class HarmonicSpeedStep(_StepModel):
             )
         _check_disk_rpm(mean + value, info, what="mean_rpm + amplitude_rpm = ")
         return value
+
+    @model_validator(mode="after")
+    def _sweeps_a_curve(self) -> HarmonicSpeedStep:
+        """A Stribeck recording needs a sweep larger than the disk's own speed ripple."""
+        if self.stribeck and self.amplitude_rpm < STRIBECK_MIN_AMPLITUDE_RPM:
+            error = PydanticCustomError(
+                "stribeck_amplitude",
+                f"amplitude_rpm {_fmt(self.amplitude_rpm)} rpm is under the "
+                f"{_fmt(STRIBECK_MIN_AMPLITUDE_RPM)} rpm a Stribeck recording needs: a "
+                "smaller sweep records the disk's own speed ripple, a curve of one speed",
+                {"limit": STRIBECK_MIN_AMPLITUDE_RPM})
+            raise ValidationError.from_exception_data(type(self).__name__, [
+                InitErrorDetails(type=error, loc=("amplitude_rpm",),
+                                 input=self.amplitude_rpm)])
+        return self
 
     @field_validator("periods")
     @classmethod

@@ -22,7 +22,7 @@ from controller.feedforward import DiskFeedforward, DiskProfile
 from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from controller.model import RigModel
 from controller.rig_io import Measurement
-from controller.stribeck import MIN_SPEED_SPAN_M_S, StribeckCurve, process_stribeck
+from controller.stribeck import StribeckCurve, process_stribeck, swept_span_m_s
 from controller.trace import MIN_FORCE_FOR_MU_N
 from controller.tuning import Tuning
 from controller.units import M_PER_MM, M_PER_UM, MM_PER_M, S_PER_MIN, TWO_PI, UM_PER_M
@@ -734,10 +734,12 @@ class WearTest(Step):
 
 
 STRIBECK_MIN_SPAN_SHARE = 0.5
-"""A Stribeck recording must span at least this share of the sliding speeds its harmonic
-asks, and at least `MIN_SPEED_SPAN_M_S` (chosen: half; on the reference rig the example's
-sweep at 0.2 Hz spans all of them, 1.99 to 98.9 rpm for 2 to 98 asked, and over 90 % at
-1 Hz; a disk that stalls or slips spans next to nothing)."""
+"""A Stribeck recording must sweep at least this share of the sliding speeds its harmonic
+asks (2 amplitude_rpm at the track radius), measured on its phase-averaged points
+(`swept_span_m_s`: not the raw span, which a spin-up from rest or the speed ripple fill
+on their own) (chosen: half; on the reference rig the example's sweep at 0.2 Hz sweeps
+over 95 % of them, and over 80 % at 1 Hz; a disk that stalls or slips sweeps next to
+nothing)."""
 
 
 class HarmonicSpeed(TimedStep):
@@ -773,19 +775,24 @@ class HarmonicSpeed(TimedStep):
         self._radius_m = ctx.rig.disk.track_radius_m
         self._apply(ctx)
 
-    def _check_span(self) -> None:
-        """The recording spans the sliding speeds asked, or the step fails."""
+    def _check_span(self, ctx: StepContext) -> None:
+        """The recording swept the sliding speeds asked, or the step fails (once, at its
+        end: a bincount over the recording, well under a period for an hour's)."""
         asked = 2.0 * self._amplitude_rpm * RPM * self._radius_m
-        need = max(STRIBECK_MIN_SPAN_SHARE * asked, MIN_SPEED_SPAN_M_S)
-        span = self._fastest_m_s - self._slowest_m_s
+        need = STRIBECK_MIN_SPAN_SHARE * asked
+        try:
+            span = swept_span_m_s(np.frombuffer(self._speed), np.frombuffer(self._fn),
+                                  ctx.period_s, self._frequency_hz)
+        except ValueError:  # a reading not a number: nothing swept
+            span = 0.0
         if not span >= need:
             self._error = (
-                f"the Stribeck recording's sliding speed spanned {max(span, 0.0):.3g} m/s "
-                f"({self._slowest_m_s:.4g} to {self._fastest_m_s:.4g} m/s), under the "
-                f"{need:.3g} m/s needed ({STRIBECK_MIN_SPAN_SHARE:.0%} of the {asked:.3g} m/s "
-                f"its harmonic of {self._mean_rpm:g} +- {self._amplitude_rpm:g} rpm asks, and "
-                f"at least {MIN_SPEED_SPAN_M_S:g} m/s): a curve of one speed, no fit (did "
-                "the disk turn?)")
+                f"the Stribeck recording's sliding speed swept {span:.3g} m/s (its "
+                f"phase-averaged points, raw {self._slowest_m_s:.4g} to "
+                f"{self._fastest_m_s:.4g} m/s), under the {need:.3g} m/s needed "
+                f"({STRIBECK_MIN_SPAN_SHARE:.0%} of the {asked:.3g} m/s its harmonic of "
+                f"{self._mean_rpm:g} +- {self._amplitude_rpm:g} rpm asks): a curve of one "
+                "speed, no fit (did the disk turn?)")
             raise StepFailed(self._error)
 
     def _apply(self, ctx: StepContext) -> None:
@@ -809,7 +816,7 @@ class HarmonicSpeed(TimedStep):
         self._apply(ctx)
         done = self.done(ctx)
         if done and self._record:
-            self._check_span()
+            self._check_span(ctx)
         self._completed = done
         return done
 

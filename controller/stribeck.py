@@ -329,10 +329,7 @@ def process_stribeck(
     mu_raw[valid] = f_t[valid] / f_v[valid]
     mu_filt = sosfiltfilt(sos, _fill_gaps(mu_raw, valid))
 
-    cycles = np.arange(n) * cycles_per_sample
-    keep = valid & (cycles < n_periods - 1e-9)
-    phase = cycles[keep] - np.floor(cycles[keep])
-    bins = np.minimum((phase * phase_bins).astype(np.int64), phase_bins - 1)
+    keep, bins = _phase_bins(valid, cycles_per_sample, n_periods, phase_bins)
     counts = np.bincount(bins, minlength=phase_bins)
     sum_mu = np.bincount(bins, weights=mu_filt[keep], minlength=phase_bins)
     sum_v = np.bincount(bins, weights=np.abs(speed[keep]), minlength=phase_bins)
@@ -344,10 +341,10 @@ def process_stribeck(
         )
     v_avg = sum_v[filled] / counts[filled]
     mu_avg = sum_mu[filled] / counts[filled]
-    span = float(np.ptp(v_avg))
+    span = _swept(v_avg, np.flatnonzero(filled), phase_bins)
     if not span >= min_speed_span_m_s:
         raise ValueError(
-            f"the points span {span:.3g} m/s of sliding speed (from {v_avg.min():.4g} m/s), "
+            f"the points sweep {span:.3g} m/s of sliding speed (from {v_avg.min():.4g} m/s), "
             f"under {min_speed_span_m_s:g} m/s: a curve of one speed, which no fit can "
             "describe (did the disk turn?)"
         )
@@ -358,6 +355,57 @@ def process_stribeck(
         friction_coefficient=mu_avg,
         fit=fit_stribeck(v_avg, mu_avg),
     )
+
+
+def _phase_bins(valid: NDArray[np.bool_], cycles_per_sample: float, n_periods: int,
+                phase_bins: int) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    """The samples averaged (valid, within whole periods) and each one's phase bin: sample
+    k has phase (k T f) mod 1."""
+    cycles = np.arange(valid.size) * cycles_per_sample
+    keep = valid & (cycles < n_periods - 1e-9)
+    phase = cycles[keep] - np.floor(cycles[keep])
+    return keep, np.minimum((phase * phase_bins).astype(np.int64), phase_bins - 1)
+
+
+def _swept(v_avg: FloatArray, bins: NDArray[np.int64], phase_bins: int) -> float:
+    """The speed span the phase-averaged points sweep: twice the amplitude of their
+    component in phase with the harmonic asked (sin 2 pi phase), m/s. Not their raw span:
+    a spin-up from rest at the step's start or the disk's own ripple spans speeds too, but
+    neither sweeps in phase with the harmonic (a spin-up lies where sin is near 0, the
+    ripple averages out over the periods)."""
+    s = np.sin(2.0 * math.pi * (bins + 0.5) / phase_bins)
+    c = np.cos(2.0 * math.pi * (bins + 0.5) / phase_bins)
+    # least squares v = m + a sin + b cos on the bins there are: a is the in-phase part
+    design = np.column_stack((np.ones_like(s), s, c))
+    coef = np.linalg.lstsq(design, v_avg, rcond=None)[0]
+    return float(2.0 * max(coef[1], 0.0))
+
+
+def swept_span_m_s(
+    sliding_speed_m_s: ArrayLike,
+    normal_force_n: ArrayLike,
+    sample_period_s: float,
+    frequency_hz: float,
+    min_normal_force_n: float = 5.0,
+    phase_bins: int = 200,
+) -> float:
+    """The sliding speed span a harmonic recording swept (`_swept`), on the phase-averaged
+    points `process_stribeck` fits (loaded samples of whole periods; 0 without one whole
+    period or a loaded sample). No filter and no scipy: cheap enough for a step's end."""
+    speed = _as_1d("sliding_speed_m_s", sliding_speed_m_s)
+    f_v = _as_1d("normal_force_n", normal_force_n)
+    cycles_per_sample = sample_period_s * frequency_hz
+    n_periods = math.floor(speed.size * cycles_per_sample + 1e-9)
+    keep, bins = _phase_bins(f_v >= min_normal_force_n, cycles_per_sample, n_periods,
+                             phase_bins)
+    if not keep.any():
+        return 0.0
+    counts = np.bincount(bins, minlength=phase_bins)
+    sum_v = np.bincount(bins, weights=np.abs(speed[keep]), minlength=phase_bins)
+    filled = counts > 0
+    if np.count_nonzero(filled) < 3:
+        return 0.0
+    return _swept(sum_v[filled] / counts[filled], np.flatnonzero(filled), phase_bins)
 
 
 def warm_up() -> None:
