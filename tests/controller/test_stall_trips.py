@@ -21,13 +21,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controller.config import RigConfig
 from controller.engine import Engine
-from controller.interlocks import DISK, VERTICAL
+from controller.interlocks import DISK, VERTICAL, Monitor
 from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
+from controller.recipe import RecipeError, load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
-from controller.stribeck import process_stribeck
+from controller.stribeck import process_stribeck, swept_span_m_s
 from controller.units import RAD_S_TO_RPM
 
 PERIOD_S = 0.002
@@ -37,7 +38,7 @@ VERTICAL_STILL_RPM = 10.0
 DISK_STALL_NM = 0.95 * 30.0  # 95 % of the reference disk motor's peak torque
 VERTICAL_STALL_NM = 0.95 * 1.5
 STALL_PERIODS = 50  # 0.1 s
-STANDSTILL_PERIODS = 500  # 1 s
+STANDSTILL_PERIODS = 1000  # 2 s
 FOLLOWING_PERIODS = 250  # 0.5 s
 SAFE_RPM = 0.1
 
@@ -193,7 +194,7 @@ def test_a_disk_stalled_from_rest_trips_before_record_profile_starts_it():
 @pytest.mark.parametrize("case", ["record_profile 1.6 rpm, 300 N", "wear test 300 rpm, 200 N"])
 def test_a_disk_asked_to_turn_that_stands_still_trips_the_standstill_on_its_own(case):
     """With the stall timer off (60 s) the standstill check finds the jam alone: the disk
-    under 0.5 rpm on both encoders for 1 s while its reference asks at least 1 rpm."""
+    under 0.5 rpm on its own encoder for 2 s while its reference asks at least 1 rpm."""
     recipe, after_s, _ = DISK_JAMS[case]
     probe = run(recipe)
     at_s = round(step_start_s(probe, 1) + after_s, 3)
@@ -201,9 +202,9 @@ def test_a_disk_asked_to_turn_that_stands_still_trips_the_standstill_on_its_own(
     assert_failed_by(out, "disk_standstill")
     k = out.trip_period()
     # (the reference the monitor judges by is the one the loops used: the last period's)
-    assert_counted(lambda j: out.disk_rpm(j) < DISK_STILL_RPM
+    assert_counted(lambda j: abs(out.rows[j][6]) < DISK_STILL_RPM
                    and abs(out.rows[j - 1][7]) >= 2 * DISK_STILL_RPM, k, STANDSTILL_PERIODS)
-    assert 0.99 < k * PERIOD_S - at_s <= 1.2
+    assert 1.99 < k * PERIOD_S - at_s <= 2.2
     assert out.trip.values["reference_rpm"] == pytest.approx(
         PROFILE["rpm"] if "profile" in case else WEAR["rpm"], rel=1e-3)
     assert_disk_off_and_lifted(out)
@@ -278,7 +279,7 @@ def test_a_spindle_jammed_in_the_lift_off_trips_the_vertical_stall():
 
 def test_a_spindle_asked_to_move_that_stands_still_trips_the_standstill_on_its_own():
     """With both the encoder_frozen torque check and the stall timer off, the standstill
-    check finds the seized spindle of a 100 rpm lowering: 1 s under 10 rpm while asked at
+    check finds the seized spindle of a 100 rpm lowering: 2 s under 10 rpm while asked at
     least 20 rpm."""
     out = run(pressed(50.0, lowering_speed_rpm=100.0), [{"type": "vertical_jam", "at_s": 0.03}],
               rig={"interlocks": FROZEN_OFF | STALL_OFF})
@@ -286,7 +287,7 @@ def test_a_spindle_asked_to_move_that_stands_still_trips_the_standstill_on_its_o
     k = out.trip_period()
     assert_counted(lambda j: abs(out.rows[j][9]) < VERTICAL_STILL_RPM
                    and abs(out.rows[j - 1][11]) >= 20.0, k, STANDSTILL_PERIODS)
-    assert 1.0 < k * PERIOD_S - 0.03 <= 1.02
+    assert 2.0 < k * PERIOD_S - 0.03 <= 2.02
     assert out.trip.untrusted == {VERTICAL}
 
 
@@ -321,7 +322,7 @@ def test_a_stribeck_sweep_of_a_disk_that_did_not_turn_fails_the_step_instead_of_
               rig={"interlocks": SLOW_TRIPS})
     summary = out.engine.summary()
     assert summary["status"] == RunStatus.FAILED and out.engine.trip is None
-    assert summary["reason"].startswith("the Stribeck recording's sliding speed spanned 0 m/s")
+    assert summary["reason"].startswith("the Stribeck recording's sliding speed swept 0 m/s")
     assert "a curve of one speed, no fit" in summary["reason"]
     assert "0.503 m/s needed" in summary["reason"]  # half of 2 x 48 rpm at the 0.1 m track
     sweep_record = summary["steps"][1]
@@ -369,7 +370,7 @@ def test_no_stall_or_runaway_trips_on_an_example_recipe_run_clean(example, rig):
     ramps to 300 rpm, force steps, the drive identifications) on the reference and the
     suspended rig: completed, no interlock event, and each new counter stays at most a
     quarter of its limit (measured: following errors at most 30 periods of 250, stalls 0
-    of 50, standstills 48 of 500: record_profile's breakaway at 250 N)."""
+    of 50, standstills 48 of 1000: record_profile's breakaway at 250 N)."""
     recipe = json.loads((EXAMPLES / f"{example}.json").read_text())
     out = run(recipe, rig=RIGS[rig], seed=3)
     assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
@@ -378,3 +379,130 @@ def test_no_stall_or_runaway_trips_on_an_example_recipe_run_clean(example, rig):
     assert max(c["disk_following"], c["vertical_following"]) <= FOLLOWING_PERIODS / 4, c
     assert max(c["disk_stall"], c["vertical_stall"]) <= STALL_PERIODS / 4, c
     assert max(c["disk_standstill"], c["vertical_standstill"]) <= STANDSTILL_PERIODS / 4, c
+
+
+# --- the reviewer's points: each with the run that failed before its fix ------------------
+
+
+def test_a_stribeck_sweep_too_small_for_a_curve_is_refused_naming_amplitude_rpm():
+    """50 rpm +- 0 with stribeck: before, it ran and reported a fit (mu_static 3.51, the
+    exponent at its bound 5) of the speed ripple; now refused at validation."""
+    for amplitude in (0.0, 1.99):
+        recipe = pressed(200.0, SWEEP | {"amplitude_rpm": amplitude})
+        with pytest.raises(RecipeError) as info:
+            validate_recipe(recipe, RigConfig())
+        (error,) = info.value.errors
+        assert error["loc"] == ["steps", 1, "amplitude_rpm"]
+        assert "under the 2 rpm a Stribeck recording needs" in error["msg"]
+        assert error["type"] == "stribeck_amplitude"
+    validate_recipe(pressed(200.0, SWEEP | {"amplitude_rpm": 2.0}), RigConfig())
+    validate_recipe(pressed(200.0, SWEEP | {"amplitude_rpm": 0.0, "stribeck": False}),
+                    RigConfig())
+
+
+def test_the_sweep_is_measured_on_the_phase_averaged_points_not_the_raw_span():
+    """A disk that spins up from rest to 50 rpm and then holds it with its ripple: its raw
+    span is the whole 0.52 m/s (the old check passed it), but it swept nothing in phase
+    with the harmonic asked; a real sweep of 4 rpm (the smallest accepted) is measured
+    within 5 % of what it asks."""
+    n = 2500  # one period at 0.2 Hz
+    t = np.arange(n) * PERIOD_S
+    rng = np.random.default_rng(1)
+    r = 0.1 * 2 * math.pi / 60  # m/s per rpm at the reference track radius
+    spin_up = np.minimum(t / 0.2, 1.0) * 50.0 * r
+    ripple = 0.38 * r * np.sin(2 * math.pi * 5 * t) + rng.normal(0, 0.1 * r, n)
+    normal = np.full(n, 200.0)
+    held = spin_up + ripple
+    assert np.ptp(held) > 0.5
+    assert swept_span_m_s(held, normal, PERIOD_S, 0.2) < 0.25 * 2 * 2.0 * r
+    swept = 50.0 * r + 2.0 * r * np.sin(2 * math.pi * 0.2 * t) + ripple
+    assert swept_span_m_s(swept, normal, PERIOD_S, 0.2) == pytest.approx(4.0 * r, rel=0.05)
+    with pytest.raises(ValueError, match="a curve of one speed"):
+        process_stribeck(held, normal, 0.4 * normal, PERIOD_S, 0.2,
+                         min_speed_span_m_s=2.0 * r)
+
+
+def test_a_stribeck_sweep_from_rest_that_never_sweeps_fails_its_step():
+    """From rest, a 50 +- 48 rpm sweep with the disk jammed 0.3 s into it (its trips slowed
+    down): the spin-up spans 0 to over 48 rpm on its own, which the old raw span counted;
+    the phase-averaged sweep fails the step."""
+    sweep = SWEEP | {"frequency_hz": 1.0, "periods": 2}
+    probe = run(pressed(200.0, sweep))
+    at_s = round(step_start_s(probe, 1) + 0.3, 3)
+    out = run(pressed(200.0, sweep), [{"type": "disk_jam", "at_s": at_s}],
+              rig={"interlocks": SLOW_TRIPS})
+    k0 = round(step_start_s(out, 1) / PERIOD_S)
+    # it did turn at first: a raw span over the 48 rpm (0.503 m/s) the old check needed
+    assert max(abs(row[6]) for row in out.rows[k0:]) > 48.0
+    summary = out.engine.summary()
+    assert summary["status"] == RunStatus.FAILED and out.engine.trip is None
+    assert summary["reason"].startswith("the Stribeck recording's sliding speed swept")
+    assert "stribeck_fit" not in summary
+
+
+LOW_HIGH = {"1.0 rpm, 1250 N": (1.0, 1250.0), "1.05 rpm, 1250 N": (1.05, 1250.0),
+            "1.1 rpm, 1200 N": (1.1, 1200.0), "1.6 rpm, 1250 N": (1.6, 1250.0)}
+
+
+@pytest.mark.parametrize("case", list(LOW_HIGH))
+def test_no_standstill_trip_at_the_slowest_speed_judged_and_the_highest_force(case):
+    """The breakaway at a crawl under the highest force a run reaches (the tangential
+    limit's 570 N of friction at mu_s 0.45): the loop's integral takes up to 0.98 s to
+    build the torque (491 periods at 1.0 rpm; 438 of the old 500 at 1.05 rpm): within
+    half the 2 s standstill time, and the run completes."""
+    rpm, force = LOW_HIGH[case]
+    out = run(pressed(force, {"type": "disk_speed", "rpm": rpm, "duration_s": 3.0}))
+    assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
+    assert out.counters["disk_standstill"] <= 0.55 * STANDSTILL_PERIODS, out.counters
+    assert out.counters["disk_stall"] == 0
+
+
+def test_a_reference_of_exactly_twice_the_standstill_speed_is_judged():
+    """1.0 rpm: the prefiltered reference only approaches it, so before the fix a disk
+    jammed at 1.0 rpm was never judged for standstill; the unfiltered reference asks it."""
+    recipe = pressed(300.0, {"type": "disk_speed", "rpm": 1.0, "duration_s": 6.0})
+    out = run(recipe, [{"type": "disk_jam", "at_s": 0.0}], rig={"interlocks": STALL_OFF})
+    assert_failed_by(out, "disk_standstill")
+    assert out.trip.values["reference_rpm"] == pytest.approx(1.0)
+    assert 1.99 < out.trip_period() * PERIOD_S - step_start_s(out, 1) <= 2.1
+    assert_disk_off_and_lifted(out)
+
+
+def test_the_stall_message_and_the_following_error_limits_say_what_is_judged():
+    monitor = Monitor(RigModel.of_rig_file(RigConfig()), 5.0)
+    limits, bands = monitor.limits(), monitor.bands()
+    assert limits["disk_following_error"] == pytest.approx(20.0)
+    assert limits["vertical_following_error"] == pytest.approx(20.0)
+    assert bands["disk_following_error"] == pytest.approx(
+        {"pct_of_reference": 20.0, "floor_rpm": 0.5, "cap_rpm": 100.0})
+    assert bands["vertical_following_error"] == pytest.approx(
+        {"pct_of_reference": 20.0, "floor_rpm": 10.0, "cap_rpm": 300.0})
+    trip = monitor._stall("disk_stall", "disk motor", 28.6, 28.5, 0.0, 0.5 * 0.10472, 50)
+    assert "at its torque limit (at least 95 % of its 30 N m peak: 28.50 N m)" in trip.message
+    assert trip.values["peak_torque_nm"] == 30.0
+
+
+@pytest.mark.parametrize("field,cap", [("disk_standstill_rpm", "disk_following_error_rpm"),
+                                       ("vertical_standstill_rpm",
+                                        "vertical_following_error_rpm")])
+def test_a_standstill_speed_at_or_over_its_following_error_cap_is_refused(field, cap):
+    """Before, disk_standstill_rpm 150 with the cap 100 was accepted: a band of floor 150
+    and cap 100, and a reference of 300 rpm needed to count as asking the disk to turn."""
+    with pytest.raises(ValueError) as info:
+        load_rig({"interlocks": {field: 20.0, cap: 20.0}})
+    text = str(info.value)
+    assert f"interlocks.{field}" in text and f"must be under {cap} 20 rpm" in text
+    load_rig({"interlocks": {field: 19.0, cap: 20.0}})
+
+
+def test_the_clutch_facing_rig_runs_the_stribeck_example_without_a_trip():
+    rig = json.loads((EXAMPLES / "clutch-facing-rig.json").read_text())
+    recipe = json.loads((EXAMPLES / "stribeck-200N.json").read_text())
+    out = run(recipe, rig=rig, seed=2)
+    assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
+    assert not any(e.kind == "interlock" for e in out.engine.events)
+    c = out.counters
+    assert max(c["disk_following"], c["vertical_following"]) <= FOLLOWING_PERIODS / 4, c
+    assert max(c["disk_stall"], c["vertical_stall"]) <= STALL_PERIODS / 4, c
+    assert max(c["disk_standstill"], c["vertical_standstill"]) <= STANDSTILL_PERIODS / 4, c
+    assert "stribeck_fit" in out.engine.summary()
