@@ -19,6 +19,7 @@ from controller.lifecycle import EngineState, RunStatus
 from controller.model import RigModel
 from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
 from controller.sim import SimulatedRigIO
+from controller.units import RPM_TO_RAD_S
 
 RECIPE = {"name": "fuzz", "steps": [{"type": "touchdown", "force_n": 50},
                                     {"type": "disk_speed", "rpm": 10, "duration_s": 0.5},
@@ -64,9 +65,32 @@ def random_overrides(rng: random.Random, heat_rng: random.Random | None = None) 
     return out
 
 
+def could_not_move(rig: RigConfig, name: str) -> bool:
+    """A stall or standstill trip of the fuzz is a rig whose drive cannot move its axis
+    for the recipe: its peak torque not clearly beyond what holds it (the disk: its
+    bearing friction and the pin's static friction at the recipe's 50 N on the track; the
+    vertical: its friction and the 50 N on the spindle), or its net peak torque on its
+    inertia too weak to carry the axis past twice its standstill speed within the trip's
+    time (a stall's 0.1 s, a standstill's 2 s)."""
+    v, d, lim = rig.vertical, rig.disk, rig.interlocks
+    within_s = lim.stall_s if name.endswith("stall") else lim.standstill_s
+    if name.startswith("disk"):
+        hold = d.coulomb_torque_nm + (rig.friction_pair.mu_static * 50.0 * d.track_radius_m
+                                      / d.belt_ratio)
+        reach = (d.peak_torque_nm - hold) / d.inertia_kgm2 / d.belt_ratio * within_s
+        still = lim.disk_standstill_rpm * RPM_TO_RAD_S
+    else:
+        hold = v.coulomb_torque_nm + 50.0 / rig.spindle_ratio_rad_per_m
+        reach = (v.peak_torque_nm - hold) / v.inertia_kgm2 * within_s
+        still = lim.vertical_standstill_rpm * RPM_TO_RAD_S
+    peak = d.peak_torque_nm if name.startswith("disk") else v.peak_torque_nm
+    return peak <= 1.5 * hold or reach < 2.0 * still
+
+
 def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
     rng, heat_rng = random.Random(8), random.Random(80)
     accepted = tripped = 0
+    names: dict[str, int] = {}
     for _ in range(120):
         overrides = random_overrides(rng, heat_rng)
         try:
@@ -91,6 +115,10 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
             if trip is not None:  # a rig too weak or too small for the recipe trips
                 tripped += 1
                 assert engine.status is RunStatus.FAILED and engine.reason.startswith(trip.reason)
+                names[trip.name] = names.get(trip.name, 0) + 1
+                if trip.name in ("disk_stall", "disk_standstill", "vertical_stall",
+                                 "vertical_standstill"):
+                    assert could_not_move(rig, trip.name), (overrides, trip.reason)
             if VERTICAL not in engine.untrusted:  # else its drive is off, the specimen down
                 unsafe = engine.unsafe_reason()
                 # a disk drive switched off (a stall, a runaway) lets the disk coast on its
@@ -100,12 +128,13 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
                     assert engine.io.disabled_drives()[1], overrides
                 else:
                     assert unsafe is None, (overrides, engine.reason)
-    print(f"{accepted} of 120 random rigs accepted and run, {tripped} of them tripped")
+    print(f"{accepted} of 120 random rigs accepted and run, {tripped} of them tripped", names)
     assert accepted > 40  # the fuzz is not vacuous
     # most of them run their recipe through; the others are too weak or too small for it,
     # and since the stall and relative following-error trips, a drive whose peak torque
     # cannot move its axis (a 0.01 N m disk motor, a spindle's friction beyond the peak)
-    # trips instead of "completing" with an axis that never moved (24 of 58 trip)
+    # trips instead of "completing" with an axis that never moved (24 of 58 trip); each
+    # stall or standstill among them a rig that could not move its axis (`could_not_move`)
     assert tripped < accepted / 2
 
 
