@@ -225,8 +225,15 @@ def test_a_disk_runaway_trips_the_following_error_in_a_band_relative_to_the_refe
     probe = run(recipe)
     at_s = round(step_start_s(probe, 1) + after_s, 3)
     out = run(recipe, [{"type": "disk_runaway", "at_s": at_s}])
-    assert_failed_by(out, "disk_following_error")
     k = out.trip_period()
+    if out.trip.name == "disk_overspeed":
+        # at a crawl the runaway may reach the overspeed limit (~0.63 s) about when the
+        # following error's 0.5 s ends: either catches it, within 0.7 s, drive off
+        assert_failed_by(out, "disk_overspeed")
+        assert 0.0 < k * PERIOD_S - at_s <= 0.7
+        assert_disk_off_and_lifted(out)
+        return
+    assert_failed_by(out, "disk_following_error")
     assert out.trip.values["band_rpm"] == pytest.approx(band_rpm, rel=1e-3)
     assert_counted(lambda j: abs(out.rows[j - 1][7] - out.motor_rpm[j]) > band_rpm, k,
                    FOLLOWING_PERIODS)

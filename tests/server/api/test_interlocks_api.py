@@ -108,6 +108,14 @@ def test_every_interlock_with_its_limit_on_the_default_rig(client):
     assert (by_name["tangential_force"]["limit"], by_name["tangential_force"]["unit"]) == (
         570.0, "N")
     assert by_name["rig_io"]["limit"] is None
+    # a following error's limit is its band's share of the reference, with floor and cap
+    assert (by_name["disk_following_error"]["limit"],
+            by_name["disk_following_error"]["unit"]) == (20.0, "% of the reference")
+    assert by_name["disk_following_error"]["band"] == {
+        "pct_of_reference": 20.0, "floor_rpm": 0.5, "cap_rpm": 100.0}
+    assert by_name["vertical_following_error"]["band"] == {
+        "pct_of_reference": 20.0, "floor_rpm": 10.0, "cap_rpm": 300.0}
+    assert by_name["normal_force"]["band"] is None
     # the idle rig reads next to nothing: the specimen is lifted
     assert abs(by_name["normal_force"]["value"]) < 5.0
     op = client.get("/openapi.json").json()["paths"]["/api/interlocks"]["get"]
