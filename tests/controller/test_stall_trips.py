@@ -460,7 +460,9 @@ def test_no_standstill_trip_at_the_slowest_speed_judged_and_the_highest_force(ca
     rpm, force = LOW_HIGH[case]
     out = run(pressed(force, {"type": "disk_speed", "rpm": rpm, "duration_s": 3.0}))
     assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
-    assert out.counters["disk_standstill"] <= 0.55 * STANDSTILL_PERIODS, out.counters
+    limit = out.engine.monitor.standstill_periods
+    assert out.counters["disk_standstill"] <= 0.55 * limit, (out.counters, limit)
+    assert limit == STANDSTILL_PERIODS
     assert out.counters["disk_stall"] == 0
 
 
@@ -513,3 +515,35 @@ def test_the_clutch_facing_rig_runs_the_stribeck_example_without_a_trip():
     assert max(c["disk_stall"], c["vertical_stall"]) <= STALL_PERIODS / 4, c
     assert max(c["disk_standstill"], c["vertical_standstill"]) <= STANDSTILL_PERIODS / 4, c
     assert "stribeck_fit" in out.engine.summary()
+
+
+def test_a_motor_turning_on_a_slipping_belt_trips_the_disk_standstill():
+    """The disk motor follows its 10 rpm reference (the speed loop's encoder), the disk's
+    own encoder reads 0.3 rpm (a belt that slips, not exactly 0: the encoders' frozen
+    check does not see it): the disk does not turn. Before, either encoder over 0.5 rpm
+    counted as moving and nothing tripped; now the standstill trips after 2 s, on the
+    disk's own encoder."""
+    from types import SimpleNamespace
+
+    from controller.rig_io import Measurement
+    from controller.units import RPM_TO_RAD_S
+
+    config = RigConfig()
+    monitor = Monitor(RigModel.of_rig_file(config), 5.0)
+    ref = 10.0 * RPM_TO_RAD_S
+    disk = SimpleNamespace(filtered_ref_rad_s=ref, speed_ref_rad_s=ref, torque_ref_nm=None,
+                           pi=SimpleNamespace(output=2.0))
+    vertical = SimpleNamespace(applied_speed_ref_rad_s=0.0, mode="position")
+    monitor.watch(vertical, disk, SimpleNamespace(in_contact=False))
+    rng = np.random.default_rng(0)
+    trip, periods = None, 0
+    while trip is None and periods < 1200:
+        periods += 1
+        n, t = rng.normal(0.0, 0.3, 2)
+        m = Measurement(normal_force_n=n, tangential_force_n=t,
+                        disk_motor_speed_rad_s=ref * config.disk.belt_ratio,
+                        disk_speed_rad_s=0.3 * RPM_TO_RAD_S)
+        trip = monitor.check(m, n, t)
+    assert trip is not None and trip.name == "disk_standstill", trip
+    assert periods == STANDSTILL_PERIODS
+    assert trip.values["speed_rpm"] == pytest.approx(0.3)
