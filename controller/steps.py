@@ -737,9 +737,9 @@ STRIBECK_MIN_SPAN_SHARE = 0.5
 """A Stribeck recording must sweep at least this share of the sliding speeds its harmonic
 asks (2 amplitude_rpm at the track radius), measured on its phase-averaged points
 (`swept_span_m_s`: not the raw span, which a spin-up from rest or the speed ripple fill
-on their own) (chosen: half; on the reference rig the example's sweep at 0.2 Hz sweeps
-over 95 % of them, and over 80 % at 1 Hz; a disk that stalls or slips sweeps next to
-nothing)."""
+on their own) (chosen: half; on the reference rig at 250 N the example's sweep of
+50 +- 48 rpm sweeps 99.97 % of them at 0.2 Hz and 99.8 % at 1 Hz; a disk that stalls or
+slips sweeps next to nothing)."""
 
 
 class HarmonicSpeed(TimedStep):
@@ -775,11 +775,15 @@ class HarmonicSpeed(TimedStep):
         self._radius_m = ctx.rig.disk.track_radius_m
         self._apply(ctx)
 
+    def _asked_and_needed_m_s(self) -> tuple[float, float]:
+        """The sliding speed span the harmonic asks, and the share of it a curve needs."""
+        asked = 2.0 * self._amplitude_rpm * RPM * self._radius_m
+        return asked, STRIBECK_MIN_SPAN_SHARE * asked
+
     def _check_span(self, ctx: StepContext) -> None:
         """The recording swept the sliding speeds asked, or the step fails (once, at its
         end: a bincount over the recording, well under a period for an hour's)."""
-        asked = 2.0 * self._amplitude_rpm * RPM * self._radius_m
-        need = STRIBECK_MIN_SPAN_SHARE * asked
+        asked, need = self._asked_and_needed_m_s()
         try:
             span = swept_span_m_s(np.frombuffer(self._speed), np.frombuffer(self._fn),
                                   ctx.period_s, self._frequency_hz)
@@ -833,8 +837,8 @@ class HarmonicSpeed(TimedStep):
     def _analyse(self, ctx: StepContext) -> None:
         try:
             self.curve = process_stribeck(
-                self._speed, self._fn, self._ft, ctx.period_s, self.spec.frequency_hz
-            )
+                self._speed, self._fn, self._ft, ctx.period_s, self.spec.frequency_hz,
+                min_speed_span_m_s=self._asked_and_needed_m_s()[1])
         except ValueError as exc:  # no curve (too short, unloaded, of one speed): say why
             self.figures["stribeck_error"] = str(exc)
             return
