@@ -547,3 +547,15 @@ def test_a_motor_turning_on_a_slipping_belt_trips_the_disk_standstill():
     assert trip is not None and trip.name == "disk_standstill", trip
     assert periods == STANDSTILL_PERIODS
     assert trip.values["speed_rpm"] == pytest.approx(0.3)
+
+
+def test_the_smallest_stribeck_amplitude_accepted_records_a_curve():
+    """50 +- 2 rpm at 0.2 Hz after a 50 rpm step: the sweep check passes it and the fit is
+    the reference pair's flat friction there (mu 0.35 at 48 to 52 rpm, far beyond its
+    Stribeck speed)."""
+    out = run(pressed(250.0, {"type": "disk_speed", "rpm": 50.0, "duration_s": 2.0},
+                      SWEEP | {"amplitude_rpm": 2.0, "frequency_hz": 0.2}))
+    summary = out.engine.summary()
+    assert summary["status"] == RunStatus.COMPLETED, summary["reason"]
+    assert "stribeck_error" not in summary["steps"][2]["figures"]
+    assert summary["stribeck_fit"]["mu_coulomb"] == pytest.approx(0.35, abs=0.005)
