@@ -14,7 +14,7 @@ from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 from pydantic.fields import FieldInfo
 
-from controller.config import RigConfig
+from controller.config import ControllerConfig, RigConfig
 from controller.model import rig_file_facts
 from controller.units import unit_of
 from server.api.errors import json_body, responses, unprocessable, validated
@@ -143,16 +143,71 @@ def _plain(value: Any) -> Any:
     return value
 
 
+IDLE_NOISE_SIGMAS = 6.0
+"""How many standard deviations of the load cell's noise the idle rig's reading must keep
+below a limit (chosen: a Gaussian reading passes 6 sigma once in about 10^9 periods, some
+23 days at 2 ms, so an idle rig does not flicker between safe and unsafe)."""
+
+
+def idle_refusals(rig: RigConfig) -> list[dict[str, Any]]:
+    """The `{loc, msg, type}` refusals of a rig whose idle readings would look unsafe: the
+    specimen lifted and the disk at rest, its load cell reads its zero offset and its noise
+    (the idle console's nominal model removes no offset: a tare measures it), and that
+    reading must stay under the contact threshold the reset and a rig change judge the
+    specimen lifted by, and under the load-cell interlocks' limits a run's first period
+    checks. A rig that broke this would hold every reset and every later rig change
+    refused ("the specimen is not lifted") until a restart."""
+    lc, lim = rig.load_cell, rig.interlocks
+    threshold = ControllerConfig().contact_threshold_n
+    margin = IDLE_NOISE_SIGMAS * lc.noise_n
+    channels = (
+        ("normal", lc.normal_offset_n, lc.normal_range_n, [
+            (threshold, f"the contact threshold {threshold:g} N (the specimen would read "
+             "pressed: no reset and no rig change would be accepted)"),
+            (lim.normal_force_limit_pct / 100 * lc.normal_range_n,
+             f"the normal_force interlock's limit ({lim.normal_force_limit_pct:g} % of the "
+             "range)")]),
+        ("tangential", lc.tangential_offset_n, lc.tangential_range_n, [
+            (lim.tangential_force_limit_pct / 100 * lc.tangential_range_n,
+             f"the tangential_force interlock's limit ({lim.tangential_force_limit_pct:g} % "
+             "of the range)")]))
+    out: list[dict[str, Any]] = []
+    for channel, offset, range_n, limits in channels:
+        limits.append((lim.saturation_pct / 100 * range_n, "the load_cell_saturated "
+                       f"interlock's level ({lim.saturation_pct:g} % of the range)"))
+        reading = abs(offset) + margin
+        limit, what = min(limits, key=lambda x: x[0])
+        if reading < limit:
+            continue
+        field = f"{channel}_offset_n" if abs(offset) >= margin else "noise_n"
+        out.append({"loc": ["load_cell", field], "type": "idle_unsafe", "msg": (
+            f"the idle rig's {channel} channel would read up to {reading:.4g} N (|"
+            f"{channel}_offset_n| {abs(offset):g} N + {IDLE_NOISE_SIGMAS:g} x noise_n "
+            f"{lc.noise_n:g} N), not under {limit:.4g} N, {what}: it must stay below")})
+    return out
+
+
 def rig_errors(body: Any) -> list[dict[str, Any]]:
     """The `{loc, msg, type}` refusals PUT /api/rig/config gives `body` ([] if it takes it):
     the same validation, never stored."""
     try:
-        validated(RigConfig, body)
+        checked_rig(body)
     except HTTPException as exc:
         if exc.status_code != 422:
             raise
         return list(exc.detail)
     return []
+
+
+def checked_rig(body: Any) -> RigConfig:
+    """The rig of a PUT /api/rig/config body, or a 422 naming every field: its own
+    validation (ranges, types, the simulation's limits, the tunability), then the idle
+    rig's readings (`idle_refusals`)."""
+    rig = validated(RigConfig, body)
+    refusals = idle_refusals(rig)
+    if refusals:
+        raise unprocessable(refusals)
+    return rig
 
 
 @router.get("/api/rig/fields", dependencies=[VIEWER], response_model=list[RigField],
@@ -178,7 +233,9 @@ _BODY_SHAPE = {
 @router.post("/api/rig/config/validate", dependencies=[ADMIN], response_model=RigValidation,
              summary="Dry run of PUT /api/rig/config: would the rig be taken?",
              description="The same validation as PUT /api/rig/config (ranges, types, the "
-             "simulation's limits, the controllers' tunability), nothing stored, whatever "
+             "simulation's limits, the controllers' tunability, the idle rig's load-cell "
+             "reading against the contact threshold and the load-cell interlocks), nothing "
+             "stored, whatever "
              "the console's state: 200 with `valid` and each refusal's field and message "
              "(naming the limit). A body that is not a rig file (not JSON, a key twice, an "
              "unknown key, a section that is not an object, faults that are not a list) is "

@@ -15,7 +15,7 @@ from controller.tuning import TuningInfeasibleError, stable_tuning
 from controller.units import unit_of
 from server.api.audit_trail import note
 from server.api.diff import json_diff
-from server.api.errors import json_body, responses, validated
+from server.api.errors import json_body, responses
 from server.api.models import (
     ConsoleEventPage,
     EstopState,
@@ -25,6 +25,7 @@ from server.api.models import (
 )
 from server.api.openapi import request_body
 from server.api.routes import ConsoleDep
+from server.api.routes.rig_config import IDLE_NOISE_SIGMAS, checked_rig
 from server.auth.guard import ADMIN, PUBLIC, VIEWER
 from server.console.supervisor import Console
 from server.json_ready import json_ready
@@ -83,7 +84,10 @@ def tuning(console: ConsoleDep,
             summary="Replace the simulated rig's overrides",
             description="Same format as a rig file: each section a partial override of the "
             "reference rig. Refused with 422 naming the field and its limit, also when the "
-            "controllers cannot be tuned on the rig; 409 while a run is active or queued, "
+            "controllers cannot be tuned on the rig, and when the idle rig's load cell would "
+            f"read (its zero offset + {IDLE_NOISE_SIGMAS:g} x its noise) at or above the "
+            "contact threshold or a load-cell interlock's limit (an idle rig that looks "
+            "pressed could never be reset; type idle_unsafe); 409 while a run is active or queued, "
             "while the emergency stop is latched, or while the control process is being "
             "restarted. Answered once the control process runs the new rig.",
             openapi_extra=request_body(RigConfig, "rig overrides"), response_model=None,
@@ -93,7 +97,7 @@ def tuning(console: ConsoleDep,
 def put_rig(console: ConsoleDep, request: Request,
             body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
     before = console.rig.model_dump(mode="json")
-    after = console.set_rig(validated(RigConfig, body)).model_dump(mode="json")
+    after = console.set_rig(checked_rig(body)).model_dump(mode="json")
     note(request, target="rig", diff=json_diff(before, after))
     return after
 

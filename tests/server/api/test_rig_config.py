@@ -5,6 +5,7 @@ so its kinds, defaults, ranges and messages must be the server's own."""
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -249,3 +250,51 @@ def test_the_document_declares_both_routes(client):
     assert body["properties"]["faults"]["type"] == "array"
     assert body["properties"]["disk"]["type"] == "object"
     assert {"200", "413", "415", "422"} <= set(validate_op["responses"])
+
+
+@pytest.mark.parametrize("load_cell,field,reading,limit", [
+    # the tester's PUT: the idle cell would read ~99 N, over the 15 N contact threshold
+    ({"normal_offset_n": 99}, "normal_offset_n", 99 + 6 * 0.3, 15),
+    ({"normal_offset_n": -14}, "normal_offset_n", 14 + 6 * 0.3, 15),  # either sign
+    ({"noise_n": 3.0}, "noise_n", 0.6 + 6 * 3.0, 15),  # a noisy idle cell flickers
+    # a small range: the normal_force interlock's 90 % of 10 N is under the threshold
+    ({"normal_range_n": 10, "normal_offset_n": 9}, "normal_offset_n", 9 + 6 * 0.3, 9),
+    ({"tangential_range_n": 5, "tangential_offset_n": -4.9}, "tangential_offset_n",
+     4.9 + 6 * 0.3, 4.75),
+])
+def test_a_rig_whose_idle_cell_looks_pressed_is_refused_naming_the_field(
+        client, load_cell, field, reading, limit):
+    """PUT would otherwise wedge the simulated console: an idle cell reading at or above
+    the contact threshold holds every later rig change and every reset refused (409 'the
+    specimen is not lifted') until a restart."""
+    before = state(client)
+    body = {"load_cell": load_cell}
+    put = client.put("/api/rig/config", json=body)
+    assert put.status_code == 422, put.text
+    (error,) = put.json()["detail"]
+    assert error["loc"] == ["load_cell", field] and error["type"] == "idle_unsafe"
+    assert f"would read up to {reading:.4g} N" in error["msg"], error["msg"]
+    assert f"not under {limit:.4g} N" in error["msg"], error["msg"]
+    assert state(client) == before
+    result = validate(client, body)  # the dry run says the same
+    assert result == {"valid": False, "errors": [{"field": f"load_cell.{field}",
+                                                  "message": error["msg"]}]}
+
+
+def test_the_idle_rig_stays_resettable_and_changeable_after_an_accepted_offset(client):
+    """The largest normal offset the check takes still leaves the idle rig safe: a later
+    rig change and an E-STOP's reset are accepted."""
+    offset = 15 - 6 * 0.3 - 0.1  # just under the threshold with the reference noise
+    try:
+        r = client.put("/api/rig/config", json={"load_cell": {"normal_offset_n": offset}})
+        assert r.status_code == 200, r.text
+        assert client.post("/api/estop").status_code == 200
+        end = time.monotonic() + 60
+        while not client.get("/api/estop").json()["resettable"]:
+            assert time.monotonic() < end, client.get("/api/estop").json()
+            time.sleep(0.05)
+        assert client.post("/api/estop/reset").status_code == 200
+        r = client.put("/api/rig/config", json={"disk": {"track_radius_m": 0.05}})
+        assert r.status_code == 200, r.text
+    finally:
+        assert client.put("/api/rig/config", json={}).status_code == 200
