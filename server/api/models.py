@@ -68,6 +68,10 @@ class EstopState(BaseModel):
     run_id: int | None = Field(None, description="the run it stopped, if one was active")
     resettable: bool = Field(description="the control process reports the rig in its safe "
                              "state: a reset would be accepted now")
+    reset_refusal: str | None = Field(
+        None, description="while latched and not resettable: why a reset would be refused "
+        "now, as its 409 would say (e.g. not reset: the specimen is not lifted: the load "
+        "cell reads 198.9 N ...); null otherwise")
 
 
 class EstopResult(BaseModel):
@@ -342,9 +346,26 @@ class SimFaultOut(BaseModel):
     duration_s: float | None = None
     state: Literal["pending", "active", "ended"] = Field(
         description="pending: its at_s is still to come; active; ended: its duration is over")
+    scope: Literal["run", "idle_rig", "next_run"] = Field(
+        description="run: the active run's rig; idle_rig: no run active, the rig the idle "
+        "console reads (the last run's: a fault without a duration_s goes on acting after "
+        "its run, e.g. a stuck load cell that keeps the latch unresettable, until DELETE "
+        "/api/sim/faults or POST /api/sim/recover); next_run: the next run's, timed from "
+        "its start")
 
 
 class SimFaultsOut(BaseModel):
     t_s: float = Field(description="the simulated rig's run time now, s (the active run's; "
                        "at_s is on this clock)")
     faults: list[SimFaultOut]
+
+
+class SimRecoverOut(BaseModel):
+    """What the recovery of the simulated rig did."""
+
+    faults_cleared: list[SimFaultOut] = Field(description="the faults that were pending or "
+                                              "active, now ended")
+    latch: str | None = Field(description="the latch that held before (null: none)")
+    latch_released: bool = Field(description="it was reset (the new rig read safe)")
+    refusal: str | None = Field(description="why it was not, if it held and is still held")
+    estop: EstopState = Field(description="the latch now")

@@ -456,6 +456,7 @@ class UdpRigIO:
         else:
             rtt = {"rtt_p50_ms": None, "rtt_p99_ms": None, "rtt_max_ms": None}
         return {"backend": "udp", "address": self.address, "connected": self.connected,
+                "answering": self.answering,
                 "can_reset": self.can_reset, "sessions": self.sessions,
                 "max_missed_periods": self.max_missed_periods,
                 "reply_timeout_ms": self.reply_timeout_s * 1e3,

@@ -61,6 +61,7 @@ from server.console.rig_model import (
 from server.control.commands import (
     Abort,
     EmergencyStop,
+    RecoverSim,
     ResetLatch,
     SetRig,
     SimFaults,
@@ -171,6 +172,7 @@ class Console:
         self.current_step: int | None = None
         self.control_state = EngineState.IDLE
         self.safe = False  # the control process says the rig is in its safe state
+        self.unsafe: str | None = "the control process has not reported yet"  # why not
         self.latch: Latch | None = None
         self.interlock: str | None = None  # the header's short text: the trip's reason
         self.trip: dict[str, Any] | None = None  # the first trip since the last reset
@@ -231,16 +233,32 @@ class Console:
     def latch_state(self) -> dict[str, Any]:
         """The emergency-stop latch: whether it holds, why, since when, whether a reset
         would be accepted now (the control process reports the rig in its safe state, and
-        no run is active or being started)."""
+        no run is active or being started) and, when not, why not (`reset_refusal`)."""
         with self._lock:
             latch = self.latch
+            refusal = self._reset_refusal()
             return {"latched": latch is not None,
                     "reason": latch.reason if latch else None,
                     "since": latch.since if latch else None,
                     "run_id": latch.run_id if latch else None,
-                    "resettable": (latch is not None and self.safe
-                                   and self.active_run_id is None
-                                   and self.starting_run_id is None)}
+                    "resettable": latch is not None and refusal is None,
+                    "reset_refusal": refusal}
+
+    def _reset_refusal(self) -> str | None:
+        """Why a reset would be refused now, in the words of its 409 (None: it would be
+        accepted, or nothing is latched); with the lock held."""
+        if self.latch is None:
+            return None
+        run = self.active_run_id if self.active_run_id is not None else self.starting_run_id
+        if run is not None:
+            return f"run {run} is still active: its safe stop comes first"
+        if self._pending_clear is not None:
+            return "the queue is still being cleared: try again"
+        if self.control is None or not self.control.is_alive():
+            return "the control process is not running (it is being restarted)"
+        if not self.safe:
+            return f"not reset: {self.unsafe or 'the rig is not in its safe state'}"
+        return None
 
     def interlock_state(self) -> dict[str, Any]:
         """The latch and the interlock trip it holds for: `trip` the first trip's run event
@@ -491,6 +509,51 @@ class Console:
             raise ConflictError(answer.message)
         return answer.data or {"t_s": 0.0, "faults": []}
 
+    def recover_sim(self, by: str | None = None) -> dict[str, Any]:
+        """Simulation only, no run active: get a simulated console out of a latched state
+        it cannot reset (a fault that outlived its run, a rig left pressed by a drive an
+        interlock switched off). The control process ends every simulated fault and
+        replaces the idle rig by a new simulated rig of the same rig file (specimen lifted,
+        disk at rest); then the latch, if one holds, is reset as `reset_latch` does (the
+        same check, on the new rig). A console event (`sim_recover`) says who did it and
+        what it cleared. 409 on a bridge, during a run, or when the control process does
+        not answer."""
+        if self.io != "sim":
+            raise ConflictError("the recovery restarts the in-process simulated rig; this "
+                                "console's rig I/O is a bridge: bring the rig to its safe "
+                                "state and reset the latch")
+        with self._lock:
+            run = self.active_run_id if self.active_run_id is not None else (
+                self.starting_run_id)
+            if run is not None:
+                raise ConflictError(f"run {run} is active: abort it (or wait for its safe "
+                                    "stop) before the recovery")
+            held = self.latch.reason if self.latch is not None else None
+            request = self._send_request(lambda rid: RecoverSim(rid))
+        answer = request.wait(REPLY_TIMEOUT_S)
+        self._check_answer(request, answer)
+        data = answer.data or {}
+        cleared = data.get("faults_cleared", [])
+        released, refusal = False, None
+        if held is not None and self.latch is not None:
+            try:
+                self.reset_latch(by)
+                released = True
+            except ConflictError as exc:
+                refusal = str(exc)
+        text = (f"simulated rig recovered by {by or 'the operator'}: {len(cleared)} faults "
+                "cleared, the idle rig restarted (specimen lifted, disk at rest)"
+                + (f"; the {held} reset" if released else "")
+                + (f"; the {held} still latched: {refusal}" if refusal else ""))
+        with _logged("the recovery's console event"):
+            self.store.add_console_event("sim_recover", text, data={
+                "by": by, "faults_cleared": cleared, "latch": held,
+                "latch_released": released})
+        with self._lock:
+            self.version += 1
+        return {"faults_cleared": cleared, "latch": held, "latch_released": released,
+                "refusal": refusal, "estop": self.latch_state()}
+
     def _send_request(self, make, payload: Any = None) -> _Request:
         """Send a command that is answered; with the lock held."""
         control = self.control
@@ -626,6 +689,7 @@ class Console:
     def _state_changed(self, msg: StateChanged) -> None:
         self.control_state = msg.state
         self.safe = msg.safe
+        self.unsafe = msg.unsafe
         if msg.latch is not None and self.latch is None:  # latched by the loop itself
             self.latch = Latch(msg.latch, _now(), msg.run_id)
             name = latch_interlock(msg.latch)
@@ -877,6 +941,7 @@ class Console:
             self._requests.clear()
             self.control_state = EngineState.IDLE
             self.safe = False
+            self.unsafe = "the control process exited: a new one is being started"
             self.timing = {}
             if self.latch is None:  # a trip the latch holds for stays shown until its reset
                 self._clear_trip()

@@ -72,6 +72,19 @@ class SimFaults:
 
 
 @dataclass(frozen=True)
+class RecoverSim:
+    """Simulation only, while no run is active: end every fault of the simulated rig (the
+    idle rig's and the next run's) and replace the idle rig by a new simulated rig of the
+    same rig file (specimen lifted, disk at rest), so that a latch the old one held
+    unresettable can be reset. The latch itself is left to `ResetLatch`. Answered by
+    `Reply` whose `data` is `{"faults_cleared": the faults that were pending or active,
+    "unsafe": why the new rig is not safe (None: it is)}`, or `Refused` (invalid: the rig
+    I/O is a bridge; busy: a run is active)."""
+
+    request_id: int
+
+
+@dataclass(frozen=True)
 class Heartbeat:
     """The server is alive (any command counts as one)."""
 
@@ -81,6 +94,7 @@ class Shutdown:
     """Bring the rig to its safe state and exit."""
 
 
-Command = (StartRun | Abort | EmergencyStop | ResetLatch | SetRig | SimFaults | Heartbeat
-           | Shutdown)
-COMMANDS = (StartRun, Abort, EmergencyStop, ResetLatch, SetRig, SimFaults, Heartbeat, Shutdown)
+Command = (StartRun | Abort | EmergencyStop | ResetLatch | SetRig | SimFaults | RecoverSim
+           | Heartbeat | Shutdown)
+COMMANDS = (StartRun, Abort, EmergencyStop, ResetLatch, SetRig, SimFaults, RecoverSim, Heartbeat,
+            Shutdown)

@@ -25,7 +25,12 @@ process, connected once. Each run starts a new session with it (restarting a sim
 bridge's rig with the run's seed, so that a run gives the numbers it gives in process),
 and a bridge that does not answer then refuses the run (invalid, with the reason). A
 lost link trips the engine (`Engine._rig_fault`): drives off, the run failed with the
-reason; a latch reset first tries to reach the bridge again.
+reason; an idle loop whose link is down tries a new session every BRIDGE_RETRY_S (so the
+latch's `resettable` follows a rig that is back: a restarted bridge refuses every cycle of
+an old session), and a latch reset first tries to reach the bridge again.
+
+Each run's summary keeps the loop's timing over it (`loop_timing`: deadlines missed,
+periods skipped, its periods' p50, p99 and worst), so a run on a starved machine says so.
 
 Pace: real time (period T, the rig's sampling period) or a factor f (period T / f), both
 with SCHED_FIFO and CPU 1 where allowed, never waiting for anything but the deadline;
@@ -67,6 +72,7 @@ from server.control.commands import (
     Abort,
     EmergencyStop,
     Heartbeat,
+    RecoverSim,
     ResetLatch,
     SetRig,
     Shutdown,
@@ -103,6 +109,21 @@ CATCH_UP_PERIODS = 50  # further behind than this: re-anchor the deadlines (coun
 MAX_COMMANDS_PER_PERIOD = 32
 RECORDER_WAIT_S = 0.0005  # fast pace, ring full: how long to wait before looking again
 BRIDGE_HELLO_TIMEOUT_S = 0.5  # a run's handshake: the loop waits, so not long (LAN: < 1 ms)
+BRIDGE_RETRY_S = 1.0
+"""How often an idle loop whose bridge link is down tries a new session (chosen: the latch's
+`resettable` follows a rig that is back within a second, and a bridge that is still down
+costs the idle loop one short wait a second)."""
+BRIDGE_PROBE_TIMEOUT_S = 0.005
+"""How long such a try waits for the bridge's welcome (chosen: 2.5 periods at 2 ms, five
+times a LAN round trip; a welcome that comes later is discarded and the next try is a
+second later)."""
+UNSAFE_REFRESH_S = 0.5
+"""An unchanged state is sent again at most this often when only the numbers of why the rig
+is not safe changed (chosen: a reason the operator reads, not a trace)."""
+RUN_TIMING_BIN_MS = 0.01
+RUN_TIMING_MAX_MS = 1000.0
+"""A run's period lengths are counted in bins of RUN_TIMING_BIN_MS up to RUN_TIMING_MAX_MS
+(the p99 to 0.01 ms; a longer period counts in the last bin, the worst is kept exactly)."""
 ANALYSIS_SWITCH_INTERVAL_S = 0.0002  # the GIL's hand-over while the analysis thread works
 SAFE_STOP_GUARD_S = 300.0  # simulated seconds the final safe stop may take at most
 EXIT_FLUSH_S = 0.5  # how long an exiting child tries to hand over its last messages
@@ -128,6 +149,43 @@ class PeriodStats:
             return (math.nan, math.nan, math.nan)
         p50, p99 = np.percentile(v, (50.0, 99.0))
         return float(p50), float(p99), float(v.max())
+
+
+class RunTiming:
+    """The loop's timing over one run, from its first period to its end (kept in the run's
+    summary as `loop_timing`, so a run on a starved machine says so): the deadlines missed
+    and the periods skipped while it ran, and its period lengths' p50, p99 and worst, from
+    a histogram (an hour's run is 1.8 million periods)."""
+
+    def __init__(self, period_s: float, paced: bool, missed: int, skipped: int) -> None:
+        self.period_ms = period_s * 1e3
+        self.paced = paced
+        self._missed0, self._skipped0 = missed, skipped
+        self.counts = np.zeros(int(RUN_TIMING_MAX_MS / RUN_TIMING_BIN_MS) + 1, dtype=np.int64)
+        self.n = 0
+        self.worst_ms = 0.0
+        self._last = len(self.counts) - 1
+
+    def add(self, ms: float) -> None:
+        i = int(ms * (1.0 / RUN_TIMING_BIN_MS))
+        self.counts[i if i < self._last else self._last] += 1
+        self.n += 1
+        if ms > self.worst_ms:
+            self.worst_ms = ms
+
+    def _percentile(self, q: float) -> float | None:
+        if not self.n:
+            return None
+        i = int(np.searchsorted(np.cumsum(self.counts), math.ceil(q * self.n)))
+        return min((i + 1) * RUN_TIMING_BIN_MS, self.worst_ms)  # the bin's upper edge
+
+    def as_dict(self, missed: int, skipped: int) -> dict[str, object]:
+        """JSON-ready; `missed`, `skipped`: the loop's counters now."""
+        return {"paced": self.paced, "period_ms": self.period_ms, "periods_timed": self.n,
+                "missed_deadlines": missed - self._missed0,
+                "skipped_periods": skipped - self._skipped0,
+                "p50_period_ms": self._percentile(0.5), "p99_period_ms": self._percentile(0.99),
+                "worst_period_ms": self.worst_ms if self.n else None}
 
 
 def realtime_setup(paced: bool) -> tuple[bool, int | None]:
@@ -197,6 +255,7 @@ class ControlLoop:
         self._row_run_id = float(IDLE_RUN_ID)
         self._events_sent = 0
         self._state_key: tuple | None = None
+        self._unsafe_sent: str | None = None
         self.exit_request: tuple[str, RunStatus] | None = None
         self.last_command_ns = time.perf_counter_ns()
         self.periods = 0
@@ -205,6 +264,9 @@ class ControlLoop:
         self.waited = 0
         self.stats = PeriodStats()
         self.work = PeriodStats()
+        self.run_timing: RunTiming | None = None  # the active run's
+        self._state_sent_ns = 0
+        self._bridge_tried_ns = 0
         self.fifo = False
         self.cpu: int | None = None
         self._last_timing_ns = 0
@@ -276,15 +338,30 @@ class ControlLoop:
                                     json_ready(e.data)))
         self._events_sent = len(events)
 
+    def _unsafe(self) -> str | None:
+        """Why a reset would be refused now (None: the rig is in its safe state). Over a
+        bridge, only on a reading of a cycle of the session: a new session's welcome
+        gives speeds of 0 (no count difference yet)."""
+        unsafe = self.engine.unsafe_reason()
+        if unsafe is None and self.bridge is not None and not self.bridge.replies:
+            return "the bridge has not yet answered a cycle of its new session"
+        return unsafe
+
     def _publish_state(self) -> None:
         engine = self.engine
         state = engine.state
         idle = state is EngineState.IDLE
+        unsafe = self._unsafe()
         key = (state, self.run_id, None if idle else engine.step_index, self.latch,
-               idle and engine.unsafe_reason() is None)
-        if key != self._state_key:
+               idle and unsafe is None)
+        now = time.perf_counter_ns()
+        if key != self._state_key or (
+                unsafe != self._unsafe_sent
+                and now - self._state_sent_ns >= UNSAFE_REFRESH_S * 1e9):
             self._state_key = key
-            self._send(StateChanged(*key))
+            self._unsafe_sent = unsafe
+            self._state_sent_ns = now
+            self._send(StateChanged(*key, unsafe=unsafe))
 
     def _send_timing(self) -> None:
         p50, p99, mx = self.stats.figures()
@@ -295,8 +372,17 @@ class ControlLoop:
             periods=self.periods, missed=self.missed, skipped=self.skipped,
             waited=self.waited, fifo=self.fifo, cpu=self.cpu, pace=self.pace,
             dropped_messages=self.out.dropped,
-            io=self.bridge.link_stats() if self.bridge is not None else {"backend": "sim"}),
-            droppable=True)
+            io=self._io_state()), droppable=True)
+
+    def _io_state(self) -> dict[str, object]:
+        """The rig I/O as the Rig tab shows it: a bridge's link, or the simulated rig's;
+        `answering` False while the readings repeat old ones (a link down, an io_timeout):
+        the dashboard dims the latest values then."""
+        if self.bridge is not None:
+            return self.bridge.link_stats()
+        io = self.engine.io
+        return {"backend": "sim", "answering": bool(getattr(io, "answering", True)),
+                "faults": list(io.faults())}
 
     # --- the period --------------------------------------------------------------------
     def _period(self) -> None:
@@ -320,6 +406,9 @@ class ControlLoop:
         summary = engine.summary()
         if self.bridge is not None:
             summary["io"] = self.bridge.link_stats()
+        if self.run_timing is not None:
+            summary["loop_timing"] = self.run_timing.as_dict(self.missed, self.skipped)
+            self.run_timing = None
         truth = getattr(engine.io, "truth", None)  # a simulated rig's only
         self._send(RunEnded(
             run_id=self.run_id, status=engine.status, reason=engine.reason,
@@ -376,6 +465,8 @@ class ControlLoop:
             self._set_rig(cmd)
         elif isinstance(cmd, SimFaults):
             self._sim_faults(cmd)
+        elif isinstance(cmd, RecoverSim):
+            self._recover_sim(cmd)
         elif isinstance(cmd, Shutdown):
             self.exit_request = ("control process shut down", RunStatus.ABORTED)
         else:
@@ -388,8 +479,7 @@ class ControlLoop:
         its drives still off until a run."""
         if self.bridge is not None and self.bridge.faults() and self.run_id is None:
             if self._new_session(None) is None:
-                self.engine = Engine(self.bridge, self.engine.rig)
-                self._events_sent = len(self.engine.events)
+                self._session_engine()
                 # the welcome's speeds are 0 by construction (no count difference yet):
                 # the rig is judged on a reading measured over a period of the new
                 # session (the first period sends its cycle, the second reads the reply)
@@ -406,6 +496,66 @@ class ControlLoop:
             return
         self.latch = None
         self._send(Reply("ResetLatch", cmd.request_id))
+
+    def _session_engine(self) -> None:
+        """An idle engine on the bridge's new session: the old one's rig fault (drives off,
+        tripped once) stays with it, a link lost again trips the new one; the drives stay
+        off until a run enables them."""
+        self.engine = Engine(self.bridge, self.engine.rig)
+        self._events_sent = len(self.engine.events)
+
+    def _retry_bridge(self, now_ns: int) -> None:
+        """Idle with the bridge's link down: a new session once every BRIDGE_RETRY_S, so
+        that the latch's `resettable` follows a rig that is back (its cycles are refused
+        until a hello: a restarted bridge knows no session) without a reset being asked."""
+        bridge = self.bridge
+        if (bridge is None or self.run_id is not None or not bridge.faults()
+                or now_ns - self._bridge_tried_ns < BRIDGE_RETRY_S * 1e9):
+            return
+        self._bridge_tried_ns = now_ns
+        try:
+            bridge.handshake(None, BRIDGE_PROBE_TIMEOUT_S, require_reset=False)
+        except BridgeError:
+            return
+        self._session_engine()
+
+    def _sim_rig(self) -> SimulatedRigIO | None:
+        """The in-process simulated rig the loop steps (None on a bridge)."""
+        io = self.engine.io
+        return io if self.bridge is None and isinstance(io, SimulatedRigIO) else None
+
+    def _fault_list(self) -> dict[str, object]:
+        """The simulated rig's faults, each with its `scope`: "run" (the active run's rig),
+        "idle_rig" (no run active: the rig the idle loop steps, the last run's, whose faults
+        go on acting until they end or are cleared) or "next_run" (the next run's, from its
+        start); `t_s` the active run's time (0 while idle)."""
+        io = self._sim_rig()
+        states = io.fault_states() if io is not None else []
+        if self.run_id is not None:
+            return {"t_s": io.t_s if io is not None else 0.0,
+                    "faults": [f | {"scope": "run"} for f in states]}
+        return {"t_s": 0.0, "faults": [f | {"scope": "idle_rig"} for f in states] + [
+            f.model_dump(mode="json") | {"state": "pending", "scope": "next_run"}
+            for f in self.next_faults]}
+
+    def _recover_sim(self, cmd: RecoverSim) -> None:
+        """Simulation only, idle: every fault ended and the idle rig replaced by a new
+        simulated rig of the same rig file (specimen lifted, disk at rest)."""
+        if self._sim_rig() is None:
+            self._refuse(cmd, RefusalCause.INVALID, "the recovery restarts the in-process "
+                         "simulated rig; this console's rig I/O is a bridge: bring the rig "
+                         "to its safe state and reset the latch")
+            return
+        if self.run_id is not None or self.engine.state is not EngineState.IDLE:
+            self._refuse(cmd, RefusalCause.BUSY, f"run {self.run_id} is {self.engine.state}: "
+                         "abort it (or wait for its safe stop) before the recovery")
+            return
+        cleared = [f for f in self._fault_list()["faults"] if f["state"] != "ended"]
+        self.next_faults = []
+        self.engine = self._engine(self.engine.io.rig, self.seed_base, faults=None)
+        self._events_sent = len(self.engine.events)
+        self._send(Reply("RecoverSim", cmd.request_id, json_ready(
+            {"faults_cleared": cleared, "unsafe": self.engine.unsafe_reason()})))
 
     def _sim_faults(self, cmd: SimFaults) -> None:
         """Simulation only: change the faults of the simulated rig of the active run, or
@@ -435,13 +585,10 @@ class ControlLoop:
             self.next_faults = []
         if idle:  # the next run's, from its start
             self.next_faults += faults
-            answer = {"t_s": 0.0, "faults": [f.model_dump(mode="json") | {"state": "pending"}
-                                             for f in self.next_faults]}
         else:
             for fault in faults:
                 io.inject(fault)
-            answer = {"t_s": io.t_s, "faults": io.fault_states()}
-        self._send(Reply("SimFaults", cmd.request_id, json_ready(answer)))
+        self._send(Reply("SimFaults", cmd.request_id, json_ready(self._fault_list())))
 
     def _set_rig(self, cmd: SetRig) -> None:
         if self.run_id is not None or self.engine.state is not EngineState.IDLE:
@@ -512,6 +659,8 @@ class ControlLoop:
         self.run_id = cmd.run_id
         self._row_run_id = float(cmd.run_id)
         self._events_sent = 0
+        self.run_timing = RunTiming(engine.period_s, self.factor is not None, self.missed,
+                                    self.skipped)
         self._send(RunStarted(cmd.run_id, json_ready(engine.tuning.as_dict())))
         self._forward_events()
 
@@ -572,11 +721,15 @@ class ControlLoop:
                 continue
             start = perf()
             if prev_start:
-                self.stats.add((start - prev_start) * 1e-6)
+                ms = (start - prev_start) * 1e-6
+                self.stats.add(ms)
+                if self.run_timing is not None:
+                    self.run_timing.add(ms)
             prev_start = start
             self._period()
             self._poll_commands()
             self._watchdog(start)
+            self._retry_bridge(start)
             self.out.flush()
             if start - self._last_timing_ns >= TIMING_INTERVAL_NS:
                 self._last_timing_ns = start

@@ -19,13 +19,16 @@ class StateChanged:
     """The loop's state: sent on every change and once when the loop starts.
 
     `latch` is the reason the emergency-stop latch holds (None: released); `safe` whether
-    the rig is in its safe state (idle, specimen lifted, disk stopped)."""
+    the rig is in its safe state (idle, specimen lifted, disk stopped); `unsafe` why not, as
+    a reset would be refused (None when safe; its numbers refreshed at most every
+    `UNSAFE_REFRESH_S`)."""
 
     state: EngineState
     run_id: int | None
     step: int | None
     latch: str | None
     safe: bool
+    unsafe: str | None = None
 
 
 @dataclass(frozen=True)

@@ -10,16 +10,17 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import ValidationError
 
 from controller.faults import MAX_FAULTS
 from controller.recipe import readable_errors
+from server.api.audit_trail import note
 from server.api.errors import json_body, responses, unprocessable
-from server.api.models import SimFaultsIn, SimFaultsOut
+from server.api.models import SimFaultsIn, SimFaultsOut, SimRecoverOut
 from server.api.openapi import request_body
 from server.api.routes import ConsoleDep
-from server.auth.guard import OPERATOR, VIEWER
+from server.auth.guard import ADMIN, OPERATOR, VIEWER, label
 from server.console.supervisor import Console, FaultRefused
 
 router = APIRouter(tags=["simulation"])
@@ -27,8 +28,10 @@ router = APIRouter(tags=["simulation"])
 AT_S = ("`at_s` is run time on the simulated rig's clock: the active run's time since it "
         "began (the answer's `t_s` is that clock now); a fault whose at_s is already past "
         "begins at the next period, one with a duration_s ends that long after it began. With "
-        "no run active, the faults are the next run's, timed from its start (`t_s` 0); a "
-        "clear also ends those of the idle rig (the last run's).")
+        "no run active, the faults added are the next run's, timed from its start (`t_s` 0), "
+        "and those of the idle rig (the last run's, which go on acting after it: a fault "
+        "without a duration_s lasts until cleared) are listed too: each fault's `scope` "
+        "says which rig it is of (run, idle_rig, next_run); a clear ends both.")
 
 
 def faults_body(body: Any) -> SimFaultsIn:
@@ -84,3 +87,22 @@ def get_faults(console: ConsoleDep) -> dict[str, Any]:
                "does not answer.", responses=responses(409))
 def delete_faults(console: ConsoleDep) -> dict[str, Any]:
     return _send(console, clear=True)
+
+
+@router.post("/api/sim/recover", dependencies=[ADMIN], response_model=SimRecoverOut,
+             summary="Simulation only: get the simulated rig out of a latched state",
+             description="Admin, simulated console only, no run active: every fault of the "
+             "simulated rig ends (the idle rig's and the next run's), the idle rig is "
+             "replaced by a new simulated rig of the same rig file (specimen lifted, disk at "
+             "rest), and a latch that held is reset as POST /api/estop/reset does, judged on "
+             "the new rig (it starts nothing). For a latch the old rig held unresettable: a "
+             "fault that outlived its run (a stuck load cell reading the pressed force), a "
+             "specimen left pressed by a drive an interlock switched off. Audited, and a "
+             "console event `sim_recover`. 409 when the console's rig I/O is a bridge (a real "
+             "rig is brought to its safe state by hand), while a run is active, or when the "
+             "control process does not answer.", responses=responses(409))
+def recover(console: ConsoleDep, request: Request) -> dict[str, Any]:
+    result = console.recover_sim(by=label(request))
+    note(request, target="simulated rig", faults_cleared=len(result["faults_cleared"]),
+         latch=result["latch"], latch_released=result["latch_released"])
+    return result

@@ -4,6 +4,9 @@ request; refused with 409 on a console whose rig I/O is a bridge."""
 
 from __future__ import annotations
 
+import re
+import time
+
 import pytest
 from fastapi import HTTPException
 
@@ -19,6 +22,9 @@ from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
 
 LATER = 1e5
+WAIT_S = 60.0  # what a test waits for a state at most (never reached when all is well)
+PRESSED = {"name": "pressed", "steps": [{"type": "touchdown", "force_n": 200},
+                                        {"type": "disk_speed", "rpm": 60, "duration_s": 3600}]}
 """An at_s no test reaches: the fault stays pending (the idle rig's clock runs too)."""
 
 
@@ -61,7 +67,8 @@ def test_a_fault_is_added_listed_and_cleared(client):
     body = r.json()
     assert isinstance(body["t_s"], float) and body["t_s"] >= 0
     assert live(body) == [{"type": "load_cell_saturated", "at_s": LATER, "duration_s": 0.3,
-                           "channel": "normal", "direction": "positive", "state": "pending"}]
+                           "channel": "normal", "direction": "positive", "state": "pending",
+                           "scope": "next_run"}]
     # added to those it has; GET adds nothing
     r = post(client, {"faults": [{"type": "disk_jam", "at_s": LATER, "torque_nm": 5}]})
     assert [f["type"] for f in live(r.json())] == ["load_cell_saturated", "disk_jam"]
@@ -199,8 +206,12 @@ def test_the_document_declares_the_routes(client):
     assert {"200", "409", "413", "415", "422"} <= set(post_op["responses"])
     assert "run time on the simulated rig's clock" in post_op["description"]
     assert "already past begins at the next period" in post_op["description"]
-    assert "no run active, the faults are the next run's" in post_op["description"]
+    assert "no run active, the faults added are the next run's" in post_op["description"]
+    assert "those of the idle rig (the last run's" in post_op["description"]
     assert "409" in ops["get"]["responses"] and "409" in ops["delete"]["responses"]
+    recover = paths["/api/sim/recover"]["post"]
+    assert recover["tags"] == ["simulation"] and "409" in recover["responses"]
+    assert "Admin, simulated console only" in recover["description"]
 
 
 def test_a_console_on_a_bridge_refuses_with_409(tmp_path):
@@ -211,7 +222,8 @@ def test_a_console_on_a_bridge_refuses_with_409(tmp_path):
         with local_client(app) as c:
             for r in (c.post("/api/sim/faults", json={"faults": [
                           {"type": "io_timeout", "at_s": 0}]}),
-                      c.get("/api/sim/faults"), c.delete("/api/sim/faults")):
+                      c.get("/api/sim/faults"), c.delete("/api/sim/faults"),
+                      c.post("/api/sim/recover")):
                 assert r.status_code == 409, r.text
                 assert "rig I/O is a bridge" in r.json()["detail"]
             # still strict first: a bad body is the caller's to fix, wherever it goes
@@ -219,3 +231,78 @@ def test_a_console_on_a_bridge_refuses_with_409(tmp_path):
             assert not c.get("/api/estop").json()["latched"]
     finally:
         plant.stop()
+
+
+def wait_for(what: str, get, predicate):
+    """`get()` polled until `predicate` holds of it (a state of the console)."""
+    end = time.monotonic() + WAIT_S
+    while not predicate(value := get()):
+        assert time.monotonic() < end, f"{what}: not within {WAIT_S:g} s: {value}"
+        time.sleep(0.02)
+    return value
+
+
+def stuck_after_a_trip(client) -> dict:
+    """A pressed run whose load cell sticks (no duration): load_cell_frozen trips it, the
+    safe stop lifts by the carrier's position, and the idle cell still reads ~200 N."""
+    run = client.post("/api/runs", json={"recipe": PRESSED, "seed": 3}).json()
+    wait_for("the disk turns", lambda: client.get(f"/api/runs/{run['id']}").json(),
+             lambda r: r["status"] == "running" and r["step_index"] == 1)
+    r = post(client, {"faults": [{"type": "load_cell_stuck", "at_s": 0}]})
+    assert r.status_code == 200, r.text
+    ended = wait_for("the run ends", lambda: client.get(f"/api/runs/{run['id']}").json(),
+                     lambda r: r["status"] in ("completed", "failed", "aborted"))
+    assert ended["status"] == "failed" and "load_cell_frozen" in ended["reason"], ended
+    return wait_for("the latch's verdict on the idle rig",
+                    lambda: client.get("/api/estop").json(),
+                    lambda e: e["latched"] and "not lifted" in (e["reset_refusal"] or ""))
+
+
+def test_a_fault_without_a_duration_outlives_its_run_listed_until_cleared(client):
+    latch = stuck_after_a_trip(client)
+    # the stuck cell is what holds the reset refused: the list says so, and the reason
+    assert latch["reason"] == "interlock trip (load_cell_frozen)" and not latch["resettable"]
+    found = re.search(r"the specimen is not lifted: the load cell reads ([\d.]+) N",
+                      latch["reset_refusal"])
+    assert found and float(found.group(1)) > 100, latch  # the pressed force, held
+    listed = client.get("/api/sim/faults").json()
+    assert live(listed) == [{"type": "load_cell_stuck", "at_s": 0.0, "duration_s": None,
+                             "channel": "both", "state": "active", "scope": "idle_rig"}]
+    refused = client.post("/api/estop/reset")
+    assert refused.status_code == 409 and refused.json()["detail"] == latch["reset_refusal"]
+    # the clear action ends it: the cell reads the lifted specimen, the reset goes through
+    cleared = client.delete("/api/sim/faults").json()
+    assert [f["state"] for f in cleared["faults"]] == ["ended"]
+    wait_for("the rig reads safe", lambda: client.get("/api/estop").json(),
+             lambda e: e["resettable"] and e["reset_refusal"] is None)
+    assert client.post("/api/estop/reset").status_code == 200
+
+
+def test_the_recovery_clears_the_faults_restarts_the_idle_rig_and_resets(client):
+    stuck_after_a_trip(client)
+    post(client, {"faults": [{"type": "disk_jam", "at_s": LATER}]})  # the next run's
+    r = client.post("/api/sim/recover")
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert [(f["type"], f["scope"]) for f in body["faults_cleared"]] == [
+        ("load_cell_stuck", "idle_rig"), ("disk_jam", "next_run")]
+    assert body["latch"] == "interlock trip (load_cell_frozen)"
+    assert body["latch_released"] is True and body["refusal"] is None
+    assert body["estop"]["latched"] is False
+    assert live(client.get("/api/sim/faults").json()) == []
+    event = client.get("/api/events").json()["items"][0]
+    assert event["kind"] == "sim_recover" and event["data"]["latch_released"] is True
+    assert event["data"]["by"] == "local" and len(event["data"]["faults_cleared"]) == 2
+    # nothing latched: the recovery still restarts the idle rig, and says so
+    again = client.post("/api/sim/recover").json()
+    assert again["faults_cleared"] == [] and again["latch"] is None
+    assert again["latch_released"] is False
+    # a run's rig is not replaced under it
+    run = client.post("/api/runs", json={"recipe": PRESSED, "seed": 3}).json()
+    wait_for("the run runs", lambda: client.get(f"/api/runs/{run['id']}").json(),
+             lambda r: r["status"] == "running")
+    busy = client.post("/api/sim/recover")
+    assert busy.status_code == 409 and f"run {run['id']} is active" in busy.json()["detail"]
+    client.post(f"/api/runs/{run['id']}/abort")
+    wait_for("the run ends", lambda: client.get(f"/api/runs/{run['id']}").json(),
+             lambda r: r["status"] == "aborted")

@@ -55,9 +55,17 @@ def test_a_trip_latches_until_a_reset_the_rig_reads_safe_for(loop):
     refused = _sent(loop, Refused)[-1]
     assert refused.cause is RefusalCause.UNSAFE and "load cell reads" in refused.message
     assert loop.latch is not None
+    # the rig file's fault has no duration: it outlives its run on the idle rig, and the
+    # fault list says so (it is what holds the reset refused)
+    loop._handle(SimFaults(4))
+    fault = {"type": "load_cell_saturated", "at_s": 1.0, "duration_s": None,
+             "channel": "normal", "direction": "positive"}
+    assert _sent(loop, Reply)[-1].data == {"t_s": 0.0, "faults": [
+        fault | {"state": "active", "scope": "idle_rig"}]}
     # the fault cleared (the operator fixed the cable): the reset goes through
     loop._handle(SimFaults(6, clear=True))
-    assert _sent(loop, Reply)[-1].data == {"t_s": 0.0, "faults": []}
+    assert _sent(loop, Reply)[-1].data == {"t_s": 0.0, "faults": [
+        fault | {"state": "ended", "scope": "idle_rig"}]}
     loop._period()
     loop._period()
     loop._handle(ResetLatch(7))
