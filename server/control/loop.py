@@ -176,8 +176,8 @@ class RunTiming:
     def _percentile(self, q: float) -> float | None:
         if not self.n:
             return None
-        i = int(np.searchsorted(np.cumsum(self.counts), math.ceil(q * self.n)))
-        return min((i + 1) * RUN_TIMING_BIN_MS, self.worst_ms)  # the bin's upper edge
+        i = int(np.searchsorted(np.cumsum(self.counts), math.ceil(q * self.n - 1e-9)))
+        return min(round((i + 1) * RUN_TIMING_BIN_MS, 6), self.worst_ms)  # its upper edge
 
     def as_dict(self, missed: int, skipped: int) -> dict[str, object]:
         """JSON-ready; `missed`, `skipped`: the loop's counters now."""

@@ -328,6 +328,20 @@ def _stribeck(results: dict[str, Any] | None, summary: dict[str, Any],
                        "friction_coefficient": list(points["friction_coefficient"])}}
 
 
+LOOP_TIMING_KEYS = ("paced", "period_ms", "periods_timed", "missed_deadlines",
+                    "skipped_periods", "p50_period_ms", "p99_period_ms", "worst_period_ms")
+"""What the control loop keeps of its timing over a run (`server.control.loop.RunTiming`)."""
+
+
+def _loop_timing(summary: dict[str, Any]) -> dict[str, Any] | None:
+    """The loop's timing over the run as its summary keeps it (None: not kept, e.g. a run
+    of `tribo run`, unpaced in process, or of a console before it was kept)."""
+    timing = summary.get("loop_timing")
+    if not isinstance(timing, dict):
+        return None
+    return {k: timing.get(k) for k in LOOP_TIMING_KEYS}
+
+
 def build_content(source: RunSource) -> dict[str, Any]:
     """The report's content of `source` (see the module docstring), JSON-ready."""
     run = source.run
@@ -363,6 +377,7 @@ def build_content(source: RunSource) -> dict[str, Any]:
             "samples": scan["rows"], "samples_lost": run.get("samples_lost"),
             "duration_s": scan["last_t_s"] if started else None,
         },
+        "loop_timing": _loop_timing(summary),
         "started": started,
         "failed_before_start": not started and status in (RunStatus.FAILED,
                                                           RunStatus.ABORTED,

@@ -106,6 +106,21 @@ def _run_section(c: dict[str, Any]) -> dict[str, Any]:
     return {"id": "run", "title": "Run", "kind": "pairs", "rows": rows}
 
 
+def _timing_section(c: dict[str, Any]) -> dict[str, Any] | None:
+    """The control loop's timing over the run: a run on a starved machine says so."""
+    t = c.get("loop_timing")
+    if not t:
+        return None
+    rows = [["Pace", "real time or a factor of it" if t["paced"] else "fast (unpaced)"],
+            ["Period (ms)", fixed(t["period_ms"], 3)],
+            ["Missed deadlines", text(t["missed_deadlines"])],
+            ["Skipped periods", text(t["skipped_periods"])],
+            ["Period p50 (ms)", fixed(t["p50_period_ms"], 2)],
+            ["Period p99 (ms)", fixed(t["p99_period_ms"], 2)],
+            ["Worst period (ms)", fixed(t["worst_period_ms"], 2)]]
+    return {"id": "loop_timing", "title": "Loop timing", "kind": "pairs", "rows": rows}
+
+
 def _reason_section(c: dict[str, Any]) -> dict[str, Any] | None:
     r = c["run"]
     if c["failed_before_start"]:
@@ -251,8 +266,8 @@ def _versions_section(c: dict[str, Any]) -> dict[str, Any]:
 def sections(content: dict[str, Any]) -> list[dict[str, Any]]:
     """The report's sections in reading order; the renderers draw the plots
     (`server.report.plots`) where the section of kind "plots" stands."""
-    out = [_run_section(content), _reason_section(content), _test_section(content),
-           _conditions_section(content)]
+    out = [_run_section(content), _reason_section(content), _timing_section(content),
+           _test_section(content), _conditions_section(content)]
     if content["started"]:
         out += [_friction_section(content), _wear_section(content),
                 _temperature_section(content), _stribeck_section(content),

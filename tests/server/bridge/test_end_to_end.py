@@ -265,6 +265,47 @@ def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(t
             plant.stop()
 
 
+LINK_BACK_S = 5.0
+"""How soon the idle loop's latch must read resettable once the plant is back: it tries a
+new session every BRIDGE_RETRY_S (1 s); a plant that has started answers within a period."""
+
+
+def test_a_latch_becomes_resettable_once_a_restarted_plant_is_back():
+    """The plant stops while the rig is idle: the lost link trips rig_io and latches, not
+    resettable while the plant is down, saying why. A restarted plant refuses every cycle
+    of the old session: the idle loop opens a new one by itself, so `safe` (the console's
+    `resettable`) follows the rig within seconds, without a reset being asked first; a
+    link lost again later trips again."""
+    max_missed = 10
+    plant = PlantProcess("--seed", "1")
+    url = f"{plant.url}?max_missed={max_missed}"
+    latch = "interlock trip (rig_io)"
+    with SampleRing() as ring:
+        handle = ControlProcess(ring.name, {}, "realtime", io=url)
+        handle.start()
+        try:
+            assert handle.wait_ready(60)
+            m = _Messages(handle, ring)
+            m.wait(lambda x: isinstance(x, StateChanged) and x.safe and x.latch is None)
+            plant.stop()
+            down = m.wait(lambda x: isinstance(x, StateChanged) and x.latch == latch)
+            assert not down.safe
+            assert f"no reply for {max_missed} periods" in down.unsafe, down
+            plant = PlantProcess("--listen", f"{plant.host}:{plant.port}")
+            back = time.monotonic()
+            up = m.wait(lambda x: isinstance(x, StateChanged) and x.safe)
+            assert time.monotonic() - back < LINK_BACK_S
+            assert up.latch == latch and up.unsafe is None  # still latched: a reset releases
+            handle.send(ResetLatch(8))
+            m.wait(lambda x: isinstance(x, Reply) and x.request_id == 8)
+            plant.stop()  # the new session's engine trips on a lost link too
+            again = m.wait(lambda x: isinstance(x, StateChanged) and x.latch == latch)
+            assert not again.safe
+        finally:
+            handle.stop()
+            plant.stop()
+
+
 def test_the_console_runs_over_udp(plant, tmp_path):
     app = create_app(Store(f"sqlite:///{tmp_path / 'tribo.db'}"), load_rig(None), "realtime",
                      io=plant.url)

@@ -58,3 +58,37 @@ def test_unknown_and_unfinished_runs_are_refused(lab):
     r = lab.client.get(f"/api/runs/{lab.queued['id']}/report.html")
     assert r.status_code == 409 and "is queued" in r.json()["detail"]
     assert lab.client.get("/api/runs/0/report.html").status_code == 422
+
+
+def test_the_page_states_the_runs_loop_timing(lab):
+    """The run's loop timing as its summary kept it (fast pace here: unpaced, so no
+    deadline can be missed), printed as the report prints every value."""
+    timing = lab.run["summary"]["loop_timing"]
+    assert timing["paced"] is False and timing["periods_timed"] == lab.run["summary"][
+        "samples"]
+    page = lab.client.get(f"/api/runs/{lab.run['id']}/report.html").text
+    assert "Loop timing" in page and "fast (unpaced)" in page
+    for label, value in (("Missed deadlines", present.text(timing["missed_deadlines"])),
+                         ("Skipped periods", present.text(timing["skipped_periods"])),
+                         ("Period p99 (ms)", present.fixed(timing["p99_period_ms"], 2)),
+                         ("Worst period (ms)", present.fixed(timing["worst_period_ms"], 2))):
+        assert re.search(rf"<th[^>]*>{re.escape(label)}</th>\s*<td[^>]*>{re.escape(value)}<",
+                         page), (label, value)
+
+
+def test_a_starved_runs_timing_is_in_its_report(lab):
+    """A run whose summary says the loop missed deadlines (as a starved machine's does):
+    the report's Loop timing section states them."""
+    source = from_store(lab.store, lab.run["id"])
+    source.run = {**source.run, "summary": {**source.run["summary"], "loop_timing": {
+        "paced": True, "period_ms": 2.0, "periods_timed": 90000, "missed_deadlines": 2729,
+        "skipped_periods": 13814, "p50_period_ms": 2.0, "p99_period_ms": 4.51,
+        "worst_period_ms": 346.27}}}
+    (section,) = [s for s in present.sections(build_content(source))
+                  if s["id"] == "loop_timing"]
+    assert dict(section["rows"]) == {
+        "Pace": "real time or a factor of it", "Period (ms)": "2.000",
+        "Missed deadlines": "2729", "Skipped periods": "13814", "Period p50 (ms)": "2.00",
+        "Period p99 (ms)": "4.51", "Worst period (ms)": "346.27"}
+    source.run["summary"].pop("loop_timing")  # a run from before: no section, no error
+    assert not [s for s in present.sections(build_content(source)) if s["id"] == "loop_timing"]

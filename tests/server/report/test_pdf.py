@@ -88,3 +88,11 @@ def test_the_longest_notes_a_test_takes_flow_over_pages(lab):
         assert reader.pages[-1].extract_text().count("a") > 10
     finally:
         other.close()
+
+
+def test_the_pdf_text_holds_the_loop_timing(lab):
+    reader = PdfReader(io.BytesIO(_pdf(lab, lab.run["id"])))
+    text = "\n".join(page.extract_text() for page in reader.pages)
+    timing = lab.run["summary"]["loop_timing"]
+    assert "Loop timing" in text and "Missed deadlines" in text
+    assert present.fixed(timing["worst_period_ms"], 2) in text
