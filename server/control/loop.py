@@ -158,6 +158,8 @@ class RunTiming:
     a histogram (an hour's run is 1.8 million periods)."""
 
     def __init__(self, period_s: float, paced: bool, missed: int, skipped: int) -> None:
+        """`period_s`: the wall-time period paced; `missed`, `skipped`: the loop's counters
+        at the run's start."""
         self.period_ms = period_s * 1e3
         self.paced = paced
         self._missed0, self._skipped0 = missed, skipped
@@ -659,8 +661,9 @@ class ControlLoop:
         self.run_id = cmd.run_id
         self._row_run_id = float(cmd.run_id)
         self._events_sent = 0
-        self.run_timing = RunTiming(engine.period_s, self.factor is not None, self.missed,
-                                    self.skipped)
+        # the wall-time period the loop paces (the rig's period at real time, T / f at f)
+        self.run_timing = RunTiming(engine.period_s / (self.factor or 1.0),
+                                    self.factor is not None, self.missed, self.skipped)
         self._send(RunStarted(cmd.run_id, json_ready(engine.tuning.as_dict())))
         self._forward_events()
 

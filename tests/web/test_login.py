@@ -32,7 +32,7 @@ LONG = {"name": "long-spin", "steps": [{"type": "touchdown", "force_n": 150},
 WRONG = "wrong account name or password"
 TIMEOUT_S = 60.0
 # controls a viewer may not use, and the role each needs
-OPERATOR_CONTROLS = ["#estop", "#rc-queue-saved", "#rc-queue-paste", "#rc-abort", "#ed-save",
+OPERATOR_CONTROLS = ["#rc-queue-saved", "#rc-queue-paste", "#rc-abort", "#ed-save",
                      "#ed-validate", "#ed-queue", "#commission-run"]
 ADMIN_CONTROLS = ["#model-activate", "#rig-apply"]
 
@@ -174,11 +174,26 @@ def test_a_viewer_sees_the_controls_disabled_and_a_refusal_said(page, server):
     for sel in ("#ed-update", "#ed-delete"):
         expect(page.locator(sel)).to_be_disabled()
 
-    # Escape does not send an E-STOP the console would refuse; it says what to use instead
+    # stopping is always safe: a viewer's E-STOP is enabled and sent (button and Escape);
+    # the reset stays an operator's
     page.evaluate("location.hash = '#/live'")
-    page.keyboard.press("Escape")
-    expect(page.locator("#estop-result")).to_contain_text("not sent: needs the operator role")
-    expect(page.locator("#estop-result")).to_contain_text("hardware emergency stop")
+    estop = page.locator("#estop")
+    expect(estop).to_be_enabled()
+    assert "needs the operator role" not in (estop.get_attribute("title") or "")
+    expect(page.locator("#estop-reset")).to_have_attribute(
+        "title", "needs the operator role (vera is viewer)")
+    for press in (lambda: estop.click(), lambda: page.keyboard.press("Escape")):
+        with page.expect_request(lambda r: r.url.endswith("/api/estop")
+                                 and r.method == "POST"):
+            press()
+        expect(page.locator("#estop-result")).not_to_contain_text("not sent")
+    otto = client(server, "otto")  # an accepted stop latched: released for the next tests
+    end = time.monotonic() + TIMEOUT_S
+    while otto.get("/api/estop").json()["latched"]:
+        if otto.get("/api/estop").json()["resettable"]:
+            assert otto.post("/api/estop/reset").status_code == 200
+        assert time.monotonic() < end, otto.get("/api/estop").json()
+        time.sleep(0.05)
 
     # a refused action (sent anyway, as a stale page might): the server's message is shown
     page.fill("#rc-paste", json.dumps(SHORT))

@@ -5,14 +5,15 @@
 // explicit Reset releases it. The header's interlock pill names the interlock tripped.
 
 import { del, firstError, get, locKey, post } from "./api.js";
-import { applyRoles, can, gate, needsText } from "./auth.js";
+import { applyRoles, gate } from "./auth.js";
 import { $, $$, dateTime, duration, el, emit, message, now, on, short, splitUnit } from "./util.js";
 import { stats } from "./live.js";
 
 const POLL_MS = 1000;
 const QUEUE_LIMIT = 500;  // the API's largest page: the queue shown in one
 const RUN_EVENTS_SHOWN = 6;
-const NOT_LATCHED = {latched: false, reason: null, since: null, run_id: null, resettable: false};
+const NOT_LATCHED = {latched: false, reason: null, since: null, run_id: null, resettable: false,
+  reset_refusal: null};
 
 export const state = {
   activeRunId: null,   // from the live status frames, confirmed by the API
@@ -94,6 +95,7 @@ export class RunControl {
         state.pace = Number.isFinite(pace) && pace > 0 ? pace : rig.loop_timing?.pace === "fast" ? null : 1;
         window.tribo.pace = state.pace;
         this.applyEstop(rig.estop, asked);
+        showLink(rig.loop_timing?.io);
         const rigKey = JSON.stringify(rig.rig);
         if (this._rigKey !== undefined && rigKey !== this._rigKey) this.loadRecipes();  // validity may differ
         this._rigKey = rigKey;
@@ -349,8 +351,10 @@ export class RunControl {
           : "waiting for the rig's safe state (specimen lifted, disk stopped)…";
     }
     const off = !e.latched || !e.resettable || this._resetting === true;
+    // disabled: the server's own reason (what a reset would be refused with now)
     gate($("#estop-reset"), off, off && e.latched && !this._resetting
-      ? "not yet: the rig is not in its safe state" : "release the latch (starts nothing)");
+      ? `not yet: ${e.reset_refusal || "the rig is not in its safe state"}`
+      : "release the latch (starts nothing)");
     this.renderQueueButtons();
     this.renderPill();
     this.fitBanner();
@@ -497,11 +501,7 @@ export class RunControl {
     const box = $("#estop-result");
     const active = state.activeRunId;
     const at = now();
-    if (!can("operator")) {  // the console would refuse it: say so at once, and what is left
-      box.dataset.state = "error";
-      box.textContent = `E-STOP (${source}) ${at}: not sent: ${needsText("operator")}; use the hardware emergency stop`;
-      return;
-    }
+    // every signed-in role may stop: stopping is always safe (the reset stays an operator's)
     window.tribo.estop.count += 1;
     document.body.classList.add("estopped");
     setTimeout(() => document.body.classList.remove("estopped"), 1500);
@@ -513,7 +513,8 @@ export class RunControl {
       const asked = performance.now();
       const shown = state.estop.latched ? state.estop
         : {...NOT_LATCHED, reason: "emergency stop", run_id: res.stopping_run_id};
-      this.applyEstop({...shown, latched: true, resettable: false}, asked);
+      this.applyEstop({...shown, latched: true, resettable: false,
+        reset_refusal: "the stop was just sent: waiting for the rig's report"}, asked);
       get("/api/estop").then((e) => this.applyEstop(e, asked), () => {});
       emit("estop-changed");
       const cleared = res.cleared_runs.length ? `; queue cleared (runs ${res.cleared_runs.join(", ")})` : "";
@@ -553,6 +554,19 @@ export class RunControl {
       if (performance.now() - started < 60000) setTimeout(check, 250);
     };
     check();
+  }
+}
+
+/** The rig I/O's state (GET /api/rig's loop_timing.io): while its readings repeat old ones
+ * (a bridge's link down, a simulated io_timeout) the latest values are dimmed as stale. */
+export function showLink(io) {
+  const down = !!io && (io.answering === false || (io.faults || []).some((f) => /no reply|not connected/.test(f)));
+  document.body.dataset.link = down ? "down" : "up";
+  const note = $("#latest-stale");
+  note.hidden = !down;
+  if (down) {
+    const why = (io.faults || []).join("; ");
+    note.textContent = `stale: the rig is not answering${why ? ` (${why})` : ""}; these are its last readings`;
   }
 }
 

@@ -7,7 +7,7 @@
 import { ApiError, get, getText } from "./api.js";
 import { CompareView, FIT_POINTS, MAX_COMPARE, stribeckMu } from "./compare.js";
 import { AXIS, PanelGroup, tickValues, uPlot } from "./plots.js";
-import { $, dateTime, duration, el, fmt, message, on, splitUnit } from "./util.js";
+import { $, dateTime, duration, el, fmt, message, on, short, splitUnit } from "./util.js";
 
 export { stribeckMu };
 
@@ -216,6 +216,16 @@ export class RunsView {
   }
 }
 
+/** The run's loop timing (its summary's `loop_timing`) as the run page's items; none for a
+ * run that did not keep it (before it was kept). */
+export function loopTimingItems(t) {
+  if (!t) return [];
+  const ms = (v) => (v === null || v === undefined ? "–" : `${short(v)} ms`);
+  return [["loop", t.paced ? `paced, ${short(t.period_ms)} ms periods` : "fast (unpaced)"],
+    ["missed deadlines", String(t.missed_deadlines)], ["skipped periods", String(t.skipped_periods)],
+    ["period p99", ms(t.p99_period_ms)], ["worst period", ms(t.worst_period_ms)]];
+}
+
 export class RunPage {
   constructor() {
     this.group = null;
@@ -286,6 +296,7 @@ export class RunPage {
       ["estimated", duration(run.estimated_duration_s)], ["seed", String(run.seed)],
       ["tuning", run.recipe_snapshot.controller?.tuning?.replace("_", " ") || "–"],
     ];
+    items.push(...loopTimingItems(s?.loop_timing));
     if (run.queued_by) items.push(["queued by", run.queued_by]);
     if (run.stopped_by) items.push(["stopped by", run.stopped_by]);
     if (run.reason) items.push(["reason", shortened(run.reason, 160)]);
@@ -295,9 +306,17 @@ export class RunPage {
     $("#run-test").replaceChildren(...test.flatMap(([k, v]) => [el("dt", {}, k),
       el("dd", {dataset: {key: k}}, k === "tags" ? run.test.tags.map((t) => el("span", {class: "tag"}, t)) : v)]));
     const warning = $("#run-warning");
-    warning.hidden = !(run.samples_lost > 0);
-    warning.textContent = run.samples_lost > 0
-      ? `⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)` : "";
+    const warnings = [];
+    if (run.samples_lost > 0) {
+      warnings.push(`⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)`);
+    }
+    const lt = s?.loop_timing;
+    if (lt?.paced && (lt.missed_deadlines > 0 || lt.skipped_periods > 0)) {
+      warnings.push(`⚠ the control loop missed ${lt.missed_deadlines} deadlines and skipped ${lt.skipped_periods} periods `
+        + `during this run (worst period ${short(lt.worst_period_ms)} ms): the machine was starved, the rig's timing was not kept`);
+    }
+    warning.hidden = !warnings.length;
+    warning.replaceChildren(...warnings.map((w) => el("div", {}, w)));
     const trace = $("#dl-trace");
     trace.hidden = !ran;  // no CSV of a header alone
     trace.href = ran ? `/api/runs/${run.id}/trace.csv` : "";

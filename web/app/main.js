@@ -11,6 +11,7 @@ import { RecipeEditor } from "./editor.js";
 import { RunPage, RunsView } from "./history.js";
 import { LiveView } from "./live.js";
 import { RigView } from "./rig.js";
+import { initSimFaults } from "./sim_faults.js";
 import { $$ } from "./util.js";
 
 window.tribo = {stats: {}, ready: false};
@@ -21,6 +22,7 @@ let current = null;
 function start() {
   const live = new LiveView();
   const control = new RunControl();
+  initSimFaults();
   views = {
     live: {enter: () => live.group.resize()},
     recipes: new RecipeEditor(),

@@ -160,7 +160,8 @@ export class RigView {
       row("current step", stepText(rig), "", "current_step"),
       el("tr", {class: e.latched ? "tripped" : ""}, el("th", {}, "latch"),
         el("td", {class: "v", dataset: {rig: "estop"}, colspan: 2}, e.latched
-          ? `${e.reason} since ${dateTime(e.since)}${e.resettable ? " (resettable)" : " (not resettable yet)"}` : "clear")),
+          ? `${e.reason} since ${dateTime(e.since)}${e.resettable ? " (resettable)"
+            : ` (not resettable yet: ${e.reset_refusal || "the rig is not in its safe state"})`}` : "clear")),
       el("tr", {class: rig.interlock ? "tripped" : ""}, el("th", {}, "interlock"),
         el("td", {class: "v", dataset: {rig: "interlock"}, colspan: 2}, rig.interlock || "clear")),
       el("tr", {class: rig.control_process_last_exit ? "tripped" : ""},
