@@ -207,7 +207,9 @@ class ConsoleEventOut(BaseModel):
                       "and, when a run reported it, the trip), estop_reset (the latch "
                       "released, whichever it was), control_exit, control_restart, "
                       "model_created, model_refused (a commissioning run that measured "
-                      "nothing usable), model_activated")
+                      "nothing usable), model_activated, sim_recover (POST /api/sim/recover: "
+                      "`data` has who, the faults cleared, the latch and whether it was "
+                      "released)")
     message: str
     run_id: int | None
     data: dict[str, Any]

@@ -110,7 +110,8 @@ def test_latch_banner_until_an_explicit_reset(page, server):
     page.wait_for_function("() => document.querySelector('#estop-banner').hidden")
     assert page.get_attribute("#estop-result", "data-state") == "reset"
     assert server.api("GET", "/api/estop").json() == {
-        "latched": False, "reason": None, "since": None, "run_id": None, "resettable": False}
+        "latched": False, "reason": None, "since": None, "run_id": None, "resettable": False,
+        "reset_refusal": None}
     assert page.is_enabled("#rc-queue-paste") and page.locator("#rc-latched").is_hidden()
     # stays released over the next reports
     polls = page.evaluate("() => window.tribo.state.polls")
