@@ -2,8 +2,8 @@
 --pace 5` of its own: a simulated io_timeout without a duration trips rig_io and outlives
 its run; the Simulated faults panel lists it on the idle rig, the latest values are dimmed
 as stale while the rig does not answer, the disabled Reset's tooltip is the server's own
-reason; Clear ends the fault (the values are live again, the reason becomes the specimen
-still pressed: the rig_io trip switched the drives off), and Recover (admin) gets the
+reason; Clear ends the fault (the values are live again; the specimen may be left pressed:
+the rig_io trip switched the drives off where they were), and Recover (admin) gets the
 simulated rig out of the latch. Then the run page shows the run's loop timing as its
 summary kept it. Every wait is for a state of the page or the server."""
 
@@ -61,13 +61,19 @@ def test_a_fault_outliving_its_run_is_shown_cleared_and_recovered(page, live_ser
     expect(page.locator("#sim-faults-result")).to_contain_text("every fault ended")
     expect(page.locator("body")).to_have_attribute("data-link", "up", timeout=TIMEOUT_MS)
     expect(page.locator("#latest-stale")).to_be_hidden()
-    # the rig_io trip switched the drives off with the specimen pressed: still not
-    # resettable, and the tooltip follows the server's new reason
-    page.wait_for_function("() => /^not yet: not reset: the specimen is not lifted/"
-                           ".test(document.querySelector('#estop-reset').title)",
-                           timeout=TIMEOUT_MS)
-    reason = live_server.api("GET", "/api/estop").json()["reset_refusal"]
-    assert reason.startswith("not reset: the specimen is not lifted: the load cell reads ")
+    # the rig_io trip switched the drives off where they were: the specimen may be left
+    # pressed (the cell reads the force it holds); the tooltip follows the server either way
+    page.wait_for_function(
+        "() => { const t = document.querySelector('#estop-reset').title; "
+        "return t === 'release the latch (starts nothing)' || "
+        "/^not yet: not reset: the specimen is not lifted: the load cell reads /.test(t); }",
+        timeout=TIMEOUT_MS)
+    e = live_server.api("GET", "/api/estop").json()
+    if e["resettable"]:
+        expect(page.locator("#estop-reset")).to_be_enabled()
+    else:
+        assert e["reset_refusal"].startswith("not reset: the specimen is not lifted")
+        expect(page.locator("#estop-reset")).to_be_disabled()
 
     # Recover (admin: the local mode's) restarts the idle simulated rig and resets the
     # latch (the fault already ended: none left to clear)
