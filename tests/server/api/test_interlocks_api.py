@@ -221,6 +221,8 @@ def test_a_fault_injected_while_idle_is_the_next_runs(client):
     state = wait_for("the latch", lambda: interlocks(client), lambda s: s["latched"])
     assert state["latch_reason"] == "interlock trip (load_cell_saturated)"
     assert state["trip"]["run_id"] == run["id"]
-    assert client.get("/api/sim/faults").json() == {"t_s": 0.0, "faults": []}  # none left
+    listed = client.get("/api/sim/faults").json()  # none left acting: the run's, ended
+    assert listed["t_s"] == 0.0 and [(f["type"], f["state"], f["scope"]) for f in listed[
+        "faults"]] == [("load_cell_saturated", "ended", "idle_rig")]
     reset_once_safe(client)
     assert_cleared(client)
