@@ -100,7 +100,7 @@ def test_a_fault_outliving_its_run_is_shown_cleared_and_recovered(page, live_ser
     worst = info.locator('dd[data-key="worst period"]').inner_text()
     assert worst.endswith(" ms") and float(worst[:-3]) == pytest.approx(
         timing["worst_period_ms"], rel=1e-3)
-    warning = page.locator("#run-warning")
+    warning = page.locator("#run-timing-warning")
     if timing["missed_deadlines"] or timing["skipped_periods"]:  # this machine's load says
         expect(warning).to_contain_text(f"missed {timing['missed_deadlines']} deadlines")
     else:

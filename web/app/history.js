@@ -306,17 +306,18 @@ export class RunPage {
     $("#run-test").replaceChildren(...test.flatMap(([k, v]) => [el("dt", {}, k),
       el("dd", {dataset: {key: k}}, k === "tags" ? run.test.tags.map((t) => el("span", {class: "tag"}, t)) : v)]));
     const warning = $("#run-warning");
-    const warnings = [];
-    if (run.samples_lost > 0) {
-      warnings.push(`⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)`);
-    }
+    warning.hidden = !(run.samples_lost > 0);
+    warning.textContent = run.samples_lost > 0
+      ? `⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)` : "";
+    // a paced run whose loop missed deadlines or skipped periods: the machine starved it
     const lt = s?.loop_timing;
-    if (lt?.paced && (lt.missed_deadlines > 0 || lt.skipped_periods > 0)) {
-      warnings.push(`⚠ the control loop missed ${lt.missed_deadlines} deadlines and skipped ${lt.skipped_periods} periods `
-        + `during this run (worst period ${short(lt.worst_period_ms)} ms): the machine was starved, the rig's timing was not kept`);
-    }
-    warning.hidden = !warnings.length;
-    warning.replaceChildren(...warnings.map((w) => el("div", {}, w)));
+    const starved = !!lt?.paced && (lt.missed_deadlines > 0 || lt.skipped_periods > 0);
+    const timing = $("#run-timing-warning");
+    timing.hidden = !starved;
+    timing.textContent = starved
+      ? `⚠ the control loop missed ${lt.missed_deadlines} deadlines and skipped ${lt.skipped_periods} periods `
+        + `during this run (worst period ${short(lt.worst_period_ms)} ms): the machine starved it, the rig's timing was not kept`
+      : "";
     const trace = $("#dl-trace");
     trace.hidden = !ran;  // no CSV of a header alone
     trace.href = ran ? `/api/runs/${run.id}/trace.csv` : "";
