@@ -7,7 +7,7 @@
 import { ApiError, get, getText } from "./api.js";
 import { CompareView, FIT_POINTS, MAX_COMPARE, stribeckMu } from "./compare.js";
 import { AXIS, PanelGroup, tickValues, uPlot } from "./plots.js";
-import { $, dateTime, duration, el, fmt, message, on, splitUnit } from "./util.js";
+import { $, dateTime, duration, el, fmt, message, on, short, splitUnit } from "./util.js";
 
 export { stribeckMu };
 
@@ -216,6 +216,16 @@ export class RunsView {
   }
 }
 
+/** The run's loop timing (its summary's `loop_timing`) as the run page's items; none for a
+ * run that did not keep it (before it was kept). */
+export function loopTimingItems(t) {
+  if (!t) return [];
+  const ms = (v) => (v === null || v === undefined ? "–" : `${short(v)} ms`);
+  return [["loop", t.paced ? `paced, ${short(t.period_ms)} ms periods` : "fast (unpaced)"],
+    ["missed deadlines", String(t.missed_deadlines)], ["skipped periods", String(t.skipped_periods)],
+    ["period p99", ms(t.p99_period_ms)], ["worst period", ms(t.worst_period_ms)]];
+}
+
 export class RunPage {
   constructor() {
     this.group = null;
@@ -286,6 +296,7 @@ export class RunPage {
       ["estimated", duration(run.estimated_duration_s)], ["seed", String(run.seed)],
       ["tuning", run.recipe_snapshot.controller?.tuning?.replace("_", " ") || "–"],
     ];
+    items.push(...loopTimingItems(s?.loop_timing));
     if (run.queued_by) items.push(["queued by", run.queued_by]);
     if (run.stopped_by) items.push(["stopped by", run.stopped_by]);
     if (run.reason) items.push(["reason", shortened(run.reason, 160)]);
@@ -298,6 +309,15 @@ export class RunPage {
     warning.hidden = !(run.samples_lost > 0);
     warning.textContent = run.samples_lost > 0
       ? `⚠ ${run.samples_lost} samples were not stored: the recorded trace has gaps (the recorder fell behind)` : "";
+    // a paced run whose loop missed deadlines or skipped periods: the machine starved it
+    const lt = s?.loop_timing;
+    const starved = !!lt?.paced && (lt.missed_deadlines > 0 || lt.skipped_periods > 0);
+    const timing = $("#run-timing-warning");
+    timing.hidden = !starved;
+    timing.textContent = starved
+      ? `⚠ the control loop missed ${lt.missed_deadlines} deadlines and skipped ${lt.skipped_periods} periods `
+        + `during this run (worst period ${short(lt.worst_period_ms)} ms): the machine starved it, the rig's timing was not kept`
+      : "";
     const trace = $("#dl-trace");
     trace.hidden = !ran;  // no CSV of a header alone
     trace.href = ran ? `/api/runs/${run.id}/trace.csv` : "";
