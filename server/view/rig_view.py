@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 import viser
+from websockets.exceptions import ConnectionClosedOK
+from websockets.frames import Close
 
 from controller.config import RigConfig
 
@@ -107,6 +109,15 @@ ARROW_HEAD_RADIUS = 0.008
 ARROW_HEAD_LENGTH = 0.015
 _STACK = PIN_LENGTH + HOLDER[2] + LINK_LENGTH + CARRIER[2] / 2
 """Pin tip to carrier centre, unloaded."""
+
+
+async def _drop(client_id: Any, message: Any) -> None:
+    """The message handler of a refused connection: nothing it sends is acted on."""
+
+
+async def _closed(*args: Any, **kwargs: Any) -> Any:
+    """`recv` of a refused connection: closed, whatever is still in its buffer."""
+    raise ConnectionClosedOK(None, Close(REFUSED_CLOSE_CODE, REFUSED_REASON))
 
 
 def _q(x: float) -> float:
@@ -258,27 +269,59 @@ class RigView:
         has no public hook for this) calls its connect callbacks with each new connection
         before it sends the connection anything, and keeps the websockets connection, with
         its handshake's headers, in `_live_connections`. A viser without them cannot be
-        guarded: the view refuses to start rather than serve the scene to anyone.
+        guarded: the view refuses to start rather than serve the scene to anyone. A refused
+        connection's frames, even those that came with its handshake and are already in its
+        buffer, are dropped (its `recv` is closed and its client id filtered out of the
+        message handler), and a connection the callback cannot find is refused too.
+        Checked against viser 1.1.1 and websockets 16.1 (pyproject.toml pins viser < 1.2).
         """
         ws_server = getattr(self.server, "_websock_server", None)
         live = getattr(ws_server, "_live_connections", None)
         loop = getattr(ws_server, "_background_event_loop", None)
         if not (isinstance(live, dict) and isinstance(loop, asyncio.AbstractEventLoop)
-                and callable(getattr(ws_server, "on_client_connect", None))):
+                and all(callable(getattr(ws_server, name, None)) for name in (
+                    "on_client_connect", "on_client_disconnect",
+                    "_handle_incoming_message"))):
             raise RuntimeError(f"viser {viser.__version__} cannot be guarded (its WebSocket "
                                "server is not the one this view knows): no 3D view")
 
+        refused: set[int] = set()
+        handle = ws_server._handle_incoming_message
+
+        async def handle_admitted(client_id: Any, message: Any) -> None:
+            if client_id not in refused:  # a refused client's buffered frames are dropped
+                await handle(client_id, message)
+
+        ws_server._handle_incoming_message = handle_admitted
+
         async def admit(conn: Any) -> None:
-            connection = live.get(conn.client_id)
-            if connection is not None and not self._presents_key(connection):
+            connection = self._connection_of(live, conn.client_id)
+            if connection is None:  # fail closed: viser is not the one this view knows
+                self.refused_connections += 1
+                log.error("3D rig view: a connection to viser not found: refused")
+                raise ConnectionRefusedError("the 3D view cannot check this connection")
+            if not self._presents_key(connection):
+                refused.add(conn.client_id)
+                conn._handle_incoming_message = _drop  # its own (camera) handlers too
+                connection.recv = _closed  # its consumer, started next, reads nothing
                 await self._refuse(connection)
 
+        async def forget(conn: Any) -> None:
+            refused.discard(conn.client_id)
+
         ws_server.on_client_connect(admit)
+        ws_server.on_client_disconnect(forget)
 
         async def refuse_earlier() -> None:  # connected before the callback was in place
+            refused.update(live)
             await asyncio.gather(*(self._refuse(c) for c in list(live.values())))
 
         asyncio.run_coroutine_threadsafe(refuse_earlier(), loop).result(timeout=30)
+
+    @staticmethod
+    def _connection_of(live: dict, client_id: Any) -> Any:
+        """The websockets connection of viser's client `client_id` (None: not found)."""
+        return live.get(client_id)
 
     def _presents_key(self, connection: Any) -> bool:
         request = getattr(connection, "request", None)

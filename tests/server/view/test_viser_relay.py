@@ -247,3 +247,83 @@ def test_a_connection_made_before_the_guard_is_closed_before_the_scene(monkeypat
     finally:
         early["ws"].close()
         view.stop()
+
+
+def raw_frames_with_handshake(port: int, frames: list[bytes]) -> bytes:
+    """The upgrade request with `frames` right behind it in one send, as a local process
+    without the key could write them; returns what viser answered until it closed."""
+    import base64
+    import os
+
+    from websockets.frames import Frame, Opcode
+
+    request = (f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+               "Connection: Upgrade\r\nSec-WebSocket-Version: 13\r\n"
+               f"Sec-WebSocket-Key: {base64.b64encode(os.urandom(16)).decode()}\r\n"
+               f"Sec-WebSocket-Protocol: {PROTOCOL}\r\n\r\n").encode()
+    data = b"".join(Frame(Opcode.BINARY, f).serialize(mask=True, extensions=[])
+                    for f in frames)
+    answer = b""
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(request + data)
+        try:
+            while chunk := s.recv(65536):
+                answer += chunk
+                if b"\x88" in answer.split(b"\r\n\r\n", 1)[-1][:1]:  # viser's close frame
+                    break
+        except TimeoutError:
+            pass
+    return answer
+
+
+def test_frames_sent_with_the_handshake_of_a_refused_connection_change_nothing(monkeypatch):
+    """A refused connection's frames already in viser's buffer are dropped, not handled:
+    its GUI update setting the vertical scale to ×1 is never applied, while the same
+    update from the keyed connection opened after it is (×5, the only one recorded)."""
+    view = RigView(lambda: None, RigConfig)
+    applied: list[float | None] = []
+    original = view.set_vertical_scale
+
+    def recorded(scale):
+        applied.append(scale)
+        original(scale)
+
+    monkeypatch.setattr(view, "set_vertical_scale", recorded)
+    live = view.server._websock_server._live_connections
+    try:
+        uuid = view._gui_scale_choice._impl.uuid
+
+        def update(value: str) -> bytes:
+            return msgspec.msgpack.encode(_messages.GuiUpdateMessage(
+                uuid=uuid, updates={"value": value}).as_serializable_dict())
+
+        answer = raw_frames_with_handshake(view.port, [camera_message(), update("×1"),
+                                                       update("×1")])
+        assert b" 101 " in answer.split(b"\r\n", 1)[0]
+        wait_for(lambda: view.refused_connections == 1 and not live)
+        with direct(view, **{VIEW_KEY_HEADER: view.key}) as ws:
+            ws.send(camera_message())
+            ws.send(update("×5"))
+            wait_for(lambda: applied)
+        assert applied == [5.0]
+        assert view._fixed_scale == 5.0
+    finally:
+        view.stop()
+
+
+def test_a_connection_the_guard_cannot_find_is_refused(monkeypatch):
+    """Fail closed: even the key does not admit a connection the view cannot look up."""
+    monkeypatch.setattr(RigView, "_connection_of", staticmethod(lambda live, client_id: None))
+    view = RigView(lambda: None, RigConfig)
+    try:
+        with direct(view, **{VIEW_KEY_HEADER: view.key}) as ws:
+            seen: list[dict] = []
+            with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
+                while True:
+                    seen.extend(decode(ws.recv(timeout=10)))
+        assert closed.value.rcvd.code == 1011
+        assert not seen
+        assert view.refused_connections == 1
+        assert view.client_count == 0
+    finally:
+        view.stop()
