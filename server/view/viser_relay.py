@@ -5,16 +5,19 @@ operator needs one address, so this router relays both:
 
 - HTTP: ``GET /viser/`` and ``GET /viser/{path}`` are proxied to
   ``http://127.0.0.1:{port}/{path}`` (httpx, streamed, bytes passed through untouched with
-  their Content-Type and Content-Encoding: viser gzips its single-file client when asked);
+  their Content-Type and Content-Encoding: viser gzips its single-file client when asked,
+  and the relay asks with ``gzip`` or ``identity`` only, whatever else the browser sent);
   HEAD gets the same status and headers without the body.
   ``GET /viser`` redirects to ``/viser/``.
 - WebSocket: viser's client connects back to its page's own URL with the trailing slash
   stripped (the page ``/viser/`` connects to ``ws://host/viser``) and offers the
   subprotocol ``viser-v<version>``. The relay accepts ``/viser``, ``/viser/`` and
   ``/viser/{path}``, opens the upstream connection with the browser's ``viser-v…``
-  subprotocol(s), echoes the one viser selected to the browser, then pumps frames both
-  ways concurrently; when either side closes, the other is closed with the same code and
-  reason (so a version mismatch, close code 1002, reaches the browser as such).
+  subprotocol(s) (only those matching ``viser-v[0-9A-Za-z.+-]{1,32}``: the others are
+  not passed on, and viser answers a connection without its own with 1002), echoes the
+  one viser selected to the browser, then pumps frames both ways concurrently; when
+  either side closes, the other is closed with the same code and reason (so a version
+  mismatch, close code 1002, reaches the browser as such).
 - ``GET /api/rig-view``: the viser port, the relayed connections and, when given, the
   view's own figures (connected viser clients, update rate).
 
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import re
 from collections.abc import Callable
 from typing import Any
 from urllib.parse import quote
@@ -52,6 +56,10 @@ PASSED_HEADERS = ("content-type", "content-encoding", "content-length", "cache-c
                   "last-modified", "etag")
 MAX_MESSAGE_BYTES = 64 * 1024 * 1024  # viser itself allows 50 MB messages
 _UNSENDABLE_CLOSE_CODES = {1005, 1006, 1015}
+_SUBPROTOCOL = re.compile(r"viser-v[0-9A-Za-z.+-]{1,32}")
+"""The browser's subprotocols passed on to viser: `viser-v<version>` only, at most 32
+characters of version (viser quotes it back in its close reason, which must stay within
+a close frame's 123 bytes), none a byte websockets cannot send in a header."""
 _PATH_SAFE = "/:@!$&'()*+,;=-._~"
 """What a path segment may hold unencoded besides letters and digits (RFC 3986 pchar)."""
 
@@ -66,6 +74,24 @@ def _close_code(code: int | None, fallback: int = 1000) -> int:
     if code is None or code in _UNSENDABLE_CLOSE_CODES:
         return fallback
     return code
+
+
+def _accept_encoding(header: str | None) -> str:
+    """What the relay asks viser for: gzip when the browser accepts it, else identity.
+
+    Only these two are passed on, never the browser's header itself (any byte in it,
+    `gzip\xe9` too, would otherwise reach httpx, which sends ASCII only)."""
+    for item in (header or "").split(","):
+        coding, *params = (part.strip().lower() for part in item.split(";"))
+        if coding != "gzip":
+            continue
+        q = next((p[2:] for p in params if p.startswith("q=")), "1")
+        try:
+            if float(q) > 0:
+                return "gzip"
+        except ValueError:
+            pass
+    return "identity"
 
 
 def _upstream_path(path: str) -> str:
@@ -98,7 +124,7 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
     async def relay_http(request: Request, path: str = "") -> Response:
         url = f"http://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         client = httpx.AsyncClient(timeout=httpx.Timeout(30.0, connect=5.0))
-        headers = {"accept-encoding": request.headers.get("accept-encoding", "identity")}
+        headers = {"accept-encoding": _accept_encoding(request.headers.get("accept-encoding"))}
         try:
             upstream = await client.send(
                 client.build_request("GET", url, params=request.query_params, headers=headers),
@@ -139,7 +165,7 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
 
     # --- WebSocket ----------------------------------------------------------------------
     async def relay_ws(ws: WebSocket, path: str = "") -> None:
-        offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")]
+        offered = [p for p in ws.scope.get("subprotocols", []) if _SUBPROTOCOL.fullmatch(p)]
         url = f"ws://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         key = get_key() if get_key is not None else None
         try:

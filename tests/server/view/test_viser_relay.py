@@ -327,3 +327,33 @@ def test_a_connection_the_guard_cannot_find_is_refused(monkeypatch):
         assert view.client_count == 0
     finally:
         view.stop()
+
+
+@pytest.mark.parametrize(("accept", "encoding"), [
+    (b"gzip\xe9", "identity"), (b"gzip, \xff\xfe", "gzip"), (b"br;q=1, GZIP ;q=0.5", "gzip"),
+    (b"gzip;q=0", "identity"), (b"x" * 4000, "identity"), (b"identity", "identity")])
+def test_any_accept_encoding_is_answered_with_gzip_or_identity(client, accept, encoding):
+    r = client.get("/viser/", headers={"accept-encoding": accept})
+    assert r.status_code == 200
+    assert r.headers.get("content-encoding") == encoding
+    assert r.content == INDEX
+
+
+@pytest.mark.parametrize("offered", [b"viser-v\xe9", b"viser-v1 2", b'viser-v"1"',
+                                     b"viser-v" + b"1" * 5000, b"viser-v" + b"1" * 33])
+def test_a_subprotocol_viser_cannot_take_is_not_passed_on(client, offered):
+    """Not passed on: viser sees no version and answers 1002, with a short reason."""
+    with client.websocket_connect("/viser", headers={"sec-websocket-protocol": offered}) as ws:
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_bytes()
+    assert closed.value.code == 1002
+    assert "Client: unknown" in closed.value.reason
+
+
+def test_the_longest_subprotocol_passed_on_still_reaches_viser(client):
+    offered = "viser-v" + "1" * 32
+    with client.websocket_connect("/viser", subprotocols=[offered]) as ws:
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_bytes()
+    assert closed.value.code == 1002
+    assert f"Client: {'1' * 32}" in closed.value.reason
