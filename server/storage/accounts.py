@@ -25,8 +25,6 @@ NAME_RULE = "1 to 64 characters: letters, digits and . _ @ - (not first)"
 RESERVED_NAMES = frozenset({"local", "cli", "anonymous"})
 """Names the audit trail gives to who is not an account."""
 LABEL_LENGTH = 200
-TEXT_PATTERN = r"^[^\x00-\x1f\x7f]*$"
-"""Free text (a token's label, a filter): no control characters."""
 
 
 def _iso(value: datetime | None) -> str | None:
@@ -139,9 +137,10 @@ class Accounts:
                      created_by: str | None = None) -> tuple[dict[str, Any], str]:
         """A new token of `user_name`: its record and the secret (shown once, never
         stored)."""
-        if len(label) > LABEL_LENGTH or re.fullmatch(TEXT_PATTERN, label) is None:
-            raise ValueError(f"a token's label is at most {LABEL_LENGTH} characters, none of "
-                             "them a control character")
+        from controller.text import RULE, refused_character  # the one rule of free text
+
+        if len(label) > LABEL_LENGTH or refused_character(label) is not None:
+            raise ValueError(f"a token's label is at most {LABEL_LENGTH} characters, {RULE}")
         secret = new_secret(TOKEN_PREFIX)
         with self._sessions() as s:
             user = s.scalar(sa.select(User).where(User.name == user_name))

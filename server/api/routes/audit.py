@@ -6,12 +6,13 @@ from datetime import UTC, datetime
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
+from pydantic import AfterValidator
 
+from controller.text import RULE, check_text
 from server.api.account_models import AuditPage
 from server.api.errors import invalid, responses
 from server.api.routes import RIG_NAME_QUERY
 from server.auth.guard import ADMIN
-from server.storage.accounts import TEXT_PATTERN
 from server.storage.audit import AuditFilter, AuditLog
 from server.storage.models import ALL_RIGS
 
@@ -46,10 +47,13 @@ def _instant(name: str, text: str | None) -> datetime | None:
             "included), on this console's rig (`rig_name=*`: every rig of the database).",
             responses=responses(422))
 def list_audit(request: Request,
-               actor: Annotated[str | None, Query(max_length=200, pattern=TEXT_PATTERN)
-                                ] = None,
-               action: Annotated[str | None, Query(max_length=64, pattern=TEXT_PATTERN,
-                                                   description="e.g. run.abort")] = None,
+               actor: Annotated[str | None, Query(max_length=200, description="who: at "
+                                                  f"most 200 characters, {RULE}"),
+                                AfterValidator(check_text)] = None,
+               action: Annotated[str | None, Query(max_length=64, description="e.g. "
+                                                   f"run.abort (at most 64 characters, "
+                                                   f"{RULE})"),
+                                 AfterValidator(check_text)] = None,
                since: Annotated[str | None, Query(pattern=ISO_8601, description="ISO 8601 "
                                                   "date or time, inclusive (UTC unless it "
                                                   "says otherwise)")] = None,

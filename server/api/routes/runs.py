@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
+from pydantic import AfterValidator
 
 from controller.lifecycle import RunStatus
 from controller.recipe import Recipe, step_type
+from controller.text import RULE, check_text
 from server.api.audit_trail import note
 from server.api.errors import invalid, json_body, responses
 from server.api.models import RunCreate, RunOut, RunPage
@@ -16,7 +18,6 @@ from server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
 from server.api.test_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
 from server.auth.guard import OPERATOR, VIEWER, label, who
 from server.console.supervisor import Console
-from server.storage.accounts import TEXT_PATTERN
 from server.storage.search import MAX_QUERY_WORDS, query_words
 from server.storage.store import SEARCH_LENGTH
 
@@ -93,10 +94,13 @@ def create_run(console: ConsoleDep, request: Request,
     return run_out(queued, console)
 
 
+_FREE_TEXT = AfterValidator(check_text)
+"""The search and filter parameters follow the one rule of free text (422 naming them)."""
+
+
 def _search_text(length: int, description: str, min_length: int = 1) -> Any:
-    return Query(min_length=min_length, max_length=length, pattern=TEXT_PATTERN,
-                 description=description + f" ({min_length} to {length} characters, no "
-                 "control characters)")
+    return Query(min_length=min_length, max_length=length,
+                 description=description + f" ({min_length} to {length} characters, {RULE})")
 
 
 @router.get("/api/runs", dependencies=[VIEWER], response_model=RunPage, responses=responses(422),
@@ -113,15 +117,15 @@ def list_runs(console: ConsoleDep, status: RunStatus | None = None,
                   SEARCH_LENGTH, "free text: runs whose recipe name or test section "
                   "(materials, ids, lubricant, operator, notes, tags) contains each of its "
                   f"words (at most {MAX_QUERY_WORDS}); empty: no search",
-                  min_length=0)] = None,
+                  min_length=0), _FREE_TEXT] = None,
               material: Annotated[str | None, _search_text(
                   TEXT_LENGTH, "runs whose specimen or counterface is of this material "
-                  "(the whole name)")] = None,
+                  "(the whole name)"), _FREE_TEXT] = None,
               tag: Annotated[str | None, _search_text(
-                  TAG_LENGTH, "runs with this tag")] = None,
+                  TAG_LENGTH, "runs with this tag"), _FREE_TEXT] = None,
               lubricant: Annotated[str | None, _search_text(
                   TEXT_LENGTH, "runs with this lubricant (the whole name; `dry` for dry "
-                  "runs)")] = None,
+                  "runs)"), _FREE_TEXT] = None,
               ) -> RunPage:
     store = console.store
     try:

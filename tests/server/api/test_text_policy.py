@@ -93,3 +93,26 @@ def test_notes_alone_keep_line_breaks_and_tabs(lab):
         "recipe": SHORT, "test": {"notes": "carriage\r\nreturn"}})
     assert r.status_code == 422
     assert r.json()["detail"][0]["msg"].endswith("; line breaks and tabs are allowed")
+
+
+QUERIES = [("/api/runs", "q"), ("/api/runs", "material"), ("/api/runs", "tag"),
+           ("/api/runs", "lubricant"), ("/api/audit", "actor"), ("/api/audit", "action")]
+"""The free-text query parameters: the searches and filters."""
+
+
+@pytest.mark.parametrize("char", REFUSED)
+def test_every_free_text_query_refuses_the_same_characters_naming_the_parameter(lab, char):
+    for url, name in QUERIES:
+        r = lab.client.get(url, params={name: f"a{char}b"}, headers=lab.token("ada"))
+        assert r.status_code == 422, (url, name, r.text)
+        (error,) = r.json()["detail"]
+        assert error["loc"] == ["query", name], error
+        assert error["type"] == "unprintable", error
+        assert error["msg"].startswith("must not contain the control or format character "
+                                       + REFUSED[char]), error
+
+
+def test_every_free_text_query_takes_letters_of_any_script(lab):
+    for url, name in QUERIES:
+        r = lab.client.get(url, params={name: ACCEPTED[:40]}, headers=lab.token("ada"))
+        assert r.status_code == 200, (url, name, r.text)

@@ -76,3 +76,16 @@ def test_removing_an_account_takes_its_sessions_and_tokens_but_keeps_the_last_ad
     assert not accounts.has_users()
     with pytest.raises(NotFound):
         accounts.remove_user("ada")
+
+
+@pytest.mark.parametrize("label", ["x\u202egpj.exe", "\u009b31m", "a\x1bb", "zero\u200bwidth",
+                                   "a" * 201])
+def test_a_token_label_follows_the_text_rule(accounts, label):
+    """The label `tribo token list` prints to a terminal: no control or format characters
+    (the API's rule, `controller.text`), at most 200 characters."""
+    accounts.add_user("otto", "operator", None)
+    with pytest.raises(ValueError, match="label"):
+        accounts.create_token("otto", label)
+    assert accounts.list_tokens() == []
+    record, _ = accounts.create_token("otto", "CI · Kranjčević 摩擦")
+    assert record["label"] == "CI · Kranjčević 摩擦"
