@@ -4,6 +4,7 @@ the dashboard, around one `Console`."""
 from __future__ import annotations
 
 import gc
+import logging
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -48,11 +49,24 @@ from server.storage.audit import AuditLog
 from server.view.rig_view import RigView
 from server.view.viser_relay import viser_router
 
+log = logging.getLogger("tribo.app")
+
 DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (simulated rig). "
                "Recipes are validated before they run; runs execute one at a time in queue "
                "order; every sample is stored and downloadable. Refusals: 422 names each "
                "field and its limit, 404 an unknown id or path, 405 a method the path does "
                "not take (its `Allow` lists those it does), 409 a conflicting state.")
+
+
+def _start_view(console: Console) -> RigView:
+    """The 3D view of `console`'s rig, its update thread running."""
+    view = RigView(console.latest_sample, lambda: console.rig)
+    try:
+        view.start()
+    except BaseException:
+        view.stop()
+        raise
+    return view
 
 
 def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
@@ -67,20 +81,29 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
     async def lifespan(app: FastAPI):
         store.upgrade()
         console.start()
-        gc.collect()
-        gc.freeze()  # what start-up built stays out of the collector's scans (shorter pauses)
-        app.state.live = LiveStream(console)
-        app.state.live.start()
-        app.state.rig_view = RigView(console.latest_sample, lambda: console.rig)
-        app.state.rig_view.start()
-        yield
-        app.state.rig_view.stop()  # before the console: its thread reads the ring
-        await app.state.live.stop()
-        console.stop()
+        try:  # whatever fails in start-up, what was started is stopped again
+            gc.collect()
+            gc.freeze()  # what start-up built stays out of the collector's scans (shorter pauses)
+            app.state.live = LiveStream(console)
+            app.state.live.start()
+            try:
+                app.state.rig_view, app.state.rig_view_missing = _start_view(console), None
+            except Exception as exc:  # the console works without its 3D view
+                app.state.rig_view, app.state.rig_view_missing = None, f"no 3D view: {exc}"
+                log.error("the console runs without its 3D view: %s", exc)
+            try:
+                yield
+            finally:
+                if app.state.rig_view is not None:
+                    app.state.rig_view.stop()  # before the console: its thread reads the ring
+                await app.state.live.stop()
+        finally:
+            console.stop()
 
     app = FastAPI(title="tribo console", version="0.2.0", lifespan=lifespan,
                   description=DESCRIPTION, docs_url=None, redoc_url=None)  # /docs: install_docs
     app.state.console = console
+    app.state.rig_view, app.state.rig_view_missing = None, "the console has not started"
     app.state.auth = Authenticator(Accounts(store.engine), auth)
     app.state.audit = AuditLog(store.engine, store.rig_name)
     install_handlers(app)
@@ -90,7 +113,8 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
     app.include_router(live_router, dependencies=[VIEWER])
     app.include_router(viser_router(lambda: app.state.rig_view.port,
                                     info=lambda: app.state.rig_view.info(),
-                                    get_key=lambda: app.state.rig_view.key),
+                                    get_key=lambda: app.state.rig_view.key,
+                                    unavailable=lambda: app.state.rig_view_missing),
                        dependencies=[VIEWER])
     app.add_middleware(CredentialWatch)
     app.add_middleware(AuditMiddleware, audit=app.state.audit)

@@ -40,7 +40,7 @@ from urllib.parse import quote
 import httpx
 import websockets
 import websockets.asyncio.client
-from fastapi import APIRouter, Request, WebSocket
+from fastapi import APIRouter, HTTPException, Request, WebSocket
 from fastapi.responses import PlainTextResponse, RedirectResponse, Response, StreamingResponse
 from starlette.background import BackgroundTask
 from starlette.websockets import WebSocketState
@@ -102,13 +102,18 @@ def _upstream_path(path: str) -> str:
 def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
                  info: Callable[[], dict[str, Any]] | None = None,
                  info_path: str | None = "/api/rig-view",
-                 get_key: Callable[[], str] | None = None) -> APIRouter:
+                 get_key: Callable[[], str] | None = None,
+                 unavailable: Callable[[], str | None] | None = None) -> APIRouter:
     """A router relaying the viser server on ``127.0.0.1:get_port()`` under `prefix`.
 
     `get_port` is called per request (the view may be started after the router is made).
     `info`, when given, adds its dict to ``GET {info_path}`` (None leaves that route out).
     `get_key` gives the key the upstream WebSocket presents (a `RigView`'s `key`, which
     its viser requires); default None presents none, for a viser that asks for none.
+    `unavailable`, called per request, gives why there is no view (then every route of
+    the router answers 503 with that reason, the WebSocket is closed with 1011 before
+    it is accepted, and `get_port` is not called) or None while there is one; default
+    None: the view is always there.
     """
     prefix = "/" + prefix.strip("/")
     router = APIRouter()
@@ -122,6 +127,9 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
 
     @router.api_route(prefix + "/{path:path}", methods=["GET", "HEAD"], include_in_schema=False)
     async def relay_http(request: Request, path: str = "") -> Response:
+        reason = unavailable() if unavailable is not None else None
+        if reason is not None:
+            return PlainTextResponse(reason, status_code=503)
         url = f"http://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         client = httpx.AsyncClient(timeout=httpx.Timeout(30.0, connect=5.0))
         headers = {"accept-encoding": _accept_encoding(request.headers.get("accept-encoding"))}
@@ -165,6 +173,10 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
 
     # --- WebSocket ----------------------------------------------------------------------
     async def relay_ws(ws: WebSocket, path: str = "") -> None:
+        reason = unavailable() if unavailable is not None else None
+        if reason is not None:
+            await ws.close(code=1011, reason=reason[:100])  # a close reason's limit: 123 B
+            return
         offered = [p for p in ws.scope.get("subprotocols", []) if _SUBPROTOCOL.fullmatch(p)]
         url = f"ws://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         key = get_key() if get_key is not None else None
@@ -241,8 +253,12 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
     # --- status -------------------------------------------------------------------------
     if info_path is not None:
         @router.get(info_path, tags=["state"], summary="The 3D rig view: viser port, clients, "
-                    "update rate")
+                    "update rate", responses={503: {"description": "the console runs without "
+                                                    "its 3D view: `detail` says why"}})
         def rig_view_info() -> dict[str, Any]:
+            reason = unavailable() if unavailable is not None else None
+            if reason is not None:
+                raise HTTPException(503, reason)
             out: dict[str, Any] = {"path": prefix + "/", "port": get_port()}
             if info is not None:
                 out.update(info())
