@@ -9,7 +9,9 @@ the npm files under `vendor/`: `web_assets()` is the one place that decides whic
 The dashboard is mounted at `/`, last, so it is what answers a path no route took. A path
 some route of the app takes with other methods (`GET /api/auth/login`, `PUT /api/estop`)
 is not the dashboard's: it gets 405 with `Allow` listing every method the app serves there
-(FastAPI's own 405 names only the first route's); a path nothing takes, 404.
+(FastAPI's own 405 names only the first route's); a path nothing takes, 404. uPlot's
+files at `/vendor/uplot/` follow the same rule: 405 for one of them asked with another
+method than GET or HEAD, 404 for a path that is none of them.
 """
 
 from __future__ import annotations
@@ -85,19 +87,40 @@ def web_assets(web_dir: Path | str | None = None) -> WebAssets:
 def allowed_methods(routes: Sequence[BaseRoute], scope: Scope) -> list[str]:
     """The methods (of `METHODS`, in that order) for which one of `routes` takes the path of
     `scope` (an HTTP request's): what a 405 for it lists in `Allow`. Asked of the routes
-    themselves (`matches`), so that routers included in routers and path convertors count
-    as they do when a request is routed; a route that takes every method (a mount, this
-    dashboard) says nothing about methods and is left out."""
+    themselves (`matches`, once per route: a route that takes the path gives its `methods`;
+    only a router included in the app, which has none of its own, is asked again per
+    method), so that routers included in routers and path convertors count as they do
+    when a request is routed; a route that takes every method (a mount, this dashboard)
+    says nothing about methods and is left out."""
     allowed: set[str] = set()
-    for route in routes:
-        taken = {method for method in METHODS
-                 if route.matches({**scope, "method": method})[0] is Match.FULL}
-        if len(taken) < len(METHODS):
-            allowed |= taken
+    for route in routes:  # one `matches` each: PARTIAL is the path without the method
+        match = route.matches(scope)[0]
+        if match is Match.NONE:
+            continue
+        methods = getattr(route, "methods", None)
+        if methods:
+            allowed |= set(methods)
+        elif match is Match.PARTIAL:  # a router included in the app's (FastAPI keeps it
+            # whole, its routes' methods its own): asked per method, this one route only
+            taken = {method for method in METHODS
+                     if route.matches({**scope, "method": method})[0] is Match.FULL}
+            if len(taken) < len(METHODS):
+                allowed |= taken
     return [method for method in METHODS if method in allowed]
 
 
-class _Dashboard(StaticFiles):
+class _Files(StaticFiles):
+    """Static files whose path is nothing at all get 404 whatever the method; one of their
+    files, asked with a method other than GET and HEAD, 405 with `Allow: GET, HEAD`."""
+
+    async def get_response(self, path: str, scope: Scope) -> Response:
+        if scope["method"] not in _STATIC_METHODS:
+            await super().get_response(path, {**scope, "method": "GET"})  # 404 if nothing
+            raise HTTPException(status_code=405, headers={"Allow": ", ".join(_STATIC_METHODS)})
+        return await super().get_response(path, scope)
+
+
+class _Dashboard(_Files):
     """The dashboard's folder without its npm files and manifests; always revalidated; a
     path that routes of the app take with other methods gets their 405."""
 
@@ -122,10 +145,6 @@ class _Dashboard(StaticFiles):
         first = Path(path).parts[0] if Path(path).parts else ""
         if first in _HIDDEN or first.startswith("."):
             raise HTTPException(status_code=404)
-        if scope["method"] not in _STATIC_METHODS:
-            # 405 for a file of the dashboard, 404 for a path that is nothing at all
-            await super().get_response(path, {**scope, "method": "GET"})
-            raise HTTPException(status_code=405, headers={"Allow": ", ".join(_STATIC_METHODS)})
         response = await super().get_response(path, scope)
         response.headers.setdefault("cache-control", "no-cache")
         return response
@@ -144,6 +163,6 @@ def mount_web(app: FastAPI, web_dir: Path | str | None = None) -> None:
         raise WebAssetsMissing(f"the dashboard is missing: no {assets.root / 'index.html'}")
     if not (assets.uplot / "uPlot.esm.js").is_file():
         raise assets.missing(assets.uplot)
-    app.mount("/vendor/uplot", StaticFiles(directory=assets.uplot), name="vendor-uplot")
+    app.mount("/vendor/uplot", _Files(directory=assets.uplot), name="vendor-uplot")
     app.mount("/", _Dashboard(directory=assets.root, routes=lambda: app.router.routes),
               name="web")

@@ -63,6 +63,7 @@ def test_every_documented_path_refuses_the_other_methods_with_its_allow(client):
     ("PATCH", "/api/runs/7", {"GET", "DELETE"}),
     ("PUT", "/viser/index.html", {"GET", "HEAD"}),  # the 3D view's relay
     ("POST", "/index.html", {"GET", "HEAD"}),  # a file of the dashboard
+    ("POST", "/vendor/uplot/uPlot.esm.js", {"GET", "HEAD"}),  # a file of uPlot
 ])
 def test_the_reported_holes(client, method, path, allowed):
     r = client.request(method, path, json={"name": "x", "steps": []})
@@ -75,6 +76,8 @@ def test_the_reported_holes(client, method, path, allowed):
     ("GET", "/api/nope"), ("PUT", "/api/nope"), ("GET", "/api/recipes/x"),
     ("GET", "/api/recipes/1/steps"), ("DELETE", "/api/estop/reset/now"), ("PUT", "/nope.js"),
     ("GET", "/nope.js"), ("POST", "/node_modules/uplot/package.json"),
+    ("POST", "/vendor/uplot/nope"), ("DELETE", "/vendor/uplot/nope.js"),
+    ("GET", "/vendor/uplot/nope.js"),
 ])
 def test_a_path_nothing_takes_stays_404(client, method, path):
     r = client.request(method, path, json={})
@@ -90,3 +93,29 @@ def test_a_recipe_id_is_still_checked_by_its_parameter(client):
     paths = client.get("/openapi.json").json()["paths"]
     assert "/api/recipes/{recipe_id}" in paths  # the convertor does not show in the document
     assert not any(":" in path for path in paths)
+
+
+def test_the_allow_lookup_asks_each_route_once(client):
+    """One `matches` per route (not one per method), and the same `Allow` as routing."""
+    from starlette.routing import Route
+
+    from server.api.dashboard import allowed_methods
+
+    calls: list[str] = []
+
+    class Counted(Route):
+        def matches(self, scope):
+            calls.append(self.path)
+            return super().matches(scope)
+
+    def endpoint(request):  # never called: only matched
+        raise AssertionError
+
+    routes = [Counted("/a", endpoint, methods=["GET"]), Counted("/a", endpoint,
+                                                                 methods=["POST", "DELETE"]),
+              Counted("/b/{x}", endpoint, methods=["PUT"]), Counted("/c", endpoint)]
+    scope = {"type": "http", "method": "PATCH", "path": "/a", "root_path": ""}
+    assert allowed_methods(routes, scope) == ["GET", "HEAD", "POST", "DELETE"]
+    assert calls == ["/a", "/a", "/b/{x}", "/c"]
+    assert allowed_methods(routes, {**scope, "path": "/b/7"}) == ["PUT"]
+    assert allowed_methods(routes, {**scope, "path": "/nope"}) == []
