@@ -283,7 +283,7 @@ class RigView:
                     "on_client_connect", "on_client_disconnect",
                     "_handle_incoming_message"))):
             raise RuntimeError(f"viser {viser.__version__} cannot be guarded (its WebSocket "
-                               "server is not the one this view knows): no 3D view")
+                               "server is not the one this view knows)")
 
         refused: set[int] = set()
         handle = ws_server._handle_incoming_message
