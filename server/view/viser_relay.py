@@ -5,16 +5,19 @@ operator needs one address, so this router relays both:
 
 - HTTP: ``GET /viser/`` and ``GET /viser/{path}`` are proxied to
   ``http://127.0.0.1:{port}/{path}`` (httpx, streamed, bytes passed through untouched with
-  their Content-Type and Content-Encoding: viser gzips its single-file client when asked);
+  their Content-Type and Content-Encoding: viser gzips its single-file client when asked,
+  and the relay asks with ``gzip`` or ``identity`` only, whatever else the browser sent);
   HEAD gets the same status and headers without the body.
   ``GET /viser`` redirects to ``/viser/``.
 - WebSocket: viser's client connects back to its page's own URL with the trailing slash
   stripped (the page ``/viser/`` connects to ``ws://host/viser``) and offers the
   subprotocol ``viser-v<version>``. The relay accepts ``/viser``, ``/viser/`` and
   ``/viser/{path}``, opens the upstream connection with the browser's ``viser-v…``
-  subprotocol(s), echoes the one viser selected to the browser, then pumps frames both
-  ways concurrently; when either side closes, the other is closed with the same code and
-  reason (so a version mismatch, close code 1002, reaches the browser as such).
+  subprotocol(s) (only those matching ``viser-v[0-9A-Za-z.+-]{1,32}``: the others are
+  not passed on, and viser answers a connection without its own with 1002), echoes the
+  one viser selected to the browser, then pumps frames both ways concurrently; when
+  either side closes, the other is closed with the same code and reason (so a version
+  mismatch, close code 1002, reaches the browser as such).
 - ``GET /api/rig-view``: the viser port, the relayed connections and, when given, the
   view's own figures (connected viser clients, update rate).
 
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import re
 from collections.abc import Callable
 from typing import Any
 from urllib.parse import quote
@@ -36,7 +40,7 @@ from urllib.parse import quote
 import httpx
 import websockets
 import websockets.asyncio.client
-from fastapi import APIRouter, Request, WebSocket
+from fastapi import APIRouter, HTTPException, Request, WebSocket
 from fastapi.responses import PlainTextResponse, RedirectResponse, Response, StreamingResponse
 from starlette.background import BackgroundTask
 from starlette.websockets import WebSocketState
@@ -52,6 +56,10 @@ PASSED_HEADERS = ("content-type", "content-encoding", "content-length", "cache-c
                   "last-modified", "etag")
 MAX_MESSAGE_BYTES = 64 * 1024 * 1024  # viser itself allows 50 MB messages
 _UNSENDABLE_CLOSE_CODES = {1005, 1006, 1015}
+_SUBPROTOCOL = re.compile(r"viser-v[0-9A-Za-z.+-]{1,32}")
+"""The browser's subprotocols passed on to viser: `viser-v<version>` only, at most 32
+characters of version (viser quotes it back in its close reason, which must stay within
+a close frame's 123 bytes), none a byte websockets cannot send in a header."""
 _PATH_SAFE = "/:@!$&'()*+,;=-._~"
 """What a path segment may hold unencoded besides letters and digits (RFC 3986 pchar)."""
 
@@ -68,6 +76,24 @@ def _close_code(code: int | None, fallback: int = 1000) -> int:
     return code
 
 
+def _accept_encoding(header: str | None) -> str:
+    """What the relay asks viser for: gzip when the browser accepts it, else identity.
+
+    Only these two are passed on, never the browser's header itself (any byte in it,
+    `gzip\xe9` too, would otherwise reach httpx, which sends ASCII only)."""
+    for item in (header or "").split(","):
+        coding, *params = (part.strip().lower() for part in item.split(";"))
+        if coding != "gzip":
+            continue
+        q = next((p[2:] for p in params if p.startswith("q=")), "1")
+        try:
+            if float(q) > 0:
+                return "gzip"
+        except ValueError:
+            pass
+    return "identity"
+
+
 def _upstream_path(path: str) -> str:
     """The path as the browser sent it (the server decoded it): percent-encoded again."""
     return quote(path, safe=_PATH_SAFE)
@@ -76,13 +102,18 @@ def _upstream_path(path: str) -> str:
 def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
                  info: Callable[[], dict[str, Any]] | None = None,
                  info_path: str | None = "/api/rig-view",
-                 get_key: Callable[[], str] | None = None) -> APIRouter:
+                 get_key: Callable[[], str] | None = None,
+                 unavailable: Callable[[], str | None] | None = None) -> APIRouter:
     """A router relaying the viser server on ``127.0.0.1:get_port()`` under `prefix`.
 
     `get_port` is called per request (the view may be started after the router is made).
     `info`, when given, adds its dict to ``GET {info_path}`` (None leaves that route out).
     `get_key` gives the key the upstream WebSocket presents (a `RigView`'s `key`, which
     its viser requires); default None presents none, for a viser that asks for none.
+    `unavailable`, called per request, gives why there is no view (then every route of
+    the router answers 503 with that reason, the WebSocket is closed with 1011 before
+    it is accepted, and `get_port` is not called) or None while there is one; default
+    None: the view is always there.
     """
     prefix = "/" + prefix.strip("/")
     router = APIRouter()
@@ -96,9 +127,12 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
 
     @router.api_route(prefix + "/{path:path}", methods=["GET", "HEAD"], include_in_schema=False)
     async def relay_http(request: Request, path: str = "") -> Response:
+        reason = unavailable() if unavailable is not None else None
+        if reason is not None:
+            return PlainTextResponse(reason, status_code=503)
         url = f"http://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         client = httpx.AsyncClient(timeout=httpx.Timeout(30.0, connect=5.0))
-        headers = {"accept-encoding": request.headers.get("accept-encoding", "identity")}
+        headers = {"accept-encoding": _accept_encoding(request.headers.get("accept-encoding"))}
         try:
             upstream = await client.send(
                 client.build_request("GET", url, params=request.query_params, headers=headers),
@@ -139,7 +173,11 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
 
     # --- WebSocket ----------------------------------------------------------------------
     async def relay_ws(ws: WebSocket, path: str = "") -> None:
-        offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")]
+        reason = unavailable() if unavailable is not None else None
+        if reason is not None:
+            await ws.close(code=1011, reason=reason[:100])  # a close reason's limit: 123 B
+            return
+        offered = [p for p in ws.scope.get("subprotocols", []) if _SUBPROTOCOL.fullmatch(p)]
         url = f"ws://{UPSTREAM_HOST}:{get_port()}/{_upstream_path(path)}"
         key = get_key() if get_key is not None else None
         try:
@@ -215,8 +253,12 @@ def viser_router(get_port: Callable[[], int], prefix: str = "/viser", *,
     # --- status -------------------------------------------------------------------------
     if info_path is not None:
         @router.get(info_path, tags=["state"], summary="The 3D rig view: viser port, clients, "
-                    "update rate")
+                    "update rate", responses={503: {"description": "the console runs without "
+                                                    "its 3D view: `detail` says why"}})
         def rig_view_info() -> dict[str, Any]:
+            reason = unavailable() if unavailable is not None else None
+            if reason is not None:
+                raise HTTPException(503, reason)
             out: dict[str, Any] = {"path": prefix + "/", "port": get_port()}
             if info is not None:
                 out.update(info())
