@@ -267,6 +267,15 @@ def _seed(text: str) -> int:
     return seed
 
 
+def _count(low: int, high: int):
+    """An argparse type: an integer from `low` to `high`."""
+    def parse(text: str) -> int:
+        if not text.strip().isdigit() or not low <= int(text) <= high:
+            raise argparse.ArgumentTypeError(f"an integer from {low} to {high}, got {text!r}")
+        return int(text)
+    return parse
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -292,7 +301,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
                           f"--role admin{db}`"])
     auth = AuthConfig(local_mode=local, allowed_hosts=machine_names() | set(args.allowed_host),
                       secure_cookies=ssl is not None)
-    app = create_app(store, rig, args.pace, io=args.io, auth=auth)
+    app = create_app(store, rig, args.pace, io=args.io, auth=auth,
+                     report_workers=args.report_workers, api_threads=args.api_threads)
     scheme = "https" if ssl else "http"
     print(f"tribo console of rig {store.rig_name} on {scheme}://{args.host}:{args.port}/ (API "
           f"docs at /docs), database {url}"
@@ -495,6 +505,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ssl-certfile", metavar="FILE", help="serve HTTPS with this certificate "
                    "(PEM; with --ssl-keyfile); or run behind a TLS reverse proxy (README)")
     s.add_argument("--ssl-keyfile", metavar="FILE", help="the certificate's private key (PEM)")
+    s.add_argument("--report-workers", type=_count(1, 16), default=2, metavar="N",
+                   help="reports and bundles built at once, each in a worker process (1 to "
+                   "16, default 2: one per core beside the control loop's); 8 more wait, "
+                   "beyond that 429")
+    s.add_argument("--api-threads", type=_count(2, 64), default=8, metavar="N",
+                   help="threads of the API's synchronous routes (2 to 64, default 8: every "
+                   "thread shares Python's lock with the event loop, so fewer keep the "
+                   "emergency stop's turn short under a storm of requests)")
     s.set_defaults(func=cmd_serve)
     add_account_parsers(sub)
     _add_plant_parser(sub)

@@ -4,8 +4,10 @@ the dashboard, around one `Console`."""
 from __future__ import annotations
 
 import gc
+import sys
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import FastAPI
 
 from controller.config import RigConfig
@@ -42,6 +44,7 @@ from server.auth.ws_watch import CredentialWatch
 from server.console.supervisor import Console
 from server.live.stream import LiveStream
 from server.live.stream import router as live_router
+from server.report.pool import REPORT_WORKERS, ReportPool
 from server.storage import Store
 from server.storage.accounts import Accounts
 from server.storage.audit import AuditLog
@@ -52,18 +55,32 @@ DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (s
                "Recipes are validated before they run; runs execute one at a time in queue "
                "order; every sample is stored and downloadable. Refusals: 422 names each "
                "field and its limit, 404 an unknown id, 409 a conflicting state.")
+API_THREADS = 8
+"""Threads the synchronous routes share (`tribo serve --api-threads`; AnyIO's default is
+40): every Python thread shares one interpreter lock with the event loop, so a storm of
+requests on 40 threads would make the loop, and so the emergency stop, wait its turn
+behind all of them; 8 keep a database that answers slowly busy enough."""
+SWITCH_INTERVAL_S = 0.001
+"""How long a thread holds the interpreter while another waits (Python's default 5 ms):
+the event loop waits at most about this long for each turn behind a busy thread."""
 
 
 def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
-               io: str = "sim", auth: AuthConfig | None = None) -> FastAPI:
+               io: str = "sim", auth: AuthConfig | None = None,
+               report_workers: int = REPORT_WORKERS, api_threads: int = API_THREADS
+               ) -> FastAPI:
     """The console on `rig` at `pace`, its rig I/O `io`: "sim" or a bridge's udp:// URL;
     `auth`: how it authenticates (default: loopback only, the local mode while no account
-    exists)."""
+    exists); `report_workers`: reports and bundles built at once (REPORT_WORKERS);
+    `api_threads`: threads of the synchronous routes (API_THREADS)."""
     auth = auth or AuthConfig()
     console = Console(store, rig, pace, io)
+    report_pool = ReportPool(store, workers=report_workers)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        anyio.to_thread.current_default_thread_limiter().total_tokens = api_threads
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         store.upgrade()
         console.start()
         gc.collect()
@@ -76,10 +93,12 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
         app.state.rig_view.stop()  # before the console: its thread reads the ring
         await app.state.live.stop()
         console.stop()
+        report_pool.close()
 
     app = FastAPI(title="tribo console", version="0.2.0", lifespan=lifespan,
                   description=DESCRIPTION, docs_url=None, redoc_url=None)  # /docs: install_docs
     app.state.console = console
+    app.state.reports = report_pool
     app.state.auth = Authenticator(Accounts(store.engine), auth)
     app.state.audit = AuditLog(store.engine, store.rig_name)
     install_handlers(app)

@@ -5,10 +5,18 @@
   and the limit; the input is never echoed (it may hold NaN, which JSON cannot carry);
 - 404, 409, 413, 415 `ErrorMessage`: ``{"detail": "..."}``.
 
-Request bodies are read by `json_body`: duplicate keys refused, at most MAX_BODY_BYTES,
-nested at most MAX_DEPTH deep. NaN and infinities (NaN, Infinity, 1e400) are read as
-numbers so that the model refuses them naming the field ("must be a finite number"): every
-body model refuses them.
+Request bodies are read by `json_body`: duplicate keys refused, at most MAX_BODY_BYTES
+(PUBLIC_BODY_BYTES from someone not signed in: the login's), at most MAX_JSON_ELEMENTS
+values, nested at most MAX_DEPTH deep. NaN and infinities (NaN, Infinity, 1e400) are read
+as numbers so that the model refuses them naming the field ("must be a finite number"):
+every body model refuses them.
+
+The cost is bounded before any parsing: the size as it arrives, the number of values by a
+count of the structural bytes (`bytes.count`, C speed, never fewer than the values the
+parser would build); a body past either limit is refused unparsed. Bodies of more than
+INLINE_ELEMENTS values are parsed in PARSE_THREADS threads of their own, never on the
+event loop: however many large bodies arrive, the loop (and so the emergency stop) keeps
+its turn.
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import anyio
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -28,8 +37,21 @@ from server.storage.errors import Conflict, InvalidTransition, NotFound
 
 MAX_BODY_BYTES = 2 * 1024 * 1024
 """The largest request body taken (a 1000-step recipe is about 100 kB)."""
+PUBLIC_BODY_BYTES = 4096
+"""The largest body taken from someone not signed in (a login is under 300 bytes): the
+only bodies anyone can send cost next to nothing."""
 MAX_DEPTH = 32
 """JSON nested deeper than this is refused (a recipe is 5 levels deep)."""
+MAX_JSON_ELEMENTS = 50_000
+"""The most values (objects, arrays, keys' values, array items) a body may hold, bounded
+before parsing: a 1000-step recipe has about 10 000; the worst body of this bound parses
+in a few tens of ms (2 MB of empty objects would be 600 000)."""
+INLINE_ELEMENTS = 256
+"""A body of at most this many values is parsed on the event loop (tens of microseconds,
+cheaper than a thread's round trip); a larger one in the parsing threads."""
+PARSE_THREADS = 2
+"""Large bodies parsed at once; more wait their turn without holding a thread: the
+interpreter is shared with the event loop, so threads beyond two add waiting, not work."""
 
 
 _DESCRIPTIONS = {400: "Host not allowed", 401: "Authentication required",
@@ -87,10 +109,24 @@ def _depth(value: Any) -> int:
 
 
 
+def element_bound(raw: bytes) -> int:
+    """At least the number of values JSON text `raw` holds (`[`, `{` and `,` counted,
+    inside strings too: never fewer), at C speed without parsing it."""
+    return raw.count(b",") + raw.count(b"[") + raw.count(b"{") + 1
+
+
+def _too_many(bound: int) -> HTTPException:
+    return invalid(["body"], f"the body holds up to {bound} JSON values, more than "
+                   f"{MAX_JSON_ELEMENTS} are not taken", "too_long")
+
+
 def parse_body(raw: bytes) -> Any:
     """The body as JSON, strictly (see the module docstring); a 422 otherwise."""
     if not raw.strip():
         raise invalid(["body"], "a JSON body is required", "missing")
+    bound = element_bound(raw)
+    if bound > MAX_JSON_ELEMENTS:
+        raise _too_many(bound)
     try:
         text = raw.decode("utf-8")
         value = loads_strict(text)
@@ -118,20 +154,44 @@ def not_json(kind: str) -> str:
     return f"the body must be JSON (content-type application/json), not {kind or 'none given'!r}"
 
 
+def _too_large(limit: int, signed_in: bool) -> HTTPException:
+    return HTTPException(413, f"the body is larger than {limit} bytes" + (
+        "" if signed_in else " (the limit of a request from someone not signed in)"))
+
+
 async def json_body(request: Request) -> Any:
-    """A dependency: the request's JSON body, parsed strictly (415 for another type)."""
+    """A dependency: the request's JSON body, parsed strictly (415 for another type), its
+    cost bounded before parsing (see the module docstring). The route's role check has run
+    (its `dependencies=` come first): who is asking decides the size limit."""
     kind = media_type(request.headers.get("content-type"))
     if kind != "application/json":
         raise HTTPException(415, not_json(kind))
+    signed_in = getattr(request.state, "identity", None) is not None
+    limit = MAX_BODY_BYTES if signed_in else PUBLIC_BODY_BYTES
     declared = request.headers.get("content-length", "")
-    if declared.isdigit() and int(declared) > MAX_BODY_BYTES:
-        raise HTTPException(413, f"the body is larger than {MAX_BODY_BYTES} bytes")
+    if declared.isdigit() and int(declared) > limit:
+        raise _too_large(limit, signed_in)
     raw = bytearray()
     async for chunk in request.stream():
         raw += chunk
-        if len(raw) > MAX_BODY_BYTES:
-            raise HTTPException(413, f"the body is larger than {MAX_BODY_BYTES} bytes")
-    return parse_body(bytes(raw))
+        if len(raw) > limit:
+            raise _too_large(limit, signed_in)
+    body = bytes(raw)
+    bound = element_bound(body)
+    if bound > MAX_JSON_ELEMENTS:
+        raise _too_many(bound)
+    if bound <= INLINE_ELEMENTS:
+        return parse_body(body)
+    return await anyio.to_thread.run_sync(parse_body, body,
+                                          limiter=_parse_limiter(request.app.state))
+
+
+def _parse_limiter(state: Any) -> anyio.CapacityLimiter:
+    """The app's PARSE_THREADS tokens (made on its event loop, at first use)."""
+    limiter = getattr(state, "parse_limiter", None)
+    if limiter is None:
+        limiter = state.parse_limiter = anyio.CapacityLimiter(PARSE_THREADS)
+    return limiter
 
 
 def install_handlers(app: FastAPI) -> None:

@@ -59,6 +59,16 @@ class Health(ControlRestarts):
     control_process_pid: int | None = Field(None, description="pid of the control loop")
 
 
+class StopReceipt(BaseModel):
+    """One software stop's way to the control loop, on CLOCK_MONOTONIC (the same clock in
+    every process of this machine, in s since an arbitrary start)."""
+
+    sequence: int = Field(description="the stop's number (EstopResult.sequence)")
+    sent_s: float = Field(description="when the console sent the command, s")
+    received_s: float | None = Field(description="when the control loop took it (between two "
+                                     "periods) and acted on it, s; null: not yet")
+
+
 class EstopState(BaseModel):
     """The emergency-stop latch: while it holds no run starts and none can be queued."""
 
@@ -68,6 +78,10 @@ class EstopState(BaseModel):
     run_id: int | None = Field(None, description="the run it stopped, if one was active")
     resettable: bool = Field(description="the control process reports the rig in its safe "
                              "state: a reset would be accepted now")
+    receipts: list[StopReceipt] = Field(
+        default_factory=list, description="GET /api/estop only (empty elsewhere): the last "
+        "stops sent to the control process (at most 256, newest last), each with when the "
+        "control loop took it: the software stop's latency to the loop, measured")
 
 
 class EstopResult(BaseModel):
@@ -75,6 +89,10 @@ class EstopResult(BaseModel):
     latched: bool
     stopping_run_id: int | None = Field(None, description="the run being stopped")
     cleared_runs: list[int] = Field(description="queued runs cleared (aborted, never started)")
+    sequence: int | None = Field(None, description="this stop's number in GET /api/estop's "
+                                 "receipts (null: no control process was running)")
+    sent_s: float | None = Field(None, description="when the command went to the control "
+                                 "process (CLOCK_MONOTONIC, s)")
 
 
 class InterlockTrip(BaseModel):

@@ -3,13 +3,19 @@ local mode. Looked up in the database on every request, so a revoked token or a 
 session stops working at once, on every console of the database.
 
 Should the database not answer, credentials seen valid within FALLBACK_S still are (and
-the local mode stays as it was): an operator's emergency stop must not depend on the
-database. Others get 503."""
+the local mode stays as it was): an emergency stop must not depend on the database.
+Others get 503.
+
+An emergency stop's check (`identify_urgent`) has threads of its own and waits at most
+URGENT_WAIT_S for the database; then credentials seen valid within FALLBACK_S are taken as
+they were (stopping is always safe), and the look-up's answer holds from the next request."""
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import anyio
 from sqlalchemy.exc import SQLAlchemyError
@@ -28,6 +34,13 @@ HASH_THREADS = 2
 """argon2 hashes at once (64 MiB each): a burst of logins cannot take every CPU and GiBs
 beside the control process."""
 
+
+URGENT_THREADS = 2
+"""Threads that look up only an emergency stop's credentials: a storm of other requests,
+which fills LOOKUP_THREADS, never delays a stop's check (two: two people pressing at once)."""
+URGENT_WAIT_S = 0.05
+"""How long a stop's check waits for the database before it takes credentials seen valid
+lately as they were: half the software stop's latency bound (README, Safety)."""
 
 FALLBACK_S = 300.0
 """How long credentials seen valid still are while the database does not answer."""
@@ -51,6 +64,7 @@ class Authenticator:
         self._seen_lock = threading.Lock()
         self._no_users: bool | None = None
         self._hash_limiter: anyio.CapacityLimiter | None = None
+        self._urgent = ThreadPoolExecutor(URGENT_THREADS, thread_name_prefix="tribo-estop-auth")
 
     async def hashing(self, fn, *args):
         """`fn(*args)` (an argon2 hash or verification) in the hashing threads."""
@@ -75,6 +89,11 @@ class Authenticator:
             if len(self._seen) > 10_000:
                 self._seen.pop(next(iter(self._seen)))
         return identity
+
+    def _seen_recently(self, key: str) -> Identity | None:
+        with self._seen_lock:
+            identity, at = self._seen.get(key, (None, -FALLBACK_S))
+        return identity if time.monotonic() - at <= FALLBACK_S else None
 
     def _recalled(self, key: str) -> Identity:
         with self._seen_lock:
@@ -118,6 +137,42 @@ class Authenticator:
                 self.local_mode_active()):
             return Identity(LOCAL, Role.ADMIN, "local")
         return None
+
+    def recall(self, authorization: str | None, session: str | None,
+               client_host: str | None, host: str | None = None) -> Identity | None:
+        """The identity these credentials had when last seen valid within FALLBACK_S
+        (the local mode as last seen), without the database; None: not seen lately."""
+        if authorization:
+            scheme, _, secret = authorization.partition(" ")
+            if scheme.lower() == "bearer" and secret.strip():
+                return self._seen_recently("token:" + digest(secret.strip()))
+            return None
+        if session:
+            identity = self._seen_recently("session:" + digest(session))
+            if identity is not None:
+                return identity
+        if (self.config.local_mode and self._no_users and is_loopback(client_host)
+                and (host is None or is_loopback(split_host(host)[0]))):
+            return Identity(LOCAL, Role.ADMIN, "local")
+        return None
+
+    async def identify_urgent(self, headers, cookies, client_host: str | None
+                              ) -> Identity | None:
+        """`identify` for an emergency stop: in URGENT_THREADS, waiting at most
+        URGENT_WAIT_S for the database when the credentials were seen valid lately (see
+        the module docstring); credentials not seen lately wait for the database."""
+        args = (headers.get("authorization"), cookies.get(SESSION_COOKIE), client_host,
+                headers.get("host"))
+        lookup = asyncio.get_running_loop().run_in_executor(self._urgent, self.identify_sync,
+                                                            *args)
+        try:
+            return await asyncio.wait_for(asyncio.shield(lookup), URGENT_WAIT_S)
+        except TimeoutError:
+            recalled = self.recall(*args)
+            if recalled is None:
+                return await lookup
+            lookup.add_done_callback(lambda f: f.cancelled() or f.exception())
+            return recalled
 
     async def identify(self, headers, cookies, client_host: str | None) -> Identity | None:
         if self._limiter is None:

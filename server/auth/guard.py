@@ -27,18 +27,22 @@ def _refuse(conn: HTTPConnection, status: int, message: str) -> Exception:
 
 
 class Need:
-    """A dependency that lets through accounts of `role` or above (None: anyone)."""
+    """A dependency that lets through accounts of `role` or above (None: anyone); `urgent`:
+    the emergency stop's, checked in threads of its own without waiting long for the
+    database (`Authenticator.identify_urgent`)."""
 
-    def __init__(self, role: Role | None) -> None:
+    def __init__(self, role: Role | None, urgent: bool = False) -> None:
         self.role = role
+        self.urgent = urgent
 
     async def __call__(self, conn: HTTPConnection) -> Identity | None:
         if self.role is None:
             return None
         auth: Authenticator = conn.app.state.auth
         try:
-            identity = await auth.identify(conn.headers, conn.cookies,
-                                           conn.client.host if conn.client else None)
+            identify = auth.identify_urgent if self.urgent else auth.identify
+            identity = await identify(conn.headers, conn.cookies,
+                                      conn.client.host if conn.client else None)
         except Unauthorized as exc:
             raise _refuse(conn, 401, str(exc)) from None
         except Unavailable as exc:
@@ -57,7 +61,7 @@ class Need:
         return identity
 
     def __repr__(self) -> str:
-        return f"Need({self.role})"
+        return f"Need({self.role}{', urgent' if self.urgent else ''})"
 
 
 def role_of(dependency: object) -> Role | None | bool:
@@ -69,6 +73,9 @@ PUBLIC = Depends(Need(None))
 VIEWER = Depends(Need(Role.VIEWER))
 OPERATOR = Depends(Need(Role.OPERATOR))
 ADMIN = Depends(Need(Role.ADMIN))
+STOPPER = Depends(Need(Role.VIEWER, urgent=True))
+"""The emergency stop's: anyone signed in can stop (stopping is always safe); only an
+operator resets and starts."""
 
 
 def who(conn: HTTPConnection) -> Identity | None:

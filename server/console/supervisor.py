@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import logging
 import math
 import threading
@@ -77,6 +78,7 @@ from server.control.messages import (
     RunEvent,
     RunStarted,
     StateChanged,
+    StopReceived,
     Timing,
 )
 from server.control.pace import parse_pace
@@ -93,6 +95,9 @@ MIN_TICK_S = 0.002  # and at most this often (a busy fast run sends many message
 RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
 REPLY_TIMEOUT_S = 5.0  # how long a caller waits for the control process's answer
 QUEUE_CLEARED = "queue cleared by the emergency stop"
+STOP_RECEIPTS = 256
+"""How many stops' receipts are kept (`stop_receipts`): more than a benchmark's presses
+in one go, a few kB."""
 _LATCH_PREFIX, _LATCH_SUFFIX = INTERLOCK_LATCH.split("{name}")
 
 
@@ -122,6 +127,15 @@ def _logged(what: str) -> Iterator[None]:
         yield
     except Exception:
         log.exception("%s could not be stored", what)
+
+
+@dataclass(frozen=True)
+class SentStop:
+    """An emergency stop sent: to which control process, its number, when (monotonic s)."""
+
+    control: ControlProcess
+    sequence: int
+    sent_s: float
 
 
 @dataclass(frozen=True)
@@ -192,6 +206,9 @@ class Console:
         # may end before the stop's bookkeeping takes the lock, and still names them
         self._estop_by: str | None = None
         self._estop_run_id: int | None = None
+        self._stop_sequence = itertools.count(1)  # next() is atomic: stops from any thread
+        self._receipts: dict[int, dict[str, Any]] = {}  # by sequence, oldest first
+        self._receipts_lock = threading.Lock()  # never held while waiting for anything
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
@@ -334,33 +351,54 @@ class Console:
                 self._abort_by[run_id] = by
             return run
 
-    def stop_now(self, by: str | None = None) -> ControlProcess | None:
+    def stop_now(self, by: str | None = None) -> SentStop | None:
         """The emergency stop's first act, before anything else: the command to the control
-        process (never blocks on the console); `by`: who sent it (the console's own repeats
-        name nobody). The process it went to, None if none runs."""
+        process (never blocks on the console: no lock, no store); `by`: who sent it (the
+        console's own repeats name nobody). Which process it went to, and the stop's number
+        in `stop_receipts`; None if none runs."""
         if by is not None:
             self._estop_by = by
             self._estop_run_id = (self.active_run_id if self.active_run_id is not None
                                   else self.starting_run_id)
         control = self.control
+        sequence = next(self._stop_sequence)
+        sent_s = time.monotonic()
         try:
-            control.send(EmergencyStop())
+            control.send(EmergencyStop(sequence))
         except RuntimeError:  # exited: its successor starts latched
             log.warning("emergency stop: the control process is not running")
             return None
-        return control
+        with self._receipts_lock:
+            self._receipts[sequence] = {"sequence": sequence, "sent_s": sent_s,
+                                        "received_s": None}
+            while len(self._receipts) > STOP_RECEIPTS:
+                self._receipts.pop(next(iter(self._receipts)))
+        return SentStop(control, sequence, sent_s)
 
-    def emergency_stop(self, sent_to: ControlProcess | None = None,
+    def stop_receipts(self) -> list[dict[str, Any]]:
+        """The last STOP_RECEIPTS stops sent, oldest first: when each was sent and when the
+        control loop took it (`received_s`, None until it reports it), on CLOCK_MONOTONIC."""
+        with self._receipts_lock:
+            return [dict(r) for r in self._receipts.values()]
+
+    def _stop_received(self, msg: StopReceived) -> None:
+        with self._receipts_lock:
+            receipt = self._receipts.get(msg.sequence)
+            if receipt is not None:
+                receipt["received_s"] = msg.received_s
+
+    def emergency_stop(self, sent: SentStop | None = None,
                        by: str | None = None) -> dict[str, Any]:
         """Always accepted: the control process stops first (`stop_now`, unless the caller
         did it already); then the console latches and, in the same critical section as it
         offers runs, clears every queued run it has not offered. What was stopped and
-        cleared."""
-        if sent_to is None:
-            sent_to = self.stop_now(by)
+        cleared, and the stop's number and sending time (`stop_receipts`)."""
+        if sent is None:
+            sent = self.stop_now(by)
         with self._lock:
-            if self.control is not sent_to:  # replaced meanwhile: stop the one that runs
-                self.stop_now()
+            if sent is None or self.control is not sent.control:
+                # replaced meanwhile: stop the one that runs
+                sent = self.stop_now() or sent
             stopping = self.active_run_id if self.active_run_id is not None else (
                 self.starting_run_id)
             if stopping is None and by is not None:  # it ended already, stopped by this
@@ -381,7 +419,8 @@ class Console:
         except Exception:  # the stop happened: its record must not make it fail
             log.exception("emergency stop: the console event was not stored")
         return {"accepted": True, "latched": True, "stopping_run_id": stopping,
-                "cleared_runs": cleared}
+                "cleared_runs": cleared, "sequence": sent.sequence if sent else None,
+                "sent_s": sent.sent_s if sent else None}
 
     def _clear_pending(self) -> list[int]:
         """Clear the queue as an emergency stop or an exited process asked (with the lock
@@ -618,6 +657,8 @@ class Console:
                 self._refused(msg)
             case Reply():
                 self._replied(msg)
+            case StopReceived():
+                self._stop_received(msg)
             case Exiting():
                 self._exit_reason = msg.reason
             case _:

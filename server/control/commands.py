@@ -37,7 +37,10 @@ class Abort:
 @dataclass(frozen=True)
 class EmergencyStop:
     """Abort the active run at once (status aborted, reason "emergency stop") and latch:
-    no run starts until `ResetLatch` succeeds."""
+    no run starts until `ResetLatch` succeeds. Answered by `StopReceived(sequence)`: when
+    the loop took it (`sequence` numbers the console's stops; 0: not numbered)."""
+
+    sequence: int = 0
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,7 @@ from server.control.messages import (
     RunEvent,
     RunStarted,
     StateChanged,
+    StopReceived,
     Timing,
 )
 from server.control.pace import Pacer, parse_pace
@@ -366,10 +367,12 @@ class ControlLoop:
                 self.engine.abort(cmd.reason or "aborted by the operator")
                 self._forward_events()
         elif isinstance(cmd, EmergencyStop):
+            received_s = time.monotonic()
             self.latch = EMERGENCY_STOP
             if self.run_id is not None:
                 self.engine.abort(EMERGENCY_STOP)
                 self._forward_events()
+            self._send(StopReceived(cmd.sequence, received_s))
         elif isinstance(cmd, ResetLatch):
             self._reset_latch(cmd)
         elif isinstance(cmd, SetRig):

@@ -123,6 +123,15 @@ class Reply:
 
 
 @dataclass(frozen=True)
+class StopReceived:
+    """The loop took `EmergencyStop(sequence)` at `received_s` (CLOCK_MONOTONIC, the same
+    clock in every process of the machine), between two periods, and acted on it then."""
+
+    sequence: int
+    received_s: float
+
+
+@dataclass(frozen=True)
 class Exiting:
     """The control process's last message: why it exits."""
 
@@ -130,4 +139,4 @@ class Exiting:
 
 
 Message = (StateChanged | RunStarted | RunEvent | RunEnded | Timing | Refused | Reply
-           | Exiting)
+           | StopReceived | Exiting)

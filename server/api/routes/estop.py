@@ -1,37 +1,59 @@
-"""The emergency stop: always accepted, latched until an operator resets it."""
+"""The emergency stop: always accepted from anyone signed in, latched until an operator
+resets it.
+
+Its path waits for nothing the rest of the server does: the role check has threads of its
+own (`Authenticator.identify_urgent`), the command goes to the control process from the
+event loop itself (`Console.stop_now`: no lock, no store, no thread-pool token), and the
+bookkeeping (latch, queue cleared, console event) runs in a thread of its own, never
+behind the thread pool the other routes share."""
 
 from __future__ import annotations
 
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
+
 from fastapi import APIRouter, Request
-from starlette.concurrency import run_in_threadpool
 
 from server.api.errors import responses
 from server.api.models import EstopResult, EstopState
 from server.api.routes import ConsoleDep
-from server.auth.guard import OPERATOR, VIEWER, label
+from server.auth.guard import OPERATOR, STOPPER, VIEWER, label
+from server.console.supervisor import Console
 
 router = APIRouter(tags=["emergency stop"])
 
+BOOKKEEPING_THREADS = 2
+"""Threads for the stops' bookkeeping only (two people pressing at once; more wait for the
+console's lock anyway)."""
+_bookkeeping = ThreadPoolExecutor(BOOKKEEPING_THREADS, thread_name_prefix="tribo-estop")
 
-@router.post("/api/estop", dependencies=[OPERATOR],
+
+@router.post("/api/estop", dependencies=[STOPPER],
              response_model=EstopResult, summary="Emergency stop: always accepted",
-             description="The control process aborts the active run into the safe stop (the "
-             "specimen lifted, the disk stopped) and latches; the queue is cleared (every run "
-             "not yet offered to the control process is aborted); no run can be queued or "
-             "starts until POST /api/estop/reset. A software stop is not a safety-rated stop: "
-             "the rig needs its own hardware emergency-stop chain.")
-async def estop(console: ConsoleDep, request: Request) -> dict:
+             description="Anyone signed in (viewer or above) can stop: stopping is always "
+             "safe; only an operator resets (POST /api/estop/reset) and starts runs. The "
+             "control process aborts the active run into the safe stop (the specimen "
+             "lifted, the disk stopped) and latches; the queue is cleared (every run not yet "
+             "offered to the control process is aborted); no run can be queued or starts "
+             "until POST /api/estop/reset. The command goes to the control process before "
+             "anything else, on a path no other request, report or bundle waits on; "
+             "`sequence` names the stop in GET /api/estop's `receipts`. A software stop is "
+             "not a safety-rated stop: the rig needs its own hardware emergency-stop chain.")
+async def estop(request: Request) -> dict:
     """The stop goes to the control process from the event loop itself, whatever the
-    thread pool is doing; the console's bookkeeping then runs in the pool."""
-    by = label(request)
-    sent_to = console.stop_now(by)
-    return await run_in_threadpool(console.emergency_stop, sent_to, by)
+    thread pool is doing; the console's bookkeeping then runs in a thread of its own."""
+    console: Console = request.app.state.console  # not ConsoleDep: a sync dependency
+    by = label(request)                           # would wait for a thread-pool token
+    sent = console.stop_now(by)
+    return await asyncio.wrap_future(_bookkeeping.submit(console.emergency_stop, sent, by))
 
 
 @router.get("/api/estop", dependencies=[VIEWER],
-            response_model=EstopState, summary="The emergency-stop latch")
+            response_model=EstopState, summary="The emergency-stop latch",
+            description="With `receipts`: the last stops sent and when the control loop took "
+            "each one (CLOCK_MONOTONIC): the software stop's latency to the loop, measured.")
 def estop_state(console: ConsoleDep) -> dict:
-    return console.latch_state()
+    return {**console.latch_state(), "receipts": console.stop_receipts()}
 
 
 @router.post("/api/estop/reset", dependencies=[OPERATOR],

@@ -8,28 +8,25 @@ A run that ended before it started gets a report that says so.
 
 from __future__ import annotations
 
-import tempfile
-from collections.abc import Iterator
-from typing import IO, Any
+from typing import Any
 
-from fastapi import APIRouter, HTTPException
-from fastapi.responses import HTMLResponse, Response, StreamingResponse
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import FileResponse, HTMLResponse, Response
+from starlette.concurrency import run_in_threadpool
 
 from controller.lifecycle import RunStatus
 from server.api.errors import responses
-from server.api.routes import ConsoleDep, RunId
+from server.api.routes import RunId
 from server.api.routes.runs import get_run_or_404
 from server.auth.guard import VIEWER
 from server.console.supervisor import Console
-from server.report.bundle import write_bundle
-from server.report.content import build_content, from_store
-from server.report.html import render_html
-from server.report.pdf import render_pdf
+from server.report.pool import REPORT_QUEUE, Busy, ReportPool
 
 router = APIRouter(tags=["results"])
 
 CHUNK_BYTES = 1 << 20
-"""The bundle is streamed from its temporary file a megabyte at a time."""
+"""A cached file is sent a megabyte at a time (Starlette's default is 64 kB: sixteen times
+the event loop's turns for the same bundle)."""
 UNFINISHED = (RunStatus.QUEUED, RunStatus.RUNNING)
 
 
@@ -37,8 +34,12 @@ class PDFResponse(Response):
     media_type = "application/pdf"
 
 
-class ZipResponse(StreamingResponse):
+class ZipResponse(Response):
     media_type = "application/zip"
+
+
+class CachedFile(FileResponse):
+    chunk_size = CHUNK_BYTES
 
 
 def _binary(media: str, what: str) -> dict[int | str, dict[str, Any]]:
@@ -52,8 +53,16 @@ HTML = {200: {"content": {"text/html": {"schema": {"type": "string"}}},
 PDF = _binary("application/pdf", "the report as a PDF (A4)")
 ZIP = _binary("application/zip", "trace.csv, metadata.json, results.json, stribeck.csv "
               "(when the run recorded a curve), report.html and report.pdf")
+BUSY = {429: {"description": "Every report worker is busy and the queue is full: retry "
+              "after Retry-After seconds", "headers": {"Retry-After": {
+                  "description": "seconds to wait", "schema": {"type": "integer"}}},
+              "content": {"application/json": {
+                  "schema": {"$ref": "#/components/schemas/ErrorMessage"}}}}}
 ENDED = ("The run must have ended (completed, failed, aborted or interrupted): a queued or "
-         "running run gets 409. A run that ended before it started gets a report saying so.")
+         "running run gets 409. A run that ended before it started gets a report saying so. "
+         "Built in a worker process (at most `tribo serve --report-workers` at once, "
+         f"{REPORT_QUEUE} more waiting, beyond that 429 with Retry-After) and kept for the "
+         "next request while the run's record is unchanged.")
 
 
 def _ended(console: Console, run_id: int) -> dict[str, Any]:
@@ -69,44 +78,36 @@ def _disposition(kind: str, run_id: int, name: str) -> dict[str, str]:
     return {"Content-Disposition": f'{kind}; filename="run-{run_id}-{name}"'}
 
 
+async def _cached(request: Request, run_id: int, name: str, media: str,
+                  disposition: str) -> CachedFile:
+    """`name` of the ended run `run_id` from the report pool (built if need be)."""
+    run = await run_in_threadpool(_ended, request.app.state.console, run_id)
+    pool: ReportPool = request.app.state.reports
+    try:
+        path = await pool.file(run, name)
+    except Busy as exc:
+        raise HTTPException(429, str(exc), headers={"Retry-After": str(exc.retry_after_s)}
+                            ) from None
+    return CachedFile(path, media_type=media,
+                      headers=_disposition(disposition, run_id, name))
+
+
 @router.get("/api/runs/{run_id}/report.html", dependencies=[VIEWER],
-            response_class=HTMLResponse, responses={**HTML, **responses(404, 409, 422)},
+            response_class=HTMLResponse, responses={**HTML, **responses(404, 409, 422), **BUSY},
             summary="The run's test report as an HTML page", description=ENDED)
-def report_html(console: ConsoleDep, run_id: RunId) -> HTMLResponse:
-    _ended(console, run_id)
-    page = render_html(build_content(from_store(console.store, run_id)))
-    return HTMLResponse(page, headers=_disposition("inline", run_id, "report.html"))
+async def report_html(request: Request, run_id: RunId) -> CachedFile:
+    return await _cached(request, run_id, "report.html", "text/html", "inline")
 
 
 @router.get("/api/runs/{run_id}/report.pdf", dependencies=[VIEWER],
-            response_class=PDFResponse, responses={**PDF, **responses(404, 409, 422)},
+            response_class=PDFResponse, responses={**PDF, **responses(404, 409, 422), **BUSY},
             summary="The run's test report as a PDF", description=ENDED)
-def report_pdf(console: ConsoleDep, run_id: RunId) -> PDFResponse:
-    _ended(console, run_id)
-    body = render_pdf(build_content(from_store(console.store, run_id)))
-    return PDFResponse(body, headers=_disposition("inline", run_id, "report.pdf"))
-
-
-def _stream(f: IO[bytes]) -> Iterator[bytes]:
-    try:
-        while chunk := f.read(CHUNK_BYTES):
-            yield chunk
-    finally:
-        f.close()
+async def report_pdf(request: Request, run_id: RunId) -> CachedFile:
+    return await _cached(request, run_id, "report.pdf", "application/pdf", "inline")
 
 
 @router.get("/api/runs/{run_id}/bundle.zip", dependencies=[VIEWER],
-            response_class=ZipResponse, responses={**ZIP, **responses(404, 409, 422)},
+            response_class=ZipResponse, responses={**ZIP, **responses(404, 409, 422), **BUSY},
             summary="The run's files and report in one zip", description=ENDED)
-def bundle_zip(console: ConsoleDep, run_id: RunId) -> ZipResponse:
-    _ended(console, run_id)
-    f = tempfile.TemporaryFile()  # noqa: SIM115 - closed by _stream once sent
-    try:
-        write_bundle(console.store, run_id, f)
-        size = f.tell()
-        f.seek(0)
-    except BaseException:
-        f.close()
-        raise
-    return ZipResponse(_stream(f), headers={**_disposition("attachment", run_id, "bundle.zip"),
-                                            "Content-Length": str(size)})
+async def bundle_zip(request: Request, run_id: RunId) -> CachedFile:
+    return await _cached(request, run_id, "bundle.zip", "application/zip", "attachment")
