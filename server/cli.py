@@ -302,7 +302,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     auth = AuthConfig(local_mode=local, allowed_hosts=machine_names() | set(args.allowed_host),
                       secure_cookies=ssl is not None)
     app = create_app(store, rig, args.pace, io=args.io, auth=auth,
-                     report_workers=args.report_workers, api_threads=args.api_threads)
+                     report_workers=args.report_workers,
+                     api_concurrency=args.api_concurrency)
     scheme = "https" if ssl else "http"
     print(f"tribo console of rig {store.rig_name} on {scheme}://{args.host}:{args.port}/ (API "
           f"docs at /docs), database {url}"
@@ -509,10 +510,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reports and bundles built at once, each in a worker process (1 to "
                    "16, default 2: one per core beside the control loop's); 8 more wait, "
                    "beyond that 429")
-    s.add_argument("--api-threads", type=_count(2, 64), default=8, metavar="N",
-                   help="threads of the API's synchronous routes (2 to 64, default 8: every "
-                   "thread shares Python's lock with the event loop, so fewer keep the "
-                   "emergency stop's turn short under a storm of requests)")
+    s.add_argument("--api-concurrency", type=_count(1, 64), default=8, metavar="N",
+                   help="requests handled at once, the others wait their turn (1 to 64, "
+                   "default 8; the emergency stop never waits): fewer keep its turn short "
+                   "under a storm of requests")
     s.set_defaults(func=cmd_serve)
     add_account_parsers(sub)
     _add_plant_parser(sub)

@@ -13,6 +13,7 @@ from fastapi import FastAPI
 from controller.config import RigConfig
 from controller.recipe import Recipe
 from server.api.account_models import LoginIn, TokenIn, UserIn
+from server.api.admission import API_CONCURRENCY, Admission
 from server.api.audit_trail import AuditMiddleware
 from server.api.dashboard import mount_web
 from server.api.docs import install_docs
@@ -55,11 +56,6 @@ DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (s
                "Recipes are validated before they run; runs execute one at a time in queue "
                "order; every sample is stored and downloadable. Refusals: 422 names each "
                "field and its limit, 404 an unknown id, 409 a conflicting state.")
-API_THREADS = 8
-"""Threads the synchronous routes share (`tribo serve --api-threads`; AnyIO's default is
-40): every Python thread shares one interpreter lock with the event loop, so a storm of
-requests on 40 threads would make the loop, and so the emergency stop, wait its turn
-behind all of them; 8 keep a database that answers slowly busy enough."""
 SWITCH_INTERVAL_S = 0.001
 """How long a thread holds the interpreter while another waits (Python's default 5 ms):
 the event loop waits at most about this long for each turn behind a busy thread."""
@@ -67,19 +63,21 @@ the event loop waits at most about this long for each turn behind a busy thread.
 
 def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
                io: str = "sim", auth: AuthConfig | None = None,
-               report_workers: int = REPORT_WORKERS, api_threads: int = API_THREADS
+               report_workers: int = REPORT_WORKERS, api_concurrency: int = API_CONCURRENCY
                ) -> FastAPI:
     """The console on `rig` at `pace`, its rig I/O `io`: "sim" or a bridge's udp:// URL;
     `auth`: how it authenticates (default: loopback only, the local mode while no account
     exists); `report_workers`: reports and bundles built at once (REPORT_WORKERS);
-    `api_threads`: threads of the synchronous routes (API_THREADS)."""
+    `api_concurrency`: requests handled at once, and threads of the synchronous routes
+    (API_CONCURRENCY; AnyIO's default of 40 threads would put a storm's 40 on the
+    interpreter lock the event loop needs)."""
     auth = auth or AuthConfig()
     console = Console(store, rig, pace, io)
     report_pool = ReportPool(store, workers=report_workers)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        anyio.to_thread.current_default_thread_limiter().total_tokens = api_threads
+        anyio.to_thread.current_default_thread_limiter().total_tokens = api_concurrency
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         store.upgrade()
         console.start()
@@ -111,6 +109,7 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
                        dependencies=[VIEWER])
     app.add_middleware(CredentialWatch)
     app.add_middleware(AuditMiddleware, audit=app.state.audit)
+    app.add_middleware(Admission, limit=api_concurrency)  # the E-STOP never waits for a place
     app.add_middleware(SecurityMiddleware, allowed_hosts=auth.allowed_hosts)  # outermost
     install(app, [Recipe, RigConfig, RunCreate, SimFaultsIn, ErrorMessage, ValidationErrors,
                   LoginIn, UserIn, TokenIn])

@@ -6,9 +6,11 @@ Should the database not answer, credentials seen valid within FALLBACK_S still a
 the local mode stays as it was): an emergency stop must not depend on the database.
 Others get 503.
 
-An emergency stop's check (`identify_urgent`) has threads of its own and waits at most
-URGENT_WAIT_S for the database; then credentials seen valid within FALLBACK_S are taken as
-they were (stopping is always safe), and the look-up's answer holds from the next request."""
+An emergency stop's check (`identify_urgent`) does not wait for the database when the
+credentials were seen valid within FALLBACK_S: they are taken as they were (stopping is
+always safe) and looked up again in threads of its own, so that a revoked credential stops
+at most once more. Credentials refused by a look-up are forgotten at once. Credentials not
+seen lately are looked up in those threads, as any request's are."""
 
 from __future__ import annotations
 
@@ -38,9 +40,6 @@ beside the control process."""
 URGENT_THREADS = 2
 """Threads that look up only an emergency stop's credentials: a storm of other requests,
 which fills LOOKUP_THREADS, never delays a stop's check (two: two people pressing at once)."""
-URGENT_WAIT_S = 0.05
-"""How long a stop's check waits for the database before it takes credentials seen valid
-lately as they were: half the software stop's latency bound (README, Safety)."""
 
 FALLBACK_S = 300.0
 """How long credentials seen valid still are while the database does not answer."""
@@ -90,6 +89,10 @@ class Authenticator:
                 self._seen.pop(next(iter(self._seen)))
         return identity
 
+    def _forget(self, key: str) -> None:
+        with self._seen_lock:
+            self._seen.pop(key, None)
+
     def _seen_recently(self, key: str) -> Identity | None:
         with self._seen_lock:
             identity, at = self._seen.get(key, (None, -FALLBACK_S))
@@ -120,6 +123,7 @@ class Authenticator:
             except SQLAlchemyError:
                 return self._recalled(key)
             if owner is None:
+                self._forget(key)
                 raise Unauthorized("the bearer token is not valid (unknown or revoked)")
             user, token_id = owner
             return self._remember(key, Identity(user["name"], Role(user["role"]), "token",
@@ -133,6 +137,7 @@ class Authenticator:
             if user is not None:
                 return self._remember(key, Identity(user["name"], Role(user["role"]),
                                                     "session", user["id"]))
+            self._forget(key)
         if is_loopback(client_host) and (host is None or is_loopback(split_host(host)[0])) and (
                 self.local_mode_active()):
             return Identity(LOCAL, Role.ADMIN, "local")
@@ -158,21 +163,18 @@ class Authenticator:
 
     async def identify_urgent(self, headers, cookies, client_host: str | None
                               ) -> Identity | None:
-        """`identify` for an emergency stop: in URGENT_THREADS, waiting at most
-        URGENT_WAIT_S for the database when the credentials were seen valid lately (see
-        the module docstring); credentials not seen lately wait for the database."""
+        """`identify` for an emergency stop (see the module docstring): credentials seen
+        valid lately are taken at once, on the event loop, and looked up again behind the
+        answer; others are looked up in URGENT_THREADS, never behind other requests."""
         args = (headers.get("authorization"), cookies.get(SESSION_COOKIE), client_host,
                 headers.get("host"))
+        recalled = self.recall(*args)
         lookup = asyncio.get_running_loop().run_in_executor(self._urgent, self.identify_sync,
                                                             *args)
-        try:
-            return await asyncio.wait_for(asyncio.shield(lookup), URGENT_WAIT_S)
-        except TimeoutError:
-            recalled = self.recall(*args)
-            if recalled is None:
-                return await lookup
-            lookup.add_done_callback(lambda f: f.cancelled() or f.exception())
-            return recalled
+        if recalled is None:
+            return await lookup
+        lookup.add_done_callback(lambda f: f.cancelled() or f.exception())  # seen, not raised
+        return recalled
 
     async def identify(self, headers, cookies, client_host: str | None) -> Identity | None:
         if self._limiter is None:

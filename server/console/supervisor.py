@@ -206,6 +206,7 @@ class Console:
         # may end before the stop's bookkeeping takes the lock, and still names them
         self._estop_by: str | None = None
         self._estop_run_id: int | None = None
+        self._cleared_latch: Latch | None = None  # the latch a stop cleared the queue for
         self._stop_sequence = itertools.count(1)  # next() is atomic: stops from any thread
         self._receipts: dict[int, dict[str, Any]] = {}  # by sequence, oldest first
         self._receipts_lock = threading.Lock()  # never held while waiting for anything
@@ -362,18 +363,19 @@ class Console:
                                   else self.starting_run_id)
         control = self.control
         sequence = next(self._stop_sequence)
-        sent_s = time.monotonic()
+        receipt = {"sequence": sequence, "sent_s": time.monotonic(), "received_s": None}
+        with self._receipts_lock:  # before the send: the loop's receipt may come at once
+            self._receipts[sequence] = receipt
+            while len(self._receipts) > STOP_RECEIPTS:
+                self._receipts.pop(next(iter(self._receipts)))
         try:
             control.send(EmergencyStop(sequence))
         except RuntimeError:  # exited: its successor starts latched
             log.warning("emergency stop: the control process is not running")
+            with self._receipts_lock:
+                self._receipts.pop(sequence, None)
             return None
-        with self._receipts_lock:
-            self._receipts[sequence] = {"sequence": sequence, "sent_s": sent_s,
-                                        "received_s": None}
-            while len(self._receipts) > STOP_RECEIPTS:
-                self._receipts.pop(next(iter(self._receipts)))
-        return SentStop(control, sequence, sent_s)
+        return SentStop(control, sequence, receipt["sent_s"])
 
     def stop_receipts(self) -> list[dict[str, Any]]:
         """The last STOP_RECEIPTS stops sent, oldest first: when each was sent and when the
@@ -387,15 +389,25 @@ class Console:
             if receipt is not None:
                 receipt["received_s"] = msg.received_s
 
-    def emergency_stop(self, sent: SentStop | None = None,
-                       by: str | None = None) -> dict[str, Any]:
+    def emergency_stop(self, sent: SentStop | None = None, by: str | None = None,
+                       wait: bool = True, record: bool = True) -> dict[str, Any] | None:
         """Always accepted: the control process stops first (`stop_now`, unless the caller
         did it already); then the console latches and, in the same critical section as it
-        offers runs, clears every queued run it has not offered. What was stopped and
-        cleared, and the stop's number and sending time (`stop_receipts`)."""
+        offers runs, clears every queued run it has not offered (a latch whose clearing is
+        done already has nothing left to clear: no run is queued while it holds). What was
+        stopped and cleared, and the stop's number and sending time (`stop_receipts`).
+
+        `wait=False`: None rather than wait for the console's lock or the store (the event
+        loop's fast path; the caller then asks again with `wait=True` in a thread).
+        `record=False`: the console event is left to the caller (`record_stop`)."""
         if sent is None:
             sent = self.stop_now(by)
-        with self._lock:
+        if not self._lock.acquire(blocking=wait):
+            return None
+        try:
+            cleared_already = self.latch is not None and self._cleared_latch is self.latch
+            if not wait and (not cleared_already or self._pending_clear is not None):
+                return None  # the queue must be cleared: a store write
             if sent is None or self.control is not sent.control:
                 # replaced meanwhile: stop the one that runs
                 sent = self.stop_now() or sent
@@ -405,22 +417,35 @@ class Console:
                 stopping = self._estop_run_id
             if self.latch is None:
                 self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
+            if not cleared_already:
+                self._pending_clear = QUEUE_CLEARED + (f" by {by}" if by else "")
+                self._cleared_by = by
             self._latch_generation += 1  # a reset asked before this stop must not release it
-            self._pending_clear = QUEUE_CLEARED + (f" by {by}" if by else "")
-            self._cleared_by = by
             cleared = self._clear_pending()
+            if self._pending_clear is None:
+                self._cleared_latch = self.latch
             self.version += 1
+        finally:
+            self._lock.release()
+        result = {"accepted": True, "latched": True, "stopping_run_id": stopping,
+                  "cleared_runs": cleared, "sequence": sent.sequence if sent else None,
+                  "sent_s": sent.sent_s if sent else None}
+        if record:
+            self.record_stop(result, by)
+        return result
+
+    def record_stop(self, result: dict[str, Any], by: str | None = None) -> None:
+        """The console event of an emergency stop (`emergency_stop`'s result); a store that
+        fails is logged: the stop happened."""
+        stopping, cleared = result["stopping_run_id"], result["cleared_runs"]
         try:
             self.store.add_console_event(
                 "estop", "emergency stop" + (f" by {by}" if by else "") + ": "
                 + (f"run {stopping} stopped" if stopping is not None else "no run was active")
                 + (f", {len(cleared)} queued runs cleared" if cleared else ""),
                 run_id=stopping, data={"cleared_runs": len(cleared), "by": by})
-        except Exception:  # the stop happened: its record must not make it fail
+        except Exception:
             log.exception("emergency stop: the console event was not stored")
-        return {"accepted": True, "latched": True, "stopping_run_id": stopping,
-                "cleared_runs": cleared, "sequence": sent.sequence if sent else None,
-                "sent_s": sent.sent_s if sent else None}
 
     def _clear_pending(self) -> list[int]:
         """Clear the queue as an emergency stop or an exited process asked (with the lock

@@ -1,11 +1,13 @@
 """The emergency stop: always accepted from anyone signed in, latched until an operator
 resets it.
 
-Its path waits for nothing the rest of the server does: the role check has threads of its
-own (`Authenticator.identify_urgent`), the command goes to the control process from the
-event loop itself (`Console.stop_now`: no lock, no store, no thread-pool token), and the
-bookkeeping (latch, queue cleared, console event) runs in a thread of its own, never
-behind the thread pool the other routes share."""
+Its path waits for nothing the rest of the server does: the role check takes credentials
+seen valid lately at once (`Authenticator.identify_urgent`; others are looked up in threads
+of its own), the command goes to the control process from the event loop itself
+(`Console.stop_now`: no lock, no store, no thread-pool token), and the bookkeeping is done
+on the loop when it needs neither a wait for the console's lock nor the store (a repeated
+stop), otherwise in a thread of its own, never behind the thread pool the other routes
+share; the console event is stored behind the answer."""
 
 from __future__ import annotations
 
@@ -45,7 +47,12 @@ async def estop(request: Request) -> dict:
     console: Console = request.app.state.console  # not ConsoleDep: a sync dependency
     by = label(request)                           # would wait for a thread-pool token
     sent = console.stop_now(by)
-    return await asyncio.wrap_future(_bookkeeping.submit(console.emergency_stop, sent, by))
+    result = console.emergency_stop(sent, by, wait=False, record=False)
+    if result is None:
+        result = await asyncio.wrap_future(_bookkeeping.submit(
+            console.emergency_stop, sent, by, record=False))
+    _bookkeeping.submit(console.record_stop, result, by)
+    return result
 
 
 @router.get("/api/estop", dependencies=[VIEWER],
