@@ -49,7 +49,7 @@ LOAD_SETTLE_S = 2.0
 MAX_LOADED_S = 120.0
 """The loaded presses end by then, downloads finished or not."""
 INDEX = {"logins": 0, "login_errors": 1, "bundles": 2, "bundle_bytes": 3, "storm": 4,
-         "storm_errors": 5, "bundle_errors": 6, "refused_429": 7}
+         "storm_errors": 5, "bundle_errors": 6, "refused_429": 7, "bundles_asked": 8}
 
 
 def prepare(tmp: Path) -> tuple[int, dict[str, str]]:
@@ -92,6 +92,8 @@ def _bundles(base: str, token: str, run_id: int, stop, counts) -> None:
         with httpx.Client(base_url=base, timeout=300, headers=_bearer(token)) as http:
             while not stop.is_set():
                 size = 0
+                with counts.get_lock():
+                    counts[INDEX["bundles_asked"]] += 1
                 try:
                     with http.stream("GET", f"/api/runs/{run_id}/bundle.zip") as r:
                         for chunk in r.iter_bytes(1 << 20):
@@ -179,6 +181,18 @@ class Load:
 
     def count(self, name: str) -> int:
         return self.counts[INDEX[name]]
+
+    def wait_running(self, timeout_s: float = 60.0) -> bool:
+        """True once every kind of load has reached the console (a login refused, a storm
+        request answered, every download asked), then LOAD_SETTLE_S more."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if (self.count("logins") >= LOGIN_SENDERS and self.count("storm") >= STORM_THREADS
+                    and self.count("bundles_asked") >= DOWNLOADERS):
+                time.sleep(LOAD_SETTLE_S)
+                return True
+            time.sleep(0.05)
+        return False
 
     def stop(self) -> dict[str, int]:
         self._stop.set()

@@ -16,7 +16,7 @@ import asyncio
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-API_CONCURRENCY = 8
+API_CONCURRENCY = 4
 """Requests inside the application at once (`tribo serve --api-concurrency`); also the
 threads of the synchronous routes. Every Python thread shares one interpreter lock with the
 event loop, so more would add waiting, not work; 8 keep a database that answers slowly

@@ -89,6 +89,12 @@ class EstopResult(BaseModel):
     latched: bool
     stopping_run_id: int | None = Field(None, description="the run being stopped")
     cleared_runs: list[int] = Field(description="queued runs cleared (aborted, never started)")
+    complete: bool = Field(True, description="true: the console latched and cleared the "
+                           "queue before this answer; false: the console was busy, the "
+                           "answer did not wait for it (the control process has the stop "
+                           "and latched all the same) and the rest follows within "
+                           "milliseconds: the console event `estop` (GET /api/events) counts "
+                           "the runs cleared")
     sequence: int | None = Field(None, description="this stop's number in GET /api/estop's "
                                  "receipts (null: no control process was running)")
     sent_s: float | None = Field(None, description="when the command went to the control "

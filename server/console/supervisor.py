@@ -428,11 +428,22 @@ class Console:
         finally:
             self._lock.release()
         result = {"accepted": True, "latched": True, "stopping_run_id": stopping,
-                  "cleared_runs": cleared, "sequence": sent.sequence if sent else None,
+                  "cleared_runs": cleared, "complete": True,
+                  "sequence": sent.sequence if sent else None,
                   "sent_s": sent.sent_s if sent else None}
         if record:
             self.record_stop(result, by)
         return result
+
+    def stop_sent(self, sent: SentStop | None) -> dict[str, Any]:
+        """The answer to a stop whose bookkeeping (`emergency_stop`) is still to come: the
+        control process has it (and latches); the run it stops as the console last knew."""
+        stopping = self.active_run_id if self.active_run_id is not None else (
+            self.starting_run_id)
+        return {"accepted": True, "latched": True, "stopping_run_id": stopping,
+                "cleared_runs": [], "complete": False,
+                "sequence": sent.sequence if sent else None,
+                "sent_s": sent.sent_s if sent else None}
 
     def record_stop(self, result: dict[str, Any], by: str | None = None) -> None:
         """The console event of an emergency stop (`emergency_stop`'s result); a store that

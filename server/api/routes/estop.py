@@ -7,7 +7,8 @@ of its own), the command goes to the control process from the event loop itself
 (`Console.stop_now`: no lock, no store, no thread-pool token), and the bookkeeping is done
 on the loop when it needs neither a wait for the console's lock nor the store (a repeated
 stop), otherwise in a thread of its own, never behind the thread pool the other routes
-share; the console event is stored behind the answer."""
+share, and the answer waits for it at most BOOKKEEPING_WAIT_S; the console event is stored
+behind the answer."""
 
 from __future__ import annotations
 
@@ -27,6 +28,10 @@ router = APIRouter(tags=["emergency stop"])
 BOOKKEEPING_THREADS = 2
 """Threads for the stops' bookkeeping only (two people pressing at once; more wait for the
 console's lock anyway)."""
+BOOKKEEPING_WAIT_S = 0.025
+"""How long the answer waits for the bookkeeping (the console's lock, the queue cleared in
+the store; a few ms on an idle console): a quarter of the stop's latency bound (README,
+Safety). Beyond it the answer goes (`complete: false`) and the bookkeeping follows."""
 _bookkeeping = ThreadPoolExecutor(BOOKKEEPING_THREADS, thread_name_prefix="tribo-estop")
 
 
@@ -48,11 +53,12 @@ async def estop(request: Request) -> dict:
     by = label(request)                           # would wait for a thread-pool token
     sent = console.stop_now(by)
     result = console.emergency_stop(sent, by, wait=False, record=False)
-    if result is None:
-        result = await asyncio.wrap_future(_bookkeeping.submit(
-            console.emergency_stop, sent, by, record=False))
-    _bookkeeping.submit(console.record_stop, result, by)
-    return result
+    if result is not None:  # done on the loop: a repeated stop
+        _bookkeeping.submit(console.record_stop, result, by)
+        return result
+    job = asyncio.wrap_future(_bookkeeping.submit(console.emergency_stop, sent, by))
+    done, _ = await asyncio.wait({job}, timeout=BOOKKEEPING_WAIT_S)
+    return job.result() if done else console.stop_sent(sent)
 
 
 @router.get("/api/estop", dependencies=[VIEWER],
