@@ -18,6 +18,8 @@ from tests.server.api.lab import LONG, PASSWORDS, close_code
 PUBLIC = {("/api/health", "get"), ("/api/auth/login", "post")}
 ANY_ACCOUNT = {("/api/auth/logout", "post")}
 """Changes only the asker's own session: a viewer may."""
+ANYONE_STOPS = {("/api/estop", "post")}
+"""Stopping is always safe: anyone signed in may (only an operator resets and starts)."""
 SAFE = {"get", "head", "options"}
 
 
@@ -45,8 +47,10 @@ def test_every_operation_declares_its_role_and_only_login_and_health_are_public(
     assert undeclared == []
     assert {(p, m) for p, m, op in ops if op[ROLE_KEY] == "public"} == PUBLIC
     for path, method, op in ops:  # a change needs an operator at least
-        if method not in SAFE and (path, method) not in PUBLIC | ANY_ACCOUNT:
+        if method not in SAFE and (path, method) not in PUBLIC | ANY_ACCOUNT | ANYONE_STOPS:
             assert op[ROLE_KEY] in ("operator", "admin"), (path, method)
+        if (path, method) in ANYONE_STOPS:
+            assert op[ROLE_KEY] == "viewer", (path, method)
         if op[ROLE_KEY] != "public":
             assert {"401", "403"} <= set(op["responses"]), (path, method)
     admin_only = {(p, m) for p, m, op in ops if op[ROLE_KEY] == "admin"}
@@ -88,15 +92,37 @@ def test_a_viewer_gets_403_on_every_state_changing_route_by_session_and_by_token
     for headers in (lab.session("vera"), lab.token("vera")):
         answers = {(path, method): call(lab.client, method, path, headers)
                    for path, method, _ in operations(lab.client)
-                   if method not in SAFE and (path, method) not in PUBLIC | ANY_ACCOUNT}
-        assert len(answers) >= 18
+                   if method not in SAFE
+                   and (path, method) not in PUBLIC | ANY_ACCOUNT | ANYONE_STOPS}
+        assert len(answers) >= 17  # every change but the E-STOP's
         assert set(answers.values()) == {403}, {k: v for k, v in answers.items() if v != 403}
-    r = lab.client.post("/api/estop", headers=lab.token("vera"))
+    r = lab.client.post("/api/estop/reset", headers=lab.token("vera"))
     assert "needs the operator role; vera is viewer" in r.json()["detail"]
     assert lab.client.get("/api/estop", headers=lab.token("vera")).json()["latched"] is False
     # while it reads everything
     for path in ("/api/rig", "/api/runs", "/api/recipes", "/api/interlocks", "/api/auth/me"):
         assert lab.client.get(path, headers=lab.session("vera")).status_code == 200, path
+
+
+def test_a_viewer_can_stop_by_session_and_by_token_but_only_an_operator_resets(lab):
+    from tests.server.console.test_supervisor import wait_for
+
+    for headers in (lab.session("vera"), lab.token("vera")):
+        r = lab.client.post("/api/estop", headers=headers)
+        assert r.status_code == 200 and r.json()["latched"] is True, r.text
+        assert lab.client.get("/api/estop", headers=headers).json()["latched"] is True
+        wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
+                 ["resettable"], "the safe state")
+        r = lab.client.post("/api/estop/reset", headers=headers)
+        assert r.status_code == 403 and "vera is viewer" in r.json()["detail"]
+        assert lab.client.get("/api/estop", headers=headers).json()["latched"] is True
+        run = lab.client.post("/api/runs", json={"recipe": LONG}, headers=headers)
+        assert run.status_code == 403  # nor start anything
+        r = lab.client.post("/api/estop/reset", headers=lab.token("otto"))
+        assert r.status_code == 200 and r.json()["latched"] is False
+    events = lab.client.get("/api/events", headers=lab.token("otto")).json()["items"]
+    stops = [e["message"] for e in events if e["kind"] == "estop"][:2]
+    assert len(stops) == 2 and all(m.startswith("emergency stop by vera") for m in stops)
 
 
 def test_an_operator_is_refused_the_admin_routes(lab):

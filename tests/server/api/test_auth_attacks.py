@@ -190,11 +190,15 @@ def test_path_variants_of_the_estop_reach_nothing_without_the_role(lab, path):
     assert latched(lab) is False
 
 
-@pytest.mark.parametrize("path", ["/api/%65stop", "/api/estop?", "/api/estop?x=1",
-                                  "/api/est%6Fp?"])
-def test_percent_encoded_and_query_variants_meet_the_role_check(lab, path):
+@pytest.mark.parametrize(("path", "reset"), [
+    ("/api/%65stop", "/api/%65stop/reset"), ("/api/estop?", "/api/estop/reset?"),
+    ("/api/estop?x=1", "/api/estop/reset?x=1"), ("/api/est%6Fp?", "/api/estop/res%65t?")])
+def test_percent_encoded_and_query_variants_meet_the_role_check(lab, path, reset):
+    """The E-STOP takes any account (stopping is safe): its variants meet the same check;
+    the reset's variants need the operator's role as the reset does."""
     assert lab.client.post(path, headers=ORIGIN).status_code == 401
-    assert lab.client.post(path, headers=lab.token("vera")).status_code == 403
+    r = lab.client.post(reset, headers=lab.token("vera"))
+    assert r.status_code == 403 and "vera is viewer" in r.json()["detail"], reset
     assert latched(lab) is False
 
 
@@ -339,7 +343,7 @@ def test_a_second_cookie_never_raises_the_role(lab):
     for cookies in ([("cookie", f"{SESSION_COOKIE}={vera}; {SESSION_COOKIE}=bogus")],
                     [("cookie", f"{SESSION_COOKIE}=bogus"), ("cookie", f"{SESSION_COOKIE}={vera}")],
                     [("cookie", f"{SESSION_COOKIE}={vera}"), ("cookie", "tribo_session=bogus")]):
-        status, _ = raw(lab, "POST", "/api/estop", [*cookies, ("origin", BASE_URL)])
+        status, _ = raw(lab, "POST", "/api/estop/reset", [*cookies, ("origin", BASE_URL)])
         assert status in (401, 403), (cookies, status)
     # two valid sessions: one of them is used, never anything more
     status, body = raw(lab, "GET", "/api/auth/me",
@@ -359,7 +363,8 @@ def test_a_valid_session_with_a_bogus_bearer_is_refused(lab):
 
 
 def test_a_bearer_token_beats_the_session_cookie_but_only_as_itself(lab):
-    r = lab.client.post("/api/estop", headers={**lab.session("ada"), **lab.token("vera")})
+    r = lab.client.post("/api/estop/reset", headers={**lab.session("ada"),
+                                                     **lab.token("vera")})
     assert r.status_code == 403 and "vera is viewer" in r.json()["detail"]
     assert latched(lab) is False
 
