@@ -1,24 +1,31 @@
-"""The emergency stop with a long queue (the issue's target 3): `POST /api/estop` answered
-in < 50 ms with 2000 runs queued.
+"""The emergency stop (issues 3 and 18), two parts in one run:
 
-One server (real time by default); each repeat: queue 1 + 2000 small runs through
-`POST /api/runs` (the first becomes the active run, 2000 stay queued), check the queue
-(`GET /api/runs?status=queued` -> total), then `POST /api/estop` on a kept-alive
-connection, timed; then wait until the rig is safe (`GET /api/estop` -> resettable) and
-`POST /api/estop/reset`. The E-STOP's latency is printed per repeat with its median and
-range, next to a `GET /api/health` on the same connection just before (what any request
-costs on this machine at that moment), the time from the E-STOP to a safe rig, how long
-queueing took, and the server's CPU and waiting-for-a-CPU figures (the machine has 2 cores
-and may be loaded by other work).
+1. Under the hostile load (issue 18; tests/estop_load.py): a real-time server with a stored
+   one-hour run; `--presses` presses of `POST /api/estop` by a viewer, first with nothing
+   else going on (the baseline), then with 3 parallel senders of 1.8 MB worst-case JSON to
+   the public login, 6 parallel downloads of the run's bundle and a 20-thread API storm.
+   Printed for each: the presses' p50, p99 and max, split into the way to the console's
+   send and from the send to the answer, and when the control loop took each stop against
+   the answer (its receipt, CLOCK_MONOTONIC); the load's counts, the server's CPU. Target:
+   p99 < 100 ms under the load, every stop taken by the loop within 10 ms of its answer.
+2. With a long queue (issue 3): `POST /api/estop` answered in < 50 ms with 2000 runs queued.
+   Each repeat: queue 1 + 2000 small runs through `POST /api/runs` (the first becomes the
+   active run, 2000 stay queued), check the queue, then `POST /api/estop` on a kept-alive
+   connection, timed; then wait until the rig is safe and `POST /api/estop/reset`. Printed
+   per repeat with its median and range, next to a `GET /api/health` on the same
+   connection just before, the time from the E-STOP to a safe rig, how long queueing took,
+   and the server's CPU and waiting-for-a-CPU figures (the machine has 2 cores and may be
+   loaded by other work).
 
-    .venv/bin/python benchmarks/bench_estop.py [--queued 2000] [--repeat 5]
-        [--pace realtime] [--threads 4]
+    .venv/bin/python benchmarks/bench_estop.py [--presses 200] [--skip-load]
+        [--queued 2000] [--repeat 5] [--pace realtime] [--threads 4] [--skip-queue]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import threading
 import time
@@ -27,7 +34,14 @@ from pathlib import Path
 import httpx
 from bench_server import ProcStats, Server, machine_load, median_range
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # tests.estop_load: the load and the presses
+
+from tests.estop_load import Load, prepare, press, serve  # noqa: E402
+
 TARGET_MS = 50.0
+LOADED_P99_MS = 100.0
+TO_LOOP_MS = 10.0
 
 ACTIVE = {"name": "estop-active", "steps": [
     {"type": "touchdown", "force_n": 100},
@@ -109,14 +123,56 @@ def one(server: Server, n: int, threads: int) -> dict:
             "active_reason": run["reason"], "stats": stats.text()}
 
 
+def under_load(presses: int) -> None:
+    """Part 1 (see the module docstring)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_id, tokens = prepare(Path(tmp))
+        print(f"stored a one-hour run in {time.perf_counter() - t0:.1f} s")
+        server = serve(Path(tmp))
+        try:
+            base = press(server.url, tokens["viewer"], n=presses)
+            load = Load(server.url, run_id, tokens)
+            try:
+                if not load.wait_running():
+                    raise RuntimeError(f"the load did not start: {load.stop()}")
+                stats = ProcStats({"server": server.proc.pid})
+                loaded = press(server.url, tokens["viewer"], n=presses)
+                stats.stop()
+            finally:
+                counts = load.stop()
+        finally:
+            server.stop()
+    print(f"   without load: {base.summary()}")
+    print(f"   under load:   {loaded.summary()}")
+    print(f"      the load meanwhile: {counts['logins']} worst-case logins refused, "
+          f"{counts['storm']} storm requests answered ({counts['storm_errors']} failed), "
+          f"{counts['bundles_asked']} bundle downloads asked, {counts['bundles']} finished "
+          f"({counts['bundle_bytes'] / 1e6:.0f} MB), {counts['refused_429']} refused 429")
+    print(f"      during the loaded presses: {stats.text()}")
+    to_loop = loaded.to_loop_ms()
+    ok = loaded.p99_ms() < LOADED_P99_MS and max(to_loop) <= TO_LOOP_MS
+    print(f"   target p99 < {LOADED_P99_MS:g} ms under load, every stop taken by the loop "
+          f"within {TO_LOOP_MS:g} ms of its answer: {'met' if ok else 'NOT met'}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presses", type=int, default=200, help="presses without and with "
+                        "the load (part 1)")
+    parser.add_argument("--skip-load", action="store_true", help="skip part 1")
+    parser.add_argument("--skip-queue", action="store_true", help="skip part 2")
     parser.add_argument("--queued", type=int, default=2000)
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--pace", default="realtime")
     parser.add_argument("--threads", type=int, default=4, help="connections queueing runs")
     args = parser.parse_args()
     print(machine_load())
+    if not args.skip_load:
+        print(f"emergency stop under the hostile load, {args.presses} presses each:")
+        under_load(args.presses)
+    if args.skip_queue:
+        return
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         server = Server(f"sqlite:///{Path(tmp) / 'estop.db'}", args.pace,
