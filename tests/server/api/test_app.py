@@ -135,7 +135,10 @@ def test_cancel_abort_and_emergency_stop(client):
     second = client.post("/api/runs", json={"recipe": SHORT}).json()
     wait_status(client, first["id"], {"running"})
     r = client.post("/api/estop")
-    assert r.status_code == 200 and r.json()["cleared_runs"] == [second["id"]]
+    # the answer lists the cleared runs unless the console's bookkeeping took longer than
+    # the answer waits for it (complete: false); the run's record below says it either way
+    assert r.status_code == 200 and r.json()["cleared_runs"] == (
+        [second["id"]] if r.json()["complete"] else [])
     assert r.json()["stopping_run_id"] == first["id"] and r.json()["latched"] is True
     assert wait_status(client, first["id"], {"aborted"})["reason"] == "emergency stop"
     cleared = client.get(f"/api/runs/{second['id']}").json()

@@ -184,9 +184,11 @@ def test_an_estop_with_thousands_queued_clears_them_in_one_statement(client):
     sa.event.listen(console.store.engine, "before_cursor_execute", count)
     try:
         stop = client.post("/api/estop").json()
+        if not stop["complete"]:  # the answer did not wait for the clearing: it follows
+            wait_for(lambda: console._cleared_latch is console.latch, "the queue's clearing")
     finally:
         sa.event.remove(console.store.engine, "before_cursor_execute", count)
-    assert sorted(stop["cleared_runs"]) == queued
+    assert sorted(stop["cleared_runs"]) == (queued if stop["complete"] else [])
     assert len(statements) == 1  # one UPDATE for the 2000, not one per run
     wait_for(lambda: run_of(client, first["id"])["status"] == "aborted", "the long run's end")
     page = client.get("/api/runs", params={"status": "aborted", "limit": 500}).json()

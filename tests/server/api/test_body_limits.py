@@ -1,0 +1,40 @@
+"""Request bodies are bounded before they are parsed (server/api/errors.py): 4 kB from
+someone not signed in (the login), 2 MB and MAX_JSON_ELEMENTS values from an account."""
+
+from __future__ import annotations
+
+from server.api.errors import MAX_JSON_ELEMENTS, PUBLIC_BODY_BYTES, element_bound
+from tests.localclient import ORIGIN
+
+WORST = b"[" + b",".join([b"{}"] * 600_000) + b"]"
+
+
+def test_the_element_bound_is_never_below_the_values_parsed():
+    assert element_bound(b"[]") >= 1
+    assert element_bound(b'{"a": [1, 2, {"b": 3}], "c": "x,y"}') >= 6
+    assert element_bound(WORST) >= 600_001
+
+
+def test_a_large_body_from_someone_not_signed_in_is_refused_unparsed(lab):
+    r = lab.client.post("/api/auth/login", content=WORST,
+                        headers={"content-type": "application/json"})
+    assert r.status_code == 413
+    assert f"larger than {PUBLIC_BODY_BYTES} bytes" in r.json()["detail"]
+    assert "not signed in" in r.json()["detail"]
+    small = lab.client.post("/api/auth/login", json={"name": "vera", "password": "x" * 100})
+    assert small.status_code == 401  # a login's body is far below the bound
+
+
+def test_an_accounts_body_of_too_many_values_is_refused_naming_the_limit(lab):
+    body = b"[" + b",".join([b"0"] * (MAX_JSON_ELEMENTS + 1)) + b"]"
+    r = lab.client.post("/api/recipes/validate", content=body,
+                        headers={**lab.token("otto"), **ORIGIN,
+                                 "content-type": "application/json"})
+    assert r.status_code == 422
+    detail = r.json()["detail"][0]
+    assert detail["loc"] == ["body"] and str(MAX_JSON_ELEMENTS) in detail["msg"]
+    # a large body within the bound is parsed (off the event loop) and validated
+    steps = [{"type": "touchdown", "force_n": 50}, {"type": "lift_off"}] * 150
+    r = lab.client.post("/api/recipes/validate", json={"name": "x", "steps": steps},
+                        headers={**lab.token("otto"), **ORIGIN})
+    assert r.status_code == 200, r.text[:300]
