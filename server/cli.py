@@ -510,9 +510,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reports and bundles built at once, each in a worker process (1 to "
                    "16, default 2: one per core beside the control loop's); 8 more wait, "
                    "beyond that 429")
-    s.add_argument("--api-concurrency", type=_count(1, 64), default=8, metavar="N",
+    s.add_argument("--api-concurrency", type=_count(1, 64), default=4, metavar="N",
                    help="requests handled at once, the others wait their turn (1 to 64, "
-                   "default 8; the emergency stop never waits): fewer keep its turn short "
+                   "default 4; the emergency stop never waits): fewer keep its turn short "
                    "under a storm of requests")
     s.set_defaults(func=cmd_serve)
     add_account_parsers(sub)

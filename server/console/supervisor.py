@@ -199,6 +199,7 @@ class Console:
         self._requests: dict[int, _Request] = {}
         self._rig_request: _Request | None = None
         self._latch_generation = 0  # bumped by every emergency stop
+        self._generations = itertools.count(1)  # next() is atomic: stops from any thread
         self._pending_clear: str | None = None  # a queue clearing the store still owes
         self._cleared_by: str | None = None  # who asked for it (an emergency stop's)
         self._abort_by: dict[int, str] = {}  # who asked to abort a run, until it ends
@@ -357,10 +358,16 @@ class Console:
         process (never blocks on the console: no lock, no store); `by`: who sent it (the
         console's own repeats name nobody). Which process it went to, and the stop's number
         in `stop_receipts`; None if none runs."""
+        stopping = (self.active_run_id if self.active_run_id is not None
+                    else self.starting_run_id)
         if by is not None:
             self._estop_by = by
-            self._estop_run_id = (self.active_run_id if self.active_run_id is not None
-                                  else self.starting_run_id)
+            self._estop_run_id = stopping
+        # the console's view latches at once, without its lock (one assignment): nothing is
+        # queued or offered from now on, whenever the bookkeeping (`emergency_stop`) comes
+        if self.latch is None:
+            self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
+        self._latch_generation = next(self._generations)  # a reset asked before: no release
         control = self.control
         sequence = next(self._stop_sequence)
         receipt = {"sequence": sequence, "sent_s": time.monotonic(), "received_s": None}
@@ -420,7 +427,7 @@ class Console:
             if not cleared_already:
                 self._pending_clear = QUEUE_CLEARED + (f" by {by}" if by else "")
                 self._cleared_by = by
-            self._latch_generation += 1  # a reset asked before this stop must not release it
+            self._latch_generation = next(self._generations)  # nor a reset asked before
             cleared = self._clear_pending()
             if self._pending_clear is None:
                 self._cleared_latch = self.latch

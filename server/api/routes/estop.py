@@ -48,7 +48,8 @@ _bookkeeping = ThreadPoolExecutor(BOOKKEEPING_THREADS, thread_name_prefix="tribo
              "not a safety-rated stop: the rig needs its own hardware emergency-stop chain.")
 async def estop(request: Request) -> dict:
     """The stop goes to the control process from the event loop itself, whatever the
-    thread pool is doing; the console's bookkeeping then runs in a thread of its own."""
+    thread pool is doing; the bookkeeping then runs on the loop when it needs no wait,
+    otherwise in a thread of its own, waited for at most BOOKKEEPING_WAIT_S."""
     console: Console = request.app.state.console  # not ConsoleDep: a sync dependency
     by = label(request)                           # would wait for a thread-pool token
     sent = console.stop_now(by)
