@@ -211,6 +211,7 @@ class Console:
         self._stop_sequence = itertools.count(1)  # next() is atomic: stops from any thread
         self._receipts: dict[int, dict[str, Any]] = {}  # by sequence, oldest first
         self._receipts_lock = threading.Lock()  # never held while waiting for anything
+        self._unbooked: set[int] = set()  # asked stops whose bookkeeping is to come
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
@@ -259,7 +260,9 @@ class Console:
                     "run_id": latch.run_id if latch else None,
                     "resettable": (latch is not None and self.safe
                                    and self.active_run_id is None
-                                   and self.starting_run_id is None)}
+                                   and self.starting_run_id is None
+                                   and self._pending_clear is None
+                                   and not self.stops_unbooked())}
 
     def interlock_state(self) -> dict[str, Any]:
         """The latch and the interlock trip it holds for: `trip` the first trip's run event
@@ -373,6 +376,8 @@ class Console:
         receipt = {"sequence": sequence, "sent_s": time.monotonic(), "received_s": None}
         with self._receipts_lock:  # before the send: the loop's receipt may come at once
             self._receipts[sequence] = receipt
+            if by is not None:  # an asked stop: its bookkeeping (`emergency_stop`) follows
+                self._unbooked.add(sequence)
             while len(self._receipts) > STOP_RECEIPTS:
                 self._receipts.pop(next(iter(self._receipts)))
         try:
@@ -381,8 +386,20 @@ class Console:
             log.warning("emergency stop: the control process is not running")
             with self._receipts_lock:
                 self._receipts.pop(sequence, None)
+                self._unbooked.discard(sequence)
             return None
         return SentStop(control, sequence, receipt["sent_s"])
+
+    def _booked(self, sent: SentStop | None) -> None:
+        if sent is not None:
+            with self._receipts_lock:
+                self._unbooked.discard(sent.sequence)
+
+    def stops_unbooked(self) -> bool:
+        """An asked stop's bookkeeping is still to come: no reset until it is done (it would
+        latch again behind the reset)."""
+        with self._receipts_lock:
+            return bool(self._unbooked)
 
     def stop_receipts(self) -> list[dict[str, Any]]:
         """The last STOP_RECEIPTS stops sent, oldest first: when each was sent and when the
@@ -407,13 +424,19 @@ class Console:
         `wait=False`: None rather than wait for the console's lock or the store (the event
         loop's fast path; the caller then asks again with `wait=True` in a thread).
         `record=False`: the console event is left to the caller (`record_stop`)."""
-        if sent is None:
+        made = sent is None
+        if made:
             sent = self.stop_now(by)
         if not self._lock.acquire(blocking=wait):
+            if made:  # the caller asks again, with a stop of its own
+                self._booked(sent)
             return None
+        asked = sent
         try:
             cleared_already = self.latch is not None and self._cleared_latch is self.latch
             if not wait and (not cleared_already or self._pending_clear is not None):
+                if not made:
+                    asked = None  # booked by the caller's second call, in a thread
                 return None  # the queue must be cleared: a store write
             if sent is None or self.control is not sent.control:
                 # replaced meanwhile: stop the one that runs
@@ -433,6 +456,7 @@ class Console:
                 self._cleared_latch = self.latch
             self.version += 1
         finally:
+            self._booked(asked)  # done, or failed: either way no reset waits for it
             self._lock.release()
         result = {"accepted": True, "latched": True, "stopping_run_id": stopping,
                   "cleared_runs": cleared, "complete": True,
@@ -486,7 +510,7 @@ class Console:
         with self._lock:
             if self.latch is None:
                 raise ConflictError("the emergency stop is not latched")
-            if self._pending_clear is not None:
+            if self._pending_clear is not None or self.stops_unbooked():
                 raise ConflictError("the queue is still being cleared: try again")
             reason = self.latch.reason
             request = self._send_request(lambda rid: ResetLatch(rid),
