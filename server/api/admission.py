@@ -5,7 +5,8 @@ All requests share one event loop, and the loop runs the callbacks that are read
 order they became ready: with a storm of requests inside, a stop waits behind a turn of
 each of them. Here the others wait for a place first, which costs the loop nothing, so the
 ready queue the stop joins holds at most `limit` requests' work. A place is given back as
-soon as the answer starts: a long download (a bundle streamed from its file) keeps none.
+soon as the answer starts: a long download (a bundle streamed from its file) keeps none,
+nor does a route that waits for a report's build (`give_back`).
 A pure ASGI middleware, just inside the Host/Origin checks (which every request passes,
 the stop's included).
 """
@@ -24,6 +25,18 @@ hostile load was about 1.5 times that with 4); 4 keep a database that answers sl
 EXEMPT = frozenset({("POST", "/api/estop")})
 """Requests that never wait for a place (exactly this method and path; a variant of the
 path waits like any request, and reaches no stop)."""
+
+
+RELEASE = "admission_release"
+"""The request state's key of its place's release: a route that waits long for something
+else (a report being built) gives its place back first (`give_back`)."""
+
+
+def give_back(state: object) -> None:
+    """Give the request's place back now (`request.state`; nothing if it holds none)."""
+    release = getattr(state, RELEASE, None)
+    if release is not None:
+        release()
 
 
 class Admission:
@@ -51,6 +64,8 @@ class Admission:
             if held:
                 held = False
                 places.release()
+
+        scope.setdefault("state", {})[RELEASE] = release  # for a route about to wait long
 
         async def answer(message: Message) -> None:
             if message["type"] == "http.response.start":

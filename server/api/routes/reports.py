@@ -15,6 +15,7 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 from controller.lifecycle import RunStatus
+from server.api.admission import give_back
 from server.api.errors import responses
 from server.api.routes import RunId
 from server.api.routes.runs import get_run_or_404
@@ -83,6 +84,7 @@ async def _cached(request: Request, run_id: int, name: str, media: str,
     """`name` of the ended run `run_id` from the report pool (built if need be)."""
     run = await run_in_threadpool(_ended, request.app.state.console, run_id)
     pool: ReportPool = request.app.state.reports
+    give_back(request.state)  # the build may take minutes: others take the place meanwhile
     try:
         path = await pool.file(run, name)
     except Busy as exc:
