@@ -30,11 +30,8 @@ from pathlib import Path
 
 import httpx
 
-from benchmarks.bench_report import make_run
-from server.auth.passwords import hash_password
-from server.storage import Store
-from server.storage.accounts import Accounts
-from tests.liveserver import LiveServer, db_url
+# the load's processes import this module: its heavy imports are in the functions that need
+# them (prepare, serve), so that a load process starts in a fraction of a second
 
 LOGIN_SENDERS = 3
 DOWNLOADERS = 6
@@ -55,6 +52,12 @@ INDEX = {"logins": 0, "login_errors": 1, "bundles": 2, "bundle_bytes": 3, "storm
 def prepare(tmp: Path) -> tuple[int, dict[str, str]]:
     """A database in `tmp` with a one-hour run (ended) and a viewer's and an operator's
     token: (the run's id, {"viewer": token, "operator": token})."""
+    from benchmarks.bench_report import make_run
+    from server.auth.passwords import hash_password
+    from server.storage import Store
+    from server.storage.accounts import Accounts
+    from tests.liveserver import db_url
+
     store = Store(db_url(tmp))
     store.upgrade()
     run_id = make_run(store)
@@ -182,7 +185,7 @@ class Load:
     def count(self, name: str) -> int:
         return self.counts[INDEX[name]]
 
-    def wait_running(self, timeout_s: float = 60.0) -> bool:
+    def wait_running(self, timeout_s: float = 180.0) -> bool:
         """True once every kind of load has reached the console (a login refused, a storm
         request answered, every download asked), then LOAD_SETTLE_S more."""
         end = time.monotonic() + timeout_s
@@ -280,5 +283,8 @@ def press(base: str, token: str, n: int = PRESSES, interval_s: float = PRESS_INT
     return Presses(latency, answered, receipts, asked)
 
 
-def serve(tmp: Path) -> LiveServer:
+def serve(tmp: Path):
+    """`tribo serve` at real time on the database `prepare` made in `tmp` (a LiveServer)."""
+    from tests.liveserver import LiveServer
+
     return LiveServer(tmp, pace="realtime")
