@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import gc
 import logging
+import sys
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import FastAPI
 
 from controller.config import RigConfig
 from controller.recipe import Recipe
 from server.api.account_models import LoginIn, TokenIn, UserIn
+from server.api.admission import API_CONCURRENCY, Admission
 from server.api.audit_trail import AuditMiddleware
 from server.api.dashboard import mount_web
 from server.api.docs import install_docs
@@ -43,6 +46,7 @@ from server.auth.ws_watch import CredentialWatch
 from server.console.supervisor import Console
 from server.live.stream import LiveStream
 from server.live.stream import router as live_router
+from server.report.pool import REPORT_WORKERS, ReportPool
 from server.storage import Store
 from server.storage.accounts import Accounts
 from server.storage.audit import AuditLog
@@ -56,6 +60,9 @@ DESCRIPTION = ("Operator console of a servo-controlled pin-on-disk tribometer (s
                "order; every sample is stored and downloadable. Refusals: 422 names each "
                "field and its limit, 404 an unknown id or path, 405 a method the path does "
                "not take (its `Allow` lists those it does), 409 a conflicting state.")
+SWITCH_INTERVAL_S = 0.001
+"""How long a thread holds the interpreter while another waits (Python's default 5 ms):
+the event loop waits at most about this long for each turn behind a busy thread."""
 
 
 def _start_view(console: Console) -> RigView:
@@ -70,15 +77,23 @@ def _start_view(console: Console) -> RigView:
 
 
 def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
-               io: str = "sim", auth: AuthConfig | None = None) -> FastAPI:
+               io: str = "sim", auth: AuthConfig | None = None,
+               report_workers: int = REPORT_WORKERS, api_concurrency: int = API_CONCURRENCY
+               ) -> FastAPI:
     """The console on `rig` at `pace`, its rig I/O `io`: "sim" or a bridge's udp:// URL;
     `auth`: how it authenticates (default: loopback only, the local mode while no account
-    exists)."""
+    exists); `report_workers`: reports and bundles built at once (REPORT_WORKERS);
+    `api_concurrency`: requests handled at once, and threads of the synchronous routes
+    (API_CONCURRENCY; AnyIO's default of 40 threads would put a storm's 40 on the
+    interpreter lock the event loop needs)."""
     auth = auth or AuthConfig()
     console = Console(store, rig, pace, io)
+    report_pool = ReportPool(store, workers=report_workers)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        anyio.to_thread.current_default_thread_limiter().total_tokens = api_concurrency
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         store.upgrade()
         console.start()
         try:  # whatever fails in start-up, what was started is stopped again
@@ -99,11 +114,13 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
                 await app.state.live.stop()
         finally:
             console.stop()
+            report_pool.close()
 
     app = FastAPI(title="tribo console", version="0.2.0", lifespan=lifespan,
                   description=DESCRIPTION, docs_url=None, redoc_url=None)  # /docs: install_docs
     app.state.console = console
     app.state.rig_view, app.state.rig_view_missing = None, "the console has not started"
+    app.state.reports = report_pool
     app.state.auth = Authenticator(Accounts(store.engine), auth)
     app.state.audit = AuditLog(store.engine, store.rig_name)
     install_handlers(app)
@@ -118,6 +135,7 @@ def create_app(store: Store, rig: RigConfig, pace: str | float = "realtime",
                        dependencies=[VIEWER])
     app.add_middleware(CredentialWatch)
     app.add_middleware(AuditMiddleware, audit=app.state.audit)
+    app.add_middleware(Admission, limit=api_concurrency)  # the E-STOP never waits for a place
     app.add_middleware(SecurityMiddleware, allowed_hosts=auth.allowed_hosts)  # outermost
     install(app, [Recipe, RigConfig, RunCreate, SimFaultsIn, ErrorMessage, ValidationErrors,
                   LoginIn, UserIn, TokenIn])

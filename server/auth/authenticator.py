@@ -3,13 +3,21 @@ local mode. Looked up in the database on every request, so a revoked token or a 
 session stops working at once, on every console of the database.
 
 Should the database not answer, credentials seen valid within FALLBACK_S still are (and
-the local mode stays as it was): an operator's emergency stop must not depend on the
-database. Others get 503."""
+the local mode stays as it was): an emergency stop must not depend on the database.
+Others get 503.
+
+An emergency stop's check (`identify_urgent`) does not wait for the database when the
+credentials were seen valid within FALLBACK_S: they are taken as they were (stopping is
+always safe) and looked up again in threads of its own, so that a revoked credential stops
+at most once more. Credentials refused by a look-up are forgotten at once. Credentials not
+seen lately are looked up in those threads, as any request's are."""
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import anyio
 from sqlalchemy.exc import SQLAlchemyError
@@ -28,6 +36,10 @@ HASH_THREADS = 2
 """argon2 hashes at once (64 MiB each): a burst of logins cannot take every CPU and GiBs
 beside the control process."""
 
+
+URGENT_THREADS = 2
+"""Threads that look up only an emergency stop's credentials: a storm of other requests,
+which fills LOOKUP_THREADS, never delays a stop's check (two: two people pressing at once)."""
 
 FALLBACK_S = 300.0
 """How long credentials seen valid still are while the database does not answer."""
@@ -51,6 +63,7 @@ class Authenticator:
         self._seen_lock = threading.Lock()
         self._no_users: bool | None = None
         self._hash_limiter: anyio.CapacityLimiter | None = None
+        self._urgent = ThreadPoolExecutor(URGENT_THREADS, thread_name_prefix="tribo-estop-auth")
 
     async def hashing(self, fn, *args):
         """`fn(*args)` (an argon2 hash or verification) in the hashing threads."""
@@ -75,6 +88,15 @@ class Authenticator:
             if len(self._seen) > 10_000:
                 self._seen.pop(next(iter(self._seen)))
         return identity
+
+    def _forget(self, key: str) -> None:
+        with self._seen_lock:
+            self._seen.pop(key, None)
+
+    def _seen_recently(self, key: str) -> Identity | None:
+        with self._seen_lock:
+            identity, at = self._seen.get(key, (None, -FALLBACK_S))
+        return identity if time.monotonic() - at <= FALLBACK_S else None
 
     def _recalled(self, key: str) -> Identity:
         with self._seen_lock:
@@ -101,6 +123,7 @@ class Authenticator:
             except SQLAlchemyError:
                 return self._recalled(key)
             if owner is None:
+                self._forget(key)
                 raise Unauthorized("the bearer token is not valid (unknown or revoked)")
             user, token_id = owner
             return self._remember(key, Identity(user["name"], Role(user["role"]), "token",
@@ -114,10 +137,44 @@ class Authenticator:
             if user is not None:
                 return self._remember(key, Identity(user["name"], Role(user["role"]),
                                                     "session", user["id"]))
+            self._forget(key)
         if is_loopback(client_host) and (host is None or is_loopback(split_host(host)[0])) and (
                 self.local_mode_active()):
             return Identity(LOCAL, Role.ADMIN, "local")
         return None
+
+    def recall(self, authorization: str | None, session: str | None,
+               client_host: str | None, host: str | None = None) -> Identity | None:
+        """The identity these credentials had when last seen valid within FALLBACK_S
+        (the local mode as last seen), without the database; None: not seen lately."""
+        if authorization:
+            scheme, _, secret = authorization.partition(" ")
+            if scheme.lower() == "bearer" and secret.strip():
+                return self._seen_recently("token:" + digest(secret.strip()))
+            return None
+        if session:
+            identity = self._seen_recently("session:" + digest(session))
+            if identity is not None:
+                return identity
+        if (self.config.local_mode and self._no_users and is_loopback(client_host)
+                and (host is None or is_loopback(split_host(host)[0]))):
+            return Identity(LOCAL, Role.ADMIN, "local")
+        return None
+
+    async def identify_urgent(self, headers, cookies, client_host: str | None
+                              ) -> Identity | None:
+        """`identify` for an emergency stop (see the module docstring): credentials seen
+        valid lately are taken at once, on the event loop, and looked up again behind the
+        answer; others are looked up in URGENT_THREADS, never behind other requests."""
+        args = (headers.get("authorization"), cookies.get(SESSION_COOKIE), client_host,
+                headers.get("host"))
+        recalled = self.recall(*args)
+        lookup = asyncio.get_running_loop().run_in_executor(self._urgent, self.identify_sync,
+                                                            *args)
+        if recalled is None:
+            return await lookup
+        lookup.add_done_callback(lambda f: f.cancelled() or f.exception())  # seen, not raised
+        return recalled
 
     async def identify(self, headers, cookies, client_host: str | None) -> Identity | None:
         if self._limiter is None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import logging
 import math
 import threading
@@ -78,6 +79,7 @@ from server.control.messages import (
     RunEvent,
     RunStarted,
     StateChanged,
+    StopReceived,
     Timing,
 )
 from server.control.pace import parse_pace
@@ -94,6 +96,9 @@ MIN_TICK_S = 0.002  # and at most this often (a busy fast run sends many message
 RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
 REPLY_TIMEOUT_S = 5.0  # how long a caller waits for the control process's answer
 QUEUE_CLEARED = "queue cleared by the emergency stop"
+STOP_RECEIPTS = 256
+"""How many stops' receipts are kept (`stop_receipts`): more than a benchmark's presses
+in one go, a few kB."""
 _LATCH_PREFIX, _LATCH_SUFFIX = INTERLOCK_LATCH.split("{name}")
 
 
@@ -123,6 +128,15 @@ def _logged(what: str) -> Iterator[None]:
         yield
     except Exception:
         log.exception("%s could not be stored", what)
+
+
+@dataclass(frozen=True)
+class SentStop:
+    """An emergency stop sent: to which control process, its number, when (monotonic s)."""
+
+    control: ControlProcess
+    sequence: int
+    sent_s: float
 
 
 @dataclass(frozen=True)
@@ -187,6 +201,7 @@ class Console:
         self._requests: dict[int, _Request] = {}
         self._rig_request: _Request | None = None
         self._latch_generation = 0  # bumped by every emergency stop
+        self._generations = itertools.count(1)  # next() is atomic: stops from any thread
         self._pending_clear: str | None = None  # a queue clearing the store still owes
         self._cleared_by: str | None = None  # who asked for it (an emergency stop's)
         self._abort_by: dict[int, str] = {}  # who asked to abort a run, until it ends
@@ -194,6 +209,11 @@ class Console:
         # may end before the stop's bookkeeping takes the lock, and still names them
         self._estop_by: str | None = None
         self._estop_run_id: int | None = None
+        self._cleared_latch: Latch | None = None  # the latch a stop cleared the queue for
+        self._stop_sequence = itertools.count(1)  # next() is atomic: stops from any thread
+        self._receipts: dict[int, dict[str, Any]] = {}  # by sequence, oldest first
+        self._receipts_lock = threading.Lock()  # never held while waiting for anything
+        self._unbooked: set[int] = set()  # asked stops whose bookkeeping is to come
         self._exit_reason: str | None = None  # the control process's last word
         self._last_restart = -math.inf
         self._exit_handled: ControlProcess | None = None  # whose exit was booked
@@ -253,6 +273,8 @@ class Console:
         if run is not None:
             return f"run {run} is still active: its safe stop comes first"
         if self._pending_clear is not None:
+            return "the queue is still being cleared: try again"
+        if self.stops_unbooked():
             return "the queue is still being cleared: try again"
         if self.control is None or not self.control.is_alive():
             return "the control process is not running (it is being restarted)"
@@ -352,54 +374,138 @@ class Console:
                 self._abort_by[run_id] = by
             return run
 
-    def stop_now(self, by: str | None = None) -> ControlProcess | None:
+    def stop_now(self, by: str | None = None) -> SentStop | None:
         """The emergency stop's first act, before anything else: the command to the control
-        process (never blocks on the console); `by`: who sent it (the console's own repeats
-        name nobody). The process it went to, None if none runs."""
+        process (never blocks on the console: no lock, no store); `by`: who sent it (the
+        console's own repeats name nobody). Which process it went to, and the stop's number
+        in `stop_receipts`; None if none runs."""
+        stopping = (self.active_run_id if self.active_run_id is not None
+                    else self.starting_run_id)
         if by is not None:
             self._estop_by = by
-            self._estop_run_id = (self.active_run_id if self.active_run_id is not None
-                                  else self.starting_run_id)
+            self._estop_run_id = stopping
+        # the console's view latches at once, without its lock (one assignment): nothing is
+        # queued or offered from now on, whenever the bookkeeping (`emergency_stop`) comes
+        if self.latch is None:
+            self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
+        self._latch_generation = next(self._generations)  # a reset asked before: no release
         control = self.control
+        sequence = next(self._stop_sequence)
+        receipt = {"sequence": sequence, "sent_s": time.monotonic(), "received_s": None}
+        with self._receipts_lock:  # before the send: the loop's receipt may come at once
+            self._receipts[sequence] = receipt
+            if by is not None:  # an asked stop: its bookkeeping (`emergency_stop`) follows
+                self._unbooked.add(sequence)
+            while len(self._receipts) > STOP_RECEIPTS:
+                self._receipts.pop(next(iter(self._receipts)))
         try:
-            control.send(EmergencyStop())
+            control.send(EmergencyStop(sequence))
         except RuntimeError:  # exited: its successor starts latched
             log.warning("emergency stop: the control process is not running")
+            with self._receipts_lock:
+                self._receipts.pop(sequence, None)
+                self._unbooked.discard(sequence)
             return None
-        return control
+        return SentStop(control, sequence, receipt["sent_s"])
 
-    def emergency_stop(self, sent_to: ControlProcess | None = None,
-                       by: str | None = None) -> dict[str, Any]:
+    def _booked(self, sent: SentStop | None) -> None:
+        if sent is not None:
+            with self._receipts_lock:
+                self._unbooked.discard(sent.sequence)
+
+    def stops_unbooked(self) -> bool:
+        """An asked stop's bookkeeping is still to come: no reset until it is done (it would
+        latch again behind the reset)."""
+        with self._receipts_lock:
+            return bool(self._unbooked)
+
+    def stop_receipts(self) -> list[dict[str, Any]]:
+        """The last STOP_RECEIPTS stops sent, oldest first: when each was sent and when the
+        control loop took it (`received_s`, None until it reports it), on CLOCK_MONOTONIC."""
+        with self._receipts_lock:
+            return [dict(r) for r in self._receipts.values()]
+
+    def _stop_received(self, msg: StopReceived) -> None:
+        with self._receipts_lock:
+            receipt = self._receipts.get(msg.sequence)
+            if receipt is not None:
+                receipt["received_s"] = msg.received_s
+
+    def emergency_stop(self, sent: SentStop | None = None, by: str | None = None,
+                       wait: bool = True, record: bool = True) -> dict[str, Any] | None:
         """Always accepted: the control process stops first (`stop_now`, unless the caller
         did it already); then the console latches and, in the same critical section as it
-        offers runs, clears every queued run it has not offered. What was stopped and
-        cleared."""
-        if sent_to is None:
-            sent_to = self.stop_now(by)
-        with self._lock:
-            if self.control is not sent_to:  # replaced meanwhile: stop the one that runs
-                self.stop_now()
+        offers runs, clears every queued run it has not offered (a latch whose clearing is
+        done already has nothing left to clear: no run is queued while it holds). What was
+        stopped and cleared, and the stop's number and sending time (`stop_receipts`).
+
+        `wait=False`: None rather than wait for the console's lock or the store (the event
+        loop's fast path; the caller then asks again with `wait=True` in a thread).
+        `record=False`: the console event is left to the caller (`record_stop`)."""
+        made = sent is None
+        if made:
+            sent = self.stop_now(by)
+        if not self._lock.acquire(blocking=wait):
+            if made:  # the caller asks again, with a stop of its own
+                self._booked(sent)
+            return None
+        asked = sent
+        try:
+            cleared_already = self.latch is not None and self._cleared_latch is self.latch
+            if not wait and (not cleared_already or self._pending_clear is not None):
+                if not made:
+                    asked = None  # booked by the caller's second call, in a thread
+                return None  # the queue must be cleared: a store write
+            if sent is None or self.control is not sent.control:
+                # replaced meanwhile: stop the one that runs
+                sent = self.stop_now() or sent
             stopping = self.active_run_id if self.active_run_id is not None else (
                 self.starting_run_id)
             if stopping is None and by is not None:  # it ended already, stopped by this
                 stopping = self._estop_run_id
             if self.latch is None:
                 self.latch = Latch(EMERGENCY_STOP, _now(), stopping)
-            self._latch_generation += 1  # a reset asked before this stop must not release it
-            self._pending_clear = QUEUE_CLEARED + (f" by {by}" if by else "")
-            self._cleared_by = by
+            if not cleared_already:
+                self._pending_clear = QUEUE_CLEARED + (f" by {by}" if by else "")
+                self._cleared_by = by
+            self._latch_generation = next(self._generations)  # nor a reset asked before
             cleared = self._clear_pending()
+            if self._pending_clear is None:
+                self._cleared_latch = self.latch
             self.version += 1
+        finally:
+            self._booked(asked)  # done, or failed: either way no reset waits for it
+            self._lock.release()
+        result = {"accepted": True, "latched": True, "stopping_run_id": stopping,
+                  "cleared_runs": cleared, "complete": True,
+                  "sequence": sent.sequence if sent else None,
+                  "sent_s": sent.sent_s if sent else None}
+        if record:
+            self.record_stop(result, by)
+        return result
+
+    def stop_sent(self, sent: SentStop | None) -> dict[str, Any]:
+        """The answer to a stop whose bookkeeping (`emergency_stop`) is still to come: the
+        control process has it (and latches); the run it stops as the console last knew."""
+        stopping = self.active_run_id if self.active_run_id is not None else (
+            self.starting_run_id)
+        return {"accepted": True, "latched": True, "stopping_run_id": stopping,
+                "cleared_runs": [], "complete": False,
+                "sequence": sent.sequence if sent else None,
+                "sent_s": sent.sent_s if sent else None}
+
+    def record_stop(self, result: dict[str, Any], by: str | None = None) -> None:
+        """The console event of an emergency stop (`emergency_stop`'s result); a store that
+        fails is logged: the stop happened."""
+        stopping, cleared = result["stopping_run_id"], result["cleared_runs"]
         try:
             self.store.add_console_event(
                 "estop", "emergency stop" + (f" by {by}" if by else "") + ": "
                 + (f"run {stopping} stopped" if stopping is not None else "no run was active")
                 + (f", {len(cleared)} queued runs cleared" if cleared else ""),
                 run_id=stopping, data={"cleared_runs": len(cleared), "by": by})
-        except Exception:  # the stop happened: its record must not make it fail
+        except Exception:
             log.exception("emergency stop: the console event was not stored")
-        return {"accepted": True, "latched": True, "stopping_run_id": stopping,
-                "cleared_runs": cleared}
 
     def _clear_pending(self) -> list[int]:
         """Clear the queue as an emergency stop or an exited process asked (with the lock
@@ -422,7 +528,7 @@ class Console:
         with self._lock:
             if self.latch is None:
                 raise ConflictError("the emergency stop is not latched")
-            if self._pending_clear is not None:
+            if self._pending_clear is not None or self.stops_unbooked():
                 raise ConflictError("the queue is still being cleared: try again")
             reason = self.latch.reason
             request = self._send_request(lambda rid: ResetLatch(rid),
@@ -681,6 +787,8 @@ class Console:
                 self._refused(msg)
             case Reply():
                 self._replied(msg)
+            case StopReceived():
+                self._stop_received(msg)
             case Exiting():
                 self._exit_reason = msg.reason
             case _:
