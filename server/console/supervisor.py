@@ -272,9 +272,7 @@ class Console:
         run = self.active_run_id if self.active_run_id is not None else self.starting_run_id
         if run is not None:
             return f"run {run} is still active: its safe stop comes first"
-        if self._pending_clear is not None:
-            return "the queue is still being cleared: try again"
-        if self.stops_unbooked():
+        if self._pending_clear is not None or self.stops_unbooked():
             return "the queue is still being cleared: try again"
         if self.control is None or not self.control.is_alive():
             return "the control process is not running (it is being restarted)"
