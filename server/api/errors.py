@@ -3,7 +3,7 @@
 - 422 `ValidationErrors`: ``{"detail": [{"loc", "msg", "type"}, ...]}``, every problem,
   each naming its field (its path in the body, or ``query``/``path`` and the parameter)
   and the limit; the input is never echoed (it may hold NaN, which JSON cannot carry);
-- 404, 409, 413, 415 `ErrorMessage`: ``{"detail": "..."}``.
+- 404, 408, 409, 413, 415 `ErrorMessage`: ``{"detail": "..."}``.
 
 Request bodies are read by `json_body`: duplicate keys refused, at most MAX_BODY_BYTES
 (PUBLIC_BODY_BYTES from someone not signed in: the login's), at most MAX_JSON_ELEMENTS
@@ -37,6 +37,10 @@ from server.storage.errors import Conflict, InvalidTransition, NotFound
 
 MAX_BODY_BYTES = 2 * 1024 * 1024
 """The largest request body taken (a 1000-step recipe is about 100 kB)."""
+BODY_TIMEOUT_S = 15.0
+"""The whole body must have arrived this long after the route began reading it, or 408: a
+request is one of the few admitted at once while it reads (`server/api/admission.py`), so a
+client trickling its body must not hold a place for long (a 2 MB body needs about 1 Mbit/s)."""
 PUBLIC_BODY_BYTES = 4096
 """The largest body taken from someone not signed in (a login is under 300 bytes): the
 only bodies anyone can send cost next to nothing."""
@@ -57,7 +61,8 @@ interpreter is shared with the event loop, so threads beyond two add waiting, no
 _DESCRIPTIONS = {400: "Host not allowed", 401: "Authentication required",
                  403: "Not allowed (role, or a cross-origin request)", 404: "Not found",
                  409: "Conflicts with the console's state",
-                 413: "Body too large", 415: "Body is not JSON", 422: "Validation error",
+                 408: "The body did not arrive in time", 413: "Body too large",
+                 415: "Body is not JSON", 422: "Validation error",
                  429: "Too many failed logins: retry after Retry-After seconds"}
 
 
@@ -172,10 +177,15 @@ async def json_body(request: Request) -> Any:
     if declared.isdigit() and int(declared) > limit:
         raise _too_large(limit, signed_in)
     raw = bytearray()
-    async for chunk in request.stream():
-        raw += chunk
-        if len(raw) > limit:
-            raise _too_large(limit, signed_in)
+    try:
+        with anyio.fail_after(BODY_TIMEOUT_S):
+            async for chunk in request.stream():
+                raw += chunk
+                if len(raw) > limit:
+                    raise _too_large(limit, signed_in)
+    except TimeoutError:
+        raise HTTPException(408, f"the body did not arrive within {BODY_TIMEOUT_S:g} s"
+                            ) from None
     body = bytes(raw)
     bound = element_bound(body)
     if bound > MAX_JSON_ELEMENTS:

@@ -21,7 +21,8 @@ STEP_INDEX = ("the step whose references are in force: zero-based, its place in 
 
 
 class ErrorMessage(BaseModel):
-    """A refusal: 404 (no such record), 409 (conflicts with the console's state), 413, 415."""
+    """A refusal: 404 (no such record), 408 (a body too slow), 409 (conflicts with the
+    console's state), 413, 415."""
 
     detail: str
 

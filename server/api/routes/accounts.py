@@ -37,7 +37,7 @@ def list_users(request: Request) -> list[dict[str, Any]]:
              summary="Add an account", description="409 when the name is taken, or for a "
              "first account that is not an admin.",
              openapi_extra=request_body(UserIn, "the account"),
-             responses=responses(409, 413, 415, 422))
+             responses=responses(409, 408, 413, 415, 422))
 async def create_user(request: Request, body: Annotated[Any, Depends(json_body)]) -> Any:
     user: UserIn = validated(UserIn, body)
     note(request, target=f"user {user.name}", role=user.role.value)
@@ -68,7 +68,7 @@ def list_tokens(request: Request) -> list[dict[str, Any]]:
 @router.post("/api/tokens", dependencies=[ADMIN], response_model=NewToken, status_code=201,
              summary="Create an API token for an account: its secret is shown this once",
              openapi_extra=request_body(TokenIn, "the account and what the token is for"),
-             responses=responses(404, 413, 415, 422))
+             responses=responses(404, 408, 413, 415, 422))
 def create_token(request: Request, body: Annotated[Any, Depends(json_body)]) -> Any:
     token: TokenIn = validated(TokenIn, body)
     note(request, user=token.user, label=token.label)

@@ -43,7 +43,7 @@ def _me(request: Request, identity: Identity) -> Me:
              "the audit trail (not a malformed or cross-origin one). The session lasts "
              f"{SESSION_TTL_S / 3600:.0f} hours.",
              openapi_extra=request_body(LoginIn, "the account and its password"),
-             responses=responses(401, 403, 413, 415, 422, 429))
+             responses=responses(401, 403, 408, 413, 415, 422, 429))
 async def login(request: Request, response: Response,
                 body: Annotated[Any, Depends(json_body)]) -> Me:
     creds: LoginIn = validated(LoginIn, body)

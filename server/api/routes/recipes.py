@@ -87,7 +87,7 @@ def list_recipes(console: ConsoleDep) -> list[RecipeOut]:
 
 
 @router.post("/api/recipes", dependencies=[OPERATOR], response_model=RecipeOut, status_code=201,
-             openapi_extra=BODY, responses=responses(409, 413, 415, 422))
+             openapi_extra=BODY, responses=responses(409, 408, 413, 415, 422))
 def create_recipe(console: ConsoleDep, request: Request,
                   body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
     recipe = checked_recipe(console, body)
@@ -99,7 +99,7 @@ def create_recipe(console: ConsoleDep, request: Request,
 
 @router.post("/api/recipes/validate", dependencies=[OPERATOR],
              response_model=Validation, openapi_extra=BODY,
-             responses=responses(413, 415, 422),
+             responses=responses(408, 413, 415, 422),
              summary="Validate a recipe against the current rig; 422 lists every error")
 def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> Validation:
     recipe = checked_recipe(console, body)
@@ -114,7 +114,7 @@ def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
 
 @router.put("/api/recipes/{recipe_id:id}", dependencies=[OPERATOR],
             response_model=RecipeOut, openapi_extra=BODY,
-            responses=responses(404, 409, 413, 415, 422))
+            responses=responses(404, 409, 408, 413, 415, 422))
 def put_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId,
                body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
     old = _get(console, recipe_id)

@@ -242,7 +242,7 @@ _BODY_SHAPE = {
              "refused with 422.",
              openapi_extra={"requestBody": {"required": True, "content": {
                  "application/json": {"schema": _BODY_SHAPE}}}},
-             responses=responses(413, 415, 422))
+             responses=responses(408, 413, 415, 422))
 def validate_rig_config(body: Annotated[Any, Depends(json_body)]) -> RigValidation:
     errors = rig_errors(body)
     shape = [e for e in errors if e["type"] in SHAPE_ERRORS

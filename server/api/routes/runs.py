@@ -68,7 +68,7 @@ def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
              "local mode). 409 while the emergency stop is latched, or when the rig or its "
              "model changed meanwhile.",
              openapi_extra=request_body(RunCreate, "the run to queue"),
-             responses=responses(404, 409, 413, 415, 422))
+             responses=responses(404, 409, 408, 413, 415, 422))
 def create_run(console: ConsoleDep, request: Request,
                body: Annotated[Any, Depends(json_body)]) -> RunOut:
     active = console.active  # validated against; queued only if it is still the one

@@ -62,7 +62,7 @@ def _send(console: Console, add: tuple[dict[str, Any], ...] = (), clear: bool = 
              f"when the rig would have more than {MAX_FAULTS} faults not ended, or when the "
              "control process does not answer (it is being restarted).",
              openapi_extra=request_body(SimFaultsIn, "the faults to add"),
-             responses=responses(409, 413, 415, 422))
+             responses=responses(409, 408, 413, 415, 422))
 def post_faults(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]
                 ) -> dict[str, Any]:
     request = faults_body(body)

@@ -93,7 +93,7 @@ def tuning(console: ConsoleDep,
             openapi_extra=request_body(RigConfig, "rig overrides"), response_model=None,
             responses={200: {"description": "The rig now run, every field", "content": {
                 "application/json": {"schema": {"$ref": "#/components/schemas/RigConfig"}}}},
-                **responses(409, 413, 415, 422)})
+                **responses(409, 408, 413, 415, 422)})
 def put_rig(console: ConsoleDep, request: Request,
             body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
     before = console.rig.model_dump(mode="json")

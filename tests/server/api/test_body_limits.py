@@ -38,3 +38,41 @@ def test_an_accounts_body_of_too_many_values_is_refused_naming_the_limit(lab):
     r = lab.client.post("/api/recipes/validate", json={"name": "x", "steps": steps},
                         headers={**lab.token("otto"), **ORIGIN})
     assert r.status_code == 200, r.text[:300]
+
+
+def test_a_body_that_trickles_is_refused_408_without_holding_its_place(monkeypatch):
+    """A client that sends its headers and then half a body holds one of the few admitted
+    places while the route reads: the read ends at BODY_TIMEOUT_S with 408."""
+    import asyncio
+    from types import SimpleNamespace
+
+    import pytest
+    from fastapi import HTTPException
+    from starlette.requests import Request
+
+    from server.api import errors
+
+    monkeypatch.setattr(errors, "BODY_TIMEOUT_S", 0.2)
+    sent = asyncio.Event()
+
+    async def receive():
+        if not sent.is_set():
+            sent.set()
+            return {"type": "http.request", "body": b'{"name": "x", ', "more_body": True}
+        await asyncio.Event().wait()  # the rest never comes
+
+    scope = {"type": "http", "method": "POST", "path": "/api/recipes/validate",
+             "headers": [(b"content-type", b"application/json")], "query_string": b"",
+             "app": SimpleNamespace(state=SimpleNamespace())}
+    request = Request(scope, receive)
+    request.state.identity = object()  # signed in: the 2 MB limit
+
+    async def read():
+        with pytest.raises(HTTPException) as refused:
+            await errors.json_body(request)
+        return refused.value
+
+    refusal = asyncio.run(read())
+    assert refusal.status_code == 408
+    assert "within 0.2 s" in refusal.detail
+    assert sent.is_set()
