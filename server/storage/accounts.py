@@ -12,7 +12,7 @@ from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import sessionmaker
+from sqlalchemy.orm import Session, sessionmaker
 
 from server.auth.roles import Role
 from server.auth.secrets import TOKEN_PREFIX, digest, new_secret
@@ -64,6 +64,26 @@ _SESSION_OWNER = (sa.select(*_OWNER_COLUMNS).join(LoginSession, LoginSession.use
 _HAS_USERS = sa.select(sa.exists().where(User.id.is_not(None)))
 
 
+ACCOUNTS_LOCK_KEY = 0x7472_6962_6F00_0001
+"""PostgreSQL's advisory lock of the account removals (any 64-bit number no other lock of
+the database uses: "trib" o, 1)."""
+
+
+def _serialise(s: Session) -> None:
+    """Make the session's transaction the only one changing accounts until it ends: the
+    last-admin rule reads the admins, then removes one, and two removals in between each
+    other would both see another admin left. PostgreSQL: a transaction-scoped advisory
+    lock (READ COMMITTED then reads what the previous holder committed). SQLite: a write
+    as the transaction's first statement takes the database's write lock at once (a
+    `SELECT ... FOR UPDATE` is a no-op there), so the other waits for it (the driver's
+    busy timeout) and then reads what it committed."""
+    if s.get_bind().dialect.name == "postgresql":
+        s.execute(sa.select(sa.func.pg_advisory_xact_lock(ACCOUNTS_LOCK_KEY)))
+    else:
+        s.execute(sa.update(User).where(User.role == Role.ADMIN).values(role=User.role)
+                  .execution_options(synchronize_session=False))
+
+
 def _owner(row: Any) -> dict[str, Any]:
     return {"id": row.id, "name": row.name, "role": row.role}
 
@@ -105,16 +125,15 @@ class Accounts:
 
     def remove_user(self, name: str) -> dict[str, Any]:
         """Remove an account with its sessions and tokens. The last admin cannot be removed
-        while other accounts remain (nobody could manage them): Conflict."""
+        while other accounts remain (nobody could manage them): Conflict. Removals run one
+        at a time (`_serialise`), so two admins removing each other at once leave one."""
         with self._sessions() as s:
-            user = s.scalar(sa.select(User).where(User.name == name).with_for_update())
+            _serialise(s)
+            user = s.scalar(sa.select(User).where(User.name == name))
             if user is None:
                 raise NotFound(f"no account named {name!r}")
             if user.role == Role.ADMIN:
-                # every admin row locked (PostgreSQL): two removals at once cannot both
-                # see another admin left
-                admins = len(s.scalars(sa.select(User.id).where(User.role == Role.ADMIN)
-                                       .with_for_update()).all())
+                admins = s.scalar(sa.select(sa.func.count()).where(User.role == Role.ADMIN))
                 others = s.scalar(sa.select(sa.func.count()).where(User.id != user.id))
                 if admins == 1 and others:
                     raise Conflict(f"{name!r} is the last admin: add another admin before "
