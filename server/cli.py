@@ -19,6 +19,7 @@ from controller.recipe import (
     validate_recipe,
 )
 from server import cli_report
+from server import connection_limits as limits
 from server.cli_accounts import add_account_parsers, database_url, open_store
 from server.cli_input import EXIT_FAILED, EXIT_INVALID, InputError
 from server.control.pace import PACE_NAMES, parse_pace
@@ -302,8 +303,55 @@ def cmd_serve(args: argparse.Namespace) -> int:
               "(add accounts with `tribo user add NAME --role ROLE`; then everyone logs in)")
     # frames are encoded once for every live client: no per-client compression
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
-                ws_per_message_deflate=False, **(ssl or {}))
+                ws_per_message_deflate=False, **_connection_options(args), **(ssl or {}))
     return 0
+
+
+def _connection_options(args: argparse.Namespace) -> dict:
+    """uvicorn's options for forwarded headers and connection limits (`tribo serve`)."""
+    from server.connection_limits import limited_protocol
+
+    trusted = args.forwarded_allow_ips
+    return {"proxy_headers": bool(trusted), "forwarded_allow_ips": trusted or [],
+            "timeout_keep_alive": args.timeout_keep_alive,
+            "h11_max_incomplete_event_size": args.max_header_bytes,
+            "http": limited_protocol(header_timeout_s=args.timeout_headers,
+                                     max_header_bytes=args.max_header_bytes)}
+
+
+def _proxies(text: str) -> list[str]:
+    """`--forwarded-allow-ips`: comma-separated addresses or networks (or `*`)."""
+    import ipaddress
+
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    for item in items:
+        if item == "*":
+            continue
+        try:
+            ipaddress.ip_network(item, strict=False)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"--forwarded-allow-ips is a comma-separated list of IP addresses or "
+                f"networks (or *), got {item!r}") from None
+    if not items:
+        raise argparse.ArgumentTypeError("--forwarded-allow-ips needs at least one address")
+    return items
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a duration in seconds, got {text!r}") from None
+    if not 0.1 <= value <= 3600:
+        raise argparse.ArgumentTypeError(f"a duration is 0.1 to 3600 s, got {text}")
+    return value
+
+
+def _header_bytes(text: str) -> int:
+    if not text.isdigit() or not 1024 <= int(text) <= 1024 * 1024:
+        raise argparse.ArgumentTypeError(f"--max-header-bytes is 1024 to 1048576, got {text!r}")
+    return int(text)
 
 
 def _ssl_files(certfile: str | None, keyfile: str | None) -> dict[str, str] | None:
@@ -495,6 +543,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ssl-certfile", metavar="FILE", help="serve HTTPS with this certificate "
                    "(PEM; with --ssl-keyfile); or run behind a TLS reverse proxy (README)")
     s.add_argument("--ssl-keyfile", metavar="FILE", help="the certificate's private key (PEM)")
+    s.add_argument("--forwarded-allow-ips", type=_proxies, metavar="IPS", default=None,
+                   help="comma-separated addresses or networks of reverse proxies whose "
+                   "X-Forwarded-For and X-Forwarded-Proto the console believes (e.g. "
+                   "127.0.0.1 for a TLS proxy on this machine). Default: none, the headers "
+                   "are ignored and a request comes from its connection's address (else "
+                   "anyone could name another source to the login throttle and the audit "
+                   "trail)")
+    s.add_argument("--timeout-headers", type=_seconds, metavar="S",
+                   default=limits.HEADER_TIMEOUT_S, help="seconds a client has to send a "
+                   "request's headers, from connecting or from the request's first byte, "
+                   "before the connection is closed (default %(default)g: clients send them "
+                   "in milliseconds; a connection that does not is holding a socket)")
+    s.add_argument("--timeout-keep-alive", type=_seconds, metavar="S",
+                   default=limits.KEEP_ALIVE_S, help="seconds an idle connection stays open "
+                   "after an answer (default %(default)g, uvicorn's)")
+    s.add_argument("--max-header-bytes", type=_header_bytes, metavar="N",
+                   default=limits.MAX_HEADER_BYTES, help="a request's headers at most, its "
+                   "request line included, else 431 (or 400) and the connection closed "
+                   "(default %(default)d, h11's own; the console's largest headers, a "
+                   "cookie or token, are under 1 KiB)")
     s.set_defaults(func=cmd_serve)
     add_account_parsers(sub)
     _add_plant_parser(sub)

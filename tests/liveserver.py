@@ -25,7 +25,8 @@ def db_url(tmp: Path) -> str:
 class LiveServer:
     """`tribo serve` on a free loopback port with its own database."""
 
-    def __init__(self, tmp: Path, pace: str = "5") -> None:
+    def __init__(self, tmp: Path, pace: str = "5", args: tuple[str, ...] = ()) -> None:
+        """`args`: more options of `tribo serve` (e.g. `--forwarded-allow-ips`)."""
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         exe = Path(sys.executable).with_name("tribo")
@@ -33,7 +34,7 @@ class LiveServer:
         self.log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
             [str(exe), "serve", "--db", db_url(tmp), "--port",
-             str(self.port), "--pace", pace], stdout=self.log, stderr=subprocess.STDOUT)
+             str(self.port), "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT)
         end = time.monotonic() + 90
         while time.monotonic() < end:
             if self.proc.poll() is not None:

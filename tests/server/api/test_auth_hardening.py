@@ -6,14 +6,28 @@ held open for ever."""
 
 from __future__ import annotations
 
+import socket
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+import uvicorn
+from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from controller.recipe import load_rig
 from server.api.app import create_app
 from server.auth.config import AuthConfig
+from server.auth.passwords import hash_password
+from server.auth.throttle import PER_ACCOUNT_SOURCE
+from server.connection_limits import HEADER_TIMEOUT_S, KEEP_ALIVE_S, limited_protocol
 from server.storage import Store
 from server.storage.accounts import Accounts
+from server.storage.audit import AuditFilter, AuditLog
+from tests import liveserver
+from tests.liveserver import LiveServer
 from tests.localclient import local_client
 
 ROUNDS = 10
@@ -55,3 +69,142 @@ def test_two_admins_removing_each_other_at_once_leave_one(db_url):
             assert len(names) == 1, outcomes
             survivor = names.pop()
     store.close()
+
+
+# --- forwarded headers ----------------------------------------------------------------------
+def _seed_account(tmp: Path) -> None:
+    store = Store(liveserver.db_url(tmp))
+    store.upgrade()
+    Accounts(store.engine).add_user("ada", "admin", hash_password("admin-password-3"))
+    store.close()
+
+
+def _login_sources(tmp: Path) -> list[str | None]:
+    store = Store(liveserver.db_url(tmp))
+    records = AuditLog(store.engine, store.rig_name).list(AuditFilter(action="login"))
+    store.close()
+    return [r["source"] for r in records]
+
+
+@pytest.mark.parametrize("trusted", [False, True], ids=["default", "proxy-trusted"])
+def test_x_forwarded_for_is_believed_only_from_the_proxies_named(tmp_path, trusted):
+    _seed_account(tmp_path)
+    server = LiveServer(tmp_path, args=("--forwarded-allow-ips", "127.0.0.1") if trusted
+                        else ())
+    try:
+        statuses = [server.api("POST", "/api/auth/login",
+                               json={"name": "ada", "password": f"guess {i}"},
+                               headers={"x-forwarded-for": f"10.0.0.{i}"}).status_code
+                    for i in range(1, PER_ACCOUNT_SOURCE + 2)]
+    finally:
+        server.stop()
+    sources = _login_sources(tmp_path)
+    if trusted:  # a proxy on this machine names each client: five addresses, one failure each
+        assert statuses == [401] * (PER_ACCOUNT_SOURCE + 1)
+        assert sorted(sources) == sorted(f"10.0.0.{i}" for i in range(1, PER_ACCOUNT_SOURCE + 2))
+    else:  # one client (127.0.0.1) whatever it claims: throttled after five failures
+        assert statuses == [401] * PER_ACCOUNT_SOURCE + [429]
+        assert set(sources) == {"127.0.0.1"}
+
+
+# --- connections that never finish their headers --------------------------------------------
+def _closed_after(sock: socket.socket, drip: bytes = b"", bound_s: float = 30.0
+                  ) -> tuple[float, bytes]:
+    """Seconds until the server closes `sock` (sending `drip` a byte every 0.2 s meanwhile)
+    and what it answered; the test fails past `bound_s`."""
+    start = time.monotonic()
+    sock.settimeout(0.2)
+    answer = b""
+    while time.monotonic() - start < bound_s:
+        if drip:
+            try:
+                sock.send(drip[:1])
+            except OSError:  # closed under our feet
+                return time.monotonic() - start, answer
+            drip = drip[1:] or b"x"
+        try:
+            chunk = sock.recv(4096)
+        except TimeoutError:
+            continue
+        except ConnectionResetError:
+            return time.monotonic() - start, answer
+        if not chunk:
+            return time.monotonic() - start, answer
+        answer += chunk
+    raise AssertionError(f"still open after {bound_s} s (answer so far {answer!r})")
+
+
+def test_connections_that_never_finish_their_headers_are_closed(tmp_path):
+    """With the defaults: 10 s for the headers, whether the client sends nothing, part of
+    them, or a byte at a time; 5 s idle after an answer; 16 KiB of headers at most."""
+    server = LiveServer(tmp_path)
+    port = server.port
+    partial = b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+    try:
+        def measure(kind: str) -> tuple[float, bytes]:
+            with socket.create_connection(("127.0.0.1", port)) as sock:
+                if kind == "partial":
+                    sock.sendall(partial)
+                elif kind == "keep-alive":
+                    sock.sendall(partial + b"\r\n")
+                elif kind == "too large":
+                    sock.sendall(partial + b"X-Pad: " + b"a" * 20_000 + b"\r\n")
+                return _closed_after(sock, drip=partial if kind == "drip" else b"")
+
+        kinds = ["silent", "partial", "drip", "keep-alive", "too large"]
+        with ThreadPoolExecutor(len(kinds)) as pool:
+            results = dict(zip(kinds, pool.map(measure, kinds), strict=True))
+    finally:
+        server.stop()
+    for kind in ("silent", "partial", "drip"):
+        seconds, answer = results[kind]
+        assert HEADER_TIMEOUT_S - 0.5 < seconds < HEADER_TIMEOUT_S + 5, (kind, results)
+    assert results["silent"][1] == b""
+    assert results["partial"][1].startswith(b"HTTP/1.1 408 "), results
+    seconds, answer = results["keep-alive"]
+    assert answer.startswith(b"HTTP/1.1 200 ") and KEEP_ALIVE_S - 0.5 < seconds < (
+        KEEP_ALIVE_S + 5), results
+    seconds, answer = results["too large"]
+    assert answer.startswith(b"HTTP/1.1 431 ") and seconds < 5, results
+
+
+class _Server(uvicorn.Server):
+    def install_signal_handlers(self) -> None:  # in a thread: no signals of its own
+        pass
+
+
+@pytest.mark.parametrize("base", [H11Protocol, HttpToolsProtocol], ids=["h11", "httptools"])
+def test_both_http_implementations_keep_the_header_deadline(base):
+    """uvicorn picks httptools when it is installed, h11 otherwise: both are limited."""
+    async def app(scope, receive, send):
+        await send({"type": "http.response.start", "status": 204, "headers": []})
+        await send({"type": "http.response.body", "body": b""})
+
+    port = liveserver.free_port()
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
+                            lifespan="off", h11_max_incomplete_event_size=4096,
+                            timeout_keep_alive=1,
+                            http=limited_protocol(base, header_timeout_s=0.5,
+                                                  max_header_bytes=4096))
+    server = _Server(config)
+    thread = threading.Thread(target=server.run)
+    thread.start()
+    try:
+        end = time.monotonic() + 30
+        while not server.started:
+            assert time.monotonic() < end and thread.is_alive(), "uvicorn did not start"
+            time.sleep(0.02)
+        with socket.create_connection(("127.0.0.1", port)) as sock:
+            sock.sendall(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n")
+            seconds, answer = _closed_after(sock, bound_s=10)
+        assert answer.startswith(b"HTTP/1.1 204 ") and 0.9 < seconds < 3  # idle 1 s
+        with socket.create_connection(("127.0.0.1", port)) as sock:
+            seconds, answer = _closed_after(sock, drip=b"GET / HTTP/1.1\r\n", bound_s=10)
+        assert 0.4 < seconds < 2.5 and answer.startswith(b"HTTP/1.1 408 "), (seconds, answer)
+        with socket.create_connection(("127.0.0.1", port)) as sock:
+            sock.sendall(b"GET / HTTP/1.1\r\nX-Pad: " + b"a" * 8000)
+            seconds, answer = _closed_after(sock, bound_s=10)
+        assert seconds < 0.4 and answer[:12] in (b"HTTP/1.1 431", b"HTTP/1.1 400"), answer
+    finally:
+        server.should_exit = True
+        thread.join(30)
