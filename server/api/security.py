@@ -11,7 +11,12 @@
 - every response says nosniff, may be framed only by this console (X-Frame-Options and
   CSP frame-ancestors), and carries a Content-Security-Policy.
 
-A pure ASGI middleware (no database): cheap on every request, the live stream included.
+A refusal of a request that changes state (or opens a WebSocket) is audited with its
+reason when the request carried valid credentials (`audit_trail.refused_before_routing`):
+a cross-origin E-STOP with a live session is an attack to know about.
+
+A pure ASGI middleware (no database but for those refusals): cheap on every request, the
+live stream included.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from urllib.parse import parse_qsl, urlsplit
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from server.api.audit_trail import refused_before_routing
 from server.api.errors import media_type, not_json
 from server.auth.config import split_host
 from server.auth.guard import SAFE_METHODS
@@ -125,13 +131,20 @@ class SecurityMiddleware:
             elif kind == "http" and unsafe and "content-type" in headers and (
                     media_type(headers["content-type"]) != "application/json"):
                 refusal = (415, not_json(media_type(headers["content-type"])))
+        unsafe = kind == "websocket" or scope["method"] not in SAFE_METHODS
         if refusal is None and kind == "http" and (twice := _repeated_query(scope)):
-            await self._refuse(scope, send, 422, [{"loc": ["query", twice], "msg": "given "
-                               "more than once: give each query parameter once",
-                               "type": "duplicate_parameter"}])
+            message = "given more than once: give each query parameter once"
+            await self._refuse(scope, send, 422, [{"loc": ["query", twice], "msg": message,
+                                                   "type": "duplicate_parameter"}])
+            if unsafe:
+                await refused_before_routing(scope, 422, f"query.{twice}: {message}")
             return
         if refusal is not None:
+            if kind == "websocket":  # recorded first: a refused socket's task may end at once
+                await refused_before_routing(scope, *refusal)
             await self._refuse(scope, send, *refusal)
+            if unsafe and kind == "http":
+                await refused_before_routing(scope, *refusal)
             return
         if kind == "websocket":
             await self.app(scope, receive, send)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import uvicorn
+from starlette.websockets import WebSocketDisconnect
 from uvicorn.protocols.http.h11_impl import H11Protocol
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
@@ -69,6 +70,99 @@ def test_two_admins_removing_each_other_at_once_leave_one(db_url):
             assert len(names) == 1, outcomes
             survivor = names.pop()
     store.close()
+
+
+# --- refusals of requests with valid credentials are audited -------------------------------
+EVIL = "http://evil.example"
+
+
+def _newest(lab, before: int) -> list[dict]:
+    """The audit records added since there were `before`, oldest first."""
+    audit = lab.client.app.state.audit
+    return list(reversed(audit.list(limit=audit.count() - before)))
+
+
+REFUSALS = {
+    # (who, how): method, path, headers, body -> status, action, target, words of the reason
+    "cross-origin E-STOP, live session": (
+        "otto", "session", "POST", "/api/estop", [("origin", EVIL)], None,
+        403, "estop", None, "cross-origin"),
+    "cross-origin abort, live session": (
+        "otto", "session", "POST", "/api/runs/5/abort", [("origin", EVIL)], None,
+        403, "run.abort", "run 5", "cross-origin"),
+    "text/plain body, token": (
+        "otto", "token", "POST", "/api/recipes", [("content-type", "text/plain")], b"{}",
+        415, "recipe.create", None, "json"),
+    "two Origin headers, live session": (
+        "otto", "session", "POST", "/api/estop/reset",
+        [("origin", "http://127.0.0.1"), ("origin", EVIL)], None,
+        400, "estop.reset", None, "origin header is given twice"),
+    "a query parameter twice, token": (
+        "ada", "token", "DELETE", "/api/tokens/7?x=1&x=2", [], None,
+        422, "token.revoke", "token 7", "given more than once"),
+    "the role, token": (
+        "vera", "token", "POST", "/api/estop", [], None, 403, "estop", None, "operator role"),
+    "an unknown route, token": (
+        "otto", "token", "POST", "/api/nothing-here", [], None,
+        405, "request", "POST /api/nothing-here", "not allowed"),
+    "a method the route has not, token": (
+        "otto", "token", "PATCH", "/api/estop", [], None,
+        405, "request", "PATCH /api/estop", "not allowed"),
+}
+
+
+def _send(lab, who: str, via: str | None, method: str, path: str, headers: list,
+          body: bytes | None) -> int:
+    creds = (lab.token(who) if via == "token" else
+             {"cookie": lab.session(who, origin=False)["cookie"]} if via == "session" else {})
+    return lab.client.request(method, path, headers=[*creds.items(), *headers],
+                              content=body).status_code
+
+
+@pytest.mark.parametrize("case", REFUSALS, ids=list(REFUSALS))
+def test_a_refused_request_with_valid_credentials_is_audited_with_its_reason(lab, case):
+    who, via, method, path, headers, body, status, action, target, reason = REFUSALS[case]
+    latched = lab.client.get("/api/estop", headers=lab.token("vera")).json()["latched"]
+    before = lab.client.app.state.audit.count()
+    assert _send(lab, who, via, method, path, headers, body) == status
+    [record] = _newest(lab, before)
+    assert (record["actor"], record["via"], record["action"], record["status_code"],
+            record["source"]) == (who, via, action, status, "127.0.0.1"), record
+    assert target is None or record["target"] == target, record
+    assert reason in record["detail"]["reason"].lower(), record
+    assert lab.client.get("/api/estop", headers=lab.token("vera")).json()["latched"] == latched
+
+
+def test_a_cross_origin_live_stream_with_a_live_session_is_audited(lab):
+    before = lab.client.app.state.audit.count()
+    headers = {"cookie": lab.session("vera", origin=False)["cookie"], "origin": EVIL}
+    with pytest.raises(WebSocketDisconnect) as refused:
+        with lab.client.websocket_connect("/ws/live", headers=headers) as ws:
+            ws.receive_text()
+    assert refused.value.code == 1008
+    [record] = _newest(lab, before)
+    assert (record["actor"], record["via"], record["status_code"], record["target"]) == (
+        "vera", "session", 403, None), record
+    assert "cross-origin" in record["detail"]["reason"]
+    with pytest.raises(WebSocketDisconnect):  # a forged cookie: nothing recorded
+        with lab.client.websocket_connect("/ws/live", headers={
+                "cookie": "tribo_session=forged", "origin": EVIL}) as ws:
+            ws.receive_text()
+    assert lab.client.get("/api/health").status_code == 200  # a request after it
+    assert lab.client.app.state.audit.count() == before + 1
+
+
+@pytest.mark.parametrize("case", REFUSALS, ids=list(REFUSALS))
+def test_the_same_refusals_without_valid_credentials_write_nothing(lab, case):
+    _, via, method, path, headers, body, *_ = REFUSALS[case]
+    before = lab.client.app.state.audit.count()
+    forged = ({"authorization": "Bearer tribo_forged"} if via == "token"
+              else {"cookie": "tribo_session=forged"})
+    for creds in (forged, {}):
+        status = lab.client.request(method, path, headers=[*creds.items(), *headers],
+                                    content=body).status_code
+        assert 400 <= status < 500
+    assert lab.client.app.state.audit.count() == before
 
 
 # --- forwarded headers ----------------------------------------------------------------------
