@@ -48,16 +48,19 @@ from schemathesis.checks import not_a_server_error
 from schemathesis.errors import FailureGroup
 from schemathesis.specs.openapi.checks import (
     content_type_conformance,
+    ignored_auth,
     negative_data_rejection,
     response_headers_conformance,
     response_schema_conformance,
     status_code_conformance,
+    unsupported_method,
+    use_after_free,
 )
 
 from server.storage import Store
 from server.storage.accounts import Accounts
 from server.storage.models import ApiToken
-from tests.liveserver import LiveServer
+from tests.liveserver import LiveServer, db_url
 
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
@@ -82,7 +85,15 @@ CHECKS = [
     # are not really invalid (an unknown query parameter, which the API ignores; a
     # malformed Content-Type on a request without a body); no false positive otherwise.
     negative_data_rejection,
+    # a method the document does not list for a path answers 405 with an Allow header
+    unsupported_method,
+    # in the stateful phase: what a successful DELETE removed is gone (404) afterwards
+    use_after_free,
 ]
+NETWORK_CHECKS = [*CHECKS, ignored_auth]
+"""The network mode adds: an operation that declares its security refuses a request
+without credentials and one with invalid credentials (schemathesis sends both as probes).
+Not in the local mode, where requests from this machine need none by design."""
 # Not positive_data_acceptance: the document cannot say everything the console refuses,
 # so schema-valid bodies are refused with 422 by design: limits of the current rig
 # (rig_limit: force_n above the load-cell range, rpm above the disk's maximum speed),
@@ -126,8 +137,13 @@ CONFIG = schemathesis.Config.from_dict({
 
 @dataclass
 class Record:
-    """What was sent, per operation, and one example of each distinct failure."""
+    """What was sent, per operation, and one example of each distinct failure; how the
+    fuzzer asks (its credentials, its checks) in one mode."""
 
+    mode: str = "network"
+    headers: dict[str, str] = field(default_factory=dict)
+    checks: list = field(default_factory=list)
+    db_url: str = ""
     stage: str = "document order"
     sent: dict[str, collections.Counter] = field(
         default_factory=lambda: collections.defaultdict(collections.Counter))
@@ -150,18 +166,19 @@ class Record:
             self.failures[key] = {"cases": 1, "mode": mode, "stage": self.stage,
                                   "report": report}
 
-    def count(self, label: str, *, mode: str | None = None,
-              status: int | None = None) -> int:
-        return sum(n for (_, _, m, s), n in self.sent[label].items()
-                   if (mode is None or m == mode) and (status is None or s == status))
+    def count(self, label: str, *, mode: str | None = None, status: int | None = None,
+              stage: str | None = None) -> int:
+        return sum(n for (st, _, m, s), n in self.sent[label].items()
+                   if (mode is None or m == mode) and (status is None or s == status)
+                   and (stage is None or st == stage))
 
     def failure_list(self) -> list[str]:
-        return [f"{label}: {kind} (HTTP {status}; {f['cases']} {f['mode']} cases, first "
-                f"in {f['stage']})\n{f['report']}"
+        return [f"[{self.mode} mode] {label}: {kind} (HTTP {status}; {f['cases']} {f['mode']} "
+                f"cases, first in {f['stage']})\n{f['report']}"
                 for (label, kind, status), f in self.failures.items()]
 
     def summary(self) -> str:
-        lines = []
+        lines = [f"{self.mode} mode:"]
         for label, sent in self.sent.items():
             statuses = collections.Counter()
             for (_, _, mode, status), n in sent.items():
@@ -171,9 +188,19 @@ class Record:
         return "\n".join(lines)
 
 
+FUZZ_ADMIN = "fuzz-admin"
 FUZZ_TOKEN_ID = 987_654_321
 """The fuzzer's own token's id: one its DELETE /api/tokens/{id} cases will not draw (they
 revoke the decoy token 1 and its boundary neighbours instead)."""
+STATEFUL_SCENARIOS = int(os.environ.get("TRIBO_FUZZ_SCENARIOS", "40"))
+"""Stateful-phase scenarios per mode: each chains up to STATEFUL_STEPS calls along the links
+schemathesis infers from the document (POST /api/recipes -> GET, PUT, DELETE
+/api/recipes/{recipe_id}; POST /api/runs -> its abort, results, trace; POST /api/tokens ->
+DELETE /api/tokens/{token_id}; ...). 40: about 200 chained calls, some 30 s."""
+STATEFUL_STEPS = 6
+LOCAL_EXAMPLES = max(1, MAX_EXAMPLES // 4)
+"""Fuzzing-phase cases per operation in the local mode: the same operations answer as the
+network mode's, but for who asks; a quarter of the cases checks that."""
 
 
 def seed_admin(db_url: str) -> dict[str, str]:
@@ -182,9 +209,9 @@ def seed_admin(db_url: str) -> dict[str, str]:
     store = Store(db_url)
     store.upgrade()
     accounts = Accounts(store.engine)
-    accounts.add_user("fuzz-admin", "admin", None)
-    accounts.create_token("fuzz-admin", "decoy")
-    record, secret = accounts.create_token("fuzz-admin", "the fuzzer")
+    accounts.add_user(FUZZ_ADMIN, "admin", None)
+    accounts.create_token(FUZZ_ADMIN, "decoy")
+    record, secret = accounts.create_token(FUZZ_ADMIN, "the fuzzer")
     with store.engine.begin() as conn:
         conn.execute(sa.update(ApiToken).where(ApiToken.id == record["id"])
                      .values(id=FUZZ_TOKEN_ID))
@@ -192,18 +219,18 @@ def seed_admin(db_url: str) -> dict[str, str]:
     return {"authorization": f"Bearer {secret}"}
 
 
-def seed_records(server: LiveServer) -> None:
+def seed_records(server: LiveServer, headers: dict[str, str]) -> None:
     """A saved recipe (id 1) and a completed run of it (id 1) with its trace, results and
     Stribeck curve: the coverage phase tries id 1 on every {id} route, so those answer
     200 with a full body too, not only 404."""
-    r = server.api("POST", "/api/recipes", json=EXAMPLE, headers=AUTH)
+    r = server.api("POST", "/api/recipes", json=EXAMPLE, headers=headers)
     assert r.status_code == 201, r.text
     r = server.api("POST", "/api/runs", json={"recipe_id": r.json()["id"], "seed": 1},
-                   headers=AUTH)
+                   headers=headers)
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
     end = time.monotonic() + 120  # polled until it ended; 120 s is only a deadline
-    while (run := server.api("GET", f"/api/runs/{run_id}", headers=AUTH).json()
+    while (run := server.api("GET", f"/api/runs/{run_id}", headers=headers).json()
            )["status"] not in ENDED:
         assert time.monotonic() < end, f"the seeded run is still {run['status']} after 120 s"
         time.sleep(0.05)
@@ -212,11 +239,26 @@ def seed_records(server: LiveServer) -> None:
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
+    """The network mode: accounts exist, the fuzzer sends an admin's token."""
     tmp = tmp_path_factory.mktemp("schemathesis")
     AUTH.update(seed_admin(f"sqlite:///{tmp / 'tribo.db'}"))
     server = LiveServer(tmp, pace="fast")
     try:
-        seed_records(server)
+        seed_records(server, AUTH)
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture(scope="module")
+def local_live(tmp_path_factory):
+    """The local mode: no account, the fuzzer on the console's own machine sends no
+    credentials (and acts as its admin)."""
+    tmp = tmp_path_factory.mktemp("schemathesis-local")
+    server = LiveServer(tmp, pace="fast")
+    try:
+        assert server.api("GET", "/api/auth/me").json()["local_mode"] is True
+        seed_records(server, {})
         yield server
     finally:
         server.stop()
@@ -228,71 +270,153 @@ def api_schema(live):
 
 
 @pytest.fixture(scope="module")
-def record():
-    return Record()
+def local_api_schema(local_live):
+    return schemathesis.openapi.from_url(local_live.url + "/openapi.json", config=CONFIG)
 
 
-@hypothesis.settings(
-    max_examples=MAX_EXAMPLES,
-    deadline=None,  # a case is an HTTP round trip to a busy server, not a pure function
-    database=None,  # no replay of an earlier run's failures: every run sends the same
-    suppress_health_check=[
-        # drawing a deep Recipe or RigConfig body takes longer than hypothesis allows on
-        # a 2-core machine where the server's control process runs a queued run flat
-        # out on one core (and tests run in parallel on the other)
-        hypothesis.HealthCheck.too_slow,
-        # schemathesis filters the negative draws that are valid once serialised (e.g.
-        # a negated query parameter); an operation with few parameters filters many
-        hypothesis.HealthCheck.filter_too_much,
-        # a recipe has up to 1000 steps, each one of 7 step models; a rig has 6 nested
-        # sections: big draws, by design
-        hypothesis.HealthCheck.data_too_large,
-        hypothesis.HealthCheck.large_base_example,
-    ],
-)
-def check_case(case, record: Record) -> None:
-    """One generated request: sent to the live server, its response checked."""
+@pytest.fixture(scope="module")
+def record(live):
+    return Record("network", AUTH, NETWORK_CHECKS, db_url(live.log_path.parent))
+
+
+@pytest.fixture(scope="module")
+def local_record(local_live):
+    return Record("local", {}, CHECKS, db_url(local_live.log_path.parent))
+
+
+HEALTH_CHECKS = [
+    # drawing a deep Recipe or RigConfig body takes longer than hypothesis allows on a
+    # 2-core machine where the server's control process runs a queued run flat out on one
+    # core (and tests run in parallel on the other)
+    hypothesis.HealthCheck.too_slow,
+    # schemathesis filters the negative draws that are valid once serialised (e.g. a
+    # negated query parameter); an operation with few parameters filters many
+    hypothesis.HealthCheck.filter_too_much,
+    # a recipe has up to 1000 steps, each one of 7 step models; a rig has 6 nested
+    # sections: big draws, by design
+    hypothesis.HealthCheck.data_too_large,
+    hypothesis.HealthCheck.large_base_example,
+]
+
+
+def protect(case, record: Record) -> None:
+    """The fuzzer's own credentials are not its to end: a DELETE of its account or its
+    token (which the stateful phase reads from GET /api/users and GET /api/tokens) asks
+    for the next one instead, which does not exist (404)."""
+    params = case.path_parameters or {}
+    if case.method.upper() != "DELETE" or record.mode != "network":
+        return
+    if params.get("name") == FUZZ_ADMIN:
+        params["name"] = FUZZ_ADMIN + "-not"
+    if params.get("token_id") == FUZZ_TOKEN_ID:
+        params["token_id"] = FUZZ_TOKEN_ID + 1
+
+
+def keep_local_mode(case, response, record: Record) -> None:
+    """In the local mode, an account the fuzzer added is removed again at once: the local
+    mode ends while an account exists (every later case would be 401)."""
+    if record.mode != "local" or case.operation.label != "POST /api/users" or (
+            getattr(response, "status_code", None) != 201):
+        return
+    store = Store(record.db_url)
+    accounts = Accounts(store.engine)
+    users = sorted(accounts.list_users(), key=lambda u: u["role"] == "admin")
+    for user in users:  # the others first: the last admin may go once it is alone
+        accounts.remove_user(user["name"])
+    store.close()
+
+
+def send(case, record: Record):
+    """One request to the live server (its response, or the exception it raised)."""
+    protect(case, record)
     start = time.monotonic()
     try:
-        response = case.call(timeout=REQUEST_TIMEOUT_S, headers=AUTH)
+        response = case.call(timeout=REQUEST_TIMEOUT_S, headers=record.headers)
     except requests.RequestException as exc:  # no answer at all: as bad as a 5xx
         record.case(case, type(exc).__name__, time.monotonic() - start)
         record.failure(case, "no response", type(exc).__name__,
                        f"{exc!r}\n\nReproduce with:\n\n    {case.as_curl_command()}")
-        return
+        return exc
     record.case(case, response.status_code, time.monotonic() - start)
+    keep_local_mode(case, response, record)
+    return response
+
+
+def validate(case, response, record: Record, **kwargs) -> None:
     try:
-        case.validate_response(response, checks=CHECKS)
+        case.validate_response(response, checks=record.checks, **kwargs)
     except FailureGroup as group:
         for failure in group.exceptions:
             record.failure(case, f"{failure.code} {failure.title}", response.status_code,
                            str(group))
 
 
+def check(case, record: Record) -> None:
+    """One generated request: sent to the live server, its response checked."""
+    response = send(case, record)
+    if not isinstance(response, Exception):
+        validate(case, response, record)
+
+
+SETTINGS = dict(deadline=None,  # a case is an HTTP round trip to a busy server
+                database=None,  # no replay of an earlier run's failures
+                suppress_health_check=HEALTH_CHECKS)
+
+
+@hypothesis.settings(max_examples=MAX_EXAMPLES, **SETTINGS)
+def check_case(case, record: Record) -> None:
+    check(case, record)
+
+
+@hypothesis.settings(max_examples=LOCAL_EXAMPLES, **SETTINGS)
+def check_local_case(case, local_record: Record) -> None:
+    check(case, local_record)
+
+
 schema = schemathesis.pytest.from_fixture("api_schema")
+local_schema = schemathesis.pytest.from_fixture("local_api_schema")
 fuzz_all = schema.parametrize()(check_case)
 fuzz_estop = schema.include(path_regex=ESTOP_PATHS).parametrize()(check_case)
+fuzz_local = local_schema.parametrize()(check_local_case)
 
 
-def test_every_response_conforms_to_the_openapi_document(request, live, api_schema, record):
-    # schemathesis 4.32's lazy schema reads and renames the test item through the private
-    # `Node._nodeid`, which pytest 9.2 no longer has (node ids are `Node._id`)
-    if not hasattr(request.node, "_nodeid"):
-        request.node._nodeid = request.node.nodeid
+class NoResponse(Exception):
+    """A stateful step got no answer (recorded as a failure; the scenario ends)."""
 
-    fuzz_all(request=request)
-    queued = live.api("GET", "/api/runs", params={"status": "queued", "limit": 1},
-                      headers=AUTH).json()
-    print(f"after the fuzzing in document order: {queued['total']} runs queued, rig "
-          f"{live.api('GET', '/api/rig', headers=AUTH).json()['control_state']}")
-    record.stage = "the E-STOP again, runs queued"
-    fuzz_estop(request=request)
+
+def stateful(api_schema, record: Record) -> None:
+    """The stateful phase: scenarios chaining calls along the document's inferred links,
+    every answer checked (use_after_free among the checks: it needs the chain)."""
+    base = api_schema.as_state_machine()
+
+    class Machine(base):  # type: ignore[misc, valid-type]
+        def call(self, case, **kwargs):
+            response = send(case, record)
+            if isinstance(response, Exception):
+                raise NoResponse(str(response))
+            return response
+
+        def validate_response(self, response, case, additional_checks=None, **kwargs):
+            validate(case, response, record, recorder=self.recorder)
+
+    record.stage = "stateful"
+    hypothesis.seed(SEED)(Machine)
+    try:
+        Machine.run(settings=hypothesis.settings(
+            max_examples=STATEFUL_SCENARIOS, stateful_step_count=STATEFUL_STEPS, **SETTINGS))
+    except NoResponse:
+        pass  # recorded by `send`
+
+
+def verdict(server: LiveServer, api_schema, record: Record) -> list[str]:
+    """What went wrong in one mode's run (nothing: an empty list)."""
     print(record.summary())
-
     problems = []
     operations = {result.ok().label for result in api_schema.get_all_operations()}
     if missing := operations - set(record.sent):
         problems.append(f"operations not exercised: {sorted(missing)}")
+    if not sum(record.count(label, stage="stateful") for label in record.sent):
+        problems.append("the stateful phase sent nothing")
     for label in sorted(BODY_OPERATIONS):
         positive, negative = (record.count(label, mode=m) for m in ("positive", "negative"))
         if min(positive, negative) < 0.2 * (positive + negative):
@@ -303,16 +427,50 @@ def test_every_response_conforms_to_the_openapi_document(request, live, api_sche
     unauthenticated = {label: sum(n for (_, _, _, s), n in sent.items() if s == 401)
                        for label, sent in record.sent.items()
                        if label != "POST /api/auth/login"}
-    if any(unauthenticated.values()):  # the fuzzer's token must have stayed valid
+    if any(unauthenticated.values()):  # the fuzzer's token (or local mode) must have held
         problems.append(f"401 answers: {unauthenticated}")
-    health = live.api("GET", "/api/health")
+    health = server.api("GET", "/api/health")
     if health.status_code != 200 or not health.json()["control_process_alive"]:
         problems.append(f"unhealthy after the fuzzing: {health.status_code} {health.text}")
-    live.stop()  # the whole log, its shutdown included (the fixture's stop is then a no-op)
-    log = live.log_path.read_text()
+    server.stop()  # the whole log, its shutdown included (the fixture's stop is then a no-op)
+    log = server.log_path.read_text()
     if "Traceback" in log:
         problems.append(f"the server log has a traceback:\n{log[-20000:]}")
     failures = record.failure_list()
     if failures:
         problems.append(f"{len(failures)} distinct failures:\n\n" + "\n\n".join(failures))
+    return [f"[{record.mode} mode] {p}" for p in problems]
+
+
+def _pytest_node_id(request) -> None:
+    # schemathesis 4.32's lazy schema reads and renames the test item through the private
+    # `Node._nodeid`, which pytest 9.2 no longer has (node ids are `Node._id`)
+    if not hasattr(request.node, "_nodeid"):
+        request.node._nodeid = request.node.nodeid
+
+
+def test_every_response_conforms_to_the_openapi_document(request, live, api_schema, record):
+    """The network mode: accounts exist and the fuzzer sends an admin's token, which it
+    cannot end; every operation also refuses a request without it (ignored_auth)."""
+    _pytest_node_id(request)
+    fuzz_all(request=request)
+    queued = live.api("GET", "/api/runs", params={"status": "queued", "limit": 1},
+                      headers=AUTH).json()
+    print(f"after the fuzzing in document order: {queued['total']} runs queued, rig "
+          f"{live.api('GET', '/api/rig', headers=AUTH).json()['control_state']}")
+    record.stage = "the E-STOP again, runs queued"
+    fuzz_estop(request=request)
+    stateful(api_schema, record)
+    problems = verdict(live, api_schema, record)
+    assert not problems, "\n\n".join(problems)
+
+
+def test_every_response_conforms_in_the_local_mode(request, local_live, local_api_schema,
+                                                   local_record):
+    """The local mode: no account exists, the fuzzer on this machine sends no credentials
+    (an account it adds is removed at once, so the mode lasts)."""
+    _pytest_node_id(request)
+    fuzz_local(request=request)
+    stateful(local_api_schema, local_record)
+    problems = verdict(local_live, local_api_schema, local_record)
     assert not problems, "\n\n".join(problems)
