@@ -185,9 +185,11 @@ class AuditMiddleware:
         else:  # no such route, or a mount
             action, target = None, None
         actor = notes.get("actor")  # a login's: the name it tried
-        if actor is None and "identity" not in state and status >= 400:
+        if actor is None and "identity" not in state and status >= 400 and (
+                status not in (401, 503)):
             # no role check ran (an unknown route or method, a public route): the
-            # credentials, if valid, name who was refused
+            # credentials, if valid, name who was refused (401 and 503: they are not, or
+            # cannot be checked)
             identity = await _caller(scope)
             if identity is not None and action is None:
                 action, target = _route(scope)
