@@ -6,28 +6,40 @@ port, its own database); schemathesis loads the document the server serves at
 to every operation of it: schema-valid ones (positive mode: recipes, rig overrides and
 runs included, their bodies typed by the real pydantic models in the document's
 components Recipe, RigConfig and RunCreate) and schema-invalid ones (negative mode), in
-the three phases of schemathesis's pytest integration: the document's examples, coverage
-(deterministic boundary and near-boundary values of every parameter and body property,
-missing and unexpected properties, wrong types, wrong content types, unexpected
-methods) and fuzzing (hypothesis, MAX_EXAMPLES cases per operation from a fixed seed).
+the phases of schemathesis: the document's examples, coverage (deterministic boundary
+and near-boundary values of every parameter and body property, missing and unexpected
+properties, wrong types, wrong content types, unexpected methods), fuzzing (hypothesis,
+MAX_EXAMPLES cases per operation from a fixed seed) and the stateful phase (scenarios
+chaining calls along the links schemathesis infers from the document: a recipe saved,
+then read, changed and deleted; a run queued, then aborted and its results read; a
+token created, then revoked).
+
+In two modes, each its own server: the network mode (accounts exist; the fuzzer sends an
+admin's token, which its own DELETEs cannot end: `protect`) and the local mode (no
+account; the fuzzer, on the console's machine, sends no credentials; an account it adds
+is removed at once, so the mode lasts: `keep_local_mode`).
 
 Every response must conform to the document: no 5xx, a documented status code and
-content type, a body matching the documented schema, and a schema-invalid request must
-be refused. Nothing is excluded: the emergency stop and its reset are fuzzed like the
-rest (in document order, before any run is queued) and once more at the end, when the
-fuzzed runs are queued and one is active; a latched E-STOP makes queueing a run answer
-409 until a reset, which the document declares.
+content type, a body matching the documented schema, a schema-invalid request refused, a
+method the document does not list answered 405 with Allow (unsupported_method), nothing
+a successful DELETE removed found again (use_after_free, stateful), and in the network
+mode every operation that declares security refusing a request without credentials and
+one with invalid ones (ignored_auth). Nothing is excluded: the emergency stop and its
+reset are fuzzed like the rest (in document order, before any run is queued) and once
+more in the network mode when the fuzzed runs are queued and one is active; a latched
+E-STOP makes queueing a run answer 409 until a reset, which the document declares.
 
 The failures are collected (one example of each distinct failure, with a curl command
 that reproduces it) rather than raised from the first failing case, so that one run
 lists them all: the test fails at the end with the list, and also when the server is not
 healthy afterwards or wrote a traceback to its log.
 
-Deterministic: the requests are a function of SEED and MAX_EXAMPLES only (no example
-database, so no replay of an earlier run's failures; nothing is shrunk). The server's
-answers may depend on timing (a run queued by one case is queued, running or ended when
-a later case asks for it), but every such answer is one the document declares, so the
-verdict does not. TRIBO_FUZZ_SEED and TRIBO_FUZZ_EXAMPLES override the two to explore.
+Deterministic: the requests are a function of SEED, MAX_EXAMPLES and STATEFUL_SCENARIOS
+only (no example database, so no replay of an earlier run's failures; nothing is
+shrunk). The server's answers may depend on timing (a run queued by one case is queued,
+running or ended when a later case asks for it), but every such answer is one the
+document declares, so the verdict does not. TRIBO_FUZZ_SEED, TRIBO_FUZZ_EXAMPLES and
+TRIBO_FUZZ_SCENARIOS override them to explore.
 """
 
 from __future__ import annotations
@@ -40,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import hypothesis
+import hypothesis.errors
 import pytest
 import requests
 import schemathesis
@@ -384,10 +397,20 @@ class NoResponse(Exception):
     """A stateful step got no answer (recorded as a failure; the scenario ends)."""
 
 
+STATEFUL_SUITES = 5
+"""Suites the stateful phase may start to run its STATEFUL_SCENARIOS: hypothesis stops a
+suite as flaky when a scenario's choices differ from an earlier one's with the same
+prefix, which a live server's changing state causes (a link's source answered 404 the
+second time); schemathesis's own engine starts another suite then, as this does."""
+
+
 def stateful(api_schema, record: Record) -> None:
     """The stateful phase: scenarios chaining calls along the document's inferred links,
-    every answer checked (use_after_free among the checks: it needs the chain)."""
+    every answer checked (use_after_free among the checks: it needs the chain). As
+    schemathesis's engine runs it: generation only (no shrinking, which would replay
+    calls against a server that has moved on), every health check off."""
     base = api_schema.as_state_machine()
+    scenarios = []
 
     class Machine(base):  # type: ignore[misc, valid-type]
         def call(self, case, **kwargs):
@@ -399,13 +422,23 @@ def stateful(api_schema, record: Record) -> None:
         def validate_response(self, response, case, additional_checks=None, **kwargs):
             validate(case, response, record, recorder=self.recorder)
 
+        def teardown(self) -> None:
+            scenarios.append(1)
+            super().teardown()
+
     record.stage = "stateful"
-    hypothesis.seed(SEED)(Machine)
-    try:
-        Machine.run(settings=hypothesis.settings(
-            max_examples=STATEFUL_SCENARIOS, stateful_step_count=STATEFUL_STEPS, **SETTINGS))
-    except NoResponse:
-        pass  # recorded by `send`
+    for suite in range(STATEFUL_SUITES):
+        if len(scenarios) >= STATEFUL_SCENARIOS:
+            break
+        hypothesis.seed(SEED + suite)(Machine)
+        try:
+            Machine.run(settings=hypothesis.settings(
+                max_examples=STATEFUL_SCENARIOS - len(scenarios),
+                stateful_step_count=STATEFUL_STEPS, phases=[hypothesis.Phase.generate],
+                deadline=None, database=None, suppress_health_check=list(hypothesis.HealthCheck)))
+        except (hypothesis.errors.Flaky, NoResponse):
+            pass  # another suite; a missing answer is recorded by `send`
+    print(f"[{record.mode} mode] stateful: {len(scenarios)} scenarios")
 
 
 def verdict(server: LiveServer, api_schema, record: Record) -> list[str]:
