@@ -59,6 +59,7 @@ import schemathesis
 import sqlalchemy as sa
 from schemathesis.checks import not_a_server_error
 from schemathesis.errors import FailureGroup
+from schemathesis.openapi.checks import UseAfterFree
 from schemathesis.specs.openapi.checks import (
     content_type_conformance,
     ignored_auth,
@@ -130,22 +131,30 @@ ESTOP_PATHS = r"^/api/estop"
 AUTH: dict[str, str] = {}
 """The fuzzer's credentials (an admin's bearer token), set up with the server."""
 
-CONFIG = schemathesis.Config.from_dict({
-    "seed": SEED,
-    # half of the ids drawn are of records that exist (runs queued by the fuzzing, recipes
-    # saved by it), so that the {id} routes answer from every state of a record (cancel a
-    # queued run, results of an aborted one, ...), not only 404
-    "dictionaries": {"run_ids": {"values": list(range(1, 101))},
-                     "recipe_ids": {"values": list(range(1, 9))}},
-    "parameters": {"path.run_id": {"dictionary": "run_ids", "probability": 0.5},
-                   "path.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5},
-                   "body.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5}},
-    "generation": {"mode": "all", "database": "none"},
-    # the refusals the document declares (413: a body larger than the console takes);
-    # a 5xx is not_a_server_error's to report
-    "checks": {"negative_data_rejection": {"expected-statuses": [
-        "400", "404", "405", "406", "409", "413", "415", "422", "5xx"]}},
-})
+def _config(credentials: bool) -> schemathesis.Config:
+    """`credentials` False: no generated Authorization or cookie (the local mode needs
+    none, and one that is not valid is refused 401 even there)."""
+    return schemathesis.Config.from_dict({
+        "seed": SEED,
+        # half of the ids drawn are of records that exist (runs queued by the fuzzing, recipes
+        # saved by it), so that the {id} routes answer from every state of a record (cancel a
+        # queued run, results of an aborted one, ...), not only 404
+        "dictionaries": {"run_ids": {"values": list(range(1, 101))},
+                         "recipe_ids": {"values": list(range(1, 9))}},
+        "parameters": {"path.run_id": {"dictionary": "run_ids", "probability": 0.5},
+                       "path.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5},
+                       "body.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5}},
+        "generation": {"mode": "all", "database": "none",
+                       "with-security-parameters": credentials},
+        # the refusals the document declares (413: a body larger than the console takes);
+        # a 5xx is not_a_server_error's to report
+        "checks": {"negative_data_rejection": {"expected-statuses": [
+            "400", "404", "405", "406", "409", "413", "415", "422", "5xx"]}},
+    })
+
+
+CONFIG = _config(credentials=True)
+LOCAL_CONFIG = _config(credentials=False)
 
 
 @dataclass
@@ -284,7 +293,7 @@ def api_schema(live):
 
 @pytest.fixture(scope="module")
 def local_api_schema(local_live):
-    return schemathesis.openapi.from_url(local_live.url + "/openapi.json", config=CONFIG)
+    return schemathesis.openapi.from_url(local_live.url + "/openapi.json", config=LOCAL_CONFIG)
 
 
 @pytest.fixture(scope="module")
@@ -355,13 +364,24 @@ def send(case, record: Record):
     return response
 
 
+CANCEL = "DELETE /api/runs/"
+"""DELETE /api/runs/{run_id} cancels a queued run (its summary says so): the run's record
+stays, cancelled, with who cancelled it, as every ended run's does. A later GET of it
+answering 200 is the documented behaviour, not a use after free."""
+
+
+def _is_cancelled_run(failure) -> bool:
+    return isinstance(failure, UseAfterFree) and failure.free.startswith(CANCEL)
+
+
 def validate(case, response, record: Record, **kwargs) -> None:
     try:
         case.validate_response(response, checks=record.checks, **kwargs)
     except FailureGroup as group:
         for failure in group.exceptions:
-            record.failure(case, f"{failure.code} {failure.title}", response.status_code,
-                           str(group))
+            if not _is_cancelled_run(failure):
+                record.failure(case, f"{failure.code} {failure.title}",
+                               response.status_code, str(group))
 
 
 def check(case, record: Record) -> None:
