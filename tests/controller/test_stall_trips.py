@@ -379,7 +379,11 @@ def test_no_stall_or_runaway_trips_on_an_example_recipe_run_clean(example, rig):
     quarter of its limit (measured: following errors at most 30 periods of 250, stalls 0
     of 50, standstills 48 of 1000: record_profile's breakaway at 250 N)."""
     recipe = json.loads((EXAMPLES / f"{example}.json").read_text())
-    out = run(recipe, rig=RIGS[rig], seed=3)
+    assert_clean(run(recipe, rig=RIGS[rig], seed=3))
+
+
+def assert_clean(out) -> None:
+    """Completed, no interlock event, each new counter at most a quarter of its limit."""
     assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
     assert not any(e.kind == "interlock" for e in out.engine.events)
     c = out.counters
@@ -508,12 +512,7 @@ def test_the_clutch_facing_rig_runs_the_stribeck_example_without_a_trip():
     rig = json.loads((EXAMPLES / "clutch-facing-rig.json").read_text())
     recipe = json.loads((EXAMPLES / "stribeck-200N.json").read_text())
     out = run(recipe, rig=rig, seed=2)
-    assert out.engine.status is RunStatus.COMPLETED, out.engine.reason
-    assert not any(e.kind == "interlock" for e in out.engine.events)
-    c = out.counters
-    assert max(c["disk_following"], c["vertical_following"]) <= FOLLOWING_PERIODS / 4, c
-    assert max(c["disk_stall"], c["vertical_stall"]) <= STALL_PERIODS / 4, c
-    assert max(c["disk_standstill"], c["vertical_standstill"]) <= STANDSTILL_PERIODS / 4, c
+    assert_clean(out)
     assert "stribeck_fit" in out.engine.summary()
 
 
