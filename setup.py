@@ -5,6 +5,12 @@ web/node_modules by `npm ci`, never in git) are copied into the wheel when it is
 `server/web_dist/` (npm's files under `vendor/`), into the build directory only, never into
 the checkout: `server.api.dashboard.web_assets()` serves that copy when installed from a
 wheel. An editable install (`pip install -e .`) copies nothing: it serves web/ itself.
+
+The one import package: the repository keeps its top-level folders (controller/, server/,
+migrations/), and the distribution installs them as `tribo.controller`, `tribo.server` and
+`tribo.migrations` under `tribo` (tribo/), so nothing but `tribo` lands at the top of
+site-packages (a `server` package of another distribution cannot collide with ours). The
+editable install maps the same names onto the checkout's folders.
 Everything else is in pyproject.toml.
 """
 
@@ -13,12 +19,20 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py
 from setuptools.errors import FileError
 
 WEB = Path(__file__).resolve().parent / "web"
-PACKAGED = Path("server") / "web_dist"
+FOLDERS = {"tribo.controller": "controller", "tribo.server": "server",
+           "tribo.migrations": "migrations"}
+"""The repository's folders that are subpackages of `tribo` (tribo/ itself is the top)."""
+PACKAGE_DIR = {"tribo": "tribo", **FOLDERS}
+PACKAGES = ["tribo", *(f"{name}{sub[len(folder):]}" for name, folder in FOLDERS.items()
+                      for sub in find_packages(include=[folder, f"{folder}.*"]))]
+"""Every package under `tribo`: the folders with an __init__.py (migrations/versions/ is
+package data, not a package)."""
+PACKAGED = Path("tribo") / "server" / "web_dist"
 DASHBOARD = ("index.html", "style.css", "docs-init.js", "app/*.js")
 """The dashboard's own files, as globs in web/."""
 NPM = (("vendor/uplot", "uplot/dist", ("*",)),
@@ -82,4 +96,4 @@ class BuildPyWithWeb(build_py):
                 *(str(p) for p in getattr(self, "_web", []))]
 
 
-setup(cmdclass={"build_py": BuildPyWithWeb})
+setup(packages=PACKAGES, package_dir=PACKAGE_DIR, cmdclass={"build_py": BuildPyWithWeb})

@@ -27,13 +27,13 @@ import httpx
 import numpy as np
 import uvicorn
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.auth.config import SESSION_COOKIE, AuthConfig
-from server.auth.guard import VIEWER
-from server.auth.passwords import hash_password
-from server.storage import Store
-from server.storage.accounts import Accounts
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
+from tribo.server.auth.guard import VIEWER
+from tribo.server.auth.passwords import hash_password
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
 
 PATH = "/api/trace/columns"
 

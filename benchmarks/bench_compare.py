@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 from bench_server import Server  # a sibling script: `tribo serve` on a free port
 
-from controller.trace import TRACE_COLUMNS
-from server.storage import Store
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.storage import Store
 
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--disable-quic", "--no-first-run"]

@@ -18,11 +18,11 @@ import time
 
 import numpy as np
 
-from server.control.commands import Abort, StartRun
-from server.control.messages import Refused, RunStarted, Timing
-from server.control.pace import parse_pace
-from server.control.process import ControlProcess
-from server.control.ring import SampleRing
+from tribo.server.control.commands import Abort, StartRun
+from tribo.server.control.messages import Refused, RunStarted, Timing
+from tribo.server.control.pace import parse_pace
+from tribo.server.control.process import ControlProcess
+from tribo.server.control.ring import SampleRing
 
 READER_HZ = 20.0
 

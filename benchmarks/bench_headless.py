@@ -23,11 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from controller.engine import Engine
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from server.headless import run_to_completion, write_run
+from tribo.controller.engine import Engine
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.headless import run_to_completion, write_run
 
 RECIPE = {
     "name": "bench-60s",

@@ -27,10 +27,10 @@ import statistics
 import time
 from multiprocessing import Pipe
 
-from controller.lifecycle import EngineState
-from server.control.commands import StartRun
-from server.control.loop import ControlLoop
-from server.control.ring import SampleRing
+from tribo.controller.lifecycle import EngineState
+from tribo.server.control.commands import StartRun
+from tribo.server.control.loop import ControlLoop
+from tribo.server.control.ring import SampleRing
 
 RECIPE = {"name": "bench", "steps": [
     {"type": "touchdown", "force_n": 200.0},

@@ -24,12 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.recipe import load_rig
-from controller.trace import TRACE_COLUMNS
-from server.report.content import build_content, from_store
-from server.report.html import render_html
-from server.report.pdf import render_pdf
-from server.storage import Store
+from tribo.controller.recipe import load_rig
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.report.content import build_content, from_store
+from tribo.server.report.html import render_html
+from tribo.server.report.pdf import render_pdf
+from tribo.server.storage import Store
 
 HOUR_ROWS = 1_800_000
 BLOCK_ROWS = 500  # the recorder's block

@@ -38,10 +38,10 @@ import httpx
 import numpy as np
 from websockets.sync.client import connect
 
-from controller.engine import TRACE_COLUMNS
-from controller.model import RigModel
-from controller.sim import SimulatedRigIO
-from server.storage import Store
+from tribo.controller.engine import TRACE_COLUMNS
+from tribo.controller.model import RigModel
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.storage import Store
 
 TRIBO = Path(sys.executable).with_name("tribo")
 
@@ -269,9 +269,9 @@ def engine_alone_x(seconds: float = REFERENCE_S) -> float:
     """The engine alone on the same recipe in this process (no loop, ring, recorder or
     database), as fast as it goes: simulated s per wall s at this moment of the machine's
     load. The server's end-to-end speed over this one is the server's own share."""
-    from controller.engine import Engine
-    from controller.recipe import load_rig, validate_recipe
-    from server.headless import run_to_completion
+    from tribo.controller.engine import Engine
+    from tribo.controller.recipe import load_rig, validate_recipe
+    from tribo.server.headless import run_to_completion
 
     rig = load_rig(None)
     engine = Engine(SimulatedRigIO(rig), RigModel.build(rig))

@@ -28,15 +28,15 @@ import sys
 import time
 from pathlib import Path
 
-from controller.engine import Engine
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from server.control.commands import Abort, StartRun
-from server.control.messages import Refused, RunEnded, RunStarted, Timing
-from server.control.process import ControlProcess
-from server.control.ring import SampleRing
-from server.headless import run_to_completion
+from tribo.controller.engine import Engine
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.control.commands import Abort, StartRun
+from tribo.server.control.messages import Refused, RunEnded, RunStarted, Timing
+from tribo.server.control.process import ControlProcess
+from tribo.server.control.ring import SampleRing
+from tribo.server.headless import run_to_completion
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
@@ -46,7 +46,7 @@ TARGET_RTT_P99_MS = 0.5
 
 
 def start_plant() -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, "-m", "server.cli", "plant", "--listen",
+    proc = subprocess.Popen([sys.executable, "-m", "tribo.server.cli", "plant", "--listen",
                              "127.0.0.1:0"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     line = proc.stdout.readline()
     found = re.search(r"udp://\S+:\d+", line)

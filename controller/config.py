@@ -22,9 +22,9 @@ from typing import Literal
 from pydantic import Field, ValidationError, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from controller.faults import MAX_FAULTS, Fault
-from controller.strict import StrictModel
-from controller.units import MM_PER_M, MM_PER_UM, MS_PER_S
+from tribo.controller.faults import MAX_FAULTS, Fault
+from tribo.controller.strict import StrictModel
+from tribo.controller.units import MM_PER_M, MM_PER_UM, MS_PER_S
 
 __all__ = ["StrictModel"]  # defined in controller.strict, imported from here by most code
 
@@ -430,7 +430,7 @@ class RigConfig(StrictModel):
         """A rig is accepted only if the simulation can integrate it, the specimen clears
         the surface at rest, and the controllers can be tuned on it (default settings): a
         rig the loop cannot run is refused here, naming the field and its limit."""
-        from controller.tunability import untunable
+        from tribo.controller.tunability import untunable
 
         refusal = self._unintegrable() or untunable(self)
         if refusal is not None:

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 
-from controller.config import ControllerConfig
-from controller.model import RigModel
-from controller.pi import DiscretePI
-from controller.rig_io import Measurement
-from controller.tuning import Tuning
+from tribo.controller.config import ControllerConfig
+from tribo.controller.model import RigModel
+from tribo.controller.pi import DiscretePI
+from tribo.controller.rig_io import Measurement
+from tribo.controller.tuning import Tuning
 
 
 class DiskSpeedController:

@@ -23,10 +23,10 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
-from controller.config import ControllerConfig
-from controller.disk_control import DiskSpeedController
-from controller.feedforward import DiskProfile
-from controller.interlocks import (
+from tribo.controller.config import ControllerConfig
+from tribo.controller.disk_control import DiskSpeedController
+from tribo.controller.feedforward import DiskProfile
+from tribo.controller.interlocks import (
     DISK,
     LOAD_CELL,
     VERTICAL,
@@ -35,15 +35,15 @@ from controller.interlocks import (
     Trip,
     rig_io_trip,
 )
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import Recipe
-from controller.rig_io import Measurement, RigIO
-from controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
-from controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS
-from controller.tuning import Tuning, tune
-from controller.units import MM_PER_M, RAD_S_TO_RPM, RAD_TO_DEG
-from controller.vertical_control import VerticalController
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import Recipe
+from tribo.controller.rig_io import Measurement, RigIO
+from tribo.controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
+from tribo.controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS
+from tribo.controller.tuning import Tuning, tune
+from tribo.controller.units import MM_PER_M, RAD_S_TO_RPM, RAD_TO_DEG
+from tribo.controller.vertical_control import VerticalController
 
 __all__ = ["Engine", "Event", "StepRecord", "TRACE_COLUMNS"]
 

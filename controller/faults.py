@@ -32,7 +32,7 @@ from typing import Annotated, Literal, get_args
 
 from pydantic import Field
 
-from controller.strict import StrictModel
+from tribo.controller.strict import StrictModel
 
 MAX_RUN_TIME_S = 1e6
 """The latest `at_s` accepted (about 11.5 days of run time)."""

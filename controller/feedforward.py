@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.units import TWO_PI, UM_PER_M
+from tribo.controller.units import TWO_PI, UM_PER_M
 
 
 @dataclass(frozen=True)

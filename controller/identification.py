@@ -26,14 +26,14 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import Polynomial
 
-from controller.model import (
+from tribo.controller.model import (
     DriveParameters,
     LoadCellParameters,
     MeasuredParameters,
     SuspensionState,
     VerticalParameters,
 )
-from controller.units import MM_PER_M
+from tribo.controller.units import MM_PER_M
 
 __all__ = [
     "COMMISSIONING_STEP_TYPES",

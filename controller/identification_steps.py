@@ -17,17 +17,17 @@ from array import array
 
 import numpy as np
 
-from controller import recipe as r
-from controller.config import ControllerConfig
-from controller.identification import (
+from tribo.controller import recipe as r
+from tribo.controller.config import ControllerConfig
+from tribo.controller.identification import (
     SpeedCurve,
     fit_loading_curve,
     identify_drive,
 )
-from controller.model import RigModel
-from controller.steps import Step, StepContext, StepFailed, TimedStep
-from controller.units import MM_PER_M, MS_PER_S
-from controller.units import RPM_TO_RAD_S as RPM
+from tribo.controller.model import RigModel
+from tribo.controller.steps import Step, StepContext, StepFailed, TimedStep
+from tribo.controller.units import MM_PER_M, MS_PER_S
+from tribo.controller.units import RPM_TO_RAD_S as RPM
 
 __all__ = ["IDENTIFICATION_STEPS", "IdentifyDrive", "LoadingCurve", "Tare",
            "commissioning_recipe"]

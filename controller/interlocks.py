@@ -20,14 +20,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from controller.disk_control import DiskSpeedController
-from controller.model import RigModel
-from controller.rig_io import Measurement
-from controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, RPM_TO_RAD_S, TWO_PI
-from controller.vertical_control import VerticalController
+from tribo.controller.disk_control import DiskSpeedController
+from tribo.controller.model import RigModel
+from tribo.controller.rig_io import Measurement
+from tribo.controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, RPM_TO_RAD_S, TWO_PI
+from tribo.controller.vertical_control import VerticalController
 
 if TYPE_CHECKING:  # the steps import this module
-    from controller.steps import StepContext
+    from tribo.controller.steps import StepContext
 
 LOAD_CELL = "load_cell"
 VERTICAL = "vertical"

@@ -26,8 +26,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from controller.config import InterlockConfig, RigConfig, StrictModel
-from controller.units import MM_PER_M
+from tribo.controller.config import InterlockConfig, RigConfig, StrictModel
+from tribo.controller.units import MM_PER_M
 
 ModelSource = Literal["nominal", "identified"]
 

@@ -34,11 +34,11 @@ from pydantic import (
 )
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from controller.config import ControllerConfig, RigConfig, StrictModel
-from controller.faults import FAULT_MODELS
-from controller.model import RigModel
-from controller.text import RULE, check_text
-from controller.units import M_PER_MM, MM_PER_M, RPM_TO_RAD_S, S_PER_MIN, unit_of
+from tribo.controller.config import ControllerConfig, RigConfig, StrictModel
+from tribo.controller.faults import FAULT_MODELS
+from tribo.controller.model import RigModel
+from tribo.controller.text import RULE, check_text
+from tribo.controller.units import M_PER_MM, MM_PER_M, RPM_TO_RAD_S, S_PER_MIN, unit_of
 
 __all__ = [
     "MAX_SEED",
@@ -983,7 +983,7 @@ class Recipe(StrictModel):
                            "profile")
 
         if self.controller != _DEFAULT_CONTROLLER:  # the rig's own validation tuned the default
-            from controller.tunability import controller_refusal
+            from tribo.controller.tunability import controller_refusal
 
             refusal = controller_refusal(_model(info), self.controller)
             if refusal is not None:

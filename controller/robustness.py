@@ -80,9 +80,9 @@ from typing import Any
 
 import numpy as np
 
-from controller.config import ControllerConfig, TuningMethod
-from controller.model import RigModel
-from controller.tuning import (
+from tribo.controller.config import ControllerConfig, TuningMethod
+from tribo.controller.model import RigModel
+from tribo.controller.tuning import (
     Tuning,
     TuningInfeasibleError,
     natural_frequency_rad_s,

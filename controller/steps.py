@@ -15,19 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from controller import recipe as r
-from controller.config import ControllerConfig
-from controller.disk_control import DiskSpeedController
-from controller.feedforward import DiskFeedforward, DiskProfile
-from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
-from controller.model import RigModel
-from controller.rig_io import Measurement
-from controller.stribeck import StribeckCurve, process_stribeck, swept_span_m_s
-from controller.trace import MIN_FORCE_FOR_MU_N
-from controller.tuning import Tuning
-from controller.units import M_PER_MM, M_PER_UM, MM_PER_M, S_PER_MIN, TWO_PI, UM_PER_M
-from controller.units import RPM_TO_RAD_S as RPM
-from controller.vertical_control import VerticalController
+from tribo.controller import recipe as r
+from tribo.controller.config import ControllerConfig
+from tribo.controller.disk_control import DiskSpeedController
+from tribo.controller.feedforward import DiskFeedforward, DiskProfile
+from tribo.controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
+from tribo.controller.model import RigModel
+from tribo.controller.rig_io import Measurement
+from tribo.controller.stribeck import StribeckCurve, process_stribeck, swept_span_m_s
+from tribo.controller.trace import MIN_FORCE_FOR_MU_N
+from tribo.controller.tuning import Tuning
+from tribo.controller.units import M_PER_MM, M_PER_UM, MM_PER_M, S_PER_MIN, TWO_PI, UM_PER_M
+from tribo.controller.units import RPM_TO_RAD_S as RPM
+from tribo.controller.vertical_control import VerticalController
 
 
 class StepFailed(RuntimeError):
@@ -1054,7 +1054,7 @@ class SafeStop(Lift):
 
 
 def build_step(spec: r.Step) -> Step:
-    from controller.identification_steps import IDENTIFICATION_STEPS  # they build on these
+    from tribo.controller.identification_steps import IDENTIFICATION_STEPS  # they build on these
 
     table = {
         "touchdown": Touchdown,

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from controller.config import FrictionPairConfig
+from tribo.controller.config import FrictionPairConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import math
 
-from controller.config import ControllerConfig, RigConfig
-from controller.model import RigModel
-from controller.tuning import TuningInfeasibleError, stable_tuning
-from controller.units import MS_PER_S
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.model import RigModel
+from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
+from tribo.controller.units import MS_PER_S
 
 # (section, field, unit, the side of the limit on which the rig stays tunable)
 _CAUSES: tuple[tuple[str, str, str, str], ...] = (

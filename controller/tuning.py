@@ -15,9 +15,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from controller.config import ControllerConfig
-from controller.model import RigModel
-from controller.units import MS_PER_S
+from tribo.controller.config import ControllerConfig
+from tribo.controller.model import RigModel
+from tribo.controller.units import MS_PER_S
 
 __all__ = [
     "Tuning",

@@ -9,8 +9,8 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from controller.config import ControllerConfig, RigConfig
-from controller.recipe import (
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.recipe import (
     MAX_SEED,
     Recipe,
     RecipeError,
@@ -18,12 +18,12 @@ from controller.recipe import (
     load_rig,
     validate_recipe,
 )
-from server import cli_report
-from server import connection_limits as limits
-from server.cli_accounts import add_account_parsers, database_url, open_store
-from server.cli_input import EXIT_FAILED, EXIT_INVALID, InputError
-from server.control.pace import PACE_NAMES, parse_pace
-from server.run_folder import RUN_FILES, run_files
+from tribo.server import cli_report
+from tribo.server import connection_limits as limits
+from tribo.server.cli_accounts import add_account_parsers, database_url, open_store
+from tribo.server.cli_input import EXIT_FAILED, EXIT_INVALID, InputError
+from tribo.server.control.pace import PACE_NAMES, parse_pace
+from tribo.server.run_folder import RUN_FILES, run_files
 
 RIG_HELP = ("rig overrides (default: reference rig); its interlocks section sets the trip "
             "limits, its faults list makes the simulated rig fail (docs/safety.md)")
@@ -67,8 +67,8 @@ def _test(path: str | None) -> dict | None:
 
     from pydantic import ValidationError
 
-    from controller.recipe import loads_strict, readable_errors
-    from server.api.test_metadata import TestMetadata
+    from tribo.controller.recipe import loads_strict, readable_errors
+    from tribo.server.api.test_metadata import TestMetadata
 
     text = _read(path, "test file")
     try:
@@ -107,8 +107,8 @@ def _model(path: str | None, rig: RigConfig):
     a `tribo identify` model.json (None without --model: the rig's nominal model)."""
     if path is None:
         return None
-    from controller.model import RigModel
-    from server.commissioning import ModelFileError, read_model
+    from tribo.controller.model import RigModel
+    from tribo.server.commissioning import ModelFileError, read_model
 
     try:
         return RigModel.build(rig, read_model(path, _read(path, "model file"), rig))
@@ -119,8 +119,8 @@ def _model(path: str | None, rig: RigConfig):
 def cmd_tune(args: argparse.Namespace) -> int:
     import json
 
-    from controller.model import RigModel
-    from controller.tuning import TuningInfeasibleError, stable_tuning
+    from tribo.controller.model import RigModel
+    from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
 
     rig = _rig(args.rig)
     model = _model(args.model, rig)
@@ -137,7 +137,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from server.headless import write_run  # the engine is only loaded when a run is asked
+    from tribo.server.headless import write_run  # the engine is only loaded when a run is asked
 
     rig = _rig(args.rig)
     model = _model(args.model, rig)
@@ -173,7 +173,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _io(text: str) -> str:
     """`--io`: "sim" or a bridge's udp:// URL, checked here (exit 2 naming the form)."""
-    from server.bridge.rig_io import parse_io
+    from tribo.server.bridge.rig_io import parse_io
 
     try:
         parse_io(text)
@@ -186,7 +186,7 @@ def _bridge(io: str, rig: RigConfig, seed: int | None, pace: str | float | None)
     """The rig behind the bridge of `--io` (None for "sim"), connected, its simulated rig
     restarted with `seed` (None: as it is) when it can be; refused (exit 2) when it does
     not answer, does not match the rig file, or is a real rig asked to run off real time."""
-    from server.bridge import BridgeError, connect, parse_io
+    from tribo.server.bridge import BridgeError, connect, parse_io
 
     address = parse_io(io)
     if address is None:
@@ -222,7 +222,7 @@ def _headless(args: argparse.Namespace, rig: RigConfig, what: str) -> Iterator[t
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from server.commissioning import identify
+    from tribo.server.commissioning import identify
 
     rig = _rig(args.rig)
     with _headless(args, rig, "the identification") as (out, io, pace):
@@ -280,9 +280,9 @@ def _count(low: int, high: int):
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from server.api.app import create_app
-    from server.auth.config import AuthConfig, is_loopback, machine_names
-    from server.storage.accounts import Accounts
+    from tribo.server.api.app import create_app
+    from tribo.server.auth.config import AuthConfig, is_loopback, machine_names
+    from tribo.server.storage.accounts import Accounts
 
     rig = _rig(args.rig)
     ssl = _ssl_files(args.ssl_certfile, args.ssl_keyfile)
@@ -320,7 +320,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def _connection_options(args: argparse.Namespace) -> dict:
     """uvicorn's options for forwarded headers and connection limits (`tribo serve`)."""
-    from server.connection_limits import limited_protocol
+    from tribo.server.connection_limits import limited_protocol
 
     trusted = args.forwarded_allow_ips
     return {"proxy_headers": bool(trusted), "forwarded_allow_ips": trusted or [],
@@ -394,7 +394,7 @@ def _listen(text: str) -> tuple[str, int]:
 
 
 def cmd_plant(args: argparse.Namespace) -> int:
-    from server.bridge.plant import PlantBridge, bind, run
+    from tribo.server.bridge.plant import PlantBridge, bind, run
 
     rig = _rig(args.rig)
     host, port = args.listen
@@ -422,7 +422,7 @@ def _add_plant_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from server.robustness_report import run_robustness, write
+    from tribo.server.robustness_report import run_robustness, write
 
     rig = _rig(args.rig)
     lines, ok, text = run_robustness(rig, args.tuning, args.check, args.out,

@@ -9,8 +9,8 @@ import getpass
 import sys
 from pathlib import Path
 
-from server.auth.roles import Role
-from server.cli_input import InputError
+from tribo.server.auth.roles import Role
+from tribo.server.cli_input import InputError
 
 ROLE_NAMES = tuple(role.value for role in Role)
 DB_HELP = "SQLAlchemy URL (default: SQLite in --data-dir, as `tribo serve`)"
@@ -32,9 +32,9 @@ def open_store(url: str, rig_name: str | None = None):
     """The store of `url`, upgraded to the newest migration; a bad URL is one line."""
     from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
 
-    from server.storage import Store
-    from server.storage.models import DEFAULT_RIG_NAME
-    from server.storage.store import check_rig_name
+    from tribo.server.storage import Store
+    from tribo.server.storage.models import DEFAULT_RIG_NAME
+    from tribo.server.storage.store import check_rig_name
 
     try:
         rig_name = check_rig_name(DEFAULT_RIG_NAME if rig_name is None else rig_name)
@@ -54,22 +54,22 @@ def open_store(url: str, rig_name: str | None = None):
 
 
 def _stores(args: argparse.Namespace):
-    from server.storage.accounts import Accounts
-    from server.storage.audit import AuditLog
+    from tribo.server.storage.accounts import Accounts
+    from tribo.server.storage.audit import AuditLog
 
     store = open_store(database_url(args.db, args.data_dir), args.rig_name)
     return store, Accounts(store.engine), AuditLog(store.engine, store.rig_name)
 
 
 def _audit(audit, action: str, target: str, **detail) -> None:
-    from server.auth.identity import CLI
+    from tribo.server.auth.identity import CLI
 
     audit.append(actor=CLI, via=CLI, action=action, status_code=200, target=target,
                  detail=detail or None)
 
 
 def _read_password(from_stdin: bool) -> str:
-    from server.auth.passwords import password_problem
+    from tribo.server.auth.passwords import password_problem
 
     if from_stdin:
         password = sys.stdin.readline().rstrip("\r\n")
@@ -87,9 +87,9 @@ def _read_password(from_stdin: bool) -> str:
 
 
 def cmd_user_add(args: argparse.Namespace) -> int:
-    from server.auth.passwords import hash_password
-    from server.storage.accounts import check_user_name
-    from server.storage.errors import Conflict
+    from tribo.server.auth.passwords import hash_password
+    from tribo.server.storage.accounts import check_user_name
+    from tribo.server.storage.errors import Conflict
 
     try:
         check_user_name(args.name)
@@ -121,7 +121,7 @@ def cmd_user_list(args: argparse.Namespace) -> int:
 
 
 def cmd_user_remove(args: argparse.Namespace) -> int:
-    from server.storage.errors import Conflict, NotFound
+    from tribo.server.storage.errors import Conflict, NotFound
 
     store, accounts, audit = _stores(args)
     with store:
@@ -135,8 +135,8 @@ def cmd_user_remove(args: argparse.Namespace) -> int:
 
 
 def cmd_token_create(args: argparse.Namespace) -> int:
-    from server.auth.identity import CLI
-    from server.storage.errors import NotFound
+    from tribo.server.auth.identity import CLI
+    from tribo.server.storage.errors import NotFound
 
     store, accounts, audit = _stores(args)
     with store:
@@ -163,7 +163,7 @@ def cmd_token_list(args: argparse.Namespace) -> int:
 
 
 def cmd_token_revoke(args: argparse.Namespace) -> int:
-    from server.storage.errors import NotFound
+    from tribo.server.storage.errors import NotFound
 
     store, accounts, audit = _stores(args)
     with store:

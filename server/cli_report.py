@@ -7,17 +7,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from server.cli_input import InputError
+from tribo.server.cli_input import InputError
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Write DIR's report; a folder that is not a run's, or whose files cannot be read, is
     refused with one line (exit 2) and nothing is written."""
     # imported here: matplotlib and reportlab take a second, which no other command pays
-    from server.report.content import build_content, from_folder
-    from server.report.html import render_html
-    from server.report.pdf import render_pdf
-    from server.report.plots import plots
+    from tribo.server.report.content import build_content, from_folder
+    from tribo.server.report.html import render_html
+    from tribo.server.report.pdf import render_pdf
+    from tribo.server.report.plots import plots
 
     folder = Path(args.dir)
     try:

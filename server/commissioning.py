@@ -17,15 +17,15 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from controller.config import RigConfig
-from controller.identification import IDENTIFICATION_STEP_TYPES, measured_from_steps
-from controller.identification_steps import commissioning_recipe
-from controller.model import MeasuredParameters, RigModel
-from controller.recipe import loads_strict, readable_errors, validate_recipe
-from controller.rig_io import RigIO
-from controller.trace import TRACE_COLUMNS
-from server.api.csv_writer import HEADER
-from server.json_ready import json_ready
+from tribo.controller.config import RigConfig
+from tribo.controller.identification import IDENTIFICATION_STEP_TYPES, measured_from_steps
+from tribo.controller.identification_steps import commissioning_recipe
+from tribo.controller.model import MeasuredParameters, RigModel
+from tribo.controller.recipe import loads_strict, readable_errors, validate_recipe
+from tribo.controller.rig_io import RigIO
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.api.csv_writer import HEADER
+from tribo.server.json_ready import json_ready
 
 STEP_COLUMN = TRACE_COLUMNS.index("step")
 
@@ -102,7 +102,7 @@ def identify(rig: RigConfig, seed: int, out: Path, io: RigIO | None = None,
     connected bridge), paced at `pace` times real time (None: unpaced), and write the
     results into `out`; model.json only when the run completed and identified something.
     RecipeError (nothing written) when the rig cannot run the commissioning recipe."""
-    from server.headless import write_run  # the engine is only loaded when a run is asked
+    from tribo.server.headless import write_run  # the engine is only loaded when a run is asked
 
     model = RigModel.build(rig)  # nominal: the rig is not commissioned yet
     recipe = validate_recipe(commissioning_recipe(model), rig, model=model)  # RecipeError

@@ -21,17 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.config import RigConfig
-from controller.engine import Engine
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import Recipe
-from controller.rig_io import RigIO
-from controller.sim import SimulatedRigIO
-from controller.trace import TRACE_COLUMNS
-from server.api.csv_writer import HEADER, format_rows, stribeck_lines
-from server.control.pace import Pacer
-from server.json_ready import json_ready
+from tribo.controller.config import RigConfig
+from tribo.controller.engine import Engine
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import Recipe
+from tribo.controller.rig_io import RigIO
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
+from tribo.server.control.pace import Pacer
+from tribo.server.json_ready import json_ready
 
 BLOCK_ROWS = 5000  # rows formatted and written at a time (10 s at 2 ms)
 MAX_RUN_S = 7 * 86400.0  # a runaway guard far beyond any valid recipe

@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from controller.config import ControllerConfig, RigConfig, TuningMethod
-from controller.model import RigModel
-from controller.robustness import robustness_analysis
+from tribo.controller.config import ControllerConfig, RigConfig, TuningMethod
+from tribo.controller.model import RigModel
+from tribo.controller.robustness import robustness_analysis
 
 
 def _g(x: float | None, digits: int = 4, unit: str = "") -> str:
@@ -90,7 +90,7 @@ def run_robustness(rig: RigConfig, method: TuningMethod, with_check: bool,
     analysis = robustness_analysis(model, ctrl)
     checks: dict[str, dict[str, Any]] | None = None
     if with_check:
-        from controller.sim.robustness_check import force_step_check  # the simulation
+        from tribo.controller.sim.robustness_check import force_step_check  # the simulation
 
         checks = {plant: force_step_check(rig, model, ctrl, plant=plant)
                   for plant in ("rig", "ideal")}

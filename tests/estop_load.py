@@ -53,10 +53,10 @@ def prepare(tmp: Path) -> tuple[int, dict[str, str]]:
     """A database in `tmp` with a one-hour run (ended) and a viewer's and an operator's
     token: (the run's id, {"viewer": token, "operator": token})."""
     from benchmarks.bench_report import make_run
-    from server.auth.passwords import hash_password
-    from server.storage import Store
-    from server.storage.accounts import Accounts
     from tests.liveserver import db_url
+    from tribo.server.auth.passwords import hash_password
+    from tribo.server.storage import Store
+    from tribo.server.storage.accounts import Accounts
 
     store = Store(db_url(tmp))
     store.upgrade()

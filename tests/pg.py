@@ -178,7 +178,7 @@ class PostgresServer:
         server, so a test pays for a file copy, not for the migrations."""
         with self._lock:
             if not self._template_ready:
-                from server.storage import Store
+                from tribo.server.storage import Store
 
                 self.execute(f'CREATE DATABASE "{TEMPLATE}"')
                 with Store(self.url(TEMPLATE)) as store:

@@ -6,11 +6,11 @@ import json
 from dataclasses import dataclass
 from functools import lru_cache
 
-from controller.engine import Engine
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from server.headless import run_to_completion
+from tribo.controller.engine import Engine
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.headless import run_to_completion
 
 
 @dataclass(frozen=True)

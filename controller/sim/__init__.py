@@ -9,6 +9,6 @@
 Nothing of the control system imports this package: the engine is handed a `RigIO`.
 """
 
-from controller.sim.rig import SimulatedRigIO
+from tribo.controller.sim.rig import SimulatedRigIO
 
 __all__ = ["SimulatedRigIO"]

@@ -21,11 +21,11 @@ from typing import Any
 
 from pydantic import TypeAdapter
 
-from controller.config import RigConfig
-from controller.faults import Fault
-from controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, angle_and_speed
-from controller.sim.plant import DAMP, DCOUL, STIFF, VCOUL, SimulatedRig
-from controller.sim.sensors import _COUNTS, _NOISE, D_STEP, M_STEP, V_STEP, SensorSuite
+from tribo.controller.config import RigConfig
+from tribo.controller.faults import Fault
+from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, angle_and_speed
+from tribo.controller.sim.plant import DAMP, DCOUL, STIFF, VCOUL, SimulatedRig
+from tribo.controller.sim.sensors import _COUNTS, _NOISE, D_STEP, M_STEP, V_STEP, SensorSuite
 
 VERTICAL_DRIVE_FAULT = "vertical drive fault"
 DISK_DRIVE_FAULT = "disk drive fault"

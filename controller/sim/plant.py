@@ -36,11 +36,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from controller.config import FADE_FLOOR, RigConfig
-from controller.sim.drive import drive_substep, lag_coefficients
-from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
-from controller.stribeck import mu_scalar
-from controller.units import M_PER_MM, M_PER_UM, MM_PER_M
+from tribo.controller.config import FADE_FLOOR, RigConfig
+from tribo.controller.sim.drive import drive_substep, lag_coefficients
+from tribo.controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
+from tribo.controller.stribeck import mu_scalar
+from tribo.controller.units import M_PER_MM, M_PER_UM, MM_PER_M
 
 # state vector (PERIODS: the periods advanced, the simulated rig's clock; WEAR: the pin's
 # worn length, m; T_SPECIMEN, T_DISK, T_LOAD_CELL: temperature rises above ambient, K)

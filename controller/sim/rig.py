@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from controller.config import RigConfig
-from controller.faults import Fault
-from controller.rig_io import Measurement
-from controller.sim.fault_injection import FaultInjector, validated
-from controller.sim.plant import PlantTruth, SimulatedRig
-from controller.sim.sensors import SensorSuite
+from tribo.controller.config import RigConfig
+from tribo.controller.faults import Fault
+from tribo.controller.rig_io import Measurement
+from tribo.controller.sim.fault_injection import FaultInjector, validated
+from tribo.controller.sim.plant import PlantTruth, SimulatedRig
+from tribo.controller.sim.sensors import SensorSuite
 
 
 class SimulatedRigIO:

@@ -51,19 +51,19 @@ from typing import Any, Literal
 
 import numpy as np
 
-from controller.config import ControllerConfig, RigConfig
-from controller.engine import Engine
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import RecipeError, validate_recipe
-from controller.robustness import (
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.engine import Engine
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import RecipeError, validate_recipe
+from tribo.controller.robustness import (
     force_loop_point,
     force_step_figures,
     predicted_force_step,
     tuning_limits,
 )
-from controller.sim.rig import SimulatedRigIO
-from controller.tuning import natural_frequency_rad_s, tune
+from tribo.controller.sim.rig import SimulatedRigIO
+from tribo.controller.tuning import natural_frequency_rad_s, tune
 
 __all__ = ["DEFAULT_FACTORS", "PlantKind", "force_step_check", "ideal_plant",
            "plant_with_stiffness"]

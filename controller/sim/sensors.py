@@ -13,9 +13,9 @@ import math
 import numpy as np
 from numba import njit
 
-from controller.config import RigConfig
-from controller.rig_io import Measurement, angle_and_speed
-from controller.sim.plant import (
+from tribo.controller.config import RigConfig
+from tribo.controller.rig_io import Measurement, angle_and_speed
+from tribo.controller.sim.plant import (
     D_ANGLE,
     NORMAL,
     STATE_SIZE,
@@ -27,7 +27,7 @@ from controller.sim.plant import (
     SimulatedRig,
     advance_buffer,
 )
-from controller.units import TWO_PI
+from tribo.controller.units import TWO_PI
 
 NOISE_BLOCK = 2048  # the load cell's standard normal draws made at a time (numpy, seeded)
 TEMP_NOISE_BLOCK = NOISE_BLOCK * 3 // 2  # the thermocouples', 3 per reading to its 2

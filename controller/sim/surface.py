@@ -8,8 +8,8 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from controller.config import ProfileHarmonic
-from controller.units import M_PER_UM, TWO_PI
+from tribo.controller.config import ProfileHarmonic
+from tribo.controller.units import M_PER_UM, TWO_PI
 
 TABLE_POINTS = 8192
 

@@ -6,11 +6,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, Field, field_validator
 
-from controller.strict import StrictModel
-from controller.text import RULE, check_text
-from server.auth.passwords import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
-from server.auth.roles import Role
-from server.storage.accounts import (
+from tribo.controller.strict import StrictModel
+from tribo.controller.text import RULE, check_text
+from tribo.server.auth.passwords import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
+from tribo.server.auth.roles import Role
+from tribo.server.storage.accounts import (
     LABEL_LENGTH,
     NAME_PATTERN,
     NAME_RULE,

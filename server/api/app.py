@@ -11,17 +11,17 @@ from contextlib import asynccontextmanager
 import anyio.to_thread
 from fastapi import FastAPI
 
-from controller.config import RigConfig
-from controller.recipe import Recipe
-from server.api.account_models import LoginIn, TokenIn, UserIn
-from server.api.admission import API_CONCURRENCY, Admission
-from server.api.audit_trail import AuditMiddleware
-from server.api.dashboard import mount_web
-from server.api.docs import install_docs
-from server.api.errors import install_handlers
-from server.api.models import ErrorMessage, RunCreate, SimFaultsIn, ValidationErrors
-from server.api.openapi import install
-from server.api.routes import (
+from tribo.controller.config import RigConfig
+from tribo.controller.recipe import Recipe
+from tribo.server.api.account_models import LoginIn, TokenIn, UserIn
+from tribo.server.api.admission import API_CONCURRENCY, Admission
+from tribo.server.api.audit_trail import AuditMiddleware
+from tribo.server.api.dashboard import mount_web
+from tribo.server.api.docs import install_docs
+from tribo.server.api.errors import install_handlers
+from tribo.server.api.models import ErrorMessage, RunCreate, SimFaultsIn, ValidationErrors
+from tribo.server.api.openapi import install
+from tribo.server.api.routes import (
     accounts,
     audit,
     compare,
@@ -37,21 +37,21 @@ from server.api.routes import (
     sim_faults,
     state,
 )
-from server.api.routes import auth as auth_routes
-from server.api.security import SecurityMiddleware
-from server.auth.authenticator import Authenticator
-from server.auth.config import AuthConfig
-from server.auth.guard import VIEWER
-from server.auth.ws_watch import CredentialWatch
-from server.console.supervisor import Console
-from server.live.stream import LiveStream
-from server.live.stream import router as live_router
-from server.report.pool import REPORT_WORKERS, ReportPool
-from server.storage import Store
-from server.storage.accounts import Accounts
-from server.storage.audit import AuditLog
-from server.view.rig_view import RigView
-from server.view.viser_relay import viser_router
+from tribo.server.api.routes import auth as auth_routes
+from tribo.server.api.security import SecurityMiddleware
+from tribo.server.auth.authenticator import Authenticator
+from tribo.server.auth.config import AuthConfig
+from tribo.server.auth.guard import VIEWER
+from tribo.server.auth.ws_watch import CredentialWatch
+from tribo.server.console.supervisor import Console
+from tribo.server.live.stream import LiveStream
+from tribo.server.live.stream import router as live_router
+from tribo.server.report.pool import REPORT_WORKERS, ReportPool
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
+from tribo.server.storage.audit import AuditLog
+from tribo.server.view.rig_view import RigView
+from tribo.server.view.viser_relay import viser_router
 
 log = logging.getLogger("tribo.app")
 

@@ -24,10 +24,10 @@ from starlette.requests import HTTPConnection, cookie_parser
 from starlette.routing import Route, WebSocketRoute, compile_path
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from server.auth.authenticator import Unauthorized, Unavailable
-from server.auth.guard import SAFE_METHODS
-from server.auth.identity import Identity
-from server.storage.audit import AuditLog
+from tribo.server.auth.authenticator import Unauthorized, Unavailable
+from tribo.server.auth.guard import SAFE_METHODS
+from tribo.server.auth.identity import Identity
+from tribo.server.storage.audit import AuditLog
 
 log = logging.getLogger("tribo.audit")
 

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from controller.trace import COLUMNS, TRACE_COLUMNS
+from tribo.controller.trace import COLUMNS, TRACE_COLUMNS
 
 HEADER = ",".join(TRACE_COLUMNS) + "\n"
 DECIMALS = np.array([c.decimals for c in COLUMNS], dtype=np.int64)

@@ -19,8 +19,8 @@ from starlette.responses import Response
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
-from server.api.dashboard import WebAssets, WebAssetsMissing, web_assets
-from server.auth.guard import PUBLIC
+from tribo.server.api.dashboard import WebAssets, WebAssetsMissing, web_assets
+from tribo.server.auth.guard import PUBLIC
 
 VENDOR_URL = "/vendor/swagger-ui"
 INIT_URL = "/docs/init.js"

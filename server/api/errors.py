@@ -30,10 +30,10 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ValidationError
 
-from controller.recipe import RecipeError, RigConfigError, loads_strict, readable_errors
-from server.api.models import ErrorMessage, ValidationErrors
-from server.console.supervisor import ConflictError
-from server.storage.errors import Conflict, InvalidTransition, NotFound
+from tribo.controller.recipe import RecipeError, RigConfigError, loads_strict, readable_errors
+from tribo.server.api.models import ErrorMessage, ValidationErrors
+from tribo.server.console.supervisor import ConflictError
+from tribo.server.storage.errors import Conflict, InvalidTransition, NotFound
 
 MAX_BODY_BYTES = 2 * 1024 * 1024
 """The largest request body taken (a 1000-step recipe is about 100 kB)."""

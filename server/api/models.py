@@ -6,12 +6,12 @@ from typing import Any, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
-from controller.faults import MAX_FAULTS, Fault
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import MeasuredParameters, ModelSource
-from controller.recipe import MAX_SEED, Recipe
-from controller.strict import StrictModel
-from server.api.test_metadata import TestMetadata
+from tribo.controller.faults import MAX_FAULTS, Fault
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import MeasuredParameters, ModelSource
+from tribo.controller.recipe import MAX_SEED, Recipe
+from tribo.controller.strict import StrictModel
+from tribo.server.api.test_metadata import TestMetadata
 
 MAX_ID = 2**63 - 1
 """The largest id a run or recipe can have (a 64-bit signed integer)."""

@@ -16,9 +16,9 @@ from fastapi.routing import APIRoute, iter_route_contexts
 from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 
-from server.auth.config import SESSION_COOKIE
-from server.auth.guard import SAFE_METHODS, role_of
-from server.auth.roles import Role
+from tribo.server.auth.config import SESSION_COOKIE
+from tribo.server.auth.guard import SAFE_METHODS, role_of
+from tribo.server.auth.roles import Role
 
 REF = "#/components/schemas/{model}"
 ROLE_KEY = "x-required-role"

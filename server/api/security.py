@@ -29,10 +29,10 @@ from urllib.parse import parse_qsl, urlsplit
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from server.api.audit_trail import refused_before_routing
-from server.api.errors import media_type, not_json
-from server.auth.config import split_host
-from server.auth.guard import SAFE_METHODS
+from tribo.server.api.audit_trail import refused_before_routing
+from tribo.server.api.errors import media_type, not_json
+from tribo.server.auth.config import split_host
+from tribo.server.auth.guard import SAFE_METHODS
 
 CSP = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
        "img-src 'self' data: blob:; font-src 'self' data:; connect-src 'self'; "

@@ -30,8 +30,8 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, Field, field_validator
 from pydantic_core import PydanticCustomError
 
-from controller.strict import StrictModel
-from controller.text import RULE, check_multiline, check_text
+from tribo.controller.strict import StrictModel
+from tribo.controller.text import RULE, check_multiline, check_text
 
 TEXT_LENGTH = 200
 NOTES_LENGTH = 4000

@@ -22,12 +22,12 @@ from concurrent.futures import ThreadPoolExecutor
 import anyio
 from sqlalchemy.exc import SQLAlchemyError
 
-from server.auth.config import SESSION_COOKIE, AuthConfig, is_loopback, split_host
-from server.auth.identity import LOCAL, Identity
-from server.auth.roles import Role
-from server.auth.secrets import digest
-from server.auth.throttle import LoginThrottle
-from server.storage.accounts import Accounts
+from tribo.server.auth.config import SESSION_COOKIE, AuthConfig, is_loopback, split_host
+from tribo.server.auth.identity import LOCAL, Identity
+from tribo.server.auth.roles import Role
+from tribo.server.auth.secrets import digest
+from tribo.server.auth.throttle import LoginThrottle
+from tribo.server.storage.accounts import Accounts
 
 LOOKUP_THREADS = 4
 """Threads of their own for the look-ups: a thread pool busy with downloads does not

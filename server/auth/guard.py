@@ -11,9 +11,9 @@ from fastapi import Depends, HTTPException, WebSocketException
 from starlette.requests import HTTPConnection
 from starlette.status import WS_1008_POLICY_VIOLATION
 
-from server.auth.authenticator import Authenticator, Unauthorized, Unavailable
-from server.auth.identity import Identity
-from server.auth.roles import Role, allows
+from tribo.server.auth.authenticator import Authenticator, Unauthorized, Unavailable
+from tribo.server.auth.identity import Identity
+from tribo.server.auth.roles import Role, allows
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 LOGIN_HINT = "log in (POST /api/auth/login) or send an API token (Authorization: Bearer)"

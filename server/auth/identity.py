@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from server.auth.roles import Role
+from tribo.server.auth.roles import Role
 
 LOCAL = "local"
 """The name the local mode acts under (requests from the console's own machine while no

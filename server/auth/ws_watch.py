@@ -16,8 +16,8 @@ from starlette.datastructures import Headers
 from starlette.requests import cookie_parser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from server.auth.authenticator import Authenticator, Unauthorized, Unavailable
-from server.auth.config import SESSION_COOKIE
+from tribo.server.auth.authenticator import Authenticator, Unauthorized, Unavailable
+from tribo.server.auth.config import SESSION_COOKIE
 
 REVALIDATE_S = 2.0
 """How soon an open stream notices that its credentials ended."""

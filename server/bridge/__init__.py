@@ -12,9 +12,9 @@ The control system (`controller/`) never imports this package: the engine is han
 
 from __future__ import annotations
 
-from controller.config import RigConfig
-from controller.model import RigModel
-from server.bridge.rig_io import (
+from tribo.controller.config import RigConfig
+from tribo.controller.model import RigModel
+from tribo.server.bridge.rig_io import (
     HELLO_TIMEOUT_S,
     BridgeAddress,
     BridgeError,

@@ -33,10 +33,10 @@ import signal
 import socket
 from dataclasses import dataclass
 
-from controller.config import RigConfig
-from controller.rig_io import angle_and_speed
-from controller.sim import SimulatedRigIO
-from server.bridge.protocol import (
+from tribo.controller.config import RigConfig
+from tribo.controller.rig_io import angle_and_speed
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.bridge.protocol import (
     CAN_RESET,
     DISK_DRIVE,
     FAULT_BITS,

@@ -37,11 +37,11 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from controller.config import RigConfig
-from controller.model import RigModel
-from controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, Measurement, angle_and_speed
-from controller.units import TWO_PI
-from server.bridge.protocol import (
+from tribo.controller.config import RigConfig
+from tribo.controller.model import RigModel
+from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, Measurement, angle_and_speed
+from tribo.controller.units import TWO_PI
+from tribo.server.bridge.protocol import (
     BOTH_DRIVES,
     CAN_RESET,
     DISK_DRIVE,

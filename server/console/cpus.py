@@ -6,7 +6,7 @@ import contextlib
 import os
 from collections.abc import Iterator
 
-from server.control.loop import CONTROL_CPU
+from tribo.server.control.loop import CONTROL_CPU
 
 
 def leave_control_cpu() -> set[int] | None:

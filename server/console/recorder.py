@@ -17,8 +17,8 @@ import logging
 
 import numpy as np
 
-from server.control.ring import SampleRing
-from server.storage import Store
+from tribo.server.control.ring import SampleRing
+from tribo.server.storage import Store
 
 log = logging.getLogger("tribo.recorder")
 

@@ -17,9 +17,9 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from controller.config import ControllerConfig, RigConfig
-from controller.model import MeasuredParameters, RigModel
-from controller.tuning import TuningInfeasibleError, stable_tuning
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.model import MeasuredParameters, RigModel
+from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
 
 log = logging.getLogger("tribo.console")
 

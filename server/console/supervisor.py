@@ -41,25 +41,25 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
-from controller.config import RigConfig
-from controller.identification import (
+from tribo.controller.config import RigConfig
+from tribo.controller.identification import (
     COMMISSIONING_STEP_TYPES,
     IDENTIFICATION_STEP_TYPES,
     measured_from_steps,
 )
-from controller.lifecycle import EngineState, RunStatus
-from controller.recipe import Recipe, estimate_duration_s, load_rig
-from controller.trace import TRACE_COLUMNS
-from server.console.cpus import leave_control_cpu, thread_cpus
-from server.console.recorder import Recorder
-from server.console.rig_model import (
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.recipe import Recipe, estimate_duration_s, load_rig
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.console.cpus import leave_control_cpu, thread_cpus
+from tribo.server.console.recorder import Recorder
+from tribo.server.console.rig_model import (
     ActiveModel,
     active_model,
     rig_key,
     tuning_refusal,
     version_on,
 )
-from server.control.commands import (
+from tribo.server.control.commands import (
     Abort,
     EmergencyStop,
     RecoverSim,
@@ -68,8 +68,8 @@ from server.control.commands import (
     SimFaults,
     StartRun,
 )
-from server.control.loop import EMERGENCY_STOP, INTERLOCK_LATCH
-from server.control.messages import (
+from tribo.server.control.loop import EMERGENCY_STOP, INTERLOCK_LATCH
+from tribo.server.control.messages import (
     Exiting,
     Message,
     RefusalCause,
@@ -82,11 +82,11 @@ from server.control.messages import (
     StopReceived,
     Timing,
 )
-from server.control.pace import parse_pace
-from server.control.process import ControlProcess
-from server.control.ring import IDLE_RUN_ID, SampleRing
-from server.results.series import kept_series
-from server.storage import InvalidTransition, Store
+from tribo.server.control.pace import parse_pace
+from tribo.server.control.process import ControlProcess
+from tribo.server.control.ring import IDLE_RUN_ID, SampleRing
+from tribo.server.results.series import kept_series
+from tribo.server.storage import InvalidTransition, Store
 
 log = logging.getLogger("tribo.console")
 

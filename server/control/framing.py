@@ -15,7 +15,7 @@ import struct
 import time
 from multiprocessing.connection import Connection
 
-from server.control.messages import Message
+from tribo.server.control.messages import Message
 
 PIPE_BYTES = 1 << 20  # asked for (F_SETPIPE_SZ), best effort
 _F_SETPIPE_SZ = 1031

@@ -56,19 +56,19 @@ from multiprocessing.connection import Connection
 import numpy as np
 from pydantic import ValidationError
 
-from controller import stribeck
-from controller.config import RigConfig
-from controller.engine import Engine
-from controller.faults import MAX_FAULTS, Fault
-from controller.feedforward import DiskProfile
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import MeasuredParameters, RigModel
-from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
-from controller.rig_io import RigIO
-from controller.sim import SimulatedRigIO
-from controller.sim.fault_injection import validated
-from server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO, parse_io
-from server.control.commands import (
+from tribo.controller import stribeck
+from tribo.controller.config import RigConfig
+from tribo.controller.engine import Engine
+from tribo.controller.faults import MAX_FAULTS, Fault
+from tribo.controller.feedforward import DiskProfile
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import MeasuredParameters, RigModel
+from tribo.controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from tribo.controller.rig_io import RigIO
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.fault_injection import validated
+from tribo.server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO, parse_io
+from tribo.server.control.commands import (
     Abort,
     EmergencyStop,
     Heartbeat,
@@ -79,8 +79,8 @@ from server.control.commands import (
     SimFaults,
     StartRun,
 )
-from server.control.framing import Outbox
-from server.control.messages import (
+from tribo.server.control.framing import Outbox
+from tribo.server.control.messages import (
     Exiting,
     Message,
     RefusalCause,
@@ -93,9 +93,9 @@ from server.control.messages import (
     StopReceived,
     Timing,
 )
-from server.control.pace import Pacer, parse_pace
-from server.control.ring import IDLE_RUN_ID, RING_COLUMNS, SampleRing
-from server.json_ready import json_ready
+from tribo.server.control.pace import Pacer, parse_pace
+from tribo.server.control.ring import IDLE_RUN_ID, RING_COLUMNS, SampleRing
+from tribo.server.json_ready import json_ready
 
 HEARTBEAT_TIMEOUT_S = 3.0  # a hung (alive) server; a dead one is seen at once (pipe EOF)
 HEARTBEAT_LOST = "server heartbeat lost"

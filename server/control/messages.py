@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
-from controller.lifecycle import EngineState, RunStatus
+from tribo.controller.lifecycle import EngineState, RunStatus
 
 
 @dataclass(frozen=True)

@@ -16,13 +16,13 @@ import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 
-from controller.recipe import load_rig
-from server.bridge.rig_io import parse_io
-from server.control.commands import COMMANDS, Command, Heartbeat, Shutdown
-from server.control.framing import Inbox, grow_pipe
-from server.control.loop import control_main
-from server.control.messages import Message, StateChanged
-from server.control.pace import parse_pace
+from tribo.controller.recipe import load_rig
+from tribo.server.bridge.rig_io import parse_io
+from tribo.server.control.commands import COMMANDS, Command, Heartbeat, Shutdown
+from tribo.server.control.framing import Inbox, grow_pipe
+from tribo.server.control.loop import control_main
+from tribo.server.control.messages import Message, StateChanged
+from tribo.server.control.pace import parse_pace
 
 HEARTBEAT_INTERVAL_S = 0.2
 

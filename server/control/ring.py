@@ -32,7 +32,7 @@ from multiprocessing.shared_memory import SharedMemory
 
 import numpy as np
 
-from controller.trace import TRACE_COLUMNS
+from tribo.controller.trace import TRACE_COLUMNS
 
 __all__ = ["DEFAULT_CAPACITY", "IDLE_RUN_ID", "RING_COLUMNS", "RingError", "SampleRing"]
 

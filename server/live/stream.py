@@ -37,11 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from controller.lifecycle import RunStatus
-from controller.recipe import step_type
-from controller.trace import COLUMNS, TRACE_COLUMNS
-from server.console.supervisor import Console
-from server.control.pace import parse_pace
+from tribo.controller.lifecycle import RunStatus
+from tribo.controller.recipe import step_type
+from tribo.controller.trace import COLUMNS, TRACE_COLUMNS
+from tribo.server.console.supervisor import Console
+from tribo.server.control.pace import parse_pace
 
 log = logging.getLogger("tribo.live")
 

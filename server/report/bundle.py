@@ -20,16 +20,16 @@ import json
 import zipfile
 from typing import IO, Any
 
-from controller.stribeck import stribeck_mu
-from controller.trace import COLUMNS
-from controller.units import unit_of
-from server.api.csv_writer import HEADER, format_rows, stribeck_lines
-from server.json_ready import json_ready
-from server.report.content import build_content, from_store
-from server.report.html import render_html
-from server.report.pdf import render_pdf
-from server.report.plots import plots
-from server.storage import Store
+from tribo.controller.stribeck import stribeck_mu
+from tribo.controller.trace import COLUMNS
+from tribo.controller.units import unit_of
+from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
+from tribo.server.json_ready import json_ready
+from tribo.server.report.content import build_content, from_store
+from tribo.server.report.html import render_html
+from tribo.server.report.pdf import render_pdf
+from tribo.server.report.plots import plots
+from tribo.server.storage import Store
 
 COMPRESSLEVEL = 1
 """Deflate's fastest level: CSV still shrinks about four times, and an hour's trace is

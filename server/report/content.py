@@ -25,13 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from controller.lifecycle import RunStatus
-from controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
-from controller.units import RPM_TO_RAD_S
-from server.report.scan import NEEDED, Columns, TraceScan, columns_of
-from server.results.series import column_pages
-from server.storage import Store
-from server.storage.errors import NotFound
+from tribo.controller.lifecycle import RunStatus
+from tribo.controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
+from tribo.controller.units import RPM_TO_RAD_S
+from tribo.server.report.scan import NEEDED, Columns, TraceScan, columns_of
+from tribo.server.results.series import column_pages
+from tribo.server.storage import Store
+from tribo.server.storage.errors import NotFound
 
 SOFTWARE = "tribo"
 CSV_BLOCK_BYTES = 8 << 20

@@ -11,10 +11,10 @@ from typing import Any
 from jinja2 import Environment, PackageLoader, select_autoescape
 from markupsafe import Markup
 
-from server.report import present
-from server.report.plots import Plot, plots
+from tribo.server.report import present
+from tribo.server.report.plots import Plot, plots
 
-_ENV = Environment(loader=PackageLoader("server.report", "templates"),
+_ENV = Environment(loader=PackageLoader("tribo.server.report", "templates"),
                    autoescape=select_autoescape(["html"]), trim_blocks=True,
                    lstrip_blocks=True)
 """Autoescaped: every value of the run (materials, notes, reasons) is text, never markup."""

@@ -31,8 +31,8 @@ from reportlab.platypus import (
     TableStyle,
 )
 
-from server.report import present
-from server.report.plots import SIZE_IN, Plot, plots
+from tribo.server.report import present
+from tribo.server.report.plots import SIZE_IN, Plot, plots
 
 rl_config.useA85 = 0
 """Image streams in binary, not ASCII85: reportlab encodes ASCII85 in pure Python, a

@@ -25,8 +25,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from controller.stribeck import stribeck_mu  # noqa: E402
-from server.report.present import TEMPERATURE_LABELS  # noqa: E402
+from tribo.controller.stribeck import stribeck_mu  # noqa: E402
+from tribo.server.report.present import TEMPERATURE_LABELS  # noqa: E402
 
 SIZE_IN = (7.0, 3.0)
 """Width and height of a plot, inches: the text width of an A4 page with 2 cm margins."""

@@ -12,7 +12,7 @@ import math
 from datetime import datetime
 from typing import Any
 
-from controller.units import MM_PER_M, unit_of
+from tribo.controller.units import MM_PER_M, unit_of
 
 DASH = "—"
 REASON_CHARS = 160

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
+from tribo.controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
 
 COLUMN_INDEX = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 MAX_POINTS = 2000

@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 import sqlalchemy as sa
 
-from controller.trace import COLUMNS, TEMPERATURE_COLUMNS, TRACE_COLUMNS
-from server.storage import Store, trace
-from server.storage.models import TraceBlock
+from tribo.controller.trace import COLUMNS, TEMPERATURE_COLUMNS, TRACE_COLUMNS
+from tribo.server.storage import Store, trace
+from tribo.server.storage.models import TraceBlock
 
 PAGE_BLOCKS = 64
 """Blocks fetched per query: a few columns of 64 blocks of 500 rows are about 0.5 MB, and

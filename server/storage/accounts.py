@@ -14,11 +14,11 @@ import sqlalchemy as sa
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from server.auth.roles import Role
-from server.auth.secrets import TOKEN_PREFIX, digest, new_secret
-from server.storage.errors import Conflict, NotFound
-from server.storage.models import ApiToken, LoginSession, User
-from server.storage.types import UTCDateTime, as_utc, utcnow
+from tribo.server.auth.roles import Role
+from tribo.server.auth.secrets import TOKEN_PREFIX, digest, new_secret
+from tribo.server.storage.errors import Conflict, NotFound
+from tribo.server.storage.models import ApiToken, LoginSession, User
+from tribo.server.storage.types import UTCDateTime, as_utc, utcnow
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._@-]{0,63}")
 NAME_RULE = "1 to 64 characters: letters, digits and . _ @ - (not first)"
@@ -156,7 +156,7 @@ class Accounts:
                      created_by: str | None = None) -> tuple[dict[str, Any], str]:
         """A new token of `user_name`: its record and the secret (shown once, never
         stored)."""
-        from controller.text import RULE, refused_character  # the one rule of free text
+        from tribo.controller.text import RULE, refused_character  # the one rule of free text
 
         if len(label) > LABEL_LENGTH or refused_character(label) is not None:
             raise ValueError(f"a token's label is at most {LABEL_LENGTH} characters, {RULE}")

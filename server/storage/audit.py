@@ -13,8 +13,8 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import sessionmaker
 
-from server.storage.models import ALL_RIGS, AuditRecord
-from server.storage.types import as_utc
+from tribo.server.storage.models import ALL_RIGS, AuditRecord
+from tribo.server.storage.types import as_utc
 
 
 @dataclass(frozen=True)

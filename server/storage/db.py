@@ -8,14 +8,17 @@ import sqlalchemy as sa
 from sqlalchemy.engine import URL, Engine, make_url
 from sqlalchemy.pool import StaticPool
 
+import tribo.migrations
+
 DEFAULT_URL = "sqlite:///data/tribo.db"
 """The console's database when none is named; the path is relative to the CWD."""
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 ALEMBIC_INI = PROJECT_ROOT / "alembic.ini"
 """The developers' Alembic configuration (a checkout only; an installed wheel has none)."""
-MIGRATIONS_DIR = Path(__file__).resolve().parent / "migrations"
-"""The migrations are part of the package, so an installed wheel upgrades its database."""
+MIGRATIONS_DIR = Path(tribo.migrations.__file__).resolve().parent
+"""The migrations (the repository's migrations/, installed as `tribo.migrations`), so an
+installed wheel upgrades its own database."""
 
 
 def _is_sqlite_memory(url: URL) -> bool:

@@ -8,9 +8,9 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-from controller.lifecycle import RunStatus
-from server.auth.roles import Role
-from server.storage.types import JSONDoc, LenientJSONDoc, UTCDateTime, utcnow
+from tribo.controller.lifecycle import RunStatus
+from tribo.server.auth.roles import Role
+from tribo.server.storage.types import JSONDoc, LenientJSONDoc, UTCDateTime, utcnow
 
 # Every constraint and index gets a deterministic name: SQLite's batch migrations
 # (copy-and-move tables) can only drop or alter a constraint that has one.

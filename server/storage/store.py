@@ -24,12 +24,12 @@ from sqlalchemy.engine import URL
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from controller.lifecycle import TERMINAL_STATUSES, RunStatus, transition_allowed
-from controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from server.storage import search, trace
-from server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
-from server.storage.errors import Conflict, InvalidTransition, NotFound
-from server.storage.models import (
+from tribo.controller.lifecycle import TERMINAL_STATUSES, RunStatus, transition_allowed
+from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
+from tribo.server.storage import search, trace
+from tribo.server.storage.db import ALEMBIC_INI, DEFAULT_URL, MIGRATIONS_DIR, make_engine
+from tribo.server.storage.errors import Conflict, InvalidTransition, NotFound
+from tribo.server.storage.models import (
     ALL_RIGS,
     DEFAULT_RIG_NAME,
     RIG_NAME_LENGTH,
@@ -43,7 +43,7 @@ from server.storage.models import (
     RunDocument,
     TraceBlock,
 )
-from server.storage.types import as_utc, utcnow
+from tribo.server.storage.types import as_utc, utcnow
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.types import TypeDecorator
 
-from server.json_ready import as_utc, json_ready, utcnow  # noqa: F401 - re-exported
+from tribo.server.json_ready import as_utc, json_ready, utcnow  # noqa: F401 - re-exported
 
 
 class JSONDoc(TypeDecorator):

@@ -45,7 +45,7 @@ from fastapi.responses import PlainTextResponse, RedirectResponse, Response, Str
 from starlette.background import BackgroundTask
 from starlette.websockets import WebSocketState
 
-from server.view.rig_view import VIEW_KEY_HEADER
+from tribo.server.view.rig_view import VIEW_KEY_HEADER
 
 log = logging.getLogger("tribo.viser_relay")
 

@@ -12,14 +12,14 @@ import random
 
 import pytest
 
-from controller.config import RigConfig
-from controller.engine import Engine
-from controller.interlocks import DISK, VERTICAL, VERTICAL_ENCODER
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from controller.units import RPM_TO_RAD_S
+from tribo.controller.config import RigConfig
+from tribo.controller.engine import Engine
+from tribo.controller.interlocks import DISK, VERTICAL, VERTICAL_ENCODER
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.units import RPM_TO_RAD_S
 
 RECIPE = {"name": "fuzz", "steps": [{"type": "touchdown", "force_n": 50},
                                     {"type": "disk_speed", "rpm": 10, "duration_s": 0.5},

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.trace import TRACE_COLUMNS
 from tests.simrun import run_recipe
+from tribo.controller.trace import TRACE_COLUMNS
 
 COL = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 RIG = json.loads((Path(__file__).parents[2] / "examples" / "clutch-facing-rig.json")

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from controller.config import RigConfig
-from controller.feedforward import DiskFeedforward, DiskProfile
-from controller.sim.surface import DiskSurface
+from tribo.controller.config import RigConfig
+from tribo.controller.feedforward import DiskFeedforward, DiskProfile
+from tribo.controller.sim.surface import DiskSurface
 
 I_V = 2 * math.pi * 1e3
 A, PHI, B = 0.1, 0.8, 0.02  # rad of vertical motor angle: 16 um and 3 um of carrier travel

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.stribeck import stribeck_mu
 from tests.simrun import run_recipe
+from tribo.controller.stribeck import stribeck_mu
 
 SUSPENDED = {"suspension": {"fitted": True}}
 PERIOD_S = 0.002
@@ -142,7 +142,7 @@ def test_stribeck_recording_recovers_the_friction_pair(pair):
     rig = {"suspension": {"fitted": True}, "friction_pair": pair}
     out = run_recipe(STRIBECK_RECIPE, rig)
     assert out.summary["status"] == "completed"
-    from controller.recipe import load_rig
+    from tribo.controller.recipe import load_rig
 
     fp = load_rig(rig).friction_pair
     truth = (fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s, fp.exponent,
@@ -163,8 +163,8 @@ def test_stribeck_recording_recovers_the_friction_pair(pair):
 def test_stribeck_points_follow_the_configured_curve(tmp_path):
     from pathlib import Path
 
-    from controller.recipe import load_rig, validate_recipe
-    from server.headless import write_run
+    from tribo.controller.recipe import load_rig, validate_recipe
+    from tribo.server.headless import write_run
 
     rig = load_rig(SUSPENDED)
     write_run(validate_recipe(STRIBECK_RECIPE, rig), rig, 0, Path(tmp_path))

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.identification import (
+from tribo.controller.identification import (
     SpeedCurve,
     downsample,
     fit_loading_curve,
@@ -16,7 +16,7 @@ from controller.identification import (
     initial_delay,
     measured_from_steps,
 )
-from controller.model import MeasuredParameters
+from tribo.controller.model import MeasuredParameters
 
 PERIOD_S = 0.002
 

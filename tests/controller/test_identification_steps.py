@@ -14,20 +14,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.engine import Engine
-from controller.identification import measured_from_steps
-from controller.identification_steps import IdentifyDrive, LoadingCurve, commissioning_recipe
-from controller.lifecycle import EngineState
-from controller.model import MeasuredParameters, RigModel
-from controller.recipe import (
+from tribo.controller.engine import Engine
+from tribo.controller.identification import measured_from_steps
+from tribo.controller.identification_steps import IdentifyDrive, LoadingCurve, commissioning_recipe
+from tribo.controller.lifecycle import EngineState
+from tribo.controller.model import MeasuredParameters, RigModel
+from tribo.controller.recipe import (
     RecipeError,
     RigConfigError,
     estimate_duration_s,
     load_rig,
     validate_recipe,
 )
-from controller.sim import SimulatedRigIO
-from server.headless import run_to_completion
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.headless import run_to_completion
 
 ROOT = Path(__file__).resolve().parents[2]
 RNG_SEED = 20240611

@@ -10,14 +10,14 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from controller.engine import Engine
-from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from controller.trace import TRACE_COLUMNS
-from controller.units import RAD_S_TO_RPM
+from tribo.controller.engine import Engine
+from tribo.controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.controller.units import RAD_S_TO_RPM
 
 FAULT_AT_S = 1.5
 """The faults begin here: the touchdown has settled, the disk turns at 300 rpm."""

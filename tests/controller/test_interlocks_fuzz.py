@@ -39,14 +39,14 @@ from pathlib import Path
 
 import pytest
 
-from controller.engine import Engine
-from controller.faults import FAULT_TYPES
-from controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from controller.units import RAD_S_TO_RPM
+from tribo.controller.engine import Engine
+from tribo.controller.faults import FAULT_TYPES
+from tribo.controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.units import RAD_S_TO_RPM
 
 FUZZ_SEED = 20_240_917
 """Draws the sample (chosen; any seed gives a valid sample, this one is the one judged)."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from controller.pi import DiscretePI
+from tribo.controller.pi import DiscretePI
 
 T = 0.002
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from controller.config import RigConfig
-from controller.recipe import (
+from tribo.controller.config import RigConfig
+from tribo.controller.recipe import (
     STEP_TYPES,
     ForceStep,
     HarmonicSpeedStep,

@@ -11,12 +11,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from controller.engine import Engine
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.rig_io import Measurement, RigIO
-from controller.sim import SimulatedRigIO
+from tribo.controller.engine import Engine
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.rig_io import Measurement, RigIO
+from tribo.controller.sim import SimulatedRigIO
 
 ROOT = Path(__file__).resolve().parents[2]
 CONTROLLER = ROOT / "controller"
@@ -39,14 +39,14 @@ def test_nothing_of_the_control_system_imports_the_simulation():
     assert {p.name for p in outside} >= {"engine.py", "steps.py", "tuning.py",
                                          "vertical_control.py", "disk_control.py"}
     for path in outside:
-        leaks = {m for m in imported_modules(path) if m.startswith("controller.sim")}
+        leaks = {m for m in imported_modules(path) if m.startswith("tribo.controller.sim")}
         assert not leaks, f"{path.name} imports {leaks}"
 
 
 def test_the_engine_loads_without_the_simulation():
-    code = ("import sys, controller.engine, controller.steps, controller.tuning, "
-            "controller.recipe, controller.tunability\n"
-            "print(sorted(m for m in sys.modules if m.startswith('controller.sim')))")
+    code = ("import sys, tribo.controller.engine, tribo.controller.steps, "
+            "tribo.controller.tuning, tribo.controller.recipe, tribo.controller.tunability\n"
+            "print(sorted(m for m in sys.modules if m.startswith('tribo.controller.sim')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, timeout=120, check=True).stdout.strip()
     assert out == "[]"

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from controller.config import ControllerConfig, RigConfig
-from controller.model import RigModel
-from controller.robustness import (
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.model import RigModel
+from tribo.controller.robustness import (
     FIG7_FACTORS,
     fig6_loci,
     fig7_loci,
@@ -25,7 +25,7 @@ from controller.robustness import (
     robustness_analysis,
     tuning_limits,
 )
-from controller.tuning import force_loop_poles, tune
+from tribo.controller.tuning import force_loop_poles, tune
 
 # reference rig (docs/reference-rig.md)
 J_V = 2e-4  # kg m^2

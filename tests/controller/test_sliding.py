@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from controller.engine import Engine
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from controller.trace import TRACE_COLUMNS
-from controller.units import RPM_TO_RAD_S
-from server.headless import run_to_completion
+from tribo.controller.engine import Engine
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.controller.units import RPM_TO_RAD_S
+from tribo.server.headless import run_to_completion
 
 COL = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 RECIPE = {"name": "slide", "steps": [{"type": "touchdown", "force_n": 100},

@@ -21,15 +21,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.config import RigConfig
-from controller.engine import Engine
-from controller.interlocks import DISK, VERTICAL, Monitor
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import RecipeError, load_rig, validate_recipe
-from controller.sim import SimulatedRigIO
-from controller.stribeck import process_stribeck, swept_span_m_s
-from controller.units import RAD_S_TO_RPM
+from tribo.controller.config import RigConfig
+from tribo.controller.engine import Engine
+from tribo.controller.interlocks import DISK, VERTICAL, Monitor
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import RecipeError, load_rig, validate_recipe
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.stribeck import process_stribeck, swept_span_m_s
+from tribo.controller.units import RAD_S_TO_RPM
 
 PERIOD_S = 0.002
 EXAMPLES = Path(__file__).parents[2] / "examples"
@@ -524,8 +524,8 @@ def test_a_motor_turning_on_a_slipping_belt_trips_the_disk_standstill():
     disk's own encoder."""
     from types import SimpleNamespace
 
-    from controller.rig_io import Measurement
-    from controller.units import RPM_TO_RAD_S
+    from tribo.controller.rig_io import Measurement
+    from tribo.controller.units import RPM_TO_RAD_S
 
     config = RigConfig()
     monitor = Monitor(RigModel.of_rig_file(config), 5.0)

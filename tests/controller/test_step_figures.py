@@ -11,18 +11,18 @@ import statistics
 import numpy as np
 import pytest
 
-from controller.config import FrictionPairConfig
-from controller.steps import (
+from tests.simrun import run_recipe
+from tribo.controller.config import FrictionPairConfig
+from tribo.controller.steps import (
     MU_PLOT_POINTS,
     DistanceBins,
     LineFit,
     RiseTimer,
     RunningStats,
 )
-from controller.stribeck import stribeck_mu
-from controller.trace import TRACE_COLUMNS
-from controller.units import RPM_TO_RAD_S
-from tests.simrun import run_recipe
+from tribo.controller.stribeck import stribeck_mu
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.controller.units import RPM_TO_RAD_S
 
 RADIUS_M = 0.1  # the reference rig's track radius
 PAIR = FrictionPairConfig()  # the reference rig's friction pair

@@ -8,8 +8,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from controller.config import FrictionPairConfig
-from controller.stribeck import (
+from tribo.controller.config import FrictionPairConfig
+from tribo.controller.stribeck import (
     StribeckCurve,
     StribeckFit,
     mu_for,

@@ -9,7 +9,7 @@ import unicodedata
 import pytest
 from pydantic_core import PydanticCustomError
 
-from controller.text import (
+from tribo.controller.text import (
     LINE_BREAKS,
     REFUSED_CATEGORIES,
     check_multiline,

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from controller.config import ControllerConfig, RigConfig, SuspensionConfig, VerticalConfig
-from controller.model import RigModel
-from controller.tuning import (
+from tribo.controller.config import ControllerConfig, RigConfig, SuspensionConfig, VerticalConfig
+from tribo.controller.model import RigModel
+from tribo.controller.tuning import (
     Tuning,
     TuningInfeasibleError,
     damping_optimum_pi,

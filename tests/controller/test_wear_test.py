@@ -11,20 +11,20 @@ from pathlib import Path
 
 import pytest
 
-from controller.engine import Engine
-from controller.model import RigModel
-from controller.recipe import (
+from tribo.controller.engine import Engine
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import (
     MAX_STEP_DURATION_S,
     RecipeError,
     estimate_duration_s,
     load_rig,
     validate_recipe,
 )
-from controller.rig_io import Measurement
-from controller.sim import SimulatedRigIO
-from controller.trace import TRACE_COLUMNS
-from controller.units import RPM_TO_RAD_S
-from server.headless import run_to_completion
+from tribo.controller.rig_io import Measurement
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.controller.units import RPM_TO_RAD_S
+from tribo.server.headless import run_to_completion
 
 TOUCHDOWN = {"type": "touchdown", "force_n": 200}
 K_MM3_PER_N_M = 1e-4  # ten times the default: severe wear, large against the profile

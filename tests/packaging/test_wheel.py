@@ -26,18 +26,18 @@ import httpx
 import pytest
 from playwright.sync_api import expect
 
-from server.api.docs import SWAGGER_FILES
-from server.api.security import CSP  # applied to /docs if the server sent none
 from tests.liveserver import free_port
 from tests.web.conftest import CHROMIUM_FLAGS, SCREENSHOTS, chromium_path
+from tribo.server.api.docs import SWAGGER_FILES
+from tribo.server.api.security import CSP  # applied to /docs if the server sent none
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
 WEB = ROOT / "web"
 NPM = WEB / "node_modules"
-MIGRATIONS = ROOT / "server" / "storage" / "migrations"
-PACKAGED = "server/web_dist/"
+MIGRATIONS = ROOT / "migrations"
+PACKAGED = "tribo/server/web_dist/"
 SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
                                     {"type": "lift_off"}]}
@@ -177,7 +177,7 @@ def test_the_wheel_carries_the_migrations_and_the_dashboard(wheel):
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
         packaged = {n.removeprefix(PACKAGED): z.read(n) for n in names if n.startswith(PACKAGED)}
-    migrations = {f"server/storage/migrations/{p.relative_to(MIGRATIONS)}"
+    migrations = {f"tribo/migrations/{p.relative_to(MIGRATIONS)}"
                   for p in [MIGRATIONS / "env.py", MIGRATIONS / "script.py.mako",
                             *(MIGRATIONS / "versions").glob("*.py")]}
     assert len(migrations) > 3 and migrations <= names, migrations - names
@@ -190,8 +190,11 @@ def test_the_wheel_carries_the_migrations_and_the_dashboard(wheel):
     assert dashboard <= set(packaged), dashboard - set(packaged)
     for name, data in packaged.items():  # copies, byte for byte, of what the checkout serves
         assert data == _source_of(name).read_bytes(), name
-    assert {n.split("/")[0] for n in names} == {"controller", "server",
+    # one import package: nothing but tribo/ (and the metadata) at the top of site-packages
+    assert {n.split("/")[0] for n in names} == {"tribo",
                                                 wheel.name.split("-py3")[0] + ".dist-info"}
+    assert {n.split("/")[1] for n in names if n.startswith("tribo/") and n.count("/") > 1} \
+        == {"controller", "server", "migrations"}
     for name in names:
         parts = Path(name).parts
         assert "node_modules" not in parts and "tests" not in parts, name
@@ -200,13 +203,24 @@ def test_the_wheel_carries_the_migrations_and_the_dashboard(wheel):
 
 
 def test_the_installed_package_serves_its_own_copy(venv, tmp_path):
-    code = ("import server, server.api.dashboard as d; a = d.web_assets(); "
-            "print(server.__file__); print(a.packaged, a.root)")
+    code = ("import tribo.server as server, tribo.server.api.dashboard as d; "
+            "a = d.web_assets(); print(server.__file__); print(a.packaged, a.root)")
     out = subprocess.run([str(venv / "bin" / "python"), "-c", code], cwd=tmp_path,
                          env=_clean_env(), capture_output=True, text=True, check=True).stdout
     module, where = out.splitlines()
     assert Path(module).is_relative_to(venv) and where.startswith("True ")
     assert Path(where.removeprefix("True ")).is_relative_to(venv)
+
+
+@pytest.mark.parametrize("name", ["server", "controller", "migrations"])
+def test_only_tribo_is_importable_from_the_installed_package(venv, tmp_path, name):
+    """The folders are `tribo.<name>` once installed, never top-level packages of their own."""
+    python = str(venv / "bin" / "python")
+    bare = subprocess.run([python, "-c", f"import {name}"], cwd=tmp_path, env=_clean_env(),
+                          capture_output=True, text=True, check=False)
+    assert bare.returncode == 1 and f"No module named '{name}'" in bare.stderr, bare.stderr
+    subprocess.run([python, "-c", f"import tribo.{name}"], cwd=tmp_path, env=_clean_env(),
+                   check=True, timeout=120)
 
 
 def test_dashboard_and_uplot_are_served(server):

@@ -8,12 +8,12 @@ from multiprocessing import Pipe
 
 import pytest
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.control.loop import ControlLoop
-from server.control.ring import SampleRing
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.control.loop import ControlLoop
+from tribo.server.control.ring import SampleRing
+from tribo.server.storage import Store
 
 
 @pytest.fixture(params=["sqlite", "postgresql"], ids=["sqlite", "postgresql"])

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from server.cli import main
+from tribo.server.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "stribeck-200N.json"
@@ -433,7 +433,7 @@ def test_run_help_is_true():
 
 
 def test_serve_believes_no_forwarded_headers_unless_told_and_limits_connections():
-    from server.cli import _connection_options, build_parser
+    from tribo.server.cli import _connection_options, build_parser
 
     options = _connection_options(build_parser().parse_args(["serve"]))
     assert (options["proxy_headers"], options["forwarded_allow_ips"]) == (False, [])

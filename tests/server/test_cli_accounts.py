@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from server.cli import main
-from server.storage import Store
-from server.storage.accounts import Accounts
-from server.storage.audit import AuditLog
+from tribo.server.cli import main
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
+from tribo.server.storage.audit import AuditLog
 
 TRIBO = Path(sys.executable).with_name("tribo")
 

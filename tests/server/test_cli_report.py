@@ -7,12 +7,12 @@ import argparse
 import pytest
 from pypdf import PdfReader
 
-from controller.recipe import load_rig, validate_recipe
-from server import cli_report
-from server.cli_input import InputError
-from server.headless import write_run
-from server.report import present
 from tests.server.report.conftest import TEST, WEAR
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.server import cli_report
+from tribo.server.cli_input import InputError
+from tribo.server.headless import write_run
+from tribo.server.report import present
 
 
 def _tribo(*argv: str) -> int:

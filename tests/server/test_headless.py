@@ -11,8 +11,8 @@ import csv
 
 import pytest
 
-from controller.recipe import load_rig, validate_recipe
-from server.headless import write_run
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.server.headless import write_run
 
 RECIPE = {"name": "steps", "steps": [
     {"type": "touchdown", "force_n": 200},

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from server.cli import main
+from tribo.server.cli import main
 
 
 def test_prints_the_limits_and_the_check(tmp_path, capsys) -> None:
@@ -26,8 +26,8 @@ def test_prints_the_limits_and_the_check(tmp_path, capsys) -> None:
 def test_a_model_file_is_analysed_instead_of_the_nominal_model(tmp_path, capsys) -> None:
     """A model.json of an axis four times stiffer: its Omega0 doubles, and so does where
     the analysis places the model's own point."""
-    from controller.model import MeasuredParameters
-    from controller.recipe import load_rig
+    from tribo.controller.model import MeasuredParameters
+    from tribo.controller.recipe import load_rig
 
     measured = MeasuredParameters.nominal(False).model_dump(mode="json")
     measured["source"] = "identified"

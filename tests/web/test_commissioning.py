@@ -75,10 +75,10 @@ def test_commission_from_the_page_see_the_plots_and_activate(page, fast_server):
 def _store_versions(server, *disk_inertias_kgm2: float) -> list[int]:
     """Versions of the server's current rig written into its database (as a commissioning
     run stores them), not active; their disk inertias as given."""
-    from controller.model import MeasuredParameters
-    from controller.recipe import load_rig
-    from server.console.rig_model import rig_key
-    from server.storage import Store
+    from tribo.controller.model import MeasuredParameters
+    from tribo.controller.recipe import load_rig
+    from tribo.server.console.rig_model import rig_key
+    from tribo.server.storage import Store
 
     store = Store(f"sqlite:///{server.log_path.parent / 'tribo.db'}")
     rig = load_rig(server.api("GET", "/api/rig").json()["rig"])

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from server.storage import Store
 from tests.liveserver import LiveServer, db_url
 from tests.web.test_dashboard import open_dashboard, wait_run
+from tribo.server.storage import Store
 
 STRIBECK = {"name": "short-stribeck", "steps": [
     {"type": "touchdown", "force_n": 200},

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from controller.engine import TRACE_COLUMNS
+from tribo.controller.engine import TRACE_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[2]
 SCREENSHOTS = ROOT / "test-output" / "screenshots"  # as the conftest's page fixture

@@ -7,13 +7,13 @@ from typing import Annotated, Any
 from fastapi import Depends, Path, Request
 from pydantic import BaseModel
 
-from controller.recipe import Recipe, recipe_context
-from server.api.errors import validated
-from server.api.models import MAX_ID
-from server.console.rig_model import ActiveModel
-from server.console.supervisor import Console
-from server.storage.models import ALL_RIGS
-from server.storage.store import RIG_NAME_PATTERN
+from tribo.controller.recipe import Recipe, recipe_context
+from tribo.server.api.errors import validated
+from tribo.server.api.models import MAX_ID
+from tribo.server.console.rig_model import ActiveModel
+from tribo.server.console.supervisor import Console
+from tribo.server.storage.models import ALL_RIGS
+from tribo.server.storage.store import RIG_NAME_PATTERN
 
 
 def _console(request: Request) -> Console:

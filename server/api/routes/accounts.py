@@ -8,15 +8,15 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Path, Request
 from starlette.concurrency import run_in_threadpool
 
-from server.api.account_models import NAME_REGEX, NewToken, TokenIn, TokenOut, UserIn, UserOut
-from server.api.audit_trail import note
-from server.api.errors import json_body, responses, validated
-from server.api.models import MAX_ID
-from server.api.openapi import request_body
-from server.auth.guard import ADMIN, label
-from server.auth.passwords import hash_password
-from server.auth.roles import Role
-from server.storage.accounts import Accounts
+from tribo.server.api.account_models import NAME_REGEX, NewToken, TokenIn, TokenOut, UserIn, UserOut
+from tribo.server.api.audit_trail import note
+from tribo.server.api.errors import json_body, responses, validated
+from tribo.server.api.models import MAX_ID
+from tribo.server.api.openapi import request_body
+from tribo.server.auth.guard import ADMIN, label
+from tribo.server.auth.passwords import hash_password
+from tribo.server.auth.roles import Role
+from tribo.server.storage.accounts import Accounts
 
 router = APIRouter(tags=["accounts"])
 UserName = Annotated[str, Path(pattern=NAME_REGEX, description="an account's name")]

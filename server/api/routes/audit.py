@@ -8,13 +8,13 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 from pydantic import AfterValidator
 
-from controller.text import RULE, check_text
-from server.api.account_models import AuditPage
-from server.api.errors import invalid, responses
-from server.api.routes import RIG_NAME_QUERY
-from server.auth.guard import ADMIN
-from server.storage.audit import AuditFilter, AuditLog
-from server.storage.models import ALL_RIGS
+from tribo.controller.text import RULE, check_text
+from tribo.server.api.account_models import AuditPage
+from tribo.server.api.errors import invalid, responses
+from tribo.server.api.routes import RIG_NAME_QUERY
+from tribo.server.auth.guard import ADMIN
+from tribo.server.storage.audit import AuditFilter, AuditLog
+from tribo.server.storage.models import ALL_RIGS
 
 router = APIRouter(tags=["audit"])
 ISO_8601 = (r"^\d{4}-\d{2}-\d{2}([T ]\d{2}:\d{2}(:\d{2}(\.\d{1,6})?)?"

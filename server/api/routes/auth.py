@@ -8,17 +8,17 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from server.api.account_models import LoginIn, Me
-from server.api.audit_trail import note
-from server.api.errors import json_body, responses, validated
-from server.api.openapi import request_body
-from server.auth.authenticator import Authenticator
-from server.auth.config import SESSION_COOKIE, SESSION_TTL_S
-from server.auth.guard import PUBLIC, VIEWER, who
-from server.auth.identity import Identity
-from server.auth.passwords import verify_password
-from server.auth.roles import Role
-from server.auth.throttle import PER_ACCOUNT, PER_ACCOUNT_SOURCE, PER_SOURCE, WINDOW_S
+from tribo.server.api.account_models import LoginIn, Me
+from tribo.server.api.audit_trail import note
+from tribo.server.api.errors import json_body, responses, validated
+from tribo.server.api.openapi import request_body
+from tribo.server.auth.authenticator import Authenticator
+from tribo.server.auth.config import SESSION_COOKIE, SESSION_TTL_S
+from tribo.server.auth.guard import PUBLIC, VIEWER, who
+from tribo.server.auth.identity import Identity
+from tribo.server.auth.passwords import verify_password
+from tribo.server.auth.roles import Role
+from tribo.server.auth.throttle import PER_ACCOUNT, PER_ACCOUNT_SOURCE, PER_SOURCE, WINDOW_S
 
 router = APIRouter(tags=["accounts"])
 WRONG = "wrong account name or password"

@@ -9,13 +9,13 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, Field
 
-from controller.lifecycle import TERMINAL_STATUSES, RunStatus
-from server.api.errors import invalid, responses
-from server.api.models import MAX_ID
-from server.api.routes import ConsoleDep
-from server.auth.guard import VIEWER
-from server.results.series import COMPARISON_POINTS, kept_series
-from server.storage import Store
+from tribo.controller.lifecycle import TERMINAL_STATUSES, RunStatus
+from tribo.server.api.errors import invalid, responses
+from tribo.server.api.models import MAX_ID
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.auth.guard import VIEWER
+from tribo.server.results.series import COMPARISON_POINTS, kept_series
+from tribo.server.storage import Store
 
 router = APIRouter(tags=["results"])
 

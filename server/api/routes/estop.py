@@ -17,11 +17,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 from fastapi import APIRouter, Request
 
-from server.api.errors import responses
-from server.api.models import EstopResult, EstopState
-from server.api.routes import ConsoleDep
-from server.auth.guard import OPERATOR, STOPPER, VIEWER, label
-from server.console.supervisor import Console
+from tribo.server.api.errors import responses
+from tribo.server.api.models import EstopResult, EstopState
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.auth.guard import OPERATOR, STOPPER, VIEWER, label
+from tribo.server.console.supervisor import Console
 
 router = APIRouter(tags=["emergency stop"])
 

@@ -8,12 +8,12 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from controller.config import ControllerConfig
-from controller.interlocks import INTERLOCKS, Monitor
-from server.api.models import InterlocksState
-from server.api.routes import ConsoleDep
-from server.auth.guard import VIEWER
-from server.console.supervisor import Console
+from tribo.controller.config import ControllerConfig
+from tribo.controller.interlocks import INTERLOCKS, Monitor
+from tribo.server.api.models import InterlocksState
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.auth.guard import VIEWER
+from tribo.server.console.supervisor import Console
 
 router = APIRouter(tags=["interlocks"])
 

@@ -16,15 +16,15 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Request
 from starlette.convertors import Convertor, register_url_convertor
 
-from controller.recipe import Recipe, RecipeError, estimate_duration_s, validate_recipe
-from server.api.audit_trail import note
-from server.api.diff import json_diff
-from server.api.errors import json_body, responses
-from server.api.models import RecipeOut, Validation
-from server.api.openapi import request_body
-from server.api.routes import ConsoleDep, RecipeId, checked_recipe
-from server.auth.guard import OPERATOR, VIEWER
-from server.console.supervisor import Console
+from tribo.controller.recipe import Recipe, RecipeError, estimate_duration_s, validate_recipe
+from tribo.server.api.audit_trail import note
+from tribo.server.api.diff import json_diff
+from tribo.server.api.errors import json_body, responses
+from tribo.server.api.models import RecipeOut, Validation
+from tribo.server.api.openapi import request_body
+from tribo.server.api.routes import ConsoleDep, RecipeId, checked_recipe
+from tribo.server.auth.guard import OPERATOR, VIEWER
+from tribo.server.console.supervisor import Console
 
 log = logging.getLogger("tribo.api")
 

@@ -14,14 +14,14 @@ from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from starlette.concurrency import run_in_threadpool
 
-from controller.lifecycle import RunStatus
-from server.api.admission import give_back
-from server.api.errors import responses
-from server.api.routes import RunId
-from server.api.routes.runs import get_run_or_404
-from server.auth.guard import VIEWER
-from server.console.supervisor import Console
-from server.report.pool import REPORT_QUEUE, Busy, ReportPool
+from tribo.controller.lifecycle import RunStatus
+from tribo.server.api.admission import give_back
+from tribo.server.api.errors import responses
+from tribo.server.api.routes import RunId
+from tribo.server.api.routes.runs import get_run_or_404
+from tribo.server.auth.guard import VIEWER
+from tribo.server.console.supervisor import Console
+from tribo.server.report.pool import REPORT_QUEUE, Busy, ReportPool
 
 router = APIRouter(tags=["results"])
 

@@ -8,12 +8,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import StreamingResponse
 
-from server.api.csv_writer import HEADER, format_rows, stribeck_lines
-from server.api.errors import invalid, responses
-from server.api.models import Results, RunEventOut
-from server.api.routes import ConsoleDep, RunId
-from server.api.routes.runs import get_run_or_404
-from server.auth.guard import VIEWER
+from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
+from tribo.server.api.errors import invalid, responses
+from tribo.server.api.models import Results, RunEventOut
+from tribo.server.api.routes import ConsoleDep, RunId
+from tribo.server.api.routes.runs import get_run_or_404
+from tribo.server.auth.guard import VIEWER
 
 router = APIRouter(tags=["results"])
 

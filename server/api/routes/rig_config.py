@@ -14,12 +14,12 @@ from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 from pydantic.fields import FieldInfo
 
-from controller.config import ControllerConfig, RigConfig
-from controller.model import rig_file_facts
-from controller.units import unit_of
-from server.api.errors import json_body, responses, unprocessable, validated
-from server.api.routes import ConsoleDep
-from server.auth.guard import ADMIN, VIEWER
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.model import rig_file_facts
+from tribo.controller.units import unit_of
+from tribo.server.api.errors import json_body, responses, unprocessable, validated
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.auth.guard import ADMIN, VIEWER
 
 router = APIRouter(tags=["state"])
 

@@ -7,21 +7,21 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Path, Query
 
-from controller.config import ControllerConfig
-from controller.identification_steps import commissioning_recipe
-from controller.tuning import TuningInfeasibleError, stable_tuning
-from server.api.errors import responses
-from server.api.models import (
+from tribo.controller.config import ControllerConfig
+from tribo.controller.identification_steps import commissioning_recipe
+from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
+from tribo.server.api.errors import responses
+from tribo.server.api.models import (
     MAX_ID,
     ActiveModelOut,
     ModelVersionDetail,
     ModelVersionOut,
     ModelVersionPage,
 )
-from server.api.routes import ConsoleDep
-from server.auth.guard import ADMIN, VIEWER
-from server.console.rig_model import ActiveModel, rig_key
-from server.console.supervisor import Console
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.auth.guard import ADMIN, VIEWER
+from tribo.server.console.rig_model import ActiveModel, rig_key
+from tribo.server.console.supervisor import Console
 
 log = logging.getLogger("tribo.api")
 

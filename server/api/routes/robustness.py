@@ -7,16 +7,16 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, HTTPException, Query
 
-from controller.config import ControllerConfig
-from controller.robustness import robustness_analysis
-from server.api.errors import responses
-from server.api.models import MAX_ID
-from server.api.robustness_models import RobustnessCheckOut, RobustnessOut
-from server.api.routes import ConsoleDep
-from server.api.routes.rig_models import stored_version
-from server.auth.guard import VIEWER
-from server.console.rig_model import ActiveModel, version_on
-from server.console.supervisor import Console
+from tribo.controller.config import ControllerConfig
+from tribo.controller.robustness import robustness_analysis
+from tribo.server.api.errors import responses
+from tribo.server.api.models import MAX_ID
+from tribo.server.api.robustness_models import RobustnessCheckOut, RobustnessOut
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.api.routes.rig_models import stored_version
+from tribo.server.auth.guard import VIEWER
+from tribo.server.console.rig_model import ActiveModel, version_on
+from tribo.server.console.supervisor import Console
 
 router = APIRouter(tags=["rig model"])
 
@@ -70,7 +70,7 @@ def get_robustness(console: ConsoleDep, version_id: VersionQuery = None,
 def get_robustness_check(console: ConsoleDep, version_id: VersionQuery = None,
                          method: MethodQuery = "damping_optimum",
                          plant: PlantQuery = "rig") -> dict[str, Any]:
-    from controller.sim.robustness_check import force_step_check  # the simulation, on demand
+    from tribo.controller.sim.robustness_check import force_step_check  # the simulation, on demand
 
     active = _model(console, version_id)
     return {"model_version_id": active.version_id,

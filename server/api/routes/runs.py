@@ -7,19 +7,19 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from pydantic import AfterValidator
 
-from controller.lifecycle import RunStatus
-from controller.recipe import Recipe, step_type
-from controller.text import RULE, check_text
-from server.api.audit_trail import note
-from server.api.errors import invalid, json_body, responses
-from server.api.models import RunCreate, RunOut, RunPage
-from server.api.openapi import request_body
-from server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
-from server.api.test_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
-from server.auth.guard import OPERATOR, VIEWER, label, who
-from server.console.supervisor import Console
-from server.storage.search import MAX_QUERY_WORDS, query_words
-from server.storage.store import SEARCH_LENGTH
+from tribo.controller.lifecycle import RunStatus
+from tribo.controller.recipe import Recipe, step_type
+from tribo.controller.text import RULE, check_text
+from tribo.server.api.audit_trail import note
+from tribo.server.api.errors import invalid, json_body, responses
+from tribo.server.api.models import RunCreate, RunOut, RunPage
+from tribo.server.api.openapi import request_body
+from tribo.server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
+from tribo.server.api.test_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
+from tribo.server.auth.guard import OPERATOR, VIEWER, label, who
+from tribo.server.console.supervisor import Console
+from tribo.server.storage.search import MAX_QUERY_WORDS, query_words
+from tribo.server.storage.store import SEARCH_LENGTH
 
 router = APIRouter(tags=["runs"])
 

@@ -13,15 +13,15 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import ValidationError
 
-from controller.faults import MAX_FAULTS
-from controller.recipe import readable_errors
-from server.api.audit_trail import note
-from server.api.errors import json_body, responses, unprocessable
-from server.api.models import SimFaultsIn, SimFaultsOut, SimRecoverOut
-from server.api.openapi import request_body
-from server.api.routes import ConsoleDep
-from server.auth.guard import ADMIN, OPERATOR, VIEWER, label
-from server.console.supervisor import Console, FaultRefused
+from tribo.controller.faults import MAX_FAULTS
+from tribo.controller.recipe import readable_errors
+from tribo.server.api.audit_trail import note
+from tribo.server.api.errors import json_body, responses, unprocessable
+from tribo.server.api.models import SimFaultsIn, SimFaultsOut, SimRecoverOut
+from tribo.server.api.openapi import request_body
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.auth.guard import ADMIN, OPERATOR, VIEWER, label
+from tribo.server.console.supervisor import Console, FaultRefused
 
 router = APIRouter(tags=["simulation"])
 

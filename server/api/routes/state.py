@@ -7,28 +7,28 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 
-from controller.config import ControllerConfig, RigConfig
-from controller.recipe import Recipe
-from controller.robustness import tuning_limits
-from controller.trace import COLUMNS
-from controller.tuning import TuningInfeasibleError, stable_tuning
-from controller.units import unit_of
-from server.api.audit_trail import note
-from server.api.diff import json_diff
-from server.api.errors import json_body, responses
-from server.api.models import (
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.recipe import Recipe
+from tribo.controller.robustness import tuning_limits
+from tribo.controller.trace import COLUMNS
+from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
+from tribo.controller.units import unit_of
+from tribo.server.api.audit_trail import note
+from tribo.server.api.diff import json_diff
+from tribo.server.api.errors import json_body, responses
+from tribo.server.api.models import (
     ConsoleEventPage,
     EstopState,
     Health,
     RigState,
     TraceColumnOut,
 )
-from server.api.openapi import request_body
-from server.api.routes import ConsoleDep
-from server.api.routes.rig_config import IDLE_NOISE_SIGMAS, checked_rig
-from server.auth.guard import ADMIN, PUBLIC, VIEWER
-from server.console.supervisor import Console
-from server.json_ready import json_ready
+from tribo.server.api.openapi import request_body
+from tribo.server.api.routes import ConsoleDep
+from tribo.server.api.routes.rig_config import IDLE_NOISE_SIGMAS, checked_rig
+from tribo.server.auth.guard import ADMIN, PUBLIC, VIEWER
+from tribo.server.console.supervisor import Console
+from tribo.server.json_ready import json_ready
 
 router = APIRouter(tags=["state"])
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from controller.sim.drive import drive_substep, lag_coefficients
+from tribo.controller.sim.drive import drive_substep, lag_coefficients
 
 # reference rig vertical drive (docs/reference-rig.md), restated so the tests stand alone
 J = 2e-4  # kg m^2

@@ -16,13 +16,13 @@ import struct
 import pytest
 from pydantic import ValidationError
 
-from controller.faults import DiskJam
-from controller.recipe import load_rig
-from controller.rig_io import DEFAULT_MAX_MISSED_PERIODS
-from controller.sim import SimulatedRigIO
-from controller.sim.fault_injection import DISK_DRIVE_FAULT, VERTICAL_DRIVE_FAULT
-from controller.sim.plant import D_TORQUE, DCOUL, V_ANGLE, V_TORQUE, VCOUL
-from controller.units import TWO_PI
+from tribo.controller.faults import DiskJam
+from tribo.controller.recipe import load_rig
+from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.fault_injection import DISK_DRIVE_FAULT, VERTICAL_DRIVE_FAULT
+from tribo.controller.sim.plant import D_TORQUE, DCOUL, V_ANGLE, V_TORQUE, VCOUL
+from tribo.controller.units import TWO_PI
 
 T = 0.002
 I_V = TWO_PI * 1e3  # spindle, rad/m
@@ -58,7 +58,7 @@ def state(io: SimulatedRigIO) -> dict[str, str]:
 
 
 def test_the_drive_fault_names_are_the_protocols_fault_bits():
-    from server.bridge.protocol import FAULT_BITS
+    from tribo.server.bridge.protocol import FAULT_BITS
 
     assert (VERTICAL_DRIVE_FAULT, DISK_DRIVE_FAULT) == (FAULT_BITS[1], FAULT_BITS[2])
 

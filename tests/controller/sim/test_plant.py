@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from controller.config import ProfileHarmonic, RigConfig
-from controller.recipe import load_rig
-from controller.sim.plant import (
+from tribo.controller.config import ProfileHarmonic, RigConfig
+from tribo.controller.recipe import load_rig
+from tribo.controller.sim.plant import (
     D_ANGLE,
     D_SPEED,
     D_TORQUE,
@@ -22,8 +22,8 @@ from controller.sim.plant import (
     V_TORQUE,
     SimulatedRig,
 )
-from controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
-from controller.stribeck import stribeck_mu
+from tribo.controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
+from tribo.controller.stribeck import stribeck_mu
 
 QUIET = {"interlocks": {"load_cell_frozen_periods": 0}}
 """A noise-free load cell needs the frozen-cell interlock off (it would read as stuck)."""
@@ -474,7 +474,7 @@ def test_compiled_plant_kernel_matches_its_source():
     """numba's cache=True does not see edits to the functions advance_period calls from
     other files (drive_substep, surface_at, mu_scalar): its cached machine code can keep
     the old physics. The compiled kernel must agree with its own Python source."""
-    from controller.sim.plant import advance_period
+    from tribo.controller.sim.plant import advance_period
 
     rig = rig_with(vertical=FREE)  # reference profile; frictionless carrier: reversals
     compiled, source = SimulatedRig(rig), SimulatedRig(rig)

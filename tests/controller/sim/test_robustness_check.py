@@ -9,9 +9,9 @@ import math
 
 import pytest
 
-from controller.config import ControllerConfig, RigConfig, SuspensionConfig
-from controller.model import RigModel
-from controller.sim.robustness_check import (
+from tribo.controller.config import ControllerConfig, RigConfig, SuspensionConfig
+from tribo.controller.model import RigModel
+from tribo.controller.sim.robustness_check import (
     force_step_check,
     ideal_plant,
     plant_with_stiffness,

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from controller.config import RigConfig
-from controller.recipe import load_rig
-from controller.sim.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
-from controller.sim.sensors import SensorSuite, read_encoder
+from tribo.controller.config import RigConfig
+from tribo.controller.recipe import load_rig
+from tribo.controller.sim.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
+from tribo.controller.sim.sensors import SensorSuite, read_encoder
 
 QUIET = {"interlocks": {"load_cell_frozen_periods": 0}}
 """A noise-free load cell needs the frozen-cell interlock off (it would read as stuck)."""
@@ -207,7 +207,7 @@ def test_same_seed_same_readings_different_seed_different():
 def test_compiled_sensor_kernel_matches_its_source():
     """The compiled reading (numba, cache=True) must agree with its Python source; the cache
     does not see edits elsewhere (e.g. the plant's state indices it reads)."""
-    from controller.sim import sensors as sensors_module
+    from tribo.controller.sim import sensors as sensors_module
 
     measure = getattr(sensors_module, "measure", None)
     rig = RigConfig()

@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from controller.config import RigConfig
-from controller.sim.plant import SimulatedRig, thermal_coefficients
-from controller.sim.sensors import SensorSuite
-from controller.units import MM_PER_M, RPM_TO_RAD_S
+from tribo.controller.config import RigConfig
+from tribo.controller.sim.plant import SimulatedRig, thermal_coefficients
+from tribo.controller.sim.sensors import SensorSuite
+from tribo.controller.units import MM_PER_M, RPM_TO_RAD_S
 
 PERIOD_S = 0.002
 
@@ -33,7 +33,7 @@ def pressed_and_turning(plant: SimulatedRig, force_n: float, rpm: float) -> None
     """The plant held at a normal force and a disk speed: the carrier's penetration set
     directly (angle = (gap + force / c) i_v) and the disk's motor speed imposed, so that the
     heat input is the same every period."""
-    from controller.sim.plant import D_SPEED, V_ANGLE, WEAR
+    from tribo.controller.sim.plant import D_SPEED, V_ANGLE, WEAR
 
     cfg = plant.config
     i_v = cfg.spindle_ratio_rad_per_m
@@ -91,7 +91,7 @@ def test_temperatures_rise_with_the_friction_power_and_relax_with_their_time_con
     hot = truth
     for _ in range(1500):  # 3 s
         plant.state[:2] = 0.0
-        from controller.sim.plant import D_SPEED, V_ANGLE
+        from tribo.controller.sim.plant import D_SPEED, V_ANGLE
         plant.state[V_ANGLE] = 0.0
         plant.state[D_SPEED] = 0.0
         plant.advance(0.0, 0.0)
@@ -127,7 +127,7 @@ def test_without_wear_or_fade_the_friction_is_the_stribeck_curves():
     plant = SimulatedRig(cfg)
     truth = heat(plant, 500, 100.0, 30.0)[-1][0]
     assert truth.wear_depth_m == 0.0
-    from controller.stribeck import mu_scalar
+    from tribo.controller.stribeck import mu_scalar
     fp = cfg.friction_pair
     v = 30.0 * RPM_TO_RAD_S * cfg.disk.track_radius_m
     mu = mu_scalar(v, fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s, fp.exponent,

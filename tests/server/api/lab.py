@@ -8,13 +8,13 @@ from dataclasses import dataclass, field
 
 from starlette.websockets import WebSocketDisconnect
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.auth.config import SESSION_COOKIE, AuthConfig
-from server.auth.passwords import hash_password
-from server.storage import Store
-from server.storage.accounts import Accounts
 from tests.localclient import ORIGIN, local_client
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
+from tribo.server.auth.passwords import hash_password
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
 
 PASSWORDS = {"vera": "viewer-password-1", "otto": "operator-password-2",
              "ada": "admin-password-3"}

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.recipe import load_rig, validate_recipe
-from server.api.app import create_app
-from server.api.csv_writer import ROW_FORMAT
-from server.control.loop import CONTROL_CPU
-from server.headless import write_run
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.server.api.app import create_app
+from tribo.server.api.csv_writer import ROW_FORMAT
+from tribo.server.control.loop import CONTROL_CPU
+from tribo.server.headless import write_run
+from tribo.server.storage import Store
 
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())

@@ -8,11 +8,11 @@ import logging
 
 import pytest
 
-from server.console.rig_model import rig_key
 from tests.localclient import ORIGIN
 from tests.server.api.lab import LONG, PASSWORDS, SHORT
 from tests.server.api.test_rig_models import measured
 from tests.server.console.test_supervisor import wait_for
+from tribo.server.console.rig_model import rig_key
 
 
 def records(lab, **filters) -> list[dict]:

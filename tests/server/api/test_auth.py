@@ -11,9 +11,9 @@ import pytest
 from fastapi.routing import APIRoute, APIWebSocketRoute, iter_route_contexts
 from starlette.websockets import WebSocketDisconnect
 
-from server.api.openapi import ROLE_KEY, route_role
 from tests.localclient import ORIGIN
 from tests.server.api.lab import LONG, PASSWORDS, close_code
+from tribo.server.api.openapi import ROLE_KEY, route_role
 
 PUBLIC = {("/api/health", "get"), ("/api/auth/login", "post")}
 ANY_ACCOUNT = {("/api/auth/logout", "post")}
@@ -302,8 +302,8 @@ def test_an_open_3d_view_ends_when_its_token_is_revoked(lab):
 
 
 def test_failed_logins_are_throttled_before_any_password_is_checked(lab):
-    from server.auth.throttle import LoginThrottle
     from tests.server.auth.test_throttle import Clock
+    from tribo.server.auth.throttle import LoginThrottle
 
     auth = lab.client.app.state.auth
     clock, kept = Clock(), auth.throttle
@@ -352,10 +352,10 @@ def test_an_emergency_stop_works_while_the_database_does_not_answer(lab, monkeyp
 def test_the_local_mode_needs_a_loopback_host_too(tmp_path):
     """Behind a reverse proxy on this machine a request comes from 127.0.0.1 but names the
     proxy's host: it must not act as the local admin."""
-    from server.auth.authenticator import Authenticator
-    from server.auth.config import AuthConfig
-    from server.storage import Store
-    from server.storage.accounts import Accounts
+    from tribo.server.auth.authenticator import Authenticator
+    from tribo.server.auth.config import AuthConfig
+    from tribo.server.storage import Store
+    from tribo.server.storage.accounts import Accounts
 
     store = Store(f"sqlite:///{tmp_path / 'x.db'}")
     store.upgrade()
@@ -377,10 +377,10 @@ def test_reserved_names_are_refused_with_422(lab, name):
 
 
 def test_in_the_local_mode_the_first_account_must_be_an_admin(tmp_path):
-    from controller.recipe import load_rig
-    from server.api.app import create_app
-    from server.storage import Store
     from tests.localclient import local_client
+    from tribo.controller.recipe import load_rig
+    from tribo.server.api.app import create_app
+    from tribo.server.storage import Store
 
     app = create_app(Store(f"sqlite:///{tmp_path / 'x.db'}"), load_rig(None), "fast")
     with local_client(app) as c:
@@ -392,7 +392,7 @@ def test_in_the_local_mode_the_first_account_must_be_an_admin(tmp_path):
 
 
 def test_every_state_changing_route_has_an_audit_action(lab):
-    from server.api.audit_trail import ACTIONS
+    from tribo.server.api.audit_trail import ACTIONS
 
     names = {ctx.name for ctx in iter_route_contexts(lab.client.app.routes)
              if isinstance(ctx.original_route, APIRoute)

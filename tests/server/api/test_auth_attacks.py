@@ -21,14 +21,14 @@ import sqlalchemy as sa
 from argon2 import PasswordHasher
 from starlette.websockets import WebSocketDisconnect
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.auth.config import SESSION_COOKIE, AuthConfig
-from server.auth.throttle import LoginThrottle
-from server.storage import Store
-from server.storage.accounts import Accounts
 from tests.localclient import BASE_URL, ORIGIN, LocalClient, local_client
 from tests.server.api.lab import LONG, PASSWORDS, close_code, open_lab
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
+from tribo.server.auth.throttle import LoginThrottle
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
 
 LOOPBACK = ("127.0.0.1", 50000)
 LAN = ("192.168.1.9", 5000)
@@ -613,7 +613,7 @@ def test_a_login_does_not_tell_which_names_exist(lab, monkeypatch):
 
 def test_repeated_failed_logins_are_throttled(lab, lan, monkeypatch):
     # a wrong password at no argon2 cost, so that the test is fast; the route is unchanged
-    monkeypatch.setattr("server.api.routes.auth.verify_password", lambda h, p: False)
+    monkeypatch.setattr("tribo.server.api.routes.auth.verify_password", lambda h, p: False)
     # a throttle of its own: the module's other logins from this address start afresh
     monkeypatch.setattr(lab.client.app.state.auth, "throttle", LoginThrottle())
     statuses = [lan.post("/api/auth/login", json={"name": "ada", "password": f"guess-{i}"},

@@ -18,18 +18,18 @@ from starlette.websockets import WebSocketDisconnect
 from uvicorn.protocols.http.h11_impl import H11Protocol
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.auth.config import AuthConfig
-from server.auth.passwords import hash_password
-from server.auth.throttle import PER_ACCOUNT_SOURCE
-from server.connection_limits import HEADER_TIMEOUT_S, KEEP_ALIVE_S, limited_protocol
-from server.storage import Store
-from server.storage.accounts import Accounts
-from server.storage.audit import AuditFilter, AuditLog
 from tests import liveserver
 from tests.liveserver import LiveServer
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.auth.config import AuthConfig
+from tribo.server.auth.passwords import hash_password
+from tribo.server.auth.throttle import PER_ACCOUNT_SOURCE
+from tribo.server.connection_limits import HEADER_TIMEOUT_S, KEEP_ALIVE_S, limited_protocol
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
+from tribo.server.storage.audit import AuditFilter, AuditLog
 
 ROUNDS = 10
 """Rounds of two admins removing each other: the tester saw both succeed 10 times in 10."""

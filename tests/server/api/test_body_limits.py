@@ -3,8 +3,8 @@ someone not signed in (the login), 2 MB and MAX_JSON_ELEMENTS values from an acc
 
 from __future__ import annotations
 
-from server.api.errors import MAX_JSON_ELEMENTS, PUBLIC_BODY_BYTES, element_bound
 from tests.localclient import ORIGIN
+from tribo.server.api.errors import MAX_JSON_ELEMENTS, PUBLIC_BODY_BYTES, element_bound
 
 WORST = b"[" + b",".join([b"{}"] * 600_000) + b"]"
 
@@ -50,7 +50,7 @@ def test_a_body_that_trickles_is_refused_408_without_holding_its_place(monkeypat
     from fastapi import HTTPException
     from starlette.requests import Request
 
-    from server.api import errors
+    from tribo.server.api import errors
 
     monkeypatch.setattr(errors, "BODY_TIMEOUT_S", 0.2)
     sent = asyncio.Event()

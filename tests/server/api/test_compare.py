@@ -11,12 +11,12 @@ import time
 import numpy as np
 import pytest
 
-from controller.recipe import load_rig
-from controller.trace import COLUMNS, FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from server.api.app import create_app
-from server.api.routes.compare import MAX_POINTS, MAX_RUNS
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.controller.trace import COLUMNS, FIRST_TRACE_COLUMNS, TRACE_COLUMNS
+from tribo.server.api.app import create_app
+from tribo.server.api.routes.compare import MAX_POINTS, MAX_RUNS
+from tribo.server.storage import Store
 
 TEST = {"specimen": {"material": "AISI 52100", "id": "P-17"},
         "counterface": {"material": "grey cast iron", "id": "D-3"},
@@ -293,7 +293,7 @@ def test_an_ended_run_keeps_its_series_and_a_comparison_reads_it(client, monkeyp
     assert store.get_run(run_id)["status"] == "completed"
     assert kept["rows"] == store.trace_row_count(run_id) > 1000
 
-    import server.results.series as series
+    import tribo.server.results.series as series
 
     def no_trace_read(*args, **kwargs):
         raise AssertionError("the trace was read again")

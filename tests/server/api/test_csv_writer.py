@@ -11,14 +11,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from server.api.csv_writer import (
+from tests.simrun import run_recipe
+from tribo.server.api.csv_writer import (
     _BYTES_PER_VALUE,
     DECIMALS,
     ROW_FORMAT,
     _format_block,
     format_rows,
 )
-from tests.simrun import run_recipe
 
 
 def python_text(rows: np.ndarray) -> bytes:

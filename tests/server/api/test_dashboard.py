@@ -12,16 +12,16 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from controller.recipe import load_rig
-from server.api import dashboard
-from server.api.app import create_app
-from server.api.dashboard import (
+from tribo.controller.recipe import load_rig
+from tribo.server.api import dashboard
+from tribo.server.api.app import create_app
+from tribo.server.api.dashboard import (
     CHECKOUT_WEB,
     WebAssetsMissing,
     mount_web,
     web_assets,
 )
-from server.storage import Store
+from tribo.server.storage import Store
 
 UPLOT = CHECKOUT_WEB / "node_modules" / "uplot"
 needs_npm = pytest.mark.skipif(not (UPLOT / "dist" / "uPlot.esm.js").is_file(),

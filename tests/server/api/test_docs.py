@@ -13,11 +13,11 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.api.dashboard import CHECKOUT_WEB, WebAssetsMissing
-from server.api.docs import SWAGGER_FILES, install_docs
-from server.storage import Store
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.api.dashboard import CHECKOUT_WEB, WebAssetsMissing
+from tribo.server.api.docs import SWAGGER_FILES, install_docs
+from tribo.server.storage import Store
 
 SWAGGER = CHECKOUT_WEB / "node_modules" / "swagger-ui-dist"
 needs_npm = pytest.mark.skipif(not (SWAGGER / "swagger-ui-bundle.js").is_file(),
@@ -170,7 +170,7 @@ def test_csv_downloads_declare_csv(client):
 
 def test_a_packaged_web_copy_serves_the_docs(tmp_path, monkeypatch):
     """The layout setup.py puts into a wheel (npm's files under vendor/) is served."""
-    from server.api import dashboard
+    from tribo.server.api import dashboard
 
     web = tmp_path / "web_dist"
     (web / "vendor" / "swagger-ui").mkdir(parents=True)

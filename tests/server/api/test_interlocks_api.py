@@ -11,12 +11,12 @@ import time
 
 import pytest
 
-from controller.config import ControllerConfig, RigConfig
-from controller.interlocks import INTERLOCKS, Monitor
-from controller.model import RigModel
-from server.api.routes.interlocks import interlocks_state
-from server.console.supervisor import Console
-from server.control.messages import StateChanged
+from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.interlocks import INTERLOCKS, Monitor
+from tribo.controller.model import RigModel
+from tribo.server.api.routes.interlocks import interlocks_state
+from tribo.server.console.supervisor import Console
+from tribo.server.control.messages import StateChanged
 
 WAIT_S = 60.0
 ENDED = {"completed", "failed", "aborted"}

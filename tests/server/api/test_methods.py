@@ -10,9 +10,9 @@ import re
 import pytest
 from fastapi.testclient import TestClient
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.storage import Store
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.storage import Store
 
 METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
 SAMPLE = {"name": "ada"}
@@ -99,7 +99,7 @@ def test_the_allow_lookup_asks_each_route_once(client):
     """One `matches` per route (not one per method), and the same `Allow` as routing."""
     from starlette.routing import Route
 
-    from server.api.dashboard import allowed_methods
+    from tribo.server.api.dashboard import allowed_methods
 
     calls: list[str] = []
 

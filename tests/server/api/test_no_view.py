@@ -8,12 +8,12 @@ import logging
 import pytest
 from starlette.websockets import WebSocketDisconnect
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.live.stream import LiveStream
-from server.storage import Store
-from server.view.rig_view import RigView
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.live.stream import LiveStream
+from tribo.server.storage import Store
+from tribo.server.view.rig_view import RigView
 
 REASON = "viser 9.9 cannot be guarded (its WebSocket server is not the one this view knows)"
 

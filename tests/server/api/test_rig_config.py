@@ -9,14 +9,14 @@ import time
 
 import pytest
 
-from controller.config import InterlockConfig, RigConfig
-from controller.faults import MAX_FAULTS
-from controller.model import RigModel, rig_file_facts
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.api.routes.rig_config import rig_fields
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.config import InterlockConfig, RigConfig
+from tribo.controller.faults import MAX_FAULTS
+from tribo.controller.model import RigModel, rig_file_facts
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.api.routes.rig_config import rig_fields
+from tribo.server.storage import Store
 
 UNTUNABLE = {"vertical": {"stiffness_n_per_m": 1e10}}
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import pytest
 
-from controller.model import MeasuredParameters
-from server.console.rig_model import rig_key
 from tests.pg import SQLITE_ONLY
 from tests.server.console.test_supervisor import wait_ended, wait_for
+from tribo.controller.model import MeasuredParameters
+from tribo.server.console.rig_model import rig_key
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
 LONG = {"name": "long", "steps": [{"type": "disk_speed", "rpm": 100, "duration_s": 86400}]}
@@ -18,7 +18,7 @@ LONG = {"name": "long", "steps": [{"type": "disk_speed", "rpm": 100, "duration_s
 def measured(**changes: float) -> dict:
     """The reference rig's exact parameters (as a perfect commissioning would find them),
     with `vertical_inertia_kgm2=...`-style changes."""
-    from controller.recipe import load_rig
+    from tribo.controller.recipe import load_rig
 
     body = MeasuredParameters.of_rig_file(load_rig(None)).model_dump(mode="json")
     for name, value in changes.items():
@@ -195,7 +195,7 @@ def test_the_commissioning_recipe_served_fits_the_current_rig_and_model(client):
     field, the recipe the console serves for it (0.9 x 94.25 / 1.05 = 80.8 rad/s) is taken.
     An active version whose vertical Coulomb torque is 0.12 N m gets a 0.3 N m step (2.5 x),
     where the reference 0.2 N m would be refused."""
-    from controller.identification_steps import commissioning_recipe
+    from tribo.controller.identification_steps import commissioning_recipe
 
     plain = commissioning_recipe()
     assert client.get("/api/rig/commissioning").json() == plain  # the reference rig

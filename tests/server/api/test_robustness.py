@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from controller.model import MeasuredParameters
-from controller.recipe import load_rig
-from server.console.rig_model import rig_key
+from tribo.controller.model import MeasuredParameters
+from tribo.controller.recipe import load_rig
+from tribo.server.console.rig_model import rig_key
 
 OMEGA0_87_STIFFNESS_N_PER_M = 87.0**2 * (2 * 3.141592653589793e3) ** 2 * 2e-4
 

@@ -71,10 +71,10 @@ from schemathesis.specs.openapi.checks import (
     use_after_free,
 )
 
-from server.storage import Store
-from server.storage.accounts import Accounts
-from server.storage.models import ApiToken
 from tests.liveserver import LiveServer, db_url
+from tribo.server.storage import Store
+from tribo.server.storage.accounts import Accounts
+from tribo.server.storage.models import ApiToken
 
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())

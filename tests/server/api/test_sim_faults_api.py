@@ -10,16 +10,16 @@ import time
 import pytest
 from fastapi import HTTPException
 
-from controller.config import RigConfig
-from controller.faults import FAULT_TYPES, MAX_FAULTS
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.api.routes.sim_faults import _send
-from server.console.supervisor import ConflictError, Console
-from server.control.messages import RefusalCause, Refused, Reply
-from server.storage import Store
 from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
+from tribo.controller.config import RigConfig
+from tribo.controller.faults import FAULT_TYPES, MAX_FAULTS
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.api.routes.sim_faults import _send
+from tribo.server.console.supervisor import ConflictError, Console
+from tribo.server.control.messages import RefusalCause, Refused, Reply
+from tribo.server.storage import Store
 
 LATER = 1e5
 WAIT_S = 60.0  # what a test waits for a state at most (never reached when all is well)
@@ -167,7 +167,7 @@ class AnsweringControl:
 ])
 def test_the_control_processs_refusals_are_422_or_409(store, monkeypatch, io, answer, status,
                                                       needle):
-    monkeypatch.setattr("server.console.supervisor.REPLY_TIMEOUT_S", 0.05)
+    monkeypatch.setattr("tribo.server.console.supervisor.REPLY_TIMEOUT_S", 0.05)
     console = Console(store, RigConfig(), io=io)
     console.control = AnsweringControl(console, answer)
     with pytest.raises(HTTPException if status == 422 else ConflictError) as refused:

@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from server.storage import Store
 from tests.server.api.lab import SHORT
+from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
+from tribo.server.storage import Store
 
 FULL = {"specimen": {"material": "AISI 52100 steel", "id": "pin 17"},
         "counterface": {"material": "grey cast iron", "id": "disk 3"},

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import pytest
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.storage import Store
 from tests.localclient import local_client
 from tests.pg import POSTGRESQL_ONLY
 from tests.server.api.test_app import LONG, SHORT, wait_status
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.storage import Store
 
 pytestmark = POSTGRESQL_ONLY
 RIGS = ("rig-a", "rig-b")

@@ -11,10 +11,10 @@ import json
 
 import pytest
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.storage import Store
 
 SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 0.2},

@@ -3,7 +3,7 @@ verification too."""
 
 from __future__ import annotations
 
-from server.auth.passwords import (
+from tribo.server.auth.passwords import (
     MAX_PASSWORD_LENGTH,
     hash_password,
     password_problem,

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from server.api.security import host_allowed, same_origin
-from server.auth.config import is_loopback, split_host
-from server.auth.roles import Role, allows
-from server.auth.secrets import digest, new_secret
+from tribo.server.api.security import host_allowed, same_origin
+from tribo.server.auth.config import is_loopback, split_host
+from tribo.server.auth.roles import Role, allows
+from tribo.server.auth.secrets import digest, new_secret
 
 
 def test_each_role_allows_what_the_ones_below_it_do():

@@ -3,7 +3,7 @@ clock the test turns; an attempt counts before its password is checked."""
 
 from __future__ import annotations
 
-from server.auth.throttle import LoginThrottle
+from tribo.server.auth.throttle import LoginThrottle
 
 
 class Clock:

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from controller.recipe import load_rig
-from server.bridge.plant import PlantBridge
-from server.bridge.protocol import CYCLE, Cycle, decode, header
-from server.bridge.rig_io import UdpRigIO
+from tribo.controller.recipe import load_rig
+from tribo.server.bridge.plant import PlantBridge
+from tribo.server.bridge.protocol import CYCLE, Cycle, decode, header
+from tribo.server.bridge.rig_io import UdpRigIO
 
 ROOT = Path(__file__).resolve().parents[3]
 START_TIMEOUT_S = 120.0  # numba's kernels load from the cache; a cold cache compiles
@@ -27,7 +27,7 @@ class PlantProcess:
 
     def __init__(self, *args: str) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "plant", "--listen", "127.0.0.1:0", *args],
+            [sys.executable, "-m", "tribo.server.cli", "plant", "--listen", "127.0.0.1:0", *args],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         line = self.proc.stdout.readline()  # printed once it listens, kernels loaded
         found = re.search(r"udp://(\S+):(\d+)", line)

@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.lifecycle import RunStatus
-from controller.recipe import load_rig, validate_recipe
-from server.api.app import create_app
-from server.cli import main
-from server.control.commands import Abort, ResetLatch, StartRun
-from server.control.messages import (
+from tests.localclient import local_client
+from tests.server.bridge.conftest import PlantProcess
+from tribo.controller.lifecycle import RunStatus
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.server.api.app import create_app
+from tribo.server.cli import main
+from tribo.server.control.commands import Abort, ResetLatch, StartRun
+from tribo.server.control.messages import (
     RefusalCause,
     Refused,
     Reply,
@@ -37,12 +39,10 @@ from server.control.messages import (
     RunStarted,
     StateChanged,
 )
-from server.control.process import ControlProcess
-from server.control.ring import SampleRing
-from server.headless import write_run
-from server.storage import Store
-from tests.localclient import local_client
-from tests.server.bridge.conftest import PlantProcess
+from tribo.server.control.process import ControlProcess
+from tribo.server.control.ring import SampleRing
+from tribo.server.headless import write_run
+from tribo.server.storage import Store
 
 STRIBECK_SHORT = {
     "name": "stribeck-short",

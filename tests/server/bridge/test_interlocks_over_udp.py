@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from server.cli import EXIT_FAILED, main
 from tests.controller.test_interlocks import FAULT_AT_S, PERIOD_S, RECIPE
 from tests.server.bridge.conftest import PlantProcess
+from tribo.server.cli import EXIT_FAILED, main
 
 
 @pytest.mark.parametrize("fault,interlock,within_periods", [

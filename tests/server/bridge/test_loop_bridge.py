@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from controller.engine import Engine
-from controller.model import RigModel
-from controller.recipe import load_rig
-from server.bridge import BridgeError, UdpRigIO
-from server.control.commands import ResetLatch
-from server.control.loop import EMERGENCY_STOP
-from server.control.messages import RefusalCause, Refused, Reply
+from tribo.controller.engine import Engine
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig
+from tribo.server.bridge import BridgeError, UdpRigIO
+from tribo.server.control.commands import ResetLatch
+from tribo.server.control.loop import EMERGENCY_STOP
+from tribo.server.control.messages import RefusalCause, Refused, Reply
 
 LONG_TIMEOUT_S = 10.0  # the thread answers at once: a reply is never waited for this long
 DISK_TORQUE_NM = 0.3  # above the disk's Coulomb friction (0.1 N m): it spins up

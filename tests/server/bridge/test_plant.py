@@ -8,10 +8,10 @@ import struct
 
 import pytest
 
-from controller.recipe import load_rig
-from controller.sim import SimulatedRigIO
-from server.bridge.plant import PlantBridge
-from server.bridge.protocol import (
+from tribo.controller.recipe import load_rig
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.bridge.plant import PlantBridge
+from tribo.server.bridge.protocol import (
     BOTH_DRIVES,
     CAN_RESET,
     DISK_DRIVE,

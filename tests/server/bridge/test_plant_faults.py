@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import json
 
-from controller.recipe import load_rig
-from controller.sim import SimulatedRigIO
-from server.bridge.plant import PlantBridge
-from server.bridge.protocol import (
+from tribo.controller.recipe import load_rig
+from tribo.controller.sim import SimulatedRigIO
+from tribo.server.bridge.plant import PlantBridge
+from tribo.server.bridge.protocol import (
     BOTH_DRIVES,
     DISK_DRIVE,
     HELLO_RESET,
@@ -19,7 +19,7 @@ from server.bridge.protocol import (
     decode,
     fault_names,
 )
-from server.bridge.rig_io import UdpRigIO
+from tribo.server.bridge.rig_io import UdpRigIO
 
 SESSION = 5
 

@@ -10,7 +10,7 @@ import struct
 
 import pytest
 
-from server.bridge.protocol import (
+from tribo.server.bridge.protocol import (
     HEADER,
     MAGIC,
     MAX_TEMP_C,

@@ -14,16 +14,23 @@ import struct
 
 import pytest
 
-from controller.engine import Engine
-from controller.lifecycle import EngineState, RunStatus
-from controller.model import RigModel
-from controller.recipe import load_rig, validate_recipe
-from controller.rig_io import Measurement
-from controller.sim import SimulatedRigIO
-from controller.trace import TRACE_COLUMNS
-from controller.units import TWO_PI
-from server.bridge import BridgeAddress, BridgeError, UdpRigIO, connect, parse_io, parse_udp_url
-from server.bridge.protocol import (
+from tribo.controller.engine import Engine
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.model import RigModel
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.rig_io import Measurement
+from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.controller.units import TWO_PI
+from tribo.server.bridge import (
+    BridgeAddress,
+    BridgeError,
+    UdpRigIO,
+    connect,
+    parse_io,
+    parse_udp_url,
+)
+from tribo.server.bridge.protocol import (
     BOTH_DRIVES,
     MAGIC,
     WELCOME,
@@ -32,7 +39,7 @@ from server.bridge.protocol import (
     Welcome,
     decode,
 )
-from server.bridge.rig_io import MAX_MISSED_PERIODS
+from tribo.server.bridge.rig_io import MAX_MISSED_PERIODS
 
 LONG_TIMEOUT_S = 30.0  # a reply the test already sent is taken at once; this never expires
 

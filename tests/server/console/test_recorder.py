@@ -14,14 +14,14 @@ import time
 
 import numpy as np
 
-from controller.recipe import load_rig
-from controller.trace import TRACE_COLUMNS
-from server.api.app import create_app
-from server.console import supervisor
-from server.console.recorder import BLOCK_ROWS, Recorder
-from server.control.ring import SampleRing
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.api.app import create_app
+from tribo.server.console import supervisor
+from tribo.server.console.recorder import BLOCK_ROWS, Recorder
+from tribo.server.control.ring import SampleRing
+from tribo.server.storage import Store
 
 WIDTH = len(TRACE_COLUMNS)
 RUN = {"name": "run", "steps": [{"type": "touchdown", "force_n": 100},

@@ -17,7 +17,7 @@ import time
 
 import sqlalchemy as sa
 
-from controller.lifecycle import TERMINAL_STATUSES, RunStatus
+from tribo.controller.lifecycle import TERMINAL_STATUSES, RunStatus
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
 LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},

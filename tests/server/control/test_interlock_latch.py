@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from controller.lifecycle import EngineState, RunStatus
-from server.control.commands import ResetLatch, SimFaults, StartRun
-from server.control.messages import RefusalCause, Refused, Reply, RunEnded, RunEvent
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.server.control.commands import ResetLatch, SimFaults, StartRun
+from tribo.server.control.messages import RefusalCause, Refused, Reply, RunEnded, RunEvent
 
 RECIPE = {"name": "press", "steps": [
     {"type": "touchdown", "force_n": 200.0},

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.lifecycle import EngineState, RunStatus
-from server.control.commands import (
+from tests.simrun import run_recipe
+from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.server.control.commands import (
     Abort,
     EmergencyStop,
     Heartbeat,
@@ -32,9 +33,9 @@ from server.control.commands import (
     Shutdown,
     StartRun,
 )
-from server.control.framing import Inbox, Outbox
-from server.control.loop import HEARTBEAT_LOST, HEARTBEAT_TIMEOUT_S
-from server.control.messages import (
+from tribo.server.control.framing import Inbox, Outbox
+from tribo.server.control.loop import HEARTBEAT_LOST, HEARTBEAT_TIMEOUT_S
+from tribo.server.control.messages import (
     Exiting,
     RefusalCause,
     Refused,
@@ -45,10 +46,9 @@ from server.control.messages import (
     StateChanged,
     Timing,
 )
-from server.control.pace import parse_pace
-from server.control.process import ControlProcess
-from server.control.ring import RING_COLUMNS, SampleRing
-from tests.simrun import run_recipe
+from tribo.server.control.pace import parse_pace
+from tribo.server.control.process import ControlProcess
+from tribo.server.control.ring import RING_COLUMNS, SampleRing
 
 ROOT = Path(__file__).resolve().parents[3]
 COL = {name: i for i, name in enumerate(RING_COLUMNS)}
@@ -438,9 +438,9 @@ def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
 
 PARENT = textwrap.dedent("""
     import sys, time
-    from server.control.commands import StartRun
-    from server.control.process import ControlProcess
-    from server.control.ring import SampleRing
+    from tribo.server.control.commands import StartRun
+    from tribo.server.control.process import ControlProcess
+    from tribo.server.control.ring import SampleRing
     ring = SampleRing()
     handle = ControlProcess(ring.name, {}, "fast")
     handle.start()

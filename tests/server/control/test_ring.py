@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.engine import TRACE_COLUMNS
-from server.control.ring import DEFAULT_CAPACITY, RING_COLUMNS, RingError, SampleRing
+from tribo.controller.engine import TRACE_COLUMNS
+from tribo.server.control.ring import DEFAULT_CAPACITY, RING_COLUMNS, RingError, SampleRing
 
 ROOT = Path(__file__).resolve().parents[3]
 WIDTH = len(RING_COLUMNS)
@@ -132,7 +132,7 @@ def test_attach_from_another_process_reads_and_writes_the_same_block():
             ring.write(_row(i, run_id=1))
         code = textwrap.dedent("""
             import sys
-            from server.control.ring import SampleRing
+            from tribo.server.control.ring import SampleRing
             r = SampleRing.attach(sys.argv[1])
             rows, nxt, dropped = r.read_since(0)
             print(len(rows), nxt, dropped, rows[:, 0].sum(), rows[-1, 2])
@@ -159,7 +159,7 @@ def test_a_reader_racing_a_fast_writer_never_sees_a_torn_row():
     with SampleRing(capacity=256) as ring:
         code = textwrap.dedent("""
             import sys
-            from server.control.ring import SampleRing
+            from tribo.server.control.ring import SampleRing
             r = SampleRing.attach(sys.argv[1])
             for i in range(int(sys.argv[2])):
                 r.write((float(i),) * (r.width - 1))

@@ -10,13 +10,13 @@ import time
 import numpy as np
 import pytest
 
-from controller.recipe import load_rig
-from controller.trace import TRACE_COLUMNS
-from server.api.app import create_app
-from server.control.ring import SampleRing
-from server.live.stream import QUEUE_FRAMES, Client, Frame, LiveStream, samples_frame
-from server.storage import Store
 from tests.localclient import local_client
+from tribo.controller.recipe import load_rig
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.api.app import create_app
+from tribo.server.control.ring import SampleRing
+from tribo.server.live.stream import QUEUE_FRAMES, Client, Frame, LiveStream, samples_frame
+from tribo.server.storage import Store
 
 WIDTH = len(TRACE_COLUMNS)
 RUN = {"name": "run", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 30.0}]}
@@ -48,7 +48,8 @@ def ring():
 
 def test_a_frame_is_encoded_once_and_shared_by_every_client(ring, monkeypatch):
     stream = LiveStream(FakeConsole(ring, "realtime"))
-    monkeypatch.setattr("server.live.stream.status_frame", lambda console: '{"type":"status"}')
+    monkeypatch.setattr("tribo.server.live.stream.status_frame",
+                        lambda console: '{"type":"status"}')
     clients = [stream.subscribe()[0] for _ in range(30)]
     write(ring, 20)
     asyncio.run(stream._tick(0.04))
@@ -89,7 +90,8 @@ def test_a_status_is_never_dropped_and_keeps_its_place_after_the_rows_before_it(
 
 def test_in_fast_pace_the_stream_is_decimated(ring, monkeypatch):
     stream = LiveStream(FakeConsole(ring, "fast"))
-    monkeypatch.setattr("server.live.stream.status_frame", lambda console: '{"type":"status"}')
+    monkeypatch.setattr("tribo.server.live.stream.status_frame",
+                        lambda console: '{"type":"status"}')
     client, _ = stream.subscribe()
     write(ring, 4000)  # 40 ms of a fast loop: 100 000 rows/s
     asyncio.run(stream._tick(0.04))

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import pytest
 
-from controller.recipe import load_rig
-from server.api.app import create_app
-from server.storage import Store
 from tests.localclient import ORIGIN, local_client
+from tribo.controller.recipe import load_rig
+from tribo.server.api.app import create_app
+from tribo.server.storage import Store
 
 TEST = {"specimen": {"material": "AISI 52100 steel", "id": "P-17"},
         "counterface": {"material": "grey cast iron <GG25> & co", "id": "D-3"},

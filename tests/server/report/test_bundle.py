@@ -8,8 +8,8 @@ import io
 import json
 import zipfile
 
-from controller.trace import COLUMNS
 from tests.server.report.conftest import TEST
+from tribo.controller.trace import COLUMNS
 
 
 def _bundle(lab, run_id: int) -> zipfile.ZipFile:

@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from controller.recipe import load_rig, validate_recipe
-from controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from server.headless import write_run
-from server.report.content import build_content, from_folder, from_store
-from server.report.scan import MAX_POINTS
-from server.storage import Store
-from server.storage.errors import NotFound
 from tests.server.report.conftest import TEST, WEAR
+from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
+from tribo.server.headless import write_run
+from tribo.server.report.content import build_content, from_folder, from_store
+from tribo.server.report.scan import MAX_POINTS
+from tribo.server.storage import Store
+from tribo.server.storage.errors import NotFound
 
 COL = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import re
 
-from server.report import present
-from server.report.content import build_content, from_store
-from server.report.plots import plots
 from tests.server.report.conftest import TEST
+from tribo.server.report import present
+from tribo.server.report.content import build_content, from_store
+from tribo.server.report.plots import plots
 
 
 def test_the_page_states_the_test_and_its_figures(lab):

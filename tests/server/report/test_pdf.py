@@ -9,10 +9,10 @@ import numpy as np
 import pypdfium2 as pdfium
 from pypdf import PdfReader
 
-from server.api.test_metadata import TestMetadata
-from server.report import present
-from server.storage import Store
 from tests.server.report.conftest import TEST
+from tribo.server.api.test_metadata import TestMetadata
+from tribo.server.report import present
+from tribo.server.storage import Store
 
 
 def _pdf(lab, run_id: int) -> bytes:

@@ -7,7 +7,7 @@ import asyncio
 
 import pytest
 
-from server.report.pool import Busy, ReportPool
+from tribo.server.report.pool import Busy, ReportPool
 
 
 def test_many_askers_share_one_build_and_the_next_ask_is_served_from_the_cache(lab):

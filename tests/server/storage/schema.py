@@ -6,7 +6,7 @@ import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 
-from server.storage.models import Base
+from tribo.server.storage.models import Base
 
 
 def schema_diff(url: str, metadata: sa.MetaData = Base.metadata) -> list:

@@ -8,10 +8,10 @@ from datetime import timedelta
 import pytest
 import sqlalchemy as sa
 
-from server.storage.accounts import Accounts
-from server.storage.errors import Conflict, NotFound
-from server.storage.models import LoginSession
-from server.storage.types import utcnow
+from tribo.server.storage.accounts import Accounts
+from tribo.server.storage.errors import Conflict, NotFound
+from tribo.server.storage.models import LoginSession
+from tribo.server.storage.types import utcnow
 
 
 @pytest.fixture

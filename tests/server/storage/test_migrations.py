@@ -16,10 +16,10 @@ import sqlalchemy as sa
 from alembic.config import Config
 from alembic.script import ScriptDirectory
 
-from server.storage import Store
-from server.storage.db import ALEMBIC_INI, MIGRATIONS_DIR
-from server.storage.models import Base
 from tests.server.storage.schema import schema_diff, tables_and_version
+from tribo.server.storage import Store
+from tribo.server.storage.db import ALEMBIC_INI, MIGRATIONS_DIR
+from tribo.server.storage.models import Base
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
@@ -48,7 +48,7 @@ def elsewhere(tmp_path: Path) -> Path:
 
 def test_the_store_finds_its_migrations_from_the_package_not_the_cwd():
     assert ALEMBIC_INI == ROOT / "alembic.ini" and ALEMBIC_INI.is_file()
-    assert MIGRATIONS_DIR == ROOT / "server" / "storage" / "migrations"
+    assert MIGRATIONS_DIR == ROOT / "migrations"
     assert (MIGRATIONS_DIR / "env.py").is_file()
 
 

@@ -19,10 +19,10 @@ import sqlalchemy as sa
 from alembic.config import Config
 from alembic.script import ScriptDirectory
 
-from server.storage import INTERRUPTED_REASON, QUEUE_CLEARED_REASON, Conflict, NotFound, Store
-from server.storage.models import DEFAULT_RIG_NAME, RIG_NAME_LENGTH, Base
-from server.storage.store import ALL_RIGS, MIGRATION_LOCK, _lock_key
 from tests.server.storage.schema import schema_diff, tables_and_version
+from tribo.server.storage import INTERRUPTED_REASON, QUEUE_CLEARED_REASON, Conflict, NotFound, Store
+from tribo.server.storage.models import DEFAULT_RIG_NAME, RIG_NAME_LENGTH, Base
+from tribo.server.storage.store import ALL_RIGS, MIGRATION_LOCK, _lock_key
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",

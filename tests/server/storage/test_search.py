@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from server.api.csv_writer import format_rows
-from server.storage import Conflict, Store
-from server.storage.search import MAX_QUERY_WORDS, filter_keys, search_text
 from tests.server.storage.schema import schema_diff, tables_and_version
+from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
+from tribo.server.api.csv_writer import format_rows
+from tribo.server.storage import Conflict, Store
+from tribo.server.storage.search import MAX_QUERY_WORDS, filter_keys, search_text
 
 ROOT = Path(__file__).resolve().parents[3]
 RIG = {"suspension": {"fitted": False}}

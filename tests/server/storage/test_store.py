@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from controller.lifecycle import RUN_TRANSITIONS, RunStatus
-from controller.trace import TRACE_COLUMNS
-from server.storage import (
+from tests.pg import POSTGRESQL_ONLY, SQLITE_ONLY
+from tribo.controller.lifecycle import RUN_TRANSITIONS, RunStatus
+from tribo.controller.trace import TRACE_COLUMNS
+from tribo.server.storage import (
     INTERRUPTED_REASON,
     QUEUE_CLEARED_REASON,
     Conflict,
@@ -25,7 +26,6 @@ from server.storage import (
     NotFound,
     Store,
 )
-from tests.pg import POSTGRESQL_ONLY, SQLITE_ONLY
 
 RUN_STATUSES = tuple(s.value for s in RunStatus)
 

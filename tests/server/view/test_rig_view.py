@@ -10,8 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from controller.config import RigConfig
-from server.view.rig_view import (
+from tribo.controller.config import RigConfig
+from tribo.server.view.rig_view import (
     CARRIER,
     FORCE_SCALE_M_PER_N,
     GREEN,

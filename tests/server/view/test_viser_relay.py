@@ -21,10 +21,10 @@ from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 from viser import _messages
 
-from controller.config import RigConfig
-from server.view import viser_relay
-from server.view.rig_view import VIEW_KEY_HEADER, RigView
-from server.view.viser_relay import viser_router
+from tribo.controller.config import RigConfig
+from tribo.server.view import viser_relay
+from tribo.server.view.rig_view import VIEW_KEY_HEADER, RigView
+from tribo.server.view.viser_relay import viser_router
 
 PROTOCOL = f"viser-v{viser.__version__}"
 INDEX = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()

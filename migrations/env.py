@@ -2,25 +2,18 @@
 
 The URL is, first found: a connection handed over by Store.upgrade()
 (config.attributes["connection"]), config.attributes["url"], `-x url=...`, then
-sqlalchemy.url of alembic.ini, then server.storage.DEFAULT_URL.
+sqlalchemy.url of alembic.ini, then tribo.server.storage.DEFAULT_URL.
 """
 
 from __future__ import annotations
 
-import sys
 from logging.config import fileConfig
-from pathlib import Path
 
 from alembic import context
 from sqlalchemy.types import TypeDecorator
 
-# The checkout these migrations belong to comes first, whatever the CWD or what is installed.
-_ROOT = str(Path(__file__).resolve().parents[3])
-if _ROOT not in sys.path:
-    sys.path.insert(0, _ROOT)
-
-from server.storage.db import DEFAULT_URL, make_engine  # noqa: E402
-from server.storage.models import Base  # noqa: E402
+from tribo.server.storage.db import DEFAULT_URL, make_engine
+from tribo.server.storage.models import Base
 
 config = context.config
 if config.config_file_name is not None and config.attributes.get("configure_logger", True):
