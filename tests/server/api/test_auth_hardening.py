@@ -100,8 +100,9 @@ REFUSALS = {
     "a query parameter twice, token": (
         "ada", "token", "DELETE", "/api/tokens/7?x=1&x=2", [], None,
         422, "token.revoke", "token 7", "given more than once"),
-    "the role, token": (
-        "vera", "token", "POST", "/api/estop", [], None, 403, "estop", None, "operator role"),
+    "the role, token": (  # a viewer may stop (ISO 13850: anyone may), not reset
+        "vera", "token", "POST", "/api/estop/reset", [], None, 403, "estop.reset", None,
+        "operator role"),
     "an unknown route, token": (
         "otto", "token", "POST", "/api/nothing-here", [], None,
         405, "request", "POST /api/nothing-here", "not allowed"),
