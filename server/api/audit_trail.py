@@ -37,7 +37,7 @@ ACTIONS = {
     "validate_rig_config": "rig.validate", "activate_model": "model.activate",
     "create_recipe": "recipe.create", "put_recipe": "recipe.update",
     "delete_recipe": "recipe.delete", "validate": "recipe.validate",
-    "post_faults": "faults.inject", "delete_faults": "faults.clear",
+    "post_faults": "faults.inject", "delete_faults": "faults.clear", "recover": "sim.recover",
     "login": "login", "logout": "logout", "create_user": "user.add",
     "remove_user": "user.remove", "create_token": "token.create", "revoke_token": "token.revoke",
 }

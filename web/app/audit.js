@@ -14,7 +14,7 @@ const SUMMARY_CHARS = 90;
 /** The actions the console records (server/api/audit_trail.py), offered in the filter. */
 export const ACTIONS = ["login", "logout", "run.queue", "run.cancel", "run.abort", "estop",
   "estop.reset", "recipe.create", "recipe.update", "recipe.delete", "recipe.validate",
-  "rig.change", "rig.validate", "model.activate", "faults.inject", "faults.clear",
+  "rig.change", "rig.validate", "model.activate", "faults.inject", "faults.clear", "sim.recover",
   "user.add", "user.remove", "token.create", "token.revoke"];
 
 /** "name: short; diff: {3}": a detail object in one line (the JSON is shown on demand). */

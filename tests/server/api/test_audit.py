@@ -89,10 +89,12 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
     lab.wait_status(run["id"], {"running"})
     bookkeeping = console.emergency_stop
 
-    def after_the_run_ended(sent_to, by):
+    def after_the_run_ended(sent_to, by, wait=True, record=True):
+        if not wait:  # the event loop's fast path: leave it to the bookkeeping thread
+            return None
         wait_for(lambda: console.store.get_run(run["id"])["status"] != "running",
                  "the stopped run's end")
-        return bookkeeping(sent_to, by)
+        return bookkeeping(sent_to, by, wait=wait, record=record)
 
     monkeypatch.setattr(console, "emergency_stop", after_the_run_ended)
     stop = lab.client.post("/api/estop", headers=lab.token("otto"))
@@ -159,10 +161,10 @@ def test_failed_logins_are_recorded_with_the_name_tried_and_refusals_too(lab):
     assert r.status_code == 401
     rec = only_new(lab, "login", before)
     assert (rec["actor"], rec["via"], rec["status_code"]) == ("mallory", "none", 401)
-    # a viewer's attempt to stop the rig is refused, and on record
-    before = count(lab, "estop")
-    assert lab.client.post("/api/estop", headers=lab.session("vera")).status_code == 403
-    rec = only_new(lab, "estop", before)
+    # a viewer may stop the rig but not reset it: the reset is refused, and on record
+    before = count(lab, "estop.reset")
+    assert lab.client.post("/api/estop/reset", headers=lab.session("vera")).status_code == 403
+    rec = only_new(lab, "estop.reset", before)
     assert (rec["actor"], rec["status_code"]) == ("vera", 403)
     assert {r["id"] for r in records(lab, refused="true")} >= {rec["id"]}
 
