@@ -229,7 +229,10 @@ def test_a_fault_injected_while_idle_is_the_next_runs(client):
     state = wait_for("the latch", lambda: interlocks(client), lambda s: s["latched"])
     assert state["latch_reason"] == "interlock trip (load_cell_saturated)"
     assert state["trip"]["run_id"] == run["id"]
-    listed = client.get("/api/sim/faults").json()  # none left acting: the run's, ended
+    # the idle loop steps on the run's rig: the fault ends at its end (0.8 s of rig time),
+    # after the run's trip; none left acting then
+    listed = wait_for("the fault's end", lambda: client.get("/api/sim/faults").json(),
+                      lambda got: all(f["state"] == "ended" for f in got["faults"]))
     assert listed["t_s"] == 0.0 and [(f["type"], f["state"], f["scope"]) for f in listed[
         "faults"]] == [("load_cell_saturated", "ended", "idle_rig")]
     reset_once_safe(client)
