@@ -103,9 +103,9 @@ REFUSALS = {
     "the role, token": (  # a viewer may stop (ISO 13850: anyone may), not reset
         "vera", "token", "POST", "/api/estop/reset", [], None, 403, "estop.reset", None,
         "operator role"),
-    "an unknown route, token": (
+    "an unknown route, token": (  # no route at that path: 404 (405 is a known path's)
         "otto", "token", "POST", "/api/nothing-here", [], None,
-        405, "request", "POST /api/nothing-here", "not allowed"),
+        404, "request", "POST /api/nothing-here", "not found"),
     "a method the route has not, token": (
         "otto", "token", "PATCH", "/api/estop", [], None,
         405, "request", "PATCH /api/estop", "not allowed"),

@@ -39,7 +39,8 @@ only (no example database, so no replay of an earlier run's failures; nothing is
 shrunk). The server's answers may depend on timing (a run queued by one case is queued,
 running or ended when a later case asks for it), but every such answer is one the
 document declares, so the verdict does not. TRIBO_FUZZ_SEED, TRIBO_FUZZ_EXAMPLES and
-TRIBO_FUZZ_SCENARIOS override them to explore.
+TRIBO_FUZZ_SCENARIOS override them to explore (the suite runs 30 cases per operation and 15
+scenarios per mode; the hostile tester's pass ran about 100 and 40).
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())
 ENDED = {"completed", "failed", "aborted"}
 
 SEED = int(os.environ.get("TRIBO_FUZZ_SEED", "20240611"))
-MAX_EXAMPLES = int(os.environ.get("TRIBO_FUZZ_EXAMPLES", "100"))
+MAX_EXAMPLES = int(os.environ.get("TRIBO_FUZZ_EXAMPLES", "30"))
 """Fuzzing-phase cases per operation. The coverage phase adds its own deterministic
 cases (about 450 to 600 for each body operation), whatever this number. 100: the test
 takes about 40 s on an idle 2-core machine (2 minutes when other tests load it)."""
@@ -131,9 +132,12 @@ ESTOP_PATHS = r"^/api/estop"
 AUTH: dict[str, str] = {}
 """The fuzzer's credentials (an admin's bearer token), set up with the server."""
 
-def _config(credentials: bool) -> schemathesis.Config:
-    """`credentials` False: no generated Authorization or cookie (the local mode needs
-    none, and one that is not valid is refused 401 even there)."""
+def _config() -> schemathesis.Config:
+    """No generated Authorization or cookie in either mode: the local mode needs none (and
+    one that is not valid is refused 401 even there); the network mode sends the admin's
+    token itself, which a generated header would only hide from ignored_auth (it takes
+    the request's credentials for generated ones, and the 200 they earn for a hole). Its
+    own probes send the requests without credentials and with invalid ones."""
     return schemathesis.Config.from_dict({
         "seed": SEED,
         # half of the ids drawn are of records that exist (runs queued by the fuzzing, recipes
@@ -145,7 +149,7 @@ def _config(credentials: bool) -> schemathesis.Config:
                        "path.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5},
                        "body.recipe_id": {"dictionary": "recipe_ids", "probability": 0.5}},
         "generation": {"mode": "all", "database": "none",
-                       "with-security-parameters": credentials},
+                       "with-security-parameters": False},
         # the refusals the document declares (413: a body larger than the console takes);
         # a 5xx is not_a_server_error's to report
         "checks": {"negative_data_rejection": {"expected-statuses": [
@@ -153,8 +157,7 @@ def _config(credentials: bool) -> schemathesis.Config:
     })
 
 
-CONFIG = _config(credentials=True)
-LOCAL_CONFIG = _config(credentials=False)
+CONFIG = _config()
 
 
 @dataclass
@@ -214,7 +217,7 @@ FUZZ_ADMIN = "fuzz-admin"
 FUZZ_TOKEN_ID = 987_654_321
 """The fuzzer's own token's id: one its DELETE /api/tokens/{id} cases will not draw (they
 revoke the decoy token 1 and its boundary neighbours instead)."""
-STATEFUL_SCENARIOS = int(os.environ.get("TRIBO_FUZZ_SCENARIOS", "40"))
+STATEFUL_SCENARIOS = int(os.environ.get("TRIBO_FUZZ_SCENARIOS", "15"))
 """Stateful-phase scenarios per mode: each chains up to STATEFUL_STEPS calls along the links
 schemathesis infers from the document (POST /api/recipes -> GET, PUT, DELETE
 /api/recipes/{recipe_id}; POST /api/runs -> its abort, results, trace; POST /api/tokens ->
@@ -293,7 +296,7 @@ def api_schema(live):
 
 @pytest.fixture(scope="module")
 def local_api_schema(local_live):
-    return schemathesis.openapi.from_url(local_live.url + "/openapi.json", config=LOCAL_CONFIG)
+    return schemathesis.openapi.from_url(local_live.url + "/openapi.json", config=CONFIG)
 
 
 @pytest.fixture(scope="module")

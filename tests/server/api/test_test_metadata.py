@@ -191,11 +191,11 @@ def test_the_history_finds_runs_by_text_and_filters(lab):
 @pytest.mark.parametrize("query,loc,words", [
     ({"q": "x" * 201}, ["query", "q"], "at most 200 characters"),
     ({"q": " ".join("w" * 11)}, ["query", "q"], "at most 10 words, got 11"),
-    ({"q": "tab\there"}, ["query", "q"], "pattern"),
+    ({"q": "tab\there"}, ["query", "q"], "control or format character U+0009"),
     ({"material": ""}, ["query", "material"], "at least 1 character"),
     ({"material": "m" * 201}, ["query", "material"], "at most 200 characters"),
     ({"tag": "t" * 51}, ["query", "tag"], "at most 50 characters"),
-    ({"lubricant": "\x00"}, ["query", "lubricant"], "pattern"),
+    ({"lubricant": "\x00"}, ["query", "lubricant"], "control or format character U+0000"),
 ])
 def test_search_parameters_are_bounded_naming_the_parameter(lab, query, loc, words):
     r = lab.client.get("/api/runs", headers=lab.token("vera"), params=query)

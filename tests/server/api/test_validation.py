@@ -121,9 +121,12 @@ def test_a_body_that_is_not_json_is_415_and_one_nested_too_deep_is_422(client):
     assert r.status_code == 415 and "application/json" in r.json()["detail"]
     r = client.post("/api/estop/reset", content=b"")  # no body taken: its state decides
     assert r.status_code == 409
-    deep = "[" * 100000 + "]" * 100000
+    deep = "[" * 5000 + "]" * 5000  # few values (the count's bound is 50 000), too deep
     errors = detail(post_raw(client, "/api/recipes/validate", deep))
-    assert errors[0]["loc"] == ["body"] and "nested deeper" in errors[0]["msg"]
+    assert errors[0]["loc"] == ["body"] and "nested deeper than 32" in errors[0]["msg"]
+    many = "[" + ",".join(["0"] * 60_000) + "]"  # shallow, too many values
+    errors = detail(post_raw(client, "/api/recipes/validate", many))
+    assert errors[0]["loc"] == ["body"] and "more than 50000" in errors[0]["msg"]
     huge = json.dumps({**SHORT, "name": "x" * (3 * 1024 * 1024)})
     assert post_raw(client, "/api/recipes", huge).status_code == 413
 
