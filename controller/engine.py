@@ -40,7 +40,7 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import Measurement, RigIO
 from tribo.controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
-from tribo.controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS
+from tribo.controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS, check_row_layout
 from tribo.controller.tuning import Tuning, tune
 from tribo.controller.units import MM_PER_M, RAD_S_TO_RPM, RAD_TO_DEG
 from tribo.controller.vertical_control import VerticalController
@@ -52,6 +52,18 @@ IDLE_STEP = -1
 
 SAFE_DISK_SPEED_RPM = 0.1
 """Below this measured disk speed the disk counts as stopped (the safe state)."""
+
+ROW_LAYOUT = check_row_layout((
+    "t_s", "step", "normal_force_n", "normal_force_ref_n", "tangential_force_n",
+    "friction_coefficient", "disk_speed_rpm", "disk_speed_ref_rpm", "disk_angle_deg",
+    "vertical_speed_rpm", "carrier_position_mm", "vertical_speed_ref_rpm",
+    "vertical_torque_ref_nm", "disk_torque_ref_nm", "sliding_speed_m_s", "sliding_distance_m",
+    "specimen_temp_c", "disk_temp_c", "load_cell_temp_c",
+), "controller/engine.py, Engine.step")
+"""What `Engine.step` returns, value by value: checked against the trace's COLUMNS when this
+module is imported, so that a column added to, removed from or moved in COLUMNS stops the
+engine from loading until its row follows (the row itself is a plain tuple: it is built
+every period)."""
 
 _IDLE = EngineState.IDLE  # an enum member's lookup costs more than the rest of a check
 _RUNNING = EngineState.RUNNING
@@ -386,15 +398,26 @@ class Engine:
         self.io.write(torque_v, torque_d)
         self.k += 1
         fn = m.normal_force_n
-        return (
-            t, index, fn, ctx.force_ref_n, m.tangential_force_n,
+        return (  # ROW_LAYOUT, value by value
+            t,
+            index,
+            fn,
+            ctx.force_ref_n,
+            m.tangential_force_n,
             m.tangential_force_n / fn if fn > MIN_FORCE_FOR_MU_N else math.nan,
-            m.disk_speed_rad_s * RAD_S_TO_RPM, self.disk.speed_ref_rad_s * RAD_S_TO_RPM,
-            (m.disk_angle_rad * RAD_TO_DEG) % 360.0, m.vertical_speed_rad_s * RAD_S_TO_RPM,
+            m.disk_speed_rad_s * RAD_S_TO_RPM,
+            self.disk.speed_ref_rad_s * RAD_S_TO_RPM,
+            (m.disk_angle_rad * RAD_TO_DEG) % 360.0,
+            m.vertical_speed_rad_s * RAD_S_TO_RPM,
             m.vertical_angle_rad / self._spindle_ratio * MM_PER_M,
-            vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM, torque_v, torque_d,
-            m.disk_speed_rad_s * self._track_radius_m, self.sliding_distance_m,
-            m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c,
+            vertical.applied_speed_ref_rad_s * RAD_S_TO_RPM,
+            torque_v,
+            torque_d,
+            m.disk_speed_rad_s * self._track_radius_m,
+            self.sliding_distance_m,
+            m.specimen_temp_c,
+            m.disk_temp_c,
+            m.load_cell_temp_c,
         )
 
     def _read(self) -> Measurement:

@@ -1,13 +1,15 @@
 """The trace: one row per sampling period, its columns defined once.
 
-Every consumer takes the columns from here: the engine builds its rows in this order, the
-sample ring and the store keep them, the CSV writers print them with these decimals, the
-live stream names them, and the dashboard gets names, units and decimals from the API.
-Every value is measured or commanded, none is the simulation's hidden truth.
+Every consumer takes the columns from here: the engine builds its rows in this order (its
+row's layout is checked against them when it is imported, `check_row_layout`), the sample
+ring and the store keep them, the CSV writers print them with these decimals, the live
+stream names them, and the dashboard gets names, units and decimals from the API. Every
+value is measured or commanded, none is the simulation's hidden truth.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 
@@ -69,3 +71,30 @@ TRACE_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 
 MIN_FORCE_FOR_MU_N = 5.0
 """Below this normal force F_t/F_v is noise over noise: friction_coefficient is nan."""
+
+
+class TraceLayoutError(RuntimeError):
+    """A producer's row is not laid out as COLUMNS: its module must not load, or every row it
+    gives would put values under the wrong names."""
+
+
+def check_row_layout(names: Sequence[str], producer: str) -> tuple[str, ...]:
+    """`names` (a producer's row, value by value) as a tuple when they are TRACE_COLUMNS in
+    order, else a TraceLayoutError naming the first place they differ: a producer declares
+    its row next to the code that builds it and calls this when it is imported, so that a
+    column added, removed or moved here stops it from loading until it follows."""
+    names = tuple(names)
+    for i, (got, want) in enumerate(zip(names, TRACE_COLUMNS, strict=False)):
+        if got != want:
+            raise TraceLayoutError(
+                f"{producer}: value {i} of its row is {got!r} where COLUMNS "
+                f"(controller/trace.py) has {want!r}: a row gives COLUMNS' values in "
+                "COLUMNS' order")
+    if len(names) != len(TRACE_COLUMNS):
+        more = len(names) > len(TRACE_COLUMNS)
+        odd = names[len(TRACE_COLUMNS):] if more else TRACE_COLUMNS[len(names):]
+        raise TraceLayoutError(
+            f"{producer}: its row has {len(names)} values, COLUMNS (controller/trace.py) "
+            f"{len(TRACE_COLUMNS)} ({'extra' if more else 'missing'}: {', '.join(odd)}): a "
+            "row gives COLUMNS' values in COLUMNS' order")
+    return names

@@ -17,16 +17,13 @@ import logging
 
 import numpy as np
 
-from tribo.server.control.ring import SampleRing
+from tribo.server.control.ring import RUN_ID_COLUMN, TRACE_SLICE, SampleRing
 from tribo.server.storage import Store
 
 log = logging.getLogger("tribo.recorder")
 
 BLOCK_ROWS = 500
 """Rows per stored trace block (1 s at 2 ms)."""
-
-_RUN_ID = 1  # ring column of the run id; the trace row follows it
-_TRACE = slice(2, None)
 
 
 class Recorder:
@@ -71,7 +68,7 @@ class Recorder:
             return dropped
         self.rows_missed += dropped
         if len(rows):
-            mine = rows[rows[:, _RUN_ID] == self.run_id][:, _TRACE]
+            mine = rows[rows[:, RUN_ID_COLUMN] == self.run_id][:, TRACE_SLICE]
             if len(mine):
                 self._pending.append(mine)
                 self._pending_rows += len(mine)

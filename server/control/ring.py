@@ -34,13 +34,20 @@ import numpy as np
 
 from tribo.controller.trace import TRACE_COLUMNS
 
-__all__ = ["DEFAULT_CAPACITY", "IDLE_RUN_ID", "RING_COLUMNS", "RingError", "SampleRing"]
+__all__ = ["DEFAULT_CAPACITY", "IDLE_RUN_ID", "RING_COLUMNS", "RUN_ID_COLUMN", "RingError",
+           "SEQ_COLUMN", "SampleRing", "TRACE_SLICE"]
 
 IDLE_RUN_ID = -1
 """run_id of the rows written while no run is active."""
 
 RING_COLUMNS: tuple[str, ...] = ("seq", "run_id", *TRACE_COLUMNS)
 """A ring row: its sequence number, the run it belongs to, the trace row."""
+
+SEQ_COLUMN = RING_COLUMNS.index("seq")
+RUN_ID_COLUMN = RING_COLUMNS.index("run_id")
+TRACE_SLICE = slice(RING_COLUMNS.index(TRACE_COLUMNS[0]), None)
+"""Where a ring row's sequence number, run id and trace row are (what `write` is given, the
+run id and the trace row, follows the seq)."""
 
 DEFAULT_CAPACITY = 65536
 """Rows kept: 131 s at 500 Hz (8 MiB)."""
@@ -151,8 +158,8 @@ class SampleRing:
         Returns the row's seq. Only one process may write."""
         seq = self._next
         dest = self._data[seq % self.capacity]
-        dest[1:] = row
-        dest[0] = seq
+        dest[RUN_ID_COLUMN:] = row
+        dest[SEQ_COLUMN] = seq
         self._next = seq + 1
         self._count_view[0] = seq + 1  # publish after the row is complete
         self._wall_view[0] = time.time()

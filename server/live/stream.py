@@ -39,9 +39,10 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from tribo.controller.lifecycle import RunStatus
 from tribo.controller.recipe import step_type
-from tribo.controller.trace import COLUMNS, TRACE_COLUMNS
+from tribo.controller.trace import COLUMNS
 from tribo.server.console.supervisor import Console
 from tribo.server.control.pace import parse_pace
+from tribo.server.control.ring import RING_COLUMNS, RUN_ID_COLUMN, SEQ_COLUMN
 
 log = logging.getLogger("tribo.live")
 
@@ -50,7 +51,9 @@ MAX_BATCH_ROWS = 1000  # rows per backlog frame
 BACKLOG_S = 10.0  # the live view's default window
 QUEUE_FRAMES = 25  # a client more than 1 s behind loses its oldest frames
 FAST_ROWS_PER_S = 500.0  # what the live view gets in fast pace (the real-time rate)
-_SEQ, _RUN = 0, 1
+_SENT = slice(RUN_ID_COLUMN, None)
+"""The ring columns a samples frame's rows carry: the run id and the trace row (the seq
+goes in the frame's own members)."""
 
 router = APIRouter()
 
@@ -76,9 +79,10 @@ def samples_frame(rows: np.ndarray, newest_wall_s: float | None, backlog: bool,
     """A frame of ring rows (seq, run_id, trace columns...), dated by the wall time of its
     newest row (None: not known)."""
     members = json.dumps({
-        "every": every, "newest_seq": int(rows[-1, _SEQ]), "first_seq": int(rows[0, _SEQ]),
+        "every": every, "newest_seq": int(rows[-1, SEQ_COLUMN]),
+        "first_seq": int(rows[0, SEQ_COLUMN]),
         "newest_wall_s": newest_wall_s, "backlog": backlog,
-        "rows": _clean(rows[:, 1:].tolist())})
+        "rows": _clean(rows[:, _SENT].tolist())})
     return Frame(len(rows), members[1:-1])
 
 
@@ -180,7 +184,7 @@ class LiveStream:
 
     def hello(self) -> str:
         return json.dumps({
-            "type": "hello", "columns": ["run_id", *TRACE_COLUMNS],
+            "type": "hello", "columns": list(RING_COLUMNS[_SENT]),
             "column_info": [c.as_dict() for c in COLUMNS], "period_s": self.period_s,
             "wall_period_s": self.wall_period_s, "backlog_s": BACKLOG_S,
             "decimated": self.wall_period_s is None})
@@ -198,7 +202,7 @@ class LiveStream:
         start = max(0, until_seq - round(BACKLOG_S / self.period_s))
         wall_s = ring.newest_wall_time_s() or None
         rows, _, _ = ring.read_since(start)
-        rows = rows[rows[:, _SEQ] < until_seq]
+        rows = rows[rows[:, SEQ_COLUMN] < until_seq]
         if not len(rows):
             return []
         every = self.every(len(rows), BACKLOG_S)
@@ -207,7 +211,7 @@ class LiveStream:
         frames = []
         for i in range(0, len(rows), MAX_BATCH_ROWS):
             chunk = rows[i:i + MAX_BATCH_ROWS]
-            older = newest - chunk[-1, _SEQ]
+            older = newest - chunk[-1, SEQ_COLUMN]
             if wall_s is None or self.wall_period_s is None:
                 chunk_wall = None if wall_s is None or older else wall_s
             else:

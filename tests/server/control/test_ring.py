@@ -13,7 +13,15 @@ import numpy as np
 import pytest
 
 from tribo.controller.engine import TRACE_COLUMNS
-from tribo.server.control.ring import DEFAULT_CAPACITY, RING_COLUMNS, RingError, SampleRing
+from tribo.server.control.ring import (
+    DEFAULT_CAPACITY,
+    RING_COLUMNS,
+    RUN_ID_COLUMN,
+    SEQ_COLUMN,
+    TRACE_SLICE,
+    RingError,
+    SampleRing,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 WIDTH = len(RING_COLUMNS)
@@ -43,6 +51,17 @@ def test_layout_and_default_capacity():
     with SampleRing() as r:
         assert r.capacity == 65536 and r.width == WIDTH and r.count == 0
         assert r.latest() is None
+
+
+def test_a_rows_seq_run_id_and_trace_are_where_the_indexes_say(ring):
+    """The recorder and the live stream read a ring row by these indexes only."""
+    assert (RING_COLUMNS[SEQ_COLUMN], RING_COLUMNS[RUN_ID_COLUMN]) == ("seq", "run_id")
+    assert RING_COLUMNS[TRACE_SLICE] == TRACE_COLUMNS
+    ring.write(_row(7, run_id=4))
+    ring.write(_row(8, run_id=5))
+    row = ring.latest()
+    assert (row[SEQ_COLUMN], row[RUN_ID_COLUMN]) == (1.0, 5.0)
+    np.testing.assert_array_equal(row[TRACE_SLICE], _row(8)[1:])
 
 
 def test_write_then_read_gives_the_exact_rows_and_seqs(ring):
