@@ -26,12 +26,12 @@ from typing import Any
 from tribo.controller.config import ControllerConfig
 from tribo.controller.disk_control import DiskSpeedController
 from tribo.controller.feedforward import DiskProfile
+from tribo.controller.interlock_monitor import Monitor
 from tribo.controller.interlocks import (
     DISK,
     LOAD_CELL,
     VERTICAL,
     VERTICAL_ENCODER,
-    Monitor,
     Trip,
     rig_io_trip,
 )

@@ -23,7 +23,8 @@ import pytest
 
 from tribo.controller.config import RigConfig
 from tribo.controller.engine import Engine
-from tribo.controller.interlocks import DISK, VERTICAL, Monitor
+from tribo.controller.interlock_monitor import Monitor
+from tribo.controller.interlocks import DISK, VERTICAL
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import RecipeError, load_rig, validate_recipe

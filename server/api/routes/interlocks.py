@@ -9,7 +9,8 @@ from typing import Any
 from fastapi import APIRouter
 
 from tribo.controller.config import ControllerConfig
-from tribo.controller.interlocks import INTERLOCKS, Monitor
+from tribo.controller.interlock_monitor import Monitor
+from tribo.controller.interlocks import INTERLOCKS
 from tribo.server.api.models import InterlocksState
 from tribo.server.api.routes import ConsoleDep
 from tribo.server.auth.guard import VIEWER

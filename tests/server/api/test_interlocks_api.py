@@ -12,7 +12,8 @@ import time
 import pytest
 
 from tribo.controller.config import ControllerConfig, RigConfig
-from tribo.controller.interlocks import INTERLOCKS, Monitor
+from tribo.controller.interlock_monitor import Monitor
+from tribo.controller.interlocks import INTERLOCKS
 from tribo.controller.model import RigModel
 from tribo.server.api.routes.interlocks import interlocks_state
 from tribo.server.console.supervisor import Console
