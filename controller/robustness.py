@@ -10,8 +10,10 @@ where the tuning stops being safe (`tuning_limits`: the refusal and the warnings
 Every gain comes from `controller.tuning.tune` (an axis of another stiffness is the model
 with that stiffness); every pole is a root of the characteristic polynomial of
 `tuning.force_loop_poles`, found for all the points of a locus in one batched eigenvalue
-call. Pure functions of a `RigModel` and the controller settings, numpy only, tens of ms;
-`docs/robustness.md` says what the figures are on the reference rig.
+call (`controller.force_loop`, which also gives a locus's and a point's JSON). Pure
+functions of a `RigModel` and the controller settings, numpy only, tens of ms;
+`docs/robustness.md` says what the figures are on the reference rig. The step in time the
+loci predict is `controller.force_step_response`'s.
 
 The result of `robustness_analysis` (SI units in the names; never NaN or infinity: a value
 that does not exist is null):
@@ -75,29 +77,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from itertools import permutations
 from typing import Any
 
 import numpy as np
 
 from tribo.controller.config import ControllerConfig, TuningMethod
-from tribo.controller.model import RigModel
-from tribo.controller.tuning import (
-    Tuning,
-    TuningInfeasibleError,
-    natural_frequency_rad_s,
-    speed_loop_polynomials,
-    tune,
+from tribo.controller.force_loop import (
+    locus_json,
+    loop_poles,
+    max_real_part,
+    point_json,
+    pole_figures,
 )
+from tribo.controller.model import RigModel
+from tribo.controller.tuning import Tuning, TuningInfeasibleError, natural_frequency_rad_s, tune
 
 __all__ = [
     "FIG7_FACTORS",
     "NEAR_LIMIT_FRACTION",
     "fig6_loci",
     "fig7_loci",
-    "force_loop_point",
-    "force_step_figures",
-    "predicted_force_step",
     "robustness_analysis",
     "tuning_limits",
 ]
@@ -125,9 +124,6 @@ HUGE_OMEGA0_RAD_S = 1e9
 """An Omega0 no axis has: asking the damping optimum for it makes it name its limit."""
 _ROUNDS = 6  # of a batched bisection, 15 points each: 16^6 narrows a grid step to ~1e-8
 _SEARCH_POINTS = 24  # a search grid over a decade or two, before the bisection
-_PERMUTATIONS = np.array(list(permutations(range(4))))
-_SERIES = ("pair_damping_ratio", "pair_natural_frequency_rad_s", "dominant_real_pole_rad_s",
-           "max_real_part_rad_s")
 
 StableFn = Callable[[np.ndarray], np.ndarray]
 
@@ -186,7 +182,7 @@ class _Axis:
     def poles(self, tunings: Sequence[Tuning | None], omega0_true_rad_s: np.ndarray
               ) -> np.ndarray:
         """The four poles of (16) per point, NaN rows where there is no tuning."""
-        return _poles(tunings, self.j, self.i_v, np.asarray(omega0_true_rad_s, dtype=float))
+        return loop_poles(tunings, self.j, self.i_v, np.asarray(omega0_true_rad_s, dtype=float))
 
     def own_poles(self, method: TuningMethod, omega0_rad_s: np.ndarray) -> np.ndarray:
         """Fig. 6: each axis tuned for itself."""
@@ -202,126 +198,12 @@ class _Axis:
         grid = np.geomspace(1e-3 * w_do, top, 2 * _SEARCH_POINTS)
 
         def stable(x: np.ndarray) -> np.ndarray:
-            return _max_real(self.own_poles(method, x)) < 0.0
+            return max_real_part(self.own_poles(method, x)) < 0.0
 
         return _first_loss(stable, grid)
 
 
-# --------------------------------------------------------------------------- poles
-
-
-def _char_polys(tunings: Sequence[Tuning | None], inertia_kgm2: float,
-                spindle_ratio_rad_per_m: float, omega0_true_rad_s: np.ndarray) -> np.ndarray:
-    """Characteristic polynomials s den(s) + K num(s) of (16), one row per point, highest
-    power first (NaN rows where there is no tuning): `tuning.force_loop_poles`'s, the
-    tuning's gains on the axis of the TRUE Omega0."""
-    out = np.full((len(tunings), 5), np.nan)
-    j, i_v = inertia_kgm2, spindle_ratio_rad_per_m
-    for row, (t, w) in enumerate(zip(tunings, omega0_true_rad_s.tolist(), strict=True)):
-        if t is None:
-            continue
-        num, den = speed_loop_polynomials(t.k_rv, t.t_rv_s, j, w, t.t_sigma_s)
-        out[row, :4] = den
-        out[row, 4] = 0.0
-        out[row, 3:] += t.k_rf * i_v * j * w * w * num  # K = K_RF i_v J W0^2 = K_RF c / i_v
-    return out
-
-
-def _poles(tunings: Sequence[Tuning | None], inertia_kgm2: float,
-           spindle_ratio_rad_per_m: float, omega0_true_rad_s: np.ndarray) -> np.ndarray:
-    """The four poles of (16) per point (NaN rows where there is no tuning), from one
-    batched eigenvalue call of the quartics' companion matrices."""
-    c = _char_polys(tunings, inertia_kgm2, spindle_ratio_rad_per_m, omega0_true_rad_s)
-    ok = ~np.isnan(c[:, 0])
-    poles = np.full((len(c), 4), np.nan, complex)
-    if ok.any():
-        comp = np.zeros((int(ok.sum()), 4, 4))
-        comp[:, 0, :] = -c[ok, 1:] / c[ok, :1]
-        comp[:, 1, 0] = comp[:, 2, 1] = comp[:, 3, 2] = 1.0
-        poles[ok] = np.linalg.eigvals(comp)
-    return poles
-
-
-def _max_real(poles: np.ndarray) -> np.ndarray:
-    """The rightmost pole's real part per point; +inf where there is no tuning (counted
-    as unstable: no loop to run)."""
-    worst = poles.real.max(axis=1) if poles.size else np.zeros(0)
-    return np.where(np.isnan(worst), np.inf, worst)
-
-
-def _summary(poles: np.ndarray) -> dict[str, np.ndarray]:
-    """Per point: the least damped complex pair (damping ratio -Re/|p|, |p|), the slowest
-    real pole, the rightmost real part; NaN where there is none."""
-    n = len(poles)
-    if n == 0:
-        empty = np.zeros(0)
-        return {**{key: empty for key in _SERIES}, "stable": np.zeros(0, dtype=bool)}
-    mag = np.abs(poles)
-    with np.errstate(invalid="ignore"):
-        is_c = poles.imag > 1e-9 * mag
-        is_r = np.abs(poles.imag) <= 1e-9 * mag
-        zeta = np.where(is_c, -poles.real / np.where(mag > 0, mag, 1.0), np.inf)
-    k = np.argmin(zeta, axis=1)
-    rows = np.arange(n)
-    has_pair = is_c.any(axis=1)
-    has_real = is_r.any(axis=1)
-    real = np.where(is_r, poles.real, -np.inf).max(axis=1)
-    worst = _max_real(poles)
-    return {"pair_damping_ratio": np.where(has_pair, zeta[rows, k], np.nan),
-            "pair_natural_frequency_rad_s": np.where(has_pair, mag[rows, k], np.nan),
-            "dominant_real_pole_rad_s": np.where(has_real, real, np.nan),
-            "max_real_part_rad_s": worst,
-            "stable": worst < 0.0}
-
-
-def _track(poles: np.ndarray) -> np.ndarray:
-    """Reorder each row's poles to follow the previous row's (the nearest of the 24
-    orders), so that a column is one branch of the locus, for a line plot."""
-    out = poles.copy()
-    prev = None
-    for i in np.nonzero(~np.isnan(poles[:, 0]))[0] if len(poles) else ():
-        if prev is None:
-            out[i] = out[i][np.lexsort((out[i].imag, out[i].real))]
-        else:
-            cands = out[i][_PERMUTATIONS]
-            out[i] = cands[int(np.argmin(np.abs(cands - prev).sum(axis=1)))]
-        prev = out[i]
-    return out
-
-
-def _num(x: float | None) -> float | None:
-    """A JSON number: null for what is not a finite number (never NaN)."""
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
-def _json(values: np.ndarray) -> list[float | None]:
-    """A JSON list of numbers: null for what is not a finite number."""
-    return [_num(x) for x in np.asarray(values, dtype=float).tolist()]
-
-
-def _locus(poles: np.ndarray) -> dict[str, Any]:
-    """A locus's series for the API: branches of the poles and the figures per point."""
-    tracked = _track(poles)
-    fig = _summary(tracked)
-    out: dict[str, Any] = {
-        "feasible": (~np.isnan(poles[:, 0])).tolist() if len(poles) else [],
-        "stable": fig["stable"].tolist(),
-        "branches": [{"re_rad_s": _json(tracked[:, b].real), "im_rad_s": _json(tracked[:, b].imag)}
-                     for b in range(4)],
-    }
-    out.update({key: _json(fig[key]) for key in _SERIES})
-    return out
-
-
-def _point(poles: np.ndarray, omega0_rad_s: float | None) -> dict[str, Any]:
-    """One axis's poles (lowest real part first) and figures; no poles when not feasible."""
-    ok = bool(poles.size) and not np.isnan(poles).any()
-    p = poles[np.lexsort((poles.imag, poles.real))] if ok else np.zeros(0, complex)
-    fig = _summary(poles[None, :]) if ok else None
-    return {"omega0_rad_s": _num(omega0_rad_s), "feasible": ok,
-            "stable": bool(fig["stable"][0]) if fig else False,
-            "poles": [{"re_rad_s": float(v.real), "im_rad_s": float(v.imag)} for v in p],
-            **{key: (_json(fig[key])[0] if fig else None) for key in _SERIES}}
+# --------------------------------------------------------------------------- search
 
 
 def _boundary(stable: StableFn, a: float, b: float) -> float:
@@ -383,7 +265,7 @@ def _limits(axis: _Axis) -> dict[str, Any]:
                    f"{c:.4g} N/m) is not below the brackets' limit Omega0 = {_fmt(feas, 4)} "
                    f"rad/s (c = {_fmt(stiffness(feas), 4)} N/m) of eqs. (7)-(8)")
     else:
-        worst = float(_max_real(axis.poles([tuning], np.array([w])))[0])
+        worst = float(max_real_part(axis.poles([tuning], np.array([w])))[0])
         if not worst < 0.0:
             refusal = (f"no stable {method} tuning: Omega0 = {w:.4g} rad/s (vertical stiffness "
                        f"c = {c:.4g} N/m) is not below the stability limit Omega0 = "
@@ -423,7 +305,7 @@ def _fig6(axis: _Axis, points: int = SWEEP_POINTS,
     out: dict[str, Any] = {"omega0_rad_s": w.tolist(),
                            "stiffness_n_per_m": axis.stiffness_n_per_m(w).tolist()}
     for method in METHODS:
-        locus = _locus(axis.own_poles(method, w))
+        locus = locus_json(axis.own_poles(method, w))
         known = limits if limits is not None and limits["tuning"] == method else None
         limit = known["stability_limit_omega0_rad_s"] if known else \
             axis.stability_limit_rad_s(method)
@@ -431,7 +313,7 @@ def _fig6(axis: _Axis, points: int = SWEEP_POINTS,
         locus["stability_limit_stiffness_n_per_m"] = (
             None if limit is None else float(axis.stiffness_n_per_m(limit)))
         locus["feasibility_limit_omega0_rad_s"] = axis.feasibility_limit_rad_s(method)
-        locus["at_model"] = _point(axis.own_poles(method, np.array([w_model]))[0], w_model)
+        locus["at_model"] = point_json(axis.own_poles(method, np.array([w_model]))[0], w_model)
         out[method] = locus
     out["crossover_omega0_rad_s"] = _crossover(axis, w)
     return out
@@ -443,8 +325,8 @@ def _crossover(axis: _Axis, w: np.ndarray) -> float | None:
     sweep, refined by bisection; None when the damping optimum stays the better."""
 
     def do_better(x: np.ndarray) -> np.ndarray:
-        do = _summary(axis.own_poles("damping_optimum", x))
-        so = _summary(axis.own_poles("symmetrical_optimum", x))
+        do = pole_figures(axis.own_poles("damping_optimum", x))
+        so = pole_figures(axis.own_poles("symmetrical_optimum", x))
         zd, zs = do["pair_damping_ratio"], so["pair_damping_ratio"]
         with np.errstate(invalid="ignore"):
             return do["stable"] & ~(zs > zd)  # a missing pair (NaN) compares False
@@ -479,8 +361,8 @@ def _fig7(axis: _Axis, factors: Sequence[float] = FIG7_FACTORS,
     out["mistuned"] = _mistuned(axis, f)
     tuning = axis.tuning(method, w0)
     if tuning is None:  # refused: no gains to run on any axis
-        out["locus"] = _locus(np.full((len(f), 4), np.nan, complex))
-        out["locus"]["at_model"] = _point(np.full(4, np.nan, complex), w0)
+        out["locus"] = locus_json(np.full((len(f), 4), np.nan, complex))
+        out["locus"]["at_model"] = point_json(np.full(4, np.nan, complex), w0)
         out.update({"stability_lost_above_omega0_factor": None,
                     "stability_lost_below_omega0_factor": None,
                     "stable_stiffness_factor_range": None, "unstable_when_tuned": None})
@@ -490,10 +372,10 @@ def _fig7(axis: _Axis, factors: Sequence[float] = FIG7_FACTORS,
         return axis.poles([tuning] * len(factor), factor * w0)
 
     def stable(factor: np.ndarray) -> np.ndarray:
-        return _max_real(poles_at(factor)) < 0.0
+        return max_real_part(poles_at(factor)) < 0.0
 
-    out["locus"] = _locus(poles_at(f))
-    out["locus"]["at_model"] = _point(poles_at(np.array([1.0]))[0], w0)
+    out["locus"] = locus_json(poles_at(f))
+    out["locus"]["at_model"] = point_json(poles_at(np.array([1.0]))[0], w0)
     bounds = _losses_around_one(stable)  # None: no stable interval around the model's axis
     lo, hi = bounds or (None, None)
     out["stability_lost_above_omega0_factor"] = hi
@@ -518,11 +400,11 @@ def _mistuned(axis: _Axis, ratios: np.ndarray) -> dict[str, Any]:
                           np.full(len(r), w0))
 
     def stable(r: np.ndarray) -> np.ndarray:
-        return _max_real(poles_at(r)) < 0.0
+        return max_real_part(poles_at(r)) < 0.0
 
     lo, hi = _losses_around_one(stable) or (None, None)
     return {"actual_omega0_rad_s": w0, "tuned_over_actual": ratios.tolist(),
-            "tuned_omega0_rad_s": (ratios * w0).tolist(), "locus": _locus(poles_at(ratios)),
+            "tuned_omega0_rad_s": (ratios * w0).tolist(), "locus": locus_json(poles_at(ratios)),
             "stability_lost_below_tuned_over_actual": lo,
             "stability_lost_above_tuned_over_actual": hi}
 
@@ -591,102 +473,3 @@ def _warnings(axis: _Axis, limits: dict[str, Any], fig6: dict[str, Any],
 
 def _fmt(x: float | None, digits: int) -> str:
     return "none" if x is None else f"{x:.{digits}g}"
-
-
-# --------------------------------------------------------------------------- time domain
-
-
-def force_loop_point(tuning: Tuning, inertia_kgm2: float, spindle_ratio_rad_per_m: float,
-                     omega0_true_rad_s: float) -> dict[str, Any]:
-    """A POINT of the loci: the poles of (16) with `tuning`'s gains on the axis of the true
-    Omega0, and what they predict (stability, the least damped pair, the slowest real
-    pole): what the time-domain check holds its simulated steps against."""
-    w = np.array([float(omega0_true_rad_s)])
-    return _point(_poles([tuning], inertia_kgm2, spindle_ratio_rad_per_m, w)[0], w[0])
-
-
-def predicted_force_step(tuning: Tuning, inertia_kgm2: float, spindle_ratio_rad_per_m: float,
-                         omega0_true_rad_s: float, period_s: float, duration_s: float
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The unit force step of (16) the loci predict, sampled every period: (t_s, the force's
-    progress 0 -> 1, its rate in 1/s). What the simulated step is held against (the same
-    figures are read from both); exact for the linear loop (its state space's matrix
-    exponential). Raises ValueError for a duration of more than 10^6 periods."""
-    from scipy.linalg import expm  # only when a step is predicted, as stribeck does
-
-    if not (period_s > 0.0 and 0.0 < duration_s <= 1e6 * period_s):
-        raise ValueError("the step needs a positive period and 1 to 10^6 periods")
-    w = np.array([float(omega0_true_rad_s)])
-    char = _char_polys([tuning], inertia_kgm2, spindle_ratio_rad_per_m, w)[0]
-    num, _ = speed_loop_polynomials(tuning.k_rv, tuning.t_rv_s, inertia_kgm2,
-                                    float(omega0_true_rad_s), tuning.t_sigma_s)
-    k_force = tuning.k_rf * spindle_ratio_rad_per_m * inertia_kgm2 * w[0] ** 2
-    return _step_of(k_force * num, char, period_s, duration_s, expm)
-
-
-def _step_of(num: np.ndarray, den: np.ndarray, period_s: float, duration_s: float, expm
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Step response of num/den (strictly proper), exact at the samples."""
-    a_n = den / den[0]
-    b = np.zeros(len(a_n) - 1)
-    b[len(b) - len(num):] = num / den[0]
-    n = len(b)
-    a = np.zeros((n, n))  # controllable canonical form, x = (x^(n-1), ..., x)
-    a[0, :] = -a_n[1:]
-    a[1:, :-1] = np.eye(n - 1)
-    m = np.zeros((n + 1, n + 1))
-    m[:n, :n] = a * period_s
-    m[0, n] = period_s
-    e = expm(m)
-    phi, gamma = e[:n, :n], e[:n, n]
-    steps = int(round(duration_s / period_s)) + 1
-    xs = np.empty((steps, n))
-    x = np.zeros(n)
-    with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop may overflow
-        for k in range(steps):
-            xs[k] = x
-            x = phi @ x + gamma
-        u = np.zeros(n)
-        u[0] = 1.0
-        return np.arange(steps) * period_s, xs @ b, (xs @ a.T + u) @ b
-
-
-def force_step_figures(t_s: np.ndarray, force_n: np.ndarray, rate_n_per_s: np.ndarray,
-                       force_from_n: float, force_to_n: float, band: float = 0.02
-                       ) -> dict[str, float | None]:
-    """The figures of a force step, read the same way from the simulation and from (16):
-
-    overshoot_pct (percent of the step here, where the force step reports overshoot_n) and
-    rise_time_90_s as the force step's own figures; settling_time_s,
-    after which the force stays within `band` of the step of the target (null: not within
-    the record); speed_rebound_pct, the oscillation measure: how far the force's rate (the
-    vertical motor's speed, dF/dt = c/i_v w_v) climbs again after its first peak has
-    fallen, % of that peak: 0 for a force that rises without a wobble, large for a poorly
-    damped pair's ringing. Null for what the record does not show (or a diverged one).
-    """
-    span = force_to_n - force_from_n
-    if span == 0.0 or len(t_s) == 0:
-        raise ValueError("a force step needs a record and a nonzero step")
-    with np.errstate(over="ignore", invalid="ignore"):
-        progress = (np.asarray(force_n, dtype=float) - force_from_n) / span
-        r = np.asarray(rate_n_per_s, dtype=float) * math.copysign(1.0, span)
-    if not (np.all(np.isfinite(progress)) and np.all(np.isfinite(r))):
-        return {"overshoot_pct": None, "rise_time_90_s": None, "settling_time_s": None,
-                "speed_rebound_pct": None}
-    reached = np.nonzero(progress >= 0.9)[0]
-    outside = np.nonzero(np.abs(progress - 1.0) > band)[0]
-    settled = None
-    if outside.size == 0:
-        settled = 0.0
-    elif outside[-1] + 1 < len(t_s):
-        settled = float(t_s[outside[-1] + 1])
-    k = int(np.argmax(r))
-    peak = float(r[k])
-    low = np.minimum.accumulate(r[k:])
-    rebound = float((r[k:] - low).max()) / peak * 100.0 if peak > 0.0 else None
-    return {
-        "overshoot_pct": _num(max(0.0, float(progress.max()) - 1.0) * 100.0),
-        "rise_time_90_s": float(t_s[reached[0]]) if reached.size else None,
-        "settling_time_s": settled,
-        "speed_rebound_pct": _num(rebound),
-    }

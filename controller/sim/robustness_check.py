@@ -53,15 +53,12 @@ import numpy as np
 
 from tribo.controller.config import ControllerConfig, RigConfig
 from tribo.controller.engine import Engine
+from tribo.controller.force_loop import force_loop_point
+from tribo.controller.force_step_response import force_step_figures, predicted_force_step
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import RecipeError, validate_recipe
-from tribo.controller.robustness import (
-    force_loop_point,
-    force_step_figures,
-    predicted_force_step,
-    tuning_limits,
-)
+from tribo.controller.robustness import tuning_limits
 from tribo.controller.sim.rig import SimulatedRigIO
 from tribo.controller.tuning import natural_frequency_rad_s, tune
 
