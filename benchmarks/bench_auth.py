@@ -27,7 +27,7 @@ import httpx
 import numpy as np
 import uvicorn
 
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
 from tribo.server.auth.guard import VIEWER

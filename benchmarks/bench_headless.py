@@ -25,8 +25,9 @@ from pathlib import Path
 
 from tribo.controller.engine import Engine
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.headless import run_to_completion, write_run
 
 RECIPE = {

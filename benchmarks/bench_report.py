@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.report.content import build_content, from_store
 from tribo.server.report.html import render_html

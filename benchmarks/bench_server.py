@@ -270,7 +270,8 @@ def engine_alone_x(seconds: float = REFERENCE_S) -> float:
     database), as fast as it goes: simulated s per wall s at this moment of the machine's
     load. The server's end-to-end speed over this one is the server's own share."""
     from tribo.controller.engine import Engine
-    from tribo.controller.recipe import load_rig, validate_recipe
+    from tribo.controller.recipe import validate_recipe
+    from tribo.controller.sim.rig_file import load_rig
     from tribo.server.headless import run_to_completion
 
     rig = load_rig(None)

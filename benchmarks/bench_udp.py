@@ -30,8 +30,9 @@ from pathlib import Path
 
 from tribo.controller.engine import Engine
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.control.commands import Abort, StartRun
 from tribo.server.control.messages import Refused, RunEnded, RunStarted, Timing
 from tribo.server.control.process import ControlProcess

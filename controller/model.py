@@ -6,7 +6,7 @@ Three kinds of numbers describe a rig:
     ratios, the track radius, the encoders' resolutions, the load cell's ranges, the
     motors' torque and speed limits, the start and lift heights, whether the leaf-spring
     suspension is fitted, the interlocks' trip limits; they come from the rig file
-    (`RigConfig`);
+    (`RigFacts`, `controller.rig_facts`);
 (b) parameters that must be measured on the rig (commissioning): per drive its inertia,
     torque lag, Coulomb and viscous friction; the vertical axis's effective stiffness (the
     spindle alone, or in series with the suspension); the load cell's zero offsets. Before
@@ -14,7 +14,8 @@ Three kinds of numbers describe a rig:
     model says so (`source: nominal`); `MeasuredParameters` is their file, `model.json`,
     with the rig file's names and nesting;
 (c) the simulated plant's truth (friction pair, surface, damping, noise, end stops, the
-    true values of (b), the faults it is told to develop), which only the simulation knows.
+    true values of (b), the faults it is told to develop), which only the simulation knows
+    (`controller.sim.truth`).
 
 `RigModel` is (a) + (b), with the same names as the rig file: the tuning, the controllers,
 the steps and the engine are handed a `RigModel` and never see (c).
@@ -26,7 +27,16 @@ from typing import Literal
 
 from pydantic import Field
 
-from tribo.controller.config import InterlockConfig, RigConfig, StrictModel
+from tribo.controller.rig_facts import (
+    DiskFacts,
+    FrictionPairFacts,
+    InterlockConfig,
+    LoadCellFacts,
+    RigFacts,
+    SamplingFacts,
+    VerticalFacts,
+)
+from tribo.controller.strict import StrictModel
 from tribo.controller.units import MM_PER_M
 
 ModelSource = Literal["nominal", "identified"]
@@ -96,127 +106,51 @@ class MeasuredParameters(StrictModel):
                    suspension=SuspensionState(fitted=suspension_fitted),
                    disk=DriveParameters(**NOMINAL_DISK))
 
-    @classmethod
-    def of_rig_file(cls, rig: RigConfig) -> MeasuredParameters:
-        """What an exact commissioning of the rig file's plant would find: to validate a rig
-        file (its plant must be tunable once measured) and for tests. The control system
-        itself is always handed a model."""
-        v, d, lc = rig.vertical, rig.disk, rig.load_cell
-        return cls(
-            source="identified",
-            vertical=VerticalParameters(
-                inertia_kgm2=v.inertia_kgm2, torque_lag_s=v.torque_lag_s,
-                coulomb_torque_nm=v.coulomb_torque_nm,
-                viscous_nm_s_per_rad=v.viscous_nm_s_per_rad,
-                effective_stiffness_n_per_m=rig.effective_stiffness_n_per_m),
-            suspension=SuspensionState(fitted=rig.suspension.fitted),
-            disk=DriveParameters(inertia_kgm2=d.inertia_kgm2, torque_lag_s=d.torque_lag_s,
-                                 coulomb_torque_nm=d.coulomb_torque_nm,
-                                 viscous_nm_s_per_rad=d.viscous_nm_s_per_rad),
-            load_cell=LoadCellParameters(normal_offset_n=lc.normal_offset_n,
-                                         tangential_offset_n=lc.tangential_offset_n))
-
 
 # --------------------------------------------------------------------------- (a) + (b)
 
 
-class SamplingModel(StrictModel):
-    period_s: float
+class VerticalModel(VerticalParameters, VerticalFacts):
+    """The vertical axis: its facts, then what commissioning measured."""
 
 
-class VerticalModel(StrictModel):
-    rated_torque_nm: float
-    peak_torque_nm: float
-    rated_speed_rpm: float
-    spindle_ratio_rad_per_mm: float
-    encoder_counts_per_rev: float
-    initial_gap_mm: float
-    lift_height_mm: float
-    inertia_kgm2: float
-    torque_lag_s: float
-    coulomb_torque_nm: float
-    viscous_nm_s_per_rad: float
-    effective_stiffness_n_per_m: float
+class DiskModel(DriveParameters, DiskFacts):
+    """The disk drive: its facts, then what commissioning measured."""
 
 
-class DiskModel(StrictModel):
-    rated_torque_nm: float
-    peak_torque_nm: float
-    rated_speed_rpm: float
-    belt_ratio: float
-    track_radius_m: float
-    motor_encoder_counts_per_rev: float
-    disk_encoder_counts_per_rev: float
-    inertia_kgm2: float
-    torque_lag_s: float
-    coulomb_torque_nm: float
-    viscous_nm_s_per_rad: float
-
-
-class LoadCellModel(StrictModel):
-    normal_range_n: float
-    tangential_range_n: float
-    normal_offset_n: float
-    tangential_offset_n: float
-
-
-class FrictionPairModel(StrictModel):
-    """The specimen's facts a lab writes down (its friction and wear are the test's
-    result, not the model's)."""
-
-    pin_contact_area_mm2: float
-    pin_expansion_um_per_k: float
+class LoadCellModel(LoadCellParameters, LoadCellFacts):
+    """The load cell: its ranges, then its measured zero offsets."""
 
 
 class RigModel(StrictModel):
     """(a) + (b): everything the control system may know of the rig."""
 
     source: ModelSource
-    sampling: SamplingModel
+    sampling: SamplingFacts
     vertical: VerticalModel
     suspension_fitted: bool
     disk: DiskModel
     load_cell: LoadCellModel
-    friction_pair: FrictionPairModel
+    friction_pair: FrictionPairFacts
     interlocks: InterlockConfig
 
     @classmethod
-    def build(cls, rig: RigConfig, measured: MeasuredParameters | None = None) -> RigModel:
-        """The facts of `rig` with `measured` (nominal values when None)."""
+    def build(cls, rig: RigFacts, measured: MeasuredParameters | None = None) -> RigModel:
+        """The facts of `rig` (a rig file: its facts alone) with `measured` (nominal values
+        when None)."""
         if measured is None:
             measured = MeasuredParameters.nominal(rig.suspension.fitted)
-        v, d, lc = rig.vertical, rig.disk, rig.load_cell
-        mv, md, ml = measured.vertical, measured.disk, measured.load_cell
         return cls(
             source=measured.source,
-            sampling=SamplingModel(period_s=rig.sampling.period_s),
-            vertical=VerticalModel(
-                rated_torque_nm=v.rated_torque_nm, peak_torque_nm=v.peak_torque_nm,
-                rated_speed_rpm=v.rated_speed_rpm,
-                spindle_ratio_rad_per_mm=v.spindle_ratio_rad_per_mm,
-                encoder_counts_per_rev=v.encoder_counts_per_rev,
-                initial_gap_mm=v.initial_gap_mm, lift_height_mm=v.lift_height_mm,
-                **mv.model_dump()),
+            sampling=SamplingFacts(**_facts(rig.sampling, SamplingFacts)),
+            vertical=VerticalModel(**_facts(rig.vertical, VerticalFacts),
+                                   **measured.vertical.model_dump()),
             suspension_fitted=rig.suspension.fitted,
-            disk=DiskModel(
-                rated_torque_nm=d.rated_torque_nm, peak_torque_nm=d.peak_torque_nm,
-                rated_speed_rpm=d.rated_speed_rpm, belt_ratio=d.belt_ratio,
-                track_radius_m=d.track_radius_m,
-                motor_encoder_counts_per_rev=d.motor_encoder_counts_per_rev,
-                disk_encoder_counts_per_rev=d.disk_encoder_counts_per_rev, **md.model_dump()),
-            load_cell=LoadCellModel(normal_range_n=lc.normal_range_n,
-                                    tangential_range_n=lc.tangential_range_n,
-                                    **ml.model_dump()),
-            friction_pair=FrictionPairModel(
-                pin_contact_area_mm2=rig.friction_pair.pin_contact_area_mm2,
-                pin_expansion_um_per_k=rig.friction_pair.pin_expansion_um_per_k),
+            disk=DiskModel(**_facts(rig.disk, DiskFacts), **measured.disk.model_dump()),
+            load_cell=LoadCellModel(**_facts(rig.load_cell, LoadCellFacts),
+                                    **measured.load_cell.model_dump()),
+            friction_pair=FrictionPairFacts(**_facts(rig.friction_pair, FrictionPairFacts)),
             interlocks=rig.interlocks)
-
-    @classmethod
-    def of_rig_file(cls, rig: RigConfig) -> RigModel:
-        """The facts of `rig` with its plant's exact parameters (see
-        `MeasuredParameters.of_rig_file`)."""
-        return cls.build(rig, MeasuredParameters.of_rig_file(rig))
 
     @property
     def spindle_ratio_rad_per_m(self) -> float:
@@ -231,21 +165,6 @@ class RigModel(StrictModel):
         return self.disk.rated_speed_rpm / self.disk.belt_ratio
 
 
-def rig_file_facts() -> frozenset[str]:
-    """(a) as dotted rig-file paths (`disk.track_radius_m`): the fields `RigModel` takes from
-    the rig file, derived from the classes (a section's fields less those `MeasuredParameters`
-    supplies; a flattened scalar such as `suspension_fitted` is `suspension.fitted`), so a
-    fact added to `RigModel` is one here. Everything else of the rig file is (c)."""
-    measured = MeasuredParameters.model_fields
-    facts: set[str] = set()
-    for name, field in RigModel.model_fields.items():
-        if name == "source":
-            continue
-        part = field.annotation
-        if isinstance(part, type) and issubclass(part, StrictModel):
-            supplied = measured[name].annotation.model_fields if name in measured else {}
-            facts.update(f"{name}.{f}" for f in part.model_fields if f not in supplied)
-        else:
-            section = next(s for s in RigConfig.model_fields if name.startswith(f"{s}_"))
-            facts.add(f"{section}.{name.removeprefix(section + '_')}")
-    return frozenset(facts)
+def _facts(part: StrictModel, facts: type[StrictModel]) -> dict[str, object]:
+    """The fields of `facts` of a rig file's section: what the model may take of it."""
+    return {name: getattr(part, name) for name in facts.model_fields}

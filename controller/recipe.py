@@ -6,10 +6,11 @@ and against the rig's own limits (load-cell range, vertical motor speed, disk sp
 the sequence is checked as a whole (force control needs the specimen in contact, the
 disk-unevenness feedforward needs a recorded profile).
 
-Rig-dependent limits use the pydantic validation context ``{"rig": RigConfig,
-"profile_available": bool or a callable giving it}``; without a context the default rig
-applies. Use `validate_recipe` and `load_rig`: they turn pydantic's errors into
-`RecipeError` / `RigConfigError` whose locations read ``steps.2.force_n``.
+Rig-dependent limits use the pydantic validation context ``{"rig": RigFacts,
+"profile_available": bool or a callable giving it}`` (a rig file is a `RigFacts`: its
+hardware facts are all a recipe is checked against); without a context the default rig
+applies. Use `validate_recipe` and `controller.sim.rig_file.load_rig`: they turn pydantic's
+errors into `RecipeError` / `RigConfigError` whose locations read ``steps.2.force_n``.
 """
 
 from __future__ import annotations
@@ -34,9 +35,11 @@ from pydantic import (
 )
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from tribo.controller.config import ControllerConfig, RigConfig, StrictModel
+from tribo.controller.config import ControllerConfig
 from tribo.controller.faults import FAULT_MODELS
 from tribo.controller.model import RigModel
+from tribo.controller.rig_facts import RigFacts
+from tribo.controller.strict import StrictModel
 from tribo.controller.text import RULE, check_text
 from tribo.controller.units import M_PER_MM, MM_PER_M, RPM_TO_RAD_S, S_PER_MIN, unit_of
 
@@ -61,8 +64,8 @@ __all__ = [
     "TouchdownStep",
     "WearTestStep",
     "estimate_duration_s",
-    "load_rig",
     "loads_strict",
+    "parse_json",
     "readable_errors",
     "recipe_context",
     "step_type",
@@ -87,7 +90,7 @@ RECORD_PROFILE_EXTRA_S = 1.0
 LIFT_OFF_EXTRA_S = 0.2
 LOADING_EXTRA_S = 0.3
 
-_DEFAULT_RIG: RigConfig | None = None
+_DEFAULT_RIG: RigFacts | None = None
 _DEFAULT_CONTROLLER = ControllerConfig()
 
 
@@ -100,26 +103,28 @@ def _context(info: ValidationInfo) -> dict[str, Any]:
     return ctx if isinstance(ctx, dict) else {}
 
 
-def _rig(info: ValidationInfo) -> RigConfig:
-    """The rig of the validation context, or the default rig."""
+def _rig(info: ValidationInfo) -> RigFacts:
+    """The rig of the validation context (a rig file, or a dict of its facts), or the
+    default rig."""
     global _DEFAULT_RIG
     rig = _context(info).get("rig")
     if rig is None:
         if _DEFAULT_RIG is None:
-            _DEFAULT_RIG = RigConfig()
+            _DEFAULT_RIG = RigFacts()
         return _DEFAULT_RIG
-    if isinstance(rig, RigConfig):
+    if isinstance(rig, RigFacts):
         return rig
     if isinstance(rig, dict):
-        return RigConfig.model_validate(rig)
-    raise TypeError(f"validation context 'rig' must be a RigConfig, not {type(rig).__name__}")
+        return RigFacts.model_validate(rig)
+    raise TypeError(f"validation context 'rig' must be a RigFacts (a rig file is one), not "
+                    f"{type(rig).__name__}")
 
 
 def _rig_limit(message: str, **ctx: Any) -> PydanticCustomError:
     return PydanticCustomError("rig_limit", message, ctx or None)
 
 
-def normal_force_limit_n(rig: RigConfig) -> float:
+def normal_force_limit_n(rig: RigFacts) -> float:
     """The normal force interlock's limit on `rig` (a share of the load cell's range)."""
     return rig.load_cell.normal_range_n * rig.interlocks.normal_force_limit_pct / 100.0
 
@@ -304,12 +309,12 @@ class DiskSpeedStep(_StepModel):
         return _check_ramp(value, info)
 
 
-def _track_speed_m_s(rpm: float, rig: RigConfig) -> float:
+def _track_speed_m_s(rpm: float, rig: RigFacts) -> float:
     """The sliding speed at the wear track of a disk turning at `rpm`, m/s."""
     return rpm * RPM_TO_RAD_S * rig.disk.track_radius_m
 
 
-def wear_test_duration_s(step: WearTestStep, rig: RigConfig) -> float:
+def wear_test_duration_s(step: WearTestStep, rig: RigFacts) -> float:
     """A wear test's planned time: duration_s, or distance_m at rpm on the rig's track
     radius plus half the speed ramp (a linear ramp from rest slides half as far as the same
     time at full speed)."""
@@ -1131,7 +1136,9 @@ def loads_strict(text: str | bytes | bytearray) -> Any:
     return json.loads(text, object_pairs_hook=_no_duplicate_keys)
 
 
-def _parse_json(text: str | bytes | bytearray, error: type[_FormatError], what: str) -> Any:
+def parse_json(text: str | bytes | bytearray, error: type[_FormatError], what: str) -> Any:
+    """JSON text of a `what` (a recipe, a rig file) by `loads_strict`, or `error` saying
+    where it is not JSON."""
     try:
         return loads_strict(text)
     except json.JSONDecodeError as exc:
@@ -1145,31 +1152,18 @@ def _parse_json(text: str | bytes | bytearray, error: type[_FormatError], what: 
 # --------------------------------------------------------------------------- public API
 
 
-def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
-    """A rig from a rig file's dict or JSON text; None gives the default rig. Nested
-    sections are partial overrides: other values keep their defaults."""
-    if data is None:
-        return RigConfig()
-    if isinstance(data, (str, bytes, bytearray)):
-        data = _parse_json(data, RigConfigError, "rig file")
-    try:
-        return RigConfig.model_validate(data)
-    except ValidationError as exc:
-        raise RigConfigError(_convert_errors(exc, RigConfig)) from None
-
-
-def recipe_context(rig: RigConfig | None, profile_available: bool | Callable[[], bool],
+def recipe_context(rig: RigFacts | None, profile_available: bool | Callable[[], bool],
                    model: RigModel | None = None) -> dict[str, Any]:
     """The validation context of a recipe (or of a model holding one) run on `rig` and
     tuned from `model` (None: the rig's nominal model); `profile_available` may be a
     callable, asked only if a recipe's feedforward needs it."""
-    return {"rig": rig if rig is not None else RigConfig(),
+    return {"rig": rig if rig is not None else RigFacts(),
             "profile_available": profile_available, "model": model}
 
 
 def validate_recipe(
     data: dict[str, Any] | str,
-    rig: RigConfig | None = None,
+    rig: RigFacts | None = None,
     profile_available: bool = False,
     model: RigModel | None = None,
 ) -> Recipe:
@@ -1180,10 +1174,11 @@ def validate_recipe(
     `profile_available`: a disk profile stored by an earlier run exists, so the feedforward
     may be used without a record_profile step. Raises `RecipeError`.
     """
-    if rig is not None and not isinstance(rig, RigConfig):
-        raise TypeError(f"rig must be a RigConfig (see load_rig), not {type(rig).__name__}")
+    if rig is not None and not isinstance(rig, RigFacts):
+        raise TypeError(f"rig must be a rig file (see controller.sim.rig_file.load_rig) or "
+                        f"its RigFacts, not {type(rig).__name__}")
     if isinstance(data, (str, bytes, bytearray)):
-        data = _parse_json(data, RecipeError, "recipe")
+        data = parse_json(data, RecipeError, "recipe")
     try:
         return Recipe.model_validate(data, context=recipe_context(rig, profile_available,
                                                                   model))
@@ -1208,11 +1203,11 @@ def step_type(recipe: Any, index: int | None) -> str | None:
     return SAFE_STOP
 
 
-def _carrier_speed_mm_s(motor_rpm: float, rig: RigConfig) -> float:
+def _carrier_speed_mm_s(motor_rpm: float, rig: RigFacts) -> float:
     return motor_rpm * RPM_TO_RAD_S / rig.vertical.spindle_ratio_rad_per_mm
 
 
-def estimate_duration_s(recipe: Recipe, rig: RigConfig) -> float:
+def estimate_duration_s(recipe: Recipe, rig: RigFacts) -> float:
     """Nominal run time: the sum of the steps' planned durations, s.
 
     touchdown: the gap (initial_gap_mm, or lift_height_mm after a lift_off) at the lowering

@@ -1,7 +1,7 @@
 """Stribeck friction model and the paper's friction-coefficient recording (Sec. 4.3).
 
 The model mu(v) = mu_c + (mu_s - mu_c) exp(-(|v|/v_s)^delta) + mu_v |v| is what the
-simulated rig uses for the pin/disk contact (`FrictionPairConfig`), and what a recorded
+simulated rig uses for the pin/disk contact (its rig file's friction pair), and what a recorded
 Stribeck curve is fitted with, so that a measurement can be compared with, or loaded
 back into, a rig file.
 
@@ -19,13 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, overload
+from typing import Any, Protocol, overload
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-
-from tribo.controller.config import FrictionPairConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -109,8 +107,19 @@ def stribeck_mu(
     return mu
 
 
-def mu_for(pair: FrictionPairConfig, speed_m_s: ArrayLike) -> float | FloatArray:
-    """`stribeck_mu` with the parameters of a configured friction pair."""
+class StribeckParameters(Protocol):
+    """The model's five parameters, by their names: a rig file's friction pair has them
+    (the simulation's truth, which this module does not import), and so has a fit."""
+
+    mu_static: float
+    mu_coulomb: float
+    stribeck_speed_m_s: float
+    exponent: float
+    mu_viscous_s_per_m: float
+
+
+def mu_for(pair: StribeckParameters, speed_m_s: ArrayLike) -> float | FloatArray:
+    """`stribeck_mu` with the parameters of a friction pair (or of a fit)."""
     return stribeck_mu(
         speed_m_s,
         pair.mu_static,

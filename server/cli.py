@@ -9,15 +9,9 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from tribo.controller.config import ControllerConfig, RigConfig
-from tribo.controller.recipe import (
-    MAX_SEED,
-    Recipe,
-    RecipeError,
-    RigConfigError,
-    load_rig,
-    validate_recipe,
-)
+from tribo.controller.config import ControllerConfig
+from tribo.controller.recipe import MAX_SEED, Recipe, RecipeError, RigConfigError, validate_recipe
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.server import cli_report
 from tribo.server import connection_limits as limits
 from tribo.server.cli_accounts import add_account_parsers, database_url, open_store

@@ -17,12 +17,12 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from tribo.controller.config import RigConfig
 from tribo.controller.identification import IDENTIFICATION_STEP_TYPES, measured_from_steps
 from tribo.controller.identification_steps import commissioning_recipe
 from tribo.controller.model import MeasuredParameters, RigModel
 from tribo.controller.recipe import loads_strict, readable_errors, validate_recipe
 from tribo.controller.rig_io import RigIO
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.csv_writer import HEADER
 from tribo.server.json_ready import json_ready

@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tribo.controller.config import RigConfig
 from tribo.controller.engine import Engine
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import RigIO
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
 from tribo.server.control.pace import Pacer

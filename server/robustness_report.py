@@ -7,9 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from tribo.controller.config import ControllerConfig, RigConfig, TuningMethod
+from tribo.controller.config import ControllerConfig, TuningMethod
 from tribo.controller.model import RigModel
 from tribo.controller.robustness import robustness_analysis
+from tribo.controller.sim.rig_file import RigConfig
 
 
 def _g(x: float | None, digits: int = 4, unit: str = "") -> str:

@@ -8,8 +8,9 @@ from functools import lru_cache
 
 from tribo.controller.engine import Engine
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.server.headless import run_to_completion
 
 
@@ -26,7 +27,7 @@ class RunOutcome:
 @lru_cache(maxsize=64)
 def _run_cached(recipe_json: str, rig_json: str, seed: int, nominal: bool) -> RunOutcome:
     rig = load_rig(json.loads(rig_json))
-    model = RigModel.build(rig) if nominal else RigModel.of_rig_file(rig)
+    model = RigModel.build(rig) if nominal else exact_model(rig)
     recipe = validate_recipe(json.loads(recipe_json), rig, model=model)
     engine = Engine(SimulatedRigIO(rig, seed), model)
     rows: list[tuple] = []

@@ -21,10 +21,10 @@ from typing import Any
 
 from pydantic import TypeAdapter
 
-from tribo.controller.config import RigConfig
 from tribo.controller.faults import Fault
 from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, angle_and_speed
 from tribo.controller.sim.plant import DAMP, DCOUL, STIFF, VCOUL, SimulatedRig
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.sim.sensors import _COUNTS, _NOISE, D_STEP, M_STEP, V_STEP, SensorSuite
 
 VERTICAL_DRIVE_FAULT = "vertical drive fault"

@@ -36,9 +36,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from tribo.controller.config import FADE_FLOOR, RigConfig
 from tribo.controller.sim.drive import drive_substep, lag_coefficients
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
+from tribo.controller.sim.truth import FADE_FLOOR
 from tribo.controller.stribeck import mu_scalar
 from tribo.controller.units import M_PER_MM, M_PER_UM, MM_PER_M
 

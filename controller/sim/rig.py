@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from tribo.controller.config import RigConfig
 from tribo.controller.faults import Fault
 from tribo.controller.rig_io import Measurement
 from tribo.controller.sim.fault_injection import FaultInjector, validated
 from tribo.controller.sim.plant import PlantTruth, SimulatedRig
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.sim.sensors import SensorSuite
 
 

@@ -51,7 +51,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.engine import Engine
 from tribo.controller.force_loop import force_loop_point
 from tribo.controller.force_step_response import force_step_figures, predicted_force_step
@@ -60,6 +60,7 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.robustness import tuning_limits
 from tribo.controller.sim.rig import SimulatedRigIO
+from tribo.controller.sim.rig_file import RigConfig, exact_model
 from tribo.controller.tuning import natural_frequency_rad_s, tune
 
 __all__ = ["DEFAULT_FACTORS", "PlantKind", "force_step_check", "ideal_plant",
@@ -120,7 +121,7 @@ def force_step_check(rig: RigConfig, model: RigModel | None = None,
     the friction compensator). Raises ValueError for a factor outside FACTOR_RANGE."""
     if plant not in ("rig", "ideal"):
         raise ValueError(f"plant is 'rig' or 'ideal', got {plant!r}")
-    model = model or RigModel.of_rig_file(rig)
+    model = model or exact_model(rig)
     ctrl = controller or ControllerConfig()
     if plant == "ideal":
         ctrl = ctrl.model_copy(update={"friction_compensation": False})

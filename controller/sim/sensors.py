@@ -13,7 +13,6 @@ import math
 import numpy as np
 from numba import njit
 
-from tribo.controller.config import RigConfig
 from tribo.controller.rig_io import Measurement, angle_and_speed
 from tribo.controller.sim.plant import (
     D_ANGLE,
@@ -27,6 +26,7 @@ from tribo.controller.sim.plant import (
     SimulatedRig,
     advance_buffer,
 )
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.units import TWO_PI
 
 NOISE_BLOCK = 2048  # the load cell's standard normal draws made at a time (numpy, seeded)

@@ -8,7 +8,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from tribo.controller.config import ProfileHarmonic
+from tribo.controller.sim.truth import ProfileHarmonic
 from tribo.controller.units import M_PER_UM, TWO_PI
 
 TABLE_POINTS = 8192

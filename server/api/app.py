@@ -11,8 +11,8 @@ from contextlib import asynccontextmanager
 import anyio.to_thread
 from fastapi import FastAPI
 
-from tribo.controller.config import RigConfig
 from tribo.controller.recipe import Recipe
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.api.account_models import LoginIn, TokenIn, UserIn
 from tribo.server.api.admission import API_CONCURRENCY, Admission
 from tribo.server.api.audit_trail import AuditMiddleware

@@ -12,8 +12,8 @@ The control system (`controller/`) never imports this package: the engine is han
 
 from __future__ import annotations
 
-from tribo.controller.config import RigConfig
 from tribo.controller.model import RigModel
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.bridge.rig_io import (
     HELLO_TIMEOUT_S,
     BridgeAddress,

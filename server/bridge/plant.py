@@ -33,9 +33,9 @@ import signal
 import socket
 from dataclasses import dataclass
 
-from tribo.controller.config import RigConfig
 from tribo.controller.rig_io import angle_and_speed
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.bridge.protocol import (
     CAN_RESET,
     DISK_DRIVE,

@@ -37,9 +37,9 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from tribo.controller.config import RigConfig
 from tribo.controller.model import RigModel
 from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, Measurement, angle_and_speed
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.units import TWO_PI
 from tribo.server.bridge.protocol import (
     BOTH_DRIVES,

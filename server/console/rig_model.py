@@ -17,8 +17,9 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.model import MeasuredParameters, RigModel
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
 
 log = logging.getLogger("tribo.console")

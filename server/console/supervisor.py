@@ -41,14 +41,14 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
-from tribo.controller.config import RigConfig
 from tribo.controller.identification import (
     COMMISSIONING_STEP_TYPES,
     IDENTIFICATION_STEP_TYPES,
     measured_from_steps,
 )
 from tribo.controller.lifecycle import EngineState, RunStatus
-from tribo.controller.recipe import Recipe, estimate_duration_s, load_rig
+from tribo.controller.recipe import Recipe, estimate_duration_s
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.console.cpus import leave_control_cpu, thread_cpus
 from tribo.server.console.recorder import Recorder

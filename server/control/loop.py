@@ -57,16 +57,16 @@ import numpy as np
 from pydantic import ValidationError
 
 from tribo.controller import stribeck
-from tribo.controller.config import RigConfig
 from tribo.controller.engine import Engine
 from tribo.controller.faults import MAX_FAULTS, Fault
 from tribo.controller.feedforward import DiskProfile
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import MeasuredParameters, RigModel
-from tribo.controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from tribo.controller.recipe import RecipeError, RigConfigError, validate_recipe
 from tribo.controller.rig_io import RigIO
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.fault_injection import validated
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO, parse_io
 from tribo.server.control.commands import (
     Abort,

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.bridge.rig_io import parse_io
 from tribo.server.control.commands import COMMANDS, Command, Heartbeat, Shutdown
 from tribo.server.control.framing import Inbox, grow_pipe

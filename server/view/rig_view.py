@@ -54,7 +54,7 @@ import viser
 from websockets.exceptions import ConnectionClosedOK
 from websockets.frames import Close
 
-from tribo.controller.config import RigConfig
+from tribo.controller.sim.rig_file import RigConfig
 
 log = logging.getLogger("tribo.rig_view")
 

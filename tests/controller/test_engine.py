@@ -10,8 +10,9 @@ import pytest
 from tests.simrun import run_recipe
 from tribo.controller.engine import TRACE_COLUMNS, Engine
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.server.headless import run_to_completion
 
 EXAMPLE = {
@@ -36,7 +37,7 @@ def _bits(rows) -> bytes:
 def test_same_seed_same_trace_bit_for_bit():
     a = run_recipe(EXAMPLE, seed=7)
     rig = load_rig({})
-    engine = Engine(SimulatedRigIO(rig, 7), RigModel.of_rig_file(rig))
+    engine = Engine(SimulatedRigIO(rig, 7), exact_model(rig))
     rows: list[tuple] = []
     run_to_completion(engine, validate_recipe(EXAMPLE, rig), rows.append)
     assert len(rows) == len(a.rows) > 1000
@@ -99,7 +100,7 @@ def test_halving_the_integration_step_changes_figures_by_a_few_percent(case):
 
 def _run_engine(recipe: dict, rig: dict | None = None, abort_at_s: float | None = None):
     rig_cfg = load_rig(rig or {})
-    engine = Engine(SimulatedRigIO(rig_cfg), RigModel.of_rig_file(rig_cfg))
+    engine = Engine(SimulatedRigIO(rig_cfg), exact_model(rig_cfg))
     engine.start(validate_recipe(recipe, rig_cfg))
     rows = []
     while engine.state != "idle":
@@ -174,7 +175,7 @@ def test_the_headless_runaway_guard_fails_the_run_and_still_stops_safely(monkeyp
 
     monkeypatch.setattr(headless, "MAX_RUN_S", 3.0)  # 1500 periods: inside the first block
     rig = load_rig({})
-    engine = Engine(SimulatedRigIO(rig), RigModel.of_rig_file(rig))
+    engine = Engine(SimulatedRigIO(rig), exact_model(rig))
     recipe = {"name": "long", "steps": [{"type": "touchdown", "force_n": 200},
                                         {"type": "disk_speed", "rpm": 100, "duration_s": 60}]}
     rows: list[tuple] = []

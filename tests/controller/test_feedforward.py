@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import RigConfig
 from tribo.controller.feedforward import DiskFeedforward, DiskProfile
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.sim.surface import DiskSurface
 
 I_V = 2 * math.pi * 1e3

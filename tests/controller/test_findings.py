@@ -142,7 +142,7 @@ def test_stribeck_recording_recovers_the_friction_pair(pair):
     rig = {"suspension": {"fitted": True}, "friction_pair": pair}
     out = run_recipe(STRIBECK_RECIPE, rig)
     assert out.summary["status"] == "completed"
-    from tribo.controller.recipe import load_rig
+    from tribo.controller.sim.rig_file import load_rig
 
     fp = load_rig(rig).friction_pair
     truth = (fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s, fp.exponent,
@@ -163,7 +163,8 @@ def test_stribeck_recording_recovers_the_friction_pair(pair):
 def test_stribeck_points_follow_the_configured_curve(tmp_path):
     from pathlib import Path
 
-    from tribo.controller.recipe import load_rig, validate_recipe
+    from tribo.controller.recipe import validate_recipe
+    from tribo.controller.sim.rig_file import load_rig
     from tribo.server.headless import write_run
 
     rig = load_rig(SUSPENDED)

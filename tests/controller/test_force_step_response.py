@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.force_step_response import force_step_figures, predicted_force_step
-from tribo.controller.model import RigModel
+from tribo.controller.sim.rig_file import RigConfig, exact_model
 from tribo.controller.tuning import tune
 
 # reference rig (docs/reference-rig.md)
@@ -19,7 +19,7 @@ I_V = 2 * math.pi * 1e3  # rad/m
 C_SP = 1e7  # N/m
 W0_REF = math.sqrt(C_SP / (I_V**2 * J_V))  # 35.59 rad/s
 DO = ControllerConfig(tuning="damping_optimum")
-REFERENCE = RigModel.of_rig_file(RigConfig())
+REFERENCE = exact_model(RigConfig())
 
 
 def test_predicted_step_of_eq16() -> None:

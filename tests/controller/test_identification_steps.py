@@ -2,8 +2,8 @@
 recipe steps, the model they give, and how well it tunes the controllers.
 
 The rigs are the reference rig and rigs drawn with a seeded RNG around it; the identified
-parameters are compared with the simulation's truth (`MeasuredParameters.of_rig_file`),
-which the control system never sees. Each test prints the figures it judges."""
+parameters are compared with the simulation's truth (`controller.sim.rig_file.
+exact_parameters`), which the control system never sees. Each test prints the figures it judges."""
 
 from __future__ import annotations
 
@@ -23,10 +23,10 @@ from tribo.controller.recipe import (
     RecipeError,
     RigConfigError,
     estimate_duration_s,
-    load_rig,
     validate_recipe,
 )
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, exact_parameters, load_rig
 from tribo.server.headless import run_to_completion
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -112,7 +112,7 @@ def test_random_rigs_vary_what_they_should():
 def test_commissioning_identifies_the_rig(overrides):
     rig = load_rig(overrides)
     summary, measured = commission(overrides)
-    truth = MeasuredParameters.of_rig_file(rig)
+    truth = exact_parameters(rig)
     rel = {
         "J_v": measured.vertical.inertia_kgm2 / truth.vertical.inertia_kgm2 - 1,
         "J_r": measured.disk.inertia_kgm2 / truth.disk.inertia_kgm2 - 1,
@@ -203,7 +203,7 @@ def test_identified_model_tunes_like_the_truth(overrides):
     rig = load_rig(overrides)
     _, measured = commission(overrides)
     identified = _tuned_figures(overrides, RigModel.build(rig, measured))
-    truth = _tuned_figures(overrides, RigModel.of_rig_file(rig))
+    truth = _tuned_figures(overrides, exact_model(rig))
     print(f"\nidentified { {k: round(v, 4) for k, v in identified.items()} }"
           f"\ntruth      { {k: round(v, 4) for k, v in truth.items()} }")
     for name, value in truth.items():
@@ -488,7 +488,7 @@ def test_the_commissioning_recipe_fits_a_rig_its_defaults_do_not(overrides, chan
     _, summary = run(fitted, overrides)
     assert summary["status"] == "completed", summary["reason"]
     measured = measured_from_steps(summary["steps"], MeasuredParameters.nominal(False))
-    truth = MeasuredParameters.of_rig_file(rig)
+    truth = exact_parameters(rig)
     assert measured.vertical.inertia_kgm2 == pytest.approx(truth.vertical.inertia_kgm2, rel=0.05)
     assert measured.disk.inertia_kgm2 == pytest.approx(truth.disk.inertia_kgm2, rel=0.05)
 

@@ -13,9 +13,9 @@ import pytest
 from tribo.controller.engine import Engine
 from tribo.controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.lifecycle import EngineState, RunStatus
-from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RAD_S_TO_RPM
 
@@ -61,7 +61,7 @@ def run(faults: list[dict], recipe: dict | None = None, rig: dict | None = None,
     """The recipe on the reference rig (with `rig` overrides and `faults`), commissioned
     exactly; `settle_periods` idle periods after the run (a coasting disk)."""
     config = load_rig({**(rig or {}), "faults": faults})
-    model = RigModel.of_rig_file(config)
+    model = exact_model(config)
     io = SimulatedRigIO(config, 0)
     engine = Engine(io, model)
     engine.start(validate_recipe(recipe or RECIPE, config, model=model))
@@ -389,7 +389,7 @@ def test_no_fault_no_trip_on_the_example_recipe():
     recipe = json.loads((Path(__file__).parents[2] / "examples" / "stribeck-200N.json")
                         .read_text())
     config = load_rig({})
-    model = RigModel.of_rig_file(config)
+    model = exact_model(config)
     engine = Engine(SimulatedRigIO(config, 3), model)
     engine.start(validate_recipe(recipe, config, model=model))
     while engine.state is not EngineState.IDLE:

@@ -43,9 +43,9 @@ from tribo.controller.engine import Engine
 from tribo.controller.faults import FAULT_TYPES
 from tribo.controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.lifecycle import EngineState, RunStatus
-from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.controller.units import RAD_S_TO_RPM
 
 FUZZ_SEED = 20_240_917
@@ -247,7 +247,7 @@ def run(case: Case) -> Outcome:
     """The case's recipe on its rig (commissioned exactly), stepped until the engine is
     idle or `END_WITHIN_S` past the recipe's nominal end."""
     config = load_rig({**case.rig, "faults": case.faults})
-    model = RigModel.of_rig_file(config)
+    model = exact_model(config)
     io = SimulatedRigIO(config, case.seed)
     engine = Engine(io, model)
     engine.start(validate_recipe(case.recipe, config, model=model))

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from tribo.controller.config import RigConfig
 from tribo.controller.recipe import (
     STEP_TYPES,
     ForceStep,
@@ -19,9 +18,9 @@ from tribo.controller.recipe import (
     RigConfigError,
     TouchdownStep,
     estimate_duration_s,
-    load_rig,
     validate_recipe,
 )
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "stribeck-200N.json"
 

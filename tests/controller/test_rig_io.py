@@ -14,9 +14,10 @@ from pathlib import Path
 from tribo.controller.engine import Engine
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.rig_io import Measurement, RigIO
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import load_rig
 
 ROOT = Path(__file__).resolve().parents[2]
 CONTROLLER = ROOT / "controller"
@@ -45,7 +46,8 @@ def test_nothing_of_the_control_system_imports_the_simulation():
 
 def test_the_engine_loads_without_the_simulation():
     code = ("import sys, tribo.controller.engine, tribo.controller.steps, "
-            "tribo.controller.tuning, tribo.controller.recipe, tribo.controller.tunability\n"
+            "tribo.controller.tuning, tribo.controller.recipe, tribo.controller.tunability, "
+            "tribo.controller.rig_facts, tribo.controller.model\n"
             "print(sorted(m for m in sys.modules if m.startswith('tribo.controller.sim')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, timeout=120, check=True).stdout.strip()

@@ -2,7 +2,7 @@
 
 Every figure the analysis reports is checked against `tuning.force_loop_poles` (np.roots
 of the full-order loop (16)) on axes built here, and the limits against closed forms of
-the reference rig, restated here so the tests do not trust config.py.
+the reference rig, restated here so the tests do not trust the rig file.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.force_loop import force_loop_point
 from tribo.controller.model import RigModel
 from tribo.controller.robustness import (
@@ -23,6 +23,7 @@ from tribo.controller.robustness import (
     robustness_analysis,
     tuning_limits,
 )
+from tribo.controller.sim.rig_file import RigConfig, exact_model
 from tribo.controller.tuning import force_loop_poles, tune
 
 # reference rig (docs/reference-rig.md)
@@ -34,7 +35,7 @@ D2 = D3 = 0.5
 W0_REF = math.sqrt(C_SP / (I_V**2 * J_V))  # 35.59 rad/s
 DO = ControllerConfig(tuning="damping_optimum")
 SO = ControllerConfig(tuning="symmetrical_optimum")
-REFERENCE = RigModel.of_rig_file(RigConfig())
+REFERENCE = exact_model(RigConfig())
 
 
 def axis(omega0_rad_s: float) -> RigModel:

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from tribo.controller.engine import Engine
-from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
 from tribo.server.headless import run_to_completion
@@ -25,7 +25,7 @@ RECIPE = {"name": "slide", "steps": [{"type": "touchdown", "force_n": 100},
 
 def run(recipe: dict = RECIPE) -> tuple[Engine, np.ndarray]:
     rig = load_rig(None)
-    model = RigModel.of_rig_file(rig)
+    model = exact_model(rig)
     engine = Engine(SimulatedRigIO(rig, seed=2), model)
     rows: list[tuple] = []
     run_to_completion(engine, validate_recipe(recipe, rig, model=model), rows.append)

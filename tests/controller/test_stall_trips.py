@@ -21,14 +21,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tribo.controller.config import RigConfig
 from tribo.controller.engine import Engine
 from tribo.controller.interlock_monitor import Monitor
 from tribo.controller.interlocks import DISK, VERTICAL
 from tribo.controller.lifecycle import EngineState, RunStatus
-from tribo.controller.model import RigModel
-from tribo.controller.recipe import RecipeError, load_rig, validate_recipe
+from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import RigConfig, exact_model, load_rig
 from tribo.controller.stribeck import process_stribeck, swept_span_m_s
 from tribo.controller.units import RAD_S_TO_RPM
 
@@ -76,7 +75,7 @@ def run(recipe: dict, faults: list[dict] = (), rig: dict | None = None,
         max_s: float = 400.0, seed: int = 0) -> Outcome:
     """`recipe` on the reference rig (with `rig` overrides and `faults`) to its end."""
     config = load_rig({**(rig or {}), "faults": list(faults)})
-    model = RigModel.of_rig_file(config)
+    model = exact_model(config)
     io = SimulatedRigIO(config, seed)
     engine = Engine(io, model)
     engine.start(validate_recipe(recipe, config, model=model))
@@ -483,7 +482,7 @@ def test_a_reference_of_exactly_twice_the_standstill_speed_is_judged():
 
 
 def test_the_stall_message_and_the_following_error_limits_say_what_is_judged():
-    monitor = Monitor(RigModel.of_rig_file(RigConfig()), 5.0)
+    monitor = Monitor(exact_model(RigConfig()), 5.0)
     limits, bands = monitor.limits(), monitor.bands()
     assert limits["disk_following_error"] == pytest.approx(20.0)
     assert limits["vertical_following_error"] == pytest.approx(20.0)
@@ -529,7 +528,7 @@ def test_a_motor_turning_on_a_slipping_belt_trips_the_disk_standstill():
     from tribo.controller.units import RPM_TO_RAD_S
 
     config = RigConfig()
-    monitor = Monitor(RigModel.of_rig_file(config), 5.0)
+    monitor = Monitor(exact_model(config), 5.0)
     ref = 10.0 * RPM_TO_RAD_S
     disk = SimpleNamespace(filtered_ref_rad_s=ref, speed_ref_rad_s=ref, torque_ref_nm=None,
                            pi=SimpleNamespace(output=2.0))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.simrun import run_recipe
-from tribo.controller.config import FrictionPairConfig
+from tribo.controller.sim.rig_file import FrictionPairConfig
 from tribo.controller.steps import (
     MU_PLOT_POINTS,
     DistanceBins,

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from tribo.controller.config import FrictionPairConfig
+from tribo.controller.sim.rig_file import FrictionPairConfig
 from tribo.controller.stribeck import (
     StribeckCurve,
     StribeckFit,

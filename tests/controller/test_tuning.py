@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import ControllerConfig, RigConfig, SuspensionConfig, VerticalConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.model import RigModel
+from tribo.controller.sim.rig_file import RigConfig, SuspensionConfig, VerticalConfig, exact_model
 from tribo.controller.tuning import (
     Tuning,
     TuningInfeasibleError,
@@ -22,7 +23,7 @@ from tribo.controller.tuning import (
     tune,
 )
 
-# Reference rig (docs/reference-rig.md), restated here so the tests do not trust config.py.
+# Reference rig (docs/reference-rig.md), restated here so the tests do not trust the rig file.
 J_V = 2e-4
 I_V = 2 * math.pi * 1e3
 C_SP = 1e7
@@ -40,12 +41,12 @@ def stiff_rig(stiffness_n_per_m: float = C_SP) -> RigModel:
     """The reference rig's model with another stiffness, from a rig file not validated:
     tune() itself must refuse an axis too stiff for it (RigConfig's own validation would
     refuse it first)."""
-    return RigModel.of_rig_file(RigConfig().model_copy(
+    return exact_model(RigConfig().model_copy(
         update={"vertical": VerticalConfig(stiffness_n_per_m=stiffness_n_per_m)}))
 
 
 def suspended_rig() -> RigModel:
-    return RigModel.of_rig_file(RigConfig(suspension=SuspensionConfig(fitted=True)))
+    return exact_model(RigConfig(suspension=SuspensionConfig(fitted=True)))
 
 
 def omega0_of(c: float) -> float:

@@ -12,16 +12,15 @@ from pathlib import Path
 import pytest
 
 from tribo.controller.engine import Engine
-from tribo.controller.model import RigModel
 from tribo.controller.recipe import (
     MAX_STEP_DURATION_S,
     RecipeError,
     estimate_duration_s,
-    load_rig,
     validate_recipe,
 )
 from tribo.controller.rig_io import Measurement
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
 from tribo.server.headless import run_to_completion
@@ -175,7 +174,7 @@ class WearRun:
 def run_wear(rig_overrides: dict, step: dict = WEAR, thermocouples: bool = True,
              abort_at_s: float | None = None) -> WearRun:
     rig = load_rig(rig_overrides)
-    model = RigModel.of_rig_file(rig)
+    model = exact_model(rig)
     io = SimulatedRigIO(rig, 3)
     engine = Engine(io if thermocouples else WithoutThermocouples(io), model)
     seen: dict[int, tuple[float, float]] = {}  # step -> (true wear, trace distance) at entry

@@ -9,7 +9,7 @@ from multiprocessing import Pipe
 import pytest
 
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.control.loop import ControlLoop
 from tribo.server.control.ring import SampleRing

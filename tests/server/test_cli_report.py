@@ -8,7 +8,8 @@ import pytest
 from pypdf import PdfReader
 
 from tests.server.report.conftest import TEST, WEAR
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server import cli_report
 from tribo.server.cli_input import InputError
 from tribo.server.headless import write_run

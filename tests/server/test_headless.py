@@ -11,7 +11,8 @@ import csv
 
 import pytest
 
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.headless import write_run
 
 RECIPE = {"name": "steps", "steps": [

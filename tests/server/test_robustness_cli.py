@@ -27,7 +27,7 @@ def test_a_model_file_is_analysed_instead_of_the_nominal_model(tmp_path, capsys)
     """A model.json of an axis four times stiffer: its Omega0 doubles, and so does where
     the analysis places the model's own point."""
     from tribo.controller.model import MeasuredParameters
-    from tribo.controller.recipe import load_rig
+    from tribo.controller.sim.rig_file import load_rig
 
     measured = MeasuredParameters.nominal(False).model_dump(mode="json")
     measured["source"] = "identified"

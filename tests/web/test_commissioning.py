@@ -11,6 +11,7 @@ from playwright.sync_api import expect
 
 from tests.liveserver import LiveServer
 from tests.web.test_dashboard import open_dashboard
+from tribo.controller.sim.rig_file import exact_parameters
 
 RUN_MS = 120_000  # the commissioning is about 15 s of rig time, unpaced here
 
@@ -75,8 +76,7 @@ def test_commission_from_the_page_see_the_plots_and_activate(page, fast_server):
 def _store_versions(server, *disk_inertias_kgm2: float) -> list[int]:
     """Versions of the server's current rig written into its database (as a commissioning
     run stores them), not active; their disk inertias as given."""
-    from tribo.controller.model import MeasuredParameters
-    from tribo.controller.recipe import load_rig
+    from tribo.controller.sim.rig_file import load_rig
     from tribo.server.console.rig_model import rig_key
     from tribo.server.storage import Store
 
@@ -84,7 +84,7 @@ def _store_versions(server, *disk_inertias_kgm2: float) -> list[int]:
     rig = load_rig(server.api("GET", "/api/rig").json()["rig"])
     ids = []
     for j in disk_inertias_kgm2:
-        body = MeasuredParameters.of_rig_file(rig).model_dump(mode="json")
+        body = exact_parameters(rig).model_dump(mode="json")
         body["disk"]["inertia_kgm2"] = j
         ids.append(store.create_model_version(rig_key(rig), None, body, {"note": "test"})["id"])
     return ids

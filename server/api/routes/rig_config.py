@@ -14,8 +14,9 @@ from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 from pydantic.fields import FieldInfo
 
-from tribo.controller.config import ControllerConfig, RigConfig
-from tribo.controller.model import rig_file_facts
+from tribo.controller.config import ControllerConfig
+from tribo.controller.rig_facts import rig_file_facts
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.units import unit_of
 from tribo.server.api.errors import json_body, responses, unprocessable, validated
 from tribo.server.api.routes import ConsoleDep

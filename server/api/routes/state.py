@@ -7,9 +7,10 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 
-from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.recipe import Recipe
 from tribo.controller.robustness import tuning_limits
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import COLUMNS
 from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
 from tribo.controller.units import unit_of

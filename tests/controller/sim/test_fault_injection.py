@@ -17,11 +17,11 @@ import pytest
 from pydantic import ValidationError
 
 from tribo.controller.faults import DiskJam
-from tribo.controller.recipe import load_rig
 from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.fault_injection import DISK_DRIVE_FAULT, VERTICAL_DRIVE_FAULT
 from tribo.controller.sim.plant import D_TORQUE, DCOUL, V_ANGLE, V_TORQUE, VCOUL
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.units import TWO_PI
 
 T = 0.002

@@ -11,8 +11,6 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import ProfileHarmonic, RigConfig
-from tribo.controller.recipe import load_rig
 from tribo.controller.sim.plant import (
     D_ANGLE,
     D_SPEED,
@@ -22,13 +20,15 @@ from tribo.controller.sim.plant import (
     V_TORQUE,
     SimulatedRig,
 )
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
+from tribo.controller.sim.truth import ProfileHarmonic
 from tribo.controller.stribeck import stribeck_mu
 
 QUIET = {"interlocks": {"load_cell_frozen_periods": 0}}
 """A noise-free load cell needs the frozen-cell interlock off (it would read as stuck)."""
 
-# reference rig (docs/reference-rig.md), restated so the tests do not trust config.py
+# reference rig (docs/reference-rig.md), restated so the tests do not trust the rig file
 T = 0.002
 I_V = 2 * math.pi * 1e3  # rad/m
 J_V = 2e-4

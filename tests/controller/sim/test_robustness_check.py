@@ -9,8 +9,9 @@ import math
 
 import pytest
 
-from tribo.controller.config import ControllerConfig, RigConfig, SuspensionConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.model import RigModel
+from tribo.controller.sim.rig_file import RigConfig, SuspensionConfig, exact_model
 from tribo.controller.sim.robustness_check import (
     force_step_check,
     ideal_plant,
@@ -90,7 +91,7 @@ def test_a_refused_model_is_not_simulated() -> None:
     """A model whose own loop (16) is unstable (Omega0 = 87 rad/s) gets the refusal, no
     cases, and is not consistent."""
     c = 87.0**2 * (2 * math.pi * 1e3) ** 2 * 2e-4
-    model = RigModel.of_rig_file(REFERENCE)
+    model = exact_model(REFERENCE)
     model = model.model_copy(update={"vertical": model.vertical.model_copy(
         update={"effective_stiffness_n_per_m": c})})
     out = force_step_check(REFERENCE, model)

@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import RigConfig
-from tribo.controller.recipe import load_rig
 from tribo.controller.sim.plant import D_ANGLE, NORMAL, TANGENTIAL, V_ANGLE, SimulatedRig
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.controller.sim.sensors import SensorSuite, read_encoder
 
 QUIET = {"interlocks": {"load_cell_frozen_periods": 0}}

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from tribo.controller.config import RigConfig
 from tribo.controller.sim.plant import SimulatedRig, thermal_coefficients
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.sim.sensors import SensorSuite
 from tribo.controller.units import MM_PER_M, RPM_TO_RAD_S
 

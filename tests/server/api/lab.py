@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from starlette.websockets import WebSocketDisconnect
 
 from tests.localclient import ORIGIN, local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
 from tribo.server.auth.passwords import hash_password

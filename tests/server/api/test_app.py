@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.api.csv_writer import ROW_FORMAT
 from tribo.server.control.loop import CONTROL_CPU

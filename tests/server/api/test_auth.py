@@ -378,7 +378,7 @@ def test_reserved_names_are_refused_with_422(lab, name):
 
 def test_in_the_local_mode_the_first_account_must_be_an_admin(tmp_path):
     from tests.localclient import local_client
-    from tribo.controller.recipe import load_rig
+    from tribo.controller.sim.rig_file import load_rig
     from tribo.server.api.app import create_app
     from tribo.server.storage import Store
 

@@ -23,7 +23,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from tests.localclient import BASE_URL, ORIGIN, LocalClient, local_client
 from tests.server.api.lab import LONG, PASSWORDS, close_code, open_lab
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
 from tribo.server.auth.throttle import LoginThrottle

@@ -21,7 +21,7 @@ from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 from tests import liveserver
 from tests.liveserver import LiveServer
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.auth.config import AuthConfig
 from tribo.server.auth.passwords import hash_password

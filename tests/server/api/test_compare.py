@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import COLUMNS, FIRST_TRACE_COLUMNS, TRACE_COLUMNS
 from tribo.server.api.app import create_app
 from tribo.server.api.routes.compare import MAX_POINTS, MAX_RUNS

@@ -13,7 +13,7 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.api.dashboard import CHECKOUT_WEB, WebAssetsMissing
 from tribo.server.api.docs import SWAGGER_FILES, install_docs

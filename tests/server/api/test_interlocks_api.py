@@ -11,10 +11,11 @@ import time
 
 import pytest
 
-from tribo.controller.config import ControllerConfig, RigConfig
+from tribo.controller.config import ControllerConfig
 from tribo.controller.interlock_monitor import Monitor
 from tribo.controller.interlocks import INTERLOCKS
 from tribo.controller.model import RigModel
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.api.routes.interlocks import interlocks_state
 from tribo.server.console.supervisor import Console
 from tribo.server.control.messages import StateChanged

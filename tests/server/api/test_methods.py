@@ -10,7 +10,7 @@ import re
 import pytest
 from fastapi.testclient import TestClient
 
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.storage import Store
 

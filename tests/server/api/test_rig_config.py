@@ -10,10 +10,10 @@ import time
 import pytest
 
 from tests.localclient import local_client
-from tribo.controller.config import InterlockConfig, RigConfig
 from tribo.controller.faults import MAX_FAULTS
-from tribo.controller.model import RigModel, rig_file_facts
-from tribo.controller.recipe import load_rig
+from tribo.controller.model import RigModel
+from tribo.controller.rig_facts import InterlockConfig, rig_file_facts
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.server.api.app import create_app
 from tribo.server.api.routes.rig_config import rig_fields
 from tribo.server.storage import Store

@@ -8,7 +8,7 @@ import pytest
 
 from tests.pg import SQLITE_ONLY
 from tests.server.console.test_supervisor import wait_ended, wait_for
-from tribo.controller.model import MeasuredParameters
+from tribo.controller.sim.rig_file import exact_parameters
 from tribo.server.console.rig_model import rig_key
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
@@ -18,9 +18,9 @@ LONG = {"name": "long", "steps": [{"type": "disk_speed", "rpm": 100, "duration_s
 def measured(**changes: float) -> dict:
     """The reference rig's exact parameters (as a perfect commissioning would find them),
     with `vertical_inertia_kgm2=...`-style changes."""
-    from tribo.controller.recipe import load_rig
+    from tribo.controller.sim.rig_file import load_rig
 
-    body = MeasuredParameters.of_rig_file(load_rig(None)).model_dump(mode="json")
+    body = exact_parameters(load_rig(None)).model_dump(mode="json")
     for name, value in changes.items():
         group, field = name.split("_", 1)
         body[group][field] = value

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from tribo.controller.model import MeasuredParameters
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import exact_parameters, load_rig
 from tribo.server.console.rig_model import rig_key
 
 OMEGA0_87_STIFFNESS_N_PER_M = 87.0**2 * (2 * 3.141592653589793e3) ** 2 * 2e-4
@@ -14,7 +13,7 @@ OMEGA0_87_STIFFNESS_N_PER_M = 87.0**2 * (2 * 3.141592653589793e3) ** 2 * 2e-4
 
 def store_version(client, stiffness_n_per_m: float | None = None, fitted: bool = False) -> int:
     """A rig-model version of the reference rig (its exact parameters), stored."""
-    body = MeasuredParameters.of_rig_file(load_rig(None)).model_dump(mode="json")
+    body = exact_parameters(load_rig(None)).model_dump(mode="json")
     if stiffness_n_per_m is not None:
         body["vertical"]["effective_stiffness_n_per_m"] = stiffness_n_per_m
     body["suspension"]["fitted"] = fitted
@@ -107,7 +106,7 @@ def test_tuning_route_carries_the_warnings(client) -> None:
 def test_a_version_of_another_rig_conflicts(client) -> None:
     """A version identified on another rig configuration is not analysed with the current
     rig's facts: 409, as activating it is."""
-    body = MeasuredParameters.of_rig_file(load_rig(None)).model_dump(mode="json")
+    body = exact_parameters(load_rig(None)).model_dump(mode="json")
     vid = client.app.state.console.store.create_model_version("another-rig", None, body,
                                                               None)["id"]
     for path in ("/api/rig/robustness", "/api/rig/robustness/check"):

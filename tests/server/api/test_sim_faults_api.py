@@ -12,9 +12,8 @@ from fastapi import HTTPException
 
 from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
-from tribo.controller.config import RigConfig
 from tribo.controller.faults import FAULT_TYPES, MAX_FAULTS
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.server.api.app import create_app
 from tribo.server.api.routes.sim_faults import _send
 from tribo.server.console.supervisor import ConflictError, Console

@@ -9,7 +9,7 @@ import pytest
 from tests.localclient import local_client
 from tests.pg import POSTGRESQL_ONLY
 from tests.server.api.test_app import LONG, SHORT, wait_status
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.storage import Store
 

@@ -12,7 +12,7 @@ import json
 import pytest
 
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.storage import Store
 

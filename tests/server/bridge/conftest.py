@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.bridge.plant import PlantBridge
 from tribo.server.bridge.protocol import CYCLE, Cycle, decode, header
 from tribo.server.bridge.rig_io import UdpRigIO

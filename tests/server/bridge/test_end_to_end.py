@@ -27,7 +27,8 @@ import pytest
 from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
 from tribo.controller.lifecycle import RunStatus
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.cli import main
 from tribo.server.control.commands import Abort, ResetLatch, StartRun

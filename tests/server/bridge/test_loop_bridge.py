@@ -7,7 +7,7 @@ import pytest
 
 from tribo.controller.engine import Engine
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.bridge import BridgeError, UdpRigIO
 from tribo.server.control.commands import ResetLatch
 from tribo.server.control.loop import EMERGENCY_STOP

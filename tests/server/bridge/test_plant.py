@@ -8,8 +8,8 @@ import struct
 
 import pytest
 
-from tribo.controller.recipe import load_rig
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.bridge.plant import PlantBridge
 from tribo.server.bridge.protocol import (
     BOTH_DRIVES,

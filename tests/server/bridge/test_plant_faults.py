@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 
-from tribo.controller.recipe import load_rig
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.bridge.plant import PlantBridge
 from tribo.server.bridge.protocol import (
     BOTH_DRIVES,

@@ -17,9 +17,10 @@ import pytest
 from tribo.controller.engine import Engine
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.rig_io import Measurement
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import TWO_PI
 from tribo.server.bridge import (

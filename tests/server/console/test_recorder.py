@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.app import create_app
 from tribo.server.console import supervisor

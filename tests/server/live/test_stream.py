@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tests.localclient import local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.app import create_app
 from tribo.server.control.ring import SampleRing

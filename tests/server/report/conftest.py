@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import pytest
 
 from tests.localclient import ORIGIN, local_client
-from tribo.controller.recipe import load_rig
+from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.storage import Store
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from tests.server.report.conftest import TEST, WEAR
-from tribo.controller.recipe import load_rig, validate_recipe
+from tribo.controller.recipe import validate_recipe
+from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
 from tribo.server.headless import write_run
 from tribo.server.report.content import build_content, from_folder, from_store

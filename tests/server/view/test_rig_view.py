@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from tribo.controller.config import RigConfig
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.view.rig_view import (
     CARRIER,
     FORCE_SCALE_M_PER_N,

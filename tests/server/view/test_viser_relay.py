@@ -21,7 +21,7 @@ from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 from viser import _messages
 
-from tribo.controller.config import RigConfig
+from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.view import viser_relay
 from tribo.server.view.rig_view import VIEW_KEY_HEADER, RigView
 from tribo.server.view.viser_relay import viser_router

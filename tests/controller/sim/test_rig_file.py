@@ -1,5 +1,6 @@
-"""The rig configuration: every accepted rig is one the simulation and the controllers can
-run; the others are refused naming the field and the limit.
+"""The rig file: every accepted rig is one the simulation and the controllers can run; the
+others are refused naming the field and the limit. Its sections are the hardware facts and
+the simulation's truth, each field defined once.
 
 A fuzz over the field ranges (a fixed seed) runs every rig it accepts through a short
 recipe: no reading may ever be NaN or infinite, and a rig left idle must be safe.
@@ -8,17 +9,36 @@ recipe: no reading may ever be NaN or infinite, and a rig left idle must be safe
 from __future__ import annotations
 
 import math
+import pickle
 import random
 
 import pytest
 
-from tribo.controller.config import RigConfig
 from tribo.controller.engine import Engine
 from tribo.controller.interlocks import DISK, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import RecipeError, RigConfigError, load_rig, validate_recipe
+from tribo.controller.recipe import RecipeError, RigConfigError, validate_recipe
+from tribo.controller.rig_facts import (
+    DiskFacts,
+    FrictionPairFacts,
+    InterlockConfig,
+    LoadCellFacts,
+    RigFacts,
+    SamplingFacts,
+    SuspensionFacts,
+    VerticalFacts,
+)
 from tribo.controller.sim import SimulatedRigIO
+from tribo.controller.sim.rig_file import RigConfig, exact_model, load_rig, rig_section
+from tribo.controller.sim.truth import (
+    DiskTruth,
+    FrictionPairTruth,
+    LoadCellTruth,
+    SamplingTruth,
+    SuspensionTruth,
+    VerticalTruth,
+)
 from tribo.controller.units import RPM_TO_RAD_S
 
 RECIPE = {"name": "fuzz", "steps": [{"type": "touchdown", "force_n": 50},
@@ -99,7 +119,7 @@ def test_every_accepted_rig_runs_with_finite_readings_and_ends_safe():
         except (RigConfigError, RecipeError):
             continue
         accepted += 1
-        engine = Engine(SimulatedRigIO(rig, 1), RigModel.of_rig_file(rig))  # commissioned
+        engine = Engine(SimulatedRigIO(rig, 1), exact_model(rig))  # commissioned
         engine.start(recipe)
         for _ in range(3000):
             row = engine.step()
@@ -154,3 +174,50 @@ def test_rigs_the_simulation_cannot_run_are_refused_naming_the_field(overrides, 
         load_rig(overrides)
     (error,) = info.value.errors
     assert error["loc"] == loc and needle in error["msg"], error
+
+
+def test_each_section_is_its_facts_and_its_truth_once():
+    """The rig file's sections hold exactly the fields of the facts and of the truth, each
+    once, each defined where it belongs (the same range, default and description)."""
+    pairs = {"sampling": (SamplingFacts, SamplingTruth),
+             "vertical": (VerticalFacts, VerticalTruth),
+             "suspension": (SuspensionFacts, SuspensionTruth), "disk": (DiskFacts, DiskTruth),
+             "friction_pair": (FrictionPairFacts, FrictionPairTruth),
+             "load_cell": (LoadCellFacts, LoadCellTruth)}
+    for section, parts in pairs.items():
+        fields = type(getattr(RigConfig(), section)).model_fields
+        defined = {n: i for part in parts for n, i in part.model_fields.items()}
+        assert sorted(fields) == sorted(defined), section
+        for name, info in fields.items():
+            assert (info.description, info.metadata, info.get_default(call_default_factory=True)
+                    ) == (defined[name].description, defined[name].metadata,
+                          defined[name].get_default(call_default_factory=True)), name
+    assert list(RigConfig.model_fields) == [*RigFacts.model_fields, "thermal", "faults"]
+    assert RigConfig.model_fields["interlocks"].annotation is InterlockConfig
+    assert isinstance(RigConfig(), RigFacts)  # what the control system is handed
+
+
+def test_a_section_whose_layout_misses_a_field_does_not_load():
+    with pytest.raises(TypeError, match=r"the layout must name each field of SamplingFacts, "
+                       r"SamplingTruth once \(missing: \['integration_substeps'\]"):
+        rig_section("SamplingConfig", SamplingFacts, SamplingTruth, layout=("period_s",))
+    with pytest.raises(TypeError, match="define a field twice"):
+        rig_section("Twice", SamplingFacts, SamplingFacts)
+
+
+def test_a_rig_file_travels_to_the_control_process_whole():
+    rig = load_rig({"vertical": {"inertia_kgm2": 3e-4}, "suspension": {"fitted": True},
+                    "faults": [{"type": "io_timeout", "at_s": 1.0}]})
+    again = pickle.loads(pickle.dumps(rig))
+    assert again == rig and again.vertical.model_fields_set == {"inertia_kgm2"}
+
+
+def test_the_exact_model_is_the_facts_with_the_plants_true_parameters():
+    rig = load_rig({"vertical": {"inertia_kgm2": 3e-4, "rated_speed_rpm": 5000},
+                    "suspension": {"fitted": True}, "load_cell": {"normal_offset_n": 1.5}})
+    model = exact_model(rig)
+    assert model.source == "identified"
+    assert (model.vertical.inertia_kgm2, model.vertical.rated_speed_rpm) == (3e-4, 5000)
+    assert model.effective_stiffness_n_per_m == pytest.approx(1e7 * 1e5 / (1e7 + 1e5))
+    assert model.load_cell.normal_offset_n == 1.5
+    assert RigModel.build(rig).vertical.inertia_kgm2 == 2e-4  # nominal: not the plant's
