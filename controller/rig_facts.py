@@ -13,11 +13,11 @@ finite), and the types are strict: no booleans or strings for numbers, no floats
 integers.
 
 What only the simulated plant knows (its friction pair, surface, drives' true parameters,
-stiffness and damping, noise, thermal model, faults) is `controller.sim.truth`'s; the rig
-file composes the two section by section (`controller.sim.rig_file.RigConfig`, a
-`RigFacts`), so the control system reads a rig file through these fields alone and never
-imports the simulation's truth. The rig model (`controller.model`) is these facts with
-what commissioning measures.
+stiffness and damping, noise, thermal model) is `controller.sim.truth`'s; the rig file
+composes the two section by section, with the faults the simulated rig is told to develop
+(`controller.sim.rig_file.RigConfig`, a `RigFacts`), so the control system reads a rig
+file through these fields alone and never imports the simulation's truth. The rig model
+(`controller.model`) is these facts with what commissioning measures.
 """
 
 from __future__ import annotations
