@@ -378,8 +378,11 @@ def _is_cancelled_run(failure) -> bool:
 
 
 def validate(case, response, record: Record, **kwargs) -> None:
+    """The checks of `record`, told the credentials `send` gave (ignored_auth takes them for
+    the caller's own, and probes without them and with invalid ones)."""
     try:
-        case.validate_response(response, checks=record.checks, **kwargs)
+        case.validate_response(response, checks=record.checks, headers=record.headers or None,
+                               **kwargs)
     except FailureGroup as group:
         for failure in group.exceptions:
             if not _is_cancelled_run(failure):
