@@ -1,9 +1,11 @@
-"""The simulated rig behind the I/O seam: the plant and its sensors as a `RigIO`.
+"""The simulated rig behind the I/O seam: the plant and its sensors as a `RigIO`
+(`SimulatedRigIO`), and as a rig backend (`SimulatedBackend`: a new simulated rig for each
+session, `controller.rig_backend`).
 
 `read()` gives the readings the sensors took after the last `write()`; `write()` holds the
 torque commands for one period, advancing the plant and taking the next readings in one
-compiled call. Its hidden truth (`truth()`, `plant`) is for tests and the 3D view only: the
-control system sees nothing but `read()`.
+compiled call. Its hidden truth (`truth()`, `plant`) is for tests only: the control system
+sees nothing but `read()`.
 
 The rig develops the faults of its rig file (`rig.faults`) and those `inject`ed, by its
 own clock (`t_s`: periods written times the period), through `controller.sim.
@@ -13,10 +15,12 @@ flag, the same test a rig without faults has always made for its enable.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from tribo.controller.config import RigConfig
 from tribo.controller.faults import Fault
+from tribo.controller.rig_backend import OPEN_TIMEOUT_S, BackendClosed, Capability
 from tribo.controller.rig_io import Measurement
 from tribo.controller.sim.fault_injection import FaultInjector, validated
 from tribo.controller.sim.plant import PlantTruth, SimulatedRig
@@ -102,7 +106,7 @@ class SimulatedRigIO:
 
     # --- simulation only ------------------------------------------------------------
     def truth(self) -> PlantTruth:
-        """The plant's hidden state (tests, the 3D view): never for the controllers."""
+        """The plant's hidden state (tests): never for the controllers."""
         return self.plant.truth()
 
     def disabled_drives(self) -> tuple[bool, bool]:
@@ -157,3 +161,99 @@ class SimulatedRigIO:
     def fault_states(self) -> list[dict]:
         """Each fault's fields with its "state": "pending", "active" or "ended"."""
         return [] if self._injector is None else self._injector.states()
+
+
+class _NoSession:
+    """In place of a session's rig while there is none: any use raises BackendClosed."""
+
+    def __init__(self, why: str) -> None:
+        self.why = why
+
+    def __getattr__(self, name: str) -> Any:
+        raise BackendClosed(self.why)
+
+
+class SimulatedBackend:
+    """The simulated rig as a `RigBackend` (`controller.rig_backend`), configured for `rig`.
+
+    A simulation has no plant that goes on between sessions: each `open` builds a new
+    `SimulatedRigIO` of the session's rig file (its `faults` included, timed from the
+    session's start), its noise seeded by the session's `seed`, or by `seed` given here
+    when the session names none. A session cannot fail, and its link is perfect."""
+
+    kind = "sim"
+    description = "the in-process simulated rig"
+    capabilities = frozenset({Capability.RESET, Capability.FAULT_INJECTION, Capability.TRUTH})
+    unmeasured = None  # a simulated rig's readings are measured from its first period
+
+    def __init__(self, rig: RigConfig, seed: int = 0) -> None:
+        self.rig = rig  # the rig file of the last session (before the first: this one)
+        self.seed = seed
+        self.rig_io: SimulatedRigIO | _NoSession = _NoSession(
+            "the simulated rig has no session yet: open one first")
+        self._closed = False
+
+    def open(self, rig: RigConfig | None = None, seed: int | None = None, *,
+             timeout_s: float = OPEN_TIMEOUT_S) -> None:
+        """A new simulated rig of `rig` (None: the last session's rig file), seeded by
+        `seed` (None: the backend's own); `timeout_s` is not needed (nothing to wait
+        for)."""
+        if self._closed:
+            raise BackendClosed("the simulated backend is closed: it opens no session")
+        if rig is not None:
+            self.rig = rig
+        self.rig_io = SimulatedRigIO(self.rig, self.seed if seed is None else seed)
+
+    def close(self) -> None:
+        self._closed = True
+        self.rig_io = _NoSession("the simulated backend is closed")
+
+    # --- RigIO: the session's simulated rig -----------------------------------------
+    @property
+    def period_s(self) -> float:
+        """The sampling period of the rig file (of the last session)."""
+        return self.rig.sampling.period_s
+
+    @property
+    def enabled(self) -> bool:
+        """Both drives on."""
+        return self.rig_io.enabled
+
+    def read(self) -> Measurement:
+        return self.rig_io.read()
+
+    def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None:
+        self.rig_io.write(vertical_torque_nm, disk_torque_nm)
+
+    def enable(self) -> None:
+        self.rig_io.enable()
+
+    def disable(self, vertical: bool = True, disk: bool = True) -> None:
+        """Switch off the named drives' power stages; `enable()` switches both on."""
+        self.rig_io.disable(vertical, disk)
+
+    def faults(self) -> tuple[str, ...]:
+        return self.rig_io.faults()
+
+    @property
+    def answering(self) -> bool:
+        """False while an io_timeout is active (the readings are stale)."""
+        return self.rig_io.answering
+
+    # --- what else it declares --------------------------------------------------------
+    def link_stats(self) -> dict[str, object]:
+        """A perfect link: answering but while an io_timeout is simulated."""
+        io = self.rig_io
+        return {"backend": self.kind, "answering": bool(io.answering),
+                "faults": list(io.faults())}
+
+    def fault_injection(self) -> SimulatedRigIO:
+        """The session's simulated rig: it takes faults while it runs."""
+        io = self.rig_io
+        if isinstance(io, _NoSession):
+            raise BackendClosed(io.why)
+        return io
+
+    def truth(self) -> dict[str, float | bool]:
+        """The session's plant's hidden state (`PlantTruth`'s fields)."""
+        return dataclasses.asdict(self.rig_io.truth())

@@ -3,11 +3,12 @@ rig behind it (`plant`, `tribo plant`) and the console's `RigIO` over it (`rig_i
 
 - `protocol`: the datagrams, versioned, little-endian, one fixed size per kind;
 - `plant`: `PlantBridge`, the simulated rig stepped once per request, and its UDP server;
-- `rig_io`: `UdpRigIO`, the console side: a request per period, a reply awaited until a
-  deadline, misses counted, a lost link reported by `faults()`.
+- `rig_io`: `UdpRigIO`, the console side: a session per handshake, a request per period,
+  a reply awaited until a deadline, misses counted, a lost link reported by `faults()`.
 
 The control system (`controller/`) never imports this package: the engine is handed a
-`RigIO`, and this is one.
+`RigIO`, and this is one; the control process holds it as its rig backend
+(`controller.rig_backend`), as it would hold the simulated one.
 """
 
 from __future__ import annotations

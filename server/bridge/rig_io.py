@@ -1,4 +1,7 @@
-"""The console side: `UdpRigIO`, a `controller.rig_io.RigIO` over the bridge protocol.
+"""The console side: `UdpRigIO`, a rig backend (`controller.rig_backend.RigBackend`) over
+the bridge protocol: a session is a handshake (`open`, `handshake`), a period a request
+and its reply; it declares a link (`Capability.LINK`) and real time, and a reset when the
+bridge says it can (a simulated bridge, `tribo plant`).
 
 `write()` sends the period's `Cycle` (the torques, the enable bits, the next sequence
 number); `read()` takes the bridge's `Readings` answering it, waiting at most until the
@@ -39,6 +42,13 @@ import numpy as np
 
 from tribo.controller.config import RigConfig
 from tribo.controller.model import RigModel
+from tribo.controller.rig_backend import (
+    BackendClosed,
+    BackendError,
+    Capability,
+    FaultInjection,
+    lacking,
+)
 from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, Measurement, angle_and_speed
 from tribo.controller.units import TWO_PI
 from tribo.server.bridge.protocol import (
@@ -99,7 +109,15 @@ _ANCILLARY_BYTES = socket.CMSG_SPACE(_STAMP.size)
 _POLL_SLACK_NS = 1_000_000  # poll()'s resolution is 1 ms: the last millisecond is spun
 
 
-class BridgeError(Exception):
+_CAPABILITIES = frozenset({Capability.LINK, Capability.REAL_TIME})
+"""What every bridge declares; one whose welcome says CAN_RESET declares RESET besides."""
+NOT_MEASURED = "the bridge has not yet answered a cycle of its new session"
+NO_FAULT_INJECTION = ("fault injection needs the in-process simulated rig; this console's "
+                      "rig I/O is a bridge (give a bridge's simulated rig its faults in its "
+                      "rig file)")
+
+
+class BridgeError(BackendError):
     """The bridge did not answer the handshake, or refused it, or does not match the rig."""
 
 
@@ -193,9 +211,12 @@ class UdpRigIO:
     its rig with that noise seed (None: take the rig as it is).
 
     `connect=False` skips the handshake: the link starts down (`faults()` says so, the
-    readings are NaN, nothing is sent) until a `handshake` succeeds; the control process
-    uses it so that a bridge that is down when it starts refuses runs instead of stopping
-    the process."""
+    readings are NaN, nothing is sent) until a `handshake` (or `open`) succeeds; the
+    control process uses it so that a bridge that is down when it starts refuses runs
+    instead of stopping the process."""
+
+    kind = "udp"
+    description = "a bridge"
 
     def __init__(self, host: str, port: int, rig: RigModel | RigConfig, *,
                  reply_timeout_s: float | None = None,
@@ -231,6 +252,7 @@ class UdpRigIO:
         self._bridge_periods = 0
         self._buf = bytearray(RECEIVE_BYTES)
         self._view = memoryview(self._buf)
+        self._closed = False
         self._update_faults()
         try:
             info = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
@@ -420,6 +442,8 @@ class UdpRigIO:
 
     def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None:
         if not self._session:  # the link is down until a handshake: nothing to send to
+            if self._closed:
+                raise BackendClosed(f"bridge {self.address}: closed")
             return
         self._sequence = (self._sequence + 1) % SEQUENCE_MODULUS
         datagram = Cycle(self._sequence, self._session, self._enable, vertical_torque_nm,
@@ -434,6 +458,8 @@ class UdpRigIO:
             self.send_errors += 1
 
     def read(self) -> Measurement:
+        if self._closed:
+            raise BackendClosed(f"bridge {self.address}: closed")
         if self._pending:
             self._await_reply()
         m = self._meas
@@ -442,7 +468,38 @@ class UdpRigIO:
          m.disk_speed_rad_s, m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c) = self._last
         return m
 
+    # --- RigBackend ------------------------------------------------------------------------
+    @property
+    def capabilities(self) -> frozenset[Capability]:
+        """A link, real time, and a reset once a welcome said CAN_RESET."""
+        return (_CAPABILITIES | {Capability.RESET}) if self.can_reset else _CAPABILITIES
+
+    def open(self, rig: RigModel | RigConfig | None = None, seed: int | None = None, *,
+             timeout_s: float = HELLO_TIMEOUT_S) -> None:
+        """A new session (`handshake`): the rig restarted with `seed` if the bridge can
+        reset, taken as it is otherwise."""
+        if self._closed:
+            raise BackendClosed(f"bridge {self.address}: closed, it opens no session")
+        self.handshake(seed, timeout_s, rig=rig, require_reset=False)
+
+    @property
+    def unmeasured(self) -> str | None:
+        """Until a cycle of the session is answered: the welcome's speeds are 0 (there is
+        no count difference yet)."""
+        return None if self.replies else NOT_MEASURED
+
+    def fault_injection(self) -> FaultInjection:
+        raise lacking(self, Capability.FAULT_INJECTION, NO_FAULT_INJECTION)
+
+    def truth(self) -> dict[str, float | bool]:
+        raise lacking(self, Capability.TRUTH, f"bridge {self.address}: a plant's hidden "
+                      "state is the in-process simulation's, a bridge sends only readings")
+
     def close(self) -> None:
+        """The socket closed (again: nothing); the link's counters stay readable."""
+        self._closed = True
+        self._session = 0
+        self._pending = False
         self._sock.close()
 
     def link_stats(self) -> dict[str, object]:
@@ -455,7 +512,7 @@ class UdpRigIO:
                    "rtt_max_ms": float(self._rtts[:n].max() * 1e3)}
         else:
             rtt = {"rtt_p50_ms": None, "rtt_p99_ms": None, "rtt_max_ms": None}
-        return {"backend": "udp", "address": self.address, "connected": self.connected,
+        return {"backend": self.kind, "address": self.address, "connected": self.connected,
                 "answering": self.answering,
                 "can_reset": self.can_reset, "sessions": self.sessions,
                 "max_missed_periods": self.max_missed_periods,
