@@ -68,8 +68,9 @@ from tribo.server.control.commands import (
     SimFaults,
     StartRun,
 )
-from tribo.server.control.loop import EMERGENCY_STOP, INTERLOCK_LATCH
 from tribo.server.control.messages import (
+    EMERGENCY_STOP,
+    INTERLOCK_LATCH,
     Exiting,
     Message,
     RefusalCause,

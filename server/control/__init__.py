@@ -5,7 +5,11 @@
 - `framing`: the message pipe's framing, non-blocking on the child's side;
 - `pace`: real time, a speed-up factor, or as fast as the CPU allows;
 - `ring`: the shared-memory ring every sample is published into;
-- `loop`: the child: pacing, commands, the latch, the watchdog, the safe exit;
+- `backends`: the rig backend `--io` names; `rig_session`: the sessions the loop opens
+  on it (a run's, a rig change's, a link brought back) and the simulated rig's faults;
+- `run_driver`: one period of the run (the engine's step, the row, the events, the run's
+  end); `handlers`: the commands' work and the latch; `timing`: the period statistics;
+- `loop`: the child: pacing, the command pipe, the watchdog, the safe exit;
 - `process`: the parent's handle: start, send, read, heartbeat, stop.
 
 The control process owns the state of the rig and of the run it executes: it says when a

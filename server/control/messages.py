@@ -11,7 +11,14 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
+from pydantic import ValidationError
+
 from tribo.controller.lifecycle import EngineState, RunStatus
+
+EMERGENCY_STOP = "emergency stop"
+"""The latch reason of an emergency stop (and the reason of the run it aborted)."""
+INTERLOCK_LATCH = "interlock trip ({name})"
+"""The latch reason of an interlock trip (its values are in the run's interlock event)."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +109,23 @@ class RefusalCause(StrEnum):
     UNSAFE = "unsafe"  # the rig is not in its safe state yet (ResetLatch)
     INVALID = "invalid"  # the command's content was refused
     FAILED = "failed"  # handling it raised
+
+
+class CommandRefused(Exception):
+    """Raised where a command's work finds it cannot be done: the loop answers the command
+    with `Refused` of this cause and message."""
+
+    def __init__(self, cause: RefusalCause, message: str) -> None:
+        super().__init__(message)
+        self.cause = cause
+        self.message = message
+
+
+def first_error(exc: ValidationError) -> str:
+    """A refusal's first problem in a line: 'where: what' (the dotted field, if any)."""
+    error = exc.errors()[0]
+    where = ".".join(str(p) for p in error["loc"])
+    return f"{where}: {error['msg']}" if where else error["msg"]
 
 
 @dataclass(frozen=True)

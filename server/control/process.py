@@ -35,7 +35,8 @@ class ControlProcess:
     idle engine's noise seed (each run brings its own); `latch`: start with the
     emergency-stop latch held for this reason (a replaced process keeps its predecessor's
     latch); `io`: the rig I/O, "sim" (a simulated rig per run) or a bridge's
-    "udp://HOST:PORT[?max_missed=N]" (`server.bridge`), connected once by the child."""
+    "udp://HOST:PORT[?max_missed=N]" (`server.bridge`): the rig backend the child holds
+    for its life (`server.control.backends`)."""
 
     def __init__(self, ring_name: str, rig: dict | None = None,
                  pace: str | float = "realtime", seed_base: int = 0,

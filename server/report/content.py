@@ -330,7 +330,7 @@ def _stribeck(results: dict[str, Any] | None, summary: dict[str, Any],
 
 LOOP_TIMING_KEYS = ("paced", "period_ms", "periods_timed", "missed_deadlines",
                     "skipped_periods", "p50_period_ms", "p99_period_ms", "worst_period_ms")
-"""What the control loop keeps of its timing over a run (`server.control.loop.RunTiming`)."""
+"""What the control loop keeps of its timing over a run (`server.control.timing.RunTiming`)."""
 
 
 def _loop_timing(summary: dict[str, Any]) -> dict[str, Any] | None:

@@ -267,7 +267,8 @@ def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(t
 
 LINK_BACK_S = 5.0
 """How soon the idle loop's latch must read resettable once the plant is back: it tries a
-new session every BRIDGE_RETRY_S (1 s); a plant that has started answers within a period."""
+new session every LINK_RETRY_S (1 s, `server.control.rig_session`); a plant that has
+started answers within a period."""
 
 
 def test_a_latch_becomes_resettable_once_a_restarted_plant_is_back():

@@ -10,8 +10,8 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import load_rig
 from tribo.server.bridge import BridgeError, UdpRigIO
 from tribo.server.control.commands import ResetLatch
-from tribo.server.control.loop import EMERGENCY_STOP
-from tribo.server.control.messages import RefusalCause, Refused, Reply
+from tribo.server.control.messages import EMERGENCY_STOP, RefusalCause, Refused, Reply
+from tribo.server.control.rig_session import RigSession
 
 LONG_TIMEOUT_S = 10.0  # the thread answers at once: a reply is never waited for this long
 DISK_TORQUE_NM = 0.3  # above the disk's Coulomb friction (0.1 N m): it spins up
@@ -25,9 +25,10 @@ def _spin_the_disk(io: UdpRigIO, periods: int = 300) -> None:
 
 
 def _link_down_and_back(loop, io: UdpRigIO, auto_bridge) -> None:
-    """The loop on `io`; the link goes down (a handshake not answered), the engine trips
-    on it and the emergency stop latches; then the bridge answers again."""
-    loop.bridge = io
+    """The loop on `io` (a new session of it); the link goes down (a handshake not
+    answered), the engine trips on it and the emergency stop latches; then the bridge
+    answers again."""
+    loop.session = RigSession(io, auto_bridge.rig)
     loop.engine = Engine(io, RigModel.build(auto_bridge.rig))
     auto_bridge.drop = True
     with pytest.raises(BridgeError):

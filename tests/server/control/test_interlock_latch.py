@@ -96,7 +96,7 @@ def test_a_bad_fault_is_refused_naming_its_field(loop):
 def test_faults_injected_while_idle_are_the_next_runs_and_an_idle_rig_has_none(loop):
     """A rig file's faults, and those injected with no run active, are a run's, timed from
     its start: the idle rig between runs develops none of them (it would latch itself)."""
-    assert loop.engine.io.rig.faults == []  # the idle rig's own
+    assert loop.session.backend.rig_io.rig.faults == []  # the idle rig's own
     loop._handle(SimFaults(1, add=({"type": "drive_fault", "at_s": 0.5},)))
     reply = _sent(loop, Reply)[-1]
     assert reply.data["t_s"] == 0.0 and reply.data["faults"][0]["state"] == "pending"
@@ -104,9 +104,9 @@ def test_faults_injected_while_idle_are_the_next_runs_and_an_idle_rig_has_none(l
         loop._period()
     assert loop.latch is None and not loop.engine.io.faults()
     loop._handle(StartRun(1, RECIPE, {"faults": [{"type": "disk_jam", "at_s": 60.0}]}, 0))
-    states = loop.engine.io.fault_states()
+    states = loop.session.backend.fault_injection().fault_states()
     assert [(f["type"], f["at_s"]) for f in states] == [("disk_jam", 60.0), ("drive_fault", 0.5)]
     _until(loop, lambda: _sent(loop, RunEnded))
     assert _sent(loop, RunEnded)[0].reason.startswith("interlock rig_io: vertical drive fault")
-    assert loop.next_faults == []
+    assert loop.session.next_faults == []
 

@@ -12,8 +12,9 @@ import pytest
 
 from tests.server.control.test_process import LONG, PERIOD_S, control_session
 from tribo.server.control.commands import Abort, StartRun
-from tribo.server.control.loop import CATCH_UP_PERIODS, RUN_TIMING_BIN_MS, RunTiming
+from tribo.server.control.loop import CATCH_UP_PERIODS
 from tribo.server.control.messages import RunEnded, RunStarted
+from tribo.server.control.timing import RUN_TIMING_BIN_MS, RunTiming
 
 STALL_S = 0.4
 """How long the test holds the control process stopped (SIGSTOP): 200 periods at 2 ms,
