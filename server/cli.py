@@ -173,7 +173,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _io(text: str) -> str:
     """`--io`: "sim" or a bridge's udp:// URL, checked here (exit 2 naming the form)."""
-    from tribo.server.bridge.rig_io import parse_io
+    from tribo.server.bridge.address import parse_io
 
     try:
         parse_io(text)

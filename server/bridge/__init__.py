@@ -2,6 +2,7 @@
 rig behind it (`plant`, `tribo plant`) and the console's `RigIO` over it (`rig_io`).
 
 - `protocol`: the datagrams, versioned, little-endian, one fixed size per kind;
+- `address`: `--io`'s forms, "sim" or a bridge's "udp://HOST:PORT[?OPTIONS]";
 - `plant`: `PlantBridge`, the simulated rig stepped once per request, and its UDP server;
 - `rig_io`: `UdpRigIO`, the console side: a session per handshake, a request per period,
   a reply awaited until a deadline, misses counted, a lost link reported by `faults()`.
@@ -15,14 +16,8 @@ from __future__ import annotations
 
 from tribo.controller.config import RigConfig
 from tribo.controller.model import RigModel
-from tribo.server.bridge.rig_io import (
-    HELLO_TIMEOUT_S,
-    BridgeAddress,
-    BridgeError,
-    UdpRigIO,
-    parse_io,
-    parse_udp_url,
-)
+from tribo.server.bridge.address import BridgeAddress, parse_io, parse_udp_url
+from tribo.server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO
 
 __all__ = ["BridgeAddress", "BridgeError", "UdpRigIO", "connect", "parse_io", "parse_udp_url"]
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 from tribo.controller.config import RigConfig
 from tribo.controller.rig_backend import RigBackend
 from tribo.controller.sim import SimulatedBackend
-from tribo.server.bridge.rig_io import UdpRigIO, parse_io
+from tribo.server.bridge.address import parse_io
+from tribo.server.bridge.rig_io import UdpRigIO
 
 
 def make_backend(io: str, rig: RigConfig, seed: int) -> RigBackend:
     """The backend of `io` for `rig`, configured and not yet open: "sim" the simulated rig
     in process (a session without a seed seeded by `seed`), a bridge's udp:// URL
-    (`server.bridge.rig_io.parse_io`) a `UdpRigIO` whose link is down until its first
+    (`server.bridge.address.parse_io`) a `UdpRigIO` whose link is down until its first
     session. ValueError for anything else."""
     address = parse_io(io)
     if address is None:

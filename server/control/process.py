@@ -17,7 +17,7 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 
 from tribo.controller.recipe import load_rig
-from tribo.server.bridge.rig_io import parse_io
+from tribo.server.bridge.address import parse_io
 from tribo.server.control.commands import COMMANDS, Command, Heartbeat, Shutdown
 from tribo.server.control.framing import Inbox, grow_pipe
 from tribo.server.control.loop import control_main
