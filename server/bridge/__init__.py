@@ -2,26 +2,22 @@
 rig behind it (`plant`, `tribo plant`) and the console's `RigIO` over it (`rig_io`).
 
 - `protocol`: the datagrams, versioned, little-endian, one fixed size per kind;
+- `address`: `--io`'s forms, "sim" or a bridge's "udp://HOST:PORT[?OPTIONS]";
 - `plant`: `PlantBridge`, the simulated rig stepped once per request, and its UDP server;
-- `rig_io`: `UdpRigIO`, the console side: a request per period, a reply awaited until a
-  deadline, misses counted, a lost link reported by `faults()`.
+- `rig_io`: `UdpRigIO`, the console side: a session per handshake, a request per period,
+  a reply awaited until a deadline, misses counted, a lost link reported by `faults()`.
 
 The control system (`controller/`) never imports this package: the engine is handed a
-`RigIO`, and this is one.
+`RigIO`, and this is one; the control process holds it as its rig backend
+(`controller.rig_backend`), as it would hold the simulated one.
 """
 
 from __future__ import annotations
 
 from tribo.controller.model import RigModel
 from tribo.controller.sim.rig_file import RigConfig
-from tribo.server.bridge.rig_io import (
-    HELLO_TIMEOUT_S,
-    BridgeAddress,
-    BridgeError,
-    UdpRigIO,
-    parse_io,
-    parse_udp_url,
-)
+from tribo.server.bridge.address import BridgeAddress, parse_io, parse_udp_url
+from tribo.server.bridge.rig_io import HELLO_TIMEOUT_S, BridgeError, UdpRigIO
 
 __all__ = ["BridgeAddress", "BridgeError", "UdpRigIO", "connect", "parse_io", "parse_udp_url"]
 

@@ -1,4 +1,7 @@
-"""The console side: `UdpRigIO`, a `controller.rig_io.RigIO` over the bridge protocol.
+"""The console side: `UdpRigIO`, a rig backend (`controller.rig_backend.RigBackend`) over
+the bridge protocol: a session is a handshake (`open`, `handshake`), a period a request
+and its reply; it declares a link (`Capability.LINK`) and real time, and a reset when the
+bridge says it can (a simulated bridge, `tribo plant`).
 
 `write()` sends the period's `Cycle` (the torques, the enable bits, the next sequence
 number); `read()` takes the bridge's `Readings` answering it, waiting at most until the
@@ -32,12 +35,17 @@ import socket
 import struct
 import sys
 import time
-from dataclasses import dataclass
-from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
 from tribo.controller.model import RigModel
+from tribo.controller.rig_backend import (
+    BackendClosed,
+    BackendError,
+    Capability,
+    FaultInjection,
+    lacking,
+)
 from tribo.controller.rig_io import DEFAULT_MAX_MISSED_PERIODS, Measurement, angle_and_speed
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.units import TWO_PI
@@ -83,9 +91,6 @@ HELLO_TIMEOUT_S = 2.0
 """Default time the handshake waits for the bridge to answer (it may be starting)."""
 HELLO_RETRY_S = 0.1
 """A hello unanswered for this long is sent again (UDP may lose it)."""
-MAX_MISSED_LIMIT = 10_000
-"""The largest `max_missed` a URL may ask (20 s at 2 ms): beyond, a dead link goes unseen."""
-MAX_REPLY_TIMEOUT_MS = 1000.0
 RTT_WINDOW = 5000
 """Round trips in the rolling statistics (`link_stats`): 10 s at 2 ms."""
 RECEIVE_BYTES = 2048
@@ -99,90 +104,16 @@ _ANCILLARY_BYTES = socket.CMSG_SPACE(_STAMP.size)
 _POLL_SLACK_NS = 1_000_000  # poll()'s resolution is 1 ms: the last millisecond is spun
 
 
-class BridgeError(Exception):
+_CAPABILITIES = frozenset({Capability.LINK, Capability.REAL_TIME})
+"""What every bridge declares; one whose welcome says CAN_RESET declares RESET besides."""
+NOT_MEASURED = "the bridge has not yet answered a cycle of its new session"
+NO_FAULT_INJECTION = ("fault injection needs the in-process simulated rig; this console's "
+                      "rig I/O is a bridge (give a bridge's simulated rig its faults in its "
+                      "rig file)")
+
+
+class BridgeError(BackendError):
     """The bridge did not answer the handshake, or refused it, or does not match the rig."""
-
-
-@dataclass(frozen=True, slots=True)
-class BridgeAddress:
-    """Where the bridge is and how the link is judged: "udp://HOST:PORT[?OPTIONS]"."""
-
-    host: str
-    port: int
-    max_missed_periods: int = DEFAULT_MAX_MISSED_PERIODS
-    reply_timeout_s: float | None = None  # None: REPLY_TIMEOUT_PERIODS of the rig's period
-
-    @property
-    def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"udp://{host}:{self.port}"
-
-    def options(self) -> dict[str, float | int]:
-        """`UdpRigIO`'s keyword options of this address."""
-        out: dict[str, float | int] = {"max_missed_periods": self.max_missed_periods}
-        if self.reply_timeout_s is not None:
-            out["reply_timeout_s"] = self.reply_timeout_s
-        return out
-
-
-URL_FORM = ("udp://HOST:PORT (port 1 to 65535), optionally ?max_missed=N (1 to "
-            f"{MAX_MISSED_LIMIT}) and &reply_timeout_ms=X (above 0, at most "
-            f"{MAX_REPLY_TIMEOUT_MS:g})")
-
-
-def parse_udp_url(url: str) -> BridgeAddress:
-    """The bridge address of "udp://HOST:PORT[?max_missed=N&reply_timeout_ms=X]"
-    ("udp://[::1]:PORT" for IPv6); ValueError naming the accepted form otherwise."""
-    if not isinstance(url, str):
-        raise ValueError(f"a bridge is {URL_FORM}, got {url!r}")
-    parts = urlsplit(url)
-    try:
-        port = parts.port
-    except ValueError:
-        port = None
-    if (parts.scheme != "udp" or not parts.hostname or port is None or port == 0
-            or parts.path or parts.fragment):
-        raise ValueError(f"a bridge is {URL_FORM}, got {url!r}")
-    try:
-        query = parse_qs(parts.query, keep_blank_values=True, strict_parsing=bool(parts.query))
-    except ValueError:
-        raise ValueError(f"{url!r}: the options are name=value pairs joined by &") from None
-    unknown = sorted(set(query) - {"max_missed", "reply_timeout_ms"})
-    if unknown:
-        raise ValueError(f"{url!r}: unknown option {unknown[0]!r} (known: max_missed, "
-                         "reply_timeout_ms)")
-    for name, values in query.items():
-        if len(values) > 1:
-            raise ValueError(f"{url!r}: option {name!r} given {len(values)} times")
-    max_missed = DEFAULT_MAX_MISSED_PERIODS
-    if "max_missed" in query:
-        text = query["max_missed"][0]
-        if not (text.isascii() and text.isdigit() and len(text) <= 6
-                and 1 <= int(text) <= MAX_MISSED_LIMIT):
-            raise ValueError(f"{url!r}: max_missed is an integer from 1 to "
-                             f"{MAX_MISSED_LIMIT} (periods in a row), got {text!r}")
-        max_missed = int(text)
-    timeout_s = None
-    if "reply_timeout_ms" in query:
-        text = query["reply_timeout_ms"][0]
-        try:
-            ms = float(text)
-        except ValueError:
-            ms = math.nan
-        if not (math.isfinite(ms) and 0 < ms <= MAX_REPLY_TIMEOUT_MS):
-            raise ValueError(f"{url!r}: reply_timeout_ms is a number above 0 and at most "
-                             f"{MAX_REPLY_TIMEOUT_MS:g}, got {text!r}")
-        timeout_s = ms * 1e-3
-    return BridgeAddress(parts.hostname, port, max_missed, timeout_s)
-
-
-def parse_io(text: str) -> BridgeAddress | None:
-    """`--io`: "sim" (None: the simulated rig in process) or a bridge's udp:// URL."""
-    if text == "sim":
-        return None
-    if isinstance(text, str) and text.startswith("udp:"):
-        return parse_udp_url(text)
-    raise ValueError(f"--io is 'sim' or {URL_FORM}, got {text!r}")
 
 
 class UdpRigIO:
@@ -193,9 +124,12 @@ class UdpRigIO:
     its rig with that noise seed (None: take the rig as it is).
 
     `connect=False` skips the handshake: the link starts down (`faults()` says so, the
-    readings are NaN, nothing is sent) until a `handshake` succeeds; the control process
-    uses it so that a bridge that is down when it starts refuses runs instead of stopping
-    the process."""
+    readings are NaN, nothing is sent) until a `handshake` (or `open`) succeeds; the
+    control process uses it so that a bridge that is down when it starts refuses runs
+    instead of stopping the process."""
+
+    kind = "udp"
+    description = "a bridge"
 
     def __init__(self, host: str, port: int, rig: RigModel | RigConfig, *,
                  reply_timeout_s: float | None = None,
@@ -231,6 +165,7 @@ class UdpRigIO:
         self._bridge_periods = 0
         self._buf = bytearray(RECEIVE_BYTES)
         self._view = memoryview(self._buf)
+        self._closed = False
         self._update_faults()
         try:
             info = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
@@ -420,6 +355,8 @@ class UdpRigIO:
 
     def write(self, vertical_torque_nm: float, disk_torque_nm: float) -> None:
         if not self._session:  # the link is down until a handshake: nothing to send to
+            if self._closed:
+                raise BackendClosed(f"bridge {self.address}: closed")
             return
         self._sequence = (self._sequence + 1) % SEQUENCE_MODULUS
         datagram = Cycle(self._sequence, self._session, self._enable, vertical_torque_nm,
@@ -434,6 +371,8 @@ class UdpRigIO:
             self.send_errors += 1
 
     def read(self) -> Measurement:
+        if self._closed:
+            raise BackendClosed(f"bridge {self.address}: closed")
         if self._pending:
             self._await_reply()
         m = self._meas
@@ -442,7 +381,38 @@ class UdpRigIO:
          m.disk_speed_rad_s, m.specimen_temp_c, m.disk_temp_c, m.load_cell_temp_c) = self._last
         return m
 
+    # --- RigBackend ------------------------------------------------------------------------
+    @property
+    def capabilities(self) -> frozenset[Capability]:
+        """A link, real time, and a reset once a welcome said CAN_RESET."""
+        return (_CAPABILITIES | {Capability.RESET}) if self.can_reset else _CAPABILITIES
+
+    def open(self, rig: RigModel | RigConfig | None = None, seed: int | None = None, *,
+             timeout_s: float = HELLO_TIMEOUT_S) -> None:
+        """A new session (`handshake`): the rig restarted with `seed` if the bridge can
+        reset, taken as it is otherwise."""
+        if self._closed:
+            raise BackendClosed(f"bridge {self.address}: closed, it opens no session")
+        self.handshake(seed, timeout_s, rig=rig, require_reset=False)
+
+    @property
+    def unmeasured(self) -> str | None:
+        """Until a cycle of the session is answered: the welcome's speeds are 0 (there is
+        no count difference yet)."""
+        return None if self.replies else NOT_MEASURED
+
+    def fault_injection(self) -> FaultInjection:
+        raise lacking(self, Capability.FAULT_INJECTION, NO_FAULT_INJECTION)
+
+    def truth(self) -> dict[str, float | bool]:
+        raise lacking(self, Capability.TRUTH, f"bridge {self.address}: a plant's hidden "
+                      "state is the in-process simulation's, a bridge sends only readings")
+
     def close(self) -> None:
+        """The socket closed (again: nothing); the link's counters stay readable."""
+        self._closed = True
+        self._session = 0
+        self._pending = False
         self._sock.close()
 
     def link_stats(self) -> dict[str, object]:
@@ -455,7 +425,7 @@ class UdpRigIO:
                    "rtt_max_ms": float(self._rtts[:n].max() * 1e3)}
         else:
             rtt = {"rtt_p50_ms": None, "rtt_p99_ms": None, "rtt_max_ms": None}
-        return {"backend": "udp", "address": self.address, "connected": self.connected,
+        return {"backend": self.kind, "address": self.address, "connected": self.connected,
                 "answering": self.answering,
                 "can_reset": self.can_reset, "sessions": self.sessions,
                 "max_missed_periods": self.max_missed_periods,
