@@ -10,6 +10,9 @@ from pathlib import Path
 
 import httpx
 
+UP_TIMEOUT_S = 360.0
+"""How long a server may take to answer: longer than the console's own wait for its first
+control process (FIRST_START_TIMEOUT_S: a fresh install compiles its kernels then)."""
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -35,7 +38,7 @@ class LiveServer:
         self.proc = subprocess.Popen(
             [str(exe), "serve", "--db", db_url(tmp), "--port",
              str(self.port), "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT)
-        end = time.monotonic() + 90
+        end = time.monotonic() + UP_TIMEOUT_S
         while time.monotonic() < end:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"server exited: {(tmp / 'server.log').read_text()}")
@@ -44,7 +47,8 @@ class LiveServer:
                 return
             except httpx.HTTPError:
                 time.sleep(0.1)
-        raise RuntimeError("server did not come up in 90 s")
+        self.stop()  # not left running behind the failure
+        raise RuntimeError(f"server did not come up in {UP_TIMEOUT_S:g} s")
 
     def api(self, method: str, path: str, **kw) -> httpx.Response:
         return httpx.request(method, self.url + path, timeout=30, **kw)

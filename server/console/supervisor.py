@@ -96,6 +96,14 @@ CHECKPOINT_S = 5.0  # how often the supervisor checkpoints the database's log
 MIN_TICK_S = 0.002  # and at most this often (a busy fast run sends many messages)
 RESTART_BACKOFF_S = 5.0  # a control process that keeps exiting is restarted this often
 REPLY_TIMEOUT_S = 5.0  # how long a caller waits for the control process's answer
+FIRST_START_TIMEOUT_S = 300.0
+"""How long the console's start waits for its first control process to run its loop: a
+fresh install compiles the numba kernels then (about half a minute on an idle 2-core
+machine, minutes on a loaded one; later starts load them from the cache). A child that
+dies is seen at once, whatever the timeout."""
+RESTART_TIMEOUT_S = 60.0
+"""How long a replacement control process has to come up (the kernels are compiled by
+then); the supervisor tries again after the back-off."""
 QUEUE_CLEARED = "queue cleared by the emergency stop"
 STOP_RECEIPTS = 256
 """How many stops' receipts are kept (`stop_receipts`): more than a benchmark's presses
@@ -232,8 +240,9 @@ class Console:
         self.ring = SampleRing()
         self.recorder = Recorder(self.ring, self.store)
         self.control = self._spawn_control()
-        if not self._wait_ready(self.control):
-            raise RuntimeError("the control process did not come up within 60 s")
+        if not self._wait_ready(self.control, FIRST_START_TIMEOUT_S):
+            raise RuntimeError("the control process did not come up within "
+                               f"{FIRST_START_TIMEOUT_S:g} s")
         if parse_pace(self.pace) is not None:  # paced: the loop has a CPU of its own
             self._cpus = leave_control_cpu()
         self._thread = threading.Thread(target=self._loop, name="tribo-supervisor", daemon=True)
@@ -1004,7 +1013,7 @@ class Console:
         self._last_restart = now
         old.stop(timeout=1.0)  # reaped, pipes closed
         new = self._spawn_control()
-        ready = self._wait_ready(new)
+        ready = self._wait_ready(new, RESTART_TIMEOUT_S)
         with self._lock:
             if not ready or self._stop.is_set():
                 new.stop(timeout=1.0)  # dead: the loop tries again after the back-off
@@ -1076,7 +1085,7 @@ class Console:
             control.start()
         return control
 
-    def _wait_ready(self, control: ControlProcess, timeout_s: float = 60.0) -> bool:
+    def _wait_ready(self, control: ControlProcess, timeout_s: float) -> bool:
         """Whether `control` runs its loop within `timeout_s`; gives up at a stop."""
         deadline = time.monotonic() + timeout_s
         while control.is_alive() and not self._stop.is_set() and time.monotonic() < deadline:

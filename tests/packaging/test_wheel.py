@@ -42,7 +42,9 @@ SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
                                     {"type": "lift_off"}]}
 ENDED = {"completed", "failed", "aborted"}
-UP_TIMEOUT_S = 120.0
+UP_TIMEOUT_S = 360.0
+"""Longer than the console's own wait for its first control process (300 s): the fresh
+install compiles its kernels on that first start."""
 RUN_TIMEOUT_S = 300.0
 """Generous: numba compiles the control loop on the first run of a fresh install."""
 
