@@ -283,8 +283,15 @@ def press(base: str, token: str, n: int = PRESSES, interval_s: float = PRESS_INT
     return Presses(latency, answered, receipts, asked)
 
 
+CONSOLE_NICE = -10
+"""The console's priority over the machine's other work, as a deployment gives it (README,
+Safety): the promise is about the console's own load (the clients' requests, reports,
+bundles), not about other programs taking its CPUs. Applied where the tests may (root)."""
+
+
 def serve(tmp: Path):
-    """`tribo serve` at real time on the database `prepare` made in `tmp` (a LiveServer)."""
+    """`tribo serve` at real time on the database `prepare` made in `tmp` (a LiveServer),
+    at CONSOLE_NICE."""
     from tests.liveserver import LiveServer
 
-    return LiveServer(tmp, pace="realtime")
+    return LiveServer(tmp, pace="realtime", nice=CONSOLE_NICE)

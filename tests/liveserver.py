@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -25,11 +26,21 @@ def db_url(tmp: Path) -> str:
     return f"sqlite:///{tmp / 'tribo.db'}"
 
 
+def _niced(nice: int):
+    """The child's start-up hook giving it `nice` (None: nothing to change)."""
+    if nice == 0 or (nice < 0 and os.geteuid() != 0):
+        return None
+    return lambda: os.nice(nice)
+
+
 class LiveServer:
     """`tribo serve` on a free loopback port with its own database."""
 
-    def __init__(self, tmp: Path, pace: str = "5", args: tuple[str, ...] = ()) -> None:
-        """`args`: more options of `tribo serve` (e.g. `--forwarded-allow-ips`)."""
+    def __init__(self, tmp: Path, pace: str = "5", args: tuple[str, ...] = (),
+                 nice: int = 0) -> None:
+        """`args`: more options of `tribo serve` (e.g. `--forwarded-allow-ips`); `nice`: the
+        server's niceness (its control process inherits it); a raise of its priority (a
+        negative one) only where this process may (root), else left at its own."""
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         exe = Path(sys.executable).with_name("tribo")
@@ -37,7 +48,8 @@ class LiveServer:
         self.log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
             [str(exe), "serve", "--db", db_url(tmp), "--port",
-             str(self.port), "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT)
+             str(self.port), "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT,
+            preexec_fn=_niced(nice))
         end = time.monotonic() + UP_TIMEOUT_S
         while time.monotonic() < end:
             if self.proc.poll() is not None:
