@@ -87,6 +87,9 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
     console = lab.client.app.state.console
     _, run = act(lab, "run.queue", "POST", "/api/runs", "otto", json={"recipe": LONG})
     lab.wait_status(run["id"], {"running"})
+    # the store says running before the console's own view names the run (one thread
+    # books both): the stop names the run the console knows to be active
+    wait_for(lambda: console.active_run_id == run["id"], "the console's active run")
     bookkeeping = console.emergency_stop
 
     def after_the_run_ended(sent_to, by, wait=True, record=True):
