@@ -141,11 +141,13 @@ def _logged(what: str) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class SentStop:
-    """An emergency stop sent: to which control process, its number, when (monotonic s)."""
+    """An emergency stop sent: to which control process, its number, when (monotonic s),
+    and the run it stopped as the console knew it then (None: none active)."""
 
     control: ControlProcess
     sequence: int
     sent_s: float
+    run_id: int | None = None
 
 
 @dataclass(frozen=True)
@@ -414,7 +416,7 @@ class Console:
                 self._receipts.pop(sequence, None)
                 self._unbooked.discard(sequence)
             return None
-        return SentStop(control, sequence, receipt["sent_s"])
+        return SentStop(control, sequence, receipt["sent_s"], stopping)
 
     def _booked(self, sent: SentStop | None) -> None:
         if sent is not None:
@@ -494,9 +496,10 @@ class Console:
 
     def stop_sent(self, sent: SentStop | None) -> dict[str, Any]:
         """The answer to a stop whose bookkeeping (`emergency_stop`) is still to come: the
-        control process has it (and latches); the run it stops as the console last knew."""
-        stopping = self.active_run_id if self.active_run_id is not None else (
-            self.starting_run_id)
+        control process has it (and latches); the run it stops as the console knew it when
+        the stop was sent (the run may have ended since: a fast rig's safe stop is quick)."""
+        stopping = sent.run_id if sent is not None else (
+            self.active_run_id if self.active_run_id is not None else self.starting_run_id)
         return {"accepted": True, "latched": True, "stopping_run_id": stopping,
                 "cleared_runs": [], "complete": False,
                 "sequence": sent.sequence if sent else None,

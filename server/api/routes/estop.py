@@ -6,9 +6,10 @@ seen valid lately at once (`Authenticator.identify_urgent`; others are looked up
 of its own), the command goes to the control process from the event loop itself
 (`Console.stop_now`: no lock, no store, no thread-pool token), and the bookkeeping is done
 on the loop when it needs neither a wait for the console's lock nor the store (a repeated
-stop), otherwise in a thread of its own, never behind the thread pool the other routes
-share, and the answer waits for it at most BOOKKEEPING_WAIT_S; the console event is stored
-behind the answer."""
+stop the control process took), otherwise in a thread of its own (which sends a stop that
+reached no control process again, to the one running then), never behind the thread pool
+the other routes share, and the answer waits for it at most BOOKKEEPING_WAIT_S; the console
+event is stored behind the answer."""
 
 from __future__ import annotations
 
@@ -53,10 +54,11 @@ async def estop(request: Request) -> dict:
     console: Console = request.app.state.console  # not ConsoleDep: a sync dependency
     by = label(request)                           # would wait for a thread-pool token
     sent = console.stop_now(by)
-    result = console.emergency_stop(sent, by, wait=False, record=False)
-    if result is not None:  # done on the loop: a repeated stop
-        _bookkeeping.submit(console.record_stop, result, by)
-        return result
+    if sent is not None:  # else no control process took it: the thread sends it again
+        result = console.emergency_stop(sent, by, wait=False, record=False)
+        if result is not None:  # done on the loop: a repeated stop
+            _bookkeeping.submit(console.record_stop, result, by)
+            return result
     job = asyncio.wrap_future(_bookkeeping.submit(console.emergency_stop, sent, by))
     done, _ = await asyncio.wait({job}, timeout=BOOKKEEPING_WAIT_S)
     return job.result() if done else console.stop_sent(sent)
