@@ -26,7 +26,7 @@ import httpx
 import pytest
 from playwright.sync_api import expect
 
-from tests.liveserver import free_port
+from tests.liveserver import UP_TIMEOUT_S, free_port
 from tests.web.conftest import CHROMIUM_FLAGS, SCREENSHOTS, chromium_path
 from tribo.server.api.docs import SWAGGER_FILES
 from tribo.server.api.security import CSP  # applied to /docs if the server sent none
@@ -42,9 +42,6 @@ SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
                                     {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
                                     {"type": "lift_off"}]}
 ENDED = {"completed", "failed", "aborted"}
-UP_TIMEOUT_S = 360.0
-"""Longer than the console's own wait for its first control process (300 s): the fresh
-install compiles its kernels on that first start."""
 RUN_TIMEOUT_S = 300.0
 """Generous: numba compiles the control loop on the first run of a fresh install."""
 
