@@ -109,9 +109,13 @@ def test_latch_banner_until_an_explicit_reset(page, server):
     page.click("#estop-reset")
     page.wait_for_function("() => document.querySelector('#estop-banner').hidden")
     assert page.get_attribute("#estop-result", "data-state") == "reset"
-    assert server.api("GET", "/api/estop").json() == {
+    released = server.api("GET", "/api/estop").json()
+    receipts = released.pop("receipts")
+    assert released == {
         "latched": False, "reason": None, "since": None, "run_id": None, "resettable": False,
         "reset_refusal": None}
+    # the reset keeps the stop's receipt: sent, then taken by the control loop
+    assert receipts and receipts[-1]["sent_s"] <= receipts[-1]["received_s"]
     assert page.is_enabled("#rc-queue-paste") and page.locator("#rc-latched").is_hidden()
     # stays released over the next reports
     polls = page.evaluate("() => window.tribo.state.polls")

@@ -66,6 +66,14 @@ def _segment(page) -> dict:
                          "t: document.querySelector('#live-t').textContent})")
 
 
+def _drawn(page) -> None:
+    """Wait until the charts and the clock show the newest kept row: both are redrawn at a
+    throttled rate, behind the rows' arrival."""
+    page.wait_for_function("() => { const l = window.tribo.live; const t = l.ring.last('t_s'); "
+                           "return l.tCell.dataset.latestT === String(t) && "
+                           "l.group.panels[0].u.data[0].at(-1) === t; }")
+
+
 def test_live_charts_keep_a_run_after_it_ends_and_after_an_estop(page, live_server):
     open_dashboard(page, live_server)
     page.wait_for_function("() => window.tribo.stats.samples > 0")
@@ -75,6 +83,7 @@ def test_live_charts_keep_a_run_after_it_ends_and_after_an_estop(page, live_serv
     assert run["status"] == "completed", run["reason"]
     page.wait_for_function(f"() => window.tribo.live.segment.run === {run_id} && "
                            "window.tribo.live.segment.ended", timeout=20_000)
+    _drawn(page)
     ended = _segment(page)
     # at pace 5, 500 samples are 0.2 s of wall time: idle rows arrived meanwhile
     page.wait_for_function(f"() => window.tribo.stats.samples > {ended['samples'] + 500} && "
@@ -103,6 +112,7 @@ def test_live_charts_keep_a_run_after_it_ends_and_after_an_estop(page, live_serv
     page.wait_for_function(f"() => window.tribo.live.segment.run === {active} && "
                            "window.tribo.live.segment.ended && "
                            "window.tribo.stats.lastRunId === -1", timeout=20_000)
+    _drawn(page)
     stopped = _segment(page)
     page.wait_for_function(f"() => window.tribo.stats.samples > {stopped['samples'] + 500}")
     after = _segment(page)
