@@ -28,7 +28,7 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import load_rig
-from tribo.server.headless import run_to_completion, write_run
+from tribo.server.headless.run import run_to_completion, write_run
 
 RECIPE = {
     "name": "bench-60s",

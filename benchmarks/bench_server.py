@@ -272,7 +272,7 @@ def engine_alone_x(seconds: float = REFERENCE_S) -> float:
     from tribo.controller.engine import Engine
     from tribo.controller.recipe import validate_recipe
     from tribo.controller.sim.rig_file import load_rig
-    from tribo.server.headless import run_to_completion
+    from tribo.server.headless.run import run_to_completion
 
     rig = load_rig(None)
     engine = Engine(SimulatedRigIO(rig), RigModel.build(rig))

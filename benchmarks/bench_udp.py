@@ -37,7 +37,7 @@ from tribo.server.control.commands import Abort, StartRun
 from tribo.server.control.messages import Refused, RunEnded, RunStarted, Timing
 from tribo.server.control.process import ControlProcess
 from tribo.server.control.ring import SampleRing
-from tribo.server.headless import run_to_completion
+from tribo.server.headless.run import run_to_completion
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = json.loads((ROOT / "examples" / "stribeck-200N.json").read_text())

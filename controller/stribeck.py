@@ -239,6 +239,7 @@ def _initial_guesses(speed: FloatArray, mu: FloatArray) -> list[FloatArray]:
 def fit_stribeck(speed_m_s: ArrayLike, friction_coefficient: ArrayLike) -> StribeckFit:
     """Least-squares fit of the Stribeck model to (|v|, mu) points, within the bounds
     mu >= 0, v_s > 1e-4 m/s, delta in [0.2, 5], mu_v >= 0."""
+    # lazy: scipy.optimize takes a while to load, and only a Stribeck fit needs it
     from scipy.optimize import least_squares
 
     v = np.abs(_as_1d("speed_m_s", speed_m_s))
@@ -328,6 +329,7 @@ def process_stribeck(
     if not valid.any():
         raise ValueError(f"no sample has a normal force of at least {min_normal_force_n:g} N")
 
+    # lazy: scipy.signal takes a while to load, and only a Stribeck analysis needs it
     from scipy.signal import butter, sosfiltfilt
 
     sos = butter(order, cutoff_hz, btype="low", output="sos", fs=1.0 / sample_period_s)

@@ -30,6 +30,8 @@ from pathlib import Path
 
 import httpx
 
+from tests.waiting import wait_until
+
 # the load's processes import this module: its heavy imports are in the functions that need
 # them (prepare, serve), so that a load process starts in a fraction of a second
 
@@ -188,14 +190,15 @@ class Load:
     def wait_running(self, timeout_s: float = 180.0) -> bool:
         """True once every kind of load has reached the console (a login refused, a storm
         request answered, every download asked), then LOAD_SETTLE_S more."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if (self.count("logins") >= LOGIN_SENDERS and self.count("storm") >= STORM_THREADS
-                    and self.count("bundles_asked") >= DOWNLOADERS):
-                time.sleep(LOAD_SETTLE_S)
-                return True
-            time.sleep(0.05)
-        return False
+        try:
+            wait_until(lambda: (self.count("logins") >= LOGIN_SENDERS
+                                and self.count("storm") >= STORM_THREADS
+                                and self.count("bundles_asked") >= DOWNLOADERS),
+                       timeout_s, "every kind of load at the console")
+        except AssertionError:  # the callers say what the load did meanwhile
+            return False
+        time.sleep(LOAD_SETTLE_S)
+        return True
 
     def stop(self) -> dict[str, int]:
         self._stop.set()

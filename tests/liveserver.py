@@ -6,14 +6,16 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
 
+from tests.waiting import wait_until
+
 UP_TIMEOUT_S = 360.0
 """How long a server may take to answer: longer than the console's own wait for its first
 control process (FIRST_START_TIMEOUT_S: a fresh install compiles its kernels then)."""
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -50,17 +52,21 @@ class LiveServer:
             [str(exe), "serve", "--db", db_url(tmp), "--port",
              str(self.port), "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT,
             preexec_fn=_niced(nice))
-        end = time.monotonic() + UP_TIMEOUT_S
-        while time.monotonic() < end:
+
+        def up() -> bool:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"server exited: {(tmp / 'server.log').read_text()}")
             try:
                 httpx.get(f"{self.url}/api/health", timeout=1)
-                return
+                return True
             except httpx.HTTPError:
-                time.sleep(0.1)
-        self.stop()  # not left running behind the failure
-        raise RuntimeError(f"server did not come up in {UP_TIMEOUT_S:g} s")
+                return False
+
+        try:
+            wait_until(up, UP_TIMEOUT_S, "the server up (it answers /api/health)", interval_s=0.1)
+        except AssertionError:
+            self.stop()  # not left running behind the failure
+            raise
 
     def api(self, method: str, path: str, **kw) -> httpx.Response:
         return httpx.request(method, self.url + path, timeout=30, **kw)

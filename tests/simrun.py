@@ -11,7 +11,7 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import exact_model, load_rig
-from tribo.server.headless import run_to_completion
+from tribo.server.headless.run import run_to_completion
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import MeasuredParameters, ModelSource
 from tribo.controller.recipe import MAX_SEED, Recipe
 from tribo.controller.strict import StrictModel
-from tribo.server.api.test_metadata import TestMetadata
+from tribo.server.api.run_metadata import TestMetadata
 
 MAX_ID = 2**63 - 1
 """The largest id a run or recipe can have (a 64-bit signed integer)."""

@@ -18,6 +18,7 @@ import asyncio
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Protocol
 
 import anyio
 from sqlalchemy.exc import SQLAlchemyError
@@ -27,7 +28,6 @@ from tribo.server.auth.identity import LOCAL, Identity
 from tribo.server.auth.roles import Role
 from tribo.server.auth.secrets import digest
 from tribo.server.auth.throttle import LoginThrottle
-from tribo.server.storage.accounts import Accounts
 
 LOOKUP_THREADS = 4
 """Threads of their own for the look-ups: a thread pool busy with downloads does not
@@ -45,6 +45,24 @@ FALLBACK_S = 300.0
 """How long credentials seen valid still are while the database does not answer."""
 
 
+class AccountLookup(Protocol):
+    """What who-is-asking needs of the account store: `server.storage.accounts.Accounts` is
+    one. Stated here so that auth imports nothing of storage (which builds on auth's roles
+    and secrets); the login and logout routes reach the store through it too."""
+
+    def has_users(self) -> bool: ...
+
+    def token_owner(self, secret: str) -> tuple[dict[str, Any], int] | None: ...
+
+    def session_owner(self, secret: str) -> dict[str, Any] | None: ...
+
+    def password_hash(self, name: str) -> tuple[dict[str, Any], str | None] | None: ...
+
+    def open_session(self, user_id: int, ttl_s: float) -> str: ...
+
+    def close_session(self, secret: str) -> None: ...
+
+
 class Unauthorized(Exception):
     """Credentials were given and are not valid (-> 401 with the message)."""
 
@@ -54,7 +72,7 @@ class Unavailable(Exception):
 
 
 class Authenticator:
-    def __init__(self, accounts: Accounts, config: AuthConfig) -> None:
+    def __init__(self, accounts: AccountLookup, config: AuthConfig) -> None:
         self.accounts = accounts
         self.config = config
         self.throttle = LoginThrottle()

@@ -17,6 +17,11 @@ from multiprocessing.connection import Connection
 
 from tribo.server.control.messages import Message
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: the pipe keeps its default buffer
+    fcntl = None
+
 PIPE_BYTES = 1 << 20  # asked for (F_SETPIPE_SZ), best effort
 _F_SETPIPE_SZ = 1031
 _FRAME = struct.Struct("<I")
@@ -29,11 +34,11 @@ def encode(msg: Message) -> bytes:
 
 def grow_pipe(fd: int) -> None:
     """Ask for a 1 MiB pipe buffer (best effort: the default 64 KiB does too)."""
+    if fcntl is None:
+        return
     try:
-        import fcntl
-
         fcntl.fcntl(fd, _F_SETPIPE_SZ, PIPE_BYTES)
-    except (ImportError, OSError):
+    except OSError:
         pass
 
 

@@ -47,7 +47,7 @@ from tribo.server.control.messages import (
 from tribo.server.control.rig_session import RigSession
 from tribo.server.control.ring import SampleRing
 from tribo.server.control.run_driver import RunDriver
-from tribo.server.json_ready import json_ready
+from tribo.server.values.json_ready import json_ready
 
 
 class _ModelRefused(ValueError):

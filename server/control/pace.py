@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 PACE_NAMES = ("realtime", "fast")
 MAX_PACE_FACTOR = 1000.0
@@ -44,8 +45,6 @@ class Pacer:
     outside the control process that drive a real-time rig (`tribo run --io udp://...`)."""
 
     def __init__(self, period_s: float, factor: float = 1.0) -> None:
-        import time
-
         self._perf = time.perf_counter_ns
         self._sleep = time.sleep
         self.period_ns = round(period_s * 1e9 / factor)

@@ -67,6 +67,7 @@ class ControlProcess:
         `wait_ready`)."""
         if self._proc is not None:
             raise RuntimeError("the control process was already started")
+        # lazy: multiprocessing's machinery only once a control process is started
         import multiprocessing
 
         ctx = multiprocessing.get_context("spawn")

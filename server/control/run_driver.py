@@ -32,7 +32,7 @@ from tribo.server.control.messages import (
 from tribo.server.control.rig_session import RigSession
 from tribo.server.control.ring import IDLE_RUN_ID, SampleRing
 from tribo.server.control.timing import RunTiming
-from tribo.server.json_ready import json_ready
+from tribo.server.values.json_ready import json_ready
 
 UNSAFE_REFRESH_S = 0.5
 """An unchanged state is sent again at most this often when only the numbers of why the rig

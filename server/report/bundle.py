@@ -23,13 +23,13 @@ from typing import IO, Any
 from tribo.controller.stribeck import stribeck_mu
 from tribo.controller.trace import COLUMNS
 from tribo.controller.units import unit_of
-from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
-from tribo.server.json_ready import json_ready
 from tribo.server.report.content import build_content, from_store
 from tribo.server.report.html import render_html
 from tribo.server.report.pdf import render_pdf
 from tribo.server.report.plots import plots
+from tribo.server.results.csv_writer import HEADER, format_rows, stribeck_lines
 from tribo.server.storage import Store
+from tribo.server.values.json_ready import json_ready
 
 COMPRESSLEVEL = 1
 """Deflate's fastest level: CSV still shrinks about four times, and an hour's trace is
@@ -48,7 +48,7 @@ def _number(value: Any, decimals: int) -> str:
 
 
 def stribeck_table_lines(stribeck: dict[str, Any]) -> list[str]:
-    """The Stribeck CSV (`server.api.csv_writer.stribeck_lines`: speed and mu) with, on
+    """The Stribeck CSV (`server.results.csv_writer.stribeck_lines`: speed and mu) with, on
     every line, the fit's mu at that speed, the normal load the curve was recorded at and
     the fit's parameters: one file a spreadsheet or pandas reads without a side file."""
     points = stribeck["points"]

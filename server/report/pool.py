@@ -33,6 +33,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from tribo.server.console.cpus import leave_control_cpu
 from tribo.server.storage import Store
 
 log = logging.getLogger("tribo.reports")
@@ -68,8 +69,6 @@ _stores: dict[tuple[str, str], Store] = {}  # the worker's own, opened once
 
 def _worker_init() -> None:
     """Run in each worker process as it starts: nice, off the control loop's CPU."""
-    from tribo.server.console.cpus import leave_control_cpu
-
     try:
         os.nice(WORKER_NICE)
     except OSError:
@@ -80,6 +79,7 @@ def _worker_init() -> None:
 def _build_in(store: Store, run_id: int, kind: str, path: str) -> int:
     """Write `kind` of run `run_id` to `path` (atomically: a partial file never has its
     name); its size in bytes."""
+    # lazy: the builders (matplotlib, reportlab) load in the workers, not in the server
     from tribo.server.report.bundle import write_bundle
     from tribo.server.report.content import build_content, from_store
     from tribo.server.report.html import render_html

@@ -7,28 +7,25 @@ only as digests (`server.auth.secrets`), passwords only as argon2id hashes.
 from __future__ import annotations
 
 import re
-from datetime import datetime, timedelta
+from datetime import timedelta
 from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from tribo.controller.text import RULE, refused_character
 from tribo.server.auth.roles import Role
 from tribo.server.auth.secrets import TOKEN_PREFIX, digest, new_secret
 from tribo.server.storage.errors import Conflict, NotFound
 from tribo.server.storage.models import ApiToken, LoginSession, User
-from tribo.server.storage.types import UTCDateTime, as_utc, utcnow
+from tribo.server.storage.types import UTCDateTime, iso, utcnow
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._@-]{0,63}")
 NAME_RULE = "1 to 64 characters: letters, digits and . _ @ - (not first)"
 RESERVED_NAMES = frozenset({"local", "cli", "anonymous"})
 """Names the audit trail gives to who is not an account."""
 LABEL_LENGTH = 200
-
-
-def _iso(value: datetime | None) -> str | None:
-    return None if value is None else as_utc(value).isoformat()
 
 
 def check_user_name(name: str) -> str:
@@ -42,13 +39,13 @@ def check_user_name(name: str) -> str:
 
 
 def _user_dict(u: User) -> dict[str, Any]:
-    return {"id": u.id, "name": u.name, "role": u.role, "created_at": _iso(u.created_at),
+    return {"id": u.id, "name": u.name, "role": u.role, "created_at": iso(u.created_at),
             "has_password": u.password_hash is not None}
 
 
 def _token_dict(t: ApiToken, user_name: str) -> dict[str, Any]:
-    return {"id": t.id, "user": user_name, "label": t.label, "created_at": _iso(t.created_at),
-            "created_by": t.created_by, "revoked_at": _iso(t.revoked_at)}
+    return {"id": t.id, "user": user_name, "label": t.label, "created_at": iso(t.created_at),
+            "created_by": t.created_by, "revoked_at": iso(t.revoked_at)}
 
 
 _OWNER_COLUMNS = (User.id, User.name, User.role)
@@ -156,8 +153,6 @@ class Accounts:
                      created_by: str | None = None) -> tuple[dict[str, Any], str]:
         """A new token of `user_name`: its record and the secret (shown once, never
         stored)."""
-        from tribo.controller.text import RULE, refused_character  # the one rule of free text
-
         if len(label) > LABEL_LENGTH or refused_character(label) is not None:
             raise ValueError(f"a token's label is at most {LABEL_LENGTH} characters, {RULE}")
         secret = new_secret(TOKEN_PREFIX)

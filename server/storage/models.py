@@ -109,7 +109,7 @@ class RunDocument(Base):
     tuning_snapshot: Mapped[dict[str, Any] | None]
     summary: Mapped[dict[str, Any] | None]
     test: Mapped[dict[str, Any] | None] = mapped_column(LenientJSONDoc())
-    """The run's test section (`server.api.test_metadata`: the friction pair, the
+    """The run's test section (`server.api.run_metadata`: the friction pair, the
     environment, the operator, notes, tags); None: none given."""
     search_text: Mapped[str | None] = mapped_column(sa.Text)
     """The recipe's name and the test section's texts, lower-cased, one per line: what the

@@ -9,7 +9,7 @@ and PostgreSQL, whose JSON functions differ).
   counterface's), `tag=...`, `lubricant=...`, with a line break before and after each, so
   that a filter matches a whole value and never a part of another.
 
-The test section's texts hold no control characters (`server.api.test_metadata`), so a
+The test section's texts hold no control characters (`server.api.run_metadata`), so a
 line break separates them unambiguously; a word of `q` holds none either (the API refuses
 them).
 """

@@ -8,7 +8,12 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.types import TypeDecorator
 
-from tribo.server.json_ready import as_utc, json_ready, utcnow  # noqa: F401 - re-exported
+from tribo.server.values.json_ready import as_utc, json_ready, utcnow  # noqa: F401 - re-exported
+
+
+def iso(value: datetime | None) -> str | None:
+    """A stored timestamp as the store hands it out: ISO 8601 in UTC (None stays None)."""
+    return None if value is None else as_utc(value).isoformat()
 
 
 class JSONDoc(TypeDecorator):

@@ -1,9 +1,9 @@
 """3D view of the rig with viser, fed from the sample ring at 30 Hz (server process only).
 
 `RigView` owns a `viser.ViserServer` bound to 127.0.0.1 (on a free port by default; its
-HTTP and WebSocket are relayed under the console's own port by `server.viser_relay`) and
-a scene of the pin-on-disk rig in metres, z up, the disk's top face at z = 0 and its axis
-on the z axis:
+HTTP and WebSocket are relayed under the console's own port by `server.view.viser_relay`)
+and a scene of the pin-on-disk rig in metres (its sizes, scales and meshes are
+`server.view.scene`'s), z up, the disk's top face at z = 0 and its axis on the z axis:
 
 - the disk (a cylinder with a radial index stripe, so its turning shows) rotated to the
   measured `disk_angle_deg` about +z, and its wear track (a ring at
@@ -46,20 +46,49 @@ import secrets
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import viser
 from websockets.exceptions import ConnectionClosedOK
 from websockets.frames import Close
 
 from tribo.controller.sim.rig_file import RigConfig
+from tribo.server.view.scene import (
+    ARROW_HEAD_LENGTH,
+    ARROW_HEAD_RADIUS,
+    ARROW_OFFSET_Y,
+    ARROW_SHAFT_RADIUS,
+    CARRIER,
+    DEFAULT_VERTICAL_SCALE,
+    DISK_THICKNESS,
+    FORCE_ERROR_BAD_N,
+    FORCE_ERROR_OK_N,
+    FORCE_SCALE_M_PER_N,
+    GREEN,
+    HOLDER,
+    LINK_LENGTH,
+    MIN_ARROW_FORCE_N,
+    PIN_LENGTH,
+    PIN_RADIUS,
+    SPRING,
+    SPRING_RADIUS,
+    STACK_M,
+    TRACK_WIDTH,
+    VERTICAL_SCALES,
+    ForceArrow,
+    annulus,
+    auto_vertical_scale,
+    finite,
+    force_error_color,
+    quantised,
+    scale_text,
+    unit_cone,
+    z_quaternion,
+)
 
 log = logging.getLogger("tribo.rig_view")
 
-__all__ = ["FORCE_SCALE_M_PER_N", "VIEW_KEY_HEADER", "RigView", "auto_vertical_scale",
-           "force_error_color"]
+__all__ = ["VIEW_KEY_HEADER", "RigView"]
 
 VIEW_KEY_HEADER = "X-Tribo-View-Key"
 """The header of the WebSocket handshake that carries `RigView.key` (the relay's)."""
@@ -71,46 +100,6 @@ UPDATE_HZ = 30.0
 READOUT_EVERY = 6
 """The GUI's text readout is refreshed every 6th update (5 Hz at 30 Hz)."""
 
-FORCE_SCALE_M_PER_N = 0.01 / 20.0
-"""Length of the normal force arrow: 1 cm per 20 N."""
-FORCE_ERROR_OK_N = 5.0
-"""Force error (|measured - reference|) up to which the arrow is green."""
-FORCE_ERROR_BAD_N = 50.0
-"""Force error from which the arrow is red (yellow half way)."""
-MIN_ARROW_FORCE_N = 0.5
-"""Below this the arrow is hidden (no load)."""
-
-VERTICAL_SCALES = (500.0, 200.0, 100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0)
-"""Scene metres per metre of vertical travel the view chooses from."""
-DEFAULT_VERTICAL_SCALE = 200.0
-"""50 µm of travel = 1 cm in the scene."""
-DESIGN_FORCE_N = 500.0
-"""Force whose compliance the automatic vertical scale fits into the link."""
-MAX_GAP_DISPLAY_M = 0.15
-"""The automatic scale keeps the scaled start gap below this."""
-
-GREEN = (40, 180, 70)
-YELLOW = (240, 200, 30)
-RED = (220, 40, 40)
-
-# geometry (m)
-DISK_THICKNESS = 0.015
-TRACK_WIDTH = 0.008
-PIN_RADIUS = 0.004
-PIN_LENGTH = 0.025
-HOLDER = (0.036, 0.036, 0.012)
-LINK_LENGTH = 0.04
-CARRIER = (0.07, 0.06, 0.04)
-SPRING_RADIUS = 0.022
-SPRING = (0.014, 0.0015)  # width (tangential), thickness (radial); height = link length
-ARROW_OFFSET_Y = -0.055
-ARROW_SHAFT_RADIUS = 0.003
-ARROW_HEAD_RADIUS = 0.008
-ARROW_HEAD_LENGTH = 0.015
-_STACK = PIN_LENGTH + HOLDER[2] + LINK_LENGTH + CARRIER[2] / 2
-"""Pin tip to carrier centre, unloaded."""
-
-
 async def _drop(client_id: Any, message: Any) -> None:
     """The message handler of a refused connection: nothing it sends is acted on."""
 
@@ -118,101 +107,6 @@ async def _drop(client_id: Any, message: Any) -> None:
 async def _closed(*args: Any, **kwargs: Any) -> Any:
     """`recv` of a refused connection: closed, whatever is still in its buffer."""
     raise ConnectionClosedOK(None, Close(REFUSED_CLOSE_CODE, REFUSED_REASON))
-
-
-def _q(x: float) -> float:
-    """Scene lengths are sent to 0.01 mm: finer changes are invisible and cost messages."""
-    return round(x, 5)
-
-
-def _finite(value: Any, default: float = 0.0) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return default
-    return v if math.isfinite(v) else default
-
-
-def _lerp(a: tuple[int, int, int], b: tuple[int, int, int], t: float) -> tuple[int, int, int]:
-    return tuple(int(round(x + (y - x) * t)) for x, y in zip(a, b, strict=True))  # type: ignore
-
-
-def force_error_color(error_n: float) -> tuple[int, int, int]:
-    """Green up to 5 N of force error, yellow at 27.5 N, red from 50 N."""
-    e = abs(_finite(error_n))
-    if e <= FORCE_ERROR_OK_N:
-        return GREEN
-    t = min(1.0, (e - FORCE_ERROR_OK_N) / (FORCE_ERROR_BAD_N - FORCE_ERROR_OK_N))
-    return _lerp(GREEN, YELLOW, 2 * t) if t < 0.5 else _lerp(YELLOW, RED, 2 * t - 1)
-
-
-def auto_vertical_scale(rig: RigConfig) -> float:
-    """The largest scale (≤ ×200) that keeps the start gap within 15 cm and the compliance
-    at 500 N within 80 % of the link: ×200 on the reference rig, ×5 with the leaf springs
-    (whose 5 mm at 500 N would otherwise not fit)."""
-    gap_m = max(rig.vertical.initial_gap_mm, rig.vertical.lift_height_mm) * 1e-3
-    compliance_m = DESIGN_FORCE_N / rig.effective_stiffness_n_per_m
-    for s in VERTICAL_SCALES:
-        if s > DEFAULT_VERTICAL_SCALE:
-            continue
-        if gap_m * s <= MAX_GAP_DISPLAY_M and compliance_m * s <= 0.8 * LINK_LENGTH:
-            return s
-    return VERTICAL_SCALES[-1]
-
-
-def _scale_text(scale: float) -> str:
-    real_um = 0.01 / scale * 1e6
-    real = f"{real_um:g} µm" if real_um < 1000 else f"{real_um / 1000:g} mm"
-    return f"vertical ×{scale:g}: {real} = 1 cm"
-
-
-def _z_quaternion(angle_deg: float) -> tuple[float, float, float, float]:
-    half = math.radians(angle_deg) / 2
-    return (math.cos(half), 0.0, 0.0, math.sin(half))
-
-
-def _annulus(r_in: float, r_out: float, n: int = 128) -> tuple[np.ndarray, np.ndarray]:
-    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    c, s = np.cos(a), np.sin(a)
-    verts = np.concatenate([np.stack([r_in * c, r_in * s, np.zeros(n)], 1),
-                            np.stack([r_out * c, r_out * s, np.zeros(n)], 1)]).astype(np.float32)
-    i = np.arange(n)
-    j = (i + 1) % n
-    faces = np.concatenate([np.stack([i, n + i, n + j], 1), np.stack([i, n + j, j], 1)])
-    return verts, faces.astype(np.uint32)
-
-
-def _unit_cone(n: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    """Apex at the origin, base of radius 1 at z = 1 (scale it to (r, r, length))."""
-    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    ring = np.stack([np.cos(a), np.sin(a), np.ones(n)], 1)
-    verts = np.concatenate([[[0.0, 0.0, 0.0]], ring, [[0.0, 0.0, 1.0]]]).astype(np.float32)
-    i = np.arange(n) + 1
-    j = (np.arange(n) + 1) % n + 1
-    side = np.stack([np.zeros(n, int), j, i], 1)
-    base = np.stack([np.full(n, n + 1), i, j], 1)
-    return verts, np.concatenate([side, base]).astype(np.uint32)
-
-
-@dataclass(frozen=True)
-class ForceArrow:
-    """The normal force arrow: `frame` sits at the arrow's tip (on the disk surface),
-    `head` is the cone (apex at the frame, scale (r, r, length)), `shaft` the cylinder
-    above it (height = shaft length). Total length = head.scale[2] + shaft.height."""
-
-    frame: viser.FrameHandle
-    shaft: viser.CylinderHandle
-    head: viser.MeshHandle
-
-    @property
-    def length_m(self) -> float:
-        if not self.frame.visible:
-            return 0.0
-        return float(self.head.scale[2]) + float(self.shaft.height)  # type: ignore[index]
-
-    @property
-    def color(self) -> tuple[int, int, int]:
-        return tuple(self.shaft.color)  # type: ignore[return-value]
 
 
 class RigView:
@@ -399,7 +293,7 @@ class RigView:
                 "running": self._thread is not None and self._thread.is_alive(),
                 "updates": self.updates, "update_rate_hz": round(rate, 2),
                 "update_busy_s": round(self._busy_s, 3),
-                "vertical_scale": self._scale, "vertical_scale_text": _scale_text(self._scale),
+                "vertical_scale": self._scale, "vertical_scale_text": scale_text(self._scale),
                 "force_scale_m_per_n": FORCE_SCALE_M_PER_N,
                 "refused_connections": self.refused_connections}
 
@@ -467,7 +361,7 @@ class RigView:
                                           position=(0.0, 0.0, -DISK_THICKNESS / 2))
         self._mark = s.scene.add_box("/rig/disk/index_mark", color=(40, 60, 140),
                                      dimensions=(0.1, 0.006, 0.001))
-        verts, faces = _annulus(0.096, 0.104)
+        verts, faces = annulus(0.096, 0.104)
         self._track = s.scene.add_mesh_simple("/rig/disk/wear_track", verts, faces,
                                               color=(90, 70, 55), side="double",
                                               position=(0.0, 0.0, DISK_THICKNESS / 2 + 3e-4))
@@ -486,14 +380,14 @@ class RigView:
             springs.append(s.scene.add_box(
                 f"/rig/carrier/leaf_spring_{k}", color=(210, 210, 220),
                 dimensions=(SPRING[0], SPRING[1], LINK_LENGTH),
-                wxyz=_z_quaternion(math.degrees(a) + 90.0),
+                wxyz=z_quaternion(math.degrees(a) + 90.0),
                 position=(SPRING_RADIUS * math.cos(a), SPRING_RADIUS * math.sin(a), 0.0)))
         self._springs = tuple(springs)
         self._spring_xy = tuple((float(h.position[0]), float(h.position[1])) for h in springs)
         frame = s.scene.add_frame("/rig/normal_force", show_axes=False)
         shaft = s.scene.add_cylinder("/rig/normal_force/shaft", radius=ARROW_SHAFT_RADIUS,
                                      height=0.05, color=GREEN)
-        cone_v, cone_f = _unit_cone()
+        cone_v, cone_f = unit_cone()
         head = s.scene.add_mesh_simple("/rig/normal_force/head", cone_v, cone_f, color=GREEN,
                                        scale=(ARROW_HEAD_RADIUS, ARROW_HEAD_RADIUS,
                                               ARROW_HEAD_LENGTH))
@@ -537,7 +431,7 @@ class RigView:
         self._mark.dimensions = (r_disk * 0.9, 0.006, 0.001)
         self._mark.position = (r_disk * 0.45, 0.0, DISK_THICKNESS / 2 + 5e-4)
         if self._track_key != r_t:
-            verts, faces = _annulus(max(1e-4, r_t - TRACK_WIDTH / 2), r_t + TRACK_WIDTH / 2)
+            verts, faces = annulus(max(1e-4, r_t - TRACK_WIDTH / 2), r_t + TRACK_WIDTH / 2)
             self._track.vertices = verts
             self._track.faces = faces
             self._track_key = r_t
@@ -545,9 +439,9 @@ class RigView:
             spring.visible = fitted
         self._adapter.visible = not fitted
         self._arrow.frame.position = (r_t, ARROW_OFFSET_Y, 0.0)
-        text = _scale_text(self._scale)
+        text = scale_text(self._scale)
         self._scale_label.text = f"{text} · force 1 cm = 20 N"
-        home_z = rig.vertical.initial_gap_mm * 1e-3 * self._scale + _STACK  # carrier at rest
+        home_z = rig.vertical.initial_gap_mm * 1e-3 * self._scale + STACK_M  # carrier at rest
         self._scale_label.position = (r_t + CARRIER[0] / 2 + 0.01, 0.0,
                                       home_z + CARRIER[2] / 2)
         self._gui_scale.content = (
@@ -582,19 +476,19 @@ class RigView:
 
     def _apply(self, sample: Mapping[str, float], rig: RigConfig) -> None:
         put = self._put
-        angle = _finite(sample.get("disk_angle_deg")) % 360.0
-        travel_m = _finite(sample.get("carrier_position_mm")) * 1e-3
-        force = _finite(sample.get("normal_force_n"))
-        ref = _finite(sample.get("normal_force_ref_n"))
+        angle = finite(sample.get("disk_angle_deg")) % 360.0
+        travel_m = finite(sample.get("carrier_position_mm")) * 1e-3
+        force = finite(sample.get("normal_force_n"))
+        ref = finite(sample.get("normal_force_ref_n"))
         scale = self._scale
         r_t = rig.disk.track_radius_m
         gap_m = rig.vertical.initial_gap_mm * 1e-3
 
-        put(self._disk, "wxyz", _z_quaternion(round(angle, 2)))
+        put(self._disk, "wxyz", z_quaternion(round(angle, 2)))
 
         # carrier: its home puts the unloaded pin tip at the scaled start gap
-        carrier_z = gap_m * scale + _STACK - travel_m * scale
-        put(self._carrier, "position", (r_t, 0.0, _q(carrier_z)))
+        carrier_z = gap_m * scale + STACK_M - travel_m * scale
+        put(self._carrier, "position", (r_t, 0.0, quantised(carrier_z)))
 
         # specimen: hangs a link below the carrier; the link gives by F / stiffness
         # (shown down to 15 % of its length), and the pin never enters the disk: travel
@@ -605,10 +499,10 @@ class RigView:
         tip_z = carrier_z - CARRIER[2] / 2 - link - HOLDER[2] - PIN_LENGTH
         if tip_z < 0.0:
             link += tip_z
-        holder_rel = _q(-CARRIER[2] / 2 - link - HOLDER[2] / 2)
+        holder_rel = quantised(-CARRIER[2] / 2 - link - HOLDER[2] / 2)
         put(self._holder, "position", (0.0, 0.0, holder_rel))
-        link = max(_q(link), 1e-4)
-        link_mid = _q(-CARRIER[2] / 2 - link / 2)
+        link = max(quantised(link), 1e-4)
+        link_mid = quantised(-CARRIER[2] / 2 - link / 2)
         if rig.suspension.fitted:
             for spring, (x, y) in zip(self._springs, self._spring_xy, strict=True):
                 put(spring, "dimensions", (SPRING[0], SPRING[1], link))
@@ -623,17 +517,17 @@ class RigView:
         put(arrow.frame, "visible", shown)
         if shown:
             length = min(force, rig.load_cell.normal_range_n) * FORCE_SCALE_M_PER_N
-            head = _q(min(ARROW_HEAD_LENGTH, 0.5 * length))
-            shaft = _q(length - head)
+            head = quantised(min(ARROW_HEAD_LENGTH, 0.5 * length))
+            shaft = quantised(length - head)
             put(arrow.head, "scale", (ARROW_HEAD_RADIUS, ARROW_HEAD_RADIUS, head))
             put(arrow.shaft, "height", shaft)
-            put(arrow.shaft, "position", (0.0, 0.0, _q(head + shaft / 2)))
+            put(arrow.shaft, "position", (0.0, 0.0, quantised(head + shaft / 2)))
             color = force_error_color(force - ref)
             put(arrow.shaft, "color", color)
             put(arrow.head, "color", color)
 
         if self.updates % READOUT_EVERY == 0:
-            speed = _finite(sample.get("disk_speed_rpm"))
+            speed = finite(sample.get("disk_speed_rpm"))
             put(self._gui_readout, "content", (
                 f"normal force **{force:.1f} N** (ref {ref:.1f} N)  \n"
                 f"disk **{speed:.1f} rpm**, angle {angle:.1f}°  \n"

@@ -13,7 +13,7 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import exact_model, load_rig
-from tribo.server.headless import run_to_completion
+from tribo.server.headless.run import run_to_completion
 
 EXAMPLE = {
     "name": "short",
@@ -171,7 +171,7 @@ def test_friction_coefficient_column_is_nan_without_load():
 def test_the_headless_runaway_guard_fails_the_run_and_still_stops_safely(monkeypatch):
     """run_to_completion checks its guard a block of rows at a time; it must trip in the
     very period that crosses it, and the safe stop after it must run to its end."""
-    import tribo.server.headless as headless
+    import tribo.server.headless.run as headless
 
     monkeypatch.setattr(headless, "MAX_RUN_S", 3.0)  # 1500 periods: inside the first block
     rig = load_rig({})

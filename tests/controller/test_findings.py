@@ -165,7 +165,7 @@ def test_stribeck_points_follow_the_configured_curve(tmp_path):
 
     from tribo.controller.recipe import validate_recipe
     from tribo.controller.sim.rig_file import load_rig
-    from tribo.server.headless import write_run
+    from tribo.server.headless.run import write_run
 
     rig = load_rig(SUSPENDED)
     write_run(validate_recipe(STRIBECK_RECIPE, rig), rig, 0, Path(tmp_path))

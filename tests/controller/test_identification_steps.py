@@ -27,7 +27,7 @@ from tribo.controller.recipe import (
 )
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import exact_model, exact_parameters, load_rig
-from tribo.server.headless import run_to_completion
+from tribo.server.headless.run import run_to_completion
 
 ROOT = Path(__file__).resolve().parents[2]
 RNG_SEED = 20240611

@@ -15,7 +15,7 @@ from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
-from tribo.server.headless import run_to_completion
+from tribo.server.headless.run import run_to_completion
 
 COL = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 RECIPE = {"name": "slide", "steps": [{"type": "touchdown", "force_n": 100},

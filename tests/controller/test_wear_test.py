@@ -23,7 +23,7 @@ from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import exact_model, load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
-from tribo.server.headless import run_to_completion
+from tribo.server.headless.run import run_to_completion
 
 TOUCHDOWN = {"type": "touchdown", "force_n": 200}
 K_MM3_PER_N_M = 1e-4  # ten times the default: severe wear, large against the profile

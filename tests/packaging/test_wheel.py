@@ -16,7 +16,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -27,6 +26,7 @@ import pytest
 from playwright.sync_api import expect
 
 from tests.liveserver import UP_TIMEOUT_S, free_port
+from tests.waiting import wait_for, wait_until
 from tests.web.conftest import CHROMIUM_FLAGS, SCREENSHOTS, chromium_path
 from tribo.server.api.docs import SWAGGER_FILES
 from tribo.server.api.security import CSP  # applied to /docs if the server sent none
@@ -124,19 +124,16 @@ def server(venv, tmp_path_factory) -> Iterator[str]:
              f"sqlite:///{here / 'x.db'}", "--pace", "fast"],
             cwd=here, env=_clean_env(), stdout=log, stderr=subprocess.STDOUT)
         try:
-            deadline = time.monotonic() + UP_TIMEOUT_S
-            while True:  # wait for the server to answer, or to exit
+            def up() -> bool:  # the server answers, or it exited
                 if proc.poll() is not None:
                     pytest.fail(f"tribo serve exited {proc.returncode}: {log_path.read_text()}")
                 try:
-                    if httpx.get(f"{url}/api/health", timeout=2).status_code == 200:
-                        break
+                    return httpx.get(f"{url}/api/health", timeout=2).status_code == 200
                 except httpx.TransportError:
-                    pass
-                if time.monotonic() > deadline:
-                    pytest.fail(f"tribo serve not up in {UP_TIMEOUT_S:.0f} s: "
-                                f"{log_path.read_text()}")
-                time.sleep(0.1)
+                    return False
+
+            wait_until(up, UP_TIMEOUT_S, lambda: f"tribo serve up: {log_path.read_text()}",
+                       interval_s=0.1)
             yield url
         finally:
             proc.terminate()
@@ -282,13 +279,9 @@ def test_a_short_run_completes(server):
     r = httpx.post(f"{server}/api/runs", json={"recipe": SHORT}, timeout=30)
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
-    deadline = time.monotonic() + RUN_TIMEOUT_S
-    while True:  # wait for the run to end (not for a time: the timeout only bounds a hang)
-        run = httpx.get(f"{server}/api/runs/{run_id}", timeout=30).json()
-        if run["status"] in ENDED:
-            break
-        assert time.monotonic() < deadline, f"run {run_id} still {run['status']}"
-        time.sleep(0.2)
+    run = wait_for(f"run {run_id} to end",  # not for a time: the timeout only bounds a hang
+                   lambda: httpx.get(f"{server}/api/runs/{run_id}", timeout=30).json(),
+                   lambda run: run["status"] in ENDED, RUN_TIMEOUT_S, interval_s=0.2)
     assert run["status"] == "completed", run
     trace = httpx.get(f"{server}/api/runs/{run_id}/trace.csv", timeout=60)
     assert trace.status_code == 200 and trace.headers["content-type"].startswith("text/csv")

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from tests.liveserver import LiveServer
+from tests.waiting import wait_until
 
 LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
                                   {"type": "disk_speed", "rpm": 60, "duration_s": 600}]}
@@ -32,23 +33,23 @@ def test_sigkill_of_the_server_leaves_no_orphan_and_keeps_the_data(tmp_path):
     try:
         control_pid = server.api("GET", "/api/health").json()["control_process_pid"]
         run = server.api("POST", "/api/runs", json={"recipe": LONG}).json()
-        stored = 0
-        end = time.monotonic() + 60
-        while stored < 1500:  # three 1 s blocks of the run are in the database
-            assert time.monotonic() < end, "the run's trace is not being stored"
-            stored = len(server.api("GET", f"/api/runs/{run['id']}/trace.csv").text
-                         .splitlines()) - 1
-            time.sleep(0.05)
+
+        def stored_rows() -> int:
+            return len(server.api("GET", f"/api/runs/{run['id']}/trace.csv").text
+                       .splitlines()) - 1
+
+        # three 1 s blocks of the run are in the database
+        stored = wait_until(lambda: (n := stored_rows()) >= 1500 and n, 60,
+                            "the run's trace stored")
         assert server.api("GET", f"/api/runs/{run['id']}").json()["status"] == "running"
         sample_t = server.api("GET", "/api/rig").json()["sample"]["t_s"]
         os.kill(server.proc.pid, signal.SIGKILL)
         killed_at = time.monotonic()
         server.proc.wait()
-        while _alive(control_pid) and time.monotonic() - killed_at < 30:
-            time.sleep(0.05)
+        # it notices by itself: nobody else could stop it
+        wait_until(lambda: not _alive(control_pid), 30, "the control process gone")
         gone_after = time.monotonic() - killed_at
         print(f"\ncontrol process gone {gone_after:.2f} s after the SIGKILL")
-        assert not _alive(control_pid)  # it noticed by itself: nobody else could stop it
     finally:
         server.stop()
     again = LiveServer(tmp_path, pace="realtime")  # the same database

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.waiting import wait_for
 from tribo.controller.engine import TRACE_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -57,12 +58,9 @@ def stats(page) -> dict:
 
 
 def wait_run(server, run_id: int, statuses: set[str], timeout_s: float = 60.0) -> dict:
-    end = time.monotonic() + timeout_s
-    while True:
-        run = server.api("GET", f"/api/runs/{run_id}").json()
-        if run["status"] in statuses or time.monotonic() > end:
-            return run
-        time.sleep(0.1)
+    return wait_for(f"run {run_id} to be {sorted(statuses)}",
+                    lambda: server.api("GET", f"/api/runs/{run_id}").json(),
+                    lambda run: run["status"] in statuses, timeout_s, interval_s=0.1)
 
 
 def boxes(page, selectors: list[str]) -> dict[str, dict]:

@@ -8,11 +8,11 @@ is long enough for the page to show, and the server to refuse, a reset before it
 from __future__ import annotations
 
 import re
-import time
 
 import pytest
 
 from tests.liveserver import LiveServer
+from tests.waiting import wait_for
 from tests.web.test_dashboard import open_dashboard, wait_run
 
 RIG = {"vertical": {"initial_gap_mm": 50, "lift_height_mm": 50}}
@@ -35,14 +35,8 @@ def server(tmp_path_factory):
 
 def wait_state(server, path: str, predicate, what: str) -> dict:
     """The server's state, polled until `predicate` holds."""
-    end = time.monotonic() + TIMEOUT_S
-    while True:
-        state = server.api("GET", path).json()
-        if predicate(state):
-            return state
-        if time.monotonic() > end:
-            pytest.fail(f"{what}: not within {TIMEOUT_S:.0f} s: {state}")
-        time.sleep(0.1)
+    return wait_for(what, lambda: server.api("GET", path).json(), predicate, TIMEOUT_S,
+                    interval_s=0.1)
 
 
 def banner_hidden(page) -> bool:

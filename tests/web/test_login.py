@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
@@ -19,6 +18,7 @@ import pytest
 from playwright.sync_api import expect
 
 from tests.liveserver import LiveServer, db_url
+from tests.waiting import wait_for, wait_until
 
 pytestmark = pytest.mark.usefixtures("no_page_errors")  # a script error or CSP refusal fails
 
@@ -65,14 +65,9 @@ def client(server, name: str) -> httpx.Client:
 
 
 def wait_run(api: httpx.Client, run_id: int, statuses: set[str]) -> dict:
-    end = time.monotonic() + TIMEOUT_S
-    while True:
-        run = api.get(f"/api/runs/{run_id}").json()
-        if run["status"] in statuses:
-            return run
-        if time.monotonic() > end:
-            pytest.fail(f"run {run_id} not {statuses} within {TIMEOUT_S:.0f} s: {run}")
-        time.sleep(0.1)
+    return wait_for(f"run {run_id} to be {sorted(statuses)}",
+                    lambda: api.get(f"/api/runs/{run_id}").json(),
+                    lambda run: run["status"] in statuses, TIMEOUT_S, interval_s=0.1)
 
 
 def open_login(page, server, route: str = "#/live") -> None:
@@ -188,12 +183,14 @@ def test_a_viewer_sees_the_controls_disabled_and_a_refusal_said(page, server):
             press()
         expect(page.locator("#estop-result")).not_to_contain_text("not sent")
     otto = client(server, "otto")  # an accepted stop latched: released for the next tests
-    end = time.monotonic() + TIMEOUT_S
-    while otto.get("/api/estop").json()["latched"]:
-        if otto.get("/api/estop").json()["resettable"]:
+
+    def released() -> bool:  # reset as soon as the rig is safe
+        state = otto.get("/api/estop").json()
+        if state["latched"] and state["resettable"]:
             assert otto.post("/api/estop/reset").status_code == 200
-        assert time.monotonic() < end, otto.get("/api/estop").json()
-        time.sleep(0.05)
+        return not state["latched"]
+
+    wait_until(released, TIMEOUT_S, lambda: f"the latch released: {otto.get('/api/estop').json()}")
 
     # a refused action (sent anyway, as a stale page might): the server's message is shown
     page.fill("#rc-paste", json.dumps(SHORT))

@@ -6,9 +6,7 @@ viser client counts once its canvas is up and has sent its camera)."""
 
 from __future__ import annotations
 
-import time
-
-import pytest
+from tests import waiting
 
 TIMEOUT_S = 60.0
 
@@ -20,14 +18,8 @@ def rig_view(live_server) -> dict:
 
 
 def wait_for(live_server, predicate, what: str) -> dict:
-    end = time.monotonic() + TIMEOUT_S
-    info = rig_view(live_server)
-    while time.monotonic() < end:
-        info = rig_view(live_server)
-        if predicate(info):
-            return info
-        time.sleep(0.2)
-    pytest.fail(f"{what}: not within {TIMEOUT_S:.0f} s, /api/rig-view says {info}")
+    return waiting.wait_for(f"{what} (/api/rig-view)", lambda: rig_view(live_server), predicate,
+                            TIMEOUT_S, interval_s=0.2)
 
 
 def test_viser_page_connects_through_the_relay(live_server, page):

@@ -12,8 +12,8 @@ from tribo.server.api.errors import validated
 from tribo.server.api.models import MAX_ID
 from tribo.server.console.rig_model import ActiveModel
 from tribo.server.console.supervisor import Console
+from tribo.server.storage.core import RIG_NAME_PATTERN
 from tribo.server.storage.models import ALL_RIGS
-from tribo.server.storage.store import RIG_NAME_PATTERN
 
 
 def _console(request: Request) -> Console:

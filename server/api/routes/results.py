@@ -8,12 +8,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import StreamingResponse
 
-from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
 from tribo.server.api.errors import invalid, responses
 from tribo.server.api.models import Results, RunEventOut
 from tribo.server.api.routes import ConsoleDep, RunId
 from tribo.server.api.routes.runs import get_run_or_404
 from tribo.server.auth.guard import VIEWER
+from tribo.server.results.csv_writer import HEADER, format_rows, stribeck_lines
 
 router = APIRouter(tags=["results"])
 

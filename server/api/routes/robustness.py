@@ -70,7 +70,8 @@ def get_robustness(console: ConsoleDep, version_id: VersionQuery = None,
 def get_robustness_check(console: ConsoleDep, version_id: VersionQuery = None,
                          method: MethodQuery = "damping_optimum",
                          plant: PlantQuery = "rig") -> dict[str, Any]:
-    from tribo.controller.sim.robustness_check import force_step_check  # the simulation, on demand
+    # lazy: the simulation (its compiled kernels) on demand, not at the server's start
+    from tribo.controller.sim.robustness_check import force_step_check
 
     active = _model(console, version_id)
     return {"model_version_id": active.version_id,

@@ -15,11 +15,11 @@ from tribo.server.api.errors import invalid, json_body, responses
 from tribo.server.api.models import RunCreate, RunOut, RunPage
 from tribo.server.api.openapi import request_body
 from tribo.server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
-from tribo.server.api.test_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
+from tribo.server.api.run_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
 from tribo.server.auth.guard import OPERATOR, VIEWER, label, who
 from tribo.server.console.supervisor import Console
+from tribo.server.storage.runs import SEARCH_LENGTH
 from tribo.server.storage.search import MAX_QUERY_WORDS, query_words
-from tribo.server.storage.store import SEARCH_LENGTH
 
 router = APIRouter(tags=["runs"])
 

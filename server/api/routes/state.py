@@ -29,7 +29,7 @@ from tribo.server.api.routes import ConsoleDep
 from tribo.server.api.routes.rig_config import IDLE_NOISE_SIGMAS, checked_rig
 from tribo.server.auth.guard import ADMIN, PUBLIC, VIEWER
 from tribo.server.console.supervisor import Console
-from tribo.server.json_ready import json_ready
+from tribo.server.values.json_ready import json_ready
 
 router = APIRouter(tags=["state"])
 

@@ -3,12 +3,12 @@ each role, a browser session and an API token for each."""
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 from starlette.websockets import WebSocketDisconnect
 
 from tests.localclient import ORIGIN, local_client
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.auth.config import SESSION_COOKIE, AuthConfig
@@ -41,26 +41,28 @@ class Lab:
         return {"authorization": f"Bearer {self.tokens[name]}"}
 
     def wait_status(self, run_id: int, statuses: set[str], timeout_s: float = 120) -> dict:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            run = self.client.get(f"/api/runs/{run_id}", headers=self.token("vera")).json()
-            if run["status"] in statuses:
-                return run
-            time.sleep(0.02)
-        raise AssertionError(f"run {run_id} still {run['status']}")
+        def run() -> dict:
+            return self.client.get(f"/api/runs/{run_id}", headers=self.token("vera")).json()
+
+        return wait_until(lambda: (r := run())["status"] in statuses and r, timeout_s,
+                          lambda: f"run {run_id} to be {sorted(statuses)} (still "
+                          f"{run()['status']})", interval_s=0.02)
 
 
-def close_code(ws, within_s: float = 60.0) -> int | None:
-    """The close code an open live stream gets from the console within `within_s` (None:
-    still streaming). Frames come 25 times a second, so each read returns soon; the bound
-    is generous, since the credentials are checked again only every 2 s."""
-    deadline = time.monotonic() + within_s
-    while time.monotonic() < deadline:
+def close_code(ws, within_s: float = 60.0) -> int:
+    """The close code an open live stream gets from the console within `within_s` (an
+    AssertionError when it is still streaming then). Frames come 25 times a second, so
+    each read returns soon; the bound is generous, since the credentials are checked
+    again only every 2 s."""
+    def closed() -> tuple[int] | None:
         try:
             ws.receive_text()
         except WebSocketDisconnect as exc:
-            return exc.code
-    return None
+            return (exc.code,)
+        return None
+
+    return wait_until(closed, within_s, "the live stream closed by the console",
+                      interval_s=0)[0]
 
 
 def open_lab(db_url: str):

@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 
 from tests.localclient import local_client
+from tests.waiting import wait_until
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
-from tribo.server.api.csv_writer import ROW_FORMAT
 from tribo.server.control.loop import CONTROL_CPU
-from tribo.server.headless import write_run
+from tribo.server.headless.run import write_run
+from tribo.server.results.csv_writer import ROW_FORMAT
 from tribo.server.storage import Store
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -33,24 +34,20 @@ LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
 
 
 def wait_status(client, run_id, statuses, timeout_s=120.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        run = client.get(f"/api/runs/{run_id}").json()
-        if run["status"] in statuses:
-            return run
-        time.sleep(0.05)
-    raise AssertionError(f"run {run_id} still {run['status']} after {timeout_s} s")
+    def run() -> dict:
+        return client.get(f"/api/runs/{run_id}").json()
+
+    return wait_until(lambda: (r := run())["status"] in statuses and r, timeout_s,
+                      lambda: f"run {run_id} to be {sorted(statuses)} (still {run()['status']})")
 
 
 def ran_for(client, run_id: int, seconds: float, timeout_s: float = 60.0) -> None:
     """Wait until run `run_id` has run `seconds` of simulated time (its newest sample)."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
+    def reached() -> bool:
         sample = client.get("/api/rig").json()["sample"]
-        if sample and sample["run_id"] == run_id and sample["t_s"] >= seconds:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"run {run_id} did not reach {seconds} s")
+        return bool(sample and sample["run_id"] == run_id and sample["t_s"] >= seconds)
+
+    wait_until(reached, timeout_s, f"run {run_id} to reach {seconds} s", interval_s=0.01)
 
 
 def read_csv(text: str):
@@ -106,15 +103,16 @@ def test_two_queued_runs_execute_in_order(client):
 
 
 def _lifted_and_stopped(client):
-    end = time.monotonic() + 30
-    while time.monotonic() < end:
+    def safe() -> dict | None:
         rig = client.get("/api/rig").json()
         s = rig["sample"]
         if rig["active_run_id"] is None and s and abs(s["normal_force_n"]) < 2 and abs(
                 s["disk_speed_rpm"]) < 0.1:
             return s
-        time.sleep(0.05)
-    raise AssertionError(f"rig not in the safe state: {rig}")
+        return None
+
+    return wait_until(safe, 30,
+                      lambda: f"the rig in the safe state: {client.get('/api/rig').json()}")
 
 
 def test_cancel_abort_and_emergency_stop(client):
@@ -155,25 +153,23 @@ def test_cancel_abort_and_emergency_stop(client):
 
 def reset_when_safe(client, timeout_s: float = 30.0) -> dict:
     """POST /api/estop/reset once the control process reports the rig safe."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if client.get("/api/estop").json()["resettable"]:
-            r = client.post("/api/estop/reset")
-            assert r.status_code == 200, r.text
-            return r.json()
-        time.sleep(0.02)
-    raise AssertionError(f"never resettable: {client.get('/api/estop').json()}")
+    wait_until(lambda: client.get("/api/estop").json()["resettable"], timeout_s,
+               lambda: f"the rig resettable: {client.get('/api/estop').json()}", interval_s=0.02)
+    r = client.post("/api/estop/reset")
+    assert r.status_code == 200, r.text
+    return r.json()
 
 
 def wait_restarted(client, old_pid: int, timeout_s: float = 60.0) -> dict:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
+    def restarted() -> dict | None:
         health = client.get("/api/health").json()
         if (health["control_process_alive"] and health["control_process_pid"] != old_pid
                 and health["control_process_restarts"] >= 1):
             return health
-        time.sleep(0.05)
-    raise AssertionError(f"the control process was not restarted: {health}")
+        return None
+
+    return wait_until(restarted, timeout_s, lambda: "the control process restarted: "
+                      f"{client.get('/api/health').json()}")
 
 
 def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_cleared(client):
@@ -206,14 +202,15 @@ def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_clear
 
 def loop_cpu(client, pid: int, timeout_s: float = 30.0):
     """The CPU the control process `pid` pinned itself to, from its timing report."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
+    def reported() -> tuple[int] | None:  # a tuple: CPU 0 is a report too
         health = client.get("/api/health").json()
         timing = client.get("/api/rig").json()["loop_timing"]
         if "cpu" in timing and health["control_process_pid"] == pid:
-            return timing["cpu"]
-        time.sleep(0.1)
-    raise AssertionError("no timing report from the control process")
+            return (timing["cpu"],)
+        return None
+
+    return wait_until(reported, timeout_s, "a timing report from the control process",
+                      interval_s=0.1)[0]
 
 
 def test_a_restarted_control_process_keeps_its_cpu(paced_client):
@@ -383,9 +380,7 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
 def test_a_new_live_client_gets_the_last_10_s_first_then_the_live_frames(paced_client):
     client = paced_client
     console = client.app.state.console
-    end = time.monotonic() + 30
-    while console.ring.count < 6000 and time.monotonic() < end:  # 12 s at 2 ms (pace 5)
-        time.sleep(0.05)
+    wait_until(lambda: console.ring.count >= 6000, 30, "12 s of samples in the ring (2 ms)")
     with client.websocket_connect("/ws/live") as ws:
         hello = ws.receive_json()
         assert hello["backlog_s"] == 10.0 and hello["wall_period_s"] == pytest.approx(0.0004)

@@ -13,6 +13,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from tests.localclient import ORIGIN
 from tests.server.api.lab import LONG, PASSWORDS, close_code
+from tests.waiting import wait_until
 from tribo.server.api.openapi import ROLE_KEY, route_role
 
 PUBLIC = {("/api/health", "get"), ("/api/auth/login", "post")}
@@ -292,12 +293,13 @@ def test_an_open_3d_view_ends_when_its_token_is_revoked(lab):
             "authorization": f"Bearer {made['token']}"}) as ws:
         ws.receive_bytes()  # viser's first messages: the relay is open
         lab.client.delete(f"/api/tokens/{made['id']}", headers=lab.session("ada"))
-        import time
 
-        end = time.monotonic() + 60
+        def closed_yet() -> bool:  # a frame came; the close raises WebSocketDisconnect
+            ws.receive_bytes()
+            return False
+
         with pytest.raises(WebSocketDisconnect) as closed:
-            while time.monotonic() < end:
-                ws.receive_bytes()
+            wait_until(closed_yet, 60, "the 3D view closed by the console", interval_s=0)
         assert closed.value.code == 1008
 
 

@@ -249,7 +249,7 @@ STATIC_PROBES = ["/data/tribo.db", "/tribo.db", "/.git/config", "/.env",
                  "/node_modules/uplot/package.json", "/package.json", "/package-lock.json",
                  "/vendor/swagger-ui/index.html", "/vendor/swagger-ui/package.json",
                  "/vendor/uplot/../../package.json", "/app/%2e%2e/node_modules/uplot/package.json",
-                 "/%2e%2e/pyproject.toml", "/.%2e/server/cli.py",
+                 "/%2e%2e/pyproject.toml", "/.%2e/server/cli/command.py",
                  "/NODE_MODULES/uplot/package.json",
                  "//node_modules/uplot/package.json", "/./node_modules/uplot/package.json"]
 
@@ -259,7 +259,8 @@ def test_static_files_expose_no_data_manifests_or_dotfiles(lab, path):
     assert lab.client.get(path).status_code == 404, path
 
 
-@pytest.mark.parametrize("path", ["/../server/cli.py", "/app/../node_modules/uplot/package.json",
+@pytest.mark.parametrize("path", ["/../server/cli/command.py",
+                                  "/app/../node_modules/uplot/package.json",
                                   "/vendor/uplot/../../package.json", "/docs/../api/users",
                                   "/vendor/swagger-ui/../swagger-ui-dist/package.json"])
 def test_raw_dot_segments_in_static_paths_expose_nothing(lab, path):

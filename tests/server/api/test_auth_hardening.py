@@ -21,12 +21,13 @@ from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 from tests import liveserver
 from tests.liveserver import LiveServer
 from tests.localclient import local_client
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
+from tribo.server.api.connection_limits import HEADER_TIMEOUT_S, KEEP_ALIVE_S, limited_protocol
 from tribo.server.auth.config import AuthConfig
 from tribo.server.auth.passwords import hash_password
 from tribo.server.auth.throttle import PER_ACCOUNT_SOURCE
-from tribo.server.connection_limits import HEADER_TIMEOUT_S, KEEP_ALIVE_S, limited_protocol
 from tribo.server.storage import Store
 from tribo.server.storage.accounts import Accounts
 from tribo.server.storage.audit import AuditFilter, AuditLog
@@ -285,10 +286,9 @@ def test_both_http_implementations_keep_the_header_deadline(base):
     thread = threading.Thread(target=server.run)
     thread.start()
     try:
-        end = time.monotonic() + 30
-        while not server.started:
-            assert time.monotonic() < end and thread.is_alive(), "uvicorn did not start"
-            time.sleep(0.02)
+        wait_until(lambda: server.started or not thread.is_alive(), 30, "uvicorn started",
+                   interval_s=0.02)
+        assert server.started, "uvicorn did not start"
         with socket.create_connection(("127.0.0.1", port)) as sock:
             sock.sendall(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n")
             seconds, answer = _closed_after(sock, bound_s=10)

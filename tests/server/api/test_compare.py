@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import math
 import re
-import time
 
 import numpy as np
 import pytest
 
 from tests.localclient import local_client
+from tests.waiting import wait_for, wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import COLUMNS, FIRST_TRACE_COLUMNS, TRACE_COLUMNS
 from tribo.server.api.app import create_app
@@ -261,10 +261,8 @@ def test_a_real_run_compared(client):
                                          "test": {"specimen": {"material": "PTFE"}}})
     assert run.status_code == 201, run.text
     run_id = run.json()["id"]
-    end = time.monotonic() + 120
-    while (got := client.get(f"/api/runs/{run_id}").json())["status"] in ("queued", "running"):
-        assert time.monotonic() < end, got["status"]
-        time.sleep(0.1)
+    got = wait_for(f"run {run_id} to end", lambda: client.get(f"/api/runs/{run_id}").json(),
+                   lambda run: run["status"] not in ("queued", "running"), 120, interval_s=0.1)
     assert got["status"] == "completed", got["reason"]
     c = client.get("/api/compare", params={"ids": str(run_id)}).json()["runs"][0]
     assert c["test"]["specimen"] == {"material": "PTFE"}
@@ -285,10 +283,8 @@ def test_an_ended_run_keeps_its_series_and_a_comparison_reads_it(client, monkeyp
     are no longer the trace's is made again."""
     store = client.app.state.console.store
     run_id = client.post("/api/runs", json={"recipe": RECIPE, "seed": 2}).json()["id"]
-    end = time.monotonic() + 120
-    while (store.get_series(run_id)) is None:  # kept once the run ended
-        assert time.monotonic() < end, store.get_run(run_id)["status"]
-        time.sleep(0.05)
+    wait_until(lambda: store.get_series(run_id) is not None, 120,  # kept once the run ended
+               lambda: f"run {run_id}'s series kept (run {store.get_run(run_id)['status']})")
     kept = store.get_series(run_id)
     assert store.get_run(run_id)["status"] == "completed"
     assert kept["rows"] == store.trace_row_count(run_id) > 1000

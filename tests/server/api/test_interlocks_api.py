@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import pytest
 
+from tests import waiting
+from tests.waiting import wait_until
 from tribo.controller.config import ControllerConfig
 from tribo.controller.interlock_monitor import Monitor
 from tribo.controller.interlocks import INTERLOCKS
@@ -35,14 +36,7 @@ SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
 
 def wait_for(what: str, get, predicate, timeout_s: float = WAIT_S):
     """`get()` polled until `predicate` holds of it."""
-    end = time.monotonic() + timeout_s
-    while True:
-        value = get()
-        if predicate(value):
-            return value
-        if time.monotonic() > end:
-            pytest.fail(f"{what}: not within {timeout_s:g} s: {value}")
-        time.sleep(0.02)
+    return waiting.wait_for(what, get, predicate, timeout_s, interval_s=0.02)
 
 
 def ended(client, run_id: int) -> dict:
@@ -77,14 +71,12 @@ def assert_cleared(client) -> None:
 def live_status(client, predicate) -> dict:
     """The first status frame of the live stream for which `predicate` holds (a new client
     gets the latest at once; the stream builds a new one within a frame of a change)."""
-    end = time.monotonic() + WAIT_S
     with client.websocket_connect("/ws/live") as ws:
-        while True:
-            frame = json.loads(ws.receive_text())  # samples frames come 25 times a second
-            if frame["type"] == "status" and predicate(frame):
-                return frame
-            if time.monotonic() > end:
-                pytest.fail(f"no such status frame within {WAIT_S:g} s")
+        def status() -> dict | None:  # samples frames come 25 times a second
+            frame = json.loads(ws.receive_text())
+            return frame if frame["type"] == "status" and predicate(frame) else None
+
+        return wait_until(status, WAIT_S, "such a status frame", interval_s=0)
 
 
 def test_every_interlock_with_its_limit_on_the_default_rig(client):

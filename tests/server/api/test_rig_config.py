@@ -5,11 +5,11 @@ so its kinds, defaults, ranges and messages must be the server's own."""
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
 from tests.localclient import local_client
+from tests.waiting import wait_until
 from tribo.controller.faults import MAX_FAULTS
 from tribo.controller.model import RigModel
 from tribo.controller.rig_facts import InterlockConfig, rig_file_facts
@@ -289,10 +289,8 @@ def test_the_idle_rig_stays_resettable_and_changeable_after_an_accepted_offset(c
         r = client.put("/api/rig/config", json={"load_cell": {"normal_offset_n": offset}})
         assert r.status_code == 200, r.text
         assert client.post("/api/estop").status_code == 200
-        end = time.monotonic() + 60
-        while not client.get("/api/estop").json()["resettable"]:
-            assert time.monotonic() < end, client.get("/api/estop").json()
-            time.sleep(0.05)
+        wait_until(lambda: client.get("/api/estop").json()["resettable"], 60,
+                   lambda: f"the rig to be safe to reset: {client.get('/api/estop').json()}")
         assert client.post("/api/estop/reset").status_code == 200
         r = client.put("/api/rig/config", json={"disk": {"track_radius_m": 0.05}})
         assert r.status_code == 200, r.text

@@ -73,6 +73,7 @@ from schemathesis.specs.openapi.checks import (
 )
 
 from tests.liveserver import LiveServer, db_url
+from tests.waiting import wait_for
 from tribo.server.storage import Store
 from tribo.server.storage.accounts import Accounts
 from tribo.server.storage.models import ApiToken
@@ -254,11 +255,9 @@ def seed_records(server: LiveServer, headers: dict[str, str]) -> None:
                    headers=headers)
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
-    end = time.monotonic() + 120  # polled until it ended; 120 s is only a deadline
-    while (run := server.api("GET", f"/api/runs/{run_id}", headers=headers).json()
-           )["status"] not in ENDED:
-        assert time.monotonic() < end, f"the seeded run is still {run['status']} after 120 s"
-        time.sleep(0.05)
+    run = wait_for("the seeded run to end",  # 120 s only bounds a hang
+                   lambda: server.api("GET", f"/api/runs/{run_id}", headers=headers).json(),
+                   lambda got: got["status"] in ENDED, 120)
     assert run["status"] == "completed", run
 
 

@@ -5,11 +5,11 @@ request; refused with 409 on a console whose rig I/O is a bridge."""
 from __future__ import annotations
 
 import re
-import time
 
 import pytest
 from fastapi import HTTPException
 
+from tests import waiting
 from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
 from tribo.controller.faults import FAULT_TYPES, MAX_FAULTS
@@ -234,11 +234,7 @@ def test_a_console_on_a_bridge_refuses_with_409(tmp_path):
 
 def wait_for(what: str, get, predicate):
     """`get()` polled until `predicate` holds of it (a state of the console)."""
-    end = time.monotonic() + WAIT_S
-    while not predicate(value := get()):
-        assert time.monotonic() < end, f"{what}: not within {WAIT_S:g} s: {value}"
-        time.sleep(0.02)
-    return value
+    return waiting.wait_for(what, get, predicate, WAIT_S, interval_s=0.02)
 
 
 def stuck_after_a_trip(client) -> dict:

@@ -26,6 +26,7 @@ import pytest
 
 from tests.localclient import local_client
 from tests.server.bridge.conftest import PlantProcess
+from tests.waiting import wait_for, wait_until
 from tribo.controller.lifecycle import RunStatus
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim.rig_file import load_rig
@@ -42,7 +43,7 @@ from tribo.server.control.messages import (
 )
 from tribo.server.control.process import ControlProcess
 from tribo.server.control.ring import SampleRing
-from tribo.server.headless import write_run
+from tribo.server.headless.run import write_run
 from tribo.server.storage import Store
 
 STRIBECK_SHORT = {
@@ -198,16 +199,18 @@ class _Messages:
         self.cursor = 0
 
     def wait(self, predicate, timeout_s: float = WAIT_S):
-        end = time.monotonic() + timeout_s
-        while True:
+        def found() -> tuple | None:
             _, self.seq, _ = self.ring.read_since(self.seq)  # keep the ring drained
             self.all.extend(self.handle.poll_messages())
             for i in range(self.cursor, len(self.all)):
                 if predicate(self.all[i]):
                     self.cursor = i + 1
-                    return self.all[i]
-            assert time.monotonic() < end, f"timed out; last messages: {self.all[-5:]}"
-            self.handle.wait_readable(0.05)
+                    return (self.all[i],)
+            self.handle.wait_readable(0.05)  # until a message may be there
+            return None
+
+        return wait_until(found, timeout_s, lambda: f"the message; the last: {self.all[-5:]}",
+                          interval_s=0)[0]
 
 
 def test_a_killed_plant_fails_the_run_within_max_missed_periods_and_comes_back(tmp_path):
@@ -313,16 +316,14 @@ def test_the_console_runs_over_udp(plant, tmp_path):
                      io=plant.url)
     with local_client(app) as client:
         run = client.post("/api/runs", json={"recipe": SHORT, "seed": 5}).json()
-        end = time.monotonic() + WAIT_S
-        while (got := client.get(f"/api/runs/{run['id']}").json())["status"] not in (
-                "completed", "failed", "aborted"):
-            assert time.monotonic() < end, got
-            time.sleep(0.05)
+        got = wait_for(f"run {run['id']} to end",
+                       lambda: client.get(f"/api/runs/{run['id']}").json(),
+                       lambda got: got["status"] in ("completed", "failed", "aborted"), WAIT_S)
         assert got["status"] == "completed", got
         assert got["summary"]["io"]["backend"] == "udp"
         assert got["summary"]["io"]["address"] == f"{plant.host}:{plant.port}"
-        while not (timing := client.get("/api/rig").json()["loop_timing"]).get("io"):
-            assert time.monotonic() < end
-            time.sleep(0.05)
+        timing = wait_for("the loop's timing of the rig I/O",
+                          lambda: client.get("/api/rig").json()["loop_timing"],
+                          lambda timing: timing.get("io"), WAIT_S)
         assert timing["io"]["backend"] == "udp" and timing["io"]["connected"] is True
         assert timing["io"]["faults"] == []

@@ -12,7 +12,8 @@ import pytest
 
 from tests.controller.test_interlocks import FAULT_AT_S, PERIOD_S, RECIPE
 from tests.server.bridge.conftest import PlantProcess
-from tribo.server.cli import EXIT_FAILED, main
+from tribo.server.cli import main
+from tribo.server.cli.input import EXIT_FAILED
 
 
 @pytest.mark.parametrize("fault,interlock,within_periods", [

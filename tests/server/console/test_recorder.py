@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from tests.localclient import local_client
+from tests.waiting import wait_for, wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.app import create_app
@@ -84,13 +85,8 @@ def _stalling_store(store: Store, stalls: int, seconds: float) -> threading.Even
 
 def _run(client, recipe) -> dict:
     run = client.post("/api/runs", json={"recipe": recipe}).json()
-    end = time.monotonic() + 120
-    while time.monotonic() < end:
-        got = client.get(f"/api/runs/{run['id']}").json()
-        if got["status"] not in ("queued", "running"):
-            return got
-        time.sleep(0.02)
-    raise AssertionError(f"run {run['id']} did not end")
+    return wait_for(f"run {run['id']} to end", lambda: client.get(f"/api/runs/{run['id']}").json(),
+                    lambda got: got["status"] not in ("queued", "running"), 120, interval_s=0.02)
 
 
 def test_at_real_time_a_recorder_that_fell_behind_says_so_in_the_run(tmp_path, monkeypatch):
@@ -125,9 +121,8 @@ def test_in_fast_pace_the_loop_waits_for_a_stalled_recorder_and_nothing_is_lost(
             "type": "disk_speed", "rpm": 33, "duration_s": 20.0}, RUN["steps"][2]]})
         assert stalled.is_set()
         stored = len(client.get(f"/api/runs/{run['id']}/trace.csv").text.splitlines()) - 1
-        end = time.monotonic() + 30  # the loop reports its timing once a second
-        while client.get("/api/rig").json()["loop_timing"].get("waited", 0) == 0:
-            assert time.monotonic() < end, "the loop never waited for the recorder"
-            time.sleep(0.05)
+        # the loop reports its timing once a second
+        wait_until(lambda: client.get("/api/rig").json()["loop_timing"].get("waited", 0) != 0,
+                   30, "the loop waiting for the recorder")
     assert run["status"] == "completed" and run["samples_lost"] == 0
     assert stored == run["summary"]["samples"] > 10000

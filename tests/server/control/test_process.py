@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from tests.simrun import run_recipe
+from tests.waiting import wait_until
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.server.control.commands import (
     Abort,
@@ -85,15 +86,16 @@ class Session:
 
     def wait(self, predicate, timeout: float = 20.0):
         """The first message after the last one waited for that satisfies `predicate`."""
-        end = time.monotonic() + timeout
-        while True:
+        def found() -> tuple | None:
             self.pump()
             for i in range(self.cursor, len(self.messages)):
                 if predicate(self.messages[i]):
                     self.cursor = i + 1
-                    return self.messages[i]
-            assert time.monotonic() < end, f"timed out; messages: {self.messages[-5:]}"
-            time.sleep(0.002)
+                    return (self.messages[i],)
+            return None
+
+        return wait_until(found, timeout, lambda: f"the message; the last: {self.messages[-5:]}",
+                          interval_s=0.002)[0]
 
     def wait_type(self, kind: type, timeout: float = 20.0, **match):
         return self.wait(lambda m: isinstance(m, kind)
@@ -201,9 +203,8 @@ def test_a_short_run_streams_every_row_and_reports_its_end(fast):
     assert states[-4:] == [(EngineState.RUNNING, 1, 0), (EngineState.RUNNING, 1, 1),
                            (EngineState.STOPPING, 1, 2), (EngineState.IDLE, None, None)]
     # between runs the idle rig keeps streaming, run_id -1, step -1
-    end = time.monotonic() + 5
-    while s.ring.latest()[COL["seq"]] <= rows[-1, COL["seq"]] and time.monotonic() < end:
-        time.sleep(0.002)
+    wait_until(lambda: s.ring.latest()[COL["seq"]] > rows[-1, COL["seq"]], 5,
+               "the idle rig's rows after the run", interval_s=0.002)
     latest = s.ring.latest()
     assert latest[COL["run_id"]] == -1 and latest[COL["step"]] == -1
     assert latest[COL["seq"]] > rows[-1, COL["seq"]]
@@ -358,20 +359,20 @@ def test_fast_pace_waits_for_a_recorder_a_ring_behind():
         ring.hold(held)  # a recorder that reads nothing yet
         s.handle.send(StartRun(30, LONG, {}, 0))
         s.wait_type(RunStarted, run_id=30)
-        end = time.monotonic() + 20
-        while ring.count - held < capacity - 1 and time.monotonic() < end:
+
+        def ring_full() -> bool:
             s.messages.extend(s.handle.poll_messages())
-            time.sleep(0.01)
+            return ring.count - held >= capacity - 1
+
+        wait_until(ring_full, 20, "the ring full up to the recorder's row", interval_s=0.01)
         stalled = ring.count
         time.sleep(0.3)  # a fast loop writes ~30000 rows in that time: it must not
         assert ring.count == stalled == held + capacity - 1
         rows, seq, dropped = ring.read_since(held)
         assert dropped == 0 and len(rows) == capacity - 1
         ring.hold(seq)  # read: the loop goes on
-        end = time.monotonic() + 20
-        while ring.count < stalled + capacity // 2 and time.monotonic() < end:
-            time.sleep(0.01)
-        assert ring.count >= stalled + capacity // 2
+        wait_until(lambda: ring.count >= stalled + capacity // 2, 20,
+                   "the loop going on once the rows were read", interval_s=0.01)
         s.seq = seq
         ring.hold(10**15)  # stop holding it back
         s.wait(lambda m: isinstance(m, Timing) and m.waited > 0, timeout=10)
@@ -419,9 +420,13 @@ def test_a_lost_heartbeat_puts_the_rig_safe_and_the_child_exits():
         s.wait_step(7, 1)
         handle.pause_heartbeat()
         t0 = time.monotonic()
-        while handle.is_alive() and time.monotonic() - t0 < 30.0 + HEARTBEAT_TIMEOUT_S:
+
+        def gone() -> bool:
             s.pump()
-            time.sleep(0.002)
+            return not handle.is_alive()
+
+        wait_until(gone, 30.0 + HEARTBEAT_TIMEOUT_S, "the child gone without heartbeats",
+                   interval_s=0.002)
         gone_after = time.monotonic() - t0
         s.pump()
     print(f"child gone {gone_after:.3f} s after the last heartbeat")
@@ -472,10 +477,13 @@ def test_a_killed_parent_leaves_no_orphan(tmp_path):
     parent = subprocess.Popen([sys.executable, "-c", PARENT, str(info)], cwd=ROOT,
                               stderr=subprocess.DEVNULL)
     try:
-        end = time.monotonic() + 60
-        while not info.exists() or not info.read_text():
-            assert parent.poll() is None and time.monotonic() < end
-            time.sleep(0.02)
+
+        def child_info() -> str:
+            text = info.read_text() if info.exists() else ""
+            assert text or parent.poll() is None, "the parent exited before its child started"
+            return text
+
+        wait_until(child_info, 60, "the child's pid and ring name", interval_s=0.02)
         pid_text, ring_name = info.read_text().split()
         child = int(pid_text)
         ring = SampleRing.attach(ring_name)
@@ -483,8 +491,8 @@ def test_a_killed_parent_leaves_no_orphan(tmp_path):
         parent.send_signal(signal.SIGKILL)
         parent.wait(10)
         t0 = time.monotonic()
-        while _alive(child) and time.monotonic() - t0 < 30.0:
-            time.sleep(0.01)
+        wait_until(lambda: not _alive(child), 30.0, "the child gone after its parent",
+                   interval_s=0.01)
         gone_after = time.monotonic() - t0
         print(f"child gone {gone_after:.3f} s after its parent was killed")
     finally:

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import asyncio
 import json
-import time
 
 import numpy as np
 import pytest
 
 from tests.localclient import local_client
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.app import create_app
@@ -115,9 +115,8 @@ def test_many_clients_on_a_real_server_all_get_frames(tmp_path, pace, decimated)
             run = client.post("/api/runs", json={"recipe": RUN}).json()
             everies = {i: set() for i in range(len(sockets))}
             seen_run = [False] * len(sockets)
-            end = time.monotonic() + 60
-            while not all(seen_run):
-                assert time.monotonic() < end, "a client got no frame of the run"
+
+            def every_client_saw_the_run() -> bool:  # one frame read from each client
                 for i, ws in enumerate(sockets):
                     if seen_run[i]:
                         continue
@@ -125,6 +124,10 @@ def test_many_clients_on_a_real_server_all_get_frames(tmp_path, pace, decimated)
                     if msg["type"] == "samples" and not msg["backlog"]:
                         everies[i].add(msg["every"])
                         seen_run[i] = any(r[0] == run["id"] for r in msg["rows"])
+                return all(seen_run)
+
+            wait_until(every_client_saw_the_run, 60, "a frame of the run on every client",
+                       interval_s=0)
             assert client.get("/api/health").json()["control_process_alive"]
         finally:
             for ws in sockets:

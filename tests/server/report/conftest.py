@@ -4,12 +4,12 @@ it started."""
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import pytest
 
 from tests.localclient import ORIGIN, local_client
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.server.api.app import create_app
 from tribo.server.storage import Store
@@ -30,13 +30,11 @@ ENDED = {"completed", "failed", "aborted", "interrupted"}
 
 
 def wait_ended(client, run_id: int, timeout_s: float = 300.0) -> dict:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        run = client.get(f"/api/runs/{run_id}").json()
-        if run["status"] in ENDED:
-            return run
-        time.sleep(0.05)
-    raise AssertionError(f"run {run_id} still {run['status']} after {timeout_s} s")
+    def run() -> dict:
+        return client.get(f"/api/runs/{run_id}").json()
+
+    return wait_until(lambda: (r := run())["status"] in ENDED and r, timeout_s,
+                      lambda: f"run {run_id} to end (still {run()['status']})")
 
 
 @dataclass

@@ -12,7 +12,7 @@ from tests.server.report.conftest import TEST, WEAR
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from tribo.server.headless import write_run
+from tribo.server.headless.run import write_run
 from tribo.server.report.content import build_content, from_folder, from_store
 from tribo.server.report.scan import MAX_POINTS
 from tribo.server.storage import Store

@@ -10,7 +10,7 @@ import pypdfium2 as pdfium
 from pypdf import PdfReader
 
 from tests.server.report.conftest import TEST
-from tribo.server.api.test_metadata import TestMetadata
+from tribo.server.api.run_metadata import TestMetadata
 from tribo.server.report import present
 from tribo.server.storage import Store
 

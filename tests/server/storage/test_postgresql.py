@@ -20,9 +20,11 @@ from alembic.config import Config
 from alembic.script import ScriptDirectory
 
 from tests.server.storage.schema import schema_diff, tables_and_version
+from tests.waiting import wait_until
 from tribo.server.storage import INTERRUPTED_REASON, QUEUE_CLEARED_REASON, Conflict, NotFound, Store
-from tribo.server.storage.models import DEFAULT_RIG_NAME, RIG_NAME_LENGTH, Base
-from tribo.server.storage.store import ALL_RIGS, MIGRATION_LOCK, _lock_key
+from tribo.server.storage.core import lock_key as _lock_key
+from tribo.server.storage.models import ALL_RIGS, DEFAULT_RIG_NAME, RIG_NAME_LENGTH, Base
+from tribo.server.storage.store import MIGRATION_LOCK
 
 ROOT = Path(__file__).resolve().parents[3]
 TABLES = {"recipes", "runs", "run_documents", "trace_blocks", "events", "results", "profiles",
@@ -140,10 +142,13 @@ def test_consoles_starting_together_migrate_one_after_the_other(pg_url):
             for t in threads:
                 t.start()
             with engine.connect() as probe:
-                deadline = datetime.now(UTC) + timedelta(seconds=WAIT_S)
-                while probe.execute(waiting).scalar() < len(threads):
-                    assert datetime.now(UTC) < deadline, "the upgrades did not wait"
+                def all_waiting() -> bool:
+                    count = probe.execute(waiting).scalar()
                     probe.rollback()
+                    return count >= len(threads)
+
+                wait_until(all_waiting, WAIT_S, "every upgrade waiting for the migration lock",
+                           interval_s=0.01)
             assert tables_and_version(pg_url)[0] == set()  # nobody got past the lock
             holder.execute(sa.select(sa.func.pg_advisory_unlock(_lock_key(MIGRATION_LOCK))))
         for t in threads:

@@ -16,7 +16,7 @@ import sqlalchemy as sa
 
 from tests.server.storage.schema import schema_diff, tables_and_version
 from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
-from tribo.server.api.csv_writer import format_rows
+from tribo.server.results.csv_writer import format_rows
 from tribo.server.storage import Conflict, Store
 from tribo.server.storage.search import MAX_QUERY_WORDS, filter_keys, search_text
 

@@ -5,20 +5,20 @@ from __future__ import annotations
 
 import math
 import socket
-import time
 
 import numpy as np
 import pytest
 
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import RigConfig
-from tribo.server.view.rig_view import (
+from tribo.server.view.rig_view import RigView
+from tribo.server.view.scene import (
     CARRIER,
     FORCE_SCALE_M_PER_N,
     GREEN,
     HOLDER,
     PIN_LENGTH,
     RED,
-    RigView,
     auto_vertical_scale,
     force_error_color,
 )
@@ -247,10 +247,8 @@ def test_thread_updates_the_scene_from_the_newest_sample():
 
     def wait_updates(n: int) -> None:
         target = v.updates + n
-        end = time.monotonic() + 10.0
-        while v.updates < target and time.monotonic() < end:
-            time.sleep(0.01)
-        assert v.updates >= target, "the view thread stopped updating"
+        wait_until(lambda: v.updates >= target, 10.0, "the view thread updating",
+                   interval_s=0.01)
 
     try:
         v.start()

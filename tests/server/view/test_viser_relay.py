@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import gzip
 import socket
-import time
 from pathlib import Path
 
 import httpx
@@ -21,6 +20,7 @@ from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 from viser import _messages
 
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.view import viser_relay
 from tribo.server.view.rig_view import VIEW_KEY_HEADER, RigView
@@ -71,13 +71,9 @@ def camera_message() -> bytes:
     return msgspec.msgpack.encode(msg.as_serializable_dict())
 
 
-def wait_for(predicate, timeout_s: float = 5.0) -> None:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError("condition not met in time")
+def soon(predicate, what: str, timeout_s: float = 5.0) -> None:
+    """Wait for a state viser reaches at once (its own threads): 5 s only bounds a hang."""
+    wait_until(predicate, timeout_s, what, interval_s=0.02)
 
 
 def test_index_html_comes_through_the_relay(client):
@@ -120,7 +116,7 @@ def test_websocket_through_the_relay_gets_the_scene_and_counts_the_client(client
         assert client.get("/api/rig-view").json()["relay_connections"] == 1
 
         ws.send_bytes(camera_message())  # browser -> viser
-        wait_for(lambda: view.client_count == 1)
+        soon(lambda: view.client_count == 1, "the view's one client")
         info = client.get("/api/rig-view").json()
         assert info["clients"] == 1 and info["port"] == view.port
 
@@ -130,8 +126,9 @@ def test_websocket_through_the_relay_gets_the_scene_and_counts_the_client(client
         wxyz = next(m["wxyz"] for m in reversed(moved) if m["type"] == "SetOrientationMessage"
                     and m["name"] == "/rig/disk")
         assert wxyz == pytest.approx(list(view.disk_handle.wxyz))  # live updates reach it
-    wait_for(lambda: view.client_count == 0)
-    wait_for(lambda: client.get("/api/rig-view").json()["relay_connections"] == 0)
+    soon(lambda: view.client_count == 0, "the view's client gone")
+    soon(lambda: client.get("/api/rig-view").json()["relay_connections"] == 0,
+             "the relay's connection closed")
 
 
 def test_trailing_slash_path_works_too(client):
@@ -232,7 +229,8 @@ def test_a_connection_made_before_the_guard_is_closed_before_the_scene(monkeypat
             super().__init__(*args, **kwargs)
             early["ws"] = websockets.sync.client.connect(
                 f"ws://127.0.0.1:{self.get_port()}", subprotocols=[PROTOCOL], open_timeout=10)
-            wait_for(lambda: len(self._websock_server._live_connections) == 1)
+            soon(lambda: len(self._websock_server._live_connections) == 1,
+                     "the early connection live")
 
     monkeypatch.setattr(viser, "ViserServer", Early)
     view = RigView(lambda: None, RigConfig)
@@ -300,11 +298,12 @@ def test_frames_sent_with_the_handshake_of_a_refused_connection_change_nothing(m
         answer = raw_frames_with_handshake(view.port, [camera_message(), update("×1"),
                                                        update("×1")])
         assert b" 101 " in answer.split(b"\r\n", 1)[0]
-        wait_for(lambda: view.refused_connections == 1 and not live)
+        soon(lambda: view.refused_connections == 1 and not live,
+                 "the connection refused")
         with direct(view, **{VIEW_KEY_HEADER: view.key}) as ws:
             ws.send(camera_message())
             ws.send(update("×5"))
-            wait_for(lambda: applied)
+            soon(lambda: applied, "the message applied")
         assert applied == [5.0]
         assert view._fixed_scale == 5.0
     finally:

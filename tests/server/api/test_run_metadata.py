@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import csv
 import io
-import time
 
 import numpy as np
 import pytest
 
 from tests.server.api.lab import SHORT
+from tests.waiting import wait_until
 from tribo.controller.trace import FIRST_TRACE_COLUMNS, TRACE_COLUMNS
 from tribo.server.storage import Store
 
@@ -26,13 +26,11 @@ ENDED = {"completed", "aborted", "failed", "interrupted"}
 
 
 def _ended(client, run_id: int, headers: dict | None = None) -> dict:
-    end = time.monotonic() + 120
-    while time.monotonic() < end:
-        run = client.get(f"/api/runs/{run_id}", headers=headers).json()
-        if run["status"] in ENDED:
-            return run
-        time.sleep(0.02)
-    raise AssertionError(f"run {run_id} still {run['status']}")
+    def run() -> dict:
+        return client.get(f"/api/runs/{run_id}", headers=headers).json()
+
+    return wait_until(lambda: (r := run())["status"] in ENDED and r, 120,
+                      lambda: f"run {run_id} to end (still {run()['status']})", interval_s=0.02)
 
 
 def test_every_field_round_trips_and_the_local_mode_names_no_operator(client):

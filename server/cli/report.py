@@ -7,13 +7,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tribo.server.cli_input import InputError
+from tribo.server.cli.input import InputError
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Write DIR's report; a folder that is not a run's, or whose files cannot be read, is
     refused with one line (exit 2) and nothing is written."""
-    # imported here: matplotlib and reportlab take a second, which no other command pays
+    # lazy: matplotlib and reportlab take a second, which no other command pays
     from tribo.server.report.content import build_content, from_folder
     from tribo.server.report.html import render_html
     from tribo.server.report.pdf import render_pdf

@@ -3,10 +3,10 @@ bridge, paced), streaming to files.
 
 Writes DIR/trace.csv (every period), DIR/summary.json (with the run's test section, when
 given), DIR/profile.csv when a profile was recorded, DIR/stribeck.csv when a Stribeck curve
-was (`server.run_folder.RUN_FILES`). The engine's rows are only kept during the run (a list
-append, the cheapest thing Python does with a tuple); a block at a time they are packed
-into doubles and formatted (`server.api.csv_writer`), outside the control period, and the
-memory stays flat however long the recipe runs.
+was (`server.headless.folder.RUN_FILES`). The engine's rows are only kept during the run (a
+list append, the cheapest thing Python does with a tuple); a block at a time they are
+packed into doubles and formatted (`server.results.csv_writer`), outside the control
+period, and the memory stays flat however long the recipe runs.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ from tribo.controller.rig_io import RigIO
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import TRACE_COLUMNS
-from tribo.server.api.csv_writer import HEADER, format_rows, stribeck_lines
 from tribo.server.control.pace import Pacer
-from tribo.server.json_ready import json_ready
+from tribo.server.results.csv_writer import HEADER, format_rows, stribeck_lines
+from tribo.server.values.json_ready import json_ready
 
 BLOCK_ROWS = 5000  # rows formatted and written at a time (10 s at 2 ms)
 MAX_RUN_S = 7 * 86400.0  # a runaway guard far beyond any valid recipe

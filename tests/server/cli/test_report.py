@@ -10,9 +10,9 @@ from pypdf import PdfReader
 from tests.server.report.conftest import TEST, WEAR
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim.rig_file import load_rig
-from tribo.server import cli_report
-from tribo.server.cli_input import InputError
-from tribo.server.headless import write_run
+from tribo.server.cli import report as cli_report
+from tribo.server.cli.input import InputError
+from tribo.server.headless.run import write_run
 from tribo.server.report import present
 
 

@@ -106,6 +106,7 @@ def _httptools(base: type) -> type:
 
 
 def _h11(base: type) -> type:
+    # lazy: uvicorn's HTTP stack only for tribo serve (the CLI reads this module's defaults)
     import h11
 
     class Limited(_HeaderLimits, base):  # type: ignore[misc, valid-type]
@@ -127,11 +128,11 @@ def limited_protocol(base: type | None = None, header_timeout_s: float = HEADER_
     h11 limits the size itself (pass `h11_max_incomplete_event_size` to uvicorn); for
     httptools, which has no limit, the bytes received before the headers are complete are
     counted (the chunk that completes them excepted, so the bound is approximate)."""
-    if base is None:
-        from uvicorn.protocols.http.auto import AutoHTTPProtocol
-
-        base = AutoHTTPProtocol
+    # lazy: uvicorn's HTTP stack only for tribo serve (the CLI reads this module's defaults)
+    from uvicorn.protocols.http.auto import AutoHTTPProtocol
     from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    base = AutoHTTPProtocol if base is None else base
 
     limited = _h11(base) if issubclass(base, H11Protocol) else _httptools(base)
     attrs: dict[str, Any] = {"header_timeout_s": header_timeout_s,

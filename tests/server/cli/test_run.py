@@ -1,4 +1,5 @@
-"""The `tribo` command line: tune, run, and its refusals (exit 2 naming the field)."""
+"""`tribo run` and `tribo identify`: the files they write, --model, --test, --out and
+--force, and their refusals (exit 2, one line naming the file and the field)."""
 
 from __future__ import annotations
 
@@ -10,41 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from tests.server.cli.console_script import run_tribo as _tribo
 from tribo.server.cli import main
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = ROOT / "examples" / "stribeck-200N.json"
-TUNE_KEYS = {"omega0_rad_s", "t_sigma_s", "t_e_omega_s", "k_rv", "t_rv_s", "k_e_omega", "k_rf",
-             "t_ef_s", "k_rd", "t_rd_s"}
-
-
-def test_tune_prints_every_key(capsys):
-    assert main(["tune"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert set(out) == TUNE_KEYS
-    assert out["omega0_rad_s"] == pytest.approx(35.59, abs=0.01)
-    assert out["t_ef_s"] == pytest.approx(0.064)
-    assert out["k_rd"] == pytest.approx(1.0)
-
-
-def test_tune_uses_the_series_stiffness_of_the_suspension(tmp_path, capsys):
-    rig = tmp_path / "rig.json"
-    rig.write_text(json.dumps({"suspension": {"fitted": True, "stiffness_n_per_m": 1e5}}))
-    assert main(["tune", "--rig", str(rig), "--tuning", "symmetrical_optimum"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["omega0_rad_s"] == pytest.approx(3.541, abs=0.001)
-    assert out["t_rv_s"] == pytest.approx(4 * 0.004)
-
-
-def test_an_untunable_rig_is_invalid_input_named_by_its_file_and_field(tmp_path, capsys):
-    rig = tmp_path / "rig.json"
-    rig.write_text(json.dumps({"vertical": {"stiffness_n_per_m": 1e9}}))
-    assert main(["tune", "--rig", str(rig)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err
-    assert err.startswith(f"tribo: {rig}: vertical.stiffness_n_per_m: 1e+09 N/m leaves no "
-                          "stable damping_optimum tuning")
-    assert err.endswith("it must stay below 5.757e+07 N/m")
 
 
 def test_run_writes_trace_summary_profile_and_stribeck(tmp_path):
@@ -109,11 +80,6 @@ def test_nan_in_recipe_text_is_refused(tmp_path, capsys):
 def test_missing_file_is_a_clear_error(tmp_path, capsys):
     assert main(["run", str(tmp_path / "none.json"), "--out", str(tmp_path)]) == 2
     assert "none.json" in capsys.readouterr().err
-
-
-def _tribo(*args: str) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("tribo")
-    return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=300)
 
 
 def test_run_on_an_untunable_rig_prints_one_line_and_writes_nothing(tmp_path):
@@ -427,38 +393,3 @@ def test_run_help_is_true():
                   "trace.csv, summary.json, profile.csv, stribeck.csv, report.html, report.pdf",
                   "already holds a run without --force"):
         assert words in text, words
-
-
-# ------------------------------------------------------------------ serve's connections
-
-
-def test_serve_believes_no_forwarded_headers_unless_told_and_limits_connections():
-    from tribo.server.cli import _connection_options, build_parser
-
-    options = _connection_options(build_parser().parse_args(["serve"]))
-    assert (options["proxy_headers"], options["forwarded_allow_ips"]) == (False, [])
-    assert (options["timeout_keep_alive"], options["h11_max_incomplete_event_size"]) == (
-        5.0, 16384)
-    assert (options["http"].header_timeout_s, options["http"].max_header_bytes) == (
-        10.0, 16384)
-    options = _connection_options(build_parser().parse_args([
-        "serve", "--forwarded-allow-ips", "127.0.0.1, 10.0.0.0/8", "--timeout-headers", "2.5",
-        "--timeout-keep-alive", "1", "--max-header-bytes", "8192"]))
-    assert (options["proxy_headers"], options["forwarded_allow_ips"]) == (
-        True, ["127.0.0.1", "10.0.0.0/8"])
-    assert (options["timeout_keep_alive"], options["http"].header_timeout_s,
-            options["http"].max_header_bytes, options["h11_max_incomplete_event_size"]) == (
-        1.0, 2.5, 8192, 8192)
-
-
-@pytest.mark.parametrize(("flag", "value", "says"), [
-    ("--forwarded-allow-ips", "proxy.lab", "IP addresses or networks"),
-    ("--forwarded-allow-ips", ",", "at least one address"),
-    ("--timeout-headers", "0", "0.1 to 3600 s"),
-    ("--timeout-keep-alive", "soon", "a duration in seconds"),
-    ("--max-header-bytes", "100", "1024 to 1048576"),
-])
-def test_serve_refuses_bad_connection_options_naming_the_limit(flag, value, says):
-    proc = _tribo("serve", flag, value)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert says in proc.stderr

@@ -91,7 +91,8 @@ def run_robustness(rig: RigConfig, method: TuningMethod, with_check: bool,
     analysis = robustness_analysis(model, ctrl)
     checks: dict[str, dict[str, Any]] | None = None
     if with_check:
-        from tribo.controller.sim.robustness_check import force_step_check  # the simulation
+        # lazy: the simulation (numba's kernels) only when --check asks for it
+        from tribo.controller.sim.robustness_check import force_step_check
 
         checks = {plant: force_step_check(rig, model, ctrl, plant=plant)
                   for plant in ("rig", "ideal")}

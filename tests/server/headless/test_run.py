@@ -13,7 +13,7 @@ import pytest
 
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim.rig_file import load_rig
-from tribo.server.headless import write_run
+from tribo.server.headless.run import write_run
 
 RECIPE = {"name": "steps", "steps": [
     {"type": "touchdown", "force_n": 200},

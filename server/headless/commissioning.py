@@ -24,8 +24,8 @@ from tribo.controller.recipe import loads_strict, readable_errors, validate_reci
 from tribo.controller.rig_io import RigIO
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import TRACE_COLUMNS
-from tribo.server.api.csv_writer import HEADER
-from tribo.server.json_ready import json_ready
+from tribo.server.results.csv_writer import HEADER
+from tribo.server.values.json_ready import json_ready
 
 STEP_COLUMN = TRACE_COLUMNS.index("step")
 
@@ -102,7 +102,8 @@ def identify(rig: RigConfig, seed: int, out: Path, io: RigIO | None = None,
     connected bridge), paced at `pace` times real time (None: unpaced), and write the
     results into `out`; model.json only when the run completed and identified something.
     RecipeError (nothing written) when the rig cannot run the commissioning recipe."""
-    from tribo.server.headless import write_run  # the engine is only loaded when a run is asked
+    # lazy: the engine is loaded only when a run is asked (read_model, for --model, needs none)
+    from tribo.server.headless.run import write_run
 
     model = RigModel.build(rig)  # nominal: the rig is not commissioned yet
     recipe = validate_recipe(commissioning_recipe(model), rig, model=model)  # RecipeError

@@ -9,8 +9,9 @@ import getpass
 import sys
 from pathlib import Path
 
+from tribo.server.auth.identity import CLI
 from tribo.server.auth.roles import Role
-from tribo.server.cli_input import InputError
+from tribo.server.cli.input import InputError
 
 ROLE_NAMES = tuple(role.value for role in Role)
 DB_HELP = "SQLAlchemy URL (default: SQLite in --data-dir, as `tribo serve`)"
@@ -30,11 +31,12 @@ def database_url(db: str | None, data_dir: str) -> str:
 
 def open_store(url: str, rig_name: str | None = None):
     """The store of `url`, upgraded to the newest migration; a bad URL is one line."""
+    # lazy: the store (SQLAlchemy, numpy) only for the commands that open the database
     from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
 
     from tribo.server.storage import Store
+    from tribo.server.storage.core import check_rig_name
     from tribo.server.storage.models import DEFAULT_RIG_NAME
-    from tribo.server.storage.store import check_rig_name
 
     try:
         rig_name = check_rig_name(DEFAULT_RIG_NAME if rig_name is None else rig_name)
@@ -54,6 +56,7 @@ def open_store(url: str, rig_name: str | None = None):
 
 
 def _stores(args: argparse.Namespace):
+    # lazy: the store (SQLAlchemy) only for the commands that open the database
     from tribo.server.storage.accounts import Accounts
     from tribo.server.storage.audit import AuditLog
 
@@ -62,13 +65,12 @@ def _stores(args: argparse.Namespace):
 
 
 def _audit(audit, action: str, target: str, **detail) -> None:
-    from tribo.server.auth.identity import CLI
-
     audit.append(actor=CLI, via=CLI, action=action, status_code=200, target=target,
                  detail=detail or None)
 
 
 def _read_password(from_stdin: bool) -> str:
+    # lazy: argon2 only when a password is set
     from tribo.server.auth.passwords import password_problem
 
     if from_stdin:
@@ -87,6 +89,7 @@ def _read_password(from_stdin: bool) -> str:
 
 
 def cmd_user_add(args: argparse.Namespace) -> int:
+    # lazy: argon2 and the store (SQLAlchemy) only when an account is added
     from tribo.server.auth.passwords import hash_password
     from tribo.server.storage.accounts import check_user_name
     from tribo.server.storage.errors import Conflict
@@ -121,6 +124,7 @@ def cmd_user_list(args: argparse.Namespace) -> int:
 
 
 def cmd_user_remove(args: argparse.Namespace) -> int:
+    # lazy: the store (SQLAlchemy) only for the commands that open the database
     from tribo.server.storage.errors import Conflict, NotFound
 
     store, accounts, audit = _stores(args)
@@ -135,7 +139,7 @@ def cmd_user_remove(args: argparse.Namespace) -> int:
 
 
 def cmd_token_create(args: argparse.Namespace) -> int:
-    from tribo.server.auth.identity import CLI
+    # lazy: the store (SQLAlchemy) only for the commands that open the database
     from tribo.server.storage.errors import NotFound
 
     store, accounts, audit = _stores(args)
@@ -163,6 +167,7 @@ def cmd_token_list(args: argparse.Namespace) -> int:
 
 
 def cmd_token_revoke(args: argparse.Namespace) -> int:
+    # lazy: the store (SQLAlchemy) only for the commands that open the database
     from tribo.server.storage.errors import NotFound
 
     store, accounts, audit = _stores(args)
@@ -190,7 +195,7 @@ def _database_options(p: argparse.ArgumentParser) -> None:
                    "the change (default: default)")
 
 
-def add_account_parsers(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     """`tribo user add|list|remove` and `tribo token create|list|revoke`."""
     u = sub.add_parser("user", help="accounts of the console (lab-wide)",
                        description="Accounts: viewer (reads and downloads), operator (runs, "

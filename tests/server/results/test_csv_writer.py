@@ -1,4 +1,4 @@
-"""The trace's CSV text (server.api.csv_writer): the compiled formatter prints exactly what
+"""The trace's CSV text (server.results.csv_writer): the compiled formatter prints exactly what
 Python's "%.{d}f" prints, and does it itself, without falling back to Python.
 
 The encoders' steps put many trace values within a rounding error of a decimal midpoint
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.simrun import run_recipe
-from tribo.server.api.csv_writer import (
+from tribo.server.results.csv_writer import (
     _BYTES_PER_VALUE,
     DECIMALS,
     ROW_FORMAT,

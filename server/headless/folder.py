@@ -1,6 +1,6 @@
 """The folder of a headless run (`tribo run --out DIR`): which files make it a run's.
 
-Kept apart from `server.headless` so that the command line names them (--help, the
+Kept apart from `server.headless.run` so that the command line names them (--help, the
 refusal) without loading the engine.
 """
 
