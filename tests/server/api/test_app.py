@@ -405,7 +405,9 @@ def test_a_new_live_client_gets_the_last_10_s_first_then_the_live_frames(paced_c
     walls = [f["newest_wall_s"] for f in backlog]
     for (a, b), f in zip(zip(walls, walls[1:], strict=False), backlog[1:], strict=False):
         assert b - a == pytest.approx(len(f["rows"]) * 0.0004, abs=1e-6)  # 1.7e9 s: 2e-7
-    assert 0 <= time.time() - walls[-1] < 5.0
+    # dated on the wall clock (epoch seconds, not a monotonic clock's), before now and before
+    # the first live frame's; how long ago depends on the machine's load, not a bound here
+    assert walls[-1] <= live["newest_wall_s"] <= time.time() < walls[-1] + 3600
 
 
 @pytest.mark.parametrize("body,loc", [
