@@ -614,6 +614,27 @@ def test_queue_cancel_abort_and_emergency_stop(page, live_server):
     reset_latch(page, live_server)
 
 
+def test_an_estop_answered_before_its_bookkeeping_names_the_runs_it_cleared(page, live_server):
+    """An answer sent before the console's bookkeeping (`complete: false`, as under load)
+    cannot list the cleared runs: the page finds them among those queued at the press."""
+    open_dashboard(page, live_server)
+    active, queued = _start_long_run(page, live_server)
+
+    def early(route):  # the real stop, answered as if its bookkeeping had not come in time
+        body = route.fetch().json()
+        route.fulfill(json={**body, "cleared_runs": [], "complete": False})
+
+    page.route("**/api/estop", lambda route: early(route) if route.request.method == "POST"
+               else route.continue_())
+    page.click("#estop")
+    result = page.locator(f'#estop-result[data-state="aborted"][data-run-id="{active}"]')
+    result.wait_for(timeout=30_000)
+    assert result.inner_text().endswith(f"run {active} aborted; queue cleared (runs {queued})")
+    assert page.evaluate("() => window.tribo.estop.last.cleared_runs") == [queued]
+    page.unroute("**/api/estop")
+    reset_latch(page, live_server)
+
+
 def reset_latch(page, server) -> None:
     """The latch holds (banner, queueing disabled) until the operator's Reset releases it."""
     banner = page.locator("#estop-banner")

@@ -507,6 +507,7 @@ export class RunControl {
     setTimeout(() => document.body.classList.remove("estopped"), 1500);
     box.dataset.state = "sent";
     box.textContent = `E-STOP (${source}) ${at}: sent…`;
+    const queuedAtPress = [...state.queued];
     try {
       const res = await post("/api/estop");
       // latched now (the server says so); its time and reason come with the next report
@@ -517,19 +518,37 @@ export class RunControl {
         reset_refusal: "the stop was just sent: waiting for the rig's report"}, asked);
       get("/api/estop").then((e) => this.applyEstop(e, asked), () => {});
       emit("estop-changed");
-      const cleared = res.cleared_runs.length ? `; queue cleared (runs ${res.cleared_runs.join(", ")})` : "";
       const last = {source, at, active_run_id: active, cleared_runs: res.cleared_runs, run_status: null};
       window.tribo.estop.last = last;
+      const said = () => (last.cleared_runs.length
+        ? `; queue cleared (runs ${last.cleared_runs.join(", ")})` : "");
+      const ended = () => {
+        if (last.run_status === null) return;
+        box.dataset.state = last.run_status;
+        box.dataset.runId = active;
+        box.textContent = `E-STOP (${source}) ${at}: run ${active} ${last.run_status}${said()}`;
+      };
       box.dataset.state = "accepted";
-      if (active === null) {
-        box.textContent = `E-STOP (${source}) ${at}: accepted, no run was active${cleared}`;
-      } else {
-        box.textContent = `E-STOP (${source}) ${at}: accepted, stopping run ${active}${cleared}`;
+      box.textContent = active === null
+        ? `E-STOP (${source}) ${at}: accepted, no run was active${said()}`
+        : `E-STOP (${source}) ${at}: accepted, stopping run ${active}${said()}`;
+      // an answer before the bookkeeping (complete: false) cannot name the runs it cleared:
+      // they are the ones queued at the press that end aborted
+      const cleared = res.complete === false ? this._clearedOf(queuedAtPress) : null;
+      const known = () => cleared === null || last.clearedKnown;
+      if (cleared !== null) {
+        cleared.then((ids) => {
+          last.cleared_runs = ids;
+          last.clearedKnown = true;
+          if (active === null) {
+            box.textContent = `E-STOP (${source}) ${at}: accepted, no run was active${said()}`;
+          } else ended();
+        });
+      }
+      if (active !== null) {
         this._watchEnd(active, (run) => {
           last.run_status = run.status;
-          box.dataset.state = run.status;
-          box.dataset.runId = run.id;
-          box.textContent = `E-STOP (${source}) ${at}: run ${run.id} ${run.status}${cleared}`;
+          if (known()) ended();
         });
       }
       this.poll();
@@ -539,8 +558,17 @@ export class RunControl {
     }
   }
 
-  /** Poll a run until it has ended, then call done(run). */
-  _watchEnd(id, done) {
+  /** The runs of `ids` an E-STOP cleared from the queue: those that end aborted (each
+   * polled until it has left the queue, for at most a minute). */
+  async _clearedOf(ids) {
+    const ends = await Promise.all(ids.map((id) => new Promise((resolve) => {
+      this._watchEnd(id, (run) => resolve(run), () => resolve(null));
+    })));
+    return ends.filter((run) => run && run.status === "aborted").map((run) => run.id);
+  }
+
+  /** Poll a run until it has ended, then call done(run); gaveUp() after a minute. */
+  _watchEnd(id, done, gaveUp = null) {
     const started = performance.now();
     const check = async () => {
       try {
@@ -552,6 +580,7 @@ export class RunControl {
         }
       } catch { /* retry */ }
       if (performance.now() - started < 60000) setTimeout(check, 250);
+      else if (gaveUp) gaveUp();
     };
     check();
   }
