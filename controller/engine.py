@@ -23,23 +23,19 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
+from tribo.controller.axes import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.config import ControllerConfig
 from tribo.controller.disk_control import DiskSpeedController
 from tribo.controller.feedforward import DiskProfile
 from tribo.controller.interlock_monitor import Monitor
-from tribo.controller.interlocks import (
-    DISK,
-    LOAD_CELL,
-    VERTICAL,
-    VERTICAL_ENCODER,
-    Trip,
-    rig_io_trip,
-)
+from tribo.controller.interlocks import Trip, rig_io_trip
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import Measurement, RigIO
-from tribo.controller.steps import SafeStop, Step, StepContext, StepFailed, build_step
+from tribo.controller.steps.base import Step, StepContext, StepFailed
+from tribo.controller.steps.contact import SAFE_STOP, SafeStop
+from tribo.controller.steps.registry import build_step, step_label
 from tribo.controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS, check_row_layout
 from tribo.controller.tuning import Tuning, tune
 from tribo.controller.units import MM_PER_M, RAD_S_TO_RPM, RAD_TO_DEG
@@ -226,7 +222,8 @@ class Engine:
         if self.state is EngineState.RUNNING:
             return "the run is still executing its steps"
         if self.state is EngineState.STOPPING:
-            return "the run's safe stop is still lifting the specimen and stopping the disk"
+            return (f"the run's {step_label(SAFE_STOP)} is still lifting the specimen and "
+                    "stopping the disk")
         faults = self.io.faults()
         if faults:  # the readings may be stale: nothing can be said of the rig
             return "the rig I/O reports: " + "; ".join(faults)
@@ -259,8 +256,8 @@ class Engine:
         """The current step as people count it, from 1, with its type (the events' `step`
         keeps the zero-based index)."""
         if self._index == len(self._steps) - 1:
-            return "the safe stop"
-        return f"step {self._index + 1} ({self._steps[self._index].kind})"
+            return f"the {step_label(SAFE_STOP)}"
+        return f"step {self._index + 1} ({step_label(self._steps[self._index].kind)})"
 
     def _advance(self) -> None:
         """Start the next step (or the safe stop after the last one)."""

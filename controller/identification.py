@@ -13,7 +13,8 @@ Pure functions of recorded samples, numpy only, SI units:
   travel (measured at the motor encoder), over the upper part of a slow loading curve.
 - `measured_from_steps`: a commissioning run's step records into `MeasuredParameters`.
 
-The steps that record the samples are in `controller.identification_steps`.
+The steps that record the samples are in `controller.steps` (`identify_drive`,
+`loading_curve`, `contact`: the tare).
 """
 
 from __future__ import annotations

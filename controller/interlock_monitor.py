@@ -13,15 +13,16 @@ import math
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
+from tribo.controller.axes import DISK, VERTICAL_ENCODER
 from tribo.controller.disk_control import DiskSpeedController
-from tribo.controller.interlocks import DISK, JUDGES, VERTICAL_ENCODER, Trip
+from tribo.controller.interlocks import JUDGES, Trip
 from tribo.controller.model import RigModel
 from tribo.controller.rig_io import Measurement
 from tribo.controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, RPM_TO_RAD_S, TWO_PI
 from tribo.controller.vertical_control import VerticalController
 
 if TYPE_CHECKING:  # the steps import this module
-    from tribo.controller.steps import StepContext
+    from tribo.controller.steps.base import StepContext
 
 MIN_COUNTS = 20
 """A jump or a hold is judged on at least this many encoder counts in a period (chosen)."""

@@ -18,14 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-LOAD_CELL = "load_cell"
-VERTICAL = "vertical"
-VERTICAL_ENCODER = "vertical_encoder"
-DISK = "disk"
-"""What a trip can leave untrusted: the load cell; the vertical axis (its drive: switched
-off); the vertical encoder alone (the safe stop lifts by the load cell under a torque
-command, then switches the drive off; with the load cell untrusted too, off at once); the
-disk axis (its encoders or its drive: switched off)."""
+from tribo.controller.axes import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 
 
 @dataclass(frozen=True)

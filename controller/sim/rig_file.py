@@ -34,7 +34,6 @@ from tribo.controller.model import (
     VerticalParameters,
     series,
 )
-from tribo.controller.recipe import RigConfigError, parse_json, readable_errors
 from tribo.controller.rig_facts import (
     DiskFacts,
     FrictionPairFacts,
@@ -53,13 +52,13 @@ from tribo.controller.sim.truth import (
     ThermalConfig,
     VerticalTruth,
 )
-from tribo.controller.strict import StrictModel
+from tribo.controller.strict import FormatError, StrictModel, parse_json, refused
 from tribo.controller.tunability import circumstances, tuning_error
 from tribo.controller.units import MM_PER_UM, MS_PER_S
 
-__all__ = ["DiskConfig", "FrictionPairConfig", "LoadCellConfig", "RigConfig", "SamplingConfig",
-           "SuspensionConfig", "VerticalConfig", "exact_model", "exact_parameters", "load_rig",
-           "rig_section", "untunable"]
+__all__ = ["DiskConfig", "FrictionPairConfig", "LoadCellConfig", "RigConfig", "RigConfigError",
+           "SamplingConfig", "SuspensionConfig", "VerticalConfig", "exact_model",
+           "exact_parameters", "load_rig", "rig_section", "untunable"]
 
 
 def rig_section(name: str, *parts: type[StrictModel], layout: tuple[str, ...] | None = None,
@@ -177,6 +176,11 @@ class RigConfig(RigFacts):
         return None
 
 
+class RigConfigError(FormatError):
+    """A rig file was refused; `errors` lists every problem found (how it is read and how a
+    refusal is worded are `controller.strict`'s)."""
+
+
 def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
     """A rig from a rig file's dict or JSON text; None gives the default rig. Nested
     sections are partial overrides: other values keep their defaults. Raises
@@ -188,8 +192,7 @@ def load_rig(data: dict[str, Any] | str | None) -> RigConfig:
     try:
         return RigConfig.model_validate(data)
     except ValidationError as exc:
-        raise RigConfigError(readable_errors(exc.errors(include_url=False), RigConfig)
-                             ) from None
+        raise RigConfigError(refused(exc, RigConfig)) from None
 
 
 # --------------------------------------------------------------------------- the plant measured

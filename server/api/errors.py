@@ -30,7 +30,9 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ValidationError
 
-from tribo.controller.recipe import RecipeError, RigConfigError, loads_strict, readable_errors
+from tribo.controller.recipe import RecipeError
+from tribo.controller.sim.rig_file import RigConfigError
+from tribo.controller.strict import loads_strict, readable_errors
 from tribo.server.api.models import ErrorMessage, ValidationErrors
 from tribo.server.console.supervisor import ConflictError
 from tribo.server.storage.errors import Conflict, InvalidTransition, NotFound

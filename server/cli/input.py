@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tribo.controller.recipe import RecipeError, RigConfigError
+from tribo.controller.recipe import RecipeError
+from tribo.controller.sim.rig_file import RigConfigError
 
 EXIT_FAILED = 1
 EXIT_INVALID = 2

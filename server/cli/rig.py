@@ -4,8 +4,7 @@
 from __future__ import annotations
 
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import RigConfigError
-from tribo.controller.sim.rig_file import RigConfig, load_rig
+from tribo.controller.sim.rig_file import RigConfig, RigConfigError, load_rig
 from tribo.server.cli.input import InputError, read_text, refused
 from tribo.server.control.pace import parse_pace
 

@@ -14,14 +14,9 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import (
-    Recipe,
-    RecipeError,
-    loads_strict,
-    readable_errors,
-    validate_recipe,
-)
+from tribo.controller.recipe import Recipe, RecipeError, validate_recipe
 from tribo.controller.sim.rig_file import RigConfig
+from tribo.controller.strict import loads_strict, readable_errors
 from tribo.server.api.run_metadata import TestMetadata
 from tribo.server.cli.arguments import IO_HELP, MODEL_HELP, RIG_HELP, io_url, pace, seed
 from tribo.server.cli.input import EXIT_FAILED, InputError, error_lines, read_text, refused

@@ -21,8 +21,8 @@ from tribo.controller.engine import Engine
 from tribo.controller.feedforward import DiskProfile
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import MeasuredParameters, RigModel
-from tribo.controller.recipe import RecipeError, RigConfigError, validate_recipe
-from tribo.controller.sim.rig_file import RigConfig, load_rig
+from tribo.controller.recipe import RecipeError, validate_recipe
+from tribo.controller.sim.rig_file import RigConfig, RigConfigError, load_rig
 from tribo.server.control.commands import (
     Abort,
     EmergencyStop,

@@ -1,6 +1,6 @@
 """`tribo identify` and `--model`: commissioning a rig headless, and reading its model.json.
 
-`identify` runs the commissioning recipe (`controller.identification_steps`) on the
+`identify` runs the commissioning recipe (`controller.commissioning_recipe`) on the
 simulated rig and writes, besides the run's trace.csv and summary.json, the identified
 `MeasuredParameters` as model.json (the rig file's names and nesting), one CSV per
 experiment (the trace rows of each identification step) and plots.json (each experiment's
@@ -17,12 +17,13 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from tribo.controller.commissioning_recipe import commissioning_recipe
 from tribo.controller.identification import IDENTIFICATION_STEP_TYPES, measured_from_steps
-from tribo.controller.identification_steps import commissioning_recipe
 from tribo.controller.model import MeasuredParameters, RigModel
-from tribo.controller.recipe import loads_strict, readable_errors, validate_recipe
+from tribo.controller.recipe import validate_recipe
 from tribo.controller.rig_io import RigIO
 from tribo.controller.sim.rig_file import RigConfig
+from tribo.controller.strict import loads_strict, readable_errors
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.results.csv_writer import HEADER
 from tribo.server.values.json_ready import json_ready

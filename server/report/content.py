@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from tribo.controller.lifecycle import RunStatus
+from tribo.controller.steps.contact import SAFE_STOP
+from tribo.controller.steps.registry import types_with
 from tribo.controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
 from tribo.server.report.scan import NEEDED, Columns, TraceScan, columns_of
@@ -37,9 +39,9 @@ SOFTWARE = "tribo"
 CSV_BLOCK_BYTES = 8 << 20
 """Bytes of trace.csv parsed at a time (about 60 000 rows): flat memory for a long run."""
 WEAR_FIGURES = ("wear_depth_um", "wear_volume_mm3", "specific_wear_rate_mm3_per_n_m")
-FORCE_STEP_TYPES = ("touchdown", "force", "wear_test")
+FORCE_STEP_TYPES = types_with("sets_force")
 """Recipe steps whose `force_n` is a normal load the specimen is pressed with."""
-SPEED_STEP_TYPES = ("disk_speed", "wear_test")
+SPEED_STEP_TYPES = types_with("holds_disk_speed")
 """Recipe steps whose `rpm` is a constant disk speed of the test."""
 MIN_SLIDING_SPEED_M_S = 1e-3
 """A step slower than this on average did not slide (the pair sticks, or the disk stood):
@@ -261,7 +263,7 @@ def _step_entry(rec: dict[str, Any], spec: dict[str, Any], stats: dict[str, Any]
     sliding = speed is not None and abs(speed) >= MIN_SLIDING_SPEED_M_S
     return {
         # people count steps from 1; the safe stop after the last has no number
-        "number": None if rec.get("type") == "safe_stop" else rec["index"] + 1,
+        "number": None if rec.get("type") == SAFE_STOP else rec["index"] + 1,
         "index": rec["index"], "type": rec.get("type"),
         "start_s": _finite(rec.get("start_s")), "end_s": _finite(rec.get("end_s")),
         "error": rec.get("error"), "force_n": _finite(spec.get("force_n")),

@@ -12,6 +12,8 @@ import math
 from datetime import datetime
 from typing import Any
 
+from tribo.controller.steps.contact import SAFE_STOP
+from tribo.controller.steps.registry import step_label
 from tribo.controller.units import MM_PER_M, unit_of
 
 DASH = "—"
@@ -25,7 +27,7 @@ TEMPERATURE_LABELS = {"specimen_temp_c": "specimen (pin)", "disk_temp_c": "disk"
 
 def step_number(step: dict[str, Any]) -> str:
     """A step's number as people read it (from 1), "safe stop" for the one after the last."""
-    return "safe stop" if step.get("number") is None else str(step["number"])
+    return step_label(SAFE_STOP) if step.get("number") is None else str(step["number"])
 
 def fixed(value: Any, decimals: int) -> str:
     """A number with `decimals` decimals; DASH for None, nan or anything not a number."""

@@ -39,9 +39,9 @@ from pathlib import Path
 
 import pytest
 
+from tribo.controller.axes import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.engine import Engine
 from tribo.controller.faults import FAULT_TYPES
-from tribo.controller.interlocks import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO

@@ -9,18 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from tribo.controller.recipe import (
-    STEP_TYPES,
-    ForceStep,
-    HarmonicSpeedStep,
-    Recipe,
-    RecipeError,
-    RigConfigError,
-    TouchdownStep,
-    estimate_duration_s,
-    validate_recipe,
-)
+from tribo.controller.recipe import Recipe, RecipeError, estimate_duration_s, validate_recipe
 from tribo.controller.sim.rig_file import RigConfig, load_rig
+from tribo.controller.steps.contact import TouchdownStep
+from tribo.controller.steps.force import ForceStep
+from tribo.controller.steps.harmonic_speed import HarmonicSpeedStep
+from tribo.controller.steps.registry import STEP_TYPES
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "stribeck-200N.json"
 
@@ -41,7 +35,7 @@ def refused(data, **kwargs) -> RecipeError:
     return info.value
 
 
-def only_error(exc: RecipeError | RigConfigError) -> dict:
+def only_error(exc: RecipeError) -> dict:
     assert len(exc.errors) == 1, exc.errors
     return exc.errors[0]
 
@@ -99,13 +93,6 @@ def test_second_touchdown_estimate_uses_lift_height():
     # 5.5 mm/s at 330 rpm, 11 mm/s at 660 rpm
     expected = (1.0 / 5.5 + 0.5) + (2.0 / 5.5 + 0.2) + (2.0 / 11.0 + 0.5)
     assert estimate_duration_s(recipe, rig) == pytest.approx(expected, rel=1e-9)
-
-
-def test_step_types_exported():
-    assert STEP_TYPES == (
-        "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
-        "lift_off", "tare", "identify_drive", "loading_curve", "wear_test",
-    )
 
 
 def test_python_construction_uses_defaults_and_default_rig():
@@ -410,7 +397,7 @@ def test_slower_vertical_motor_refuses_lowering_speed(example):
     assert "330 rpm exceeds the vertical motor's rated speed 300 rpm" in error["msg"]
 
 
-# ------------------------------------------------------------------ JSON text and rig files
+# ------------------------------------------------------------------ JSON text
 
 
 def test_invalid_json_text(example):
@@ -432,39 +419,6 @@ def test_duplicate_json_key_refused():
 def test_json_not_an_object_refused():
     error = only_error(refused("[1, 2]"))
     assert error["loc"] == []
-
-
-def test_load_rig_defaults_and_partial_override():
-    assert load_rig(None) == RigConfig()
-    rig = load_rig({"suspension": {"fitted": True}})
-    assert rig.suspension.fitted is True
-    assert rig.suspension.stiffness_n_per_m == RigConfig().suspension.stiffness_n_per_m
-    assert rig.vertical == RigConfig().vertical
-
-
-def test_rig_file_error_names_field():
-    with pytest.raises(RigConfigError) as info:
-        load_rig({"vertical": {"inertia_kgm2": -1}})
-    error = only_error(info.value)
-    assert error["loc"] == ["vertical", "inertia_kgm2"]
-    assert str(info.value) == "vertical.inertia_kgm2: must be at least 1e-07 kg m^2, got -1"
-
-
-def test_rig_file_unknown_field_and_nested_list():
-    text = json.dumps({"vertical": {"inertia": 1},
-                       "disk": {"profile_um": [{"harmonic": 0, "amplitude_um": 1}]}})
-    with pytest.raises(RigConfigError) as info:
-        load_rig(text)
-    locs = [e["loc"] for e in info.value.errors]
-    assert locs == [["vertical", "inertia"], ["disk", "profile_um", 0, "harmonic"]]
-    assert "allowed: inertia_kgm2" in info.value.errors[0]["msg"]
-
-
-def test_rig_file_invalid_json():
-    with pytest.raises(RigConfigError) as info:
-        load_rig("{vertical: 1}")
-    error = only_error(info.value)
-    assert error["loc"] == [] and error["msg"].startswith("invalid JSON rig file:")
 
 
 def test_errors_are_value_errors_and_json_serialisable(example):

@@ -36,16 +36,17 @@ def imported_modules(path: Path) -> set[str]:
 
 
 def test_nothing_of_the_control_system_imports_the_simulation():
-    outside = [p for p in CONTROLLER.glob("*.py")]
-    assert {p.name for p in outside} >= {"engine.py", "steps.py", "tuning.py",
-                                         "vertical_control.py", "disk_control.py"}
+    outside = [p for p in CONTROLLER.rglob("*.py") if CONTROLLER / "sim" not in p.parents]
+    names = {p.relative_to(CONTROLLER).as_posix() for p in outside}
+    assert names >= {"engine.py", "steps/base.py", "steps/registry.py", "tuning.py",
+                     "vertical_control.py", "disk_control.py"}
     for path in outside:
         leaks = {m for m in imported_modules(path) if m.startswith("tribo.controller.sim")}
         assert not leaks, f"{path.name} imports {leaks}"
 
 
 def test_the_engine_loads_without_the_simulation():
-    code = ("import sys, tribo.controller.engine, tribo.controller.steps, "
+    code = ("import sys, tribo.controller.engine, tribo.controller.steps.registry, "
             "tribo.controller.tuning, tribo.controller.recipe, tribo.controller.tunability, "
             "tribo.controller.rig_facts, tribo.controller.model\n"
             "print(sorted(m for m in sys.modules if m.startswith('tribo.controller.sim')))")

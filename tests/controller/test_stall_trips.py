@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tribo.controller.axes import DISK, VERTICAL
 from tribo.controller.engine import Engine
 from tribo.controller.interlock_monitor import Monitor
-from tribo.controller.interlocks import DISK, VERTICAL
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.sim import SimulatedRigIO

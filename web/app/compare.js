@@ -7,6 +7,7 @@
 // window.tribo.compare: what the view shows and how long it took, for tests and benchmarks.
 
 import { get } from "./api.js";
+import { recipeSchema, stepTypesWith } from "./schema.js";
 import { $, dateTime, duration, el, fmt } from "./util.js";
 import { xyPlot } from "./xyplot.js";
 
@@ -21,8 +22,6 @@ const TEMPERATURES = [
   ["disk_temp_c", "#cmp-temp-disk", "disk temperature"],
   ["load_cell_temp_c", "#cmp-temp-load-cell", "load-cell temperature"],
 ];
-const FORCE_STEPS = new Set(["touchdown", "force", "wear_test"]);
-const SPEED_STEPS = new Set(["disk_speed", "wear_test"]);
 const WEAR = [["wear_depth_um", "depth", "µm"], ["wear_volume_mm3", "volume", "mm³"],
   ["specific_wear_rate_mm3_per_n_m", "k", "mm³/(N·m)"]];
 const FIT = [["mu_static", "μ_s"], ["mu_coulomb", "μ_c"], ["stribeck_speed_m_s", "v_s", "m/s"],
@@ -68,8 +67,9 @@ const ROWS = [
   }],
   ["operator", "operator", (r) => r.test?.operator || "–"],
   ["tags", "tags", (r) => (r.test?.tags?.length ? r.test.tags.map((t) => el("span", {class: "tag"}, t)) : "–")],
-  ["load", "normal load", (r) => stepValues(r, FORCE_STEPS, "force_n").map((v) => `${fmt(v)} N`).join(", ") || "–"],
-  ["speed", "disk speed", (r) => stepValues(r, SPEED_STEPS, "rpm").map((v) => `${fmt(v)} rpm`).join(", ") || "–"],
+  // the steps' traits as the server defines them (the recipe schema, loaded with the runs)
+  ["load", "normal load", (r) => stepValues(r, stepTypesWith("sets_force"), "force_n").map((v) => `${fmt(v)} N`).join(", ") || "–"],
+  ["speed", "disk speed", (r) => stepValues(r, stepTypesWith("holds_disk_speed"), "rpm").map((v) => `${fmt(v)} rpm`).join(", ") || "–"],
   ["distance", "sliding distance", (r) => withUnit(r.series.sliding_distance_m, "m")],
   ["mu", "μ mean ± std (per step)", (r) => lines(r.steps.filter((s) => s.figures?.mu_mean != null).map((s) =>
     `step ${s.index + 1} ${s.type}: ${fmt(s.figures.mu_mean, 3)} ± ${fmt(s.figures.mu_std, 2)}`))],
@@ -101,7 +101,8 @@ export class CompareView {
     const t0 = performance.now();
     let body;
     try {
-      body = await get(`/api/compare?ids=${encodeURIComponent(ids.join(","))}`);
+      [body] = await Promise.all([get(`/api/compare?ids=${encodeURIComponent(ids.join(","))}`),
+        recipeSchema()]);
     } catch (err) {
       if (seq !== this.seq) return;
       $("#cmp-note").textContent = `not compared: ${err.message}`;

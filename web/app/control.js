@@ -8,6 +8,7 @@ import { del, firstError, get, locKey, post } from "./api.js";
 import { applyRoles, gate } from "./auth.js";
 import { $, $$, dateTime, duration, el, emit, message, now, on, short, splitUnit } from "./util.js";
 import { stats } from "./live.js";
+import { SAFE_STOP, recipeSchema, stepTypeLabel } from "./schema.js";
 
 const POLL_MS = 1000;
 const QUEUE_LIMIT = 500;  // the API's largest page: the queue shown in one
@@ -84,8 +85,9 @@ export class RunControl {
   async poll() {
     const asked = performance.now();
     try {
+      // the recipe schema (once) brings the step types' labels; without it, the types
       const [queued, rig] = await Promise.all([get(`/api/runs?status=queued&limit=${QUEUE_LIMIT}`),
-        this._rigDue() ? get("/api/rig") : Promise.resolve(null)]);
+        this._rigDue() ? get("/api/rig") : Promise.resolve(null), recipeSchema().catch(() => null)]);
       this.renderQueue(queued);
       if (rig) {
         state.interlock = rig.interlock;
@@ -335,7 +337,7 @@ export class RunControl {
         : `EMERGENCY STOP LATCHED since ${since} — ${e.reason || "emergency stop"}${run}`;
       if (trip) {
         $("#trip-title").textContent = trip.name === interlock ? `${trip.title}:`
-          : `${trip.title} (tripped in the safe stop):`;
+          : `${trip.title} (tripped in the ${stepTypeLabel(SAFE_STOP)}):`;
         $("#trip-message").textContent = trip.message;
         const values = valuesText(trip.values);
         $("#trip-values").textContent = values ? `(${values})` : "";
@@ -347,7 +349,7 @@ export class RunControl {
       $("#estop-banner-state").textContent = e.resettable
         ? "the rig is in its safe state: Reset releases the latch (it starts nothing)"
         : state.controlState === "stopping"
-          ? "safe stop in progress: lifting the specimen, stopping the disk…"
+          ? `${stepTypeLabel(SAFE_STOP)} in progress: lifting the specimen, stopping the disk…`
           : "waiting for the rig's safe state (specimen lifted, disk stopped)…";
     }
     const off = !e.latched || !e.resettable || this._resetting === true;
@@ -486,7 +488,7 @@ export class RunControl {
   async abort() {
     const id = state.run?.id;
     if (id === undefined) return;
-    if (!confirm(`Abort run ${id}? It stops into the safe stop (specimen lifted, disk `
+    if (!confirm(`Abort run ${id}? It stops into the ${stepTypeLabel(SAFE_STOP)} (specimen lifted, disk `
       + "stopped); its data so far is kept.")) return;
     try {
       await post(`/api/runs/${id}/abort`);
@@ -647,8 +649,8 @@ export function stepIndexOf(s) {
 /** "step 2/3 · touchdown": a zero-based step index as people read it (from 1), of `total`
  * steps (null: not known yet); the index after the last is the safe stop. */
 export function stepLabel(index, total, type) {
-  if (total !== null && index >= total) return `safe stop (after step ${total}/${total})`;
-  return `step ${index + 1}${total ? `/${total}` : ""} · ${type || "…"}`;
+  if (total !== null && index >= total) return `${stepTypeLabel(SAFE_STOP)} (after step ${total}/${total})`;
+  return `step ${index + 1}${total ? `/${total}` : ""} · ${type ? stepTypeLabel(type) : "…"}`;
 }
 
 /** A run event's zero-based step index (`step_index`; `step`, its older name), or null. */
@@ -663,7 +665,9 @@ export function eventText(e, steps) {
   const m = /^step_(started|ended)$/.exec(e.kind);
   const index = eventStep(e);
   if (!m || index === null) return e.message;
-  const step = index >= steps.length ? "safe stop" : `step ${index + 1} (${steps[index]?.type ?? "?"})`;
+  const type = steps[index]?.type;
+  const step = index >= steps.length ? stepTypeLabel(SAFE_STOP)
+    : `step ${index + 1} (${type === undefined || type === null ? "?" : stepTypeLabel(type)})`;
   return `${step} ${m[1]}`;
 }
 

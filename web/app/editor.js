@@ -5,7 +5,7 @@
 
 import { ApiError, del, firstError, get, locKey, post, put } from "./api.js";
 import { can, gate, needsText } from "./auth.js";
-import { newStep, recipeForm } from "./schema.js";
+import { newStep, recipeForm, recipeSchema } from "./schema.js";
 import { $, $$, duration, el, emit, fieldLabel, message } from "./util.js";
 
 const SCHEMA_RETRY_MS = 2000;
@@ -58,7 +58,7 @@ export class RecipeEditor {
 
   async loadSchema() {
     try {
-      this.form = recipeForm(await get("/api/schema/recipe"));
+      this.form = recipeForm(await recipeSchema());
     } catch (err) {
       $("#ed-form").replaceChildren(el("div", {class: "error"}, `recipe schema not loaded: ${err.message} (retrying; the JSON tab works)`));
       setTimeout(() => this.loadSchema(), SCHEMA_RETRY_MS);

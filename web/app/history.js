@@ -7,6 +7,7 @@
 import { ApiError, get, getText } from "./api.js";
 import { CompareView, FIT_POINTS, MAX_COMPARE, stribeckMu } from "./compare.js";
 import { AXIS, PanelGroup, tickValues, uPlot } from "./plots.js";
+import { SAFE_STOP, recipeSchema, stepTypeLabel } from "./schema.js";
 import { $, dateTime, duration, el, fmt, message, on, short, splitUnit } from "./util.js";
 
 export { stribeckMu };
@@ -260,7 +261,9 @@ export class RunPage {
     let run;
     let results;
     try {
-      [run, results] = await Promise.all([get(`/api/runs/${id}`), get(`/api/runs/${id}/results`)]);
+      // the schema brings the step types' labels (the safe stop's among them)
+      [run, results] = await Promise.all([get(`/api/runs/${id}`), get(`/api/runs/${id}/results`),
+        recipeSchema()]);
     } catch (err) {
       $("#run-title").textContent = `run ${id}: ${err.message}`;
       return;
@@ -363,8 +366,8 @@ export class RunPage {
     for (const s of steps) {
       rows.push(el("tr", {class: "step-row", dataset: {step: s.index}},
         el("th", {colspan: 3}, el("span", {class: "step-no"},
-          s.type === "safe_stop" ? "safe stop" : `step ${s.index + 1}`),
-        s.type === "safe_stop" ? ` (after step ${s.index})` : ` ${s.type}`,
+          s.type === SAFE_STOP ? stepTypeLabel(s.type) : `step ${s.index + 1}`),
+        s.type === SAFE_STOP ? ` (after step ${s.index})` : ` ${stepTypeLabel(s.type)}`,
           el("span", {class: "muted"}, `  ${fmt(s.start_s, 4)} – ${fmt(s.end_s, 4)} s`))));
       if (s.error) rows.push(el("tr", {}, el("td", {colspan: 3, class: "error"}, s.error)));
       for (const [k, v] of Object.entries(s.figures || {})) {
@@ -466,7 +469,7 @@ export class RunPage {
     if (!this.group) this.group = new PanelGroup($("#run-panels"), {syncKey: "run"});
     // step markers numbered as people read them (step 1 is the first)
     this.group.markers = (results.figures || []).map((s) => ({t: s.start_s,
-      label: s.type === "safe_stop" ? "safe stop" : `${s.index + 1} ${s.type}`}));
+      label: s.type === SAFE_STOP ? stepTypeLabel(s.type) : `${s.index + 1} ${stepTypeLabel(s.type)}`}));
     const x = csv.cols.t_s || [];
     this.group.zoomed = null;
     this.group.setData(x, csv.cols, x.length ? [x[0], x[x.length - 1]] : [0, 1]);

@@ -6,6 +6,7 @@
 
 import { get } from "./api.js";
 import { decimalsOf, unitOf } from "./plots.js";
+import { SAFE_STOP, recipeSchema, stepTypeLabel } from "./schema.js";
 import { $, el, fixed, on, short } from "./util.js";
 
 const REFRESH_MS = 1000;
@@ -56,7 +57,8 @@ export class InterlocksPanel {
 
   async fetch() {
     try {
-      this.data = await get("/api/interlocks");
+      // the recipe schema (once) brings the safe stop's label; without it, its type
+      [this.data] = await Promise.all([get("/api/interlocks"), recipeSchema().catch(() => null)]);
     } catch (err) {
       $("#interlocks-note").textContent = `not available: ${err.message}`;
       return;
@@ -78,7 +80,7 @@ export class InterlocksPanel {
         el("th", {}, "state")),
       ...[...tripped, ...d.interlocks.filter((i) => i.state !== "tripped")].map((i) => el("tr", {
         class: i.state === "tripped" ? "tripped" : "", dataset: {interlock: i.name, state: i.state},
-        title: `${i.name}: trips after ${i.detection}\nsafe stop: ${i.safe_path}\nwhat to do: ${i.what_to_do}`},
+        title: `${i.name}: trips after ${i.detection}\n${stepTypeLabel(SAFE_STOP)}: ${i.safe_path}\nwhat to do: ${i.what_to_do}`},
       el("td", {}, i.title),
       el("td", {class: "v", dataset: {limit: i.name}}, i.limit === null ? "–" : `${short(i.limit)} ${i.unit}`.trim()),
       el("td", {class: "v", dataset: {value: i.name},

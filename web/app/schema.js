@@ -1,6 +1,36 @@
 // The recipe's JSON schema (GET /api/schema/recipe: pydantic's Recipe.model_json_schema(),
-// with `unit` on every property whose name carries one) read into what the editor's form
-// needs: the step types in the server's order and, for each, its fields.
+// with `unit` on every property whose name carries one), fetched once for the page: read
+// into what the editor's form needs (the step types in the server's order and, for each,
+// its fields), and the step types' labels and traits (its `x-step-types`, defined with each
+// step on the server: nothing here restates them).
+
+import { get } from "./api.js";
+
+export const STEP_TYPES_KEY = "x-step-types";
+/** The type of the step that ends every run (a run's records name it; no recipe does). */
+export const SAFE_STOP = "safe_stop";
+
+const stepTypes = new Map();  // type -> {label, traits}
+let schemaLoad = null;
+
+/** The schema, fetched on the first call (again after one that failed). */
+export function recipeSchema() {
+  schemaLoad ??= get("/api/schema/recipe").then((schema) => {
+    for (const [type, info] of Object.entries(schema[STEP_TYPES_KEY] || {})) stepTypes.set(type, info);
+    return schema;
+  }, (err) => {
+    schemaLoad = null;
+    throw err;
+  });
+  return schemaLoad;
+}
+
+/** A step type as people read it ("safe stop"); the type itself until the schema is in. */
+export const stepTypeLabel = (type) => stepTypes.get(type)?.label ?? type;
+
+/** The step types with `trait` (a name of the server's traits: "sets_force", ...). */
+export const stepTypesWith = (trait) =>
+  new Set([...stepTypes].filter(([, info]) => info.traits?.[trait]).map(([type]) => type));
 
 /**
  * A field: {name, kind: "number" | "bool" | "enum" | "text", unit, default (undefined:

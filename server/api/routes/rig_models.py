@@ -7,8 +7,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Path, Query
 
+from tribo.controller.commissioning_recipe import commissioning_recipe
 from tribo.controller.config import ControllerConfig
-from tribo.controller.identification_steps import commissioning_recipe
 from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
 from tribo.server.api.errors import responses
 from tribo.server.api.models import (

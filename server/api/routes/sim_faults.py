@@ -14,7 +14,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import ValidationError
 
 from tribo.controller.faults import MAX_FAULTS
-from tribo.controller.recipe import readable_errors
+from tribo.controller.strict import readable_errors
 from tribo.server.api.audit_trail import note
 from tribo.server.api.errors import json_body, responses, unprocessable
 from tribo.server.api.models import SimFaultsIn, SimFaultsOut, SimRecoverOut

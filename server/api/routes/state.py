@@ -11,6 +11,8 @@ from tribo.controller.config import ControllerConfig
 from tribo.controller.recipe import Recipe
 from tribo.controller.robustness import tuning_limits
 from tribo.controller.sim.rig_file import RigConfig
+from tribo.controller.steps.family import StepTraits
+from tribo.controller.steps.registry import step_types_served
 from tribo.controller.trace import COLUMNS
 from tribo.controller.tuning import TuningInfeasibleError, stable_tuning
 from tribo.controller.units import unit_of
@@ -109,12 +111,21 @@ def trace_columns() -> list[dict[str, Any]]:
     return [c.as_dict() for c in COLUMNS]
 
 
+STEP_TYPES_KEY = "x-step-types"
+"""The schema's own keyword for the step types' labels and traits (an `x-` keyword: no
+JSON-schema tool reads it as a constraint)."""
+
+
 @router.get("/api/schema/recipe", dependencies=[VIEWER],
             summary="The recipe's JSON schema (what the editor builds "
             "its form from)", description="Recipe.model_json_schema(); every property whose "
-            "name carries a unit (force_n, duration_s, rpm...) has it as `unit`.")
+            "name carries a unit (force_n, duration_s, rpm...) has it as `unit`. "
+            f"`{STEP_TYPES_KEY}`: every step type a run's records may name (the recipe's, in "
+            "the schema's order, then `safe_stop`, the end of every run), each with its "
+            "`label` (as people read it) and its `traits` (what it does to the rig, by name: "
+            f"{', '.join(StepTraits.__dataclass_fields__)}).")
 def recipe_schema() -> dict[str, Any]:
-    return with_units(Recipe.model_json_schema())
+    return {**with_units(Recipe.model_json_schema()), STEP_TYPES_KEY: step_types_served()}
 
 
 def with_units(schema: Any) -> Any:

@@ -8,17 +8,18 @@ recipe: no reading may ever be NaN or infinite, and a rig left idle must be safe
 
 from __future__ import annotations
 
+import json
 import math
 import pickle
 import random
 
 import pytest
 
+from tribo.controller.axes import DISK, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.engine import Engine
-from tribo.controller.interlocks import DISK, VERTICAL, VERTICAL_ENCODER
 from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
-from tribo.controller.recipe import RecipeError, RigConfigError, validate_recipe
+from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.rig_facts import (
     DiskFacts,
     FrictionPairFacts,
@@ -30,7 +31,13 @@ from tribo.controller.rig_facts import (
     VerticalFacts,
 )
 from tribo.controller.sim import SimulatedRigIO
-from tribo.controller.sim.rig_file import RigConfig, exact_model, load_rig, rig_section
+from tribo.controller.sim.rig_file import (
+    RigConfig,
+    RigConfigError,
+    exact_model,
+    load_rig,
+    rig_section,
+)
 from tribo.controller.sim.truth import (
     DiskTruth,
     FrictionPairTruth,
@@ -221,3 +228,39 @@ def test_the_exact_model_is_the_facts_with_the_plants_true_parameters():
     assert model.effective_stiffness_n_per_m == pytest.approx(1e7 * 1e5 / (1e7 + 1e5))
     assert model.load_cell.normal_offset_n == 1.5
     assert RigModel.build(rig).vertical.inertia_kgm2 == 2e-4  # nominal: not the plant's
+
+
+# ------------------------------------------------------------------ reading a rig file
+
+
+def test_load_rig_defaults_and_partial_override():
+    assert load_rig(None) == RigConfig()
+    rig = load_rig({"suspension": {"fitted": True}})
+    assert rig.suspension.fitted is True
+    assert rig.suspension.stiffness_n_per_m == RigConfig().suspension.stiffness_n_per_m
+    assert rig.vertical == RigConfig().vertical
+
+
+def test_rig_file_error_names_field():
+    with pytest.raises(RigConfigError) as info:
+        load_rig({"vertical": {"inertia_kgm2": -1}})
+    (error,) = info.value.errors
+    assert error["loc"] == ["vertical", "inertia_kgm2"]
+    assert str(info.value) == "vertical.inertia_kgm2: must be at least 1e-07 kg m^2, got -1"
+
+
+def test_rig_file_unknown_field_and_nested_list():
+    text = json.dumps({"vertical": {"inertia": 1},
+                       "disk": {"profile_um": [{"harmonic": 0, "amplitude_um": 1}]}})
+    with pytest.raises(RigConfigError) as info:
+        load_rig(text)
+    locs = [e["loc"] for e in info.value.errors]
+    assert locs == [["vertical", "inertia"], ["disk", "profile_um", 0, "harmonic"]]
+    assert "allowed: inertia_kgm2" in info.value.errors[0]["msg"]
+
+
+def test_rig_file_invalid_json():
+    with pytest.raises(RigConfigError) as info:
+        load_rig("{vertical: 1}")
+    (error,) = info.value.errors
+    assert error["loc"] == [] and error["msg"].startswith("invalid JSON rig file:")

@@ -195,7 +195,7 @@ def test_the_commissioning_recipe_served_fits_the_current_rig_and_model(client):
     field, the recipe the console serves for it (0.9 x 94.25 / 1.05 = 80.8 rad/s) is taken.
     An active version whose vertical Coulomb torque is 0.12 N m gets a 0.3 N m step (2.5 x),
     where the reference 0.2 N m would be refused."""
-    from tribo.controller.identification_steps import commissioning_recipe
+    from tribo.controller.commissioning_recipe import commissioning_recipe
 
     plain = commissioning_recipe()
     assert client.get("/api/rig/commissioning").json() == plain  # the reference rig

@@ -12,15 +12,11 @@ from pathlib import Path
 import pytest
 
 from tribo.controller.engine import Engine
-from tribo.controller.recipe import (
-    MAX_STEP_DURATION_S,
-    RecipeError,
-    estimate_duration_s,
-    validate_recipe,
-)
+from tribo.controller.recipe import RecipeError, estimate_duration_s, validate_recipe
 from tribo.controller.rig_io import Measurement
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import exact_model, load_rig
+from tribo.controller.steps.schema import MAX_STEP_DURATION_S
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
 from tribo.server.headless.run import run_to_completion
@@ -131,7 +127,7 @@ def test_the_run_time_estimate_of_a_wear_test():
 
 
 def test_the_example_wear_test_is_a_valid_recipe_of_1000_m():
-    example = json.loads((Path(__file__).parents[2] / "examples" / "wear-test-dry.json")
+    example = json.loads((Path(__file__).parents[3] / "examples" / "wear-test-dry.json")
                          .read_text())
     rig = load_rig(None)
     recipe = validate_recipe(example, rig)

@@ -1,0 +1,115 @@
+"""What makes a step type: its family, and what its rules and its estimate are handed.
+
+A step family is everything one step type is, in one module of this package: the schema an
+operator's step is validated by, the state machine that runs it, its traits (what it does
+to the rig), its label, its share of a recipe's duration estimate and any rule of its own
+about the steps before it. The registry (`controller.steps.registry`) lists the families;
+the recipe, the engine, the report and the dashboard (through `GET /api/schema/recipe`)
+read them from there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+from tribo.controller.config import ControllerConfig
+from tribo.controller.model import RigModel
+from tribo.controller.rig_facts import RigFacts
+from tribo.controller.steps.base import Step
+from tribo.controller.steps.schema import StepModel
+from tribo.controller.units import RPM_TO_RAD_S
+
+__all__ = ["RunPlan", "SequenceState", "StepFamily", "StepTraits"]
+
+
+@dataclass(frozen=True)
+class StepTraits:
+    """What a step does to the rig, as the recipe's sequence rules, the report and the
+    dashboard read it (served as booleans by name)."""
+
+    needs_contact: bool = False
+    """Refused unless a touchdown before it left the specimen in contact."""
+    needs_lifted: bool = False
+    """Refused while the specimen is in contact."""
+    sets_force: bool = False
+    """Its `force_n` is the normal force the specimen is pressed with, and the force
+    reference held after it ends."""
+    holds_disk_speed: bool = False
+    """Its `rpm` is a constant disk speed of the test."""
+    turns_disk: bool = False
+    """It turns the disk under the disk-unevenness feedforward (which needs a profile)."""
+    records_profile: bool = False
+    """It records the disk profile the feedforward uses."""
+
+    def as_dict(self) -> dict[str, bool]:
+        return asdict(self)
+
+
+class RunPlan:
+    """A recipe's duration estimate as its steps add to it, in order: the rig, its nominal
+    model (an estimate must not know the plant), the time so far and what the steps before
+    left (a lift_off: the next touchdown starts from the lift height)."""
+
+    def __init__(self, rig: RigFacts) -> None:
+        self.rig = rig
+        self.model = RigModel.build(rig)
+        self.total_s = 0.0
+        self.lifted_off = False
+
+    def add(self, seconds: float) -> None:
+        self.total_s += seconds
+
+    def carrier_speed_mm_s(self, motor_rpm: float) -> float:
+        """The vertical carrier's speed at the vertical motor speed `motor_rpm`."""
+        return motor_rpm * RPM_TO_RAD_S / self.rig.vertical.spindle_ratio_rad_per_mm
+
+
+class SequenceState:
+    """A recipe's steps checked in order as a whole: what the steps before this one left
+    (contact, the force reference held) and the refusals found so far."""
+
+    def __init__(self, controller: ControllerConfig) -> None:
+        self.controller = controller
+        self.in_contact = False
+        self.contact_at: int | None = None  # the touchdown that made the contact
+        self.lifted_at: int | None = None  # the lift_off that broke it
+        self.force_ref_n = 0.0  # the force reference held at this point of the sequence
+        self.force_at = 0  # ... and the step that set it
+        self.errors: list[InitErrorDetails] = []
+
+    def refuse(self, loc: tuple[str | int, ...], kind: str, message: str) -> None:
+        self.errors.append(
+            InitErrorDetails(type=PydanticCustomError(kind, message), loc=loc, input=None))
+
+    def lifted_note(self) -> str:
+        """Why the specimen is not in contact, as a refusal says it."""
+        if self.lifted_at is None:
+            return "no touchdown step comes before it"
+        return f"the specimen was lifted off at steps.{self.lifted_at}"
+
+
+@dataclass(frozen=True)
+class StepFamily:
+    """One step type: `model` its schema (its `type` field's tag names the family),
+    `behaviour` the `Step` that runs a validated step, `label` what people read it as,
+    `plan` its share of the duration estimate, `traits` what it does to the rig,
+    `peak_force_field` the field holding the most normal force it asks (refused above the
+    recipe's max_normal_force_n), `check` its own rules about the steps before it (called
+    after the traits' contact rules, before its force reference is taken)."""
+
+    model: type[StepModel]
+    behaviour: Callable[[Any], Step]
+    label: str
+    plan: Callable[[Any, RunPlan], None]
+    traits: StepTraits = field(default_factory=StepTraits)
+    peak_force_field: str | None = None
+    check: Callable[[Any, int, SequenceState], None] | None = None
+
+    @property
+    def type(self) -> str:
+        """The type tag of the family's steps (the default of its model's `type`)."""
+        return self.model.model_fields["type"].default
