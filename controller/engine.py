@@ -34,7 +34,8 @@ from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import Measurement, RigIO
 from tribo.controller.steps.base import Step, StepContext, StepFailed
-from tribo.controller.steps.contact import SAFE_STOP, SafeStop
+from tribo.controller.steps.contact import SAFE_STOP
+from tribo.controller.steps.contact_run import SafeStop
 from tribo.controller.steps.registry import build_step, step_label
 from tribo.controller.trace import MIN_FORCE_FOR_MU_N, TRACE_COLUMNS, check_row_layout
 from tribo.controller.tuning import Tuning, tune

@@ -1,11 +1,13 @@
 """What makes a step type: its family, and what its rules and its estimate are handed.
 
-A step family is everything one step type is, in one module of this package: the schema an
-operator's step is validated by, the state machine that runs it, its traits (what it does
-to the rig), its label, its share of a recipe's duration estimate and any rule of its own
-about the steps before it. The registry (`controller.steps.registry`) lists the families;
-the recipe, the engine, the report and the dashboard (through `GET /api/schema/recipe`)
-read them from there.
+A step family is everything one step type is, defined once in one module of this package
+(say `force`): the schema an operator's step is validated by, its traits (what it does to
+the rig), its label, its share of a recipe's duration estimate, any rule of its own about
+the steps before it, and where the state machine that runs it is (its `_run` module:
+`force_run`). The registry (`controller.steps.registry`) lists the families; the recipe,
+the engine, the report and the dashboard (through `GET /api/schema/recipe`) read them from
+there. The state machines import the control loops and numba, the schemas only pydantic:
+reading a recipe (the console's and the CLI's start) loads no state machine.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 from tribo.controller.config import ControllerConfig
 from tribo.controller.model import RigModel
 from tribo.controller.rig_facts import RigFacts
-from tribo.controller.steps.base import Step
 from tribo.controller.steps.schema import StepModel
 from tribo.controller.units import RPM_TO_RAD_S
 
@@ -95,14 +96,15 @@ class SequenceState:
 @dataclass(frozen=True)
 class StepFamily:
     """One step type: `model` its schema (its `type` field's tag names the family),
-    `behaviour` the `Step` that runs a validated step, `label` what people read it as,
-    `plan` its share of the duration estimate, `traits` what it does to the rig,
-    `peak_force_field` the field holding the most normal force it asks (refused above the
-    recipe's max_normal_force_n), `check` its own rules about the steps before it (called
-    after the traits' contact rules, before its force reference is taken)."""
+    `behaviour` where the `Step` that runs a validated step is ("module:Class" of this
+    package, imported by `registry.behaviour` when a run builds one), `label` what people
+    read it as, `plan` its share of the duration estimate, `traits` what it does to the
+    rig, `peak_force_field` the field holding the most normal force it asks (refused above
+    the recipe's max_normal_force_n), `check` its own rules about the steps before it
+    (called after the traits' contact rules, before its force reference is taken)."""
 
     model: type[StepModel]
-    behaviour: Callable[[Any], Step]
+    behaviour: str
     label: str
     plan: Callable[[Any, RunPlan], None]
     traits: StepTraits = field(default_factory=StepTraits)

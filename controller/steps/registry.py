@@ -1,17 +1,21 @@
-"""The step families, registered once: type tag -> family.
+"""The step families, registered once: type tag -> family, and the state machine that runs
+a step of it.
 
 The order here is the recipe schema's (the editor's list of step types, the types an
 unknown one is answered with). A new step type is a module of this package defining its
-`StepFamily`, and its line in `FAMILIES`.
+`StepFamily`, the `_run` module beside it holding its state machine, and its line in
+`FAMILIES`. A family names its state machine ("module:Class"), imported here when a run
+first builds a step of it: the state machines import the control loops and numba, and
+reading a recipe (the recipe model is built from this registry) must not.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Union
+import importlib
+from typing import TYPE_CHECKING, Annotated, Any, Union
 
 from pydantic import Field
 
-from tribo.controller.steps.base import Step
 from tribo.controller.steps.contact import LIFT_OFF, SAFE_STOP, SAFE_STOP_LABEL, TARE, TOUCHDOWN
 from tribo.controller.steps.disk_speed import DISK_SPEED
 from tribo.controller.steps.family import StepFamily, StepTraits
@@ -23,8 +27,11 @@ from tribo.controller.steps.loading_curve import LOADING_CURVE
 from tribo.controller.steps.record_profile import RECORD_PROFILE
 from tribo.controller.steps.wear_test import WEAR_TEST
 
-__all__ = ["BY_TYPE", "FAMILIES", "STEP_TYPES", "StepSpec", "build_step", "step_label",
-           "step_types_served", "types_with"]
+if TYPE_CHECKING:
+    from tribo.controller.steps.base import Step
+
+__all__ = ["BY_TYPE", "FAMILIES", "STEP_TYPES", "StepSpec", "behaviour", "build_step",
+           "step_label", "step_types_served", "types_with"]
 
 FAMILIES: tuple[StepFamily, ...] = (
     TOUCHDOWN,
@@ -53,9 +60,16 @@ StepSpec = Annotated[
 """One recipe step as validated, told apart by its `type` field."""
 
 
+def behaviour(step_type: str) -> type[Step]:
+    """The state machine class of `step_type`'s steps (its family's `behaviour`)."""
+    module, _, name = BY_TYPE[step_type].behaviour.partition(":")
+    # lazy: start-up time (the state machines import numba; the recipe's schema must not)
+    return getattr(importlib.import_module(f"{__package__}.{module}"), name)
+
+
 def build_step(spec: Any) -> Step:
     """The state machine that runs the validated step `spec`."""
-    return BY_TYPE[spec.type].behaviour(spec)
+    return behaviour(spec.type)(spec)
 
 
 def step_label(step_type: str) -> str:

@@ -1,7 +1,7 @@
 """Commissioning on the simulated rig: the commissioning recipe
 (`controller/commissioning_recipe.py`) and its steps, tare, drive identification and
-loading curve (`controller/steps/contact.py`, `identify_drive.py`, `loading_curve.py`), the
-model they give, and how well it tunes the controllers.
+loading curve (`controller/steps/contact.py`, `identify_drive.py`, `loading_curve.py` and
+their `_run` modules), the model they give, and how well it tunes the controllers.
 
 The rigs are the reference rig and rigs drawn with a seeded RNG around it; the identified
 parameters are compared with the simulation's truth (`controller.sim.rig_file.
@@ -24,8 +24,8 @@ from tribo.controller.model import MeasuredParameters, RigModel
 from tribo.controller.recipe import RecipeError, estimate_duration_s, validate_recipe
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import RigConfigError, exact_model, exact_parameters, load_rig
-from tribo.controller.steps.identify_drive import IdentifyDrive
-from tribo.controller.steps.loading_curve import LoadingCurve
+from tribo.controller.steps.identify_drive_run import IdentifyDrive
+from tribo.controller.steps.loading_curve_run import LoadingCurve
 from tribo.server.headless.run import run_to_completion
 
 ROOT = Path(__file__).resolve().parents[2]

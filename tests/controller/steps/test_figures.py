@@ -14,7 +14,7 @@ import pytest
 from tests.simrun import run_recipe
 from tribo.controller.sim.rig_file import FrictionPairConfig
 from tribo.controller.steps.figures import MU_PLOT_POINTS, DistanceBins, RiseTimer, RunningStats
-from tribo.controller.steps.wear_test import LineFit
+from tribo.controller.steps.wear_test_run import LineFit
 from tribo.controller.stribeck import stribeck_mu
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S

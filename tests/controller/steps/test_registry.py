@@ -1,19 +1,25 @@
 """The step registry: one family per type tag, each whole (schema, state machine, label,
-traits, estimate), and the recipe's rules and estimate built from the families' own."""
+traits, estimate), and the recipe's rules and estimate built from the families' own; the
+state machines loaded only when a run builds one."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import pytest
 
 from tribo.controller.recipe import RecipeError, estimate_duration_s, validate_recipe
 from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.steps.base import Step
-from tribo.controller.steps.contact import SAFE_STOP, SafeStop
+from tribo.controller.steps.contact import SAFE_STOP
+from tribo.controller.steps.contact_run import SafeStop
 from tribo.controller.steps.family import StepTraits
 from tribo.controller.steps.registry import (
     BY_TYPE,
     FAMILIES,
     STEP_TYPES,
+    behaviour,
     build_step,
     step_label,
     step_types_served,
@@ -56,14 +62,28 @@ def test_the_step_types_in_the_schemas_order():
 @pytest.mark.parametrize("family", FAMILIES, ids=lambda f: f.type)
 def test_a_family_is_one_type_throughout(family):
     """The model's tag, the state machine's kind and the label agree; the built step is
-    the family's behaviour."""
+    the family's behaviour, found in the `_run` module beside the family's own."""
     assert BY_TYPE[family.type] is family
     assert family.model.model_fields["type"].annotation.__args__ == (family.type,)
+    machine = behaviour(family.type)
+    assert machine.__module__ == family.model.__module__ + "_run"
     spec = family.model.model_validate(step(family.type))
     built = build_step(spec)
-    assert isinstance(built, family.behaviour) and isinstance(built, Step)
+    assert type(built) is machine and isinstance(built, Step)
     assert built.kind == family.type
     assert step_label(family.type) == family.label == family.type  # as the dashboard shows
+
+
+def test_reading_a_recipe_loads_no_state_machine():
+    """The recipe's schema, rules and estimate need neither the state machines nor what
+    they import (numba, numpy): the console's and the CLI's start-up time."""
+    code = ("import sys, tribo.controller.recipe\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'numpy') "
+            "or m.endswith('_run') or m in ('tribo.controller.steps.base', "
+            "'tribo.controller.steps.figures')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.strip()
+    assert out == "[]"
 
 
 def test_the_safe_stop_has_its_own_type_and_label():
