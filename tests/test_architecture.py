@@ -44,11 +44,6 @@ docs/architecture.md ("Folders and layers") says what each room is."""
 MAX_LINES = 600
 
 BEING_SPLIT: dict[str, frozenset[str]] = {
-    # steps: recipe.py (1250 lines) and steps.py (1070 lines) split into controller/steps/;
-    # steps <-> identification_steps
-    "controller/recipe.py": frozenset({"size", "lazy"}),
-    "controller/steps.py": frozenset({"size", "circle", "lazy"}),
-    "controller/identification_steps.py": frozenset({"circle"}),
     # the console: supervisor.py (1097 lines) split
     "server/console/supervisor.py": frozenset({"size"}),
 }
