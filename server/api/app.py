@@ -67,7 +67,7 @@ the event loop waits at most about this long for each turn behind a busy thread.
 
 def _start_view(console: Console) -> RigView:
     """The 3D view of `console`'s rig, its update thread running."""
-    view = RigView(console.latest_sample, lambda: console.rig)
+    view = RigView(console.host.latest_sample, lambda: console.rig_setup.rig)
     try:
         view.start()
     except BaseException:

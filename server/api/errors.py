@@ -34,7 +34,7 @@ from tribo.controller.recipe import RecipeError
 from tribo.controller.sim.rig_file import RigConfigError
 from tribo.controller.strict import loads_strict, readable_errors
 from tribo.server.api.models import ErrorMessage, ValidationErrors
-from tribo.server.console.supervisor import ConflictError
+from tribo.server.console.errors import ConflictError
 from tribo.server.storage.errors import Conflict, InvalidTransition, NotFound
 
 MAX_BODY_BYTES = 2 * 1024 * 1024

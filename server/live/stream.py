@@ -37,7 +37,6 @@ from dataclasses import dataclass
 import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from tribo.controller.lifecycle import RunStatus
 from tribo.controller.recipe import step_type
 from tribo.controller.trace import COLUMNS
 from tribo.server.console.supervisor import Console
@@ -88,16 +87,17 @@ def samples_frame(rows: np.ndarray, newest_wall_s: float | None, backlog: bool,
 
 def status_frame(console: Console) -> str:
     """The console's state as the live view shows it."""
-    run_id, step = console.active_run_id, console.current_step
-    run = console.store.get_run(run_id) if run_id is not None else None
-    interlocks = console.interlock_state()
+    state, records = console.state, console.records
+    run_id, step = state.active_run_id, state.current_step
+    run = records.run(run_id) if run_id is not None else None
+    interlocks = console.latch.interlock_state()
     return json.dumps({
         "type": "status", "active_run_id": run_id, "step_index": step,
         "step_type": step_type(run["recipe_snapshot"], step) if run is not None else None,
-        "control_state": console.control_state,
-        "estop": console.latch_state(), "interlock": interlocks["interlock"],
+        "control_state": state.control_state,
+        "estop": console.latch.status(), "interlock": interlocks["interlock"],
         "trip": interlocks["trip"], "tripped": interlocks["tripped"],
-        "queued": console.store.run_ids(RunStatus.QUEUED)})
+        "queued": records.queued_ids()})
 
 
 class Client:
@@ -145,7 +145,7 @@ class LiveStream:
     def __init__(self, console: Console) -> None:
         self.console = console
         self.factor = parse_pace(console.pace)
-        self.cursor = console.ring.count
+        self.cursor = console.host.ring.count
         self.clients: set[Client] = set()
         self.frames = 0
         self._version: int | None = None
@@ -164,7 +164,7 @@ class LiveStream:
     @property
     def period_s(self) -> float:
         """The current rig's sampling period (a rig change may change it)."""
-        return self.console.rig.sampling.period_s
+        return self.console.rig_setup.rig.sampling.period_s
 
     @property
     def wall_period_s(self) -> float | None:
@@ -198,7 +198,7 @@ class LiveStream:
 
     def backlog(self, until_seq: int) -> list[Frame]:
         """The last BACKLOG_S of rows before `until_seq`, as backlog frames."""
-        ring = self.console.ring
+        ring = self.console.host.ring
         start = max(0, until_seq - round(BACKLOG_S / self.period_s))
         wall_s = ring.newest_wall_time_s() or None
         rows, _, _ = ring.read_since(start)
@@ -239,8 +239,8 @@ class LiveStream:
 
     async def _tick(self, span_s: float) -> None:
         console = self.console
-        version = console.version  # read before the ring: rows precede the status change
-        ring = console.ring
+        version = console.state.version  # before the ring: rows precede the status change
+        ring = console.host.ring
         # read before the rows: the newest row is at least this recent, so dating the rows
         # from it can only overstate their age
         wall_s = ring.newest_wall_time_s() or None

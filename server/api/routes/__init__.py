@@ -32,8 +32,9 @@ def checked(console: Console, model: type[BaseModel], body: Any,
     """`body` validated as `model` on the rig and rig model of `active` (default: the
     console's now; the rig's limits, its stored disk profile for the feedforward, the model
     that will tune it), or a 422 naming every field."""
-    active = active or console.active
-    return validated(model, body, recipe_context(active.rig, console.profile_available,
+    active = active or console.rig_setup.active
+    return validated(model, body, recipe_context(active.rig,
+                                                 console.rig_setup.profile_available,
                                                  active.model))
 
 

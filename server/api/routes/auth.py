@@ -31,7 +31,7 @@ def _auth(request: Request) -> Authenticator:
 def _me(request: Request, identity: Identity) -> Me:
     return Me(name=identity.name, role=identity.role, via=identity.via,
               local_mode=identity.via == "local",
-              rig_name=request.app.state.console.store.rig_name)
+              rig_name=request.app.state.console.records.rig_name)
 
 
 @router.post("/api/auth/login", dependencies=[PUBLIC], response_model=Me,

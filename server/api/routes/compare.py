@@ -14,8 +14,8 @@ from tribo.server.api.errors import invalid, responses
 from tribo.server.api.models import MAX_ID
 from tribo.server.api.routes import ConsoleDep
 from tribo.server.auth.guard import VIEWER
-from tribo.server.results.series import COMPARISON_POINTS, kept_series
-from tribo.server.storage import Store
+from tribo.server.console.records import Records
+from tribo.server.results.series import COMPARISON_POINTS
 
 router = APIRouter(tags=["results"])
 
@@ -118,11 +118,11 @@ def _steps(results: dict[str, Any] | None, summary: dict[str, Any] | None
     return [{k: s.get(k) for k in keep} for s in steps if isinstance(s, dict)]
 
 
-def compare_run(store: Store, run: dict[str, Any]) -> dict[str, Any]:
+def compare_run(records: Records, run: dict[str, Any]) -> dict[str, Any]:
     """One run as the comparison shows it (never raises on an odd stored snapshot)."""
     snap = run["recipe_snapshot"] if isinstance(run["recipe_snapshot"], dict) else {}
     summary = run.get("summary") if isinstance(run.get("summary"), dict) else None
-    results = store.get_results(run["id"])
+    results = records.results(run["id"])
     duration = summary.get("duration_s") if summary else None
     return {"id": run["id"], "rig_name": run["rig_name"], "recipe_name": str(snap.get("name", "")),
             "status": str(run["status"]), "seed": run["seed"], "created_at": run["created_at"],
@@ -133,7 +133,7 @@ def compare_run(store: Store, run: dict[str, Any]) -> dict[str, Any]:
             "recipe": snap, "steps": _steps(results, summary),
             "stribeck_points": (results or {}).get("stribeck_points"),
             "stribeck_fit": (results or {}).get("stribeck_fit"),
-            "series": kept_series(store, run["id"], ended=run["status"] in TERMINAL_STATUSES)}
+            "series": records.series(run["id"], ended=run["status"] in TERMINAL_STATUSES)}
 
 
 @router.get("/api/compare", dependencies=[VIEWER], response_model=Comparison,
@@ -150,11 +150,11 @@ def compare(console: ConsoleDep,
                                       "run ids separated by commas, e.g. 3,7,12",
                                       json_schema_extra={"pattern": IDS_PATTERN})],
             ) -> dict[str, Any]:
-    store = console.store
+    records = console.records
     runs = []
     for run_id in parse_ids(ids):
-        run = store.get_run(run_id)
+        run = records.run(run_id)
         if run is None:
             raise HTTPException(404, f"no run {run_id}")
         runs.append(run)
-    return {"max_points": MAX_POINTS, "runs": [compare_run(store, r) for r in runs]}
+    return {"max_points": MAX_POINTS, "runs": [compare_run(records, r) for r in runs]}

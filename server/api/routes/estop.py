@@ -4,7 +4,7 @@ resets it.
 Its path waits for nothing the rest of the server does: the role check takes credentials
 seen valid lately at once (`Authenticator.identify_urgent`; others are looked up in threads
 of its own), the command goes to the control process from the event loop itself
-(`Console.stop_now`: no lock, no store, no thread-pool token), and the bookkeeping is done
+(`EstopLatch.stop_now`: no lock, no store, no thread-pool token), and the bookkeeping is done
 on the loop when it needs neither a wait for the console's lock nor the store (a repeated
 stop the control process took), otherwise in a thread of its own (which sends a stop that
 reached no control process again, to the one running then), never behind the thread pool
@@ -22,7 +22,7 @@ from tribo.server.api.errors import responses
 from tribo.server.api.models import EstopResult, EstopState
 from tribo.server.api.routes import ConsoleDep
 from tribo.server.auth.guard import OPERATOR, STOPPER, VIEWER, label
-from tribo.server.console.supervisor import Console
+from tribo.server.console.latch import EstopLatch
 
 router = APIRouter(tags=["emergency stop"])
 
@@ -51,17 +51,18 @@ async def estop(request: Request) -> dict:
     """The stop goes to the control process from the event loop itself, whatever the
     thread pool is doing; the bookkeeping then runs on the loop when it needs no wait,
     otherwise in a thread of its own, waited for at most BOOKKEEPING_WAIT_S."""
-    console: Console = request.app.state.console  # not ConsoleDep: a sync dependency
-    by = label(request)                           # would wait for a thread-pool token
-    sent = console.stop_now(by)
+    # not ConsoleDep: a sync dependency would wait for a thread-pool token
+    latch: EstopLatch = request.app.state.console.latch
+    by = label(request)
+    sent = latch.stop_now(by)
     if sent is not None:  # else no control process took it: the thread sends it again
-        result = console.emergency_stop(sent, by, wait=False, record=False)
+        result = latch.emergency_stop(sent, by, wait=False, record=False)
         if result is not None:  # done on the loop: a repeated stop
-            _bookkeeping.submit(console.record_stop, result, by)
+            _bookkeeping.submit(latch.record_stop, result, by)
             return result
-    job = asyncio.wrap_future(_bookkeeping.submit(console.emergency_stop, sent, by))
+    job = asyncio.wrap_future(_bookkeeping.submit(latch.emergency_stop, sent, by))
     done, _ = await asyncio.wait({job}, timeout=BOOKKEEPING_WAIT_S)
-    return job.result() if done else console.stop_sent(sent)
+    return job.result() if done else latch.stop_sent(sent)
 
 
 @router.get("/api/estop", dependencies=[VIEWER],
@@ -69,7 +70,7 @@ async def estop(request: Request) -> dict:
             description="With `receipts`: the last stops sent and when the control loop took "
             "each one (CLOCK_MONOTONIC): the software stop's latency to the loop, measured.")
 def estop_state(console: ConsoleDep) -> dict:
-    return {**console.latch_state(), "receipts": console.stop_receipts()}
+    return {**console.latch.status(), "receipts": console.latch.receipts.listed()}
 
 
 @router.post("/api/estop/reset", dependencies=[OPERATOR],
@@ -79,4 +80,4 @@ def estop_state(console: ConsoleDep) -> dict:
              "state: the stopped run's safe stop is over, the specimen lifted, the disk "
              "stopped. 409 with the reason otherwise, or when nothing is latched.")
 def estop_reset(console: ConsoleDep, request: Request) -> dict:
-    return console.reset_latch(by=label(request))
+    return console.latch.reset(by=label(request))

@@ -28,10 +28,10 @@ def _number(value: Any) -> float | None:
 
 def interlocks_state(console: Console) -> dict[str, Any]:
     """GET /api/interlocks's body (see its description)."""
-    monitor = Monitor(console.active.model, ControllerConfig().contact_threshold_n)
+    monitor = Monitor(console.rig_setup.active.model, ControllerConfig().contact_threshold_n)
     limits, bands = monitor.limits(), monitor.bands()
-    state = console.interlock_state()
-    sample = console.latest_sample() or {}
+    state = console.latch.interlock_state()
+    sample = console.host.latest_sample() or {}
     tripped = set(state["tripped"])
     return {
         "latched": state["latched"], "latch_reason": state["latch_reason"],

@@ -57,7 +57,7 @@ def recipe_out(r: dict[str, Any], console: Console,
     errors: list[dict[str, Any]] = []
     estimate = None
     try:
-        active = console.active
+        active = console.rig_setup.active
         recipe = validate_recipe(r["body"], active.rig, profile_available=profile_available,
                                  model=active.model)
         estimate = estimate_duration_s(recipe, active.rig)
@@ -73,7 +73,7 @@ def recipe_out(r: dict[str, Any], console: Console,
 
 
 def _get(console: Console, recipe_id: int) -> dict[str, Any]:
-    r = console.store.get_recipe(recipe_id)
+    r = console.recipes.get(recipe_id)
     if r is None:
         raise HTTPException(404, f"no recipe {recipe_id}")
     return r
@@ -82,8 +82,8 @@ def _get(console: Console, recipe_id: int) -> dict[str, Any]:
 @router.get("/api/recipes", dependencies=[VIEWER], response_model=list[RecipeOut],
             summary="Saved recipes, by name; each says whether it is valid on the current rig")
 def list_recipes(console: ConsoleDep) -> list[RecipeOut]:
-    available = functools.cache(console.profile_available)  # asked once, if at all
-    return [recipe_out(r, console, available) for r in console.store.list_recipes()]
+    available = functools.cache(console.rig_setup.profile_available)  # asked once, if at all
+    return [recipe_out(r, console, available) for r in console.recipes.listed()]
 
 
 @router.post("/api/recipes", dependencies=[OPERATOR], response_model=RecipeOut, status_code=201,
@@ -92,9 +92,9 @@ def create_recipe(console: ConsoleDep, request: Request,
                   body: Annotated[Any, Depends(json_body)]) -> RecipeOut:
     recipe = checked_recipe(console, body)
     note(request, name=recipe.name)
-    saved = console.store.create_recipe(recipe.name, recipe.model_dump(mode="json"))
+    saved = console.recipes.create(recipe.name, recipe.model_dump(mode="json"))
     note(request, target=f"recipe {saved['id']}")
-    return recipe_out(saved, console, console.profile_available)
+    return recipe_out(saved, console, console.rig_setup.profile_available)
 
 
 @router.post("/api/recipes/validate", dependencies=[OPERATOR],
@@ -103,13 +103,13 @@ def create_recipe(console: ConsoleDep, request: Request,
              summary="Validate a recipe against the current rig; 422 lists every error")
 def validate(console: ConsoleDep, body: Annotated[Any, Depends(json_body)]) -> Validation:
     recipe = checked_recipe(console, body)
-    return Validation(estimated_duration_s=estimate_duration_s(recipe, console.rig))
+    return Validation(estimated_duration_s=estimate_duration_s(recipe, console.rig_setup.rig))
 
 
 @router.get("/api/recipes/{recipe_id:id}", dependencies=[VIEWER], response_model=RecipeOut,
             responses=responses(404, 422))
 def get_recipe(console: ConsoleDep, recipe_id: RecipeId) -> RecipeOut:
-    return recipe_out(_get(console, recipe_id), console, console.profile_available)
+    return recipe_out(_get(console, recipe_id), console, console.rig_setup.profile_available)
 
 
 @router.put("/api/recipes/{recipe_id:id}", dependencies=[OPERATOR],
@@ -120,13 +120,13 @@ def put_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId,
     old = _get(console, recipe_id)
     recipe = checked_recipe(console, body)
     note(request, name=recipe.name, diff=json_diff(old["body"], recipe.model_dump(mode="json")))
-    saved = console.store.update_recipe(recipe_id, name=recipe.name,
-                                        body=recipe.model_dump(mode="json"))
-    return recipe_out(saved, console, console.profile_available)
+    saved = console.recipes.update(recipe_id, name=recipe.name,
+                                   body=recipe.model_dump(mode="json"))
+    return recipe_out(saved, console, console.rig_setup.profile_available)
 
 
 @router.delete("/api/recipes/{recipe_id:id}", dependencies=[OPERATOR],
                status_code=204, responses=responses(404, 422))
 def delete_recipe(console: ConsoleDep, request: Request, recipe_id: RecipeId) -> None:
     note(request, name=_get(console, recipe_id)["name"])
-    console.store.delete_recipe(recipe_id)
+    console.recipes.delete(recipe_id)

@@ -43,7 +43,7 @@ def trace_csv(console: ConsoleDep, run_id: RunId,
     if start_s is not None and end_s is not None and end_s < start_s:
         raise invalid(["query", "end_s"], f"must be at least start_s ({start_s:g} s), got "
                       f"{end_s:g} s", "less_than_start")
-    blocks = console.store.iter_trace_rows(run_id, start_s=start_s, end_s=end_s, every=every)
+    blocks = console.records.trace_rows(run_id, start_s=start_s, end_s=end_s, every=every)
 
     def body() -> Iterator[bytes]:
         yield HEADER.encode()
@@ -59,7 +59,7 @@ def trace_csv(console: ConsoleDep, run_id: RunId,
             summary="Per-step figures, Stribeck points and fit, recorded profile")
 def results(console: ConsoleDep, run_id: RunId) -> dict[str, Any]:
     get_run_or_404(console, run_id)
-    return console.store.get_results(run_id) or {
+    return console.records.results(run_id) or {
         "run_id": run_id, "figures": None, "stribeck_points": None, "stribeck_fit": None,
         "profile": None}
 
@@ -70,7 +70,7 @@ def results(console: ConsoleDep, run_id: RunId) -> dict[str, Any]:
             "sliding speed")
 def stribeck_csv(console: ConsoleDep, run_id: RunId) -> CSVResponse:
     get_run_or_404(console, run_id)
-    res = console.store.get_results(run_id)
+    res = console.records.results(run_id)
     points = res and res.get("stribeck_points")
     if not points:
         raise HTTPException(404, f"run {run_id} recorded no Stribeck curve")
@@ -83,4 +83,4 @@ def stribeck_csv(console: ConsoleDep, run_id: RunId) -> CSVResponse:
             responses=responses(404, 422), summary="The run's events, in time order")
 def events(console: ConsoleDep, run_id: RunId) -> list[dict[str, Any]]:
     get_run_or_404(console, run_id)
-    return console.store.list_events(run_id)
+    return console.records.events(run_id)

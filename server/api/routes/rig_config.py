@@ -219,7 +219,7 @@ def checked_rig(body: Any) -> RigConfig:
             "commissioning measures), which the controllers never see. Values are the "
             "console's rig now; `default` the reference rig's.")
 def get_rig_fields(console: ConsoleDep) -> list[RigField]:
-    return rig_fields(console.rig)
+    return rig_fields(console.rig_setup.rig)
 
 
 _BODY_SHAPE = {

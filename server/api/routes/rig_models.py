@@ -32,7 +32,7 @@ VersionId = Annotated[int, Path(ge=1, le=MAX_ID, description="a rig-model versio
 
 def stored_version(console: Console, version_id: int) -> dict[str, Any]:
     """A stored rig-model version, or a 404."""
-    v = console.store.get_model_version(version_id)
+    v = console.records.model_version(version_id)
     if v is None:
         raise HTTPException(404, f"no rig-model version {version_id}")
     return v
@@ -49,7 +49,7 @@ def tuning_of(active: ActiveModel) -> dict[str, Any]:
 
 def version_out(v: dict[str, Any], console: Console) -> ModelVersionOut:
     """A stored version as listed (never raises on an odd stored body)."""
-    active = console.active
+    active = console.rig_setup.active
     body = v["body"] if isinstance(v["body"], dict) else {"value": v["body"]}
     figures = v["figures"] if isinstance(v["figures"], dict) or v["figures"] is None else {
         "value": v["figures"]}
@@ -70,7 +70,7 @@ def active_out(active: ActiveModel) -> ActiveModelOut:
             "rig configuration) this is the nominal model: `source` nominal, `version_id` "
             "null, the reference rig's design values.")
 def get_active_model(console: ConsoleDep) -> ActiveModelOut:
-    return active_out(console.active)
+    return active_out(console.rig_setup.active)
 
 
 @router.get("/api/rig/models", dependencies=[VIEWER],
@@ -82,10 +82,10 @@ def get_active_model(console: ConsoleDep) -> ActiveModelOut:
 def list_models(console: ConsoleDep, all_rigs: bool = False,
                 limit: Annotated[int, Query(ge=1, le=500)] = 50,
                 offset: Annotated[int, Query(ge=0, le=2**62)] = 0) -> ModelVersionPage:
-    key = None if all_rigs else rig_key(console.rig)
-    store = console.store
-    items = store.list_model_versions(key, limit=limit, offset=offset)
-    return ModelVersionPage(total=store.count_model_versions(key), limit=limit, offset=offset,
+    key = None if all_rigs else rig_key(console.rig_setup.rig)
+    records = console.records
+    items = records.model_versions(key, limit=limit, offset=offset)
+    return ModelVersionPage(total=records.count_model_versions(key), limit=limit, offset=offset,
                             items=[version_out(v, console) for v in items])
 
 
@@ -97,7 +97,7 @@ def get_model(console: ConsoleDep, version_id: VersionId) -> ModelVersionDetail:
     v = stored_version(console, version_id)
     listed = version_out(v, console)
     try:
-        tuning = tuning_of(ActiveModel.of(console.rig, v))
+        tuning = tuning_of(ActiveModel.of(console.rig_setup.rig, v))
     except ValueError as exc:  # not a model for this rig
         tuning = {"tuning": None, "refusal": str(exc)}
     return ModelVersionDetail(**listed.model_dump(), **tuning)
@@ -113,7 +113,7 @@ def get_model(console: ConsoleDep, version_id: VersionId) -> ModelVersionDetail:
              "against.")
 def activate_model(console: ConsoleDep, version_id: VersionId) -> ActiveModelOut:
     try:
-        return active_out(console.activate_model(version_id))
+        return active_out(console.rig_setup.activate_model(version_id))
     except KeyError:
         raise HTTPException(404, f"no rig-model version {version_id}") from None
 
@@ -128,4 +128,4 @@ def activate_model(console: ConsoleDep, version_id: VersionId) -> ActiveModelOut
             response_model=None, responses={200: {"description": "A recipe", "content": {
                 "application/json": {"schema": {"$ref": "#/components/schemas/Recipe"}}}}})
 def get_commissioning_recipe(console: ConsoleDep) -> dict[str, Any]:
-    return commissioning_recipe(console.active.model)
+    return commissioning_recipe(console.rig_setup.active.model)

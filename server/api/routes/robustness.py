@@ -34,9 +34,9 @@ def _model(console: Console, version_id: int | None) -> ActiveModel:
     version of another rig configuration, or one whose stored body is not a model of this
     rig, as activating it would be)."""
     if version_id is None:
-        return console.active
+        return console.rig_setup.active
     try:
-        return version_on(console.rig, stored_version(console, version_id))
+        return version_on(console.rig_setup.rig, stored_version(console, version_id))
     except ValueError as exc:
         raise HTTPException(409, str(exc)) from None
 

@@ -32,7 +32,7 @@ def run_out(r: dict[str, Any], console: Console) -> RunOut:
     estimate = r.get("estimated_duration_s")
     progress = None
     if r["status"] == RunStatus.RUNNING:
-        sample = console.latest_sample()
+        sample = console.host.latest_sample()
         if sample and sample["run_id"] == r["id"] and estimate:
             progress = min(1.0, max(0.0, sample["t_s"] / estimate))
     elif r["status"] == RunStatus.COMPLETED:
@@ -52,7 +52,7 @@ def run_out(r: dict[str, Any], console: Console) -> RunOut:
 
 
 def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
-    run = console.store.get_run(run_id)
+    run = console.records.run(run_id)
     if run is None:
         raise HTTPException(404, f"no run {run_id}")
     return run
@@ -71,13 +71,13 @@ def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
              responses=responses(404, 409, 408, 413, 415, 422))
 def create_run(console: ConsoleDep, request: Request,
                body: Annotated[Any, Depends(json_body)]) -> RunOut:
-    active = console.active  # validated against; queued only if it is still the one
+    active = console.rig_setup.active  # validated against; queued only if it still is
     run: RunCreate = checked(console, RunCreate, body, active)
     if (run.recipe_id is None) == (run.recipe is None):
         raise invalid([], "give exactly one of recipe_id or recipe")
     recipe: Recipe | None = run.recipe
     if run.recipe_id is not None:
-        saved = console.store.get_recipe(run.recipe_id)
+        saved = console.recipes.get(run.recipe_id)
         if saved is None:
             raise HTTPException(404, f"no recipe {run.recipe_id}")
         try:
@@ -88,7 +88,7 @@ def create_run(console: ConsoleDep, request: Request,
     identity = who(request)
     account = identity.name if identity is not None and identity.user_id is not None else None
     test = with_operator(run.test, account)
-    queued = console.queue_run(recipe, run.seed, run.recipe_id, active, by=label(request),
+    queued = console.queue.add(recipe, run.seed, run.recipe_id, active, by=label(request),
                                test=None if test is None else test.stored())
     note(request, target=f"run {queued['id']}", recipe=str(recipe.name))
     return run_out(queued, console)
@@ -127,15 +127,14 @@ def list_runs(console: ConsoleDep, status: RunStatus | None = None,
                   TEXT_LENGTH, "runs with this lubricant (the whole name; `dry` for dry "
                   "runs)"), _FREE_TEXT] = None,
               ) -> RunPage:
-    store = console.store
+    records = console.records
     try:
         query_words(q or "")
     except ValueError as exc:
         raise invalid(["query", "q"], str(exc), "too_many_words") from None
     search = {"q": q, "material": material, "tag": tag, "lubricant": lubricant}
-    items = store.list_runs(status, limit=limit, offset=offset, newest_first=True,
-                            rig_name=rig_name, **search)
-    return RunPage(total=store.count_runs(status, rig_name=rig_name, **search), limit=limit,
+    items = records.runs(status, limit=limit, offset=offset, rig_name=rig_name, **search)
+    return RunPage(total=records.count_runs(status, rig_name=rig_name, **search), limit=limit,
                    offset=offset, items=[run_out(r, console) for r in items])
 
 
@@ -150,7 +149,7 @@ def get_run(console: ConsoleDep, run_id: RunId) -> RunOut:
                summary="Cancel a queued run (409 once it has been offered to the loop)")
 def cancel_run(console: ConsoleDep, request: Request, run_id: RunId) -> RunOut:
     get_run_or_404(console, run_id)
-    return run_out(console.cancel(run_id, by=label(request)), console)
+    return run_out(console.queue.cancel(run_id, by=label(request)), console)
 
 
 @router.post("/api/runs/{run_id}/abort", dependencies=[OPERATOR], response_model=RunOut,
@@ -158,4 +157,4 @@ def cancel_run(console: ConsoleDep, request: Request, run_id: RunId) -> RunOut:
              summary="Abort the active run: safe stop, data kept (409 if not active)")
 def abort_run(console: ConsoleDep, request: Request, run_id: RunId) -> RunOut:
     get_run_or_404(console, run_id)
-    return run_out(console.abort(run_id, by=label(request)), console)
+    return run_out(console.runs.abort(run_id, by=label(request)), console)

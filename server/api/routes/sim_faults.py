@@ -21,7 +21,8 @@ from tribo.server.api.models import SimFaultsIn, SimFaultsOut, SimRecoverOut
 from tribo.server.api.openapi import request_body
 from tribo.server.api.routes import ConsoleDep
 from tribo.server.auth.guard import ADMIN, OPERATOR, VIEWER, label
-from tribo.server.console.supervisor import Console, FaultRefused
+from tribo.server.console.simulation import FaultRefused
+from tribo.server.console.supervisor import Console
 
 router = APIRouter(tags=["simulation"])
 
@@ -45,7 +46,7 @@ def faults_body(body: Any) -> SimFaultsIn:
 def _send(console: Console, add: tuple[dict[str, Any], ...] = (), clear: bool = False
           ) -> dict[str, Any]:
     try:
-        return console.sim_faults(add, clear)
+        return console.sim.faults(add, clear)
     except FaultRefused as exc:  # the simulated rig refused a fault the schema took
         raise HTTPException(422, [{"loc": ["faults"], "msg": str(exc),
                                    "type": "value_error"}]) from None
@@ -102,7 +103,7 @@ def delete_faults(console: ConsoleDep) -> dict[str, Any]:
              "rig is brought to its safe state by hand), while a run is active, or when the "
              "control process does not answer.", responses=responses(409))
 def recover(console: ConsoleDep, request: Request) -> dict[str, Any]:
-    result = console.recover_sim(by=label(request))
+    result = console.sim.recover(by=label(request))
     note(request, target="simulated rig", faults_cleared=len(result["faults_cleared"]),
          latch=result["latch"], latch_released=result["latch_released"])
     return result

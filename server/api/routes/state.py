@@ -37,15 +37,15 @@ router = APIRouter(tags=["state"])
 
 
 def restarts(console: Console) -> dict[str, Any]:
-    return {"control_process_restarts": console.control_restarts,
-            "control_process_last_exit": console.last_control_exit}
+    return {"control_process_restarts": console.host.restarts,
+            "control_process_last_exit": console.host.last_exit}
 
 
 @router.get("/api/health", dependencies=[PUBLIC], response_model=Health)
 async def health(console: ConsoleDep) -> Health:
     """On the event loop, not the thread pool: it must answer even when the pool is busy
     (it only reads the console's state and polls the process without waiting)."""
-    control = console.control
+    control = console.host.control
     return Health(control_process_alive=bool(control and control.is_alive()),
                   control_process_pid=control.pid if control else None, **restarts(console))
 
@@ -53,14 +53,15 @@ async def health(console: ConsoleDep) -> Health:
 @router.get("/api/rig", dependencies=[VIEWER], response_model=RigState,
             summary="Live rig state: forces, speeds, positions, run, step, latch, timing")
 def rig_state(console: ConsoleDep) -> RigState:
-    active = console.active
-    return RigState(control_state=console.control_state,
-                    active_run_id=console.active_run_id,
-                    starting_run_id=console.starting_run_id,
-                    step_index=console.current_step,
-                    estop=EstopState(**console.latch_state()),
-                    interlock=console.interlock, sample=json_ready(console.latest_sample()),
-                    loop_timing=console.timing, rig=active.rig.model_dump(mode="json"),
+    active, state = console.rig_setup.active, console.state
+    return RigState(control_state=state.control_state,
+                    active_run_id=state.active_run_id,
+                    starting_run_id=state.starting_run_id,
+                    step_index=state.current_step,
+                    estop=EstopState(**console.latch.status()),
+                    interlock=console.latch.trips.interlock,
+                    sample=json_ready(console.host.latest_sample()),
+                    loop_timing=state.timing, rig=active.rig.model_dump(mode="json"),
                     model_version_id=active.version_id, model_source=active.model.source,
                     **restarts(console))
 
@@ -74,7 +75,7 @@ def tuning(console: ConsoleDep,
            method: Literal["damping_optimum", "symmetrical_optimum"] = "damping_optimum",
            ) -> dict[str, float | list[str]]:
     ctrl = ControllerConfig(tuning=method)
-    model = console.active.model
+    model = console.rig_setup.active.model
     try:
         gains: dict[str, float | list[str]] = {**stable_tuning(model, ctrl).as_dict()}
     except TuningInfeasibleError as exc:  # the refusal naming the limit, where there is one
@@ -99,8 +100,8 @@ def tuning(console: ConsoleDep,
                 **responses(409, 408, 413, 415, 422)})
 def put_rig(console: ConsoleDep, request: Request,
             body: Annotated[Any, Depends(json_body)]) -> dict[str, Any]:
-    before = console.rig.model_dump(mode="json")
-    after = console.set_rig(checked_rig(body)).model_dump(mode="json")
+    before = console.rig_setup.rig.model_dump(mode="json")
+    after = console.rig_setup.set_rig(checked_rig(body)).model_dump(mode="json")
     note(request, target="rig", diff=json_diff(before, after))
     return after
 
@@ -149,6 +150,6 @@ def with_units(schema: Any) -> Any:
             responses=responses(422))
 def console_events(console: ConsoleDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
                    offset: Annotated[int, Query(ge=0, le=2**62)] = 0) -> dict[str, Any]:
-    store = console.store
-    return {"total": store.count_console_events(), "limit": limit, "offset": offset,
-            "items": store.list_console_events(limit=limit, offset=offset)}
+    records = console.records
+    return {"total": records.count_console_events(), "limit": limit, "offset": offset,
+            "items": records.console_events(limit=limit, offset=offset)}

@@ -187,7 +187,7 @@ def test_a_killed_control_process_is_replaced_its_run_failed_and_the_queue_clear
     assert failed["status"] == "failed" and failed["ended_at"] is not None
     assert failed["reason"] == "the control process exited during the run (killed by signal 9)"
     trace = client.get(f"/api/runs/{long['id']}/trace.csv").text.splitlines()
-    rows, _, _ = client.app.state.console.ring.read_since(0)  # all the ring still holds
+    rows, _, _ = client.app.state.console.host.ring.read_since(0)  # all the ring still holds
     mine = rows[rows[:, 1] == long["id"]]
     written = round(mine[-1, 2] / 0.002) + 1  # the run's last row in the ring: its t_s
     assert written > 100 and len(trace) - 1 == written  # every row up to the kill is kept
@@ -228,10 +228,10 @@ def test_a_restarted_control_process_keeps_its_cpu(paced_client):
 
 def test_a_control_process_that_lost_the_heartbeat_is_replaced(client):
     console = client.app.state.console
-    old_pid = console.control.pid
+    old_pid = console.host.control.pid
     long = client.post("/api/runs", json={"recipe": LONG}).json()
     wait_status(client, long["id"], {"running"})
-    console.control.pause_heartbeat()  # as if the server had stalled: the child stops safe
+    console.host.control.pause_heartbeat()  # as if the server had stalled: the child stops safe
     after = wait_restarted(client, old_pid)
     assert "heartbeat" in after["control_process_last_exit"]["reason"]
     ended = client.get(f"/api/runs/{long['id']}").json()
@@ -323,7 +323,7 @@ def test_a_run_the_control_process_refuses_fails_and_the_queue_goes_on(client):
     needs_profile = {"name": "ff", "controller": {"feedforward": True},
                      "steps": [{"type": "touchdown", "force_n": 100},
                                {"type": "disk_speed", "rpm": 33, "duration_s": 1.0}]}
-    refused = console.store.create_run(needs_profile, console.rig.model_dump(mode="json"),
+    refused = console.store.create_run(needs_profile, console.rig_setup.rig.model_dump(mode="json"),
                                        seed=0)
     nxt = client.post("/api/runs", json={"recipe": SHORT}).json()
     failed = wait_status(client, refused["id"], {"failed", "running", "completed"})
@@ -380,7 +380,7 @@ def test_live_stream_sends_every_sample_and_status(paced_client):
 def test_a_new_live_client_gets_the_last_10_s_first_then_the_live_frames(paced_client):
     client = paced_client
     console = client.app.state.console
-    wait_until(lambda: console.ring.count >= 6000, 30, "12 s of samples in the ring (2 ms)")
+    wait_until(lambda: console.host.ring.count >= 6000, 30, "12 s of samples in the ring (2 ms)")
     with client.websocket_connect("/ws/live") as ws:
         hello = ws.receive_json()
         assert hello["backlog_s"] == 10.0 and hello["wall_period_s"] == pytest.approx(0.0004)

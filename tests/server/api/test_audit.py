@@ -11,7 +11,7 @@ import pytest
 from tests.localclient import ORIGIN
 from tests.server.api.lab import LONG, PASSWORDS, SHORT
 from tests.server.api.test_rig_models import measured
-from tests.server.console.test_supervisor import wait_for
+from tests.server.console.waits import wait_for
 from tribo.server.console.rig_model import rig_key
 
 
@@ -89,8 +89,8 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
     lab.wait_status(run["id"], {"running"})
     # the store says running before the console's own view names the run (one thread
     # books both): the stop names the run the console knows to be active
-    wait_for(lambda: console.active_run_id == run["id"], "the console's active run")
-    bookkeeping = console.emergency_stop
+    wait_for(lambda: console.state.active_run_id == run["id"], "the console's active run")
+    bookkeeping = console.latch.emergency_stop
 
     def after_the_run_ended(sent_to, by, wait=True, record=True):
         if not wait:  # the event loop's fast path: leave it to the bookkeeping thread
@@ -99,7 +99,7 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
                  "the stopped run's end")
         return bookkeeping(sent_to, by, wait=wait, record=record)
 
-    monkeypatch.setattr(console, "emergency_stop", after_the_run_ended)
+    monkeypatch.setattr(console.latch, "emergency_stop", after_the_run_ended)
     stop = lab.client.post("/api/estop", headers=lab.token("otto"))
     assert stop.status_code == 200 and stop.json()["stopping_run_id"] == run["id"]
     monkeypatch.undo()
@@ -125,7 +125,7 @@ def test_rig_changes_are_recorded_with_their_diff(lab):
 
 def test_model_activation_is_recorded(lab):
     console = lab.client.app.state.console
-    vid = console.store.create_model_version(rig_key(console.rig), None, measured(),
+    vid = console.store.create_model_version(rig_key(console.rig_setup.rig), None, measured(),
                                              {"note": "stored by the test"})["id"]
     rec, _ = act(lab, "model.activate", "POST", f"/api/rig/models/{vid}/activate", "ada")
     assert rec["target"] == f"version {vid}"

@@ -106,7 +106,7 @@ def test_a_viewer_gets_403_on_every_state_changing_route_by_session_and_by_token
 
 
 def test_a_viewer_can_stop_by_session_and_by_token_but_only_an_operator_resets(lab):
-    from tests.server.console.test_supervisor import wait_for
+    from tests.server.console.waits import wait_for
 
     for headers in (lab.session("vera"), lab.token("vera")):
         r = lab.client.post("/api/estop", headers=headers)
@@ -344,7 +344,7 @@ def test_an_emergency_stop_works_while_the_database_does_not_answer(lab, monkeyp
     unseen = lab.client.post("/api/estop", headers={"authorization": "Bearer tribo_unseen"})
     assert unseen.status_code == 503 and "does not answer" in unseen.json()["detail"]
     monkeypatch.undo()
-    from tests.server.console.test_supervisor import wait_for
+    from tests.server.console.waits import wait_for
 
     wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
              ["resettable"], "the safe state")

@@ -197,17 +197,17 @@ def test_a_fault_injected_during_a_run_trips_its_interlock(client):
 def test_a_latch_without_a_run_event_names_its_interlock_only(store):
     """The rig I/O fault of an idle rig: the control process latches, no run says why."""
     console = Console(store, RigConfig())
-    console._state_changed(StateChanged("idle", None, None, "interlock trip (rig_io)", True))
+    console.dispatch.handle(StateChanged("idle", None, None, "interlock trip (rig_io)", True))
     state = interlocks_state(console)
     assert (state["latched"], state["latch_reason"], state["trip"]) == (
         True, "interlock trip (rig_io)", None)
     assert tripped(state) == ["rig_io"]
     assert all(i["value"] is None for i in state["interlocks"])  # no sample: not started
-    assert console.interlock == "interlock trip (rig_io)"
+    assert console.latch.trips.interlock == "interlock trip (rig_io)"
     # an emergency stop names no interlock
     other = Console(store, RigConfig())
-    other._state_changed(StateChanged("idle", None, None, "emergency stop", True))
-    assert tripped(interlocks_state(other)) == [] and other.interlock is None
+    other.dispatch.handle(StateChanged("idle", None, None, "emergency stop", True))
+    assert tripped(interlocks_state(other)) == [] and other.latch.trips.interlock is None
 
 
 def test_a_fault_injected_while_idle_is_the_next_runs(client):

@@ -29,7 +29,7 @@ def test_a_view_that_cannot_be_guarded_leaves_the_console_running_without_it(
     console = app.state.console
     with caplog.at_level(logging.ERROR, logger="tribo.app"), local_client(app) as client:
         assert app.state.rig_view is None
-        assert console.control.is_alive()
+        assert console.host.control.is_alive()
         r = client.get("/api/rig")
         assert r.status_code == 200, r.text
         for path in ("/api/rig-view", "/viser/", "/viser/index.html"):
@@ -41,7 +41,7 @@ def test_a_view_that_cannot_be_guarded_leaves_the_console_running_without_it(
                 ws.receive_bytes()
         assert closed.value.code == 1011
         assert any("without its 3D view" in m and REASON in m for m in caplog.messages)
-    assert not console.control.is_alive()
+    assert not console.host.control.is_alive()
 
 
 def test_a_start_up_that_fails_after_the_console_started_stops_it(tmp_path, monkeypatch):
@@ -55,5 +55,5 @@ def test_a_start_up_that_fails_after_the_console_started_stops_it(tmp_path, monk
     with pytest.raises(RuntimeError, match="live stream"):
         with local_client(app):
             pass
-    assert app.state.console.control is not None
-    assert not app.state.console.control.is_alive()
+    assert app.state.console.host.control is not None
+    assert not app.state.console.host.control.is_alive()

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from tests.pg import SQLITE_ONLY
-from tests.server.console.test_supervisor import wait_ended, wait_for
+from tests.server.console.waits import wait_ended, wait_for
 from tribo.controller.sim.rig_file import exact_parameters
 from tribo.server.console.rig_model import rig_key
 
@@ -29,7 +29,7 @@ def measured(**changes: float) -> dict:
 
 def store_version(client, body: dict, key: str | None = None) -> int:
     console = client.app.state.console
-    return console.store.create_model_version(key or rig_key(console.rig), None, body,
+    return console.store.create_model_version(key or rig_key(console.rig_setup.rig), None, body,
                                               {"note": "stored by the test"})["id"]
 
 
@@ -164,7 +164,7 @@ def test_a_commissioning_run_yields_a_version_close_to_the_truth_and_a_tare_does
     assert events[0]["kind"] == "model_created"
     assert events[0]["data"]["version_id"] == version["id"]
 
-    truth = client.app.state.console.rig
+    truth = client.app.state.console.rig_setup.rig
     found = version["parameters"]
     assert found["source"] == "identified"
     assert found["vertical"]["inertia_kgm2"] == pytest.approx(truth.vertical.inertia_kgm2,

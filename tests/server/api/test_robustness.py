@@ -18,7 +18,7 @@ def store_version(client, stiffness_n_per_m: float | None = None, fitted: bool =
         body["vertical"]["effective_stiffness_n_per_m"] = stiffness_n_per_m
     body["suspension"]["fitted"] = fitted
     console = client.app.state.console
-    return console.store.create_model_version(rig_key(console.rig), None, body,
+    return console.store.create_model_version(rig_key(console.rig_setup.rig), None, body,
                                               {"note": "stored by the test"})["id"]
 
 

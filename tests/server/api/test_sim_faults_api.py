@@ -16,7 +16,8 @@ from tribo.controller.faults import FAULT_TYPES, MAX_FAULTS
 from tribo.controller.sim.rig_file import RigConfig, load_rig
 from tribo.server.api.app import create_app
 from tribo.server.api.routes.sim_faults import _send
-from tribo.server.console.supervisor import ConflictError, Console
+from tribo.server.console.errors import ConflictError
+from tribo.server.console.supervisor import Console
 from tribo.server.control.messages import RefusalCause, Refused, Reply
 from tribo.server.storage import Store
 
@@ -152,7 +153,7 @@ class AnsweringControl:
     def send(self, cmd) -> None:
         msg = self.answer(cmd)
         if msg is not None:
-            self.console._handle(msg)
+            self.console.dispatch.handle(msg)
 
 
 @pytest.mark.parametrize("io,answer,status,needle", [
@@ -166,9 +167,9 @@ class AnsweringControl:
 ])
 def test_the_control_processs_refusals_are_422_or_409(store, monkeypatch, io, answer, status,
                                                       needle):
-    monkeypatch.setattr("tribo.server.console.supervisor.REPLY_TIMEOUT_S", 0.05)
+    monkeypatch.setattr("tribo.server.console.host.REPLY_TIMEOUT_S", 0.05)
     console = Console(store, RigConfig(), io=io)
-    console.control = AnsweringControl(console, answer)
+    console.host.control = AnsweringControl(console, answer)
     with pytest.raises(HTTPException if status == 422 else ConflictError) as refused:
         _send(console, ({"type": "io_timeout", "at_s": 0.0},))
     if status == 422:
@@ -178,7 +179,7 @@ def test_the_control_processs_refusals_are_422_or_409(store, monkeypatch, io, an
     else:
         assert needle in str(refused.value)
     # answered: the faults as the control process lists them
-    console.control = AnsweringControl(console, lambda c: Reply(
+    console.host.control = AnsweringControl(console, lambda c: Reply(
         "SimFaults", c.request_id, {"t_s": 1.5, "faults": []}))
     assert _send(console, clear=True) == {"t_s": 1.5, "faults": []}
 

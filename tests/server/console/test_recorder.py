@@ -19,7 +19,7 @@ from tests.waiting import wait_for, wait_until
 from tribo.controller.sim.rig_file import load_rig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.api.app import create_app
-from tribo.server.console import supervisor
+from tribo.server.console import host
 from tribo.server.console.recorder import BLOCK_ROWS, Recorder
 from tribo.server.control.ring import SampleRing
 from tribo.server.storage import Store
@@ -92,7 +92,7 @@ def _run(client, recipe) -> dict:
 def test_at_real_time_a_recorder_that_fell_behind_says_so_in_the_run(tmp_path, monkeypatch):
     # a ring of 0.05 s at pace 5 (2500 rows/s): a store that hangs 1 s loses rows, unless
     # the loop itself ran 20 times slower than asked
-    monkeypatch.setattr(supervisor, "SampleRing", functools.partial(SampleRing, capacity=128))
+    monkeypatch.setattr(host, "SampleRing", functools.partial(SampleRing, capacity=128))
     store = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
     app = create_app(store, load_rig(None), 5.0)
     with local_client(app) as client:
@@ -112,7 +112,7 @@ def test_at_real_time_a_recorder_that_fell_behind_says_so_in_the_run(tmp_path, m
 
 def test_in_fast_pace_the_loop_waits_for_a_stalled_recorder_and_nothing_is_lost(
         tmp_path, monkeypatch):
-    monkeypatch.setattr(supervisor, "SampleRing", functools.partial(SampleRing, capacity=2048))
+    monkeypatch.setattr(host, "SampleRing", functools.partial(SampleRing, capacity=2048))
     store = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
     app = create_app(store, load_rig(None), "fast")
     with local_client(app) as client:

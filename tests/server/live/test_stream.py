@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -26,13 +27,11 @@ class FakeConsole:
     """What the stream reads of the console: its ring, pace, rig, version and state."""
 
     def __init__(self, ring: SampleRing, pace) -> None:
-        self.ring = ring
+        self.host = SimpleNamespace(ring=ring)
         self.pace = pace
-        self.rig = load_rig(None)
-        self.version = 0
-
-    def latch_state(self) -> dict:
-        return {"latched": False}
+        self.rig_setup = SimpleNamespace(rig=load_rig(None))
+        self.state = SimpleNamespace(version=0)
+        self.latch = SimpleNamespace(status=lambda: {"latched": False})
 
 
 def write(ring: SampleRing, n: int) -> None:
@@ -139,7 +138,7 @@ def test_many_clients_on_a_real_server_all_get_frames(tmp_path, pace, decimated)
 
 def test_the_stream_task_outlives_a_bad_frame(ring):
     stream = LiveStream(FakeConsole(ring, "realtime"))
-    stream.console.store = None  # status_frame will fail on it
+    stream.console.records = None  # status_frame will fail on it
 
     async def run() -> int:
         stream.start()
