@@ -2,9 +2,11 @@
 
 The parts of the console (`server.console`) share it: the run the control process has
 (offered, active, its step), the state it last reported, the latch as the console sees it,
-and `version`, bumped by every change a live client shows. Each field has one writer,
-named beside it; the others read it, with `lock` held where a decision depends on it (the
-emergency stop's `stop_now` alone reads and latches without it).
+and `version`, bumped by every change a live client shows. The part named beside a field
+is the one that sets it from what it decides or is told (`idle` ends a run for the run
+records, `control_lost` an exited process for the dispatcher); the others read it, with
+`lock` held where a decision depends on it (the emergency stop's `stop_now` alone reads
+and latches without it).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ class ConsoleState:
         self.lock = threading.RLock()
         self.version = 0  # bumps on every change a live client shows
         self.active_run_id: int | None = None  # RunStarted to its end (`runs`)
-        self.starting_run_id: int | None = None  # offered, no answer yet (`queue`)
+        self.starting_run_id: int | None = None  # offered, no answer yet (`queue`, `runs`)
         self.current_step: int | None = None  # the active run's step (`runs`)
         self.control_state = EngineState.IDLE  # as the control process reports it
         self.safe = False  # the control process says the rig is in its safe state

@@ -55,10 +55,12 @@ def wait_idle(client) -> None:
 
 
 def assert_records_agree(store, run_ids: list[int]) -> dict[str, int]:
-    """Every run ended, and its record agrees with its events and its data."""
+    """Every run ended, and its record agrees with its events and its data (the records
+    read in one page, the newest: `run_ids` are usually the console's last runs)."""
     seen: dict[str, int] = {}
+    listed = {r["id"]: r for r in store.list_runs(limit=len(run_ids), newest_first=True)}
     for run_id in run_ids:
-        run = store.get_run(run_id)
+        run = listed.get(run_id) or store.get_run(run_id)
         status = RunStatus(run["status"])
         assert status in TERMINAL_STATUSES, run
         kinds = [e["kind"] for e in store.list_events(run_id)]
