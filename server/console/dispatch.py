@@ -102,7 +102,6 @@ class Dispatcher:
         for msg in events:
             if msg.kind == "interlock":
                 self.latch.trips.tripped_by(msg)
-                self.state.changed()
         self.runs.events(events)
 
     def _refused(self, msg: Refused) -> None:

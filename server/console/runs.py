@@ -106,11 +106,13 @@ class RunRecords:
         # (should this write fail, the run's end records the start: _record_end)
 
     def events(self, events: list[RunEvent]) -> None:
-        """Events of one run, in order: stored together, the step noted."""
+        """Events of one run, in order: stored together, the step noted; each a change a
+        live client shows (its status frame names the step, the trip)."""
         step = None
         for msg in events:
             if msg.kind == "step_started":
                 step = msg.step
+            self.state.changed()
         run_id = events[0].run_id
         if step is not None:
             self.state.current_step = step
