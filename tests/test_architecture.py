@@ -43,16 +43,6 @@ layers; never a higher layer, nor another room of its own layer (those stay inde
 docs/architecture.md ("Folders and layers") says what each room is."""
 MAX_LINES = 600
 
-BEING_SPLIT: dict[str, frozenset[str]] = {
-    # the console: supervisor.py (1097 lines) split
-    "server/console/supervisor.py": frozenset({"size"}),
-}
-"""The known offenders of the renovation (issue 19) under way in other branches, and which
-rule each still breaks: "size" (over MAX_LINES), "circle" (in an import circle whose every
-module is listed so), "lazy" (an import in a function without its reason). THIS LIST MUST
-BE EMPTY WHEN THE RENOVATION LANDS: a file leaves it with the change that mends it, and
-nothing else ever joins it."""
-
 LAZY = re.compile(r"#\s*lazy:\s*\S")
 
 
@@ -172,10 +162,6 @@ def _layer_breach(room: str, other: str | None) -> str | None:
     return None
 
 
-def _excused(rel: str, rule: str) -> bool:
-    return rule in BEING_SPLIT.get(rel, frozenset())
-
-
 # --- import circles ---------------------------------------------------------------------
 
 def _graph(package: str) -> dict[str, set[str]]:
@@ -252,8 +238,6 @@ def test_no_import_circle_among_the_modules_of_controller_or_server():
         graph = _graph(package)
         for members in _circles(graph):
             files = [modules()[m].rel for m in members]
-            if all(_excused(f, "circle") for f in files):
-                continue
             cycle = " -> ".join(modules()[m].rel for m in _one_cycle(graph, members))
             found.append(f"{', '.join(files)} import each other (e.g. {cycle})")
     assert not found, "import circles:\n" + "\n".join(found)
@@ -311,8 +295,7 @@ def _product() -> list[Source]:
 
 def test_no_product_module_is_over_600_lines():
     long = [f"{s.rel}: {n} lines" for s in _product()
-            if (n := len(s.path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
-            and not _excused(s.rel, "size")]
+            if (n := len(s.path.read_text(encoding="utf-8").splitlines())) > MAX_LINES]
     assert not long, f"product modules over {MAX_LINES} lines (split them):\n" + "\n".join(long)
 
 
@@ -354,8 +337,7 @@ def test_every_import_inside_a_function_says_why():
                     continue
                 for stmt in body:
                     if (isinstance(stmt, ast.Import | ast.ImportFrom) and id(stmt) in inside
-                            and not _lazy_lines(lines, stmt, body)
-                            and not _excused(source.rel, "lazy")):
+                            and not _lazy_lines(lines, stmt, body)):
                         silent.append(f"{source.rel}:{stmt.lineno}: "
                                       f"{lines[stmt.lineno - 1].strip()}")
     assert not silent, ("imports inside a function without `# lazy: <why>` on their line or "

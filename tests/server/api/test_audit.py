@@ -11,7 +11,7 @@ import pytest
 from tests.localclient import ORIGIN
 from tests.server.api.lab import LONG, PASSWORDS, SHORT
 from tests.server.api.test_rig_models import measured
-from tests.server.console.waits import wait_for
+from tests.waiting import wait_until
 from tribo.server.console.rig_model import rig_key
 
 
@@ -72,8 +72,8 @@ def test_the_emergency_stop_and_its_reset_are_recorded_with_the_stopped_run(lab)
     cleared = lab.wait_status(queued["id"], {"aborted"})  # cleared from the queue by it
     assert cleared["stopped_by"] == ended["stopped_by"]
     assert cleared["reason"] == f"queue cleared by the emergency stop by {ended['stopped_by']}"
-    wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
-             ["resettable"], "the safe state")
+    wait_until(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
+             ["resettable"], 60, "the safe state")
     rec, _ = act(lab, "estop.reset", "POST", "/api/estop/reset", "otto")
     events = lab.client.get("/api/events", headers=lab.token("vera")).json()["items"]
     assert events[0]["message"].endswith("reset by otto")
@@ -89,14 +89,14 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
     lab.wait_status(run["id"], {"running"})
     # the store says running before the console's own view names the run (one thread
     # books both): the stop names the run the console knows to be active
-    wait_for(lambda: console.state.active_run_id == run["id"], "the console's active run")
+    wait_until(lambda: console.state.active_run_id == run["id"], 60, "the console's active run")
     bookkeeping = console.latch.emergency_stop
 
     def after_the_run_ended(sent_to, by, wait=True, record=True):
         if not wait:  # the event loop's fast path: leave it to the bookkeeping thread
             return None
-        wait_for(lambda: console.store.get_run(run["id"])["status"] != "running",
-                 "the stopped run's end")
+        wait_until(lambda: console.store.get_run(run["id"])["status"] != "running", 60,
+                   "the stopped run's end")
         return bookkeeping(sent_to, by, wait=wait, record=record)
 
     monkeypatch.setattr(console.latch, "emergency_stop", after_the_run_ended)
@@ -109,8 +109,8 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
     stopper = ended["stopped_by"]
     assert events[0]["message"].startswith(f"emergency stop by {stopper}: run {run['id']} "
                                            "stopped")
-    wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
-             ["resettable"], "the safe state")
+    wait_until(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
+             ["resettable"], 60, "the safe state")
     act(lab, "estop.reset", "POST", "/api/estop/reset", "otto")
 
 

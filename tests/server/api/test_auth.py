@@ -106,14 +106,12 @@ def test_a_viewer_gets_403_on_every_state_changing_route_by_session_and_by_token
 
 
 def test_a_viewer_can_stop_by_session_and_by_token_but_only_an_operator_resets(lab):
-    from tests.server.console.waits import wait_for
-
     for headers in (lab.session("vera"), lab.token("vera")):
         r = lab.client.post("/api/estop", headers=headers)
         assert r.status_code == 200 and r.json()["latched"] is True, r.text
         assert lab.client.get("/api/estop", headers=headers).json()["latched"] is True
-        wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
-                 ["resettable"], "the safe state")
+        wait_until(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
+                 ["resettable"], 60, "the safe state")
         r = lab.client.post("/api/estop/reset", headers=headers)
         assert r.status_code == 403 and "vera is viewer" in r.json()["detail"]
         assert lab.client.get("/api/estop", headers=headers).json()["latched"] is True
@@ -344,10 +342,8 @@ def test_an_emergency_stop_works_while_the_database_does_not_answer(lab, monkeyp
     unseen = lab.client.post("/api/estop", headers={"authorization": "Bearer tribo_unseen"})
     assert unseen.status_code == 503 and "does not answer" in unseen.json()["detail"]
     monkeypatch.undo()
-    from tests.server.console.waits import wait_for
-
-    wait_for(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
-             ["resettable"], "the safe state")
+    wait_until(lambda: lab.client.get("/api/estop", headers=lab.token("otto")).json()
+             ["resettable"], 60, "the safe state")
     assert lab.client.post("/api/estop/reset", headers=lab.token("otto")).status_code == 200
 
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 import pytest
 
 from tests.pg import SQLITE_ONLY
-from tests.server.console.waits import wait_ended, wait_for
+from tests.server.console.waits import wait_ended
+from tests.waiting import wait_until
 from tribo.controller.sim.rig_file import exact_parameters
 from tribo.server.console.rig_model import rig_key
 
@@ -86,8 +87,8 @@ def test_an_activated_version_tunes_the_runs_queued_after_it(client):
 def test_activation_is_refused_during_a_run(client):
     vid = store_version(client, measured(disk_inertia_kgm2=1e-2))
     run = client.post("/api/runs", json={"recipe": LONG}).json()
-    wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "running",
-             "the run to start")
+    wait_until(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "running", 60,
+               "the run to start")
     r = client.post(f"/api/rig/models/{vid}/activate")
     assert r.status_code == 409
     assert r.json()["detail"] == (f"run {run['id']} is active: a rig model can only be "

@@ -22,8 +22,8 @@ from tests.server.console.waits import (
     reset_when_safe,
     run_of,
     wait_ended,
-    wait_for,
 )
+from tests.waiting import wait_until
 from tribo.server.api.routes import checked_recipe
 
 
@@ -72,7 +72,7 @@ def test_the_latch_holds_until_a_reset_the_control_process_accepts(client):
     console = client.app.state.console
     assert client.post("/api/estop/reset").status_code == 409  # nothing latched
     run = client.post("/api/runs", json={"recipe": LONG}).json()
-    wait_for(lambda: run_of(client, run["id"])["status"] == "running", "the run to start")
+    wait_until(lambda: run_of(client, run["id"])["status"] == "running", 60, "the run to start")
     # the control process is held still while the stop and the reset reach its pipe, so it
     # takes both in one go: the reset meets the safe stop just begun, whatever the speed
     os.kill(console.host.control.pid, signal.SIGSTOP)
@@ -82,7 +82,7 @@ def test_the_latch_holds_until_a_reset_the_control_process_accepts(client):
         asker = threading.Thread(target=lambda: early.update(
             r=client.post("/api/estop/reset")))
         asker.start()
-        wait_for(lambda: console.host.asking("ResetLatch"), "the reset to be sent")
+        wait_until(lambda: console.host.asking("ResetLatch"), 60, "the reset to be sent")
     finally:
         os.kill(console.host.control.pid, signal.SIGCONT)
     asker.join(30)
@@ -93,8 +93,8 @@ def test_the_latch_holds_until_a_reset_the_control_process_accepts(client):
     state = client.get("/api/estop").json()
     assert state["latched"] and state["reason"] == "emergency stop"
     assert state["run_id"] == run["id"]
-    ended = wait_for(lambda: run_of(client, run["id"])["status"] == "aborted"
-                     and run_of(client, run["id"]), "the run to end")
+    ended = wait_until(lambda: run_of(client, run["id"])["status"] == "aborted"
+                     and run_of(client, run["id"]), 60, "the run to end")
     assert ended["reason"] == "emergency stop" and ended["started_at"] is not None
     assert client.post("/api/runs", json={"recipe": BLIP}).status_code == 409
     rig = client.get("/api/rig").json()
@@ -106,7 +106,7 @@ def test_the_latch_holds_until_a_reset_the_control_process_accepts(client):
     assert [e["kind"] for e in events[:2]] == ["estop_reset", "estop"]
     assert events[1]["run_id"] == run["id"]
     nxt = client.post("/api/runs", json={"recipe": BLIP}).json()
-    wait_for(lambda: run_of(client, nxt["id"])["status"] == "completed", "the next run")
+    wait_until(lambda: run_of(client, nxt["id"])["status"] == "completed", 60, "the next run")
     assert console.state.latched is None
 
 
@@ -122,7 +122,7 @@ def test_a_stop_that_missed_a_replaced_process_reaches_its_successor(client, mon
     monkeypatch.setattr(latch, "stop_now", stop_now)
     stop = client.post("/api/estop")
     assert stop.status_code == 200 and len(sent) == 2  # sent again to the running one
-    wait_for(lambda: client.get("/api/estop").json()["latched"], "the latch")
+    wait_until(lambda: client.get("/api/estop").json()["latched"], 60, "the latch")
     monkeypatch.undo()
     run = client.post("/api/runs", json={"recipe": BLIP})
     assert run.status_code == 409

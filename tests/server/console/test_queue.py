@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import sqlalchemy as sa
 
-from tests.server.console.waits import BLIP, LONG, reset_when_safe, run_of, wait_for
+from tests.server.console.waits import BLIP, LONG, reset_when_safe, run_of
+from tests.waiting import wait_until
 
 
 def _aborted(client, **params) -> dict:
@@ -17,7 +18,7 @@ def test_an_estop_with_thousands_queued_clears_them_in_one_statement(client):
     rig = console.rig_setup.rig.model_dump(mode="json")
     before = _aborted(client, limit=1)["total"]  # the module's earlier tests' runs
     first = client.post("/api/runs", json={"recipe": LONG}).json()
-    wait_for(lambda: run_of(client, first["id"])["status"] == "running", "the long run")
+    wait_until(lambda: run_of(client, first["id"])["status"] == "running", 60, "the long run")
     queued = [console.store.create_run(BLIP, rig, seed=0)["id"] for _ in range(2000)]
     statements: list[str] = []
 
@@ -30,12 +31,12 @@ def test_an_estop_with_thousands_queued_clears_them_in_one_statement(client):
     try:
         stop = client.post("/api/estop").json()
         if not stop["complete"]:  # the answer did not wait for the clearing: it follows
-            wait_for(lambda: console.latch.queue_cleared, "the queue's clearing")
+            wait_until(lambda: console.latch.queue_cleared, 60, "the queue's clearing")
     finally:
         sa.event.remove(console.store.engine, "before_cursor_execute", count)
     assert sorted(stop["cleared_runs"]) == (queued if stop["complete"] else [])
     assert len(statements) == 1  # one UPDATE for the 2000, not one per run
-    wait_for(lambda: run_of(client, first["id"])["status"] == "aborted", "the long run's end")
+    wait_until(lambda: run_of(client, first["id"])["status"] == "aborted", 60, "the long run's end")
     page = _aborted(client, limit=500)
     assert page["total"] == before + 2001 and len(page["items"]) == 500  # with the long run
     assert [r["id"] for r in page["items"]] == queued[::-1][:500]  # newest first

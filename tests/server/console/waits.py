@@ -3,24 +3,13 @@ queue: every wait is for a state, polled, never a fixed sleep."""
 
 from __future__ import annotations
 
-import time
-
+from tests.waiting import wait_until
 from tribo.controller.lifecycle import TERMINAL_STATUSES, RunStatus
 
 BLIP = {"name": "blip", "steps": [{"type": "disk_speed", "rpm": 30, "duration_s": 0.02}]}
 LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 150},
                                   {"type": "disk_speed", "rpm": 100, "duration_s": 86400}]}
 
-
-def wait_for(predicate, what: str, timeout_s: float = 60.0):
-    """`predicate()`'s first true value, polled; AssertionError after `timeout_s`."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.01)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def run_of(client, run_id: int) -> dict:
@@ -32,11 +21,11 @@ def wait_ended(client, run_id: int) -> dict:
         run = run_of(client, run_id)
         return run if run["status"] in {"completed", "failed", "aborted"} else None
 
-    return wait_for(ended, f"run {run_id} to end")
+    return wait_until(ended, 60, f"run {run_id} to end")
 
 
 def reset_when_safe(client) -> dict:
-    wait_for(lambda: client.get("/api/estop").json()["resettable"], "a resettable latch")
+    wait_until(lambda: client.get("/api/estop").json()["resettable"], 60, "a resettable latch")
     r = client.post("/api/estop/reset")
     assert r.status_code == 200, r.text
     return r.json()
@@ -51,7 +40,7 @@ def wait_idle(client) -> None:
                 and rig["starting_run_id"] is None
                 and client.get("/api/runs", params={"status": "queued"}).json()["total"] == 0)
 
-    wait_for(idle, "the console idle, unlatched, nothing queued")
+    wait_until(idle, 60, "the console idle, unlatched, nothing queued")
 
 
 def assert_records_agree(store, run_ids: list[int]) -> dict[str, int]:
