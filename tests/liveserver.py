@@ -35,38 +35,69 @@ def _niced(nice: int):
     return lambda: os.nice(nice)
 
 
+class _PortTaken(Exception):
+    """The server could not bind its port: another program took it first."""
+
+
+def _parent_of(pid: int) -> int | None:
+    """The parent process of `pid` (Linux's /proc), None if it is gone."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    return next((int(line.split()[1]) for line in status.splitlines()
+                 if line.startswith("PPid:")), None)
+
+
 class LiveServer:
     """`tribo serve` on a free loopback port with its own database."""
+
+    PORT_TRIES = 5
+    """A free port can be taken by another program before the server binds it (a second test
+    run on the machine): the server is started again on another port that often."""
 
     def __init__(self, tmp: Path, pace: str = "5", args: tuple[str, ...] = (),
                  nice: int = 0) -> None:
         """`args`: more options of `tribo serve` (e.g. `--forwarded-allow-ips`); `nice`: the
         server's niceness (its control process inherits it); a raise of its priority (a
         negative one) only where this process may (root), else left at its own."""
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
         exe = Path(sys.executable).with_name("tribo")
         self.log_path = tmp / "server.log"
-        self.log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(
-            [str(exe), "serve", "--db", db_url(tmp), "--port",
-             str(self.port), "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT,
-            preexec_fn=_niced(nice))
-
-        def up() -> bool:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"server exited: {(tmp / 'server.log').read_text()}")
+        for attempt in range(self.PORT_TRIES):
+            self.port = free_port()
+            self.url = f"http://127.0.0.1:{self.port}"
+            self.log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
+            self.proc = subprocess.Popen(
+                [str(exe), "serve", "--db", db_url(tmp), "--port", str(self.port),
+                 "--pace", pace, *args], stdout=self.log, stderr=subprocess.STDOUT,
+                preexec_fn=_niced(nice))
             try:
-                httpx.get(f"{self.url}/api/health", timeout=1)
-                return True
-            except httpx.HTTPError:
-                return False
+                wait_until(self._up, UP_TIMEOUT_S, "the server up (it answers /api/health)",
+                           interval_s=0.1)
+                return
+            except _PortTaken:
+                self.log.close()
+                if attempt == self.PORT_TRIES - 1:
+                    raise RuntimeError(f"no free port in {self.PORT_TRIES} tries: "
+                                       f"{self.log_path.read_text()}") from None
+            except AssertionError:
+                self.stop()  # not left running behind the failure
+                raise
 
+    def _up(self) -> bool:
+        """Ours answers: /api/health names a control process whose parent is this server
+        (another program on the port answers too, until this server fails to bind it)."""
+        if self.proc.poll() is not None:
+            text = self.log_path.read_text()
+            if "address already in use" in text:
+                raise _PortTaken
+            raise RuntimeError(f"server exited: {text}")
         try:
-            wait_until(up, UP_TIMEOUT_S, "the server up (it answers /api/health)", interval_s=0.1)
-        except AssertionError:
-            self.stop()  # not left running behind the failure
-            raise
+            health = httpx.get(f"{self.url}/api/health", timeout=1).json()
+        except (httpx.HTTPError, ValueError):
+            return False
+        pid = health.get("control_process_pid") if isinstance(health, dict) else None
+        return pid is not None and _parent_of(pid) == self.proc.pid
 
     def api(self, method: str, path: str, **kw) -> httpx.Response:
         return httpx.request(method, self.url + path, timeout=30, **kw)

@@ -358,10 +358,16 @@ export class RecipeEditor {
     }
   }
 
-  failed(err, prefix = "") {
-    // a save's error stays until the next edit: no pending validation may clear it
+  /** A pending or running validation is dropped: a save's answer (which the server
+   * validated itself) must not be overwritten by an older validation's. */
+  dropValidation() {
     clearTimeout(this.validateTimer);
     this.validateSeq += 1;
+  }
+
+  failed(err, prefix = "") {
+    // a save's error stays until the next edit: no pending validation may clear it
+    this.dropValidation();
     if (err instanceof ApiError && err.errors.length) {
       this.errors = err.errors.map((e) => ({...e, loc: prefix && e.loc[0] === prefix ? e.loc.slice(1) : e.loc}));
       this.status(`${this.errors.length} error${this.errors.length > 1 ? "s" : ""}: see the marked fields`, "error");
@@ -413,6 +419,7 @@ export class RecipeEditor {
   // --- store -------------------------------------------------------------------------------
   async save() {
     if (this.jsonError) return this.status(`fix the JSON first: ${this.jsonError}`, "error");
+    this.dropValidation();
     try {
       const r = await post("/api/recipes", this.model);
       message(`recipe '${r.name}' saved as #${r.id}`);
@@ -428,6 +435,7 @@ export class RecipeEditor {
   async update() {
     if (this.recipeId === null) return;
     if (this.jsonError) return this.status(`fix the JSON first: ${this.jsonError}`, "error");
+    this.dropValidation();
     try {
       const r = await put(`/api/recipes/${this.recipeId}`, this.model);
       message(`recipe #${r.id} updated ('${r.name}')`);
