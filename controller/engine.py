@@ -29,7 +29,7 @@ from tribo.controller.disk_control import DiskSpeedController
 from tribo.controller.feedforward import DiskProfile
 from tribo.controller.interlock_monitor import Monitor
 from tribo.controller.interlocks import Trip, rig_io_trip
-from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.lifecycle import EngineState, EventKind, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import Measurement, RigIO
@@ -69,7 +69,7 @@ _RUNNING = EngineState.RUNNING
 @dataclass
 class Event:
     t_s: float
-    kind: str
+    kind: EventKind
     step: int
     message: str
     data: dict = field(default_factory=dict)
@@ -187,7 +187,7 @@ class Engine:
         self._watch(recipe.controller.contact_threshold_n, recipe.max_normal_force_n)
         self.state = EngineState.RUNNING
         self._index = -1
-        self._emit("run_started", f"run '{recipe.name}' started")
+        self._emit(EventKind.RUN_STARTED, f"run '{recipe.name}' started")
         self._advance()
 
     def abort(self, reason: str = "aborted by the operator",
@@ -199,12 +199,12 @@ class Engine:
         self._end_step(error=reason if failed else None)
         self.status = status
         self.reason = reason
-        self._emit("run_failed" if failed else "run_aborted", reason)
+        self._emit(EventKind.RUN_FAILED if failed else EventKind.RUN_ABORTED, reason)
         self._index = len(self._steps) - 2
         self._advance()
 
     # --- sequencing ---------------------------------------------------------------------
-    def _emit(self, kind: str, message: str, /, **data) -> None:
+    def _emit(self, kind: EventKind, message: str, /, **data) -> None:
         self.events.append(Event(self.k * self.period_s, kind, self._index, message, data))
 
     @property
@@ -251,7 +251,7 @@ class Engine:
         rec.figures = step.figures
         rec.plot = step.plot
         rec.error = error
-        self._emit("step_ended", f"{self._step_name()} ended")
+        self._emit(EventKind.STEP_ENDED, f"{self._step_name()} ended")
 
     def _step_name(self) -> str:
         """The current step as people count it, from 1, with its type (the events' `step`
@@ -269,7 +269,7 @@ class Engine:
         # contact lost counts once the touchdown is over (it may bounce while it settles)
         self.monitor.pressing = step.kind != "touchdown"
         self.records.append(StepRecord(self._index, step.kind, self.k * self.period_s))
-        self._emit("step_started", f"{self._step_name()} started")
+        self._emit(EventKind.STEP_STARTED, f"{self._step_name()} started")
         try:
             step.start(self.ctx)
         except StepFailed as exc:
@@ -296,7 +296,7 @@ class Engine:
         if self.status is None:
             self.status = RunStatus.COMPLETED
         self.state = EngineState.IDLE
-        self._emit("run_ended", f"run {self.status}", status=self.status)
+        self._emit(EventKind.RUN_ENDED, f"run {self.status}", status=self.status)
 
     def _rig_fault(self) -> None:
         """The rig I/O reports faults: disable the drives and end the active run failed,
@@ -310,8 +310,8 @@ class Engine:
         self.untrusted = self.monitor.untrusted = self.untrusted | trip.untrusted
         if self.trip is None:
             self.trip = trip
-        self._emit("rig_fault", trip.message)
-        self._emit("interlock", trip.reason, **trip.as_dict())
+        self._emit(EventKind.RIG_FAULT, trip.message)
+        self._emit(EventKind.INTERLOCK, trip.reason, **trip.as_dict())
         if self.state is EngineState.IDLE:
             return
         reason = trip.reason
@@ -320,7 +320,7 @@ class Engine:
         if self.reason is not None:  # it was already stopping: say after what
             reason = f"{reason} (while stopping after: {self.reason})"
         self.reason = reason
-        self._emit("run_failed", reason)
+        self._emit(EventKind.RUN_FAILED, reason)
         self.vertical.set_speed_mode(0.0)
         self.disk.set_speed_ref(0.0)
         self._finish_run()
@@ -330,7 +330,7 @@ class Engine:
         trip leaves untrusted; a trip that adds nothing untrusted to an earlier one (its
         condition lasting) changes nothing."""
         self.monitor.taken.add((trip.name, trip.untrusted))
-        self._emit("interlock", trip.reason, **trip.as_dict())
+        self._emit(EventKind.INTERLOCK, trip.reason, **trip.as_dict())
         if self.trip is not None and not trip.untrusted - self.untrusted:
             return  # recorded; the safe stop already does without what it names
         self.untrusted |= trip.untrusted
@@ -354,7 +354,7 @@ class Engine:
             self.reason = (trip.reason if self.reason is None
                            else f"{trip.reason} (while stopping after: {self.reason})")
             self.records[-1].error = trip.reason
-            self._emit("run_failed", self.reason)
+            self._emit(EventKind.RUN_FAILED, self.reason)
         else:  # in the safe stop of a run already failed: the trip joins the reason
             self.reason = f"{self.reason}; then {trip.reason}"
             self.records[-1].error = trip.reason

@@ -1,4 +1,5 @@
-"""The states of the engine and of a run, and the one table of a run's status changes.
+"""The states of the engine and of a run, the one table of a run's status changes, and the
+kinds of events a run and the console record.
 
 The engine, the control process, the console, the store and the API all use these enums,
 so a state has one spelling and one meaning everywhere. Each member carries its own
@@ -53,6 +54,48 @@ class RunStatus(_DocumentedEnum):
                         "the control process refused or lost it; the data so far is kept")
     INTERRUPTED = "interrupted", ("the server stopped while it ran; the data up to then is "
                                   "kept (marked at the next start)")
+
+
+class EventKind(_DocumentedEnum):
+    """What a run's event says happened (the engine's events, and the console's one of its
+    own), kept with the run in the order they came."""
+
+    RUN_STARTED = "run_started", "the control process started the run: its first step follows"
+    STEP_STARTED = "step_started", "a step began (`step_index` names it)"
+    STEP_ENDED = "step_ended", "a step ended; its figures are in the run's results"
+    RUN_ABORTED = "run_aborted", ("an operator stopped the run (abort or emergency stop): the "
+                                  "safe stop follows")
+    RUN_FAILED = "run_failed", ("a fault ended the run (the message says which): the safe stop "
+                                "follows")
+    RIG_FAULT = "rig_fault", "the rig I/O reported a fault (a lost link, a backend's error)"
+    INTERLOCK = "interlock", ("an interlock tripped: `data` has its name, the value and the "
+                              "limit")
+    TOUCHDOWN = "touchdown", "the touchdown found contact: `data.force_n` at that moment"
+    TARE = "tare", "the load cell was tared: the offsets taken"
+    PROFILE_RECORDED = "profile_recorded", "the disk's unevenness profile was recorded"
+    DRIVE_IDENTIFIED = "drive_identified", ("a drive's inertia and friction were identified: "
+                                            "the figures in `data`")
+    STIFFNESS_IDENTIFIED = "stiffness_identified", ("the vertical stiffness was identified from "
+                                                    "the loading curve")
+    RUN_ENDED = "run_ended", "the safe stop is over: `data.status` is how the run ended"
+    SAMPLES_LOST = "samples_lost", ("the console could not store some of the run's samples: "
+                                    "`data.samples_lost` says how many")
+
+
+class ConsoleEventKind(_DocumentedEnum):
+    """What an event of the console (not of one run) says happened."""
+
+    ESTOP = "estop", "an emergency stop: who pressed it, the run it stopped, the runs cleared"
+    INTERLOCK = "interlock", ("a trip latched: `data` has its name and, when a run reported "
+                              "it, the trip")
+    ESTOP_RESET = "estop_reset", "the latch released, whichever it was"
+    CONTROL_EXIT = "control_exit", "the control process exited: why, and the runs cleared"
+    CONTROL_RESTART = "control_restart", "a new control process started (latched)"
+    MODEL_CREATED = "model_created", "a commissioning run identified a new rig-model version"
+    MODEL_REFUSED = "model_refused", "a commissioning run measured nothing usable"
+    MODEL_ACTIVATED = "model_activated", "an operator activated a rig-model version"
+    SIM_RECOVER = "sim_recover", ("POST /api/sim/recover: `data` has who, the faults cleared, "
+                                  "the latch and whether it was released")
 
 
 RUN_TRANSITIONS: dict[RunStatus, frozenset[RunStatus]] = {

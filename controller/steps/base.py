@@ -49,7 +49,7 @@ class StepContext:
         self.vertical = vertical
         self.disk = disk
         self.profile = profile
-        self.emit = emit  # emit(kind, message, **data)
+        self.emit = emit  # emit(kind: EventKind, message, **data)
         self.meas = Measurement()
         self.t_s = 0.0
         self.sliding_distance_m = 0.0  # since the run started (the engine's, each period)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 from tribo.controller.axes import DISK, LOAD_CELL, VERTICAL, VERTICAL_ENCODER
+from tribo.controller.lifecycle import EventKind
 from tribo.controller.steps.base import Step, StepContext, StepFailed, TimedStep, require_lifted
 from tribo.controller.steps.contact import (
     LIFT_OFF_SPEED_RPM,
@@ -57,7 +58,7 @@ class Touchdown(Step):
                 self.peak_n = f
                 ctx.in_contact = True
                 ctx.contact_angle_rad = m.vertical_angle_rad
-                ctx.emit("touchdown", f"contact detected at {f:.1f} N", force_n=f)
+                ctx.emit(EventKind.TOUCHDOWN, f"contact detected at {f:.1f} N", force_n=f)
                 w = self.spec.lowering_speed_rpm * RPM
                 ctx.vertical.set_speed_mode(-w if self.spec.speed_reversal else 0.0)
                 self.phase = "stopping"
@@ -265,5 +266,5 @@ class Tare(TimedStep):
                         "tangential_offset_n": tangential, "normal_noise_rms_n": noise,
                         "normal_offset_change_n": normal - previous[0],
                         "tangential_offset_change_n": tangential - previous[1], "samples": n}
-        ctx.emit("tare", f"load cell tared: normal {normal:+.3f} N, tangential "
+        ctx.emit(EventKind.TARE, f"load cell tared: normal {normal:+.3f} N, tangential "
                  f"{tangential:+.3f} N", normal_offset_n=normal, tangential_offset_n=tangential)

@@ -16,6 +16,7 @@ from array import array
 import numpy as np
 
 from tribo.controller.identification import SpeedCurve, identify_drive
+from tribo.controller.lifecycle import EventKind
 from tribo.controller.steps.base import Step, StepContext, StepFailed, require_lifted
 from tribo.controller.steps.identify_drive import (
     BRAKE_TORQUE_SHARE,
@@ -288,6 +289,7 @@ class IdentifyDrive(Step):
         result = self.result
         self.figures = {**base, **result.figures()}
         self.plot = result.plot
-        ctx.emit("drive_identified", f"{self.spec.axis} drive: J = {result.inertia_kgm2:.4g} "
-                 f"kg m^2, M_c = {result.coulomb_torque_nm:.4g} N m, T_m = "
-                 f"{result.torque_lag_s * MS_PER_S:.2f} ms", axis=self.spec.axis)
+        ctx.emit(EventKind.DRIVE_IDENTIFIED,
+                 f"{self.spec.axis} drive: J = {result.inertia_kgm2:.4g} kg m^2, "
+                 f"M_c = {result.coulomb_torque_nm:.4g} N m, "
+                 f"T_m = {result.torque_lag_s * MS_PER_S:.2f} ms", axis=self.spec.axis)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from array import array
 
 from tribo.controller.identification import fit_loading_curve
+from tribo.controller.lifecycle import EventKind
 from tribo.controller.steps.base import Step, StepContext, StepFailed
 from tribo.controller.steps.loading_curve import LOADING_PRESS_S, LoadingCurveStep
 from tribo.controller.units import MM_PER_M
@@ -87,5 +88,5 @@ class LoadingCurve(Step):
             return
         self.figures = {**base, **self.fit.figures()}
         self.plot = self.fit.plot
-        ctx.emit("stiffness_identified", f"vertical stiffness c = "
+        ctx.emit(EventKind.STIFFNESS_IDENTIFIED, f"vertical stiffness c = "
                  f"{self.fit.stiffness_n_per_m:.4g} N/m")

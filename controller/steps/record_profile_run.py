@@ -8,6 +8,7 @@ from __future__ import annotations
 from array import array
 
 from tribo.controller.feedforward import DiskProfile
+from tribo.controller.lifecycle import EventKind
 from tribo.controller.steps.base import Step, StepContext, StepFailed
 from tribo.controller.steps.record_profile import RecordProfileStep
 from tribo.controller.units import S_PER_MIN, TWO_PI
@@ -76,5 +77,5 @@ class RecordProfile(Step):
             "revolutions": (self._disk[-1] - self._disk[0]) / TWO_PI,
             "profile_p2p_um": max(heights) - min(heights),
         }
-        ctx.emit("profile_recorded", f"disk profile recorded, {max(heights) - min(heights):.1f} "
-                 "um peak to peak")
+        ctx.emit(EventKind.PROFILE_RECORDED,
+                 f"disk profile recorded, {max(heights) - min(heights):.1f} um peak to peak")

@@ -7,7 +7,7 @@ from typing import Any, Literal
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from tribo.controller.faults import MAX_FAULTS, Fault
-from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.lifecycle import ConsoleEventKind, EngineState, EventKind, RunStatus
 from tribo.controller.model import MeasuredParameters, ModelSource
 from tribo.controller.recipe import MAX_SEED, Recipe
 from tribo.controller.strict import StrictModel
@@ -228,13 +228,8 @@ class RunPage(BaseModel):
 class ConsoleEventOut(BaseModel):
     id: int
     at: str
-    kind: str = Field(description="estop, interlock (a trip latched: `data` has its name "
-                      "and, when a run reported it, the trip), estop_reset (the latch "
-                      "released, whichever it was), control_exit, control_restart, "
-                      "model_created, model_refused (a commissioning run that measured "
-                      "nothing usable), model_activated, sim_recover (POST /api/sim/recover: "
-                      "`data` has who, the faults cleared, the latch and whether it was "
-                      "released)")
+    kind: str = Field(description="what happened (a record stored by another version of the "
+                      "console may name a kind not listed):\n" + ConsoleEventKind.described())
     message: str
     run_id: int | None
     data: dict[str, Any]
@@ -251,7 +246,8 @@ class RunEventOut(BaseModel):
     id: int
     run_id: int
     t_s: float
-    kind: str
+    kind: str = Field(description="what happened (a record stored by another version of the "
+                      "console may name a kind not listed):\n" + EventKind.described())
     step_index: int | None = Field(validation_alias=AliasChoices("step_index", "step"),
                                    description="the step it happened in: " + STEP_INDEX
                                    + " (null: none)")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 
+from tribo.controller.lifecycle import ConsoleEventKind, EventKind
 from tribo.server.console.host import ControlHost
 from tribo.server.console.latch import EstopLatch
 from tribo.server.console.queue import RunQueue
@@ -100,7 +101,7 @@ class Dispatcher:
         """Events of one run: an interlock's is a trip the latch holds for; all are the
         run's record."""
         for msg in events:
-            if msg.kind == "interlock":
+            if msg.kind == EventKind.INTERLOCK:
                 self.latch.trips.tripped_by(msg)
         self.runs.events(events)
 
@@ -135,6 +136,7 @@ class Dispatcher:
             self.latch.process_exited()
             self.state.idle()
             cleared = self.queue.clear(f"queue cleared: the control process exited ({reason})")
-        self.store.add_console_event("control_exit", f"the control process exited ({reason})",
+        self.store.add_console_event(ConsoleEventKind.CONTROL_EXIT,
+                                     f"the control process exited ({reason})",
                                      data={"exitcode": old.exitcode,
                                            "cleared_runs": len(cleared)})

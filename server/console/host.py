@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from tribo.controller.lifecycle import ConsoleEventKind
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import TRACE_COLUMNS
 from tribo.server.console.cpus import leave_control_cpu, thread_cpus
@@ -194,8 +195,9 @@ class ControlHost:
             self.state.changed()
             if self.state.latched is not None and new.latch is None:  # latched meanwhile
                 new.send(EmergencyStop())
-        self.store.add_console_event("control_restart", f"control process restarted (pid "
-                                     f"{new.pid})", data={"restarts": self.restarts})
+        self.store.add_console_event(ConsoleEventKind.CONTROL_RESTART,
+                                     f"control process restarted (pid {new.pid})",
+                                     data={"restarts": self.restarts})
         return True
 
     def exited(self, old: ControlProcess) -> str:

@@ -17,6 +17,7 @@ import logging
 from dataclasses import dataclass
 from typing import Any
 
+from tribo.controller.lifecycle import ConsoleEventKind
 from tribo.server.console.errors import ConflictError, logged
 from tribo.server.console.host import ControlHost, Request, check_answer
 from tribo.server.console.queue import RunQueue
@@ -215,7 +216,7 @@ class EstopLatch:
         stopping, cleared = result["stopping_run_id"], result["cleared_runs"]
         try:
             self.store.add_console_event(
-                "estop", "emergency stop" + (f" by {by}" if by else "") + ": "
+                ConsoleEventKind.ESTOP, "emergency stop" + (f" by {by}" if by else "") + ": "
                 + (f"run {stopping} stopped" if stopping is not None else "no run was active")
                 + (f", {len(cleared)} queued runs cleared" if cleared else ""),
                 run_id=stopping, data={"cleared_runs": len(cleared), "by": by})
@@ -234,7 +235,7 @@ class EstopLatch:
                 raise ConflictError("the queue is still being cleared: try again")
             request = self.host.ask(lambda rid: ResetLatch(rid), payload=self._generation)
         check_answer(request.wait())
-        self.store.add_console_event("estop_reset",
+        self.store.add_console_event(ConsoleEventKind.ESTOP_RESET,
                                      f"{latched.reason} reset by {by or 'the operator'}")
         return self.status()
 
@@ -262,7 +263,7 @@ class EstopLatch:
                 trip = self.trips.trip
                 with logged("the interlock trip's console event"):
                     self.store.add_console_event(
-                        "interlock", self.trips.interlock, run_id=msg.run_id,
+                        ConsoleEventKind.INTERLOCK, self.trips.interlock, run_id=msg.run_id,
                         data={"name": name, **({"trip": trip} if trip else {})})
         elif (msg.latch is None and state.latched is not None
               and not self.host.asking("ResetLatch")):

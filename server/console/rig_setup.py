@@ -9,7 +9,7 @@ validated against (`ActiveModel`, `server.console.rig_model`).
 
 from __future__ import annotations
 
-from tribo.controller.lifecycle import RunStatus
+from tribo.controller.lifecycle import ConsoleEventKind, RunStatus
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.server.console.errors import ConflictError
 from tribo.server.console.host import ControlHost, Request, check_answer
@@ -111,7 +111,8 @@ class RigSetup:
             stored = self.store.activate_model_version(version_id)
             self.active = ActiveModel.of(self.rig, stored)
             self.state.changed()
-        self.store.add_console_event("model_activated", f"rig-model version {version_id} "
-                                     "activated", run_id=version["run_id"],
+        self.store.add_console_event(ConsoleEventKind.MODEL_ACTIVATED,
+                                     f"rig-model version {version_id} activated",
+                                     run_id=version["run_id"],
                                      data={"version_id": version_id})
         return self.active

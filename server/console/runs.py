@@ -21,7 +21,7 @@ from tribo.controller.identification import (
     IDENTIFICATION_STEP_TYPES,
     measured_from_steps,
 )
-from tribo.controller.lifecycle import RunStatus
+from tribo.controller.lifecycle import ConsoleEventKind, EventKind, RunStatus
 from tribo.controller.sim.rig_file import load_rig
 from tribo.server.console.errors import ConflictError, logged
 from tribo.server.console.host import ControlHost
@@ -110,7 +110,7 @@ class RunRecords:
         live client shows (its status frame names the step, the trip)."""
         step = None
         for msg in events:
-            if msg.kind == "step_started":
+            if msg.kind == EventKind.STEP_STARTED:
                 step = msg.step
             self.state.changed()
         run_id = events[0].run_id
@@ -177,7 +177,7 @@ class RunRecords:
             log.error("run %d: %s", run_id, text)
             with logged(f"run {run_id}: its samples_lost event"):
                 self.store.add_events(run_id, [{"t_s": summary.get("duration_s") or 0.0,
-                                                "kind": "samples_lost", "step": None,
+                                                "kind": EventKind.SAMPLES_LOST, "step": None,
                                                 "message": text,
                                                 "data": {"samples_lost": lost}}])
         if msg.status is RunStatus.COMPLETED:
@@ -211,8 +211,9 @@ class RunRecords:
         try:
             measured = measured_from_steps(steps, base)
         except ValueError as exc:
-            self.store.add_console_event("model_refused", f"run {run_id} measured no usable "
-                                         f"rig model: {exc}", run_id=run_id)
+            self.store.add_console_event(ConsoleEventKind.MODEL_REFUSED,
+                                         f"run {run_id} measured no usable rig model: {exc}",
+                                         run_id=run_id)
             return
         if measured is None:
             return
@@ -221,8 +222,9 @@ class RunRecords:
         created = self.store.create_model_version(rig_key(rig), run_id,
                                                   measured.model_dump(mode="json"), figures)
         self.state.changed()
-        self.store.add_console_event("model_created", f"run {run_id} identified rig-model "
-                                     f"version {created['id']} (not active until activated)",
+        self.store.add_console_event(ConsoleEventKind.MODEL_CREATED,
+                                     f"run {run_id} identified rig-model version "
+                                     f"{created['id']} (not active until activated)",
                                      run_id=run_id, data={"version_id": created["id"]})
 
     def _end_lost_run(self, run_id: int, reason: str) -> None:

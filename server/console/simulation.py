@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from tribo.controller.lifecycle import ConsoleEventKind
 from tribo.server.console.errors import ConflictError, logged
 from tribo.server.console.host import ControlHost, check_answer, unanswered
 from tribo.server.console.latch import EstopLatch
@@ -83,7 +84,7 @@ class Simulation:
                 + (f"; the {held} reset" if released else "")
                 + (f"; the {held} still latched: {refusal}" if refusal else ""))
         with logged("the recovery's console event"):
-            self.store.add_console_event("sim_recover", text, data={
+            self.store.add_console_event(ConsoleEventKind.SIM_RECOVER, text, data={
                 "by": by, "faults_cleared": cleared, "latch": held,
                 "latch_released": released})
         with state.lock:

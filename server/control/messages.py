@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from tribo.controller.lifecycle import EngineState, RunStatus
+from tribo.controller.lifecycle import EngineState, EventKind, RunStatus
 
 EMERGENCY_STOP = "emergency stop"
 """The latch reason of an emergency stop (and the reason of the run it aborted)."""
@@ -52,7 +52,7 @@ class RunEvent:
 
     run_id: int
     t_s: float
-    kind: str
+    kind: EventKind
     step: int
     message: str
     data: dict[str, Any] = field(default_factory=dict)

@@ -7,6 +7,7 @@ from typing import Any
 
 import sqlalchemy as sa
 
+from tribo.controller.lifecycle import ConsoleEventKind
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import NotFound
 from tribo.server.storage.models import ConsoleEvent, Event, Run
@@ -59,7 +60,7 @@ class EventStore(StoreCore):
         with self._session() as s:
             return [_event_dict(e) for e in s.scalars(stmt)]
 
-    def add_console_event(self, kind: str, message: str, run_id: int | None = None,
+    def add_console_event(self, kind: ConsoleEventKind, message: str, run_id: int | None = None,
                           data: dict[str, Any] | None = None) -> dict[str, Any]:
         """Record something that happened to this rig's console (emergency stop, reset, a
         replaced control process)."""

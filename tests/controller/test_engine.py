@@ -9,6 +9,7 @@ import pytest
 
 from tests.simrun import run_recipe
 from tribo.controller.engine import TRACE_COLUMNS, Engine
+from tribo.controller.lifecycle import EventKind
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.sim import SimulatedRigIO
@@ -126,7 +127,11 @@ def test_abort_ends_in_the_safe_state_and_keeps_the_figures():
     assert 2.0 < engine.k * engine.period_s < 10.0  # did not run the 60 s
     _safe(engine, rows)
     kinds = [e.kind for e in engine.events]
-    assert "run_aborted" in kinds and kinds[-1] == "run_ended"
+    assert kinds == [EventKind.RUN_STARTED, EventKind.STEP_STARTED, EventKind.TOUCHDOWN,
+                     EventKind.STEP_ENDED, EventKind.STEP_STARTED, EventKind.STEP_ENDED,
+                     EventKind.RUN_ABORTED,
+                     EventKind.STEP_STARTED, EventKind.STEP_ENDED, EventKind.RUN_ENDED]
+    assert all(type(k) is EventKind for k in kinds)  # one spelling: the enum's, never a str
     assert engine.records[1].figures["mean_disk_speed_rpm"] == pytest.approx(100, abs=1)
     assert engine.records[-1].type == "safe_stop"
 
