@@ -9,9 +9,10 @@ Each run is timed twice: wall time, which is what the targets say, and the proce
 time (user + sys), which a machine loaded by other work inflates much less. The best run
 is the closest to an idle machine; the median is given too, with the load average.
 
---baseline DIR runs another copy of the code (e.g. `git archive HEAD controller server
-examples | tar -x -C DIR`) through the same venv, its runs interleaved with these so both
-see the same load, and prints the ratios of the two.
+--baseline DIR runs another checkout of the project through its own venv (DIR/.venv, as
+`python3 -m venv .venv && .venv/bin/pip install -e .` makes it: any version, whatever its
+import layout), its runs interleaved with these so both see the same load, and prints the
+ratios of the two.
 
     .venv/bin/python benchmarks/bench_cli.py [--runs 5] [--hour-runs 3] [--cpu 0]
         [--skip-hour] [--baseline DIR]
@@ -73,13 +74,21 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_once(recipe: Path, out: Path, env: dict[str, str], cpu: int | None) -> Timing:
+@dataclass(frozen=True)
+class Variant:
+    """A version of tribo to time: its `tribo` command and the environment it runs in."""
+
+    tribo: Path
+    env: dict[str, str]
+
+
+def run_once(recipe: Path, out: Path, variant: Variant, cpu: int | None) -> Timing:
     """One `tribo run` process; raises if it does not complete."""
     pin = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
     cpu0 = _children_cpu_s()
     t0 = time.perf_counter()
-    done = subprocess.run([str(TRIBO), "run", str(recipe), "--out", str(out)], env=env,
-                          preexec_fn=pin, capture_output=True, text=True)
+    done = subprocess.run([str(variant.tribo), "run", str(recipe), "--out", str(out)],
+                          env=variant.env, preexec_fn=pin, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     cpu_s = _children_cpu_s() - cpu0
     if done.returncode != 0:
@@ -101,13 +110,13 @@ def _verdict(met: bool) -> str:
     return "met" if met else "NOT met"
 
 
-def _runs(recipe: Path, variants: dict[str, dict[str, str]], out: Path, n: int,
+def _runs(recipe: Path, variants: dict[str, Variant], out: Path, n: int,
           cpu: int | None) -> dict[str, list[Timing]]:
     """n runs of each variant, interleaved so that both see the same load."""
     timings: dict[str, list[Timing]] = {name: [] for name in variants}
     for i in range(n):
-        for name, env in variants.items():
-            timings[name].append(run_once(recipe, out / f"{name}-{i}", env, cpu))
+        for name, variant in variants.items():
+            timings[name].append(run_once(recipe, out / f"{name}-{i}", variant, cpu))
     return timings
 
 
@@ -126,7 +135,7 @@ def main() -> int:
     parser.add_argument("--cpu", type=int, default=0, help="core to pin to (-1: no pinning)")
     parser.add_argument("--skip-hour", action="store_true", help="the example only")
     parser.add_argument("--baseline", type=Path, metavar="DIR",
-                        help="a copy of controller/ and server/ to compare with")
+                        help="another checkout, with its own .venv, to compare with")
     args = parser.parse_args()
     cpu = None if args.cpu < 0 else args.cpu
     print(f"tribo run pinned to cpu {cpu}; load average {os.getloadavg()[0]:.2f} "
@@ -134,15 +143,19 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp / "numba-cache")}  # fresh: cold
-        variants = {"this tree": env}
+        variants = {"this tree": Variant(TRIBO, {  # a fresh kernel cache: the first run is cold
+            **os.environ, "NUMBA_CACHE_DIR": str(tmp / "numba-cache")})}
         if args.baseline is not None:
-            variants["baseline"] = {**env, "PYTHONPATH": str(args.baseline.resolve())}
+            other = args.baseline.resolve() / ".venv" / "bin" / "tribo"
+            if not other.exists():
+                parser.error(f"--baseline: no {other} (make the checkout's venv first)")
+            variants["baseline"] = Variant(other, {
+                **os.environ, "NUMBA_CACHE_DIR": str(tmp / "numba-cache-baseline")})
         hour = tmp / "one-hour.json"
         hour.write_text(json.dumps(HOUR_RECIPE))
 
-        for name, variant_env in variants.items():
-            cold = run_once(EXAMPLE, tmp / f"cold-{name}", variant_env, cpu)
+        for name, variant in variants.items():
+            cold = run_once(EXAMPLE, tmp / f"cold-{name}", variant, cpu)
             print(f"{'example, cold cache':22s} wall {cold.wall_s:7.2f} s, cpu "
                   f"{cold.cpu_s:6.2f} s (compiles every kernel) [{name}]")
         example = _runs(EXAMPLE, variants, tmp, args.runs, cpu)

@@ -105,10 +105,13 @@ def test_a_run_that_ends_before_the_stops_bookkeeping_still_names_who_stopped_it
     monkeypatch.undo()
     ended = lab.wait_status(run["id"], {"aborted", "failed"})
     assert ended["stopped_by"].startswith("otto (token ")
-    events = lab.client.get("/api/events", headers=lab.token("vera")).json()["items"]
-    stopper = ended["stopped_by"]
-    assert events[0]["message"].startswith(f"emergency stop by {stopper}: run {run['id']} "
-                                           "stopped")
+    # the stop's console event is stored by its bookkeeping, which may come after the end
+    stopped = wait_until(lambda: next((
+        e for e in lab.client.get("/api/events", headers=lab.token("vera")).json()["items"]
+        if e["kind"] == "estop" and e["run_id"] == run["id"]), None), 60,
+        "the stop's console event")
+    assert stopped["message"].startswith(f"emergency stop by {ended['stopped_by']}: run "
+                                         f"{run['id']} stopped")
     wait_until(lambda: lab.client.get("/api/estop", headers=lab.token("vera")).json()
              ["resettable"], 60, "the safe state")
     act(lab, "estop.reset", "POST", "/api/estop/reset", "otto")
