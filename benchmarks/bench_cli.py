@@ -116,7 +116,8 @@ def _runs(recipe: Path, variants: dict[str, Variant], out: Path, n: int,
     timings: dict[str, list[Timing]] = {name: [] for name in variants}
     for i in range(n):
         for name, variant in variants.items():
-            timings[name].append(run_once(recipe, out / f"{name}-{i}", variant, cpu))
+            timings[name].append(run_once(recipe, out / f"{recipe.stem}-{name}-{i}", variant,
+                                          cpu))
     return timings
 
 
