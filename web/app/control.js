@@ -522,35 +522,34 @@ export class RunControl {
       emit("estop-changed");
       const last = {source, at, active_run_id: active, cleared_runs: res.cleared_runs, run_status: null};
       window.tribo.estop.last = last;
-      const said = () => (last.cleared_runs.length
-        ? `; queue cleared (runs ${last.cleared_runs.join(", ")})` : "");
-      const ended = () => {
-        if (last.run_status === null) return;
-        box.dataset.state = last.run_status;
-        box.dataset.runId = active;
-        box.textContent = `E-STOP (${source}) ${at}: run ${active} ${last.run_status}${said()}`;
-      };
-      box.dataset.state = "accepted";
-      box.textContent = active === null
-        ? `E-STOP (${source}) ${at}: accepted, no run was active${said()}`
-        : `E-STOP (${source}) ${at}: accepted, stopping run ${active}${said()}`;
       // an answer before the bookkeeping (complete: false) cannot name the runs it cleared:
       // they are the ones queued at the press that end aborted
-      const cleared = res.complete === false ? this._clearedOf(queuedAtPress) : null;
-      const known = () => cleared === null || last.clearedKnown;
-      if (cleared !== null) {
-        cleared.then((ids) => {
+      let clearing = res.complete === false;
+      const show = () => {
+        const said = last.cleared_runs.length
+          ? `; queue cleared (runs ${last.cleared_runs.join(", ")})` : "";
+        if (last.run_status !== null && !clearing) {
+          box.dataset.state = last.run_status;
+          box.dataset.runId = active;
+          box.textContent = `E-STOP (${source}) ${at}: run ${active} ${last.run_status}${said}`;
+        } else {
+          box.dataset.state = "accepted";
+          box.textContent = `E-STOP (${source}) ${at}: accepted, `
+            + `${active === null ? "no run was active" : `stopping run ${active}`}${said}`;
+        }
+      };
+      show();
+      if (clearing) {
+        this._clearedOf(queuedAtPress).then((ids) => {
           last.cleared_runs = ids;
-          last.clearedKnown = true;
-          if (active === null) {
-            box.textContent = `E-STOP (${source}) ${at}: accepted, no run was active${said()}`;
-          } else ended();
+          clearing = false;
+          show();
         });
       }
       if (active !== null) {
         this._watchEnd(active, (run) => {
           last.run_status = run.status;
-          if (known()) ended();
+          show();
         });
       }
       this.poll();
