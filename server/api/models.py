@@ -225,11 +225,17 @@ class RunPage(BaseModel):
     items: list[RunOut]
 
 
+def _kind_field(kinds: type[ConsoleEventKind] | type[EventKind]) -> Any:
+    """An event's kind: a string (a record stored by another version of the console may name
+    a kind this one does not list, and must not break a list), documented by the enum."""
+    return Field(description="what happened (a record stored by another version of the "
+                 "console may name a kind not listed):\n" + kinds.described())
+
+
 class ConsoleEventOut(BaseModel):
     id: int
     at: str
-    kind: str = Field(description="what happened (a record stored by another version of the "
-                      "console may name a kind not listed):\n" + ConsoleEventKind.described())
+    kind: str = _kind_field(ConsoleEventKind)
     message: str
     run_id: int | None
     data: dict[str, Any]
@@ -246,8 +252,7 @@ class RunEventOut(BaseModel):
     id: int
     run_id: int
     t_s: float
-    kind: str = Field(description="what happened (a record stored by another version of the "
-                      "console may name a kind not listed):\n" + EventKind.described())
+    kind: str = _kind_field(EventKind)
     step_index: int | None = Field(validation_alias=AliasChoices("step_index", "step"),
                                    description="the step it happened in: " + STEP_INDEX
                                    + " (null: none)")
