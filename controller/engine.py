@@ -33,6 +33,7 @@ from tribo.controller.lifecycle import EngineState, EventKind, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import Measurement, RigIO
+from tribo.controller.run_summary import EventRecord, Figure, RunSummary, StepResult
 from tribo.controller.steps.base import Step, StepContext, StepFailed
 from tribo.controller.steps.contact import SAFE_STOP
 from tribo.controller.steps.contact_run import SafeStop
@@ -74,9 +75,12 @@ class Event:
     message: str
     data: dict = field(default_factory=dict)
 
-    def as_dict(self) -> dict:
-        return {"t_s": self.t_s, "kind": self.kind, "step": self.step, "message": self.message,
-                **({"data": self.data} if self.data else {})}
+    def as_dict(self) -> EventRecord:
+        out: EventRecord = {"t_s": self.t_s, "kind": self.kind, "step": self.step,
+                            "message": self.message}
+        if self.data:
+            out["data"] = self.data
+        return out
 
 
 @dataclass
@@ -85,15 +89,15 @@ class StepRecord:
     type: str
     start_s: float
     end_s: float | None = None
-    figures: dict = field(default_factory=dict)
+    figures: dict[str, Figure] = field(default_factory=dict)
     error: str | None = None
     plot: dict[str, Any] = field(default_factory=dict)
     """The step's plot series (identification steps: curves and fits; disk_speed and
     wear_test: mu_vs_distance), JSON-ready."""
 
-    def as_dict(self) -> dict:
-        d = {"index": self.index, "type": self.type, "start_s": self.start_s,
-             "end_s": self.end_s, "figures": self.figures}
+    def as_dict(self) -> StepResult:
+        d: StepResult = {"index": self.index, "type": self.type, "start_s": self.start_s,
+                         "end_s": self.end_s, "figures": self.figures}
         if self.error:
             d["error"] = self.error
         if self.plot:
@@ -449,11 +453,11 @@ class Engine:
             else:
                 self._advance()
 
-    def summary(self) -> dict:
-        """The run's status, steps and figures, JSON-ready (once the steps' analyses are
-        done)."""
+    def summary(self) -> RunSummary:
+        """The run's status, steps and figures (`controller.run_summary`), once the steps'
+        analyses are done."""
         self.ctx.wait_analyses()
-        out: dict = {
+        out: RunSummary = {
             "status": self.status if self.state is EngineState.IDLE else self.state,
             "reason": self.reason,
             "duration_s": self.k * self.period_s,

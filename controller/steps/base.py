@@ -17,6 +17,7 @@ from tribo.controller.disk_control import DiskSpeedController
 from tribo.controller.feedforward import DiskFeedforward, DiskProfile
 from tribo.controller.model import RigModel
 from tribo.controller.rig_io import Measurement
+from tribo.controller.run_summary import Figure
 from tribo.controller.stribeck import StribeckCurve
 from tribo.controller.tuning import Tuning
 from tribo.controller.units import RPM_TO_RAD_S as RPM
@@ -111,7 +112,7 @@ class Step:
 
     def __init__(self) -> None:
         self.elapsed_s = 0.0
-        self.figures: dict[str, float | int | bool | str | None] = {}
+        self.figures: dict[str, Figure] = {}
         self.plot: dict[str, Any] = {}  # plot series (JSON-ready), for the record
 
     def start(self, ctx: StepContext) -> None:

@@ -10,6 +10,7 @@ from tribo.controller.faults import MAX_FAULTS, Fault
 from tribo.controller.lifecycle import ConsoleEventKind, EngineState, EventKind, RunStatus
 from tribo.controller.model import MeasuredParameters, ModelSource
 from tribo.controller.recipe import MAX_SEED, Recipe
+from tribo.controller.run_summary import RunSummary
 from tribo.controller.strict import StrictModel
 from tribo.server.api.run_metadata import TestMetadata
 
@@ -212,8 +213,10 @@ class RunOut(BaseModel):
     recipe_snapshot: dict[str, Any]
     rig_snapshot: dict[str, Any]
     tuning_snapshot: dict[str, Any] | None
-    summary: dict[str, Any] | None = Field(None, description="the run's end summary: status, "
-                                           "duration, samples, steps and figures, events")
+    summary: RunSummary | None = Field(None, description="the run's end summary: status, "
+                                       "duration, samples, steps and figures, events (null "
+                                       "until it ended, or when a summary stored by another "
+                                       "version cannot be read)")
 
 
 class RunPage(BaseModel):

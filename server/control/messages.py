@@ -14,6 +14,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from tribo.controller.lifecycle import EngineState, EventKind, RunStatus
+from tribo.controller.run_summary import RunSummary
 
 EMERGENCY_STOP = "emergency stop"
 """The latch reason of an emergency stop (and the reason of the run it aborted)."""
@@ -73,7 +74,7 @@ class RunEnded:
     run_id: int
     status: RunStatus
     reason: str | None
-    summary: dict[str, Any]
+    summary: RunSummary
     profile: dict[str, Any] | None
     stribeck: dict[str, Any] | None
     truth: dict[str, Any]

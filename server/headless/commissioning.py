@@ -22,6 +22,7 @@ from tribo.controller.identification import IDENTIFICATION_STEP_TYPES, measured_
 from tribo.controller.model import MeasuredParameters, RigModel
 from tribo.controller.recipe import validate_recipe
 from tribo.controller.rig_io import RigIO
+from tribo.controller.run_summary import RunSummary
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.strict import loads_strict, readable_errors
 from tribo.controller.trace import TRACE_COLUMNS
@@ -67,7 +68,7 @@ def read_model(path: str, text: str, rig: RigConfig) -> MeasuredParameters:
 class Identification:
     """What `identify` ran and wrote."""
 
-    summary: dict[str, Any]
+    summary: RunSummary
     measured: MeasuredParameters | None
     files: list[Path] = field(default_factory=list)
     refusal: str | None = None  # why a completed run gave no model.json

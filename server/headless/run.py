@@ -26,6 +26,7 @@ from tribo.controller.lifecycle import EngineState, RunStatus
 from tribo.controller.model import RigModel
 from tribo.controller.recipe import Recipe
 from tribo.controller.rig_io import RigIO
+from tribo.controller.run_summary import RunSummary
 from tribo.controller.sim import SimulatedRigIO
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.trace import TRACE_COLUMNS
@@ -109,7 +110,7 @@ def _collector_paused() -> Iterator[None]:
 
 def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
               model: RigModel | None = None, io: RigIO | None = None,
-              pace: float | None = None, test: dict | None = None) -> dict:
+              pace: float | None = None, test: dict | None = None) -> RunSummary:
     """Run headless on the simulated rig of `rig` (or on `io`, e.g. a bridge's: its
     link counters go into the summary as `io`), tuned from `model` (None: the rig's
     nominal model), paced at `pace` times real time (None: unpaced), and write the run's

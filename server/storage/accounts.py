@@ -19,6 +19,7 @@ from tribo.server.auth.roles import Role
 from tribo.server.auth.secrets import TOKEN_PREFIX, digest, new_secret
 from tribo.server.storage.errors import Conflict, NotFound
 from tribo.server.storage.models import ApiToken, LoginSession, User
+from tribo.server.storage.records import OwnerRecord, TokenRecord, UserRecord
 from tribo.server.storage.types import UTCDateTime, iso, utcnow
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._@-]{0,63}")
@@ -38,12 +39,12 @@ def check_user_name(name: str) -> str:
     return name
 
 
-def _user_dict(u: User) -> dict[str, Any]:
+def _user_dict(u: User) -> UserRecord:
     return {"id": u.id, "name": u.name, "role": u.role, "created_at": iso(u.created_at),
             "has_password": u.password_hash is not None}
 
 
-def _token_dict(t: ApiToken, user_name: str) -> dict[str, Any]:
+def _token_dict(t: ApiToken, user_name: str) -> TokenRecord:
     return {"id": t.id, "user": user_name, "label": t.label, "created_at": iso(t.created_at),
             "created_by": t.created_by, "revoked_at": iso(t.revoked_at)}
 
@@ -79,7 +80,7 @@ def _serialise(s: Session) -> None:
                   .execution_options(synchronize_session=False))
 
 
-def _owner(row: Any) -> dict[str, Any]:
+def _owner(row: Any) -> OwnerRecord:
     return {"id": row.id, "name": row.name, "role": row.role}
 
 
@@ -91,7 +92,7 @@ class Accounts:
         self._sessions = sessionmaker(engine, expire_on_commit=False)
 
     # --- accounts -----------------------------------------------------------------------
-    def add_user(self, name: str, role: Role | str, password_hash: str | None) -> dict[str, Any]:
+    def add_user(self, name: str, role: Role | str, password_hash: str | None) -> UserRecord:
         """A new account; a name already taken raises Conflict and changes nothing."""
         check_user_name(name)
         with self._sessions() as s:
@@ -103,22 +104,22 @@ class Accounts:
                 raise Conflict(f"an account named {name!r} exists already") from None
             return _user_dict(user)
 
-    def list_users(self) -> list[dict[str, Any]]:
+    def list_users(self) -> list[UserRecord]:
         with self._sessions() as s:
             return [_user_dict(u) for u in s.scalars(sa.select(User).order_by(User.name))]
 
-    def get_user(self, name: str) -> dict[str, Any] | None:
+    def get_user(self, name: str) -> UserRecord | None:
         with self._sessions() as s:
             user = s.scalar(sa.select(User).where(User.name == name))
             return None if user is None else _user_dict(user)
 
-    def password_hash(self, name: str) -> tuple[dict[str, Any], str | None] | None:
+    def password_hash(self, name: str) -> tuple[UserRecord, str | None] | None:
         """The account and its password hash, for a login (None: no such account)."""
         with self._sessions() as s:
             user = s.scalar(sa.select(User).where(User.name == name))
             return None if user is None else (_user_dict(user), user.password_hash)
 
-    def remove_user(self, name: str) -> dict[str, Any]:
+    def remove_user(self, name: str) -> UserRecord:
         """Remove an account with its sessions and tokens. The last admin cannot be removed
         while other accounts remain (nobody could manage them): Conflict. Removals run one
         at a time (`_serialise`), so two admins removing each other at once leave one."""
@@ -150,7 +151,7 @@ class Accounts:
 
     # --- API tokens ---------------------------------------------------------------------
     def create_token(self, user_name: str, label: str = "",
-                     created_by: str | None = None) -> tuple[dict[str, Any], str]:
+                     created_by: str | None = None) -> tuple[TokenRecord, str]:
         """A new token of `user_name`: its record and the secret (shown once, never
         stored)."""
         if len(label) > LABEL_LENGTH or refused_character(label) is not None:
@@ -166,13 +167,13 @@ class Accounts:
             s.commit()
             return _token_dict(token, user.name), secret
 
-    def list_tokens(self) -> list[dict[str, Any]]:
+    def list_tokens(self) -> list[TokenRecord]:
         with self._sessions() as s:
             rows = s.execute(sa.select(ApiToken, User.name).join(User)
                              .order_by(ApiToken.id)).all()
             return [_token_dict(t, name) for t, name in rows]
 
-    def revoke_token(self, token_id: int) -> dict[str, Any]:
+    def revoke_token(self, token_id: int) -> TokenRecord:
         """Revoke a token: from this commit on, it authenticates nothing (revoking it
         again changes nothing)."""
         with self._sessions() as s:
@@ -186,7 +187,7 @@ class Accounts:
                 s.commit()
             return _token_dict(token, name)
 
-    def token_owner(self, secret: str) -> tuple[dict[str, Any], int] | None:
+    def token_owner(self, secret: str) -> tuple[OwnerRecord, int] | None:
         """The account of an unrevoked token and the token's id (None: not a valid token).
         One Core statement on a pooled connection (no ORM session): it runs on every
         request."""
@@ -207,7 +208,7 @@ class Accounts:
             s.commit()
         return secret
 
-    def session_owner(self, secret: str) -> dict[str, Any] | None:
+    def session_owner(self, secret: str) -> OwnerRecord | None:
         """The account of an unexpired session (None: unknown, expired or logged out)."""
         with self._engine.connect() as conn:
             row = conn.execute(_SESSION_OWNER, {"digest": digest(secret),

@@ -14,6 +14,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import sessionmaker
 
 from tribo.server.storage.models import ALL_RIGS, AuditRecord
+from tribo.server.storage.records import AuditEntry
 from tribo.server.storage.types import as_utc
 
 
@@ -31,7 +32,7 @@ class AuditFilter:
     """None: the store's own rig; ALL_RIGS: every rig."""
 
 
-def _record_dict(r: AuditRecord) -> dict[str, Any]:
+def _record_dict(r: AuditRecord) -> AuditEntry:
     return {"id": r.id, "rig_name": r.rig_name, "at": as_utc(r.at).isoformat(),
             "actor": r.actor, "via": r.via, "token_id": r.token_id, "source": r.source,
             "action": r.action, "target": r.target, "status_code": r.status_code,
@@ -48,7 +49,7 @@ class AuditLog:
     def append(self, *, actor: str, via: str, action: str, status_code: int,
                target: str | None = None, source: str | None = None,
                token_id: int | None = None, detail: dict[str, Any] | None = None
-               ) -> dict[str, Any]:
+               ) -> AuditEntry:
         with self._sessions() as s:
             record = AuditRecord(rig_name=self.rig_name, actor=actor[:200], via=via,
                                  token_id=token_id, source=None if source is None
@@ -76,7 +77,7 @@ class AuditLog:
         return clauses
 
     def list(self, f: AuditFilter = AuditFilter(), *, limit: int = 100,
-             offset: int = 0) -> list[dict[str, Any]]:
+             offset: int = 0) -> list[AuditEntry]:
         """Newest first."""
         stmt = (sa.select(AuditRecord).where(*self._where(f))
                 .order_by(AuditRecord.id.desc()).offset(offset).limit(limit))

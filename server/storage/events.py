@@ -11,17 +11,18 @@ from tribo.controller.lifecycle import ConsoleEventKind
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import NotFound
 from tribo.server.storage.models import ConsoleEvent, Event, Run
+from tribo.server.storage.records import ConsoleEventRecord, RunEventRecord
 from tribo.server.storage.types import iso
 
 EVENT_KEYS = frozenset({"t_s", "kind", "step", "message", "data"})
 
 
-def _event_dict(e: Event) -> dict[str, Any]:
+def _event_dict(e: Event) -> RunEventRecord:
     return {"id": e.id, "run_id": e.run_id, "t_s": e.t_s, "kind": e.kind, "step": e.step,
             "message": e.message, "data": e.data if e.data is not None else {}}
 
 
-def _console_event_dict(e: ConsoleEvent) -> dict[str, Any]:
+def _console_event_dict(e: ConsoleEvent) -> ConsoleEventRecord:
     return {"id": e.id, "at": iso(e.at), "kind": e.kind, "message": e.message,
             "run_id": e.run_id, "data": e.data if e.data is not None else {}}
 
@@ -52,7 +53,7 @@ class EventStore(StoreCore):
             s.add_all(rows)
         return len(rows)
 
-    def list_events(self, run_id: int) -> list[dict[str, Any]]:
+    def list_events(self, run_id: int) -> list[RunEventRecord]:
         """A run's events in time order."""
         if not self._fits(run_id):
             return []
@@ -61,7 +62,7 @@ class EventStore(StoreCore):
             return [_event_dict(e) for e in s.scalars(stmt)]
 
     def add_console_event(self, kind: ConsoleEventKind, message: str, run_id: int | None = None,
-                          data: dict[str, Any] | None = None) -> dict[str, Any]:
+                          data: dict[str, Any] | None = None) -> ConsoleEventRecord:
         """Record something that happened to this rig's console (emergency stop, reset, a
         replaced control process)."""
         if run_id is not None and not self._fits(run_id):
@@ -77,7 +78,7 @@ class EventStore(StoreCore):
             return _console_event_dict(event)
 
     def list_console_events(self, *, limit: int | None = None, offset: int = 0,
-                            kind: str | None = None) -> list[dict[str, Any]]:
+                            kind: str | None = None) -> list[ConsoleEventRecord]:
         """This rig's console events, newest first."""
         stmt = (sa.select(ConsoleEvent).where(ConsoleEvent.rig_name == self.rig_name)
                 .order_by(ConsoleEvent.id.desc()))

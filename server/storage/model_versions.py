@@ -11,10 +11,11 @@ import sqlalchemy as sa
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import NotFound
 from tribo.server.storage.models import RigModelVersion, Run
+from tribo.server.storage.records import ModelVersionRecord
 from tribo.server.storage.types import as_utc, iso, utcnow
 
 
-def _model_version_dict(m: RigModelVersion) -> dict[str, Any]:
+def _model_version_dict(m: RigModelVersion) -> ModelVersionRecord:
     return {"id": m.id, "rig_key": m.rig_key, "run_id": m.run_id,
             "created_at": iso(m.created_at), "activated_at": iso(m.activated_at),
             "body": m.body, "figures": m.figures}
@@ -24,7 +25,7 @@ class ModelVersionStore(StoreCore):
     """The store's rig-model versions."""
 
     def create_model_version(self, rig_key: str, run_id: int | None, body: dict[str, Any],
-                             figures: dict[str, Any] | None = None) -> dict[str, Any]:
+                             figures: dict[str, Any] | None = None) -> ModelVersionRecord:
         """Keep what commissioning run `run_id` measured on this rig, configured as
         `rig_key` (not active)."""
         if run_id is not None and not self._fits(run_id):
@@ -39,7 +40,7 @@ class ModelVersionStore(StoreCore):
             s.refresh(version)
             return _model_version_dict(version)
 
-    def get_model_version(self, version_id: int) -> dict[str, Any] | None:
+    def get_model_version(self, version_id: int) -> ModelVersionRecord | None:
         """One rig-model version of any rig, or None when there is no such id."""
         if not self._fits(version_id):
             return None
@@ -48,7 +49,7 @@ class ModelVersionStore(StoreCore):
             return None if version is None else _model_version_dict(version)
 
     def list_model_versions(self, rig_key: str | None = None, *, limit: int | None = None,
-                            offset: int = 0) -> list[dict[str, Any]]:
+                            offset: int = 0) -> list[ModelVersionRecord]:
         """This rig's model versions, newest first (of configuration `rig_key` only, if
         given)."""
         stmt = (sa.select(RigModelVersion).where(RigModelVersion.rig_name == self.rig_name)
@@ -67,7 +68,7 @@ class ModelVersionStore(StoreCore):
         with self._session() as s:
             return int(s.scalar(stmt))
 
-    def activate_model_version(self, version_id: int) -> dict[str, Any]:
+    def activate_model_version(self, version_id: int) -> ModelVersionRecord:
         """Make a version of this rig its active one: activated now, and strictly after the
         rig's last activation (the clock's resolution cannot make two activations tie). A
         version of another rig raises Conflict."""
@@ -90,7 +91,7 @@ class ModelVersionStore(StoreCore):
             s.refresh(version)
             return _model_version_dict(version)
 
-    def active_model_version(self, rig_key: str) -> dict[str, Any] | None:
+    def active_model_version(self, rig_key: str) -> ModelVersionRecord | None:
         """This rig's version in configuration `rig_key` activated last; None: the rig runs
         on nominal."""
         stmt = (sa.select(RigModelVersion)

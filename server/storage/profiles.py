@@ -10,10 +10,11 @@ import sqlalchemy as sa
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import NotFound
 from tribo.server.storage.models import Profile, Run
+from tribo.server.storage.records import ProfileRecord
 from tribo.server.storage.types import iso
 
 
-def _profile_dict(p: Profile) -> dict[str, Any]:
+def _profile_dict(p: Profile) -> ProfileRecord:
     return {"id": p.id, "rig_key": p.rig_key, "run_id": p.run_id,
             "created_at": iso(p.created_at), "body": p.body}
 
@@ -22,7 +23,7 @@ class ProfileStore(StoreCore):
     """The store's disk profiles."""
 
     def save_profile(self, rig_key: str, run_id: int | None,
-                     body: dict[str, Any]) -> dict[str, Any]:
+                     body: dict[str, Any]) -> ProfileRecord:
         """Keep a disk profile recorded on this rig, configured as `rig_key` (by run
         `run_id`)."""
         if run_id is not None and not self._fits(run_id):
@@ -37,7 +38,7 @@ class ProfileStore(StoreCore):
             s.refresh(profile)
             return _profile_dict(profile)
 
-    def latest_profile(self, rig_key: str) -> dict[str, Any] | None:
+    def latest_profile(self, rig_key: str) -> ProfileRecord | None:
         """The newest profile of this rig in configuration `rig_key`: the one a run with
         feedforward uses (another rig's disk is another disk, whatever its configuration)."""
         stmt = (sa.select(Profile).where(Profile.rig_name == self.rig_name,

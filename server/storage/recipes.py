@@ -12,10 +12,11 @@ from sqlalchemy.orm import Session
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import Conflict, NotFound
 from tribo.server.storage.models import Recipe, Run
+from tribo.server.storage.records import RecipeRecord
 from tribo.server.storage.types import iso, utcnow
 
 
-def _recipe_dict(r: Recipe) -> dict[str, Any]:
+def _recipe_dict(r: Recipe) -> RecipeRecord:
     return {"id": r.id, "name": r.name, "body": r.body,
             "created_at": iso(r.created_at), "updated_at": iso(r.updated_at)}
 
@@ -26,7 +27,7 @@ def _check_name(name: str) -> str:
     return name
 
 
-def _commit_recipe(s: Session, recipe: Recipe, name: str | None) -> dict[str, Any]:
+def _commit_recipe(s: Session, recipe: Recipe, name: str | None) -> RecipeRecord:
     """Commit a new or changed recipe; a name already taken raises Conflict, nothing kept."""
     try:
         s.commit()
@@ -40,7 +41,7 @@ def _commit_recipe(s: Session, recipe: Recipe, name: str | None) -> dict[str, An
 class RecipeStore(StoreCore):
     """The store's recipes."""
 
-    def create_recipe(self, name: str, body: dict[str, Any]) -> dict[str, Any]:
+    def create_recipe(self, name: str, body: dict[str, Any]) -> RecipeRecord:
         """Save a new recipe; a name already taken raises Conflict and changes nothing."""
         _check_name(name)
         with self._session() as s:
@@ -48,7 +49,7 @@ class RecipeStore(StoreCore):
             s.add(recipe)
             return _commit_recipe(s, recipe, name)
 
-    def get_recipe(self, recipe_id: int) -> dict[str, Any] | None:
+    def get_recipe(self, recipe_id: int) -> RecipeRecord | None:
         """One recipe, or None when there is no such id."""
         if not self._fits(recipe_id):
             return None
@@ -56,13 +57,13 @@ class RecipeStore(StoreCore):
             recipe = s.get(Recipe, recipe_id)
             return None if recipe is None else _recipe_dict(recipe)
 
-    def list_recipes(self) -> list[dict[str, Any]]:
+    def list_recipes(self) -> list[RecipeRecord]:
         """Every recipe, by name (what the recipe picker shows)."""
         with self._session() as s:
             return [_recipe_dict(r) for r in s.scalars(sa.select(Recipe).order_by(Recipe.name))]
 
     def update_recipe(self, recipe_id: int, name: str | None = None,
-                      body: dict[str, Any] | None = None) -> dict[str, Any]:
+                      body: dict[str, Any] | None = None) -> RecipeRecord:
         """Rename and/or replace a recipe's body. Runs already made keep their snapshots."""
         if name is not None:
             _check_name(name)

@@ -10,9 +10,10 @@ import sqlalchemy as sa
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import NotFound
 from tribo.server.storage.models import Result, Run, RunDocument
+from tribo.server.storage.records import ResultRecord
 
 
-def _result_dict(r: Result) -> dict[str, Any]:
+def _result_dict(r: Result) -> ResultRecord:
     return {"run_id": r.run_id, "figures": r.figures, "stribeck_points": r.stribeck_points,
             "stribeck_fit": r.stribeck_fit, "profile": r.profile}
 
@@ -22,7 +23,7 @@ class RunResultStore(StoreCore):
 
     def set_results(self, run_id: int, figures: Any, stribeck_points: dict[str, Any] | None,
                     stribeck_fit: dict[str, Any] | None,
-                    profile: dict[str, Any] | None = None) -> dict[str, Any]:
+                    profile: dict[str, Any] | None = None) -> ResultRecord:
         """Store (or replace) a run's analysis. stribeck_points is
         {"sliding_speed_m_s": [...], "friction_coefficient": [...]}."""
         if stribeck_points is not None:
@@ -66,7 +67,7 @@ class RunResultStore(StoreCore):
                               .where(RunDocument.run_id == run_id))
             return series if isinstance(series, dict) else None
 
-    def get_results(self, run_id: int) -> dict[str, Any] | None:
+    def get_results(self, run_id: int) -> ResultRecord | None:
         """A run's analysis, or None before set_results."""
         if not self._fits(run_id):
             return None

@@ -14,6 +14,7 @@ from tribo.server.storage import search
 from tribo.server.storage.core import StoreCore
 from tribo.server.storage.errors import InvalidTransition, NotFound
 from tribo.server.storage.models import Recipe, RigModelVersion, Run, RunDocument
+from tribo.server.storage.records import RunRecord
 from tribo.server.storage.types import iso, utcnow
 
 log = logging.getLogger(__name__)
@@ -31,7 +32,7 @@ SEARCH_LENGTH = 200
 """The longest `q` or filter value taken: the longest name a test section holds."""
 
 
-def _run_dict(r: Run) -> dict[str, Any]:
+def _run_dict(r: Run) -> RunRecord:
     d = r.documents
     return {
         "id": r.id, "rig_name": r.rig_name, "status": r.status, "recipe_id": r.recipe_id,
@@ -88,7 +89,7 @@ class RunStore(StoreCore):
                    estimated_duration_s: float | None = None,
                    model_version_id: int | None = None,
                    queued_by: str | None = None,
-                   test: dict[str, Any] | None = None) -> dict[str, Any]:
+                   test: dict[str, Any] | None = None) -> RunRecord:
         """Queue a run at the back of this rig's queue; it carries its own recipe and rig
         copies, its estimated duration (computed once, when it was validated), the
         rig-model version of this rig that will tune it (None: the nominal model), who
@@ -124,7 +125,7 @@ class RunStore(StoreCore):
             s.refresh(run)
             return _run_dict(run)
 
-    def get_run(self, run_id: int) -> dict[str, Any] | None:
+    def get_run(self, run_id: int) -> RunRecord | None:
         """One run of any rig (browsing across rigs), or None when there is no such id."""
         if not self._fits(run_id):
             return None
@@ -155,7 +156,7 @@ class RunStore(StoreCore):
     def list_runs(self, status: RunStatus | str | None = None, *, limit: int | None = None,
                   offset: int = 0, newest_first: bool = False, rig_name: str | None = None,
                   q: str | None = None, material: str | None = None, tag: str | None = None,
-                  lubricant: str | None = None) -> list[dict[str, Any]]:
+                  lubricant: str | None = None) -> list[RunRecord]:
         """This rig's runs by id (oldest first, or newest first); `status` keeps only those
         in that state; `limit` and `offset` page through them. `rig_name`: another rig's
         runs, or ALL_RIGS for every rig's. The history's search (`server.storage.search`,
@@ -179,7 +180,7 @@ class RunStore(StoreCore):
         with self._session() as s:
             return int(s.scalar(stmt))
 
-    def set_test(self, run_id: int, test: dict[str, Any] | None) -> dict[str, Any]:
+    def set_test(self, run_id: int, test: dict[str, Any] | None) -> RunRecord:
         """Replace the test section of one of this rig's runs (validated by the caller),
         and the texts the history finds it by; another rig's raises Conflict."""
         if not self._fits(run_id):
@@ -220,7 +221,7 @@ class RunStore(StoreCore):
                     queue_position=None, stopped_by=stopped_by))
             return ids
 
-    def next_queued_run(self) -> dict[str, Any] | None:
+    def next_queued_run(self) -> RunRecord | None:
         """The run at the front of this rig's queue (what its sequencer starts next)."""
         stmt = (sa.select(Run).where(Run.rig_name == self.rig_name,
                                      Run.status == RunStatus.QUEUED)
@@ -229,7 +230,7 @@ class RunStore(StoreCore):
             run = s.scalars(stmt).first()
             return None if run is None else _run_dict(run)
 
-    def set_status(self, run_id: int, new: RunStatus | str, **fields: Any) -> dict[str, Any]:
+    def set_status(self, run_id: int, new: RunStatus | str, **fields: Any) -> RunRecord:
         """Move a run to `new` if RUN_TRANSITIONS allows it, else raise InvalidTransition.
 
         Going to running stamps started_at, to a terminal state ended_at (unless given in
@@ -269,7 +270,7 @@ class RunStore(StoreCore):
                           .values(docs))
             return _run_dict(s.get(Run, run_id, populate_existing=True))
 
-    def update_run(self, run_id: int, **fields: Any) -> dict[str, Any]:
+    def update_run(self, run_id: int, **fields: Any) -> RunRecord:
         """Set other columns of one of this rig's runs (current_step, tuning_snapshot,
         summary, reason, ...); another rig's raises Conflict."""
         _check_fields(fields)

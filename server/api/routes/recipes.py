@@ -25,6 +25,7 @@ from tribo.server.api.openapi import request_body
 from tribo.server.api.routes import ConsoleDep, RecipeId, checked_recipe
 from tribo.server.auth.guard import OPERATOR, VIEWER
 from tribo.server.console.supervisor import Console
+from tribo.server.storage.records import RecipeRecord
 
 log = logging.getLogger("tribo.api")
 
@@ -50,7 +51,7 @@ router = APIRouter(tags=["recipes"])
 BODY = request_body(Recipe, "a recipe")
 
 
-def recipe_out(r: dict[str, Any], console: Console,
+def recipe_out(r: RecipeRecord, console: Console,
                profile_available: bool | Callable[[], bool]) -> RecipeOut:
     """A stored recipe as listed: never raises, however old or odd the stored body; one
     the current rig refuses is `valid: false` with the reasons."""
@@ -67,12 +68,11 @@ def recipe_out(r: dict[str, Any], console: Console,
         log.exception("recipe %s could not be checked", r.get("id"))
         errors = [{"loc": [], "msg": f"could not be checked: {exc}", "type": "internal"}]
     body = r["body"] if isinstance(r["body"], dict) else {"value": r["body"]}
-    return RecipeOut(id=r["id"], name=r["name"], recipe=body, valid=not errors,
-                     errors=errors, estimated_duration_s=estimate,
-                     created_at=r["created_at"], updated_at=r["updated_at"])
+    return RecipeOut.model_validate({**r, "recipe": body, "valid": not errors,
+                                     "errors": errors, "estimated_duration_s": estimate})
 
 
-def _get(console: Console, recipe_id: int) -> dict[str, Any]:
+def _get(console: Console, recipe_id: int) -> RecipeRecord:
     r = console.recipes.get(recipe_id)
     if r is None:
         raise HTTPException(404, f"no recipe {recipe_id}")

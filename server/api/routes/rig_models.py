@@ -22,6 +22,7 @@ from tribo.server.api.routes import ConsoleDep
 from tribo.server.auth.guard import ADMIN, VIEWER
 from tribo.server.console.rig_model import ActiveModel, rig_key
 from tribo.server.console.supervisor import Console
+from tribo.server.storage.records import ModelVersionRecord
 
 log = logging.getLogger("tribo.api")
 
@@ -30,7 +31,7 @@ router = APIRouter(tags=["rig model"])
 VersionId = Annotated[int, Path(ge=1, le=MAX_ID, description="a rig-model version's id")]
 
 
-def stored_version(console: Console, version_id: int) -> dict[str, Any]:
+def stored_version(console: Console, version_id: int) -> ModelVersionRecord:
     """A stored rig-model version, or a 404."""
     v = console.records.model_version(version_id)
     if v is None:
@@ -47,17 +48,16 @@ def tuning_of(active: ActiveModel) -> dict[str, Any]:
         return {"tuning": None, "refusal": str(exc)}
 
 
-def version_out(v: dict[str, Any], console: Console) -> ModelVersionOut:
-    """A stored version as listed (never raises on an odd stored body)."""
+def version_out(v: ModelVersionRecord, console: Console) -> ModelVersionOut:
+    """A stored version as listed: the record's fields by name (never raises on an odd
+    stored body)."""
     active = console.rig_setup.active
     body = v["body"] if isinstance(v["body"], dict) else {"value": v["body"]}
     figures = v["figures"] if isinstance(v["figures"], dict) or v["figures"] is None else {
         "value": v["figures"]}
-    return ModelVersionOut(id=v["id"], rig_key=v["rig_key"], run_id=v["run_id"],
-                           created_at=v["created_at"], activated_at=v["activated_at"],
-                           active=v["id"] == active.version_id,
-                           current_rig=v["rig_key"] == rig_key(active.rig),
-                           parameters=body, figures=figures)
+    return ModelVersionOut.model_validate({
+        **v, "parameters": body, "figures": figures, "active": v["id"] == active.version_id,
+        "current_rig": v["rig_key"] == rig_key(active.rig)})
 
 
 def active_out(active: ActiveModel) -> ActiveModelOut:

@@ -9,6 +9,7 @@ from pydantic import AfterValidator
 
 from tribo.controller.lifecycle import RunStatus
 from tribo.controller.recipe import Recipe, step_type
+from tribo.controller.run_summary import readable_summary
 from tribo.controller.text import RULE, check_text
 from tribo.server.api.audit_trail import note
 from tribo.server.api.errors import invalid, json_body, responses
@@ -18,18 +19,19 @@ from tribo.server.api.routes import RIG_NAME_QUERY, ConsoleDep, RunId, checked
 from tribo.server.api.run_metadata import TAG_LENGTH, TEXT_LENGTH, with_operator
 from tribo.server.auth.guard import OPERATOR, VIEWER, label, who
 from tribo.server.console.supervisor import Console
+from tribo.server.storage.records import RunRecord
 from tribo.server.storage.runs import SEARCH_LENGTH
 from tribo.server.storage.search import MAX_QUERY_WORDS, query_words
 
 router = APIRouter(tags=["runs"])
 
 
-def run_out(r: dict[str, Any], console: Console) -> RunOut:
-    """A stored run as the API shows it (never raises on an odd stored snapshot)."""
+def run_out(r: RunRecord, console: Console) -> RunOut:
+    """A stored run as the API shows it: the record's fields by name, with what is worked
+    out from them (never raises on an odd stored snapshot, test section or summary)."""
     snap = r["recipe_snapshot"] if isinstance(r["recipe_snapshot"], dict) else {}
-    step = r.get("current_step")  # the store's column: the API's step_index
-    test = r.get("test")
-    estimate = r.get("estimated_duration_s")
+    step = r["current_step"]  # the store's column: the API's step_index
+    estimate = r["estimated_duration_s"]
     progress = None
     if r["status"] == RunStatus.RUNNING:
         sample = console.host.latest_sample()
@@ -37,21 +39,14 @@ def run_out(r: dict[str, Any], console: Console) -> RunOut:
             progress = min(1.0, max(0.0, sample["t_s"] / estimate))
     elif r["status"] == RunStatus.COMPLETED:
         progress = 1.0
-    return RunOut(id=r["id"], rig_name=r["rig_name"], status=r["status"],
-                  recipe_id=r["recipe_id"], queued_by=r.get("queued_by"),
-                  stopped_by=r.get("stopped_by"),
-                  recipe_name=str(snap.get("name", "")), queue_position=r["queue_position"],
-                  step_index=step, step_type=step_type(snap, step), progress=progress,
-                  estimated_duration_s=estimate, seed=r["seed"], created_at=r["created_at"],
-                  started_at=r["started_at"], ended_at=r["ended_at"], reason=r["reason"],
-                  samples_lost=r.get("samples_lost"),
-                  model_version_id=r.get("model_version_id"),
-                  test=test if isinstance(test, dict) else None, recipe_snapshot=snap,
-                  rig_snapshot=r["rig_snapshot"], tuning_snapshot=r["tuning_snapshot"],
-                  summary=r.get("summary"))
+    return RunOut.model_validate({
+        **r, "recipe_snapshot": snap, "recipe_name": str(snap.get("name", "")),
+        "step_index": step, "step_type": step_type(snap, step), "progress": progress,
+        "test": r["test"] if isinstance(r["test"], dict) else None,
+        "summary": readable_summary(r["summary"])})
 
 
-def get_run_or_404(console: Console, run_id: int) -> dict[str, Any]:
+def get_run_or_404(console: Console, run_id: int) -> RunRecord:
     run = console.records.run(run_id)
     if run is None:
         raise HTTPException(404, f"no run {run_id}")
