@@ -49,6 +49,19 @@ def _parent_of(pid: int) -> int | None:
                  if line.startswith("PPid:")), None)
 
 
+def started_by(pid: int, ancestor: int, generations: int = 2) -> bool:
+    """Whether `ancestor` started `pid`, directly or through a process it started (the
+    control process is forked by the server's forkserver: the server's grandchild)."""
+    for _ in range(generations):
+        parent = _parent_of(pid)
+        if parent is None or parent <= 1:
+            return False
+        if parent == ancestor:
+            return True
+        pid = parent
+    return False
+
+
 class LiveServer:
     """`tribo serve` on a free loopback port with its own database."""
 
@@ -85,8 +98,8 @@ class LiveServer:
                 raise
 
     def _up(self) -> bool:
-        """Ours answers: /api/health names a control process whose parent is this server
-        (another program on the port answers too, until this server fails to bind it)."""
+        """Ours answers: /api/health names a control process this server started (another
+        program on the port answers too, until this server fails to bind it)."""
         if self.proc.poll() is not None:
             text = self.log_path.read_text()
             if "address already in use" in text:
@@ -97,7 +110,7 @@ class LiveServer:
         except (httpx.HTTPError, ValueError):
             return False
         pid = health.get("control_process_pid") if isinstance(health, dict) else None
-        return pid is not None and _parent_of(pid) == self.proc.pid
+        return pid is not None and started_by(pid, self.proc.pid)
 
     def api(self, method: str, path: str, **kw) -> httpx.Response:
         return httpx.request(method, self.url + path, timeout=30, **kw)

@@ -21,7 +21,7 @@ def test_a_taken_port_is_left_for_another_and_the_server_is_ours(tmp_path, monke
         try:
             assert server.port != taken.getsockname()[1]
             health = server.api("GET", "/api/health").json()
-            assert liveserver._parent_of(health["control_process_pid"]) == server.proc.pid
+            assert liveserver.started_by(health["control_process_pid"], server.proc.pid)
         finally:
             server.stop()
     finally:

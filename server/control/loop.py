@@ -118,6 +118,10 @@ class ControlLoop(CommandHandler):
         self._cmd_poller.register(cmd_conn.fileno(), select.POLLIN | select.POLLHUP)
         self._msg_conn = msg_conn  # keeps the fd open
         self.parent_pid = parent_pid
+        # who forked this process: the server itself ("spawn") or its forkserver, which exits
+        # when the server does; either way a new parent means the server is gone (a dead
+        # server is also seen as the command pipe's end)
+        self.started_by = os.getppid()
         self.last_command_ns = time.perf_counter_ns()
         self.waited = 0
         self.stats = PeriodStats()
@@ -171,7 +175,7 @@ class ControlLoop(CommandHandler):
 
     def _watchdog(self, now_ns: int) -> None:
         if (now_ns - self.last_command_ns > HEARTBEAT_TIMEOUT_S * 1e9
-                or os.getppid() != self.parent_pid):
+                or os.getppid() != self.started_by):
             self._lost()
 
     # --- main loop ---------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """The server's handle of the control process: start it, send commands, read messages.
 
-`ControlProcess(ring_name, rig, pace)` spawns the child (multiprocessing "spawn"), sends
+`ControlProcess(ring_name, rig, pace)` starts the child (forked by a forkserver that loaded
+its modules once; "spawn" where there is none), sends
 commands (pickled over a `multiprocessing.Pipe`), sends a `Heartbeat` every 0.2 s from a
 daemon thread, and collects the child's messages with `poll_messages()` (never blocks) or
 `wait_readable()` (blocks until a message may be there, for a supervisor that wants to act
@@ -25,6 +26,25 @@ from tribo.server.control.messages import Message, StateChanged
 from tribo.server.control.pace import parse_pace
 
 HEARTBEAT_INTERVAL_S = 0.2
+PRELOAD = "tribo.server.control.preload"
+"""What the forkserver imports (and runs) once before it forks any control process."""
+
+
+def _context():
+    """Where control processes come from: a forkserver that loaded the loop's modules and
+    kernels once (`server.control.preload`), so a replaced control process, or each test's
+    console, starts in milliseconds; it forks from a clean single-threaded process, never
+    from the server's threads. "spawn" where there is no forkserver (Windows)."""
+    # lazy: multiprocessing's machinery only once a control process is started
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    # taken when the forkserver starts (once); "__main__": the program's main module (the
+    # `tribo` script), which a forked child would otherwise import again each time
+    ctx.set_forkserver_preload(["__main__", PRELOAD])
+    return ctx
 
 
 class ControlProcess:
@@ -67,10 +87,7 @@ class ControlProcess:
         `wait_ready`)."""
         if self._proc is not None:
             raise RuntimeError("the control process was already started")
-        # lazy: multiprocessing's machinery only once a control process is started
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
+        ctx = _context()
         cmd_r, cmd_w = ctx.Pipe(duplex=False)
         msg_r, msg_w = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(
