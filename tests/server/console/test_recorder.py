@@ -91,12 +91,15 @@ def _run(client, recipe) -> dict:
 
 def test_at_real_time_a_recorder_that_fell_behind_says_so_in_the_run(tmp_path, monkeypatch):
     # a ring of 0.05 s at pace 5 (2500 rows/s): a store that hangs 1 s loses rows, unless
-    # the loop itself ran 20 times slower than asked
+    # the loop itself ran 20 times slower than asked. One stall, at the run's first block
+    # (the run writes about 2200 rows, so that block always comes): a second one would need
+    # run rows still in the ring when the first ends, and the run (0.9 s at pace 5) may be
+    # over by then
     monkeypatch.setattr(host, "SampleRing", functools.partial(SampleRing, capacity=128))
     store = Store(f"sqlite:///{tmp_path / 'tribo.db'}")
     app = create_app(store, load_rig(None), 5.0)
     with local_client(app) as client:
-        stalled = _stalling_store(store, stalls=2, seconds=1.0)
+        stalled = _stalling_store(store, stalls=1, seconds=1.0)
         run = _run(client, RUN)
         assert stalled.is_set()
         events = client.get(f"/api/runs/{run['id']}/events").json()
