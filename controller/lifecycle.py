@@ -30,6 +30,13 @@ class _DocumentedEnum(StrEnum):
         """'value: docstring' for every member, one per line (for API descriptions)."""
         return "\n".join(f"- `{m.value}`: {m.__doc__}" for m in cls)
 
+    @classmethod
+    def described_as_kind(cls) -> str:
+        """The description of a stored record's `kind`: a string, which a record of another
+        version of the console may set to a kind not listed (it must not break a list)."""
+        return ("what happened (a record stored by another version of the console may name a "
+                "kind not listed):\n" + cls.described())
+
 
 class EngineState(_DocumentedEnum):
     """What the engine (and so the control loop) is doing right now."""

@@ -27,9 +27,7 @@ class EventRecord(TypedDict):
 
     __pydantic_config__ = ConfigDict(extra="allow")  # type: ignore[misc]
     t_s: Annotated[float, Field(description="run time when it happened, s")]
-    kind: Annotated[str, Field(description="what happened (a record stored by another version "
-                                           "may name a kind not listed):\n"
-                                           + EventKind.described())]
+    kind: Annotated[str, Field(description=EventKind.described_as_kind())]
     step: Annotated[int, Field(description="zero-based index of the step it happened in")]
     message: str
     data: NotRequired[dict[str, Any]]

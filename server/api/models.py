@@ -231,8 +231,7 @@ class RunPage(BaseModel):
 def _kind_field(kinds: type[ConsoleEventKind] | type[EventKind]) -> Any:
     """An event's kind: a string (a record stored by another version of the console may name
     a kind this one does not list, and must not break a list), documented by the enum."""
-    return Field(description="what happened (a record stored by another version of the "
-                 "console may name a kind not listed):\n" + kinds.described())
+    return Field(description=kinds.described_as_kind())
 
 
 class ConsoleEventOut(BaseModel):
