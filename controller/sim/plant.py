@@ -14,9 +14,13 @@ stop, so a carrier that runs away (a specimen that broke, a lost encoder) is hel
 not sent on without end.
 
 Disk (paper Sec. 2.1): the motor turns the disk through a belt of ratio i_bd; the pad's
-friction F_t = mu(v) F_v at the wear-track radius loads it, and sticks like Coulomb
-friction when the disk is at rest. The disk drive is rigid and slow next to the contact,
-so it takes one step per period, loaded by the period's mean normal force.
+friction at the wear-track radius loads it. A static pair (`friction_pair.dynamics.model`
+"static") rubs with F_t = mu(v) F_v and sticks like Coulomb friction when the disk is at
+rest; the disk drive is rigid and slow next to the contact, so it takes one step per
+period, loaded by the period's mean normal force. A LuGre pair ("lugre",
+`controller.sim.lugre`, `docs/dynamic-friction.md`) is elastic before it slides: the disk
+then takes the vertical axis's sub-steps, each against that sub-step's normal force, with
+the contact's stiff spring taken implicitly.
 
 Heat and wear (`docs/thermal-and-wear.md`): the period's friction power mu F_v v heats the
 specimen and the disk, lumped bodies that cool to the room, and the load cell behind the
@@ -37,26 +41,33 @@ import numpy as np
 from numba import njit
 
 from tribo.controller.sim.drive import drive_substep, lag_coefficients
+from tribo.controller.sim.lugre import bristle_slope, bristle_update
 from tribo.controller.sim.rig_file import RigConfig
 from tribo.controller.sim.surface import TABLE_POINTS, DiskSurface, surface_at
-from tribo.controller.sim.truth import FADE_FLOOR
+from tribo.controller.sim.truth import FADE_FLOOR, REFERENCE_NORMAL_FORCE_N
 from tribo.controller.stribeck import mu_scalar
 from tribo.controller.units import M_PER_MM, M_PER_UM, MM_PER_M
 
 # state vector (PERIODS: the periods advanced, the simulated rig's clock; WEAR: the pin's
-# worn length, m; T_SPECIMEN, T_DISK, T_LOAD_CELL: temperature rises above ambient, K)
+# worn length, m; T_SPECIMEN, T_DISK, T_LOAD_CELL: temperature rises above ambient, K;
+# BRISTLE: a LuGre pair's bristle deflection z, m; LAGGED_LOAD: the normal force the
+# friction follows, through the pair's load lag, N)
 (V_TORQUE, V_SPEED, V_ANGLE, V_STUCK, D_TORQUE, D_SPEED, D_ANGLE, D_STUCK, NORMAL, TANGENTIAL,
- PERIODS, WEAR, T_SPECIMEN, T_DISK, T_LOAD_CELL) = range(15)
-STATE_SIZE = 15
+ PERIODS, WEAR, T_SPECIMEN, T_DISK, T_LOAD_CELL, BRISTLE, LAGGED_LOAD) = range(17)
+STATE_SIZE = 17
 # parameter vector (STOP_LO, STOP_HI: the carrier's end stops as vertical motor angles, rad;
 # WEAR_COEF: worn length per newton and metre of sliding, m/(N m); EXPANSION: the pin's
 # lengthening, m/K; *_DECAY, *_GAIN: a thermal body's exact one-period update, see
-# `thermal_coefficients`; LC_COUPLING: the load cell's share of the specimen's rise)
+# `thermal_coefficients`; LC_COUPLING: the load cell's share of the specimen's rise;
+# LUGRE: 1 for a LuGre pair, 0 for a static one; SIGMA0, SIGMA1, N_EXP: its bristles and
+# load exponent; LOAD_DECAY: its load lag over a sub-step; DSUB_DECAY, DSUB_MEAN: the disk
+# drive's torque lag over a sub-step, where a LuGre pair sub-steps the disk too)
 (VJ, VCOUL, VVISC, VDECAY, VMEAN, H, DJ, DCOUL, DVISC, DDECAY, DMEAN, PERIOD, IV, GAP, STIFF,
  DAMP, BELT, RADIUS, MU_S, MU_C, V_S, DELTA, MU_V, SUBSTEPS, V_PEAK, D_PEAK, SCALE, STOP_LO,
  STOP_HI, WEAR_COEF, EXPANSION, FADE, PARTITION, S_DECAY, S_GAIN, TD_DECAY, TD_GAIN,
- LC_DECAY, LC_COUPLING) = range(39)
-PARAM_SIZE = 39
+ LC_DECAY, LC_COUPLING, LUGRE, SIGMA0, SIGMA1, N_EXP, LOAD_DECAY, DSUB_DECAY,
+ DSUB_MEAN) = range(46)
+PARAM_SIZE = 46
 # the plant's buffer: state, parameters, then the surface's height, slope and curvature
 # tables; one array, so that a period's compiled call unpacks one argument, not six
 _P0 = STATE_SIZE
@@ -93,6 +104,22 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
     force = 0.0
     force_sum = 0.0
     n = int(p[SUBSTEPS])
+    lugre = p[LUGRE] != 0.0
+    # a LuGre pad: the disk sub-stepped with the vertical axis, its bristles relaxing towards
+    # the Stribeck curve of the period's start speed (faded as the static pair's is)
+    g = 0.0
+    if lugre:
+        g = max(FADE_FLOOR, 1.0 - p[FADE] * state[T_SPECIMEN]) * mu_scalar(
+            disk_speed * p[RADIUS], p[MU_S], p[MU_C], p[V_S], p[DELTA], 0.0)
+    d_torque = state[D_TORQUE]
+    d_speed = state[D_SPEED]
+    d_angle = state[D_ANGLE]
+    d_stuck = state[D_STUCK]
+    bristle = state[BRISTLE]
+    load = state[LAGGED_LOAD]
+    pad_force = 0.0
+    power_sum = 0.0
+    slide_sum = 0.0
     for _ in range(n):
         # the surface under the pad expanded about the period's midpoint, and the force at
         # the sub-step's midpoint: second-order accurate through the impact
@@ -119,10 +146,31 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
             angle = p[STOP_LO]
             if speed < 0.0:
                 speed = 0.0
+        if lugre:
+            d_torque, d_speed, d_angle, d_stuck, bristle, load, pad_force, slide = (
+                _dynamic_pad_substep(p, force, d_torque, d_ref, d_speed, d_angle, bristle,
+                                     load, g, h))
+            power_sum += pad_force * slide
+            slide_sum += force * abs(slide)
     state[V_TORQUE] = torque
     state[V_SPEED] = speed
     state[V_ANGLE] = angle
     state[V_STUCK] = stuck
+    if lugre:
+        state[D_TORQUE] = d_torque
+        state[D_SPEED] = d_speed
+        state[D_ANGLE] = d_angle
+        state[D_STUCK] = d_stuck
+        state[BRISTLE] = bristle
+        state[LAGGED_LOAD] = load
+        state[NORMAL] = force
+        state[TANGENTIAL] = pad_force
+        # the power the pad's force takes from the disk (what the bristles store in
+        # presliding they give back), and Archard's wear over the distance slid
+        power = max(power_sum / n, 0.0)
+        state[WEAR] += p[WEAR_COEF] * slide_sum / n * period
+        _heat(state, p, power)
+        return
     lever = p[RADIUS] / belt
     if disk_speed == 0.0:
         mu = p[MU_S]
@@ -154,12 +202,55 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
     sliding = 0.5 * abs(disk_speed + ds / belt) * p[RADIUS]
     power = mu * mean_force * sliding
     state[WEAR] += p[WEAR_COEF] * mean_force * sliding * period
+    _heat(state, p, power)
+
+
+@njit(cache=True)
+def _heat(state, p, power):
+    """Each body's temperature by the exact solution of its first-order model for the
+    period under the friction power; the period counted."""
     share = p[PARTITION]
     state[T_SPECIMEN] = state[T_SPECIMEN] * p[S_DECAY] + share * power * p[S_GAIN]
     state[T_DISK] = state[T_DISK] * p[TD_DECAY] + (1.0 - share) * power * p[TD_GAIN]
     state[T_LOAD_CELL] = (state[T_LOAD_CELL] * p[LC_DECAY]
                           + p[LC_COUPLING] * state[T_SPECIMEN] * (1.0 - p[LC_DECAY]))
     state[PERIODS] += 1.0
+
+
+@njit(cache=True)
+def _dynamic_pad_substep(p, force, d_torque, d_ref, d_speed, d_angle, bristle, load, g, h):
+    """The disk drive's sub-step against a LuGre pad pressed with `force` (N); returns the
+    disk drive's (torque, speed, angle, stuck torque), the bristle, the lagged load, the
+    pad's tangential force (N) and the track's travel speed (m/s).
+
+    The contact is a stiff spring (sigma0 F_n, 1e6 to 1e8 N/m, against a few kilograms of
+    disk at the track): its increment over the sub-step, its damping and the viscous part are
+    taken at the new speed (linearly implicit), which the drive's sub-step solves as a
+    larger inertia under an extra load, so no rig's contact can make the step unstable.
+    """
+    lever = p[RADIUS] / p[BELT]
+    sigma0 = p[SIGMA0]
+    load = force + (load - force) * p[LOAD_DECAY]
+    effective = 0.0  # the friction's normal force: lagged, and to the power n
+    if force > 0.0 and load > 0.0:
+        effective = load if p[N_EXP] == 1.0 else (
+            load * (load / REFERENCE_NORMAL_FORCE_N) ** (p[N_EXP] - 1.0))
+    else:
+        bristle = 0.0  # lifted: the bristles unload
+    speed = d_speed * lever
+    slope = bristle_slope(bristle, speed, g, sigma0)
+    q = (h * sigma0 * slope + p[SIGMA1] * slope + p[MU_V]) * effective * lever * lever
+    pad_torque = sigma0 * bristle * effective * lever + q * d_speed
+    d_torque, d_speed, d_angle, d_stuck = drive_substep(
+        d_torque, d_ref, d_speed, d_angle, pad_torque, p[DCOUL], p[DJ] + h * q, p[DVISC],
+        p[DSUB_DECAY], p[DSUB_MEAN], h,
+    )
+    speed = d_speed * lever
+    new_bristle = bristle_update(bristle, speed, g, sigma0, h)
+    mu = sigma0 * new_bristle + p[SIGMA1] * (new_bristle - bristle) / h + p[MU_V] * speed
+    if effective == 0.0:
+        new_bristle = 0.0
+    return d_torque, d_speed, d_angle, d_stuck, new_bristle, load, mu * effective, speed
 
 
 @njit(cache=True)
@@ -240,6 +331,13 @@ class SimulatedRig:
         p[WEAR_COEF] = k_mm3 / area_mm2 / MM_PER_M  # mm^3/(N m) / mm^2 = mm/(N m), in m
         p[EXPANSION] = fp.pin_expansion_um_per_k * M_PER_UM
         p[FADE] = fp.fade_per_k
+        dyn = fp.dynamics
+        p[LUGRE] = 1.0 if dyn.model == "lugre" else 0.0
+        p[SIGMA0], p[SIGMA1] = dyn.sigma0_per_m, dyn.sigma1_s_per_m
+        p[N_EXP] = dyn.normal_force_exponent
+        p[LOAD_DECAY] = (math.exp(-h / dyn.normal_force_lag_s)
+                         if dyn.normal_force_lag_s > 0.0 else 0.0)
+        p[DSUB_DECAY], p[DSUB_MEAN] = lag_coefficients(d.torque_lag_s, h)
         th = rig.thermal
         p[PARTITION] = th.partition_specimen
         p[S_DECAY], p[S_GAIN] = thermal_coefficients(

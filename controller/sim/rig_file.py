@@ -141,8 +141,9 @@ class RigConfig(RigFacts):
     def _unintegrable(self) -> tuple[tuple[str, str], str] | None:
         """The first of the simulation's own conditions the rig breaks: a viscous friction
         the explicit sub-step integrates stably (b h / J below 1), start and lift heights
-        above the surface's highest point, a soft travel limit beyond it, a load cell whose
-        noise the frozen-cell interlock needs."""
+        above the surface's highest point, a LuGre pair whose Stribeck curve stays above 0, a
+        soft travel limit beyond it, a load cell whose noise the frozen-cell interlock
+        needs."""
         v, d = self.vertical, self.disk
         sub_step_s = self.sampling.period_s / self.sampling.integration_substeps
         for section, part, step_s in (("vertical", v, sub_step_s),
@@ -160,6 +161,14 @@ class RigConfig(RigFacts):
                 return ("vertical", field), (
                     f"{height:g} mm does not clear the disk surface, whose highest point is "
                     f"{peak:.4g} mm above its mean (disk.profile_um): it must be more")
+        pair = self.friction_pair
+        if pair.dynamics.model == "lugre":
+            for field in ("mu_static", "mu_coulomb"):
+                if getattr(pair, field) <= 0.0:
+                    return ("friction_pair", field), (
+                        "a LuGre pair's bristles relax towards the Stribeck curve, which "
+                        "must not reach 0 anywhere: give mu_static and mu_coulomb more than 0 "
+                        "(or use dynamics.model \"static\")")
         lc, lim = self.load_cell, self.interlocks
         if lc.noise_n == 0.0 and lim.load_cell_frozen_periods > 0:
             return ("load_cell", "noise_n"), (

@@ -15,12 +15,18 @@ checks): it meets the truth only through the rig's readings.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from tribo.controller.strict import StrictModel
 
 FADE_FLOOR = 0.2
 """The least fraction of mu(v) fade leaves: a hot pair still rubs (chosen)."""
+
+REFERENCE_NORMAL_FORCE_N = 100.0
+"""The normal force at which a dynamic pair's mu is its Stribeck curve: mu scales by
+(F_n / 100 N)^(n - 1) (chosen: the paper's typical test load)."""
 
 
 class SamplingTruth(StrictModel):
@@ -92,8 +98,44 @@ class DiskTruth(StrictModel):
     )
 
 
+class FrictionDynamicsTruth(StrictModel):
+    """How the pair's friction follows a change of speed and load (`docs/dynamic-friction.md`).
+
+    "static": mu is the Stribeck curve of the present speed, and a disk at rest sticks
+    (Coulomb); the other fields are not used. "lugre": the normalised LuGre model, a bristle
+    deflection z (m) with dz/dt = v - sigma0 |v| z / g(v), g the Stribeck curve without its
+    viscous part, and mu = sigma0 z + sigma1 dz/dt + mu_v v; its steady state is the
+    Stribeck curve, so a "lugre" pair at constant speed rubs as the "static" one does. The
+    friction force is mu F (F / 100 N)^(n - 1), with F the normal force through a
+    first-order lag (the pair's memory of its load).
+    """
+
+    model: Literal["static", "lugre"] = Field(
+        "static", description="the friction model (chosen: \"static\" until a rig's pair has "
+        "been identified dynamically: it is the model the paper's steady-state findings and "
+        "every recorded trace were made with)")
+    sigma0_per_m: float = Field(
+        5e4, ge=1e3, le=1e7, description="bristle stiffness sigma0 per unit normal force, "
+        "1/m; the contact's tangential stiffness is sigma0 F_n (chosen: breakaway after "
+        "mu_s / sigma0 = 9 um at the reference pair's mu_s, within the 1 to 50 um of "
+        "presliding that dry metallic and organic contacts show)")
+    sigma1_s_per_m: float = Field(
+        100.0, ge=0, le=1e5, description="bristle damping sigma1 per unit normal force, "
+        "s/m (chosen: sigma1 / sigma0 = 2 ms, which damps the presliding mode of the "
+        "reference disk at 100 N near critically, zeta 0.8, as LuGre's authors choose it)")
+    normal_force_exponent: float = Field(
+        1.0, ge=0.5, le=1.5, description="n: the friction force grows as F_n^n, mu as "
+        "(F_n / 100 N)^(n - 1) (chosen: 1, Amontons' law; polymers and organic facings "
+        "show 0.8 to 1)")
+    normal_force_lag_s: float = Field(
+        0.0, ge=0, le=2, description="tau_N: the friction follows a change of the normal "
+        "force through a first-order lag of this time constant, s (chosen: 0, no memory of "
+        "the load, until a harmonic-force test measures it)")
+
+
 class FrictionPairTruth(StrictModel):
-    """Stribeck curve mu(v) = mu_c + (mu_s - mu_c) exp(-(|v|/v_s)^delta) + mu_v |v|."""
+    """Stribeck curve mu(v) = mu_c + (mu_s - mu_c) exp(-(|v|/v_s)^delta) + mu_v |v|, and
+    its dynamics."""
 
     mu_static: float = Field(0.45, ge=0, le=2, description="near zero sliding speed (reference)")
     mu_coulomb: float = Field(0.35, ge=0, le=2, description="at speed (reference)")
@@ -109,6 +151,9 @@ class FrictionPairTruth(StrictModel):
         1e-5, ge=0, le=1e-2, description="the pin's Archard specific wear rate k: worn "
         "volume per normal force and sliding distance, mm^3/(N m) (chosen: 1e-5, the mild "
         "wear of a dry organic facing on steel, 1e-6 to 1e-4; simulation truth)")
+    dynamics: FrictionDynamicsTruth = Field(
+        default_factory=FrictionDynamicsTruth, description="how mu follows a change of speed "
+        "and load: static Stribeck curve or LuGre bristles")
 
 
 class LoadCellTruth(StrictModel):

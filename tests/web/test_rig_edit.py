@@ -22,8 +22,10 @@ def field_row(page, path: str):
 
 
 def rig_value(server, path: str):
-    section, name = path.split(".")
-    return server.api("GET", "/api/rig").json()["rig"][section][name]
+    value = server.api("GET", "/api/rig").json()["rig"]
+    for key in path.split("."):
+        value = value[key]
+    return value
 
 
 def test_a_fact_is_refused_at_its_field_then_marked_and_applied(page, live_server):
@@ -130,3 +132,39 @@ def test_apply_is_refused_during_a_run_then_a_truth_applied_and_defaults_restore
     assert not any(f["differs_from_default"]
                    for f in live_server.api("GET", "/api/rig/fields").json())
     assert page.locator("#rig-params .differs").count() == 0
+
+
+def test_a_dynamic_friction_pair_is_chosen_in_its_group_and_applied(page, live_server):
+    """friction_pair.dynamics: the model a choice of the server's values, its parameters
+    refused at their fields with the limit, applied as one nested group."""
+    open_dashboard(page, live_server, "#/rig")
+    model, sigma0 = "friction_pair.dynamics.model", "friction_pair.dynamics.sigma0_per_m"
+    select = page.locator(f'fieldset[data-kind=simulation] select[data-input="{model}"]')
+    select.wait_for()
+    assert page.eval_on_selector(f'select[data-input="{model}"]',
+                                 "s => [...s.options].map(o => o.value)") == ["static", "lugre"]
+    assert select.input_value() == "static"
+    assert "dynamics sigma0" in page.inner_text(f'tr[data-field="{sigma0}"] th')
+    field = page.locator(f'[data-input="{sigma0}"]')
+    field.fill("10")
+    expect(page.locator(f'[data-error-for="{sigma0}"]')).to_have_text(
+        "must be at least 1000 1/m, got 10")
+    field.fill("100000")
+    select.select_option("lugre")
+    expect(field_row(page, model)).to_have_attribute("data-differs", "true")
+    apply = page.locator("#rig-apply")
+    expect(apply).to_be_enabled()
+    apply.click()
+    page.click("#rig-confirm-apply")
+    expect(page.locator(f'[data-param="{model}"]')).to_have_text("lugre",
+                                                                 timeout=RIG_CHANGE_MS)
+    assert rig_value(live_server, "friction_pair.dynamics") == {
+        "model": "lugre", "sigma0_per_m": 1e5, "sigma1_s_per_m": 100.0,
+        "normal_force_exponent": 1.0, "normal_force_lag_s": 0.0}
+    page.click("#rig-defaults")
+    expect(select).to_have_value("static")
+    apply.click()
+    page.click("#rig-confirm-apply")
+    expect(page.locator(f'[data-param="{model}"]')).to_have_text("static",
+                                                                 timeout=RIG_CHANGE_MS)
+    assert rig_value(live_server, model) == "static"

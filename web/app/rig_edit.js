@@ -162,11 +162,15 @@ export class RigEditor {
   }
 
   row(f) {
-    const [name] = splitUnit(f.path.split(".")[1]);
+    // the name within its section; a group's fields (friction_pair.dynamics.*) with the group's
+    const [name] = splitUnit(f.path.split(".").slice(1).join("_"));
     let input;
     if (f.type === "boolean") {
       input = el("input", {type: "checkbox", checked: this.values[f.path] === true,
         onchange: (e) => this.set(f.path, e.target.checked)});
+    } else if (f.type === "choice") {
+      input = el("select", {onchange: (e) => this.set(f.path, e.target.value)},
+        ...f.choices.map((c) => el("option", {value: c, selected: this.values[f.path] === c}, c)));
     } else {
       input = el("input", {type: "text", inputmode: "decimal", spellcheck: "false", autocomplete: "off",
         value: valueText(this.values[f.path]), oninput: (e) => this.set(f.path, parse(e.target.value))});
@@ -409,9 +413,12 @@ function sectioned(fields, pick) {
   return out;
 }
 
-/** `value` at `path` ("section.name", or a top-level "faults") of a rig file. */
+/** `value` at `path` ("section.name", "section.group.name", or a top-level "faults") of a
+ * rig file. */
 function setAt(body, path, value) {
-  const [section, name] = path.split(".");
-  if (name === undefined) body[section] = value;
-  else (body[section] ??= {})[name] = value;
+  const keys = path.split(".");
+  const name = keys.pop();
+  let at = body;
+  for (const key of keys) at = (at[key] ??= {});
+  at[name] = value;
 }

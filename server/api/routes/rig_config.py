@@ -24,7 +24,7 @@ from tribo.server.auth.guard import ADMIN, VIEWER
 
 router = APIRouter(tags=["state"])
 
-FieldType = Literal["number", "integer", "boolean", "list"]
+FieldType = Literal["number", "integer", "boolean", "choice", "list"]
 _TYPES: dict[Any, FieldType] = {float: "number", int: "integer", bool: "boolean"}
 
 SHAPE_ERRORS = frozenset({"extra_forbidden", "model_type", "model_attributes_type"})
@@ -48,13 +48,16 @@ class RigFieldSpec(BaseModel):
     maximum: float | None = None
     maximum_exclusive: bool = Field(False, description="true: the maximum itself is refused")
     max_items: int | None = Field(None, description="a list's longest length")
+    choices: list[str] | None = Field(
+        None, description="a choice's values (friction_pair.dynamics.model); null otherwise")
 
 
 class RigField(RigFieldSpec):
     """A leaf of the rig file with its value on the console's rig."""
 
-    path: str = Field(description="dotted path in the rig file, e.g. vertical.inertia_kgm2; "
-                      "a field of the file's top level has no section (faults)")
+    path: str = Field(description="dotted path in the rig file, e.g. vertical.inertia_kgm2 "
+                      "or friction_pair.dynamics.model (a group within a section); a field "
+                      "of the file's top level has no section (faults)")
     kind: Literal["fact", "simulation"] = Field(
         description="fact: a hardware fact the rig model takes from the rig file; "
         "simulation: the simulated plant's truth, unknown to the controllers")
@@ -81,9 +84,12 @@ def _spec(name: str, info: FieldInfo, default: Any) -> dict[str, Any]:
     annotation = info.annotation
     origin = typing.get_origin(annotation)
     spec: dict[str, Any] = {
-        "name": name, "type": "list" if origin is list else _TYPES[annotation],
-        "unit": unit_of(name), "description": info.description or "",
+        "name": name, "unit": unit_of(name), "description": info.description or "",
         "required": info.is_required(), "default": default}
+    if origin is Literal:
+        spec["type"], spec["choices"] = "choice", list(typing.get_args(annotation))
+    else:
+        spec["type"] = "list" if origin is list else _TYPES[annotation]
     for meta in info.metadata:
         if isinstance(meta, (Ge, Gt)):
             spec["minimum"] = meta.ge if isinstance(meta, Ge) else meta.gt
@@ -123,17 +129,29 @@ def rig_fields(rig: RigConfig) -> list[RigField]:
                                 value=value, kind="simulation",
                                 differs_from_default=value != default, items=None))
             continue
-        for name, info in type(part).model_fields.items():
-            path = f"{section}.{name}"
-            value = _plain(getattr(part, name))
-            default = _plain(getattr(default_part, name))
-            spec = _spec(name, info, default)
-            items = None
-            if spec["type"] == "list":
-                items = _item_specs(typing.get_args(info.annotation)[0])
-            out.append(RigField(**spec, path=path, value=value,
-                                kind="fact" if path in facts else "simulation",
-                                differs_from_default=value != default, items=items))
+        out.extend(_leaves(section, part, default_part, facts))
+    return out
+
+
+def _leaves(prefix: str, part: BaseModel, default_part: BaseModel,
+            facts: frozenset[str]) -> list[RigField]:
+    """The leaves of a section, and of the groups within it (a friction pair's dynamics),
+    by their dotted paths."""
+    out: list[RigField] = []
+    for name, info in type(part).model_fields.items():
+        path = f"{prefix}.{name}"
+        value, default = getattr(part, name), getattr(default_part, name)
+        if isinstance(value, BaseModel):
+            out.extend(_leaves(path, value, default, facts))
+            continue
+        value, default = _plain(value), _plain(default)
+        spec = _spec(name, info, default)
+        items = None
+        if spec["type"] == "list":
+            items = _item_specs(typing.get_args(info.annotation)[0])
+        out.append(RigField(**spec, path=path, value=value,
+                            kind="fact" if path in facts else "simulation",
+                            differs_from_default=value != default, items=items))
     return out
 
 

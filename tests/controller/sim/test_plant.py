@@ -470,13 +470,16 @@ def test_tangential_force_never_exceeds_static_friction_at_a_reversal():
 # ================================================================== compiled kernel
 
 
-def test_compiled_plant_kernel_matches_its_source():
+@pytest.mark.parametrize("model", ["static", "lugre"])
+def test_compiled_plant_kernel_matches_its_source(model):
     """numba's cache=True does not see edits to the functions advance_period calls from
-    other files (drive_substep, surface_at, mu_scalar): its cached machine code can keep
-    the old physics. The compiled kernel must agree with its own Python source."""
+    other files (drive_substep, surface_at, mu_scalar, the LuGre bristle): its cached
+    machine code can keep the old physics. The compiled kernel must agree with its own
+    Python source, for both friction models."""
     from tribo.controller.sim.plant import advance_period
 
-    rig = rig_with(vertical=FREE)  # reference profile; frictionless carrier: reversals
+    # reference profile; frictionless carrier: reversals
+    rig = rig_with(vertical=FREE, friction_pair={"dynamics": {"model": model}})
     compiled, source = SimulatedRig(rig), SimulatedRig(rig)
     for plant in (compiled, source):
         torque = press(plant, 500.0)

@@ -55,6 +55,14 @@ def _changed(value: float) -> float:
     return value * 1.5 if value else 0.5
 
 
+def _with_leaf(part, path: list[str], value):
+    """A copy of a rig (or of a section or group of it) with the leaf at `path` set,
+    unvalidated (the rig model does not validate it)."""
+    name, *rest = path
+    new = _with_leaf(getattr(part, name), rest, value) if rest else value
+    return part.model_copy(update={name: new})
+
+
 def test_the_facts_are_exactly_what_the_rig_model_takes_from_the_rig_file():
     """Each leaf changed alone: the rig model (nominal) changes if and only if it is a
     fact; so `kind` can never call the plant's truth something the controllers know."""
@@ -76,25 +84,32 @@ def test_the_facts_are_exactly_what_the_rig_model_takes_from_the_rig_file():
             model = RigModel.build(changed).model_dump()
             assert (model != base) is False and f.kind == "simulation"
             continue
-        section, name = f.path.split(".")
         if f.type == "list":
             new: object = []
         elif f.type == "boolean":
             new = not f.value
+        elif f.type == "choice":
+            new = next(c for c in f.choices if c != f.value)
         else:
             new = _changed(f.value)
-        part = getattr(rig, section).model_copy(update={name: new})
-        model = RigModel.build(rig.model_copy(update={section: part})).model_dump()
+        model = RigModel.build(_with_leaf(rig, f.path.split("."), new)).model_dump()
         assert (model != base) == (f.path in facts), f.path
         assert f.kind == ("fact" if f.path in facts else "simulation")
 
 
 def test_fields_report_default_unit_range_and_kind(client):
     fields = by_path(client)
-    # 2 sampling, 14 vertical, 3 suspension, 12 disk, 9 friction pair, 5 load cell, the
-    # interlocks' limits, 11 thermal, and the faults list
-    assert len(fields) == (2 + 14 + 3 + 12 + 9 + 5 + len(InterlockConfig.model_fields) + 11
-                           + 1)
+    # 2 sampling, 14 vertical, 3 suspension, 12 disk, 9 friction pair and its 5 dynamics,
+    # 5 load cell, the interlocks' limits, 11 thermal, and the faults list
+    assert len(fields) == (2 + 14 + 3 + 12 + 9 + 5 + 5 + len(InterlockConfig.model_fields)
+                           + 11 + 1)
+    model = fields["friction_pair.dynamics.model"]
+    assert model == {**model, "name": "model", "type": "choice", "kind": "simulation",
+                     "choices": ["static", "lugre"], "value": "static", "default": "static",
+                     "unit": ""}
+    sigma0 = fields["friction_pair.dynamics.sigma0_per_m"]
+    assert (sigma0["unit"], sigma0["minimum"], sigma0["maximum"], sigma0["default"]) == (
+        "1/m", 1e3, 1e7, 5e4)
     assert fields["thermal.ambient_temp_c"]["unit"] == "degC"
     assert fields["friction_pair.specific_wear_rate_mm3_per_n_m"]["unit"] == "mm^3/(N m)"
     radius = fields["disk.track_radius_m"]
