@@ -5,10 +5,15 @@ simulated rig uses for the pin/disk contact (its rig file's friction pair), and 
 Stribeck curve is fitted with, so that a measurement can be compared with, or loaded
 back into, a rig file.
 
-Processing follows the paper: mu = F_t / F_v, a forward-backward (zero-phase) 4th-order
-Butterworth low-pass at 3 Hz, then an average over the periods of the harmonic speed
-profile, which removes the hysteresis between the accelerating and decelerating halves
-that a single sweep would show.
+Processing follows the paper: mu = F_t / F_v and a forward-backward (zero-phase)
+4th-order Butterworth low-pass at 3 Hz. The paper then averages over the periods of the
+harmonic speed profile; that keeps the accelerating and the decelerating half of each
+period apart, as two points at each speed, and a pair whose friction lags the speed shows
+two branches the model cannot describe. Here the samples are averaged in bins of sliding
+speed, each branch on its own (accelerating: the filtered speed's magnitude rising): the
+curve's point at a speed is the mean of its two branches, which cancels a lag to first
+order, and their difference is the pair's hysteresis, reported beside it
+(`docs/equations.md`).
 
 scipy.signal and scipy.optimize are imported where a curve is processed or fitted, not with
 the module: the plant imports this module for `mu_scalar`, and the two take longer to
@@ -166,7 +171,9 @@ class StribeckFit:
 
 @dataclass(frozen=True, eq=False)
 class StribeckCurve:
-    """Period-averaged points sorted by speed, with the model fitted to them.
+    """Speed-binned points sorted by speed, with the model fitted to them: at each point the
+    mean of the accelerating and the decelerating branch (`friction_coefficient`), and each
+    branch's own mean (NaN where a curve was made without branches).
 
     eq=False: a field-wise == on arrays is ambiguous; the arrays are made read-only so
     the instance is frozen in substance too.
@@ -175,17 +182,44 @@ class StribeckCurve:
     sliding_speed_m_s: FloatArray
     friction_coefficient: FloatArray
     fit: StribeckFit
+    accelerating_mu: FloatArray | None = None
+    decelerating_mu: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("sliding_speed_m_s", "friction_coefficient"):
-            arr = np.array(getattr(self, name), dtype=float)  # own copy
+        size = np.shape(self.sliding_speed_m_s)
+        for name in ("sliding_speed_m_s", "friction_coefficient", "accelerating_mu",
+                     "decelerating_mu"):
+            value = getattr(self, name)
+            arr = np.full(size, np.nan) if value is None else np.array(value, dtype=float)
+            if arr.shape != size:
+                raise ValueError(f"{name} has shape {arr.shape}, the speeds {size}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
+    @property
+    def hysteresis_mu(self) -> FloatArray:
+        """Accelerating minus decelerating mu at each point: the pair's frictional lag."""
+        assert self.accelerating_mu is not None and self.decelerating_mu is not None
+        return self.accelerating_mu - self.decelerating_mu
+
+    def hysteresis_figures(self) -> dict[str, float]:
+        """The hysteresis in two figures: its mean magnitude over the points, and its
+        largest with the speed it is at (NaN for a curve made without branches)."""
+        h = np.abs(self.hysteresis_mu)
+        if not np.isfinite(h).any():
+            return {"hysteresis_mu_mean": math.nan, "hysteresis_mu_max": math.nan,
+                    "hysteresis_max_at_m_s": math.nan}
+        at = int(np.nanargmax(h))
+        return {"hysteresis_mu_mean": float(np.nanmean(h)), "hysteresis_mu_max": float(h[at]),
+                "hysteresis_max_at_m_s": float(self.sliding_speed_m_s[at])}
+
     def as_dict(self) -> dict[str, Any]:
+        assert self.accelerating_mu is not None and self.decelerating_mu is not None
         return {
             "sliding_speed_m_s": self.sliding_speed_m_s.tolist(),
             "friction_coefficient": self.friction_coefficient.tolist(),
+            "accelerating_mu": self.accelerating_mu.tolist(),
+            "decelerating_mu": self.decelerating_mu.tolist(),
             "fit": self.fit.as_dict(),
         }
 
@@ -273,6 +307,12 @@ def fit_stribeck(speed_m_s: ArrayLike, friction_coefficient: ArrayLike) -> Strib
     )
 
 
+MIN_BRANCH_SAMPLES = 5
+"""A speed bin gives a point only when each branch holds at least this many loaded samples
+(chosen: 10 ms at 2 ms, a thirtieth of the 3 Hz filter's time scale, so a bin one branch
+only grazes, at a turning point of the speed, gives none)."""
+
+
 def process_stribeck(
     sliding_speed_m_s: ArrayLike,
     normal_force_n: ArrayLike,
@@ -282,19 +322,21 @@ def process_stribeck(
     cutoff_hz: float = 3.0,
     order: int = 4,
     min_normal_force_n: float = 5.0,
-    phase_bins: int = 200,
+    speed_bins: int = 50,
     min_speed_span_m_s: float = MIN_SPEED_SPAN_M_S,
 ) -> StribeckCurve:
-    """The paper's Stribeck recording: mu = F_t/F_v, zero-phase low-pass, period average.
+    """The Stribeck recording: mu = F_t/F_v, zero-phase low-pass, both branches by speed.
 
-    The recording must start at the start of the harmonic speed step, so that sample k
-    has phase (k T f) mod 1. Samples with F_v below `min_normal_force_n` (specimen not
-    loaded) are bridged by interpolation for the filter and left out of the average.
-    Only whole periods are averaged; a trailing partial period is dropped after
-    filtering (it still helps the filter's end transient). Phase bins that end up empty
-    are dropped. mu is used as measured (sign included); the speed as |v|. Points that
-    span less than `min_speed_span_m_s` of sliding speed are a curve of one speed (a disk
-    that did not turn): refused, never fitted.
+    The recording must start at the start of the harmonic speed step; only its whole
+    periods are averaged, and a trailing partial period is dropped after filtering (it
+    still helps the filter's end transient). Samples with F_v below `min_normal_force_n`
+    (specimen not loaded) are bridged by interpolation for the filter and left out of the
+    average. The filtered |v| splits the samples into the accelerating and the decelerating
+    branch and sorts them into `speed_bins` equal bins over the speeds they span; a bin
+    where each branch holds `MIN_BRANCH_SAMPLES` gives a point at the mean of the branches'
+    speeds, with mu the mean of the branches' mu. mu is used as measured (sign included);
+    the speed as |v|. Points that span less than `min_speed_span_m_s` of sliding speed are
+    a curve of one speed (a disk that did not turn): refused, never fitted.
     """
     speed = _as_1d("sliding_speed_m_s", sliding_speed_m_s)
     f_v = _as_1d("normal_force_n", normal_force_n)
@@ -313,8 +355,8 @@ def process_stribeck(
         raise ValueError(f"cutoff_hz must lie in (0, {nyquist:g}) Hz, got {cutoff_hz}")
     if order < 1:
         raise ValueError(f"order must be at least 1, got {order}")
-    if phase_bins < 1:
-        raise ValueError(f"phase_bins must be at least 1, got {phase_bins}")
+    if speed_bins < _N_PARAMS:
+        raise ValueError(f"speed_bins must be at least {_N_PARAMS}, got {speed_bins}")
 
     n = speed.size
     cycles_per_sample = sample_period_s * frequency_hz
@@ -339,32 +381,46 @@ def process_stribeck(
     mu_raw = np.zeros(n)
     mu_raw[valid] = f_t[valid] / f_v[valid]
     mu_filt = sosfiltfilt(sos, _fill_gaps(mu_raw, valid))
+    v_filt = sosfiltfilt(sos, np.abs(speed))
 
-    keep, bins = _phase_bins(valid, cycles_per_sample, n_periods, phase_bins)
-    counts = np.bincount(bins, minlength=phase_bins)
-    sum_mu = np.bincount(bins, weights=mu_filt[keep], minlength=phase_bins)
-    sum_v = np.bincount(bins, weights=np.abs(speed[keep]), minlength=phase_bins)
-    filled = counts > 0
-    if np.count_nonzero(filled) < _N_PARAMS:
-        raise ValueError(
-            f"only {np.count_nonzero(filled)} phase bins hold loaded samples (F_v >= "
-            f"{min_normal_force_n:g} N) within whole periods; at least {_N_PARAMS} are needed"
-        )
-    v_avg = sum_v[filled] / counts[filled]
-    mu_avg = sum_mu[filled] / counts[filled]
-    span = _swept(v_avg, np.flatnonzero(filled), phase_bins)
+    keep, _ = _phase_bins(valid, cycles_per_sample, n_periods, 1)
+    v_kept = v_filt[keep]
+    rising = np.gradient(v_filt)[keep] > 0.0
+    edges = np.linspace(v_kept.min(), v_kept.max(), speed_bins + 1)
+    bins = np.clip(np.searchsorted(edges, v_kept, side="right") - 1, 0, speed_bins - 1)
+    index = bins + speed_bins * rising  # decelerating bins first, then accelerating
+    counts = np.bincount(index, minlength=2 * speed_bins).reshape(2, speed_bins)
+    sum_mu = np.bincount(index, weights=mu_filt[keep],
+                         minlength=2 * speed_bins).reshape(2, speed_bins)
+    sum_v = np.bincount(index, weights=np.abs(speed[keep]),
+                        minlength=2 * speed_bins).reshape(2, speed_bins)
+    both = np.all(counts >= MIN_BRANCH_SAMPLES, axis=0)
+    mu_branch = sum_mu[:, both] / counts[:, both]
+    v_branch = sum_v[:, both] / counts[:, both]
+    v_avg = v_branch.mean(axis=0)
+    mu_avg = mu_branch.mean(axis=0)
+    # a spin-up from rest or a held speed's ripple is one branch, or both at one speed
+    span = float(np.ptp(v_avg)) if v_avg.size else 0.0
     if not span >= min_speed_span_m_s:
+        lowest = f" (from {v_avg.min():.4g} m/s)" if v_avg.size else ""
         raise ValueError(
-            f"the points sweep {span:.3g} m/s of sliding speed (from {v_avg.min():.4g} m/s), "
-            f"under {min_speed_span_m_s:g} m/s: a curve of one speed, which no fit can "
-            "describe (did the disk turn?)"
+            f"the points sweep {span:.3g} m/s of sliding speed{lowest}, under "
+            f"{min_speed_span_m_s:g} m/s: a curve of one speed, which no fit can describe "
+            "(did the disk turn?)"
+        )
+    if v_avg.size < _N_PARAMS:
+        raise ValueError(
+            f"only {v_avg.size} speed bins hold loaded samples (F_v >= "
+            f"{min_normal_force_n:g} N) of both the accelerating and the decelerating "
+            f"branch within whole periods; at least {_N_PARAMS} are needed"
         )
     by_speed = np.argsort(v_avg, kind="stable")
-    v_avg, mu_avg = v_avg[by_speed], mu_avg[by_speed]
     return StribeckCurve(
-        sliding_speed_m_s=v_avg,
-        friction_coefficient=mu_avg,
+        sliding_speed_m_s=v_avg[by_speed],
+        friction_coefficient=mu_avg[by_speed],
         fit=fit_stribeck(v_avg, mu_avg),
+        accelerating_mu=mu_branch[1][by_speed],
+        decelerating_mu=mu_branch[0][by_speed],
     )
 
 

@@ -134,3 +134,4 @@ class HarmonicSpeed(TimedStep):
         # the fitted parameters by the fit's own names, prefixed fit_ (fit_mu_static,
         # fit_stribeck_speed_m_s, ...): one rule, no doubled "stribeck_stribeck_"
         self.figures.update({f"fit_{k}": v for k, v in self.curve.fit.as_dict().items()})
+        self.figures.update(self.curve.hysteresis_figures())

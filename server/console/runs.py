@@ -31,6 +31,7 @@ from tribo.server.console.state import ConsoleState
 from tribo.server.control.commands import Abort
 from tribo.server.control.messages import EMERGENCY_STOP, RunEnded, RunEvent, RunStarted
 from tribo.server.control.ring import SampleRing
+from tribo.server.results.csv_writer import STRIBECK_COLUMNS
 from tribo.server.results.series import kept_series
 from tribo.server.storage import InvalidTransition, Store
 
@@ -164,7 +165,7 @@ class RunRecords:
                    for s in summary.get("steps", [])]
         points = fit = None
         if msg.stribeck:
-            points = {k: msg.stribeck[k] for k in ("sliding_speed_m_s", "friction_coefficient")}
+            points = {k: msg.stribeck[k] for k in STRIBECK_COLUMNS}
             fit = msg.stribeck.get("fit")
         with logged(f"run {run_id}: its results"):
             self.store.set_results(run_id, figures, points, fit, msg.profile)

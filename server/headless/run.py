@@ -146,7 +146,6 @@ def write_run(recipe: Recipe, rig: RigConfig, seed: int, out_dir: Path,
     if engine.ctx.stribeck:
         curve = engine.ctx.stribeck[-1]
         with open(out_dir / "stribeck.csv", "w") as f:
-            f.writelines(stribeck_lines(list(curve.sliding_speed_m_s),
-                                        list(curve.friction_coefficient)))
+            f.writelines(stribeck_lines(curve.as_dict()))
     (out_dir / "summary.json").write_text(json.dumps(json_ready(summary), indent=2) + "\n")
     return summary

@@ -48,12 +48,13 @@ def _number(value: Any, decimals: int) -> str:
 
 
 def stribeck_table_lines(stribeck: dict[str, Any]) -> list[str]:
-    """The Stribeck CSV (`server.results.csv_writer.stribeck_lines`: speed and mu) with, on
+    """The Stribeck CSV (`server.results.csv_writer.stribeck_lines`: speed, mu and its
+    branches) with, on
     every line, the fit's mu at that speed, the normal load the curve was recorded at and
     the fit's parameters: one file a spreadsheet or pandas reads without a side file."""
     points = stribeck["points"]
     fit = stribeck["fit"] or {}
-    lines = stribeck_lines(points["sliding_speed_m_s"], points["friction_coefficient"])
+    lines = stribeck_lines(points)
     extra_header = ["fit_friction_coefficient", "normal_force_n",
                     *(f"fit_{k}" for k in FIT_KEYS)]
     constants = [_number(stribeck["normal_force_n"], 6),

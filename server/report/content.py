@@ -31,6 +31,7 @@ from tribo.controller.steps.registry import types_with
 from tribo.controller.trace import TEMPERATURE_COLUMNS, TRACE_COLUMNS
 from tribo.controller.units import RPM_TO_RAD_S
 from tribo.server.report.scan import NEEDED, Columns, TraceScan, columns_of
+from tribo.server.results.csv_writer import STRIBECK_COLUMNS, stribeck_column
 from tribo.server.results.series import column_pages
 from tribo.server.storage import Store
 from tribo.server.storage.errors import NotFound
@@ -129,19 +130,30 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 
 def _stribeck_points(path: Path) -> dict[str, list[float | None]] | None:
-    """A headless run's stribeck.csv (its first two columns: speed, mu)."""
+    """A headless run's stribeck.csv, its columns by their header (a file written before
+    the branches were kept has speed and mu only: its branches are null)."""
     if not path.is_file():
         return None
     reader = csv.reader(io.StringIO(path.read_text()))
-    next(reader, None)
-    speed: list[float | None] = []
-    mu: list[float | None] = []
+    header = next(reader, None) or []
+    position = {name: header.index(name) for name in STRIBECK_COLUMNS if name in header}
+    out: dict[str, list[float | None]] = {name: [] for name in STRIBECK_COLUMNS}
     for row in reader:
-        if len(row) >= 2:
-            v, m = float(row[0]), float(row[1])
-            speed.append(None if math.isnan(v) else v)
-            mu.append(None if math.isnan(m) else m)
-    return {"sliding_speed_m_s": speed, "friction_coefficient": mu}
+        if len(row) < 2:
+            continue
+        for i, name in enumerate(STRIBECK_COLUMNS):
+            at = position.get(name, i if i < 2 else None)
+            value = _float_or_none(row[at]) if at is not None and at < len(row) else None
+            out[name].append(value)
+    return out
+
+
+def _float_or_none(text: str) -> float | None:
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return None if math.isnan(value) else value
 
 
 def _iso_mtime(path: Path) -> str:
@@ -326,8 +338,7 @@ def _stribeck(results: dict[str, Any] | None, summary: dict[str, Any],
     return {"step_number": source["number"] if source else None,
             "normal_force_n": source["normal_force_mean_n"] if source else None,
             "fit": fit if isinstance(fit, dict) else None,
-            "points": {"sliding_speed_m_s": list(points["sliding_speed_m_s"]),
-                       "friction_coefficient": list(points["friction_coefficient"])}}
+            "points": {name: stribeck_column(points, name) for name in STRIBECK_COLUMNS}}
 
 
 LOOP_TIMING_KEYS = ("paced", "period_ms", "periods_timed", "missed_deadlines",

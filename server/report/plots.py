@@ -138,16 +138,25 @@ def _stribeck(stribeck: dict[str, Any] | None) -> Plot | None:
     if not stribeck:
         return None
     points = stribeck["points"]
-    pairs = [(v, m) for v, m in zip(points["sliding_speed_m_s"],
-                                    points["friction_coefficient"], strict=True)
+    speeds = points["sliding_speed_m_s"]
+    pairs = [(v, m) for v, m in zip(speeds, points["friction_coefficient"], strict=True)
              if v is not None and m is not None]
     if not pairs:
         return None
     v, m = np.array(pairs).T
     fig, ax = _figure("sliding speed (m/s)", "friction coefficient μ")
     with _styled(STYLE):
+        # each branch by the direction of the speed's change, then their mean (the curve)
+        for name, colour, label in (("accelerating_mu", "C3", "accelerating"),
+                                    ("decelerating_mu", "C2", "decelerating")):
+            branch = [(s, b) for s, b in zip(speeds, points.get(name) or [], strict=False)
+                      if s is not None and b is not None]
+            if branch:
+                bv, bm = np.array(branch).T
+                ax.plot(bv, bm, linestyle="none", marker="^" if colour == "C3" else "v",
+                        markersize=3, color=colour, label=label)
         ax.plot(v, m, linestyle="none", marker=".", markersize=3, color="C0",
-                label="period averages")
+                label="mean of the branches")
         fit = stribeck["fit"]
         if fit and all(isinstance(fit.get(k), int | float) for k in (
                 "mu_static", "mu_coulomb", "stribeck_speed_m_s", "exponent",
@@ -158,7 +167,7 @@ def _stribeck(stribeck: dict[str, Any] | None) -> Plot | None:
                                        fit["mu_viscous_s_per_m"]),
                     color="C1", label="fit")
         ax.legend(loc="best")
-    return Plot("stribeck", "Stribeck curve: period averages and fit", fig)
+    return Plot("stribeck", "Stribeck curve: both branches by speed, their mean and fit", fig)
 
 
 def plots(content: dict[str, Any]) -> list[Plot]:

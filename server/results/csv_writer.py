@@ -12,6 +12,8 @@ large for that (above 2**50 once scaled) sends its block through Python's format
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -133,16 +135,34 @@ def format_rows(rows: np.ndarray) -> bytes:
     return out[:n].tobytes()
 
 
-STRIBECK_HEADER = "sliding_speed_m_s,friction_coefficient\n"
+STRIBECK_COLUMNS = ("sliding_speed_m_s", "friction_coefficient", "accelerating_mu",
+                    "decelerating_mu")
+"""A Stribeck curve's columns: at each speed bin the mean of the two branches (what the fit
+is made on), then each branch (`controller.stribeck.process_stribeck`)."""
+STRIBECK_HEADER = ",".join(STRIBECK_COLUMNS) + "\n"
 
 
 def _fixed(value: float | None, decimals: int) -> str:
     return "nan" if value is None else f"{value:.{decimals}f}"
 
 
-def stribeck_lines(sliding_speed_m_s: list[float | None],
-                   friction_coefficient: list[float | None]) -> list[str]:
-    """A Stribeck curve's CSV lines, header first (a stored NaN, null, prints as nan)."""
+def stribeck_column(points: Mapping[str, Any], name: str) -> list[float | None]:
+    """A Stribeck column of stored points, one value per speed, a number or None: a column
+    a record does not keep (the branches of an older run) or keeps broken is all None, so
+    no stored record can break a download or a report."""
+    speeds = points["sliding_speed_m_s"]
+    values = points.get(name)
+    if not isinstance(values, list) or len(values) != len(speeds):
+        return [None] * len(speeds)
+    return [float(v) if isinstance(v, int | float) and not isinstance(v, bool)
+            and math.isfinite(v) else None for v in values]
+
+
+def stribeck_lines(points: Mapping[str, Any]) -> list[str]:
+    """A Stribeck curve's CSV lines, header first, from its points (`StribeckCurve.as_dict`
+    or the stored points); a stored NaN (null) prints as nan, and so do the branches of a
+    curve stored before they were kept."""
+    columns = [stribeck_column(points, name) for name in STRIBECK_COLUMNS]
     return [STRIBECK_HEADER] + [
-        f"{_fixed(v, 6)},{_fixed(mu, 6)}\n"
-        for v, mu in zip(sliding_speed_m_s, friction_coefficient, strict=True)]
+        ",".join(_fixed(value, 6) for value in row) + "\n"
+        for row in zip(*columns, strict=True)]

@@ -174,6 +174,9 @@ def test_stribeck_points_follow_the_configured_curve(tmp_path):
     truth = stribeck_mu(data[:, 0], fp.mu_static, fp.mu_coulomb, fp.stribeck_speed_m_s,
                         fp.exponent, fp.mu_viscous_s_per_m)
     rms = float(np.sqrt(np.mean((data[:, 1] - truth) ** 2)))
-    print(f"\n{len(data)} averaged points, RMS against the configured curve {rms:.4f}")
-    assert len(data) >= 100
+    worst = float(np.max(np.abs(data[:, 1] - truth)))
+    print(f"\n{len(data)} averaged points, RMS against the configured curve {rms:.4f}, "
+          f"worst {worst:.4f}")
+    assert len(data) >= 40  # a point per speed bin of 50 where both branches are
     assert rms < 0.01
+    assert worst < 0.01  # in every speed bin

@@ -120,11 +120,14 @@ def test_synthetic_harmonic_recording(p: dict[str, float]) -> None:
     v, f_v, f_t = recording(p)
     curve = process_stribeck(v, f_v, f_t, T_S, F_HZ)
 
-    # both branches, one point per phase bin, sorted by speed over the swept range
-    assert curve.sliding_speed_m_s.size == 200
+    # one point per speed bin where both branches are, sorted by speed over the swept range
+    assert curve.sliding_speed_m_s.size == 50
     assert np.all(np.diff(curve.sliding_speed_m_s) >= 0)
-    assert curve.sliding_speed_m_s[0] == pytest.approx(rpm_to_m_s(2.0), rel=0.01)
-    assert curve.sliding_speed_m_s[-1] == pytest.approx(rpm_to_m_s(98.0), rel=0.01)
+    # the extreme points lie in the extreme bins, a fiftieth of the 96 rpm swept
+    assert rpm_to_m_s(2.0) < curve.sliding_speed_m_s[0] < rpm_to_m_s(2.0 + 1.92)
+    assert rpm_to_m_s(98.0 - 1.92) < curve.sliding_speed_m_s[-1] < rpm_to_m_s(98.0)
+    # a pair without memory: the branches agree, no hysteresis beyond the noise
+    assert curve.hysteresis_figures()["hysteresis_mu_mean"] < 1e-3
 
     grid = np.linspace(v.min(), v.max(), 2000)
     fit_err = rms(np.asarray(curve.fit.predict(grid)) - true_mu(p, grid))
@@ -143,7 +146,8 @@ def test_synthetic_harmonic_recording(p: dict[str, float]) -> None:
 
 
 def test_20hz_disturbance_is_filtered_out() -> None:
-    # 20 Hz is 100 cycles per 5 s period: phase-locked, so averaging alone keeps it
+    # 20 Hz is 100 cycles per 5 s period: the filter removes it (averaging by speed also
+    # mixes its phases, so the curve does not need the filter as much as the paper's did)
     def hum(t: np.ndarray) -> np.ndarray:
         return 20.0 * np.sin(2 * np.pi * 20.0 * t)  # 0.1 in mu
 
@@ -155,10 +159,6 @@ def test_20hz_disturbance_is_filtered_out() -> None:
     assert err < 1e-3
     assert rms(filtered.friction_coefficient - true_mu(DRY, filtered.sliding_speed_m_s)) < 0.002
 
-    # the same data with the low-pass opened up to 200 Hz keeps the hum
-    unfiltered = process_stribeck(v, f_v, f_t_hum, T_S, F_HZ, cutoff_hz=200.0)
-    unfiltered_clean = process_stribeck(v, f_v, f_t, T_S, F_HZ, cutoff_hz=200.0)
-    assert rms(unfiltered.friction_coefficient - unfiltered_clean.friction_coefficient) > 0.03
 
 
 def test_unloaded_samples_are_excluded() -> None:
@@ -184,7 +184,7 @@ def test_trailing_partial_period_is_dropped() -> None:
     f_t = f_t.copy()
     f_t[n_whole:] += 0.2 * F_V_N  # mu 0.2 too high in the partial period
     curve = process_stribeck(v, f_v, f_t, T_S, F_HZ)
-    assert curve.sliding_speed_m_s.size == 200
+    assert curve.sliding_speed_m_s.size == 50
     # included, it would bias half the bins by 0.2/6: an RMS of about 0.024
     assert rms(curve.friction_coefficient - true_mu(DRY, curve.sliding_speed_m_s)) < 0.01
 
@@ -205,4 +205,70 @@ def test_less_than_one_period() -> None:
     with pytest.raises(ValueError, match="whole period"):
         process_stribeck(v, f_v, f_t, T_S, F_HZ)
     v, f_v, f_t = recording(DRY, periods=1.0)  # exactly one is enough
-    assert process_stribeck(v, f_v, f_t, T_S, F_HZ).sliding_speed_m_s.size == 200
+    # (its extreme bins hold too few samples of a branch for a point: 47 of 50 here)
+    assert process_stribeck(v, f_v, f_t, T_S, F_HZ).sliding_speed_m_s.size >= 45
+
+
+# --- a pair whose friction lags the speed ---------------------------------------------
+
+LAG_S = 0.05
+"""A frictional lag of 50 ms: within the few to tens of milliseconds measured on dry
+contacts (Hess and Soom, 1990), and 0.016 periods of the 0.2 Hz profile."""
+
+
+def lagged_recording(seed: int = 7) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """50 +- 48 rpm at 0.2 Hz on a pair whose mu follows the dry curve through a
+    first-order lag of LAG_S (exact per sample), noisy load cell; also the true mu."""
+    n = int(round(5 / (F_HZ * T_S)))
+    t = np.arange(n) * T_S
+    v = rpm_to_m_s(50.0 + 48.0 * np.sin(2 * np.pi * F_HZ * t))
+    target = true_mu(DRY, v)
+    decay = math.exp(-T_S / LAG_S)
+    mu = np.empty(n)
+    mu[0] = target[0]
+    for k in range(1, n):
+        mu[k] = target[k] + (mu[k - 1] - target[k]) * decay
+    rng = np.random.default_rng(seed)
+    f_v = F_V_N + rng.normal(0.0, NOISE_N, n)
+    return v, f_v, mu * f_v + rng.normal(0.0, NOISE_N, n), mu
+
+
+def test_a_lagging_pairs_curve_is_the_mean_of_its_branches_and_its_hysteresis_the_gap():
+    """Averaged by the speed profile's phase (the paper's way), the two branches of a
+    50 ms lag stay apart as two curves (0.014 in mu at 0.05 m/s): no Stribeck model fits
+    them. By speed, the mean of the branches is the steady-state curve within 0.01 in every
+    bin (measured: 0.0011), its fit within 3 % of mu_s and mu_c, and the hysteresis
+    (accelerating minus decelerating) within 20 % of the one the true mu has in the same
+    bins."""
+    v, f_v, f_t, mu_true = lagged_recording()
+    curve = process_stribeck(v, f_v, f_t, T_S, F_HZ)
+    speeds = curve.sliding_speed_m_s
+    assert np.max(np.abs(curve.friction_coefficient - true_mu(DRY, speeds))) < 0.01
+    assert curve.fit.mu_static == pytest.approx(DRY["mu_s"], rel=0.03)
+    assert curve.fit.mu_coulomb == pytest.approx(DRY["mu_c"], rel=0.03)
+
+    # the truth's hysteresis: the true mu per sample, binned by the true speed's branches
+    n_whole = v.size
+    rising = np.gradient(v) > 0
+    edges = np.linspace(v.min(), v.max(), 51)
+    bins = np.clip(np.searchsorted(edges, v[:n_whole], side="right") - 1, 0, 49)
+    truth = {}
+    for b in range(50):
+        acc, dec = mu_true[(bins == b) & rising], mu_true[(bins == b) & ~rising]
+        if acc.size >= 5 and dec.size >= 5:
+            truth[0.5 * (edges[b] + edges[b + 1])] = acc.mean() - dec.mean()
+    true_gap = np.interp(speeds, list(truth), list(truth.values()))
+    measured = curve.hysteresis_mu
+    at_vs = int(np.argmin(np.abs(speeds - 0.05)))
+    assert abs(measured[at_vs]) > 0.01  # the branches really are apart there
+    assert np.mean(np.abs(measured)) == pytest.approx(np.mean(np.abs(true_gap)), rel=0.2)
+    figures = curve.hysteresis_figures()
+    assert figures["hysteresis_mu_mean"] == pytest.approx(np.mean(np.abs(true_gap)), rel=0.2)
+    assert figures["hysteresis_mu_max"] == pytest.approx(np.max(np.abs(true_gap)), rel=0.2)
+
+    # the paper's phase average on the same data: two curves apart at 0.05 m/s
+    phase = (np.arange(v.size) * T_S * F_HZ) % 1.0
+    up, down = np.cos(2 * np.pi * phase) > 0, np.cos(2 * np.pi * phase) < 0
+    near = np.abs(v - 0.05) < 0.005
+    gap = abs(np.mean((f_t / f_v)[near & up]) - np.mean((f_t / f_v)[near & down]))
+    assert gap > 0.01

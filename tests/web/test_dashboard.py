@@ -457,8 +457,12 @@ def test_live_run_steps_and_results(page, live_server):
 
     results = live_server.api("GET", f"/api/runs/{run_id}/results").json()
     n_points = len(results["stribeck_points"]["sliding_speed_m_s"])
-    assert n_points > 50
+    assert 40 < n_points <= 50  # a point per speed bin where both branches are
     assert page.get_attribute("#stribeck-plot", "data-points") == str(n_points)
+    # both branches drawn beside their mean
+    assert page.get_attribute("#stribeck-plot", "data-branches") == (
+        "accelerating_mu decelerating_mu")
+    assert len(results["stribeck_points"]["accelerating_mu"]) == n_points
     assert info["stribeckPoints"] == n_points and info["fitPoints"] == 200
     assert page.locator("#stribeck-plot canvas").count() == 1
     fit = results["stribeck_fit"]
@@ -467,7 +471,7 @@ def test_live_run_steps_and_results(page, live_server):
     with page.expect_download() as download:
         page.click("#dl-stribeck")
     stribeck = Path(download.value.path()).read_text().splitlines()
-    assert stribeck[0] == "sliding_speed_m_s,friction_coefficient"
+    assert stribeck[0] == "sliding_speed_m_s,friction_coefficient,accelerating_mu,decelerating_mu"
     assert len(stribeck) - 1 == n_points
     touchdown = next(s for s in results["figures"] if s["type"] == "touchdown")
     peak = page.inner_text(f'[data-figure="{touchdown["index"]}.peak_force_n"] td.v')

@@ -398,6 +398,10 @@ export class RunPage {
     const vs = order.map((i) => pts.sliding_speed_m_s[i]);
     const mus = order.map((i) => pts.friction_coefficient[i]);
     const tables = [[vs, mus]];
+    // each branch at the same speeds (null where a bin had none, or a run kept none)
+    const branches = [["accelerating_mu", "accelerating", "#ef5350"], ["decelerating_mu", "decelerating", "#66bb6a"]]
+      .filter(([key]) => Array.isArray(pts[key]) && pts[key].some((m) => m !== null));
+    for (const [key] of branches) tables.push([vs, order.map((i) => pts[key][i])]);
     let fitN = 0;
     if (fit) {
       const vmax = Math.max(...vs.map(Math.abs)) * 1.05;
@@ -424,12 +428,16 @@ export class RunPage {
       ],
       series: [
         {label: "v"},
-        {label: `measured (${vs.length})`, stroke: "#4fc3f7", fill: "#4fc3f7", paths: () => null,
+        {label: branches.length ? `mean of the branches (${vs.length})` : `measured (${vs.length})`,
+          stroke: "#4fc3f7", fill: "#4fc3f7", paths: () => null,
           points: {show: true, size: 4, stroke: "#4fc3f7", fill: "#4fc3f7"}},
+        ...branches.map(([, label, colour]) => ({label, stroke: colour, fill: colour, paths: () => null,
+          points: {show: true, size: 3, stroke: colour, fill: colour}})),
         ...(fit ? [{label: "fitted model", stroke: "#ffb74d", width: 1.5, spanGaps: true, points: {show: false}}] : []),
       ],
     }, data, host);
     host.dataset.points = String(vs.length);
+    host.dataset.branches = branches.map(([key]) => key).join(" ");
     host.dataset.fitPoints = String(fitN);
     Object.assign(window.tribo.run, {stribeckPoints: vs.length, fitPoints: fitN});
     $("#stribeck-note").textContent = `${vs.length} points${fit ? " + fit" : ""}`;

@@ -82,7 +82,8 @@ class CompareRun(BaseModel):
         description="per step: index (zero-based; people read index + 1), type, start_s, "
         "end_s, figures, error (the steps' plots are left out)")
     stribeck_points: dict[str, Any] | None = Field(
-        description="sliding_speed_m_s and friction_coefficient, period-averaged")
+        description="sliding_speed_m_s and friction_coefficient (the mean of the two "
+        "branches per speed bin), accelerating_mu and decelerating_mu (each branch)")
     stribeck_fit: dict[str, Any] | None
     series: CompareSeries
 

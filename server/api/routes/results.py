@@ -66,15 +66,15 @@ def results(console: ConsoleDep, run_id: RunId) -> dict[str, Any]:
 
 @router.get("/api/runs/{run_id}/stribeck.csv", dependencies=[VIEWER], response_class=CSVResponse,
             responses={**CSV, **responses(404, 422)},
-            summary="The run's Stribeck curve: period-averaged friction coefficient against "
-            "sliding speed")
+            summary="The run's Stribeck curve: friction coefficient against sliding speed, "
+            "the mean of the accelerating and the decelerating branch and each branch")
 def stribeck_csv(console: ConsoleDep, run_id: RunId) -> CSVResponse:
     get_run_or_404(console, run_id)
     res = console.records.results(run_id)
     points = res and res.get("stribeck_points")
     if not points:
         raise HTTPException(404, f"run {run_id} recorded no Stribeck curve")
-    lines = stribeck_lines(points["sliding_speed_m_s"], points["friction_coefficient"])
+    lines = stribeck_lines(points)
     return CSVResponse(iter([s.encode() for s in lines]), headers={
         "Content-Disposition": f'attachment; filename="run-{run_id}-stribeck.csv"'})
 

@@ -85,7 +85,8 @@ def test_example_recipe_runs_and_matches_the_headless_cli(client, tmp_path):
     assert [s["figures"] for s in res["figures"]] == json.loads(json.dumps(cli_steps))
     stribeck = client.get(f"/api/runs/{run['id']}/stribeck.csv")
     assert stribeck.status_code == 200
-    assert stribeck.text.splitlines()[0] == "sliding_speed_m_s,friction_coefficient"
+    assert stribeck.text.splitlines()[0] == (
+        "sliding_speed_m_s,friction_coefficient,accelerating_mu,decelerating_mu")
     assert len(stribeck.text.splitlines()) > 100
     events = client.get(f"/api/runs/{run['id']}/events").json()
     assert any(e["kind"] == "touchdown" for e in events)

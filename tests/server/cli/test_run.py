@@ -43,7 +43,8 @@ def test_run_writes_trace_summary_profile_and_stribeck(tmp_path):
     assert fit["mu_coulomb"] == pytest.approx(0.35, abs=0.01)
     assert (tmp_path / "profile.csv").read_text().startswith("disk_angle_deg,")
     stribeck = (tmp_path / "stribeck.csv").read_text().splitlines()
-    assert stribeck[0] == "sliding_speed_m_s,friction_coefficient" and len(stribeck) > 100
+    assert stribeck[0] == "sliding_speed_m_s,friction_coefficient,accelerating_mu,decelerating_mu"
+    assert 40 < len(stribeck) <= 51  # at most one point per speed bin of 50
 
 
 @pytest.mark.parametrize("change,field", [

@@ -47,14 +47,14 @@ def test_the_stribeck_csv_carries_load_and_fit(lab):
     z = _bundle(lab, lab.run["id"])
     rows = list(csv.reader(io.StringIO(z.read("stribeck.csv").decode())))
     stored = lab.client.get(f"/api/runs/{lab.run['id']}/stribeck.csv").text.splitlines()
-    assert [",".join(r[:2]) for r in rows] == stored  # the route's two columns, unchanged
-    assert rows[0][2:4] == ["fit_friction_coefficient", "normal_force_n"]
+    assert [",".join(r[:4]) for r in rows] == stored  # the route's four columns, unchanged
+    assert rows[0][4:6] == ["fit_friction_coefficient", "normal_force_n"]
     fit = lab.client.get(f"/api/runs/{lab.run['id']}/results").json()["stribeck_fit"]
     assert float(rows[1][rows[0].index("fit_mu_coulomb")]) == float(f"{fit['mu_coulomb']:.8g}")
-    loads = {float(r[3]) for r in rows[1:]}
+    loads = {float(r[5]) for r in rows[1:]}
     assert len(loads) == 1 and abs(loads.pop() - 120.0) < 5.0
     # the fit column is the fit: close to the measured points
-    assert max(abs(float(r[1]) - float(r[2])) for r in rows[1:]) < 0.05
+    assert max(abs(float(r[1]) - float(r[4])) for r in rows[1:]) < 0.05
 
 
 def test_refusals(lab):

@@ -36,7 +36,7 @@ def test_the_pdf_renders_with_its_plots(lab):
             assert (_rgb(page).min(axis=2) < 200).mean() > 0.002
         captions = ["Friction coefficient against sliding distance",
                     "Normal force against time", "Temperatures against time",
-                    "Stribeck curve: period averages and fit"]
+                    "Stribeck curve: both branches by speed, their mean and fit"]
         for caption in captions:
             (i,) = [i for i, t in enumerate(texts) if caption in t]
             rgb = _rgb(pdf[i])

@@ -16,8 +16,10 @@ from tribo.server.results.csv_writer import (
     _BYTES_PER_VALUE,
     DECIMALS,
     ROW_FORMAT,
+    STRIBECK_HEADER,
     _format_block,
     format_rows,
+    stribeck_lines,
 )
 
 
@@ -73,3 +75,17 @@ def test_values_too_large_for_the_kernel_go_through_python(value):
     rows = np.zeros((3, len(DECIMALS)))
     rows[1, 2] = value
     assert format_rows(rows) == python_text(rows)
+
+
+def test_stribeck_lines_write_both_branches_and_nan_where_a_record_keeps_none():
+    curve = {"sliding_speed_m_s": [0.1, 0.2], "friction_coefficient": [0.40, None],
+             "accelerating_mu": [0.41, 0.37], "decelerating_mu": [0.39, float("nan")]}
+    assert stribeck_lines(curve) == [
+        STRIBECK_HEADER, "0.100000,0.400000,0.410000,0.390000\n", "0.200000,nan,0.370000,nan\n"]
+    assert STRIBECK_HEADER == (
+        "sliding_speed_m_s,friction_coefficient,accelerating_mu,decelerating_mu\n")
+    # a run stored before the branches were kept, and one whose branch is broken
+    older = {"sliding_speed_m_s": [0.1], "friction_coefficient": [0.4]}
+    broken = {**older, "accelerating_mu": [0.4, 0.5], "decelerating_mu": "x"}
+    for points in (older, broken):
+        assert stribeck_lines(points)[1] == "0.100000,0.400000,nan,nan\n"
