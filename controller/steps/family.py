@@ -100,8 +100,10 @@ class StepFamily:
     package, imported by `registry.behaviour` when a run builds one), `label` what people
     read it as, `plan` its share of the duration estimate, `traits` what it does to the
     rig, `peak_force_field` the field holding the most normal force it asks (refused above
-    the recipe's max_normal_force_n), `check` its own rules about the steps before it
-    (called after the traits' contact rules, before its force reference is taken)."""
+    the recipe's max_normal_force_n, at that field), `peak_force` that force where it is
+    not the field's value alone (a mean plus an amplitude), `check` its own rules about the
+    steps before it (called after the traits' contact rules, before its force reference is
+    taken)."""
 
     model: type[StepModel]
     behaviour: str
@@ -109,6 +111,7 @@ class StepFamily:
     plan: Callable[[Any, RunPlan], None]
     traits: StepTraits = field(default_factory=StepTraits)
     peak_force_field: str | None = None
+    peak_force: Callable[[Any], float] | None = None
     check: Callable[[Any, int, SequenceState], None] | None = None
 
     @property

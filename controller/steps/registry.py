@@ -20,6 +20,7 @@ from tribo.controller.steps.contact import LIFT_OFF, SAFE_STOP, SAFE_STOP_LABEL,
 from tribo.controller.steps.disk_speed import DISK_SPEED
 from tribo.controller.steps.family import StepFamily, StepTraits
 from tribo.controller.steps.force import FORCE
+from tribo.controller.steps.harmonic_force import HARMONIC_FORCE
 from tribo.controller.steps.harmonic_speed import HARMONIC_SPEED
 from tribo.controller.steps.hold import HOLD
 from tribo.controller.steps.identify_drive import IDENTIFY_DRIVE
@@ -39,6 +40,7 @@ FAMILIES: tuple[StepFamily, ...] = (
     FORCE,
     DISK_SPEED,
     HARMONIC_SPEED,
+    HARMONIC_FORCE,
     HOLD,
     LIFT_OFF,
     TARE,

@@ -67,13 +67,14 @@ def normal_force_limit_n(rig: RigFacts) -> float:
     return rig.load_cell.normal_range_n * rig.interlocks.normal_force_limit_pct / 100.0
 
 
-def check_force(value: float, info: ValidationInfo) -> float:
-    """A normal force a step asks for, at most the normal force interlock's limit."""
+def check_force(value: float, info: ValidationInfo, what: str = "") -> float:
+    """A normal force a step asks for, at most the normal force interlock's limit (`what`
+    prefixes the refusal's number when it is a sum)."""
     rig = context_rig(info)
     limit = normal_force_limit_n(rig)
     if value > limit:
         raise rig_limit(
-            f"{fmt(value)} N exceeds the normal force interlock's limit {fmt(limit)} N "
+            f"{what}{fmt(value)} N exceeds the normal force interlock's limit {fmt(limit)} N "
             f"({fmt(rig.interlocks.normal_force_limit_pct)} % of the load-cell normal range "
             f"{fmt(rig.load_cell.normal_range_n)} N)", limit=limit)
     return value

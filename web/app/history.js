@@ -6,6 +6,7 @@
 
 import { ApiError, get, getText } from "./api.js";
 import { CompareView, FIT_POINTS, MAX_COMPARE, stribeckMu } from "./compare.js";
+import { stepPlots } from "./step_plots.js";
 import { AXIS, PanelGroup, tickValues, uPlot } from "./plots.js";
 import { SAFE_STOP, recipeSchema, stepTypeLabel } from "./schema.js";
 import { $, dateTime, duration, el, fmt, message, on, short, splitUnit } from "./util.js";
@@ -272,6 +273,7 @@ export class RunPage {
     this.renderHead(run, results);
     this.renderFigures(results, run);
     this.renderStribeck(results);
+    stepPlots($("#run-step-plots"), results.figures || []);
     await this.renderTraces(run, results);
     if (this.runId !== id) return;
     info.loaded = true;

@@ -32,6 +32,7 @@ STEP = {
     "force": {"force_n": 60, "duration_s": 0.5},
     "disk_speed": {"rpm": 30, "duration_s": 2},
     "harmonic_speed": {"mean_rpm": 30, "amplitude_rpm": 10, "frequency_hz": 1, "periods": 2},
+    "harmonic_force": {"force_n": 60, "amplitude_n": 20, "frequency_hz": 2, "periods": 3},
     "hold": {"duration_s": 1.5},
     "lift_off": {},
     "tare": {},
@@ -53,8 +54,9 @@ def recipe(*steps: dict) -> dict:
 
 def test_the_step_types_in_the_schemas_order():
     assert STEP_TYPES == (
-        "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed", "hold",
-        "lift_off", "tare", "identify_drive", "loading_curve", "wear_test",
+        "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed",
+        "harmonic_force", "hold", "lift_off", "tare", "identify_drive", "loading_curve",
+        "wear_test",
     )
     assert set(STEP) == set(STEP_TYPES)
 
@@ -94,11 +96,12 @@ def test_the_safe_stop_has_its_own_type_and_label():
 
 
 def test_the_traits_the_report_and_the_dashboard_read():
-    assert types_with("sets_force") == {"touchdown", "force", "wear_test"}
+    assert types_with("sets_force") == {"touchdown", "force", "harmonic_force", "wear_test"}
     assert types_with("holds_disk_speed") == {"disk_speed", "wear_test"}
-    assert types_with("turns_disk") == {"disk_speed", "harmonic_speed", "wear_test"}
-    assert types_with("needs_contact") == {"force", "record_profile", "loading_curve",
-                                           "wear_test"}
+    assert types_with("turns_disk") == {"disk_speed", "harmonic_speed", "harmonic_force",
+                                        "wear_test"}
+    assert types_with("needs_contact") == {"force", "harmonic_force", "record_profile",
+                                           "loading_curve", "wear_test"}
     assert types_with("needs_lifted") == {"tare", "identify_drive"}
     assert types_with("records_profile") == {"record_profile"}
     with pytest.raises(ValueError, match="no step trait 'sets_speed'"):
@@ -143,9 +146,13 @@ def test_a_step_that_sets_the_force_is_held_to_the_recipes_limit(kind):
     steps = [step(kind)] if kind == "touchdown" else [step("touchdown"), step(kind)]
     with pytest.raises(RecipeError) as info:
         validate_recipe({**recipe(*steps), "max_normal_force_n": 40})
+    # the most it presses (a harmonic force's mean plus its amplitude), at its field
+    peak = steps[-1]["force_n"] + steps[-1].get("amplitude_n", 0)
+    field = BY_TYPE[kind].peak_force_field
+    assert field == ("amplitude_n" if kind == "harmonic_force" else "force_n")
     assert {(tuple(e["loc"]), e["msg"]) for e in info.value.errors} >= {
-        (("steps", len(steps) - 1, "force_n"),
-         f"{steps[-1]['force_n']} N exceeds the recipe's max_normal_force_n 40 N")}
+        (("steps", len(steps) - 1, field),
+         f"{peak} N exceeds the recipe's max_normal_force_n 40 N")}
 
 
 @pytest.mark.parametrize("kind", sorted(types_with("turns_disk")))

@@ -1,0 +1,108 @@
+"""The harmonic_force step (controller.steps.harmonic_force, harmonic_force_run): the normal
+force swept about its mean, its figures against what the trace holds, the friction's lag
+behind the force on a pair with a memory of its load, and the refusals at their fields."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.simrun import run_recipe
+from tribo.controller.recipe import RecipeError, validate_recipe
+from tribo.controller.trace import TRACE_COLUMNS
+
+T_S = 0.002
+COL = {name: i for i, name in enumerate(TRACE_COLUMNS)}
+
+
+def sweep(frequency_hz: float, amplitude_n: float = 50.0, periods: float = 10) -> dict:
+    return {"name": "harmonic-force", "steps": [
+        {"type": "touchdown", "force_n": 200},
+        {"type": "harmonic_force", "force_n": 200, "amplitude_n": amplitude_n,
+         "frequency_hz": frequency_hz, "periods": periods, "rpm": 30}]}
+
+
+def from_trace(out, frequency_hz: float, column: str) -> tuple[float, float]:
+    """(amplitude, phase in degrees against sin(2 pi f t) from the step's start) of a trace
+    column over the step's whole periods after its first, by correlation with sin and cos
+    (an estimate of its own, not the step's least squares)."""
+    step = next(s for s in out.summary["steps"] if s["type"] == "harmonic_force")
+    rows = np.array([r for r in out.rows if r[COL["step"]] == step["index"]])
+    t = rows[:, COL["t_s"]] - rows[0, COL["t_s"]]
+    whole = math.floor(t[-1] * frequency_hz + 1e-9)
+    keep = (t >= 1 / frequency_hz - 1e-9) & (t < whole / frequency_hz - 1e-9)
+    x, w = rows[keep, COL[column]], 2 * math.pi * frequency_hz * t[keep]
+    x = x - x.mean()
+    a, b = 2 * np.mean(x * np.sin(w)), 2 * np.mean(x * np.cos(w))
+    return math.hypot(a, b), math.degrees(math.atan2(b, a))
+
+
+@pytest.mark.parametrize("rig,frequency_hz", [({}, 2.0), ({"suspension": {"fitted": True}}, 5.0)],
+                         ids=["reference-2Hz", "suspended-5Hz"])
+def test_the_figures_are_the_traces_amplitude_and_phase(rig, frequency_hz):
+    """Within 1 % and 1 degree of the trace's own. Without a learning feedforward the
+    paper's cascade follows +-50 N on 200 N with these errors (measured: -20 % and -37
+    degrees at 2 Hz on the reference rig, -54 % and -46 degrees at 5 Hz suspended)."""
+    out = run_recipe(sweep(frequency_hz), rig)
+    fig = out.figures("harmonic_force")
+    assert fig["harmonic_error"] is None
+    amplitude, phase = from_trace(out, frequency_hz, "normal_force_n")
+    asked, phase_asked = from_trace(out, frequency_hz, "normal_force_ref_n")
+    assert asked == pytest.approx(50.0, rel=1e-3)  # the trace's reference is the one asked
+    assert fig["force_amplitude_n"] == pytest.approx(amplitude, rel=0.01)
+    assert fig["force_phase_deg"] == pytest.approx(phase - phase_asked, abs=1.0)
+    assert fig["amplitude_error_pct"] == pytest.approx(100 * (amplitude - 50) / 50, abs=1.0)
+    assert fig["amplitude_error_pct"] < -10 and fig["force_phase_deg"] < -20  # the cascade
+    assert fig["mu_mean"] == pytest.approx(0.35, abs=0.01)
+    # a pair without memory: the friction follows the force in phase
+    assert abs(fig["friction_lag_deg"]) < 1.0
+    # the plot: mu and F_t against F_n, a loop over the phase
+    plot = out.summary["steps"][1]["plot"]
+    assert len(plot["normal_force_n"]) == 100
+    # its span: twice the fundamental's amplitude and what the harmonics add (not a pure
+    # tone: measured 88 N against 2 x 40 N at 2 Hz)
+    assert 0.95 * 2 * amplitude <= np.ptp(plot["normal_force_n"]) < 1.25 * 2 * amplitude
+    assert np.mean(plot["normal_force_n"]) == pytest.approx(fig["force_mean_n"], rel=0.01)
+
+
+def test_the_friction_lags_the_force_by_the_pairs_load_lag():
+    """A LuGre pair whose friction follows the normal force through tau_N = 20 ms: at 2 Hz
+    the friction force lags the measured normal force by atan(2 pi f tau_N) = 14.1
+    degrees (measured: 13.95)."""
+    tau, f = 0.02, 2.0
+    out = run_recipe(sweep(f), {"friction_pair": {"dynamics": {
+        "model": "lugre", "normal_force_lag_s": tau}}})
+    fig = out.figures("harmonic_force")
+    expected = math.degrees(math.atan(2 * math.pi * f * tau))
+    assert fig["friction_lag_deg"] == pytest.approx(expected, abs=1.0)
+    _, phase_n = from_trace(out, f, "normal_force_n")
+    _, phase_t = from_trace(out, f, "tangential_force_n")
+    assert fig["friction_lag_deg"] == pytest.approx(phase_n - phase_t, abs=1.0)
+    assert fig["friction_lag_s"] == pytest.approx(math.radians(expected) / (2 * math.pi * f),
+                                                  rel=0.1)
+
+
+def test_a_step_shorter_than_a_period_says_so():
+    fig = run_recipe(sweep(1.0, periods=0.5)).figures("harmonic_force")
+    assert fig["force_amplitude_n"] is None
+    assert "less than one whole period" in fig["harmonic_error"]
+
+
+@pytest.mark.parametrize("change,field,words", [
+    ({"amplitude_n": 199.5}, "amplitude_n", "the specimen would lift"),
+    ({"force_n": 1000.0, "amplitude_n": 900.0}, "amplitude_n",
+     "force_n + amplitude_n = 1900 N exceeds the normal force interlock's limit 1800 N"),
+    ({"frequency_hz": 60.0}, "frequency_hz", "at most 50"),
+    ({"rpm": -5.0}, "rpm", "at least 0"),
+    ({"bogus": 1}, "bogus", "unknown field 'bogus'"),
+])
+def test_refusals_name_the_field_and_the_limit(change, field, words):
+    recipe = sweep(2.0)
+    recipe["steps"][1].update(change)
+    with pytest.raises(RecipeError) as info:
+        validate_recipe(recipe)
+    errors = {tuple(e["loc"]): e["msg"] for e in info.value.errors}
+    assert ("steps", 1, field) in errors, errors
+    assert words in errors[("steps", 1, field)]

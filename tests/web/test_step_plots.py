@@ -1,0 +1,62 @@
+"""The run page's step plots in headless Chromium against a `tribo serve --pace fast` of its
+own: a harmonic_force run's friction against the normal force, both loops drawn with every
+phase-averaged point the run recorded, and no card for a run without such a step. Every wait
+is for a state of the page or the server, never for a time."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.liveserver import LiveServer
+from tests.web.test_dashboard import open_dashboard, wait_run
+
+pytestmark = pytest.mark.usefixtures("no_page_errors")  # a script error fails
+
+SWEEP = {"name": "harmonic-force", "steps": [
+    {"type": "touchdown", "force_n": 200},
+    {"type": "harmonic_force", "force_n": 200, "amplitude_n": 50, "frequency_hz": 2,
+     "periods": 6, "rpm": 30},
+    {"type": "lift_off"}]}
+
+
+@pytest.fixture(scope="module")
+def fast_server(tmp_path_factory):
+    server = LiveServer(tmp_path_factory.mktemp("console"), pace="fast")
+    yield server
+    server.stop()
+
+
+def open_run(page, server, run_id: int) -> None:
+    open_dashboard(page, server, f"#/runs/{run_id}")
+    page.wait_for_function(f"() => location.hash === '#/runs/{run_id}' && "
+                           "document.querySelector('#view-run').dataset.loaded === 'true'")
+
+
+def test_a_harmonic_force_run_draws_friction_against_the_force(page, fast_server):
+    run = fast_server.api("POST", "/api/runs", json={"recipe": SWEEP}).json()
+    assert wait_run(fast_server, run["id"], {"completed", "failed", "aborted"},
+                    timeout_s=120)["status"] == "completed"
+    results = fast_server.api("GET", f"/api/runs/{run['id']}/results").json()
+    step = next(s for s in results["figures"] if s["type"] == "harmonic_force")
+    recorded = len(step["plot"]["normal_force_n"])
+    assert recorded == 100
+
+    open_run(page, fast_server, run["id"])
+    host = page.locator("#run-step-plots")
+    assert host.get_attribute("data-plots") == "2"
+    assert page.locator("#run-step-plots").is_visible()
+    titles = page.eval_on_selector_all("#run-step-plots .xy-host", "ns => ns.map(n => n.dataset.plot)")
+    assert titles[0].startswith("harmonic force (step 2): μ against F_N")
+    assert titles[1].startswith("harmonic force (step 2): F_T against F_N, friction lag")
+    drawn = page.eval_on_selector_all("#run-step-plots .xy-host",
+                                      "ns => ns.map(n => Number(n.dataset.points))")
+    assert drawn == [recorded, recorded]
+
+    # a run without such a step: no card
+    plain = fast_server.api("POST", "/api/runs", json={"recipe": {
+        "name": "plain", "steps": [{"type": "hold", "duration_s": 0.2}]}}).json()
+    assert wait_run(fast_server, plain["id"], {"completed", "failed", "aborted"},
+                    timeout_s=60)["status"] == "completed"
+    open_run(page, fast_server, plain["id"])
+    assert host.get_attribute("data-plots") == "0"
+    assert not page.locator("#run-step-plots").is_visible()

@@ -1,0 +1,41 @@
+// The run page's plots of steps whose curves are not against time: a harmonic_force step's
+// friction against the normal force over its sweep (phase-averaged, as the engine records
+// its `plot`), a loop whose opening is the friction's lag behind the force.
+
+import { el, fmt } from "./util.js";
+import { xyPlot } from "./xyplot.js";
+
+const MEASURED = "#4fc3f7";
+const SECOND = "#81c784";
+
+function harmonicForcePlots(step) {
+  const p = step.plot;
+  const f = step.figures || {};
+  const name = `harmonic force (step ${step.index + 1})`;
+  return [
+    {title: `${name}: μ against F_N, μ mean ${fmt(f.mu_mean, 3)}`,
+      x: {label: "F_N", unit: "N"}, y: {label: "μ", unit: ""},
+      series: [{label: "μ over the sweep (phase-averaged)", x: p.normal_force_n, y: p.friction_coefficient,
+        color: MEASURED}]},
+    {title: `${name}: F_T against F_N, friction lag ${fmt(f.friction_lag_deg, 3)}°`,
+      x: {label: "F_N", unit: "N"}, y: {label: "F_T", unit: "N"},
+      series: [{label: "F_T over the sweep (phase-averaged)", x: p.normal_force_n, y: p.tangential_force_n,
+        color: SECOND}]},
+  ];
+}
+
+const PLOTS = {harmonic_force: harmonicForcePlots};
+
+/** Draw the step plots of `steps` (a run's results' figures) into `host`; returns how many. */
+export function stepPlots(host, steps) {
+  const specs = steps.filter((s) => s.plot && PLOTS[s.type]).flatMap((s) => PLOTS[s.type](s));
+  const boxes = specs.map((spec) => {
+    const box = el("div", {class: "xy-host", dataset: {plot: spec.title}});
+    xyPlot(box, spec);
+    return box;
+  });
+  host.replaceChildren(...boxes);
+  host.closest(".card").hidden = !boxes.length;
+  host.dataset.plots = String(boxes.length);
+  return boxes.length;
+}
