@@ -45,7 +45,8 @@ def test_a_harmonic_force_run_draws_friction_against_the_force(page, fast_server
     host = page.locator("#run-step-plots")
     assert host.get_attribute("data-plots") == "2"
     assert page.locator("#run-step-plots").is_visible()
-    titles = page.eval_on_selector_all("#run-step-plots .xy-host", "ns => ns.map(n => n.dataset.plot)")
+    titles = page.eval_on_selector_all("#run-step-plots .xy-host",
+                                       "ns => ns.map(n => n.dataset.plot)")
     assert titles[0].startswith("harmonic force (step 2): μ against F_N")
     assert titles[1].startswith("harmonic force (step 2): F_T against F_N, friction lag")
     drawn = page.eval_on_selector_all("#run-step-plots .xy-host",
