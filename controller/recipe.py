@@ -78,7 +78,7 @@ class Recipe(StrictModel):
     @model_validator(mode="after")
     def _check_sequence(self, info: ValidationInfo) -> Recipe:
         """The steps in order, by their traits and their families' own rules."""
-        seq = SequenceState(self.controller)
+        seq = SequenceState(self.controller, context_model(info))
         profile = False  # asked only when the feedforward needs it (it may query a store)
         available = validation_context(info).get("profile_available", False)
         feedforward_checked = False

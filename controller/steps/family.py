@@ -73,8 +73,9 @@ class SequenceState:
     """A recipe's steps checked in order as a whole: what the steps before this one left
     (contact, the force reference held) and the refusals found so far."""
 
-    def __init__(self, controller: ControllerConfig) -> None:
+    def __init__(self, controller: ControllerConfig, model: RigModel) -> None:
         self.controller = controller
+        self.model = model  # the rig model that will tune and run the recipe
         self.in_contact = False
         self.contact_at: int | None = None  # the touchdown that made the contact
         self.lifted_at: int | None = None  # the lift_off that broke it

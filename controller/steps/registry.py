@@ -25,6 +25,7 @@ from tribo.controller.steps.harmonic_speed import HARMONIC_SPEED
 from tribo.controller.steps.hold import HOLD
 from tribo.controller.steps.identify_drive import IDENTIFY_DRIVE
 from tribo.controller.steps.loading_curve import LOADING_CURVE
+from tribo.controller.steps.oscillation import OSCILLATION
 from tribo.controller.steps.record_profile import RECORD_PROFILE
 from tribo.controller.steps.wear_test import WEAR_TEST
 
@@ -41,6 +42,7 @@ FAMILIES: tuple[StepFamily, ...] = (
     DISK_SPEED,
     HARMONIC_SPEED,
     HARMONIC_FORCE,
+    OSCILLATION,
     HOLD,
     LIFT_OFF,
     TARE,

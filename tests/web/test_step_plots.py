@@ -1,6 +1,7 @@
 """The run page's step plots in headless Chromium against a `tribo serve --pace fast` of its
-own: a harmonic_force run's friction against the normal force, both loops drawn with every
-phase-averaged point the run recorded, and no card for a run without such a step. Every wait
+own: a harmonic_force step's friction against the normal force and an oscillation step's
+friction loop, drawn with every phase-averaged point the run recorded, and no card for a run
+without such a step. Every wait
 is for a state of the page or the server, never for a time."""
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ SWEEP = {"name": "harmonic-force", "steps": [
     {"type": "touchdown", "force_n": 200},
     {"type": "harmonic_force", "force_n": 200, "amplitude_n": 50, "frequency_hz": 2,
      "periods": 6, "rpm": 30},
+    {"type": "oscillation", "amplitude_mm": 5, "frequency_hz": 1, "cycles": 3},
     {"type": "lift_off"}]}
 
 
@@ -32,7 +34,7 @@ def open_run(page, server, run_id: int) -> None:
                            "document.querySelector('#view-run').dataset.loaded === 'true'")
 
 
-def test_a_harmonic_force_run_draws_friction_against_the_force(page, fast_server):
+def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
     run = fast_server.api("POST", "/api/runs", json={"recipe": SWEEP}).json()
     assert wait_run(fast_server, run["id"], {"completed", "failed", "aborted"},
                     timeout_s=120)["status"] == "completed"
@@ -43,15 +45,17 @@ def test_a_harmonic_force_run_draws_friction_against_the_force(page, fast_server
 
     open_run(page, fast_server, run["id"])
     host = page.locator("#run-step-plots")
-    assert host.get_attribute("data-plots") == "2"
+    assert host.get_attribute("data-plots") == "3"
     assert page.locator("#run-step-plots").is_visible()
     titles = page.eval_on_selector_all("#run-step-plots .xy-host",
                                        "ns => ns.map(n => n.dataset.plot)")
     assert titles[0].startswith("harmonic force (step 2): μ against F_N")
     assert titles[1].startswith("harmonic force (step 2): F_T against F_N, friction lag")
+    assert titles[2].startswith("oscillation (step 3): friction loop, ")
+    assert "did not follow" not in titles[2]
     drawn = page.eval_on_selector_all("#run-step-plots .xy-host",
                                       "ns => ns.map(n => Number(n.dataset.points))")
-    assert drawn == [recorded, recorded]
+    assert drawn == [recorded, recorded, 100]
 
     # a run without such a step: no card
     plain = fast_server.api("POST", "/api/runs", json={"recipe": {

@@ -1,6 +1,8 @@
-// The run page's plots of steps whose curves are not against time: a harmonic_force step's
-// friction against the normal force over its sweep (phase-averaged, as the engine records
-// its `plot`), a loop whose opening is the friction's lag behind the force.
+// The run page's plots of steps whose curves are not against time (phase-averaged, as the
+// engine records each step's `plot`): a harmonic_force step's friction against the normal
+// force over its sweep, a loop whose opening is the friction's lag behind the force; an
+// oscillation step's friction loop, F_T against the track's position, whose area is the
+// energy a cycle dissipates.
 
 import { el, fmt } from "./util.js";
 import { xyPlot } from "./xyplot.js";
@@ -24,7 +26,18 @@ function harmonicForcePlots(step) {
   ];
 }
 
-const PLOTS = {harmonic_force: harmonicForcePlots};
+function oscillationPlots(step) {
+  const p = step.plot;
+  const f = step.figures || {};
+  const name = `oscillation (step ${step.index + 1})`;
+  const followed = f.stroke_followed === false ? " — the disk did not follow the stroke" : "";
+  return [{title: `${name}: friction loop, ${fmt(f.energy_per_cycle_j, 3)} J per cycle${followed}`,
+    x: {label: "track position", unit: "mm"}, y: {label: "F_T", unit: "N"},
+    series: [{label: `F_T (μ forward ${fmt(f.mu_forward, 3)}, backward ${fmt(f.mu_backward, 3)})`,
+      x: p.displacement_mm, y: p.tangential_force_n, color: MEASURED}]}];
+}
+
+const PLOTS = {harmonic_force: harmonicForcePlots, oscillation: oscillationPlots};
 
 /** Draw the step plots of `steps` (a run's results' figures) into `host`; returns how many. */
 export function stepPlots(host, steps) {

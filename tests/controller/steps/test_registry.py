@@ -33,6 +33,7 @@ STEP = {
     "disk_speed": {"rpm": 30, "duration_s": 2},
     "harmonic_speed": {"mean_rpm": 30, "amplitude_rpm": 10, "frequency_hz": 1, "periods": 2},
     "harmonic_force": {"force_n": 60, "amplitude_n": 20, "frequency_hz": 2, "periods": 3},
+    "oscillation": {"amplitude_mm": 2, "frequency_hz": 1, "cycles": 2},
     "hold": {"duration_s": 1.5},
     "lift_off": {},
     "tare": {},
@@ -55,8 +56,8 @@ def recipe(*steps: dict) -> dict:
 def test_the_step_types_in_the_schemas_order():
     assert STEP_TYPES == (
         "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed",
-        "harmonic_force", "hold", "lift_off", "tare", "identify_drive", "loading_curve",
-        "wear_test",
+        "harmonic_force", "oscillation", "hold", "lift_off", "tare", "identify_drive",
+        "loading_curve", "wear_test",
     )
     assert set(STEP) == set(STEP_TYPES)
 
@@ -99,9 +100,9 @@ def test_the_traits_the_report_and_the_dashboard_read():
     assert types_with("sets_force") == {"touchdown", "force", "harmonic_force", "wear_test"}
     assert types_with("holds_disk_speed") == {"disk_speed", "wear_test"}
     assert types_with("turns_disk") == {"disk_speed", "harmonic_speed", "harmonic_force",
-                                        "wear_test"}
-    assert types_with("needs_contact") == {"force", "harmonic_force", "record_profile",
-                                           "loading_curve", "wear_test"}
+                                        "oscillation", "wear_test"}
+    assert types_with("needs_contact") == {"force", "harmonic_force", "oscillation",
+                                           "record_profile", "loading_curve", "wear_test"}
     assert types_with("needs_lifted") == {"tare", "identify_drive"}
     assert types_with("records_profile") == {"record_profile"}
     with pytest.raises(ValueError, match="no step trait 'sets_speed'"):
