@@ -12,6 +12,7 @@ reading a recipe (the console's and the CLI's start) loads no state machine.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -119,3 +120,31 @@ class StepFamily:
     def type(self) -> str:
         """The type tag of the family's steps (the default of its model's `type`)."""
         return self.model.model_fields["type"].default
+
+
+REVERSAL_TORQUE_SHARE = 0.5
+"""The share of the disk motor's peak torque a reversal may need (chosen: half, so the speed
+loop keeps as much again to follow its reference)."""
+REVERSAL_MU = 1.0
+"""The friction coefficient a reversal is judged against (chosen: 1, more than a dry pair
+shows; the pair's own is what the test measures, so it cannot be assumed smaller)."""
+
+
+def reversal_refusal(seq: SequenceState, amplitude_rad_s: float, frequency_hz: float,
+                     what: str) -> str | None:
+    """Why the disk drive cannot reverse a harmonic disk speed of `amplitude_rad_s` at
+    `frequency_hz` in time (None when it can): its peak acceleration, with the drive's own
+    friction and the pad's at REVERSAL_MU under the force held, needs more than
+    REVERSAL_TORQUE_SHARE of the disk motor's peak torque (the rig model's figures)."""
+    disk = seq.model.disk
+    belt = disk.belt_ratio
+    accel_motor = amplitude_rad_s * 2.0 * math.pi * frequency_hz * belt
+    pad_nm = REVERSAL_MU * seq.force_ref_n * disk.track_radius_m / belt
+    need = disk.inertia_kgm2 * accel_motor + disk.coulomb_torque_nm + pad_nm
+    allowed = REVERSAL_TORQUE_SHARE * disk.peak_torque_nm
+    if need <= allowed:
+        return None
+    return (f"a reversal the disk cannot make in time: {what} needs {need:.3g} N m of the "
+            f"disk motor (its inertia, its friction and the pad's at mu {REVERSAL_MU:g} "
+            f"under {seq.force_ref_n:g} N), more than {REVERSAL_TORQUE_SHARE:.0%} of its "
+            f"peak torque, {allowed:.3g} N m; lower frequency_hz or the amplitude")

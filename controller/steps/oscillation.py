@@ -9,7 +9,13 @@ from typing import Literal
 
 from pydantic import Field, ValidationInfo, field_validator
 
-from tribo.controller.steps.family import RunPlan, SequenceState, StepFamily, StepTraits
+from tribo.controller.steps.family import (
+    RunPlan,
+    SequenceState,
+    StepFamily,
+    StepTraits,
+    reversal_refusal,
+)
 from tribo.controller.steps.schema import (
     StepModel,
     check_disk_rpm,
@@ -19,15 +25,7 @@ from tribo.controller.steps.schema import (
 from tribo.controller.strict import fmt
 from tribo.controller.units import M_PER_MM, RAD_S_TO_RPM, TWO_PI
 
-__all__ = ["OSCILLATION", "OscillationStep", "REVERSAL_TORQUE_SHARE", "REVERSAL_MU"]
-
-REVERSAL_TORQUE_SHARE = 0.5
-"""The share of the disk motor's peak torque a reversal may need (chosen: half, so the speed
-loop keeps as much again to follow its reference)."""
-REVERSAL_MU = 1.0
-"""The friction coefficient a reversal is judged against (chosen: 1, more than a dry pair
-shows; the pair's own is what the test measures, so it cannot be assumed smaller)."""
-
+__all__ = ["OSCILLATION", "OscillationStep"]
 
 class OscillationStep(StepModel):
     """The disk track moved as amplitude_mm sin(2 pi f t) for `cycles`: the disk speed
@@ -66,27 +64,13 @@ class OscillationStep(StepModel):
         return value
 
 
-def reversal_torque_nm(step: OscillationStep, seq: SequenceState) -> float:
-    """The disk motor torque the stroke's peak acceleration needs, with the drive's own
-    friction and the pad's at REVERSAL_MU and the force held (the rig model's figures)."""
-    disk = seq.model.disk
-    radius, belt = disk.track_radius_m, disk.belt_ratio
-    omega = TWO_PI * step.frequency_hz
-    accel_motor = step.amplitude_mm * M_PER_MM * omega**2 / radius * belt  # rad/s^2
-    pad_nm = REVERSAL_MU * seq.force_ref_n * radius / belt
-    return disk.inertia_kgm2 * accel_motor + disk.coulomb_torque_nm + pad_nm
-
-
 def _check(step: OscillationStep, i: int, seq: SequenceState) -> None:
-    need = reversal_torque_nm(step, seq)
-    allowed = REVERSAL_TORQUE_SHARE * seq.model.disk.peak_torque_nm
-    if need > allowed:
-        seq.refuse(("steps", i, "frequency_hz"), "reversal_too_fast",
-                   f"a reversal the disk cannot make in time: {fmt(step.amplitude_mm)} mm at "
-                   f"{fmt(step.frequency_hz)} Hz needs {need:.3g} N m of the disk motor (its "
-                   f"inertia, its friction and the pad's at mu {fmt(REVERSAL_MU)} under "
-                   f"{fmt(seq.force_ref_n)} N), more than {fmt(REVERSAL_TORQUE_SHARE * 100)} % "
-                   f"of its peak torque, {allowed:.3g} N m; lower frequency_hz or amplitude_mm")
+    peak_rad_s = step.amplitude_mm * M_PER_MM * TWO_PI * step.frequency_hz / (
+        seq.model.disk.track_radius_m)
+    refusal = reversal_refusal(seq, peak_rad_s, step.frequency_hz,
+                               f"{fmt(step.amplitude_mm)} mm at {fmt(step.frequency_hz)} Hz")
+    if refusal is not None:
+        seq.refuse(("steps", i, "frequency_hz"), "reversal_too_fast", refusal)
 
 
 def _plan(step: OscillationStep, plan: RunPlan) -> None:
