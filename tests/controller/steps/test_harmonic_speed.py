@@ -78,9 +78,10 @@ def test_the_curve_of_a_lugre_pair_lies_on_its_steady_state_in_every_bin(tmp_pat
 
 
 def test_a_static_pairs_hysteresis_is_the_rigs_floor():
-    """The same sweep on the static pair: what the rig itself leaves between the branches
-    (load ripple, the speed loop), the floor under which no pair's hysteresis can be told
-    (measured: 0.0028 at most, a quarter of the soft LuGre pair's)."""
+    """The same sweep on the static pair, which has no hysteresis: what the rig and the
+    processing leave between the branches (most of it the 3 Hz filter's), the floor under
+    which no pair's hysteresis can be told (measured: 0.0028 at most, a quarter of the soft
+    LuGre pair's)."""
     fig = run_recipe(RECIPE).figures("harmonic_speed")
     assert fig["hysteresis_mu_max"] < 0.005
     assert fig["hysteresis_mu_max"] < 0.5 * true_hysteresis()["hysteresis_mu_max"]
