@@ -8,8 +8,9 @@
   the plant is down and runs again once it is back;
 - the console (`create_app(..., io=...)`) runs a run over UDP and shows the link.
 
-The recipe is a shortened stribeck-200N (the same steps, ~7.5 s at real time rather
-than 70 s); the full example is benchmarks/bench_udp.py's.
+The recipe is a shortened stribeck-200N (the same steps, with a harmonic force and an
+oscillation added: ~10.5 s at real time rather than 70 s); the full example is
+benchmarks/bench_udp.py's.
 """
 
 from __future__ import annotations
@@ -57,6 +58,10 @@ STRIBECK_SHORT = {
         {"type": "disk_speed", "rpm": 33, "duration_s": 1.0},
         {"type": "harmonic_speed", "mean_rpm": 50, "amplitude_rpm": 48, "frequency_hz": 1.0,
          "periods": 1, "stribeck": True},
+        # the dynamic-friction steps: the normal force swept, the disk reversing
+        {"type": "harmonic_force", "force_n": 250, "amplitude_n": 50, "frequency_hz": 2.0,
+         "periods": 2},
+        {"type": "oscillation", "amplitude_mm": 5, "frequency_hz": 1.0, "cycles": 2},
         {"type": "hold", "duration_s": 0.5},
         {"type": "lift_off"},
     ],
@@ -116,7 +121,7 @@ def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys
         assert np.abs(udp[name][:250] - th.ambient_temp_c).max() < 10 * th.thermocouple_noise_c
     # the specimen warms by the friction's heat: at most its share of the work over its heat
     # capacity (it also cools, and its thermocouple lags a second), but most of it, for the
-    # 7.6 s run is short of its 120 s time constant
+    # 10.6 s run is short of its 120 s time constant
     work_j = float(np.sum(np.abs(udp["tangential_force_n"] * udp["sliding_speed_m_s"]))
                    * rig.sampling.period_s)
     adiabatic_k = th.partition_specimen * work_j / th.specimen_heat_capacity_j_per_k
