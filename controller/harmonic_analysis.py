@@ -1,6 +1,7 @@
-"""A signal's component at one frequency, by least squares: what a lock-in amplifier
-reads. The harmonic steps judge how a loop followed a sinusoidal reference with it, and how
-far the friction lags the normal force."""
+"""Signals' components at one frequency, by least squares, summed as the samples come: what
+a lock-in amplifier reads, in constant memory however long the step. The harmonic steps
+judge how a loop followed a sinusoidal reference with it, and how far the friction lags
+the normal force."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -19,29 +19,81 @@ class Harmonic:
     mean: float
     amplitude: float
     phase_rad: float
-    rms_residual: float
 
     @property
     def phase_deg(self) -> float:
         return math.degrees(self.phase_rad)
 
 
-def harmonic_of(values: ArrayLike, t_s: ArrayLike, frequency_hz: float) -> Harmonic:
-    """The least-squares fit of mean + a sin + b cos at `frequency_hz` (whole periods make
-    it exact for a pure tone; the residual says how much else the signal holds)."""
-    x = np.asarray(values, dtype=float)
-    t = np.asarray(t_s, dtype=float)
-    if x.shape != t.shape or x.ndim != 1 or x.size < 3:
-        raise ValueError(f"need matching one-dimensional samples, at least 3, got "
-                         f"{x.shape} and {t.shape}")
-    w = 2.0 * math.pi * frequency_hz * t
-    design = np.column_stack((np.ones_like(t), np.sin(w), np.cos(w)))
-    (mean, a, b), *_ = np.linalg.lstsq(design, x, rcond=None)
-    residual = x - design @ np.array([mean, a, b])
-    return Harmonic(float(mean), float(math.hypot(a, b)), float(math.atan2(b, a)),
-                    float(np.sqrt(np.mean(residual**2))))
+class HarmonicSums:
+    """The normal equations of mean + a sin + b cos at `frequency_hz` for `channels`
+    signals, summed sample by sample (whole periods make the fit exact for a pure tone)."""
+
+    __slots__ = ("omega", "n", "s", "c", "ss", "sc", "cc", "y", "ys", "yc")
+
+    def __init__(self, frequency_hz: float, channels: int) -> None:
+        self.omega = 2.0 * math.pi * frequency_hz
+        self.n = 0
+        self.s = self.c = self.ss = self.sc = self.cc = 0.0
+        self.y = [0.0] * channels
+        self.ys = [0.0] * channels
+        self.yc = [0.0] * channels
+
+    def add(self, t_s: float, values: tuple[float, ...]) -> None:
+        w = self.omega * t_s
+        s, c = math.sin(w), math.cos(w)
+        self.n += 1
+        self.s += s
+        self.c += c
+        self.ss += s * s
+        self.sc += s * c
+        self.cc += c * c
+        y, ys, yc = self.y, self.ys, self.yc
+        for i, v in enumerate(values):
+            y[i] += v
+            ys[i] += v * s
+            yc[i] += v * c
+
+    def harmonic(self, channel: int) -> Harmonic | None:
+        """The fit of one signal; None with fewer than 3 samples or a singular system."""
+        if self.n < 3:
+            return None
+        a = np.array([[self.n, self.s, self.c], [self.s, self.ss, self.sc],
+                      [self.c, self.sc, self.cc]])
+        b = np.array([self.y[channel], self.ys[channel], self.yc[channel]])
+        try:
+            mean, p, q = np.linalg.solve(a, b)
+        except np.linalg.LinAlgError:
+            return None
+        return Harmonic(float(mean), float(math.hypot(p, q)), float(math.atan2(q, p)))
 
 
 def wrapped_rad(angle_rad: float) -> float:
     """An angle in (-pi, pi]."""
     return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)
+
+
+class PhaseBins:
+    """Signals averaged by the phase of a periodic motion into `bins` bins, summed as the
+    samples come (a loop to plot, in constant memory)."""
+
+    __slots__ = ("frequency_hz", "bins", "count", "sums")
+
+    def __init__(self, frequency_hz: float, bins: int, channels: int) -> None:
+        self.frequency_hz = frequency_hz
+        self.bins = bins
+        self.count = [0] * bins
+        self.sums = [[0.0] * bins for _ in range(channels)]
+
+    def add(self, t_s: float, values: tuple[float, ...]) -> None:
+        phase = (t_s * self.frequency_hz) % 1.0
+        k = min(int(phase * self.bins), self.bins - 1)
+        self.count[k] += 1
+        for i, v in enumerate(values):
+            self.sums[i][k] += v
+
+    def means(self) -> list[np.ndarray]:
+        """Each signal's mean per filled bin, in phase order."""
+        count = np.array(self.count, dtype=float)
+        filled = count > 0
+        return [np.array(s)[filled] / count[filled] for s in self.sums]

@@ -7,11 +7,12 @@ builds one (`registry.behaviour`)."""
 from __future__ import annotations
 
 import math
-from array import array
 
 import numpy as np
 
+from tribo.controller.harmonic_analysis import PhaseBins
 from tribo.controller.steps.base import StepContext, StepFailed, TimedStep
+from tribo.controller.steps.figures import RunningStats
 from tribo.controller.steps.oscillation import OscillationStep
 from tribo.controller.trace import MIN_FORCE_FOR_MU_N
 from tribo.controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, TWO_PI
@@ -33,7 +34,11 @@ loop drawn smooth, 3.6 degrees a point)."""
 
 class Oscillation(TimedStep):
     """The disk reciprocating; figures over the cycles after the first (the first alone
-    when there is only one), a step that did not run one whole cycle has none."""
+    when there is only one), summed as the periods come (constant memory, however long the
+    step); a step that did not run one whole cycle has none.
+
+    Mid-stroke is judged against the stroke the cycle before made (its centre and half its
+    peak-to-peak), the first cycle's against the stroke asked."""
 
     kind = "oscillation"
 
@@ -46,11 +51,14 @@ class Oscillation(TimedStep):
         self._radius_m = 0.0
         self._angle0 = 0.0
         self._gain_per_s = 0.0
-        self._t = array("d")
-        self._x = array("d")  # the track's position from where the step began, m
-        self._v = array("d")
-        self._fn = array("d")
-        self._ft = array("d")
+        whole = math.floor(spec.cycles + 1e-9)
+        self._first = 1 if whole >= 2 else 0
+        self._whole = whole
+        self._cycle = -1  # the cycle the samples are in
+        self._range = (-spec.amplitude_mm * M_PER_MM, spec.amplitude_mm * M_PER_MM)
+        self._now = _Cycle()
+        self._done: list[_Cycle] = []  # the cycles analysed, each with its figures
+        self._loop = PhaseBins(spec.frequency_hz, PLOT_BINS, 3)  # x, F_n, F_t
 
     def start(self, ctx: StepContext) -> None:
         if not ctx.in_contact:
@@ -76,36 +84,71 @@ class Oscillation(TimedStep):
     def update(self, ctx: StepContext) -> bool:
         m = ctx.meas
         x = (m.disk_angle_rad - self._angle0) * self._radius_m
-        self._t.append(self.elapsed_s)
-        self._x.append(x)
-        self._v.append(m.disk_speed_rad_s * self._radius_m)
-        self._fn.append(m.normal_force_n)
-        self._ft.append(m.tangential_force_n)
-        done = self.done(ctx)
-        if done:
+        if self.done(ctx):
+            self._close()
             ctx.set_disk_rpm(0.0)  # the disk left at rest
-        else:
-            self._apply(ctx, x)
-        return done
+            return True
+        t = self.elapsed_s
+        cycle = math.floor(t * self.spec.frequency_hz + 1e-9)
+        if cycle != self._cycle:
+            self._close()
+            self._cycle = cycle
+        v = m.disk_speed_rad_s * self._radius_m
+        self._now.add(x, v, m.normal_force_n, m.tangential_force_n, self._range, ctx.period_s)
+        if self._first <= cycle < self._whole:
+            self._loop.add(t, (x, m.normal_force_n, m.tangential_force_n))
+        self._apply(ctx, x)
+        return False
+
+    def _close(self) -> None:
+        """The cycle that ended: kept if it is analysed; its stroke judges the next one's
+        mid-stroke."""
+        now = self._now
+        if now.samples:
+            if self._first <= self._cycle < self._whole:
+                self._done.append(now)
+            self._range = (now.x_min, now.x_max)
+        self._now = _Cycle()
 
     def finish(self, ctx: StepContext) -> None:
-        arrays = [np.frombuffer(a) for a in (self._t, self._x, self._v, self._fn, self._ft)]
-        self.figures = analyse(*arrays, self.spec, ctx.period_s)
-        if self.figures.get("oscillation_error") is None:
-            self.plot = friction_loop(*arrays, self.spec)
+        self.figures = analyse(self._done, self.spec)
+        if self.figures["oscillation_error"] is None:
+            x, f_n, f_t = self._loop.means()
+            self.plot = {"displacement_mm": (x * MM_PER_M).tolist(),
+                         "tangential_force_n": f_t.tolist(),
+                         "friction_coefficient": (
+                             f_t / np.maximum(f_n, MIN_FORCE_FOR_MU_N)).tolist()}
 
 
-def _cycles(t: np.ndarray, spec: OscillationStep) -> list[slice]:
-    """Each whole cycle analysed: those after the first, or the first when it is the only
-    one."""
-    whole = math.floor(t[-1] * spec.frequency_hz + 1e-9) if t.size else 0
-    edges = np.searchsorted(t, np.arange(whole + 1) / spec.frequency_hz - 1e-9)
-    cycles = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
-    return cycles[1:] if len(cycles) > 1 else cycles
+class _Cycle:
+    """One cycle's sums: its stroke, mu at mid-stroke each way, the friction's work."""
+
+    __slots__ = ("samples", "x_min", "x_max", "peak_m_s", "forward", "backward", "work_j")
+
+    def __init__(self) -> None:
+        self.samples = 0
+        self.x_min, self.x_max = math.inf, -math.inf
+        self.peak_m_s = 0.0
+        self.forward = RunningStats()
+        self.backward = RunningStats()
+        self.work_j = 0.0
+
+    def add(self, x: float, v: float, fn: float, ft: float, stroke: tuple[float, float],
+            period_s: float) -> None:
+        self.samples += 1
+        self.x_min, self.x_max = min(self.x_min, x), max(self.x_max, x)
+        self.peak_m_s = max(self.peak_m_s, abs(v))
+        self.work_j += ft * v * period_s
+        lo, hi = stroke
+        half = 0.5 * (hi - lo)
+        if fn >= MIN_FORCE_FOR_MU_N and abs(x - (lo + half)) <= MID_STROKE_SHARE * half:
+            if v > 0.0:
+                self.forward.add(ft / fn)
+            elif v < 0.0:
+                self.backward.add(-ft / fn)
 
 
-def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, fn: np.ndarray, ft: np.ndarray,
-            spec: OscillationStep, period_s: float) -> dict[str, float | str | None]:
+def analyse(cycles: list[_Cycle], spec: OscillationStep) -> dict[str, float | str | None]:
     """The figures: the stroke's measured amplitude, its error against the one asked and
     whether the disk followed it, the peak speed, mu at mid-stroke in each direction (both
     as magnitudes) and their spread over the cycles, the energy one cycle dissipates (the
@@ -113,27 +156,13 @@ def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, fn: np.ndarray, ft: np.
     names = ("stroke_amplitude_mm", "stroke_error_pct", "stroke_followed", "peak_speed_m_s",
              "mu_forward", "mu_backward", "mu_forward_std", "mu_backward_std",
              "energy_per_cycle_j", "cycles_analysed")
-    cycles = [c for c in _cycles(t, spec) if c.stop - c.start >= 4]
+    cycles = [c for c in cycles if c.samples >= 4]
     if not cycles:
         return {**dict.fromkeys(names), "oscillation_note": None,
                 "oscillation_error": "the step ran less than one whole cycle of its "
                 "oscillation: no figures"}
-    forward, backward, energy, strokes, peaks = [], [], [], [], []
-    for c in cycles:
-        xc, vc, fnc, ftc = x[c], v[c], fn[c], ft[c]
-        half = 0.5 * float(np.ptp(xc))
-        centre = float(xc.min()) + half
-        mid = (np.abs(xc - centre) <= MID_STROKE_SHARE * half) & (fnc >= MIN_FORCE_FOR_MU_N)
-        mu = np.zeros_like(ftc)
-        np.divide(ftc, fnc, out=mu, where=fnc >= MIN_FORCE_FOR_MU_N)
-        ahead, back = mid & (vc > 0.0), mid & (vc < 0.0)
-        if ahead.any():
-            forward.append(float(mu[ahead].mean()))
-        if back.any():
-            backward.append(float(-mu[back].mean()))
-        energy.append(float(np.sum(ftc * vc) * period_s))
-        strokes.append(half)
-        peaks.append(float(np.abs(vc).max()))
+    forward = [c.forward.mean for c in cycles if c.forward.n]
+    backward = [c.backward.mean for c in cycles if c.backward.n]
 
     def mean(values: list[float]) -> float | None:
         return float(np.mean(values)) if values else None
@@ -141,7 +170,7 @@ def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, fn: np.ndarray, ft: np.
     def std(values: list[float]) -> float | None:
         return float(np.std(values, ddof=1)) if len(values) > 1 else None
 
-    stroke_mm = float(np.mean(strokes)) * MM_PER_M
+    stroke_mm = float(np.mean([0.5 * (c.x_max - c.x_min) for c in cycles])) * MM_PER_M
     error_pct = 100.0 * (stroke_mm - spec.amplitude_mm) / spec.amplitude_mm
     followed = abs(error_pct) <= STROKE_TOLERANCE_PCT
     note = None if followed else (
@@ -150,28 +179,8 @@ def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, fn: np.ndarray, ft: np.
         "figures are of the motion it made, not of the test asked")
     return {"stroke_amplitude_mm": stroke_mm, "stroke_error_pct": error_pct,
             "stroke_followed": followed, "oscillation_note": note,
-            "peak_speed_m_s": mean(peaks), "mu_forward": mean(forward),
+            "peak_speed_m_s": mean([c.peak_m_s for c in cycles]), "mu_forward": mean(forward),
             "mu_backward": mean(backward), "mu_forward_std": std(forward),
-            "mu_backward_std": std(backward), "energy_per_cycle_j": mean(energy),
+            "mu_backward_std": std(backward),
+            "energy_per_cycle_j": mean([c.work_j for c in cycles]),
             "cycles_analysed": len(cycles), "oscillation_error": None}
-
-
-def friction_loop(t: np.ndarray, x: np.ndarray, v: np.ndarray, fn: np.ndarray,
-                  ft: np.ndarray, spec: OscillationStep) -> dict[str, list[float]]:
-    """F_t and mu against the track's position over the cycles analysed, averaged by
-    phase (PLOT_BINS): the friction loop, whose area is the energy a cycle dissipates."""
-    cycles = _cycles(t, spec)
-    keep = np.concatenate([np.arange(c.start, c.stop) for c in cycles])
-    phase = (t[keep] * spec.frequency_hz) % 1.0
-    bins = np.minimum((phase * PLOT_BINS).astype(np.int64), PLOT_BINS - 1)
-    counts = np.bincount(bins, minlength=PLOT_BINS)
-    filled = counts > 0
-
-    def binned(values: np.ndarray) -> np.ndarray:
-        return np.bincount(bins, weights=values[keep], minlength=PLOT_BINS)[filled] / counts[
-            filled]
-
-    f_n, f_t = binned(fn), binned(ft)
-    return {"displacement_mm": (binned(x) * MM_PER_M).tolist(),
-            "tangential_force_n": f_t.tolist(),
-            "friction_coefficient": (f_t / np.maximum(f_n, MIN_FORCE_FOR_MU_N)).tolist()}
