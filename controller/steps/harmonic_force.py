@@ -15,7 +15,7 @@ from tribo.controller.steps.schema import (
     StepModel,
     check_disk_rpm,
     check_force,
-    check_implied_duration,
+    check_periodic_duration,
 )
 from tribo.controller.strict import fmt
 
@@ -68,11 +68,7 @@ class HarmonicForceStep(StepModel):
     @field_validator("periods")
     @classmethod
     def _duration_in_range(cls, value: float, info: ValidationInfo) -> float:
-        frequency = info.data.get("frequency_hz")
-        if frequency is not None:
-            check_implied_duration(value / frequency, f"{fmt(value)} periods at "
-                                    f"{fmt(frequency)} Hz")
-        return value
+        return check_periodic_duration(value, info)
 
     @field_validator("rpm")
     @classmethod

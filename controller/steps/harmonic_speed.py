@@ -11,7 +11,7 @@ from pydantic import Field, ValidationError, ValidationInfo, field_validator, mo
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from tribo.controller.steps.family import RunPlan, SequenceState, StepFamily, StepTraits
-from tribo.controller.steps.schema import StepModel, check_disk_rpm, check_implied_duration
+from tribo.controller.steps.schema import StepModel, check_disk_rpm, check_periodic_duration
 from tribo.controller.strict import fmt
 
 __all__ = ["HARMONIC_SPEED", "HarmonicSpeedStep"]
@@ -88,11 +88,7 @@ class HarmonicSpeedStep(StepModel):
     @field_validator("periods")
     @classmethod
     def _duration_in_range(cls, value: float, info: ValidationInfo) -> float:
-        frequency = info.data.get("frequency_hz")
-        if frequency is not None:
-            check_implied_duration(value / frequency, f"{fmt(value)} periods at "
-                                    f"{fmt(frequency)} Hz")
-        return value
+        return check_periodic_duration(value, info)
 
 
 def _check(step: HarmonicSpeedStep, i: int, seq: SequenceState) -> None:

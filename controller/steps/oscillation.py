@@ -19,7 +19,7 @@ from tribo.controller.steps.family import (
 from tribo.controller.steps.schema import (
     StepModel,
     check_disk_rpm,
-    check_implied_duration,
+    check_periodic_duration,
     context_rig,
 )
 from tribo.controller.strict import fmt
@@ -57,11 +57,7 @@ class OscillationStep(StepModel):
     @field_validator("cycles")
     @classmethod
     def _duration_in_range(cls, value: float, info: ValidationInfo) -> float:
-        frequency = info.data.get("frequency_hz")
-        if frequency is not None:
-            check_implied_duration(value / frequency, f"{fmt(value)} cycles at "
-                                    f"{fmt(frequency)} Hz")
-        return value
+        return check_periodic_duration(value, info, "cycles")
 
 
 def _check(step: OscillationStep, i: int, seq: SequenceState) -> None:

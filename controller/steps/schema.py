@@ -116,6 +116,14 @@ def check_implied_duration(duration: float, what: str) -> None:
         )
 
 
+def check_periodic_duration(count: float, info: ValidationInfo, unit: str = "periods") -> float:
+    """`count` periods (or cycles) of the step's `frequency_hz` last at most a day."""
+    frequency = info.data.get("frequency_hz")
+    if frequency is not None:
+        check_implied_duration(count / frequency, f"{fmt(count)} {unit} at {fmt(frequency)} Hz")
+    return count
+
+
 def context_model(info: ValidationInfo) -> RigModel:
     """The rig model of the validation context, or the rig's nominal model."""
     return validation_context(info).get("model") or RigModel.build(context_rig(info))
