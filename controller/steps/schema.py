@@ -19,7 +19,8 @@ from tribo.controller.rig_facts import RigFacts
 from tribo.controller.strict import StrictModel, fmt
 
 __all__ = ["MAX_STEP_DURATION_S", "MIN_FORCE_N", "StepModel", "check_disk_rpm",
-           "check_force", "check_implied_duration", "check_ramp", "context_model",
+           "check_force", "check_implied_duration", "check_periodic_duration", "check_ramp",
+           "context_model",
            "context_rig", "normal_force_limit_n", "rig_limit", "validation_context"]
 
 
