@@ -307,6 +307,12 @@ def fit_stribeck(speed_m_s: ArrayLike, friction_coefficient: ArrayLike) -> Strib
     )
 
 
+SAMPLES_PER_BIN = 40
+"""A recording is binned into at most one speed bin per this many samples (chosen: a
+harmonic spends 2 / pi of the mean time in its middle bins, so each branch of those then
+holds about 13 samples, over MIN_BRANCH_SAMPLES; the example's five periods at 0.2 Hz keep
+all 50 bins)."""
+
 MIN_BRANCH_SAMPLES = 5
 """A speed bin gives a point only when each branch holds at least this many loaded samples
 (chosen: 10 ms at 2 ms, a thirtieth of the 3 Hz filter's time scale, so a bin one branch
@@ -333,7 +339,8 @@ def process_stribeck(
     (specimen not loaded) are bridged by interpolation for the filter and left out of the
     average. The filtered |v| splits the samples into the accelerating and the decelerating
     branch and sorts them into `speed_bins` equal bins over the speeds they span; a bin
-    where each branch holds `MIN_BRANCH_SAMPLES` gives a point at the mean of the branches'
+    where each branch holds `MIN_BRANCH_SAMPLES` gives a point (fewer bins when the
+    recording is short: one per SAMPLES_PER_BIN samples) at the mean of the branches'
     speeds, with mu the mean of the branches' mu. mu is used as measured (sign included);
     the speed as |v|. Points that span less than `min_speed_span_m_s` of sliding speed are
     a curve of one speed (a disk that did not turn): refused, never fitted.
@@ -384,8 +391,15 @@ def process_stribeck(
     v_filt = sosfiltfilt(sos, np.abs(speed))
 
     keep, _ = _phase_bins(valid, cycles_per_sample, n_periods, 1)
+    if not keep.any():
+        raise ValueError(
+            f"no sample within the whole periods has a normal force of at least "
+            f"{min_normal_force_n:g} N")
     v_kept = v_filt[keep]
     rising = np.gradient(v_filt)[keep] > 0.0
+    # as many bins as the samples fill: a harmonic dwells least at its middle speeds, where
+    # a bin of a short recording would hold too few of a branch to give a point
+    speed_bins = max(_N_PARAMS, min(speed_bins, int(keep.sum()) // SAMPLES_PER_BIN))
     edges = np.linspace(v_kept.min(), v_kept.max(), speed_bins + 1)
     bins = np.clip(np.searchsorted(edges, v_kept, side="right") - 1, 0, speed_bins - 1)
     index = bins + speed_bins * rising  # decelerating bins first, then accelerating
@@ -456,8 +470,8 @@ def swept_span_m_s(
     min_normal_force_n: float = 5.0,
     phase_bins: int = 200,
 ) -> float:
-    """The sliding speed span a harmonic recording swept (`_swept`), on the phase-averaged
-    points `process_stribeck` fits (loaded samples of whole periods; 0 without one whole
+    """The sliding speed span a harmonic recording swept (`_swept`), on its phase-averaged
+    points (loaded samples of whole periods; 0 without one whole
     period or a loaded sample). No filter and no scipy: cheap enough for a step's end."""
     speed = _as_1d("sliding_speed_m_s", sliding_speed_m_s)
     f_v = _as_1d("normal_force_n", normal_force_n)

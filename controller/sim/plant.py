@@ -108,9 +108,10 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
     # a LuGre pad: the disk sub-stepped with the vertical axis, its bristles relaxing towards
     # the Stribeck curve of the period's start speed (faded as the static pair's is)
     g = 0.0
+    fade = 1.0
     if lugre:
-        g = max(FADE_FLOOR, 1.0 - p[FADE] * state[T_SPECIMEN]) * mu_scalar(
-            disk_speed * p[RADIUS], p[MU_S], p[MU_C], p[V_S], p[DELTA], 0.0)
+        fade = max(FADE_FLOOR, 1.0 - p[FADE] * state[T_SPECIMEN])
+        g = fade * mu_scalar(disk_speed * p[RADIUS], p[MU_S], p[MU_C], p[V_S], p[DELTA], 0.0)
     d_torque = state[D_TORQUE]
     d_speed = state[D_SPEED]
     d_angle = state[D_ANGLE]
@@ -149,7 +150,7 @@ def advance_period(state, p, z_tab, dz_tab, ddz_tab, scale, v_ref, d_ref):
         if lugre:
             d_torque, d_speed, d_angle, d_stuck, bristle, load, pad_force, slide = (
                 _dynamic_pad_substep(p, force, d_torque, d_ref, d_speed, d_angle, bristle,
-                                     load, g, h))
+                                     load, g, fade, h))
             power_sum += pad_force * slide
             slide_sum += force * abs(slide)
     state[V_TORQUE] = torque
@@ -218,28 +219,37 @@ def _heat(state, p, power):
 
 
 @njit(cache=True)
-def _dynamic_pad_substep(p, force, d_torque, d_ref, d_speed, d_angle, bristle, load, g, h):
-    """The disk drive's sub-step against a LuGre pad pressed with `force` (N); returns the
-    disk drive's (torque, speed, angle, stuck torque), the bristle, the lagged load, the
-    pad's tangential force (N) and the track's travel speed (m/s).
+def _dynamic_pad_substep(p, force, d_torque, d_ref, d_speed, d_angle, bristle, load, g, fade,
+                         h):
+    """The disk drive's sub-step against a LuGre pad pressed with `force` (N), its Stribeck
+    curve `g` and its viscous part faded by `fade`; returns the disk drive's (torque,
+    speed, angle, stuck torque), the bristle, the lagged load, the pad's tangential force
+    (N) and the track's travel speed (m/s).
 
     The contact is a stiff spring (sigma0 F_n, 1e6 to 1e8 N/m, against a few kilograms of
     disk at the track): its increment over the sub-step, its damping and the viscous part are
     taken at the new speed (linearly implicit), which the drive's sub-step solves as a
-    larger inertia under an extra load, so no rig's contact can make the step unstable.
-    """
+    larger inertia under an extra load: no rig's contact makes the step diverge. The
+    increment is the bristle's own travel over the sub-step, (1 - exp(-a h)) / a of the
+    track's (h at rest), as the exact update moves it: a pad that slides is not stiff."""
     lever = p[RADIUS] / p[BELT]
     sigma0 = p[SIGMA0]
-    load = force + (load - force) * p[LOAD_DECAY]
     effective = 0.0  # the friction's normal force: lagged, and to the power n
-    if force > 0.0 and load > 0.0:
+    if force > 0.0:
+        load = force + (load - force) * p[LOAD_DECAY]
         effective = load if p[N_EXP] == 1.0 else (
             load * (load / REFERENCE_NORMAL_FORCE_N) ** (p[N_EXP] - 1.0))
     else:
-        bristle = 0.0  # lifted: the bristles unload
+        bristle = 0.0  # lifted: the bristles unload, and the pair forgets its load
+        load = 0.0
     speed = d_speed * lever
     slope = bristle_slope(bristle, speed, g, sigma0)
-    q = (h * sigma0 * slope + p[SIGMA1] * slope + p[MU_V]) * effective * lever * lever
+    # the bristle's travel over the sub-step per unit of the track's: the exact update's
+    # (1 - exp(-a h)) / a, not h, so a sliding pad is not made stiffer than it is
+    rate = sigma0 * abs(speed) / g
+    travel = h if rate * h < 1e-9 else (1.0 - math.exp(-rate * h)) / rate
+    q = (sigma0 * travel + p[SIGMA1] * travel / h) * slope * effective * lever * lever + (
+        fade * p[MU_V] * effective * lever * lever)
     pad_torque = sigma0 * bristle * effective * lever + q * d_speed
     d_torque, d_speed, d_angle, d_stuck = drive_substep(
         d_torque, d_ref, d_speed, d_angle, pad_torque, p[DCOUL], p[DJ] + h * q, p[DVISC],
@@ -247,7 +257,8 @@ def _dynamic_pad_substep(p, force, d_torque, d_ref, d_speed, d_angle, bristle, l
     )
     speed = d_speed * lever
     new_bristle = bristle_update(bristle, speed, g, sigma0, h)
-    mu = sigma0 * new_bristle + p[SIGMA1] * (new_bristle - bristle) / h + p[MU_V] * speed
+    mu = (sigma0 * new_bristle + p[SIGMA1] * (new_bristle - bristle) / h
+          + fade * p[MU_V] * speed)
     if effective == 0.0:
         new_bristle = 0.0
     return d_torque, d_speed, d_angle, d_stuck, new_bristle, load, mu * effective, speed

@@ -163,6 +163,11 @@ class RigConfig(RigFacts):
                     f"{peak:.4g} mm above its mean (disk.profile_um): it must be more")
         pair = self.friction_pair
         if pair.dynamics.model == "lugre":
+            if self.sampling.integration_substeps < LUGRE_MIN_SUBSTEPS:
+                return ("sampling", "integration_substeps"), (
+                    f"a LuGre pair needs at least {LUGRE_MIN_SUBSTEPS} sub-steps a period: "
+                    "with fewer, a stiff contact (sigma0_per_m of 1e6 or more) chatters at "
+                    "rest instead of holding")
             for field in ("mu_static", "mu_coulomb"):
                 if getattr(pair, field) <= 0.0:
                     return ("friction_pair", field), (
@@ -183,6 +188,13 @@ class RigConfig(RigFacts):
                 f"whose highest point is {reach:.4g} mm from the carrier's start "
                 "(vertical.initial_gap_mm and disk.profile_um): it must be more")
         return None
+
+
+LUGRE_MIN_SUBSTEPS = 4
+"""The fewest sub-steps a period a LuGre pair is simulated with (chosen from the stiffest
+pairs the rig file accepts: at 100 N and sigma0_per_m 1e6 to 1e7, a disk held at rest under
+half its breakaway torque flips its friction's sign every period with 1 sub-step, never
+with 4)."""
 
 
 class RigConfigError(FormatError):

@@ -328,7 +328,8 @@ def _stribeck(results: dict[str, Any] | None, summary: dict[str, Any],
               ) -> dict[str, Any] | None:
     results = results or {}
     points = results.get("stribeck_points")
-    if not points or not points.get("sliding_speed_m_s"):
+    if not isinstance(points, dict) or not isinstance(points.get("sliding_speed_m_s"), list) \
+            or not points["sliding_speed_m_s"]:
         return None
     fit = results.get("stribeck_fit") or summary.get("stribeck_fit")
     recording = [s for s in steps if s["type"] == "harmonic_speed" and (

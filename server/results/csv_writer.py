@@ -150,7 +150,9 @@ def stribeck_column(points: Mapping[str, Any], name: str) -> list[float | None]:
     """A Stribeck column of stored points, one value per speed, a number or None: a column
     a record does not keep (the branches of an older run) or keeps broken is all None, so
     no stored record can break a download or a report."""
-    speeds = points["sliding_speed_m_s"]
+    speeds = points.get("sliding_speed_m_s")
+    if not isinstance(speeds, list):  # not a curve at all: no rows
+        return []
     values = points.get(name)
     if not isinstance(values, list) or len(values) != len(speeds):
         return [None] * len(speeds)

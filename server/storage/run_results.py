@@ -25,7 +25,8 @@ class RunResultStore(StoreCore):
                     stribeck_fit: dict[str, Any] | None,
                     profile: dict[str, Any] | None = None) -> ResultRecord:
         """Store (or replace) a run's analysis. stribeck_points is
-        {"sliding_speed_m_s": [...], "friction_coefficient": [...]}."""
+        {"sliding_speed_m_s": [...], "friction_coefficient": [...]} and, from runs that
+        keep the branches, "accelerating_mu" and "decelerating_mu" (`STRIBECK_COLUMNS`)."""
         if stribeck_points is not None:
             missing = {"sliding_speed_m_s", "friction_coefficient"} - set(stribeck_points)
             if missing:

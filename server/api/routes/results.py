@@ -72,7 +72,7 @@ def stribeck_csv(console: ConsoleDep, run_id: RunId) -> CSVResponse:
     get_run_or_404(console, run_id)
     res = console.records.results(run_id)
     points = res and res.get("stribeck_points")
-    if not points:
+    if not isinstance(points, dict) or not points:
         raise HTTPException(404, f"run {run_id} recorded no Stribeck curve")
     lines = stribeck_lines(points)
     return CSVResponse(iter([s.encode() for s in lines]), headers={

@@ -216,13 +216,14 @@ def test_lifted_pad_has_no_friction_and_unloaded_bristles():
 
 
 @pytest.mark.parametrize("sigma0", [1e3, 1e7])
-@pytest.mark.parametrize("substeps", [1, 64])
+@pytest.mark.parametrize("substeps", [4, 64])
 @pytest.mark.parametrize("force_n", [5.0, 2000.0])
 def test_pad_is_stable_at_every_stiffness_step_and_load(sigma0, substeps, force_n):
     """The contact's stiffness sigma0 F_n spans 5e3 to 2e10 N/m against 7 kg of disk at the
-    track: a step of 2 ms or 31 us, at rest under torque and sliding, never diverges, and
-    the friction never exceeds static friction (beyond a percent) plus the bristles'
-    damping at the track's speed."""
+    track: a sub-step of 0.5 ms or 31 us, at rest under torque and sliding, never diverges,
+    and the friction never exceeds static friction (beyond a percent) plus the bristles'
+    damping at the track's speed; at rest under half the breakaway torque the disk holds
+    and the friction keeps its sign."""
     rig = dynamic_rig({"sigma0_per_m": sigma0, "sigma1_s_per_m": 1e3},
                       sampling={"integration_substeps": substeps})
     for torque_fraction in (0.5, 1.5):
@@ -233,6 +234,18 @@ def test_pad_is_stable_at_every_stiffness_step_and_load(sigma0, substeps, force_
             assert np.all(np.isfinite(plant.state))
             mu = plant.state[TANGENTIAL] / plant.state[NORMAL]
             assert abs(mu) <= 1.01 * MU_S + 1e3 * abs(plant.state[D_SPEED] * LEVER)
+        if torque_fraction < 1.0:  # held: no chatter
+            assert plant.state[TANGENTIAL] > 0.0
+            assert abs(plant.state[D_SPEED] * LEVER) < 1e-3  # (a soft pair still settles)
+
+
+def test_a_lugre_pair_needs_four_substeps():
+    with pytest.raises(RigConfigError) as caught:
+        dynamic_rig(sampling={"integration_substeps": 2})
+    assert "sampling.integration_substeps" in str(caught.value)
+    assert "at least 4 sub-steps" in str(caught.value)
+    dynamic_rig(sampling={"integration_substeps": 4})
+    load_rig({"sampling": {"integration_substeps": 1}})  # a static pair takes one
 
 
 def test_a_lugre_pair_needs_friction_everywhere():
@@ -252,3 +265,30 @@ def test_dynamics_default_to_the_static_pair_and_refuse_an_unknown_model():
     with pytest.raises(RigConfigError) as caught:
         dynamic_rig({"sigma0_per_m": 10.0})
     assert "friction_pair.dynamics.sigma0_per_m" in str(caught.value)
+
+
+def test_touching_down_on_a_sliding_disk_loads_it_as_the_static_pair_does():
+    """The disk at 1 m/s under the torque its friction takes, the pad lifted for two
+    periods and pressed again: the bristles fill within a sub-step, so the disk slows by
+    what the static pair's friction takes in those periods (measured before the implicit
+    stiffness took the exact update's travel: 0.29 m/s lost), and a pair with a load lag
+    starts from no load."""
+    changes = {}
+    for dynamics in ({"model": "static"}, {}, {"normal_force_lag_s": 0.2}):
+        rig = dynamic_rig(dynamics)
+        plant, torque = pressed(rig, 100.0, 1.0)
+        held = g_of(1.0) * 100.0 * LEVER + rig.disk.coulomb_torque_nm + (
+            rig.disk.viscous_nm_s_per_rad * 1.0 / LEVER)
+        plant.state[D_TORQUE] = held
+        s = plant.state
+        for k in range(200 + 2 + 4):
+            if k < 200:
+                s[D_SPEED] = 1.0 / LEVER
+            pressed_now = not 200 <= k < 202
+            s[V_ANGLE] = (GAP + (100.0 / C_SP if pressed_now else -1e-6)) * I_V
+            plant.advance(torque, held)
+        changes[dynamics.get("model", "lugre") + str(dynamics.get("normal_force_lag_s", ""))] = (
+            s[D_SPEED] * LEVER - 1.0, s[TANGENTIAL])
+    static_dv, lugre_dv = changes["static"][0], changes["lugre"][0]
+    assert abs(lugre_dv - static_dv) < 0.02, changes
+    assert changes["lugre0.2"][1] < 0.1 * changes["lugre"][1]  # the lagged load starts at 0

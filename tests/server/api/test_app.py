@@ -87,7 +87,7 @@ def test_example_recipe_runs_and_matches_the_headless_cli(client, tmp_path):
     assert stribeck.status_code == 200
     assert stribeck.text.splitlines()[0] == (
         "sliding_speed_m_s,friction_coefficient,accelerating_mu,decelerating_mu")
-    assert len(stribeck.text.splitlines()) > 100
+    assert 40 < len(stribeck.text.splitlines()) <= 51  # at most a point per speed bin
     events = client.get(f"/api/runs/{run['id']}/events").json()
     assert any(e["kind"] == "touchdown" for e in events)
     part = client.get(f"/api/runs/{run['id']}/trace.csv",

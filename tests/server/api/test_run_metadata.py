@@ -85,7 +85,8 @@ def test_an_old_runs_trace_csv_has_every_column_and_the_stribeck_csv_a_file_name
     assert s.status_code == 200
     assert s.headers["content-disposition"] == (
         f'attachment; filename="run-{run_id}-stribeck.csv"')
-    assert s.text.splitlines()[1:] == ["0.010000,0.400000", "0.100000,0.300000"]
+    # an old run kept no branches: nan in their columns
+    assert s.text.splitlines()[1:] == ["0.010000,0.400000,nan,nan", "0.100000,0.300000,nan,nan"]
 
 
 # --- an authenticated console -----------------------------------------------------------

@@ -89,3 +89,6 @@ def test_stribeck_lines_write_both_branches_and_nan_where_a_record_keeps_none():
     broken = {**older, "accelerating_mu": [0.4, 0.5], "decelerating_mu": "x"}
     for points in (older, broken):
         assert stribeck_lines(points)[1] == "0.100000,0.400000,nan,nan\n"
+    # speeds that are not a list at all: a header and no row, never an exception
+    for speeds in (None, 5, {"a": 1}, "0.1"):
+        assert stribeck_lines({"sliding_speed_m_s": speeds}) == [STRIBECK_HEADER]
