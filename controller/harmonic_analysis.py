@@ -10,6 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tribo.controller.trace import MIN_FORCE_FOR_MU_N
+
+LOOP_BINS = 100
+"""A friction loop's points: the periods analysed averaged by phase into this many bins
+(chosen: a loop drawn smooth, 3.6 degrees a point)."""
+
 
 @dataclass(frozen=True)
 class Harmonic:
@@ -97,3 +103,12 @@ class PhaseBins:
         count = np.array(self.count, dtype=float)
         filled = count > 0
         return [np.array(s)[filled] / count[filled] for s in self.sums]
+
+
+def friction_series(normal_force_n: np.ndarray,
+                    tangential_force_n: np.ndarray) -> dict[str, list[float]]:
+    """A phase-averaged loop's friction as a step's plot series: F_t, and mu = F_t / F_n
+    (F_n taken at least MIN_FORCE_FOR_MU_N, as the trace's mu needs)."""
+    return {"tangential_force_n": tangential_force_n.tolist(),
+            "friction_coefficient": (tangential_force_n
+                                     / np.maximum(normal_force_n, MIN_FORCE_FOR_MU_N)).tolist()}

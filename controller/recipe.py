@@ -100,8 +100,7 @@ class Recipe(StrictModel):
             if traits.sets_force:
                 seq.force_ref_n, seq.force_at = step.force_n, i
             field = family.peak_force_field
-            top_force = (None if field is None else family.peak_force(step)
-                         if family.peak_force is not None else getattr(step, field))
+            top_force = family.peak_force_of(step)
             if (top_force is not None and self.max_normal_force_n is not None
                     and top_force > self.max_normal_force_n):
                 seq.refuse(("steps", i, field), "rig_limit",

@@ -390,7 +390,7 @@ def process_stribeck(
     mu_filt = sosfiltfilt(sos, _fill_gaps(mu_raw, valid))
     v_filt = sosfiltfilt(sos, np.abs(speed))
 
-    keep, _ = _phase_bins(valid, cycles_per_sample, n_periods, 1)
+    keep = _whole_periods(valid, cycles_per_sample, n_periods)
     if not keep.any():
         raise ValueError(
             f"no sample within the whole periods has a normal force of at least "
@@ -438,13 +438,19 @@ def process_stribeck(
     )
 
 
+def _whole_periods(valid: NDArray[np.bool_], cycles_per_sample: float,
+                   n_periods: int) -> NDArray[np.bool_]:
+    """The samples averaged: valid, and within the recording's whole periods."""
+    return valid & (np.arange(valid.size) * cycles_per_sample < n_periods - 1e-9)
+
+
 def _phase_bins(valid: NDArray[np.bool_], cycles_per_sample: float, n_periods: int,
                 phase_bins: int) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
-    """The samples averaged (valid, within whole periods) and each one's phase bin: sample
-    k has phase (k T f) mod 1."""
-    cycles = np.arange(valid.size) * cycles_per_sample
-    keep = valid & (cycles < n_periods - 1e-9)
-    phase = cycles[keep] - np.floor(cycles[keep])
+    """The samples averaged (`_whole_periods`) and each one's phase bin: sample k has
+    phase (k T f) mod 1."""
+    keep = _whole_periods(valid, cycles_per_sample, n_periods)
+    cycles = np.flatnonzero(keep) * cycles_per_sample
+    phase = cycles - np.floor(cycles)
     return keep, np.minimum((phase * phase_bins).astype(np.int64), phase_bins - 1)
 
 

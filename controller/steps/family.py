@@ -12,7 +12,6 @@ reading a recipe (the console's and the CLI's start) loads no state machine.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -23,7 +22,7 @@ from tribo.controller.config import ControllerConfig
 from tribo.controller.model import RigModel
 from tribo.controller.rig_facts import RigFacts
 from tribo.controller.steps.schema import StepModel
-from tribo.controller.units import RPM_TO_RAD_S
+from tribo.controller.units import RPM_TO_RAD_S, TWO_PI
 
 __all__ = ["RunPlan", "SequenceState", "StepFamily", "StepTraits"]
 
@@ -121,6 +120,14 @@ class StepFamily:
         """The type tag of the family's steps (the default of its model's `type`)."""
         return self.model.model_fields["type"].default
 
+    def peak_force_of(self, step: Any) -> float | None:
+        """The most normal force `step` asks (None for a family that asks none)."""
+        if self.peak_force_field is None:
+            return None
+        if self.peak_force is not None:
+            return self.peak_force(step)
+        return getattr(step, self.peak_force_field)
+
 
 REVERSAL_TORQUE_SHARE = 0.5
 """The share of the disk motor's peak torque a reversal may need (chosen: half, so the speed
@@ -138,7 +145,7 @@ def reversal_refusal(seq: SequenceState, amplitude_rad_s: float, frequency_hz: f
     REVERSAL_TORQUE_SHARE of the disk motor's peak torque (the rig model's figures)."""
     disk = seq.model.disk
     belt = disk.belt_ratio
-    accel_motor = amplitude_rad_s * 2.0 * math.pi * frequency_hz * belt
+    accel_motor = amplitude_rad_s * TWO_PI * frequency_hz * belt
     pad_nm = REVERSAL_MU * seq.force_ref_n * disk.track_radius_m / belt
     need = disk.inertia_kgm2 * accel_motor + disk.coulomb_torque_nm + pad_nm
     allowed = REVERSAL_TORQUE_SHARE * disk.peak_torque_nm

@@ -8,9 +8,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from tribo.controller.harmonic_analysis import HarmonicSums, PhaseBins, wrapped_rad
+from tribo.controller.harmonic_analysis import (
+    LOOP_BINS,
+    HarmonicSums,
+    PhaseBins,
+    friction_series,
+    wrapped_rad,
+)
 from tribo.controller.steps.base import StepContext, StepFailed, TimedStep
 from tribo.controller.steps.figures import RunningStats
 from tribo.controller.steps.harmonic_force import HarmonicForceStep
@@ -19,9 +23,6 @@ from tribo.controller.units import TWO_PI
 
 __all__ = ["HarmonicForce"]
 
-PLOT_BINS = 100
-"""The plot's mu against F_n: the periods analysed averaged by phase into this many bins
-(chosen: a loop drawn smooth, 3.6 degrees a point)."""
 FIGURES = ("force_mean_n", "force_amplitude_n", "force_phase_deg", "amplitude_error_pct",
            "mu_mean", "friction_amplitude_n", "friction_lag_deg", "friction_lag_s")
 
@@ -47,7 +48,7 @@ class HarmonicForce(TimedStep):
         self._from_s = first / spec.frequency_hz - 1e-9
         self._to_s = whole / spec.frequency_hz - 1e-9
         self._sums = HarmonicSums(spec.frequency_hz, 3)  # reference, F_n, F_t
-        self._loop = PhaseBins(spec.frequency_hz, PLOT_BINS, 2)  # F_n, F_t
+        self._loop = PhaseBins(spec.frequency_hz, LOOP_BINS, 2)  # F_n, F_t
         self._mu = RunningStats()
 
     def start(self, ctx: StepContext) -> None:
@@ -82,9 +83,7 @@ class HarmonicForce(TimedStep):
         self.figures = analyse(self._sums, self._mu, self.spec)
         if self.figures["harmonic_error"] is None:
             f_n, f_t = self._loop.means()
-            self.plot = {"normal_force_n": f_n.tolist(), "tangential_force_n": f_t.tolist(),
-                         "friction_coefficient": (
-                             f_t / np.maximum(f_n, MIN_FORCE_FOR_MU_N)).tolist()}
+            self.plot = {"normal_force_n": f_n.tolist(), **friction_series(f_n, f_t)}
 
 
 def analyse(sums: HarmonicSums, mu: RunningStats,

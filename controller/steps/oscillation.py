@@ -25,7 +25,12 @@ from tribo.controller.steps.schema import (
 from tribo.controller.strict import fmt
 from tribo.controller.units import M_PER_MM, RAD_S_TO_RPM, TWO_PI
 
-__all__ = ["OSCILLATION", "OscillationStep"]
+__all__ = ["OSCILLATION", "OscillationStep", "peak_disk_rad_s"]
+
+def peak_disk_rad_s(amplitude_mm: float, frequency_hz: float, radius_m: float) -> float:
+    """The disk's peak speed on a stroke of amplitude_mm at the track radius, rad/s."""
+    return amplitude_mm * M_PER_MM * TWO_PI * frequency_hz / radius_m
+
 
 class OscillationStep(StepModel):
     """The disk track moved as amplitude_mm sin(2 pi f t) for `cycles`: the disk speed
@@ -50,8 +55,8 @@ class OscillationStep(StepModel):
         amplitude = info.data.get("amplitude_mm")
         if amplitude is not None:
             radius = context_rig(info).disk.track_radius_m
-            peak_rpm = amplitude * M_PER_MM * TWO_PI * value / radius * RAD_S_TO_RPM
-            check_disk_rpm(peak_rpm, info, what="the peak disk speed ")
+            check_disk_rpm(peak_disk_rad_s(amplitude, value, radius) * RAD_S_TO_RPM, info,
+                           what="the peak disk speed ")
         return value
 
     @field_validator("cycles")
@@ -61,8 +66,8 @@ class OscillationStep(StepModel):
 
 
 def _check(step: OscillationStep, i: int, seq: SequenceState) -> None:
-    peak_rad_s = step.amplitude_mm * M_PER_MM * TWO_PI * step.frequency_hz / (
-        seq.model.disk.track_radius_m)
+    peak_rad_s = peak_disk_rad_s(step.amplitude_mm, step.frequency_hz,
+                                 seq.model.disk.track_radius_m)
     refusal = reversal_refusal(seq, peak_rad_s, step.frequency_hz,
                                f"{fmt(step.amplitude_mm)} mm at {fmt(step.frequency_hz)} Hz")
     if refusal is not None:

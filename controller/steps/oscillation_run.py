@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 
-from tribo.controller.harmonic_analysis import PhaseBins
+from tribo.controller.harmonic_analysis import LOOP_BINS, PhaseBins, friction_series
 from tribo.controller.steps.base import StepContext, StepFailed, TimedStep
 from tribo.controller.steps.figures import RunningStats
-from tribo.controller.steps.oscillation import OscillationStep
+from tribo.controller.steps.oscillation import OscillationStep, peak_disk_rad_s
 from tribo.controller.trace import MIN_FORCE_FOR_MU_N
 from tribo.controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, TWO_PI
 
@@ -27,9 +27,6 @@ STROKE_TOLERANCE_PCT = 20.0
 """A stroke the disk followed: its measured amplitude within this of the one asked (chosen:
 a fifth; beyond it the friction was measured at a stroke and speed the test did not ask,
 and the figures say so)."""
-PLOT_BINS = 100
-"""The friction loop: the cycles analysed averaged by phase into this many bins (chosen: a
-loop drawn smooth, 3.6 degrees a point)."""
 
 
 class Oscillation(TimedStep):
@@ -58,13 +55,14 @@ class Oscillation(TimedStep):
         self._range = (-spec.amplitude_mm * M_PER_MM, spec.amplitude_mm * M_PER_MM)
         self._now = _Cycle()
         self._done: list[_Cycle] = []  # the cycles analysed, each with its figures
-        self._loop = PhaseBins(spec.frequency_hz, PLOT_BINS, 3)  # x, F_n, F_t
+        self._loop = PhaseBins(spec.frequency_hz, LOOP_BINS, 3)  # x, F_n, F_t
 
     def start(self, ctx: StepContext) -> None:
         if not ctx.in_contact:
             raise StepFailed("oscillation with the specimen lifted")
         self._radius_m = ctx.rig.disk.track_radius_m
-        self._peak_rad_s = self.spec.amplitude_mm * M_PER_MM * self._omega / self._radius_m
+        self._peak_rad_s = peak_disk_rad_s(self.spec.amplitude_mm, self.spec.frequency_hz,
+                                           self._radius_m)
         self._angle0 = ctx.meas.disk_angle_rad
         # the position loop's P gain: a quarter of the speed loop's bandwidth, 1 / (4 T_eq)
         # with T_eq = 4 T_sigma its equivalent lag under the symmetrical optimum
@@ -115,9 +113,7 @@ class Oscillation(TimedStep):
         if self.figures["oscillation_error"] is None:
             x, f_n, f_t = self._loop.means()
             self.plot = {"displacement_mm": (x * MM_PER_M).tolist(),
-                         "tangential_force_n": f_t.tolist(),
-                         "friction_coefficient": (
-                             f_t / np.maximum(f_n, MIN_FORCE_FOR_MU_N)).tolist()}
+                         **friction_series(f_n, f_t)}
 
 
 class _Cycle:

@@ -147,14 +147,14 @@ def _stribeck(stribeck: dict[str, Any] | None) -> Plot | None:
     fig, ax = _figure("sliding speed (m/s)", "friction coefficient μ")
     with _styled(STYLE):
         # each branch by the direction of the speed's change, then their mean (the curve)
-        for name, colour, label in (("accelerating_mu", "C3", "accelerating"),
-                                    ("decelerating_mu", "C2", "decelerating")):
+        for name, colour, marker, label in (("accelerating_mu", "C3", "^", "accelerating"),
+                                            ("decelerating_mu", "C2", "v", "decelerating")):
             branch = [(s, b) for s, b in zip(speeds, points.get(name) or [], strict=False)
                       if s is not None and b is not None]
             if branch:
                 bv, bm = np.array(branch).T
-                ax.plot(bv, bm, linestyle="none", marker="^" if colour == "C3" else "v",
-                        markersize=3, color=colour, label=label)
+                ax.plot(bv, bm, linestyle="none", marker=marker, markersize=3, color=colour,
+                        label=label)
         ax.plot(v, m, linestyle="none", marker=".", markersize=3, color="C0",
                 label="mean of the branches")
         fit = stribeck["fit"]

@@ -5,7 +5,7 @@
 // curve with its fits (Fig. 4).
 
 import { el, fmt } from "./util.js";
-import { xyPlot } from "./xyplot.js";
+import { plotBoxes } from "./xyplot.js";
 
 const MEASURED = "#4fc3f7";
 const SECOND = "#81c784";
@@ -56,11 +56,7 @@ export function identificationPlots(host, steps) {
     else if (s.type === "loading_curve") specs.push(...loadingPlots(s));
   }
   const tare = steps.find((s) => s.type === "tare" && s.figures);
-  const boxes = specs.map((spec) => {
-    const box = el("div", {class: "xy-host", dataset: {plot: spec.title}});
-    xyPlot(box, spec);
-    return box;
-  });
+  const boxes = plotBoxes(specs);
   const notes = tare ? [el("div", {class: "muted"}, `tare: normal offset ${fmt(tare.figures.normal_offset_n, 3)} N, `
     + `tangential offset ${fmt(tare.figures.tangential_offset_n, 3)} N`)] : [];
   host.replaceChildren(...boxes, ...notes);

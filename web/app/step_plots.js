@@ -4,8 +4,8 @@
 // oscillation step's friction loop, F_T against the track's position, whose area is the
 // energy a cycle dissipates.
 
-import { el, fmt } from "./util.js";
-import { xyPlot } from "./xyplot.js";
+import { fmt } from "./util.js";
+import { plotBoxes } from "./xyplot.js";
 
 const MEASURED = "#4fc3f7";
 const SECOND = "#81c784";
@@ -42,11 +42,7 @@ const PLOTS = {harmonic_force: harmonicForcePlots, oscillation: oscillationPlots
 /** Draw the step plots of `steps` (a run's results' figures) into `host`; returns how many. */
 export function stepPlots(host, steps) {
   const specs = steps.filter((s) => s.plot && PLOTS[s.type]).flatMap((s) => PLOTS[s.type](s));
-  const boxes = specs.map((spec) => {
-    const box = el("div", {class: "xy-host", dataset: {plot: spec.title}});
-    xyPlot(box, spec);
-    return box;
-  });
+  const boxes = plotBoxes(specs);
   host.replaceChildren(...boxes);
   host.closest(".card").hidden = !boxes.length;
   host.dataset.plots = String(boxes.length);

@@ -128,3 +128,12 @@ export function xyPlot(host, spec) {
   if (!drawn) host.append(el("div", {class: "muted"}, spec.empty || "no data"));
   return drawn;
 }
+
+/** A titled box for each plot spec, drawn (`data-plot` holds its title, for the tests). */
+export function plotBoxes(specs) {
+  return specs.map((spec) => {
+    const box = el("div", {class: "xy-host", dataset: {plot: spec.title}});
+    xyPlot(box, spec);
+    return box;
+  });
+}
