@@ -26,6 +26,7 @@ class DiskSpeedController:
         self.filtered_ref_rad_s = 0.0
         self.torque_ref_nm: float | None = None  # set: torque mode, the loop bypassed
         self._disk_speed_rad_s = 0.0  # measured, kept in torque mode for the hand-over
+        self.torque_nm = 0.0  # the torque commanded last (a torque-mode step takes it over)
 
     def set_speed_ref(self, speed_ref_rad_s: float) -> None:
         """Follow a disk speed reference (leaving torque mode without a jump: the prefilter
@@ -48,8 +49,10 @@ class DiskSpeedController:
         torque = self.torque_ref_nm
         if torque is not None:
             self._disk_speed_rad_s = m.disk_speed_rad_s
+            self.torque_nm = torque
             return torque
         a = self._a
         r = a * self.filtered_ref_rad_s + (1.0 - a) * self.speed_ref_rad_s
         self.filtered_ref_rad_s = r
-        return self.pi.update(r * self.belt_ratio - m.disk_motor_speed_rad_s)
+        self.torque_nm = self.pi.update(r * self.belt_ratio - m.disk_motor_speed_rad_s)
+        return self.torque_nm

@@ -138,11 +138,14 @@ shows; the pair's own is what the test measures, so it cannot be assumed smaller
 
 
 def reversal_refusal(seq: SequenceState, amplitude_rad_s: float, frequency_hz: float,
-                     what: str) -> str | None:
+                     what: str, problem: str = "a reversal the disk cannot make in time",
+                     advice: str = "lower frequency_hz or the amplitude") -> str | None:
     """Why the disk drive cannot reverse a harmonic disk speed of `amplitude_rad_s` at
     `frequency_hz` in time (None when it can): its peak acceleration, with the drive's own
     friction and the pad's at REVERSAL_MU under the force held, needs more than
-    REVERSAL_TORQUE_SHARE of the disk motor's peak torque (the rig model's figures)."""
+    REVERSAL_TORQUE_SHARE of the disk motor's peak torque (the rig model's figures). At
+    zero amplitude it is the check of a pad held against the drive (a breakaway ramp), with
+    its own `problem` and `advice`."""
     disk = seq.model.disk
     belt = disk.belt_ratio
     accel_motor = amplitude_rad_s * TWO_PI * frequency_hz * belt
@@ -151,7 +154,7 @@ def reversal_refusal(seq: SequenceState, amplitude_rad_s: float, frequency_hz: f
     allowed = REVERSAL_TORQUE_SHARE * disk.peak_torque_nm
     if need <= allowed:
         return None
-    return (f"a reversal the disk cannot make in time: {what} needs {need:.3g} N m of the "
+    return (f"{problem}: {what} needs {need:.3g} N m of the "
             f"disk motor (its inertia, its friction and the pad's at mu {REVERSAL_MU:g} "
             f"under {seq.force_ref_n:g} N), more than {REVERSAL_TORQUE_SHARE:.0%} of its "
-            f"peak torque, {allowed:.3g} N m; lower frequency_hz or the amplitude")
+            f"peak torque, {allowed:.3g} N m; {advice}")

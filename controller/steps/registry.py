@@ -26,6 +26,7 @@ from tribo.controller.steps.hold import HOLD
 from tribo.controller.steps.identify_drive import IDENTIFY_DRIVE
 from tribo.controller.steps.loading_curve import LOADING_CURVE
 from tribo.controller.steps.oscillation import OSCILLATION
+from tribo.controller.steps.presliding import PRESLIDING
 from tribo.controller.steps.record_profile import RECORD_PROFILE
 from tribo.controller.steps.wear_test import WEAR_TEST
 
@@ -43,6 +44,7 @@ FAMILIES: tuple[StepFamily, ...] = (
     HARMONIC_SPEED,
     HARMONIC_FORCE,
     OSCILLATION,
+    PRESLIDING,
     HOLD,
     LIFT_OFF,
     TARE,

@@ -1,10 +1,12 @@
 """The run page's step plots in headless Chromium against a `tribo serve --pace fast` of its
-own: a harmonic_force step's friction against the normal force and an oscillation step's
-friction loop, drawn with every phase-averaged point the run recorded, and no card for a run
-without such a step. Every wait
+own on a LuGre pair: a harmonic_force step's friction against the normal force, an
+oscillation step's friction loop and a presliding step's loop, drawn with every
+phase-averaged point the run recorded, and no card for a run without such a step. Every wait
 is for a state of the page or the server, never for a time."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 
@@ -18,12 +20,16 @@ SWEEP = {"name": "harmonic-force", "steps": [
     {"type": "harmonic_force", "force_n": 200, "amplitude_n": 50, "frequency_hz": 2,
      "periods": 6, "rpm": 30},
     {"type": "oscillation", "amplitude_mm": 5, "frequency_hz": 1, "cycles": 3},
+    {"type": "presliding", "amplitude_um": 1, "frequency_hz": 2, "cycles": 4},
     {"type": "lift_off"}]}
 
 
 @pytest.fixture(scope="module")
 def fast_server(tmp_path_factory):
-    server = LiveServer(tmp_path_factory.mktemp("console"), pace="fast")
+    tmp = tmp_path_factory.mktemp("console")
+    rig = tmp / "lugre.json"  # a pair with presliding (the static one has none)
+    rig.write_text(json.dumps({"friction_pair": {"dynamics": {"model": "lugre"}}}))
+    server = LiveServer(tmp, pace="fast", args=("--rig", str(rig)))
     yield server
     server.stop()
 
@@ -45,7 +51,7 @@ def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
 
     open_run(page, fast_server, run["id"])
     host = page.locator("#run-step-plots")
-    assert host.get_attribute("data-plots") == "3"
+    assert host.get_attribute("data-plots") == "4"
     assert page.locator("#run-step-plots").is_visible()
     titles = page.eval_on_selector_all("#run-step-plots .xy-host",
                                        "ns => ns.map(n => n.dataset.plot)")
@@ -53,9 +59,15 @@ def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
     assert titles[1].startswith("harmonic force (step 2): F_T against F_N, friction lag")
     assert titles[2].startswith("oscillation (step 3): friction loop, ")
     assert "did not follow" not in titles[2]
+    presliding = next(s for s in results["figures"] if s["type"] == "presliding")
+    stiffness = presliding["figures"]["stiffness_n_per_m"]
+    assert 0.9 * 5e4 * 200 < stiffness < 1.1 * 5e4 * 200  # sigma0 F_n of the rig's pair
+    assert titles[3].startswith("presliding (step 4): F_T against displacement, stiffness ")
+    assert "did not follow" not in titles[3]
     drawn = page.eval_on_selector_all("#run-step-plots .xy-host",
                                       "ns => ns.map(n => Number(n.dataset.points))")
-    assert drawn == [recorded, recorded, 100]
+    assert drawn == [recorded, recorded, 100, len(presliding["plot"]["displacement_um"])]
+    assert drawn[3] >= 95
 
     # a run without such a step: no card
     plain = fast_server.api("POST", "/api/runs", json={"recipe": {

@@ -2,7 +2,8 @@
 // engine records each step's `plot`): a harmonic_force step's friction against the normal
 // force over its sweep, a loop whose opening is the friction's lag behind the force; an
 // oscillation step's friction loop, F_T against the track's position, whose area is the
-// energy a cycle dissipates.
+// energy a cycle dissipates; a presliding step's loop, F_T against the track's displacement
+// in micrometres before the contact slides, whose slope is the contact's stiffness.
 
 import { fmt } from "./util.js";
 import { plotBoxes } from "./xyplot.js";
@@ -37,7 +38,20 @@ function oscillationPlots(step) {
       x: p.displacement_mm, y: p.tangential_force_n, color: MEASURED}]}];
 }
 
-const PLOTS = {harmonic_force: harmonicForcePlots, oscillation: oscillationPlots};
+function preslidingPlots(step) {
+  const p = step.plot;
+  const f = step.figures || {};
+  const name = `presliding (step ${step.index + 1})`;
+  const followed = f.displacement_followed === false ? " — the contact did not follow the displacement" : "";
+  return [{title: `${name}: F_T against displacement, stiffness ${fmt(f.stiffness_n_per_m, 3)} N/m ` +
+      `(σ₀ ${fmt(f.sigma0_per_m, 3)} 1/m)${followed}`,
+    x: {label: "track displacement", unit: "µm"}, y: {label: "F_T", unit: "N"},
+    series: [{label: `F_T (${fmt(f.loop_energy_j, 3)} J per loop)`,
+      x: p.displacement_um, y: p.tangential_force_n, color: MEASURED}]}];
+}
+
+const PLOTS = {harmonic_force: harmonicForcePlots, oscillation: oscillationPlots,
+  presliding: preslidingPlots};
 
 /** Draw the step plots of `steps` (a run's results' figures) into `host`; returns how many. */
 export function stepPlots(host, steps) {

@@ -34,6 +34,7 @@ STEP = {
     "harmonic_speed": {"mean_rpm": 30, "amplitude_rpm": 10, "frequency_hz": 1, "periods": 2},
     "harmonic_force": {"force_n": 60, "amplitude_n": 20, "frequency_hz": 2, "periods": 3},
     "oscillation": {"amplitude_mm": 2, "frequency_hz": 1, "cycles": 2},
+    "presliding": {"amplitude_um": 1, "frequency_hz": 2, "cycles": 2, "breakaway_mu_per_s": 1},
     "hold": {"duration_s": 1.5},
     "lift_off": {},
     "tare": {},
@@ -56,7 +57,7 @@ def recipe(*steps: dict) -> dict:
 def test_the_step_types_in_the_schemas_order():
     assert STEP_TYPES == (
         "touchdown", "record_profile", "force", "disk_speed", "harmonic_speed",
-        "harmonic_force", "oscillation", "hold", "lift_off", "tare", "identify_drive",
+        "harmonic_force", "oscillation", "presliding", "hold", "lift_off", "tare", "identify_drive",
         "loading_curve", "wear_test",
     )
     assert set(STEP) == set(STEP_TYPES)
@@ -102,7 +103,8 @@ def test_the_traits_the_report_and_the_dashboard_read():
     assert types_with("turns_disk") == {"disk_speed", "harmonic_speed", "harmonic_force",
                                         "oscillation", "wear_test"}
     assert types_with("needs_contact") == {"force", "harmonic_force", "oscillation",
-                                           "record_profile", "loading_curve", "wear_test"}
+                                           "presliding", "record_profile", "loading_curve",
+                                           "wear_test"}
     assert types_with("needs_lifted") == {"tare", "identify_drive"}
     assert types_with("records_profile") == {"record_profile"}
     with pytest.raises(ValueError, match="no step trait 'sets_speed'"):

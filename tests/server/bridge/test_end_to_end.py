@@ -3,6 +3,7 @@
 - `tribo run --io udp://...` gives the trace and the per-step figures of the same recipe
   in process with the same seed, with no missed reply: the thermocouples' temperatures
   too, at the room's temperature at the start and rising with the friction's heat;
+- a plant simulating a LuGre pair gives the presliding step's figures and trace bit for bit;
 - killing the plant mid-run fails the run with the link's reason within the configured
   number of periods (counted in samples, not in wall time); the next run is refused while
   the plant is down and runs again once it is back;
@@ -66,6 +67,12 @@ STRIBECK_SHORT = {
         {"type": "lift_off"},
     ],
 }
+PRESLIDING = {"name": "presliding", "steps": [
+    {"type": "touchdown", "force_n": 200},
+    {"type": "presliding", "amplitude_um": 1, "frequency_hz": 2, "cycles": 3,
+     "breakaway_mu_per_s": 1},
+    {"type": "lift_off"}]}
+LUGRE = {"friction_pair": {"dynamics": {"model": "lugre"}}}
 LONG = {"name": "long", "steps": [{"type": "touchdown", "force_n": 100},
                                   {"type": "disk_speed", "rpm": 33, "duration_s": 3600}]}
 SHORT = {"name": "short", "steps": [{"type": "touchdown", "force_n": 100},
@@ -129,6 +136,36 @@ def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys
     assert adiabatic_k > 0.5  # heat enough to tell from the 0.05 degC noise
     assert 0.5 * adiabatic_k < rise["specimen_temp_c"] < 1.05 * adiabatic_k, (rise, adiabatic_k)
     assert rise["disk_temp_c"] < 0.5 * rise["specimen_temp_c"]  # 15 times the heat capacity
+
+
+def test_the_presliding_over_udp_gives_the_in_process_numbers(tmp_path, capsys):
+    """A `tribo plant` simulating a LuGre pair: the presliding step's torque cascade,
+    stiffness and breakaway over the wire are the in-process run's, bit for bit (as above:
+    unpaced, no reply missed), and the stiffness is the pair's sigma0 F_n within 10 %."""
+    rig_file = tmp_path / "lugre.json"
+    rig_file.write_text(json.dumps(LUGRE))
+    recipe_file = tmp_path / "recipe.json"
+    recipe_file.write_text(json.dumps(PRESLIDING))
+    plant = PlantProcess("--seed", "7", "--rig", str(rig_file))
+    try:
+        code = main(["run", str(recipe_file), "--seed", "3", "--rig", str(rig_file),
+                     "--out", str(tmp_path / "udp"), "--io",
+                     f"{plant.url}?reply_timeout_ms=1000", "--pace", "fast"])
+    finally:
+        plant.stop()
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "0 missed, 0 late" in out
+    rig = load_rig(LUGRE)
+    reference = write_run(validate_recipe(PRESLIDING, rig), rig, 3, tmp_path / "sim")
+    over_udp = json.loads((tmp_path / "udp" / "summary.json").read_text())
+    assert [s["figures"] for s in over_udp["steps"]] == json.loads(json.dumps(
+        [s["figures"] for s in reference["steps"]]))
+    fig = over_udp["steps"][1]["figures"]
+    assert fig["presliding_error"] is None and fig["broke_away"] is True
+    assert fig["stiffness_n_per_m"] == pytest.approx(5e4 * fig["normal_force_n"], rel=0.10)
+    assert (tmp_path / "udp" / "trace.csv").read_bytes() == (
+        tmp_path / "sim" / "trace.csv").read_bytes()
 
 
 def test_tribo_identify_over_udp_finds_the_in_process_model(plant, tmp_path, capsys):
