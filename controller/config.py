@@ -33,6 +33,14 @@ class ControllerConfig(StrictModel):
         None, ge=0, le=10, description="compensator magnitude; default: the rig's identified "
         "Coulomb torque"
     )
+    learning: bool = Field(
+        False, description="learning feedforward of a harmonic_force step's sinusoid: the "
+        "reference's amplitude and phase corrected window by window until the measured force "
+        "follows the one asked (beyond the paper; controller/harmonic_learning.py)")
+    learning_gain: float = Field(
+        0.5, ge=0.05, le=1, description="the learning's step per window, the share of the "
+        "error removed on a linear loop (chosen: half, convergent while the loop's gain "
+        "changes by less than a factor 4 between windows)")
     disk_prefilter: bool = Field(
         True, description="first-order 4 T_sigma prefilter on the disk speed reference (chosen: "
         "the standard way to tame the symmetrical optimum's step overshoot)"

@@ -6,6 +6,7 @@ only when a run builds one (`registry.behaviour`)."""
 
 from __future__ import annotations
 
+import cmath
 import math
 
 from tribo.controller.harmonic_analysis import (
@@ -15,16 +16,22 @@ from tribo.controller.harmonic_analysis import (
     friction_series,
     wrapped_rad,
 )
+from tribo.controller.harmonic_learning import HarmonicLearning, LearningWindow
 from tribo.controller.steps.base import StepContext, StepFailed, TimedStep
 from tribo.controller.steps.figures import RunningStats
 from tribo.controller.steps.harmonic_force import HarmonicForceStep
+from tribo.controller.steps.schema import MIN_FORCE_N, normal_force_limit_n
 from tribo.controller.trace import MIN_FORCE_FOR_MU_N
-from tribo.controller.units import TWO_PI
+from tribo.controller.units import RAD_S_TO_RPM, TWO_PI
 
 __all__ = ["HarmonicForce"]
 
 FIGURES = ("force_mean_n", "force_amplitude_n", "force_phase_deg", "amplitude_error_pct",
            "mu_mean", "friction_amplitude_n", "friction_lag_deg", "friction_lag_s")
+LEARNING_MAX_RATIO = 4.0
+"""The learning may command at most this many times the amplitude asked (chosen: a loop
+that loses more than three quarters of it at the frequency is beyond what a feedforward
+should push through; the figures then say the learning saturated)."""
 
 
 class HarmonicForce(TimedStep):
@@ -32,7 +39,10 @@ class HarmonicForce(TimedStep):
 
     The figures are taken over the whole periods after the first (the loop's transient
     into the sweep), or over the first when there is only one; a step that did not run one
-    whole period has none (null, and `harmonic_error` says why)."""
+    whole period has none (null, and `harmonic_error` says why). With the recipe's
+    `controller.learning` the sinusoid given to the force loop is learnt window by window
+    (`controller.harmonic_learning`), and the figures are those of the last whole window:
+    the force the learnt reference made."""
 
     kind = "harmonic_force"
 
@@ -50,19 +60,33 @@ class HarmonicForce(TimedStep):
         self._sums = HarmonicSums(spec.frequency_hz, 3)  # reference, F_n, F_t
         self._loop = PhaseBins(spec.frequency_hz, LOOP_BINS, 2)  # F_n, F_t
         self._mu = RunningStats()
+        self._learning: HarmonicLearning | None = None
+        self._learnt: tuple[HarmonicSums, PhaseBins, RunningStats] | None = None
 
     def start(self, ctx: StepContext) -> None:
         if not ctx.in_contact:
             raise StepFailed("harmonic force step with the specimen lifted")
         if self.spec.rpm is not None:
             ctx.set_disk_rpm(self.spec.rpm)
+        if ctx.ctrl.learning and self._amplitude > 0.0:
+            # the reference the loop is given stays pressed and within the interlock
+            room = min(self._mean - MIN_FORCE_N, normal_force_limit_n(ctx.rig) - self._mean)
+            rpm = self.spec.rpm if self.spec.rpm is not None else ctx.disk_ref_rpm
+            if not math.isfinite(rpm):  # the disk in torque mode: as it turns now
+                rpm = ctx.meas.disk_speed_rad_s * RAD_S_TO_RPM
+            self._learning = HarmonicLearning(
+                self._amplitude, self.spec.frequency_hz, ctx.ctrl.learning_gain,
+                min(LEARNING_MAX_RATIO * self._amplitude, room), rpm)
         self._apply(ctx)
 
     def _apply(self, ctx: StepContext) -> float:
-        ref = self._mean + self._amplitude * math.sin(self._omega * self.elapsed_s)
-        ctx.force_ref_n = ref
-        ctx.vertical.set_force_mode(ref)
-        return ref
+        """The sinusoid asked, at this period; the loop is given it, or the learnt one."""
+        t = self.elapsed_s
+        asked = self._mean + self._amplitude * math.sin(self._omega * t)
+        given = asked if self._learning is None else self._mean + self._learning.offset(t)
+        ctx.force_ref_n = given
+        ctx.vertical.set_force_mode(given)
+        return asked
 
     def update(self, ctx: StepContext) -> bool:
         if self.done(ctx):  # the mean is held after the step (its trait: it sets the force)
@@ -70,9 +94,15 @@ class HarmonicForce(TimedStep):
             ctx.vertical.set_force_mode(self._mean)
             return True
         t = self.elapsed_s
+        fn, ft = ctx.meas.normal_force_n, ctx.meas.tangential_force_n
+        if self._learning is not None and self._learning.add(t, fn, ctx.meas.disk_angle_rad):
+            # a window ended: its sums are the learnt state's so far; the next begins anew
+            self._learnt = (self._sums, self._loop, self._mu)
+            self._sums = HarmonicSums(self.spec.frequency_hz, 3)
+            self._loop = PhaseBins(self.spec.frequency_hz, LOOP_BINS, 2)
+            self._mu = RunningStats()
         ref = self._apply(ctx)
-        if self._from_s <= t < self._to_s:
-            fn, ft = ctx.meas.normal_force_n, ctx.meas.tangential_force_n
+        if self._learning is not None or self._from_s <= t < self._to_s:
             self._sums.add(t, (ref, fn, ft))
             self._loop.add(t, (fn, ft))
             if fn >= MIN_FORCE_FOR_MU_N:
@@ -80,10 +110,18 @@ class HarmonicForce(TimedStep):
         return False
 
     def finish(self, ctx: StepContext) -> None:
-        self.figures = analyse(self._sums, self._mu, self.spec)
+        sums, loop, mu = self._sums, self._loop, self._mu
+        if self._learning is not None:
+            # the last whole window's (none: nothing analysed)
+            sums, loop, mu = self._learnt or (HarmonicSums(self.spec.frequency_hz, 3),
+                                              loop, RunningStats())
+        self.figures = analyse(sums, mu, self.spec)
+        self.figures.update(learning_figures(self._learning))
         if self.figures["harmonic_error"] is None:
-            f_n, f_t = self._loop.means()
+            f_n, f_t = loop.means()
             self.plot = {"normal_force_n": f_n.tolist(), **friction_series(f_n, f_t)}
+        if self._learning is not None and self._learning.windows:
+            self.plot["learning"] = learning_series(self._learning.windows)
 
 
 def analyse(sums: HarmonicSums, mu: RunningStats,
@@ -110,3 +148,45 @@ def analyse(sums: HarmonicSums, mu: RunningStats,
         "friction_lag_s": lag_rad / (TWO_PI * spec.frequency_hz),
         "harmonic_error": None,
     }
+
+
+def learning_figures(learning: HarmonicLearning | None) -> dict[str, float | bool | str | None]:
+    """Whether the step learnt, how many windows, the last window's error and whether it
+    converged (within CONVERGED_PCT of the harmonic asked), the command it ended on, and a
+    note when it did not converge (saturated at its bound, or too few windows)."""
+    if learning is None:
+        return {"learning": False, "learning_windows": None, "learning_error_pct": None,
+                "learning_converged": None, "learning_amplitude_n": None,
+                "learning_phase_deg": None, "learning_note": None}
+    windows = learning.windows
+    last = windows[-1] if windows else None
+    note = None
+    if last is None:
+        note = "the step ran less than one learning window: nothing was learnt"
+    elif not last.converged:
+        note = (f"the learning did not converge: the force is {last.error_pct:.3g} % off the "
+                f"harmonic asked after {len(windows)} windows of "
+                f"{learning.window_periods} period(s)")
+        if last.saturated:
+            note += (f"; the reference's amplitude is at its bound, "
+                     f"{learning.max_amplitude:.4g} N (the force must stay pressed, within "
+                     f"the interlock and at most {LEARNING_MAX_RATIO:g} times the amplitude "
+                     "asked)")
+        else:
+            note += ": give the step more periods"
+    return {"learning": True, "learning_windows": len(windows),
+            "learning_error_pct": None if last is None else last.error_pct,
+            "learning_converged": None if last is None else last.converged,
+            "learning_amplitude_n": abs(learning.command),
+            "learning_phase_deg": math.degrees(cmath.phase(learning.command)),
+            "learning_note": note}
+
+
+def learning_series(windows: list[LearningWindow]) -> dict[str, list[float]]:
+    """The learning's progress, a point per window: for the record and the run page."""
+    return {"end_period": [w.end_period for w in windows],
+            "error_pct": [w.error_pct for w in windows],
+            "amplitude_error_pct": [w.amplitude_error_pct for w in windows],
+            "phase_error_deg": [w.phase_error_deg for w in windows],
+            "command_amplitude_n": [w.command_amplitude for w in windows],
+            "command_phase_deg": [w.command_phase_deg for w in windows]}

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.random_rigs import random_rigs
 from tribo.controller.commissioning_recipe import commissioning_recipe
 from tribo.controller.engine import Engine
 from tribo.controller.identification import measured_from_steps
@@ -23,7 +24,7 @@ from tribo.controller.lifecycle import EngineState
 from tribo.controller.model import MeasuredParameters, RigModel
 from tribo.controller.recipe import RecipeError, estimate_duration_s, validate_recipe
 from tribo.controller.sim import SimulatedRigIO
-from tribo.controller.sim.rig_file import RigConfigError, exact_model, exact_parameters, load_rig
+from tribo.controller.sim.rig_file import exact_model, exact_parameters, load_rig
 from tribo.controller.steps.identify_drive_run import IdentifyDrive
 from tribo.controller.steps.loading_curve_run import LoadingCurve
 from tribo.server.headless.run import run_to_completion
@@ -33,43 +34,7 @@ RNG_SEED = 20240611
 RANDOM_RIGS = 6
 
 
-def draw_rig(rng: np.random.Generator) -> dict:
-    """A rig around the reference one: inertias and Coulomb torques x0.5-2, spindle
-    stiffness x0.3-3 (log-uniform), torque lags 1-4 ms, suspension on or off, load-cell
-    offsets up to +-5 N."""
-    def factor(lo: float, hi: float) -> float:
-        return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
-
-    return {
-        "vertical": {"inertia_kgm2": 2e-4 * factor(0.5, 2),
-                     "coulomb_torque_nm": 0.05 * factor(0.5, 2),
-                     "stiffness_n_per_m": 1e7 * factor(0.3, 3),
-                     "torque_lag_s": float(rng.uniform(1e-3, 4e-3))},
-        "disk": {"inertia_kgm2": 8e-3 * factor(0.5, 2),
-                 "coulomb_torque_nm": 0.1 * factor(0.5, 2),
-                 "torque_lag_s": float(rng.uniform(1e-3, 4e-3))},
-        "suspension": {"fitted": bool(rng.integers(2))},
-        "load_cell": {"normal_offset_n": float(rng.uniform(-5, 5)),
-                      "tangential_offset_n": float(rng.uniform(-5, 5))},
-    }
-
-
-def random_rigs() -> list[dict]:
-    """RANDOM_RIGS rigs; a draw the rig validation refuses (the controllers could not be
-    tuned on it, e.g. too stiff an axis for its torque lag) is drawn again."""
-    rng = np.random.default_rng(RNG_SEED)
-    rigs: list[dict] = []
-    while len(rigs) < RANDOM_RIGS:
-        overrides = draw_rig(rng)
-        try:
-            load_rig(overrides)
-        except RigConfigError:
-            continue  # untunable: draw again
-        rigs.append(overrides)
-    return rigs
-
-
-RIGS = [{}] + random_rigs()
+RIGS = [{}] + random_rigs(RNG_SEED, RANDOM_RIGS)
 RIG_IDS = ["reference"] + [f"random-{i}" for i in range(RANDOM_RIGS)]
 
 

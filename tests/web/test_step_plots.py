@@ -1,5 +1,6 @@
 """The run page's step plots in headless Chromium against a `tribo serve --pace fast` of its
-own on a LuGre pair: a harmonic_force step's friction against the normal force, an
+own on a LuGre pair: a harmonic_force step's friction against the normal force and its
+learning feedforward's progress, an
 oscillation step's friction loop and a presliding step's loop, drawn with every
 phase-averaged point the run recorded, and no card for a run without such a step. Every wait
 is for a state of the page or the server, never for a time."""
@@ -15,10 +16,10 @@ from tests.web.test_dashboard import open_dashboard, wait_run
 
 pytestmark = pytest.mark.usefixtures("no_page_errors")  # a script error fails
 
-SWEEP = {"name": "harmonic-force", "steps": [
+SWEEP = {"name": "harmonic-force", "controller": {"learning": True}, "steps": [
     {"type": "touchdown", "force_n": 200},
     {"type": "harmonic_force", "force_n": 200, "amplitude_n": 50, "frequency_hz": 2,
-     "periods": 6, "rpm": 30},
+     "periods": 12, "rpm": 30},
     {"type": "oscillation", "amplitude_mm": 5, "frequency_hz": 1, "cycles": 3},
     {"type": "presliding", "amplitude_um": 1, "frequency_hz": 2, "cycles": 4},
     {"type": "lift_off"}]}
@@ -51,12 +52,18 @@ def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
 
     open_run(page, fast_server, run["id"])
     host = page.locator("#run-step-plots")
-    assert host.get_attribute("data-plots") == "4"
+    assert host.get_attribute("data-plots") == "5"
     assert page.locator("#run-step-plots").is_visible()
     titles = page.eval_on_selector_all("#run-step-plots .xy-host",
                                        "ns => ns.map(n => n.dataset.plot)")
     assert titles[0].startswith("harmonic force (step 2): μ against F_N")
     assert titles[1].startswith("harmonic force (step 2): F_T against F_N, friction lag")
+    # the learning's progress: a point per window of a disk revolution (2 s, 4 periods)
+    learning = step["plot"]["learning"]
+    assert learning["end_period"] == [4, 8]
+    assert learning["error_pct"][1] < 0.6 * learning["error_pct"][0]
+    assert titles[2].startswith("harmonic force (step 2): learning, not converged (")
+    titles = titles[:2] + titles[3:]
     assert titles[2].startswith("oscillation (step 3): friction loop, ")
     assert "did not follow" not in titles[2]
     presliding = next(s for s in results["figures"] if s["type"] == "presliding")
@@ -66,8 +73,9 @@ def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
     assert "did not follow" not in titles[3]
     drawn = page.eval_on_selector_all("#run-step-plots .xy-host",
                                       "ns => ns.map(n => Number(n.dataset.points))")
-    assert drawn == [recorded, recorded, 100, len(presliding["plot"]["displacement_um"])]
-    assert drawn[3] >= 95
+    assert drawn == [recorded, recorded, 2 * 2, 100,
+                     len(presliding["plot"]["displacement_um"])]
+    assert drawn[4] >= 95
 
     # a run without such a step: no card
     plain = fast_server.api("POST", "/api/runs", json={"recipe": {

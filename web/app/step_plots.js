@@ -1,6 +1,7 @@
 // The run page's plots of steps whose curves are not against time (phase-averaged, as the
 // engine records each step's `plot`): a harmonic_force step's friction against the normal
-// force over its sweep, a loop whose opening is the friction's lag behind the force; an
+// force over its sweep, a loop whose opening is the friction's lag behind the force, and
+// with the learning feedforward its error window by window; an
 // oscillation step's friction loop, F_T against the track's position, whose area is the
 // energy a cycle dissipates; a presliding step's loop, F_T against the track's displacement
 // in micrometres before the contact slides, whose slope is the contact's stiffness.
@@ -24,7 +25,23 @@ function harmonicForcePlots(step) {
       x: {label: "F_N", unit: "N"}, y: {label: "F_T", unit: "N"},
       series: [{label: "F_T over the sweep (phase-averaged)", x: p.normal_force_n, y: p.tangential_force_n,
         color: SECOND}]},
+    ...learningPlots(step, name),
   ];
+}
+
+// The learning feedforward's progress, a point per window: the force's error against the
+// sinusoid asked, and its amplitude and phase parts.
+function learningPlots(step, name) {
+  const l = step.plot.learning;
+  const f = step.figures || {};
+  if (!l) return [];
+  const state = f.learning_converged ? "converged" : "not converged";
+  return [{title: `${name}: learning, ${state} (${fmt(f.learning_error_pct, 3)} % off the sinusoid asked)`,
+    x: {label: "period", unit: ""}, y: {label: "error", unit: "%"},
+    series: [
+      {label: "error against the sinusoid asked", x: l.end_period, y: l.error_pct, color: MEASURED},
+      {label: "amplitude error", x: l.end_period, y: l.amplitude_error_pct, color: SECOND},
+    ]}];
 }
 
 function oscillationPlots(step) {
