@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tests.random_rigs import random_rigs
+from tests.refusals import assert_refused_at
 from tests.simrun import run_recipe
-from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.trace import TRACE_COLUMNS
 
 T_S = 0.002
@@ -163,8 +163,4 @@ def test_a_step_shorter_than_a_period_says_so():
 def test_refusals_name_the_field_and_the_limit(change, field, words):
     recipe = sweep(2.0)
     recipe["steps"][1].update(change)
-    with pytest.raises(RecipeError) as info:
-        validate_recipe(recipe)
-    errors = {tuple(e["loc"]): e["msg"] for e in info.value.errors}
-    assert ("steps", 1, field) in errors, errors
-    assert words in errors[("steps", 1, field)]
+    assert_refused_at(recipe, ("steps", 1, field), words)

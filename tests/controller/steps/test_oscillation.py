@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
+from tests.refusals import assert_refused_at
 from tests.simrun import run_recipe
-from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.stribeck import stribeck_mu
 from tribo.controller.trace import TRACE_COLUMNS
 
@@ -95,8 +95,4 @@ def test_a_stroke_the_disk_cannot_follow_is_said_so():
 def test_refusals_name_the_field_and_the_limit(change, field, words):
     recipe = stroke(5.0, 1.0)
     recipe["steps"][1].update(change)
-    with pytest.raises(RecipeError) as info:
-        validate_recipe(recipe)
-    errors = {tuple(e["loc"]): e["msg"] for e in info.value.errors}
-    assert ("steps", 1, field) in errors, errors
-    assert words in errors[("steps", 1, field)]
+    assert_refused_at(recipe, ("steps", 1, field), words)

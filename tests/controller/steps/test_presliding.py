@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from tests.dynamic_pairs import RANDOM_SEEDS, REFERENCE, DynamicPair, random_pair
+from tests.refusals import assert_refused_at
 from tests.simrun import run_recipe
 from tribo.controller.recipe import RecipeError, validate_recipe
 from tribo.controller.trace import TRACE_COLUMNS
@@ -147,19 +148,13 @@ def test_an_amplitude_beyond_the_presliding_slides_and_is_said_so():
 def test_refusals_name_the_field_and_the_limit(change, field, words):
     recipe = presliding(200.0)
     recipe["steps"][2].update(change)
-    with pytest.raises(RecipeError) as info:
-        validate_recipe(recipe)
-    errors = {tuple(e["loc"]): e["msg"] for e in info.value.errors}
-    assert ("steps", 2, field) in errors, errors
-    assert words in errors[("steps", 2, field)]
+    assert_refused_at(recipe, ("steps", 2, field), words)
 
 
 def test_a_breakaway_the_drive_cannot_pull_is_refused():
     """1000 N: a ramp to mu 1 needs more than half the disk motor's peak torque."""
-    with pytest.raises(RecipeError) as info:
-        validate_recipe(presliding(1000.0))
-    errors = {tuple(e["loc"]): e["msg"] for e in info.value.errors}
-    assert "a breakaway the disk drive cannot pull" in errors[("steps", 2, "breakaway_mu_per_s")]
+    assert_refused_at(presliding(1000.0), ("steps", 2, "breakaway_mu_per_s"),
+                      "a breakaway the disk drive cannot pull")
     validate_recipe(presliding(1000.0, breakaway=None))  # without the ramp it may run
 
 

@@ -89,6 +89,25 @@ def _columns(trace: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
     return {n: np.array([float(r[n]) if r[n] else math.nan for r in rows]) for n in names}
 
 
+def udp_and_in_process(plant: PlantProcess, recipe: dict, tmp_path: Path, capsys,
+                       rig_file: Path | None = None) -> tuple[dict, dict]:
+    """`tribo run` of `recipe` over the plant, unpaced, with no reply missed (into
+    tmp_path/udp), and the same run in process with the same seed (tmp_path/sim): their
+    summaries."""
+    recipe_file = tmp_path / "recipe.json"
+    recipe_file.write_text(json.dumps(recipe))
+    rig_args = [] if rig_file is None else ["--rig", str(rig_file)]
+    code = main(["run", str(recipe_file), "--seed", "3", *rig_args,
+                 "--out", str(tmp_path / "udp"), "--io",
+                 f"{plant.url}?reply_timeout_ms=1000", "--pace", "fast"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "0 missed, 0 late" in out
+    rig = load_rig(None if rig_file is None else json.loads(rig_file.read_text()))
+    reference = write_run(validate_recipe(recipe, rig), rig, 3, tmp_path / "sim")
+    return json.loads((tmp_path / "udp" / "summary.json").read_text()), reference
+
+
 def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys):
     """Tolerance: none. The plant is the in-process simulation itself, restarted with the
     run's seed by the hello, and what crosses the wire is lossless (encoder counts as
@@ -98,16 +117,8 @@ def test_tribo_run_over_udp_gives_the_in_process_numbers(plant, tmp_path, capsys
     change what follows, so the run is unpaced (`--pace fast`, which a simulated bridge
     accepts) with a reply deadline of 1 s: a reply is waited for, however busy the host,
     and the test asserts none was missed. (The paced loop over UDP is the console's, below.)"""
-    recipe_file = tmp_path / "recipe.json"
-    recipe_file.write_text(json.dumps(STRIBECK_SHORT))
-    code = main(["run", str(recipe_file), "--seed", "3", "--out", str(tmp_path / "udp"),
-                 "--io", f"{plant.url}?reply_timeout_ms=1000", "--pace", "fast"])
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert "0 missed, 0 late" in out
+    over_udp, reference = udp_and_in_process(plant, STRIBECK_SHORT, tmp_path, capsys)
     rig = load_rig(None)
-    reference = write_run(validate_recipe(STRIBECK_SHORT, rig), rig, 3, tmp_path / "sim")
-    over_udp = json.loads((tmp_path / "udp" / "summary.json").read_text())
     assert over_udp["io"]["missed_replies"] == 0 and over_udp["io"]["late_replies"] == 0
     assert over_udp["io"]["replies"] == over_udp["samples"] - 1  # the last is never read
     assert [s["type"] for s in over_udp["steps"]] == [s["type"] for s in reference["steps"]]
@@ -144,21 +155,12 @@ def test_the_presliding_over_udp_gives_the_in_process_numbers(tmp_path, capsys):
     unpaced, no reply missed), and the stiffness is the pair's sigma0 F_n within 10 %."""
     rig_file = tmp_path / "lugre.json"
     rig_file.write_text(json.dumps(LUGRE))
-    recipe_file = tmp_path / "recipe.json"
-    recipe_file.write_text(json.dumps(PRESLIDING))
     plant = PlantProcess("--seed", "7", "--rig", str(rig_file))
     try:
-        code = main(["run", str(recipe_file), "--seed", "3", "--rig", str(rig_file),
-                     "--out", str(tmp_path / "udp"), "--io",
-                     f"{plant.url}?reply_timeout_ms=1000", "--pace", "fast"])
+        over_udp, reference = udp_and_in_process(plant, PRESLIDING, tmp_path, capsys,
+                                                 rig_file)
     finally:
         plant.stop()
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert "0 missed, 0 late" in out
-    rig = load_rig(LUGRE)
-    reference = write_run(validate_recipe(PRESLIDING, rig), rig, 3, tmp_path / "sim")
-    over_udp = json.loads((tmp_path / "udp" / "summary.json").read_text())
     assert [s["figures"] for s in over_udp["steps"]] == json.loads(json.dumps(
         [s["figures"] for s in reference["steps"]]))
     fig = over_udp["steps"][1]["figures"]
