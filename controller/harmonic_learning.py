@@ -165,36 +165,40 @@ class HarmonicLearning:
 
 class AngleHarmonicFit:
     """Least squares of a signal on mean + a sin(w t) + b cos(w t) and the disk angle's
-    harmonics `disk_harmonics`, summed sample by sample; the harmonic at
-    w is a + i b (the signal's Im(A exp(i w t))). Columns that are collinear get the
-    minimum-norm solution."""
+    harmonics `disk_harmonics`, over one window's samples; the harmonic at w is a + i b (the
+    signal's Im(A exp(i w t))). Columns that are collinear get the minimum-norm solution.
+    The samples are kept (a window is at most MAX_WINDOW_S, a few thousand) and solved
+    once, when the window ends: a period's cost is three appends."""
 
-    __slots__ = ("omega", "harmonics", "xtx", "xty", "n")
+    __slots__ = ("omega", "harmonics", "t", "angle", "value")
 
     def __init__(self, omega_rad_s: float, disk_harmonics: tuple[int, ...]) -> None:
         self.omega = omega_rad_s
         self.harmonics = disk_harmonics
-        size = 3 + 2 * len(disk_harmonics)
-        self.xtx = np.zeros((size, size))
-        self.xty = np.zeros(size)
-        self.n = 0
+        self.t: list[float] = []
+        self.angle: list[float] = []
+        self.value: list[float] = []
 
     def add(self, t_s: float, disk_angle_rad: float, value: float) -> None:
-        w = self.omega * t_s
-        x = [1.0, math.sin(w), math.cos(w)]
-        for k in self.harmonics:
-            x += [math.sin(k * disk_angle_rad), math.cos(k * disk_angle_rad)]
-        row = np.array(x)
-        self.xtx += np.outer(row, row)
-        self.xty += value * row
-        self.n += 1
+        self.t.append(t_s)
+        self.angle.append(disk_angle_rad)
+        self.value.append(value)
 
     def harmonic(self) -> complex | None:
         """a + i b; None with too few samples to fit."""
-        if self.n < 2 * self.xtx.shape[0]:
+        size = 3 + 2 * len(self.harmonics)
+        if len(self.t) < 2 * size:
             return None
-        # scaled to unit diagonal, so rcond judges collinearity and not the columns' sizes
-        scale = 1.0 / np.sqrt(np.maximum(np.diag(self.xtx), 1e-300))
-        a = self.xtx * np.outer(scale, scale)
-        coef = np.linalg.lstsq(a, self.xty * scale, rcond=1e-9)[0] * scale
+        w = self.omega * np.array(self.t)
+        angle = np.array(self.angle)
+        columns = [np.ones_like(w), np.sin(w), np.cos(w)]
+        for k in self.harmonics:
+            columns += [np.sin(k * angle), np.cos(k * angle)]
+        x = np.column_stack(columns)
+        # scaled to unit columns, so rcond judges collinearity and not the columns' sizes;
+        # the normal equations (a 7 x 7 solve: well within a period, where the samples'
+        # own least squares would take milliseconds)
+        scale = 1.0 / np.maximum(np.linalg.norm(x, axis=0), 1e-300)
+        a = x * scale
+        coef = np.linalg.lstsq(a.T @ a, a.T @ np.array(self.value), rcond=1e-12)[0] * scale
         return complex(coef[1], coef[2])

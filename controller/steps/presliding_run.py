@@ -331,6 +331,12 @@ class _Cycle:
         over the cycle: the encoder's counts and the loop's distortion averaged out)."""
         return 2.0 * math.hypot(self.x_sin, self.x_cos) / self.samples
 
+    def complex_stiffness_n_per_m(self) -> complex | None:
+        """F_T's fundamental over the displacement's: its real part the loop's storage
+        stiffness, its imaginary part the loss (what the loop dissipates, in quadrature)."""
+        x = complex(self.x_sin, self.x_cos)
+        return complex(self.f_sin, self.f_cos) / x if x != 0 else None
+
     def force_amplitude_n(self) -> float:
         """F_T's amplitude at the step's frequency (the load cell's noise averaged out)."""
         return 2.0 * math.hypot(self.f_sin, self.f_cos) / self.samples
@@ -371,13 +377,15 @@ def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
     the branches' middle halves of the cycles analysed, with the 95 % interval of the mean of its
     per-cycle values) and as sigma0 (per newton of the mean normal force), the loop's
     dynamic stiffness (the force's amplitude over the displacement's, both fundamentals:
-    below the stiffness by the loop's curvature), the energy one loop
+    below the stiffness by the loop's curvature) and its loss part (in quadrature with the
+    displacement), the energy one loop
     dissipates (the work of F_T over the displacement), and the breakaway ramp's force, mu
     and displacement from the ramp's start. `still_n`: the most force a cycle took that did
     not move the track (a contact rigid to the encoder)."""
     names = ("displacement_amplitude_um", "displacement_error_pct", "displacement_followed",
              "force_amplitude_n", "stiffness_n_per_m", "stiffness_ci95_n_per_m",
              "sigma0_per_m", "sigma0_ci95_per_m", "dynamic_stiffness_n_per_m",
+             "loss_stiffness_n_per_m",
              "loop_energy_j", "normal_force_n", "cycles_analysed", "presliding_note")
     breakaway = _breakaway(ramp)
     cycles = [c for c in cycles if c.stiffness_n_per_m() is not None]
@@ -416,9 +424,15 @@ def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
             "sigma0_ci95_per_m": None if ci is None else ci / per_n,
             "dynamic_stiffness_n_per_m": force_amplitude / amplitude_m if amplitude_m > 0.0
             else None,
+            "loss_stiffness_n_per_m": _mean_or_none(
+                [k.imag for c in cycles if (k := c.complex_stiffness_n_per_m()) is not None]),
             "loop_energy_j": float(np.mean([c.work_j for c in cycles])),
             "normal_force_n": fn, "cycles_analysed": len(cycles), "presliding_note": note,
             "presliding_error": None, **breakaway}
+
+
+def _mean_or_none(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
 
 
 def _breakaway(ramp: _Ramp | None) -> dict[str, float | bool | None]:

@@ -87,6 +87,10 @@ def test_figures_agree_with_the_trace():
         phase = 2 * math.pi * t[c]
         amplitude.append(2 * abs(np.mean(x[c] * np.exp(1j * phase))))
     assert fig["loop_energy_j"] == pytest.approx(np.mean(work), rel=0.02)
+    # the fundamental's loss: pi k'' A^2 of the loop's energy, most of it at 1 Hz
+    fundamental = math.pi * fig["loss_stiffness_n_per_m"] * (fig["displacement_amplitude_um"]
+                                                           * 1e-6) ** 2
+    assert 0.5 * fig["loop_energy_j"] < fundamental <= 1.05 * fig["loop_energy_j"]
     assert fig["displacement_amplitude_um"] == pytest.approx(np.mean(amplitude) * 1e6, rel=0.02)
     after = t >= 4.0 - 1e-9
     assert fig["breakaway_force_n"] == pytest.approx(ft[after].max(), rel=1e-3)
@@ -107,8 +111,23 @@ def test_low_and_high_normal_force(force_n, amplitude_um):
     assert fig["broke_away"] is None and fig["breakaway_mu"] is None
 
 
+def test_the_loss_grows_with_frequency_as_sigma1():
+    """The loss stiffness at 1 and 10 Hz on the reference pair (sigma1 100 s/m) and on one
+    of 300 s/m: its slope against 2 pi f F_n is sigma1 within 15 %."""
+    for sigma1 in (100.0, 300.0):
+        rig = {"friction_pair": {"dynamics": {"model": "lugre", "sigma1_s_per_m": sigma1}}}
+        loss = {}
+        for f in (1.0, 10.0):
+            fig = run_recipe(presliding(200.0, frequency_hz=f, cycles=6 * f, breakaway=None),
+                             rig).figures("presliding")
+            loss[f] = fig["loss_stiffness_n_per_m"] / fig["normal_force_n"]
+        slope = (loss[10.0] - loss[1.0]) / (2 * math.pi * 9.0)
+        assert slope == pytest.approx(sigma1, rel=0.15), (sigma1, loss)
+
+
 @pytest.mark.parametrize("frequency_hz", [0.1, 5.0])
 def test_slow_and_fast_cycles(frequency_hz):
+    """0.1 and 5 Hz: the stiffness as at 1 Hz within 10 %."""
     out = run_recipe(presliding(200.0, frequency_hz=frequency_hz, cycles=4, breakaway=None),
                      REFERENCE.rig())
     fig = out.figures("presliding")
