@@ -159,6 +159,7 @@ class Engine:
                ) -> None:
         """The interlocks of the run to come, on the loops just configured."""
         self.monitor = Monitor(self.rig, contact_threshold_n, max_normal_force_n)
+        self.ctx.normal_force_limit_n = self.monitor.normal_limit_n
         self.monitor.watch(self.vertical, self.disk, self.ctx)
         self.monitor.set_offsets(*self._offsets)
 

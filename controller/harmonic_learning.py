@@ -127,15 +127,24 @@ class HarmonicLearning:
 
     def add(self, t_s: float, output: float, disk_angle_rad: float) -> bool:
         """One sample of the loop's output at `t_s` from the start, the disk at
-        `disk_angle_rad`; True when a window ended with it (the command then changed)."""
+        `disk_angle_rad`; True when a window ended before it (the command then changed).
+        A sample that is not a number is left out (a fault the interlocks act on)."""
+        ended = self.advance(t_s)
+        if math.isfinite(output) and math.isfinite(disk_angle_rad):
+            self._fit.add(t_s, disk_angle_rad, output)
+        return ended
+
+    def advance(self, t_s: float) -> bool:
+        """Time has come to `t_s`: True when a window ended there (closed, its command
+        learnt from). A step that ends on a window's end calls it last, so that window
+        counts."""
         period = math.floor(t_s * self.frequency_hz + 1e-9)
         window = period // self.window_periods
-        ended = window != self._window
-        if ended:
-            self._close(window * self.window_periods)
-            self._window = window
-        self._fit.add(t_s, disk_angle_rad, output)
-        return ended
+        if window == self._window:
+            return False
+        self._close(window * self.window_periods)
+        self._window = window
+        return True
 
     def _close(self, end_period: int) -> None:
         measured = self._fit.harmonic()

@@ -37,6 +37,24 @@ _LOWER = np.array([0.0, 0.0, 1e-4, 0.2, 0.0])
 _UPPER = np.array([np.inf, np.inf, np.inf, 5.0, np.inf])
 _N_PARAMS = 5
 
+PAPER_CUTOFF_HZ = 3.0
+"""The paper's low-pass on mu before the averaging: 4th-order Butterworth at 3 Hz, run
+forward and backward (zero phase); for its 0.2 Hz profile that passes fifteen harmonics."""
+CUTOFF_HARMONICS = 15.0
+"""The low-pass passes at least this many harmonics of the speed profile: mu(v(t)) is not a
+sine, and where the sweep crosses the Stribeck speeds it changes within a small part of a
+period, which a 3 Hz filter smooths at a faster profile (at 1 Hz on the reference pair the
+curve's worst bin is 0.023 off the pair's with 3 Hz, 0.005 with 15 Hz; the fit's v_s 0.22
+and 0.059 m/s against 0.05). Chosen: the paper's ratio, so its 0.2 Hz profile keeps its
+3 Hz."""
+
+
+def stribeck_cutoff_hz(frequency_hz: float, sample_period_s: float) -> float:
+    """The low-pass for a recording at the profile `frequency_hz`: the paper's 3 Hz or
+    CUTOFF_HARMONICS harmonics of the profile, whichever is higher, below 0.8 of Nyquist."""
+    return min(max(PAPER_CUTOFF_HZ, CUTOFF_HARMONICS * frequency_hz), 0.4 / sample_period_s)
+
+
 MIN_SPEED_SPAN_M_S = 1e-3
 """A Stribeck curve spans at least this sliding speed, m/s; one that spans less is a curve
 of one speed, which no fit can describe (chosen: 0.1 rpm at the reference rig's 0.1 m track
@@ -325,13 +343,14 @@ def process_stribeck(
     tangential_force_n: ArrayLike,
     sample_period_s: float,
     frequency_hz: float,
-    cutoff_hz: float = 3.0,
+    cutoff_hz: float | None = None,
     order: int = 4,
     min_normal_force_n: float = 5.0,
     speed_bins: int = 50,
     min_speed_span_m_s: float = MIN_SPEED_SPAN_M_S,
 ) -> StribeckCurve:
-    """The Stribeck recording: mu = F_t/F_v, zero-phase low-pass, both branches by speed.
+    """The Stribeck recording: mu = F_t/F_v, zero-phase low-pass (at `cutoff_hz`; None: the
+    profile's, `stribeck_cutoff_hz`), both branches by speed.
 
     The recording must start at the start of the harmonic speed step; only its whole
     periods are averaged, and a trailing partial period is dropped after filtering (it
@@ -358,6 +377,8 @@ def process_stribeck(
     if not (math.isfinite(frequency_hz) and frequency_hz > 0):
         raise ValueError(f"frequency_hz must be positive, got {frequency_hz}")
     nyquist = 0.5 / sample_period_s
+    if cutoff_hz is None:
+        cutoff_hz = stribeck_cutoff_hz(frequency_hz, sample_period_s)
     if not (0 < cutoff_hz < nyquist):
         raise ValueError(f"cutoff_hz must lie in (0, {nyquist:g}) Hz, got {cutoff_hz}")
     if order < 1:

@@ -18,6 +18,7 @@ from tribo.controller.feedforward import DiskFeedforward, DiskProfile
 from tribo.controller.model import RigModel
 from tribo.controller.rig_io import Measurement
 from tribo.controller.run_summary import Figure
+from tribo.controller.steps.schema import normal_force_limit_n
 from tribo.controller.stribeck import StribeckCurve
 from tribo.controller.tuning import Tuning
 from tribo.controller.units import RPM_TO_RAD_S as RPM
@@ -56,6 +57,9 @@ class StepContext:
         self.sliding_distance_m = 0.0  # since the run started (the engine's, each period)
         self.in_contact = False
         self.force_ref_n = 0.0
+        # the run's normal force interlock limit (the rig's, or the recipe's lower one: the
+        # interlock monitor's), which no reference a step makes up may pass
+        self.normal_force_limit_n = normal_force_limit_n(rig)
         self.contact_angle_rad: float | None = None
         self.spindle_ratio_rad_per_m = rig.spindle_ratio_rad_per_m
         self.stribeck: list[StribeckCurve] = []

@@ -6,7 +6,6 @@ only when a run builds one (`registry.behaviour`)."""
 
 from __future__ import annotations
 
-import cmath
 import math
 
 from tribo.controller.harmonic_analysis import (
@@ -20,7 +19,7 @@ from tribo.controller.harmonic_learning import HarmonicLearning, LearningWindow
 from tribo.controller.steps.base import StepContext, StepFailed, TimedStep
 from tribo.controller.steps.figures import RunningStats
 from tribo.controller.steps.harmonic_force import HarmonicForceStep
-from tribo.controller.steps.schema import MIN_FORCE_N, normal_force_limit_n
+from tribo.controller.steps.schema import MIN_FORCE_N
 from tribo.controller.trace import MIN_FORCE_FOR_MU_N
 from tribo.controller.units import RAD_S_TO_RPM, TWO_PI
 
@@ -69,8 +68,8 @@ class HarmonicForce(TimedStep):
         if self.spec.rpm is not None:
             ctx.set_disk_rpm(self.spec.rpm)
         if ctx.ctrl.learning and self._amplitude > 0.0:
-            # the reference the loop is given stays pressed and within the interlock
-            room = min(self._mean - MIN_FORCE_N, normal_force_limit_n(ctx.rig) - self._mean)
+            # the reference the loop is given stays pressed and within the run's interlock
+            room = min(self._mean - MIN_FORCE_N, ctx.normal_force_limit_n - self._mean)
             rpm = self.spec.rpm if self.spec.rpm is not None else ctx.disk_ref_rpm
             if not math.isfinite(rpm):  # the disk in torque mode: as it turns now
                 rpm = ctx.meas.disk_speed_rad_s * RAD_S_TO_RPM
@@ -90,17 +89,16 @@ class HarmonicForce(TimedStep):
 
     def update(self, ctx: StepContext) -> bool:
         if self.done(ctx):  # the mean is held after the step (its trait: it sets the force)
+            if self._learning is not None and self._learning.advance(
+                    round(self.elapsed_s / ctx.period_s) * ctx.period_s):
+                self._window_ended()  # the step ended with a window
             ctx.force_ref_n = self._mean
             ctx.vertical.set_force_mode(self._mean)
             return True
         t = self.elapsed_s
         fn, ft = ctx.meas.normal_force_n, ctx.meas.tangential_force_n
         if self._learning is not None and self._learning.add(t, fn, ctx.meas.disk_angle_rad):
-            # a window ended: its sums are the learnt state's so far; the next begins anew
-            self._learnt = (self._sums, self._loop, self._mu)
-            self._sums = HarmonicSums(self.spec.frequency_hz, 3)
-            self._loop = PhaseBins(self.spec.frequency_hz, LOOP_BINS, 2)
-            self._mu = RunningStats()
+            self._window_ended()
         ref = self._apply(ctx)
         if self._learning is not None or self._from_s <= t < self._to_s:
             self._sums.add(t, (ref, fn, ft))
@@ -108,6 +106,14 @@ class HarmonicForce(TimedStep):
             if fn >= MIN_FORCE_FOR_MU_N:
                 self._mu.add(ft / fn)
         return False
+
+    def _window_ended(self) -> None:
+        """A learning window ended: its sums are the learnt state's so far (the figures',
+        with the command it ran on); the next begins anew."""
+        self._learnt = (self._sums, self._loop, self._mu)
+        self._sums = HarmonicSums(self.spec.frequency_hz, 3)
+        self._loop = PhaseBins(self.spec.frequency_hz, LOOP_BINS, 2)
+        self._mu = RunningStats()
 
     def finish(self, ctx: StepContext) -> None:
         sums, loop, mu = self._sums, self._loop, self._mu
@@ -152,8 +158,9 @@ def analyse(sums: HarmonicSums, mu: RunningStats,
 
 def learning_figures(learning: HarmonicLearning | None) -> dict[str, float | bool | str | None]:
     """Whether the step learnt, how many windows, the last window's error and whether it
-    converged (within CONVERGED_PCT of the harmonic asked), the command it ended on, and a
-    note when it did not converge (saturated at its bound, or too few windows)."""
+    converged (within CONVERGED_PCT of the harmonic asked), the command that window ran on
+    (the figures' window), and a note when it did not converge (saturated at its bound, or
+    too few windows)."""
     if learning is None:
         return {"learning": False, "learning_windows": None, "learning_error_pct": None,
                 "learning_converged": None, "learning_amplitude_n": None,
@@ -177,8 +184,8 @@ def learning_figures(learning: HarmonicLearning | None) -> dict[str, float | boo
     return {"learning": True, "learning_windows": len(windows),
             "learning_error_pct": None if last is None else last.error_pct,
             "learning_converged": None if last is None else last.converged,
-            "learning_amplitude_n": abs(learning.command),
-            "learning_phase_deg": math.degrees(cmath.phase(learning.command)),
+            "learning_amplitude_n": None if last is None else last.command_amplitude,
+            "learning_phase_deg": None if last is None else last.command_phase_deg,
             "learning_note": note}
 
 

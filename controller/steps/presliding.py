@@ -18,10 +18,17 @@ from tribo.controller.steps.family import (
     StepTraits,
     reversal_refusal,
 )
-from tribo.controller.steps.schema import StepModel, check_implied_duration, check_periodic_duration
+from tribo.controller.steps.schema import (
+    StepModel,
+    check_implied_duration,
+    check_periodic_duration,
+    context_rig,
+    rig_limit,
+)
 from tribo.controller.strict import fmt
+from tribo.controller.units import TWO_PI, UM_PER_M
 
-__all__ = ["MAX_PRESLIDING_UM", "PRESLIDING", "PreslidingStep"]
+__all__ = ["MAX_PRESLIDING_UM", "MIN_ENCODER_COUNTS", "PRESLIDING", "PreslidingStep"]
 
 MAX_PRESLIDING_UM = 50.0
 """The largest presliding amplitude accepted, um: a contact's tangential deflection before
@@ -30,6 +37,11 @@ below 1); 50 um is a bristle of mu_s 0.5 at sigma0 1e4 1/m, the softest contact 
 file simulates usefully. Beyond it the track slides on any pair, and the test is an
 oscillation step's (chosen)."""
 
+
+MIN_ENCODER_COUNTS = 3.0
+"""The smallest presliding amplitude: this many counts of the disk encoder at the track
+(chosen: its fundamental is then measured within a few per cent; 0.38 um on the reference
+rig, whose 0.13 um count would leave a smaller one a few steps of the encoder)."""
 
 BREAKAWAY_MU_LIMIT = REVERSAL_MU
 """A breakaway ramp ends, sliding or not, when the tangential force reaches this many times
@@ -60,6 +72,19 @@ class PreslidingStep(StepModel):
         None, ge=0.01, le=10, description="after the cycles, ramp the tangential force at "
         "this rate (in units of the normal force per second, 0.01 to 10) until the track "
         "slides; null: no ramp")
+
+    @field_validator("amplitude_um")
+    @classmethod
+    def _resolved(cls, value: float, info: ValidationInfo) -> float:
+        disk = context_rig(info).disk
+        count_um = TWO_PI * disk.track_radius_m / disk.disk_encoder_counts_per_rev * UM_PER_M
+        least = MIN_ENCODER_COUNTS * count_um
+        if value < least:
+            raise rig_limit(
+                f"{fmt(value)} um is under {MIN_ENCODER_COUNTS:g} counts of the disk encoder "
+                f"at the track ({fmt(count_um)} um a count): the displacement cannot be "
+                f"measured; at least {least:.3g} um", limit=least)
+        return value
 
     @field_validator("cycles")
     @classmethod

@@ -100,6 +100,7 @@ class Presliding(Step):
         self._x_integral_m = 0.0
         self._f_integral_n = 0.0
         self._cycle = 0
+        self._cycle_samples = 0  # a whole cycle's, set at the start
         self._now = _Cycle()
         self._done: list[_Cycle] = []
         self._still_n = -math.inf  # the most force a cycle that did not move took
@@ -119,6 +120,7 @@ class Presliding(Step):
         self._f_gain_per_s = 1.0 / (16.0 * t_sigma)
         self._x_gain_per_s = 0.5 * self._f_gain_per_s
         self._coulomb_nm = disk.coulomb_torque_nm
+        self._cycle_samples = round(1.0 / (self.spec.frequency_hz * ctx.period_s))
         count_m = TWO_PI / disk.disk_encoder_counts_per_rev * self._radius_m
         self._still_m_s = STILL_COUNTS * count_m / ctx.period_s
         self._breakaway_m_s = max(BREAKAWAY_SPEED_M_S,
@@ -208,7 +210,7 @@ class Presliding(Step):
         cycle never: it ran on a guess)."""
         now = self._now
         self._now = _Cycle()
-        if now.samples < 4:
+        if now.samples < max(4, self._cycle_samples - 1):  # a cycle the step cut short
             return
         measured = now.loop_stiffness_n_per_m()
         if measured is None:  # the track did not move
@@ -239,6 +241,7 @@ class Presliding(Step):
         force_ref = ramp.force0_n + self.spec.breakaway_mu_per_s * max(
             m.normal_force_n, MIN_FORCE_FOR_MU_N) * ramp.elapsed_s
         if ramp.broke or force_ref > limit:
+            ramp.ended = True
             ramp.normal_force_n = m.normal_force_n
             ctx.set_disk_rpm(0.0)
             return True
@@ -349,9 +352,11 @@ class _Cycle:
 
 
 class _Ramp:
-    """The breakaway ramp's record: its start, the largest force and where it came."""
+    """The breakaway ramp's record: its start, the largest force and where it came, and
+    how it ended (broke away, or reached its limit; neither: it was cut short)."""
 
-    __slots__ = ("x0", "force0_n", "elapsed_s", "peak_n", "peak_x", "broke", "normal_force_n")
+    __slots__ = ("x0", "force0_n", "elapsed_s", "peak_n", "peak_x", "broke", "ended",
+                 "normal_force_n")
 
     def __init__(self, x0: float, force0_n: float) -> None:
         self.x0 = x0
@@ -360,6 +365,7 @@ class _Ramp:
         self.peak_n = -math.inf
         self.peak_x = x0
         self.broke = False
+        self.ended = False
         self.normal_force_n = 0.0
 
     def add(self, x: float, ft: float, period_s: float) -> None:
@@ -391,8 +397,10 @@ def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
     cycles = [c for c in cycles if c.stiffness_n_per_m() is not None]
     error = slid
     if error is None and not cycles:
-        error = ("no cycle of the presliding ran on the contact's stiffness (the loop adapts "
-                 "over the first cycles: ask more cycles): no figures")
+        error = ("no cycle of the presliding ran on the stiffness it measured (within "
+                 f"{SETTLED_SHARE:.0%}: the loop adapts over the first cycles, and at a very "
+                 "low frequency the contact's creep may keep it from settling; ask more cycles "
+                 "or a higher frequency_hz): no figures")
         if still_n > -math.inf:
             error = (f"the track did not move under F_T up to {still_n:.3g} N: the contact is "
                      "rigid to the disk encoder (no presliding it can see): no figures")
@@ -435,15 +443,27 @@ def _mean_or_none(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _breakaway(ramp: _Ramp | None) -> dict[str, float | bool | None]:
+def _breakaway(ramp: _Ramp | None) -> dict[str, float | bool | str | None]:
     """The ramp's figures (all None without a ramp; the force and displacement None when
-    the contact did not break away before the ramp's limit)."""
+    the contact did not break away before the ramp's limit, and `broke_away` too, with a
+    note, when the ramp was cut short)."""
+    figures: dict[str, float | bool | str | None] = {
+        "broke_away": None, "breakaway_force_n": None, "breakaway_mu": None,
+        "breakaway_displacement_um": None, "breakaway_note": None}
     if ramp is None:
-        return {"broke_away": None, "breakaway_force_n": None, "breakaway_mu": None,
-                "breakaway_displacement_um": None}
+        return figures
+    if not ramp.ended:
+        figures["breakaway_note"] = (
+            f"the ramp was cut short {ramp.elapsed_s:.3g} s in, at F_T {ramp.peak_n:.3g} N at "
+            "most, before the track slid or the ramp reached its limit: no breakaway measured")
+        return figures
     if not ramp.broke:
-        return {"broke_away": False, "breakaway_force_n": None, "breakaway_mu": None,
-                "breakaway_displacement_um": None}
-    return {"broke_away": True, "breakaway_force_n": ramp.peak_n,
-            "breakaway_mu": ramp.peak_n / max(ramp.normal_force_n, MIN_FORCE_FOR_MU_N),
-            "breakaway_displacement_um": (ramp.peak_x - ramp.x0) * UM_PER_M}
+        figures["broke_away"] = False
+        figures["breakaway_note"] = (f"the contact held to the ramp's limit, mu "
+                                     f"{BREAKAWAY_MU_LIMIT:g}, without sliding")
+        return figures
+    figures.update({
+        "broke_away": True, "breakaway_force_n": ramp.peak_n,
+        "breakaway_mu": ramp.peak_n / max(ramp.normal_force_n, MIN_FORCE_FOR_MU_N),
+        "breakaway_displacement_um": (ramp.peak_x - ramp.x0) * UM_PER_M})
+    return figures

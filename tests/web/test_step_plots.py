@@ -60,7 +60,7 @@ def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
     assert titles[1].startswith("harmonic force (step 2): F_T against F_N, friction lag")
     # the learning's progress: a point per window of a disk revolution (2 s, 4 periods)
     learning = step["plot"]["learning"]
-    assert learning["end_period"] == [4, 8]
+    assert learning["end_period"] == [4, 8, 12]  # the last ends with the step
     assert learning["error_pct"][1] < 0.6 * learning["error_pct"][0]
     assert titles[2].startswith("harmonic force (step 2): learning, not converged (")
     titles = titles[:2] + titles[3:]
@@ -73,7 +73,7 @@ def test_dynamic_friction_steps_draw_their_loops(page, fast_server):
     assert "did not follow" not in titles[3]
     drawn = page.eval_on_selector_all("#run-step-plots .xy-host",
                                       "ns => ns.map(n => Number(n.dataset.points))")
-    assert drawn == [recorded, recorded, 2 * 2, 100,
+    assert drawn == [recorded, recorded, 2 * 3, 100,
                      len(presliding["plot"]["displacement_um"])]
     assert drawn[4] >= 95
 

@@ -88,9 +88,10 @@ def test_learning_makes_the_suspended_rig_follow_at_5_hz():
     assert all(b < 0.62 * a for a, b in zip(errors[:5], errors[1:6], strict=True))
     assert learning["end_period"][:3] == [10, 20, 30]  # windows of 2 s
     end = learning["end_period"][-1]
-    # the trace's reference over the window after the last: the command it ended on (its
-    # phase read in the trace's time, a period's 3.6 degrees from the step's own at most)
-    given, phase_given = from_trace(out, 5.0, "normal_force_ref_n", (end, end + 10))
+    assert end == 80  # the step ended with a window, and it counts
+    # the trace's reference over the last window: the command it ran on (its phase read
+    # in the trace's time, a period's 3.6 degrees from the step's own at most)
+    given, phase_given = from_trace(out, 5.0, "normal_force_ref_n", (end - 10, end))
     assert given == pytest.approx(fig["learning_amplitude_n"], rel=1e-3)
     offset = phase_given - fig["learning_phase_deg"]
     assert abs(offset) <= 3.7
@@ -116,6 +117,22 @@ def test_learning_is_stable_on_every_rig(rig, frequency_hz):
     else:
         assert "did not converge" in fig["learning_note"]
     print(frequency_hz, [round(e, 1) for e in errors])
+
+
+def test_learning_keeps_to_the_recipes_force_limit():
+    """200 +- 50 N at 5 Hz on the suspended rig under a recipe limit of 260 N: the learnt
+    reference never passes it (the command's bound is the run's interlock's, not the
+    rig's 1800 N), the run completes, and the figures say the learning saturated."""
+    recipe = sweep(5.0, periods=100, learning=True, rpm=0)
+    recipe["max_normal_force_n"] = 260
+    out = run_recipe(recipe, {"suspension": {"fitted": True}})
+    assert out.summary["status"] == "completed", out.summary.get("reason")
+    step = next(s for s in out.summary["steps"] if s["type"] == "harmonic_force")
+    rows = np.array([r for r in out.rows if r[COL["step"]] == step["index"]])
+    assert rows[:, COL["normal_force_ref_n"]].max() <= 260 + 1e-9
+    assert rows[:, COL["normal_force_n"]].max() < 260
+    fig = step["figures"]
+    assert fig["learning_converged"] is False and "at its bound, 60 N" in fig["learning_note"]
 
 
 def test_a_loop_that_cannot_follow_saturates_and_says_so():

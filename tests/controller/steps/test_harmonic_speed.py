@@ -85,3 +85,27 @@ def test_a_static_pairs_hysteresis_is_the_rigs_floor():
     fig = run_recipe(RECIPE).figures("harmonic_speed")
     assert fig["hysteresis_mu_max"] < 0.005
     assert fig["hysteresis_mu_max"] < 0.5 * true_hysteresis()["hysteresis_mu_max"]
+
+
+@pytest.mark.parametrize("frequency_hz,periods", [(1.0, 4), (2.0, 6)])
+def test_a_faster_profile_keeps_the_curve(frequency_hz, periods, tmp_path):
+    """At 1 and 2 Hz the low-pass passes 15 harmonics of the profile (15 and 30 Hz, not the
+    paper's 3 Hz, which leaves the worst bin 0.023 and 0.030 off and fits v_s 0.22 and
+    1.96 m/s): every bin within 0.011 of the reference pair's curve, and its fit within
+    6 % in mu_s and mu_c and 25 % in v_s."""
+    recipe = {"name": "fast-stribeck", "steps": [
+        {"type": "touchdown", "force_n": 200},
+        {**SWEEP, "frequency_hz": frequency_hz, "periods": periods}]}
+    from tribo.controller.recipe import validate_recipe
+    from tribo.controller.sim.rig_file import load_rig
+    from tribo.server.headless.run import write_run
+
+    rig = load_rig(None)
+    summary = write_run(validate_recipe(recipe, rig), rig, 0, tmp_path)
+    fig = summary["steps"][1]["figures"]
+    assert "stribeck_error" not in fig, fig
+    v, mu, _, _ = np.loadtxt(tmp_path / "stribeck.csv", delimiter=",", skiprows=1).T
+    assert np.max(np.abs(mu - g(v))) < 0.011
+    assert fig["fit_mu_static"] == pytest.approx(MU_S, rel=0.06)
+    assert fig["fit_mu_coulomb"] == pytest.approx(MU_C, rel=0.06)
+    assert fig["fit_stribeck_speed_m_s"] == pytest.approx(V_S, rel=0.25)

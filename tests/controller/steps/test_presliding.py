@@ -125,6 +125,18 @@ def test_the_loss_grows_with_frequency_as_sigma1():
         assert slope == pytest.approx(sigma1, rel=0.15), (sigma1, loss)
 
 
+def test_a_cycle_the_step_cuts_short_is_not_analysed():
+    """3, 3.25 and 3.5 cycles: the same cycles analysed, the same loop energy and amplitude
+    (a part of a cycle would skew both)."""
+    figs = [run_recipe(presliding(200.0, cycles=c, breakaway=None), REFERENCE.rig())
+            .figures("presliding") for c in (3, 3.25, 3.5)]
+    assert [f["cycles_analysed"] for f in figs] == [figs[0]["cycles_analysed"]] * 3
+    for fig in figs[1:]:
+        assert fig["loop_energy_j"] == pytest.approx(figs[0]["loop_energy_j"], rel=0.05)
+        assert fig["displacement_amplitude_um"] == pytest.approx(
+            figs[0]["displacement_amplitude_um"], rel=0.01)
+
+
 @pytest.mark.parametrize("frequency_hz", [0.1, 5.0])
 def test_slow_and_fast_cycles(frequency_hz):
     """0.1 and 5 Hz: the stiffness as at 1 Hz within 10 %."""
@@ -163,6 +175,8 @@ def test_an_amplitude_beyond_the_presliding_slides_and_is_said_so():
     ({"cycles": 1.0}, "cycles", "at least 2"),
     ({"frequency_hz": 20.0}, "frequency_hz", "10"),
     ({"breakaway_mu_per_s": 0.001}, "breakaway_mu_per_s", "0.01"),
+    ({"amplitude_um": 0.3}, "amplitude_um",
+     "0.3 um is under 3 counts of the disk encoder at the track (0.125664 um a count)"),
 ])
 def test_refusals_name_the_field_and_the_limit(change, field, words):
     recipe = presliding(200.0)
@@ -212,6 +226,10 @@ def test_an_abort_in_any_phase_hands_the_disk_back_and_stops(phase_s):
     run_to_completion(engine, recipe, on_row)
     summary = engine.summary()
     assert summary["status"] == "aborted"
+    fig = summary["steps"][2]["figures"]
+    if phase_s > 6:  # cut in the ramp: no breakaway measured, and it says so
+        assert fig["broke_away"] is None and fig["breakaway_force_n"] is None
+        assert "the ramp was cut short" in fig["breakaway_note"]
     assert engine.disk.torque_ref_nm is None
     assert engine.unsafe_reason() is None
     last = np.array(rows[-20:])
