@@ -22,10 +22,13 @@ ROOT = Path(__file__).resolve().parents[1]
 RECORD = Path(__file__).parent / "controller" / "golden_traces.json"
 
 CASES: dict[str, tuple[str, dict, int]] = {
-    # name: (example recipe, rig overrides, seed); the three examples hold every step type
+    # name: (example recipe, rig overrides, seed); the four examples hold every step type
     "commissioning": ("commissioning.json", {}, 3),
     "stribeck": ("stribeck-200N.json", {}, 5),
     "wear_suspended": ("wear-test-dry.json", {"suspension": {"fitted": True}}, 11),
+    "dynamic_lugre": ("dynamic-friction.json",
+                      {"friction_pair": {"dynamics": {"model": "lugre",
+                                                      "normal_force_lag_s": 0.02}}}, 7),
 }
 
 
