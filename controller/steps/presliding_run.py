@@ -91,6 +91,7 @@ class Presliding(Step):
         self._still_s = 0.0  # how long the disk has been still, at rest
         self._radius_m = 0.0
         self._lever_m = 0.0  # disk motor torque per track force
+        self._count_m = 0.0
         self._angle0 = 0.0
         self._unload_from_n = 0.0
         self._stiffness_n_per_m = 0.0  # the outer loop's, updated each cycle
@@ -104,6 +105,7 @@ class Presliding(Step):
         self._now = _Cycle()
         self._done: list[_Cycle] = []
         self._still_n = -math.inf  # the most force a cycle that did not move took
+        self._still_cycles = 0  # how many did not move
         self._loop = PhaseBins(spec.frequency_hz, LOOP_BINS, 3)  # x, F_n, F_t
         self._slid: str | None = None
         self._ramp: _Ramp | None = None
@@ -122,6 +124,7 @@ class Presliding(Step):
         self._coulomb_nm = disk.coulomb_torque_nm
         self._cycle_samples = round(1.0 / (self.spec.frequency_hz * ctx.period_s))
         count_m = TWO_PI / disk.disk_encoder_counts_per_rev * self._radius_m
+        self._count_m = count_m  # a count of the disk encoder at the track
         self._still_m_s = STILL_COUNTS * count_m / ctx.period_s
         self._breakaway_m_s = max(BREAKAWAY_SPEED_M_S,
                                   BREAKAWAY_ENCODER_COUNTS * count_m / ctx.period_s)
@@ -213,8 +216,9 @@ class Presliding(Step):
         if now.samples < max(4, self._cycle_samples - 1):  # a cycle the step cut short
             return
         measured = now.loop_stiffness_n_per_m()
-        if measured is None:  # the track did not move
+        if measured is None or now.amplitude_m() < self._count_m:  # the track did not move
             self._still_n = max(self._still_n, now.f_max)
+            self._still_cycles += 1
             return
         if not measured > 0.0:
             return
@@ -251,7 +255,8 @@ class Presliding(Step):
     def finish(self, ctx: StepContext) -> None:
         if ctx.disk.torque_ref_nm is not None:  # aborted in torque mode: the loop back
             ctx.set_disk_rpm(0.0)
-        self.figures = analyse(self._done, self.spec, self._slid, self._ramp, self._still_n)
+        self.figures = analyse(self._done, self.spec, self._slid, self._ramp, self._still_n,
+                               self._still_cycles)
         self.figures["cycles_start_s"] = (self._phase_from_s if self._phase == "cycles"
                                           else self._cycles_from_s)
         if self.figures["presliding_error"] is None:
@@ -375,7 +380,7 @@ class _Ramp:
 
 
 def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
-            ramp: _Ramp | None, still_n: float = -math.inf
+            ramp: _Ramp | None, still_n: float = -math.inf, still_cycles: int = 0
             ) -> dict[str, float | str | bool | None]:
     """The figures: the displacement's measured amplitude (its fundamental), its error
     against the one asked and whether the contact followed it, the tangential force's
@@ -387,7 +392,8 @@ def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
     displacement), the energy one loop
     dissipates (the work of F_T over the displacement), and the breakaway ramp's force, mu
     and displacement from the ramp's start. `still_n`: the most force a cycle took that did
-    not move the track (a contact rigid to the encoder)."""
+    not move the track (a contact rigid to the encoder), `still_cycles` how many did not
+    (among cycles that did: the track stopped following, a jam or an encoder lost)."""
     names = ("displacement_amplitude_um", "displacement_error_pct", "displacement_followed",
              "force_amplitude_n", "stiffness_n_per_m", "stiffness_ci95_n_per_m",
              "sigma0_per_m", "sigma0_ci95_per_m", "dynamic_stiffness_n_per_m",
@@ -403,7 +409,8 @@ def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
                  "or a higher frequency_hz): no figures")
         if still_n > -math.inf:
             error = (f"the track did not move under F_T up to {still_n:.3g} N: the contact is "
-                     "rigid to the disk encoder (no presliding it can see): no figures")
+                     "rigid to the disk encoder (no presliding it can see), or the disk is "
+                     "held (a jam): no figures")
     if error is not None:
         return {**dict.fromkeys(names), **breakaway, "presliding_error": error}
     stiffness = slope([line for c in cycles for line in (c.forward, c.backward)])
@@ -420,10 +427,16 @@ def analyse(cycles: list[_Cycle], spec: PreslidingStep, slid: str | None,
     amplitude_um = amplitude_m * UM_PER_M
     error_pct = 100.0 * (amplitude_um - spec.amplitude_um) / spec.amplitude_um
     followed = abs(error_pct) <= FOLLOW_TOLERANCE_PCT
-    note = None if followed else (
+    notes = [] if followed else [
         f"the contact did not follow the displacement: {amplitude_um:.3g} um of the "
         f"{spec.amplitude_um:g} um asked ({error_pct:+.0f} %, beyond "
-        f"{FOLLOW_TOLERANCE_PCT:g} %); the stiffness is of the motion it made")
+        f"{FOLLOW_TOLERANCE_PCT:g} %); the stiffness is of the motion it made"]
+    if still_cycles:
+        followed = False
+        notes.append(f"{still_cycles} cycle(s) did not move the track under F_T up to "
+                     f"{still_n:.3g} N where the others moved it (a jam, or the disk encoder "
+                     f"lost): the figures are of the {len(cycles)} that did")
+    note = "; ".join(notes) or None
     per_n = max(fn, MIN_FORCE_FOR_MU_N)
     return {"displacement_amplitude_um": amplitude_um, "displacement_error_pct": error_pct,
             "displacement_followed": followed, "force_amplitude_n": force_amplitude,

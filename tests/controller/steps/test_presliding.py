@@ -235,3 +235,30 @@ def test_an_abort_in_any_phase_hands_the_disk_back_and_stops(phase_s):
     last = np.array(rows[-20:])
     assert np.all(np.abs(last[:, COL["sliding_speed_m_s"]]) < 1e-3)
     assert np.all(last[:, COL["normal_force_n"]] < 1.0)
+
+
+@pytest.mark.parametrize("force_n,cycles", [(50.0, 6), (400.0, 6), (200.0, 12)])
+def test_a_disk_jam_in_the_presliding_is_caught(force_n, cycles):
+    """The disk jammed 1.5 s (or, of 12 cycles, 5.5 s) into the step: under 50 N the loop's
+    small force never winds up and the figures say the track stopped moving; under 400 N
+    the cascade winds the motor up to its limit and the disk stall trips; after five
+    cycles that moved, the ones that did not are named and not analysed."""
+    from tests.controller.test_stall_trips import assert_failed_by, run, step_start_s
+
+    recipe = presliding(force_n, cycles=cycles, breakaway=None)
+    probe = run(recipe, rig=REFERENCE.rig())
+    after_s = 1.5 if cycles == 6 else 5.95
+    out = run(recipe, [{"type": "disk_jam", "at_s": round(step_start_s(probe, 2) + after_s, 3)}],
+              rig=REFERENCE.rig())
+    summary = out.engine.summary()
+    fig = summary["steps"][2]["figures"]
+    if force_n == 400.0:
+        assert_failed_by(out, "disk_stall")
+    elif cycles == 6:
+        assert summary["status"] == "completed"
+        assert "did not move" in fig["presliding_error"] and fig["stiffness_n_per_m"] is None
+    else:
+        assert fig["presliding_error"] is None and fig["displacement_followed"] is False
+        assert "cycle(s) did not move the track" in fig["presliding_note"]
+        assert fig["cycles_analysed"] >= 3
+        assert fig["stiffness_n_per_m"] == pytest.approx(5e4 * fig["normal_force_n"], rel=0.1)
