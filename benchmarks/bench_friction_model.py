@@ -5,6 +5,9 @@ Two figures, each for both `friction_pair.dynamics.model` values on the referenc
   pressed at 200 N on a disk held sliding at 1 m/s (best of `--repeat` runs of 100 000
   periods);
 - the engine: bench_headless's 60 s recipe run by the engine on the simulated rig.
+And what the dynamic-friction steps cost on the LuGre pair, per period of the engine
+against a hold of the same length in the same run: a presliding step (its torque cascade),
+a harmonic_force step with and without the learning feedforward (20 s each).
 
 Target (issue 20): the LuGre plant costs at most 10 % of the period's budget at 400x real
 time (5 us per period), so at most 0.5 us more than the static plant, and the engine's
@@ -61,6 +64,30 @@ def engine_s(rig: RigConfig) -> float:
     return time.perf_counter() - t0
 
 
+STEP_RECIPES = {
+    "hold (baseline)": ({"type": "hold", "duration_s": 20.0}, False),
+    "presliding 1 um 1 Hz": ({"type": "presliding", "amplitude_um": 1, "frequency_hz": 1,
+                              "cycles": 20}, False),
+    "harmonic_force 5 Hz": ({"type": "harmonic_force", "force_n": 200, "amplitude_n": 50,
+                             "frequency_hz": 5, "periods": 100, "rpm": 30}, False),
+    "harmonic_force 5 Hz learning": ({"type": "harmonic_force", "force_n": 200,
+                                      "amplitude_n": 50, "frequency_hz": 5, "periods": 100,
+                                      "rpm": 30}, True),
+}
+
+
+def step_us(rig: RigConfig, step: dict, learning: bool) -> float:
+    """Wall microseconds per period of a run of a touchdown and `step` (the touchdown's
+    own periods, the same in every case, included)."""
+    recipe = validate_recipe({"name": "bench", "controller": {"learning": learning},
+                              "steps": [{"type": "touchdown", "force_n": 200}, step]}, rig)
+    engine = Engine(SimulatedRigIO(rig), RigModel.build(rig))
+    rows: list[int] = []
+    t0 = time.perf_counter()
+    run_to_completion(engine, recipe, lambda row: rows.append(0))
+    return (time.perf_counter() - t0) / len(rows) * 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="runs of each kind")
@@ -87,6 +114,14 @@ def main() -> None:
           f"{extra / BUDGET_US * 100:+.1f} % of the 5 us budget "
           f"({'within' if extra <= 0.1 * BUDGET_US else 'OVER'} the 10 % target)")
     print(f"engine ratio lugre/static: {engine['lugre'] / engine['static']:.3f}")
+    lugre = rigs["lugre"]
+    for step, learning in STEP_RECIPES.values():
+        step_us(lugre, step, learning)  # warm-up
+    steps = {name: min(step_us(lugre, step, learning) for _ in range(args.repeat))
+             for name, (step, learning) in STEP_RECIPES.items()}
+    base = steps["hold (baseline)"]
+    for name, us in steps.items():
+        print(f"{name:30s}: {us:5.2f} us/period, {us / base:.3f} of the hold's")
 
 
 if __name__ == "__main__":
