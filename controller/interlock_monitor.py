@@ -18,6 +18,7 @@ from tribo.controller.disk_control import DiskSpeedController
 from tribo.controller.interlocks import JUDGES, Trip
 from tribo.controller.model import RigModel
 from tribo.controller.rig_io import Measurement
+from tribo.controller.steps.schema import normal_force_limit_n
 from tribo.controller.units import M_PER_MM, MM_PER_M, RAD_S_TO_RPM, RPM_TO_RAD_S, TWO_PI
 from tribo.controller.vertical_control import VerticalController
 
@@ -41,7 +42,7 @@ class Monitor:
         lim = model.interlocks
         lc, v, d = model.load_cell, model.vertical, model.disk
         period = model.sampling.period_s
-        self.normal_limit_n = lc.normal_range_n * lim.normal_force_limit_pct / 100.0
+        self.normal_limit_n = normal_force_limit_n(model)
         if max_normal_force_n is not None and max_normal_force_n < self.normal_limit_n:
             self.normal_limit_n = max_normal_force_n
         self.tangential_limit_n = lc.tangential_range_n * lim.tangential_force_limit_pct / 100

@@ -56,9 +56,7 @@ class HarmonicForce(TimedStep):
         # the window analysed, [from, to) in s from the step's start
         self._from_s = first / spec.frequency_hz - 1e-9
         self._to_s = whole / spec.frequency_hz - 1e-9
-        self._sums = HarmonicSums(spec.frequency_hz, 3)  # reference, F_n, F_t
-        self._loop = PhaseBins(spec.frequency_hz, LOOP_BINS, 2)  # F_n, F_t
-        self._mu = RunningStats()
+        self._fresh_sums()
         self._learning: HarmonicLearning | None = None
         self._learnt: tuple[HarmonicSums, PhaseBins, RunningStats] | None = None
 
@@ -111,6 +109,10 @@ class HarmonicForce(TimedStep):
         """A learning window ended: its sums are the learnt state's so far (the figures',
         with the command it ran on); the next begins anew."""
         self._learnt = (self._sums, self._loop, self._mu)
+        self._fresh_sums()
+
+    def _fresh_sums(self) -> None:
+        """Empty sums for the figures: reference, F_n and F_t at f; the loop's F_n, F_t."""
         self._sums = HarmonicSums(self.spec.frequency_hz, 3)
         self._loop = PhaseBins(self.spec.frequency_hz, LOOP_BINS, 2)
         self._mu = RunningStats()
